@@ -1,0 +1,5 @@
+import sys
+
+from rssbench.cli import main
+
+sys.exit(main())

@@ -1,0 +1,95 @@
+"""The ``rssbench`` command line: one entry point, subcommands.
+
+Every user error is one line on stderr (``rssbench: error: ...``) and exit status 2, never a
+traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from rssbench import __version__
+from rssbench.errors import InputError
+
+
+def _cmd_paper(args: argparse.Namespace) -> int:
+    from rssbench.paper import run_paper
+
+    if not args.duration > args.settle:
+        raise InputError(f"--duration: {args.duration!r}, expected more than the settle time {args.settle!r} s")
+    table = run_paper(Path(args.out), duration_s=args.duration, seed=args.seed, settle_s=args.settle)
+    print(table)
+    print(f"table and figures written to {args.out}/")
+    return 0
+
+
+def _cmd_filter(args: argparse.Namespace) -> int:
+    from rssbench.filter.base import FilterConfig
+    from rssbench.filter.output import write_attitude
+    from rssbench.filter.registry import FILTERS, make_filter
+    from rssbench.sim.streamio import read_stream
+
+    if args.list:
+        width = max(len(n) for n in FILTERS)
+        for name, cls in FILTERS.items():
+            print(f"{name:<{width}}  {cls.summary}")
+        return 0
+    if args.stream is None or args.out is None:
+        raise InputError("filter: expected STREAM and -o OUT (or --list)")
+    make_filter(args.filter, FilterConfig())  # fail on an unknown name before reading the file
+    stream = read_stream(args.stream)
+    overrides = {
+        "declination_rad": None if args.declination is None else float(np.deg2rad(args.declination)),
+        "latitude_rad": None if args.latitude is None else float(np.deg2rad(args.latitude)),
+        "g_mps2": args.gravity,
+    }
+    cfg = FilterConfig.from_stream(stream, **overrides)
+    att = make_filter(args.filter, cfg).run(stream)
+    path = write_attitude(att, args.out)
+    print(f"{args.filter}: {len(att)} samples -> {path} (azimuth: {att.meta['north']} north)")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="rssbench", description=__doc__.splitlines()[0])
+    p.add_argument("--version", action="version", version=f"rssbench {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    pp = sub.add_parser("paper", help="reproduce the paper's experiment (Fig. 4, Fig. 5) and print its table")
+    pp.add_argument("-o", "--out", default="out/paper", help="output folder (default: out/paper)")
+    pp.add_argument("--duration", type=float, default=180.0, help="simulated seconds (default 180)")
+    pp.add_argument("--settle", type=float, default=60.0, help="seconds excluded from the errors (default 60)")
+    pp.add_argument("--seed", type=int, default=0)
+    pp.set_defaults(func=_cmd_paper)
+
+    pf = sub.add_parser("filter", help="run one filter on a stream file (CSV or Parquet)")
+    pf.add_argument("stream", nargs="?", help="stream file (.csv or .parquet)")
+    pf.add_argument("-f", "--filter", default="paper-ukf", help="filter name (see --list)")
+    pf.add_argument("-o", "--out", help="output file (.csv or .parquet)")
+    pf.add_argument("--list", action="store_true", help="list the registered filters")
+    pf.add_argument("--declination", type=float, help="declination in degrees, east positive: true azimuth")
+    pf.add_argument("--latitude", type=float, help="latitude in degrees for the earth rate (default 36)")
+    pf.add_argument("--gravity", type=float, help="local gravity, m/s^2 (default: median |accel|)")
+    pf.set_defaults(func=_cmd_filter)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except InputError as exc:
+        print(f"rssbench: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("rssbench: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,60 @@
+"""Error metrics of an attitude stream against the truth (angles wrapped, after a settle time)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rssbench.filter.attitude import wrap_pi
+from rssbench.filter.base import AttitudeStream
+from rssbench.sim.stream import Quality, Truth
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class AngleErrors:
+    """Statistics of one angle's error, in degrees; ``n`` samples counted."""
+
+    rms_deg: float
+    p95_deg: float
+    max_deg: float
+    bias_deg: float
+    n: int
+
+
+def angle_errors(est_rad: Array, true_rad: Array) -> AngleErrors:
+    """RMS, 95th percentile of ``|e|``, max ``|e|`` and mean of ``e = wrap(est - true)``; NaNs skipped."""
+    e = np.rad2deg(wrap_pi(np.asarray(est_rad) - np.asarray(true_rad)))
+    e = e[np.isfinite(e)]
+    if e.size == 0:
+        return AngleErrors(np.nan, np.nan, np.nan, np.nan, 0)
+    a = np.abs(e)
+    return AngleErrors(
+        float(np.sqrt(np.mean(e * e))), float(np.percentile(a, 95)), float(a.max()), float(e.mean()), int(e.size)
+    )
+
+
+def attitude_errors(
+    est: AttitudeStream, truth: Truth, t_s: Array, settle_s: float, declination_rad: float | None = None
+) -> dict[str, AngleErrors]:
+    """Errors of inclination, azimuth and toolface after ``settle_s``.
+
+    The truth azimuth is geographic; when the estimate's azimuth is magnetic
+    (``est.meta['north'] == 'magnetic'``) the truth is moved to magnetic north with
+    ``declination_rad`` first. Where a sample is flagged ``NEAR_VERTICAL`` (there the
+    reported toolface is magnetic and is compared with ``A + T``).
+    """
+    keep = t_s >= t_s[0] + settle_s
+    true_azi = truth.azi_rad
+    if est.meta.get("north") == "magnetic" and declination_rad is not None:
+        true_azi = true_azi - declination_rad
+    near_vertical = (est.quality & Quality.NEAR_VERTICAL) != 0
+    true_tf = np.where(near_vertical, true_azi + truth.tf_rad, truth.tf_rad)
+    return {
+        "inc": angle_errors(est.inc_rad[keep], truth.inc_rad[keep]),
+        "azi": angle_errors(est.azi_rad[keep], true_azi[keep]),
+        "tf": angle_errors(est.tf_rad[keep], true_tf[keep]),
+    }

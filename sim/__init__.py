@@ -1,0 +1,1 @@
+"""Sensor streams: the data contract, the paper's accelerometer noise model and the simulators."""

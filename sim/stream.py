@@ -1,0 +1,123 @@
+"""The data contract: columnar sensor streams, single frames and the quality flags.
+
+A :class:`SensorStream` is what a simulator writes and a file reader returns; a
+:class:`SensorFrame` is one row of it, what a CAN decoder yields. Every filter consumes both.
+Accelerometer values use the gravity convention: at rest the reading is ``C_nb^T [0, 0, g]``.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rssbench.errors import InputError
+
+Array = NDArray[np.float64]
+
+
+class Quality(enum.IntFlag):
+    """Bit flags of an attitude estimate (the ``quality`` output column). 0 means all good."""
+
+    OK = 0
+    MISSING = 1  #: the sample had a non-finite value: prediction only, no update
+    NEAR_VERTICAL = 2  #: gravity toolface undefined; the toolface reported is magnetic
+    AZIMUTH_ILL_CONDITIONED = 4  #: near vertical or near horizontal east-west
+    NO_MAGNETOMETER = 8  #: no magnetometer: azimuth not measured
+    SATURATED = 16  #: a sensor axis at its range limit
+    GATED = 32  #: the measurement was rejected by the innovation gate
+    SETTLING = 64  #: the filter has not yet converged (inside its settle time)
+
+
+@dataclass(frozen=True, slots=True)
+class SensorFrame:
+    """One sample: what a live source (CAN decoder, simulator step) hands to ``filter.step``."""
+
+    t_s: float
+    accel_mps2: Array
+    mag_nT: Array | None = None
+    gyro_rps: Array | None = None
+    rpm: float | None = None
+
+
+@dataclass(frozen=True)
+class Truth:
+    """Ground truth of a stream, where known. ``azi_rad`` is true (geographic) azimuth."""
+
+    q_nb: Array
+    inc_rad: Array
+    azi_rad: Array
+    tf_rad: Array
+    extra: dict[str, Array] = field(default_factory=dict)
+
+
+def _check_array(name: str, value: Any, shape: tuple[int, ...]) -> Array:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != shape:
+        raise InputError(f"stream field {name}: shape {arr.shape}, expected {shape}")
+    return arr
+
+
+@dataclass(frozen=True)
+class SensorStream:
+    """Columnar sensor data: ``t_s (N,)``, ``accel_mps2 (N, 3)`` and optional channels.
+
+    ``meta`` carries the sample rate, the scenario, the seed, the earth model (``g_mps2``,
+    ``latitude_deg``, ``declination_deg``) and units, as far as they are known.
+    """
+
+    t_s: Array
+    accel_mps2: Array
+    mag_nT: Array | None = None
+    gyro_rps: Array | None = None
+    rpm: Array | None = None
+    truth: Truth | None = None
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t_s, dtype=np.float64)
+        if t.ndim != 1:
+            raise InputError(f"stream field t_s: shape {t.shape}, expected (N,)")
+        n = t.shape[0]
+        object.__setattr__(self, "t_s", t)
+        object.__setattr__(self, "accel_mps2", _check_array("accel_mps2", self.accel_mps2, (n, 3)))
+        for name, shape in (("mag_nT", (n, 3)), ("gyro_rps", (n, 3)), ("rpm", (n,))):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, _check_array(name, value, shape))
+        if n > 1:
+            bad = np.flatnonzero(~(np.diff(t) > 0.0))
+            if bad.size:
+                i = int(bad[0]) + 1
+                raise InputError(
+                    f"stream field t_s: row {i} has t_s={t[i]!r} after {t[i - 1]!r}, "
+                    "expected strictly increasing time"
+                )
+
+    def __len__(self) -> int:
+        return int(self.t_s.shape[0])
+
+    @property
+    def dt_s(self) -> float:
+        """Median sample interval (the nominal filter step)."""
+        if len(self) < 2:
+            return float(self.meta.get("dt_s", 0.0))
+        return float(np.median(np.diff(self.t_s)))
+
+    def frame(self, i: int) -> SensorFrame:
+        """Row ``i`` as a :class:`SensorFrame` (views, no copies)."""
+        return SensorFrame(
+            t_s=float(self.t_s[i]),
+            accel_mps2=self.accel_mps2[i],
+            mag_nT=None if self.mag_nT is None else self.mag_nT[i],
+            gyro_rps=None if self.gyro_rps is None else self.gyro_rps[i],
+            rpm=None if self.rpm is None else float(self.rpm[i]),
+        )
+
+    def frames(self):
+        """Iterate over the rows as frames, in time order."""
+        for i in range(len(self)):
+            yield self.frame(i)

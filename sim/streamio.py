@@ -1,0 +1,156 @@
+"""Stream files: the CSV interchange format of ARCHITECTURE.md, and Parquet with the same columns.
+
+Columns: ``t_s`` and ``ax_mps2, ay_mps2, az_mps2`` (required); ``mx_nT, my_nT, mz_nT``,
+``wx_rps, wy_rps, wz_rps``, ``rpm`` (optional, all or none of each triple); truth where known:
+``true_inc_deg, true_azi_deg, true_tf_deg`` and optionally ``true_q0 .. true_q3``. Empty cells and
+NaN in sensor columns are dropouts (the filters predict through them and flag them); infinite
+values, non-numeric text, missing required columns and non-increasing time are errors naming
+the file, the column, the row and the value.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
+import pyarrow.parquet as pq
+
+from rssbench.errors import InputError
+from rssbench.sim.stream import SensorStream, Truth
+
+ACCEL = ("ax_mps2", "ay_mps2", "az_mps2")
+MAG = ("mx_nT", "my_nT", "mz_nT")
+GYRO = ("wx_rps", "wy_rps", "wz_rps")
+TRUTH_ANGLES = ("true_inc_deg", "true_azi_deg", "true_tf_deg")
+TRUTH_Q = ("true_q0", "true_q1", "true_q2", "true_q3")
+
+
+def _format(path: Path) -> str:
+    suffix = path.suffix.lower()
+    if suffix in (".csv", ".txt"):
+        return "csv"
+    if suffix in (".parquet", ".pq"):
+        return "parquet"
+    raise InputError(f"{path}: unknown stream file type {suffix!r}, expected .csv or .parquet")
+
+
+def _read_table(path: Path) -> pa.Table:
+    if not path.exists():
+        raise InputError(f"{path}: no such file")
+    if path.stat().st_size == 0:
+        raise InputError(f"{path}: empty file, expected a header row and samples")
+    try:
+        if _format(path) == "csv":
+            return pacsv.read_csv(path)
+        return pq.read_table(path)
+    except pa.ArrowInvalid as exc:
+        first = str(exc).strip().splitlines()[0]
+        raise InputError(f"{path}: cannot parse: {first}") from None
+
+
+def _column(path: Path, table: pa.Table, name: str) -> np.ndarray:
+    col = table.column(name)
+    if not (pa.types.is_floating(col.type) or pa.types.is_integer(col.type) or pa.types.is_null(col.type)):
+        values = col.to_pylist()
+        for row, v in enumerate(values):
+            try:
+                float(v)
+            except (TypeError, ValueError):
+                if v not in (None, ""):
+                    raise InputError(
+                        f"{path}: column {name}, row {row + 1}: {v!r} is not a number"
+                    ) from None
+        raise InputError(f"{path}: column {name}: type {col.type}, expected numbers")
+    arr = col.to_numpy(zero_copy_only=False).astype(np.float64)
+    inf = np.flatnonzero(np.isinf(arr))
+    if inf.size:
+        raise InputError(f"{path}: column {name}, row {inf[0] + 1}: {arr[inf[0]]!r}, expected a finite number")
+    return arr
+
+
+def _triple(path: Path, table: pa.Table, names: tuple[str, ...], required: bool) -> np.ndarray | None:
+    present = [n for n in names if n in table.column_names]
+    if not present and not required:
+        return None
+    missing = [n for n in names if n not in table.column_names]
+    if missing:
+        raise InputError(
+            f"{path}: missing column {missing[0]}, expected {', '.join(names)}"
+            + (" (required)" if required else " (all or none)")
+        )
+    return np.column_stack([_column(path, table, n) for n in names])
+
+
+def read_stream(path: str | Path) -> SensorStream:
+    """Read a CSV or Parquet stream file into a :class:`SensorStream`."""
+    path = Path(path)
+    table = _read_table(path)
+    if table.num_rows == 0:
+        raise InputError(f"{path}: no samples after the header row")
+    if "t_s" not in table.column_names:
+        raise InputError(f"{path}: missing column t_s, expected t_s, {', '.join(ACCEL)} (required)")
+    t = _column(path, table, "t_s")
+    nan_t = np.flatnonzero(np.isnan(t))
+    if nan_t.size:
+        raise InputError(f"{path}: column t_s, row {nan_t[0] + 1}: empty or NaN, expected a time")
+    bad = np.flatnonzero(~(np.diff(t) > 0.0))
+    if bad.size:
+        i = int(bad[0]) + 1
+        raise InputError(
+            f"{path}: column t_s, row {i + 1}: {t[i]!r} after {t[i - 1]!r}, expected strictly increasing time"
+        )
+    accel = _triple(path, table, ACCEL, required=True)
+    mag = _triple(path, table, MAG, required=False)
+    gyro = _triple(path, table, GYRO, required=False)
+    rpm = _column(path, table, "rpm") if "rpm" in table.column_names else None
+    truth = None
+    angles = _triple(path, table, TRUTH_ANGLES, required=False)
+    if angles is not None:
+        q = _triple(path, table, TRUTH_Q, required=False)
+        if q is None:
+            from scipy.spatial.transform import Rotation
+
+            q = Rotation.from_euler("ZYZ", np.deg2rad(angles[:, [1, 0, 2]])).as_quat(scalar_first=True)
+        rad = np.deg2rad(angles)
+        truth = Truth(q_nb=q, inc_rad=rad[:, 0], azi_rad=rad[:, 1], tf_rad=rad[:, 2])
+    meta = {"source": str(path)}
+    if table.schema.metadata and b"rssbench" in table.schema.metadata:
+        import json
+
+        meta.update(json.loads(table.schema.metadata[b"rssbench"]))
+        meta["source"] = str(path)
+    return SensorStream(t_s=t, accel_mps2=accel, mag_nT=mag, gyro_rps=gyro, rpm=rpm, truth=truth, meta=meta)
+
+
+def stream_table(stream: SensorStream) -> pa.Table:
+    """The stream as an Arrow table with the interchange column names."""
+    cols: dict[str, np.ndarray] = {"t_s": stream.t_s}
+    cols.update(zip(ACCEL, stream.accel_mps2.T, strict=True))
+    if stream.mag_nT is not None:
+        cols.update(zip(MAG, stream.mag_nT.T, strict=True))
+    if stream.gyro_rps is not None:
+        cols.update(zip(GYRO, stream.gyro_rps.T, strict=True))
+    if stream.rpm is not None:
+        cols["rpm"] = stream.rpm
+    if stream.truth is not None:
+        tr = stream.truth
+        cols.update(zip(TRUTH_ANGLES, np.rad2deg([tr.inc_rad, tr.azi_rad, tr.tf_rad]), strict=True))
+        cols.update(zip(TRUTH_Q, tr.q_nb.T, strict=True))
+    return pa.table(cols)
+
+
+def write_stream(stream: SensorStream, path: str | Path) -> Path:
+    """Write ``stream`` as CSV or Parquet (by suffix). Parquet also keeps the stream's meta."""
+    path = Path(path)
+    table = stream_table(stream)
+    if _format(path) == "csv":
+        pacsv.write_csv(table, path)
+    else:
+        import json
+
+        scalar_meta = {k: v for k, v in stream.meta.items() if isinstance(v, (int, float, str, bool)) and k != "source"}
+        table = table.replace_schema_metadata({"rssbench": json.dumps(scalar_meta)})
+        pq.write_table(table, path)
+    return path

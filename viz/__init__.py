@@ -1,0 +1,1 @@
+"""Figures (matplotlib) and, later, Rerun views. The only package that draws."""
