@@ -56,7 +56,7 @@ class NoiseParams:
     S0: float = 4210.0  #: servo static gain, A/m
     Gamma: float = 5.5e-4  #: servo lead time constant, s
     xi: float = 1.5  #: vibration amplification: mesh excitation amplitude, m/s^2
-    iota: float = 2.0  #: gain of the rpm-fluctuation / rib term, m/s^2
+    iota: float = 2.0  #: gain of the rpm-fluctuation / rib term (dimensionless; scaled by xi)
     residual_mps2: float = 0.3  #: amplitude of the once-per-turn residual term (the paper's "M g")
     J: float = 0.3  #: initial value of the exponentially decaying term, m/s^2
     J_tau_s: float = 5.0  #: decay time constant of that term, s
@@ -127,7 +127,7 @@ def _excitation(theta: Array, d_var: Array, t: Array, p: NoiseParams) -> tuple[A
 
     def lateral_in(th: Array) -> Array:
         phi = gain * (np.abs(np.sin(th + np.pi / 3.0)) + np.abs(np.sin(th + 5.0 * np.pi / 12.0)))
-        return p.xi * np.sin(3.0 * th) + p.xi * phi
+        return p.xi * (np.sin(3.0 * th) + phi)
 
     j_term = p.J * np.exp(-t / p.J_tau_s)
     quarter = theta - np.pi / 2.0

@@ -1,0 +1,209 @@
+"""The ``rssbench`` command as a user runs it: a process, its exit status, stdout, stderr, files."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pyarrow.csv as pacsv
+import pytest
+from rssbench.filter.output import COLUMNS
+from rssbench.sim.paper_experiment import PaperExperiment, simulate
+from rssbench.sim.stream import Quality
+from rssbench.sim.streamio import write_stream
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def rssbench(cwd: Path, *args: str, timeout: float = 300.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "rssbench", *args],
+        cwd=cwd, capture_output=True, text=True, timeout=timeout, check=False,
+    )
+
+
+def assert_ok(result: subprocess.CompletedProcess[str]) -> None:
+    assert result.returncode == 0, result.stderr
+    assert "Traceback" not in result.stderr
+
+
+def assert_user_error(result: subprocess.CompletedProcess[str], *names: str) -> str:
+    """Status 2, exactly one stderr line ``rssbench: error: ...`` naming ``names``, no traceback."""
+    assert result.returncode == 2, (result.returncode, result.stdout, result.stderr)
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1, result.stderr
+    line = lines[0]
+    assert line.startswith("rssbench: error:"), line
+    for name in names:
+        assert name in line, (name, line)
+    return line
+
+
+def read_csv(path: Path) -> dict[str, np.ndarray]:
+    table = pacsv.read_csv(path)
+    return {name: table.column(name).to_numpy() for name in table.column_names}
+
+
+@pytest.fixture(scope="module")
+def stream_csv(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """60 s of the roll-stabilised paper experiment, seed 0, as an interchange CSV."""
+    stream = simulate(PaperExperiment(mounting="roll-stabilised", duration_s=60.0, seed=0))
+    return write_stream(stream, tmp_path_factory.mktemp("stream") / "stream.csv")
+
+
+@pytest.fixture(scope="module")
+def raw_out(stream_csv: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    cwd = tmp_path_factory.mktemp("raw")
+    result = rssbench(cwd, "filter", str(stream_csv), "-f", "raw", "-o", "out.csv")
+    assert_ok(result)
+    assert "magnetic north" in result.stdout
+    return cwd / "out.csv"
+
+
+# -- filter -------------------------------------------------------------------------------------
+
+
+def test_filter_list(tmp_path: Path) -> None:
+    result = rssbench(tmp_path, "filter", "--list")
+    assert_ok(result)
+    names = [line.split()[0] for line in result.stdout.splitlines() if line.strip()]
+    assert "raw" in names
+    assert "paper-ukf" in names
+
+
+def test_filter_raw_writes_the_output_columns(stream_csv: Path, raw_out: Path) -> None:
+    out = read_csv(raw_out)
+    assert tuple(out) == COLUMNS
+    truth = read_csv(stream_csv)
+    n = len(truth["t_s"])
+    assert n == 2001
+    assert all(len(col) == n for col in out.values())
+    np.testing.assert_allclose(out["t_s"], truth["t_s"], rtol=0, atol=1e-12)
+    # raw: the filtered accelerometer is the accelerometer itself
+    np.testing.assert_allclose(out["fax_mps2"], truth["ax_mps2"], rtol=1e-12)
+    assert np.all(np.isfinite(out["inc_deg"])) and np.all(np.isfinite(out["azi_deg"]))
+
+
+def test_filter_declination_shifts_azimuth(tmp_path: Path, stream_csv: Path, raw_out: Path) -> None:
+    result = rssbench(
+        tmp_path, "filter", str(stream_csv), "-f", "raw", "-o", "true.csv", "--declination", "-6.7"
+    )
+    assert_ok(result)
+    assert "true north" in result.stdout
+    magnetic = read_csv(raw_out)
+    true = read_csv(tmp_path / "true.csv")
+    diff = np.mod(true["azi_deg"] - magnetic["azi_deg"] + 180.0, 360.0) - 180.0
+    np.testing.assert_allclose(diff, -6.7, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(true["inc_deg"], magnetic["inc_deg"])
+    # The gravity toolface does not depend on north; near vertical the toolface reported is the
+    # magnetic toolface, referred to the same north as the azimuth, so it moves with it.
+    near_vertical = (magnetic["quality"] & int(Quality.NEAR_VERTICAL)) != 0
+    assert near_vertical.any() and not near_vertical.all()  # both cases occur in this stream
+    np.testing.assert_array_equal(true["quality"], magnetic["quality"])
+    tf_diff = np.mod(true["tf_deg"] - magnetic["tf_deg"] + 180.0, 360.0) - 180.0
+    np.testing.assert_allclose(tf_diff[~near_vertical], 0.0, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(tf_diff[near_vertical], -6.7, rtol=0, atol=1e-9)
+
+
+def test_filter_paper_ukf_beats_raw_on_inclination(
+    tmp_path: Path, stream_csv: Path, raw_out: Path
+) -> None:
+    result = rssbench(tmp_path, "filter", str(stream_csv), "-f", "paper-ukf", "-o", "ukf.csv")
+    assert_ok(result)
+    assert "paper-ukf" in result.stdout
+    ukf = read_csv(tmp_path / "ukf.csv")
+    raw = read_csv(raw_out)
+    truth = read_csv(stream_csv)
+    assert tuple(ukf) == COLUMNS
+    assert len(ukf["t_s"]) == len(truth["t_s"])
+    after = truth["t_s"] >= 20.0
+
+    def rms(x: np.ndarray) -> float:
+        return float(np.sqrt(np.mean((x[after] - truth["true_inc_deg"][after]) ** 2)))
+
+    ukf_rms, raw_rms = rms(ukf["inc_deg"]), rms(raw["inc_deg"])
+    assert np.isfinite(ukf_rms) and np.isfinite(raw_rms)
+    assert ukf_rms < raw_rms, (ukf_rms, raw_rms)
+    # the filtered accelerometer is not the raw one
+    assert not np.allclose(ukf["fax_mps2"], truth["ax_mps2"])
+
+
+# -- user errors --------------------------------------------------------------------------------
+
+HEADER = "t_s,ax_mps2,ay_mps2,az_mps2"
+
+
+def test_unknown_filter_name(tmp_path: Path, stream_csv: Path) -> None:
+    result = rssbench(tmp_path, "filter", str(stream_csv), "-f", "no-such-filter", "-o", "o.csv")
+    assert_user_error(result, "'no-such-filter'")
+    assert not (tmp_path / "o.csv").exists()
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    result = rssbench(tmp_path, "filter", "absent.csv", "-f", "raw", "-o", "o.csv")
+    line = assert_user_error(result, "absent.csv")
+    assert "no such file" in line
+    assert not (tmp_path / "o.csv").exists()
+
+
+def test_missing_column(tmp_path: Path) -> None:
+    (tmp_path / "noaz.csv").write_text("t_s,ax_mps2,ay_mps2\n0,1,2\n0.1,1,2\n")
+    result = rssbench(tmp_path, "filter", "noaz.csv", "-f", "raw", "-o", "o.csv")
+    assert_user_error(result, "noaz.csv", "az_mps2")
+    assert not (tmp_path / "o.csv").exists()
+
+
+def test_non_increasing_time(tmp_path: Path) -> None:
+    (tmp_path / "back.csv").write_text(f"{HEADER}\n0.0,0,0,9.8\n0.25,0,0,9.8\n0.125,0,0,9.8\n")
+    result = rssbench(tmp_path, "filter", "back.csv", "-f", "raw", "-o", "o.csv")
+    assert_user_error(result, "back.csv", "t_s", "row 3", "0.125")
+    assert not (tmp_path / "o.csv").exists()
+
+
+def test_empty_file(tmp_path: Path) -> None:
+    (tmp_path / "empty.csv").write_bytes(b"")
+    result = rssbench(tmp_path, "filter", "empty.csv", "-f", "raw", "-o", "o.csv")
+    line = assert_user_error(result, "empty.csv")
+    assert "empty" in line.removeprefix("rssbench: error:").replace("empty.csv", "")
+    assert not (tmp_path / "o.csv").exists()
+
+
+# -- paper --------------------------------------------------------------------------------------
+
+
+def test_paper(tmp_path: Path) -> None:
+    result = rssbench(tmp_path, "paper", "--duration", "70", "--settle", "10", "-o", "res")
+    assert_ok(result)
+    rows = [line for line in result.stdout.splitlines() if line.startswith("|")]
+    cells = [[c.strip() for c in row.strip("|").split("|")] for row in rows]
+    pairs = {(c[0], c[1]) for c in cells}
+    for mounting in ("roll-stabilised", "strapdown"):
+        for name in ("raw", "paper-ukf"):
+            assert (mounting, name) in pairs, pairs
+    # every data row has 9 cells, the numeric ones parse as numbers
+    data = [c for c in cells if c[0] in ("roll-stabilised", "strapdown")]
+    assert len(data) >= 4
+    for c in data:
+        assert len(c) == 9, c
+        assert all(re.fullmatch(r"-?\d+(\.\d+)?", x) for x in c[2:]), c
+    out = tmp_path / "res"
+    md = (out / "paper_results.md").read_text()
+    assert "| roll-stabilised | paper-ukf |" in md
+    assert "| strapdown | paper-ukf |" in md
+    for name in (
+        "fig4_accelerometer_roll_stabilised.png", "fig4_accelerometer_strapdown.png",
+        "fig5_attitude_roll_stabilised.png", "fig5_attitude_strapdown.png",
+    ):
+        data_bytes = (out / name).read_bytes()
+        assert len(data_bytes) > len(PNG_SIGNATURE), name
+        assert data_bytes[:8] == PNG_SIGNATURE, name
+
+
+def test_paper_duration_not_longer_than_settle(tmp_path: Path) -> None:
+    result = rssbench(tmp_path, "paper", "--duration", "5", "--settle", "10", "-o", "res")
+    assert_user_error(result, "--duration", "5")
+    assert not (tmp_path / "res").exists()

@@ -1,0 +1,344 @@
+"""Stream files (CSV and Parquet) and the filter output writer.
+
+Oracles: numbers this file writes by hand, the simulated stream itself (round trips), an
+explicit ``Rz(A) Ry(I) Rz(T)`` built with numpy for the truth quaternion, and the survey
+inclination formula of ARCHITECTURE.md for the raw filter's output.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
+import pyarrow.parquet as pq
+import pytest
+from rssbench.errors import InputError
+from rssbench.filter.base import FilterConfig
+from rssbench.filter.output import COLUMNS, write_attitude
+from rssbench.filter.raw import RawSurvey
+from rssbench.sim.paper_experiment import PaperExperiment, simulate
+from rssbench.sim.stream import SensorStream
+from rssbench.sim.streamio import read_stream, write_stream
+
+HEADER = "t_s,ax_mps2,ay_mps2,az_mps2"
+
+
+def _write(tmp_path: Path, name: str, text: str) -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def _rz(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _ry(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Hamilton, scalar first, rotating body vectors into NED."""
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+@pytest.fixture(scope="module")
+def sim_stream() -> SensorStream:
+    return simulate(PaperExperiment(duration_s=3.0, seed=0))
+
+
+# -- reading a hand-written CSV -----------------------------------------------------------------
+
+HAND_CSV = (
+    "t_s,ax_mps2,ay_mps2,az_mps2,mx_nT,my_nT,mz_nT,wx_rps,wy_rps,wz_rps,rpm,"
+    "true_inc_deg,true_azi_deg,true_tf_deg\n"
+    "0.0,0.5,-1.25,9.75,21000,-3000,43500,0.01,-0.02,6.2,59.5,10.0,84.0,30.0\n"
+    "0.03,0.625,-1.5,9.7,21010.5,-2990,43510,0.011,-0.021,6.3,60.25,10.5,85.0,45.0\n"
+    "0.06,-0.75,2.0,9.5,20990,-3010.25,43490,0.012,-0.022,6.4,61,11.0,270.0,350.0\n"
+)
+
+
+def test_hand_written_csv_reads_back_the_numbers_written(tmp_path: Path) -> None:
+    s = read_stream(_write(tmp_path, "hand.csv", HAND_CSV))
+    assert len(s) == 3
+    np.testing.assert_array_equal(s.t_s, [0.0, 0.03, 0.06])
+    np.testing.assert_array_equal(
+        s.accel_mps2, [[0.5, -1.25, 9.75], [0.625, -1.5, 9.7], [-0.75, 2.0, 9.5]]
+    )
+    np.testing.assert_array_equal(
+        s.mag_nT, [[21000, -3000, 43500], [21010.5, -2990, 43510], [20990, -3010.25, 43490]]
+    )
+    np.testing.assert_array_equal(
+        s.gyro_rps, [[0.01, -0.02, 6.2], [0.011, -0.021, 6.3], [0.012, -0.022, 6.4]]
+    )
+    np.testing.assert_array_equal(s.rpm, [59.5, 60.25, 61.0])
+    assert s.accel_mps2.dtype == np.float64 and s.rpm.dtype == np.float64
+    assert s.truth is not None
+    np.testing.assert_allclose(np.rad2deg(s.truth.inc_rad), [10.0, 10.5, 11.0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.rad2deg(s.truth.azi_rad), [84.0, 85.0, 270.0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.rad2deg(s.truth.tf_rad), [30.0, 45.0, 350.0], rtol=0, atol=1e-12)
+    # No true_q columns: the quaternion is C_nb = Rz(A) Ry(I) Rz(T) from the truth angles.
+    assert s.truth.q_nb.shape == (3, 4)
+    for q, (inc, azi, tf) in zip(s.truth.q_nb, [(10, 84, 30), (10.5, 85, 45), (11, 270, 350)],
+                                 strict=True):
+        inc, azi, tf = np.deg2rad([inc, azi, tf])
+        np.testing.assert_allclose(_quat_to_matrix(q), _rz(azi) @ _ry(inc) @ _rz(tf), atol=1e-12)
+    assert s.meta["source"] == str(tmp_path / "hand.csv")
+    assert s.dt_s == pytest.approx(0.03)
+
+
+def test_minimal_csv_has_no_optional_channels(tmp_path: Path) -> None:
+    s = read_stream(_write(tmp_path, "min.csv", f"{HEADER}\n0,1,2,3\n1,4,5,6\n"))
+    np.testing.assert_array_equal(s.t_s, [0.0, 1.0])
+    np.testing.assert_array_equal(s.accel_mps2, [[1, 2, 3], [4, 5, 6]])
+    assert s.mag_nT is None and s.gyro_rps is None and s.rpm is None and s.truth is None
+
+
+# -- round trips --------------------------------------------------------------------------------
+
+
+def _assert_same_stream(a: SensorStream, b: SensorStream, tol: float) -> None:
+    def same(x: np.ndarray, y: np.ndarray) -> None:
+        assert x.shape == y.shape
+        if tol == 0.0:
+            np.testing.assert_array_equal(x, y)
+        else:
+            np.testing.assert_allclose(x, y, rtol=tol, atol=tol)
+
+    same(a.t_s, b.t_s)
+    same(a.accel_mps2, b.accel_mps2)
+    same(a.mag_nT, b.mag_nT)
+    same(a.rpm, b.rpm)
+    assert a.gyro_rps is None and b.gyro_rps is None
+    assert a.truth is not None and b.truth is not None
+    same(a.truth.inc_rad, b.truth.inc_rad)
+    same(a.truth.azi_rad, b.truth.azi_rad)
+    same(a.truth.tf_rad, b.truth.tf_rad)
+    same(a.truth.q_nb, b.truth.q_nb)
+
+
+def test_csv_round_trip(tmp_path: Path, sim_stream: SensorStream) -> None:
+    path = write_stream(sim_stream, tmp_path / "s.csv")
+    assert path == tmp_path / "s.csv"
+    back = read_stream(path)
+    assert len(back) == len(sim_stream) == 101
+    _assert_same_stream(back, sim_stream, tol=1e-12)
+
+
+def test_parquet_round_trip_is_exact_and_keeps_scalar_meta(
+    tmp_path: Path, sim_stream: SensorStream
+) -> None:
+    path = write_stream(sim_stream, tmp_path / "s.parquet")
+    back = read_stream(path)
+    # Sensor columns and the quaternion are stored as they are: bit for bit.
+    for x, y in [
+        (back.t_s, sim_stream.t_s), (back.accel_mps2, sim_stream.accel_mps2),
+        (back.mag_nT, sim_stream.mag_nT), (back.rpm, sim_stream.rpm),
+        (back.truth.q_nb, sim_stream.truth.q_nb),
+    ]:
+        np.testing.assert_array_equal(x, y)
+    # The truth angles are stored in degrees, exactly rad2deg of the stream's radians ...
+    table = pq.read_table(path)
+    np.testing.assert_array_equal(
+        table.column("true_tf_deg").to_numpy(), np.rad2deg(sim_stream.truth.tf_rad)
+    )
+    # ... and come back as the original radians.
+    _assert_same_stream(back, sim_stream, tol=0.0)
+    assert back.meta["g_mps2"] == 9.78
+    assert back.meta["latitude_deg"] == 36.0
+    assert back.meta["declination_deg"] == -6.7
+    assert back.meta["seed"] == 0
+    assert back.meta["scenario"] == "paper/roll-stabilised"
+    assert back.meta["source"] == str(path)
+    # Non-scalar meta (nested dicts) is not carried.
+    assert "experiment" not in back.meta and "noise" not in back.meta
+    # FilterConfig sees the kept site data.
+    cfg = FilterConfig.from_stream(back)
+    assert cfg.g_mps2 == 9.78
+    assert cfg.declination_rad == pytest.approx(np.deg2rad(-6.7))
+
+
+def test_csv_and_parquet_columns_follow_the_interchange_names(
+    tmp_path: Path, sim_stream: SensorStream
+) -> None:
+    expected = [
+        "t_s", "ax_mps2", "ay_mps2", "az_mps2", "mx_nT", "my_nT", "mz_nT", "rpm",
+        "true_inc_deg", "true_azi_deg", "true_tf_deg", "true_q0", "true_q1", "true_q2", "true_q3",
+    ]
+    csv_path = write_stream(sim_stream, tmp_path / "s.csv")
+    pq_path = write_stream(sim_stream, tmp_path / "s.parquet")
+    assert csv_path.read_text().splitlines()[0].replace('"', "").split(",") == expected
+    assert pq.read_table(pq_path).column_names == expected
+    np.testing.assert_allclose(
+        pacsv.read_csv(csv_path).column("true_inc_deg").to_numpy(), 9.6, rtol=0, atol=1e-12
+    )
+
+
+# -- bad inputs ---------------------------------------------------------------------------------
+
+
+def _error(path: Path) -> str:
+    with pytest.raises(InputError) as info:
+        read_stream(path)
+    message = str(info.value)
+    assert "\n" not in message
+    assert str(path) in message
+    return message
+
+
+def test_missing_required_column(tmp_path: Path) -> None:
+    path = _write(tmp_path, "noaz.csv", "t_s,ax_mps2,ay_mps2\n0,1,2\n0.1,1,2\n")
+    msg = _error(path)
+    assert "missing column az_mps2" in msg
+
+
+def test_missing_time_column(tmp_path: Path) -> None:
+    path = _write(tmp_path, "not.csv", "ax_mps2,ay_mps2,az_mps2\n1,2,3\n")
+    assert "missing column t_s" in _error(path)
+
+
+def test_non_increasing_time_names_the_row_and_values(tmp_path: Path) -> None:
+    path = _write(tmp_path, "back.csv", f"{HEADER}\n0.0,1,2,3\n0.25,1,2,3\n0.125,1,2,3\n")
+    msg = _error(path)
+    assert "column t_s" in msg
+    assert "row 3" in msg  # rows count data rows from 1: the third sample goes back in time
+    assert "0.125" in msg and "0.25" in msg
+    assert "increasing" in msg
+
+
+def test_repeated_time_is_not_increasing(tmp_path: Path) -> None:
+    path = _write(tmp_path, "same.csv", f"{HEADER}\n0.0,1,2,3\n0.5,1,2,3\n0.5,1,2,3\n")
+    msg = _error(path)
+    assert "column t_s" in msg and "row 3" in msg
+
+
+def test_empty_time_cell_is_an_error(tmp_path: Path) -> None:
+    path = _write(tmp_path, "notime.csv", f"{HEADER}\n0.0,1,2,3\n,1,2,3\n")
+    msg = _error(path)
+    assert "column t_s" in msg and "row 2" in msg
+
+
+@pytest.mark.parametrize("text", ["inf", "-inf"])
+def test_infinite_value(tmp_path: Path, text: str) -> None:
+    path = _write(tmp_path, "inf.csv", f"{HEADER}\n0,1,2,3\n0.1,1,2,{text}\n")
+    msg = _error(path)
+    assert "column az_mps2" in msg and "row 2" in msg
+    assert "inf" in msg
+
+
+def test_non_numeric_text(tmp_path: Path) -> None:
+    path = _write(tmp_path, "text.csv", f"{HEADER}\n0,1,2,3\n0.1,1,abc,3\n0.2,1,2,3\n")
+    msg = _error(path)
+    assert "column ay_mps2" in msg and "row 2" in msg
+    assert "'abc'" in msg
+
+
+def test_error_values_are_plain_numbers(tmp_path: Path) -> None:
+    """A user reads ``inf`` or ``0.125``, not numpy's repr of a scalar (``np.float64(inf)``)."""
+    inf = _error(_write(tmp_path, "inf.csv", f"{HEADER}\n0,1,2,inf\n"))
+    back = _error(_write(tmp_path, "back.csv", f"{HEADER}\n0.0,1,2,3\n0.25,1,2,3\n0.125,1,2,3\n"))
+    assert "np.float64" not in inf, inf
+    assert "np.float64" not in back, back
+    assert "row 1: inf" in inf
+    assert "0.125 after 0.25" in back
+
+
+def test_empty_file(tmp_path: Path) -> None:
+    path = _write(tmp_path, "empty.csv", "")
+    assert path.stat().st_size == 0
+    assert "empty" in _error(path)
+
+
+def test_header_only_file(tmp_path: Path) -> None:
+    path = _write(tmp_path, "header.csv", HEADER + "\n")
+    assert "no samples" in _error(path)
+
+
+def test_mag_triple_with_one_column_missing(tmp_path: Path) -> None:
+    path = _write(tmp_path, "mag.csv", f"{HEADER},mx_nT,my_nT\n0,1,2,3,20000,-3000\n")
+    msg = _error(path)
+    assert "missing column mz_nT" in msg
+    assert "all or none" in msg
+
+
+def test_unknown_suffix(tmp_path: Path) -> None:
+    path = _write(tmp_path, "stream.json", f"{HEADER}\n0,1,2,3\n")
+    msg = _error(path)
+    assert "'.json'" in msg
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    assert "no such file" in _error(tmp_path / "absent.csv")
+
+
+def test_unknown_suffix_on_write(tmp_path: Path, sim_stream: SensorStream) -> None:
+    with pytest.raises(InputError, match=r"\.json"):
+        write_stream(sim_stream, tmp_path / "s.json")
+    assert not (tmp_path / "s.json").exists()
+
+
+# -- dropouts -----------------------------------------------------------------------------------
+
+
+def test_empty_cell_and_nan_are_dropouts(tmp_path: Path) -> None:
+    text = (
+        f"{HEADER},mx_nT,my_nT,mz_nT,rpm\n"
+        "0.0,1,,3,20000,-3000,43000,60\n"
+        "0.1,1,NaN,3,20000,-3000,43000,\n"
+        "0.2,1,2,3,,-3000,43000,61\n"
+    )
+    s = read_stream(_write(tmp_path, "drop.csv", text))
+    np.testing.assert_array_equal(np.isnan(s.accel_mps2[:, 1]), [True, True, False])
+    np.testing.assert_array_equal(s.accel_mps2[:, [0, 2]], [[1, 3], [1, 3], [1, 3]])
+    assert s.accel_mps2[2, 1] == 2.0
+    np.testing.assert_array_equal(np.isnan(s.mag_nT[:, 0]), [False, False, True])
+    np.testing.assert_array_equal(s.mag_nT[:2, 0], [20000, 20000])
+    np.testing.assert_array_equal(np.isnan(s.rpm), [False, True, False])
+    np.testing.assert_array_equal(s.rpm[[0, 2]], [60.0, 61.0])
+
+
+def test_all_empty_sensor_column_is_all_dropouts(tmp_path: Path) -> None:
+    s = read_stream(_write(tmp_path, "allnan.csv", f"{HEADER}\n0,1,,3\n1,4,,6\n"))
+    assert s.accel_mps2.dtype == np.float64
+    assert np.all(np.isnan(s.accel_mps2[:, 1]))
+    np.testing.assert_array_equal(s.accel_mps2[:, 0], [1, 4])
+
+
+# -- filter output ------------------------------------------------------------------------------
+
+
+def test_write_attitude_csv_columns_and_inclination(
+    tmp_path: Path, sim_stream: SensorStream
+) -> None:
+    att = RawSurvey(FilterConfig.from_stream(sim_stream)).run(sim_stream)
+    path = write_attitude(att, tmp_path / "att.csv")
+    table = pacsv.read_csv(path)
+    assert tuple(table.column_names) == COLUMNS
+    assert table.num_rows == len(sim_stream)
+    np.testing.assert_array_equal(table.column("t_s").to_numpy(), sim_stream.t_s)
+    inc_deg = table.column("inc_deg").to_numpy()
+    np.testing.assert_allclose(inc_deg, np.rad2deg(att.inc_rad), rtol=1e-12, atol=1e-12)
+    # The raw filter's inclination is the survey formula on the accelerometer.
+    g = sim_stream.accel_mps2
+    expected = np.rad2deg(np.arctan2(np.hypot(g[:, 0], g[:, 1]), g[:, 2]))
+    np.testing.assert_allclose(inc_deg, expected, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(
+        np.column_stack([table.column(c).to_numpy() for c in ("fax_mps2", "fay_mps2", "faz_mps2")]),
+        g, rtol=1e-12, atol=1e-12,
+    )
+    assert pa.types.is_integer(table.column("quality").type)
+
+
+def test_write_attitude_unknown_suffix(tmp_path: Path, sim_stream: SensorStream) -> None:
+    att = RawSurvey(FilterConfig.from_stream(sim_stream)).run(sim_stream)
+    with pytest.raises(InputError, match=r"att\.txt"):
+        write_attitude(att, tmp_path / "att.txt")

@@ -1,0 +1,159 @@
+"""The UKF core against filterpy's UnscentedKalmanFilter and against the ordinary Kalman filter."""
+
+import numpy as np
+import pytest
+from filterpy.kalman import KalmanFilter
+from filterpy.kalman import MerweScaledSigmaPoints as FpPoints
+from filterpy.kalman import UnscentedKalmanFilter as FpUKF
+
+from rssbench.filter.attitude import earth_rate_ned, gravity_body, omega_matrix, rotate_to_body, survey_to_quat
+from rssbench.filter.sigma_points import MerweScaledSigmaPoints, sqrt_psd
+from rssbench.filter.ukf import UnscentedKalmanFilter
+from rssbench.filter.unscented import unscented_transform
+
+DT = 0.03
+G = 9.78
+
+
+def paper_like_model():
+    """The paper's quaternion model with a constant body rate (so the attitude moves)."""
+    q0 = survey_to_quat(*np.deg2rad([84.0, 9.6, 30.0]))
+    w_b = rotate_to_body(q0, earth_rate_ned(np.deg2rad(36.0), np.deg2rad(15.1) / 3600)) + [0.02, -0.01, 0.3]
+    F = np.eye(4) + 0.5 * DT * omega_matrix(w_b)
+    return q0, F
+
+
+def _filterpy_and_ours(alpha):
+    q0, F = paper_like_model()
+    # filterpy is given the mean our transform uses, Y_0 + sum Wm_i (Y_i - Y_0), through its own
+    # x_mean_fn/z_mean_fn hooks: its default Wm @ Y loses ~1e-10 per step to the -1e6 centre
+    # weight at alpha = 1e-3 (see the closed-form test below).
+    mean = lambda s, w: s[0] + w[1:] @ (s[1:] - s[0])  # noqa: E731
+    fp = FpUKF(4, 3, DT, lambda x: gravity_body(x, G), lambda x, dt: F @ x, FpPoints(4, alpha, 2.0, 0.0),
+               x_mean_fn=mean, z_mean_fn=mean)
+    ours = UnscentedKalmanFilter(
+        4, 3, lambda s, dt: s @ F.T, lambda s: gravity_body(s, G), MerweScaledSigmaPoints(4, alpha, 2.0, 0.0),
+        redraw=True,
+    )
+    for k in (fp, ours):
+        k.x = q0.copy()
+        k.P = np.eye(4) * 1e-3
+        k.Q = np.eye(4) * 1e-6
+        k.R = np.eye(3) * 0.8
+    return q0, F, fp, ours
+
+
+@pytest.mark.parametrize(
+    ("alpha", "resync", "tol"),
+    [(1e-3, True, 1e-9), (1e-3, False, 1e-8), (0.3, False, 1e-9), (1.0, False, 1e-9)],
+)
+def test_same_as_filterpy_over_1000_steps(alpha, resync, tol):
+    """Same sigma points, weights and model as filterpy's UKF: same states and covariances over
+    1,000 steps. filterpy 2.x redraws the sigma points after the prediction, hence ``redraw=True``.
+
+    At the paper's alpha = 1e-3 the two implementations round differently by up to ~2e-10 per
+    step (weights of +-1e6 on points 1e-3 sigma apart), so step-by-step (each step started from
+    filterpy's posterior) they agree to 1e-9, and left free-running for 1,000 steps the rounding
+    accumulates to ~1e-9: the free-running bound there is 1e-8.
+    """
+    q0, F, fp, ours = _filterpy_and_ours(alpha)
+    rng = np.random.default_rng(42)
+    q = q0.copy()
+    worst_x = worst_p = 0.0
+    for _ in range(1000):
+        q = F @ q
+        z = gravity_body(q, G) + rng.normal(0.0, 0.9, 3)
+        fp.predict()
+        fp.update(z)
+        ours.predict(DT)
+        ours.update(z)
+        worst_x = max(worst_x, np.abs(fp.x - ours.x).max())
+        worst_p = max(worst_p, np.abs(fp.P - ours.P).max())
+        if resync:
+            ours.x, ours.P = fp.x.copy(), fp.P.copy()
+    np.testing.assert_allclose(ours.points.Wm, fp.Wm, rtol=1e-15)
+    np.testing.assert_allclose(ours.points.Wc, fp.Wc, rtol=1e-15)
+    assert worst_x < tol, worst_x
+    assert worst_p < tol, worst_p
+    # and the filter did something: it tracked the moving attitude
+    assert np.abs(ours.x - q).max() < 0.05
+
+
+@pytest.mark.parametrize("alpha", [1e-3, 1.0])
+@pytest.mark.parametrize("redraw", [True, False])
+def test_linear_model_equals_kalman_filter(alpha, redraw):
+    """On a linear model the unscented transform is exact: UKF == KF (Q = 0 when not redrawing)."""
+    rng = np.random.default_rng(1)
+    n, m = 4, 2
+    F = np.eye(n) + 0.05 * rng.normal(size=(n, n))
+    H = rng.normal(size=(m, n))
+    Q = 1e-3 * np.eye(n) if redraw else np.zeros((n, n))
+    R = 0.1 * np.eye(m)
+    kf = KalmanFilter(n, m)
+    kf.F, kf.H, kf.Q, kf.R = F, H, Q, R
+    kf.x = np.zeros((n, 1))
+    kf.P = np.eye(n)
+    ukf = UnscentedKalmanFilter(n, m, lambda s, dt: s @ F.T, lambda s: s @ H.T, MerweScaledSigmaPoints(n, alpha, 2.0, 0.0),
+                                redraw=redraw)
+    ukf.x, ukf.P, ukf.Q, ukf.R = np.zeros(n), np.eye(n), Q, R
+    for _ in range(300):
+        z = rng.normal(size=m)
+        kf.predict()
+        kf.update(z.reshape(m, 1))
+        ukf.predict(1.0)
+        ukf.update(z)
+        np.testing.assert_allclose(ukf.x, kf.x.ravel(), rtol=1e-7, atol=1e-8)
+        np.testing.assert_allclose(ukf.P, kf.P, rtol=1e-7, atol=1e-8)
+
+
+def test_reusing_points_ignores_q_in_the_gain():
+    """With Q != 0, reusing the propagated points (the paper) is *not* the Kalman filter: the
+    measurement statistics miss Q. This pins the difference the ``redraw`` switch makes."""
+    F, H = np.eye(1), np.eye(1)
+    ukf = UnscentedKalmanFilter(1, 1, lambda s, dt: s @ F.T, lambda s: s @ H.T, MerweScaledSigmaPoints(1, 1.0, 2.0, 0.0),
+                                redraw=False)
+    ukf.x, ukf.P, ukf.Q, ukf.R = np.zeros(1), np.eye(1), np.eye(1), np.eye(1)
+    ukf.predict(1.0)
+    ukf.update(np.array([1.0]))
+    # KF: P- = 2, K = 2/3; reused points: S = P + R = 2, Pxz = 1, K = 1/2
+    assert ukf.K[0, 0] == pytest.approx(0.5)
+    assert ukf.P[0, 0] == pytest.approx(2.0 - 0.5 * 2.0 * 0.5)
+
+
+@pytest.mark.parametrize("alpha", [1e-3, 0.5])
+def test_unscented_transform_of_sigma_points_returns_mean_and_covariance(alpha):
+    """Closed form: the sigma points of (x, P) transform back to exactly (x, P), even with the
+    centre weight of about -1e6 that alpha = 1e-3 gives."""
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=(4, 4))
+    P = a @ a.T + 0.1 * np.eye(4)
+    x = np.array([0.9, -0.2, 0.3, 0.1]) * 1e3
+    pts = MerweScaledSigmaPoints(4, alpha, 2.0, 0.0)
+    sig = pts.sigma_points(x, P)
+    mean, cov = unscented_transform(sig, pts.Wm, pts.Wc)
+    np.testing.assert_allclose(mean, x, rtol=0, atol=1e-12 * np.abs(x).max())
+    np.testing.assert_allclose(cov, P, rtol=1e-6)
+    # filterpy's plain weighted sum carries the rounding of the +-1e6 weights into the mean
+    naive_err = np.abs(pts.Wm @ sig - x).max()
+    ours_err = np.abs(mean - x).max()
+    assert ours_err <= naive_err
+    if alpha < 0.01:
+        assert naive_err > 100 * max(ours_err, 1e-16)
+    assert pts.Wm[0] == pytest.approx(1 - 1 / alpha**2)
+    assert np.sum(pts.Wm) == pytest.approx(1.0)
+    np.testing.assert_array_equal(cov, cov.T)
+
+
+def test_sqrt_fallback_on_a_singular_covariance():
+    v = np.array([[1.0, 2.0, 3.0]])
+    P = v.T @ v  # rank one: Cholesky fails
+    P[0, 1] += 1e-17
+    s, fell_back = sqrt_psd(P)
+    assert fell_back
+    np.testing.assert_allclose(s @ s.T, 0.5 * (P + P.T), atol=1e-12)
+    _, fell_back = sqrt_psd(np.eye(3))
+    assert not fell_back
+    pts = MerweScaledSigmaPoints(3, 1.0, 2.0, 0.0)
+    sig = pts.sigma_points(np.zeros(3), P)
+    assert pts.sqrt_fallbacks == 1
+    assert np.all(np.isfinite(sig))
