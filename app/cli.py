@@ -20,7 +20,9 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     from rssbench.paper import run_paper
 
     if not args.duration > args.settle:
-        raise InputError(f"--duration: {args.duration!r}, expected more than the settle time {args.settle!r} s")
+        raise InputError(
+            f"--duration: {args.duration!r}, expected more than the settle time {args.settle!r} s"
+        )
     table = run_paper(Path(args.out), duration_s=args.duration, seed=args.seed, settle_s=args.settle)
     print(table)
     print(f"table and figures written to {args.out}/")
@@ -62,7 +64,9 @@ def build_parser() -> argparse.ArgumentParser:
     pp = sub.add_parser("paper", help="reproduce the paper's experiment (Fig. 4, Fig. 5) and print its table")
     pp.add_argument("-o", "--out", default="out/paper", help="output folder (default: out/paper)")
     pp.add_argument("--duration", type=float, default=180.0, help="simulated seconds (default 180)")
-    pp.add_argument("--settle", type=float, default=60.0, help="seconds excluded from the errors (default 60)")
+    pp.add_argument(
+        "--settle", type=float, default=60.0, help="seconds excluded from the errors (default 60)"
+    )
     pp.add_argument("--seed", type=int, default=0)
     pp.set_defaults(func=_cmd_paper)
 

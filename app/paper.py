@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +23,6 @@ class Row:
     mounting: str
     filter: str
     errors: dict[str, AngleErrors]
-    us_per_sample: float
 
 
 def paper_filters(cfg: FilterConfig) -> dict[str, AttitudeFilter]:
@@ -49,25 +47,23 @@ def run_experiment(
         cfg = FilterConfig.from_stream(stream)
         results: dict[str, AttitudeStream] = {}
         for name, filt in paper_filters(cfg).items():
-            t0 = time.perf_counter()
             att = filt.run(stream)
-            elapsed = time.perf_counter() - t0
             results[name] = att
             errs = attitude_errors(att, stream.truth, stream.t_s, settle_s, cfg.declination_rad)
-            rows.append(Row(mounting, name, errs, 1e6 * elapsed / len(stream)))
+            rows.append(Row(mounting, name, errs))
         runs[mounting] = (stream, results)
     return rows, runs
 
 
 def markdown_table(rows: list[Row]) -> str:
     head = (
-        "| sensor mounting | filter | inc RMS | inc max | azi RMS | azi max | tf RMS | tf max | us/sample |\n"
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|\n"
+        "| sensor mounting | filter | inc RMS | inc max | azi RMS | azi max | tf RMS | tf max |\n"
+        "|---|---|---:|---:|---:|---:|---:|---:|\n"
     )
     lines = [
         f"| {r.mounting} | {r.filter} | {r.errors['inc'].rms_deg:.3f} | {r.errors['inc'].max_deg:.3f} | "
         f"{r.errors['azi'].rms_deg:.3f} | {r.errors['azi'].max_deg:.3f} | {r.errors['tf'].rms_deg:.3f} | "
-        f"{r.errors['tf'].max_deg:.3f} | {r.us_per_sample:.0f} |"
+        f"{r.errors['tf'].max_deg:.3f} |"
         for r in rows
     ]
     return head + "\n".join(lines) + "\n"
@@ -86,15 +82,15 @@ def run_paper(out_dir: Path, duration_s: float = 180.0, seed: int = 0, settle_s:
     for mounting, (stream, results) in runs.items():
         tag = mounting.replace("-", "_")
         fig4_accelerometer(
-            stream, results["paper-ukf"], out_dir / f"fig4_accelerometer_{tag}.png",
+            stream,
+            results["paper-ukf"],
+            out_dir / f"fig4_accelerometer_{tag}.png",
             f"Fig. 4 reproduced: raw vs filtered accelerometer ({mounting} sensor, 60 r/min)",
         )
         fig5_attitude(
-            stream, results, out_dir / f"fig5_attitude_{tag}.png",
+            stream,
+            results,
+            out_dir / f"fig5_attitude_{tag}.png",
             f"Fig. 5 reproduced: attitude before and after filtering ({mounting} sensor)",
         )
     return note + "\n" + table
-
-
-def with_duration(exp: PaperExperiment, duration_s: float) -> PaperExperiment:
-    return replace(exp, duration_s=duration_s)

@@ -63,7 +63,7 @@ def quat_to_dcm(q: ArrayLike) -> Array:
     """
     q = _f(q)
     q0, q1, q2, q3 = np.moveaxis(q, -1, 0)
-    c = np.empty(q.shape[:-1] + (3, 3))
+    c = np.empty((*q.shape[:-1], 3, 3))
     c[..., 0, 0] = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
     c[..., 0, 1] = 2.0 * (q1 * q2 - q0 * q3)
     c[..., 0, 2] = 2.0 * (q1 * q3 + q0 * q2)
@@ -85,7 +85,7 @@ def paper_T_euler(b1: ArrayLike, b2: ArrayLike, b3: ArrayLike) -> Array:
     """The paper's ``T`` of eq. (6): ``T = R1(b3) R2(b2) R3(b1)`` (passive elementary rotations)."""
     b1, b2, b3 = np.broadcast_arrays(_f(b1), _f(b2), _f(b3))
     c1, s1, c2, s2, c3, s3 = np.cos(b1), np.sin(b1), np.cos(b2), np.sin(b2), np.cos(b3), np.sin(b3)
-    t = np.empty(b1.shape + (3, 3))
+    t = np.empty((*b1.shape, 3, 3))
     # Product of the three matrices of eq. (6), written out.
     t[..., 0, 0] = c2 * c1
     t[..., 0, 1] = c2 * s1
@@ -109,7 +109,7 @@ def dcm_to_quat(c: ArrayLike) -> Array:
     tr = c[..., 0, 0] + c[..., 1, 1] + c[..., 2, 2]
     pivots = np.stack([tr, c[..., 0, 0], c[..., 1, 1], c[..., 2, 2]], axis=-1)
     k = np.argmax(pivots, axis=-1)
-    q = np.empty(c.shape[:-2] + (4,))
+    q = np.empty((*c.shape[:-2], 4))
     d = c[..., 2, 1] - c[..., 1, 2], c[..., 0, 2] - c[..., 2, 0], c[..., 1, 0] - c[..., 0, 1]
     s = c[..., 2, 1] + c[..., 1, 2], c[..., 0, 2] + c[..., 2, 0], c[..., 1, 0] + c[..., 0, 1]
     cands = [
@@ -226,7 +226,7 @@ def omega_matrix(w: ArrayLike) -> Array:
 def quat_derivative(q: ArrayLike, w_b: ArrayLike) -> Array:
     """``dq_nb/dt = q ⊗ [0, w_b] / 2`` for the body rate ``w_b`` of the tool relative to NED."""
     q, w_b = _f(q), _f(w_b)
-    zero = np.zeros(w_b.shape[:-1] + (1,))
+    zero = np.zeros((*w_b.shape[:-1], 1))
     return 0.5 * quat_multiply(q, np.concatenate([zero, w_b], axis=-1))
 
 

@@ -105,9 +105,17 @@ class AttitudeStream:
     def allocate(cls, n: int, meta: dict[str, Any]) -> AttitudeStream:
         nan = lambda *shape: np.full((n, *shape), np.nan)  # noqa: E731
         return cls(
-            t_s=nan(), q_nb=nan(4), inc_rad=nan(), azi_rad=nan(), tf_rad=nan(),
-            inc_sigma_rad=nan(), azi_sigma_rad=nan(), tf_sigma_rad=nan(),
-            accel_filt_mps2=nan(3), quality=np.zeros(n, dtype=np.uint16), meta=meta,
+            t_s=nan(),
+            q_nb=nan(4),
+            inc_rad=nan(),
+            azi_rad=nan(),
+            tf_rad=nan(),
+            inc_sigma_rad=nan(),
+            azi_sigma_rad=nan(),
+            tf_sigma_rad=nan(),
+            accel_filt_mps2=nan(3),
+            quality=np.zeros(n, dtype=np.uint16),
+            meta=meta,
         )
 
     def store(self, i: int, e: AttitudeEstimate) -> None:

@@ -33,7 +33,11 @@ def angle_errors(est_rad: Array, true_rad: Array) -> AngleErrors:
         return AngleErrors(np.nan, np.nan, np.nan, np.nan, 0)
     a = np.abs(e)
     return AngleErrors(
-        float(np.sqrt(np.mean(e * e))), float(np.percentile(a, 95)), float(a.max()), float(e.mean()), int(e.size)
+        float(np.sqrt(np.mean(e * e))),
+        float(np.percentile(a, 95)),
+        float(a.max()),
+        float(e.mean()),
+        int(e.size),
     )
 
 

@@ -14,17 +14,32 @@ from rssbench.errors import InputError
 from rssbench.filter.base import AttitudeStream
 
 COLUMNS = (
-    "t_s", "inc_deg", "azi_deg", "tf_deg", "inc_sigma_deg", "azi_sigma_deg", "tf_sigma_deg",
-    "quality", "fax_mps2", "fay_mps2", "faz_mps2",
+    "t_s",
+    "inc_deg",
+    "azi_deg",
+    "tf_deg",
+    "inc_sigma_deg",
+    "azi_sigma_deg",
+    "tf_sigma_deg",
+    "quality",
+    "fax_mps2",
+    "fay_mps2",
+    "faz_mps2",
 )
 
 
 def attitude_table(att: AttitudeStream) -> pa.Table:
     deg = np.rad2deg
     cols = [
-        att.t_s, deg(att.inc_rad), deg(att.azi_rad), deg(att.tf_rad),
-        deg(att.inc_sigma_rad), deg(att.azi_sigma_rad), deg(att.tf_sigma_rad),
-        att.quality.astype(np.int64), *att.accel_filt_mps2.T,
+        att.t_s,
+        deg(att.inc_rad),
+        deg(att.azi_rad),
+        deg(att.tf_rad),
+        deg(att.inc_sigma_rad),
+        deg(att.azi_sigma_rad),
+        deg(att.tf_sigma_rad),
+        att.quality.astype(np.int64),
+        *att.accel_filt_mps2.T,
     ]
     meta = {"filter": str(att.meta.get("filter", "")), "north": str(att.meta.get("north", ""))}
     return pa.table(dict(zip(COLUMNS, cols, strict=True))).replace_schema_metadata(meta)

@@ -167,8 +167,11 @@ class PaperUKF(AttitudeFilter):
         g_f = gravity_body(quat_normalize(sig), c.g_mps2)
         mag = None if self._mag_last is None else np.broadcast_to(self._mag_last, g_f.shape)
         s = survey(
-            g_f, mag, declination_rad=c.declination_rad,
-            vertical_threshold_rad=c.vertical_threshold_rad, east_west_threshold=c.east_west_threshold,
+            g_f,
+            mag,
+            declination_rad=c.declination_rad,
+            vertical_threshold_rad=c.vertical_threshold_rad,
+            east_west_threshold=c.east_west_threshold,
         )
         wc = self.points.Wc
 

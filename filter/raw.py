@@ -22,8 +22,11 @@ class RawSurvey(AttitudeFilter):
     def _survey(self, accel: np.ndarray, mag: np.ndarray | None):
         c = self.config
         return survey(
-            accel, mag, declination_rad=c.declination_rad,
-            vertical_threshold_rad=c.vertical_threshold_rad, east_west_threshold=c.east_west_threshold,
+            accel,
+            mag,
+            declination_rad=c.declination_rad,
+            vertical_threshold_rad=c.vertical_threshold_rad,
+            east_west_threshold=c.east_west_threshold,
         )
 
     def step(self, frame: SensorFrame) -> AttitudeEstimate:
@@ -31,8 +34,16 @@ class RawSurvey(AttitudeFilter):
         mag = None if frame.mag_nT is None else frame.mag_nT[None, :]
         out = self._columns(accel, mag)
         return AttitudeEstimate(
-            frame.t_s, out[0][0], float(out[1][0]), float(out[2][0]), float(out[3][0]),
-            np.nan, np.nan, np.nan, frame.accel_mps2.copy(), int(out[4][0]),
+            frame.t_s,
+            out[0][0],
+            float(out[1][0]),
+            float(out[2][0]),
+            float(out[3][0]),
+            np.nan,
+            np.nan,
+            np.nan,
+            frame.accel_mps2.copy(),
+            int(out[4][0]),
         )
 
     def _columns(self, accel: np.ndarray, mag: np.ndarray | None):

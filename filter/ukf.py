@@ -96,9 +96,7 @@ class UnscentedKalmanFilter:
         R = self.R if R is None else R
         self.sigmas_h[:] = self.hx(self.sigmas_f, **hx_args)
         Wm, Wc = self.points.Wm, self.points.Wc
-        self.z_pred, self.S = unscented_transform(
-            self.sigmas_h, Wm, Wc, R, self.z_mean_fn, self.residual_z
-        )
+        self.z_pred, self.S = unscented_transform(self.sigmas_h, Wm, Wc, R, self.z_mean_fn, self.residual_z)
         Pxz = cross_covariance(
             self.sigmas_f, self.x, self.sigmas_h, self.z_pred, Wc, self.residual_x, self.residual_z
         )

@@ -39,7 +39,11 @@ def unscented_transform(
 
 
 def cross_covariance(
-    sigmas_x: Array, x: Array, sigmas_z: Array, z: Array, Wc: Array,
+    sigmas_x: Array,
+    x: Array,
+    sigmas_z: Array,
+    z: Array,
+    Wc: Array,
     residual_x: Callable[[Array, Array], Array] | None = None,
     residual_z: Callable[[Array, Array], Array] | None = None,
 ) -> Array:

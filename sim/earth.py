@@ -26,7 +26,9 @@ class Site:
     def field_ned_nT(self) -> NDArray[np.float64]:
         """``F [cos(dip) cos(D), cos(dip) sin(D), sin(dip)]``: north, east, down components."""
         dip, dec = np.deg2rad(self.dip_deg), np.deg2rad(self.declination_deg)
-        return self.total_field_nT * np.array([np.cos(dip) * np.cos(dec), np.cos(dip) * np.sin(dec), np.sin(dip)])
+        return self.total_field_nT * np.array(
+            [np.cos(dip) * np.cos(dec), np.cos(dip) * np.sin(dec), np.sin(dip)]
+        )
 
     def as_meta(self) -> dict[str, float]:
         return {

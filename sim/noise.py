@@ -75,7 +75,9 @@ class NoiseParams:
             nonneg = key in {"zeta", "xi", "iota", "residual_mps2", "J"}
             if not (np.isfinite(value) and (value >= 0.0 if nonneg else value > 0.0)):
                 bound = ">= 0" if nonneg else "> 0"
-                raise InputError(f"{source}.{key}: {value!r} is out of range, expected a finite value {bound}")
+                raise InputError(
+                    f"{source}.{key}: {value!r} is out of range, expected a finite value {bound}"
+                )
             out = replace(out, **{key: float(value)})
         return out
 
@@ -133,9 +135,11 @@ def _excitation(theta: Array, d_var: Array, t: Array, p: NoiseParams) -> tuple[A
     quarter = theta - np.pi / 2.0
     u = np.stack([lateral_in(theta), lateral_in(quarter), p.xi * np.sin(3.0 * theta)], axis=-1)
     direct = np.stack(
-        [p.residual_mps2 * np.cos(theta) + j_term,
-         p.residual_mps2 * np.cos(quarter) + j_term,
-         p.residual_mps2 * np.cos(theta) + j_term],
+        [
+            p.residual_mps2 * np.cos(theta) + j_term,
+            p.residual_mps2 * np.cos(quarter) + j_term,
+            p.residual_mps2 * np.cos(theta) + j_term,
+        ],
         axis=-1,
     )
     return u, direct

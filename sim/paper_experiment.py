@@ -66,7 +66,7 @@ class PaperExperiment:
 def simulate(exp: PaperExperiment) -> SensorStream:
     """Simulate the experiment; returns the stream with its truth (seeded, reproducible)."""
     rng = np.random.default_rng(exp.seed)
-    n = int(round(exp.duration_s / exp.dt_s)) + 1
+    n = round(exp.duration_s / exp.dt_s) + 1
     t = np.arange(n) * exp.dt_s
     # Rotary speed: mean + slow swing + a first-order random process (stationary start).
     a = np.exp(-exp.dt_s / 2.0)
@@ -97,11 +97,18 @@ def simulate(exp: PaperExperiment) -> SensorStream:
     scale = 1.0 + rng.standard_normal(3) * exp.accel_scale_std
     bias = rng.standard_normal(3) * exp.accel_bias_std_mps2
     accel = accel * scale + bias + rng.standard_normal((n, 3)) * exp.accel_white_std_mps2
-    mag = b_b + rng.standard_normal(3) * exp.mag_bias_std_nT + rng.standard_normal((n, 3)) * exp.mag_white_std_nT
+    mag = (
+        b_b
+        + rng.standard_normal(3) * exp.mag_bias_std_nT
+        + rng.standard_normal((n, 3)) * exp.mag_white_std_nT
+    )
     rpm_meas = rpm + rng.standard_normal(n) * exp.rpm_meas_std
 
     truth = Truth(
-        q_nb=q, inc_rad=inc, azi_rad=np.mod(azi, 2 * np.pi), tf_rad=np.mod(tf, 2 * np.pi),
+        q_nb=q,
+        inc_rad=inc,
+        azi_rad=np.mod(azi, 2 * np.pi),
+        tf_rad=np.mod(tf, 2 * np.pi),
         extra={"rpm": rpm, "accel_error_mps2": accel - g_b},
     )
     meta = {

@@ -93,7 +93,7 @@ class SensorStream:
             if bad.size:
                 i = int(bad[0]) + 1
                 raise InputError(
-                    f"stream field t_s: row {i} has t_s={t[i]!r} after {t[i - 1]!r}, "
+                    f"stream field t_s: sample {i} has t_s={float(t[i])!r} after {float(t[i - 1])!r}, "
                     "expected strictly increasing time"
                 )
 

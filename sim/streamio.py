@@ -59,14 +59,14 @@ def _column(path: Path, table: pa.Table, name: str) -> np.ndarray:
                 float(v)
             except (TypeError, ValueError):
                 if v not in (None, ""):
-                    raise InputError(
-                        f"{path}: column {name}, row {row + 1}: {v!r} is not a number"
-                    ) from None
+                    raise InputError(f"{path}: column {name}, row {row + 1}: {v!r} is not a number") from None
         raise InputError(f"{path}: column {name}: type {col.type}, expected numbers")
     arr = col.to_numpy(zero_copy_only=False).astype(np.float64)
     inf = np.flatnonzero(np.isinf(arr))
     if inf.size:
-        raise InputError(f"{path}: column {name}, row {inf[0] + 1}: {arr[inf[0]]!r}, expected a finite number")
+        raise InputError(
+            f"{path}: column {name}, row {inf[0] + 1}: {float(arr[inf[0]])!r}, expected a finite number"
+        )
     return arr
 
 
@@ -99,7 +99,8 @@ def read_stream(path: str | Path) -> SensorStream:
     if bad.size:
         i = int(bad[0]) + 1
         raise InputError(
-            f"{path}: column t_s, row {i + 1}: {t[i]!r} after {t[i - 1]!r}, expected strictly increasing time"
+            f"{path}: column t_s, row {i + 1}: {float(t[i])!r} after {float(t[i - 1])!r}, "
+            "expected strictly increasing time"
         )
     accel = _triple(path, table, ACCEL, required=True)
     mag = _triple(path, table, MAG, required=False)
@@ -150,7 +151,9 @@ def write_stream(stream: SensorStream, path: str | Path) -> Path:
     else:
         import json
 
-        scalar_meta = {k: v for k, v in stream.meta.items() if isinstance(v, (int, float, str, bool)) and k != "source"}
+        scalar_meta = {
+            k: v for k, v in stream.meta.items() if isinstance(v, (int, float, str, bool)) and k != "source"
+        }
         table = table.replace_schema_metadata({"rssbench": json.dumps(scalar_meta)})
         pq.write_table(table, path)
     return path

@@ -51,7 +51,9 @@ def test_hamilton_product_is_rotation_composition(rotations):
 
 def test_conjugate_is_inverse(rotations):
     q = rotations.as_quat(scalar_first=True)
-    np.testing.assert_allclose(canon(att.quat_conjugate(q)), canon(rotations.inv().as_quat(scalar_first=True)), atol=1e-15)
+    np.testing.assert_allclose(
+        canon(att.quat_conjugate(q)), canon(rotations.inv().as_quat(scalar_first=True)), atol=1e-15
+    )
 
 
 def test_rotate_to_nav_and_body(rotations):
@@ -143,8 +145,11 @@ def test_kinematics_integrate_to_the_exact_rotation():
     exact = (q0 * Rotation.from_rotvec(w * 2.0)).as_quat(scalar_first=True)
     np.testing.assert_allclose(canon(sol.y[:, -1]), canon(exact), atol=1e-8)
     # The same right-hand side through quat_derivative
-    np.testing.assert_allclose(att.quat_derivative(q0.as_quat(scalar_first=True), w),
-                               rhs(0, q0.as_quat(scalar_first=True)), atol=1e-15)
+    np.testing.assert_allclose(
+        att.quat_derivative(q0.as_quat(scalar_first=True), w),
+        rhs(0, q0.as_quat(scalar_first=True)),
+        atol=1e-15,
+    )
 
 
 def test_earth_rate_ned_vertical_component_points_up():
@@ -155,14 +160,20 @@ def test_earth_rate_ned_vertical_component_points_up():
 
 
 def test_wrap_pi():
-    np.testing.assert_allclose(att.wrap_pi([3 * np.pi / 2, -3 * np.pi / 2, 0.1]), [-np.pi / 2, np.pi / 2, 0.1])
+    np.testing.assert_allclose(
+        att.wrap_pi([3 * np.pi / 2, -3 * np.pi / 2, 0.1]), [-np.pi / 2, np.pi / 2, 0.1]
+    )
 
 
 finite_angle = st.floats(-10.0, 10.0, allow_nan=False)
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.lists(st.floats(-1, 1, allow_nan=False), min_size=4, max_size=4).filter(lambda v: np.linalg.norm(v) > 1e-3))
+@given(
+    st.lists(st.floats(-1, 1, allow_nan=False), min_size=4, max_size=4).filter(
+        lambda v: np.linalg.norm(v) > 1e-3
+    )
+)
 def test_hypothesis_quat_dcm_round_trip(v):
     q = att.quat_normalize(v)
     back = att.dcm_to_quat(att.quat_to_dcm(q))

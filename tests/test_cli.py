@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.csv as pacsv
 import pytest
+
 from rssbench.filter.output import COLUMNS
 from rssbench.sim.paper_experiment import PaperExperiment, simulate
 from rssbench.sim.stream import Quality
@@ -21,7 +22,11 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 def rssbench(cwd: Path, *args: str, timeout: float = 300.0) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-m", "rssbench", *args],
-        cwd=cwd, capture_output=True, text=True, timeout=timeout, check=False,
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
     )
 
 
@@ -109,9 +114,7 @@ def test_filter_declination_shifts_azimuth(tmp_path: Path, stream_csv: Path, raw
     np.testing.assert_allclose(tf_diff[near_vertical], -6.7, rtol=0, atol=1e-9)
 
 
-def test_filter_paper_ukf_beats_raw_on_inclination(
-    tmp_path: Path, stream_csv: Path, raw_out: Path
-) -> None:
+def test_filter_paper_ukf_beats_raw_on_inclination(tmp_path: Path, stream_csv: Path, raw_out: Path) -> None:
     result = rssbench(tmp_path, "filter", str(stream_csv), "-f", "paper-ukf", "-o", "ukf.csv")
     assert_ok(result)
     assert "paper-ukf" in result.stdout
@@ -184,19 +187,21 @@ def test_paper(tmp_path: Path) -> None:
     for mounting in ("roll-stabilised", "strapdown"):
         for name in ("raw", "paper-ukf"):
             assert (mounting, name) in pairs, pairs
-    # every data row has 9 cells, the numeric ones parse as numbers
+    # every data row has 8 cells (mounting, filter, 6 errors), the numeric ones parse as numbers
     data = [c for c in cells if c[0] in ("roll-stabilised", "strapdown")]
     assert len(data) >= 4
     for c in data:
-        assert len(c) == 9, c
+        assert len(c) == 8, c
         assert all(re.fullmatch(r"-?\d+(\.\d+)?", x) for x in c[2:]), c
     out = tmp_path / "res"
     md = (out / "paper_results.md").read_text()
     assert "| roll-stabilised | paper-ukf |" in md
     assert "| strapdown | paper-ukf |" in md
     for name in (
-        "fig4_accelerometer_roll_stabilised.png", "fig4_accelerometer_strapdown.png",
-        "fig5_attitude_roll_stabilised.png", "fig5_attitude_strapdown.png",
+        "fig4_accelerometer_roll_stabilised.png",
+        "fig4_accelerometer_strapdown.png",
+        "fig5_attitude_roll_stabilised.png",
+        "fig5_attitude_strapdown.png",
     ):
         data_bytes = (out / name).read_bytes()
         assert len(data_bytes) > len(PNG_SIGNATURE), name

@@ -30,9 +30,9 @@ def test_accelerometer_is_a_plausible_quartz_flex_servo():
 
 @pytest.mark.parametrize("f_hz", [0.5, 3.0, 50.0, 400.0, 2000.0])
 def test_paper_F_is_the_real_part_of_G(f_hz):
-    l = 2 * np.pi * f_hz
-    _, h = signal.freqs(*transfer_function(P), [l])
-    assert paper_F(P, l) == pytest.approx(h[0].real, rel=1e-10)
+    l_rps = 2 * np.pi * f_hz
+    _, h = signal.freqs(*transfer_function(P), [l_rps])
+    assert paper_F(P, l_rps) == pytest.approx(h[0].real, rel=1e-10)
 
 
 def test_discretised_filter_matches_continuous_response():
@@ -84,7 +84,7 @@ def test_third_axis_is_second_a_quarter_turn_later():
     dt = 0.01
     t = np.arange(20000) * dt
     x = ColoredNoise(NoiseParams(J=0.0), dt).generate(t, np.full_like(t, 60.0))
-    lag = int(round(0.25 / dt))  # a quarter turn at 1 rev/s
+    lag = round(0.25 / dt)  # a quarter turn at 1 rev/s
     np.testing.assert_allclose(x[1000 + lag :, 1], x[1000:-lag, 0], atol=1e-9)
 
 

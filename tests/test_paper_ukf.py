@@ -5,12 +5,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from rssbench.errors import InputError
 from rssbench.filter.base import FilterConfig
 from rssbench.filter.metrics import attitude_errors
 from rssbench.filter.paper_ukf import PaperUKF, PaperUKFParams
 from rssbench.filter.raw import RawSurvey
 from rssbench.filter.registry import FILTERS, make_filter
-from rssbench.errors import InputError
 from rssbench.sim.paper_experiment import PaperExperiment, simulate
 from rssbench.sim.stream import Quality, SensorStream
 
@@ -81,8 +81,11 @@ def test_sigma_is_consistent_on_inclination(stabilised):
 @pytest.mark.parametrize("name", ["raw", "paper-ukf"])
 def test_run_equals_repeated_step(stabilised, name):
     short = SensorStream(
-        t_s=stabilised.t_s[:400], accel_mps2=stabilised.accel_mps2[:400], mag_nT=stabilised.mag_nT[:400],
-        rpm=stabilised.rpm[:400], meta=stabilised.meta,
+        t_s=stabilised.t_s[:400],
+        accel_mps2=stabilised.accel_mps2[:400],
+        mag_nT=stabilised.mag_nT[:400],
+        rpm=stabilised.rpm[:400],
+        meta=stabilised.meta,
     )
     cfg = FilterConfig.from_stream(short)
     filt = make_filter(name, cfg)
@@ -104,8 +107,14 @@ def test_nan_samples_are_predicted_through_and_flagged(stabilised):
     holes = np.array([0, 700, 701, 702, 1200])
     accel[holes[:4], 1] = np.nan
     mag[holes[4], 2] = np.nan
-    s = SensorStream(t_s=stabilised.t_s[:n], accel_mps2=accel, mag_nT=mag, rpm=stabilised.rpm[:n],
-                     truth=None, meta=stabilised.meta)
+    s = SensorStream(
+        t_s=stabilised.t_s[:n],
+        accel_mps2=accel,
+        mag_nT=mag,
+        rpm=stabilised.rpm[:n],
+        truth=None,
+        meta=stabilised.meta,
+    )
     cfg = FilterConfig.from_stream(s)
     filt = PaperUKF(cfg)
     out = filt.run(s)

@@ -14,6 +14,7 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 import pytest
+
 from rssbench.errors import InputError
 from rssbench.filter.base import FilterConfig
 from rssbench.filter.output import COLUMNS, write_attitude
@@ -44,11 +45,13 @@ def _ry(a: float) -> np.ndarray:
 def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """Hamilton, scalar first, rotating body vectors into NED."""
     w, x, y, z = q / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 @pytest.fixture(scope="module")
@@ -71,9 +74,7 @@ def test_hand_written_csv_reads_back_the_numbers_written(tmp_path: Path) -> None
     s = read_stream(_write(tmp_path, "hand.csv", HAND_CSV))
     assert len(s) == 3
     np.testing.assert_array_equal(s.t_s, [0.0, 0.03, 0.06])
-    np.testing.assert_array_equal(
-        s.accel_mps2, [[0.5, -1.25, 9.75], [0.625, -1.5, 9.7], [-0.75, 2.0, 9.5]]
-    )
+    np.testing.assert_array_equal(s.accel_mps2, [[0.5, -1.25, 9.75], [0.625, -1.5, 9.7], [-0.75, 2.0, 9.5]])
     np.testing.assert_array_equal(
         s.mag_nT, [[21000, -3000, 43500], [21010.5, -2990, 43510], [20990, -3010.25, 43490]]
     )
@@ -88,8 +89,7 @@ def test_hand_written_csv_reads_back_the_numbers_written(tmp_path: Path) -> None
     np.testing.assert_allclose(np.rad2deg(s.truth.tf_rad), [30.0, 45.0, 350.0], rtol=0, atol=1e-12)
     # No true_q columns: the quaternion is C_nb = Rz(A) Ry(I) Rz(T) from the truth angles.
     assert s.truth.q_nb.shape == (3, 4)
-    for q, (inc, azi, tf) in zip(s.truth.q_nb, [(10, 84, 30), (10.5, 85, 45), (11, 270, 350)],
-                                 strict=True):
+    for q, (inc, azi, tf) in zip(s.truth.q_nb, [(10, 84, 30), (10.5, 85, 45), (11, 270, 350)], strict=True):
         inc, azi, tf = np.deg2rad([inc, azi, tf])
         np.testing.assert_allclose(_quat_to_matrix(q), _rz(azi) @ _ry(inc) @ _rz(tf), atol=1e-12)
     assert s.meta["source"] == str(tmp_path / "hand.csv")
@@ -134,23 +134,21 @@ def test_csv_round_trip(tmp_path: Path, sim_stream: SensorStream) -> None:
     _assert_same_stream(back, sim_stream, tol=1e-12)
 
 
-def test_parquet_round_trip_is_exact_and_keeps_scalar_meta(
-    tmp_path: Path, sim_stream: SensorStream
-) -> None:
+def test_parquet_round_trip_is_exact_and_keeps_scalar_meta(tmp_path: Path, sim_stream: SensorStream) -> None:
     path = write_stream(sim_stream, tmp_path / "s.parquet")
     back = read_stream(path)
     # Sensor columns and the quaternion are stored as they are: bit for bit.
     for x, y in [
-        (back.t_s, sim_stream.t_s), (back.accel_mps2, sim_stream.accel_mps2),
-        (back.mag_nT, sim_stream.mag_nT), (back.rpm, sim_stream.rpm),
+        (back.t_s, sim_stream.t_s),
+        (back.accel_mps2, sim_stream.accel_mps2),
+        (back.mag_nT, sim_stream.mag_nT),
+        (back.rpm, sim_stream.rpm),
         (back.truth.q_nb, sim_stream.truth.q_nb),
     ]:
         np.testing.assert_array_equal(x, y)
     # The truth angles are stored in degrees, exactly rad2deg of the stream's radians ...
     table = pq.read_table(path)
-    np.testing.assert_array_equal(
-        table.column("true_tf_deg").to_numpy(), np.rad2deg(sim_stream.truth.tf_rad)
-    )
+    np.testing.assert_array_equal(table.column("true_tf_deg").to_numpy(), np.rad2deg(sim_stream.truth.tf_rad))
     # ... and come back as the original radians.
     _assert_same_stream(back, sim_stream, tol=0.0)
     assert back.meta["g_mps2"] == 9.78
@@ -171,8 +169,21 @@ def test_csv_and_parquet_columns_follow_the_interchange_names(
     tmp_path: Path, sim_stream: SensorStream
 ) -> None:
     expected = [
-        "t_s", "ax_mps2", "ay_mps2", "az_mps2", "mx_nT", "my_nT", "mz_nT", "rpm",
-        "true_inc_deg", "true_azi_deg", "true_tf_deg", "true_q0", "true_q1", "true_q2", "true_q3",
+        "t_s",
+        "ax_mps2",
+        "ay_mps2",
+        "az_mps2",
+        "mx_nT",
+        "my_nT",
+        "mz_nT",
+        "rpm",
+        "true_inc_deg",
+        "true_azi_deg",
+        "true_tf_deg",
+        "true_q0",
+        "true_q1",
+        "true_q2",
+        "true_q3",
     ]
     csv_path = write_stream(sim_stream, tmp_path / "s.csv")
     pq_path = write_stream(sim_stream, tmp_path / "s.parquet")
@@ -316,9 +327,7 @@ def test_all_empty_sensor_column_is_all_dropouts(tmp_path: Path) -> None:
 # -- filter output ------------------------------------------------------------------------------
 
 
-def test_write_attitude_csv_columns_and_inclination(
-    tmp_path: Path, sim_stream: SensorStream
-) -> None:
+def test_write_attitude_csv_columns_and_inclination(tmp_path: Path, sim_stream: SensorStream) -> None:
     att = RawSurvey(FilterConfig.from_stream(sim_stream)).run(sim_stream)
     path = write_attitude(att, tmp_path / "att.csv")
     table = pacsv.read_csv(path)
@@ -333,7 +342,9 @@ def test_write_attitude_csv_columns_and_inclination(
     np.testing.assert_allclose(inc_deg, expected, rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(
         np.column_stack([table.column(c).to_numpy() for c in ("fax_mps2", "fay_mps2", "faz_mps2")]),
-        g, rtol=1e-12, atol=1e-12,
+        g,
+        rtol=1e-12,
+        atol=1e-12,
     )
     assert pa.types.is_integer(table.column("quality").type)
 

@@ -46,7 +46,9 @@ def test_magnetic_azimuth_without_declination(grid):
     g, b = sensors(a, i, t)
     s = survey(g, b)
     assert s.north == "magnetic"
-    np.testing.assert_allclose(np.rad2deg(wrap_pi(s.azi_rad - np.deg2rad(a - SITE.declination_deg))), 0, atol=1e-8)
+    np.testing.assert_allclose(
+        np.rad2deg(wrap_pi(s.azi_rad - np.deg2rad(a - SITE.declination_deg))), 0, atol=1e-8
+    )
 
 
 def test_near_vertical_flags_and_reports_magnetic_toolface():

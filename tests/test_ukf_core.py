@@ -6,7 +6,13 @@ from filterpy.kalman import KalmanFilter
 from filterpy.kalman import MerweScaledSigmaPoints as FpPoints
 from filterpy.kalman import UnscentedKalmanFilter as FpUKF
 
-from rssbench.filter.attitude import earth_rate_ned, gravity_body, omega_matrix, rotate_to_body, survey_to_quat
+from rssbench.filter.attitude import (
+    earth_rate_ned,
+    gravity_body,
+    omega_matrix,
+    rotate_to_body,
+    survey_to_quat,
+)
 from rssbench.filter.sigma_points import MerweScaledSigmaPoints, sqrt_psd
 from rssbench.filter.ukf import UnscentedKalmanFilter
 from rssbench.filter.unscented import unscented_transform
@@ -18,7 +24,9 @@ G = 9.78
 def paper_like_model():
     """The paper's quaternion model with a constant body rate (so the attitude moves)."""
     q0 = survey_to_quat(*np.deg2rad([84.0, 9.6, 30.0]))
-    w_b = rotate_to_body(q0, earth_rate_ned(np.deg2rad(36.0), np.deg2rad(15.1) / 3600)) + [0.02, -0.01, 0.3]
+    w_b = rotate_to_body(q0, earth_rate_ned(np.deg2rad(36.0), np.deg2rad(15.1) / 3600)) + np.array(
+        [0.02, -0.01, 0.3]
+    )
     F = np.eye(4) + 0.5 * DT * omega_matrix(w_b)
     return q0, F
 
@@ -29,10 +37,22 @@ def _filterpy_and_ours(alpha):
     # x_mean_fn/z_mean_fn hooks: its default Wm @ Y loses ~1e-10 per step to the -1e6 centre
     # weight at alpha = 1e-3 (see the closed-form test below).
     mean = lambda s, w: s[0] + w[1:] @ (s[1:] - s[0])  # noqa: E731
-    fp = FpUKF(4, 3, DT, lambda x: gravity_body(x, G), lambda x, dt: F @ x, FpPoints(4, alpha, 2.0, 0.0),
-               x_mean_fn=mean, z_mean_fn=mean)
+    fp = FpUKF(
+        4,
+        3,
+        DT,
+        lambda x: gravity_body(x, G),
+        lambda x, dt: F @ x,
+        FpPoints(4, alpha, 2.0, 0.0),
+        x_mean_fn=mean,
+        z_mean_fn=mean,
+    )
     ours = UnscentedKalmanFilter(
-        4, 3, lambda s, dt: s @ F.T, lambda s: gravity_body(s, G), MerweScaledSigmaPoints(4, alpha, 2.0, 0.0),
+        4,
+        3,
+        lambda s, dt: s @ F.T,
+        lambda s: gravity_body(s, G),
+        MerweScaledSigmaPoints(4, alpha, 2.0, 0.0),
         redraw=True,
     )
     for k in (fp, ours):
@@ -93,8 +113,14 @@ def test_linear_model_equals_kalman_filter(alpha, redraw):
     kf.F, kf.H, kf.Q, kf.R = F, H, Q, R
     kf.x = np.zeros((n, 1))
     kf.P = np.eye(n)
-    ukf = UnscentedKalmanFilter(n, m, lambda s, dt: s @ F.T, lambda s: s @ H.T, MerweScaledSigmaPoints(n, alpha, 2.0, 0.0),
-                                redraw=redraw)
+    ukf = UnscentedKalmanFilter(
+        n,
+        m,
+        lambda s, dt: s @ F.T,
+        lambda s: s @ H.T,
+        MerweScaledSigmaPoints(n, alpha, 2.0, 0.0),
+        redraw=redraw,
+    )
     ukf.x, ukf.P, ukf.Q, ukf.R = np.zeros(n), np.eye(n), Q, R
     for _ in range(300):
         z = rng.normal(size=m)
@@ -110,8 +136,9 @@ def test_reusing_points_ignores_q_in_the_gain():
     """With Q != 0, reusing the propagated points (the paper) is *not* the Kalman filter: the
     measurement statistics miss Q. This pins the difference the ``redraw`` switch makes."""
     F, H = np.eye(1), np.eye(1)
-    ukf = UnscentedKalmanFilter(1, 1, lambda s, dt: s @ F.T, lambda s: s @ H.T, MerweScaledSigmaPoints(1, 1.0, 2.0, 0.0),
-                                redraw=False)
+    ukf = UnscentedKalmanFilter(
+        1, 1, lambda s, dt: s @ F.T, lambda s: s @ H.T, MerweScaledSigmaPoints(1, 1.0, 2.0, 0.0), redraw=False
+    )
     ukf.x, ukf.P, ukf.Q, ukf.R = np.zeros(1), np.eye(1), np.eye(1), np.eye(1)
     ukf.predict(1.0)
     ukf.update(np.array([1.0]))

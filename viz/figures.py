@@ -7,12 +7,12 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from rssbench.filter.base import AttitudeStream  # noqa: E402
-from rssbench.sim.stream import SensorStream  # noqa: E402
-from rssbench.viz.style import AXES, color  # noqa: E402
+from rssbench.filter.base import AttitudeStream
+from rssbench.sim.stream import SensorStream
+from rssbench.viz.style import AXES, color
 
 
 def fig4_accelerometer(
@@ -26,8 +26,13 @@ def fig4_accelerometer(
     g_true = stream.accel_mps2 - stream.truth.extra["accel_error_mps2"] if stream.truth else None
     for i, ax in enumerate(axes):
         ax.plot(t[keep], stream.accel_mps2[keep, i], color=color("raw"), lw=0.7, label="raw")
-        ax.plot(t[keep], filtered.accel_filt_mps2[keep, i], color=color(filtered.meta["filter"]), lw=1.4,
-                label=f"filtered ({filtered.meta['filter']})")
+        ax.plot(
+            t[keep],
+            filtered.accel_filt_mps2[keep, i],
+            color=color(filtered.meta["filter"]),
+            lw=1.4,
+            label=f"filtered ({filtered.meta['filter']})",
+        )
         if g_true is not None:
             ax.plot(t[keep], g_true[keep, i], color=color("truth"), lw=0.8, ls="--", label="gravity (truth)")
         ax.set_ylabel(f"a{AXES[i]} [m/s²]")
@@ -42,7 +47,10 @@ def fig4_accelerometer(
 
 
 def fig5_attitude(
-    stream: SensorStream, results: dict[str, AttitudeStream], path: Path, title: str,
+    stream: SensorStream,
+    results: dict[str, AttitudeStream],
+    path: Path,
+    title: str,
     declination_deg: float = 0.0,
 ) -> Path:
     """Fig. 5: inclination, azimuth and toolface before and after filtering, with the truth."""
@@ -51,8 +59,10 @@ def fig5_attitude(
     labels = ("inclination [deg]", "azimuth [deg]", "toolface [deg]")
     for name, att in results.items():
         for ax, values, sig in zip(
-            axes, (att.inc_rad, att.azi_rad, att.tf_rad),
-            (att.inc_sigma_rad, att.azi_sigma_rad, att.tf_sigma_rad), strict=True,
+            axes,
+            (att.inc_rad, att.azi_rad, att.tf_rad),
+            (att.inc_sigma_rad, att.azi_sigma_rad, att.tf_sigma_rad),
+            strict=True,
         ):
             deg = np.rad2deg(values)
             lw = 0.5 if name == "raw" else 1.3
@@ -70,7 +80,9 @@ def fig5_attitude(
     # Zoom on the truth: the raw survey scatters over tens of degrees.
     if stream.truth is not None:
         tr = stream.truth
-        for ax, values, half in zip(axes, (tr.inc_rad, tr.azi_rad, tr.tf_rad), (4.0, 30.0, 30.0), strict=True):
+        for ax, values, half in zip(
+            axes, (tr.inc_rad, tr.azi_rad, tr.tf_rad), (4.0, 30.0, 30.0), strict=True
+        ):
             v = np.rad2deg(values)
             if np.ptp(v) < 2 * half:
                 ax.set_ylim(v.min() - half, v.max() + half)
