@@ -8,12 +8,23 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 
 from rssbench import __version__
 from rssbench.errors import InputError
+
+
+def _progress():
+    """Progress lines on stderr with the elapsed time (stdout keeps only the results)."""
+    t0 = time.perf_counter()
+
+    def report(message: str) -> None:
+        print(f"[{time.perf_counter() - t0:5.1f} s] {message}", file=sys.stderr, flush=True)
+
+    return report
 
 
 def _cmd_paper(args: argparse.Namespace) -> int:
@@ -23,7 +34,9 @@ def _cmd_paper(args: argparse.Namespace) -> int:
         raise InputError(
             f"--duration: {args.duration!r}, expected more than the settle time {args.settle!r} s"
         )
-    table = run_paper(Path(args.out), duration_s=args.duration, seed=args.seed, settle_s=args.settle)
+    table = run_paper(
+        Path(args.out), duration_s=args.duration, seed=args.seed, settle_s=args.settle, progress=_progress()
+    )
     print(table)
     print(f"table and figures written to {args.out}/")
     return 0

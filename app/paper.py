@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,15 +39,19 @@ def paper_filters(cfg: FilterConfig) -> dict[str, AttitudeFilter]:
 
 
 def run_experiment(
-    duration_s: float, seed: int, settle_s: float
+    duration_s: float, seed: int, settle_s: float, progress: Callable[[str], None] | None = None
 ) -> tuple[list[Row], dict[str, tuple[SensorStream, dict[str, AttitudeStream]]]]:
     rows: list[Row] = []
     runs: dict[str, tuple[SensorStream, dict[str, AttitudeStream]]] = {}
     for mounting in MOUNTINGS:
+        if progress:
+            progress(f"simulating the {mounting} sensor ({duration_s:g} s)")
         stream = simulate(PaperExperiment(mounting=mounting, duration_s=duration_s, seed=seed))
         cfg = FilterConfig.from_stream(stream)
         results: dict[str, AttitudeStream] = {}
         for name, filt in paper_filters(cfg).items():
+            if progress:
+                progress(f"filtering the {mounting} stream with {name}")
             att = filt.run(stream)
             results[name] = att
             errs = attitude_errors(att, stream.truth, stream.t_s, settle_s, cfg.declination_rad)
@@ -69,10 +74,18 @@ def markdown_table(rows: list[Row]) -> str:
     return head + "\n".join(lines) + "\n"
 
 
-def run_paper(out_dir: Path, duration_s: float = 180.0, seed: int = 0, settle_s: float = 60.0) -> str:
+def run_paper(
+    out_dir: Path,
+    duration_s: float = 180.0,
+    seed: int = 0,
+    settle_s: float = 60.0,
+    progress: Callable[[str], None] | None = None,
+) -> str:
     """Run the experiment, write the table and the figures into ``out_dir``; return the table."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    rows, runs = run_experiment(duration_s, seed, settle_s)
+    rows, runs = run_experiment(duration_s, seed, settle_s, progress)
+    if progress:
+        progress("drawing Fig. 4 and Fig. 5")
     table = markdown_table(rows)
     note = (
         f"Errors in degrees after {settle_s:g} s of settling; {duration_s:g} s at ts = 0.03 s, seed {seed}. "
