@@ -97,6 +97,7 @@ class PaperUKF(AttitudeFilter):
         self._F = np.eye(4)
         self._p_k = np.zeros(3)
         self._out_sigmas = np.empty((9, 4))
+        self._mag_last = np.full(3, np.nan)
         self.reset()
 
     # -- model ----------------------------------------------------------------------------------
@@ -115,7 +116,7 @@ class PaperUKF(AttitudeFilter):
         self._noise.reset()
         self._t_prev: float | None = None
         self._initialised = False
-        self._mag_last: np.ndarray | None = None
+        self._has_mag = False
 
     def _initialise(self, frame: SensorFrame) -> None:
         """The tracking transformation: survey the raw sample, convert to a quaternion."""
@@ -157,15 +158,23 @@ class PaperUKF(AttitudeFilter):
             ukf.x = quat_normalize(ukf.x)
         self._t_prev = frame.t_s
         if valid and frame.mag_nT is not None:
-            self._mag_last = frame.mag_nT
+            np.copyto(self._mag_last, frame.mag_nT)  # frames may be views of a reused buffer
+            self._has_mag = True
+        if not self._initialised:
+            return self._nothing_yet(frame.t_s, quality)
         return self._estimate(frame.t_s, quality)
 
     # -- output ---------------------------------------------------------------------------------
+    def _nothing_yet(self, t_s: float, quality: int) -> AttitudeEstimate:
+        """Before the first valid sample there is no attitude: NaN, flagged."""
+        nan = float("nan")
+        return AttitudeEstimate(t_s, np.full(4, nan), nan, nan, nan, nan, nan, nan, np.full(3, nan), quality)
+
     def _estimate(self, t_s: float, quality: int) -> AttitudeEstimate:
         c, ukf = self.config, self.ukf
         sig = self.points.sigma_points(ukf.x, ukf.P, out=self._out_sigmas)
         g_f = gravity_body(quat_normalize(sig), c.g_mps2)
-        mag = None if self._mag_last is None else np.broadcast_to(self._mag_last, g_f.shape)
+        mag = np.broadcast_to(self._mag_last, g_f.shape) if self._has_mag else None
         s = survey(
             g_f,
             mag,
