@@ -54,6 +54,12 @@ class Truth:
     extra: dict[str, Array] = field(default_factory=dict)
 
 
+def first_non_increasing(t: Array) -> int | None:
+    """Index of the first sample whose time is not after the previous one (NaN counts), or None."""
+    bad = np.flatnonzero(~(np.diff(t) > 0.0))
+    return int(bad[0]) + 1 if bad.size else None
+
+
 def _check_array(name: str, value: Any, shape: tuple[int, ...]) -> Array:
     arr = np.asarray(value, dtype=np.float64)
     if arr.shape != shape:
@@ -88,14 +94,12 @@ class SensorStream:
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, _check_array(name, value, shape))
-        if n > 1:
-            bad = np.flatnonzero(~(np.diff(t) > 0.0))
-            if bad.size:
-                i = int(bad[0]) + 1
-                raise InputError(
-                    f"stream field t_s: sample {i} has t_s={float(t[i])!r} after {float(t[i - 1])!r}, "
-                    "expected strictly increasing time"
-                )
+        i = first_non_increasing(t)
+        if i is not None:
+            raise InputError(
+                f"stream field t_s: sample {i} has t_s={float(t[i])!r} after {float(t[i - 1])!r}, "
+                "expected strictly increasing time"
+            )
 
     def __len__(self) -> int:
         return int(self.t_s.shape[0])

@@ -18,7 +18,7 @@ import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
 from rssbench.errors import InputError
-from rssbench.sim.stream import SensorStream, Truth
+from rssbench.sim.stream import SensorStream, Truth, first_non_increasing
 
 ACCEL = ("ax_mps2", "ay_mps2", "az_mps2")
 MAG = ("mx_nT", "my_nT", "mz_nT")
@@ -95,9 +95,8 @@ def read_stream(path: str | Path) -> SensorStream:
     nan_t = np.flatnonzero(np.isnan(t))
     if nan_t.size:
         raise InputError(f"{path}: column t_s, row {nan_t[0] + 1}: empty or NaN, expected a time")
-    bad = np.flatnonzero(~(np.diff(t) > 0.0))
-    if bad.size:
-        i = int(bad[0]) + 1
+    i = first_non_increasing(t)
+    if i is not None:
         raise InputError(
             f"{path}: column t_s, row {i + 1}: {float(t[i])!r} after {float(t[i - 1])!r}, "
             "expected strictly increasing time"

@@ -15,6 +15,15 @@ from rssbench.sim.stream import SensorStream
 from rssbench.viz.style import AXES, color
 
 
+def _finish(fig: plt.Figure, axes, title: str, path: Path) -> Path:
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def fig4_accelerometer(
     stream: SensorStream, filtered: AttitudeStream, path: Path, title: str, window_s: float = 20.0
 ) -> Path:
@@ -38,12 +47,7 @@ def fig4_accelerometer(
         ax.set_ylabel(f"a{AXES[i]} [m/s²]")
         ax.grid(alpha=0.3)
     axes[0].legend(loc="upper right", fontsize=8, ncol=3)
-    axes[-1].set_xlabel("time [s]")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _finish(fig, axes, title, path)
 
 
 def fig5_attitude(
@@ -87,9 +91,4 @@ def fig5_attitude(
             if np.ptp(v) < 2 * half:
                 ax.set_ylim(v.min() - half, v.max() + half)
     axes[0].legend(loc="upper right", fontsize=8, ncol=4)
-    axes[-1].set_xlabel("time [s]")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _finish(fig, axes, title, path)
