@@ -37,7 +37,7 @@ from rssbench.filter.attitude import (
     survey_to_quat,
     wrap_pi,
 )
-from rssbench.filter.base import AttitudeEstimate, AttitudeFilter, FilterConfig, frame_is_finite
+from rssbench.filter.base import AttitudeEstimate, AttitudeFilter, FilterConfig
 from rssbench.filter.sigma_points import MerweScaledSigmaPoints
 from rssbench.filter.survey import survey
 from rssbench.filter.ukf import UnscentedKalmanFilter
@@ -92,7 +92,18 @@ class PaperUKF(AttitudeFilter):
         p = self.params
         self.points = MerweScaledSigmaPoints(4, p.alpha, p.beta, p.kappa)
         self.ukf = UnscentedKalmanFilter(4, 3, self._fx, self._hx, self.points, redraw=False)
-        self._w_ie_n = earth_rate_ned(config.latitude_rad, config.earth_rate_rps)
+        # Earth rate in the state's NED frame, which is referred to magnetic north (the survey
+        # equations' north): rotate the true-north vector by -declination about down.
+        w_true = earth_rate_ned(config.latitude_rad, config.earth_rate_rps)
+        d = config.declination_rad or 0.0
+        self._w_ie_n = np.array(
+            [
+                np.cos(d) * w_true[0] + np.sin(d) * w_true[1],
+                -np.sin(d) * w_true[0] + np.cos(d) * w_true[1],
+                w_true[2],
+            ]
+        )
+        self._zero3 = np.zeros(3)
         self._noise = ColoredNoise(self.noise_params, config.dt_s)
         self._F = np.eye(4)
         self._p_k = np.zeros(3)
@@ -117,47 +128,47 @@ class PaperUKF(AttitudeFilter):
         self._t_prev: float | None = None
         self._initialised = False
         self._has_mag = False
+        self.ukf.sigmas_f[:] = 0.0
 
-    def _initialise(self, frame: SensorFrame) -> None:
+    def _initialise(self, accel: np.ndarray, mag: np.ndarray | None) -> None:
         """The tracking transformation: survey the raw sample, convert to a quaternion."""
         c = self.config
-        s = survey(frame.accel_mps2, frame.mag_nT, declination_rad=None)
-        inc, azi = float(s.inc_rad), float(s.azi_rad) if frame.mag_nT is not None else 0.0
+        s = survey(accel, mag, declination_rad=None)
+        inc = float(s.inc_rad)
+        azi = float(s.azi_rad) if mag is not None else 0.0
         if self.params.initial_inc_azi_rad is not None:
             inc, azi_true = self.params.initial_inc_azi_rad
-            # The state lives in the NED frame of the survey equations: magnetic north.
+            # The state lives in the NED frame of the survey equations: magnetic north (equal to
+            # true north when no declination is known).
             azi = azi_true - (c.declination_rad or 0.0)
         self.ukf.x = survey_to_quat(azi, inc, float(s.gtf_rad))
         self._initialised = True
 
     def step(self, frame: SensorFrame) -> AttitudeEstimate:
-        valid = frame_is_finite(frame)
         ukf = self.ukf
-        quality = 0
+        accel_ok = bool(np.all(np.isfinite(frame.accel_mps2)))
+        mag_ok = frame.mag_nT is not None and bool(np.all(np.isfinite(frame.mag_nT)))
+        # A non-finite channel is flagged; the accelerometer update needs only the accelerometer.
+        quality = 0 if accel_ok and (frame.mag_nT is None or mag_ok) else int(Quality.MISSING)
         if self.params.use_noise_model and frame.rpm is not None and np.isfinite(frame.rpm):
             self._p_k = self._noise.step(frame.t_s, frame.rpm)
         else:
-            self._p_k = np.zeros(3)
+            self._p_k = self._zero3
         if not self._initialised:
-            if valid:
-                self._initialise(frame)
-            else:
-                quality |= Quality.MISSING
+            if accel_ok:
+                self._initialise(frame.accel_mps2, frame.mag_nT if mag_ok else None)
+                # No prediction precedes the first update: its points come from the initial x, P.
+                self.points.sigma_points(ukf.x, ukf.P, out=ukf.sigmas_f)
         else:
-            dt = frame.t_s - self._t_prev if self._t_prev is not None else self.config.dt_s
+            dt = frame.t_s - self._t_prev
             w_b = rotate_to_body(ukf.x, self._w_ie_n)
             self._F = np.eye(4) + 0.5 * dt * omega_matrix(w_b)
-            ukf.predict(dt)
-            if not valid:
-                quality |= Quality.MISSING  # prediction only
-        if self._initialised and valid:
-            if self._t_prev is None:
-                # First sample: no prediction yet, draw the points from the initial x, P.
-                self.points.sigma_points(ukf.x, ukf.P, out=ukf.sigmas_f)
+            ukf.predict(dt)  # a sample without a valid accelerometer gets this prediction only
+        if self._initialised and accel_ok:
             ukf.update(frame.accel_mps2)
             ukf.x = quat_normalize(ukf.x)
         self._t_prev = frame.t_s
-        if valid and frame.mag_nT is not None:
+        if mag_ok:
             np.copyto(self._mag_last, frame.mag_nT)  # frames may be views of a reused buffer
             self._has_mag = True
         if not self._initialised:

@@ -1,11 +1,13 @@
 """The paper's UKF on the kinematic paper experiment: where it works, where it breaks, NaN handling."""
 
+import copy
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from rssbench.errors import InputError
+from rssbench.filter.attitude import omega_matrix, rotate_to_body
 from rssbench.filter.base import FilterConfig
 from rssbench.filter.metrics import attitude_errors
 from rssbench.filter.paper_ukf import PaperUKF, PaperUKFParams
@@ -127,13 +129,27 @@ def test_nan_samples_are_predicted_through_and_flagged(stabilised):
     assert abs(out.inc_rad[703] - out.inc_rad[699]) < np.deg2rad(0.2)
     raw = RawSurvey(cfg).run(s)
     np.testing.assert_array_equal(np.flatnonzero(raw.quality & Quality.MISSING), holes)
+    # a missing sample is a prediction only: the state equals a bare predict() from the state before
+    f = PaperUKF(cfg)
+    for i in range(700):
+        f.step(s.frame(i))
+    g = copy.deepcopy(f)
+    f.step(s.frame(700))
+    dt = s.t_s[700] - s.t_s[699]
+    g._F = np.eye(4) + 0.5 * dt * omega_matrix(rotate_to_body(g.ukf.x, g._w_ie_n))
+    g.ukf.predict(dt)
+    np.testing.assert_array_equal(f.ukf.x, g.ukf.x)
+    np.testing.assert_array_equal(f.ukf.P, g.ukf.P)
+    # and running twice gives the same answer (no state left over from the previous run)
+    again = filt.run(s)
+    np.testing.assert_array_equal(again.inc_rad, out.inc_rad)
 
 
 def test_initial_attitude_measured_with_drilling_stopped(stabilised):
     """The paper starts from the inclination and azimuth measured with drilling stopped."""
     cfg = FilterConfig.from_stream(stabilised)
     given = PaperUKF(cfg, PaperUKFParams(initial_inc_azi_rad=(np.deg2rad(9.6), np.deg2rad(84.0))))
-    given._initialise(stabilised.frame(0))
+    given._initialise(stabilised.accel_mps2[0], stabilised.mag_nT[0])
     from rssbench.filter.attitude import quat_to_survey
 
     azi, inc, _ = quat_to_survey(given.ukf.x)
