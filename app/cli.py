@@ -17,6 +17,11 @@ from rssbench import __version__
 from rssbench.errors import InputError
 
 
+def _finite(flag: str, value: float) -> None:
+    if not np.isfinite(value):
+        raise InputError(f"{flag}: {value!r}, expected a finite number")
+
+
 def _progress():
     """Progress lines on stderr with the elapsed time (stdout keeps only the results)."""
     t0 = time.perf_counter()
@@ -30,6 +35,10 @@ def _progress():
 def _cmd_paper(args: argparse.Namespace) -> int:
     from rssbench.paper import run_paper
 
+    _finite("--duration", args.duration)
+    _finite("--settle", args.settle)
+    if args.settle < 0:
+        raise InputError(f"--settle: {args.settle!r}, expected >= 0 seconds")
     if not args.duration > args.settle:
         raise InputError(
             f"--duration: {args.duration!r}, expected more than the settle time {args.settle!r} s"
@@ -44,7 +53,7 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 
 def _cmd_filter(args: argparse.Namespace) -> int:
     from rssbench.filter.base import FilterConfig
-    from rssbench.filter.output import write_attitude
+    from rssbench.filter.output import check_output_path, write_attitude
     from rssbench.filter.registry import FILTERS, make_filter
     from rssbench.sim.streamio import read_stream
 
@@ -56,6 +65,18 @@ def _cmd_filter(args: argparse.Namespace) -> int:
     if args.stream is None or args.out is None:
         raise InputError("filter: expected STREAM and -o OUT (or --list)")
     make_filter(args.filter, FilterConfig())  # fail on an unknown name before reading the file
+    check_output_path(args.out)
+    for flag, value in (
+        ("--declination", args.declination),
+        ("--latitude", args.latitude),
+        ("--gravity", args.gravity),
+    ):
+        if value is not None:
+            _finite(flag, value)
+    if args.latitude is not None and abs(args.latitude) > 90:
+        raise InputError(f"--latitude: {args.latitude!r}, expected -90 to 90 degrees")
+    if args.gravity is not None and not args.gravity > 0:
+        raise InputError(f"--gravity: {args.gravity!r}, expected > 0 m/s^2")
     stream = read_stream(args.stream)
     overrides = {
         "declination_rad": None if args.declination is None else float(np.deg2rad(args.declination)),

@@ -45,14 +45,26 @@ def attitude_table(att: AttitudeStream) -> pa.Table:
     return pa.table(dict(zip(COLUMNS, cols, strict=True))).replace_schema_metadata(meta)
 
 
-def write_attitude(att: AttitudeStream, path: str | Path) -> Path:
+def check_output_path(path: str | Path) -> Path:
+    """Fail early (before any filtering) on an output path that cannot be written."""
     path = Path(path)
+    if path.suffix.lower() not in (".csv", ".parquet", ".pq"):
+        raise InputError(f"{path}: unknown output type {path.suffix.lower()!r}, expected .csv or .parquet")
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder, expected an output file name")
+    if not path.parent.is_dir():
+        raise InputError(f"{path}: folder {path.parent} does not exist")
+    return path
+
+
+def write_attitude(att: AttitudeStream, path: str | Path) -> Path:
+    path = check_output_path(path)
     table = attitude_table(att)
-    suffix = path.suffix.lower()
-    if suffix == ".csv":
-        pacsv.write_csv(table, path)
-    elif suffix in (".parquet", ".pq"):
-        pq.write_table(table, path)
-    else:
-        raise InputError(f"{path}: unknown output type {suffix!r}, expected .csv or .parquet")
+    try:
+        if path.suffix.lower() == ".csv":
+            pacsv.write_csv(table, path)
+        else:
+            pq.write_table(table, path)
+    except (pa.ArrowException, OSError) as exc:
+        raise InputError(f"{path}: cannot write: {exc}") from None
     return path

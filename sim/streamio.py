@@ -39,15 +39,20 @@ def _format(path: Path) -> str:
 def _read_table(path: Path) -> pa.Table:
     if not path.exists():
         raise InputError(f"{path}: no such file")
+    if not path.is_file():
+        raise InputError(f"{path}: not a file, expected a stream file")
     if path.stat().st_size == 0:
         raise InputError(f"{path}: empty file, expected a header row and samples")
     try:
-        if _format(path) == "csv":
-            return pacsv.read_csv(path)
-        return pq.read_table(path)
-    except pa.ArrowInvalid as exc:
-        first = str(exc).strip().splitlines()[0]
+        table = pacsv.read_csv(path) if _format(path) == "csv" else pq.read_table(path)
+    except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
         raise InputError(f"{path}: cannot parse: {first}") from None
+    names = table.column_names
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise InputError(f"{path}: column {dup[0]} appears {names.count(dup[0])} times, expected once")
+    return table
 
 
 def _column(path: Path, table: pa.Table, name: str) -> np.ndarray:
@@ -119,7 +124,15 @@ def read_stream(path: str | Path) -> SensorStream:
     if table.schema.metadata and b"rssbench" in table.schema.metadata:
         import json
 
-        meta.update(json.loads(table.schema.metadata[b"rssbench"]))
+        try:
+            extra = json.loads(table.schema.metadata[b"rssbench"])
+        except ValueError:
+            raise InputError(f"{path}: schema metadata 'rssbench' is not JSON") from None
+        for key in ("dt_s", "g_mps2", "latitude_deg", "declination_deg"):
+            value = extra.get(key)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
+                raise InputError(f"{path}: metadata {key}: {value!r}, expected a number")
+        meta.update(extra)
         meta["source"] = str(path)
     return SensorStream(t_s=t, accel_mps2=accel, mag_nT=mag, gyro_rps=gyro, rpm=rpm, truth=truth, meta=meta)
 

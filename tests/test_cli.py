@@ -175,6 +175,41 @@ def test_empty_file(tmp_path: Path) -> None:
     assert not (tmp_path / "o.csv").exists()
 
 
+@pytest.mark.parametrize(
+    ("files", "args", "expected"),
+    [
+        (
+            {"dup.csv": "t_s,ax_mps2,ax_mps2,az_mps2\n0,1,2,3\n"},
+            ["dup.csv", "-o", "o.csv"],
+            ["dup.csv", "ax_mps2", "2 times"],
+        ),
+        ({"bin.csv": b"\xff\xfe\x00\x01garbage"}, ["bin.csv", "-o", "o.csv"], ["bin.csv", "cannot parse"]),
+        ({"bad.parquet": "not parquet"}, ["bad.parquet", "-o", "o.csv"], ["bad.parquet", "cannot parse"]),
+        ({"sub/x.txt": ""}, ["sub", "-o", "o.csv"], ["sub", "not a file"]),
+        ({"ok.csv": f"{HEADER}\n0,0,0,9.8\n"}, ["ok.csv", "-o", "nodir/o.csv"], ["nodir", "does not exist"]),
+        ({"ok.csv": f"{HEADER}\n0,0,0,9.8\n"}, ["ok.csv", "-o", "o.json"], ["o.json", "'.json'"]),
+        (
+            {"ok.csv": f"{HEADER}\n0,0,0,9.8\n"},
+            ["ok.csv", "-o", "o.csv", "--declination", "nan"],
+            ["--declination", "nan"],
+        ),
+        (
+            {"ok.csv": f"{HEADER}\n0,0,0,9.8\n"},
+            ["ok.csv", "-o", "o.csv", "--latitude", "95"],
+            ["--latitude", "95"],
+        ),
+    ],
+)
+def test_more_bad_inputs_are_one_line_errors(tmp_path: Path, files, args, expected) -> None:
+    for name, content in files.items():
+        path = tmp_path / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(content if isinstance(content, bytes) else content.encode())
+    result = rssbench(tmp_path, "filter", *args, "-f", "raw")
+    assert_user_error(result, *expected)
+    assert not (tmp_path / "o.csv").exists()
+
+
 # -- paper --------------------------------------------------------------------------------------
 
 
