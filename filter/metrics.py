@@ -48,8 +48,9 @@ def attitude_errors(
 
     The truth azimuth is geographic; when the estimate's azimuth is magnetic
     (``est.meta['north'] == 'magnetic'``) the truth is moved to magnetic north with
-    ``declination_rad`` first. Where a sample is flagged ``NEAR_VERTICAL`` (there the
-    reported toolface is magnetic and is compared with ``A + T``).
+    ``declination_rad`` first (without a declination the two norths are taken as equal).
+    Where a sample is flagged ``NEAR_VERTICAL`` the reported toolface is the magnetic toolface,
+    so it is compared with ``A + T``.
     """
     keep = t_s >= t_s[0] + settle_s
     true_azi = truth.azi_rad

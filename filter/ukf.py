@@ -11,9 +11,9 @@ Differences from filterpy, on purpose:
   (:func:`rssbench.filter.sigma_points.sqrt_psd`), and ``P`` is kept exactly symmetric;
 - the gain is computed with a linear solve, not an explicit inverse of ``S``.
 
-Which sigma points the update uses is a choice (``redraw``): filterpy 2.x redraws them from the
-predicted ``x, P`` (so that the process noise ``Q`` is in their spread); the paper, like filterpy
-1.x, reuses the propagated points ``X_i^a``. With ``redraw=True`` the filter equals the ordinary
+Which sigma points the update uses is a choice (``redraw``): filterpy (2.0, the version tested
+against) redraws them from the predicted ``x, P``, so that the process noise ``Q`` is in their
+spread; the paper reuses the propagated points ``X_i^a``. With ``redraw=True`` the filter equals the ordinary
 Kalman filter on a linear model; with ``redraw=False`` it does so only when ``Q = 0``. Manifold
 states plug in through ``x_mean_fn``, ``residual_x`` and ``state_add``.
 """
@@ -45,8 +45,8 @@ class UnscentedKalmanFilter:
     x_mean_fn, z_mean_fn : weighted means on a manifold, ``fn(sigmas, W)``.
     residual_x, residual_z : differences on a manifold, ``fn(a, b) -> a - b``.
     state_add : ``state_add(x, dx)``, the inverse of ``residual_x``.
-    redraw : redraw the sigma points from the predicted ``x, P`` before the update (filterpy 2.x);
-        False reuses the propagated points (the paper, filterpy 1.x).
+    redraw : redraw the sigma points from the predicted ``x, P`` before the update (filterpy);
+        False reuses the propagated points (the paper).
     """
 
     def __init__(
