@@ -130,13 +130,6 @@ class AttitudeStream:
         self.quality[i] = e.quality
 
 
-def frame_is_finite(frame: SensorFrame) -> bool:
-    """True when the accelerometer (and the magnetometer, if present) are all finite."""
-    if not np.all(np.isfinite(frame.accel_mps2)):
-        return False
-    return frame.mag_nT is None or bool(np.all(np.isfinite(frame.mag_nT)))
-
-
 class AttitudeFilter(ABC):
     """Base class: subclasses implement :meth:`reset` and :meth:`step`; :meth:`run` loops."""
 
