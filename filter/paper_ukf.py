@@ -95,14 +95,8 @@ class PaperUKF(AttitudeFilter):
         # Earth rate in the state's NED frame, which is referred to magnetic north (the survey
         # equations' north): rotate the true-north vector by -declination about down.
         w_true = earth_rate_ned(config.latitude_rad, config.earth_rate_rps)
-        d = config.declination_rad or 0.0
-        self._w_ie_n = np.array(
-            [
-                np.cos(d) * w_true[0] + np.sin(d) * w_true[1],
-                -np.sin(d) * w_true[0] + np.cos(d) * w_true[1],
-                w_true[2],
-            ]
-        )
+        magnetic_north = survey_to_quat(config.declination_rad or 0.0, 0.0, 0.0)  # Rz(declination)
+        self._w_ie_n = rotate_to_body(magnetic_north, w_true)
         self._zero3 = np.zeros(3)
         self._noise = ColoredNoise(self.noise_params, config.dt_s)
         self._F = np.eye(4)
@@ -112,6 +106,10 @@ class PaperUKF(AttitudeFilter):
         self.reset()
 
     # -- model ----------------------------------------------------------------------------------
+    def _set_transition(self, dt: float, w_b: np.ndarray) -> None:
+        """``F = I + dt A(w_b) / 2`` (eqs. 10-11), written into the preallocated ``self._F``."""
+        np.multiply(omega_matrix(w_b), 0.5 * dt, out=self._F)
+        self._F.flat[::5] += 1.0
     def _fx(self, sigmas: np.ndarray, dt: float) -> np.ndarray:
         return sigmas @ self._F.T
 
@@ -162,7 +160,7 @@ class PaperUKF(AttitudeFilter):
         else:
             dt = frame.t_s - self._t_prev
             w_b = rotate_to_body(ukf.x, self._w_ie_n)
-            self._F = np.eye(4) + 0.5 * dt * omega_matrix(w_b)
+            self._set_transition(dt, w_b)
             ukf.predict(dt)  # a sample without a valid accelerometer gets this prediction only
         if self._initialised and accel_ok:
             ukf.update(frame.accel_mps2)

@@ -136,6 +136,7 @@ def test_nan_samples_are_predicted_through_and_flagged(stabilised):
     g = copy.deepcopy(f)
     f.step(s.frame(700))
     dt = s.t_s[700] - s.t_s[699]
+    # the transition matrix written out here, independently of _set_transition
     g._F = np.eye(4) + 0.5 * dt * omega_matrix(rotate_to_body(g.ukf.x, g._w_ie_n))
     g.ukf.predict(dt)
     np.testing.assert_array_equal(f.ukf.x, g.ukf.x)
@@ -171,3 +172,16 @@ def test_config_reads_the_stream_meta(stabilised):
     assert cfg2.declination_rad is None
     assert cfg2.g_mps2 == pytest.approx(9.78, abs=0.3)  # median |accel|
     assert replace(cfg2, g_mps2=9.8).g_mps2 == 9.8
+
+
+def test_earth_rate_is_expressed_in_the_states_magnetic_frame(stabilised):
+    """The state is referred to magnetic north: the earth rate is turned by -declination (scipy)."""
+    from scipy.spatial.transform import Rotation
+
+    from rssbench.filter.attitude import earth_rate_ned
+
+    cfg = FilterConfig.from_stream(stabilised)
+    w_true = earth_rate_ned(cfg.latitude_rad, cfg.earth_rate_rps)
+    expected = Rotation.from_euler("z", -cfg.declination_rad).apply(w_true)
+    np.testing.assert_allclose(PaperUKF(cfg)._w_ie_n, expected, rtol=0, atol=1e-20)
+    assert PaperUKF(cfg)._w_ie_n[1] != 0.0  # a non-zero declination really moves it
