@@ -109,7 +109,7 @@ def simulate(exp: PaperExperiment) -> SensorStream:
         inc_rad=inc,
         azi_rad=np.mod(azi, 2 * np.pi),
         tf_rad=np.mod(tf, 2 * np.pi),
-        extra={"rpm": rpm, "accel_error_mps2": accel - g_b},
+        extra={"true_rpm": rpm, "accel_error_mps2": accel - g_b},
     )
     meta = {
         "source": "paper-experiment (kinematic)",

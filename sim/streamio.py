@@ -119,7 +119,13 @@ def read_stream(path: str | Path) -> SensorStream:
 
             q = Rotation.from_euler("ZYZ", np.deg2rad(angles[:, [1, 0, 2]])).as_quat(scalar_first=True)
         rad = np.deg2rad(angles)
-        truth = Truth(q_nb=q, inc_rad=rad[:, 0], azi_rad=rad[:, 1], tf_rad=rad[:, 2])
+        known = {"t_s", "rpm", *ACCEL, *MAG, *GYRO, *TRUTH_ANGLES, *TRUTH_Q}
+        extra = {
+            name: _column(path, table, name)
+            for name in table.column_names
+            if name not in known and pa.types.is_floating(table.schema.field(name).type)
+        }
+        truth = Truth(q_nb=q, inc_rad=rad[:, 0], azi_rad=rad[:, 1], tf_rad=rad[:, 2], extra=extra)
     meta = {"source": str(path)}
     if table.schema.metadata and b"rssbench" in table.schema.metadata:
         import json
@@ -151,7 +157,49 @@ def stream_table(stream: SensorStream) -> pa.Table:
         tr = stream.truth
         cols.update(zip(TRUTH_ANGLES, np.rad2deg([tr.inc_rad, tr.azi_rad, tr.tf_rad]), strict=True))
         cols.update(zip(TRUTH_Q, tr.q_nb.T, strict=True))
+        # Further truth channels (rpm, rib extensions, wall force...): one column each.
+        cols.update({name: v for name, v in tr.extra.items() if np.ndim(v) == 1})
     return pa.table(cols)
+
+
+class StreamWriter:
+    """Append stream chunks to one CSV or Parquet file: memory stays constant in the run length.
+
+    Use as a context manager; the first chunk fixes the columns.
+    """
+
+    def __init__(self, path: str | Path, meta: dict | None = None) -> None:
+        self.path = Path(path)
+        self.kind = _format(self.path)
+        self.meta = meta or {}
+        self._writer = None
+        self.rows = 0
+
+    def write(self, stream: SensorStream) -> None:
+        table = stream_table(stream)
+        if self._writer is None:
+            if self.kind == "parquet":
+                import json
+
+                scalar = {k: v for k, v in self.meta.items() if isinstance(v, (int, float, str, bool))}
+                table = table.replace_schema_metadata({"rssbench": json.dumps(scalar)})
+                self._writer = pq.ParquetWriter(self.path, table.schema)
+            else:
+                self._writer = pacsv.CSVWriter(self.path, table.schema)
+            self._schema = table.schema
+        self._writer.write_table(table.cast(self._schema) if self.kind == "parquet" else table)
+        self.rows += table.num_rows
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+    def __enter__(self) -> StreamWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def write_stream(stream: SensorStream, path: str | Path) -> Path:

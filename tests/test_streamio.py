@@ -20,7 +20,7 @@ from rssbench.filter.base import FilterConfig
 from rssbench.filter.output import COLUMNS, write_attitude
 from rssbench.filter.raw import RawSurvey
 from rssbench.sim.paper_experiment import PaperExperiment, simulate
-from rssbench.sim.stream import SensorStream
+from rssbench.sim.stream import SensorStream, Truth
 from rssbench.sim.streamio import read_stream, write_stream
 
 HEADER = "t_s,ax_mps2,ay_mps2,az_mps2"
@@ -184,6 +184,7 @@ def test_csv_and_parquet_columns_follow_the_interchange_names(
         "true_q1",
         "true_q2",
         "true_q3",
+        "true_rpm",  # one-dimensional truth extras follow, one column each
     ]
     csv_path = write_stream(sim_stream, tmp_path / "s.csv")
     pq_path = write_stream(sim_stream, tmp_path / "s.parquet")
@@ -353,3 +354,42 @@ def test_write_attitude_unknown_suffix(tmp_path: Path, sim_stream: SensorStream)
     att = RawSurvey(FilterConfig.from_stream(sim_stream)).run(sim_stream)
     with pytest.raises(InputError, match=r"att\.txt"):
         write_attitude(att, tmp_path / "att.txt")
+
+
+def test_truth_extras_round_trip_and_chunked_writer_equals_one_shot(
+    tmp_path: Path, sim_stream: SensorStream
+) -> None:
+    from rssbench.sim.streamio import StreamWriter
+
+    back = read_stream(write_stream(sim_stream, tmp_path / "one.parquet"))
+    np.testing.assert_array_equal(back.truth.extra["true_rpm"], sim_stream.truth.extra["true_rpm"])
+    half = len(sim_stream) // 2
+    parts = [
+        SensorStream(
+            t_s=sim_stream.t_s[sl],
+            accel_mps2=sim_stream.accel_mps2[sl],
+            mag_nT=sim_stream.mag_nT[sl],
+            rpm=sim_stream.rpm[sl],
+            truth=Truth(
+                q_nb=sim_stream.truth.q_nb[sl],
+                inc_rad=sim_stream.truth.inc_rad[sl],
+                azi_rad=sim_stream.truth.azi_rad[sl],
+                tf_rad=sim_stream.truth.tf_rad[sl],
+                extra={"true_rpm": sim_stream.truth.extra["true_rpm"][sl]},
+            ),
+        )
+        for sl in (slice(0, half), slice(half, None))
+    ]
+    for suffix in ("csv", "parquet"):
+        with StreamWriter(tmp_path / f"chunked.{suffix}", meta={"g_mps2": 9.78}) as w:
+            for p in parts:
+                w.write(p)
+        assert w.rows == len(sim_stream)
+        got = read_stream(tmp_path / f"chunked.{suffix}")
+        np.testing.assert_array_equal(got.t_s, sim_stream.t_s)
+        np.testing.assert_allclose(got.accel_mps2, sim_stream.accel_mps2, rtol=1e-15, atol=0)
+        np.testing.assert_allclose(
+            got.truth.extra["true_rpm"], sim_stream.truth.extra["true_rpm"], rtol=1e-15
+        )
+        if suffix == "parquet":
+            assert got.meta["g_mps2"] == 9.78

@@ -1,0 +1,396 @@
+"""The MuJoCo simulation of a drilling scenario, streamed in chunks of :class:`SensorStream`.
+
+One control interval is one output sample (``physics_rate / sample_rate`` physics steps). At the
+start of each interval the controls for every physics step of it are computed at once from the
+state (rotation phase extrapolated at the current speed): the prescribed-rpm or top-drive
+command, the bit's weight and tri-cone mesh excitation, the Stribeck bit torque, the rib
+extensions (schedule or callback) and the stabilised unit's servo target. MuJoCo then steps
+with those controls and its ideal sensors are recorded at the physics rate; the sensor chains of
+:mod:`rssbench.sim.sensors` turn them into the tool's outputs at the sample rate.
+
+Accelerometer: MuJoCo reports the specific force ``R^T (a - g)``; the stream carries the
+gravity convention ``G = -R^T (a - g)`` (``C_nb^T [0, 0, g]`` at rest). Gyro: MuJoCo's rate is
+relative to the (non-rotating) NED world; the earth rate ``C_bn w_ie`` is added.
+"""
+
+from __future__ import annotations
+
+import datetime
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from rssbench.errors import InputError
+from rssbench.sim.bha_model import RIB_POSITIONS_DEG, build_mjcf, dimensions, hole_quat
+from rssbench.sim.geomag import Field, igrf_field
+from rssbench.sim.noise import ColoredNoise, NoiseParams, discrete_accelerometer
+from rssbench.sim.scenario import Scenario
+from rssbench.sim.sensors import AxisErrors, SensorChain
+from rssbench.sim.stream import SensorStream, Truth
+
+Array = NDArray[np.float64]
+
+#: a rib command callback: (time s, collar toolface rad, collar rpm) -> 3 pad forces, 0..1 of full
+RibCommand = Callable[[float, float, float], Array]
+
+
+@dataclass(frozen=True)
+class SiteField:
+    field: Field
+    source: str
+
+
+def site_field(s: Scenario) -> SiteField:
+    """The scenario's geomagnetic field: IGRF at latitude, longitude, depth and date, or explicit."""
+    site = s.site
+    if site.field_model == "explicit":
+        return SiteField(Field(site.total_field_nT, site.dip_deg, site.declination_deg), "explicit")
+    try:
+        date = datetime.date.fromisoformat(site.date)
+    except ValueError:
+        raise InputError(f"site.date = {site.date!r}, expected an ISO date such as 2026-12-01") from None
+    f = igrf_field(site.latitude_deg, site.longitude_deg, date, altitude_m=-site.depth_m)
+    return SiteField(
+        f, f"IGRF at {site.latitude_deg:g} N {site.longitude_deg:g} E, {site.date}, {site.depth_m:g} m TVD"
+    )
+
+
+def _wrap(x: Array) -> Array:
+    return np.mod(x + np.pi, 2 * np.pi) - np.pi
+
+
+class BhaSimulator:
+    """Simulate scenario ``s`` in MuJoCo.
+
+    Parameters
+    ----------
+    s : the scenario.
+    rib_command : optional callback replacing the rib schedule (what the HIL emulator uses to apply
+        rib commands received from a bus); called once per output sample.
+    """
+
+    def __init__(self, s: Scenario, rib_command: RibCommand | None = None) -> None:
+        self.scenario = s
+        self.rib_command = rib_command
+        self.field = site_field(s)
+        self.field_ned_nT = self.field.field.ned_nT()
+        self.xml = build_mjcf(s, self.field_ned_nT)
+        self.model = mujoco.MjModel.from_xml_string(self.xml)
+        self.data = mujoco.MjData(self.model)
+        self.dims = dimensions(s)
+        m = self.model
+        self.dt = float(m.opt.timestep)
+        self.decimation = round(s.sensor.physics_rate_hz / s.sensor.sample_rate_hz)
+        self.sample_dt = self.dt * self.decimation
+        self._act = {
+            name: m.actuator(name).id
+            for name in (
+                "spin_drive",
+                "top_drive",
+                "bit_assist",
+                "bit_axial",
+                "bit_lat_x",
+                "bit_lat_y",
+                "cu_servo",
+                "rib0",
+                "rib1",
+                "rib2",
+            )
+        }
+        self._q = {
+            name: m.jnt_qposadr[m.joint(name).id]
+            for name in ("lat_x", "lat_y", "axial", "spin", "cu_spin", "rib0", "rib1", "rib2", "td_spin")
+        }
+        self._v = {name: m.jnt_dofadr[m.joint(name).id] for name in ("spin", "cu_spin", "td_spin")}
+        strap = s.sensor.mounting == "strapdown"
+        self._sens = slice(0, 9) if strap else slice(9, 18)
+        self._angle_joint = "spin" if strap else "cu_spin"
+        self._q_hole = Rotation.from_quat(hole_quat(s), scalar_first=True)
+        w_ie = np.deg2rad(s.site.earth_rate_deg_per_h) / 3600.0
+        lat = np.deg2rad(s.site.latitude_deg)
+        self._w_ie_hole = self._q_hole.inv().apply([w_ie * np.cos(lat), 0.0, -w_ie * np.sin(lat)])
+        self._rib_beta = np.deg2rad(RIB_POSITIONS_DEG)
+        self._configure_drive()
+        self.reset()
+
+    # -- set-up ---------------------------------------------------------------------------------
+    def _configure_drive(self) -> None:
+        s, m = self.scenario, self.model
+        r_eff = 2.0 / 3.0 * s.bit.radius_m  # uniform pressure over the bit face
+        wob = s.bit.wob_kN * 1e3
+        self._t_static = s.bit.mu_static * wob * r_eff
+        self._t_dynamic = s.bit.mu_dynamic * wob * r_eff
+        if s.drive.mode == "string":
+            # No collar speed servo: the string (tendon) drives the collar; the bit's static
+            # friction is MuJoCo's dry-friction constraint (true sticking), the velocity
+            # weakening above it an assisting torque (see _controls).
+            m.actuator_gainprm[self._act["spin_drive"], 0] = 0.0
+            m.actuator_biasprm[self._act["spin_drive"], 2] = 0.0
+            m.dof_frictionloss[self._v["spin"]] = self._t_static
+        else:
+            m.actuator_gainprm[self._act["top_drive"], 0] = 0.0
+            m.actuator_biasprm[self._act["top_drive"], 2] = 0.0
+        self.phys_errors = {
+            "accel": AxisErrors(
+                s.sensor.accel.bias_mps2,
+                s.sensor.accel.scale,
+                s.sensor.accel.misalignment_deg,
+                s.sensor.accel.noise_mps2,
+                s.sensor.accel.range_mps2,
+                s.sensor.accel.lsb_mps2,
+            ),
+            "mag": AxisErrors(
+                s.sensor.mag.bias_nT,
+                s.sensor.mag.scale,
+                s.sensor.mag.misalignment_deg,
+                s.sensor.mag.noise_nT,
+                s.sensor.mag.range_nT,
+                s.sensor.mag.lsb_nT,
+            ),
+            "gyro": AxisErrors(
+                s.sensor.gyro.bias_rps,
+                s.sensor.gyro.scale,
+                s.sensor.gyro.misalignment_deg,
+                s.sensor.gyro.noise_rps,
+                s.sensor.gyro.range_rps,
+                s.sensor.gyro.lsb_rps,
+            ),
+        }
+
+    def reset(self) -> None:
+        """Back to t = 0 with the same seed: a rerun gives the same stream."""
+        s = self.scenario
+        mujoco.mj_resetData(self.model, self.data)
+        rng = np.random.default_rng(s.seed)
+        dyn = (
+            discrete_accelerometer(NoiseParams.from_dict(s.noise), self.dt)
+            if s.sensor.accel.quartz_dynamics
+            else None
+        )
+        self.chains = {
+            "accel": SensorChain(self.phys_errors["accel"], self.dt, self.decimation, rng, dynamics=dyn),
+            "mag": SensorChain(self.phys_errors["mag"], self.dt, self.decimation, rng),
+            "gyro": SensorChain(self.phys_errors["gyro"], self.dt, self.decimation, rng),
+        }
+        self.colored = (
+            ColoredNoise(NoiseParams.from_dict(s.noise), self.sample_dt)
+            if s.sensor.accel.colored_noise
+            else None
+        )
+        d, q = self.data, self._q
+        # Start in equilibrium: lateral sag and the axial spring pre-loaded by the weight on bit.
+        if s.drive.mode == "prescribed":
+            d.qvel[self._v["spin"]] = self._omega_cmd(0.0)
+        elif s.drive.mode == "string":
+            d.qvel[self._v["spin"]] = d.qvel[self._v["td_spin"]] = 2 * np.pi * s.drive.rpm / 60.0
+        d.qpos[q["cu_spin"]] = np.deg2rad(s.sensor.stabilised_toolface_deg)
+        # Static lateral sag of everything the carriage carries, toward the low side.
+        m = self.model
+        mass = m.body_subtreemass[m.body("carriage").id]
+        g_hole = self._q_hole.inv().apply([0.0, 0.0, s.site.g_mps2])
+        d.qpos[q["lat_x"]] = mass * g_hole[0] / s.bha.lateral_stiffness_Npm
+        d.qpos[q["lat_y"]] = mass * g_hole[1] / s.bha.lateral_stiffness_Npm
+        d.qpos[q["axial"]] = mass * g_hole[2] / s.bha.axial_stiffness_Npm
+        mujoco.mj_forward(self.model, d)
+        self.t = 0.0
+        self.k = 0
+
+    def _omega_cmd(self, t: float | Array) -> float | Array:
+        dr = self.scenario.drive
+        if dr.mode == "sliding":
+            return 0.0 * np.asarray(t)
+        return (
+            2
+            * np.pi
+            / 60.0
+            * (dr.rpm + dr.rpm_swing * np.sin(2 * np.pi * np.asarray(t) / dr.rpm_swing_period_s))
+        )
+
+    # -- controls -------------------------------------------------------------------------------
+    def _controls(self, out: Array) -> None:
+        """Controls for each physics step of the next interval, written into ``out`` (K, nu)."""
+        s, d, a = self.scenario, self.data, self._act
+        k_steps = out.shape[0]
+        t = self.t + self.dt * np.arange(k_steps)
+        theta0 = float(d.qpos[self._q["spin"]])
+        omega = float(d.qvel[self._v["spin"]])
+        theta = theta0 + omega * (t - self.t)
+        out[:] = 0.0
+        if s.drive.mode == "string":
+            out[:, a["top_drive"]] = 2 * np.pi * s.drive.rpm / 60.0
+            # Stribeck: friction T_d + (T_s - T_d) exp(-|w| / w_s) while turning. The constraint
+            # supplies T_s against the motion; this assisting torque takes the excess back off.
+            excess = (self._t_static - self._t_dynamic) * (
+                1.0 - np.exp(-abs(omega) / s.bit.stribeck_speed_rps)
+            )
+            out[:, a["bit_assist"]] = np.sign(omega) * excess
+        else:
+            out[:, a["spin_drive"]] = self._omega_cmd(t)
+        wob = s.bit.wob_kN * 1e3
+        mesh = np.sin(s.bit.mesh_lobes * theta)
+        out[:, a["bit_axial"]] = wob * (1.0 + s.bit.mesh_axial * mesh)
+        lateral = s.bit.mesh_lateral * wob * mesh
+        out[:, a["bit_lat_x"]] = lateral * np.cos(theta)
+        out[:, a["bit_lat_y"]] = lateral * np.sin(theta)
+        out[:, a["cu_servo"]] = np.deg2rad(s.sensor.stabilised_toolface_deg)
+        ribs = slice(a["rib0"], a["rib2"] + 1)
+        if self.rib_command is not None:
+            out[:, ribs] = np.clip(
+                self.rib_command(self.t, theta0 % (2 * np.pi), omega * 60 / (2 * np.pi)),
+                0.0,
+                s.ribs.max_extension_mm * 1e-3,
+            )
+        elif s.ribs.enabled and s.drive.mode != "sliding":
+            out[:, ribs] = self.rib_schedule(t, theta)
+
+    def rib_schedule(self, t: Array, theta: Array) -> Array:
+        """Rib pad forces (K, 3), 0..1 of full force: a rib pushes while within half the window of the push
+        direction (opposite the target toolface), ramping over ``ramp_deg`` at the window's edges,
+        during the steering part of each cycle."""
+        r = self.scenario.ribs
+        push = np.deg2rad(r.target_toolface_deg) + np.pi
+        rib_tf = theta[:, None] + self._rib_beta[None, :]
+        margin = 0.5 * np.deg2rad(r.window_deg) - np.abs(_wrap(rib_tf - push))
+        ramp = max(np.deg2rad(r.ramp_deg), 1e-9)
+        profile = np.clip(margin / ramp, 0.0, 1.0)  # trapezoid: ramps at the window's edges
+        steering = np.mod(t, r.steering_cycle_s) < r.steering_ratio * r.steering_cycle_s
+        return np.where(steering[:, None], profile, 0.0)
+
+    # -- stepping -------------------------------------------------------------------------------
+    def chunks(
+        self,
+        duration_s: float | None = None,
+        chunk_s: float = 10.0,
+        progress: Callable[[float], None] | None = None,
+    ) -> Iterator[SensorStream]:
+        """Simulate ``duration_s`` (default: the scenario's) and yield it in chunks of ``chunk_s``."""
+        s, m, d = self.scenario, self.model, self.data
+        total = round((s.duration_s if duration_s is None else duration_s) / self.sample_dt)
+        per_chunk = max(1, round(chunk_s / self.sample_dt))
+        K = self.decimation
+        nu = m.nu
+        ctrl = np.empty((K, nu))
+        done = 0
+        while done < total:
+            n = min(per_chunk, total - done)
+            sens = np.empty((n * K, m.nsensordata))
+            qpos = np.empty((n, m.nq))
+            qvel = np.empty((n, m.nv))
+            ribs_cmd = np.empty((n, 3))
+            wob = np.empty(n)
+            step = 0
+            for i in range(n):
+                self._controls(ctrl)
+                ribs_cmd[i] = ctrl[-1, self._act["rib0"] : self._act["rib2"] + 1]
+                wob[i] = ctrl[-1, self._act["bit_axial"]]
+                for j in range(K):
+                    d.ctrl[:] = ctrl[j]
+                    mujoco.mj_step(m, d)
+                    sens[step] = d.sensordata
+                    step += 1
+                self.t += self.sample_dt
+                qpos[i] = d.qpos
+                qvel[i] = d.qvel
+            if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
+                raise RuntimeError(f"MuJoCo became unstable (bad qacc) near t = {self.t:.2f} s")
+            done += n
+            yield self._assemble(sens, qpos, qvel, ribs_cmd, wob, done - n)
+            if progress is not None:
+                progress(n * self.sample_dt)
+
+    def _assemble(self, sens, qpos, qvel, ribs_cmd, wob, first: int) -> SensorStream:
+        s, q = self.scenario, self._q
+        n = qpos.shape[0]
+        angle_phys = sens[:, 22] if s.sensor.mounting == "strapdown" else sens[:, 23]
+        t = (first + 1 + np.arange(n)) * self.sample_dt
+        raw = sens[:, self._sens]
+        g_phys = -raw[:, 0:3]  # specific force -> gravity convention
+        # Earth rate in the sensor frame: R_z(angle)^T applied to the hole-frame vector.
+        c, sn = np.cos(angle_phys), np.sin(angle_phys)
+        wh = self._w_ie_hole
+        earth = np.column_stack([c * wh[0] + sn * wh[1], -sn * wh[0] + c * wh[1], np.full_like(c, wh[2])])
+        accel, sat_a = self.chains["accel"].process(g_phys)
+        mag, sat_m = self.chains["mag"].process(raw[:, 3:6])
+        gyro, sat_g = self.chains["gyro"].process(raw[:, 6:9] + earth)
+        rpm = qvel[:, self._v["spin"]] * 60.0 / (2 * np.pi)
+        if self.colored is not None:
+            for i in range(n):
+                accel[i] += self.colored.step(float(t[i]), float(rpm[i]))
+        angle = qpos[:, q[self._angle_joint]]
+        rot = self._q_hole * Rotation.from_euler("z", angle[:, None])
+        q_nb = rot.as_quat(scalar_first=True)
+        q_nb *= np.where(q_nb[:, :1] < 0.0, -1.0, 1.0)
+        # Wall-contact force: the mean over the sample interval (impulse / time) of all touches.
+        touch = sens.reshape(n, self.decimation, -1)[:, :, 18:22].sum(axis=2).mean(axis=1)
+        extra = {
+            "true_rpm": rpm,
+            "true_wob_N": wob,
+            "true_wall_force_N": touch,
+            "true_lateral_x_mm": qpos[:, q["lat_x"]] * 1e3,
+            "true_lateral_y_mm": qpos[:, q["lat_y"]] * 1e3,
+            "saturated": (sat_a | sat_m | sat_g).astype(np.float64),
+        }
+        for i in range(3):
+            extra[f"true_rib{i}_ext_mm"] = qpos[:, q[f"rib{i}"]] * 1e3
+            extra[f"rib{i}_cmd"] = ribs_cmd[:, i]
+        truth = Truth(
+            q_nb=q_nb,
+            inc_rad=np.full(n, np.deg2rad(s.hole.inc_deg)),
+            azi_rad=np.full(n, np.deg2rad(s.hole.azi_deg)),
+            tf_rad=np.mod(angle, 2 * np.pi),
+            extra=extra,
+        )
+        return SensorStream(
+            t_s=t, accel_mps2=accel, mag_nT=mag, gyro_rps=gyro, rpm=rpm, truth=truth, meta=self.meta()
+        )
+
+    def meta(self) -> dict:
+        s, f = self.scenario, self.field.field
+        return {
+            "source": "rssbench sim (MuJoCo)",
+            "scenario": s.name,
+            "seed": s.seed,
+            "dt_s": self.sample_dt,
+            "sample_rate_hz": s.sensor.sample_rate_hz,
+            "physics_rate_hz": s.sensor.physics_rate_hz,
+            "mounting": s.sensor.mounting,
+            "g_mps2": s.site.g_mps2,
+            "latitude_deg": s.site.latitude_deg,
+            "declination_deg": f.declination_deg,
+            "dip_deg": f.dip_deg,
+            "total_field_nT": f.total_nT,
+            "field_source": self.field.source,
+        }
+
+    def simulate(self, duration_s: float | None = None) -> SensorStream:
+        """The whole run as one stream (for short runs; long ones: iterate :meth:`chunks`)."""
+        parts = list(self.chunks(duration_s))
+        return concatenate(parts)
+
+
+def concatenate(parts: list[SensorStream]) -> SensorStream:
+    """Join consecutive chunks into one stream."""
+    if not parts:
+        raise InputError("no samples: duration shorter than one sample interval")
+    cat = lambda xs: np.concatenate(xs, axis=0)  # noqa: E731
+    tr = [p.truth for p in parts]
+    truth = Truth(
+        q_nb=cat([x.q_nb for x in tr]),
+        inc_rad=cat([x.inc_rad for x in tr]),
+        azi_rad=cat([x.azi_rad for x in tr]),
+        tf_rad=cat([x.tf_rad for x in tr]),
+        extra={k: cat([x.extra[k] for x in tr]) for k in tr[0].extra},
+    )
+    return SensorStream(
+        t_s=cat([p.t_s for p in parts]),
+        accel_mps2=cat([p.accel_mps2 for p in parts]),
+        mag_nT=cat([p.mag_nT for p in parts]),
+        gyro_rps=cat([p.gyro_rps for p in parts]),
+        rpm=cat([p.rpm for p in parts]),
+        truth=truth,
+        meta=parts[0].meta,
+    )

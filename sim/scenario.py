@@ -1,0 +1,312 @@
+"""Drilling scenarios: nested dataclasses with documented defaults, loaded from TOML and validated.
+
+Every field carries its allowed range in its metadata; :func:`load_scenario` rejects an unknown
+key, a wrong type or an out-of-range value with one line naming the file, the key path, the
+value and what is allowed. :func:`dump_scenario` writes the resolved scenario (every default
+filled in) so that an output folder always says exactly what produced it.
+
+Units are in the key names; angles are degrees here (the user's edge) and radians inside.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass, field, fields, is_dataclass, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any, get_type_hints
+
+import tomli_w
+
+from rssbench.errors import InputError
+
+
+def num(default: float, lo: float, hi: float, doc: str = "") -> Any:
+    """A float field with an inclusive allowed range."""
+    return field(default=default, metadata={"range": (lo, hi), "doc": doc})
+
+
+def choice(default: str, options: tuple[str, ...], doc: str = "") -> Any:
+    return field(default=default, metadata={"choices": options, "doc": doc})
+
+
+@dataclass(frozen=True)
+class SiteSpec:
+    """Where on earth: gravity, the geomagnetic field (IGRF or explicit), the earth rate."""
+
+    latitude_deg: float = num(36.0, -90.0, 90.0)
+    longitude_deg: float = num(118.5, -180.0, 360.0)
+    date: str = field(default="2026-12-01", metadata={"doc": "ISO date for the geomagnetic model"})
+    depth_m: float = num(2500.0, 0.0, 12000.0, "true vertical depth (IGRF altitude = -depth)")
+    g_mps2: float = num(9.78, 9.7, 9.9)
+    earth_rate_deg_per_h: float = num(15.041, 0.0, 20.0)
+    field_model: str = choice("igrf", ("igrf", "explicit"))
+    total_field_nT: float = num(52507.0, 20000.0, 70000.0, "used when field_model = 'explicit'")
+    dip_deg: float = num(54.4, -90.0, 90.0, "used when field_model = 'explicit'")
+    declination_deg: float = num(-7.2, -180.0, 180.0, "used when field_model = 'explicit'")
+
+
+@dataclass(frozen=True)
+class HoleSpec:
+    inc_deg: float = num(30.0, 0.0, 120.0)
+    azi_deg: float = num(84.0, 0.0, 360.0, "true azimuth")
+    diameter_in: float = num(8.5, 4.0, 26.0)
+
+
+@dataclass(frozen=True)
+class BhaSpec:
+    """The rotating collar (the steering unit) and the lumped BHA it stands for."""
+
+    collar_od_in: float = num(6.75, 3.0, 12.0)
+    collar_id_in: float = num(2.8125, 0.5, 8.0)
+    length_m: float = num(4.0, 0.5, 20.0, "modelled collar section (steering unit)")
+    density_kgpm3: float = num(7850.0, 1000.0, 20000.0)
+    bha_inertia_kgm2: float = num(
+        130.0, 0.1, 5000.0, "polar inertia of the whole BHA (200 m of 6.75 in collars)"
+    )
+    lateral_stiffness_Npm: float = num(
+        2.0e6, 1.0e3, 1.0e9, "lateral stiffness at the steering unit: bit side-cutting and BHA bending"
+    )
+    lateral_damping_Nspm: float = num(2.0e4, 0.0, 1.0e7)
+    axial_stiffness_Npm: float = num(5.0e7, 1.0e5, 1.0e10, "bit-rock contact stiffness")
+    axial_damping_Nspm: float = num(1.0e5, 0.0, 1.0e8)
+    wall_friction: float = num(0.3, 0.0, 1.5)
+
+
+@dataclass(frozen=True)
+class DriveSpec:
+    """Rotation: prescribed rpm at the collar, or a top drive turning the string (stick-slip)."""
+
+    mode: str = choice("prescribed", ("prescribed", "string", "sliding"))
+    rpm: float = num(60.0, 0.0, 400.0, "prescribed collar rpm, or top-drive rpm in string mode")
+    rpm_swing: float = num(0.0, 0.0, 200.0, "sinusoidal fluctuation amplitude, r/min (prescribed)")
+    rpm_swing_period_s: float = num(20.0, 0.1, 1000.0)
+    string_stiffness_Nm_per_rad: float = num(314.0, 1.0, 1.0e6, "GJ/L: 3,000 m of 5 in drill pipe")
+    string_damping_Nms_per_rad: float = num(20.0, 0.0, 1.0e5)
+
+
+@dataclass(frozen=True)
+class BitSpec:
+    """Bit-rock interaction: weight on bit, tri-cone mesh excitation, Stribeck bit torque."""
+
+    wob_kN: float = num(80.0, 0.0, 500.0)
+    mesh_lobes: float = num(3.0, 1.0, 12.0, "excitation harmonic of the rotary speed (tri-cone: 3)")
+    mesh_axial: float = num(0.15, 0.0, 1.0, "axial force amplitude, fraction of WOB")
+    mesh_lateral: float = num(0.03, 0.0, 1.0, "lateral force amplitude, fraction of WOB")
+    mu_static: float = num(0.0, 0.0, 3.0, "bit friction coefficient at rest (0: no bit torque)")
+    mu_dynamic: float = num(0.0, 0.0, 3.0)
+    stribeck_speed_rps: float = num(1.0, 0.01, 100.0, "speed scale of the velocity weakening, rad/s")
+    radius_m: float = num(0.108, 0.02, 0.5)
+
+
+@dataclass(frozen=True)
+class RibSpec:
+    """Three steering ribs at 120 deg; a rib extends while it passes the push direction."""
+
+    enabled: bool = True
+    target_toolface_deg: float = num(0.0, 0.0, 360.0, "steering direction (the ribs push opposite)")
+    steering_ratio: float = num(1.0, 0.0, 1.0, "fraction of each steering cycle spent steering")
+    steering_cycle_s: float = num(10.0, 0.1, 1000.0)
+    window_deg: float = num(120.0, 1.0, 360.0, "arc of the turn over which a rib is extended")
+    ramp_deg: float = num(20.0, 0.0, 180.0, "arc over which a rib ramps out and back in (hydraulic)")
+    max_extension_mm: float = num(25.0, 1.0, 100.0, "pad stroke")
+    force_kN: float = num(20.0, 0.0, 500.0, "hydraulic pad force when fully on")
+    damping_Nspm: float = num(2.0e4, 1.0, 1.0e7, "hydraulic flow limit: pad speed = force / damping")
+    retract_stiffness_Npm: float = num(2.0e4, 0.0, 1.0e7, "spring pulling an idle pad back in")
+
+
+@dataclass(frozen=True)
+class AccelSpec:
+    bias_mps2: float = num(0.004, 0.0, 1.0, "ISCWSA MWD 1-sigma")
+    scale: float = num(5e-4, 0.0, 0.1)
+    misalignment_deg: float = num(0.1, 0.0, 5.0)
+    noise_mps2: float = num(0.01, 0.0, 10.0)
+    range_mps2: float = num(160.0, 1.0, 10000.0, "saturation (about 16 g)")
+    lsb_mps2: float = num(0.0005, 0.0, 1.0, "quantisation step")
+    quartz_dynamics: bool = True
+    colored_noise: bool = False
+
+
+@dataclass(frozen=True)
+class MagSpec:
+    bias_nT: float = num(70.0, 0.0, 10000.0, "ISCWSA MWD 1-sigma")
+    scale: float = num(1.6e-3, 0.0, 0.1)
+    misalignment_deg: float = num(0.1, 0.0, 5.0)
+    noise_nT: float = num(10.0, 0.0, 10000.0)
+    range_nT: float = num(100000.0, 1000.0, 1.0e6)
+    lsb_nT: float = num(1.0, 0.0, 1000.0)
+
+
+@dataclass(frozen=True)
+class GyroSpec:
+    bias_rps: float = num(0.0, 0.0, 1.0)
+    scale: float = num(1e-3, 0.0, 0.1)
+    misalignment_deg: float = num(0.1, 0.0, 5.0)
+    noise_rps: float = num(0.001, 0.0, 10.0)
+    range_rps: float = num(60.0, 0.1, 1000.0)
+    lsb_rps: float = num(0.0, 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    mounting: str = choice("strapdown", ("strapdown", "roll-stabilised"))
+    distance_behind_bit_m: float = num(1.5, 0.0, 20.0)
+    radial_offset_m: float = num(0.0, 0.0, 0.2)
+    sample_rate_hz: float = num(100.0, 1.0, 1000.0)
+    physics_rate_hz: float = num(1000.0, 100.0, 20000.0)
+    stabilised_toolface_deg: float = num(0.0, 0.0, 360.0, "roll-stabilised unit: the toolface it is held at")
+    accel: AccelSpec = field(default_factory=AccelSpec)
+    mag: MagSpec = field(default_factory=MagSpec)
+    gyro: GyroSpec = field(default_factory=GyroSpec)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str = "custom"
+    description: str = ""
+    duration_s: float = num(60.0, 0.01, 30.0 * 86400.0)
+    seed: int = field(default=0, metadata={"range": (0, 2**63 - 1)})
+    site: SiteSpec = field(default_factory=SiteSpec)
+    hole: HoleSpec = field(default_factory=HoleSpec)
+    bha: BhaSpec = field(default_factory=BhaSpec)
+    drive: DriveSpec = field(default_factory=DriveSpec)
+    bit: BitSpec = field(default_factory=BitSpec)
+    ribs: RibSpec = field(default_factory=RibSpec)
+    sensor: SensorSpec = field(default_factory=SensorSpec)
+    noise: dict[str, float] = field(default_factory=dict, metadata={"doc": "overrides of NoiseParams"})
+
+    def check(self, source: str = "scenario") -> Scenario:
+        """Cross-field checks that one field's range cannot express."""
+        if self.bha.collar_id_in >= self.bha.collar_od_in:
+            raise InputError(f"{source}: bha.collar_id_in {self.bha.collar_id_in} must be below collar_od_in")
+        if self.bha.collar_od_in >= self.hole.diameter_in:
+            raise InputError(
+                f"{source}: bha.collar_od_in {self.bha.collar_od_in} must be below hole.diameter_in"
+            )
+        if self.sensor.distance_behind_bit_m > self.bha.length_m:
+            raise InputError(
+                f"{source}: sensor.distance_behind_bit_m {self.sensor.distance_behind_bit_m} is beyond "
+                f"the collar (bha.length_m = {self.bha.length_m})"
+            )
+        ratio = self.sensor.physics_rate_hz / self.sensor.sample_rate_hz
+        if abs(ratio - round(ratio)) > 1e-9:
+            raise InputError(
+                f"{source}: sensor.physics_rate_hz / sample_rate_hz = {ratio:g}, expected a whole number"
+            )
+        if self.bit.mu_dynamic > self.bit.mu_static:
+            raise InputError(f"{source}: bit.mu_dynamic {self.bit.mu_dynamic} must not exceed mu_static")
+        if self.sensor.radial_offset_m > 0.5 * self.bha.collar_id_in * 0.0254 + 0.03:
+            raise InputError(
+                f"{source}: sensor.radial_offset_m {self.sensor.radial_offset_m} is outside the tool"
+            )
+        from rssbench.sim.noise import NoiseParams
+
+        NoiseParams.from_dict(self.noise, source=f"{source}: noise")
+        return self
+
+
+def _from_mapping(cls: type, data: dict[str, Any], path: str, source: str) -> Any:
+    hints = get_type_hints(cls)
+    known = {f.name: f for f in fields(cls)}
+    values: dict[str, Any] = {}
+    for key, value in data.items():
+        where = f"{path}{key}"
+        if key not in known:
+            raise InputError(f"{source}: unknown key {where!r}, expected one of {sorted(known)}")
+        f = known[key]
+        hint = hints[key]
+        if is_dataclass(hint):
+            if not isinstance(value, dict):
+                raise InputError(f"{source}: {where} = {value!r}, expected a table")
+            values[key] = _from_mapping(hint, value, f"{where}.", source)
+            continue
+        if key == "noise":
+            if not isinstance(value, dict):
+                raise InputError(f"{source}: {where} = {value!r}, expected a table")
+            values[key] = dict(value)
+            continue
+        values[key] = _check_value(hint, f, value, where, source)
+    return cls(**values)
+
+
+def _check_value(hint: Any, f: dataclasses.Field, value: Any, where: str, source: str) -> Any:
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise InputError(f"{source}: {where} = {value!r}, expected true or false")
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            raise InputError(f"{source}: {where} = {value!r}, expected a string")
+        options = f.metadata.get("choices")
+        if options and value not in options:
+            raise InputError(f"{source}: {where} = {value!r}, expected one of {list(options)}")
+        return value
+    if hint in (int, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise InputError(f"{source}: {where} = {value!r}, expected a number")
+        if hint is int and not isinstance(value, int):
+            raise InputError(f"{source}: {where} = {value!r}, expected a whole number")
+        lo, hi = f.metadata.get("range", (float("-inf"), float("inf")))
+        if not (lo <= value <= hi):
+            raise InputError(f"{source}: {where} = {value!r} is out of range, allowed {lo:g} to {hi:g}")
+        return hint(value)
+    raise AssertionError(f"unhandled field type {hint} at {where}")
+
+
+def scenario_from_dict(data: dict[str, Any], source: str = "scenario") -> Scenario:
+    return _from_mapping(Scenario, data, "", source).check(source)
+
+
+def builtin_names() -> list[str]:
+    folder = resources.files("rssbench.models") / "scenarios"
+    return sorted(p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """A built-in scenario by name, or a TOML file by path."""
+    text_path = Path(name_or_path)
+    if text_path.suffix == ".toml" or text_path.exists():
+        if not text_path.is_file():
+            raise InputError(f"{text_path}: no such scenario file")
+        source = str(text_path)
+        raw = text_path.read_bytes()
+    else:
+        names = builtin_names()
+        if str(name_or_path) not in names:
+            raise InputError(
+                f"scenario {str(name_or_path)!r}: not a file and not built in, expected one of {names}"
+            )
+        source = f"built-in scenario {name_or_path}"
+        raw = (resources.files("rssbench.models") / "scenarios" / f"{name_or_path}.toml").read_bytes()
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{source}: not valid TOML: {exc}") from None
+    return scenario_from_dict(data, source)
+
+
+def scenario_to_dict(s: Any) -> dict[str, Any]:
+    return dataclasses.asdict(s)
+
+
+def dump_scenario(s: Scenario, path: str | Path) -> Path:
+    """Write the resolved scenario as TOML (loads back to an equal Scenario)."""
+    path = Path(path)
+    path.write_text(
+        f"# resolved scenario {s.name!r}: every default filled in\n" + tomli_w.dumps(scenario_to_dict(s))
+    )
+    return path
+
+
+def with_overrides(s: Scenario, duration_s: float | None = None, seed: int | None = None) -> Scenario:
+    """The scenario with command-line overrides, validated like the file."""
+    data = scenario_to_dict(s)
+    if duration_s is not None:
+        data["duration_s"] = duration_s
+    if seed is not None:
+        data["seed"] = seed
+    return scenario_from_dict(data, "command line")
+
+
+__all__ = ["Scenario", "dump_scenario", "load_scenario", "replace", "with_overrides"]
