@@ -90,6 +90,40 @@ def _cmd_filter(args: argparse.Namespace) -> int:
     return 0
 
 
+def _scenario(args: argparse.Namespace):
+    from rssbench.sim.scenario import load_scenario, with_overrides
+
+    if args.duration is not None:
+        _finite("--duration", args.duration)
+    return with_overrides(load_scenario(args.scenario), duration_s=args.duration, seed=args.seed)
+
+
+def _cmd_sim(args: argparse.Namespace) -> int:
+    from rssbench.sim.scenario import builtin_names, load_scenario
+
+    if args.list:
+        for name in builtin_names():
+            print(f"{name:<26}  {load_scenario(name).description}")
+        return 0
+    if args.scenario is None or args.out is None:
+        raise InputError("sim: expected SCENARIO and -o DIR (or --list)")
+    from rssbench.simulate import simulate_to_file
+
+    s = _scenario(args)
+    path, _ = simulate_to_file(s, Path(args.out), args.format)
+    print(f"{s.name}: {s.duration_s:g} s simulated -> {path} (+ {Path(args.out) / 'scenario.toml'})")
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from rssbench.simulate import run_demo
+
+    s = _scenario(args)
+    print(run_demo(s, Path(args.out)))
+    print(f"stream, scenario, table and figures written to {args.out}/")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rssbench", description=__doc__.splitlines()[0])
     p.add_argument("--version", action="version", version=f"rssbench {__version__}")
@@ -103,6 +137,24 @@ def build_parser() -> argparse.ArgumentParser:
     )
     pp.add_argument("--seed", type=int, default=0)
     pp.set_defaults(func=_cmd_paper)
+
+    pd = sub.add_parser("demo", help="simulate a scenario in MuJoCo, run every filter: table + figures")
+    pd.add_argument("--scenario", default="paper", help="built-in name or TOML file (default: paper)")
+    pd.add_argument("-o", "--out", default="out/demo", help="output folder (default: out/demo)")
+    pd.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    pd.add_argument("--seed", type=int)
+    pd.set_defaults(func=_cmd_demo)
+
+    ps = sub.add_parser(
+        "sim", help="simulate a scenario in MuJoCo; writes the stream and the resolved scenario"
+    )
+    ps.add_argument("scenario", nargs="?", help="built-in scenario name (see --list) or a TOML file")
+    ps.add_argument("-o", "--out", help="output folder")
+    ps.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    ps.add_argument("--seed", type=int)
+    ps.add_argument("--format", choices=("parquet", "csv"), default="parquet")
+    ps.add_argument("--list", action="store_true", help="list the built-in scenarios")
+    ps.set_defaults(func=_cmd_sim)
 
     pf = sub.add_parser("filter", help="run one filter on a stream file (CSV or Parquet)")
     pf.add_argument("stream", nargs="?", help="stream file (.csv or .parquet)")

@@ -30,6 +30,8 @@ from rssbench.sim.scenario import Scenario
 INCH = 0.0254
 N_WALL = 16
 RIB_POSITIONS_DEG = (0.0, 120.0, 240.0)
+#: an idle pad's valve vents to the annulus: a small net pressure pulls it in (fraction of full force)
+RETRACT_FRACTION = 0.25
 
 
 @dataclass(frozen=True)
@@ -148,7 +150,7 @@ def build_mjcf(s: Scenario, field_ned_nT: np.ndarray) -> str:
              stiffness="{_f(s.ribs.retract_stiffness_Npm)}" solreflimit="0.005 1"/>
       <geom type="box" contype="2" conaffinity="1" friction="{_f(s.bha.wall_friction)}" mass="5"
             rgba="0.95 0.55 0.1 1" solref="0.004 1" solimp="0.9 0.95 0.001"/>
-      <motor ctrlrange="0 1" gear="{_f(s.ribs.force_kN * 1e3)}"/>
+      <motor ctrlrange="-{_f(RETRACT_FRACTION)} 1" gear="{_f(s.ribs.force_kN * 1e3)}"/>
     </default>
     <site type="sphere" size="0.01" rgba="0.1 0.6 1 1"/>
   </default>
@@ -229,3 +231,20 @@ def build_mjcf(s: Scenario, field_ned_nT: np.ndarray) -> str:
   </sensor>
 </mujoco>
 """
+
+
+def write_default_model(folder) -> None:
+    """Regenerate ``models/rss_bha/bha.xml`` from the default scenario (IGRF field at its site)."""
+    from pathlib import Path
+
+    from rssbench.sim.mujoco_sim import site_field
+
+    s = Scenario()
+    xml = build_mjcf(s, site_field(s).field.ned_nT())
+    (Path(folder) / "bha.xml").write_text(xml)
+
+
+if __name__ == "__main__":
+    import sys
+
+    write_default_model(sys.argv[1] if len(sys.argv) > 1 else "models/rss_bha")

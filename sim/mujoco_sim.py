@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from rssbench.errors import InputError
-from rssbench.sim.bha_model import RIB_POSITIONS_DEG, build_mjcf, dimensions, hole_quat
+from rssbench.sim.bha_model import RETRACT_FRACTION, RIB_POSITIONS_DEG, build_mjcf, dimensions, hole_quat
 from rssbench.sim.geomag import Field, igrf_field
 from rssbench.sim.noise import ColoredNoise, NoiseParams, discrete_accelerometer
 from rssbench.sim.scenario import Scenario
@@ -186,7 +186,13 @@ class BhaSimulator:
         if s.drive.mode == "prescribed":
             d.qvel[self._v["spin"]] = self._omega_cmd(0.0)
         elif s.drive.mode == "string":
-            d.qvel[self._v["spin"]] = d.qvel[self._v["td_spin"]] = 2 * np.pi * s.drive.rpm / 60.0
+            w0 = 2 * np.pi * s.drive.rpm / 60.0
+            d.qvel[self._v["spin"]] = d.qvel[self._v["td_spin"]] = w0
+            # The string starts wound up to the bit torque at that speed (no start-up transient).
+            torque = self._t_dynamic + (self._t_static - self._t_dynamic) * np.exp(
+                -w0 / s.bit.stribeck_speed_rps
+            )
+            d.qpos[self._q["td_spin"]] = torque / s.drive.string_stiffness_Nm_per_rad
         d.qpos[q["cu_spin"]] = np.deg2rad(s.sensor.stabilised_toolface_deg)
         # Static lateral sag of everything the carriage carries, toward the low side.
         m = self.model
@@ -195,6 +201,13 @@ class BhaSimulator:
         d.qpos[q["lat_x"]] = mass * g_hole[0] / s.bha.lateral_stiffness_Npm
         d.qpos[q["lat_y"]] = mass * g_hole[1] / s.bha.lateral_stiffness_Npm
         d.qpos[q["axial"]] = mass * g_hole[2] / s.bha.axial_stiffness_Npm
+        # Idle pads hang on their retract springs: the radial gravity component over the spring.
+        theta = float(d.qpos[q["spin"]])
+        for i, beta in enumerate(self._rib_beta):
+            m_rib = m.body_subtreemass[m.body(f"rib{i}").id]
+            g_radial = g_hole[0] * np.cos(theta + beta) + g_hole[1] * np.sin(theta + beta)
+            k = max(s.ribs.retract_stiffness_Npm, 1e-9)
+            d.qpos[q[f"rib{i}"]] = np.clip(m_rib * g_radial / k, 0.0, s.ribs.max_extension_mm * 1e-3)
         mujoco.mj_forward(self.model, d)
         self.t = 0.0
         self.k = 0
@@ -242,10 +255,14 @@ class BhaSimulator:
             out[:, ribs] = np.clip(
                 self.rib_command(self.t, theta0 % (2 * np.pi), omega * 60 / (2 * np.pi)),
                 0.0,
-                s.ribs.max_extension_mm * 1e-3,
+                1.0,
             )
         elif s.ribs.enabled and s.drive.mode != "sliding":
             out[:, ribs] = self.rib_schedule(t, theta)
+        else:
+            out[:, ribs] = 0.0
+        # A pad commanded to zero is vented and pulled in.
+        np.copyto(out[:, ribs], -RETRACT_FRACTION, where=out[:, ribs] <= 0.0)
 
     def rib_schedule(self, t: Array, theta: Array) -> Array:
         """Rib pad forces (K, 3), 0..1 of full force: a rib pushes while within half the window of the push

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import tomllib
-from dataclasses import dataclass, field, fields, is_dataclass, replace
+from dataclasses import dataclass, field, fields, is_dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any, get_type_hints
@@ -70,7 +70,7 @@ class BhaSpec:
     )
     lateral_damping_Nspm: float = num(2.0e4, 0.0, 1.0e7)
     axial_stiffness_Npm: float = num(5.0e7, 1.0e5, 1.0e10, "bit-rock contact stiffness")
-    axial_damping_Nspm: float = num(1.0e5, 0.0, 1.0e8)
+    axial_damping_Nspm: float = num(3.0e5, 0.0, 1.0e8, "bit-rock contact damping (about critical)")
     wall_friction: float = num(0.3, 0.0, 1.5)
 
 
@@ -307,6 +307,3 @@ def with_overrides(s: Scenario, duration_s: float | None = None, seed: int | Non
     if seed is not None:
         data["seed"] = seed
     return scenario_from_dict(data, "command line")
-
-
-__all__ = ["Scenario", "dump_scenario", "load_scenario", "replace", "with_overrides"]

@@ -247,3 +247,75 @@ def test_paper_duration_not_longer_than_settle(tmp_path: Path) -> None:
     result = rssbench(tmp_path, "paper", "--duration", "5", "--settle", "10", "-o", "res")
     assert_user_error(result, "--duration", "5")
     assert not (tmp_path / "res").exists()
+
+
+# -- sim and demo ---------------------------------------------------------------------------------
+
+
+def test_sim_list_and_sim_writes_stream_and_resolved_scenario(tmp_path: Path) -> None:
+    from rssbench.sim.scenario import load_scenario
+    from rssbench.sim.streamio import read_stream
+
+    listing = rssbench(tmp_path, "sim", "--list")
+    assert listing.returncode == 0
+    for name in (
+        "paper",
+        "stick-slip",
+        "sliding",
+        "horizontal-east",
+        "near-vertical",
+        "rotating-150rpm-steering",
+    ):
+        assert name in listing.stdout
+    for fmt in ("parquet", "csv"):
+        out = tmp_path / f"run_{fmt}"
+        result = rssbench(
+            tmp_path,
+            "sim",
+            "rotating-150rpm-steering",
+            "-o",
+            str(out),
+            "--duration",
+            "2",
+            "--seed",
+            "4",
+            "--format",
+            fmt,
+        )
+        assert result.returncode == 0, result.stderr
+        stream = read_stream(out / f"stream.{fmt}")
+        assert len(stream) == 200
+        assert stream.truth is not None
+        for col in ("true_rpm", "true_rib0_ext_mm", "true_wall_force_N"):
+            assert col in stream.truth.extra
+        assert stream.truth.extra["true_rpm"].mean() == pytest.approx(150.0, rel=0.05)
+        resolved = load_scenario(out / "scenario.toml")
+        assert resolved.duration_s == 2.0 and resolved.seed == 4
+    # the file feeds the filter command
+    result = rssbench(
+        tmp_path, "filter", str(tmp_path / "run_csv" / "stream.csv"), "-f", "raw", "-o", "att.csv"
+    )
+    assert result.returncode == 0, result.stderr
+
+
+def test_sim_bad_scenario_is_one_line_error(tmp_path: Path) -> None:
+    (tmp_path / "bad.toml").write_text("[hole]\ninc_deg = 500\n")
+    result = rssbench(tmp_path, "sim", "bad.toml", "-o", "o")
+    assert_user_error(result, "bad.toml", "hole.inc_deg", "500")
+    result = rssbench(tmp_path, "sim", "nonesuch", "-o", "o")
+    assert_user_error(result, "nonesuch")
+
+
+def test_demo_writes_table_figures_and_stream(tmp_path: Path) -> None:
+    result = rssbench(tmp_path, "demo", "--duration", "30", "-o", "demo")
+    assert result.returncode == 0, result.stderr
+    assert "| paper-ukf |" in result.stdout and "| raw |" in result.stdout
+    for name in (
+        "results.md",
+        "stream.parquet",
+        "scenario.toml",
+        "fig4_accelerometer.png",
+        "fig5_attitude.png",
+    ):
+        assert (tmp_path / "demo" / name).stat().st_size > 0
+    assert (tmp_path / "demo" / "fig5_attitude.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -32,7 +32,8 @@ def fig4_accelerometer(
     keep = t <= t[-1]
     keep &= t >= max(0.0, t[-1] - window_s)
     fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
-    g_true = stream.accel_mps2 - stream.truth.extra["accel_error_mps2"] if stream.truth else None
+    err = stream.truth.extra.get("accel_error_mps2") if stream.truth is not None else None
+    g_true = stream.accel_mps2 - err if err is not None else None
     for i, ax in enumerate(axes):
         ax.plot(t[keep], stream.accel_mps2[keep, i], color=color("raw"), lw=0.7, label="raw")
         ax.plot(

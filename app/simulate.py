@@ -1,0 +1,89 @@
+"""``rssbench sim`` and ``rssbench demo``: MuJoCo scenarios to stream files, filters and a table."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from tqdm import tqdm
+
+from rssbench.filter.base import AttitudeStream, FilterConfig
+from rssbench.filter.metrics import attitude_errors
+from rssbench.filter.registry import FILTERS, make_filter
+from rssbench.sim.mujoco_sim import BhaSimulator, concatenate
+from rssbench.sim.scenario import Scenario, dump_scenario
+from rssbench.sim.stream import SensorStream
+from rssbench.sim.streamio import StreamWriter
+from rssbench.viz.figures import fig4_accelerometer, fig5_attitude
+
+
+def simulate_to_file(
+    s: Scenario, out_dir: Path, fmt: str = "parquet", keep: bool = False, quiet: bool = False
+) -> tuple[Path, SensorStream | None]:
+    """Simulate ``s`` into ``out_dir/stream.<fmt>`` chunk by chunk, plus ``out_dir/scenario.toml``.
+
+    Memory stays constant in the duration unless ``keep`` asks for the whole stream back.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    dump_scenario(s, out_dir / "scenario.toml")
+    sim = BhaSimulator(s)
+    path = out_dir / f"stream.{fmt}"
+    kept: list[SensorStream] = []
+    with (
+        tqdm(
+            total=s.duration_s, unit="sim s", desc=f"simulating {s.name}", disable=quiet, leave=False
+        ) as bar,
+        StreamWriter(path, meta=sim.meta()) as writer,
+    ):
+        for chunk in sim.chunks(progress=bar.update):
+            writer.write(chunk)
+            if keep:
+                kept.append(chunk)
+    return path, (concatenate(kept) if keep else None)
+
+
+def filter_table(stream: SensorStream, settle_s: float, names: list[str] | None = None):
+    """Every filter on the stream; (rows, results) with errors after ``settle_s``."""
+    cfg = FilterConfig.from_stream(stream)
+    rows, results = [], {}
+    for name in names or list(FILTERS):
+        att: AttitudeStream = make_filter(name, cfg).run(stream)
+        results[name] = att
+        rows.append((name, attitude_errors(att, stream.truth, stream.t_s, settle_s, cfg.declination_rad)))
+    return rows, results
+
+
+def markdown(rows, title: str) -> str:
+    head = (
+        f"{title}\n\n| filter | inc RMS | inc max | azi RMS | azi max | tf RMS | tf max |\n"
+        "|---|---:|---:|---:|---:|---:|---:|\n"
+    )
+    body = "\n".join(
+        f"| {name} | {e['inc'].rms_deg:.3f} | {e['inc'].max_deg:.3f} | {e['azi'].rms_deg:.3f} | "
+        f"{e['azi'].max_deg:.3f} | {e['tf'].rms_deg:.3f} | {e['tf'].max_deg:.3f} |"
+        for name, e in rows
+    )
+    return head + body + "\n"
+
+
+def run_demo(s: Scenario, out_dir: Path, quiet: bool = False) -> str:
+    """Simulate in MuJoCo, run every filter, write the stream, table and figures; return the table."""
+    _, stream = simulate_to_file(s, out_dir, "parquet", keep=True, quiet=quiet)
+    settle = min(60.0, s.duration_s / 3.0)
+    rows, results = filter_table(stream, settle)
+    north = "true" if stream.meta.get("declination_deg") is not None else "magnetic"
+    table = markdown(
+        rows,
+        f"Scenario {s.name!r} ({s.sensor.mounting} sensor, {s.duration_s:g} s, seed {s.seed}): errors in "
+        f"degrees after {settle:g} s; azimuth referred to {north} north.",
+    )
+    (out_dir / "results.md").write_text(table)
+    fig4_accelerometer(
+        stream,
+        results["paper-ukf"],
+        out_dir / "fig4_accelerometer.png",
+        f"{s.name}: raw vs filtered accelerometer (MuJoCo)",
+    )
+    fig5_attitude(
+        stream, results, out_dir / "fig5_attitude.png", f"{s.name}: attitude before and after filtering"
+    )
+    return table

@@ -1,0 +1,239 @@
+"""Physics checks of the MuJoCo BHA: each would fail if the model or its driver were wrong."""
+
+import datetime
+from dataclasses import replace
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+from scipy import signal
+from scipy.spatial.transform import Rotation
+
+from rssbench.sim.bha_model import RETRACT_FRACTION, build_mjcf
+from rssbench.sim.geomag import igrf_field
+from rssbench.sim.mujoco_sim import BhaSimulator, site_field
+from rssbench.sim.scenario import (
+    AccelSpec,
+    BitSpec,
+    DriveSpec,
+    GyroSpec,
+    HoleSpec,
+    MagSpec,
+    RibSpec,
+    Scenario,
+    SensorSpec,
+    builtin_names,
+    load_scenario,
+    with_overrides,
+)
+
+MODELS = Path(__file__).resolve().parents[1] / "models"
+
+
+def ideal_sensors(**kw) -> SensorSpec:
+    """No sensor errors at all (the quartz dynamics stay on: unit DC gain)."""
+    return SensorSpec(
+        accel=AccelSpec(0, 0, 0, 0, 1e4, 0, True, False),
+        mag=MagSpec(0, 0, 0, 0, 1e6, 0),
+        gyro=GyroSpec(0, 0, 0, 0, 1e3, 0),
+        **kw,
+    )
+
+
+def quiet_bit() -> BitSpec:
+    return BitSpec(wob_kN=0.0, mesh_axial=0.0, mesh_lateral=0.0)
+
+
+def test_scene_file_compiles_and_steps_without_warnings():
+    m = mujoco.MjModel.from_xml_path(str(MODELS / "rss_bha" / "scene.xml"))
+    d = mujoco.MjData(m)
+    mujoco.mj_step(m, d, nstep=2000)
+    assert all(w.number == 0 for w in d.warning)
+    assert m.nsensor == 12 and m.nu == 10
+
+
+def test_committed_model_is_the_generated_default():
+    s = Scenario()
+    assert (MODELS / "rss_bha" / "bha.xml").read_text() == build_mjcf(s, site_field(s).field.ned_nT())
+
+
+@pytest.mark.parametrize("name", builtin_names())
+def test_every_builtin_scenario_steps_2_s_without_warnings(name):
+    sim = BhaSimulator(with_overrides(load_scenario(name), duration_s=2.0))
+    st = sim.simulate()
+    assert all(w.number == 0 for w in sim.data.warning), name
+    assert np.all(np.isfinite(st.accel_mps2)) and np.all(np.isfinite(st.mag_nT))
+    assert len(st) == round(2.0 * sim.scenario.sensor.sample_rate_hz)
+
+
+@pytest.mark.parametrize(
+    ("inc", "azi", "mounting", "tf"),
+    [
+        (0.0, 0.0, "strapdown", 0.0),
+        (50.0, 200.0, "roll-stabilised", 40.0),
+        (90.0, 90.0, "roll-stabilised", 250.0),
+        (17.0, 300.0, "strapdown", 0.0),
+    ],
+)
+def test_at_rest_sensors_read_gravity_and_the_field(inc, azi, mounting, tf):
+    """No rotation, no vibration, no noise: accel = C_nb^T [0, 0, g], mag = C_nb^T B_ned (scipy)."""
+    s = Scenario(
+        duration_s=2.0,
+        drive=DriveSpec(mode="sliding"),
+        ribs=RibSpec(enabled=False),
+        bit=quiet_bit(),
+        hole=HoleSpec(inc_deg=inc, azi_deg=azi),
+        sensor=ideal_sensors(mounting=mounting, stabilised_toolface_deg=tf),
+    )
+    sim = BhaSimulator(s)
+    st = sim.simulate()
+    r = Rotation.from_quat(st.truth.q_nb, scalar_first=True)
+    expected_r = Rotation.from_euler("ZYZ", np.deg2rad([azi, inc, tf]))
+    np.testing.assert_allclose(np.abs((r[-1].inv() * expected_r).magnitude()), 0.0, atol=1e-6)
+    settled = st.t_s > 1.5
+    g = r.inv().apply([0.0, 0.0, s.site.g_mps2])
+    b = r.inv().apply(sim.field_ned_nT)
+    np.testing.assert_allclose(st.accel_mps2[settled], g[settled], atol=1e-6)
+    np.testing.assert_allclose(st.mag_nT[settled], b[settled], atol=1e-6 * np.linalg.norm(sim.field_ned_nT))
+
+
+@pytest.fixture(scope="module")
+def steering_150():
+    s = with_overrides(load_scenario("rotating-150rpm-steering"), duration_s=40.0)
+    s = replace(s, drive=replace(s.drive, rpm_swing=0.0))
+    return BhaSimulator(s).simulate()
+
+
+def test_prescribed_mode_holds_the_commanded_rpm(steering_150):
+    assert steering_150.truth.extra["true_rpm"].mean() == pytest.approx(150.0, rel=0.005)
+
+
+def test_axial_acceleration_peaks_at_three_times_the_rotary_frequency(steering_150):
+    st = steering_150
+    f, pxx = signal.welch(st.accel_mps2[:, 2] - st.accel_mps2[:, 2].mean(), fs=100.0, nperseg=1024)
+    assert f[np.argmax(pxx)] == pytest.approx(3 * 150.0 / 60.0, abs=0.15)
+
+
+def test_ribs_are_phase_locked_to_the_target_toolface(steering_150):
+    """Each rib is out around the push direction: target toolface + 180 deg (push-the-bit)."""
+    st = steering_150
+    push = np.deg2rad(0.0 + 180.0)
+    lags = []
+    for i, beta in enumerate(np.deg2rad([0.0, 120.0, 240.0])):
+        ext = st.truth.extra[f"true_rib{i}_ext_mm"]
+        out = ext > 0.5 * ext.max()
+        assert 0.05 < out.mean() < 0.5
+        rib_tf = st.truth.tf_rad[out] + beta
+        mean_dir = np.angle(np.mean(np.exp(1j * rib_tf)))
+        lag = np.rad2deg(np.angle(np.exp(1j * (mean_dir - push))))
+        assert abs(lag) < 45.0, (i, lag)  # the pads lag their command by their hydraulic speed
+        lags.append(lag)
+        spread = abs(np.mean(np.exp(1j * rib_tf)))
+        assert spread > 0.7  # concentrated, not spread round the turn
+    assert np.ptp(lags) < 5.0  # all three locked to the same direction
+    assert st.truth.extra["true_wall_force_N"].max() > 1e3  # the pads really push on the wall
+
+
+def test_stick_slip_emerges():
+    """Criterion: in the last 60 s the collar stops (rpm < 5% of the top drive's) at least three
+    times, spends >= 10% of the time stuck, and overshoots to >= 1.5x the top-drive rpm; stick
+    phases recur with a period between 2 and 15 s."""
+    s = with_overrides(load_scenario("stick-slip"), duration_s=90.0)
+    st = BhaSimulator(s).simulate()
+    rpm = st.truth.extra["true_rpm"][st.t_s > 30.0]
+    td = s.drive.rpm
+    stuck = rpm < 0.05 * td
+    starts = np.flatnonzero(np.diff(stuck.astype(int)) == 1)
+    assert len(starts) >= 3
+    assert stuck.mean() >= 0.1
+    assert rpm.max() >= 1.5 * td
+    period = np.median(np.diff(starts)) / s.sensor.sample_rate_hz
+    assert 2.0 < period < 15.0
+    # and the same string at low weight on bit never sticks, and fluctuates far less
+    smooth = replace(s, bit=replace(s.bit, wob_kN=20.0), duration_s=90.0)
+    st2 = BhaSimulator(smooth).simulate()
+    rpm2 = st2.truth.extra["true_rpm"][st2.t_s > 30.0]
+    assert not np.any(rpm2 < 0.05 * td)
+    assert rpm2.std() < 0.5 * rpm.std()
+
+
+def test_strapdown_radial_acceleration_is_omega_squared_r():
+    r = 0.04
+    s = Scenario(
+        duration_s=12.0,
+        drive=DriveSpec(mode="prescribed", rpm=120.0),
+        ribs=RibSpec(enabled=False),
+        bit=quiet_bit(),
+        hole=HoleSpec(inc_deg=20.0),
+        sensor=ideal_sensors(mounting="strapdown", radial_offset_m=r),
+    )
+    st = BhaSimulator(s).simulate()
+    keep = st.t_s > 2.0  # whole turns: 120 r/min is 2 turns/s, 10 s kept
+    omega = st.truth.extra["true_rpm"][keep] * 2 * np.pi / 60
+    # gravity convention: G = R^T (g - a), and the centripetal a points at the axis (-x)
+    assert st.accel_mps2[keep, 0].mean() == pytest.approx(np.mean(omega**2) * r, rel=0.01)
+    assert abs(st.accel_mps2[keep, 1].mean()) < 0.02 * np.mean(omega**2) * r
+
+
+def test_gyro_reads_the_spin_plus_the_earth_rate():
+    s = Scenario(
+        duration_s=4.0,
+        drive=DriveSpec(mode="prescribed", rpm=60.0),
+        ribs=RibSpec(enabled=False),
+        bit=quiet_bit(),
+        sensor=ideal_sensors(mounting="strapdown"),
+    )
+    st = BhaSimulator(s).simulate()
+    keep = st.t_s > 1.0
+    w_earth = np.deg2rad(s.site.earth_rate_deg_per_h) / 3600
+    lat = np.deg2rad(s.site.latitude_deg)
+    r = Rotation.from_quat(st.truth.q_nb[keep], scalar_first=True)
+    earth_b = r.inv().apply([w_earth * np.cos(lat), 0.0, -w_earth * np.sin(lat)])
+    spin = st.truth.extra["true_rpm"][keep] * 2 * np.pi / 60
+    np.testing.assert_allclose(st.gyro_rps[keep, 2], spin + earth_b[:, 2], atol=1e-5)
+    np.testing.assert_allclose(st.gyro_rps[keep, :2], earth_b[:, :2], atol=2e-5)
+
+
+def test_rib_callback_replaces_the_schedule():
+    """What the HIL emulator uses: rib 1 full on, the others off, whatever the toolface."""
+    s = Scenario(duration_s=3.0, drive=DriveSpec(rpm=60.0), hole=HoleSpec(inc_deg=30.0))
+    calls = []
+
+    def command(t, tf, rpm):
+        calls.append((t, tf, rpm))
+        return np.array([0.0, 1.0, 0.0])
+
+    st = BhaSimulator(s, rib_command=command).simulate()
+    assert len(calls) == len(st)
+    assert calls[-1][2] == pytest.approx(60.0, rel=0.01)
+    late = st.t_s > 1.0
+    assert st.truth.extra["true_rib0_ext_mm"][late].max() < 2.0
+    assert st.truth.extra["true_rib1_ext_mm"][late].max() > 15.0
+    np.testing.assert_array_equal(st.truth.extra["rib1_cmd"], 1.0)
+    np.testing.assert_array_equal(st.truth.extra["rib0_cmd"], -RETRACT_FRACTION)  # vented
+
+
+def test_chunking_and_seeds():
+    s = with_overrides(load_scenario("rotating-150rpm-steering"), duration_s=3.0)
+    one = BhaSimulator(s).simulate()
+    sim = BhaSimulator(s)
+    parts = list(sim.chunks(chunk_s=0.7))
+    assert len(parts) == 5
+    np.testing.assert_array_equal(np.concatenate([p.accel_mps2 for p in parts]), one.accel_mps2)
+    np.testing.assert_array_equal(np.concatenate([p.t_s for p in parts]), one.t_s)
+    sim.reset()
+    np.testing.assert_array_equal(sim.simulate().mag_nT, one.mag_nT)
+    other = BhaSimulator(with_overrides(s, seed=1)).simulate()
+    assert not np.allclose(other.accel_mps2, one.accel_mps2)
+
+
+def test_stream_meta_carries_the_site():
+    s = with_overrides(load_scenario("paper"), duration_s=0.3)
+    st = BhaSimulator(s).simulate()
+    assert st.meta["g_mps2"] == 9.78
+    igrf = igrf_field(36.0, 118.5, datetime.date(2014, 10, 1), altitude_m=-2000.0)
+    assert st.meta["declination_deg"] == pytest.approx(igrf.declination_deg, abs=1e-9)
+    assert st.meta["total_field_nT"] == pytest.approx(igrf.total_nT, rel=1e-12)
+    assert st.meta["dt_s"] == pytest.approx(0.03)
+    assert st.meta["mounting"] == "roll-stabilised"
