@@ -110,7 +110,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     from rssbench.simulate import simulate_to_file
 
     s = _scenario(args)
-    path, _ = simulate_to_file(s, Path(args.out), args.format)
+    path = simulate_to_file(s, Path(args.out), args.format).path
     print(f"{s.name}: {s.duration_s:g} s simulated -> {path} (+ {Path(args.out) / 'scenario.toml'})")
     return 0
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 from tqdm import tqdm
@@ -14,11 +15,19 @@ from rssbench.sim.scenario import Scenario, dump_scenario
 from rssbench.sim.stream import SensorStream
 from rssbench.sim.streamio import StreamWriter
 from rssbench.viz.figures import fig4_accelerometer, fig5_attitude
+from rssbench.viz.render import render_bha
+
+
+@dataclass(frozen=True)
+class SimRun:
+    path: Path
+    stream: SensorStream | None  #: the whole stream, when asked to keep it
+    simulator: BhaSimulator  #: in its final state
 
 
 def simulate_to_file(
     s: Scenario, out_dir: Path, fmt: str = "parquet", keep: bool = False, quiet: bool = False
-) -> tuple[Path, SensorStream | None]:
+) -> SimRun:
     """Simulate ``s`` into ``out_dir/stream.<fmt>`` chunk by chunk, plus ``out_dir/scenario.toml``.
 
     Memory stays constant in the duration unless ``keep`` asks for the whole stream back.
@@ -38,7 +47,7 @@ def simulate_to_file(
             writer.write(chunk)
             if keep:
                 kept.append(chunk)
-    return path, (concatenate(kept) if keep else None)
+    return SimRun(path, concatenate(kept) if keep else None, sim)
 
 
 def filter_table(stream: SensorStream, settle_s: float, names: list[str] | None = None):
@@ -67,7 +76,8 @@ def markdown(rows, title: str) -> str:
 
 def run_demo(s: Scenario, out_dir: Path, quiet: bool = False) -> str:
     """Simulate in MuJoCo, run every filter, write the stream, table and figures; return the table."""
-    _, stream = simulate_to_file(s, out_dir, "parquet", keep=True, quiet=quiet)
+    run = simulate_to_file(s, out_dir, "parquet", keep=True, quiet=quiet)
+    stream = run.stream
     settle = min(60.0, s.duration_s / 3.0)
     rows, results = filter_table(stream, settle)
     north = "true" if stream.meta.get("declination_deg") is not None else "magnetic"
@@ -86,4 +96,5 @@ def run_demo(s: Scenario, out_dir: Path, quiet: bool = False) -> str:
     fig5_attitude(
         stream, results, out_dir / "fig5_attitude.png", f"{s.name}: attitude before and after filtering"
     )
+    render_bha(run.simulator, out_dir / "bha.png")  # skipped where no offscreen GL exists
     return table

@@ -110,6 +110,7 @@ class PaperUKF(AttitudeFilter):
         """``F = I + dt A(w_b) / 2`` (eqs. 10-11), written into the preallocated ``self._F``."""
         np.multiply(omega_matrix(w_b), 0.5 * dt, out=self._F)
         self._F.flat[::5] += 1.0
+
     def _fx(self, sigmas: np.ndarray, dt: float) -> np.ndarray:
         return sigmas @ self._F.T
 

@@ -118,7 +118,7 @@ def build_mjcf(s: Scenario, field_ned_nT: np.ndarray) -> str:
             f"""        <body name="rib{i}" pos="{_v([r0 * c, r0 * sn, d.rib_z_m])}" quat="{_v(q)}">
           <joint name="rib{i}" class="rib"/>
           <geom name="rib{i}" class="rib" size="{_v([0.5 * rib_thick, 0.5 * rib_width, 0.5 * rib_len])}"/>
-          <site name="rib{i}_touch" type="box" size="{_v([0.5 * rib_thick + 0.005, 0.5 * rib_width + 0.002, 0.5 * rib_len + 0.002])}"/>
+          <site name="rib{i}_touch" type="box" rgba="0 0 0 0" size="{_v([0.5 * rib_thick + 0.005, 0.5 * rib_width + 0.002, 0.5 * rib_len + 0.002])}"/>
         </body>"""
         )
     r_s = s.sensor.radial_offset_m

@@ -64,17 +64,17 @@
         <body name="rib0" pos="0.075725 0 1.6" quat="1 0 0 0">
           <joint name="rib0" class="rib"/>
           <geom name="rib0" class="rib" size="0.01 0.025 0.125"/>
-          <site name="rib0_touch" type="box" size="0.015 0.027 0.127"/>
+          <site name="rib0_touch" type="box" rgba="0 0 0 0" size="0.015 0.027 0.127"/>
         </body>
         <body name="rib1" pos="-0.0378625 0.0655797737 1.6" quat="0.5 0 0 0.866025404">
           <joint name="rib1" class="rib"/>
           <geom name="rib1" class="rib" size="0.01 0.025 0.125"/>
-          <site name="rib1_touch" type="box" size="0.015 0.027 0.127"/>
+          <site name="rib1_touch" type="box" rgba="0 0 0 0" size="0.015 0.027 0.127"/>
         </body>
         <body name="rib2" pos="-0.0378625 -0.0655797737 1.6" quat="-0.5 0 0 0.866025404">
           <joint name="rib2" class="rib"/>
           <geom name="rib2" class="rib" size="0.01 0.025 0.125"/>
-          <site name="rib2_touch" type="box" size="0.015 0.027 0.127"/>
+          <site name="rib2_touch" type="box" rgba="0 0 0 0" size="0.015 0.027 0.127"/>
         </body>
         </body>
         <body name="control_unit" pos="0 0 0.5">
