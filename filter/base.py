@@ -57,6 +57,9 @@ class FilterConfig:
             cfg = replace(cfg, latitude_rad=float(np.deg2rad(meta["latitude_deg"])))
         if meta.get("declination_deg") is not None:
             cfg = replace(cfg, declination_rad=float(np.deg2rad(meta["declination_deg"])))
+        if "paper_noise_model" in meta:
+            # The stream says whether the paper's noise model is in it (simulated data).
+            cfg = replace(cfg, options={**cfg.options, "use_noise_model": bool(meta["paper_noise_model"])})
         overrides = {k: v for k, v in overrides.items() if v is not None}
         cfg = replace(cfg, **overrides)
         if not cfg.dt_s > 0.0:

@@ -74,6 +74,10 @@ class PaperUKFParams:
         return replace(cls(), **options)
 
 
+#: white accelerometer noise assumed when the noise model is off (the colored noise's RMS scale)
+NO_NOISE_MODEL_R_STD = 1.2
+
+
 class PaperUKF(AttitudeFilter):
     """The paper's quaternion UKF on the accelerometer, with its colored-noise model."""
 
@@ -88,6 +92,9 @@ class PaperUKF(AttitudeFilter):
     ) -> None:
         super().__init__(config)
         self.params = params or PaperUKFParams.from_options(config.options)
+        if params is None and not self.params.use_noise_model and "r_std_mps2" not in config.options:
+            # Without its noise model the colored noise is all measurement noise.
+            self.params = replace(self.params, r_std_mps2=NO_NOISE_MODEL_R_STD)
         self.noise_params = noise or NoiseParams()
         p = self.params
         self.points = MerweScaledSigmaPoints(4, p.alpha, p.beta, p.kappa)

@@ -381,6 +381,9 @@ class BhaSimulator:
             "dip_deg": f.dip_deg,
             "total_field_nT": f.total_nT,
             "field_source": self.field.source,
+            # whether the paper's colored-noise model is in the accelerometer (filters that model
+            # it, like paper-ukf, switch their copy of it on or off accordingly)
+            "paper_noise_model": bool(s.sensor.accel.colored_noise),
         }
 
     def simulate(self, duration_s: float | None = None) -> SensorStream:

@@ -120,5 +120,6 @@ def simulate(exp: PaperExperiment) -> SensorStream:
         **exp.site.as_meta(),
         "experiment": {k: v for k, v in asdict(exp).items() if k not in ("site", "noise")},
         "noise": exp.noise.as_dict(),
+        "paper_noise_model": bool(exp.colored_noise),
     }
     return SensorStream(t_s=t, accel_mps2=accel, mag_nT=mag, rpm=rpm_meas, truth=truth, meta=meta)
