@@ -185,3 +185,15 @@ def test_earth_rate_is_expressed_in_the_states_magnetic_frame(stabilised):
     expected = Rotation.from_euler("z", -cfg.declination_rad).apply(w_true)
     np.testing.assert_allclose(PaperUKF(cfg)._w_ie_n, expected, rtol=0, atol=1e-20)
     assert PaperUKF(cfg)._w_ie_n[1] != 0.0  # a non-zero declination really moves it
+
+
+def test_the_streams_noise_model_flag_switches_the_filters_copy(stabilised):
+    from rssbench.filter.paper_ukf import NO_NOISE_MODEL_R_STD
+
+    on = PaperUKF(FilterConfig.from_stream(stabilised))
+    assert on.params.use_noise_model
+    off_meta = {**stabilised.meta, "paper_noise_model": False}
+    off = PaperUKF(FilterConfig.from_stream(replace(stabilised, meta=off_meta)))
+    assert not off.params.use_noise_model
+    assert off.params.r_std_mps2 == NO_NOISE_MODEL_R_STD
+    assert on.params.r_std_mps2 != NO_NOISE_MODEL_R_STD
