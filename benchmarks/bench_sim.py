@@ -3,9 +3,11 @@
     python benchmarks/bench_sim.py [--seconds 60] [--memory-hours 1]
 
 For each scenario: the full simulator (controls, MuJoCo, sensor chains, stream assembly) over
-``--seconds`` of simulated time, and, in the same run, bare ``mujoco.mj_step`` on the same
-model and state for the same number of steps (the anchor). The overhead ratio is full / bare
-time. With ``--memory-hours H`` a child process simulates H hours of the default scenario to a
+``--seconds`` of simulated time; the wall time spent inside MuJoCo's rollout for exactly
+those steps (same controls, same contacts: the anchor), so that full / MuJoCo is the
+overhead of everything around MuJoCo; and bare ``mujoco.mj_step`` from the initial state
+with zero controls (no rib pushing, so fewer contacts) for the same number of steps.
+With ``--memory-hours H`` a child process simulates H hours of the default scenario to a
 Parquet file in chunks and reports its peak RSS (memory must not grow with the run length).
 """
 
@@ -25,18 +27,19 @@ from rssbench.sim.mujoco_sim import BhaSimulator
 from rssbench.sim.scenario import Scenario, builtin_names, load_scenario, with_overrides
 
 
-def bench(s: Scenario) -> tuple[float, float]:
+def bench(s: Scenario) -> tuple[float, float, float]:
     sim = BhaSimulator(s)
     t0 = time.perf_counter()
     for _ in sim.chunks():
         pass
     full = time.perf_counter() - t0
+    inside = sim.physics_time_s
     steps = round(s.duration_s * s.sensor.physics_rate_hz)
     sim.reset()
     t0 = time.perf_counter()
     mujoco.mj_step(sim.model, sim.data, nstep=steps)
     bare = time.perf_counter() - t0
-    return full, bare
+    return full, inside, bare
 
 
 def memory_child(hours: float) -> None:
@@ -67,15 +70,18 @@ def main() -> None:
         f"{args.seconds:g} s simulated per scenario, one thread"
     )
     print()
-    print("| scenario | physics Hz | real-time factor | bare mj_step RTF (anchor) | overhead (full / bare) |")
-    print("|---|---:|---:|---:|---:|")
+    print(
+        "| scenario | physics Hz | real-time factor | MuJoCo's share of it (RTF) | overhead (full / MuJoCo) "
+        "| bare mj_step from rest (RTF) |"
+    )
+    print("|---|---:|---:|---:|---:|---:|")
     for name in ["default (Scenario())", *builtin_names()]:
         s = Scenario() if name.startswith("default") else load_scenario(name)
         s = with_overrides(s, duration_s=args.seconds)
-        full, bare = bench(s)
+        full, inside, bare = bench(s)
         print(
             f"| {name} | {s.sensor.physics_rate_hz:g} | {s.duration_s / full:.0f} | "
-            f"{s.duration_s / bare:.0f} | {full / bare:.2f} |"
+            f"{s.duration_s / inside:.0f} | {full / inside:.2f} | {s.duration_s / bare:.0f} |"
         )
     if args.memory_hours:
         print()

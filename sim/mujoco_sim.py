@@ -16,11 +16,13 @@ relative to the (non-rotating) NED world; the earth rate ``C_bn w_ie`` is added.
 from __future__ import annotations
 
 import datetime
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from mujoco import rollout
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
@@ -33,6 +35,9 @@ from rssbench.sim.sensors import AxisErrors, SensorChain
 from rssbench.sim.stream import SensorStream, Truth
 
 Array = NDArray[np.float64]
+
+#: controls (rib schedule or callback, bit torque, drive) are refreshed at this interval
+CONTROL_BLOCK_S = 0.05
 
 #: a rib command callback: (time s, collar toolface rad, collar rpm) -> 3 pad forces, 0..1 of full
 RibCommand = Callable[[float, float, float], Array]
@@ -70,7 +75,7 @@ class BhaSimulator:
     ----------
     s : the scenario.
     rib_command : optional callback replacing the rib schedule (what the HIL emulator uses to apply
-        rib commands received from a bus); called once per output sample.
+        rib commands received from a bus); called once per control block (``CONTROL_BLOCK_S``).
     """
 
     def __init__(self, s: Scenario, rib_command: RibCommand | None = None) -> None:
@@ -115,6 +120,17 @@ class BhaSimulator:
         self._w_ie_hole = self._q_hole.inv().apply([w_ie * np.cos(lat), 0.0, -w_ie * np.sin(lat)])
         self._rib_beta = np.deg2rad(RIB_POSITIONS_DEG)
         self._configure_drive()
+        # Controls are computed once per block of samples (the rotation phase extrapolated within
+        # it), then MuJoCo runs the block's physics steps without returning to Python.
+        self.block = max(1, round(CONTROL_BLOCK_S / self.sample_dt))
+        self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        nstate = mujoco.mj_stateSize(m, self._spec)
+        self._state0 = np.empty(nstate)
+        self._state_out = np.empty((1, self.block * self.decimation, nstate))
+        self._ctrl = np.empty((1, self.block * self.decimation, m.nu))
+        self._qpos_slice = slice(1, 1 + m.nq)  # FULLPHYSICS: time, qpos, qvel, act, ...
+        self._qvel_slice = slice(1 + m.nq, 1 + m.nq + m.nv)
+        self._rollout = rollout.Rollout(nthread=0)
         self.reset()
 
     # -- set-up ---------------------------------------------------------------------------------
@@ -210,7 +226,7 @@ class BhaSimulator:
             d.qpos[q[f"rib{i}"]] = np.clip(m_rib * g_radial / k, 0.0, s.ribs.max_extension_mm * 1e-3)
         mujoco.mj_forward(self.model, d)
         self.t = 0.0
-        self.k = 0
+        self.physics_time_s = 0.0  #: wall time spent inside MuJoCo (benchmarks: overhead ratio)
 
     def _omega_cmd(self, t: float | Array) -> float | Array:
         dr = self.scenario.drive
@@ -225,7 +241,7 @@ class BhaSimulator:
 
     # -- controls -------------------------------------------------------------------------------
     def _controls(self, out: Array) -> None:
-        """Controls for each physics step of the next interval, written into ``out`` (K, nu)."""
+        """Controls for each physics step of the next block, written into ``out`` (steps, nu)."""
         s, d, a = self.scenario, self.data, self._act
         k_steps = out.shape[0]
         t = self.t + self.dt * np.arange(k_steps)
@@ -284,40 +300,64 @@ class BhaSimulator:
         chunk_s: float = 10.0,
         progress: Callable[[float], None] | None = None,
     ) -> Iterator[SensorStream]:
-        """Simulate ``duration_s`` (default: the scenario's) and yield it in chunks of ``chunk_s``."""
-        s, m, d = self.scenario, self.model, self.data
+        """Simulate ``duration_s`` (default: the scenario's) and yield it in chunks of ``chunk_s``
+        (rounded to whole control blocks, so that the chunking never changes the numbers)."""
+        s, m = self.scenario, self.model
         total = round((s.duration_s if duration_s is None else duration_s) / self.sample_dt)
-        per_chunk = max(1, round(chunk_s / self.sample_dt))
-        K = self.decimation
-        nu = m.nu
-        ctrl = np.empty((K, nu))
+        B, K = self.block, self.decimation
+        per_chunk = max(1, round(chunk_s / (self.sample_dt * B))) * B
         done = 0
         while done < total:
             n = min(per_chunk, total - done)
             sens = np.empty((n * K, m.nsensordata))
             qpos = np.empty((n, m.nq))
             qvel = np.empty((n, m.nv))
-            ribs_cmd = np.empty((n, 3))
-            wob = np.empty(n)
-            step = 0
-            for i in range(n):
-                self._controls(ctrl)
-                ribs_cmd[i] = ctrl[-1, self._act["rib0"] : self._act["rib2"] + 1]
-                wob[i] = ctrl[-1, self._act["bit_axial"]]
-                for j in range(K):
-                    d.ctrl[:] = ctrl[j]
-                    mujoco.mj_step(m, d)
-                    sens[step] = d.sensordata
-                    step += 1
-                self.t += self.sample_dt
-                qpos[i] = d.qpos
-                qvel[i] = d.qvel
-            if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
-                raise RuntimeError(f"MuJoCo became unstable (bad qacc) near t = {self.t:.2f} s")
+            ctrl_at_samples = np.empty((n, m.nu))
+            for b0 in range(0, n, B):
+                nb = min(B, n - b0)
+                steps = nb * K
+                self._step_block(steps, sens[b0 * K : b0 * K + steps])
+                st = self._state_out[0, K - 1 : steps : K]
+                qpos[b0 : b0 + nb] = st[:, self._qpos_slice]
+                qvel[b0 : b0 + nb] = st[:, self._qvel_slice]
+                ctrl_at_samples[b0 : b0 + nb] = self._ctrl[0, K - 1 : steps : K]
             done += n
-            yield self._assemble(sens, qpos, qvel, ribs_cmd, wob, done - n)
+            a = self._act
+            yield self._assemble(
+                sens,
+                qpos,
+                qvel,
+                ctrl_at_samples[:, a["rib0"] : a["rib2"] + 1],
+                ctrl_at_samples[:, a["bit_axial"]],
+                done - n,
+            )
             if progress is not None:
                 progress(n * self.sample_dt)
+
+    def _step_block(self, steps: int, sens_out: Array) -> None:
+        """One control block: controls for each step from the current state, then MuJoCo's
+        rollout (a C loop over ``mj_step``) from the current full state, warm start included."""
+        m, d = self.model, self.data
+        ctrl = self._ctrl[:, :steps]
+        self._controls(ctrl[0])
+        mujoco.mj_getState(m, d, self._state0, self._spec)
+        t0 = time.perf_counter()
+        self._rollout.rollout(
+            [m],
+            [d],
+            self._state0[None],
+            ctrl,
+            initial_warmstart=d.qacc_warmstart[None].copy(),
+            state=self._state_out[:, :steps],
+            sensordata=sens_out[None],
+        )
+        self.physics_time_s += time.perf_counter() - t0
+        final = self._state_out[0, steps - 1]
+        if not np.all(np.isfinite(final)):
+            raise RuntimeError(f"MuJoCo became unstable near t = {self.t:.2f} s")
+        mujoco.mj_setState(m, d, final, self._spec)
+        d.qacc_warmstart[:] = d.qacc  # the last accelerations rollout left in d: next block's warm start
+        self.t += steps * self.dt
 
     def _assemble(self, sens, qpos, qvel, ribs_cmd, wob, first: int) -> SensorStream:
         s, q = self.scenario, self._q

@@ -204,8 +204,10 @@ def test_rib_callback_replaces_the_schedule():
         calls.append((t, tf, rpm))
         return np.array([0.0, 1.0, 0.0])
 
-    st = BhaSimulator(s, rib_command=command).simulate()
-    assert len(calls) == len(st)
+    sim = BhaSimulator(s, rib_command=command)
+    st = sim.simulate()
+    assert len(calls) == -(-len(st) // sim.block)  # once per control block (CONTROL_BLOCK_S)
+    np.testing.assert_allclose(np.diff([c[0] for c in calls]), sim.block * sim.sample_dt)
     assert calls[-1][2] == pytest.approx(60.0, rel=0.01)
     late = st.t_s > 1.0
     assert st.truth.extra["true_rib0_ext_mm"][late].max() < 2.0
