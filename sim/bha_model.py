@@ -180,7 +180,7 @@ def build_mjcf(s: Scenario, field_ned_nT: np.ndarray) -> str:
 {chr(10).join(ribs)}
         </body>
         <body name="control_unit" pos="0 0 {_f(d.sensor_z_m)}">
-          <inertial pos="0 0 0" mass="15" diaginertia="0.05 0.05 0.02"/>
+          <inertial pos="0 0 0" mass="15" diaginertia="0.5 0.5 0.1"/>
           <joint name="cu_spin" type="hinge" axis="0 0 1" damping="0.1"/>
           <geom name="control_unit" type="cylinder" size="{_f(min(0.9 * d.collar_inner_radius_m, 0.03))} 0.3" contype="0"
                 conaffinity="0" rgba="0.2 0.5 0.9 1" density="0"/>
@@ -210,7 +210,7 @@ def build_mjcf(s: Scenario, field_ned_nT: np.ndarray) -> str:
     <motor name="bit_axial" joint="axial" ctrlrange="-1e7 1e7"/>
     <motor name="bit_lat_x" joint="lat_x" ctrlrange="-1e7 1e7"/>
     <motor name="bit_lat_y" joint="lat_y" ctrlrange="-1e7 1e7"/>
-    <position name="cu_servo" joint="cu_spin" kp="200" kv="10"/>
+    <position name="cu_servo" joint="cu_spin" kp="2000" kv="20"/>
     <motor name="rib0" joint="rib0" class="rib"/>
     <motor name="rib1" joint="rib1" class="rib"/>
     <motor name="rib2" joint="rib2" class="rib"/>

@@ -16,6 +16,7 @@ relative to the (non-rotating) NED world; the earth rate ``C_bn w_ie`` is added.
 from __future__ import annotations
 
 import datetime
+import math
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -24,6 +25,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 from numpy.typing import NDArray
+from scipy import signal
 from scipy.spatial.transform import Rotation
 
 from rssbench.errors import InputError
@@ -38,6 +40,9 @@ Array = NDArray[np.float64]
 
 #: controls (rib schedule or callback, bit torque, drive) are refreshed at this interval
 CONTROL_BLOCK_S = 0.05
+
+#: integral gain of the roll-stabilised unit's toolface servo, 1/s
+CU_INTEGRAL_GAIN = 5.0
 
 #: a rib command callback: (time s, collar toolface rad, collar rpm) -> 3 pad forces, 0..1 of full
 RibCommand = Callable[[float, float, float], Array]
@@ -62,6 +67,17 @@ def site_field(s: Scenario) -> SiteField:
     return SiteField(
         f, f"IGRF at {site.latitude_deg:g} N {site.longitude_deg:g} E, {site.date}, {site.depth_m:g} m TVD"
     )
+
+
+def chain_delay_s(chain: SensorChain, dynamics, dt: float, f_hz: float = 1.0) -> float:
+    """Group delay at ``f_hz`` of a sensor chain's filters (dynamics, anti-alias), seconds."""
+    w = [2 * np.pi * f_hz * dt]
+    delay = 0.0
+    if dynamics is not None:
+        delay += float(signal.group_delay(dynamics, w=w)[1][0])
+    if chain.sos is not None:
+        delay += float(signal.group_delay(signal.sos2tf(chain.sos), w=w)[1][0])
+    return delay * dt
 
 
 def _wrap(x: Array) -> Array:
@@ -120,17 +136,18 @@ class BhaSimulator:
         self._w_ie_hole = self._q_hole.inv().apply([w_ie * np.cos(lat), 0.0, -w_ie * np.sin(lat)])
         self._rib_beta = np.deg2rad(RIB_POSITIONS_DEG)
         self._configure_drive()
-        # Controls are computed once per block of samples (the rotation phase extrapolated within
-        # it), then MuJoCo runs the block's physics steps without returning to Python.
-        self.block = max(1, round(CONTROL_BLOCK_S / self.sample_dt))
+        # Controls are computed once per block of physics steps (the rotation phase extrapolated
+        # within it), then MuJoCo runs the block without returning to Python. Chunks are whole
+        # multiples of both the block and the decimation, so chunking never changes a number.
+        self.block_steps = max(1, round(CONTROL_BLOCK_S / self.dt))
+        self._grain_samples = math.lcm(self.block_steps, self.decimation) // self.decimation
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-        nstate = mujoco.mj_stateSize(m, self._spec)
-        self._state0 = np.empty(nstate)
-        self._state_out = np.empty((1, self.block * self.decimation, nstate))
-        self._ctrl = np.empty((1, self.block * self.decimation, m.nu))
+        self._nstate = mujoco.mj_stateSize(m, self._spec)
+        self._state0 = np.empty(self._nstate)
         self._qpos_slice = slice(1, 1 + m.nq)  # FULLPHYSICS: time, qpos, qvel, act, ...
         self._qvel_slice = slice(1 + m.nq, 1 + m.nq + m.nv)
         self._rollout = rollout.Rollout(nthread=0)
+        self._check_sag()
         self.reset()
 
     # -- set-up ---------------------------------------------------------------------------------
@@ -177,6 +194,18 @@ class BhaSimulator:
             ),
         }
 
+    def _check_sag(self) -> None:
+        s, m = self.scenario, self.model
+        mass = m.body_subtreemass[m.body("carriage").id]
+        g_lateral = s.site.g_mps2 * np.sin(np.deg2rad(s.hole.inc_deg))
+        sag = mass * g_lateral / s.bha.lateral_stiffness_Npm
+        if sag > self.dims.clearance_m:
+            raise InputError(
+                f"bha.lateral_stiffness_Npm = {s.bha.lateral_stiffness_Npm:g}: the static sag of "
+                f"{sag * 1e3:.1f} mm exceeds the radial clearance of {self.dims.clearance_m * 1e3:.1f} mm, "
+                f"expected at least {mass * g_lateral / self.dims.clearance_m:.3g} N/m"
+            )
+
     def reset(self) -> None:
         """Back to t = 0 with the same seed: a rerun gives the same stream."""
         s = self.scenario
@@ -192,6 +221,7 @@ class BhaSimulator:
             "mag": SensorChain(self.phys_errors["mag"], self.dt, self.decimation, rng),
             "gyro": SensorChain(self.phys_errors["gyro"], self.dt, self.decimation, rng),
         }
+        self.sensor_delay_s = chain_delay_s(self.chains["accel"], dyn, self.dt)
         self.colored = (
             ColoredNoise(NoiseParams.from_dict(s.noise), self.sample_dt)
             if s.sensor.accel.colored_noise
@@ -226,6 +256,7 @@ class BhaSimulator:
             d.qpos[q[f"rib{i}"]] = np.clip(m_rib * g_radial / k, 0.0, s.ribs.max_extension_mm * 1e-3)
         mujoco.mj_forward(self.model, d)
         self.t = 0.0
+        self._cu_integral = 0.0
         self.physics_time_s = 0.0  #: wall time spent inside MuJoCo (benchmarks: overhead ratio)
 
     def _omega_cmd(self, t: float | Array) -> float | Array:
@@ -265,7 +296,12 @@ class BhaSimulator:
         lateral = s.bit.mesh_lateral * wob * mesh
         out[:, a["bit_lat_x"]] = lateral * np.cos(theta)
         out[:, a["bit_lat_y"]] = lateral * np.sin(theta)
-        out[:, a["cu_servo"]] = np.deg2rad(s.sensor.stabilised_toolface_deg)
+        # Roll-stabilised unit: MuJoCo's P-D servo plus an integral term here (per block), so
+        # that the bearing drag of the spinning collar leaves no steady toolface offset.
+        target = np.deg2rad(s.sensor.stabilised_toolface_deg)
+        error = float(_wrap(np.array(target - d.qpos[self._q["cu_spin"]])))
+        self._cu_integral += CU_INTEGRAL_GAIN * error * k_steps * self.dt
+        out[:, a["cu_servo"]] = target + self._cu_integral
         ribs = slice(a["rib0"], a["rib2"] + 1)
         if self.rib_command is not None:
             out[:, ribs] = np.clip(
@@ -300,70 +336,73 @@ class BhaSimulator:
         chunk_s: float = 10.0,
         progress: Callable[[float], None] | None = None,
     ) -> Iterator[SensorStream]:
-        """Simulate ``duration_s`` (default: the scenario's) and yield it in chunks of ``chunk_s``
-        (rounded to whole control blocks, so that the chunking never changes the numbers)."""
-        s, m = self.scenario, self.model
-        total = round((s.duration_s if duration_s is None else duration_s) / self.sample_dt)
-        B, K = self.block, self.decimation
-        per_chunk = max(1, round(chunk_s / (self.sample_dt * B))) * B
+        """Simulate ``duration_s`` (default: the scenario's, rounded to whole samples) and yield
+        it in chunks of about ``chunk_s`` (whole control blocks: chunking never changes the numbers)."""
+        s, m, K = self.scenario, self.model, self.decimation
+        duration = s.duration_s if duration_s is None else duration_s
+        total = round(duration / self.sample_dt)
+        if total < 1:
+            raise InputError(
+                f"duration_s = {duration!r} is shorter than one sample interval ({self.sample_dt:g} s)"
+            )
+        g = self._grain_samples
+        per_chunk = max(1, round(chunk_s / (self.sample_dt * g))) * g
         done = 0
         while done < total:
             n = min(per_chunk, total - done)
-            sens = np.empty((n * K, m.nsensordata))
-            qpos = np.empty((n, m.nq))
-            qvel = np.empty((n, m.nv))
-            ctrl_at_samples = np.empty((n, m.nu))
-            for b0 in range(0, n, B):
-                nb = min(B, n - b0)
-                steps = nb * K
-                self._step_block(steps, sens[b0 * K : b0 * K + steps])
-                st = self._state_out[0, K - 1 : steps : K]
-                qpos[b0 : b0 + nb] = st[:, self._qpos_slice]
-                qvel[b0 : b0 + nb] = st[:, self._qvel_slice]
-                ctrl_at_samples[b0 : b0 + nb] = self._ctrl[0, K - 1 : steps : K]
-            done += n
+            steps = n * K
+            sens = np.empty((steps, m.nsensordata))
+            states = np.empty((steps + 1, self._nstate))  # row 0: the state before the chunk
+            ctrl = np.empty((steps, m.nu))
+            mujoco.mj_getState(m, self.data, states[0], self._spec)
+            for k0 in range(0, steps, self.block_steps):
+                k1 = min(k0 + self.block_steps, steps)
+                self._step_block(sens[k0:k1], states[k0 + 1 : k1 + 1], ctrl[k0:k1])
+            # A sensor reading of step k describes the state *before* that step: row k of
+            # ``states``. A sample is the reading of the last step of its decimation group.
+            pick = slice(K - 1, steps, K)
+            seen = states[:-1][pick]
             a = self._act
             yield self._assemble(
                 sens,
-                qpos,
-                qvel,
-                ctrl_at_samples[:, a["rib0"] : a["rib2"] + 1],
-                ctrl_at_samples[:, a["bit_axial"]],
-                done - n,
+                seen[:, 0],
+                seen[:, self._qpos_slice],
+                seen[:, self._qvel_slice],
+                ctrl[pick, a["rib0"] : a["rib2"] + 1],
+                ctrl[pick, a["bit_axial"]],
             )
+            done += n
             if progress is not None:
                 progress(n * self.sample_dt)
 
-    def _step_block(self, steps: int, sens_out: Array) -> None:
+    def _step_block(self, sens_out: Array, state_out: Array, ctrl: Array) -> None:
         """One control block: controls for each step from the current state, then MuJoCo's
         rollout (a C loop over ``mj_step``) from the current full state, warm start included."""
         m, d = self.model, self.data
-        ctrl = self._ctrl[:, :steps]
-        self._controls(ctrl[0])
+        self._controls(ctrl)
         mujoco.mj_getState(m, d, self._state0, self._spec)
         t0 = time.perf_counter()
         self._rollout.rollout(
             [m],
             [d],
             self._state0[None],
-            ctrl,
+            ctrl[None],
             initial_warmstart=d.qacc_warmstart[None].copy(),
-            state=self._state_out[:, :steps],
+            state=state_out[None],
             sensordata=sens_out[None],
         )
         self.physics_time_s += time.perf_counter() - t0
-        final = self._state_out[0, steps - 1]
+        final = state_out[-1]
         if not np.all(np.isfinite(final)):
             raise RuntimeError(f"MuJoCo became unstable near t = {self.t:.2f} s")
         mujoco.mj_setState(m, d, final, self._spec)
         d.qacc_warmstart[:] = d.qacc  # the last accelerations rollout left in d: next block's warm start
-        self.t += steps * self.dt
+        self.t += ctrl.shape[0] * self.dt
 
-    def _assemble(self, sens, qpos, qvel, ribs_cmd, wob, first: int) -> SensorStream:
+    def _assemble(self, sens, t, qpos, qvel, ribs_cmd, wob) -> SensorStream:
         s, q = self.scenario, self._q
         n = qpos.shape[0]
         angle_phys = sens[:, 22] if s.sensor.mounting == "strapdown" else sens[:, 23]
-        t = (first + 1 + np.arange(n)) * self.sample_dt
         raw = sens[:, self._sens]
         g_phys = -raw[:, 0:3]  # specific force -> gravity convention
         # Earth rate in the sensor frame: R_z(angle)^T applied to the hole-frame vector.
@@ -424,6 +463,9 @@ class BhaSimulator:
             # whether the paper's colored-noise model is in the accelerometer (filters that model
             # it, like paper-ukf, switch their copy of it on or off accordingly)
             "paper_noise_model": bool(s.sensor.accel.colored_noise),
+            # low-frequency group delay of the accelerometer chain (quartz dynamics + anti-alias):
+            # the sensors report the motion this much late; the truth is at the time stamp
+            "sensor_delay_s": self.sensor_delay_s,
         }
 
     def simulate(self, duration_s: float | None = None) -> SensorStream:

@@ -206,8 +206,9 @@ def test_rib_callback_replaces_the_schedule():
 
     sim = BhaSimulator(s, rib_command=command)
     st = sim.simulate()
-    assert len(calls) == -(-len(st) // sim.block)  # once per control block (CONTROL_BLOCK_S)
-    np.testing.assert_allclose(np.diff([c[0] for c in calls]), sim.block * sim.sample_dt)
+    steps = len(st) * sim.decimation
+    assert len(calls) == -(-steps // sim.block_steps)  # once per control block (CONTROL_BLOCK_S)
+    np.testing.assert_allclose(np.diff([c[0] for c in calls]), sim.block_steps * sim.dt)
     assert calls[-1][2] == pytest.approx(60.0, rel=0.01)
     late = st.t_s > 1.0
     assert st.truth.extra["true_rib0_ext_mm"][late].max() < 2.0
@@ -239,3 +240,52 @@ def test_stream_meta_carries_the_site():
     assert st.meta["total_field_nT"] == pytest.approx(igrf.total_nT, rel=1e-12)
     assert st.meta["dt_s"] == pytest.approx(0.03)
     assert st.meta["mounting"] == "roll-stabilised"
+
+
+def test_sensors_and_truth_share_the_time_stamp_up_to_the_chains_delay():
+    """Gravity toolface from the (error-free) accelerometer lags the truth by exactly the
+    sensor chain's group delay times the rotary speed, no more (no off-by-one-step)."""
+    s = Scenario(
+        duration_s=6.0,
+        drive=DriveSpec(mode="prescribed", rpm=120.0),
+        ribs=RibSpec(enabled=False),
+        bit=quiet_bit(),
+        hole=HoleSpec(inc_deg=30.0),
+        sensor=ideal_sensors(mounting="strapdown"),
+    )
+    sim = BhaSimulator(s)
+    st = sim.simulate()
+    keep = st.t_s > 1.0
+    g = st.accel_mps2[keep]
+    gtf = np.arctan2(g[:, 1], -g[:, 0])
+    lag = np.angle(np.mean(np.exp(1j * (st.truth.tf_rad[keep] - gtf))))
+    omega = 2 * np.pi * 120.0 / 60.0
+    delay = st.meta["sensor_delay_s"]
+    assert 0.005 < delay < 0.02  # 4th-order Butterworth at 40 Hz plus the quartz servo
+    assert lag == pytest.approx(omega * delay, rel=0.05)
+    np.testing.assert_allclose(np.diff(st.t_s), 0.01, rtol=1e-9)
+
+
+def test_roll_stabilised_unit_holds_its_toolface_while_the_collar_turns():
+    s = Scenario(
+        duration_s=8.0,
+        drive=DriveSpec(mode="prescribed", rpm=150.0),
+        hole=HoleSpec(inc_deg=20.0),
+        sensor=ideal_sensors(mounting="roll-stabilised", stabilised_toolface_deg=30.0),
+    )
+    st = BhaSimulator(s).simulate()
+    late = st.t_s > 4.0
+    err = np.rad2deg(np.angle(np.exp(1j * (st.truth.tf_rad[late] - np.deg2rad(30.0)))))
+    assert abs(err.mean()) < 0.2
+    assert np.abs(err).max() < 2.0  # rib pushes shake it a little
+
+
+def test_durations_shorter_than_a_sample_and_impossible_sag_are_input_errors():
+    from rssbench.errors import InputError
+
+    s = with_overrides(load_scenario("paper"), duration_s=0.01)
+    with pytest.raises(InputError, match="shorter than one sample interval"):
+        BhaSimulator(s).simulate()
+    soft = Scenario(hole=HoleSpec(inc_deg=90.0), bha=replace(Scenario().bha, lateral_stiffness_Npm=1e3))
+    with pytest.raises(InputError, match="static sag"):
+        BhaSimulator(soft)

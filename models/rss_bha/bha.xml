@@ -78,7 +78,7 @@
         </body>
         </body>
         <body name="control_unit" pos="0 0 0.5">
-          <inertial pos="0 0 0" mass="15" diaginertia="0.05 0.05 0.02"/>
+          <inertial pos="0 0 0" mass="15" diaginertia="0.5 0.5 0.1"/>
           <joint name="cu_spin" type="hinge" axis="0 0 1" damping="0.1"/>
           <geom name="control_unit" type="cylinder" size="0.03 0.3" contype="0"
                 conaffinity="0" rgba="0.2 0.5 0.9 1" density="0"/>
@@ -108,7 +108,7 @@
     <motor name="bit_axial" joint="axial" ctrlrange="-1e7 1e7"/>
     <motor name="bit_lat_x" joint="lat_x" ctrlrange="-1e7 1e7"/>
     <motor name="bit_lat_y" joint="lat_y" ctrlrange="-1e7 1e7"/>
-    <position name="cu_servo" joint="cu_spin" kp="200" kv="10"/>
+    <position name="cu_servo" joint="cu_spin" kp="2000" kv="20"/>
     <motor name="rib0" joint="rib0" class="rib"/>
     <motor name="rib1" joint="rib1" class="rib"/>
     <motor name="rib2" joint="rib2" class="rib"/>
