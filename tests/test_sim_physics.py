@@ -289,3 +289,24 @@ def test_durations_shorter_than_a_sample_and_impossible_sag_are_input_errors():
     soft = Scenario(hole=HoleSpec(inc_deg=90.0), bha=replace(Scenario().bha, lateral_stiffness_Npm=1e3))
     with pytest.raises(InputError, match="static sag"):
         BhaSimulator(soft)
+
+
+@pytest.mark.parametrize("target", [0.0, 90.0, 225.0])
+def test_the_pads_reaction_pushes_the_bit_toward_the_target_toolface(target):
+    """Push-the-bit: pads push on the wall opposite the target, the reaction moves the bit toward it.
+    Measured from the collar's lateral displacement (hole frame: x high side, y right of it)."""
+    s = with_overrides(load_scenario("rotating-150rpm-steering"), duration_s=12.0)
+    s = replace(
+        s,
+        ribs=replace(s.ribs, target_toolface_deg=target, steering_ratio=1.0),
+        drive=replace(s.drive, rpm_swing=0.0),
+    )
+    st = BhaSimulator(s).simulate()
+    idle = BhaSimulator(replace(s, ribs=replace(s.ribs, enabled=False))).simulate()
+    keep = st.t_s > 2.0
+    dx = st.truth.extra["true_lateral_x_mm"][keep].mean() - idle.truth.extra["true_lateral_x_mm"][keep].mean()
+    dy = st.truth.extra["true_lateral_y_mm"][keep].mean() - idle.truth.extra["true_lateral_y_mm"][keep].mean()
+    assert np.hypot(dx, dy) > 2.0  # millimetres: a real push
+    direction = np.rad2deg(np.arctan2(dy, dx))
+    off = (direction - target + 180.0) % 360.0 - 180.0
+    assert abs(off) < 45.0, off  # lags in the rotation direction (pad speed, wall friction)
