@@ -61,6 +61,8 @@ class PaperUKFParams:
     r_std_mps2: float = 0.5
     p0_std: float = 0.02
     use_noise_model: bool = True
+    #: redraw the sigma points after the prediction (filterpy's way); the paper reuses them
+    redraw: bool = False
     #: initial (inclination, azimuth) in radians, "measured with drilling stopped"; None: from the
     #: tracking transformation of the first valid sample
     initial_inc_azi_rad: tuple[float, float] | None = None
@@ -98,7 +100,7 @@ class PaperUKF(AttitudeFilter):
         self.noise_params = noise or NoiseParams()
         p = self.params
         self.points = MerweScaledSigmaPoints(4, p.alpha, p.beta, p.kappa)
-        self.ukf = UnscentedKalmanFilter(4, 3, self._fx, self._hx, self.points, redraw=False)
+        self.ukf = UnscentedKalmanFilter(4, 3, self._fx, self._hx, self.points, redraw=p.redraw)
         # Earth rate in the state's NED frame, which is referred to magnetic north (the survey
         # equations' north): rotate the true-north vector by -declination about down.
         w_true = earth_rate_ned(config.latitude_rad, config.earth_rate_rps)
@@ -218,3 +220,44 @@ class PaperUKF(AttitudeFilter):
             accel_filt_mps2=g_f[0].copy(),
             quality=int(quality | int(s.quality[0])),
         )
+
+
+class WhiteUKF(PaperUKF):
+    """``white-ukf``: the same quaternion UKF with white measurement noise only (the approach of
+    the paper's ref. [1], Yang et al. 2013): no colored-noise model, R sized to the vibration."""
+
+    name = "white-ukf"
+    summary = "quaternion UKF, white accelerometer noise (the paper's ref. [1])"
+
+    def __init__(
+        self, config: FilterConfig, params: PaperUKFParams | None = None, noise: NoiseParams | None = None
+    ) -> None:
+        if params is None:
+            base = PaperUKFParams.from_options({**config.options, "use_noise_model": False})
+            params = replace(base, r_std_mps2=config.options.get("r_std_mps2", NO_NOISE_MODEL_R_STD))
+        super().__init__(config, params, noise)
+
+
+class FilterpyUKF(PaperUKF):
+    """``filterpy-ukf``: filterpy's ``UnscentedKalmanFilter`` (the peer implementation) running the
+    paper's model, with everything around it (noise model, output, flags) shared with paper-ukf.
+
+    filterpy redraws the sigma points after each prediction, so it equals ``paper-ukf`` with
+    ``redraw=True``, not the paper's reuse of the propagated points.
+    """
+
+    name = "filterpy-ukf"
+    summary = "filterpy's UnscentedKalmanFilter on the paper's model (the peer)"
+
+    def __init__(
+        self, config: FilterConfig, params: PaperUKFParams | None = None, noise: NoiseParams | None = None
+    ) -> None:
+        from filterpy.kalman import MerweScaledSigmaPoints as FpPoints
+        from filterpy.kalman import UnscentedKalmanFilter as FpUKF
+
+        super().__init__(config, params, noise)
+        p = self.params
+        # filterpy calls fx(x, dt) and hx(x) one point at a time; the vectorised model functions
+        # take a single point just as well.
+        self.ukf = FpUKF(4, 3, config.dt_s, self._hx, self._fx, FpPoints(4, p.alpha, p.beta, p.kappa))
+        self.reset()

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 from rssbench.errors import InputError
 from rssbench.filter.base import AttitudeFilter, FilterConfig
-from rssbench.filter.paper_ukf import PaperUKF
+from rssbench.filter.lowpass import LowpassSurvey
+from rssbench.filter.paper_ukf import FilterpyUKF, PaperUKF, WhiteUKF
 from rssbench.filter.raw import RawSurvey
 
-FILTERS: dict[str, type[AttitudeFilter]] = {cls.name: cls for cls in (RawSurvey, PaperUKF)}
+FILTERS: dict[str, type[AttitudeFilter]] = {
+    cls.name: cls for cls in (RawSurvey, LowpassSurvey, WhiteUKF, PaperUKF, FilterpyUKF)
+}
 
 
 def make_filter(name: str, config: FilterConfig) -> AttitudeFilter:
