@@ -57,6 +57,18 @@ class FilterConfig:
             cfg = replace(cfg, latitude_rad=float(np.deg2rad(meta["latitude_deg"])))
         if meta.get("declination_deg") is not None:
             cfg = replace(cfg, declination_rad=float(np.deg2rad(meta["declination_deg"])))
+        # What a stream knows about its own sensors, for the filters that model it.
+        known = {k: meta[k] for k in ("radial_offset_m", "sensor_delay_s", "mag_delay_s") if k in meta}
+        if all(k in meta for k in ("total_field_nT", "dip_deg", "declination_deg")):
+            dip, dec = np.deg2rad(meta["dip_deg"]), np.deg2rad(meta["declination_deg"])
+            f = float(meta["total_field_nT"])
+            known["field_ned_nT"] = [
+                f * np.cos(dip) * np.cos(dec),
+                f * np.cos(dip) * np.sin(dec),
+                f * np.sin(dip),
+            ]
+        if known:
+            cfg = replace(cfg, options={**cfg.options, **known})
         if "paper_noise_model" in meta:
             # The stream says whether the paper's noise model is in it (simulated data).
             cfg = replace(cfg, options={**cfg.options, "use_noise_model": bool(meta["paper_noise_model"])})

@@ -94,7 +94,8 @@ class UnscentedKalmanFilter:
     def update(self, z: Array, R: Array | None = None, **hx_args: object) -> None:
         """Measurement update with ``z`` (``R`` overrides ``self.R`` for this step only)."""
         R = self.R if R is None else R
-        self.sigmas_h[:] = self.hx(self.sigmas_f, **hx_args)
+        # hx may change the measurement's width from one update to the next (a missing sensor).
+        self.sigmas_h = np.asarray(self.hx(self.sigmas_f, **hx_args), dtype=np.float64)
         Wm, Wc = self.points.Wm, self.points.Wc
         self.z_pred, self.S = unscented_transform(self.sigmas_h, Wm, Wc, R, self.z_mean_fn, self.residual_z)
         Pxz = cross_covariance(

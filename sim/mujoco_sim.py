@@ -222,6 +222,7 @@ class BhaSimulator:
             "gyro": SensorChain(self.phys_errors["gyro"], self.dt, self.decimation, rng),
         }
         self.sensor_delay_s = chain_delay_s(self.chains["accel"], dyn, self.dt)
+        self.mag_delay_s = chain_delay_s(self.chains["mag"], None, self.dt)
         self.colored = (
             ColoredNoise(NoiseParams.from_dict(s.noise), self.sample_dt)
             if s.sensor.accel.colored_noise
@@ -454,6 +455,7 @@ class BhaSimulator:
             "sample_rate_hz": s.sensor.sample_rate_hz,
             "physics_rate_hz": s.sensor.physics_rate_hz,
             "mounting": s.sensor.mounting,
+            "radial_offset_m": s.sensor.radial_offset_m,
             "g_mps2": s.site.g_mps2,
             "latitude_deg": s.site.latitude_deg,
             "declination_deg": f.declination_deg,
@@ -466,6 +468,7 @@ class BhaSimulator:
             # low-frequency group delay of the accelerometer chain (quartz dynamics + anti-alias):
             # the sensors report the motion this much late; the truth is at the time stamp
             "sensor_delay_s": self.sensor_delay_s,
+            "mag_delay_s": self.mag_delay_s,
         }
 
     def simulate(self, duration_s: float | None = None) -> SensorStream:

@@ -1,0 +1,302 @@
+"""``rss-ukf``: an error-state quaternion UKF for a rotating, steering, vibrating tool.
+
+Beyond the paper's filter (which rotates its state at the earth rate only):
+
+- attitude on the manifold: nominal ``q_nb`` plus a 3-D attitude error ``dtheta`` (body frame,
+  ``q = q_nom ⊗ exp(dtheta)``), covariance on the error only (USQUE-style: every sigma point
+  is propagated through the exact quaternion kinematics, then expressed relative to the new
+  nominal attitude);
+- propagation with the measured rotation: the gyro minus its estimated bias minus the earth rate
+  in the tool frame, or, without a gyro, the rate of the magnetic toolface about the tool axis;
+- the accelerometer and the magnetometer in one update (inclination-only when there is no
+  magnetometer);
+- colored accelerometer noise as state: a first-order Gauss-Markov disturbance acceleration in the
+  tool frame (rib pushes, wall contact), plus the known centripetal and tangential acceleration
+  of a sensor ``radial_offset_m`` off the axis, plus, where the stream carries the paper's noise
+  model (meta ``paper_noise_model``), that model's deterministic part as in ``paper-ukf``;
+- the sensors' group delay (stream meta ``sensor_delay_s``): the measurement is predicted at the
+  attitude that long ago, ``q ⊗ exp(-w delay)``;
+- an innovation gate: a sample whose Mahalanobis distance exceeds the chi-square 99.9% point is
+  de-weighted in proportion (Huber-like) and flagged ``GATED``.
+
+State ``x = [dtheta (3), gyro bias (3), disturbance acceleration (3)]``. Options (``FilterConfig.options``)
+switch each part off for the ablation table.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+import numpy as np
+
+from rssbench.filter.attitude import (
+    earth_rate_ned,
+    quat_conjugate,
+    quat_multiply,
+    quat_normalize,
+    quat_to_rotvec,
+    quat_to_survey,
+    rotate_to_body,
+    rotvec_to_quat,
+    survey_to_quat,
+    wrap_pi,
+)
+from rssbench.filter.base import AttitudeEstimate, AttitudeFilter, FilterConfig
+from rssbench.filter.sigma_points import MerweScaledSigmaPoints
+from rssbench.filter.survey import magnetic_toolface, survey
+from rssbench.filter.ukf import UnscentedKalmanFilter
+from rssbench.filter.unscented import unscented_transform
+from rssbench.sim.noise import ColoredNoise, NoiseParams
+from rssbench.sim.stream import Quality, SensorFrame
+
+#: chi-square 99.9% points for 3 and 6 degrees of freedom
+GATE_CHI2 = {3: 16.27, 6: 22.46}
+
+
+@dataclass(frozen=True)
+class RssUKFParams:
+    """Tuning (1-sigma values). Defaults sized for a 100 Hz MWD-grade sensor set while drilling."""
+
+    gyro_noise_rps: float = 0.003  #: white gyro noise per sample
+    gyro_bias_walk_rps: float = 2e-5  #: bias random walk per sqrt(s)
+    vib_std_mps2: float = 1.5  #: steady-state std of the disturbance acceleration state
+    vib_tau_s: float = 0.5  #: its correlation time
+    accel_std_mps2: float = 3.0  #: white (broadband) vibration left in the accelerometer
+    mag_std_nT: float = 1000.0  #: noise, interference and timing mismatch (about 1 deg of field direction)
+    p0_attitude_rad: float = 0.3
+    p0_gyro_bias_rps: float = 0.01
+    use_gyro: bool = True  #: False: rotation rate from the magnetic toolface rate (no gyro)
+    use_mag: bool = True
+    use_vibration_state: bool = False  #: off by default: see the ablation in docs/results.md
+    use_centripetal: bool = True
+    use_delay: bool = True
+    use_gate: bool = True
+    alpha: float = 1e-3
+    beta: float = 2.0
+    kappa: float = 0.0
+
+    @classmethod
+    def from_options(cls, options: dict[str, Any]) -> RssUKFParams:
+        known = {f.name for f in fields(cls)}
+        own = {k: v for k, v in options.items() if k in known}
+        return replace(cls(), **own)
+
+
+class RssUKF(AttitudeFilter):
+    """The improved colored-noise filter; see the module docstring."""
+
+    name = "rss-ukf"
+    summary = "error-state quaternion UKF: gyro propagation, accel + mag, vibration state, delay, gating"
+
+    def __init__(self, config: FilterConfig, params: RssUKFParams | None = None) -> None:
+        super().__init__(config)
+        self.params = params or RssUKFParams.from_options(config.options)
+        p = self.params
+        meta = config.options
+        self.radius_m = float(meta.get("radial_offset_m", 0.0)) if p.use_centripetal else 0.0
+        self.delay_s = float(meta.get("sensor_delay_s", 0.0)) if p.use_delay else 0.0
+        self.mag_delay_s = float(meta.get("mag_delay_s", self.delay_s)) if p.use_delay else 0.0
+        self._field_meta = meta.get("field_ned_nT")
+        self.points = MerweScaledSigmaPoints(9, p.alpha, p.beta, p.kappa)
+        self.ukf = UnscentedKalmanFilter(9, 6, self._fx, self._hx, self.points, redraw=True)
+        self._w_ie_n = earth_rate_ned(config.latitude_rad, config.earth_rate_rps)
+        self._g_n = np.array([0.0, 0.0, config.g_mps2])
+        # The paper's colored-noise model, where the stream says its accelerometer carries it:
+        # its deterministic part is predicted from the reported rpm and added to the prediction.
+        self._noise_model = (
+            ColoredNoise(NoiseParams(), config.dt_s)
+            if config.options.get("use_noise_model") is True
+            else None
+        )
+        self._p_k = np.zeros(3)
+        self.reset()
+
+    # -- set-up ---------------------------------------------------------------------------------
+    def reset(self) -> None:
+        p = self.params
+        self.q = np.array([1.0, 0.0, 0.0, 0.0])
+        self.ukf.x = np.zeros(9)
+        self.ukf.P = np.diag(
+            [p.p0_attitude_rad**2] * 3 + [p.p0_gyro_bias_rps**2] * 3 + [p.vib_std_mps2**2] * 3
+        )
+        self._b_n: np.ndarray | None = (
+            None if self._field_meta is None else np.asarray(self._field_meta, float)
+        )
+        self._t_prev: float | None = None
+        self._w_prev = np.zeros(3)
+        self._w = np.zeros(3)
+        self._wdot = np.zeros(3)
+        self._mtf_prev: float | None = None
+        self._initialised = False
+        self._mag_now = False
+        if self._noise_model is not None:
+            self._noise_model.reset()
+        self._p_k = np.zeros(3)
+
+    def _initialise(self, accel: np.ndarray, mag: np.ndarray | None) -> None:
+        c = self.config
+        s = survey(accel, mag, declination_rad=c.declination_rad)
+        azi = float(s.azi_rad) if mag is not None else 0.0
+        self.q = survey_to_quat(azi, float(s.inc_rad), float(s.gtf_rad))
+        if self._b_n is None and mag is not None:
+            # No field model given: the first sample's field, rotated to NED, is the reference.
+            self._b_n = rotate_to_body(quat_conjugate(self.q), mag)
+        self._initialised = True
+
+    # -- model ----------------------------------------------------------------------------------
+    def _rate(self, frame: SensorFrame) -> np.ndarray:
+        """Measured body rate relative to inertial space (gyro), or from the magnetic toolface."""
+        if self.params.use_gyro and frame.gyro_rps is not None and np.all(np.isfinite(frame.gyro_rps)):
+            return np.asarray(frame.gyro_rps, dtype=float)
+        w = np.zeros(3)
+        if frame.mag_nT is not None and np.all(np.isfinite(frame.mag_nT)) and self._t_prev is not None:
+            mtf = float(magnetic_toolface(frame.mag_nT))
+            if self._mtf_prev is not None:
+                w[2] = float(wrap_pi(mtf - self._mtf_prev)) / max(frame.t_s - self._t_prev, 1e-9)
+            self._mtf_prev = mtf
+        elif frame.mag_nT is not None and np.all(np.isfinite(frame.mag_nT)):
+            self._mtf_prev = float(magnetic_toolface(frame.mag_nT))
+        return w + rotate_to_body(self.q, self._w_ie_n)
+
+    def _fx(self, sig: np.ndarray, dt: float) -> np.ndarray:
+        """Propagate every sigma point through the quaternion kinematics; re-express the
+        attitude errors relative to the new nominal attitude (the centre point)."""
+        p = self.params
+        q_i = quat_multiply(self.q, rotvec_to_quat(sig[:, 0:3]))
+        earth_b = rotate_to_body(q_i, self._w_ie_n)
+        w_i = self._w[None, :] - sig[:, 3:6] - earth_b
+        q_new = quat_multiply(q_i, rotvec_to_quat(w_i * dt))
+        q_nom = quat_normalize(q_new[0])
+        out = sig.copy()
+        out[:, 0:3] = quat_to_rotvec(quat_multiply(quat_conjugate(q_nom)[None, :], q_new))
+        if p.use_vibration_state:
+            out[:, 6:9] *= np.exp(-dt / p.vib_tau_s)
+        else:
+            out[:, 6:9] = 0.0
+        self.q = q_nom
+        return out
+
+    def _hx(self, sig: np.ndarray) -> np.ndarray:
+        q_now = quat_multiply(self.q, rotvec_to_quat(sig[:, 0:3]))
+        # Each sensor reports the attitude its chain's delay ago.
+        q_i = quat_multiply(q_now, rotvec_to_quat(-self._w * self.delay_s)[None, :])
+        q_m = quat_multiply(q_now, rotvec_to_quat(-self._w * self.mag_delay_s)[None, :])
+        g_b = rotate_to_body(q_i, self._g_n) + self._p_k
+        if self.params.use_vibration_state:
+            g_b = g_b + sig[:, 6:9]
+        if self.radius_m:
+            g_b = g_b - self._lever_arm_acceleration()[None, :]
+        if not self._mag_now:
+            return g_b
+        return np.concatenate([g_b, rotate_to_body(q_m, self._b_n)], axis=1)
+
+    def _lever_arm_acceleration(self) -> np.ndarray:
+        """Sensor at r on the tool x axis: the reading is G = R^T (g - a), a = w x (w x r) + wdot x r."""
+        w, wd, r = self._w, self._wdot, np.array([self.radius_m, 0.0, 0.0])
+        return np.cross(w, np.cross(w, r)) + np.cross(wd, r)
+
+    def _noise(self, dt: float) -> np.ndarray:
+        p = self.params
+        a = np.exp(-dt / p.vib_tau_s)
+        q_vib = p.vib_std_mps2**2 * (1 - a * a) if p.use_vibration_state else 0.0
+        return np.diag(
+            [(p.gyro_noise_rps * dt) ** 2] * 3 + [p.gyro_bias_walk_rps**2 * dt] * 3 + [q_vib + 1e-12] * 3
+        )
+
+    # -- stepping -------------------------------------------------------------------------------
+    def step(self, frame: SensorFrame) -> AttitudeEstimate:
+        p, ukf = self.params, self.ukf
+        accel_ok = bool(np.all(np.isfinite(frame.accel_mps2)))
+        mag_ok = frame.mag_nT is not None and bool(np.all(np.isfinite(frame.mag_nT))) and p.use_mag
+        quality = (
+            0 if accel_ok and (frame.mag_nT is None or mag_ok or not p.use_mag) else int(Quality.MISSING)
+        )
+        w_meas = self._rate(frame)
+        if self._noise_model is not None and frame.rpm is not None and np.isfinite(frame.rpm):
+            self._p_k = self._noise_model.step(frame.t_s, frame.rpm)
+        if not self._initialised:
+            if accel_ok:
+                self._w = w_meas
+                gravity = (
+                    frame.accel_mps2 - self._p_k + (self._lever_arm_acceleration() if self.radius_m else 0.0)
+                )
+                self._initialise(gravity, frame.mag_nT if mag_ok else None)
+                self.points.sigma_points(ukf.x, ukf.P, out=ukf.sigmas_f)
+        else:
+            dt = frame.t_s - self._t_prev
+            self._wdot = (w_meas - self._w) / dt if dt > 0 else np.zeros(3)
+            self._w = w_meas
+            ukf.Q = self._noise(dt)
+            ukf.predict(dt)
+        if self._initialised and accel_ok:
+            quality |= self._update(frame, mag_ok)
+        self._t_prev = frame.t_s
+        if not self._initialised:
+            nan = float("nan")
+            return AttitudeEstimate(
+                frame.t_s, np.full(4, nan), nan, nan, nan, nan, nan, nan, np.full(3, nan), quality
+            )
+        if frame.mag_nT is None or not p.use_mag:
+            quality |= Quality.NO_MAGNETOMETER
+        return self._estimate(frame.t_s, quality)
+
+    def _update(self, frame: SensorFrame, mag_ok: bool) -> int:
+        p, ukf = self.params, self.ukf
+        use_mag = mag_ok and self._b_n is not None
+        self._mag_now = use_mag  # hx predicts the magnetometer only when it is there
+        z = np.concatenate([frame.accel_mps2, frame.mag_nT]) if use_mag else frame.accel_mps2
+        r = np.array([p.accel_std_mps2**2] * 3 + ([p.mag_std_nT**2] * 3 if use_mag else []))
+        quality = 0
+        if p.use_gate:
+            zp, s = unscented_transform(self._hx(ukf.sigmas_f), self.points.Wm, self.points.Wc, np.diag(r))
+            dim = z.shape[0]
+            y = z - zp
+            d2 = float(y @ np.linalg.solve(s, y))
+            limit = GATE_CHI2[dim]
+            if d2 > limit:
+                r = r * (d2 / limit)
+                quality |= Quality.GATED
+        ukf.update(z, R=np.diag(r))
+        # Fold the attitude error into the nominal attitude and reset it.
+        self.q = quat_normalize(quat_multiply(self.q, rotvec_to_quat(ukf.x[0:3])))
+        ukf.x[0:3] = 0.0
+        return quality
+
+    def _estimate(self, t_s: float, quality: int) -> AttitudeEstimate:
+        c = self.config
+        azi, inc, gtf = quat_to_survey(self.q)
+        # Attitude sigmas: the error covariance through the survey angles (7 points, 3-D).
+        pts = MerweScaledSigmaPoints(3, 1.0, 2.0, 0.0)
+        sig = pts.sigma_points(np.zeros(3), self.ukf.P[0:3, 0:3])
+        a_i, i_i, t_i = quat_to_survey(quat_multiply(self.q, rotvec_to_quat(sig)))
+
+        def sigma(v: np.ndarray) -> float:
+            r = wrap_pi(v - v[0])
+            return float(np.sqrt(max(pts.Wc @ (r * r), 0.0)))
+
+        # q is referred to the north the initial survey used: true when a declination is known.
+        azi = float(azi)
+        flags = 0
+        if inc < c.vertical_threshold_rad:
+            flags |= Quality.NEAR_VERTICAL | Quality.AZIMUTH_ILL_CONDITIONED
+            tf = float(np.mod(azi + gtf, 2 * np.pi))  # magnetic (here: referred) toolface, A + T
+        else:
+            tf = float(gtf)
+        if abs(np.sin(inc) * np.sin(azi - (c.declination_rad or 0.0))) >= c.east_west_threshold:
+            flags |= Quality.AZIMUTH_ILL_CONDITIONED
+        if self._b_n is None:
+            flags |= Quality.NO_MAGNETOMETER  # no reference field: azimuth is not measured
+        g_f = rotate_to_body(self.q, self._g_n)
+        return AttitudeEstimate(
+            t_s,
+            self.q.copy(),
+            float(inc),
+            azi,
+            tf,
+            sigma(i_i),
+            sigma(a_i),
+            sigma(t_i),
+            g_f,
+            int(quality | flags),
+        )

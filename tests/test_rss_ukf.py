@@ -1,0 +1,132 @@
+"""rss-ukf: the improved filter on MuJoCo streams with known answers, and its ablation switches."""
+
+import numpy as np
+import pytest
+
+from rssbench.filter.base import FilterConfig
+from rssbench.filter.metrics import attitude_errors
+from rssbench.filter.registry import make_filter
+from rssbench.filter.rss_ukf import RssUKF, RssUKFParams
+from rssbench.sim.mujoco_sim import BhaSimulator
+from rssbench.sim.scenario import (
+    AccelSpec,
+    BitSpec,
+    DriveSpec,
+    GyroSpec,
+    HoleSpec,
+    MagSpec,
+    RibSpec,
+    Scenario,
+    SensorSpec,
+)
+from rssbench.sim.stream import Quality, SensorStream
+
+
+def ideal(**kw) -> SensorSpec:
+    return SensorSpec(
+        accel=AccelSpec(0, 0, 0, 0, 1e4, 0, True, False),
+        mag=MagSpec(0, 0, 0, 0, 1e6, 0),
+        gyro=GyroSpec(0, 0, 0, 0, 1e3, 0),
+        **kw,
+    )
+
+
+@pytest.fixture(scope="module")
+def spinning() -> SensorStream:
+    """Strapdown, 20 mm off axis, 150 r/min, no vibration or sensor errors: only the rotation,
+    the centripetal acceleration and the sensors' filter delay stand between raw and truth."""
+    s = Scenario(
+        duration_s=15.0,
+        drive=DriveSpec(rpm=150.0),
+        ribs=RibSpec(enabled=False),
+        bit=BitSpec(wob_kN=0.0, mesh_axial=0.0, mesh_lateral=0.0),
+        hole=HoleSpec(inc_deg=30.0, azi_deg=84.0),
+        sensor=ideal(mounting="strapdown", radial_offset_m=0.02),
+    )
+    return BhaSimulator(s).simulate()
+
+
+def errors(stream, params=None, settle=5.0, **options):
+    cfg = FilterConfig.from_stream(stream)
+    if options:
+        cfg = FilterConfig.from_stream(stream, options={**cfg.options, **options})
+    out = RssUKF(cfg, params).run(stream)
+    return out, attitude_errors(out, stream.truth, stream.t_s, settle, cfg.declination_rad)
+
+
+def test_tracks_a_spinning_off_axis_sensor(spinning):
+    raw = make_filter("raw", FilterConfig.from_stream(spinning)).run(spinning)
+    e_raw = attitude_errors(
+        raw, spinning.truth, spinning.t_s, 5.0, np.deg2rad(spinning.meta["declination_deg"])
+    )
+    _, e = errors(spinning)
+    assert e_raw["inc"].rms_deg > 10.0  # the centripetal 4.9 m/s^2 ruins the raw survey
+    assert e["inc"].rms_deg < 0.1
+    assert e["azi"].rms_deg < 0.2
+    assert e["tf"].rms_deg < 0.1
+
+
+def test_each_model_part_is_what_fixes_its_error(spinning):
+    omega = 2 * np.pi * 150 / 60
+    _, no_delay = errors(spinning, RssUKFParams(use_delay=False))
+    # without the delay the toolface lags by exactly omega x the chain's group delay
+    assert abs(no_delay["tf"].bias_deg) == pytest.approx(
+        np.rad2deg(omega * spinning.meta["sensor_delay_s"]), rel=0.05
+    )
+    _, no_lever = errors(spinning, RssUKFParams(use_centripetal=False))
+    _, full = errors(spinning)
+    assert no_lever["inc"].rms_deg > 10 * full["inc"].rms_deg
+
+
+def test_without_a_gyro_the_rate_comes_from_the_magnetometer(spinning):
+    no_gyro = SensorStream(
+        t_s=spinning.t_s,
+        accel_mps2=spinning.accel_mps2,
+        mag_nT=spinning.mag_nT,
+        rpm=spinning.rpm,
+        truth=spinning.truth,
+        meta=spinning.meta,
+    )
+    _, e = errors(no_gyro)
+    # the rate is the derivative of the (delayed) magnetic toolface: coarser than a gyro
+    assert e["inc"].rms_deg < 3.0 and e["tf"].rms_deg < 1.0
+
+
+def test_without_a_magnetometer_inclination_and_toolface_still_work(spinning):
+    no_mag = SensorStream(
+        t_s=spinning.t_s,
+        accel_mps2=spinning.accel_mps2,
+        gyro_rps=spinning.gyro_rps,
+        rpm=spinning.rpm,
+        truth=spinning.truth,
+        meta=spinning.meta,
+    )
+    out, e = errors(no_mag)
+    assert e["inc"].rms_deg < 0.1 and e["tf"].rms_deg < 0.1
+    assert np.all(out.quality & Quality.NO_MAGNETOMETER)
+
+
+def test_missing_samples_gate_and_run_equals_step(spinning):
+    n = 600
+    accel = spinning.accel_mps2[:n].copy()
+    accel[[0, 300, 301]] = np.nan
+    accel[400] += 80.0  # a wall-impact spike
+    s = SensorStream(
+        t_s=spinning.t_s[:n],
+        accel_mps2=accel,
+        mag_nT=spinning.mag_nT[:n],
+        gyro_rps=spinning.gyro_rps[:n],
+        rpm=spinning.rpm[:n],
+        meta=spinning.meta,
+    )
+    cfg = FilterConfig.from_stream(s)
+    f = RssUKF(cfg)
+    out = f.run(s)
+    assert out.quality[300] & Quality.MISSING and out.quality[301] & Quality.MISSING
+    assert np.isnan(out.inc_rad[0]) and np.all(np.isfinite(out.inc_rad[1:]))
+    assert out.quality[400] & Quality.GATED
+    assert abs(out.inc_rad[401] - out.inc_rad[399]) < np.deg2rad(0.5)  # the spike barely moved it
+    f.reset()
+    live = [f.step(fr) for fr in s.frames()]
+    np.testing.assert_array_equal(out.inc_rad, [e.inc_rad for e in live])
+    np.testing.assert_array_equal(out.q_nb, [e.q_nb for e in live])
