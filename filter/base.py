@@ -19,6 +19,9 @@ from rssbench.sim.stream import SensorFrame, SensorStream
 
 Array = NDArray[np.float64]
 
+#: options a stream contributes about its own sensors (filters that do not model them ignore them)
+STREAM_OPTION_KEYS = frozenset({"radial_offset_m", "sensor_delay_s", "mag_delay_s", "field_ned_nT"})
+
 #: the paper's earth rate, 15.1 deg/h (the sidereal value is 15.041 deg/h)
 PAPER_EARTH_RATE_RPS = np.deg2rad(15.1) / 3600.0
 

@@ -37,7 +37,7 @@ from rssbench.filter.attitude import (
     survey_to_quat,
     wrap_pi,
 )
-from rssbench.filter.base import AttitudeEstimate, AttitudeFilter, FilterConfig
+from rssbench.filter.base import STREAM_OPTION_KEYS, AttitudeEstimate, AttitudeFilter, FilterConfig
 from rssbench.filter.sigma_points import MerweScaledSigmaPoints
 from rssbench.filter.survey import survey
 from rssbench.filter.ukf import UnscentedKalmanFilter
@@ -70,6 +70,7 @@ class PaperUKFParams:
     @classmethod
     def from_options(cls, options: dict[str, Any]) -> PaperUKFParams:
         known = {f.name for f in fields(cls)}
+        options = {k: v for k, v in options.items() if k not in STREAM_OPTION_KEYS}
         unknown = sorted(set(options) - known)
         if unknown:
             raise InputError(f"paper-ukf option {unknown[0]!r}: unknown, expected one of {sorted(known)}")
