@@ -16,8 +16,10 @@ Beyond the paper's filter (which rotates its state at the earth rate only):
   model (meta ``paper_noise_model``), that model's deterministic part as in ``paper-ukf``;
 - the sensors' group delay (stream meta ``sensor_delay_s``): the measurement is predicted at the
   attitude that long ago, ``q ⊗ exp(-w delay)``;
-- an innovation gate: a sample whose Mahalanobis distance exceeds the chi-square 99.9% point is
-  de-weighted in proportion (Huber-like) and flagged ``GATED``.
+- an optional innovation gate (off by default: on the MuJoCo runs it did worse than none, see
+  the ablation in docs/results.md): a sample whose squared Mahalanobis distance exceeds 4x the chi-square
+  99.9% point (a wall impact, a saturated axis) is de-weighted in proportion (Huber-like) and
+  flagged ``GATED``.
 
 State ``x = [dtheta (3), gyro bias (3), disturbance acceleration (3)]``. Options (``FilterConfig.options``)
 switch each part off for the ablation table.
@@ -50,8 +52,11 @@ from rssbench.filter.unscented import unscented_transform
 from rssbench.sim.noise import ColoredNoise, NoiseParams
 from rssbench.sim.stream import Quality, SensorFrame
 
-#: chi-square 99.9% points for 3 and 6 degrees of freedom
-GATE_CHI2 = {3: 16.27, 6: 22.46}
+#: chi-square 99.9% points for 3 and 6 degrees of freedom, times a margin: drilling vibration is
+#: not Gaussian, and gating every sample beyond 99.9% de-weights a third of a steering run
+#: (measured: worse than no gate, docs/results.md); only gross outliers (impacts) are gated
+GATE_MARGIN = 4.0
+GATE_CHI2 = {3: 16.27 * GATE_MARGIN, 6: 22.46 * GATE_MARGIN}
 
 
 @dataclass(frozen=True)
@@ -71,7 +76,7 @@ class RssUKFParams:
     use_vibration_state: bool = False  #: off by default: see the ablation in docs/results.md
     use_centripetal: bool = True
     use_delay: bool = True
-    use_gate: bool = True
+    use_gate: bool = False  #: off by default: on these runs any gate did worse (docs/results.md)
     alpha: float = 1e-3
     beta: float = 2.0
     kappa: float = 0.0

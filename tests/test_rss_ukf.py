@@ -107,6 +107,7 @@ def test_without_a_magnetometer_inclination_and_toolface_still_work(spinning):
 
 
 def test_missing_samples_gate_and_run_equals_step(spinning):
+    """With the gate on (off by default, see the ablation) an impact spike is de-weighted."""
     n = 600
     accel = spinning.accel_mps2[:n].copy()
     accel[[0, 300, 301]] = np.nan
@@ -120,7 +121,7 @@ def test_missing_samples_gate_and_run_equals_step(spinning):
         meta=spinning.meta,
     )
     cfg = FilterConfig.from_stream(s)
-    f = RssUKF(cfg)
+    f = RssUKF(cfg, RssUKFParams(use_gate=True))
     out = f.run(s)
     assert out.quality[300] & Quality.MISSING and out.quality[301] & Quality.MISSING
     assert np.isnan(out.inc_rad[0]) and np.all(np.isfinite(out.inc_rad[1:]))

@@ -1,0 +1,58 @@
+"""Ablation of rss-ukf: which model parts earn their place, on MuJoCo scenarios.
+
+    python benchmarks/ablation_rss_ukf.py [--seconds 60]
+
+Each variant switches one part of the filter off (or the vibration state on) and is run on the
+same simulated stream; the table gives inclination, azimuth and toolface RMS error (degrees,
+after a third of the run), with ``raw`` as the anchor measured on the same stream.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from rssbench.filter.base import FilterConfig
+from rssbench.filter.metrics import attitude_errors
+from rssbench.filter.raw import RawSurvey
+from rssbench.filter.rss_ukf import RssUKF, RssUKFParams
+from rssbench.sim.mujoco_sim import BhaSimulator
+from rssbench.sim.scenario import load_scenario, with_overrides
+
+VARIANTS = {
+    "rss-ukf (default)": RssUKFParams(),
+    "+ vibration state": RssUKFParams(use_vibration_state=True),
+    "- sensor delay": RssUKFParams(use_delay=False),
+    "- lever arm": RssUKFParams(use_centripetal=False),
+    "+ gate": RssUKFParams(use_gate=True),
+    "- magnetometer": RssUKFParams(use_mag=False),
+    "- gyro (magnetometer rate)": RssUKFParams(use_gyro=False),
+}
+SCENARIOS = ("rotating-150rpm-steering", "stick-slip", "paper")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=60.0)
+    args = ap.parse_args()
+    print(f"{args.seconds:g} s per scenario; RMS errors in degrees after {args.seconds / 3:g} s")
+    print()
+    print("| scenario | variant | inc RMS | azi RMS | tf RMS |")
+    print("|---|---|---:|---:|---:|")
+    for name in SCENARIOS:
+        s = with_overrides(load_scenario(name), duration_s=args.seconds)
+        stream = BhaSimulator(s).simulate()
+        cfg = FilterConfig.from_stream(stream)
+        settle = args.seconds / 3
+
+        runs = {"raw (anchor)": RawSurvey(cfg).run(stream)}
+        runs.update({label: RssUKF(cfg, params).run(stream) for label, params in VARIANTS.items()})
+        for label, att in runs.items():
+            e = attitude_errors(att, stream.truth, stream.t_s, settle, cfg.declination_rad)
+            print(
+                f"| {name} | {label} | {e['inc'].rms_deg:.2f} | {e['azi'].rms_deg:.2f} | "
+                f"{e['tf'].rms_deg:.2f} |"
+            )
+
+
+if __name__ == "__main__":
+    main()
