@@ -5,6 +5,10 @@ COLORS = {
     "raw": "#9e9e9e",
     "paper-ukf": "#d62728",
     "paper-ukf (no noise model)": "#ff9896",
+    "lowpass": "#8c564b",
+    "white-ukf": "#ff9896",
+    "filterpy-ukf": "#9467bd",
+    "rss-ukf": "#2ca02c",
 }
 AXES = ("x", "y", "z")
 
