@@ -124,6 +124,18 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from rssbench.compare import run_compare
+
+    if args.duration is not None:
+        _finite("--duration", args.duration)
+    if args.settle is not None and not (np.isfinite(args.settle) and args.settle >= 0):
+        raise InputError(f"--settle: {args.settle!r}, expected >= 0 seconds")
+    print(run_compare(args.inputs, args.filter, Path(args.out), args.settle, args.duration, args.seed))
+    print(f"compare.md, compare.csv and figures written to {args.out}/")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rssbench", description=__doc__.splitlines()[0])
     p.add_argument("--version", action="version", version=f"rssbench {__version__}")
@@ -155,6 +167,19 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("--format", choices=("parquet", "csv"), default="parquet")
     ps.add_argument("--list", action="store_true", help="list the built-in scenarios")
     ps.set_defaults(func=_cmd_sim)
+
+    pc = sub.add_parser("compare", help="every filter against the truth: Markdown table, CSV, PNG figures")
+    pc.add_argument(
+        "inputs", nargs="+", help="scenarios (built-in names or TOML) and/or stream files with truth"
+    )
+    pc.add_argument("-f", "--filter", action="append", help="a filter to run (repeatable; default: all)")
+    pc.add_argument("-o", "--out", default="out/compare", help="output folder (default: out/compare)")
+    pc.add_argument("--settle", type=float, help="seconds excluded from the errors (default: a third, <= 60)")
+    pc.add_argument(
+        "--duration", type=float, help="simulated seconds for scenarios (default: the scenario's)"
+    )
+    pc.add_argument("--seed", type=int)
+    pc.set_defaults(func=_cmd_compare)
 
     pf = sub.add_parser("filter", help="run one filter on a stream file (CSV or Parquet)")
     pf.add_argument("stream", nargs="?", help="stream file (.csv or .parquet)")

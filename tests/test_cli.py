@@ -319,3 +319,54 @@ def test_demo_writes_table_figures_and_stream(tmp_path: Path) -> None:
     ):
         assert (tmp_path / "demo" / name).stat().st_size > 0
     assert (tmp_path / "demo" / "fig5_attitude.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_compare_scenarios_and_a_recorded_stream(tmp_path: Path) -> None:
+    """Tables and CSV against an independent computation of the same errors on the same file."""
+    import csv
+
+    from rssbench.filter.base import FilterConfig
+    from rssbench.filter.metrics import attitude_errors
+    from rssbench.filter.registry import make_filter
+    from rssbench.sim.paper_experiment import PaperExperiment, simulate
+    from rssbench.sim.streamio import read_stream, write_stream
+
+    rec = write_stream(simulate(PaperExperiment(duration_s=20.0, seed=2)), tmp_path / "recorded.parquet")
+    result = rssbench(
+        tmp_path,
+        "compare",
+        "sliding",
+        str(rec),
+        "--duration",
+        "3",
+        "--settle",
+        "1",
+        "-f",
+        "raw",
+        "-f",
+        "lowpass",
+        "-o",
+        "cmp",
+    )
+    assert result.returncode == 0, result.stderr
+    md = (tmp_path / "cmp" / "compare.md").read_text()
+    assert "| input | raw | lowpass |" in md and "| sliding |" in md and "| recorded |" in md
+    rows = list(csv.DictReader((tmp_path / "cmp" / "compare.csv").open()))
+    assert len(rows) == 2 * 2 * 3  # inputs x filters x angles
+    stream = read_stream(rec)
+    cfg = FilterConfig.from_stream(stream)
+    expect = attitude_errors(
+        make_filter("lowpass", cfg).run(stream), stream.truth, stream.t_s, 1.0, cfg.declination_rad
+    )
+    got = {r["angle"]: r for r in rows if r["input"] == "recorded" and r["filter"] == "lowpass"}
+    for angle in ("inc", "azi", "tf"):
+        assert float(got[angle]["rms_deg"]) == pytest.approx(expect[angle].rms_deg, rel=1e-9)
+        assert float(got[angle]["p95_deg"]) == pytest.approx(expect[angle].p95_deg, rel=1e-9)
+    for name in ("sliding_attitude.png", "sliding_errors.png", "recorded_accelerometer.png"):
+        assert (tmp_path / "cmp" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_compare_needs_truth_and_known_filters(tmp_path: Path) -> None:
+    (tmp_path / "nt.csv").write_text(f"{HEADER}\n0,0,0,9.8\n0.1,0,0,9.8\n")
+    assert_user_error(rssbench(tmp_path, "compare", "nt.csv", "-o", "c"), "nt.csv", "no truth")
+    assert_user_error(rssbench(tmp_path, "compare", "sliding", "-f", "nope", "-o", "c"), "'nope'")

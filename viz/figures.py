@@ -93,3 +93,45 @@ def fig5_attitude(
                 ax.set_ylim(v.min() - half, v.max() + half)
     axes[0].legend(loc="upper right", fontsize=8, ncol=4)
     return _finish(fig, axes, title, path)
+
+
+def error_distributions(
+    stream: SensorStream,
+    results: dict[str, AttitudeStream],
+    path: Path,
+    title: str,
+    settle_s: float,
+    declination_rad: float | None = None,
+) -> Path:
+    """Box plots of |error| per filter for inclination, azimuth and toolface (after ``settle_s``)."""
+    from rssbench.filter.attitude import wrap_pi
+
+    tr = stream.truth
+    keep = stream.t_s >= stream.t_s[0] + settle_s
+    fig, axes = plt.subplots(1, 3, figsize=(12, 4.2), sharey=False)
+    names = list(results)
+    for ax, key, label in zip(
+        axes, ("inc", "azi", "tf"), ("inclination", "azimuth", "toolface"), strict=True
+    ):
+        data = []
+        for name in names:
+            att = results[name]
+            est = {"inc": att.inc_rad, "azi": att.azi_rad, "tf": att.tf_rad}[key]
+            true = {"inc": tr.inc_rad, "azi": tr.azi_rad, "tf": tr.tf_rad}[key]
+            if key == "azi" and att.meta.get("north") == "magnetic" and declination_rad is not None:
+                true = true - declination_rad
+            e = np.abs(np.rad2deg(wrap_pi(est[keep] - true[keep])))
+            data.append(e[np.isfinite(e)])
+        box = ax.boxplot(data, showfliers=False, patch_artist=True)
+        for patch, name in zip(box["boxes"], names, strict=True):
+            patch.set_facecolor(color(name))
+            patch.set_alpha(0.6)
+        ax.set_xticks(range(1, len(names) + 1), names, rotation=35, ha="right", fontsize=8)
+        ax.set_yscale("log")
+        ax.set_title(f"|{label} error| [deg]")
+        ax.grid(alpha=0.3, which="both")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

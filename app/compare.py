@@ -1,0 +1,119 @@
+"""``rssbench compare``: every filter against the truth on the same streams, as tables and figures."""
+
+from __future__ import annotations
+
+import csv
+import time
+from pathlib import Path
+
+from rssbench.errors import InputError
+from rssbench.filter.base import AttitudeStream, FilterConfig
+from rssbench.filter.metrics import attitude_errors
+from rssbench.filter.registry import FILTERS, make_filter
+from rssbench.sim.mujoco_sim import BhaSimulator
+from rssbench.sim.scenario import load_scenario, with_overrides
+from rssbench.sim.stream import SensorStream
+from rssbench.sim.streamio import read_stream
+from rssbench.viz.figures import error_distributions, fig4_accelerometer, fig5_attitude
+
+STREAM_SUFFIXES = (".csv", ".parquet", ".pq")
+
+
+def load_input(spec: str, duration_s: float | None, seed: int | None) -> tuple[str, SensorStream]:
+    """A stream file someone recorded, or a scenario (built-in name or TOML) simulated now."""
+    path = Path(spec)
+    if path.suffix.lower() in STREAM_SUFFIXES:
+        stream = read_stream(path)
+        if stream.truth is None:
+            raise InputError(f"{path}: no truth columns, expected true_inc_deg, true_azi_deg, true_tf_deg")
+        return path.stem, stream
+    s = with_overrides(load_scenario(spec), duration_s=duration_s, seed=seed)
+    return s.name, BhaSimulator(s).simulate()
+
+
+def run_compare(
+    inputs: list[str],
+    filters: list[str] | None,
+    out_dir: Path,
+    settle_s: float | None = None,
+    duration_s: float | None = None,
+    seed: int | None = None,
+) -> str:
+    """Run the filters on every input; write compare.md, compare.csv and figures; return the Markdown."""
+    names = filters or list(FILTERS)
+    for name in names:
+        if name not in FILTERS:
+            raise InputError(f"filter name {name!r}: unknown, expected one of {sorted(FILTERS)}")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    md: list[str] = []
+    rows: list[dict] = []
+    summary: dict[str, dict[str, str]] = {}
+    for spec in inputs:
+        label, stream = load_input(spec, duration_s, seed)
+        span = float(stream.t_s[-1] - stream.t_s[0])
+        settle = min(60.0, span / 3.0) if settle_s is None else settle_s
+        cfg = FilterConfig.from_stream(stream)
+        results: dict[str, AttitudeStream] = {}
+        md.append(f"## {label}\n\n{len(stream)} samples, errors in degrees after {settle:.3g} s.\n")
+        md.append(
+            "| filter | inc RMS | inc p95 | inc max | inc bias | azi RMS | azi p95 | tf RMS | tf p95 "
+            "| us/sample |"
+        )
+        md.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+        for name in names:
+            t0 = time.perf_counter()
+            att = make_filter(name, cfg).run(stream)
+            us = 1e6 * (time.perf_counter() - t0) / len(stream)
+            results[name] = att
+            e = attitude_errors(att, stream.truth, stream.t_s, settle, cfg.declination_rad)
+            md.append(
+                f"| {name} | {e['inc'].rms_deg:.3f} | {e['inc'].p95_deg:.3f} | {e['inc'].max_deg:.3f} | "
+                f"{e['inc'].bias_deg:+.3f} | {e['azi'].rms_deg:.3f} | {e['azi'].p95_deg:.3f} | "
+                f"{e['tf'].rms_deg:.3f} | {e['tf'].p95_deg:.3f} | {us:.0f} |"
+            )
+            for angle, err in e.items():
+                rows.append(
+                    {
+                        "input": label,
+                        "filter": name,
+                        "angle": angle,
+                        "rms_deg": err.rms_deg,
+                        "p95_deg": err.p95_deg,
+                        "max_deg": err.max_deg,
+                        "bias_deg": err.bias_deg,
+                        "n": err.n,
+                        "us_per_sample": us,
+                    }
+                )
+            summary.setdefault(label, {})[name] = (
+                f"{e['inc'].rms_deg:.2f} / {e['azi'].rms_deg:.2f} / {e['tf'].rms_deg:.2f}"
+            )
+        md.append("")
+        tag = label.replace("/", "_")
+        fig5_attitude(stream, results, out_dir / f"{tag}_attitude.png", f"{label}: every filter vs truth")
+        error_distributions(
+            stream,
+            results,
+            out_dir / f"{tag}_errors.png",
+            f"{label}: error distributions",
+            settle,
+            cfg.declination_rad,
+        )
+        best = next((n for n in ("rss-ukf", "paper-ukf") if n in results), names[-1])
+        fig4_accelerometer(
+            stream,
+            results[best],
+            out_dir / f"{tag}_accelerometer.png",
+            f"{label}: raw vs filtered accelerometer ({best})",
+        )
+    head = ["# Filter comparison", "", "Inclination / azimuth / toolface RMS error, degrees:", ""]
+    head.append("| input | " + " | ".join(names) + " |")
+    head.append("|---|" + "---:|" * len(names))
+    head += [f"| {label} | " + " | ".join(cells[n] for n in names) + " |" for label, cells in summary.items()]
+    text = "\n".join([*head, "", *md])
+    (out_dir / "compare.md").write_text(text)
+    with (out_dir / "compare.csv").open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    return text
