@@ -7,10 +7,11 @@ from rssbench.filter.base import AttitudeFilter, FilterConfig
 from rssbench.filter.lowpass import LowpassSurvey
 from rssbench.filter.paper_ukf import FilterpyUKF, PaperUKF, WhiteUKF
 from rssbench.filter.raw import RawSurvey
+from rssbench.filter.rss_rts import RssRTS
 from rssbench.filter.rss_ukf import RssUKF
 
 FILTERS: dict[str, type[AttitudeFilter]] = {
-    cls.name: cls for cls in (RawSurvey, LowpassSurvey, WhiteUKF, PaperUKF, FilterpyUKF, RssUKF)
+    cls.name: cls for cls in (RawSurvey, LowpassSurvey, WhiteUKF, PaperUKF, FilterpyUKF, RssUKF, RssRTS)
 }
 
 

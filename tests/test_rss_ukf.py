@@ -131,3 +131,36 @@ def test_missing_samples_gate_and_run_equals_step(spinning):
     live = [f.step(fr) for fr in s.frames()]
     np.testing.assert_array_equal(out.inc_rad, [e.inc_rad for e in live])
     np.testing.assert_array_equal(out.q_nb, [e.q_nb for e in live])
+
+
+def test_rts_smoother_beats_the_forward_filter_and_is_offline_only(spinning):
+    from rssbench.errors import InputError
+    from rssbench.filter.rss_rts import RssRTS
+
+    noisy = BhaSimulator(
+        Scenario(
+            duration_s=15.0,
+            drive=DriveSpec(rpm=150.0),
+            hole=HoleSpec(inc_deg=30.0, azi_deg=84.0),
+            sensor=SensorSpec(mounting="strapdown", radial_offset_m=0.02),
+        )
+    ).simulate()  # ribs steering, vibration and the default sensor errors
+    cfg = FilterConfig.from_stream(noisy)
+    decl = cfg.declination_rad
+    fwd = attitude_errors(RssUKF(cfg).run(noisy), noisy.truth, noisy.t_s, 5.0, decl)
+    smooth_out = RssRTS(cfg).run(noisy)
+    smooth = attitude_errors(smooth_out, noisy.truth, noisy.t_s, 5.0, decl)
+    assert smooth["inc"].rms_deg < fwd["inc"].rms_deg
+    assert smooth["azi"].rms_deg < fwd["azi"].rms_deg
+    assert np.all(np.isfinite(smooth_out.inc_sigma_rad))
+    # the smoothed sigma is smaller than the forward one (two passes of information)
+    fwd_out = RssUKF(cfg).run(noisy)
+    assert np.median(smooth_out.inc_sigma_rad) < np.median(fwd_out.inc_sigma_rad)
+    with pytest.raises(InputError, match="offline smoother"):
+        RssRTS(cfg).step(noisy.frame(0))
+    # on the error-free stream it is as good as the forward filter
+    ideal_cfg = FilterConfig.from_stream(spinning)
+    e = attitude_errors(
+        RssRTS(ideal_cfg).run(spinning), spinning.truth, spinning.t_s, 5.0, ideal_cfg.declination_rad
+    )
+    assert e["inc"].rms_deg < 0.1 and e["tf"].rms_deg < 0.1

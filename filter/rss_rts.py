@@ -1,0 +1,136 @@
+"""``rss-rts``: an offline forward-backward smoother of ``rss-ukf`` (two-filter form).
+
+The forward pass is ``rss-ukf`` on the stream. The backward pass is the same filter on the
+time-reversed stream: reversed time, negated gyro, negated earth rate and negated sensor delays
+(the reading at ``t`` shows the attitude at ``t - delay``, which is ``tau + delay`` in reversed
+time), so that it sees the same physics running backwards. At each sample the two estimates
+are fused on the attitude manifold,
+
+    d = log(q_f^-1 ⊗ q_b),  K = P_f (P_f + P_b)^-1,  q_s = q_f ⊗ exp(K d),  P_s = (I - K) P_f,
+
+where ``P_f``, ``P_b`` are the passes' 3x3 attitude-error covariances. Where the stream carries
+the paper's noise model, its deterministic part is computed once and taken off the
+accelerometer before both passes. For re-processing logged data: ``step`` is not available.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from rssbench.errors import InputError
+from rssbench.filter.attitude import (
+    quat_conjugate,
+    quat_multiply,
+    quat_normalize,
+    quat_to_rotvec,
+    quat_to_survey,
+    rotate_to_body,
+    rotvec_to_quat,
+    wrap_pi,
+)
+from rssbench.filter.base import AttitudeEstimate, AttitudeFilter, AttitudeStream, FilterConfig
+from rssbench.filter.rss_ukf import RssUKF
+from rssbench.filter.sigma_points import MerweScaledSigmaPoints
+from rssbench.sim.noise import ColoredNoise, NoiseParams
+from rssbench.sim.stream import Quality, SensorFrame, SensorStream
+
+
+class RssRTS(AttitudeFilter):
+    """Forward-backward smoother of rss-ukf; see the module docstring."""
+
+    name = "rss-rts"
+    summary = "offline forward-backward smoother of rss-ukf (logged data)"
+
+    def reset(self) -> None:
+        pass
+
+    def step(self, frame: SensorFrame) -> AttitudeEstimate:
+        raise InputError("rss-rts is an offline smoother: it needs the whole stream (use run, not step)")
+
+    def _pass(self, cfg: FilterConfig, stream: SensorStream) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        f = RssUKF(cfg)
+        n = len(stream)
+        q = np.full((n, 4), np.nan)
+        p = np.full((n, 3, 3), np.nan)
+        quality = np.zeros(n, dtype=np.uint16)
+        for i, frame in enumerate(stream.frames()):
+            est = f.step(frame)
+            quality[i] = est.quality
+            if np.all(np.isfinite(est.q_nb)):
+                q[i] = f.q
+                p[i] = f.ukf.P[0:3, 0:3]
+        return q, p, quality
+
+    def run(self, stream: SensorStream) -> AttitudeStream:
+        cfg = self.config
+        accel = stream.accel_mps2
+        if cfg.options.get("use_noise_model") is True and stream.rpm is not None:
+            model = ColoredNoise(NoiseParams(), cfg.dt_s)
+            accel = accel - np.array(
+                [model.step(float(t), float(r)).copy() for t, r in zip(stream.t_s, stream.rpm, strict=True)]
+            )
+        opts = {**cfg.options, "use_noise_model": False}
+        fwd_cfg = replace(cfg, options=opts)
+        fwd_stream = replace(stream, accel_mps2=accel)
+        q_f, p_f, qual_f = self._pass(fwd_cfg, fwd_stream)
+        rev = slice(None, None, -1)
+        back_stream = SensorStream(
+            t_s=stream.t_s[-1] - stream.t_s[rev],
+            accel_mps2=accel[rev],
+            mag_nT=None if stream.mag_nT is None else stream.mag_nT[rev],
+            gyro_rps=None if stream.gyro_rps is None else -stream.gyro_rps[rev],
+            rpm=None if stream.rpm is None else stream.rpm[rev],
+            meta=stream.meta,
+        )
+        back_opts = {
+            **opts,
+            "sensor_delay_s": -float(opts.get("sensor_delay_s", 0.0)),
+            "mag_delay_s": -float(opts.get("mag_delay_s", opts.get("sensor_delay_s", 0.0))),
+        }
+        back_cfg = replace(cfg, earth_rate_rps=-cfg.earth_rate_rps, options=back_opts)
+        q_b, p_b, qual_b = self._pass(back_cfg, back_stream)
+        q_b, p_b, qual_b = q_b[rev], p_b[rev], qual_b[rev]
+        return self._fuse(stream, q_f, p_f, q_b, p_b, qual_f | qual_b)
+
+    def _fuse(self, stream, q_f, p_f, q_b, p_b, quality) -> AttitudeStream:
+        c = self.config
+        n = len(stream)
+        out = AttitudeStream.allocate(n, {"filter": self.name, "north": self.north})
+        out.t_s[:] = stream.t_s
+        ok = np.all(np.isfinite(q_f), axis=1) & np.all(np.isfinite(q_b), axis=1)
+        q_s = np.where(np.all(np.isfinite(q_f), axis=1)[:, None], q_f, q_b)
+        p_s = np.where(np.all(np.isfinite(p_f), axis=(1, 2))[:, None, None], p_f, p_b)
+        idx = np.flatnonzero(ok)
+        d = quat_to_rotvec(quat_multiply(quat_conjugate(q_f[idx]), q_b[idx]))
+        gain = np.linalg.solve(p_f[idx] + p_b[idx], p_f[idx].transpose(0, 2, 1)).transpose(0, 2, 1)
+        q_s[idx] = quat_normalize(quat_multiply(q_f[idx], rotvec_to_quat(np.einsum("nij,nj->ni", gain, d))))
+        p_s[idx] = p_f[idx] - gain @ p_f[idx]
+        finite = np.all(np.isfinite(q_s), axis=1)
+        azi, inc, gtf = quat_to_survey(np.where(finite[:, None], q_s, [1.0, 0.0, 0.0, 0.0]))
+        near_vertical = inc < c.vertical_threshold_rad
+        tf = np.where(near_vertical, np.mod(azi + gtf, 2 * np.pi), gtf)
+        pts = MerweScaledSigmaPoints(3, 1.0, 2.0, 0.0)
+        sig = np.full((n, 3), np.nan)
+        for i in np.flatnonzero(finite):
+            s_pts = pts.sigma_points(np.zeros(3), 0.5 * (p_s[i] + p_s[i].T))
+            a_i, i_i, t_i = quat_to_survey(quat_multiply(q_s[i], rotvec_to_quat(s_pts)))
+            for j, v in enumerate((i_i, a_i, t_i)):
+                r = wrap_pi(v - v[0])
+                sig[i, j] = np.sqrt(max(pts.Wc @ (r * r), 0.0))
+        nan = ~finite
+        out.q_nb[:] = np.where(nan[:, None], np.nan, q_s)
+        out.inc_rad[:] = np.where(nan, np.nan, inc)
+        out.azi_rad[:] = np.where(nan, np.nan, azi)
+        out.tf_rad[:] = np.where(nan, np.nan, tf)
+        out.inc_sigma_rad[:], out.azi_sigma_rad[:], out.tf_sigma_rad[:] = sig.T
+        g = np.array([0.0, 0.0, c.g_mps2])
+        out.accel_filt_mps2[:] = np.where(
+            nan[:, None], np.nan, rotate_to_body(np.where(finite[:, None], q_s, [1.0, 0.0, 0.0, 0.0]), g)
+        )
+        flags = np.where(near_vertical, Quality.NEAR_VERTICAL | Quality.AZIMUTH_ILL_CONDITIONED, 0).astype(
+            np.uint16
+        )
+        out.quality[:] = (quality & ~np.uint16(Quality.NEAR_VERTICAL)) | flags
+        return out
