@@ -69,6 +69,18 @@ def site_field(s: Scenario) -> SiteField:
     )
 
 
+def _axis_errors(spec, unit: str) -> AxisErrors:
+    """The error model of one triaxial sensor from its scenario table (field names carry the unit)."""
+    return AxisErrors(
+        bias=getattr(spec, f"bias_{unit}"),
+        scale=spec.scale,
+        misalignment_deg=spec.misalignment_deg,
+        noise=getattr(spec, f"noise_{unit}"),
+        range=getattr(spec, f"range_{unit}"),
+        quantisation=getattr(spec, f"lsb_{unit}"),
+    )
+
+
 def chain_delay_s(chain: SensorChain, dynamics, dt: float, f_hz: float = 1.0) -> float:
     """Group delay at ``f_hz`` of a sensor chain's filters (dynamics, anti-alias), seconds."""
     w = [2 * np.pi * f_hz * dt]
@@ -167,31 +179,11 @@ class BhaSimulator:
         else:
             m.actuator_gainprm[self._act["top_drive"], 0] = 0.0
             m.actuator_biasprm[self._act["top_drive"], 2] = 0.0
+        sensor = s.sensor
         self.phys_errors = {
-            "accel": AxisErrors(
-                s.sensor.accel.bias_mps2,
-                s.sensor.accel.scale,
-                s.sensor.accel.misalignment_deg,
-                s.sensor.accel.noise_mps2,
-                s.sensor.accel.range_mps2,
-                s.sensor.accel.lsb_mps2,
-            ),
-            "mag": AxisErrors(
-                s.sensor.mag.bias_nT,
-                s.sensor.mag.scale,
-                s.sensor.mag.misalignment_deg,
-                s.sensor.mag.noise_nT,
-                s.sensor.mag.range_nT,
-                s.sensor.mag.lsb_nT,
-            ),
-            "gyro": AxisErrors(
-                s.sensor.gyro.bias_rps,
-                s.sensor.gyro.scale,
-                s.sensor.gyro.misalignment_deg,
-                s.sensor.gyro.noise_rps,
-                s.sensor.gyro.range_rps,
-                s.sensor.gyro.lsb_rps,
-            ),
+            "accel": _axis_errors(sensor.accel, "mps2"),
+            "mag": _axis_errors(sensor.mag, "nT"),
+            "gyro": _axis_errors(sensor.gyro, "rps"),
         }
 
     def _check_sag(self) -> None:

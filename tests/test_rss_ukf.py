@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from simkit import ideal_sensors
 
 from rssbench.filter.base import FilterConfig
 from rssbench.filter.metrics import attitude_errors
@@ -9,26 +10,14 @@ from rssbench.filter.registry import make_filter
 from rssbench.filter.rss_ukf import RssUKF, RssUKFParams
 from rssbench.sim.mujoco_sim import BhaSimulator
 from rssbench.sim.scenario import (
-    AccelSpec,
     BitSpec,
     DriveSpec,
-    GyroSpec,
     HoleSpec,
-    MagSpec,
     RibSpec,
     Scenario,
     SensorSpec,
 )
 from rssbench.sim.stream import Quality, SensorStream
-
-
-def ideal(**kw) -> SensorSpec:
-    return SensorSpec(
-        accel=AccelSpec(0, 0, 0, 0, 1e4, 0, True, False),
-        mag=MagSpec(0, 0, 0, 0, 1e6, 0),
-        gyro=GyroSpec(0, 0, 0, 0, 1e3, 0),
-        **kw,
-    )
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +30,7 @@ def spinning() -> SensorStream:
         ribs=RibSpec(enabled=False),
         bit=BitSpec(wob_kN=0.0, mesh_axial=0.0, mesh_lateral=0.0),
         hole=HoleSpec(inc_deg=30.0, azi_deg=84.0),
-        sensor=ideal(mounting="strapdown", radial_offset_m=0.02),
+        sensor=ideal_sensors(mounting="strapdown", radial_offset_m=0.02),
     )
     return BhaSimulator(s).simulate()
 

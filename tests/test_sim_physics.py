@@ -9,40 +9,22 @@ import numpy as np
 import pytest
 from scipy import signal
 from scipy.spatial.transform import Rotation
+from simkit import ideal_sensors, quiet_bit
 
 from rssbench.sim.bha_model import RETRACT_FRACTION, build_mjcf
 from rssbench.sim.geomag import igrf_field
 from rssbench.sim.mujoco_sim import BhaSimulator, site_field
 from rssbench.sim.scenario import (
-    AccelSpec,
-    BitSpec,
     DriveSpec,
-    GyroSpec,
     HoleSpec,
-    MagSpec,
     RibSpec,
     Scenario,
-    SensorSpec,
     builtin_names,
     load_scenario,
     with_overrides,
 )
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
-
-
-def ideal_sensors(**kw) -> SensorSpec:
-    """No sensor errors at all (the quartz dynamics stay on: unit DC gain)."""
-    return SensorSpec(
-        accel=AccelSpec(0, 0, 0, 0, 1e4, 0, True, False),
-        mag=MagSpec(0, 0, 0, 0, 1e6, 0),
-        gyro=GyroSpec(0, 0, 0, 0, 1e3, 0),
-        **kw,
-    )
-
-
-def quiet_bit() -> BitSpec:
-    return BitSpec(wob_kN=0.0, mesh_axial=0.0, mesh_lateral=0.0)
 
 
 def test_scene_file_compiles_and_steps_without_warnings():
