@@ -6,6 +6,8 @@ import csv
 import time
 from pathlib import Path
 
+from tqdm import tqdm
+
 from rssbench.errors import InputError
 from rssbench.filter.base import AttitudeStream, FilterConfig
 from rssbench.filter.metrics import attitude_errors
@@ -60,7 +62,7 @@ def run_compare(
             "| us/sample |"
         )
         md.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-        for name in names:
+        for name in tqdm(names, desc=f"filtering {label}", unit="filter", leave=False):
             t0 = time.perf_counter()
             att = make_filter(name, cfg).run(stream)
             us = 1e6 * (time.perf_counter() - t0) / len(stream)

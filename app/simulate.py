@@ -50,11 +50,11 @@ def simulate_to_file(
     return SimRun(path, concatenate(kept) if keep else None, sim)
 
 
-def filter_table(stream: SensorStream, settle_s: float, names: list[str] | None = None):
+def filter_table(stream: SensorStream, settle_s: float, names: list[str] | None = None, quiet: bool = False):
     """Every filter on the stream; (rows, results) with errors after ``settle_s``."""
     cfg = FilterConfig.from_stream(stream)
     rows, results = [], {}
-    for name in names or list(FILTERS):
+    for name in tqdm(names or list(FILTERS), desc="filtering", unit="filter", disable=quiet, leave=False):
         att: AttitudeStream = make_filter(name, cfg).run(stream)
         results[name] = att
         rows.append((name, attitude_errors(att, stream.truth, stream.t_s, settle_s, cfg.declination_rad)))
@@ -79,7 +79,7 @@ def run_demo(s: Scenario, out_dir: Path, quiet: bool = False) -> str:
     run = simulate_to_file(s, out_dir, "parquet", keep=True, quiet=quiet)
     stream = run.stream
     settle = min(60.0, s.duration_s / 3.0)
-    rows, results = filter_table(stream, settle)
+    rows, results = filter_table(stream, settle, quiet=quiet)
     north = "true" if stream.meta.get("declination_deg") is not None else "magnetic"
     table = markdown(
         rows,
