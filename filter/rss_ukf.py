@@ -76,6 +76,11 @@ class RssUKFParams:
     use_vibration_state: bool = False  #: off by default: see the ablation in docs/results.md
     use_centripetal: bool = True
     use_delay: bool = True
+    #: a magnetometer sample whose total field differs from the reference by more than this
+    #: fraction, or whose dip (against the filter's own gravity) by more than ``dip_tolerance_deg``,
+    #: is not used (flagged ``MAG_DISTURBED``): the update falls back to the accelerometer alone
+    field_tolerance: float = 0.05
+    dip_tolerance_deg: float = 5.0
     use_gate: bool = False  #: off by default: on these runs any gate did worse (docs/results.md)
     alpha: float = 1e-3
     beta: float = 2.0
@@ -246,13 +251,30 @@ class RssUKF(AttitudeFilter):
             quality |= Quality.NO_MAGNETOMETER
         return self._estimate(frame.t_s, quality)
 
+    def _mag_disturbed(self, mag: np.ndarray) -> bool:
+        """Total field or dip too far from the reference (drill-string magnetisation, casing)."""
+        p, b_ref = self.params, self._b_n
+        total_ref = float(np.linalg.norm(b_ref))
+        total = float(np.linalg.norm(mag))
+        if abs(total - total_ref) > p.field_tolerance * total_ref:
+            return True
+        # The filter's own "down", at the attitude the (delayed) magnetometer saw.
+        q_seen = quat_multiply(self.q, rotvec_to_quat(-self._w * self.mag_delay_s))
+        down_b = rotate_to_body(q_seen, np.array([0.0, 0.0, 1.0]))
+        dip = np.arcsin(np.clip(float(down_b @ mag) / total, -1.0, 1.0))
+        dip_ref = np.arcsin(np.clip(b_ref[2] / total_ref, -1.0, 1.0))
+        return bool(abs(np.rad2deg(dip - dip_ref)) > p.dip_tolerance_deg)
+
     def _update(self, frame: SensorFrame, mag_ok: bool) -> int:
         p, ukf = self.params, self.ukf
         use_mag = mag_ok and self._b_n is not None
+        quality = 0
+        if use_mag and self._mag_disturbed(frame.mag_nT):
+            use_mag = False
+            quality |= Quality.MAG_DISTURBED
         self._mag_now = use_mag  # hx predicts the magnetometer only when it is there
         z = np.concatenate([frame.accel_mps2, frame.mag_nT]) if use_mag else frame.accel_mps2
         r = np.array([p.accel_std_mps2**2] * 3 + ([p.mag_std_nT**2] * 3 if use_mag else []))
-        quality = 0
         if p.use_gate:
             zp, s = unscented_transform(self._hx(ukf.sigmas_f), self.points.Wm, self.points.Wc, np.diag(r))
             dim = z.shape[0]

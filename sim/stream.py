@@ -30,6 +30,7 @@ class Quality(enum.IntFlag):
     SATURATED = 16  #: a sensor axis at its range limit
     GATED = 32  #: the measurement was rejected by the innovation gate
     SETTLING = 64  #: the filter has not yet converged (inside its settle time)
+    MAG_DISTURBED = 128  #: magnetometer far from the reference field (total or dip): not used
 
 
 @dataclass(frozen=True, slots=True)

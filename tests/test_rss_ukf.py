@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from simkit import ideal_sensors
 
 from rssbench.filter.base import FilterConfig
@@ -153,3 +155,55 @@ def test_rts_smoother_beats_the_forward_filter_and_is_offline_only(spinning):
         RssRTS(ideal_cfg).run(spinning), spinning.truth, spinning.t_s, 5.0, ideal_cfg.declination_rad
     )
     assert e["inc"].rms_deg < 0.1 and e["tf"].rms_deg < 0.1
+
+
+def test_a_disturbed_magnetometer_is_flagged_and_not_used(spinning):
+    """A block of drill-string magnetisation (5,000 nT on the tool axis): flagged MAG_DISTURBED,
+    the update falls back to the accelerometer and the gyro carries the azimuth through."""
+    mag = spinning.mag_nT.copy()
+    block = slice(800, 1100)
+    mag[block, 2] += 5000.0
+    s = SensorStream(
+        t_s=spinning.t_s,
+        accel_mps2=spinning.accel_mps2,
+        mag_nT=mag,
+        gyro_rps=spinning.gyro_rps,
+        rpm=spinning.rpm,
+        truth=spinning.truth,
+        meta=spinning.meta,
+    )
+    cfg = FilterConfig.from_stream(s)
+    out = RssUKF(cfg).run(s)
+    flagged = (out.quality & Quality.MAG_DISTURBED) != 0
+    assert flagged[block].mean() > 0.95
+    assert flagged[:800].mean() < 0.01 and flagged[1100:].mean() < 0.01
+    azi_err = np.rad2deg(np.abs(np.angle(np.exp(1j * (out.azi_rad[block] - spinning.truth.azi_rad[block])))))
+    assert azi_err.max() < 0.5
+    raw = make_filter("raw", cfg).run(s)
+    raw_err = np.rad2deg(np.abs(np.angle(np.exp(1j * (raw.azi_rad[block] - spinning.truth.azi_rad[block])))))
+    assert np.median(raw_err) > 3.0  # the disturbance really moves a plain survey
+
+
+@settings(max_examples=6, deadline=None)
+@given(
+    inc=st.floats(2.0, 95.0),
+    azi=st.floats(0.0, 359.0),
+    rpm=st.floats(0.0, 200.0),
+    mounting=st.sampled_from(["strapdown", "roll-stabilised"]),
+    seed=st.integers(0, 1000),
+)
+def test_hypothesis_never_nan_and_covariance_stays_positive_definite(inc, azi, rpm, mounting, seed):
+    s = Scenario(
+        duration_s=2.0,
+        seed=seed,
+        drive=DriveSpec(rpm=rpm),
+        hole=HoleSpec(inc_deg=inc, azi_deg=azi),
+        sensor=SensorSpec(mounting=mounting),
+    )
+    stream = BhaSimulator(s).simulate()
+    f = RssUKF(FilterConfig.from_stream(stream))
+    out = f.run(stream)
+    assert np.all(np.isfinite(out.inc_rad)) and np.all(np.isfinite(out.q_nb))
+    p = f.ukf.P
+    np.testing.assert_allclose(p, p.T, atol=0)
+    assert np.linalg.eigvalsh(p).min() > 0.0
