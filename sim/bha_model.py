@@ -228,6 +228,10 @@ def build_mjcf(s: Scenario, field_ned_nT: np.ndarray) -> str:
     <touch name="touch_rib2" site="rib2_touch"/>
     <jointpos name="angle_strapdown" joint="spin"/>
     <jointpos name="angle_stabilised" joint="cu_spin"/>
+    <framelinvel name="vel_strapdown" objtype="site" objname="imu_strapdown"/>
+    <framequat name="quat_strapdown" objtype="site" objname="imu_strapdown"/>
+    <framelinvel name="vel_stabilised" objtype="site" objname="imu_stabilised"/>
+    <framequat name="quat_stabilised" objtype="site" objname="imu_stabilised"/>
   </sensor>
 </mujoco>
 """

@@ -8,9 +8,16 @@ extensions (schedule or callback) and the stabilised unit's servo target. MuJoCo
 with those controls and its ideal sensors are recorded at the physics rate; the sensor chains of
 :mod:`rssbench.sim.sensors` turn them into the tool's outputs at the sample rate.
 
-Accelerometer: MuJoCo reports the specific force ``R^T (a - g)``; the stream carries the
-gravity convention ``G = -R^T (a - g)`` (``C_nb^T [0, 0, g]`` at rest). Gyro: MuJoCo's rate is
-relative to the (non-rotating) NED world; the earth rate ``C_bn w_ie`` is added.
+Accelerometer: the specific force ``f = R^T (a - g)`` of the sensor site, with ``a`` the
+acceleration the integrator actually applied, ``(v[k+1] - v[k]) / h`` of the site's world-frame
+velocity (MuJoCo ``framelinvel``; ``R`` from ``framequat``). MuJoCo's own ``accelerometer`` sensor is
+not used for the stream: it reports the *explicit* acceleration computed before the implicit
+integrator's damping correction, which differs from the motion by ``h M^-1 D a`` (measured: 2-3
+m/s^2 RMS, and, because ``M`` turns with the collar while the stiff hydraulic rib damping moves in
+step with the rotation, a 0.08 m/s^2 mean that no real accelerometer could see: 0.5 deg of
+inclination). The stream carries the gravity convention ``G = -f`` (``C_nb^T [0, 0, g]`` at rest).
+Gyro: MuJoCo's rate is relative to the (non-rotating) NED world; the earth rate ``C_bn w_ie`` is
+added.
 """
 
 from __future__ import annotations
@@ -141,6 +148,10 @@ class BhaSimulator:
         self._v = {name: m.jnt_dofadr[m.joint(name).id] for name in ("spin", "cu_spin", "td_spin")}
         strap = s.sensor.mounting == "strapdown"
         self._sens = slice(0, 9) if strap else slice(9, 18)
+        unit = "strapdown" if strap else "stabilised"
+        self._vel_cols = self._sensor_cols(f"vel_{unit}")
+        self._quat_cols = self._sensor_cols(f"quat_{unit}")
+        self._gravity = np.array(m.opt.gravity)
         self._angle_joint = "spin" if strap else "cu_spin"
         self._q_hole = Rotation.from_quat(hole_quat(s), scalar_first=True)
         w_ie = np.deg2rad(s.site.earth_rate_deg_per_h) / 3600.0
@@ -163,6 +174,10 @@ class BhaSimulator:
         self.reset()
 
     # -- set-up ---------------------------------------------------------------------------------
+    def _sensor_cols(self, name: str) -> slice:
+        sensor = self.model.sensor(name)
+        return slice(int(sensor.adr[0]), int(sensor.adr[0] + sensor.dim[0]))
+
     def _configure_drive(self) -> None:
         s, m = self.scenario, self.model
         r_eff = 2.0 / 3.0 * s.bit.radius_m  # uniform pressure over the bit face
@@ -351,6 +366,7 @@ class BhaSimulator:
             for k0 in range(0, steps, self.block_steps):
                 k1 = min(k0 + self.block_steps, steps)
                 self._step_block(sens[k0:k1], states[k0 + 1 : k1 + 1], ctrl[k0:k1])
+            v_next = self._site_velocity_now()
             # A sensor reading of step k describes the state *before* that step: row k of
             # ``states``. A sample is the reading of the last step of its decimation group.
             pick = slice(K - 1, steps, K)
@@ -358,6 +374,7 @@ class BhaSimulator:
             a = self._act
             yield self._assemble(
                 sens,
+                v_next,
                 seen[:, 0],
                 seen[:, self._qpos_slice],
                 seen[:, self._qvel_slice],
@@ -392,12 +409,30 @@ class BhaSimulator:
         d.qacc_warmstart[:] = d.qacc  # the last accelerations rollout left in d: next block's warm start
         self.t += ctrl.shape[0] * self.dt
 
-    def _assemble(self, sens, t, qpos, qvel, ribs_cmd, wob) -> SensorStream:
+    def _site_velocity_now(self) -> Array:
+        """World-frame velocity of the sensor site in the current state (one ``mj_forward``;
+        the warm start the next block uses is left as it was)."""
+        m, d = self.model, self.data
+        warm = d.qacc_warmstart.copy()
+        mujoco.mj_forward(m, d)
+        v = d.sensordata[self._vel_cols].copy()
+        d.qacc_warmstart[:] = warm
+        return v
+
+    def _specific_force(self, sens: Array, v_next: Array) -> Array:
+        """Site-frame specific force of every physics step from the site's velocity change
+        (the acceleration the integrator applied during that step)."""
+        v = np.vstack([sens[:, self._vel_cols], v_next[None, :]])
+        a_world = np.diff(v, axis=0) / self.dt
+        site = Rotation.from_quat(sens[:, self._quat_cols], scalar_first=True)
+        return site.inv().apply(a_world - self._gravity[None, :])
+
+    def _assemble(self, sens, v_next, t, qpos, qvel, ribs_cmd, wob) -> SensorStream:
         s, q = self.scenario, self._q
         n = qpos.shape[0]
         angle_phys = sens[:, 22] if s.sensor.mounting == "strapdown" else sens[:, 23]
         raw = sens[:, self._sens]
-        g_phys = -raw[:, 0:3]  # specific force -> gravity convention
+        g_phys = -self._specific_force(sens, v_next)  # specific force -> gravity convention
         # Earth rate in the sensor frame: R_z(angle)^T applied to the hole-frame vector.
         c, sn = np.cos(angle_phys), np.sin(angle_phys)
         wh = self._w_ie_hole

@@ -32,7 +32,7 @@ def test_scene_file_compiles_and_steps_without_warnings():
     d = mujoco.MjData(m)
     mujoco.mj_step(m, d, nstep=2000)
     assert all(w.number == 0 for w in d.warning)
-    assert m.nsensor == 12 and m.nu == 10
+    assert m.nsensor == 16 and m.nu == 10
 
 
 def test_committed_model_is_the_generated_default():
@@ -292,3 +292,25 @@ def test_the_pads_reaction_pushes_the_bit_toward_the_target_toolface(target):
     direction = np.rad2deg(np.arctan2(dy, dx))
     off = (direction - target + 180.0) % 360.0 - 180.0
     assert abs(off) < 45.0, off  # lags in the rotation direction (pad speed, wall friction)
+
+
+def test_mean_acceleration_of_a_steering_collar_is_zero():
+    """A collar held in its hole cannot accelerate on average: the mean of the nav-frame
+    acceleration the accelerometer saw is (v_end - v_start) / T, ~0. MuJoCo's own accelerometer
+    sensor fails this by 0.08 m/s^2 under the stiff rib damping (explicit vs implicit
+    acceleration); the stream's kinematic accelerometer must not."""
+    s = with_overrides(load_scenario("rotating-150rpm-steering"), duration_s=30.0)
+    s = replace(s, sensor=ideal_sensors(mounting="strapdown", radial_offset_m=0.0))
+    st = BhaSimulator(s).simulate()
+    keep = st.t_s > 5.0
+    w = st.gyro_rps[:, 2]
+    # The attitude the (delayed) accelerometer saw: the truth turned back by omega x delay.
+    tf_seen = st.truth.tf_rad - w * st.meta["sensor_delay_s"]
+    seen = Rotation.from_quat(st.truth.q_nb, scalar_first=True) * Rotation.from_euler(
+        "z", (tf_seen - st.truth.tf_rad)[:, None]
+    )
+    a_nav = seen.apply(st.accel_mps2) - np.array([0.0, 0.0, st.meta["g_mps2"]])
+    mean = a_nav[keep].mean(axis=0)
+    # The vibration is ~10 m/s^2 RMS on the lateral axes; its mean must vanish.
+    assert a_nav[keep, :2].std(axis=0).min() > 3.0
+    assert np.abs(mean).max() < 0.015
