@@ -12,7 +12,7 @@ import numpy as np
 
 from rssbench.filter.base import AttitudeStream
 from rssbench.sim.stream import SensorStream
-from rssbench.viz.style import AXES, color
+from rssbench.viz.style import GRAVITY_TRUTH_LABEL, accel_label, angle_label, color, filtered_label
 
 
 def _finish(fig: plt.Figure, axes, title: str, path: Path) -> Path:
@@ -41,11 +41,13 @@ def fig4_accelerometer(
             filtered.accel_filt_mps2[keep, i],
             color=color(filtered.meta["filter"]),
             lw=1.4,
-            label=f"filtered ({filtered.meta['filter']})",
+            label=filtered_label(filtered.meta["filter"]),
         )
         if g_true is not None:
-            ax.plot(t[keep], g_true[keep, i], color=color("truth"), lw=0.8, ls="--", label="gravity (truth)")
-        ax.set_ylabel(f"a{AXES[i]} [m/s²]")
+            ax.plot(
+                t[keep], g_true[keep, i], color=color("truth"), lw=0.8, ls="--", label=GRAVITY_TRUTH_LABEL
+            )
+        ax.set_ylabel(accel_label(i))
         ax.grid(alpha=0.3)
     axes[0].legend(loc="upper right", fontsize=8, ncol=3)
     return _finish(fig, axes, title, path)
@@ -61,7 +63,7 @@ def fig5_attitude(
     """Fig. 5: inclination, azimuth and toolface before and after filtering, with the truth."""
     t = stream.t_s - stream.t_s[0]
     fig, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
-    labels = ("inclination [deg]", "azimuth [deg]", "toolface [deg]")
+    labels = tuple(angle_label(k) for k in ("inc", "azi", "tf"))
     for name, att in results.items():
         for ax, values, sig in zip(
             axes,

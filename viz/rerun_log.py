@@ -1,0 +1,223 @@
+"""Offline runs into a Rerun recording: one ``send_columns`` call per signal, never one per sample.
+
+Entity paths (``{run}`` is the run's label, a path-safe slug; ``{f}`` a filter name slug)::
+
+    /{run}/world/bha/{body}/{geom}      the MuJoCo geometry (static), bodies posed over time
+    /{run}/world/tool_axis/{truth,f}    the tool axis beyond the bit (arrow)
+    /{run}/world/toolface/{truth,f}     the toolface marker (arrow along the tool x axis)
+    /{run}/world/gravity                the gravity direction (static arrow)
+    /{run}/accel/{x,y,z}/raw            raw accelerometer, m/s^2 (Fig. 4)
+    /{run}/accel/{x,y,z}/gravity_truth  the noise-free gravity reading, where the truth has it
+    /{run}/accel/{x,y,z}/{f}            each filter's filtered accelerometer H(q)
+    /{run}/attitude/{inclination,azimuth,toolface}/{truth,raw,f}   degrees (Fig. 5)
+    /{run}/attitude/{angle}/{f}/sigma   the -1 sigma and +1 sigma band (two series)
+    /{run}/drilling/rpm/{measured,truth}, /{run}/drilling/wob_kN, /{run}/drilling/wall_force_kN,
+    /{run}/drilling/rib_extension_mm/rib{i}
+
+The timeline is ``time`` (a duration, seconds of the stream's ``t_s``).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+import rerun as rr
+from numpy.typing import NDArray
+
+from rssbench.filter.attitude import rotate_to_nav
+from rssbench.filter.base import AttitudeStream
+from rssbench.sim.stream import SensorStream
+from rssbench.viz import rerun_bha
+from rssbench.viz.style import AXES, GRAVITY_TRUTH_LABEL, filtered_label, rgb
+
+Array = NDArray[np.float64]
+
+TIMELINE = "time"
+#: angle key of the survey -> entity name
+ANGLE_PATHS = {"inc": "inclination", "azi": "azimuth", "tf": "toolface"}
+BAND_ALPHA = 110
+
+
+def slug(name: str) -> str:
+    """A path-safe entity path part: ``paper-ukf (no noise model)`` -> ``paper-ukf_no_noise_model``."""
+    s = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_")
+    return s or "_"
+
+
+def time_column(t_s: Array) -> rr.TimeColumn:
+    return rr.TimeColumn(TIMELINE, duration=np.asarray(t_s, dtype=np.float64))
+
+
+def degrees(key: str, values_rad: Array) -> Array:
+    """Angles as shown: degrees, azimuth and toolface in [0, 360)."""
+    deg = np.rad2deg(np.asarray(values_rad, dtype=np.float64))
+    return deg if key == "inc" else np.mod(deg, 360.0)
+
+
+def series(
+    rec: rr.RecordingStream,
+    path: str,
+    times: rr.TimeColumn,
+    values: Array,
+    names: list[str],
+    colors: list[tuple[int, ...]],
+    widths: list[float] | None = None,
+) -> None:
+    """A scalar series (``(N,)`` or ``(N, k)`` values): its style once (static), its values in one call."""
+    rec.log(
+        path, rr.SeriesLines(names=names, colors=colors, widths=widths or [1.5] * len(names)), static=True
+    )
+    rec.send_columns(
+        path, indexes=[times], columns=rr.Scalars.columns(scalars=np.asarray(values, np.float64))
+    )
+
+
+@dataclass
+class RunContents:
+    """What one run put into the recording (the blueprint's views follow it)."""
+
+    root: str
+    label: str
+    drilling: list[str] = field(default_factory=list)  #: sub-paths under drilling/
+    has_3d: bool = False
+    eye: tuple[Array, Array] | None = None  #: 3D camera (position, look target), NED
+    zoom: dict[str, tuple[float, float]] = field(default_factory=dict)  #: angle path -> y range
+
+
+def log_accel(rec, root: str, stream: SensorStream, results: dict[str, AttitudeStream], times) -> None:
+    """Fig. 4 as series: raw, the gravity truth (where known) and every filter, per axis."""
+    err = stream.truth.extra.get("accel_error_mps2") if stream.truth is not None else None
+    for i, ax in enumerate(AXES):
+        base = f"{root}/accel/{ax}"
+        series(rec, f"{base}/raw", times, stream.accel_mps2[:, i], ["raw"], [rgb("raw")], [0.8])
+        if err is not None:
+            g = stream.accel_mps2[:, i] - err[:, i]
+            series(rec, f"{base}/gravity_truth", times, g, [GRAVITY_TRUTH_LABEL], [rgb("truth")], [1.0])
+        for name, att in results.items():
+            if name == "raw":  # its "filtered" accelerometer is the raw one
+                continue
+            series(
+                rec,
+                f"{base}/{slug(name)}",
+                times,
+                att.accel_filt_mps2[:, i],
+                [filtered_label(name)],
+                [rgb(name)],
+                [1.5],
+            )
+
+
+def log_attitude(rec, root: str, stream: SensorStream, results: dict[str, AttitudeStream], times) -> dict:
+    """Fig. 5 as series: truth, raw survey and every filter with its +-1 sigma band; returns
+    y ranges that zoom on the truth (as the figure does)."""
+    zoom = {}
+    for key, angle in ANGLE_PATHS.items():
+        base = f"{root}/attitude/{angle}"
+        if stream.truth is not None:
+            true = degrees(key, getattr(stream.truth, f"{key}_rad"))
+            series(rec, f"{base}/truth", times, true, ["truth"], [rgb("truth")], [1.2])
+            half = {"inc": 4.0, "azi": 30.0, "tf": 30.0}[key]
+            if np.ptp(true) < 2 * half:
+                zoom[angle] = (float(true.min() - half), float(true.max() + half))
+        for name, att in results.items():
+            value = degrees(key, getattr(att, f"{key}_rad"))
+            width = 0.6 if name == "raw" else 1.5
+            series(rec, f"{base}/{slug(name)}", times, value, [name], [rgb(name)], [width])
+            sigma = np.rad2deg(getattr(att, f"{key}_sigma_rad"))
+            if name != "raw" and np.isfinite(sigma).any():
+                band = np.column_stack([value - sigma, value + sigma])
+                series(
+                    rec,
+                    f"{base}/{slug(name)}/sigma",
+                    times,
+                    band,
+                    [f"{name} -1 sigma", f"{name} +1 sigma"],
+                    [rgb(name, BAND_ALPHA)] * 2,
+                    [0.6, 0.6],
+                )
+    return zoom
+
+
+def log_drilling(rec, root: str, stream: SensorStream, times) -> list[str]:
+    """rpm, weight on bit, rib extension and wall-contact force, where the stream has them."""
+    extra = stream.truth.extra if stream.truth is not None else {}
+    base = f"{root}/drilling"
+    logged = []
+    if stream.rpm is not None:
+        series(rec, f"{base}/rpm/measured", times, stream.rpm, ["rpm (measured)"], [rgb("rpm")], [0.8])
+        logged.append("rpm")
+    if "true_rpm" in extra:
+        series(rec, f"{base}/rpm/truth", times, extra["true_rpm"], ["rpm (truth)"], [rgb("truth")], [1.2])
+        logged.append("rpm")
+    if "true_wob_N" in extra:
+        series(rec, f"{base}/wob_kN", times, extra["true_wob_N"] * 1e-3, ["weight on bit [kN]"], [rgb("wob")])
+        logged.append("wob_kN")
+    for i in range(3):
+        key = f"true_rib{i}_ext_mm"
+        if key in extra:
+            series(
+                rec, f"{base}/rib_extension_mm/rib{i}", times, extra[key], [f"rib{i} [mm]"], [rgb(f"rib{i}")]
+            )
+            logged.append("rib_extension_mm")
+    if "true_wall_force_N" in extra:
+        series(
+            rec,
+            f"{base}/wall_force_kN",
+            times,
+            extra["true_wall_force_N"] * 1e-3,
+            ["wall contact [kN]"],
+            [rgb("wall force")],
+        )
+        logged.append("wall_force_kN")
+    return list(dict.fromkeys(logged))
+
+
+def log_world(
+    rec, root: str, stream: SensorStream, results: dict[str, AttitudeStream], times, model: mujoco.MjModel
+) -> tuple[Array, Array]:
+    """The 3D view: the BHA from ``model``, the tool axis and toolface of the truth and of each
+    filter, gravity. Returns the camera (position, look target)."""
+    world = f"{root}/world"
+    rec.log(world, rr.ViewCoordinates.FRD, static=True)  # NED: x north (forward), y east, z down
+    origins = rerun_bha.log_bha(rec, f"{world}/bha", model, stream, times)
+    if stream.truth is not None:
+        rerun_bha.log_axes(rec, world, "truth", "truth", stream.truth.q_nb, origins, times, rgb("truth"))
+    for name, att in results.items():
+        rerun_bha.log_axes(rec, world, slug(name), name, att.q_nb, origins, times, rgb(name))
+    rerun_bha.log_gravity(rec, world, origins[0], rgb("gravity"))
+    target = origins[0]
+    q0 = stream.truth.q_nb[0] if stream.truth is not None else np.array([1.0, 0.0, 0.0, 0.0])
+    axis = rotate_to_nav(q0, np.array([0.0, 0.0, 1.0]))
+    # Look at the bit from the side and above (up is -z), 2 m away.
+    side = np.cross(axis, [0.0, 0.0, 1.0])
+    side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-6 else np.array([0.0, 1.0, 0.0])
+    eye = target + 1.0 * side - 0.5 * axis + np.array([0.0, 0.0, -0.5])
+    return eye, target
+
+
+def log_run(
+    rec: rr.RecordingStream,
+    label: str,
+    stream: SensorStream,
+    results: dict[str, AttitudeStream],
+    model: mujoco.MjModel | None = None,
+    draw_3d: bool = True,
+) -> RunContents:
+    """Log one run (a stream and the filters' outputs on it) under ``/{slug(label)}``.
+
+    ``model`` is the MuJoCo model the stream came from; without one the 3D view uses the default
+    scenario's BHA (:func:`rerun_bha.model_for_stream`). ``draw_3d=False`` skips the 3D view.
+    """
+    root = f"/{slug(label)}"
+    times = time_column(stream.t_s)
+    out = RunContents(root=root, label=label)
+    log_accel(rec, root, stream, results, times)
+    out.zoom = log_attitude(rec, root, stream, results, times)
+    out.drilling = log_drilling(rec, root, stream, times)
+    if draw_3d and len(stream):
+        out.eye = log_world(rec, root, stream, results, times, model or rerun_bha.model_for_stream(stream))
+        out.has_3d = True
+    return out

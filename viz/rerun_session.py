@@ -1,0 +1,54 @@
+"""What the offline commands use: a recording opened from the Rerun flags, runs logged into it.
+
+``demo``, ``paper``, ``sim`` and ``compare`` call :func:`session_from_args`; without a Rerun flag
+it returns None and the command runs exactly as before, without touching Rerun.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import mujoco
+
+from rssbench.filter.base import AttitudeStream
+from rssbench.sim.stream import SensorStream
+from rssbench.viz.rerun_blueprint import build_blueprint
+from rssbench.viz.rerun_cli import APP_ID, Viewer, open_recording
+from rssbench.viz.rerun_log import RunContents, log_run
+
+
+class RerunSession:
+    """A recording and the runs logged into it; the blueprint follows every run logged."""
+
+    def __init__(self, viewer: Viewer) -> None:
+        self.viewer = viewer
+        self.runs: list[RunContents] = []
+
+    def log_run(
+        self,
+        label: str,
+        stream: SensorStream,
+        results: dict[str, AttitudeStream] | None = None,
+        model: mujoco.MjModel | None = None,
+    ) -> RunContents:
+        """Log a stream and the filters' outputs on it (see :func:`rssbench.viz.rerun_log.log_run`)."""
+        contents = log_run(self.viewer.rec, label, stream, results or {}, model)
+        self.runs.append(contents)
+        self.viewer.rec.send_blueprint(build_blueprint(self.runs))
+        return contents
+
+    def close(self) -> None:
+        """Flush and disconnect (with ``--serve``: serve until Ctrl-C first)."""
+        self.viewer.close()
+
+    def __enter__(self) -> RerunSession:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def session_from_args(args: argparse.Namespace, command: str) -> RerunSession | None:
+    """A session for the parsed flags of ``rssbench COMMAND``, or None when no Rerun flag is given."""
+    viewer = open_recording(args, application_id=f"{APP_ID} {command}")
+    return None if viewer is None else RerunSession(viewer)
