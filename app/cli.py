@@ -7,6 +7,7 @@ traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from pathlib import Path
@@ -15,6 +16,8 @@ import numpy as np
 
 from rssbench import __version__
 from rssbench.errors import InputError
+from rssbench.hil_cli import add_hil_parser
+from rssbench.viz.rerun_cli import add_rerun_args
 
 
 def _finite(flag: str, value: float) -> None:
@@ -32,6 +35,18 @@ def _progress():
     return report
 
 
+def _rerun(args: argparse.Namespace, command: str):
+    """The Rerun session the viewer flags ask for, as a context manager (None inside without a flag:
+    then Rerun is not even imported)."""
+    from rssbench.viz.rerun_cli import wants_rerun
+
+    if not wants_rerun(args):
+        return contextlib.nullcontext(None)
+    from rssbench.viz.rerun_session import session_from_args
+
+    return session_from_args(args, command)
+
+
 def _cmd_paper(args: argparse.Namespace) -> int:
     from rssbench.paper import run_paper
 
@@ -43,9 +58,15 @@ def _cmd_paper(args: argparse.Namespace) -> int:
         raise InputError(
             f"--duration: {args.duration!r}, expected more than the settle time {args.settle!r} s"
         )
-    table = run_paper(
-        Path(args.out), duration_s=args.duration, seed=args.seed, settle_s=args.settle, progress=_progress()
-    )
+    with _rerun(args, "paper") as rerun:
+        table = run_paper(
+            Path(args.out),
+            duration_s=args.duration,
+            seed=args.seed,
+            settle_s=args.settle,
+            progress=_progress(),
+            on_run=None if rerun is None else rerun.log_run,
+        )
     print(table)
     print(f"table and figures written to {args.out}/")
     return 0
@@ -110,7 +131,11 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     from rssbench.simulate import simulate_to_file
 
     s = _scenario(args)
-    path = simulate_to_file(s, Path(args.out), args.format).path
+    with _rerun(args, "sim") as rerun:
+        run = simulate_to_file(s, Path(args.out), args.format, keep=rerun is not None)
+        if rerun is not None:
+            rerun.log_run(s.name, run.stream, {}, run.simulator.model)
+    path = run.path
     print(f"{s.name}: {s.duration_s:g} s simulated -> {path} (+ {Path(args.out) / 'scenario.toml'})")
     return 0
 
@@ -119,7 +144,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from rssbench.simulate import run_demo
 
     s = _scenario(args)
-    print(run_demo(s, Path(args.out)))
+    with _rerun(args, "demo") as rerun:
+        print(run_demo(s, Path(args.out), on_run=None if rerun is None else rerun.log_run))
     print(f"stream, scenario, table and figures written to {args.out}/")
     return 0
 
@@ -131,7 +157,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         _finite("--duration", args.duration)
     if args.settle is not None and not (np.isfinite(args.settle) and args.settle >= 0):
         raise InputError(f"--settle: {args.settle!r}, expected >= 0 seconds")
-    print(run_compare(args.inputs, args.filter, Path(args.out), args.settle, args.duration, args.seed))
+    with _rerun(args, "compare") as rerun:
+        on_run = None if rerun is None else rerun.log_run
+        text = run_compare(
+            args.inputs, args.filter, Path(args.out), args.settle, args.duration, args.seed, on_run
+        )
+    print(text)
     print(f"compare.md, compare.csv and figures written to {args.out}/")
     return 0
 
@@ -148,6 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--settle", type=float, default=60.0, help="seconds excluded from the errors (default 60)"
     )
     pp.add_argument("--seed", type=int, default=0)
+    add_rerun_args(pp)
     pp.set_defaults(func=_cmd_paper)
 
     pd = sub.add_parser("demo", help="simulate a scenario in MuJoCo, run every filter: table + figures")
@@ -155,6 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
     pd.add_argument("-o", "--out", default="out/demo", help="output folder (default: out/demo)")
     pd.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     pd.add_argument("--seed", type=int)
+    add_rerun_args(pd)
     pd.set_defaults(func=_cmd_demo)
 
     ps = sub.add_parser(
@@ -166,6 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("--seed", type=int)
     ps.add_argument("--format", choices=("parquet", "csv"), default="parquet")
     ps.add_argument("--list", action="store_true", help="list the built-in scenarios")
+    add_rerun_args(ps)
     ps.set_defaults(func=_cmd_sim)
 
     pc = sub.add_parser("compare", help="every filter against the truth: Markdown table, CSV, PNG figures")
@@ -179,6 +213,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--duration", type=float, help="simulated seconds for scenarios (default: the scenario's)"
     )
     pc.add_argument("--seed", type=int)
+    add_rerun_args(pc)
     pc.set_defaults(func=_cmd_compare)
 
     pf = sub.add_parser("filter", help="run one filter on a stream file (CSV or Parquet)")
@@ -190,6 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
     pf.add_argument("--latitude", type=float, help="latitude in degrees for the earth rate (default 36)")
     pf.add_argument("--gravity", type=float, help="local gravity, m/s^2 (default: median |accel|)")
     pf.set_defaults(func=_cmd_filter)
+    add_hil_parser(sub)
     return p
 
 

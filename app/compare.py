@@ -16,6 +16,7 @@ from rssbench.sim.mujoco_sim import BhaSimulator
 from rssbench.sim.scenario import load_scenario, with_overrides
 from rssbench.sim.stream import SensorStream
 from rssbench.sim.streamio import read_stream
+from rssbench.simulate import RunHook
 from rssbench.viz.figures import error_distributions, fig4_accelerometer, fig5_attitude
 
 STREAM_SUFFIXES = (".csv", ".parquet", ".pq")
@@ -40,8 +41,12 @@ def run_compare(
     settle_s: float | None = None,
     duration_s: float | None = None,
     seed: int | None = None,
+    on_run: RunHook | None = None,
 ) -> str:
-    """Run the filters on every input; write compare.md, compare.csv and figures; return the Markdown."""
+    """Run the filters on every input; write compare.md, compare.csv and figures; return the Markdown.
+
+    ``on_run(label, stream, results, None)`` is called for each input once its filters have run.
+    """
     names = filters or list(FILTERS)
     for name in names:
         if name not in FILTERS:
@@ -91,6 +96,8 @@ def run_compare(
                 f"{e['inc'].rms_deg:.2f} / {e['azi'].rms_deg:.2f} / {e['tf'].rms_deg:.2f}"
             )
         md.append("")
+        if on_run is not None:
+            on_run(label, stream, results, None)
         tag = label.replace("/", "_")
         fig5_attitude(stream, results, out_dir / f"{tag}_attitude.png", f"{label}: every filter vs truth")
         error_distributions(

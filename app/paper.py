@@ -80,8 +80,12 @@ def run_paper(
     seed: int = 0,
     settle_s: float = 60.0,
     progress: Callable[[str], None] | None = None,
+    on_run: Callable[..., object] | None = None,
 ) -> str:
-    """Run the experiment, write the table and the figures into ``out_dir``; return the table."""
+    """Run the experiment, write the table and the figures into ``out_dir``; return the table.
+
+    ``on_run(mounting, stream, results, None)`` is called for each mounting (the Rerun view).
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     rows, runs = run_experiment(duration_s, seed, settle_s, progress)
     if progress:
@@ -93,6 +97,8 @@ def run_paper(
     )
     (out_dir / "paper_results.md").write_text(note + "\n" + table)
     for mounting, (stream, results) in runs.items():
+        if on_run is not None:
+            on_run(mounting, stream, results, None)
         tag = mounting.replace("-", "_")
         fig4_accelerometer(
             stream,

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from tqdm import tqdm
 
@@ -16,6 +18,9 @@ from rssbench.sim.stream import SensorStream
 from rssbench.sim.streamio import StreamWriter
 from rssbench.viz.figures import fig4_accelerometer, fig5_attitude
 from rssbench.viz.render import render_bha
+
+#: called with (label, stream, filter results by name, MuJoCo model or None) by the commands
+RunHook = Callable[[str, SensorStream, dict[str, AttitudeStream], Any], Any]
 
 
 @dataclass(frozen=True)
@@ -74,12 +79,17 @@ def markdown(rows, title: str) -> str:
     return head + body + "\n"
 
 
-def run_demo(s: Scenario, out_dir: Path, quiet: bool = False) -> str:
-    """Simulate in MuJoCo, run every filter, write the stream, table and figures; return the table."""
+def run_demo(s: Scenario, out_dir: Path, quiet: bool = False, on_run: RunHook | None = None) -> str:
+    """Simulate in MuJoCo, run every filter, write the stream, table and figures; return the table.
+
+    ``on_run(label, stream, results, model)`` is called once the filters have run (the Rerun view).
+    """
     run = simulate_to_file(s, out_dir, "parquet", keep=True, quiet=quiet)
     stream = run.stream
     settle = min(60.0, s.duration_s / 3.0)
     rows, results = filter_table(stream, settle, quiet=quiet)
+    if on_run is not None:
+        on_run(s.name, stream, results, run.simulator.model)
     north = "true" if stream.meta.get("declination_deg") is not None else "magnetic"
     table = markdown(
         rows,
