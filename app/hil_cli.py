@@ -1,0 +1,245 @@
+"""``rssbench hil run|emulate|replay``: the CAN hardware-in-the-loop commands.
+
+Bus flags are python-can's own (``can.cli.add_bus_arguments``: ``-i/--interface``,
+``-c/--channel``, ``-b/--bitrate``, ``--fd``, ``--data-bitrate``, ``--timing``, ``--bus-kwargs``);
+without ``--interface`` python-can's configuration file applies. Progress and status lines go
+to stderr; results to stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rssbench.errors import InputError
+
+DEFAULT_FILTER = "rss-ukf"
+
+
+def _report(message: str) -> None:
+    print(f"rssbench hil: {message}", file=sys.stderr, flush=True)
+
+
+def _bus_args(parser: argparse.ArgumentParser) -> None:
+    from can.cli import add_bus_arguments
+
+    add_bus_arguments(parser)
+    for action in parser._actions:  # an unknown interface is our one-line error, not argparse's
+        if action.dest == "interface":
+            action.choices = None
+
+
+def _bus_config(args: argparse.Namespace) -> dict:
+    config: dict = {}
+    for key in ("channel", "interface", "bitrate", "fd", "data_bitrate", "timing"):
+        if key in args:
+            config[key] = getattr(args, key)
+    if "bus_kwargs" in args:
+        config.update(args.bus_kwargs)
+    return config
+
+
+def _codec(args: argparse.Namespace):
+    from rssbench.hil.dbc import Codec, load_mapping
+
+    return Codec(load_mapping(args.mapping, args.dbc))
+
+
+def _finite(flag: str, value: float | None, positive: bool = False) -> None:
+    if value is None:
+        return
+    if not np.isfinite(value) or (positive and not value > 0):
+        raise InputError(f"{flag}: {value!r}, expected a finite number{' > 0' if positive else ''}")
+
+
+def _filter(args: argparse.Namespace, codec):
+    from rssbench.filter.registry import make_filter
+    from rssbench.hil.setup import filter_config
+
+    for flag, v in (("--declination", args.declination), ("--latitude", args.latitude)):
+        _finite(flag, v)
+    _finite("--gravity", args.gravity, positive=True)
+    _finite("--sample-rate", args.sample_rate, positive=True)
+    rate = args.sample_rate or codec.sample_rate_hz()
+    cfg = filter_config(rate, args.scenario, args.declination, args.latitude, args.gravity)
+    return make_filter(args.filter, cfg), cfg
+
+
+def _default_log(kind: str) -> Path:
+    return Path("out/hil") / f"{kind}-{time.strftime('%Y%m%d-%H%M%S')}.blf"
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from rssbench.hil.logs import TrafficLog, check_log_path
+    from rssbench.hil.runner import Runner
+    from rssbench.hil.setup import open_bus
+
+    _finite("--duration", args.duration, positive=True)
+    codec = _codec(args)
+    filt, cfg = _filter(args, codec)
+    log_path = check_log_path(args.log or _default_log("run"), reading=False)
+    if args.out is not None:
+        from rssbench.filter.output import check_output_path
+
+        check_output_path(args.out)
+    config = _bus_config(args)
+    bus = open_bus(config)  # fail on a bad interface before anything else
+    log = TrafficLog(log_path)
+    estimates = []
+    observers = [lambda f, e, s: estimates.append(e)] if args.out is not None else []
+    runner = Runner(
+        lambda: open_bus(config), codec, filt, cfg.dt_s, log=log, observers=observers, report=_report, bus=bus
+    )
+    _report(
+        f"{filt.name} at {1.0 / cfg.dt_s:g} Hz on {config.get('interface', '(config)')} "
+        f"{config.get('channel', '')}; logging to {log_path}"
+    )
+    try:
+        status = runner.run(args.duration, status_every_s=args.status_every)
+    finally:
+        log.close()
+    _report(f"done: {status.summary()}")
+    print(
+        f"{status.samples} samples filtered, {status.tx_frames} frames sent; "
+        f"log {log_path} ({log.count} frames)"
+    )
+    if args.out is not None:
+        from rssbench.filter.base import AttitudeStream
+        from rssbench.filter.output import write_attitude
+
+        att = AttitudeStream.allocate(len(estimates), {"filter": filt.name, "north": filt.north})
+        for i, e in enumerate(estimates):
+            att.store(i, e)
+        print(f"attitude -> {write_attitude(att, args.out)}")
+    return 0
+
+
+def _cmd_emulate(args: argparse.Namespace) -> int:
+    from rssbench.hil.emulator import Emulator, play_log
+    from rssbench.hil.logs import TrafficLog, check_log_path
+    from rssbench.hil.setup import open_bus
+
+    _finite("--speed", args.speed, positive=True)
+    _finite("--duration", args.duration, positive=True)
+    if (args.scenario is None) == (args.playback is None):
+        raise InputError("hil emulate: expected SCENARIO or --playback LOG (one of them)")
+    codec = _codec(args)
+    if args.playback is not None:
+        check_log_path(args.playback, reading=True)
+        bus = open_bus(_bus_config(args))
+        try:
+            _report(f"playing {args.playback} at {args.speed:g}x")
+            n = play_log(args.playback, bus, codec, speed=args.speed, all_frames=args.all_frames)
+        finally:
+            bus.shutdown()
+        print(f"{n} frames sent from {args.playback}")
+        return 0
+    from rssbench.sim.scenario import load_scenario, with_overrides
+
+    scenario = with_overrides(load_scenario(args.scenario), seed=args.seed)
+    log_path = check_log_path(args.log or _default_log("emulate"), reading=False)
+    bus = open_bus(_bus_config(args))
+    log = TrafficLog(log_path)
+    try:
+        emu = Emulator(scenario, bus, codec, speed=args.speed, log=log)
+        duration = args.duration if args.duration is not None else scenario.duration_s
+        _report(
+            f"emulating {scenario.name} for {duration:g} s at {args.speed:g}x real time, "
+            f"{emu.sample_rate_hz:g} samples/s; logging to {log_path}"
+        )
+        status = emu.run(duration)
+    finally:
+        log.close()
+        bus.shutdown()
+    _report(f"done: {status.samples} samples, {status.tx_frames} frames sent, {status.commands} commands")
+    print(f"{status.samples} samples sent; log {log_path} ({log.count} frames)")
+    return 0
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from rssbench.filter.output import check_output_path, write_attitude
+    from rssbench.hil.logs import check_log_path
+    from rssbench.hil.replay import replay
+
+    check_log_path(args.log_file, reading=True)
+    if args.out is not None:
+        check_output_path(args.out)
+    codec = _codec(args)
+    filt, cfg = _filter(args, codec)
+    t0 = time.perf_counter()
+    res = replay(args.log_file, codec, filt, cfg.dt_s)
+    wall = time.perf_counter() - t0
+    _report(f"replayed in {wall:.2f} s: {res.status.summary()}")
+    print(
+        f"{len(res.attitude)} samples through {filt.name} "
+        f"({len(res.attitude) / max(wall, 1e-9):,.0f} samples/s)"
+    )
+    if res.logged_attitude:
+        print(f"attitude frames identical to the live run's: {res.matched} of {res.logged_attitude}")
+        for line in res.mismatches:
+            print(f"  {line}")
+    if args.out is not None:
+        print(f"attitude -> {write_attitude(res.attitude, args.out)}")
+    return 0 if res.matched == res.logged_attitude or not args.check else 1
+
+
+def _filter_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-f", "--filter", default=DEFAULT_FILTER, help=f"filter name (default {DEFAULT_FILTER})")
+    p.add_argument(
+        "--sample-rate", type=float, help="sensor sample rate, Hz (default: mapping, else DBC cycle time)"
+    )
+    p.add_argument(
+        "--scenario", help="take site and sensor facts (field, gravity, delays) from this scenario"
+    )
+    p.add_argument("--declination", type=float, help="declination, degrees east: true azimuth")
+    p.add_argument("--latitude", type=float, help="latitude, degrees (earth rate)")
+    p.add_argument("--gravity", type=float, help="local gravity, m/s^2")
+
+
+def _codec_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--dbc", help="DBC file (default: the built-in models/can/rss_tool.dbc)")
+    p.add_argument("--mapping", help="TOML file mapping your DBC's message and signal names")
+
+
+def add_hil_parser(sub) -> None:
+    """Add ``hil`` with ``run``, ``emulate`` and ``replay`` to the ``rssbench`` subparsers."""
+    ph = sub.add_parser("hil", help="CAN hardware in the loop: live filtering, the simulated tool, replay")
+    hs = ph.add_subparsers(dest="hil_command", required=True)
+
+    pr = hs.add_parser("run", help="filter a tool's CAN frames live, send the attitude back, log everything")
+    _bus_args(pr)
+    _codec_args(pr)
+    _filter_args(pr)
+    pr.add_argument("--duration", type=float, help="stop after this many seconds (default: Ctrl-C)")
+    pr.add_argument("--log", help="traffic log, .blf/.asc/.log (default: out/hil/run-<time>.blf)")
+    pr.add_argument("-o", "--out", help="also write the estimates (.csv or .parquet) at the end")
+    pr.add_argument("--status-every", type=float, default=5.0, help="status line period, s (default 5)")
+    pr.set_defaults(func=_cmd_run)
+
+    pe = hs.add_parser("emulate", help="the MuJoCo simulator plays the tool on a bus (or --playback a log)")
+    pe.add_argument("scenario", nargs="?", help="built-in scenario name or TOML file")
+    _bus_args(pe)
+    _codec_args(pe)
+    pe.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
+    pe.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    pe.add_argument("--seed", type=int)
+    pe.add_argument("--log", help="traffic log (default: out/hil/emulate-<time>.blf)")
+    pe.add_argument("--playback", help="send this log's tool frames instead of simulating")
+    pe.add_argument(
+        "--all-frames", action="store_true", help="with --playback: every frame, not only the tool's"
+    )
+    pe.set_defaults(func=_cmd_emulate)
+
+    pp = hs.add_parser("replay", help="a recorded log through the filter offline, as fast as possible")
+    pp.add_argument("log_file", metavar="LOG", help="a .blf, .asc or candump .log file")
+    _codec_args(pp)
+    _filter_args(pp)
+    pp.add_argument("-o", "--out", help="write the estimates (.csv or .parquet)")
+    pp.add_argument(
+        "--check", action="store_true", help="exit 1 unless the attitude frames equal the live run's"
+    )
+    pp.set_defaults(func=_cmd_replay)

@@ -1,0 +1,311 @@
+"""The live runner: CAN frames in, the very same filter object as offline, attitude frames out.
+
+Threads
+-------
+- python-can's :class:`can.Notifier` thread receives; for each frame it logs it, decodes it,
+  pairs it (:class:`~rssbench.hil.assembler.Assembler`) and, when a sample is complete, steps the
+  filter, sends the attitude frames, logs them and calls the observers. Doing the work in the
+  receive thread keeps the latency to one thread; frames that arrive meanwhile wait in the
+  interface's queue (the socket buffer for SocketCAN), in order, so none is skipped.
+- The calling thread supervises: the run's duration, the accelerometer going stale (it then
+  sends the last attitude again, flagged ``ACCEL_STALE``, once per sample period), and the bus
+  going away: the Notifier's error, or :data:`SEND_FAILURES_TO_RECONNECT` failed sends in a row,
+  closes the bus and reopens it with exponential back-off (``backoff_s`` doubling up to
+  ``backoff_max_s``), flagging ``BUS_RECOVERED`` on the next attitude frame.
+
+Observers
+---------
+``observers`` is a list of callables ``on_estimate(frame, estimate, status)`` called in the
+receive thread after each filter step: ``frame`` the :class:`~rssbench.sim.stream.SensorFrame`
+stepped, ``estimate`` its :class:`~rssbench.filter.base.AttitudeEstimate` with ``quality`` as sent
+(filter flags | link flags), ``status`` the live :class:`~rssbench.hil.status.HilStatus`. Keep them
+quick (they add to the latency); a live Rerun view (in ``rssbench.viz``) is one. An observer
+that raises is counted in ``status.internal_errors`` and does not stop the run.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+
+import can
+
+from rssbench.filter.base import AttitudeEstimate, AttitudeFilter
+from rssbench.hil.assembler import Assembler
+from rssbench.hil.dbc import Codec, FrameError
+from rssbench.hil.logs import TrafficLog
+from rssbench.hil.status import KIND_FLAGS, HilStatus, LinkFlag
+from rssbench.sim.stream import SensorFrame
+
+Observer = Callable[[SensorFrame, AttitudeEstimate, HilStatus], None]
+BusFactory = Callable[[], can.BusABC]
+
+#: this many failed sends in a row count as the bus having gone away
+SEND_FAILURES_TO_RECONNECT = 20
+
+
+class _Receiver(can.Listener):
+    def __init__(self, runner: Runner) -> None:
+        self.runner = runner
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self.runner._on_rx(msg)
+
+    def on_error(self, exc: Exception) -> None:
+        self.runner._bus_failed(exc)
+        time.sleep(0.005)  # the Notifier retries recv on a closed bus until it is stopped
+
+    def stop(self) -> None:
+        pass
+
+
+class Runner:
+    """Filter a tool's CAN frames live.
+
+    Parameters
+    ----------
+    bus_factory : opens the bus (called again to reconnect).
+    codec : the DBC codec.
+    filt : the filter, e.g. ``make_filter("rss-ukf", config)``: the same class offline runs use.
+    dt_s : the sensor sample period.
+    log : where every received and sent frame goes (None: no log).
+    observers : ``on_estimate(frame, estimate, status)`` callables (see the module docstring).
+    stale_periods : sample periods of silence after which a channel is stale.
+    backoff_s, backoff_max_s : the reconnect back-off, first and longest wait.
+    backlog_s : a frame older than this when handled raises ``BACKLOG`` (default 20 samples).
+    report : progress lines (stderr by default).
+    bus : an already open bus for the first connection (None: ``bus_factory()``).
+    """
+
+    def __init__(
+        self,
+        bus_factory: BusFactory,
+        codec: Codec,
+        filt: AttitudeFilter,
+        dt_s: float,
+        log: TrafficLog | None = None,
+        observers: Sequence[Observer] = (),
+        stale_periods: float | None = None,
+        backoff_s: float = 0.05,
+        backoff_max_s: float = 2.0,
+        backlog_s: float | None = None,
+        report: Callable[[str], None] | None = None,
+        bus: can.BusABC | None = None,
+    ) -> None:
+        self.bus_factory = bus_factory
+        self._first_bus = bus
+        self.codec = codec
+        self.filter = filt
+        self.dt_s = float(dt_s)
+        self.log = log
+        self.observers = list(observers)
+        self.status = HilStatus()
+        stale = codec.mapping.stale_periods if stale_periods is None else stale_periods
+        self.stale_s = stale * self.dt_s
+        self.assembler = Assembler(codec.sensor_roles, self.dt_s, self._on_sample, self.status, stale)
+        self.backoff_s = backoff_s
+        self.backoff_max_s = backoff_max_s
+        self.backlog_s = 20 * self.dt_s if backlog_s is None else backlog_s
+        self.report = report or (lambda m: print(f"rssbench hil: {m}", file=sys.stderr, flush=True))
+        self.bus: can.BusABC | None = None
+        self._notifier: can.Notifier | None = None
+        self._receiver = _Receiver(self)
+        self._failed = threading.Event()
+        self._stop = threading.Event()
+        self._send_lock = threading.Lock()
+        self._live_flags = 0
+        self._send_failures = 0
+        self._last: tuple[AttitudeEstimate, int] | None = None
+        self._last_accel_wall: float | None = None
+        self._accel_stale = False
+        self._sensor_ids = codec.sensor_ids
+        self._accel_id = codec.roles["accel"].frame_id
+        self._status_id = codec.roles["status"].frame_id if "status" in codec.roles else None
+        self._rate_hz = 1.0 / self.dt_s
+        self._warned_rate = False
+        self.filter.reset()
+
+    # -- the bus ---------------------------------------------------------------------------------
+    def open(self, bus: can.BusABC | None = None) -> None:
+        """Open the bus (or take ``bus``) and start receiving; errors go to the caller."""
+        bus = bus if bus is not None else self.bus_factory()
+        self.bus = bus
+        self._failed.clear()
+        self._send_failures = 0
+        self._notifier = can.Notifier(bus, [self._receiver], timeout=0.05)
+
+    def _close_bus(self) -> None:
+        n, self._notifier = self._notifier, None
+        if n is not None:
+            n.stop(timeout=1.0)
+        with self._send_lock:
+            bus, self.bus = self.bus, None
+        if bus is not None:
+            try:
+                bus.shutdown()
+            except Exception as exc:  # a bus that is already gone may fail to close
+                self.status.last_error = f"shutdown: {exc}"
+
+    def _bus_failed(self, exc: BaseException) -> None:
+        if not self._failed.is_set():
+            self.status.bus_errors += 1
+            self.status.last_error = f"{type(exc).__name__}: {exc}"
+        self._failed.set()
+
+    def _reconnect(self, deadline: float | None) -> None:
+        self.report(f"bus lost ({self.status.last_error}); reconnecting")
+        self._close_bus()
+        wait = self.backoff_s
+        while not self._stop.is_set() and (deadline is None or time.monotonic() < deadline):
+            try:
+                self.open()
+            except Exception as exc:
+                self.status.last_error = f"reopen: {type(exc).__name__}: {exc}"
+                self._stop.wait(wait)
+                wait = min(2.0 * wait, self.backoff_max_s)
+                continue
+            self.status.reconnects += 1
+            self._live_flags |= LinkFlag.BUS_RECOVERED
+            self.report(f"bus back (reconnect {self.status.reconnects})")
+            return
+
+    def stop(self) -> None:
+        """Ask :meth:`run` to return (thread-safe)."""
+        self._stop.set()
+
+    # -- receive path (the Notifier's thread) ----------------------------------------------------
+    def _on_rx(self, msg: can.Message) -> None:
+        st = self.status
+        if self.log is not None:
+            self.log.on_message_received(msg)
+        st.rx_frames += 1
+        try:
+            try:
+                d = self.codec.decode(msg)
+            except FrameError as e:
+                st.count(e.kind)
+                if msg.arbitration_id in self._sensor_ids:
+                    self.assembler.flag(KIND_FLAGS.get(e.kind, LinkFlag.BAD_FRAME))
+                return
+            if msg.arbitration_id not in self._sensor_ids:
+                return  # attitude or commands of other nodes: logged, not ours to filter
+            lag = time.time() - msg.timestamp
+            if lag > self.backlog_s:
+                self._live_flags |= LinkFlag.BACKLOG
+                st.backlog_max = max(st.backlog_max, int(lag / self.dt_s))
+            if msg.arbitration_id == self._accel_id:
+                self._last_accel_wall = time.monotonic()
+            elif msg.arbitration_id == self._status_id:
+                rate = d.values.get("sample_rate")
+                if rate and abs(rate - self._rate_hz) > max(0.1, 1e-3 * self._rate_hz):
+                    st.rate_mismatch += 1
+                    if not self._warned_rate:
+                        self._warned_rate = True
+                        self.report(
+                            f"the tool reports SampleRate {rate:g} Hz, configured {self._rate_hz:g} Hz "
+                            "(--sample-rate)"
+                        )
+            self.assembler.push(d)
+        except Exception as exc:  # nothing may escape into the bus thread
+            st.internal_errors += 1
+            st.last_error = f"{type(exc).__name__}: {exc}"
+
+    def _on_sample(self, frame: SensorFrame, flags: int, k: int) -> None:
+        est = self.filter.step(frame)
+        st = self.status
+        st.samples += 1
+        quality = int(est.quality) | flags | self._live_flags
+        self._live_flags = 0
+        if not (math.isfinite(est.inc_rad) and math.isfinite(est.azi_rad) and math.isfinite(est.tf_rad)):
+            st.non_finite += 1
+        est = replace(est, quality=quality)
+        self._last = (est, k)
+        self._send(self.codec.encode_attitude(est, quality, k))
+        for obs in self.observers:
+            try:
+                obs(frame, est, st)
+            except Exception as exc:
+                st.internal_errors += 1
+                st.last_error = f"observer: {type(exc).__name__}: {exc}"
+
+    def _send(self, msgs: list[can.Message]) -> None:
+        st = self.status
+        with self._send_lock:
+            bus = self.bus
+            for m in msgs:
+                if bus is None:
+                    st.send_errors += 1
+                    continue
+                m.timestamp = time.time()
+                try:
+                    bus.send(m, timeout=0.05)
+                except (can.CanError, OSError, ValueError) as exc:
+                    st.send_errors += 1
+                    self._send_failures += 1
+                    self._live_flags |= LinkFlag.BUS_RECOVERED
+                    if self._send_failures >= SEND_FAILURES_TO_RECONNECT:
+                        self._bus_failed(exc)
+                    continue
+                self._send_failures = 0
+                st.tx_frames += 1
+                if self.log is not None:
+                    self.log.log_sent(m)
+
+    # -- supervision (the caller's thread) -------------------------------------------------------
+    def run(self, duration_s: float | None = None, status_every_s: float | None = None) -> HilStatus:
+        """Receive and filter until ``duration_s`` (None: until :meth:`stop` or Ctrl-C)."""
+        if self._notifier is None:
+            first, self._first_bus = self._first_bus, None
+            self.open(first)
+        t0 = time.monotonic()
+        deadline = None if duration_s is None else t0 + duration_s
+        next_status = None if status_every_s is None else t0 + status_every_s
+        tick = max(self.dt_s, 0.002)
+        try:
+            while not self._stop.is_set():
+                now = time.monotonic()
+                if deadline is not None and now >= deadline:
+                    break
+                if self._failed.is_set():
+                    self._reconnect(deadline)
+                    continue
+                self._heartbeat(now)
+                if next_status is not None and now >= next_status:
+                    self.report(self.status.summary())
+                    next_status += status_every_s
+                self._stop.wait(tick if deadline is None else max(0.0, min(tick, deadline - now)))
+        except KeyboardInterrupt:
+            self.report("interrupted")
+        finally:
+            self.close()
+        return self.status
+
+    def _heartbeat(self, now: float) -> None:
+        seen = self._last_accel_wall
+        if seen is None or now - seen <= self.stale_s:
+            self._accel_stale = False
+            return
+        if not self._accel_stale:
+            self._accel_stale = True
+            self.status.accel_stale_events += 1
+        if self._last is not None:
+            est, k = self._last
+            quality = int(est.quality) | LinkFlag.ACCEL_STALE | self._live_flags
+            self.status.heartbeats += 1
+            self._send(self.codec.encode_attitude(est, quality, k))
+
+    def close(self) -> None:
+        """Stop receiving, send on the last sample being assembled, close the bus (idempotent)."""
+        n, self._notifier = self._notifier, None
+        if n is not None:
+            n.stop(timeout=1.0)
+        try:
+            self.assembler.finish()
+        except Exception as exc:
+            self.status.internal_errors += 1
+            self.status.last_error = f"finish: {exc}"
+        self._close_bus()

@@ -1,0 +1,79 @@
+"""What a live run needs before the first frame: the filter's configuration and the bus.
+
+Filter configuration (:func:`filter_config`)
+--------------------------------------------
+- ``dt_s`` = 1 / sample rate; the rate is ``--sample-rate``, else the mapping's
+  ``sample_rate_hz``, else 1000 / ``GenMsgCycleTime`` of the accelerometer message in the DBC
+  (10 ms -> 100 Hz in ``rss_tool.dbc``). The tool's ``SampleRate`` status signal is checked
+  against it (a mismatch is counted and reported once), never silently adopted: the filter is
+  built before the first frame.
+- With ``--scenario NAME`` the site and sensor facts come from that scenario exactly as an offline
+  run of its stream gets them (:meth:`FilterConfig.from_stream` on the simulator's stream meta:
+  gravity, latitude, the IGRF field and declination, the sensor delay and radial offset, the
+  paper-noise flag); so ``hil emulate NAME`` + ``hil run --scenario NAME`` filters exactly as
+  ``rssbench filter`` does on the simulated stream.
+- Otherwise :class:`FilterConfig`'s defaults (g = 9.78, latitude 36 deg, magnetic azimuth, no
+  field model: ``rss-ukf`` takes the first magnetometer sample as its reference field).
+- ``--gravity``, ``--latitude``, ``--declination`` override either.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import can
+import numpy as np
+
+from rssbench.errors import InputError
+from rssbench.filter.base import FilterConfig
+from rssbench.sim.stream import SensorStream
+
+
+def scenario_meta(name: str) -> dict[str, Any]:
+    """The stream meta a simulation of scenario ``name`` carries (no stepping)."""
+    from rssbench.sim.mujoco_sim import BhaSimulator
+    from rssbench.sim.scenario import load_scenario
+
+    return BhaSimulator(load_scenario(name)).meta()
+
+
+def filter_config(
+    sample_rate_hz: float,
+    scenario: str | None = None,
+    declination_deg: float | None = None,
+    latitude_deg: float | None = None,
+    gravity_mps2: float | None = None,
+) -> FilterConfig:
+    """The filter configuration of a live run or a replay (see the module docstring)."""
+    if not (np.isfinite(sample_rate_hz) and sample_rate_hz > 0):
+        raise InputError(f"--sample-rate: {sample_rate_hz!r}, expected > 0 Hz")
+    meta: dict[str, Any] = scenario_meta(scenario) if scenario is not None else {}
+    meta["dt_s"] = 1.0 / sample_rate_hz
+    empty = SensorStream(t_s=np.empty(0), accel_mps2=np.empty((0, 3)), meta=meta)
+    overrides: dict[str, Any] = {"dt_s": 1.0 / sample_rate_hz, "g_mps2": gravity_mps2}
+    if declination_deg is not None:
+        overrides["declination_rad"] = float(np.deg2rad(declination_deg))
+    if latitude_deg is not None:
+        if not abs(latitude_deg) <= 90:
+            raise InputError(f"--latitude: {latitude_deg!r}, expected -90 to 90 degrees")
+        overrides["latitude_rad"] = float(np.deg2rad(latitude_deg))
+    return FilterConfig.from_stream(empty, **overrides)
+
+
+def open_bus(config: dict[str, Any]) -> can.BusABC:
+    """``can.Bus(**config)``; a failure to open is an :class:`InputError` naming the interface."""
+    iface = config.get("interface")
+    if iface is not None and iface not in can.VALID_INTERFACES:
+        raise InputError(
+            f"--interface {iface!r}: unknown python-can interface, "
+            f"expected one of {sorted(can.VALID_INTERFACES)}"
+        )
+    try:
+        return can.Bus(**config)
+    except Exception as exc:
+        text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        shown = {k: v for k, v in config.items() if k in ("interface", "channel", "bitrate")}
+        raise InputError(
+            f"bus {shown}: cannot open ({type(exc).__name__}: {text}), expected an available "
+            "interface and channel"
+        ) from None
