@@ -165,16 +165,16 @@ class Viewer:
     wait_on_close: bool = False  #: ``--serve``: keep the server up until Ctrl-C
     _closed: bool = field(default=False, repr=False)
 
-    def close(self, blueprint=None) -> None:
+    def close(self, blueprint=None, wait: bool | None = None) -> None:
         """Send ``blueprint`` (if any), flush and disconnect; with ``--serve``, keep serving until
-        Ctrl-C, then stop the server. Idempotent."""
+        Ctrl-C (``wait=False``: do not), then stop the server. Idempotent."""
         if self._closed:
             return
         self._closed = True
         if blueprint is not None:
             self.rec.send_blueprint(blueprint)
         self.rec.flush()
-        if self.wait_on_close and self.served is not None:
+        if (self.wait_on_close if wait is None else wait) and self.served is not None:
             print(
                 f"rerun: serving the web viewer at {self.url} (Ctrl-C to stop)", file=sys.stderr, flush=True
             )
@@ -184,8 +184,7 @@ class Viewer:
             except KeyboardInterrupt:
                 pass
         self.rec.disconnect()
-        if self.wait_on_close:
-            stop_process(self.served)
+        stop_process(self.served)
 
 
 def _check_save(path: str) -> Path:

@@ -37,18 +37,18 @@ class RerunSession:
         self.viewer.rec.send_blueprint(build_blueprint(self.runs))
         return contents
 
-    def close(self) -> None:
-        """Flush and disconnect (with ``--serve``: serve until Ctrl-C first)."""
-        self.viewer.close()
+    def close(self, wait: bool | None = None) -> None:
+        """Flush and disconnect (with ``--serve``: serve until Ctrl-C first, unless ``wait=False``)."""
+        self.viewer.close(wait=wait)
 
     def __enter__(self) -> RerunSession:
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, exc_type, *exc) -> None:
+        self.close(wait=False if exc_type is not None else None)  # a failed command does not linger
 
 
 def session_from_args(args: argparse.Namespace, command: str) -> RerunSession | None:
     """A session for the parsed flags of ``rssbench COMMAND``, or None when no Rerun flag is given."""
-    viewer = open_recording(args, application_id=f"{APP_ID} {command}")
+    viewer = open_recording(args, application_id=f"{APP_ID}-{command}")
     return None if viewer is None else RerunSession(viewer)
