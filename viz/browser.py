@@ -10,6 +10,7 @@ Needs the ``websockets`` package (the ``test`` extras) and a ``chromium`` execut
 from __future__ import annotations
 
 import base64
+import contextlib
 import io
 import json
 import shutil
@@ -72,7 +73,8 @@ class DevTools:
     def __init__(self, ws_url: str) -> None:
         from websockets.sync.client import connect
 
-        self._ws = connect(ws_url, max_size=64 * 2**20, open_timeout=10)
+        self._stack = contextlib.ExitStack()  # websockets >= 16 wants connect() entered as a context
+        self._ws = self._stack.enter_context(connect(ws_url, max_size=64 * 2**20, open_timeout=10))
         self._id = 0
 
     def call(self, method: str, timeout_s: float = 30.0, **params) -> dict:
@@ -87,7 +89,7 @@ class DevTools:
                 return msg.get("result", {})
 
     def close(self) -> None:
-        self._ws.close()
+        self._stack.close()
 
 
 def _page_ws_url(port: int, timeout_s: float = 20.0) -> str:
