@@ -83,7 +83,7 @@ class LiveView:
         viewer: Viewer,
         *,
         rate_hz: float = 25.0,
-        flush_s: float = 0.2,
+        flush_s: float = 0.4,
         queue_size: int = 512,
         model: mujoco.MjModel | None = None,
         declination_rad: float | None = None,
