@@ -7,7 +7,8 @@ estimate and a status object to the live view. It runs unpaced (as fast as the f
 worst case for the logging thread competing for the interpreter), on frames of the
 ``rotating-150rpm-steering`` MuJoCo scenario. Sinks: a ``.rrd`` file (``--save``) and a web
 viewer + gRPC server on 127.0.0.1 started like ``--serve`` (its process shares this machine's cores).
-Repeats are interleaved (baseline, file, served, baseline, ...) and the medians compared.
+Repeats are interleaved (baseline, file, served, baseline, ...); the best and the median pass of
+each are compared (the best is the least disturbed by other load on a shared machine).
 """
 
 from __future__ import annotations
@@ -59,7 +60,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--filter", default="rss-ukf")
     ap.add_argument("--seconds", type=float, default=20.0, help="simulated seconds of frames")
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--rate", type=float, default=25.0, help="live view logging rate, Hz")
     args = ap.parse_args()
     s = with_overrides(load_scenario("rotating-150rpm-steering"), duration_s=args.seconds)
@@ -125,20 +126,26 @@ def main() -> None:
         f"machine: {platform.machine()}, {platform.python_version()}, rerun-sdk {rr.__version__}; "
         f"filter {args.filter}, {n} frames per pass "
         f"({args.seconds:g} s at {stream.meta['sample_rate_hz']:g} Hz), "
-        f"live view at {args.rate:g} Hz, median of {args.repeats} interleaved passes"
+        f"live view at {args.rate:g} Hz, {args.repeats} interleaved passes each"
     )
     print()
-    print("| loop | us/step (median) | overhead vs filter alone | frames logged / pushed | dropped |")
-    print("|---|---:|---:|---:|---:|")
-    print(f"| filter.step alone | {base / n * 1e6:.1f} | - | - | - |")
+    best = min(times["baseline"])
+    print(
+        "| loop | us/step (best) | overhead (best vs best) | us/step (median) | overhead (median) "
+        "| frames logged / pushed | dropped |"
+    )
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    print(f"| filter.step alone | {best / n * 1e6:.1f} | - | {base / n * 1e6:.1f} | - | - | - |")
     for mode, label in (
         ("file", "step + push, --save .rrd"),
         ("served", "step + push, --serve (gRPC, web viewer)"),
     ):
-        t = statistics.median(times[mode])
+        t, tb = statistics.median(times[mode]), min(times[mode])
         pushed, logged, dropped = pushes[mode]
-        overhead = 100 * (t / base - 1)
-        print(f"| {label} | {t / n * 1e6:.1f} | {overhead:+.1f}% | {logged} / {pushed} | {dropped} |")
+        print(
+            f"| {label} | {tb / n * 1e6:.1f} | {100 * (tb / best - 1):+.1f}% | {t / n * 1e6:.1f} | "
+            f"{100 * (t / base - 1):+.1f}% | {logged} / {pushed} | {dropped} |"
+        )
     spread = {k: f"{100 * (max(v) - min(v)) / np.median(v):.0f}%" for k, v in times.items()}
     print()
     print(
