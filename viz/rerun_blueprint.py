@@ -55,8 +55,11 @@ def _columns(runs: list[RunContents], make, name: str) -> rrb.Container:
     return rrb.Horizontal(*[make(run, several) for run in runs], name=name)
 
 
-def build_blueprint(runs: list[RunContents], hil_root: str | None = None) -> rrb.Blueprint:
-    """The tabs for ``runs`` (and the HIL tab for a live run logged under ``hil_root``)."""
+def build_blueprint(
+    runs: list[RunContents], hil_root: str | None = None, active_tab: str | int = 0
+) -> rrb.Blueprint:
+    """The tabs for ``runs`` (and the HIL tab for a live run logged under ``hil_root``), showing
+    ``active_tab`` (a tab's name or index) first."""
     tabs = []
     with_3d = [r for r in runs if r.has_3d]
     if with_3d:
@@ -128,4 +131,7 @@ def build_blueprint(runs: list[RunContents], hil_root: str | None = None) -> rrb
                 name="HIL",
             )
         )
-    return rrb.Blueprint(rrb.Tabs(*tabs, active_tab=0), collapse_panels=True)
+    if isinstance(active_tab, str):  # Rerun matches a name only on views: find the tab's index
+        names = [getattr(t, "name", None) for t in tabs]
+        active_tab = names.index(active_tab) if active_tab in names else 0
+    return rrb.Blueprint(rrb.Tabs(*tabs, active_tab=active_tab), collapse_panels=True)

@@ -20,8 +20,9 @@ from rssbench.viz.rerun_log import RunContents, log_run
 class RerunSession:
     """A recording and the runs logged into it; the blueprint follows every run logged."""
 
-    def __init__(self, viewer: Viewer) -> None:
+    def __init__(self, viewer: Viewer, active_tab: str | int = 0) -> None:
         self.viewer = viewer
+        self.active_tab = active_tab
         self.runs: list[RunContents] = []
 
     def log_run(
@@ -34,7 +35,7 @@ class RerunSession:
         """Log a stream and the filters' outputs on it (see :func:`rssbench.viz.rerun_log.log_run`)."""
         contents = log_run(self.viewer.rec, label, stream, results or {}, model)
         self.runs.append(contents)
-        self.viewer.rec.send_blueprint(build_blueprint(self.runs))
+        self.viewer.rec.send_blueprint(build_blueprint(self.runs, active_tab=self.active_tab))
         return contents
 
     def close(self, wait: bool | None = None) -> None:
