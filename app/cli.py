@@ -67,7 +67,7 @@ def _cmd_paper(args: argparse.Namespace) -> int:
             progress=_progress(),
             on_run=None if rerun is None else rerun.log_run,
         )
-    print(table)
+        print(table)  # before --serve waits for Ctrl-C
     print(f"table and figures written to {args.out}/")
     return 0
 
@@ -162,7 +162,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         text = run_compare(
             args.inputs, args.filter, Path(args.out), args.settle, args.duration, args.seed, on_run
         )
-    print(text)
+        print(text)
     print(f"compare.md, compare.csv and figures written to {args.out}/")
     return 0
 
