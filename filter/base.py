@@ -20,7 +20,19 @@ from rssbench.sim.stream import SensorFrame, SensorStream
 Array = NDArray[np.float64]
 
 #: options a stream contributes about its own sensors (filters that do not model them ignore them)
-STREAM_OPTION_KEYS = frozenset({"radial_offset_m", "sensor_delay_s", "mag_delay_s", "field_ned_nT"})
+STREAM_OPTION_KEYS = frozenset(
+    {
+        "radial_offset_m",
+        "sensor_delay_s",
+        "mag_delay_s",
+        "field_ned_nT",
+        "accel_range_mps2",
+        "mag_range_nT",
+        "gyro_range_rps",
+    }
+)
+#: of those, the ones a stream's meta gives directly (``field_ned_nT`` is computed)
+_DIRECT_KEYS = tuple(sorted(STREAM_OPTION_KEYS - {"field_ned_nT"}))
 
 #: the paper's earth rate, 15.1 deg/h (the sidereal value is 15.041 deg/h)
 PAPER_EARTH_RATE_RPS = np.deg2rad(15.1) / 3600.0
@@ -61,7 +73,7 @@ class FilterConfig:
         if meta.get("declination_deg") is not None:
             cfg = replace(cfg, declination_rad=float(np.deg2rad(meta["declination_deg"])))
         # What a stream knows about its own sensors, for the filters that model it.
-        known = {k: meta[k] for k in ("radial_offset_m", "sensor_delay_s", "mag_delay_s") if k in meta}
+        known = {k: meta[k] for k in _DIRECT_KEYS if k in meta}
         if all(k in meta for k in ("total_field_nT", "dip_deg", "declination_deg")):
             dip, dec = np.deg2rad(meta["dip_deg"]), np.deg2rad(meta["declination_deg"])
             f = float(meta["total_field_nT"])

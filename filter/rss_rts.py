@@ -3,7 +3,8 @@
 The forward pass is ``rss-ukf`` on the stream. The backward pass is the same filter on the
 time-reversed stream: reversed time, negated gyro, negated earth rate and negated sensor delays
 (the reading at ``t`` shows the attitude at ``t - delay``, which is ``tau + delay`` in reversed
-time), so that it sees the same physics running backwards. At each sample the two estimates
+time), so that it sees the same physics running backwards; it starts from the forward pass's
+final state (covariance inflated), so it has no start-up transient. At each sample the two estimates
 are fused on the attitude manifold,
 
     d = log(q_f^-1 ⊗ q_b),  K = P_f (P_f + P_b)^-1,  q_s = q_f ⊗ exp(K d),  P_s = (I - K) P_f,
@@ -37,6 +38,10 @@ from rssbench.sim.noise import ColoredNoise, NoiseParams
 from rssbench.sim.stream import Quality, SensorFrame, SensorStream
 
 
+#: the forward pass's final covariance, times this, starts the backward pass
+BACKWARD_START_INFLATION = 4.0
+
+
 class RssRTS(AttitudeFilter):
     """Forward-backward smoother of rss-ukf; see the module docstring."""
 
@@ -49,8 +54,16 @@ class RssRTS(AttitudeFilter):
     def step(self, frame: SensorFrame) -> AttitudeEstimate:
         raise InputError("rss-rts is an offline smoother: it needs the whole stream (use run, not step)")
 
-    def _pass(self, cfg: FilterConfig, stream: SensorStream) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _pass(
+        self, cfg: FilterConfig, stream: SensorStream, start: RssUKF | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, RssUKF]:
         f = RssUKF(cfg)
+        if start is not None:
+            # The backward pass starts where the forward one ended (time reversed: the gyro bias
+            # changes sign), its covariance inflated so that the end is not counted twice.
+            x = start.ukf.x.copy()
+            x[3:6] *= -1.0
+            f.start_from(start.q, x, BACKWARD_START_INFLATION * start.ukf.P)
         n = len(stream)
         q = np.full((n, 4), np.nan)
         p = np.full((n, 3, 3), np.nan)
@@ -58,10 +71,10 @@ class RssRTS(AttitudeFilter):
         for i, frame in enumerate(stream.frames()):
             est = f.step(frame)
             quality[i] = est.quality
-            if np.all(np.isfinite(est.q_nb)):
+            if f.initialised:
                 q[i] = f.q
                 p[i] = f.ukf.P[0:3, 0:3]
-        return q, p, quality
+        return q, p, quality, f
 
     def run(self, stream: SensorStream) -> AttitudeStream:
         cfg = self.config
@@ -74,7 +87,7 @@ class RssRTS(AttitudeFilter):
         opts = {**cfg.options, "use_noise_model": False}
         fwd_cfg = replace(cfg, options=opts)
         fwd_stream = replace(stream, accel_mps2=accel)
-        q_f, p_f, qual_f = self._pass(fwd_cfg, fwd_stream)
+        q_f, p_f, qual_f, fwd = self._pass(fwd_cfg, fwd_stream)
         rev = slice(None, None, -1)
         back_stream = SensorStream(
             t_s=stream.t_s[-1] - stream.t_s[rev],
@@ -90,7 +103,7 @@ class RssRTS(AttitudeFilter):
             "mag_delay_s": -float(opts.get("mag_delay_s", opts.get("sensor_delay_s", 0.0))),
         }
         back_cfg = replace(cfg, earth_rate_rps=-cfg.earth_rate_rps, options=back_opts)
-        q_b, p_b, qual_b = self._pass(back_cfg, back_stream)
+        q_b, p_b, qual_b, _ = self._pass(back_cfg, back_stream, start=fwd if fwd.initialised else None)
         q_b, p_b, qual_b = q_b[rev], p_b[rev], qual_b[rev]
         return self._fuse(stream, q_f, p_f, q_b, p_b, qual_f | qual_b)
 

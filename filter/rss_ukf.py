@@ -50,7 +50,7 @@ from rssbench.filter.survey import magnetic_toolface, survey
 from rssbench.filter.ukf import UnscentedKalmanFilter
 from rssbench.filter.unscented import unscented_transform
 from rssbench.sim.noise import ColoredNoise, NoiseParams
-from rssbench.sim.stream import Quality, SensorFrame
+from rssbench.sim.stream import GAP_FACTOR, Quality, SensorFrame
 
 #: chi-square 99.9% points for 3 and 6 degrees of freedom, times a margin: drilling vibration is
 #: not Gaussian, and gating every sample beyond 99.9% de-weights a third of a steering run
@@ -68,9 +68,11 @@ class RssUKFParams:
     vib_std_mps2: float = 1.5  #: steady-state std of the disturbance acceleration state
     vib_tau_s: float = 0.5  #: its correlation time
     accel_std_mps2: float = 3.0  #: white (broadband) vibration left in the accelerometer
-    mag_std_nT: float = 1000.0  #: noise, interference and timing mismatch (about 1 deg of field direction)
+    #: noise, interference and timing mismatch (about 3 deg of field direction): at 1000 nT the
+    #: magnetometer pulled the inclination through the gyro-bias states (docs/results.md)
+    mag_std_nT: float = 3000.0
     p0_attitude_rad: float = 0.3
-    p0_gyro_bias_rps: float = 0.01
+    p0_gyro_bias_rps: float = 0.003  #: MWD-grade gyro: 0.17 deg/s 1-sigma turn-on bias
     use_gyro: bool = True  #: False: rotation rate from the magnetic toolface rate (no gyro)
     use_mag: bool = True
     use_vibration_state: bool = False  #: off by default: see the ablation in docs/results.md
@@ -82,6 +84,11 @@ class RssUKFParams:
     field_tolerance: float = 0.05
     dip_tolerance_deg: float = 5.0
     use_gate: bool = False  #: off by default: on these runs any gate did worse (docs/results.md)
+    #: coarse alignment: the attitude starts from the means over this many seconds of terms that are
+    #: invariant to the rotation and linear in the accelerometer (see ``_align``); 0: the first
+    #: sample alone. Off by default: the bit's start-up transient in the first seconds of a run made
+    #: 1-2 s averages worse than one sample (measured on the MuJoCo scenarios)
+    align_s: float = 0.0
     alpha: float = 1e-3
     beta: float = 2.0
     kappa: float = 0.0
@@ -108,6 +115,11 @@ class RssUKF(AttitudeFilter):
         self.delay_s = float(meta.get("sensor_delay_s", 0.0)) if p.use_delay else 0.0
         self.mag_delay_s = float(meta.get("mag_delay_s", self.delay_s)) if p.use_delay else 0.0
         self._field_meta = meta.get("field_ned_nT")
+        # A reading at (or beyond) a sensor's full scale is clipped: not used, flagged SATURATED.
+        self._limits = {
+            key: float(meta[key]) * (1.0 - 1e-9) if meta.get(key) else np.inf
+            for key in ("accel_range_mps2", "mag_range_nT", "gyro_range_rps")
+        }
         self.points = MerweScaledSigmaPoints(9, p.alpha, p.beta, p.kappa)
         self.ukf = UnscentedKalmanFilter(9, 6, self._fx, self._hx, self.points, redraw=True)
         self._w_ie_n = earth_rate_ned(config.latitude_rad, config.earth_rate_rps)
@@ -121,6 +133,23 @@ class RssUKF(AttitudeFilter):
         )
         self._p_k = np.zeros(3)
         self.reset()
+
+    @property
+    def initialised(self) -> bool:
+        """Whether a usable sample has set the attitude (before it, estimates are placeholders)."""
+        return self._initialised
+
+    def start_from(self, q_nb: np.ndarray, x: np.ndarray, P: np.ndarray) -> None:
+        """Warm start: the next ``step`` continues from attitude ``q_nb``, error state ``x`` and
+        covariance ``P`` instead of initialising from its first sample (rss-rts starts its
+        backward pass this way, so that it has no start-up transient of its own)."""
+        self.reset()
+        self.q = quat_normalize(np.asarray(q_nb, dtype=float))
+        self.ukf.x = np.array(x, dtype=float)
+        self.ukf.x[0:3] = 0.0
+        self.ukf.P = 0.5 * (P + P.T)
+        self._initialised = True
+        self.points.sigma_points(self.ukf.x, self.ukf.P, out=self.ukf.sigmas_f)
 
     # -- set-up ---------------------------------------------------------------------------------
     def reset(self) -> None:
@@ -140,15 +169,47 @@ class RssUKF(AttitudeFilter):
         self._mtf_prev: float | None = None
         self._initialised = False
         self._mag_now = False
+        self._last: AttitudeEstimate | None = None
+        self._align_t0: float | None = None
+        self._align_sum = np.zeros(5)  # sums of the coarse-alignment terms (see _align)
+        self._align_n = 0
         if self._noise_model is not None:
             self._noise_model.reset()
         self._p_k = np.zeros(3)
 
-    def _initialise(self, accel: np.ndarray, mag: np.ndarray | None) -> None:
-        c = self.config
-        s = survey(accel, mag, declination_rad=c.declination_rad)
-        azi = float(s.azi_rad) if mag is not None else 0.0
-        self.q = survey_to_quat(azi, float(s.inc_rad), float(s.gtf_rad))
+    def _align(self, t_s: float, accel: np.ndarray, mag: np.ndarray | None) -> None:
+        """Coarse alignment: accumulate rotation-invariant terms that are linear in the
+        accelerometer (so that the vibration averages out instead of rectifying, as averaged
+        survey angles would) and initialise once ``align_s`` seconds have been seen:
+
+        ``cos I = <Gz> / g``; ``A = atan2(<g (Gx By - Gy Bx)>, <g^2 Bz - Gz (G . B)>)`` (the survey
+        equation with ``|G| = g``); and the gravity-minus-magnetic toolface offset
+        ``atan2(<Gy Bx - Gx By>, <-Gx Bx - Gy By>)``, added to the magnetic toolface of the last sample.
+        """
+        g = self.config.g_mps2
+        if self._align_t0 is None:
+            self._align_t0 = t_s
+        gx, gy, gz = accel
+        terms = [gz, 0.0, 0.0, 0.0, 0.0]
+        if mag is not None:
+            bx, by, bz = mag
+            cross = gx * by - gy * bx
+            terms[1:] = [g * cross, g * g * bz - gz * float(accel @ mag), -cross, -(gx * bx + gy * by)]
+        self._align_sum += terms
+        self._align_n += 1
+        if t_s - self._align_t0 + 1e-9 < self.params.align_s:
+            return
+        mean = self._align_sum / self._align_n
+        inc = float(np.arccos(np.clip(mean[0] / g, -1.0, 1.0)))
+        if mag is None:
+            self._initialise(accel, None, (0.0, inc, float(np.arctan2(gy, -gx))))
+            return
+        azi = float(np.arctan2(mean[1], mean[2])) + (self.config.declination_rad or 0.0)
+        tf = float(magnetic_toolface(mag)) + float(np.arctan2(mean[3], mean[4]))
+        self._initialise(accel, mag, (azi, inc, tf))
+
+    def _initialise(self, accel: np.ndarray, mag: np.ndarray | None, angles: tuple[float, float, float]) -> None:
+        self.q = survey_to_quat(*angles)
         if self._b_n is None and mag is not None:
             # No field model given: the first sample's field, rotated to NED, is the reference.
             self._b_n = rotate_to_body(quat_conjugate(self.q), mag)
@@ -157,8 +218,9 @@ class RssUKF(AttitudeFilter):
     # -- model ----------------------------------------------------------------------------------
     def _rate(self, frame: SensorFrame) -> np.ndarray:
         """Measured body rate relative to inertial space (gyro), or from the magnetic toolface."""
-        if self.params.use_gyro and frame.gyro_rps is not None and np.all(np.isfinite(frame.gyro_rps)):
-            return np.asarray(frame.gyro_rps, dtype=float)
+        gyro = frame.gyro_rps
+        if self.params.use_gyro and gyro is not None and self._usable(gyro, "gyro_range_rps"):
+            return np.asarray(gyro, dtype=float)
         w = np.zeros(3)
         if frame.mag_nT is not None and np.all(np.isfinite(frame.mag_nT)) and self._t_prev is not None:
             mtf = float(magnetic_toolface(frame.mag_nT))
@@ -215,13 +277,53 @@ class RssUKF(AttitudeFilter):
         )
 
     # -- stepping -------------------------------------------------------------------------------
+    def _usable(self, v: np.ndarray, limit_key: str) -> bool:
+        """Finite and inside the sensor's full scale."""
+        return bool(np.all(np.isfinite(v)) and np.max(np.abs(v)) < self._limits[limit_key])
+
+    def _input_flags(self, frame: SensorFrame) -> tuple[bool, bool, int]:
+        """Whether the accelerometer and the magnetometer can be used, and the flags that say why not."""
+        p, quality = self.params, 0
+        accel_finite = bool(np.all(np.isfinite(frame.accel_mps2)))
+        accel_ok = accel_finite and self._usable(frame.accel_mps2, "accel_range_mps2")
+        if not accel_finite:
+            quality |= Quality.MISSING
+        elif not accel_ok:
+            quality |= Quality.SATURATED
+        mag_ok = False
+        if frame.mag_nT is not None and p.use_mag:
+            mag_finite = bool(np.all(np.isfinite(frame.mag_nT)))
+            mag_ok = mag_finite and self._usable(frame.mag_nT, "mag_range_nT")
+            quality |= 0 if mag_ok else (Quality.SATURATED if mag_finite else Quality.MISSING)
+        gyro = frame.gyro_rps
+        if p.use_gyro and gyro is not None and np.all(np.isfinite(gyro)):
+            if not self._usable(gyro, "gyro_range_rps"):
+                quality |= Quality.SATURATED  # the rate then comes from the magnetometer
+        return accel_ok, mag_ok, int(quality)
+
+    def _held(self, t_s: float, quality: int) -> AttitudeEstimate:
+        """The last estimate at time ``t_s`` (a sample that cannot be used at all), or, before
+        the first usable sample, a finite "know nothing" estimate: never NaN."""
+        if self._last is not None:
+            e = self._last
+            return AttitudeEstimate(
+                t_s, e.q_nb.copy(), e.inc_rad, e.azi_rad, e.tf_rad, e.inc_sigma_rad, e.azi_sigma_rad,
+                e.tf_sigma_rad, e.accel_filt_mps2.copy(), int(quality | (e.quality & ~Quality.MISSING)),
+            )  # fmt: skip
+        unknown = float(np.pi)  # 1-sigma of an angle nothing is known about
+        return AttitudeEstimate(
+            t_s, np.array([1.0, 0.0, 0.0, 0.0]), 0.0, 0.0, 0.0, unknown, unknown, unknown, np.zeros(3),
+            int(quality | Quality.SETTLING),
+        )  # fmt: skip
+
     def step(self, frame: SensorFrame) -> AttitudeEstimate:
         p, ukf = self.params, self.ukf
-        accel_ok = bool(np.all(np.isfinite(frame.accel_mps2)))
-        mag_ok = frame.mag_nT is not None and bool(np.all(np.isfinite(frame.mag_nT))) and p.use_mag
-        quality = (
-            0 if accel_ok and (frame.mag_nT is None or mag_ok or not p.use_mag) else int(Quality.MISSING)
-        )
+        if self._t_prev is not None and not frame.t_s > self._t_prev:
+            # Time ran backwards or stood still (a live source's repeat): the sample is not used.
+            return self._held(frame.t_s, Quality.GAP | Quality.MISSING)
+        accel_ok, mag_ok, quality = self._input_flags(frame)
+        if self._t_prev is not None and frame.t_s - self._t_prev > GAP_FACTOR * self.config.dt_s:
+            quality |= Quality.GAP  # propagated across it; the covariance grows with the time
         w_meas = self._rate(frame)
         if self._noise_model is not None and frame.rpm is not None and np.isfinite(frame.rpm):
             self._p_k = self._noise_model.step(frame.t_s, frame.rpm)
@@ -231,8 +333,11 @@ class RssUKF(AttitudeFilter):
                 gravity = (
                     frame.accel_mps2 - self._p_k + (self._lever_arm_acceleration() if self.radius_m else 0.0)
                 )
-                self._initialise(gravity, frame.mag_nT if mag_ok else None)
-                self.points.sigma_points(ukf.x, ukf.P, out=ukf.sigmas_f)
+                self._align(frame.t_s, gravity, frame.mag_nT if mag_ok else None)
+                if self._initialised:
+                    self.points.sigma_points(ukf.x, ukf.P, out=ukf.sigmas_f)
+        elif self._t_prev is None:
+            self._w = w_meas  # warm-started (start_from): the first sample only updates
         else:
             dt = frame.t_s - self._t_prev
             self._wdot = (w_meas - self._w) / dt if dt > 0 else np.zeros(3)
@@ -243,13 +348,11 @@ class RssUKF(AttitudeFilter):
             quality |= self._update(frame, mag_ok)
         self._t_prev = frame.t_s
         if not self._initialised:
-            nan = float("nan")
-            return AttitudeEstimate(
-                frame.t_s, np.full(4, nan), nan, nan, nan, nan, nan, nan, np.full(3, nan), quality
-            )
+            return self._held(frame.t_s, quality)
         if frame.mag_nT is None or not p.use_mag:
             quality |= Quality.NO_MAGNETOMETER
-        return self._estimate(frame.t_s, quality)
+        self._last = self._estimate(frame.t_s, quality)
+        return self._last
 
     def _mag_disturbed(self, mag: np.ndarray) -> bool:
         """Total field or dip too far from the reference (drill-string magnetisation, casing)."""

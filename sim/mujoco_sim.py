@@ -496,6 +496,10 @@ class BhaSimulator:
             # the sensors report the motion this much late; the truth is at the time stamp
             "sensor_delay_s": self.sensor_delay_s,
             "mag_delay_s": self.mag_delay_s,
+            # the sensors' full-scale ranges: a reading at its limit is saturated
+            "accel_range_mps2": s.sensor.accel.range_mps2,
+            "mag_range_nT": s.sensor.mag.range_nT,
+            "gyro_range_rps": s.sensor.gyro.range_rps,
         }
 
     def simulate(self, duration_s: float | None = None) -> SensorStream:

@@ -19,6 +19,10 @@ from rssbench.errors import InputError
 Array = NDArray[np.float64]
 
 
+#: a time step longer than this many nominal sample intervals is a gap (flagged ``Quality.GAP``)
+GAP_FACTOR = 3.0
+
+
 class Quality(enum.IntFlag):
     """Bit flags of an attitude estimate (the ``quality`` output column). 0 means all good."""
 
@@ -31,6 +35,8 @@ class Quality(enum.IntFlag):
     GATED = 32  #: the measurement was rejected by the innovation gate
     SETTLING = 64  #: the filter has not yet converged (inside its settle time)
     MAG_DISTURBED = 128  #: magnetometer far from the reference field (total or dip): not used
+    GAP = 256  #: more than ``GAP_FACTOR`` nominal intervals since the previous sample, or time ran
+    #: backwards (that sample is then not used at all)
 
 
 @dataclass(frozen=True, slots=True)

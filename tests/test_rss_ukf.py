@@ -115,7 +115,10 @@ def test_missing_samples_gate_and_run_equals_step(spinning):
     f = RssUKF(cfg, RssUKFParams(use_gate=True))
     out = f.run(s)
     assert out.quality[300] & Quality.MISSING and out.quality[301] & Quality.MISSING
-    assert np.isnan(out.inc_rad[0]) and np.all(np.isfinite(out.inc_rad[1:]))
+    # Before the first usable sample: a finite "know nothing" estimate (sigma pi), flagged.
+    assert np.all(np.isfinite(out.inc_rad)) and out.inc_sigma_rad[0] == pytest.approx(np.pi)
+    assert out.quality[0] & Quality.MISSING and out.quality[0] & Quality.SETTLING
+    assert out.inc_sigma_rad[1] < 0.5
     assert out.quality[400] & Quality.GATED
     assert abs(out.inc_rad[401] - out.inc_rad[399]) < np.deg2rad(0.5)  # the spike barely moved it
     f.reset()
