@@ -37,7 +37,6 @@ from rssbench.filter.sigma_points import MerweScaledSigmaPoints
 from rssbench.sim.noise import ColoredNoise, NoiseParams
 from rssbench.sim.stream import Quality, SensorFrame, SensorStream
 
-
 #: the forward pass's final covariance, times this, starts the backward pass
 BACKWARD_START_INFLATION = 4.0
 

@@ -46,7 +46,7 @@ from rssbench.filter.attitude import (
 )
 from rssbench.filter.base import AttitudeEstimate, AttitudeFilter, FilterConfig
 from rssbench.filter.sigma_points import MerweScaledSigmaPoints
-from rssbench.filter.survey import magnetic_toolface, survey
+from rssbench.filter.survey import magnetic_toolface
 from rssbench.filter.ukf import UnscentedKalmanFilter
 from rssbench.filter.unscented import unscented_transform
 from rssbench.sim.noise import ColoredNoise, NoiseParams
@@ -208,7 +208,9 @@ class RssUKF(AttitudeFilter):
         tf = float(magnetic_toolface(mag)) + float(np.arctan2(mean[3], mean[4]))
         self._initialise(accel, mag, (azi, inc, tf))
 
-    def _initialise(self, accel: np.ndarray, mag: np.ndarray | None, angles: tuple[float, float, float]) -> None:
+    def _initialise(
+        self, accel: np.ndarray, mag: np.ndarray | None, angles: tuple[float, float, float]
+    ) -> None:
         self.q = survey_to_quat(*angles)
         if self._b_n is None and mag is not None:
             # No field model given: the first sample's field, rotated to NED, is the reference.
