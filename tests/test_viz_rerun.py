@@ -25,7 +25,7 @@ from scipy.spatial.transform import Rotation
 from rssbench.cli import main
 from rssbench.filter.base import FilterConfig
 from rssbench.filter.registry import make_filter
-from rssbench.sim.mujoco_sim import BhaSimulator
+from rssbench.sim.mujoco_sim import BhaSimulator, concatenate
 from rssbench.sim.scenario import load_scenario, with_overrides
 from rssbench.sim.stream import SensorFrame
 from rssbench.sim.streamio import read_stream
@@ -362,7 +362,7 @@ def test_live_view_logs_every_due_frame(run, tmp_path, rerun_env):
     np.testing.assert_array_equal(fx[:, 0], [estimates[i][3][0] for i in kept])
     _, ax = temporal(chunks, "/live/accel/x/raw", "Scalars:scalars")
     np.testing.assert_array_equal(ax[:, 0], stream.accel_mps2[kept, 0])
-    _, frames = temporal(chunks, "/live/hil/counters/frames", "Scalars:scalars")
+    _, frames = temporal(chunks, "/live/hil/totals/frames", "Scalars:scalars")
     np.testing.assert_array_equal(frames[:, 0], kept + 1)
     _, losses = temporal(chunks, "/live/hil/counters/losses", "Scalars:scalars")
     np.testing.assert_array_equal(losses[:, 0], (kept + 1) // 50)
@@ -416,3 +416,38 @@ def test_live_view_decimates(tmp_path):
 
 def test_live_view_from_args_without_flags_is_none():
     assert LiveView.from_args(flags()) is None
+
+
+def test_live_view_chunks_of_the_emulated_tool(tmp_path, rerun_env):
+    """``push_chunk`` as the emulator calls it: every sample logged, the simulated BHA posed by its
+    truth and continuous across chunks (a roll-stabilised tool: the collar angle is integrated)."""
+    s = with_overrides(load_scenario("paper"), duration_s=3.0, seed=2)
+    sim = BhaSimulator(s)
+    status = Counters()
+    path = tmp_path / "emulate.rrd"
+    parts = []
+    with LiveView(open_recording(flags(save=str(path))), model=sim.model, root="tool") as view:
+        for chunk in sim.chunks(chunk_s=0.05):
+            status.frames += len(chunk)
+            parts.append(chunk)
+            view.push_chunk(chunk, status)
+            view.flush()  # each chunk logged on its own: continuity across the thread's batches
+    stream = concatenate(parts)
+    assert view.samples == view.logged_samples == len(stream) and view.dropped == 0
+    verify(path, rerun_env)
+    chunks = read_rrd(path)
+    t, az = temporal(chunks, "/tool/accel/z/raw", "Scalars:scalars")
+    np.testing.assert_allclose(t, stream.t_s, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(az[:, 0], stream.accel_mps2[:, 2])
+    _, inc = temporal(chunks, "/tool/attitude/inclination/truth", "Scalars:scalars")
+    np.testing.assert_array_equal(inc[:, 0], np.rad2deg(stream.truth.inc_rad))
+    _, rib = temporal(chunks, "/tool/drilling/rib_extension_mm/rib2", "Scalars:scalars")
+    np.testing.assert_array_equal(rib[:, 0], stream.truth.extra["true_rib2_ext_mm"])
+    _, frames = temporal(chunks, "/tool/hil/totals/frames", "Scalars:scalars")
+    assert frames[-1, 0] == len(stream)
+    # The collar turns about the hole axis by the integral of its speed, with no jump between chunks.
+    hole = Rotation.from_quat(static(chunks, "/tool/world/bha/hole", "Transform3D:quaternion"))
+    _, q = temporal(chunks, "/tool/world/bha/collar", "Transform3D:quaternion")
+    spin = np.unwrap((hole.inv() * Rotation.from_quat(q)).as_euler("ZYX")[:, 0])
+    w = stream.truth.extra["true_rpm"] * 2 * np.pi / 60.0
+    np.testing.assert_allclose(np.diff(spin), 0.5 * (w[1:] + w[:-1]) * np.diff(stream.t_s), atol=2e-3)

@@ -110,8 +110,11 @@ def _mounting(stream: SensorStream) -> str:
     return str(meta.get("mounting") or meta.get("experiment", {}).get("mounting") or "strapdown")
 
 
-def stream_qpos(model: mujoco.MjModel, stream: SensorStream) -> Array:
-    """Joint positions ``(N, nq)`` rebuilt from the stream's truth (the model's ``qpos0`` elsewhere)."""
+def stream_qpos(model: mujoco.MjModel, stream: SensorStream, spin0_rad: float = 0.0) -> Array:
+    """Joint positions ``(N, nq)`` rebuilt from the stream's truth (the model's ``qpos0`` elsewhere).
+
+    With a roll-stabilised sensor the collar's angle is the integral of its speed from
+    ``spin0_rad`` at the first sample (pass the previous chunk's last angle to continue it)."""
     n = len(stream)
     qpos = np.tile(model.qpos0, (n, 1))
     truth = stream.truth
@@ -138,7 +141,8 @@ def stream_qpos(model: mujoco.MjModel, stream: SensorStream) -> Array:
             put("cu_spin", truth.tf_rad)
             if rpm is not None:  # the collar's angle: the integral of its speed (trapezoid)
                 w = np.nan_to_num(np.asarray(rpm, dtype=np.float64)) * 2 * np.pi / 60.0
-                put("spin", np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(stream.t_s))]))
+                steps = np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(stream.t_s))
+                put("spin", spin0_rad + np.concatenate([[0.0], steps]))
     return qpos
 
 
@@ -164,30 +168,51 @@ def bit_face(model: mujoco.MjModel, collar_pos: Array, collar_quat: Array) -> Ar
     return collar_pos + rotate_to_nav(collar_quat, np.array([0.0, 0.0, half]))
 
 
-def log_bha(
-    rec: rr.RecordingStream, root: str, model: mujoco.MjModel, stream: SensorStream, times: rr.TimeColumn
-) -> Array:
-    """The borehole and the BHA under ``root`` (static shapes, body poses over time); returns the
-    bit-face positions ``(N, 3)`` for the arrows."""
+def log_bha_static(rec: rr.RecordingStream, root: str, model: mujoco.MjModel) -> None:
+    """The shapes of every drawn body under ``root/{body}`` (static), and the pose of the bodies
+    welded to the world (the borehole)."""
     bodies = drawn_bodies(model)
-    pos, quat = body_poses(model, stream_qpos(model, stream), bodies)
-    for j, b in enumerate(bodies):
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    for b in bodies:
         path = f"{root}/{model.body(b).name}"
         log_body_geometry(rec, path, model, b)
-        if int(model.body_weldid[b]) == 0:  # welded to the world (the borehole): one pose
-            rec.log(
-                path,
-                rr.Transform3D(translation=pos[0, j], quaternion=rr.Quaternion(xyzw=xyzw(quat[0, j]))),
-                static=True,
-            )
-        else:
+        if int(model.body_weldid[b]) == 0:
+            q = rr.Quaternion(xyzw=xyzw(data.xquat[b]))
+            rec.log(path, rr.Transform3D(translation=data.xpos[b], quaternion=q), static=True)
+
+
+def log_bha_motion(
+    rec: rr.RecordingStream,
+    root: str,
+    model: mujoco.MjModel,
+    stream: SensorStream,
+    times: rr.TimeColumn,
+    qpos: Array | None = None,
+) -> Array:
+    """The poses over time of the moving bodies (one ``send_columns`` per body) at joint positions
+    ``qpos`` (default: :func:`stream_qpos`); returns the bit-face positions ``(N, 3)`` where the
+    arrows start."""
+    bodies = drawn_bodies(model)
+    pos, quat = body_poses(model, stream_qpos(model, stream) if qpos is None else qpos, bodies)
+    for j, b in enumerate(bodies):
+        if int(model.body_weldid[b]) != 0:
             rec.send_columns(
-                path,
+                f"{root}/{model.body(b).name}",
                 indexes=[times],
                 columns=rr.Transform3D.columns(translation=pos[:, j], quaternion=xyzw(quat[:, j])),
             )
     c = bodies.index(model.body("collar").id)
     return bit_face(model, pos[:, c], quat[:, c])
+
+
+def log_bha(
+    rec: rr.RecordingStream, root: str, model: mujoco.MjModel, stream: SensorStream, times: rr.TimeColumn
+) -> Array:
+    """The borehole and the BHA under ``root``: static shapes and the poses over time; returns
+    the bit-face positions ``(N, 3)`` for the arrows."""
+    log_bha_static(rec, root, model)
+    return log_bha_motion(rec, root, model, stream, times)
 
 
 def log_axes(
@@ -231,6 +256,14 @@ def log_gravity(rec: rr.RecordingStream, root: str, origin: Array, color: tuple[
         ),
         static=True,
     )
+
+
+def scenario_model(scenario=None) -> mujoco.MjModel:
+    """The MuJoCo model of a scenario (default: ``Scenario()``), for drawing (no field needed)."""
+    from rssbench.sim.bha_model import build_mjcf
+    from rssbench.sim.scenario import Scenario
+
+    return mujoco.MjModel.from_xml_string(build_mjcf(scenario or Scenario(), np.zeros(3)))
 
 
 def model_for_stream(stream: SensorStream) -> mujoco.MjModel:

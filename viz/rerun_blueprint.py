@@ -21,6 +21,7 @@ DRILLING_TITLES = {
 HIL_TITLES = {
     "frame_rate_hz": "frame rate [Hz]",
     "counters": "losses, checksum errors, stale frames (counts)",
+    "totals": "frames and samples (totals)",
     "quality": "quality flag (bits)",
 }
 
@@ -127,7 +128,7 @@ def build_blueprint(
                     rrb.TimeSeriesView(origin=f"{hil_root}/hil/{key}", name=title)
                     for key, title in HIL_TITLES.items()
                 ],
-                grid_columns=1,
+                grid_columns=2,
                 name="HIL",
             )
         )

@@ -1,17 +1,21 @@
-"""The live view of a HIL run: the filter's loop hands frames over, a thread of its own logs them.
+"""The live view of a HIL run: the loop hands its data over, a thread of its own logs it.
 
-``LiveView.push(frame, estimate, status)`` is what the HIL loop calls after each filter step. It
-never blocks and almost never allocates: it counts the frame and returns, except when the next
-logging slot is due (``rate_hz``, wall clock, 25 Hz by default), when it copies that frame's
-numbers into a bounded queue (dropping them if the queue is full). A daemon thread drains the
-queue and logs the snapshots in batches (``rr.send_columns``, one call per signal every
-``flush_s``), so neither the viewer nor Rerun's encoder can slow the filter down.
+Two feeds, both non-blocking (a bounded queue; what does not fit is dropped and counted, never
+waited for), both drained by one daemon thread that logs in batches (``rr.send_columns``, one
+call per signal every ``flush_s``), so neither the viewer nor Rerun's encoder can slow the loop:
+
+- :meth:`LiveView.push` ``(frame, estimate, status)`` after each filter step (``hil run``; the
+  runner's ``on_estimate`` observer). It only counts the frame, except when the next logging slot
+  is due (``rate_hz``, wall clock, 25 Hz by default): then it copies that frame's numbers.
+- :meth:`LiveView.push_chunk` ``(chunk, status)`` with each block the simulator sends
+  (``hil emulate``; the emulator's ``on_chunk``): the simulated tool with its truth, every sample.
 
 Entity paths under ``/{root}`` (``live`` by default): ``accel/{x,y,z}/{raw,filtered}``,
-``attitude/{inclination,azimuth,toolface}/{raw,estimate}`` (+ ``estimate/sigma``),
-``drilling/rpm/measured``, ``hil/frame_rate_hz``, ``hil/counters/{name}`` (every counter of
-``status``), ``hil/quality``, and in 3D ``world/tool`` (the collar and ribs of ``model`` posed by
-the estimate), ``world/tool_axis/estimate``, ``world/toolface/estimate``, ``world/gravity``.
+``attitude/{inclination,azimuth,toolface}/{raw,estimate,truth}`` (+ ``estimate/sigma``),
+``drilling/...``, ``hil/frame_rate_hz``, ``hil/counters/{name}`` (error counters of ``status``),
+``hil/totals/{name}`` (its frame and sample totals), ``hil/quality``; in 3D ``world/tool`` (the
+collar and ribs posed by the estimate), ``world/bha`` (the simulated BHA posed by its truth),
+``world/tool_axis/*``, ``world/toolface/*``, ``world/gravity``.
 """
 
 from __future__ import annotations
@@ -29,19 +33,34 @@ import numpy as np
 import rerun as rr
 
 from rssbench.filter.attitude import rotate_to_nav
-from rssbench.filter.base import AttitudeEstimate
+from rssbench.filter.base import AttitudeEstimate, FilterConfig
+from rssbench.filter.raw import RawSurvey
 from rssbench.filter.survey import survey
-from rssbench.sim.stream import SensorFrame
+from rssbench.sim.mujoco_sim import concatenate
+from rssbench.sim.stream import SensorFrame, SensorStream
 from rssbench.viz import rerun_bha
 from rssbench.viz.rerun_blueprint import build_blueprint
 from rssbench.viz.rerun_cli import Viewer, open_recording
-from rssbench.viz.rerun_log import BAND_ALPHA, RunContents, degrees, time_column
+from rssbench.viz.rerun_log import (
+    BAND_ALPHA,
+    RunContents,
+    degrees,
+    log_accel,
+    log_attitude,
+    log_drilling,
+    time_column,
+)
 from rssbench.viz.style import AXES, filtered_label, rgb
 
 #: counters looked for on a status object that is neither a mapping nor a dataclass
 STATUS_FIELDS = ("frames", "losses", "lost", "checksum_errors", "stale", "quality", "dropped", "errors")
+#: a counter whose name has one of these is a running total (throughput), not an error count
+TOTAL_WORDS = ("frames", "samples", "heartbeats", "commands")
+#: the estimate view's colour (a live run has one filter)
+ESTIMATE = "rss-ukf"
 
-#: the snapshot row: t, accel 3, mag 3, rpm, q 4, inc, azi, tf, 3 sigmas, accel_filt 3, quality, wall, count
+#: the snapshot row of one estimate: t, accel 3, mag 3, rpm, q 4, inc, azi, tf, 3 sigmas,
+#: accel_filt 3, quality, wall time, frames pushed so far
 _N = 1 + 3 + 3 + 1 + 4 + 3 + 3 + 3 + 1 + 1 + 1
 
 
@@ -64,16 +83,30 @@ def status_counters(status: Any) -> dict[str, float]:
     }
 
 
+def counter_path(name: str) -> str:
+    """``totals/{name}`` for frame and sample totals, ``counters/{name}`` for error counts."""
+    return f"totals/{name}" if any(w in name for w in TOTAL_WORDS) else f"counters/{name}"
+
+
+@dataclasses.dataclass
+class _Chunk:
+    stream: SensorStream
+    counters: dict[str, float]
+    wall_s: float
+    samples: int  #: samples pushed so far, this chunk included
+
+
 class LiveView:
-    """Log a live filter run to Rerun without ever blocking the loop that feeds it.
+    """Log a live run to Rerun without ever blocking the loop that feeds it.
 
     Parameters
     ----------
     viewer : the recording (:func:`rssbench.viz.rerun_cli.open_recording`); see :meth:`from_args`.
-    rate_hz : at most this many frames per wall-clock second are logged (the rest are counted).
+    rate_hz : :meth:`push` logs at most this many frames per wall-clock second (the rest are counted).
     flush_s : the logging thread sends what it has every ``flush_s`` seconds.
-    queue_size : snapshots waiting for the thread; beyond it they are dropped (``dropped``).
-    model : a MuJoCo model whose collar and ribs are drawn posed by the estimate (optional).
+    queue_size : items waiting for the thread; beyond it they are dropped (``dropped``).
+    model : the MuJoCo model to draw (default: the default scenario's BHA); ``draw_tool=False``
+        draws no BHA.
     declination_rad : for the raw survey's azimuth (None: magnetic).
     root : entity path root.
     """
@@ -86,6 +119,7 @@ class LiveView:
         flush_s: float = 0.4,
         queue_size: int = 512,
         model: mujoco.MjModel | None = None,
+        draw_tool: bool = True,
         declination_rad: float | None = None,
         root: str = "live",
     ) -> None:
@@ -94,20 +128,32 @@ class LiveView:
         self.viewer = viewer
         self.rec = viewer.rec
         self.root = f"/{root}"
+        self.world = f"{self.root}/world"
+        self.model = (model or rerun_bha.scenario_model()) if draw_tool else None
         self.declination_rad = declination_rad
         self.pushed = 0  #: frames handed to push
-        self.queued = 0  #: snapshots queued for logging
-        self.dropped = 0  #: snapshots dropped (queue full)
-        self.logged = 0  #: snapshots logged
+        self.queued = 0  #: estimate snapshots queued for logging
+        self.dropped = 0  #: items dropped (queue full)
+        self.logged = 0  #: estimate snapshots logged
+        self.chunks = 0  #: chunks handed to push_chunk
+        self.samples = 0  #: samples in those chunks
+        self.logged_samples = 0  #: chunk samples logged
+        self.errors = 0  #: batches the thread failed to log (``last_error`` says why)
+        self.last_error: str | None = None
         self._period = 1.0 / rate_hz
         self._flush_s = flush_s
         self._due = 0.0
         self._queue: queue.Queue = queue.Queue(maxsize=queue_size)
         self._stop = threading.Event()
+        self._flush_now = threading.Event()
         self._closed = False
-        self._last_rate: tuple[float, int] | None = None
-        self._counter_styles: set[str] = set()
-        self._log_static(model)
+        self._last_rate: dict[str, tuple[float, float]] = {}
+        self._styled: set[str] = set()
+        self._spin = 0.0
+        self._contents = RunContents(root=self.root, label="live", has_3d=True)
+        self._contents.eye = (np.array([1.5, 2.0, -1.5]), np.zeros(3))
+        self.rec.log(self.world, rr.ViewCoordinates.FRD, static=True)  # NED
+        self._send_blueprint()
         self._thread = threading.Thread(target=self._run, name="rssbench-live-view", daemon=True)
         self._thread.start()
 
@@ -115,7 +161,9 @@ class LiveView:
     def from_args(cls, args: argparse.Namespace, **kw) -> LiveView | None:
         """A live view for the parsed Rerun flags (:func:`rssbench.viz.rerun_cli.add_rerun_args`),
         or None when no flag asks for one."""
-        viewer = open_recording(args, recording_id=kw.pop("recording_id", None))
+        viewer = open_recording(
+            args, application_id="rssbench-hil", recording_id=kw.pop("recording_id", None)
+        )
         return None if viewer is None else cls(viewer, **kw)
 
     # -- the caller's side: cheap, never blocks ------------------------------------------------------
@@ -152,6 +200,27 @@ class LiveView:
 
     __call__ = push  #: a LiveView is itself an ``on_estimate(frame, estimate, status)`` callback
 
+    def push_chunk(self, chunk: SensorStream, status: Any = None) -> None:
+        """Hand a simulated block over (a stream with truth, e.g. the emulator's ``on_chunk``);
+        returns at once. Every sample is logged."""
+        if self._closed:
+            return
+        self.chunks += 1
+        self.samples += len(chunk)
+        try:
+            self._queue.put_nowait(_Chunk(chunk, status_counters(status), time.perf_counter(), self.samples))
+        except queue.Full:
+            self.dropped += 1
+
+    def flush(self) -> None:
+        """Wait until everything pushed so far is logged (for the end of a phase, and for tests;
+        never call it from a loop that must not wait)."""
+        self._flush_now.set()
+        try:
+            self._queue.join()
+        finally:
+            self._flush_now.clear()
+
     def close(self, timeout_s: float = 10.0) -> None:
         """Log what is queued, stop the thread, flush and disconnect. Idempotent."""
         if self._closed:
@@ -168,47 +237,8 @@ class LiveView:
         self.close()
 
     # -- the logging thread -------------------------------------------------------------------------
-    def _log_static(self, model: mujoco.MjModel | None) -> None:
-        rec, root = self.rec, self.root
-        world = f"{root}/world"
-        rec.log(world, rr.ViewCoordinates.FRD, static=True)
-        contents = RunContents(root=root, label="live", drilling=["rpm"], has_3d=True)
-        if model is not None:
-            collar = model.body("collar").id
-            rerun_bha.log_body_geometry(rec, f"{world}/tool/collar", model, collar)
-            for b in range(model.nbody):
-                if int(model.body_parentid[b]) == collar and rerun_bha.visible_geoms(model, b):
-                    path = f"{world}/tool/{model.body(b).name}"
-                    q = rr.Quaternion(xyzw=rerun_bha.xyzw(model.body_quat[b]))
-                    rec.log(path, rr.Transform3D(translation=model.body_pos[b], quaternion=q), static=True)
-                    rerun_bha.log_body_geometry(rec, path, model, b)
-            half = float(model.geom_size[model.geom("collar").id].sum())
-        else:
-            half = 0.0
-        self._bit = np.array([0.0, 0.0, half])
-        rerun_bha.log_gravity(rec, world, np.zeros(3), rgb("gravity"))
-        for kind, radius in (("tool_axis", 0.006), ("toolface", 0.008)):
-            rec.log(
-                f"{world}/{kind}/estimate",
-                rr.Arrows3D.from_fields(colors=[rgb("rss-ukf")], labels=["estimate"], radii=[radius]),
-                static=True,
-            )
-        for ax in AXES:
-            base = f"{root}/accel/{ax}"
-            rec.log(
-                f"{base}/raw", rr.SeriesLines(names=["raw"], colors=[rgb("raw")], widths=[0.8]), static=True
-            )
-            rec.log(
-                f"{base}/filtered",
-                rr.SeriesLines(names=[filtered_label("estimate")], colors=[rgb("rss-ukf")], widths=[1.5]),
-                static=True,
-            )
-        eye = (np.array([1.5, 2.0, -1.5]), np.zeros(3))
-        contents.eye = eye
-        self.rec.send_blueprint(build_blueprint([contents], hil_root=root))
-
     def _run(self) -> None:
-        batch: list[tuple[np.ndarray, dict[str, float]]] = []
+        batch: list = []
         last = time.perf_counter()
         while True:
             stopping = self._stop.is_set()
@@ -219,119 +249,162 @@ class LiveView:
             except queue.Empty:
                 pass
             now = time.perf_counter()
-            if batch and (stopping or now - last >= self._flush_s):
-                self._send(batch)
+            if batch and (stopping or now - last >= self._flush_s or self._flush_now.is_set()):
+                try:
+                    self._send(batch)
+                except Exception as exc:  # a logging failure must not end the view (nor the run)
+                    self.errors += 1
+                    self.last_error = f"{type(exc).__name__}: {exc}"
+                finally:
+                    for _ in batch:
+                        self._queue.task_done()
                 batch = []
                 last = now
             if stopping and self._queue.empty() and not batch:
                 return
 
-    def _send(self, batch: list[tuple[np.ndarray, dict[str, float]]]) -> None:
+    def _send(self, batch: list) -> None:
+        rows = [b for b in batch if not isinstance(b, _Chunk)]
+        chunks = [b for b in batch if isinstance(b, _Chunk)]
+        if rows:
+            self._send_estimates(rows)
+        if chunks:
+            self._send_chunks(chunks)
+
+    def _send_blueprint(self) -> None:
+        self.rec.send_blueprint(build_blueprint([self._contents], hil_root=self.root))
+
+    def _style(self, path: str, names: list[str], colors: list, widths: list[float] | None = None) -> None:
+        """A series' style, logged once (static)."""
+        if path not in self._styled:
+            lines = rr.SeriesLines(names=names, colors=colors, widths=widths or [1.5] * len(names))
+            self.rec.log(path, lines, static=True)
+            self._styled.add(path)
+
+    def _scalars(self, path: str, times, values) -> None:
+        self.rec.send_columns(path, indexes=[times], columns=rr.Scalars.columns(scalars=values))
+
+    def _log_tool(self) -> None:
+        """The collar and its ribs under ``world/tool`` (static), posed later by the estimate."""
+        model, tool = self.model, f"{self.world}/tool"
+        collar = model.body("collar").id
+        rerun_bha.log_body_geometry(self.rec, f"{tool}/collar", model, collar)
+        for b in range(model.nbody):
+            if int(model.body_parentid[b]) == collar and rerun_bha.visible_geoms(model, b):
+                path = f"{tool}/{model.body(b).name}"
+                q = rr.Quaternion(xyzw=rerun_bha.xyzw(model.body_quat[b]))
+                self.rec.log(path, rr.Transform3D(translation=model.body_pos[b], quaternion=q), static=True)
+                rerun_bha.log_body_geometry(self.rec, path, model, b)
+
+    def _send_estimates(self, batch: list[tuple[np.ndarray, dict[str, float]]]) -> None:
+        rec, root, world = self.rec, self.root, self.world
+        first = self.logged == 0
         rows = np.stack([r for r, _ in batch])
-        counters = [c for _, c in batch]
-        rec, root = self.rec, self.root
         times = time_column(rows[:, 0])
         accel, mag, rpm, q = rows[:, 1:4], rows[:, 4:7], rows[:, 7], rows[:, 8:12]
         for i, ax in enumerate(AXES):
             base = f"{root}/accel/{ax}"
-            rec.send_columns(f"{base}/raw", indexes=[times], columns=rr.Scalars.columns(scalars=accel[:, i]))
-            rec.send_columns(
-                f"{base}/filtered", indexes=[times], columns=rr.Scalars.columns(scalars=rows[:, 18 + i])
-            )
+            self._style(f"{base}/raw", ["raw"], [rgb("raw")], [0.8])
+            self._style(f"{base}/filtered", [filtered_label("estimate")], [rgb(ESTIMATE)])
+            self._scalars(f"{base}/raw", times, accel[:, i])
+            self._scalars(f"{base}/filtered", times, rows[:, 18 + i])
         raw = survey(accel, None if np.isnan(mag).all() else mag, declination_rad=self.declination_rad)
-        first = self.logged == 0
         for k, (key, angle) in enumerate((("inc", "inclination"), ("azi", "azimuth"), ("tf", "toolface"))):
             base = f"{root}/attitude/{angle}"
             value = degrees(key, rows[:, 12 + k])
             sigma = np.rad2deg(rows[:, 15 + k])
-            raw_value = degrees(key, getattr(raw, f"{key}_rad"))
-            if first:
-                rec.log(
-                    f"{base}/raw",
-                    rr.SeriesLines(names=["raw"], colors=[rgb("raw")], widths=[0.6]),
-                    static=True,
-                )
-                rec.log(
-                    f"{base}/estimate",
-                    rr.SeriesLines(names=["estimate"], colors=[rgb("rss-ukf")], widths=[1.5]),
-                    static=True,
-                )
-                rec.log(
-                    f"{base}/estimate/sigma",
-                    rr.SeriesLines(
-                        names=["-1 sigma", "+1 sigma"],
-                        colors=[rgb("rss-ukf", BAND_ALPHA)] * 2,
-                        widths=[0.6, 0.6],
-                    ),
-                    static=True,
-                )
-            rec.send_columns(f"{base}/raw", indexes=[times], columns=rr.Scalars.columns(scalars=raw_value))
-            rec.send_columns(f"{base}/estimate", indexes=[times], columns=rr.Scalars.columns(scalars=value))
-            rec.send_columns(
-                f"{base}/estimate/sigma",
-                indexes=[times],
-                columns=rr.Scalars.columns(scalars=np.column_stack([value - sigma, value + sigma])),
+            self._style(f"{base}/raw", ["raw"], [rgb("raw")], [0.6])
+            self._style(f"{base}/estimate", ["estimate"], [rgb(ESTIMATE)])
+            self._style(
+                f"{base}/estimate/sigma", ["-1 sigma", "+1 sigma"], [rgb(ESTIMATE, BAND_ALPHA)] * 2, [0.6] * 2
             )
+            self._scalars(f"{base}/raw", times, degrees(key, getattr(raw, f"{key}_rad")))
+            self._scalars(f"{base}/estimate", times, value)
+            self._scalars(f"{base}/estimate/sigma", times, np.column_stack([value - sigma, value + sigma]))
         if np.isfinite(rpm).any():
-            if first:
-                series_style = rr.SeriesLines(names=["rpm (measured)"], colors=[rgb("rpm")])
-                rec.log(f"{root}/drilling/rpm/measured", series_style, static=True)
-            rec.send_columns(
-                f"{root}/drilling/rpm/measured", indexes=[times], columns=rr.Scalars.columns(scalars=rpm)
-            )
-        self._send_hil(rows, counters, times, first)
-        # 3D: the tool posed by the estimate, its axis and toolface marker.
+            self._style(f"{root}/drilling/rpm/measured", ["rpm (measured)"], [rgb("rpm")])
+            self._scalars(f"{root}/drilling/rpm/measured", times, rpm)
+            if "rpm" not in self._contents.drilling:
+                self._contents.drilling.append("rpm")
+                self._send_blueprint()
+        self._send_hil("frames", times, rows[:, 22], rows[:, 23], [c for _, c in batch], rows[:, 21])
+        # 3D: the tool posed by the estimate, its axis and toolface marker; gravity.
         unit = np.where(np.linalg.norm(q, axis=1, keepdims=True) > 0, q, [1.0, 0.0, 0.0, 0.0])
-        origin = rotate_to_nav(unit, self._bit)
-        world = f"{root}/world"
-        rec.send_columns(
-            f"{world}/tool",
-            indexes=[times],
-            columns=rr.Transform3D.columns(
-                translation=np.zeros_like(origin), quaternion=rerun_bha.xyzw(unit)
-            ),
-        )
-        for kind, vec in (
-            ("tool_axis", [0.0, 0.0, rerun_bha.AXIS_ARROW_M]),
-            ("toolface", [rerun_bha.TOOLFACE_ARROW_M, 0.0, 0.0]),
-        ):
+        bit = np.zeros(3)
+        if self.model is not None:
+            if first:
+                self._log_tool()
+            bit = np.array([0.0, 0.0, float(self.model.geom_size[self.model.geom("collar").id].sum())])
             rec.send_columns(
-                f"{world}/{kind}/estimate",
+                f"{world}/tool",
                 indexes=[times],
-                columns=rr.Arrows3D.columns(vectors=rotate_to_nav(unit, np.array(vec)), origins=origin),
+                columns=rr.Transform3D.columns(
+                    translation=np.zeros((len(unit), 3)), quaternion=rerun_bha.xyzw(unit)
+                ),
             )
+        if first:
+            rerun_bha.log_gravity(rec, world, np.zeros(3), rgb("gravity"))
+        rerun_bha.log_axes(
+            rec, world, "estimate", "estimate", unit, rotate_to_nav(unit, bit), times, rgb(ESTIMATE)
+        )
         self.logged += rows.shape[0]
 
-    def _send_hil(self, rows: np.ndarray, counters: list[dict[str, float]], times, first: bool) -> None:
-        rec, base = self.rec, f"{self.root}/hil"
-        wall, count = rows[:, 22], rows[:, 23]
-        # Frames per wall-clock second between consecutive snapshots (the first one has none).
-        prev = self._last_rate
+    def _send_chunks(self, chunks: list[_Chunk]) -> None:
+        rec, root, world = self.rec, self.root, self.world
+        first = self.logged_samples == 0
+        stream = concatenate([c.stream for c in chunks])
+        times = time_column(stream.t_s)
+        raw = RawSurvey(FilterConfig.from_stream(stream, declination_rad=self.declination_rad)).run(stream)
+        log_accel(rec, root, stream, {}, times)
+        self._contents.zoom = log_attitude(rec, root, stream, {"raw": raw}, times)
+        drilling = log_drilling(rec, root, stream, times)
+        if first or drilling != self._contents.drilling:
+            self._contents.drilling = drilling
+            self._send_blueprint()
+        if self.model is not None:
+            if first:
+                rerun_bha.log_bha_static(rec, f"{world}/bha", self.model)
+            qpos = rerun_bha.stream_qpos(self.model, stream, self._spin)
+            adr = int(self.model.jnt_qposadr[self.model.joint("spin").id])
+            rpm = stream.truth.extra.get("true_rpm", stream.rpm) if stream.truth is not None else stream.rpm
+            w_last = 0.0 if rpm is None else float(np.nan_to_num(rpm[-1])) * 2 * np.pi / 60.0
+            self._spin = float(qpos[-1, adr]) + w_last * stream.dt_s  # where the next chunk starts
+            origins = rerun_bha.log_bha_motion(rec, f"{world}/bha", self.model, stream, times, qpos)
+        else:
+            origins = np.zeros((len(stream), 3))
+        if stream.truth is not None:
+            rerun_bha.log_axes(rec, world, "truth", "truth", stream.truth.q_nb, origins, times, rgb("truth"))
+        rerun_bha.log_axes(rec, world, "raw", "raw", raw.q_nb, origins, times, rgb("raw"))
+        if first:
+            rerun_bha.log_gravity(rec, world, origins[0], rgb("gravity"))
+        ends = time_column([float(c.stream.t_s[-1]) for c in chunks])
+        self._send_hil(
+            "samples",
+            ends,
+            np.array([c.wall_s for c in chunks]),
+            np.array([c.samples for c in chunks], dtype=np.float64),
+            [c.counters for c in chunks],
+            None,
+        )
+        self.logged_samples += len(stream)
+
+    def _send_hil(self, kind: str, times, wall, count, counters: list[dict[str, float]], quality) -> None:
+        """Frame rate (``kind`` per wall-clock second), the quality flag and every counter."""
+        base = f"{self.root}/hil"
+        prev = self._last_rate.get(kind)
         t_all = wall if prev is None else np.concatenate([[prev[0]], wall])
         n_all = count if prev is None else np.concatenate([[prev[1]], count])
         rate = np.diff(n_all) / np.maximum(np.diff(t_all), 1e-9)
         if prev is None:
             rate = np.concatenate([[np.nan], rate])
-        self._last_rate = (float(wall[-1]), int(count[-1]))
-        if first:
-            rec.log(
-                f"{base}/frame_rate_hz",
-                rr.SeriesLines(names=["frame rate [Hz]"], colors=[rgb("frame rate")]),
-                static=True,
-            )
-            rec.log(
-                f"{base}/quality",
-                rr.SeriesLines(names=["quality flag"], colors=[rgb("quality")]),
-                static=True,
-            )
-        rec.send_columns(f"{base}/frame_rate_hz", indexes=[times], columns=rr.Scalars.columns(scalars=rate))
-        rec.send_columns(f"{base}/quality", indexes=[times], columns=rr.Scalars.columns(scalars=rows[:, 21]))
-        names = list(dict.fromkeys(k for c in counters for k in c))
-        for name in names:
-            values = np.array([c.get(name, np.nan) for c in counters])
-            path = f"{base}/counters/{name}"
-            if name not in self._counter_styles:
-                label = name.replace("_", " ")
-                rec.log(path, rr.SeriesLines(names=[label], colors=[rgb(label)]), static=True)
-                self._counter_styles.add(name)
-            rec.send_columns(path, indexes=[times], columns=rr.Scalars.columns(scalars=values))
+        self._last_rate[kind] = (float(wall[-1]), float(count[-1]))
+        self._style(f"{base}/frame_rate_hz", [f"{kind} per second"], [rgb("frame rate")])
+        self._scalars(f"{base}/frame_rate_hz", times, rate)
+        if quality is not None:
+            self._style(f"{base}/quality", ["quality flag"], [rgb("quality")])
+            self._scalars(f"{base}/quality", times, quality)
+        for name in dict.fromkeys(k for c in counters for k in c):
+            path = f"{base}/{counter_path(name)}"
+            label = name.replace("_", " ")
+            self._style(path, [label], [rgb(label)])
+            self._scalars(path, times, np.array([c.get(name, np.nan) for c in counters]))
