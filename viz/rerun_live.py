@@ -151,7 +151,10 @@ class LiveView:
         self._styled: set[str] = set()
         self._spin = 0.0
         self._contents = RunContents(root=self.root, label="live", has_3d=True)
-        self._contents.eye = (np.array([1.5, 2.0, -1.5]), np.zeros(3))
+        self._contents.eye = (
+            np.array([0.9, 1.1, -0.9]),
+            np.zeros(3),
+        )  # the bit face, from the side and above
         self.rec.log(self.world, rr.ViewCoordinates.FRD, static=True)  # NED
         self._send_blueprint()
         self._thread = threading.Thread(target=self._run, name="rssbench-live-view", daemon=True)
@@ -335,18 +338,18 @@ class LiveView:
             if first:
                 self._log_tool()
             bit = np.array([0.0, 0.0, float(self.model.geom_size[self.model.geom("collar").id].sum())])
+            # The tool pivots about its bit face at the origin, where the arrows start.
             rec.send_columns(
                 f"{world}/tool",
                 indexes=[times],
                 columns=rr.Transform3D.columns(
-                    translation=np.zeros((len(unit), 3)), quaternion=rerun_bha.xyzw(unit)
+                    translation=-rotate_to_nav(unit, bit), quaternion=rerun_bha.xyzw(unit)
                 ),
             )
         if first:
             rerun_bha.log_gravity(rec, world, np.zeros(3), rgb("gravity"))
-        rerun_bha.log_axes(
-            rec, world, "estimate", "estimate", unit, rotate_to_nav(unit, bit), times, rgb(ESTIMATE)
-        )
+        origins = np.zeros((len(unit), 3))
+        rerun_bha.log_axes(rec, world, "estimate", "estimate", unit, origins, times, rgb(ESTIMATE))
         self.logged += rows.shape[0]
 
     def _send_chunks(self, chunks: list[_Chunk]) -> None:
