@@ -105,10 +105,20 @@ def _cmd_filter(args: argparse.Namespace) -> int:
         "g_mps2": args.gravity,
     }
     cfg = FilterConfig.from_stream(stream, **overrides)
+    _warn_alias(stream, cfg.dt_s)
     att = make_filter(args.filter, cfg).run(stream)
     path = write_attitude(att, args.out)
     print(f"{args.filter}: {len(att)} samples -> {path} (azimuth: {att.meta['north']} north)")
     return 0
+
+
+def _warn_alias(stream, dt_s: float) -> None:
+    """A warning on stderr when the bit's mesh vibration aliases at the stream's sample rate."""
+    from rssbench.filter.checks import mesh_alias_warning
+
+    warning = mesh_alias_warning(stream.rpm, 1.0 / dt_s)
+    if warning:
+        print(f"rssbench: warning: {stream.meta.get('source', 'stream')}: {warning}", file=sys.stderr)
 
 
 def _scenario(args: argparse.Namespace):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import sys
 import time
 from pathlib import Path
 
@@ -10,7 +11,8 @@ from tqdm import tqdm
 
 from rssbench.errors import InputError
 from rssbench.filter.base import AttitudeStream, FilterConfig
-from rssbench.filter.metrics import attitude_errors
+from rssbench.filter.checks import mesh_alias_warning
+from rssbench.filter.metrics import attitude_errors, step_lag_s
 from rssbench.filter.registry import FILTERS, make_filter
 from rssbench.sim.mujoco_sim import BhaSimulator
 from rssbench.sim.scenario import load_scenario, with_overrides
@@ -60,23 +62,28 @@ def run_compare(
         span = float(stream.t_s[-1] - stream.t_s[0])
         settle = min(60.0, span / 3.0) if settle_s is None else settle_s
         cfg = FilterConfig.from_stream(stream)
+        warning = mesh_alias_warning(stream.rpm, 1.0 / cfg.dt_s)
+        if warning:
+            print(f"rssbench: warning: {label}: {warning}", file=sys.stderr)
         results: dict[str, AttitudeStream] = {}
         md.append(f"## {label}\n\n{len(stream)} samples, errors in degrees after {settle:.3g} s.\n")
         md.append(
             "| filter | inc RMS | inc p95 | inc max | inc bias | azi RMS | azi p95 | tf RMS | tf p95 "
-            "| us/sample |"
+            "| inc step lag s | us/sample |"
         )
-        md.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+        md.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
         for name in tqdm(names, desc=f"filtering {label}", unit="filter", leave=False):
             t0 = time.perf_counter()
             att = make_filter(name, cfg).run(stream)
             us = 1e6 * (time.perf_counter() - t0) / len(stream)
             results[name] = att
             e = attitude_errors(att, stream.truth, stream.t_s, settle, cfg.declination_rad)
+            lag = step_lag_s(stream.t_s, att.inc_rad, stream.truth.inc_rad)  # NaN: no step in the truth
             md.append(
                 f"| {name} | {e['inc'].rms_deg:.3f} | {e['inc'].p95_deg:.3f} | {e['inc'].max_deg:.3f} | "
                 f"{e['inc'].bias_deg:+.3f} | {e['azi'].rms_deg:.3f} | {e['azi'].p95_deg:.3f} | "
-                f"{e['tf'].rms_deg:.3f} | {e['tf'].p95_deg:.3f} | {us:.0f} |"
+                f"{e['tf'].rms_deg:.3f} | {e['tf'].p95_deg:.3f} | "
+                f"{'—' if lag != lag else f'{lag:.2f}'} | {us:.0f} |"
             )
             for angle, err in e.items():
                 rows.append(
@@ -90,6 +97,7 @@ def run_compare(
                         "bias_deg": err.bias_deg,
                         "n": err.n,
                         "us_per_sample": us,
+                        "inc_step_lag_s": lag,
                     }
                 )
             summary.setdefault(label, {})[name] = (

@@ -63,3 +63,31 @@ def attitude_errors(
         "azi": angle_errors(est.azi_rad[keep], true_azi[keep]),
         "tf": angle_errors(est.tf_rad[keep], true_tf[keep]),
     }
+
+
+def find_step(true_rad: Array, min_step_rad: float = float(np.deg2rad(0.2))) -> int | None:
+    """Index of the first sample where the truth jumps by at least ``min_step_rad``, or None."""
+    jumps = np.flatnonzero(np.abs(np.diff(np.asarray(true_rad))) >= min_step_rad)
+    return int(jumps[0]) + 1 if jumps.size else None
+
+
+def step_lag_s(t_s: Array, est_rad: Array, true_rad: Array, window_s: float = 20.0) -> float:
+    """Lag of an estimate behind a step in the truth: the delay ``tau`` of the delayed step that
+    fits the estimate best (least squares over ``window_s`` either side of the step).
+
+    A filter that follows at once gives ~0 however noisy it is; a first-order lag with time
+    constant ``T`` gives ``T ln 2`` (its 50% crossing). NaN when the truth has no step.
+    """
+    k = find_step(true_rad)
+    if k is None:
+        return float("nan")
+    t_step = t_s[k]
+    sel = (t_s >= t_step - window_s) & (t_s < t_step + window_s) & np.isfinite(est_rad)
+    t, e = t_s[sel], np.asarray(est_rad)[sel]
+    before, after = float(true_rad[k - 1]), float(true_rad[k])
+    # SSE of the model "before until t_step + tau, after from then on", for every split index j.
+    lo = np.concatenate([[0.0], np.cumsum((e - before) ** 2)])
+    hi = np.concatenate([np.cumsum(((e - after) ** 2)[::-1])[::-1], [0.0]])
+    first = int(np.searchsorted(t, t_step))
+    j = first + int(np.argmin((lo + hi)[first : e.size + 1]))
+    return float(t[j] - t_step) if j < t.size else float(t[-1] - t_step)

@@ -36,6 +36,8 @@ class PaperExperiment:
     duration_s: float = 180.0
     dt_s: float = 0.03
     inc_deg: float = 9.6
+    inc_step_deg: float = 0.0  #: a step in inclination (the lag test); 0: none
+    inc_step_at_s: float = 120.0
     azi_deg: float = 84.0  #: true azimuth
     steer_tf_deg: float = 30.0  #: target toolface the roll-stabilised unit is held at
     wobble_deg: float = 1.0  #: residual roll-servo wobble of the stabilised unit (amplitude)
@@ -82,7 +84,7 @@ def simulate(exp: PaperExperiment) -> SensorStream:
         tf = tf0 + np.deg2rad(exp.wobble_deg) * np.sin(2 * np.pi * exp.wobble_hz * t)
     else:
         tf = tf0 + theta
-    inc = np.full(n, np.deg2rad(exp.inc_deg))
+    inc = np.deg2rad(exp.inc_deg + np.where(t >= exp.inc_step_at_s, exp.inc_step_deg, 0.0))
     azi = np.full(n, np.deg2rad(exp.azi_deg))
     rot = Rotation.from_euler("ZYZ", np.column_stack([azi, inc, tf]))  # C_nb = Rz(A) Ry(I) Rz(T)
     q = rot.as_quat(scalar_first=True)

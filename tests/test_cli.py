@@ -370,3 +370,18 @@ def test_compare_needs_truth_and_known_filters(tmp_path: Path) -> None:
     (tmp_path / "nt.csv").write_text(f"{HEADER}\n0,0,0,9.8\n0.1,0,0,9.8\n")
     assert_user_error(rssbench(tmp_path, "compare", "nt.csv", "-o", "c"), "nt.csv", "no truth")
     assert_user_error(rssbench(tmp_path, "compare", "sliding", "-f", "nope", "-o", "c"), "'nope'")
+
+
+def test_filter_warns_when_the_mesh_vibration_aliases(tmp_path: Path) -> None:
+    """300 r/min x 3 lobes = 15 Hz, sampled every 0.1 s (Nyquist 5 Hz): a warning line on stderr,
+    the filter still runs; at 60 r/min (3 Hz) no warning."""
+    fast = simulate(PaperExperiment(duration_s=20.0, dt_s=0.1, rpm_mean=300.0, rpm_swing=0.0, seed=1))
+    src = write_stream(fast, tmp_path / "fast.csv")
+    result = rssbench(tmp_path, "filter", str(src), "-f", "raw", "-o", "out.csv")
+    assert_ok(result)
+    warnings = [ln for ln in result.stderr.splitlines() if ln.startswith("rssbench: warning:")]
+    assert len(warnings) == 1 and "fast.csv" in warnings[0] and "aliases to" in warnings[0]
+    slow = write_stream(simulate(PaperExperiment(duration_s=20.0, seed=1)), tmp_path / "slow.csv")
+    quiet = rssbench(tmp_path, "filter", str(slow), "-f", "raw", "-o", "out2.csv")
+    assert_ok(quiet)
+    assert "warning" not in quiet.stderr

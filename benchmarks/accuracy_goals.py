@@ -1,0 +1,106 @@
+"""The accuracy goals of the improved filter, measured: one command, three tables.
+
+    python benchmarks/accuracy_goals.py [--seconds 180] [--settle 60]
+
+1. Every registered filter on the MuJoCo scenarios of the goals (``--seconds`` each, errors after
+   ``--settle`` s), with ``raw`` as the anchor: RMS errors and the ratio of each filter's
+   inclination RMS to raw's.
+2. The goals table: target vs rss-ukf, rss-rts and the best baseline, met or not.
+3. Lag to a 1 deg inclination step (kinematic paper experiment, the step at 120 s; the delay of the
+   best-fitting delayed step, see ``rssbench.filter.metrics.step_lag_s``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import numpy as np
+
+from rssbench.filter.base import FilterConfig
+from rssbench.filter.metrics import attitude_errors, step_lag_s
+from rssbench.filter.registry import FILTERS, make_filter
+from rssbench.sim.mujoco_sim import BhaSimulator
+from rssbench.sim.paper_experiment import PaperExperiment, simulate
+from rssbench.sim.scenario import load_scenario, with_overrides
+
+#: scenario -> (inclination, azimuth, toolface) RMS goals in degrees (None: reported only)
+GOALS = {
+    "paper": (0.05, 0.2, None),
+    "rotating-150rpm-steering": (0.1, 0.5, 2.0),
+    "stick-slip": (0.2, 1.0, 5.0),
+    "near-vertical": (0.1, None, None),
+}
+BASELINES = ("raw", "lowpass", "white-ukf", "paper-ukf", "filterpy-ukf")
+
+
+def errors_of(stream, settle_s: float) -> dict[str, tuple[float, float, float]]:
+    cfg = FilterConfig.from_stream(stream)
+    out = {}
+    for name in FILTERS:
+        e = attitude_errors(
+            make_filter(name, cfg).run(stream), stream.truth, stream.t_s, settle_s, cfg.declination_rad
+        )
+        out[name] = (e["inc"].rms_deg, e["azi"].rms_deg, e["tf"].rms_deg)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=180.0)
+    ap.add_argument("--settle", type=float, default=60.0)
+    args = ap.parse_args()
+    print(f"machine: {platform.machine()}, {platform.processor() or platform.platform()}; "
+          f"{args.seconds:g} s per run, RMS errors in degrees after {args.settle:g} s")  # fmt: skip
+    t0 = time.perf_counter()
+    results: dict[str, dict[str, tuple[float, float, float]]] = {}
+    for name in GOALS:
+        s = with_overrides(load_scenario(name), duration_s=args.seconds)
+        results[f"{name} (MuJoCo)"] = errors_of(BhaSimulator(s).simulate(), args.settle)
+    kin = simulate(PaperExperiment(duration_s=args.seconds))
+    results["paper (kinematic, the paper's own assumptions)"] = errors_of(kin, args.settle)
+
+    print("\n## Every filter (ratio: inclination RMS / raw's, same stream)\n")
+    print("| input | filter | inc RMS | azi RMS | tf RMS | inc ratio to raw |")
+    print("|---|---|---:|---:|---:|---:|")
+    for label, rows in results.items():
+        raw_inc = rows["raw"][0]
+        for f, (i, a, t) in rows.items():
+            print(f"| {label} | {f} | {i:.3f} | {a:.3f} | {t:.3f} | {i / raw_inc:.4f} |")
+
+    print("\n## Goals (inclination / azimuth / toolface RMS, degrees)\n")
+    print("| input | goal | rss-ukf | rss-rts | best baseline (which) | rss-ukf meets |")
+    print("|---|---|---|---|---|---|")
+    for label, rows in results.items():
+        goal = GOALS[label.split(" ")[0]]
+        fmt = lambda v: " / ".join(f"{x:.2f}" for x in v)  # noqa: E731
+        best = min(BASELINES, key=lambda b: rows[b][0])
+        met = [g is None or v <= g for v, g in zip(rows["rss-ukf"], goal, strict=True)]
+        verdict = ", ".join(
+            f"{n} {'yes' if ok else 'no'}"
+            for n, ok, g in zip(("inc", "azi", "tf"), met, goal, strict=True)
+            if g
+        )
+        goal_txt = " / ".join("—" if g is None else f"<= {g:g}" for g in goal)
+        print(f"| {label} | {goal_txt} | {fmt(rows['rss-ukf'])} | {fmt(rows['rss-rts'])} | "
+              f"{fmt(rows[best])} ({best}) | {verdict} |")  # fmt: skip
+
+    print("\n## Lag to a 1 deg inclination step (kinematic paper experiment, step at 120 s)\n")
+    print("| mounting | " + " | ".join(FILTERS) + " |")
+    print("|---|" + "---:|" * len(FILTERS))
+    for mounting in ("roll-stabilised", "strapdown"):
+        st = simulate(
+            PaperExperiment(mounting=mounting, duration_s=max(args.seconds, 150.0), inc_step_deg=1.0)
+        )
+        cfg = FilterConfig.from_stream(st)
+        lags = []
+        for f in FILTERS:
+            att = make_filter(f, cfg).run(st)
+            lags.append(step_lag_s(st.t_s, att.inc_rad, st.truth.inc_rad))
+        print(f"| {mounting} | " + " | ".join("—" if np.isnan(v) else f"{v:.2f} s" for v in lags) + " |")
+    print(f"\n({time.perf_counter() - t0:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
