@@ -196,17 +196,41 @@ def test_a_disturbed_magnetometer_is_flagged_and_not_used(spinning):
     seed=st.integers(0, 1000),
 )
 def test_hypothesis_never_nan_and_covariance_stays_positive_definite(inc, azi, rpm, mounting, seed):
+    """Random scenarios with every kind of bad input put in: non-finite samples (the first among
+    them), saturated readings, a gap in time, a disturbed magnetometer. The filter keeps running,
+    flags each, never emits NaN, and its covariance stays symmetric positive definite."""
     s = Scenario(
-        duration_s=2.0,
+        duration_s=3.0,
         seed=seed,
         drive=DriveSpec(rpm=rpm),
         hole=HoleSpec(inc_deg=inc, azi_deg=azi),
         sensor=SensorSpec(mounting=mounting),
     )
-    stream = BhaSimulator(s).simulate()
+    clean = BhaSimulator(s).simulate()
+    rng = np.random.default_rng(seed)
+    n = len(clean)
+    keep = np.ones(n, dtype=bool)
+    keep[150:180] = False  # a 0.3 s gap
+    accel, mag = clean.accel_mps2.copy(), clean.mag_nT.copy()
+    bad = np.unique(np.concatenate([[0], rng.integers(1, n, 5)]))
+    accel[bad, rng.integers(0, 3, bad.size)] = np.nan
+    sat = np.setdiff1d(rng.integers(1, n, 4), bad)
+    accel[sat, 0] = clean.meta["accel_range_mps2"]  # a clipped axis
+    mag[220:240] *= 1.3  # a magnetised collar passing: total field 30% high
+    stream = SensorStream(
+        t_s=clean.t_s[keep], accel_mps2=accel[keep], mag_nT=mag[keep], gyro_rps=clean.gyro_rps[keep],
+        rpm=clean.rpm[keep], meta=clean.meta,
+    )  # fmt: skip
+    index = np.cumsum(keep) - 1  # original sample -> row of the stream
     f = RssUKF(FilterConfig.from_stream(stream))
     out = f.run(stream)
-    assert np.all(np.isfinite(out.inc_rad)) and np.all(np.isfinite(out.q_nb))
+    for name in ("q_nb", "inc_rad", "azi_rad", "tf_rad", "inc_sigma_rad", "azi_sigma_rad", "tf_sigma_rad"):
+        assert np.all(np.isfinite(getattr(out, name))), name
+    q = out.quality
+    assert np.all(q[index[bad[keep[bad]]]] & Quality.MISSING)
+    assert np.all(q[index[sat[keep[sat]]]] & Quality.SATURATED)
+    assert q[index[180]] & Quality.GAP and not np.any(q[index[181] :] & Quality.GAP)
+    assert np.any(q[index[220] : index[240]] & Quality.MAG_DISTURBED)
     p = f.ukf.P
     np.testing.assert_allclose(p, p.T, atol=0)
     assert np.linalg.eigvalsh(p).min() > 0.0
