@@ -135,7 +135,11 @@ def start_viewer(
     wait_port = web_port if web_port is not None else grpc_port
     while not port_open(wait_port):
         if proc.poll() is not None:
-            raise InputError(f"rerun viewer: {' '.join(cmd)} exited with status {proc.returncode}")
+            hint = "" if web_port is not None else " (no display? use --serve or --save instead)"
+            raise InputError(
+                f"rerun viewer: {Path(cmd[0]).name} {' '.join(cmd[1:])} exited with status "
+                f"{proc.returncode}, expected it to listen on {HOST}:{wait_port}{hint}"
+            )
         if time.monotonic() > deadline:
             stop_process(proc)
             raise InputError(f"rerun viewer: port {wait_port} not open after {timeout_s:g} s")
