@@ -89,6 +89,9 @@ class RssUKFParams:
     #: sample alone. Off by default: the bit's start-up transient in the first seconds of a run made
     #: 1-2 s averages worse than one sample (measured on the MuJoCo scenarios)
     align_s: float = 0.0
+    #: without a field model (stream meta), the reference field's total and dip are learnt from
+    #: the data over this many seconds (see ``_learn_field``)
+    field_learn_s: float = 10.0
     alpha: float = 1e-3
     beta: float = 2.0
     kappa: float = 0.0
@@ -171,6 +174,10 @@ class RssUKF(AttitudeFilter):
         self._mag_now = False
         self._last: AttitudeEstimate | None = None
         self._align_t0: float | None = None
+        self._field_learnt = self._b_n is not None  # a field model was given: nothing to learn
+        self._field_sum = np.zeros(2)
+        self._field_n = 0
+        self._t0: float | None = None
         self._align_sum = np.zeros(5)  # sums of the coarse-alignment terms (see _align)
         self._align_n = 0
         if self._noise_model is not None:
@@ -208,13 +215,25 @@ class RssUKF(AttitudeFilter):
         tf = float(magnetic_toolface(mag)) + float(np.arctan2(mean[3], mean[4]))
         self._initialise(accel, mag, (azi, inc, tf))
 
+    def _learn_field(self, accel: np.ndarray, mag: np.ndarray) -> None:
+        """No field model given: the reference field from the data itself, from quantities that
+        do not depend on the attitude: the total field ``|B|`` and the dip, ``sin(dip) = <G . B> /
+        (g |B|)`` (a mean linear in the accelerometer, so vibration averages out), running means
+        over the first ``field_learn_s`` seconds. Its horizontal part points to magnetic north,
+        turned by the declination where one is known (the azimuth is then true)."""
+        self._field_sum += [float(np.linalg.norm(mag)), float(accel @ mag) / self.config.g_mps2]
+        self._field_n += 1
+        total, vertical = self._field_sum / self._field_n
+        dip = float(np.arcsin(np.clip(vertical / total, -1.0, 1.0)))
+        dec = self.config.declination_rad or 0.0
+        self._b_n = total * np.array([np.cos(dip) * np.cos(dec), np.cos(dip) * np.sin(dec), np.sin(dip)])
+
     def _initialise(
         self, accel: np.ndarray, mag: np.ndarray | None, angles: tuple[float, float, float]
     ) -> None:
         self.q = survey_to_quat(*angles)
         if self._b_n is None and mag is not None:
-            # No field model given: the first sample's field, rotated to NED, is the reference.
-            self._b_n = rotate_to_body(quat_conjugate(self.q), mag)
+            self._learn_field(accel, mag)
         self._initialised = True
 
     # -- model ----------------------------------------------------------------------------------
@@ -324,6 +343,8 @@ class RssUKF(AttitudeFilter):
             # Time ran backwards or stood still (a live source's repeat): the sample is not used.
             return self._held(frame.t_s, Quality.GAP | Quality.MISSING)
         accel_ok, mag_ok, quality = self._input_flags(frame)
+        if self._t0 is None:
+            self._t0 = frame.t_s
         if self._t_prev is not None and frame.t_s - self._t_prev > GAP_FACTOR * self.config.dt_s:
             quality |= Quality.GAP  # propagated across it; the covariance grows with the time
         w_meas = self._rate(frame)
@@ -372,6 +393,11 @@ class RssUKF(AttitudeFilter):
 
     def _update(self, frame: SensorFrame, mag_ok: bool) -> int:
         p, ukf = self.params, self.ukf
+        if mag_ok and not self._field_learnt and self._b_n is not None:
+            if frame.t_s - self._t0 <= p.field_learn_s:
+                self._learn_field(frame.accel_mps2 - self._p_k, frame.mag_nT)
+            else:
+                self._field_learnt = True
         use_mag = mag_ok and self._b_n is not None
         quality = 0
         if use_mag and self._mag_disturbed(frame.mag_nT):

@@ -385,3 +385,37 @@ def test_filter_warns_when_the_mesh_vibration_aliases(tmp_path: Path) -> None:
     quiet = rssbench(tmp_path, "filter", str(slow), "-f", "raw", "-o", "out2.csv")
     assert_ok(quiet)
     assert "warning" not in quiet.stderr
+
+
+def test_compare_on_a_csv_written_by_hand_measures_errors_and_the_step_lag(tmp_path: Path) -> None:
+    """A CSV the test writes itself with numpy and scipy (no rssbench code): a strapdown tool
+    spinning at 60 r/min, inclination stepping 20 -> 21 deg at 30 s, white accelerometer noise.
+    compare must rank rss-ukf far ahead of raw and report the lag to the step (raw: none)."""
+    import csv
+
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(7)
+    t = np.arange(0.0, 60.0, 0.01)
+    inc = np.where(t >= 30.0, 21.0, 20.0)
+    tf = np.mod(360.0 * t, 360.0)  # 60 r/min
+    rot = Rotation.from_euler("ZYZ", np.column_stack([np.full(t.size, 45.0), inc, tf]), degrees=True)
+    g = rot.inv().apply([0.0, 0.0, 9.81]) + 0.5 * rng.standard_normal((t.size, 3))
+    b = rot.inv().apply([20000.0, 0.0, 45000.0]) + 20.0 * rng.standard_normal((t.size, 3))
+    w = np.tile([0.0, 0.0, 2 * np.pi], (t.size, 1))
+    cols = {
+        "t_s": t, "ax_mps2": g[:, 0], "ay_mps2": g[:, 1], "az_mps2": g[:, 2],
+        "mx_nT": b[:, 0], "my_nT": b[:, 1], "mz_nT": b[:, 2],
+        "wx_rps": w[:, 0], "wy_rps": w[:, 1], "wz_rps": w[:, 2],
+        "true_inc_deg": inc, "true_azi_deg": np.full(t.size, 45.0), "true_tf_deg": tf,
+    }  # fmt: skip
+    path = tmp_path / "bench.csv"
+    np.savetxt(path, np.column_stack(list(cols.values())), delimiter=",", header=",".join(cols), comments="")
+    result = rssbench(tmp_path, "compare", str(path), "-f", "raw", "-f", "rss-ukf", "-o", "cmp")
+    assert_ok(result)
+    rows = {(r["filter"], r["angle"]): r for r in csv.DictReader((tmp_path / "cmp" / "compare.csv").open())}
+    assert float(rows[("rss-ukf", "inc")]["rms_deg"]) < float(rows[("raw", "inc")]["rms_deg"]) / 3
+    assert float(rows[("rss-ukf", "tf")]["rms_deg"]) < float(rows[("raw", "tf")]["rms_deg"]) / 3
+    assert abs(float(rows[("raw", "inc")]["inc_step_lag_s"])) < 0.1  # raw follows at once
+    assert 0.0 < float(rows[("rss-ukf", "inc")]["inc_step_lag_s"]) < 10.0
+    assert "inc step lag s" in (tmp_path / "cmp" / "compare.md").read_text()

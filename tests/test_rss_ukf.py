@@ -234,3 +234,24 @@ def test_hypothesis_never_nan_and_covariance_stays_positive_definite(inc, azi, r
     p = f.ukf.P
     np.testing.assert_allclose(p, p.T, atol=0)
     assert np.linalg.eigvalsh(p).min() > 0.0
+
+
+def test_without_a_field_model_the_reference_is_learnt_from_attitude_free_terms(spinning):
+    """A foreign file with no site data: the reference total field and dip come from |B| and
+    <G . B> (independent of the attitude), so they match the simulated IGRF field closely and
+    the inclination does not depend on how good the first sample's attitude was."""
+    site = ("total_field_nT", "dip_deg", "declination_deg")
+    meta = {k: v for k, v in spinning.meta.items() if k not in site}
+    s = SensorStream(
+        t_s=spinning.t_s, accel_mps2=spinning.accel_mps2, mag_nT=spinning.mag_nT,
+        gyro_rps=spinning.gyro_rps, rpm=spinning.rpm, truth=spinning.truth, meta=meta,
+    )  # fmt: skip
+    cfg = FilterConfig.from_stream(s)
+    assert "field_ned_nT" not in cfg.options
+    f = RssUKF(cfg)
+    out = f.run(s)
+    b = f._b_n
+    assert np.linalg.norm(b) == pytest.approx(spinning.meta["total_field_nT"], rel=1e-3)
+    assert np.rad2deg(np.arcsin(b[2] / np.linalg.norm(b))) == pytest.approx(spinning.meta["dip_deg"], abs=0.2)
+    e = attitude_errors(out, s.truth, s.t_s, 5.0, None)
+    assert e["inc"].rms_deg < 0.1
