@@ -24,8 +24,12 @@ VARIANTS = {
     "- sensor delay": RssUKFParams(use_delay=False),
     "- lever arm": RssUKFParams(use_centripetal=False),
     "+ gate": RssUKFParams(use_gate=True),
-    "- magnetometer": RssUKFParams(use_mag=False),
+    "- magnetometer disturbance check": RssUKFParams(field_tolerance=10.0, dip_tolerance_deg=180.0),
+    "- magnetometer (inclination only)": RssUKFParams(use_mag=False),
     "- gyro (magnetometer rate)": RssUKFParams(use_gyro=False),
+    "magnetometer sigma 1000 nT (was 3000)": RssUKFParams(mag_std_nT=1000.0),
+    "gyro-bias prior 0.01 rad/s (was 0.003)": RssUKFParams(p0_gyro_bias_rps=0.01),
+    "+ 1 s coarse alignment": RssUKFParams(align_s=1.0),
 }
 SCENARIOS = ("rotating-150rpm-steering", "stick-slip", "paper")
 
