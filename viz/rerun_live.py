@@ -224,14 +224,15 @@ class LiveView:
         finally:
             self._flush_now.clear()
 
-    def close(self, timeout_s: float = 10.0) -> None:
-        """Log what is queued, stop the thread, flush and disconnect. Idempotent."""
+    def close(self, timeout_s: float = 10.0, wait: bool | None = None) -> None:
+        """Log what is queued, stop the thread, flush and disconnect. With ``--serve`` the web
+        viewer stays up until Ctrl-C (``wait=False``: stop it at once). Idempotent."""
         if self._closed:
             return
         self._closed = True
         self._stop.set()
         self._thread.join(timeout_s)
-        self.viewer.close()
+        self.viewer.close(wait=wait)
 
     def __enter__(self) -> LiveView:
         return self
