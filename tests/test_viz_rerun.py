@@ -451,3 +451,44 @@ def test_live_view_chunks_of_the_emulated_tool(tmp_path, rerun_env):
     spin = np.unwrap((hole.inv() * Rotation.from_quat(q)).as_euler("ZYX")[:, 0])
     w = stream.truth.extra["true_rpm"] * 2 * np.pi / 60.0
     np.testing.assert_allclose(np.diff(spin), 0.5 * (w[1:] + w[:-1]) * np.diff(stream.t_s), atol=2e-3)
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # the server was stopped, not closed
+def test_cli_connect_logs_to_a_running_server(tmp_path, rerun_env):
+    """``--connect --url``: the recording reaches a gRPC server (Rerun's own, saving what it receives)."""
+    port = rerun_cli.free_port()
+    received = tmp_path / "received.rrd"
+    cmd = [
+        str(rerun_binary()),
+        "--serve-grpc",
+        "--bind",
+        "127.0.0.1",
+        "--port",
+        str(port),
+        "--save",
+        str(received),
+    ]
+    server = subprocess.Popen(cmd, env=rerun_env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        for _ in range(200):
+            if rerun_cli.port_open(port):
+                break
+            threading.Event().wait(0.05)
+        out = tmp_path / "sim"
+        args = [
+            "sim",
+            "stick-slip",
+            "--duration",
+            "1",
+            "-o",
+            str(out),
+            "--connect",
+            "--url",
+            rerun_cli.grpc_url(port),
+        ]
+        assert main(args) == 0
+    finally:
+        rerun_cli.stop_process(server)
+    stream = read_stream(out / "stream.parquet")
+    _, rpm = temporal(read_rrd(received), "/stick-slip/drilling/rpm/measured", "Scalars:scalars")
+    np.testing.assert_array_equal(rpm[:, 0], stream.rpm)
