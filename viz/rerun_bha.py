@@ -267,12 +267,14 @@ def scenario_model(scenario=None) -> mujoco.MjModel:
 
 
 def model_for_stream(stream: SensorStream) -> mujoco.MjModel:
-    """A MuJoCo model for a stream that did not come from one (a kinematic run, a file): the
-    default scenario's BHA in a hole at the stream's true inclination and azimuth."""
+    """A MuJoCo model for a stream logged without one (a kinematic run, a file, ``compare``): the
+    BHA of the built-in scenario the stream names (else the default scenario's) in a hole at the
+    stream's true inclination and azimuth."""
     from rssbench.sim.bha_model import build_mjcf
-    from rssbench.sim.scenario import Scenario
+    from rssbench.sim.scenario import Scenario, builtin_names, load_scenario
 
-    s = Scenario()
+    name = stream.meta.get("scenario")
+    s = load_scenario(name) if isinstance(name, str) and name in builtin_names() else Scenario()
     if stream.truth is not None and len(stream):
         inc = float(np.rad2deg(np.nanmedian(stream.truth.inc_rad)))
         azi = float(np.rad2deg(np.nanmedian(stream.truth.azi_rad)))
