@@ -1,0 +1,143 @@
+"""Helpers shared by the HIL tests: a synthetic tool, a runner on its own thread, log reading."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import can
+import cantools
+import numpy as np
+
+from rssbench.filter.attitude import rotate_to_body, survey_to_quat
+from rssbench.filter.base import FilterConfig
+from rssbench.filter.registry import make_filter
+from rssbench.hil.dbc import Codec, builtin_dbc_path
+from rssbench.hil.logs import TrafficLog
+from rssbench.hil.runner import Runner
+from rssbench.sim.stream import SensorStream
+
+DB = cantools.database.load_file(str(builtin_dbc_path()))
+FIELD_NED = np.array([20000.0, -2500.0, 42000.0])
+G = 9.78
+
+
+def tool_values(k: int, dt: float, inc_deg: float = 30.0, azi_deg: float = 84.0, rpm: float = 60.0):
+    """Exact sensor values of a tool rotating at ``rpm`` in a straight hole (no noise)."""
+    tf = math.radians(rpm * 6.0 * k * dt)
+    q = survey_to_quat(math.radians(azi_deg), math.radians(inc_deg), tf)
+    accel = rotate_to_body(q, np.array([0.0, 0.0, G]))
+    mag = rotate_to_body(q, FIELD_NED)
+    gyro = np.array([0.0, 0.0, rpm * 2 * math.pi / 60.0])
+    return {
+        "accel": {"x": accel[0], "y": accel[1], "z": accel[2]},
+        "mag": {"x": mag[0], "y": mag[1], "z": mag[2]},
+        "gyro": {"x": gyro[0], "y": gyro[1], "z": gyro[2]},
+        "status": {"rpm": rpm, "sample_rate": 1.0 / dt},
+    }
+
+
+def sample_frames(codec: Codec, k: int, dt: float, **kw) -> list[can.Message]:
+    return [codec.encode(role, v, counter=k) for role, v in tool_values(k, dt, **kw).items()]
+
+
+class RunnerThread:
+    """A :class:`Runner` on a virtual channel, running on its own thread until :meth:`stop`."""
+
+    def __init__(
+        self,
+        channel: str,
+        log_path: Path | None,
+        filter_name: str = "raw",
+        dt: float = 0.01,
+        factory: Callable[[], can.BusABC] | None = None,
+        config: FilterConfig | None = None,
+        **kw,
+    ) -> None:
+        self.codec = Codec()
+        self.log = TrafficLog(log_path) if log_path is not None else None
+        self.samples: list = []
+        cfg = config or FilterConfig(dt_s=dt, g_mps2=G)
+        self.filter = make_filter(filter_name, cfg)
+        self.runner = Runner(
+            factory or (lambda: can.Bus(interface="virtual", channel=channel)),
+            self.codec,
+            self.filter,
+            dt,
+            log=self.log,
+            observers=[lambda f, e, s: self.samples.append((f, e))],
+            report=lambda m: None,
+            **kw,
+        )
+        self.runner.open()
+        self.thread = threading.Thread(target=self.runner.run, daemon=True)
+        self.thread.start()
+
+    def stop(self) -> None:
+        self.runner.stop()
+        self.thread.join(timeout=10)
+        assert not self.thread.is_alive()
+        if self.log is not None:
+            self.log.close()
+
+
+def drain(bus: can.BusABC, timeout: float = 0.3, max_s: float = 1.0) -> list[can.Message]:
+    """Everything received until the bus has been quiet for ``timeout`` (at most ``max_s``: a
+    runner holding a stale attitude keeps sending)."""
+    out = []
+    t_end = time.monotonic() + max_s
+    while time.monotonic() < t_end and (m := bus.recv(timeout)) is not None:
+        out.append(m)
+    return out
+
+
+def wait_for(cond: Callable[[], bool], timeout: float = 10.0) -> bool:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        if cond():
+            return True
+        time.sleep(0.01)
+    return cond()
+
+
+def attitude_of(msgs: list[can.Message]) -> list[dict]:
+    """RSS_ATTITUDE frames decoded by cantools (raw integers)."""
+    m = DB.get_message_by_name("RSS_ATTITUDE")
+    return [m.decode(bytes(x.data), scaling=False) for x in msgs if x.arbitration_id == m.frame_id]
+
+
+def stream_from_log(path: Path, dt: float) -> SensorStream:
+    """The sensor samples of a log decoded by cantools alone (not rssbench's codec), paired by
+    counter in arrival order: the independent oracle for a loss-free run."""
+    names = {
+        0x100: ("accel", "AccelX", "AccelY", "AccelZ"),
+        0x101: ("mag", "MagX", "MagY", "MagZ"),
+        0x102: ("gyro", "GyroX", "GyroY", "GyroZ"),
+    }
+    samples: list[dict] = []
+    last_counter = None
+    reader = can.LogReader(str(path))
+    for msg in reader:
+        if not msg.is_rx or msg.arbitration_id not in (*names, 0x103):
+            continue
+        d = DB.decode_message(msg.arbitration_id, bytes(msg.data), decode_choices=False)
+        if d["Counter"] != last_counter:
+            samples.append({})
+            last_counter = d["Counter"]
+        if msg.arbitration_id == 0x103:
+            samples[-1]["rpm"] = d["Rpm"]
+        else:
+            role, *sig = names[msg.arbitration_id]
+            samples[-1][role] = [d[s] for s in sig]
+    reader.stop()
+    n = len(samples)
+    return SensorStream(
+        t_s=np.arange(n) * dt,
+        accel_mps2=np.array([s["accel"] for s in samples]),
+        mag_nT=np.array([s["mag"] for s in samples]),
+        gyro_rps=np.array([s["gyro"] for s in samples]),
+        rpm=np.array([s["rpm"] for s in samples]),
+    )

@@ -1,0 +1,211 @@
+"""In-process HIL over python-can's ``virtual`` interface: the MuJoCo emulator as the tool, the live
+runner, a controller closing the loop; live == offline == replay on the same frames."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import can
+import numpy as np
+import pytest
+from hilkit import DB, RunnerThread, attitude_of, stream_from_log
+
+from rssbench.filter.registry import make_filter
+from rssbench.hil.dbc import Codec
+from rssbench.hil.emulator import Emulator
+from rssbench.hil.logs import read_log
+from rssbench.hil.replay import replay
+from rssbench.hil.setup import filter_config
+from rssbench.hil.status import LIVE_ONLY, LinkFlag
+from rssbench.sim.bha_model import RIB_POSITIONS_DEG
+from rssbench.sim.mujoco_sim import concatenate
+from rssbench.sim.scenario import load_scenario, with_overrides
+
+SCENARIO = "rotating-150rpm-steering"
+DURATION_S = 4.0
+SPEED = 4.0
+TARGET_TF_DEG = 90.0
+
+
+class Controller(threading.Thread):
+    """A steering controller on the bus: after 100 attitude frames it steers toward 90 deg."""
+
+    def __init__(self, channel: str) -> None:
+        super().__init__(daemon=True)
+        self.bus = can.Bus(interface="virtual", channel=channel)
+        self.codec = Codec()
+        self.stop_event = threading.Event()
+        self.attitude: list[can.Message] = []
+        self.sent = 0
+        self.first_command_wall: float | None = None
+
+    def run(self) -> None:
+        k = 0
+        next_cmd = 0.0
+        while not self.stop_event.is_set():
+            m = self.bus.recv(0.01)
+            if m is not None and m.arbitration_id == 0x200:
+                self.attitude.append(m)
+            now = time.monotonic()
+            if len(self.attitude) >= 100 and now >= next_cmd:
+                cmd = {"target_toolface": TARGET_TF_DEG, "steering_ratio": 1.0, "enable": 1.0}
+                self.bus.send(self.codec.encode("steer_cmd", cmd, counter=k))
+                self.first_command_wall = self.first_command_wall or now
+                k += 1
+                self.sent += 1
+                next_cmd = now + 0.05 / SPEED
+
+    def stop(self) -> None:
+        self.stop_event.set()
+        self.join(timeout=5)
+        self.bus.shutdown()
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory: pytest.TempPathFactory):
+    """One closed-loop run: emulator -> runner (rss-ukf) -> attitude -> controller -> emulator."""
+    tmp = tmp_path_factory.mktemp("hil_virtual")
+    channel = "hil-virtual-loop"
+    cfg = filter_config(100.0, SCENARIO)
+    rt = RunnerThread(channel, tmp / "live.blf", "rss-ukf", cfg.dt_s, config=cfg)
+    ctl = Controller(channel)
+    ctl.start()
+    tool = can.Bus(interface="virtual", channel=channel)
+    chunks = []
+    s = with_overrides(load_scenario(SCENARIO), duration_s=DURATION_S)
+    emu = Emulator(s, tool, Codec(), speed=SPEED, on_chunk=chunks.append)
+    emu.run()
+    sent_during_emulation = ctl.sent
+    time.sleep(0.3)
+    ctl.stop()
+    rt.stop()
+    tool.shutdown()
+    return {
+        "tmp": tmp,
+        "cfg": cfg,
+        "runner": rt,
+        "emu": emu,
+        "stream": concatenate(chunks),
+        "controller": ctl,
+        "log": tmp / "live.blf",
+        "sent_during_emulation": sent_during_emulation,
+    }
+
+
+def _estimates(samples):
+    e = [x[1] for x in samples]
+    return {
+        "t_s": np.array([x.t_s for x in e]),
+        "q": np.array([x.q_nb for x in e]),
+        "inc": np.array([x.inc_rad for x in e]),
+        "azi": np.array([x.azi_rad for x in e]),
+        "tf": np.array([x.tf_rad for x in e]),
+        "tf_sigma": np.array([x.tf_sigma_rad for x in e]),
+        "quality": np.array([x.quality for x in e]),
+    }
+
+
+def test_live_equals_offline_filter_on_the_same_frames(live) -> None:
+    """The runner's estimates equal ``make_filter(...).run(stream)`` exactly, the stream decoded
+    from the log by cantools alone."""
+    rt, cfg = live["runner"], live["cfg"]
+    n = live["emu"].status.samples
+    assert n == round(DURATION_S * 100)
+    assert rt.runner.status.samples == n and rt.runner.status.counter_gaps == 0
+    stream = stream_from_log(live["log"], cfg.dt_s)
+    assert len(stream) == n
+    offline = make_filter("rss-ukf", cfg).run(stream)
+    est = _estimates(rt.samples)
+    np.testing.assert_array_equal(est["t_s"], offline.t_s)
+    np.testing.assert_array_equal(est["q"], offline.q_nb)
+    np.testing.assert_array_equal(est["inc"], offline.inc_rad)
+    np.testing.assert_array_equal(est["azi"], offline.azi_rad)
+    np.testing.assert_array_equal(est["tf"], offline.tf_rad)
+    np.testing.assert_array_equal(est["tf_sigma"], offline.tf_sigma_rad)
+    np.testing.assert_array_equal(est["quality"] & 0xFF, offline.quality)
+
+
+def test_live_tracks_the_simulated_truth(live) -> None:
+    est, truth = _estimates(live["runner"].samples), live["stream"].truth
+    settle = est["t_s"] > 1.0
+    d_inc = np.rad2deg(est["inc"][settle] - truth.inc_rad[settle])
+    assert np.sqrt(np.mean(d_inc**2)) < 1.0 and np.max(np.abs(d_inc)) < 3.0  # steering ribs shake it
+    d_tf = np.rad2deg(np.angle(np.exp(1j * (est["tf"][settle] - truth.tf_rad[settle]))))
+    assert np.sqrt(np.mean(d_tf**2)) < 5.0
+
+
+def test_log_holds_every_frame_received_and_sent(live) -> None:
+    st = live["runner"].runner.status
+    msgs = list(read_log(live["log"]))
+    rx = [m for m in msgs if m.is_rx]
+    tx = [m for m in msgs if not m.is_rx]
+    assert len(rx) == st.rx_frames == live["emu"].status.tx_frames + live["controller"].sent
+    assert len(tx) == st.tx_frames
+    assert len([m for m in tx if m.arbitration_id == 0x200]) >= st.samples
+    # Every sample's four frames are in the log, in counter order per ID.
+    for fid in (0x100, 0x101, 0x102, 0x103):
+        counters = [DB.decode_message(fid, bytes(m.data))["Counter"] for m in rx if m.arbitration_id == fid]
+        assert counters == [k % 256 for k in range(st.samples)]
+
+
+@pytest.mark.parametrize("suffix", [".blf", ".asc", ".log"])
+def test_replay_gives_exactly_the_live_result(live, suffix: str) -> None:
+    """Replay of the log, as BLF and converted (by python-can) to ASC and candump, gives the live
+    estimates and attitude frames exactly."""
+    path = live["log"]
+    if suffix != ".blf":
+        path = live["tmp"] / f"converted{suffix}"
+        with can.Logger(str(path)) as out:
+            for m in read_log(live["log"]):
+                out.on_message_received(m)
+    cfg = live["cfg"]
+    res = replay(path, Codec(), make_filter("rss-ukf", cfg), cfg.dt_s)
+    est = _estimates(live["runner"].samples)
+    np.testing.assert_array_equal(res.attitude.inc_rad, est["inc"])
+    np.testing.assert_array_equal(res.attitude.tf_rad, est["tf"])
+    np.testing.assert_array_equal(res.attitude.q_nb, est["q"])
+    np.testing.assert_array_equal(res.attitude.quality, est["quality"] & ~int(LIVE_ONLY))
+    assert res.logged_attitude == 2 * len(est["inc"]) and res.matched == res.logged_attitude, res.mismatches
+
+
+def test_closed_loop_rib_commands_drive_the_mujoco_ribs(live) -> None:
+    """Commands from the controller on the bus steer the simulated ribs: none before the first
+    command, then each rib pushes only while it faces the push direction (opposite 90 deg), and
+    the pads extend in MuJoCo."""
+    ctl, emu, stream = live["controller"], live["emu"], live["stream"]
+    n = live["sent_during_emulation"]
+    assert n > 10 and n - 1 <= emu.status.commands <= n
+    assert len(ctl.attitude) >= 100
+    extra = stream.truth.extra
+    cmd = np.column_stack([extra[f"rib{i}_cmd"] for i in range(3)])
+    on = np.flatnonzero(cmd.max(axis=1) > 0)
+    assert on.size > 0.2 * len(stream)  # steering for the last part of the run
+    assert np.all(cmd[: on[0]] <= 0)  # nothing before the first command
+    assert on[0] * 0.01 > 100 * 0.01 - 0.1  # ... which came after 100 attitude frames
+    push = math.radians(TARGET_TF_DEG) + math.pi
+    block_turn = math.radians(150 * 6.0 * 0.05)  # a command holds for one 50 ms block
+    half_window = math.radians(60.0)
+    for i, beta in enumerate(np.deg2rad(RIB_POSITIONS_DEG)):
+        active = cmd[:, i] > 0
+        off = np.angle(np.exp(1j * (stream.truth.tf_rad[active] + beta - push)))
+        assert np.all(np.abs(off) <= half_window + block_turn / 2 + 1e-6), np.rad2deg(np.abs(off).max())
+    ext = np.column_stack([extra[f"true_rib{i}_ext_mm"] for i in range(3)])
+    assert ext[on[-1]].max() > 1.0 and ext[: on[0]].max() < 1.0
+    # The tool reports which ribs are on in its status frame.
+    status_bits = [
+        DB.decode_message(0x103, bytes(m.data))["RibActive"]
+        for m in read_log(live["log"])
+        if m.arbitration_id == 0x103
+    ]
+    assert any(status_bits[on[0] :]) and not any(status_bits[: on[0]])
+
+
+def test_quality_is_clean_on_a_clean_link_then_stale_when_the_tool_stops(live) -> None:
+    att = attitude_of(live["controller"].attitude)
+    held = [i for i, a in enumerate(att) if a["Quality"] & int(LinkFlag.ACCEL_STALE)]
+    assert held, "no held attitude after the emulator stopped"
+    assert held == list(range(held[0], len(att)))  # only at the end, after the last sample
+    assert all(a["Quality"] >> 8 == 0 for a in att[: held[0]])
+    assert live["runner"].runner.status.accel_stale_events == 1
