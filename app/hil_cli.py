@@ -9,6 +9,7 @@ to stderr; results to stdout.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 from pathlib import Path
@@ -98,6 +99,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         f"{filt.name} at {1.0 / cfg.dt_s:g} Hz on {config.get('interface', '(config)')} "
         f"{config.get('channel', '')}; logging to {log_path}"
     )
+    signal.signal(signal.SIGTERM, lambda *_: runner.stop())  # `kill PID` ends the run cleanly
     try:
         status = runner.run(args.duration, status_every_s=args.status_every)
     finally:
@@ -146,6 +148,7 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
     log = TrafficLog(log_path)
     try:
         emu = Emulator(scenario, bus, codec, speed=args.speed, log=log)
+        signal.signal(signal.SIGTERM, lambda *_: emu.stop())
         duration = args.duration if args.duration is not None else scenario.duration_s
         _report(
             f"emulating {scenario.name} for {duration:g} s at {args.speed:g}x real time, "

@@ -1,0 +1,122 @@
+"""Two processes, emulator and runner, over ``udp_multicast`` inside a private network namespace
+that this test creates (``unshare -n``: only a loopback with a multicast route; nothing can
+reach the host's interfaces)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import can
+import pytest
+
+from rssbench.hil.logs import read_log
+
+SCENARIO = "rotating-150rpm-steering"
+SENSOR_IDS = (0x100, 0x101, 0x102, 0x103)
+
+SCRIPT = """
+set -e
+ip link set lo up
+ip link set lo multicast on
+ip route add 224.0.0.0/4 dev lo
+test "$(ip -o link show | wc -l)" = 1   # nothing but loopback in this namespace
+PY="{py}"
+$PY -m rssbench hil run -i udp_multicast -c 239.74.163.2 --scenario {scenario} --log run.blf -o att.csv \
+    2> run.err > run.out &
+RUN=$!
+for i in $(seq 300); do grep -q "logging to" run.err 2>/dev/null && break; sleep 0.1; done
+$PY -m rssbench hil emulate {scenario} -i udp_multicast -c 239.74.163.2 --duration 3 --log emu.blf \
+    2> emu.err > emu.out
+sleep 0.3
+kill $RUN
+wait $RUN
+"""
+
+
+def _namespace_available() -> str | None:
+    if shutil.which("unshare") is None or shutil.which("ip") is None:
+        return "unshare or ip not installed"
+    r = subprocess.run(["unshare", "-n", "true"], capture_output=True, text=True, timeout=10, check=False)
+    return None if r.returncode == 0 else f"unshare -n not permitted: {r.stderr.strip()}"
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    why = _namespace_available()
+    if why is not None:
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"udp_multicast test cannot run in CI: {why}")
+        pytest.skip(why)
+    d = tmp_path_factory.mktemp("multicast")
+    (d / "run.sh").write_text(SCRIPT.format(py=sys.executable, scenario=SCENARIO))
+    r = subprocess.run(
+        ["unshare", "-n", "sh", "run.sh"], cwd=d, capture_output=True, text=True, timeout=120, check=False
+    )
+    errs = {n: (d / n).read_text() if (d / n).exists() else "" for n in ("run.err", "emu.err")}
+    assert r.returncode == 0, (r.stdout, r.stderr, errs)
+    for text in errs.values():
+        assert "Traceback" not in text, text
+    return d
+
+
+def test_every_frame_the_emulator_sent_reached_the_runner(run_dir: Path) -> None:
+    sent = [(m.arbitration_id, bytes(m.data)) for m in read_log(run_dir / "emu.blf") if not m.is_rx]
+    got = [
+        (m.arbitration_id, bytes(m.data))
+        for m in read_log(run_dir / "run.blf")
+        if m.is_rx and m.arbitration_id in SENSOR_IDS
+    ]
+    assert len(sent) == 4 * 300
+    assert got == sent  # none lost, none reordered
+
+
+def test_the_emulator_received_the_attitude(run_dir: Path) -> None:
+    att = [m for m in read_log(run_dir / "emu.blf") if m.is_rx and m.arbitration_id == 0x200]
+    assert len(att) >= 300
+
+
+def test_replay_of_the_runner_log_equals_the_live_run(run_dir: Path) -> None:
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "rssbench",
+            "hil",
+            "replay",
+            "run.blf",
+            "--scenario",
+            SCENARIO,
+            "-o",
+            "rep.csv",
+            "--check",
+        ],
+        cwd=run_dir,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "identical to the live run's: 600 of 600" in r.stdout
+    # The live run's estimates (written by the runner) and the replay's: the same file, byte for byte.
+    assert (run_dir / "att.csv").read_bytes() == (run_dir / "rep.csv").read_bytes()
+    assert len((run_dir / "att.csv").read_text().splitlines()) == 301
+
+
+def test_candump_style_view_of_the_log(run_dir: Path) -> None:
+    """What a newcomer sees: python-can's log converter to candump format shows the attitude frames."""
+    out = run_dir / "run.log"
+    subprocess.run(
+        [sys.executable, "-m", "can.logconvert", str(run_dir / "run.blf"), str(out)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    )
+    lines = out.read_text().splitlines()
+    assert sum(" 200#" in ln for ln in lines) >= 300
+    assert isinstance(next(iter(can.LogReader(str(out)))), can.Message)
