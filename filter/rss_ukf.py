@@ -58,6 +58,9 @@ from rssbench.sim.stream import GAP_FACTOR, Quality, SensorFrame
 GATE_MARGIN = 4.0
 GATE_CHI2 = {3: 16.27 * GATE_MARGIN, 6: 22.46 * GATE_MARGIN}
 
+#: seconds after initialisation before the magnetometer's dip is checked against the attitude
+DIP_CHECK_AFTER_S = 10.0
+
 
 @dataclass(frozen=True)
 class RssUKFParams:
@@ -152,6 +155,7 @@ class RssUKF(AttitudeFilter):
         self.ukf.x[0:3] = 0.0
         self.ukf.P = 0.5 * (P + P.T)
         self._initialised = True
+        self._t_init = -np.inf  # a converged attitude: the dip check applies at once
         self.points.sigma_points(self.ukf.x, self.ukf.P, out=self.ukf.sigmas_f)
 
     # -- set-up ---------------------------------------------------------------------------------
@@ -177,6 +181,7 @@ class RssUKF(AttitudeFilter):
         self._field_learnt = self._b_n is not None  # a field model was given: nothing to learn
         self._field_sum = np.zeros(2)
         self._field_n = 0
+        self._t_init = 0.0
         self._t0: float | None = None
         self._align_sum = np.zeros(5)  # sums of the coarse-alignment terms (see _align)
         self._align_n = 0
@@ -194,6 +199,7 @@ class RssUKF(AttitudeFilter):
         ``atan2(<Gy Bx - Gx By>, <-Gx Bx - Gy By>)``, added to the magnetic toolface of the last sample.
         """
         g = self.config.g_mps2
+        self._t_init = t_s  # the time of the sample that initialises, once it does
         if self._align_t0 is None:
             self._align_t0 = t_s
         gx, gy, gz = accel
@@ -377,13 +383,20 @@ class RssUKF(AttitudeFilter):
         self._last = self._estimate(frame.t_s, quality)
         return self._last
 
-    def _mag_disturbed(self, mag: np.ndarray) -> bool:
-        """Total field or dip too far from the reference (drill-string magnetisation, casing)."""
+    def _mag_disturbed(self, mag: np.ndarray, t_s: float) -> bool:
+        """Total field or dip too far from the reference (drill-string magnetisation, casing).
+
+        The dip is measured against the filter's own "down", so it is only as good as the
+        attitude: during the first ``DIP_CHECK_AFTER_S`` seconds after initialisation only the
+        total field is checked (a bad start would otherwise lock the magnetometer out for good).
+        """
         p, b_ref = self.params, self._b_n
         total_ref = float(np.linalg.norm(b_ref))
         total = float(np.linalg.norm(mag))
         if abs(total - total_ref) > p.field_tolerance * total_ref:
             return True
+        if t_s - self._t_init < DIP_CHECK_AFTER_S:
+            return False
         # The filter's own "down", at the attitude the (delayed) magnetometer saw.
         q_seen = quat_multiply(self.q, rotvec_to_quat(-self._w * self.mag_delay_s))
         down_b = rotate_to_body(q_seen, np.array([0.0, 0.0, 1.0]))
@@ -400,7 +413,7 @@ class RssUKF(AttitudeFilter):
                 self._field_learnt = True
         use_mag = mag_ok and self._b_n is not None
         quality = 0
-        if use_mag and self._mag_disturbed(frame.mag_nT):
+        if use_mag and self._mag_disturbed(frame.mag_nT, frame.t_s):
             use_mag = False
             quality |= Quality.MAG_DISTURBED
         self._mag_now = use_mag  # hx predicts the magnetometer only when it is there
