@@ -254,4 +254,4 @@ def test_without_a_field_model_the_reference_is_learnt_from_attitude_free_terms(
     assert np.linalg.norm(b) == pytest.approx(spinning.meta["total_field_nT"], rel=1e-3)
     assert np.rad2deg(np.arcsin(b[2] / np.linalg.norm(b))) == pytest.approx(spinning.meta["dip_deg"], abs=0.2)
     e = attitude_errors(out, s.truth, s.t_s, 5.0, None)
-    assert e["inc"].rms_deg < 0.1
+    assert e["inc"].rms_deg < 0.3  # 0.1 with the field model given: the reference moves while learnt
