@@ -7,7 +7,8 @@
    inclination RMS to raw's.
 2. The goals table: target vs rss-ukf, rss-rts and the best baseline, met or not.
 3. Lag to a 1 deg inclination step (kinematic paper experiment, the step at 120 s; the delay of the
-   best-fitting delayed step, see ``rssbench.filter.metrics.step_lag_s``).
+   best-fitting delayed step, see ``rssbench.filter.metrics.step_lag_s``) against the noise before
+   it, for every filter and for rss-ukf tuned faster.
 """
 
 from __future__ import annotations
@@ -16,11 +17,10 @@ import argparse
 import platform
 import time
 
-import numpy as np
-
 from rssbench.filter.base import FilterConfig
-from rssbench.filter.metrics import attitude_errors, step_lag_s
+from rssbench.filter.metrics import angle_errors, attitude_errors, step_lag_s
 from rssbench.filter.registry import FILTERS, make_filter
+from rssbench.filter.rss_ukf import RssUKF, RssUKFParams
 from rssbench.sim.mujoco_sim import BhaSimulator
 from rssbench.sim.paper_experiment import PaperExperiment, simulate
 from rssbench.sim.scenario import load_scenario, with_overrides
@@ -50,11 +50,20 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=180.0)
     ap.add_argument("--settle", type=float, default=60.0)
+    ap.add_argument("--lag-only", action="store_true", help="only the step-lag table (part 3)")
     args = ap.parse_args()
     print(f"machine: {platform.machine()}, {platform.processor() or platform.platform()}; "
           f"{args.seconds:g} s per run, RMS errors in degrees after {args.settle:g} s")  # fmt: skip
     t0 = time.perf_counter()
     results: dict[str, dict[str, tuple[float, float, float]]] = {}
+    if not args.lag_only:
+        tables(args, results)
+    lag_table()
+    print(f"\n({time.perf_counter() - t0:.0f} s)")
+
+
+def tables(args: argparse.Namespace, results: dict) -> None:
+    """Parts 1 and 2: every filter on the goal scenarios, and the goals table."""
     for name in GOALS:
         s = with_overrides(load_scenario(name), duration_s=args.seconds)
         results[f"{name} (MuJoCo)"] = errors_of(BhaSimulator(s).simulate(), args.settle)
@@ -86,20 +95,27 @@ def main() -> None:
         print(f"| {label} | {goal_txt} | {fmt(rows['rss-ukf'])} | {fmt(rows['rss-rts'])} | "
               f"{fmt(rows[best])} ({best}) | {verdict} |")  # fmt: skip
 
+
+def lag_table() -> None:
+    """Part 3: lag to an inclination step against the noise before it."""
     print("\n## Lag to a 1 deg inclination step (kinematic paper experiment, step at 120 s)\n")
-    print("| mounting | " + " | ".join(FILTERS) + " |")
-    print("|---|" + "---:|" * len(FILTERS))
+    print("Lag: delay of the best-fitting delayed step within 60 s (60 s: not followed); noise: inclination")
+    print("RMS error over the 60 s before the step. rss-ukf's smoothing is its gyro noise (per sample):")
+    print("the larger, the faster it follows and the noisier it is.\n")
+    print("| mounting | filter | lag | noise (deg) |")
+    print("|---|---|---:|---:|")
+    variants = {f: None for f in FILTERS}
+    variants.update({f"rss-ukf, gyro noise {g:g} rad/s": g for g in (0.01, 0.03)})
     for mounting in ("roll-stabilised", "strapdown"):
-        st = simulate(
-            PaperExperiment(mounting=mounting, duration_s=max(args.seconds, 150.0), inc_step_deg=1.0)
-        )
+        st = simulate(PaperExperiment(mounting=mounting, duration_s=180.0, inc_step_deg=1.0))
         cfg = FilterConfig.from_stream(st)
-        lags = []
-        for f in FILTERS:
-            att = make_filter(f, cfg).run(st)
-            lags.append(step_lag_s(st.t_s, att.inc_rad, st.truth.inc_rad))
-        print(f"| {mounting} | " + " | ".join("—" if np.isnan(v) else f"{v:.2f} s" for v in lags) + " |")
-    print(f"\n({time.perf_counter() - t0:.0f} s)")
+        before = (st.t_s >= 60.0) & (st.t_s < 120.0)
+        for label, gyro in variants.items():
+            f = make_filter(label, cfg) if gyro is None else RssUKF(cfg, RssUKFParams(gyro_noise_rps=gyro))
+            att = f.run(st)
+            lag = step_lag_s(st.t_s, att.inc_rad, st.truth.inc_rad, window_s=60.0)
+            noise = angle_errors(att.inc_rad[before], st.truth.inc_rad[before]).rms_deg
+            print(f"| {mounting} | {label} | {lag:.2f} s | {noise:.3f} |")
 
 
 if __name__ == "__main__":
