@@ -152,11 +152,19 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     from rssbench.simulate import run_demo
+    from rssbench.viz.rerun_cli import wants_rerun
 
     s = _scenario(args)
+    saved = None
+    if not wants_rerun(args) and not args.no_rrd:
+        # The demo's recording is part of its output: OUT/demo.rrd (open it with `rerun FILE`).
+        saved = Path(args.out) / "demo.rrd"
+        saved.parent.mkdir(parents=True, exist_ok=True)
+        args.save = str(saved)
     with _rerun(args, "demo") as rerun:
         print(run_demo(s, Path(args.out), on_run=None if rerun is None else rerun.log_run))
-    print(f"stream, scenario, table and figures written to {args.out}/")
+    extra = f", recording {saved} (rerun {saved})" if saved else ""
+    print(f"stream, scenario, table and figures written to {args.out}/{extra}")
     return 0
 
 
@@ -197,6 +205,9 @@ def build_parser() -> argparse.ArgumentParser:
     pd.add_argument("-o", "--out", default="out/demo", help="output folder (default: out/demo)")
     pd.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     pd.add_argument("--seed", type=int)
+    pd.add_argument(
+        "--no-rrd", action="store_true", help="no OUT/demo.rrd (written when no viewer flag is given)"
+    )
     add_rerun_args(pd)
     pd.set_defaults(func=_cmd_demo)
 

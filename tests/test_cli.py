@@ -316,9 +316,18 @@ def test_demo_writes_table_figures_and_stream(tmp_path: Path) -> None:
         "scenario.toml",
         "fig4_accelerometer.png",
         "fig5_attitude.png",
+        "demo.rrd",
     ):
         assert (tmp_path / "demo" / name).stat().st_size > 0
     assert (tmp_path / "demo" / "fig5_attitude.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    import os
+
+    xdg = {v: str(tmp_path / v.lower()) for v in ("XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME")}
+    check = subprocess.run(
+        [str(Path(sys.executable).with_name("rerun")), "rrd", "verify", str(tmp_path / "demo" / "demo.rrd")],
+        capture_output=True, text=True, timeout=120, check=False, env={**os.environ, **xdg},
+    )  # fmt: skip
+    assert check.returncode == 0, check.stderr
 
 
 def test_compare_scenarios_and_a_recorded_stream(tmp_path: Path) -> None:
