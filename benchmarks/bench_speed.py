@@ -1,0 +1,279 @@
+"""Filter speed: the compiled filters, their Python oracles and filterpy's UKF, in one table.
+
+    python benchmarks/bench_speed.py [--hours 1] [--repeats 3] [--batch 64x6000] [--sim-seconds 10] [--jit]
+
+Rows, all measured in this run on this machine:
+
+- filterpy ``UnscentedKalmanFilter`` on the paper's 4-state model (predict + update per sample,
+  the model of ``bench_paper_ukf.py``): the anchor every ratio is to;
+- ``paper-ukf`` and ``rss-ukf`` as plain Python (the oracles) and compiled (the registered
+  filters, ``run`` over ``--hours`` of 100 Hz data: the kinematic paper experiment for paper-ukf,
+  the MuJoCo ``rotating-150rpm-steering`` scenario (tiled) for rss-ukf);
+- the same kernels batched: ``K x N`` independent streams at once on every core;
+- the MuJoCo simulator: real-time factor and its ratio to bare ``mj_step`` (see bench_sim.py
+  for every scenario);
+- the HIL figures come from ``benchmarks/bench_hil.py`` (not run here).
+
+Each timed row is the best of ``--repeats`` runs; the spread (max - min) / best is printed beside
+it. ``--jit`` also measures the numba compile time from a cold cache (a child process with an
+empty ``NUMBA_CACHE_DIR``); the first call in this process (loading the cached machine code) is
+reported always and kept out of the timings.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def machine() -> str:
+    cpu = "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import numba
+
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return (
+        f"{platform.platform()}; {cpu}; {os.cpu_count()} cores; python {platform.python_version()}, "
+        f"numpy {np.__version__}, numba {numba.__version__}; load average {load:.1f} at start"
+    )
+
+
+def best_of(fn, repeats: int) -> tuple[float, float]:
+    """Best wall time of ``repeats`` calls and the spread (max - min) / best."""
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times), (max(times) - min(times)) / min(times)
+
+
+def paper_stream(seconds: float, dt_s: float = 0.01):
+    from rssbench.sim.paper_experiment import PaperExperiment, simulate
+
+    return simulate(PaperExperiment(mounting="roll-stabilised", duration_s=seconds, dt_s=dt_s, seed=0))
+
+
+def tiled(stream, n: int):
+    """``stream`` repeated to ``n`` samples, time continuing (for long runs of a short simulation)."""
+    from rssbench.sim.stream import SensorStream
+
+    reps = -(-n // len(stream))
+    span = stream.t_s[-1] - stream.t_s[0] + stream.dt_s
+    t = (stream.t_s[None, :] + span * np.arange(reps)[:, None]).ravel()[:n]
+
+    def tile(a):
+        return None if a is None else np.concatenate([a] * reps)[:n]
+
+    return SensorStream(
+        t_s=t, accel_mps2=tile(stream.accel_mps2), mag_nT=tile(stream.mag_nT), gyro_rps=tile(stream.gyro_rps),
+        rpm=tile(stream.rpm), meta=stream.meta,
+    )  # fmt: skip
+
+
+def head(stream, n: int):
+    """The first ``n`` samples of ``stream``."""
+    from rssbench.sim.stream import SensorStream
+
+    cut = lambda a: None if a is None else a[:n]  # noqa: E731
+    return SensorStream(
+        t_s=stream.t_s[:n], accel_mps2=stream.accel_mps2[:n], mag_nT=cut(stream.mag_nT),
+        gyro_rps=cut(stream.gyro_rps), rpm=cut(stream.rpm), meta=stream.meta,
+    )  # fmt: skip
+
+
+def filterpy_rate(stream, steps: int, repeats: int) -> tuple[float, float]:
+    """filterpy's UKF on the paper's model, ``steps`` predict + update (samples/s, spread)."""
+    from filterpy.kalman import MerweScaledSigmaPoints as FpPoints
+    from filterpy.kalman import UnscentedKalmanFilter as FpUKF
+
+    from rssbench.filter.attitude import (
+        earth_rate_ned,
+        gravity_body,
+        omega_matrix,
+        rotate_to_body,
+        survey_to_quat,
+    )
+
+    z = stream.accel_mps2[:steps]
+    g, dt = 9.78, float(stream.dt_s)
+    w_ie = earth_rate_ned(np.deg2rad(36.0), np.deg2rad(15.1) / 3600)
+
+    def fx(x, dt):
+        return (np.eye(4) + 0.5 * dt * omega_matrix(rotate_to_body(x, w_ie))) @ x
+
+    def once():
+        fp = FpUKF(4, 3, dt, lambda x: gravity_body(x, g), fx, FpPoints(4, 1e-3, 2.0, 0.0))
+        fp.x, fp.P = survey_to_quat(*np.deg2rad([84.0, 9.6, 30.0])), np.eye(4) * 4e-4
+        fp.Q, fp.R = np.eye(4) * 4e-8, np.eye(3) * 0.25
+        for i in range(len(z)):
+            fp.predict()
+            fp.update(z[i])
+
+    t, spread = best_of(once, repeats)
+    return len(z) / t, spread
+
+
+def cold_jit_seconds() -> dict[str, float]:
+    """Compile time of each kernel from an empty numba cache, in a child process."""
+    code = r"""
+import time, numpy as np
+from rssbench.filter.base import FilterConfig
+from rssbench.filter.fast_paper import FastPaperUKF
+from rssbench.filter.fast_rss import FastRssUKF
+from rssbench.filter.batch import run_batch
+from rssbench.sim.stream import SensorStream
+n = 50
+t = np.arange(n) * 0.01
+a = np.tile([0.0, 0.0, 9.8], (n, 1)); m = np.tile([2e4, 0.0, 4e4], (n, 1)); w = np.zeros((n, 3))
+s = SensorStream(t_s=t, accel_mps2=a, mag_nT=m, gyro_rps=w, rpm=np.full(n, 60.0))
+cfg = FilterConfig.from_stream(s)
+out = {}
+for name, f in (("paper-ukf", FastPaperUKF(cfg)), ("rss-ukf", FastRssUKF(cfg))):
+    t0 = time.perf_counter(); f.run(s); out[name] = time.perf_counter() - t0
+    t0 = time.perf_counter(); run_batch(f, t[None], a[None], m[None], w[None], np.full((1, n), 60.0))
+    out[name + " batched"] = time.perf_counter() - t0
+print(out)
+"""
+    with tempfile.TemporaryDirectory() as tmp:
+        env = {**os.environ, "NUMBA_CACHE_DIR": tmp}
+        res = subprocess.run(
+            [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+        )
+    return eval(res.stdout.strip().splitlines()[-1])  # a dict literal printed by the child
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--hours", type=float, default=1.0, help="hours of 100 Hz data for the compiled rows")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--python-samples", type=int, default=1500, help="samples for the Python rows")
+    ap.add_argument("--batch", default="64x6000", help="K streams x N samples for the batched rows")
+    ap.add_argument("--sim-seconds", type=float, default=10.0, help="0: no simulator row")
+    ap.add_argument("--jit", action="store_true", help="also measure the cold-cache compile time")
+    args = ap.parse_args()
+
+    from rssbench.filter.base import FilterConfig
+    from rssbench.filter.batch import run_batch
+    from rssbench.filter.fast_paper import FastPaperUKF
+    from rssbench.filter.fast_rss import FastRssUKF
+    from rssbench.filter.paper_ukf import PaperUKF
+    from rssbench.filter.rss_ukf import RssUKF
+    from rssbench.sim.mujoco_sim import BhaSimulator
+    from rssbench.sim.scenario import load_scenario, with_overrides
+
+    print(f"machine: {machine()}")
+    n_long = round(args.hours * 3600 * 100)
+    paper = paper_stream(min(args.hours * 3600, 600.0))
+    paper_long = tiled(paper, n_long)
+    mj = BhaSimulator(with_overrides(load_scenario("rotating-150rpm-steering"), duration_s=60.0)).simulate()
+    mj_long = tiled(mj, n_long)
+    k, n = (int(v) for v in args.batch.lower().split("x"))
+
+    rows: list[tuple[str, str, float, float, str]] = []  # name, work, rate, spread, note
+    fp_rate, fp_spread = filterpy_rate(paper, args.python_samples, args.repeats)
+    rows.append(
+        ("filterpy UKF, paper's model (anchor)", f"{args.python_samples} samples", fp_rate, fp_spread, "")
+    )
+
+    short_p, short_r = head(paper_long, args.python_samples), head(mj, args.python_samples)
+    py_p = PaperUKF(FilterConfig.from_stream(short_p))
+    t, sp = best_of(lambda: py_p.run(short_p), args.repeats)
+    rows.append(("paper-ukf, Python (oracle)", f"{len(short_p)} samples", len(short_p) / t, sp, ""))
+
+    fast_p = FastPaperUKF(FilterConfig.from_stream(paper_long))
+    t0 = time.perf_counter()
+    fast_p.run(short_p)
+    first_p = time.perf_counter() - t0
+    t, sp = best_of(lambda: fast_p.run(paper_long), args.repeats)
+    rows.append(
+        ("paper-ukf, compiled", f"{args.hours:g} h at 100 Hz", n_long / t, sp, f"{t:.2f} s for the run")
+    )
+
+    py_r = RssUKF(FilterConfig.from_stream(short_r))
+    t, sp = best_of(lambda: py_r.run(short_r), args.repeats)
+    rows.append(("rss-ukf, Python (oracle)", f"{len(short_r)} samples", len(short_r) / t, sp, ""))
+
+    fast_r = FastRssUKF(FilterConfig.from_stream(mj_long))
+    t0 = time.perf_counter()
+    fast_r.run(short_r)
+    first_r = time.perf_counter() - t0
+    t, sp = best_of(lambda: fast_r.run(mj_long), args.repeats)
+    rows.append(
+        ("rss-ukf, compiled", f"{args.hours:g} h at 100 Hz", n_long / t, sp, f"{t:.2f} s for the run")
+    )
+
+    # live: step() one frame at a time (the HIL path), compiled
+    frames = list(head(mj, 2000).frames())
+
+    def live():
+        fast_r.reset()
+        for fr in frames:
+            fast_r.step(fr)
+
+    t, sp = best_of(live, args.repeats)
+    rows.append(("rss-ukf, compiled, step() per frame", f"{len(frames)} frames", len(frames) / t, sp,
+                 f"{t / len(frames) * 1e6:.1f} us per frame"))  # fmt: skip
+
+    for label, filt, src in (("paper-ukf", fast_p, paper_long), ("rss-ukf", fast_r, mj_long)):
+        # K streams: the same n samples, each stream with its own accelerometer noise
+        rng = np.random.default_rng(1)
+        t_b = np.stack([src.t_s[:n]] * k)
+        accel = src.accel_mps2[:n][None] + rng.normal(0.0, 0.05, (k, n, 3))
+        mag = None if src.mag_nT is None else np.stack([src.mag_nT[:n]] * k)
+        gyro = None if src.gyro_rps is None else np.stack([src.gyro_rps[:n]] * k)
+        rpm = None if src.rpm is None else np.stack([src.rpm[:n]] * k)
+        run_batch(
+            filt, t_b[:2, :10], accel[:2, :10], *(None if a is None else a[:2, :10] for a in (mag, gyro, rpm))
+        )
+        t, sp = best_of(lambda: run_batch(filt, t_b, accel, mag, gyro, rpm), args.repeats)  # noqa: B023
+        rows.append((f"{label}, compiled, batched", f"{k} x {n} streams", k * n / t, sp, "filter-steps/s"))
+
+    if args.sim_seconds > 0:
+        sys.path.insert(0, str(Path(__file__).parent))
+        from bench_sim import bench
+
+        from rssbench.sim.scenario import Scenario
+
+        sim = with_overrides(Scenario(), duration_s=args.sim_seconds)
+        full, inside, bare = bench(sim)
+        note = f"MuJoCo's own share {inside / full:.0%}; bare mj_step RTF {args.sim_seconds / bare:.0f}"
+        rows.append(("MuJoCo simulator, default scenario, 1 kHz", f"{args.sim_seconds:g} s simulated",
+                     args.sim_seconds / full, float("nan"), note))  # fmt: skip
+        sim_anchor = args.sim_seconds / bare
+
+    print(f"first call (cached machine code loaded): paper-ukf {first_p:.2f} s, rss-ukf {first_r:.2f} s")
+    if args.jit:
+        print("cold-cache compile (s):", {name: round(v, 1) for name, v in cold_jit_seconds().items()})
+    print()
+    print("| row | work | rate | ratio to its anchor (same run) | spread | note |")
+    print("|---|---|---:|---:|---:|---|")
+    for name, work, rate, spread, note in rows:
+        if name.startswith("MuJoCo"):
+            rate_s, ratio = f"RTF {rate:,.0f}", f"{rate / sim_anchor:.2f}x bare mj_step"
+        else:
+            rate_s, ratio = f"{rate:,.0f} /s", f"{rate / fp_rate:,.1f}x filterpy"
+        spread_s = "-" if np.isnan(spread) else f"{spread:.0%}"
+        print(f"| {name} | {work} | {rate_s} | {ratio} | {spread_s} | {note} |")
+    hil = Path(__file__).parent / "bench_hil.py"
+    where = f"python benchmarks/{hil.name}" + ("" if hil.exists() else " (not in the tree yet)")
+    print()
+    print(f"HIL latency and sustained frame rate vs the CAN frame-time limit: {where}")
+
+
+if __name__ == "__main__":
+    main()

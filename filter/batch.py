@@ -1,0 +1,88 @@
+"""Many independent streams through one compiled filter at once (Monte Carlo, tuning sweeps).
+
+``K`` streams of ``N`` samples each, as arrays with a leading stream axis, are filtered by the
+same per-sample kernel that ``step`` and ``run`` use, in parallel over streams (``numba.prange``,
+one thread per core). Every stream starts from the filter's fresh state and is independent of the
+others, so stream ``k`` of the result is bit for bit ``filt.run`` of stream ``k`` alone.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from rssbench.errors import InputError
+from rssbench.filter import fast_paper, fast_rss
+from rssbench.filter.base import AttitudeStream
+from rssbench.filter.fast_rows import O_SIZE, rows_to_stream
+from rssbench.sim.stream import SensorStream
+
+BatchFilter = fast_paper.FastPaperUKF | fast_paper.FastWhiteUKF | fast_rss.FastRssUKF
+
+
+def _channel(name: str, a: np.ndarray | None, shape: tuple[int, ...]) -> tuple[np.ndarray, bool]:
+    if a is None:
+        return np.zeros((shape[0], 1, *shape[2:])), False
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    if a.shape != shape:
+        raise InputError(f"batch {name}: shape {a.shape}, expected {shape}")
+    return a, True
+
+
+def run_batch(
+    filt: BatchFilter,
+    t_s: np.ndarray,
+    accel_mps2: np.ndarray,
+    mag_nT: np.ndarray | None = None,
+    gyro_rps: np.ndarray | None = None,
+    rpm: np.ndarray | None = None,
+) -> np.ndarray:
+    """Filter ``K`` streams: ``t_s (K, N)``, ``accel_mps2 (K, N, 3)``, optional ``mag_nT``,
+    ``gyro_rps`` ``(K, N, 3)`` and ``rpm (K, N)``. Returns the output rows ``(K, N, 15)``
+    (columns: :mod:`rssbench.filter.fast_rows`); ``filt`` supplies the configuration only."""
+    t = np.ascontiguousarray(t_s, dtype=np.float64)
+    if t.ndim != 2:
+        raise InputError(f"batch t_s: shape {t.shape}, expected (K, N)")
+    k, n = t.shape
+    accel, _ = _channel("accel_mps2", accel_mps2, (k, n, 3))
+    mag, has_mag = _channel("mag_nT", mag_nT, (k, n, 3))
+    gyro, has_gyro = _channel("gyro_rps", gyro_rps, (k, n, 3))
+    r, has_rpm = _channel("rpm", rpm, (k, n))
+    out = np.empty((k, n, O_SIZE))
+    if isinstance(filt, fast_rss.FastRssUKF):
+        st = np.empty((k, fast_rss.S_SIZE))
+        for i in range(k):
+            fast_rss.rss_reset(filt.par, st[i])
+        fast_rss.rss_run_batch(filt.par, st, t, accel, mag, has_mag, gyro, has_gyro, r, has_rpm, out)
+    elif isinstance(filt, fast_paper._FastPaperMixin):
+        st = np.empty((k, fast_paper.S_SIZE))
+        for i in range(k):
+            fast_paper.paper_reset(filt.par, st[i])
+        fast_paper.paper_run_batch(filt.par, st, t, accel, mag, has_mag, r, has_rpm, out)
+    else:
+        raise InputError(f"batch: filter {type(filt).__name__} has no compiled kernel")
+    return out
+
+
+def run_streams(filt: BatchFilter, streams: Sequence[SensorStream]) -> list[AttitudeStream]:
+    """:func:`run_batch` on streams of equal length with the same channels."""
+    if not streams:
+        return []
+    n = len(streams[0])
+    if any(len(s) != n for s in streams):
+        raise InputError(f"batch: streams of lengths {sorted({len(s) for s in streams})}, expected equal")
+
+    def stack(name: str) -> np.ndarray | None:
+        present = [getattr(s, name) is not None for s in streams]
+        if not any(present):
+            return None
+        if not all(present):
+            raise InputError(f"batch: {name} in some streams only, expected all or none")
+        return np.stack([getattr(s, name) for s in streams])
+
+    rows = run_batch(
+        filt, stack("t_s"), stack("accel_mps2"), stack("mag_nT"), stack("gyro_rps"), stack("rpm")
+    )
+    meta = {"filter": filt.name, "north": filt.north}
+    return [rows_to_stream(rows[i], dict(meta)) for i in range(len(streams))]

@@ -1,0 +1,420 @@
+"""Compiled building blocks of the fast filters (numba, ``cache=True``): small-matrix linear
+algebra, the scaled unscented transform, quaternion and survey math, the paper's noise model.
+
+Every function here is the scalar (per-sample, per-point) transcription of a vectorised numpy
+function elsewhere in the package, written so that it gives the same numbers to round-off: the
+same formulas, the same order of operations where it matters (the unscented mean is always taken
+as ``Y_0 + sum_{i>0} Wm_i (Y_i - Y_0)``, see :mod:`rssbench.filter.unscented`), the same branch
+thresholds. Nothing allocates: outputs are written into arrays the caller owns (preallocated
+state and scratch), except the eigen-decomposition fallback of :func:`sqrt_psd`, which runs only
+when a covariance is not numerically positive definite (as in
+:func:`rssbench.filter.sigma_points.sqrt_psd`).
+
+Oracles: :mod:`rssbench.filter.attitude`, :mod:`rssbench.filter.survey`,
+:mod:`rssbench.filter.sigma_points`, :mod:`rssbench.filter.unscented`, :mod:`rssbench.filter.ukf`
+and :class:`rssbench.sim.noise.ColoredNoise` (``tests/test_fast_filters.py``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+TWO_PI = 2.0 * np.pi
+PI = np.pi
+RAD2DEG = 180.0 / np.pi
+#: numpy's error model: x / 0 gives inf or NaN as in the numpy oracle (and no zero check per division)
+jit = njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
+
+
+# -- scalars ------------------------------------------------------------------------------------
+@jit
+def mod2pi(x: float) -> float:
+    """``np.mod(x, 2 pi)`` (the result takes the sign of the divisor, as numpy's and Python's)."""
+    return x % TWO_PI
+
+
+@jit
+def wrap_pi(x: float) -> float:
+    """``np.mod(x + pi, 2 pi) - pi``: :func:`rssbench.filter.attitude.wrap_pi`."""
+    return (x + PI) % TWO_PI - PI
+
+
+@jit
+def clip1(x: float) -> float:
+    """``np.clip(x, -1, 1)``."""
+    if x < -1.0:
+        return -1.0
+    if x > 1.0:
+        return 1.0
+    return x
+
+
+@jit
+def all_finite3(v: np.ndarray) -> bool:
+    return math.isfinite(v[0]) and math.isfinite(v[1]) and math.isfinite(v[2])
+
+
+@jit
+def norm3(v: np.ndarray) -> float:
+    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+
+
+# -- small dense linear algebra -----------------------------------------------------------------
+@jit
+def cholesky(a: np.ndarray, scale: float, out: np.ndarray) -> bool:
+    """Lower Cholesky factor of ``scale * a`` into ``out``; False if not positive definite.
+
+    Cholesky-Banachiewicz, column by column (LAPACK's ``potrf`` order of sums up to round-off).
+    """
+    n = a.shape[0]
+    for j in range(n):
+        s = scale * a[j, j]
+        for k in range(j):
+            s -= out[j, k] * out[j, k]
+        if not s > 0.0:  # also NaN
+            return False
+        d = math.sqrt(s)
+        out[j, j] = d
+        for i in range(j + 1, n):
+            t = scale * a[i, j]
+            for k in range(j):
+                t -= out[i, k] * out[j, k]
+            out[i, j] = t / d
+        for i in range(j):
+            out[i, j] = 0.0
+    return True
+
+
+@jit
+def sqrt_psd(a: np.ndarray, scale: float, out: np.ndarray) -> bool:
+    """:func:`rssbench.filter.sigma_points.sqrt_psd` of ``scale * a``; True if it fell back to
+    the clipped eigen-decomposition (which allocates; it runs only on a non-PD matrix)."""
+    if cholesky(a, scale, out):
+        return False
+    n = a.shape[0]
+    sym = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            sym[i, j] = 0.5 * (scale * a[i, j] + scale * a[j, i])
+    d, v = np.linalg.eigh(sym)
+    for j in range(n):
+        r = math.sqrt(d[j]) if d[j] > 0.0 else 0.0
+        for i in range(n):
+            out[i, j] = v[i, j] * r
+    return True
+
+
+@jit
+def sigma_points(x: np.ndarray, P: np.ndarray, c: float, L: np.ndarray, out: np.ndarray) -> None:
+    """Merwe's points as rows of ``out (2 n + 1, n)``: ``x``, ``x + L_i``, ``x - L_i`` with
+    ``L L^T = c P`` (``c = n + lambda``); ``L`` is scratch ``(n, n)``."""
+    n = x.shape[0]
+    sqrt_psd(P, c, L)
+    for j in range(n):
+        out[0, j] = x[j]
+    for i in range(n):
+        for j in range(n):
+            out[1 + i, j] = x[j] + L[j, i]
+            out[1 + n + i, j] = x[j] - L[j, i]
+
+
+@jit
+def ut_mean(sig: np.ndarray, Wm: np.ndarray, m: int, mean: np.ndarray) -> None:
+    """``Y_0 + sum_{i>0} Wm_i (Y_i - Y_0)`` over the first ``m`` columns of ``sig``."""
+    npts = sig.shape[0]
+    for j in range(m):
+        y0 = sig[0, j]
+        acc = 0.0
+        for i in range(1, npts):
+            acc += Wm[i] * (sig[i, j] - y0)
+        mean[j] = y0 + acc
+
+
+@jit
+def ut_cov(sig: np.ndarray, mean: np.ndarray, Wc: np.ndarray, m: int, r: np.ndarray, cov: np.ndarray) -> None:
+    """``sum_i Wc_i r_i r_i^T`` with ``r_i = Y_i - mean`` (first ``m`` columns; ``r`` scratch),
+    exactly symmetric; the caller adds the noise on the diagonal."""
+    npts = sig.shape[0]
+    for i in range(npts):
+        for j in range(m):
+            r[i, j] = sig[i, j] - mean[j]
+    for a in range(m):
+        for b in range(a, m):
+            acc = 0.0
+            for i in range(npts):
+                acc += r[i, a] * (Wc[i] * r[i, b])
+            cov[a, b] = acc
+            cov[b, a] = acc
+
+
+@jit
+def cross_cov(
+    sx: np.ndarray, x: np.ndarray, sz: np.ndarray, z: np.ndarray, Wc: np.ndarray, m: int, out: np.ndarray
+) -> None:
+    """``sum_i Wc_i (X_i - x)(Z_i - z)^T`` (first ``m`` columns of ``sz``)."""
+    npts, n = sx.shape[0], sx.shape[1]
+    for a in range(n):
+        for b in range(m):
+            acc = 0.0
+            for i in range(npts):
+                acc += (sx[i, a] - x[a]) * (Wc[i] * (sz[i, b] - z[b]))
+            out[a, b] = acc
+
+
+@jit
+def kalman_update(
+    x: np.ndarray,
+    P: np.ndarray,
+    S: np.ndarray,
+    Pxz: np.ndarray,
+    y: np.ndarray,
+    m: int,
+    Ls: np.ndarray,
+    K: np.ndarray,
+    KS: np.ndarray,
+) -> None:
+    """``K = Pxz S^-1`` (Cholesky solve of ``S K^T = Pxz^T``), ``x += K y``,
+    ``P = sym(P - (K S) K^T)``; ``S`` is ``m x m`` in the top-left of its array."""
+    n = x.shape[0]
+    # S = Ls Ls^T (lower); solve for each row k of K: S k = Pxz[row]
+    for j in range(m):
+        s = S[j, j]
+        for k in range(j):
+            s -= Ls[j, k] * Ls[j, k]
+        d = math.sqrt(s)
+        Ls[j, j] = d
+        for i in range(j + 1, m):
+            t = S[i, j]
+            for k in range(j):
+                t -= Ls[i, k] * Ls[j, k]
+            Ls[i, j] = t / d
+    for r in range(n):
+        # forward: Ls u = b
+        for i in range(m):
+            t = Pxz[r, i]
+            for k in range(i):
+                t -= Ls[i, k] * K[r, k]
+            K[r, i] = t / Ls[i, i]
+        # backward: Ls^T k = u
+        for i in range(m - 1, -1, -1):
+            t = K[r, i]
+            for k in range(i + 1, m):
+                t -= Ls[k, i] * K[r, k]
+            K[r, i] = t / Ls[i, i]
+    for r in range(n):
+        acc = 0.0
+        for i in range(m):
+            acc += K[r, i] * y[i]
+        x[r] = x[r] + acc
+    for r in range(n):
+        for j in range(m):
+            acc = 0.0
+            for i in range(m):
+                acc += K[r, i] * S[i, j]
+            KS[r, j] = acc
+    for a in range(n):
+        for b in range(a, n):
+            acc = 0.0
+            for j in range(m):
+                acc += KS[a, j] * K[b, j]
+            pab = P[a, b] - acc
+            acc2 = 0.0
+            for j in range(m):
+                acc2 += KS[b, j] * K[a, j]
+            pba = P[b, a] - acc2
+            v = 0.5 * (pab + pba)
+            P[a, b] = v
+            P[b, a] = v
+
+
+# -- quaternions (scalar first, Hamilton) -------------------------------------------------------
+@jit
+def qmul(p0, p1, p2, p3, q0, q1, q2, q3):
+    """Hamilton product ``p ⊗ q`` as a 4-tuple (:func:`rssbench.filter.attitude.quat_multiply`)."""
+    return (
+        p0 * q0 - p1 * q1 - p2 * q2 - p3 * q3,
+        p0 * q1 + p1 * q0 + p2 * q3 - p3 * q2,
+        p0 * q2 - p1 * q3 + p2 * q0 + p3 * q1,
+        p0 * q3 + p1 * q2 - p2 * q1 + p3 * q0,
+    )
+
+
+@jit
+def qnormalize(q0, q1, q2, q3):
+    """Unit quaternion with ``q0 >= 0`` (:func:`rssbench.filter.attitude.quat_normalize`)."""
+    n = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    q0, q1, q2, q3 = q0 / n, q1 / n, q2 / n, q3 / n
+    if q0 < 0.0:
+        return -q0, -q1, -q2, -q3
+    return q0, q1, q2, q3
+
+
+@jit
+def rotvec_to_quat(r0, r1, r2):
+    """:func:`rssbench.filter.attitude.rotvec_to_quat` for one rotation vector."""
+    angle = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+    half = 0.5 * angle
+    if angle > 1e-8:
+        k = math.sin(half) / angle
+    else:
+        k = 0.5 - angle**2 / 48.0
+    return math.cos(half), k * r0, k * r1, k * r2
+
+
+@jit
+def quat_to_rotvec(q0, q1, q2, q3):
+    """:func:`rssbench.filter.attitude.quat_to_rotvec` (normalises and takes ``q0 >= 0`` first)."""
+    q0, q1, q2, q3 = qnormalize(q0, q1, q2, q3)
+    s = math.sqrt(q1 * q1 + q2 * q2 + q3 * q3)
+    angle = 2.0 * math.atan2(s, q0)
+    k = angle / s if s > 1e-12 else 2.0 / q0
+    return k * q1, k * q2, k * q3
+
+
+@jit
+def to_body(q0, q1, q2, q3, v0, v1, v2):
+    """``C_nb(q)^T v`` with ``C_nb`` the quadratic form of :func:`quat_to_dcm` (no normalisation)."""
+    c00 = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
+    c01 = 2.0 * (q1 * q2 - q0 * q3)
+    c02 = 2.0 * (q1 * q3 + q0 * q2)
+    c10 = 2.0 * (q1 * q2 + q0 * q3)
+    c11 = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3
+    c12 = 2.0 * (q2 * q3 - q0 * q1)
+    c20 = 2.0 * (q1 * q3 - q0 * q2)
+    c21 = 2.0 * (q2 * q3 + q0 * q1)
+    c22 = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
+    return (
+        c00 * v0 + c10 * v1 + c20 * v2,
+        c01 * v0 + c11 * v1 + c21 * v2,
+        c02 * v0 + c12 * v1 + c22 * v2,
+    )
+
+
+@jit
+def to_nav(q0, q1, q2, q3, v0, v1, v2):
+    """``C_nb(q) v`` (quadratic form, no normalisation)."""
+    c00 = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
+    c01 = 2.0 * (q1 * q2 - q0 * q3)
+    c02 = 2.0 * (q1 * q3 + q0 * q2)
+    c10 = 2.0 * (q1 * q2 + q0 * q3)
+    c11 = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3
+    c12 = 2.0 * (q2 * q3 - q0 * q1)
+    c20 = 2.0 * (q1 * q3 - q0 * q2)
+    c21 = 2.0 * (q2 * q3 + q0 * q1)
+    c22 = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
+    return (
+        c00 * v0 + c01 * v1 + c02 * v2,
+        c10 * v0 + c11 * v1 + c12 * v2,
+        c20 * v0 + c21 * v1 + c22 * v2,
+    )
+
+
+@jit
+def gravity_body(q0, q1, q2, q3, g):
+    """Eq. (12), ``T(q) [0, 0, g]`` (:func:`rssbench.filter.attitude.gravity_body`)."""
+    return (
+        g * (2.0 * (q1 * q3 - q0 * q2)),
+        g * (2.0 * (q2 * q3 + q0 * q1)),
+        g * (q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3),
+    )
+
+
+@jit
+def survey_to_quat(azi, inc, tf):
+    """:func:`rssbench.filter.attitude.survey_to_quat` (``q0 >= 0``)."""
+    a, i, t = azi / 2.0, inc / 2.0, tf / 2.0
+    ci, si = math.cos(i), math.sin(i)
+    s, d = a + t, a - t
+    q0, q1, q2, q3 = ci * math.cos(s), -si * math.sin(d), si * math.cos(d), ci * math.sin(s)
+    if q0 < 0.0:
+        return -q0, -q1, -q2, -q3
+    return q0, q1, q2, q3
+
+
+@jit
+def quat_to_survey(q0, q1, q2, q3):
+    """:func:`rssbench.filter.attitude.quat_to_survey`: ``(A, I, T)`` of ``q`` (normalised first)."""
+    q0, q1, q2, q3 = qnormalize(q0, q1, q2, q3)
+    c00 = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
+    c02 = 2.0 * (q1 * q3 + q0 * q2)
+    c10 = 2.0 * (q1 * q2 + q0 * q3)
+    c12 = 2.0 * (q2 * q3 - q0 * q1)
+    c20 = 2.0 * (q1 * q3 - q0 * q2)
+    c21 = 2.0 * (q2 * q3 + q0 * q1)
+    c22 = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
+    s_i = math.hypot(c02, c12)
+    inc = math.atan2(s_i, c22)
+    if s_i < 1e-12:
+        return mod2pi(math.atan2(c10, c00)), inc, 0.0
+    return mod2pi(math.atan2(c12, c02)), inc, mod2pi(math.atan2(c21, -c20))
+
+
+# -- the paper's colored-noise model, sample by sample ------------------------------------------
+#: layout of the noise model's parameters (``par``) and state (``st``)
+NP_B, NP_A, NP_ALPHA, NP_XI, NP_IOTA, NP_RES, NP_J, NP_JTAU, NP_DT, NP_SIZE = 0, 3, 6, 7, 8, 9, 10, 11, 12, 13
+NS_Z, NS_K, NS_T0, NS_THETA, NS_OMEGA, NS_M1, NS_M2, NS_SIZE = 0, 6, 7, 8, 9, 10, 11, 12
+
+
+def noise_params(noise) -> np.ndarray:
+    """The parameter vector of a :class:`rssbench.sim.noise.ColoredNoise` for :func:`noise_step`."""
+    p = noise.params
+    par = np.zeros(NP_SIZE)
+    par[NP_B : NP_B + 3] = noise.b
+    par[NP_A : NP_A + 3] = noise.a
+    par[NP_ALPHA] = noise._alpha
+    par[NP_XI], par[NP_IOTA], par[NP_RES] = p.xi, p.iota, p.residual_mps2
+    par[NP_J], par[NP_JTAU], par[NP_DT] = p.J, p.J_tau_s, noise.dt_s
+    return par
+
+
+@jit
+def _lateral_in(th, gain, xi):
+    phi = gain * (abs(math.sin(th + PI / 3.0)) + abs(math.sin(th + 5.0 * PI / 12.0)))
+    return xi * (math.sin(3.0 * th) + phi)
+
+
+@jit
+def noise_step(par: np.ndarray, st: np.ndarray, t_s: float, rpm: float, out: np.ndarray) -> None:
+    """:meth:`rssbench.sim.noise.ColoredNoise.step`: the deterministic colored noise of the next
+    sample (tool x, y, z) into ``out``; ``st`` is the model's state (zero = before the first)."""
+    omega = 2.0 * PI * rpm / 60.0
+    if st[NS_K] == 0.0:
+        st[NS_T0] = t_s
+        st[NS_M1], st[NS_M2] = rpm, rpm * rpm
+    else:
+        st[NS_THETA] += 0.5 * (omega + st[NS_OMEGA]) * par[NP_DT]
+        a = par[NP_ALPHA]
+        st[NS_M1] = a * rpm + (1.0 - a) * st[NS_M1]
+        st[NS_M2] = a * rpm * rpm + (1.0 - a) * st[NS_M2]
+    st[NS_OMEGA] = omega
+    st[NS_K] += 1.0
+    d_var = st[NS_M2] - st[NS_M1] * st[NS_M1]
+    if not d_var > 0.0:
+        d_var = 0.0
+    theta = st[NS_THETA]
+    xi = par[NP_XI]
+    gain = par[NP_IOTA] / (d_var + 1.0)
+    j_term = par[NP_J] * math.exp(-(t_s - st[NS_T0]) / par[NP_JTAU])
+    quarter = theta - PI / 2.0
+    res = par[NP_RES]
+    u0, u1, u2 = _lateral_in(theta, gain, xi), _lateral_in(quarter, gain, xi), xi * math.sin(3.0 * theta)
+    d0 = res * math.cos(theta) + j_term
+    d1 = res * math.cos(quarter) + j_term
+    d2 = res * math.cos(theta) + j_term
+    b0, b1, b2 = par[NP_B], par[NP_B + 1], par[NP_B + 2]
+    a1, a2 = par[NP_A + 1], par[NP_A + 2]
+    out[0] = _df2t(st, 0, u0, b0, b1, b2, a1, a2) + d0
+    out[1] = _df2t(st, 1, u1, b0, b1, b2, a1, a2) + d1
+    out[2] = _df2t(st, 2, u2, b0, b1, b2, a1, a2) + d2
+
+
+@jit
+def _df2t(st, j, u, b0, b1, b2, a1, a2):
+    """One step of direct form II transposed (scipy's ``lfilter``) on channel ``j``."""
+    y = b0 * u + st[NS_Z + j]
+    st[NS_Z + j] = b1 * u + st[NS_Z + 3 + j] - a1 * y
+    st[NS_Z + 3 + j] = b2 * u - a2 * y
+    return y

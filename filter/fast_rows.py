@@ -1,0 +1,69 @@
+"""The output row of the compiled filters and its conversions (one job: the kernels' I/O).
+
+A kernel writes each estimate as one float64 row of ``O_SIZE`` columns: ``t_s``, ``q_nb`` (4),
+inclination, azimuth, toolface, their 1-sigma, the filtered accelerometer (3) and the quality
+flags (as a float). :func:`rows_to_stream` and :func:`row_to_estimate` turn rows into the
+package's :class:`AttitudeStream` / :class:`AttitudeEstimate`; :func:`stream_arrays` gives a
+:class:`SensorStream`'s channels in the kernels' argument types (absent channels as a dummy row
+and a False flag, so that every call compiles to one signature).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rssbench.filter.base import AttitudeEstimate, AttitudeStream
+from rssbench.sim.stream import SensorStream
+
+O_T, O_Q, O_INC, O_AZI, O_TF, O_SINC, O_SAZI, O_STF, O_ACC, O_QUAL = 0, 1, 5, 6, 7, 8, 9, 10, 11, 14
+O_SIZE = 15
+
+
+def rows_to_stream(rows: np.ndarray, meta: dict) -> AttitudeStream:
+    """Output rows ``(N, 15)`` as an :class:`AttitudeStream` (columns copied out)."""
+    return AttitudeStream(
+        t_s=rows[:, O_T].copy(),
+        q_nb=rows[:, O_Q : O_Q + 4].copy(),
+        inc_rad=rows[:, O_INC].copy(),
+        azi_rad=rows[:, O_AZI].copy(),
+        tf_rad=rows[:, O_TF].copy(),
+        inc_sigma_rad=rows[:, O_SINC].copy(),
+        azi_sigma_rad=rows[:, O_SAZI].copy(),
+        tf_sigma_rad=rows[:, O_STF].copy(),
+        accel_filt_mps2=rows[:, O_ACC : O_ACC + 3].copy(),
+        quality=rows[:, O_QUAL].astype(np.uint16),
+        meta=meta,
+    )
+
+
+def row_to_estimate(row: np.ndarray) -> AttitudeEstimate:
+    """One output row as an :class:`AttitudeEstimate` (arrays copied)."""
+    return AttitudeEstimate(
+        float(row[O_T]),
+        row[O_Q : O_Q + 4].copy(),
+        float(row[O_INC]),
+        float(row[O_AZI]),
+        float(row[O_TF]),
+        float(row[O_SINC]),
+        float(row[O_SAZI]),
+        float(row[O_STF]),
+        row[O_ACC : O_ACC + 3].copy(),
+        int(row[O_QUAL]),
+    )
+
+
+_NO_ROWS3 = np.zeros((1, 3))
+_NO_ROWS1 = np.zeros(1)
+
+
+def stream_arrays(stream: SensorStream) -> tuple:
+    """``(t, accel, mag, has_mag, rpm, has_rpm, gyro, has_gyro)`` in the kernels' argument types."""
+    f = np.ascontiguousarray
+    t = f(stream.t_s, dtype=np.float64)
+    accel = f(stream.accel_mps2, dtype=np.float64)
+    has_mag, has_rpm = stream.mag_nT is not None, stream.rpm is not None
+    has_gyro = stream.gyro_rps is not None
+    mag = f(stream.mag_nT, dtype=np.float64) if has_mag else _NO_ROWS3
+    rpm = f(stream.rpm, dtype=np.float64) if has_rpm else _NO_ROWS1
+    gyro = f(stream.gyro_rps, dtype=np.float64) if has_gyro else _NO_ROWS3
+    return t, accel, mag, has_mag, rpm, has_rpm, gyro, has_gyro

@@ -1,0 +1,730 @@
+"""Compiled ``rss-ukf``: the 9-state error-state quaternion UKF in one numba kernel.
+
+A transcription of :class:`rssbench.filter.rss_ukf.RssUKF` (which stays as the plain-Python
+oracle), branch for branch: saturation, NaN and time-gap handling, repeated or backward time,
+the magnetometer rate without a (usable) gyro, coarse alignment, the reference field learnt
+from the data when the stream has no field model, the magnetometer disturbance check (its dip part
+``DIP_CHECK_AFTER_S`` after initialisation), sensor delays, the lever arm, the vibration state, the innovation gate and the paper's
+noise model when the stream carries it. The filter's memory is one float64 vector ``state`` (the
+nominal attitude ``q``, the error state ``x`` and covariance ``P``, sigma points, rates, the held
+estimate, alignment sums, the noise model's recursion and the scratch of one step), its
+configuration another (``par``); :func:`rss_run` loops over samples in compiled code and ``step``
+calls it on one sample, so offline and live share one code path.
+
+Per sample, with ``n = 9`` and ``2 n + 1`` sigma points of ``x, P``: each point's attitude
+``q ⊗ exp(dtheta_i)`` is propagated through ``exp((w - b_i - T(q_i) w_ie) dt)``, the new nominal
+attitude is the centre point's, and the points are re-expressed as ``log(q_nom^-1 ⊗ q_i)``; the
+unscented mean and covariance plus ``Q(dt)`` are the prediction, redrawn. The update predicts
+``T(q_i ⊗ exp(-w tau_a)) g + P(k) - a_lever`` and ``T(q_i ⊗ exp(-w tau_m)) B_n``, forms ``S``,
+``Pxz``, ``K = Pxz S^-1``, and folds ``dtheta`` into ``q``.
+
+Not compiled: :meth:`RssUKF.start_from` (the warm start of the offline smoother ``rss-rts``,
+which runs on the Python class).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from rssbench.filter.fast_core import (
+    NP_SIZE,
+    NS_SIZE,
+    RAD2DEG,
+    clip1,
+    cross_cov,
+    jit,
+    kalman_update,
+    mod2pi,
+    noise_params,
+    noise_step,
+    qmul,
+    qnormalize,
+    quat_to_rotvec,
+    quat_to_survey,
+    rotvec_to_quat,
+    sigma_points,
+    survey_to_quat,
+    to_body,
+    ut_cov,
+    ut_mean,
+    wrap_pi,
+)
+from rssbench.filter.fast_paper import _layout
+from rssbench.filter.fast_rows import (
+    O_ACC,
+    O_AZI,
+    O_INC,
+    O_Q,
+    O_QUAL,
+    O_SAZI,
+    O_SINC,
+    O_SIZE,
+    O_STF,
+    O_T,
+    O_TF,
+    row_to_estimate,
+    rows_to_stream,
+    stream_arrays,
+)
+from rssbench.filter.rss_ukf import DIP_CHECK_AFTER_S, GATE_CHI2, RssUKF
+from rssbench.sim.stream import GAP_FACTOR, Quality, SensorFrame, SensorStream
+
+MISSING, NEAR_VERTICAL, AZI_ILL, NO_MAG = 1, 2, 4, 8
+SATURATED, GATED, SETTLING, MAG_DISTURBED, GAP = 16, 32, 64, 128, 256
+assert (MISSING, NEAR_VERTICAL, AZI_ILL, NO_MAG, SATURATED, GATED, SETTLING, MAG_DISTURBED, GAP) == tuple(
+    int(f)
+    for f in (
+        Quality.MISSING, Quality.NEAR_VERTICAL, Quality.AZIMUTH_ILL_CONDITIONED, Quality.NO_MAGNETOMETER,
+        Quality.SATURATED, Quality.GATED, Quality.SETTLING, Quality.MAG_DISTURBED, Quality.GAP,
+    )
+)  # fmt: skip
+
+N, NPTS = 9, 19
+
+# -- configuration vector -------------------------------------------------------------------------
+_C, C_SIZE = _layout(
+    [
+        ("g", 1), ("gap_dt", 1), ("radius", 1), ("delay", 1), ("mag_delay", 1), ("lim_a", 1), ("lim_m", 1),
+        ("lim_w", 1), ("wie", 3), ("wm", NPTS), ("wc", NPTS), ("c", 1), ("use_gyro", 1), ("use_mag", 1),
+        ("use_vib", 1), ("use_gate", 1), ("align_s", 1), ("field_tol", 1), ("dip_tol", 1),
+        ("gyro_noise", 1), ("bias_walk", 1), ("vib_std", 1), ("vib_tau", 1), ("accel_var", 1),
+        ("mag_var", 1), ("p0_att", 1), ("p0_bias", 1), ("field_on", 1), ("field", 3), ("noise_on", 1),
+        ("decl", 1), ("vthr", 1), ("ewthr", 1), ("chi3", 1), ("chi6", 1), ("learn_s", 1), ("dip_after", 1),
+        ("np", NP_SIZE),
+    ]
+)  # fmt: skip
+C_G, C_GAPDT, C_RADIUS, C_DELAY, C_MDELAY, C_LIMA, C_LIMM, C_LIMW = (
+    _C[k] for k in ("g", "gap_dt", "radius", "delay", "mag_delay", "lim_a", "lim_m", "lim_w")
+)
+C_WIE, C_WM, C_WC, C_C = (_C[k] for k in ("wie", "wm", "wc", "c"))
+C_USE_GYRO, C_USE_MAG, C_USE_VIB, C_USE_GATE, C_ALIGN, C_FTOL, C_DTOL = (
+    _C[k] for k in ("use_gyro", "use_mag", "use_vib", "use_gate", "align_s", "field_tol", "dip_tol")
+)
+C_GN, C_BW, C_VSTD, C_VTAU = (_C[k] for k in ("gyro_noise", "bias_walk", "vib_std", "vib_tau"))
+C_AVAR, C_MVAR, C_P0A, C_P0B = (_C[k] for k in ("accel_var", "mag_var", "p0_att", "p0_bias"))
+C_FIELD_ON, C_FIELD, C_NOISE_ON, C_DECL, C_VTHR, C_EWTHR, C_CHI3, C_CHI6, C_NP = (
+    _C[k] for k in ("field_on", "field", "noise_on", "decl", "vthr", "ewthr", "chi3", "chi6", "np")
+)
+C_LEARN_S, C_DIP_AFTER = _C["learn_s"], _C["dip_after"]
+
+# -- state vector ---------------------------------------------------------------------------------
+_S, S_SIZE = _layout(
+    [
+        ("q", 4), ("x", N), ("P", N * N), ("sf", NPTS * N), ("t_prev", 1), ("tp_set", 1), ("w", 3),
+        ("wdot", 3), ("mtf", 1), ("mtf_set", 1), ("init", 1), ("mag_now", 1), ("bn", 3), ("bn_set", 1),
+        ("last", O_SIZE), ("last_set", 1), ("al_t0", 1), ("al_t0_set", 1), ("al_sum", 5), ("al_n", 1),
+        ("pk", 3), ("noise", NS_SIZE), ("learnt", 1), ("fsum", 2), ("fn", 1), ("t_init", 1), ("t0", 1),
+        ("t0_set", 1),
+        # scratch of one step
+        ("sig", NPTS * N), ("L", N * N), ("sh", NPTS * 6), ("zp", 6), ("S", 36), ("pxz", N * 6),
+        ("K", N * 6), ("KS", N * 6), ("Ls", 36), ("r", NPTS * N), ("qn", NPTS * 4), ("y", 6), ("z", 6),
+        ("rd", 6), ("sig3", 21), ("L3", 9), ("ang", 21), ("u", 6),
+    ]
+)  # fmt: skip
+S_Q, S_X, S_P, S_SF, S_TPREV, S_TPSET, S_W, S_WDOT, S_MTF, S_MTFSET, S_INIT, S_MAGNOW = (
+    _S[k] for k in ("q", "x", "P", "sf", "t_prev", "tp_set", "w", "wdot", "mtf", "mtf_set", "init", "mag_now")
+)  # fmt: skip
+S_BN, S_BNSET, S_LAST, S_LASTSET, S_ALT0, S_ALT0SET, S_ALSUM, S_ALN, S_PK, S_NOISE = (
+    _S[k] for k in ("bn", "bn_set", "last", "last_set", "al_t0", "al_t0_set", "al_sum", "al_n", "pk", "noise")
+)  # fmt: skip
+S_LEARNT, S_FSUM, S_FN, S_TINIT, S_T0, S_T0SET = (
+    _S[k] for k in ("learnt", "fsum", "fn", "t_init", "t0", "t0_set")
+)
+S_SIG, S_L, S_SH, S_ZP, S_SS, S_PXZ, S_K, S_KS, S_LS, S_R, S_QN, S_Y, S_Z, S_RD, S_SIG3, S_L3, S_ANG, S_U = (
+    _S[k]
+    for k in ("sig", "L", "sh", "zp", "S", "pxz", "K", "KS", "Ls", "r", "qn", "y", "z", "rd", "sig3", "L3",
+              "ang", "u")
+)  # fmt: skip
+
+
+@jit
+def rss_reset(par: np.ndarray, st: np.ndarray) -> None:
+    """:meth:`RssUKF.reset`."""
+    for i in range(S_SIZE):
+        st[i] = 0.0
+    st[S_Q] = 1.0
+    for i in range(3):
+        st[S_P + (N + 1) * i] = par[C_P0A] ** 2
+        st[S_P + (N + 1) * (i + 3)] = par[C_P0B] ** 2
+        st[S_P + (N + 1) * (i + 6)] = par[C_VSTD] ** 2
+    if par[C_FIELD_ON] != 0.0:
+        for i in range(3):
+            st[S_BN + i] = par[C_FIELD + i]
+        st[S_BNSET] = 1.0
+        st[S_LEARNT] = 1.0  # a field model was given: nothing to learn
+
+
+# -- small helpers --------------------------------------------------------------------------------
+@jit
+def _usable(v0, v1, v2, limit):
+    """Finite and inside the sensor's full scale."""
+    if not (math.isfinite(v0) and math.isfinite(v1) and math.isfinite(v2)):
+        return False
+    return max(abs(v0), abs(v1), abs(v2)) < limit
+
+
+@jit
+def _cross(a0, a1, a2, b0, b1, b2):
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@jit
+def _lever_arm(par, st):
+    """``w x (w x r) + wdot x r`` for the sensor at ``r = [radius, 0, 0]``."""
+    w0, w1, w2 = st[S_W], st[S_W + 1], st[S_W + 2]
+    d0, d1, d2 = st[S_WDOT], st[S_WDOT + 1], st[S_WDOT + 2]
+    r = par[C_RADIUS]
+    c0, c1, c2 = _cross(w0, w1, w2, r, 0.0, 0.0)
+    e0, e1, e2 = _cross(w0, w1, w2, c0, c1, c2)
+    f0, f1, f2 = _cross(d0, d1, d2, r, 0.0, 0.0)
+    return e0 + f0, e1 + f1, e2 + f2
+
+
+@jit
+def _delayed(st, delay):
+    """``exp(-w delay)`` as a quaternion."""
+    return rotvec_to_quat(-st[S_W] * delay, -st[S_W + 1] * delay, -st[S_W + 2] * delay)
+
+
+# -- output ---------------------------------------------------------------------------------------
+@jit
+def _held(st, t, quality, out):
+    """The last estimate at time ``t`` or, before any, the finite "know nothing" estimate."""
+    if st[S_LASTSET] != 0.0:
+        for k in range(O_SIZE):
+            out[k] = st[S_LAST + k]
+        out[O_T] = t
+        out[O_QUAL] = float(quality | (int(st[S_LAST + O_QUAL]) & ~MISSING))
+        return
+    for k in range(O_SIZE):
+        out[k] = 0.0
+    out[O_T] = t
+    out[O_Q] = 1.0
+    out[O_SINC] = out[O_SAZI] = out[O_STF] = np.pi
+    out[O_QUAL] = float(quality | SETTLING)
+
+
+@jit
+def _spread(ang, col):
+    """``sqrt(max(sum_i Wc_i wrap(a_i - a_0)^2, 0))`` with the 3-D points' ``Wc = [2, 1/6 ...]``."""
+    wc0, wci = 2.0, 0.5 / 3.0
+    acc = 0.0
+    a0 = ang[0, col]
+    for i in range(7):
+        r = wrap_pi(ang[i, col] - a0)
+        acc += (wc0 if i == 0 else wci) * (r * r)
+    if acc < 0.0:
+        acc = 0.0
+    return math.sqrt(acc)
+
+
+@jit
+def _estimate(par, st, t, quality, out):
+    q0, q1, q2, q3 = st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3]
+    azi, inc, gtf = quat_to_survey(q0, q1, q2, q3)
+    P = st[S_P : S_P + N * N].reshape((N, N))
+    sig3 = st[S_SIG3 : S_SIG3 + 21].reshape((7, 3))
+    L3 = st[S_L3 : S_L3 + 9].reshape((3, 3))
+    ang = st[S_ANG : S_ANG + 21].reshape((7, 3))
+    zero = st[S_U : S_U + 3]
+    zero[0] = zero[1] = zero[2] = 0.0
+    sigma_points(zero, P[0:3, 0:3], 3.0, L3, sig3)
+    for i in range(7):
+        d0, d1, d2, d3 = rotvec_to_quat(sig3[i, 0], sig3[i, 1], sig3[i, 2])
+        a, b, c, d = qmul(q0, q1, q2, q3, d0, d1, d2, d3)
+        ang[i, 0], ang[i, 1], ang[i, 2] = quat_to_survey(a, b, c, d)
+    flags = 0
+    if inc < par[C_VTHR]:
+        flags |= NEAR_VERTICAL | AZI_ILL
+        tf = mod2pi(azi + gtf)
+    else:
+        tf = gtf
+    if abs(math.sin(inc) * math.sin(azi - par[C_DECL])) >= par[C_EWTHR]:
+        flags |= AZI_ILL
+    if st[S_BNSET] == 0.0:
+        flags |= NO_MAG
+    g0, g1, g2 = to_body(q0, q1, q2, q3, 0.0, 0.0, par[C_G])
+    out[O_T] = t
+    out[O_Q], out[O_Q + 1], out[O_Q + 2], out[O_Q + 3] = q0, q1, q2, q3
+    out[O_INC], out[O_AZI], out[O_TF] = inc, azi, tf
+    out[O_SINC], out[O_SAZI], out[O_STF] = _spread(ang, 1), _spread(ang, 0), _spread(ang, 2)
+    out[O_ACC], out[O_ACC + 1], out[O_ACC + 2] = g0, g1, g2
+    out[O_QUAL] = float(quality | flags)
+
+
+# -- initialisation -------------------------------------------------------------------------------
+@jit
+def _learn_field(par, st, g0, g1, g2, b0, b1, b2):
+    """:meth:`RssUKF._learn_field`: running means of ``|B|`` and ``G . B / g`` give the
+    reference field's total and dip (attitude-free); its horizontal part points to the north of
+    the azimuth (turned by the declination where one is known)."""
+    st[S_FSUM] += math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+    st[S_FSUM + 1] += (g0 * b0 + g1 * b1 + g2 * b2) / par[C_G]
+    st[S_FN] += 1.0
+    total, vertical = st[S_FSUM] / st[S_FN], st[S_FSUM + 1] / st[S_FN]
+    dip = math.asin(clip1(vertical / total))
+    dec = par[C_DECL]
+    st[S_BN] = total * (math.cos(dip) * math.cos(dec))
+    st[S_BN + 1] = total * (math.cos(dip) * math.sin(dec))
+    st[S_BN + 2] = total * math.sin(dip)
+    st[S_BNSET] = 1.0
+
+
+@jit
+def _initialise(par, st, g0, g1, g2, mag_ok, b0, b1, b2, azi, inc, tf):
+    q0, q1, q2, q3 = survey_to_quat(azi, inc, tf)
+    st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3] = q0, q1, q2, q3
+    if st[S_BNSET] == 0.0 and mag_ok:
+        _learn_field(par, st, g0, g1, g2, b0, b1, b2)
+    st[S_INIT] = 1.0
+
+
+@jit
+def _align(par, st, t, gx, gy, gz, mag_ok, bx, by, bz):
+    """:meth:`RssUKF._align`: sums of rotation-invariant terms linear in the accelerometer."""
+    g = par[C_G]
+    st[S_TINIT] = t  # the time of the sample that initialises, once it does
+    if st[S_ALT0SET] == 0.0:
+        st[S_ALT0], st[S_ALT0SET] = t, 1.0
+    s = st[S_ALSUM : S_ALSUM + 5]
+    s[0] += gz
+    if mag_ok:
+        cross = gx * by - gy * bx
+        s[1] += g * cross
+        s[2] += g * g * bz - gz * (gx * bx + gy * by + gz * bz)
+        s[3] += -cross
+        s[4] += -(gx * bx + gy * by)
+    else:
+        s[1] += 0.0
+        s[2] += 0.0
+        s[3] += 0.0
+        s[4] += 0.0
+    st[S_ALN] += 1.0
+    if t - st[S_ALT0] + 1e-9 < par[C_ALIGN]:
+        return
+    n = st[S_ALN]
+    inc = math.acos(clip1((s[0] / n) / g))
+    if not mag_ok:
+        _initialise(par, st, gx, gy, gz, False, 0.0, 0.0, 0.0, 0.0, inc, math.atan2(gy, -gx))
+        return
+    azi = math.atan2(s[1] / n, s[2] / n) + par[C_DECL]
+    tf = mod2pi(math.atan2(-by, bx)) + math.atan2(s[3] / n, s[4] / n)
+    _initialise(par, st, gx, gy, gz, True, bx, by, bz, azi, inc, tf)
+
+
+# -- model ----------------------------------------------------------------------------------------
+@jit
+def _rate(par, st, t, has_mag, b0, b1, b2, has_gyro, w0, w1, w2):
+    """Measured body rate: the gyro, or the magnetic toolface rate, plus the earth rate."""
+    if par[C_USE_GYRO] != 0.0 and has_gyro and _usable(w0, w1, w2, par[C_LIMW]):
+        return w0, w1, w2
+    r2 = 0.0
+    mag_finite = has_mag and math.isfinite(b0) and math.isfinite(b1) and math.isfinite(b2)
+    if mag_finite and st[S_TPSET] != 0.0:
+        mtf = mod2pi(math.atan2(-b1, b0))
+        if st[S_MTFSET] != 0.0:
+            r2 = wrap_pi(mtf - st[S_MTF]) / max(t - st[S_TPREV], 1e-9)
+        st[S_MTF], st[S_MTFSET] = mtf, 1.0
+    elif mag_finite:
+        st[S_MTF], st[S_MTFSET] = mod2pi(math.atan2(-b1, b0)), 1.0
+    q0, q1, q2, q3 = st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3]
+    e0, e1, e2 = to_body(q0, q1, q2, q3, par[C_WIE], par[C_WIE + 1], par[C_WIE + 2])
+    return 0.0 + e0, 0.0 + e1, r2 + e2
+
+
+@jit
+def _predict(par, st, dt):
+    x = st[S_X : S_X + N]
+    P = st[S_P : S_P + N * N].reshape((N, N))
+    sf = st[S_SF : S_SF + NPTS * N].reshape((NPTS, N))
+    sig = st[S_SIG : S_SIG + NPTS * N].reshape((NPTS, N))
+    L = st[S_L : S_L + N * N].reshape((N, N))
+    r = st[S_R : S_R + NPTS * N].reshape((NPTS, N))
+    qn = st[S_QN : S_QN + NPTS * 4].reshape((NPTS, 4))
+    sigma_points(x, P, par[C_C], L, sig)
+    # fx: every point through the quaternion kinematics
+    q0, q1, q2, q3 = st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3]
+    w0, w1, w2 = st[S_W], st[S_W + 1], st[S_W + 2]
+    wie0, wie1, wie2 = par[C_WIE], par[C_WIE + 1], par[C_WIE + 2]
+    for i in range(NPTS):
+        d0, d1, d2, d3 = rotvec_to_quat(sig[i, 0], sig[i, 1], sig[i, 2])
+        a, b, c, d = qmul(q0, q1, q2, q3, d0, d1, d2, d3)
+        e0, e1, e2 = to_body(a, b, c, d, wie0, wie1, wie2)
+        v0 = (w0 - sig[i, 3]) - e0
+        v1 = (w1 - sig[i, 4]) - e1
+        v2 = (w2 - sig[i, 5]) - e2
+        d0, d1, d2, d3 = rotvec_to_quat(v0 * dt, v1 * dt, v2 * dt)
+        qn[i, 0], qn[i, 1], qn[i, 2], qn[i, 3] = qmul(a, b, c, d, d0, d1, d2, d3)
+    m0, m1, m2, m3 = qnormalize(qn[0, 0], qn[0, 1], qn[0, 2], qn[0, 3])
+    decay = math.exp(-dt / par[C_VTAU])
+    use_vib = par[C_USE_VIB] != 0.0
+    for i in range(NPTS):
+        a, b, c, d = qmul(m0, -m1, -m2, -m3, qn[i, 0], qn[i, 1], qn[i, 2], qn[i, 3])
+        sf[i, 0], sf[i, 1], sf[i, 2] = quat_to_rotvec(a, b, c, d)
+        for j in range(3, 6):
+            sf[i, j] = sig[i, j]
+        for j in range(6, 9):
+            sf[i, j] = sig[i, j] * decay if use_vib else 0.0
+    st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3] = m0, m1, m2, m3
+    ut_mean(sf, par[C_WM : C_WM + NPTS], N, x)
+    ut_cov(sf, x, par[C_WC : C_WC + NPTS], N, r, P)
+    # Q(dt)
+    qv = par[C_VSTD] ** 2 * (1 - decay * decay) if use_vib else 0.0
+    for i in range(3):
+        P[i, i] += (par[C_GN] * dt) ** 2
+        P[i + 3, i + 3] += par[C_BW] ** 2 * dt
+        P[i + 6, i + 6] += qv + 1e-12
+    sigma_points(x, P, par[C_C], L, sf)
+
+
+@jit
+def _hx(par, st, m):
+    """Predicted accelerometer (and magnetometer, ``m == 6``) of every point into ``sh``."""
+    sf = st[S_SF : S_SF + NPTS * N].reshape((NPTS, N))
+    sh = st[S_SH : S_SH + NPTS * 6].reshape((NPTS, 6))
+    q0, q1, q2, q3 = st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3]
+    i0, i1, i2, i3 = _delayed(st, par[C_DELAY])
+    j0, j1, j2, j3 = _delayed(st, par[C_MDELAY])
+    l0 = l1 = l2 = 0.0
+    radius = par[C_RADIUS] != 0.0
+    if radius:
+        l0, l1, l2 = _lever_arm(par, st)
+    use_vib = par[C_USE_VIB] != 0.0
+    g = par[C_G]
+    pk0, pk1, pk2 = st[S_PK], st[S_PK + 1], st[S_PK + 2]
+    bn0, bn1, bn2 = st[S_BN], st[S_BN + 1], st[S_BN + 2]
+    for i in range(NPTS):
+        d0, d1, d2, d3 = rotvec_to_quat(sf[i, 0], sf[i, 1], sf[i, 2])
+        a, b, c, d = qmul(q0, q1, q2, q3, d0, d1, d2, d3)
+        e0, e1, e2, e3 = qmul(a, b, c, d, i0, i1, i2, i3)
+        g0, g1, g2 = to_body(e0, e1, e2, e3, 0.0, 0.0, g)
+        g0, g1, g2 = g0 + pk0, g1 + pk1, g2 + pk2
+        if use_vib:
+            g0, g1, g2 = g0 + sf[i, 6], g1 + sf[i, 7], g2 + sf[i, 8]
+        if radius:
+            g0, g1, g2 = g0 - l0, g1 - l1, g2 - l2
+        sh[i, 0], sh[i, 1], sh[i, 2] = g0, g1, g2
+        if m == 6:
+            e0, e1, e2, e3 = qmul(a, b, c, d, j0, j1, j2, j3)
+            sh[i, 3], sh[i, 4], sh[i, 5] = to_body(e0, e1, e2, e3, bn0, bn1, bn2)
+
+
+@jit
+def _innovation_cov(par, st, m):
+    """``z_pred`` and ``S`` (with ``R = diag(rd)``) of the points in ``sh``."""
+    sh = st[S_SH : S_SH + NPTS * 6].reshape((NPTS, 6))
+    zp = st[S_ZP : S_ZP + 6]
+    S = st[S_SS : S_SS + 36].reshape((6, 6))
+    r = st[S_R : S_R + NPTS * 6].reshape((NPTS, 6))
+    ut_mean(sh, par[C_WM : C_WM + NPTS], m, zp)
+    ut_cov(sh, zp, par[C_WC : C_WC + NPTS], m, r, S)
+    for i in range(m):
+        S[i, i] += st[S_RD + i]
+
+
+@jit
+def _mahalanobis2(st, m):
+    """``y^T S^-1 y`` (Cholesky of ``S``) with ``y = z - z_pred``."""
+    S = st[S_SS : S_SS + 36].reshape((6, 6))
+    Ls = st[S_LS : S_LS + 36].reshape((6, 6))
+    u = st[S_U : S_U + 6]
+    for j in range(m):
+        s = S[j, j]
+        for k in range(j):
+            s -= Ls[j, k] * Ls[j, k]
+        d = math.sqrt(s)
+        Ls[j, j] = d
+        for i in range(j + 1, m):
+            t = S[i, j]
+            for k in range(j):
+                t -= Ls[i, k] * Ls[j, k]
+            Ls[i, j] = t / d
+    acc = 0.0
+    for i in range(m):
+        t = st[S_Z + i] - st[S_ZP + i]
+        for k in range(i):
+            t -= Ls[i, k] * u[k]
+        u[i] = t / Ls[i, i]
+        acc += u[i] * u[i]
+    return acc
+
+
+@jit
+def _mag_disturbed(par, st, t, b0, b1, b2):
+    """Total field or dip too far from the reference (the dip only ``DIP_CHECK_AFTER_S`` after
+    initialisation)."""
+    bn0, bn1, bn2 = st[S_BN], st[S_BN + 1], st[S_BN + 2]
+    total_ref = math.sqrt(bn0 * bn0 + bn1 * bn1 + bn2 * bn2)
+    total = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+    if abs(total - total_ref) > par[C_FTOL] * total_ref:
+        return True
+    if t - st[S_TINIT] < par[C_DIP_AFTER]:
+        return False
+    d0, d1, d2, d3 = _delayed(st, par[C_MDELAY])
+    a, b, c, d = qmul(st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3], d0, d1, d2, d3)
+    u0, u1, u2 = to_body(a, b, c, d, 0.0, 0.0, 1.0)
+    dip = math.asin(clip1((u0 * b0 + u1 * b1 + u2 * b2) / total))
+    dip_ref = math.asin(clip1(bn2 / total_ref))
+    return abs((dip - dip_ref) * RAD2DEG) > par[C_DTOL]
+
+
+@jit
+def _update(par, st, t, a0, a1, a2, mag_ok, b0, b1, b2):
+    if mag_ok and st[S_LEARNT] == 0.0 and st[S_BNSET] != 0.0:
+        if t - st[S_T0] <= par[C_LEARN_S]:
+            _learn_field(par, st, a0 - st[S_PK], a1 - st[S_PK + 1], a2 - st[S_PK + 2], b0, b1, b2)
+        else:
+            st[S_LEARNT] = 1.0
+    quality = 0
+    use_mag = mag_ok and st[S_BNSET] != 0.0
+    if use_mag and _mag_disturbed(par, st, t, b0, b1, b2):
+        use_mag = False
+        quality |= MAG_DISTURBED
+    st[S_MAGNOW] = 1.0 if use_mag else 0.0
+    m = 6 if use_mag else 3
+    z, rd = st[S_Z : S_Z + 6], st[S_RD : S_RD + 6]
+    z[0], z[1], z[2] = a0, a1, a2
+    z[3], z[4], z[5] = b0, b1, b2
+    for i in range(3):
+        rd[i] = par[C_AVAR]
+        rd[i + 3] = par[C_MVAR]
+    _hx(par, st, m)
+    _innovation_cov(par, st, m)
+    if par[C_USE_GATE] != 0.0:
+        d2 = _mahalanobis2(st, m)
+        limit = par[C_CHI6] if m == 6 else par[C_CHI3]
+        if d2 > limit:
+            for i in range(m):
+                rd[i] = rd[i] * (d2 / limit)
+            quality |= GATED
+            _innovation_cov(par, st, m)
+    x = st[S_X : S_X + N]
+    P = st[S_P : S_P + N * N].reshape((N, N))
+    sf = st[S_SF : S_SF + NPTS * N].reshape((NPTS, N))
+    sh = st[S_SH : S_SH + NPTS * 6].reshape((NPTS, 6))
+    S = st[S_SS : S_SS + 36].reshape((6, 6))
+    zp = st[S_ZP : S_ZP + 6]
+    pxz = st[S_PXZ : S_PXZ + N * 6].reshape((N, 6))
+    y = st[S_Y : S_Y + 6]
+    cross_cov(sf, x, sh, zp, par[C_WC : C_WC + NPTS], m, pxz)
+    for i in range(m):
+        y[i] = z[i] - zp[i]
+    kalman_update(
+        x,
+        P,
+        S,
+        pxz,
+        y,
+        m,
+        st[S_LS : S_LS + 36].reshape((6, 6)),
+        st[S_K : S_K + N * 6].reshape((N, 6)),
+        st[S_KS : S_KS + N * 6].reshape((N, 6)),
+    )
+    # Fold the attitude error into the nominal attitude and reset it.
+    d0, d1, d2, d3 = rotvec_to_quat(x[0], x[1], x[2])
+    a, b, c, d = qmul(st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3], d0, d1, d2, d3)
+    st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3] = qnormalize(a, b, c, d)
+    x[0] = x[1] = x[2] = 0.0
+    return quality
+
+
+# -- one sample -----------------------------------------------------------------------------------
+@jit
+def rss_step(par, st, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w2, rpm, out):
+    """One sample of :meth:`RssUKF.step` (``rpm`` NaN: none); writes one output row."""
+    if st[S_TPSET] != 0.0 and not t > st[S_TPREV]:
+        _held(st, t, GAP | MISSING, out)  # time ran backwards or stood still: not used
+        return
+    # input flags
+    quality = 0
+    accel_finite = math.isfinite(a0) and math.isfinite(a1) and math.isfinite(a2)
+    accel_ok = accel_finite and _usable(a0, a1, a2, par[C_LIMA])
+    if not accel_finite:
+        quality |= MISSING
+    elif not accel_ok:
+        quality |= SATURATED
+    mag_ok = False
+    if has_mag and par[C_USE_MAG] != 0.0:
+        mag_finite = math.isfinite(b0) and math.isfinite(b1) and math.isfinite(b2)
+        mag_ok = mag_finite and _usable(b0, b1, b2, par[C_LIMM])
+        if not mag_ok:
+            quality |= SATURATED if mag_finite else MISSING
+    if par[C_USE_GYRO] != 0.0 and has_gyro and math.isfinite(w0) and math.isfinite(w1) and math.isfinite(w2):
+        if not _usable(w0, w1, w2, par[C_LIMW]):
+            quality |= SATURATED
+    if st[S_T0SET] == 0.0:
+        st[S_T0], st[S_T0SET] = t, 1.0
+    if st[S_TPSET] != 0.0 and t - st[S_TPREV] > par[C_GAPDT]:
+        quality |= GAP
+    m0, m1, m2 = _rate(par, st, t, has_mag, b0, b1, b2, has_gyro, w0, w1, w2)
+    if par[C_NOISE_ON] != 0.0 and math.isfinite(rpm):
+        noise_step(par[C_NP : C_NP + NP_SIZE], st[S_NOISE : S_NOISE + NS_SIZE], t, rpm, st[S_PK : S_PK + 3])
+    if st[S_INIT] == 0.0:
+        if accel_ok:
+            st[S_W], st[S_W + 1], st[S_W + 2] = m0, m1, m2
+            g0, g1, g2 = a0 - st[S_PK], a1 - st[S_PK + 1], a2 - st[S_PK + 2]
+            if par[C_RADIUS] != 0.0:
+                l0, l1, l2 = _lever_arm(par, st)
+                g0, g1, g2 = g0 + l0, g1 + l1, g2 + l2
+            else:
+                g0, g1, g2 = g0 + 0.0, g1 + 0.0, g2 + 0.0
+            _align(par, st, t, g0, g1, g2, mag_ok, b0, b1, b2)
+            if st[S_INIT] != 0.0:
+                sigma_points(
+                    st[S_X : S_X + N],
+                    st[S_P : S_P + N * N].reshape((N, N)),
+                    par[C_C],
+                    st[S_L : S_L + N * N].reshape((N, N)),
+                    st[S_SF : S_SF + NPTS * N].reshape((NPTS, N)),
+                )
+    elif st[S_TPSET] == 0.0:
+        st[S_W], st[S_W + 1], st[S_W + 2] = m0, m1, m2
+    else:
+        dt = t - st[S_TPREV]
+        if dt > 0:
+            st[S_WDOT] = (m0 - st[S_W]) / dt
+            st[S_WDOT + 1] = (m1 - st[S_W + 1]) / dt
+            st[S_WDOT + 2] = (m2 - st[S_W + 2]) / dt
+        else:
+            st[S_WDOT] = st[S_WDOT + 1] = st[S_WDOT + 2] = 0.0
+        st[S_W], st[S_W + 1], st[S_W + 2] = m0, m1, m2
+        _predict(par, st, dt)
+    if st[S_INIT] != 0.0 and accel_ok:
+        quality |= _update(par, st, t, a0, a1, a2, mag_ok, b0, b1, b2)
+    st[S_TPREV], st[S_TPSET] = t, 1.0
+    if st[S_INIT] == 0.0:
+        _held(st, t, quality, out)
+        return
+    if not has_mag or par[C_USE_MAG] == 0.0:
+        quality |= NO_MAG
+    _estimate(par, st, t, quality, out)
+    for k in range(O_SIZE):
+        st[S_LAST + k] = out[k]
+    st[S_LASTSET] = 1.0
+
+
+@jit
+def rss_run(par, st, t, accel, mag, has_mag, gyro, has_gyro, rpm, has_rpm, out):
+    """:func:`rss_step` over every sample of a stream (absent channels ignored)."""
+    for i in range(t.shape[0]):
+        if has_mag:
+            b0, b1, b2 = mag[i, 0], mag[i, 1], mag[i, 2]
+        else:
+            b0 = b1 = b2 = np.nan
+        if has_gyro:
+            w0, w1, w2 = gyro[i, 0], gyro[i, 1], gyro[i, 2]
+        else:
+            w0 = w1 = w2 = np.nan
+        r = rpm[i] if has_rpm else np.nan
+        rss_step(
+            par, st, t[i], accel[i, 0], accel[i, 1], accel[i, 2], has_mag, b0, b1, b2,
+            has_gyro, w0, w1, w2, r, out[i],
+        )  # fmt: skip
+
+
+@njit(cache=True, parallel=True, nogil=True, error_model="numpy")
+def rss_run_batch(par, st, t, accel, mag, has_mag, gyro, has_gyro, rpm, has_rpm, out):
+    """:func:`rss_run` on ``K`` independent streams (leading axis), in parallel over streams."""
+    for k in prange(t.shape[0]):
+        rss_run(par, st[k], t[k], accel[k], mag[k], has_mag, gyro[k], has_gyro, rpm[k], has_rpm, out[k])
+
+
+# -- the registered filter ------------------------------------------------------------------------
+def rss_config(filt: RssUKF) -> np.ndarray:
+    """The configuration vector of an :class:`RssUKF` (its params, config and stream options)."""
+    p, c = filt.params, filt.config
+    par = np.zeros(C_SIZE)
+    par[C_G], par[C_GAPDT] = c.g_mps2, GAP_FACTOR * c.dt_s
+    par[C_RADIUS], par[C_DELAY], par[C_MDELAY] = filt.radius_m, filt.delay_s, filt.mag_delay_s
+    lim = filt._limits
+    par[C_LIMA], par[C_LIMM] = lim["accel_range_mps2"], lim["mag_range_nT"]
+    par[C_LIMW] = lim["gyro_range_rps"]
+    par[C_WIE : C_WIE + 3] = filt._w_ie_n
+    par[C_WM : C_WM + NPTS] = filt.points.Wm
+    par[C_WC : C_WC + NPTS] = filt.points.Wc
+    par[C_C] = filt.points.n + filt.points.lambda_
+    par[C_USE_GYRO], par[C_USE_MAG] = float(p.use_gyro), float(p.use_mag)
+    par[C_USE_VIB], par[C_USE_GATE] = float(p.use_vibration_state), float(p.use_gate)
+    par[C_ALIGN], par[C_FTOL], par[C_DTOL] = p.align_s, p.field_tolerance, p.dip_tolerance_deg
+    par[C_GN], par[C_BW], par[C_VSTD], par[C_VTAU] = (
+        p.gyro_noise_rps, p.gyro_bias_walk_rps, p.vib_std_mps2, p.vib_tau_s
+    )  # fmt: skip
+    par[C_AVAR], par[C_MVAR] = p.accel_std_mps2**2, p.mag_std_nT**2
+    par[C_P0A], par[C_P0B] = p.p0_attitude_rad, p.p0_gyro_bias_rps
+    if filt._field_meta is not None:
+        par[C_FIELD_ON] = 1.0
+        par[C_FIELD : C_FIELD + 3] = np.asarray(filt._field_meta, dtype=float)
+    if filt._noise_model is not None:
+        par[C_NOISE_ON] = 1.0
+        par[C_NP : C_NP + NP_SIZE] = noise_params(filt._noise_model)
+    par[C_DECL] = c.declination_rad or 0.0
+    par[C_VTHR], par[C_EWTHR] = c.vertical_threshold_rad, c.east_west_threshold
+    par[C_CHI3], par[C_CHI6] = GATE_CHI2[3], GATE_CHI2[6]
+    par[C_LEARN_S], par[C_DIP_AFTER] = p.field_learn_s, DIP_CHECK_AFTER_S
+    return par
+
+
+class FastRssUKF(RssUKF):
+    """``rss-ukf`` compiled: :class:`RssUKF`'s results to round-off, every option included.
+
+    The oracle's Python attributes (``ukf``, ``q``...) are built but not advanced; the filter's
+    state is :attr:`state` (layout in this module). ``start_from`` (rss-rts) is not compiled:
+    use :class:`RssUKF` for it.
+    """
+
+    compiled = True
+
+    def __init__(self, config, params=None) -> None:
+        super().__init__(config, params)
+        self.par = rss_config(self)
+        self.state = np.zeros(S_SIZE)
+        self._row = np.zeros((1, O_SIZE))
+        self._t1 = np.zeros(1)
+        self._a1 = np.zeros((1, 3))
+        self._m1 = np.zeros((1, 3))
+        self._g1 = np.zeros((1, 3))
+        self._r1 = np.zeros(1)
+        self.reset()
+
+    def reset(self) -> None:
+        super().reset()
+        if hasattr(self, "state"):
+            rss_reset(self.par, self.state)
+
+    @property
+    def initialised(self) -> bool:
+        return bool(self.state[S_INIT])
+
+    def start_from(self, q_nb, x, P) -> None:
+        raise NotImplementedError("FastRssUKF: start_from is not compiled; use RssUKF (rss-rts does)")
+
+    def step(self, frame: SensorFrame):
+        self._t1[0] = frame.t_s
+        self._a1[0] = frame.accel_mps2
+        has_mag, has_gyro = frame.mag_nT is not None, frame.gyro_rps is not None
+        has_rpm = frame.rpm is not None
+        if has_mag:
+            self._m1[0] = frame.mag_nT
+        if has_gyro:
+            self._g1[0] = frame.gyro_rps
+        if has_rpm:
+            self._r1[0] = frame.rpm
+        rss_run(
+            self.par, self.state, self._t1, self._a1, self._m1, has_mag, self._g1, has_gyro, self._r1,
+            has_rpm, self._row,
+        )  # fmt: skip
+        return row_to_estimate(self._row[0])
+
+    def run_into(self, stream: SensorStream, rows: np.ndarray) -> None:
+        """Continue from the current state over ``stream``, writing ``(N, 15)`` output rows."""
+        t, accel, mag, has_mag, rpm, has_rpm, gyro, has_gyro = stream_arrays(stream)
+        rss_run(self.par, self.state, t, accel, mag, has_mag, gyro, has_gyro, rpm, has_rpm, rows)
+
+    def run(self, stream: SensorStream):
+        self.reset()
+        rows = np.empty((len(stream), O_SIZE))
+        self.run_into(stream, rows)
+        return rows_to_stream(rows, {"filter": self.name, "north": self.north})

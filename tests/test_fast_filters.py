@@ -1,0 +1,300 @@
+"""The compiled filters against their Python oracles, and the batched and chunked paths against
+the single-stream kernel.
+
+Compiled vs oracle is a tolerance, not bit equality: both UKFs use alpha = 1e-3, so the unscented
+mean sums terms of ~1e5 x the points' spread and any round-off difference in a sigma point (numpy's
+SIMD atan2/exp vs libm, BLAS summation order) moves the result by ~1e-9 rad. The oracle itself
+moves that much when one input sample changes by one ulp (:func:`test_the_oracle_itself_moves_1e_9_on_a_one_ulp_input_change`).
+Batched, chunked and step-vs-run are the same compiled code on the same numbers: bit equal.
+"""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from simkit import ideal_sensors
+
+from rssbench.filter.base import AttitudeStream, FilterConfig
+from rssbench.filter.batch import run_batch, run_streams
+from rssbench.filter.fast_paper import FastPaperUKF, FastWhiteUKF
+from rssbench.filter.fast_rows import O_SIZE, rows_to_stream
+from rssbench.filter.fast_rss import FastRssUKF
+from rssbench.filter.paper_ukf import PaperUKF, PaperUKFParams, WhiteUKF
+from rssbench.filter.registry import make_filter
+from rssbench.filter.rss_ukf import RssUKF, RssUKFParams
+from rssbench.sim.mujoco_sim import BhaSimulator
+from rssbench.sim.paper_experiment import PaperExperiment, simulate
+from rssbench.sim.scenario import DriveSpec, HoleSpec, Scenario, SensorSpec
+from rssbench.sim.stream import Quality, SensorFrame, SensorStream
+
+#: compiled vs oracle, absolute: radians (angles, quaternion), radians (sigmas), m/s^2
+TOL_ANGLE, TOL_SIGMA, TOL_ACCEL = 1e-7, 1e-8, 1e-6
+FIELDS = ("t_s", "q_nb", "inc_rad", "azi_rad", "tf_rad", "inc_sigma_rad", "azi_sigma_rad", "tf_sigma_rad")
+
+
+def assert_matches_oracle(fast: AttitudeStream, ref: AttitudeStream) -> None:
+    """Same NaN pattern and flags exactly; values within the round-off tolerances."""
+    np.testing.assert_array_equal(fast.quality, ref.quality)
+    for name in (*FIELDS, "accel_filt_mps2"):
+        a, b = getattr(fast, name), getattr(ref, name)
+        np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=name)
+        tol = TOL_ACCEL if name == "accel_filt_mps2" else TOL_SIGMA if "sigma" in name else TOL_ANGLE
+        if name == "t_s":
+            tol = 0.0
+        np.testing.assert_allclose(a, b, rtol=0, atol=tol, err_msg=name)
+
+
+def assert_bit_equal(a: AttitudeStream, b: AttitudeStream) -> None:
+    for name in (*FIELDS, "accel_filt_mps2", "quality"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+def cut(s: SensorStream, n: int, **channels) -> SensorStream:
+    """The first ``n`` samples of ``s``, channels replaced by ``channels`` (None drops one)."""
+    keep = {k: getattr(s, k) for k in ("accel_mps2", "mag_nT", "gyro_rps", "rpm")}
+    keep.update(channels)
+    return SensorStream(
+        t_s=s.t_s[:n], meta=s.meta, **{k: None if v is None else v[:n] for k, v in keep.items()}
+    )
+
+
+def spoil(s: SensorStream, seed: int = 0) -> SensorStream:
+    """Bad input of every kind: NaN (the first sample too), a saturated axis of each sensor, a
+    0.3 s gap in time, a magnetised collar (total field +30%), a NaN rpm."""
+    rng = np.random.default_rng(seed)
+    n = len(s)
+    keep = np.ones(n, dtype=bool)
+    keep[n // 3 : n // 3 + 30] = False
+    accel = s.accel_mps2.copy()
+    bad = np.concatenate([[0], rng.integers(1, n, 6)])
+    accel[bad, rng.integers(0, 3, bad.size)] = np.nan
+    accel[rng.integers(1, n, 3), 0] = s.meta.get("accel_range_mps2", 1e3)
+    mag = None if s.mag_nT is None else s.mag_nT.copy()
+    if mag is not None:
+        mag[n // 2 : n // 2 + 40] *= 1.3
+        mag[rng.integers(1, n, 3), 1] = np.nan
+        mag[rng.integers(1, n, 2), 2] = s.meta.get("mag_range_nT", 1e6)
+    gyro = None if s.gyro_rps is None else s.gyro_rps.copy()
+    if gyro is not None:
+        gyro[rng.integers(1, n, 3), 2] = np.nan
+        gyro[rng.integers(1, n, 2), 0] = s.meta.get("gyro_range_rps", 1e3)
+    rpm = None if s.rpm is None else s.rpm.copy()
+    if rpm is not None:
+        rpm[rng.integers(1, n, 3)] = np.nan
+    pick = lambda a: None if a is None else a[keep]  # noqa: E731
+    return SensorStream(
+        t_s=s.t_s[keep], accel_mps2=accel[keep], mag_nT=pick(mag), gyro_rps=pick(gyro), rpm=pick(rpm),
+        meta=s.meta,
+    )  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def paper_stream() -> SensorStream:
+    return simulate(PaperExperiment(mounting="roll-stabilised", duration_s=36.0, seed=3))
+
+
+@pytest.fixture(scope="module")
+def mujoco_stream() -> SensorStream:
+    """Strapdown, off axis, spinning and steering: the MuJoCo options rss-ukf reads (radial
+    offset, delays, field reference, sensor ranges) are all in its meta."""
+    s = Scenario(
+        duration_s=8.0,
+        seed=5,
+        drive=DriveSpec(rpm=120.0),
+        hole=HoleSpec(inc_deg=40.0, azi_deg=120.0),
+        sensor=SensorSpec(mounting="strapdown", radial_offset_m=0.02),
+    )
+    return BhaSimulator(s).simulate()
+
+
+# -- paper-ukf, white-ukf ---------------------------------------------------------------------------
+def test_registry_serves_the_compiled_filters():
+    cfg = FilterConfig()
+    assert type(make_filter("paper-ukf", cfg)) is FastPaperUKF
+    assert type(make_filter("white-ukf", cfg)) is FastWhiteUKF
+    assert type(make_filter("rss-ukf", cfg)) is FastRssUKF
+    assert isinstance(make_filter("rss-ukf", cfg), RssUKF)  # options and config parsing shared
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        None,
+        PaperUKFParams(redraw=True),
+        PaperUKFParams(initial_inc_azi_rad=(0.17, 1.47), use_noise_model=False),
+    ],
+    ids=["default", "redraw", "given-start-no-noise-model"],
+)
+def test_paper_ukf_matches_its_oracle_on_bad_input(paper_stream, params):
+    s = spoil(paper_stream)
+    cfg = FilterConfig.from_stream(s)
+    fast = FastPaperUKF(cfg, params).run(s)
+    assert_matches_oracle(fast, PaperUKF(cfg, params).run(s))
+    assert np.any(fast.quality & Quality.MISSING) and np.isnan(fast.inc_rad[0])
+
+
+def test_paper_ukf_matches_its_oracle_on_a_mujoco_stream_without_declination(mujoco_stream):
+    s = spoil(cut(mujoco_stream, 500))
+    cfg = replace(FilterConfig.from_stream(s), declination_rad=None)
+    assert_matches_oracle(FastPaperUKF(cfg).run(s), PaperUKF(cfg).run(s))
+    assert_matches_oracle(FastWhiteUKF(cfg).run(s), WhiteUKF(cfg).run(s))
+    no_mag = cut(s, len(s), mag_nT=None, rpm=None)
+    out = FastPaperUKF(cfg).run(no_mag)
+    assert_matches_oracle(out, PaperUKF(cfg).run(no_mag))
+    assert np.all(out.quality[1:] & Quality.NO_MAGNETOMETER)
+
+
+def test_the_oracle_itself_moves_1e_9_on_a_one_ulp_input_change(paper_stream):
+    """Why compiled vs oracle is held to 1e-7 and not 1e-12: one ulp on one accelerometer sample
+    moves the oracle's own output by far more than 1e-12 (measured ~1e-9 rad)."""
+    s = cut(paper_stream, 300)
+    accel = s.accel_mps2.copy()
+    accel[5] = np.nextafter(accel[5], np.inf)
+    cfg = FilterConfig.from_stream(s)
+    a = PaperUKF(cfg).run(s)
+    b = PaperUKF(cfg).run(cut(s, 300, accel_mps2=accel))
+    moved = np.nanmax(np.abs(a.azi_rad - b.azi_rad))
+    assert 1e-12 < moved < TOL_ANGLE
+
+
+# -- rss-ukf ----------------------------------------------------------------------------------------
+RSS_VARIANTS = {
+    "default": None,
+    "gate": RssUKFParams(use_gate=True),
+    "align-0.3s": RssUKFParams(align_s=0.3),
+    "no-gyro-option": RssUKFParams(use_gyro=False),
+    "vibration-state-no-delay": RssUKFParams(use_vibration_state=True, use_delay=False),
+    "no-mag-option-no-lever-arm": RssUKFParams(use_mag=False, use_centripetal=False),
+}
+
+
+@pytest.mark.parametrize("variant", list(RSS_VARIANTS))
+def test_rss_ukf_matches_its_oracle_on_bad_input(mujoco_stream, variant):
+    s = spoil(cut(mujoco_stream, 400 if variant != "default" else 800), seed=len(variant))
+    cfg = FilterConfig.from_stream(s)
+    params = RSS_VARIANTS[variant]
+    fast = FastRssUKF(cfg, params).run(s)
+    assert_matches_oracle(fast, RssUKF(cfg, params).run(s))
+    q = fast.quality
+    assert np.any(q & Quality.MISSING) and np.any(q & Quality.SATURATED) and np.any(q & Quality.GAP)
+    if variant == "default":
+        assert np.any(q & Quality.MAG_DISTURBED)
+
+
+def test_rss_ukf_matches_its_oracle_on_stream_variants(mujoco_stream, paper_stream):
+    """No gyro in the stream (magnetometer rate), no magnetometer, no field model in the meta
+    (the reference field learnt from the data), a declination override, and the paper's noise
+    model in the stream."""
+    base = spoil(cut(mujoco_stream, 400), seed=1)
+    meta = {k: v for k, v in base.meta.items() if k not in ("total_field_nT", "dip_deg")}
+    cases = [
+        cut(base, 400, gyro_rps=None),
+        cut(base, 400, mag_nT=None),
+        replace(base, meta=meta),
+        spoil(cut(paper_stream, 400), seed=2),  # meta paper_noise_model: True
+    ]
+    for s in cases:
+        cfg = FilterConfig.from_stream(s)
+        assert_matches_oracle(FastRssUKF(cfg).run(s), RssUKF(cfg).run(s))
+    assert FilterConfig.from_stream(cases[3]).options["use_noise_model"] is True
+    assert "field_ned_nT" not in FilterConfig.from_stream(cases[2]).options
+    cfg = replace(FilterConfig.from_stream(base), declination_rad=0.3)
+    assert_matches_oracle(FastRssUKF(cfg).run(base), RssUKF(cfg).run(base))
+
+
+def test_rss_ukf_live_frames_repeated_time_and_missing_channels(mujoco_stream):
+    """step() on frames a live source could send: a repeated time stamp, time running backwards,
+    a frame without its magnetometer or gyro; compiled step == oracle step, and run == step."""
+    s = cut(mujoco_stream, 200)
+    frames = list(s.frames())
+    frames.insert(50, frames[49])  # repeated
+    frames.insert(80, SensorFrame(frames[78].t_s - 0.5, frames[78].accel_mps2, frames[78].mag_nT))
+    f = frames[120]
+    frames[120] = SensorFrame(f.t_s, f.accel_mps2, None, f.gyro_rps, f.rpm)
+    frames[121] = SensorFrame(frames[121].t_s, frames[121].accel_mps2, frames[121].mag_nT, None, None)
+    cfg = FilterConfig.from_stream(s)
+    fast, ref = FastRssUKF(cfg), RssUKF(cfg)
+    for fr in frames:
+        a, b = fast.step(fr), ref.step(fr)
+        assert a.quality == b.quality
+        np.testing.assert_allclose(a.q_nb, b.q_nb, rtol=0, atol=TOL_ANGLE)
+        np.testing.assert_allclose(
+            [a.inc_rad, a.azi_rad, a.tf_rad], [b.inc_rad, b.azi_rad, b.tf_rad], rtol=0, atol=TOL_ANGLE
+        )
+        assert a.t_s == b.t_s
+    assert a.quality == b.quality
+    fast.reset()
+    again = [fast.step(fr) for fr in frames]
+    assert [e.quality for e in again][50] & Quality.GAP and again[80].quality & Quality.GAP
+
+
+@pytest.mark.parametrize("name", ["paper-ukf", "white-ukf", "rss-ukf"])
+def test_compiled_run_equals_repeated_step_on_bad_input(mujoco_stream, name):
+    s = spoil(cut(mujoco_stream, 300), seed=4)
+    filt = make_filter(name, FilterConfig.from_stream(s))
+    offline = filt.run(s)
+    filt.reset()
+    live = [filt.step(fr) for fr in s.frames()]
+    for field in FIELDS:
+        np.testing.assert_array_equal(getattr(offline, field), [getattr(e, field) for e in live])
+    np.testing.assert_array_equal(offline.accel_filt_mps2, [e.accel_filt_mps2 for e in live])
+    np.testing.assert_array_equal(offline.quality, [e.quality for e in live])
+
+
+# -- batched and chunked ----------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["paper-ukf", "rss-ukf"])
+def test_batched_equals_single_stream(mujoco_stream, name):
+    streams = [spoil(cut(mujoco_stream, 350), seed=k) for k in range(3)]
+    n = min(len(s) for s in streams)
+    streams = [cut(s, n) for s in streams]
+    filt = make_filter(name, FilterConfig.from_stream(streams[0]))
+    batched = run_streams(filt, streams)
+    for s, b in zip(streams, batched, strict=True):
+        assert_bit_equal(b, filt.run(s))
+    # streams really differ (else equality would prove little)
+    assert not np.array_equal(batched[0].inc_rad, batched[1].inc_rad)
+
+
+def test_batch_arrays_without_optional_channels(paper_stream):
+    s = cut(paper_stream, 200, mag_nT=None)
+    filt = FastPaperUKF(FilterConfig.from_stream(s))
+    rows = run_batch(filt, np.stack([s.t_s] * 2), np.stack([s.accel_mps2] * 2), rpm=np.stack([s.rpm] * 2))
+    assert rows.shape == (2, 200, O_SIZE)
+    assert_bit_equal(rows_to_stream(rows[1], {}), filt.run(s))
+
+
+@pytest.mark.parametrize("name", ["paper-ukf", "rss-ukf"])
+def test_chunked_run_into_equals_one_shot(mujoco_stream, name):
+    """The state carries over between chunks: chunk by chunk equals the whole stream at once."""
+    s = spoil(cut(mujoco_stream, 500), seed=7)
+    filt = make_filter(name, FilterConfig.from_stream(s))
+    whole = filt.run(s)
+    filt.reset()
+    rows = np.empty((len(s), O_SIZE))
+    edges = [0, 1, 77, 200, 201, 500]
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        part = SensorStream(
+            t_s=s.t_s[a:b], accel_mps2=s.accel_mps2[a:b], mag_nT=s.mag_nT[a:b], gyro_rps=s.gyro_rps[a:b],
+            rpm=s.rpm[a:b], meta=s.meta,
+        )  # fmt: skip
+        filt.run_into(part, rows[a:b])
+    assert_bit_equal(rows_to_stream(rows, whole.meta), whole)
+
+
+def test_rss_rts_still_runs_on_the_python_filter(mujoco_stream):
+    from rssbench.filter.rss_rts import RssRTS
+
+    s = cut(mujoco_stream, 200)
+    out = RssRTS(FilterConfig.from_stream(s)).run(s)
+    assert np.all(np.isfinite(out.inc_rad))
+    with pytest.raises(NotImplementedError, match="start_from"):
+        FastRssUKF(FilterConfig.from_stream(s)).start_from(np.array([1.0, 0, 0, 0]), np.zeros(9), np.eye(9))
+
+
+def test_ideal_stream_fast_equals_oracle_to_the_same_tolerance():
+    """Error-free sensors (the tightest case for the filter's own dynamics)."""
+    s = BhaSimulator(
+        Scenario(duration_s=3.0, drive=DriveSpec(rpm=150.0), sensor=ideal_sensors(mounting="strapdown"))
+    ).simulate()
+    cfg = FilterConfig.from_stream(s)
+    assert_matches_oracle(FastRssUKF(cfg).run(s), RssUKF(cfg).run(s))
