@@ -98,17 +98,47 @@ def _cmd_filter(args: argparse.Namespace) -> int:
         raise InputError(f"--latitude: {args.latitude!r}, expected -90 to 90 degrees")
     if args.gravity is not None and not args.gravity > 0:
         raise InputError(f"--gravity: {args.gravity!r}, expected > 0 m/s^2")
-    stream = read_stream(args.stream)
     overrides = {
         "declination_rad": None if args.declination is None else float(np.deg2rad(args.declination)),
         "latitude_rad": None if args.latitude is None else float(np.deg2rad(args.latitude)),
         "g_mps2": args.gravity,
     }
+    if hasattr(FILTERS[args.filter], "run_into"):
+        return _filter_chunked(args, overrides)
+    stream = read_stream(args.stream)
     cfg = FilterConfig.from_stream(stream, **overrides)
     _warn_alias(stream, cfg.dt_s)
     att = make_filter(args.filter, cfg).run(stream)
     path = write_attitude(att, args.out)
     print(f"{args.filter}: {len(att)} samples -> {path} (azimuth: {att.meta['north']} north)")
+    return 0
+
+
+def _filter_chunked(args: argparse.Namespace, overrides: dict) -> int:
+    """A compiled filter over the file chunk by chunk (memory constant in the file's length):
+    the state carries over, so the output equals a one-shot run. The nominal sample interval
+    (and, without site data, gravity) come from the first chunk (65,536 samples)."""
+    import itertools
+
+    from rssbench.filter.base import FilterConfig
+    from rssbench.filter.fast_rows import O_SIZE, rows_to_stream
+    from rssbench.filter.output import AttitudeWriter
+    from rssbench.filter.registry import make_filter
+    from rssbench.sim import streamio
+
+    chunks = streamio.iter_stream(args.stream, rows=streamio.CHUNK_ROWS)
+    first = next(chunks)
+    cfg = FilterConfig.from_stream(first, **overrides)
+    _warn_alias(first, cfg.dt_s)
+    filt = make_filter(args.filter, cfg)
+    filt.reset()
+    meta = {"filter": filt.name, "north": filt.north}
+    with AttitudeWriter(args.out) as out:
+        for chunk in itertools.chain([first], chunks):
+            rows = np.empty((len(chunk), O_SIZE))
+            filt.run_into(chunk, rows)
+            out.write(rows_to_stream(rows, meta))
+    print(f"{args.filter}: {out.rows} samples -> {out.path} (azimuth: {meta['north']} north)")
     return 0
 
 

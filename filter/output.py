@@ -68,3 +68,37 @@ def write_attitude(att: AttitudeStream, path: str | Path) -> Path:
     except (pa.ArrowException, OSError) as exc:
         raise InputError(f"{path}: cannot write: {exc}") from None
     return path
+
+
+class AttitudeWriter:
+    """Append filter output chunk by chunk to one CSV or Parquet file (memory constant in the
+    run length); the file is the one :func:`write_attitude` writes for the whole stream."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = check_output_path(path)
+        self._writer: pq.ParquetWriter | pacsv.CSVWriter | None = None
+        self.rows = 0
+
+    def write(self, att: AttitudeStream) -> None:
+        table = attitude_table(att)
+        try:
+            if self._writer is None:
+                if self.path.suffix.lower() == ".csv":
+                    self._writer = pacsv.CSVWriter(self.path, table.schema)
+                else:
+                    self._writer = pq.ParquetWriter(self.path, table.schema)
+            self._writer.write_table(table)
+        except (pa.ArrowException, OSError) as exc:
+            raise InputError(f"{self.path}: cannot write: {exc}") from None
+        self.rows += table.num_rows
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+    def __enter__(self) -> AttitudeWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

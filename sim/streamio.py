@@ -10,6 +10,7 @@ the file, the column, the row and the value.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -55,7 +56,8 @@ def _read_table(path: Path) -> pa.Table:
     return table
 
 
-def _column(path: Path, table: pa.Table, name: str) -> np.ndarray:
+def _column(path: Path, table: pa.Table, name: str, row0: int = 0) -> np.ndarray:
+    """Column ``name`` as float64; ``row0`` is the file row of the table's first row (chunks)."""
     col = table.column(name)
     if not (pa.types.is_floating(col.type) or pa.types.is_integer(col.type) or pa.types.is_null(col.type)):
         values = col.to_pylist()
@@ -64,18 +66,23 @@ def _column(path: Path, table: pa.Table, name: str) -> np.ndarray:
                 float(v)
             except (TypeError, ValueError):
                 if v not in (None, ""):
-                    raise InputError(f"{path}: column {name}, row {row + 1}: {v!r} is not a number") from None
+                    raise InputError(
+                        f"{path}: column {name}, row {row0 + row + 1}: {v!r} is not a number"
+                    ) from None
         raise InputError(f"{path}: column {name}: type {col.type}, expected numbers")
     arr = col.to_numpy(zero_copy_only=False).astype(np.float64)
     inf = np.flatnonzero(np.isinf(arr))
     if inf.size:
         raise InputError(
-            f"{path}: column {name}, row {inf[0] + 1}: {float(arr[inf[0]])!r}, expected a finite number"
+            f"{path}: column {name}, row {row0 + inf[0] + 1}: {float(arr[inf[0]])!r}, "
+            "expected a finite number"
         )
     return arr
 
 
-def _triple(path: Path, table: pa.Table, names: tuple[str, ...], required: bool) -> np.ndarray | None:
+def _triple(
+    path: Path, table: pa.Table, names: tuple[str, ...], required: bool, row0: int = 0
+) -> np.ndarray | None:
     present = [n for n in names if n in table.column_names]
     if not present and not required:
         return None
@@ -85,7 +92,7 @@ def _triple(path: Path, table: pa.Table, names: tuple[str, ...], required: bool)
             f"{path}: missing column {missing[0]}, expected {', '.join(names)}"
             + (" (required)" if required else " (all or none)")
         )
-    return np.column_stack([_column(path, table, n) for n in names])
+    return np.column_stack([_column(path, table, n, row0) for n in names])
 
 
 def read_stream(path: str | Path) -> SensorStream:
@@ -94,26 +101,35 @@ def read_stream(path: str | Path) -> SensorStream:
     table = _read_table(path)
     if table.num_rows == 0:
         raise InputError(f"{path}: no samples after the header row")
+    return _stream_from_table(path, table, _file_meta(path, table.schema))
+
+
+def _stream_from_table(
+    path: Path, table: pa.Table, meta: dict, row0: int = 0, t_before: float | None = None
+) -> SensorStream:
+    """The stream of rows ``row0 ...`` of ``path`` (``t_before``: the time of the row before)."""
     if "t_s" not in table.column_names:
         raise InputError(f"{path}: missing column t_s, expected t_s, {', '.join(ACCEL)} (required)")
-    t = _column(path, table, "t_s")
+    t = _column(path, table, "t_s", row0)
     nan_t = np.flatnonzero(np.isnan(t))
     if nan_t.size:
-        raise InputError(f"{path}: column t_s, row {nan_t[0] + 1}: empty or NaN, expected a time")
-    i = first_non_increasing(t)
+        raise InputError(f"{path}: column t_s, row {row0 + nan_t[0] + 1}: empty or NaN, expected a time")
+    i = first_non_increasing(t if t_before is None else np.concatenate([[t_before], t]))
     if i is not None:
+        k = i if t_before is None else i - 1  # index in t of the offending row
+        before = float(t[k - 1]) if k > 0 else float(t_before)
         raise InputError(
-            f"{path}: column t_s, row {i + 1}: {float(t[i])!r} after {float(t[i - 1])!r}, "
+            f"{path}: column t_s, row {row0 + k + 1}: {float(t[k])!r} after {before!r}, "
             "expected strictly increasing time"
         )
-    accel = _triple(path, table, ACCEL, required=True)
-    mag = _triple(path, table, MAG, required=False)
-    gyro = _triple(path, table, GYRO, required=False)
-    rpm = _column(path, table, "rpm") if "rpm" in table.column_names else None
+    accel = _triple(path, table, ACCEL, required=True, row0=row0)
+    mag = _triple(path, table, MAG, required=False, row0=row0)
+    gyro = _triple(path, table, GYRO, required=False, row0=row0)
+    rpm = _column(path, table, "rpm", row0) if "rpm" in table.column_names else None
     truth = None
-    angles = _triple(path, table, TRUTH_ANGLES, required=False)
+    angles = _triple(path, table, TRUTH_ANGLES, required=False, row0=row0)
     if angles is not None:
-        q = _triple(path, table, TRUTH_Q, required=False)
+        q = _triple(path, table, TRUTH_Q, required=False, row0=row0)
         if q is None:
             from scipy.spatial.transform import Rotation
 
@@ -121,17 +137,22 @@ def read_stream(path: str | Path) -> SensorStream:
         rad = np.deg2rad(angles)
         known = {"t_s", "rpm", *ACCEL, *MAG, *GYRO, *TRUTH_ANGLES, *TRUTH_Q}
         extra = {
-            name: _column(path, table, name)
+            name: _column(path, table, name, row0)
             for name in table.column_names
             if name not in known and pa.types.is_floating(table.schema.field(name).type)
         }
         truth = Truth(q_nb=q, inc_rad=rad[:, 0], azi_rad=rad[:, 1], tf_rad=rad[:, 2], extra=extra)
+    return SensorStream(t_s=t, accel_mps2=accel, mag_nT=mag, gyro_rps=gyro, rpm=rpm, truth=truth, meta=meta)
+
+
+def _file_meta(path: Path, schema: pa.Schema) -> dict:
+    """The stream meta of a file: its source, and the ``rssbench`` schema metadata of Parquet."""
     meta = {"source": str(path)}
-    if table.schema.metadata and b"rssbench" in table.schema.metadata:
+    if schema.metadata and b"rssbench" in schema.metadata:
         import json
 
         try:
-            extra = json.loads(table.schema.metadata[b"rssbench"])
+            extra = json.loads(schema.metadata[b"rssbench"])
         except ValueError:
             raise InputError(f"{path}: schema metadata 'rssbench' is not JSON") from None
         for key in ("dt_s", "g_mps2", "latitude_deg", "declination_deg"):
@@ -140,7 +161,68 @@ def read_stream(path: str | Path) -> SensorStream:
                 raise InputError(f"{path}: metadata {key}: {value!r}, expected a number")
         meta.update(extra)
         meta["source"] = str(path)
-    return SensorStream(t_s=t, accel_mps2=accel, mag_nT=mag, gyro_rps=gyro, rpm=rpm, truth=truth, meta=meta)
+    return meta
+
+
+#: rows per chunk of :func:`iter_stream` (about 6 MB of sensor columns)
+CHUNK_ROWS = 65536
+
+
+def iter_stream(path: str | Path, rows: int = CHUNK_ROWS) -> Iterator[SensorStream]:
+    """Read a stream file chunk by chunk (at most ``rows`` samples each, memory constant in the
+    file's length), with the checks and error messages of :func:`read_stream` (rows counted from
+    the file's first sample; time must increase across chunks too). Parquet is read by record
+    batches; CSV by blocks, the interchange columns read as numbers (a text cell is an error)."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: no such file")
+    if not path.is_file():
+        raise InputError(f"{path}: not a file, expected a stream file")
+    if path.stat().st_size == 0:
+        raise InputError(f"{path}: empty file, expected a header row and samples")
+    kind = _format(path)
+    try:
+        if kind == "parquet":
+            pf = pq.ParquetFile(path)
+            schema = pf.schema_arrow
+            batches = pf.iter_batches(batch_size=rows)
+        else:
+            names = pacsv.open_csv(path).schema.names
+            known = {"t_s", "rpm", *ACCEL, *MAG, *GYRO, *TRUTH_ANGLES, *TRUTH_Q}
+            types = {n: pa.float64() for n in names if n in known}
+            reader = pacsv.open_csv(
+                path,
+                read_options=pacsv.ReadOptions(block_size=max(1 << 16, rows * 16 * len(names))),
+                convert_options=pacsv.ConvertOptions(column_types=types),
+            )
+            schema, batches = reader.schema, reader
+    except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise InputError(f"{path}: cannot parse: {first}") from None
+    dup = sorted({n for n in schema.names if schema.names.count(n) > 1})
+    if dup:
+        raise InputError(f"{path}: column {dup[0]} appears {schema.names.count(dup[0])} times, expected once")
+    meta = _file_meta(path, schema)
+    row0, t_last = 0, None
+    it = iter(batches)
+    while True:
+        try:
+            batch = next(it)
+        except StopIteration:
+            break
+        except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+            raise InputError(f"{path}: cannot parse near row {row0 + 1}: {first}") from None
+        if batch.num_rows == 0:
+            continue
+        for start in range(0, batch.num_rows, rows):
+            table = pa.Table.from_batches([batch.slice(start, rows)])
+            stream = _stream_from_table(path, table, meta, row0, t_last)
+            row0 += len(stream)
+            t_last = float(stream.t_s[-1])
+            yield stream
+    if row0 == 0:
+        raise InputError(f"{path}: no samples after the header row")
 
 
 def stream_table(stream: SensorStream) -> pa.Table:

@@ -4,10 +4,12 @@ the single-stream kernel.
 Compiled vs oracle is a tolerance, not bit equality: both UKFs use alpha = 1e-3, so the unscented
 mean sums terms of ~1e5 x the points' spread and any round-off difference in a sigma point (numpy's
 SIMD atan2/exp vs libm, BLAS summation order) moves the result by ~1e-9 rad. The oracle itself
-moves that much when one input sample changes by one ulp (:func:`test_the_oracle_itself_moves_1e_9_on_a_one_ulp_input_change`).
+moves that much when one input sample changes by one ulp
+(``test_the_oracle_itself_moves_1e_9_on_a_one_ulp_input_change``).
 Batched, chunked and step-vs-run are the same compiled code on the same numbers: bit equal.
 """
 
+import itertools
 from dataclasses import replace
 
 import numpy as np
@@ -272,7 +274,7 @@ def test_chunked_run_into_equals_one_shot(mujoco_stream, name):
     filt.reset()
     rows = np.empty((len(s), O_SIZE))
     edges = [0, 1, 77, 200, 201, 500]
-    for a, b in zip(edges[:-1], edges[1:], strict=True):
+    for a, b in itertools.pairwise(edges):
         part = SensorStream(
             t_s=s.t_s[a:b], accel_mps2=s.accel_mps2[a:b], mag_nT=s.mag_nT[a:b], gyro_rps=s.gyro_rps[a:b],
             rpm=s.rpm[a:b], meta=s.meta,
@@ -298,3 +300,54 @@ def test_ideal_stream_fast_equals_oracle_to_the_same_tolerance():
     ).simulate()
     cfg = FilterConfig.from_stream(s)
     assert_matches_oracle(FastRssUKF(cfg).run(s), RssUKF(cfg).run(s))
+
+
+@pytest.mark.parametrize("suffix", [".parquet", ".csv"])
+def test_iter_stream_chunks_equal_the_one_shot_read(tmp_path, mujoco_stream, suffix):
+    from rssbench.sim.streamio import iter_stream, read_stream, write_stream
+
+    path = write_stream(spoil(cut(mujoco_stream, 500), seed=3), tmp_path / f"s{suffix}")
+    whole = read_stream(path)
+    chunks = list(iter_stream(path, rows=97))
+    assert [len(c) for c in chunks[:2]] == [97, 97] and sum(len(c) for c in chunks) == len(whole)
+    for name in ("t_s", "accel_mps2", "mag_nT", "gyro_rps", "rpm"):
+        joined = np.concatenate([getattr(c, name) for c in chunks])
+        np.testing.assert_array_equal(joined, getattr(whole, name))
+    assert chunks[-1].meta == whole.meta
+
+
+def test_iter_stream_errors_name_the_file_row_of_a_later_chunk(tmp_path):
+    from rssbench.errors import InputError
+    from rssbench.sim.streamio import iter_stream
+
+    t = np.arange(300) * 0.01
+    t[250] = t[249]  # time stands still in the third chunk
+    path = tmp_path / "bad.csv"
+    lines = ["t_s,ax_mps2,ay_mps2,az_mps2"] + [f"{float(v)!r},0,0,9.8" for v in t]
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputError, match=r"bad.csv: column t_s, row 251: .* expected strictly increasing"):
+        list(iter_stream(path, rows=100))
+
+
+@pytest.mark.parametrize("name, suffix", [("rss-ukf", ".parquet"), ("paper-ukf", ".csv")])
+def test_cli_filter_in_chunks_equals_one_shot(tmp_path, monkeypatch, mujoco_stream, name, suffix):
+    """rssbench filter reads, filters and writes chunk by chunk; the file equals the one-shot run.
+    (A CSV has no site data: gravity would be the median |accel| of the first chunk, so it is given.)"""
+    import pyarrow.csv as pacsv
+    import pyarrow.parquet as pq
+
+    from rssbench.cli import main
+    from rssbench.filter.output import write_attitude
+    from rssbench.sim import streamio
+
+    src = streamio.write_stream(spoil(cut(mujoco_stream, 600), seed=9), tmp_path / f"in{suffix}")
+    monkeypatch.setattr(streamio, "CHUNK_ROWS", 128)
+    flags = [] if suffix == ".parquet" else ["--gravity", "9.81"]
+    assert main(["filter", str(src), "-f", name, "-o", str(tmp_path / f"chunked{suffix}"), *flags]) == 0
+    stream = streamio.read_stream(src)
+    cfg = FilterConfig.from_stream(stream, g_mps2=9.81 if flags else None)
+    whole = make_filter(name, cfg).run(stream)
+    write_attitude(whole, tmp_path / f"whole{suffix}")
+    read = pq.read_table if suffix == ".parquet" else pacsv.read_csv
+    a, b = read(tmp_path / f"chunked{suffix}"), read(tmp_path / f"whole{suffix}")
+    assert a.num_rows == len(stream) and a.equals(b)
