@@ -112,6 +112,7 @@ class Emulator:
     def _on_rx(self, msg: can.Message) -> None:
         st = self.status
         st.rx_frames += 1
+        msg.is_rx = True  # (SocketCAN flags frames of other local sockets as not received)
         if self.log is not None:
             self.log.on_message_received(msg)
         try:

@@ -180,6 +180,9 @@ class Runner:
     # -- receive path (the Notifier's thread) ----------------------------------------------------
     def _on_rx(self, msg: can.Message) -> None:
         st = self.status
+        # SocketCAN marks frames from another socket of the same host (all of vcan) as not
+        # received (MSG_DONTROUTE); to this node they were: the log says Rx.
+        msg.is_rx = True
         if self.log is not None:
             self.log.on_message_received(msg)
         st.rx_frames += 1

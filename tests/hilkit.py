@@ -13,8 +13,7 @@ import cantools
 import numpy as np
 
 from rssbench.filter.attitude import rotate_to_body, survey_to_quat
-from rssbench.filter.base import FilterConfig
-from rssbench.filter.registry import make_filter
+from rssbench.filter.base import AttitudeFilter, FilterConfig
 from rssbench.hil.dbc import Codec, builtin_dbc_path
 from rssbench.hil.logs import TrafficLog
 from rssbench.hil.runner import Runner
@@ -55,13 +54,17 @@ class RunnerThread:
         dt: float = 0.01,
         factory: Callable[[], can.BusABC] | None = None,
         config: FilterConfig | None = None,
+        filt: AttitudeFilter | None = None,
         **kw,
     ) -> None:
         self.codec = Codec()
         self.log = TrafficLog(log_path) if log_path is not None else None
         self.samples: list = []
-        cfg = config or FilterConfig(dt_s=dt, g_mps2=G)
-        self.filter = make_filter(filter_name, cfg)
+        if filt is None:
+            from rssbench.filter.registry import make_filter  # (imports every filter: numba too)
+
+            filt = make_filter(filter_name, config or FilterConfig(dt_s=dt, g_mps2=G))
+        self.filter = filt
         self.runner = Runner(
             factory or (lambda: can.Bus(interface="virtual", channel=channel)),
             self.codec,
