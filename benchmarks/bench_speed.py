@@ -157,6 +157,39 @@ print(out)
     return eval(res.stdout.strip().splitlines()[-1])  # a dict literal printed by the child
 
 
+def write_long_file(stream, hours: float, path: Path) -> int:
+    """``hours`` of ``stream`` tiled (time continuing), written one hour per chunk to ``path``."""
+    from rssbench.sim.streamio import StreamWriter
+
+    per_hour = round(3600.0 / stream.dt_s)
+    hour = tiled(stream, per_hour)
+    total = round(hours * per_hour)
+    meta = {k: v for k, v in stream.meta.items() if k != "source"}
+    with StreamWriter(path, meta) as w:
+        done = 0
+        while done < total:
+            n = min(per_hour, total - done)
+            part = head(hour, n)
+            shift = done * stream.dt_s
+            w.write(type(part)(t_s=part.t_s + shift, accel_mps2=part.accel_mps2, mag_nT=part.mag_nT,
+                               gyro_rps=part.gyro_rps, rpm=part.rpm, meta=part.meta))  # fmt: skip
+            done += n
+    return total
+
+
+def filter_file_child(src: Path, name: str) -> tuple[float, float]:
+    """``rssbench filter SRC -f NAME`` in a fresh process: (peak RSS in MB, wall seconds)."""
+    code = (
+        "import resource, sys, time; from rssbench.cli import main; t0 = time.perf_counter(); "
+        f"rc = main([{str(src)!r}, '-f', {name!r}, '-o', {str(src.with_name('out.parquet'))!r}]); "
+        "w = time.perf_counter() - t0; "
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, w); sys.exit(rc)"
+    ).replace("main([", "main(['filter', ")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    mb, wall = res.stdout.strip().splitlines()[-1].split()
+    return float(mb), float(wall)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--hours", type=float, default=1.0, help="hours of 100 Hz data for the compiled rows")
@@ -165,6 +198,9 @@ def main() -> None:
     ap.add_argument("--batch", default="64x6000", help="K streams x N samples for the batched rows")
     ap.add_argument("--sim-seconds", type=float, default=10.0, help="0: no simulator row")
     ap.add_argument("--jit", action="store_true", help="also measure the cold-cache compile time")
+    ap.add_argument(
+        "--memory-hours", default="", help="e.g. 1,24: rssbench filter on files of that many hours (peak RSS)"
+    )
     args = ap.parse_args()
 
     from rssbench.filter.base import FilterConfig
@@ -255,6 +291,17 @@ def main() -> None:
         rows.append(("MuJoCo simulator, default scenario, 1 kHz", f"{args.sim_seconds:g} s simulated",
                      args.sim_seconds / full, float("nan"), note))  # fmt: skip
         sim_anchor = args.sim_seconds / bare
+
+    for hours in [float(h) for h in args.memory_hours.split(",") if h]:
+        with tempfile.TemporaryDirectory() as tmp:
+            src = Path(tmp) / "in.parquet"
+            n_rows = write_long_file(mj, hours, src)
+            for name in ("rss-ukf",) + (("raw",) if hours <= 1 else ()):
+                mb, wall = filter_file_child(src, name)
+                how = "chunked" if name == "rss-ukf" else "one-shot read (not compiled)"
+                label = f"rssbench filter -f {name}, {hours:g} h Parquet file, {how}"
+                note = f"peak RSS {mb:.0f} MB, {wall:.1f} s wall"
+                rows.append((label, f"{n_rows:,} samples", n_rows / wall, float("nan"), note))
 
     print(f"first call (cached machine code loaded): paper-ukf {first_p:.2f} s, rss-ukf {first_r:.2f} s")
     if args.jit:

@@ -1,14 +1,22 @@
 """Many independent streams through one compiled filter at once (Monte Carlo, tuning sweeps).
 
 ``K`` streams of ``N`` samples each, as arrays with a leading stream axis, are filtered by the
-same per-sample kernel that ``step`` and ``run`` use, in parallel over streams (``numba.prange``,
-one thread per core). Every stream starts from the filter's fresh state and is independent of the
-others, so stream ``k`` of the result is bit for bit ``filt.run`` of stream ``k`` alone.
+same compiled function that ``step`` and ``run`` call (``paper_run`` / ``rss_run``), one stream per
+call, on a pool of threads (one per core): the kernels release the GIL, so the streams run in
+parallel. Every stream starts from the filter's fresh state and is independent of the others, so
+stream ``k`` of the result is bit for bit ``filt.run`` of stream ``k`` alone.
+
+Why threads and not ``numba.prange``: a ``parallel=True`` wrapper compiles the whole kernel a
+second time (measured 9 s for paper-ukf and 12 s for rss-ukf from a cold cache, on top of 19 s
+and 29 s for the kernels); the thread pool reuses the single-stream machine code as it is, at the
+same speed for streams of more than a few hundred samples.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -37,10 +45,12 @@ def run_batch(
     mag_nT: np.ndarray | None = None,
     gyro_rps: np.ndarray | None = None,
     rpm: np.ndarray | None = None,
+    workers: int | None = None,
 ) -> np.ndarray:
     """Filter ``K`` streams: ``t_s (K, N)``, ``accel_mps2 (K, N, 3)``, optional ``mag_nT``,
     ``gyro_rps`` ``(K, N, 3)`` and ``rpm (K, N)``. Returns the output rows ``(K, N, 15)``
-    (columns: :mod:`rssbench.filter.fast_rows`); ``filt`` supplies the configuration only."""
+    (columns: :mod:`rssbench.filter.fast_rows`); ``filt`` supplies the configuration only.
+    ``workers``: threads (default: the cores this process may use)."""
     t = np.ascontiguousarray(t_s, dtype=np.float64)
     if t.ndim != 2:
         raise InputError(f"batch t_s: shape {t.shape}, expected (K, N)")
@@ -50,18 +60,28 @@ def run_batch(
     gyro, has_gyro = _channel("gyro_rps", gyro_rps, (k, n, 3))
     r, has_rpm = _channel("rpm", rpm, (k, n))
     out = np.empty((k, n, O_SIZE))
+    par = filt.par
     if isinstance(filt, fast_rss.FastRssUKF):
         st = np.empty((k, fast_rss.S_SIZE))
-        for i in range(k):
-            fast_rss.rss_reset(filt.par, st[i])
-        fast_rss.rss_run_batch(filt.par, st, t, accel, mag, has_mag, gyro, has_gyro, r, has_rpm, out)
+
+        def one(i: int) -> None:
+            fast_rss.rss_reset(par, st[i])
+            fast_rss.rss_run(
+                par, st[i], t[i], accel[i], mag[i], has_mag, gyro[i], has_gyro, r[i], has_rpm, out[i]
+            )
+
     elif isinstance(filt, fast_paper._FastPaperMixin):
         st = np.empty((k, fast_paper.S_SIZE))
-        for i in range(k):
-            fast_paper.paper_reset(filt.par, st[i])
-        fast_paper.paper_run_batch(filt.par, st, t, accel, mag, has_mag, r, has_rpm, out)
+
+        def one(i: int) -> None:
+            fast_paper.paper_reset(par, st[i])
+            fast_paper.paper_run(par, st[i], t[i], accel[i], mag[i], has_mag, r[i], has_rpm, out[i])
+
     else:
         raise InputError(f"batch: filter {type(filt).__name__} has no compiled kernel")
+    workers = workers or len(os.sched_getaffinity(0))
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        list(pool.map(one, range(k)))
     return out
 
 

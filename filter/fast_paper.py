@@ -22,7 +22,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
 
 from rssbench.filter.base import AttitudeEstimate, AttitudeStream
 from rssbench.filter.fast_core import (
@@ -306,13 +305,6 @@ def paper_run(par, st, t, accel, mag, has_mag, rpm, has_rpm, out):
             b0 = b1 = b2 = np.nan
         r = rpm[i] if has_rpm else np.nan
         paper_step(par, st, t[i], accel[i, 0], accel[i, 1], accel[i, 2], has_mag, b0, b1, b2, r, out[i])
-
-
-@njit(cache=True, parallel=True, nogil=True, error_model="numpy")
-def paper_run_batch(par, st, t, accel, mag, has_mag, rpm, has_rpm, out):
-    """:func:`paper_run` on ``K`` independent streams (leading axis), in parallel over streams."""
-    for k in prange(t.shape[0]):
-        paper_run(par, st[k], t[k], accel[k], mag[k], has_mag, rpm[k], has_rpm, out[k])
 
 
 # -- the registered filters -----------------------------------------------------------------------

@@ -3,12 +3,13 @@
 A transcription of :class:`rssbench.filter.rss_ukf.RssUKF` (which stays as the plain-Python
 oracle), branch for branch: saturation, NaN and time-gap handling, repeated or backward time,
 the magnetometer rate without a (usable) gyro, coarse alignment, the reference field learnt
-from the data when the stream has no field model, the magnetometer disturbance check (its dip part
-``DIP_CHECK_AFTER_S`` after initialisation), sensor delays, the lever arm, the vibration state, the innovation gate and the paper's
-noise model when the stream carries it. The filter's memory is one float64 vector ``state`` (the
-nominal attitude ``q``, the error state ``x`` and covariance ``P``, sigma points, rates, the held
-estimate, alignment sums, the noise model's recursion and the scratch of one step), its
-configuration another (``par``); :func:`rss_run` loops over samples in compiled code and ``step``
+from the data when the stream has no field model, the magnetometer disturbance check (its dip
+part ``DIP_CHECK_AFTER_S`` after initialisation), sensor delays, the lever arm, the vibration
+state, the innovation gate and the paper's noise model when the stream carries it. The
+filter's memory is one float64 vector ``state`` (the nominal attitude ``q``, the error state
+``x`` and covariance ``P``, sigma points, rates, the held estimate, alignment and field-learning
+sums, the noise model's recursion and the scratch of one step), its configuration another
+(``par``); :func:`rss_run` loops over samples in compiled code and ``step``
 calls it on one sample, so offline and live share one code path.
 
 Per sample, with ``n = 9`` and ``2 n + 1`` sigma points of ``x, P``: each point's attitude
@@ -27,7 +28,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
 
 from rssbench.filter.fast_core import (
     NP_SIZE,
@@ -623,13 +623,6 @@ def rss_run(par, st, t, accel, mag, has_mag, gyro, has_gyro, rpm, has_rpm, out):
             par, st, t[i], accel[i, 0], accel[i, 1], accel[i, 2], has_mag, b0, b1, b2,
             has_gyro, w0, w1, w2, r, out[i],
         )  # fmt: skip
-
-
-@njit(cache=True, parallel=True, nogil=True, error_model="numpy")
-def rss_run_batch(par, st, t, accel, mag, has_mag, gyro, has_gyro, rpm, has_rpm, out):
-    """:func:`rss_run` on ``K`` independent streams (leading axis), in parallel over streams."""
-    for k in prange(t.shape[0]):
-        rss_run(par, st[k], t[k], accel[k], mag[k], has_mag, gyro[k], has_gyro, rpm[k], has_rpm, out[k])
 
 
 # -- the registered filter ------------------------------------------------------------------------
