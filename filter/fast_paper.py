@@ -108,22 +108,23 @@ def paper_reset(par: np.ndarray, st: np.ndarray) -> None:
 
 
 @jit
-def _survey_point(g0, g1, g2, has_mag, b0, b1, b2, par):
-    """Survey of one point: ``(inc, azi, gtf, tf, quality)`` as :func:`rssbench.filter.survey.survey`."""
+def _survey_point(g0, g1, g2, has_mag, b0, b1, b2, mtf, flags, par):
+    """Survey of one point: ``(inc, azi, gtf, tf, quality)`` as :func:`rssbench.filter.survey.survey`;
+    ``mtf`` is the magnetic toolface (the same for every point); ``flags``: whether the quality
+    flags are wanted (the centre point's only: the other points give only the spread)."""
     inc = math.atan2(math.hypot(g0, g1), g2)
     gtf = mod2pi(math.atan2(g1, -g0))
     q = 0
     near_vertical = inc < par[C_VTHR]
     if near_vertical:
         q |= NEAR_VERTICAL | AZI_ILL
-    decl = par[C_DECL] if par[C_DECL_ON] != 0.0 else 0.0
     if not has_mag:
         return inc, np.nan, gtf, gtf, q | NO_MAG
+    decl = par[C_DECL] if par[C_DECL_ON] != 0.0 else 0.0
     gg = g0 * g0 + g1 * g1 + g2 * g2
     gdotb = g0 * b0 + g1 * b1 + g2 * b2
     azi_mag = mod2pi(math.atan2(math.sqrt(gg) * (g0 * b1 - g1 * b0), b2 * gg - g2 * gdotb))
-    mtf = mod2pi(mod2pi(math.atan2(-b1, b0)) + decl)
-    if abs(math.sin(inc) * math.sin(azi_mag)) >= par[C_EWTHR]:
+    if flags and abs(math.sin(inc) * math.sin(azi_mag)) >= par[C_EWTHR]:
         q |= AZI_ILL
     azi = mod2pi(azi_mag + decl)
     tf = mtf if near_vertical else gtf
@@ -154,6 +155,8 @@ def _estimate(par, st, t, quality, out):
     sigma_points(x, P, par[C_C], L, sig)
     has_mag = st[S_HASMAG] != 0.0
     b0, b1, b2 = st[S_MAG], st[S_MAG + 1], st[S_MAG + 2]
+    decl = par[C_DECL] if par[C_DECL_ON] != 0.0 else 0.0
+    mtf = mod2pi(mod2pi(math.atan2(-b1, b0)) + decl)
     g = par[C_G]
     inc0 = azi0 = gtf0 = tf0 = 0.0
     q0 = 0
@@ -161,7 +164,7 @@ def _estimate(par, st, t, quality, out):
     for i in range(9):
         n0, n1, n2, n3 = qnormalize(sig[i, 0], sig[i, 1], sig[i, 2], sig[i, 3])
         g0, g1, g2 = gravity_body(n0, n1, n2, n3, g)
-        inc, azi, gtf, tf, q = _survey_point(g0, g1, g2, has_mag, b0, b1, b2, par)
+        inc, azi, gtf, tf, q = _survey_point(g0, g1, g2, has_mag, b0, b1, b2, mtf, i == 0, par)
         ang[i, 0], ang[i, 1], ang[i, 2] = inc, azi, tf
         if i == 0:
             inc0, azi0, gtf0, tf0, q0 = inc, azi, gtf, tf, q
