@@ -30,8 +30,9 @@ VARIANTS = {
     "magnetometer sigma 1000 nT (was 3000)": RssUKFParams(mag_std_nT=1000.0),
     "gyro-bias prior 0.01 rad/s (was 0.003)": RssUKFParams(p0_gyro_bias_rps=0.01),
     "+ 1 s coarse alignment": RssUKFParams(align_s=1.0),
+    "magnetometer as heading only": RssUKFParams(mag_heading_only=True),
 }
-SCENARIOS = ("rotating-150rpm-steering", "stick-slip", "paper")
+SCENARIOS = ("rotating-150rpm-steering", "stick-slip", "paper", "sliding")
 
 
 def main() -> None:

@@ -52,11 +52,11 @@ from rssbench.filter.unscented import unscented_transform
 from rssbench.sim.noise import ColoredNoise, NoiseParams
 from rssbench.sim.stream import GAP_FACTOR, Quality, SensorFrame
 
-#: chi-square 99.9% points for 3 and 6 degrees of freedom, times a margin: drilling vibration is
+#: chi-square 99.9% points for 3, 4 and 6 degrees of freedom, times a margin: drilling vibration is
 #: not Gaussian, and gating every sample beyond 99.9% de-weights a third of a steering run
 #: (measured: worse than no gate, docs/results.md); only gross outliers (impacts) are gated
 GATE_MARGIN = 4.0
-GATE_CHI2 = {3: 16.27 * GATE_MARGIN, 6: 22.46 * GATE_MARGIN}
+GATE_CHI2 = {3: 16.27 * GATE_MARGIN, 4: 18.47 * GATE_MARGIN, 6: 22.46 * GATE_MARGIN}
 
 #: seconds after initialisation before the magnetometer's dip is checked against the attitude
 DIP_CHECK_AFTER_S = 10.0
@@ -87,6 +87,9 @@ class RssUKFParams:
     field_tolerance: float = 0.05
     dip_tolerance_deg: float = 5.0
     use_gate: bool = False  #: off by default: on these runs any gate did worse (docs/results.md)
+    #: the magnetometer corrects the heading only (the horizontal direction of the measured field
+    #: against the reference's), so that its errors and the reference dip cannot tilt the attitude
+    mag_heading_only: bool = False
     #: coarse alignment: the attitude starts from the means over this many seconds of terms that are
     #: invariant to the rotation and linear in the accelerometer (see ``_align``); 0: the first
     #: sample alone. Off by default: the bit's start-up transient in the first seconds of a run made
@@ -288,6 +291,12 @@ class RssUKF(AttitudeFilter):
             g_b = g_b - self._lever_arm_acceleration()[None, :]
         if not self._mag_now:
             return g_b
+        if self.params.mag_heading_only:
+            # The measured field turned to NED by each sigma point: its horizontal direction
+            # against the reference's (0 at the right attitude), whatever the dip and total.
+            m_n = rotate_to_body(quat_conjugate(q_m), self._mag_meas)
+            heading = np.arctan2(m_n[:, 1], m_n[:, 0]) - np.arctan2(self._b_n[1], self._b_n[0])
+            return np.concatenate([g_b, wrap_pi(heading)[:, None]], axis=1)
         return np.concatenate([g_b, rotate_to_body(q_m, self._b_n)], axis=1)
 
     def _lever_arm_acceleration(self) -> np.ndarray:
@@ -417,8 +426,14 @@ class RssUKF(AttitudeFilter):
             use_mag = False
             quality |= Quality.MAG_DISTURBED
         self._mag_now = use_mag  # hx predicts the magnetometer only when it is there
-        z = np.concatenate([frame.accel_mps2, frame.mag_nT]) if use_mag else frame.accel_mps2
-        r = np.array([p.accel_std_mps2**2] * 3 + ([p.mag_std_nT**2] * 3 if use_mag else []))
+        if use_mag and p.mag_heading_only:
+            self._mag_meas = np.asarray(frame.mag_nT, dtype=float)
+            z = np.concatenate([frame.accel_mps2, [0.0]])
+            sigma_heading = p.mag_std_nT / max(float(np.hypot(self._b_n[0], self._b_n[1])), 1.0)
+            r = np.array([p.accel_std_mps2**2] * 3 + [sigma_heading**2])
+        else:
+            z = np.concatenate([frame.accel_mps2, frame.mag_nT]) if use_mag else frame.accel_mps2
+            r = np.array([p.accel_std_mps2**2] * 3 + ([p.mag_std_nT**2] * 3 if use_mag else []))
         if p.use_gate:
             zp, s = unscented_transform(self._hx(ukf.sigmas_f), self.points.Wm, self.points.Wc, np.diag(r))
             dim = z.shape[0]

@@ -255,3 +255,17 @@ def test_without_a_field_model_the_reference_is_learnt_from_attitude_free_terms(
     assert np.rad2deg(np.arcsin(b[2] / np.linalg.norm(b))) == pytest.approx(spinning.meta["dip_deg"], abs=0.2)
     e = attitude_errors(out, s.truth, s.t_s, 5.0, None)
     assert e["inc"].rms_deg < 0.3  # 0.1 with the field model given: the reference moves while learnt
+
+
+def test_heading_only_magnetometer_keeps_its_errors_out_of_the_tilt():
+    """A tool that does not turn (sliding) with a magnetometer that has the ISCWSA errors: fused
+    as a full vector, the field's direction error turns the attitude about the tool axis (gravity
+    toolface); fused as a heading only, it cannot."""
+    from rssbench.sim.scenario import load_scenario, with_overrides
+
+    s = with_overrides(load_scenario("sliding"), duration_s=30.0)
+    stream = BhaSimulator(s).simulate()
+    _, full = errors(stream, settle=10.0)
+    _, heading = errors(stream, RssUKFParams(mag_heading_only=True), settle=10.0)
+    assert heading["tf"].rms_deg < 0.7 * full["tf"].rms_deg
+    assert heading["inc"].rms_deg < 0.15 and heading["azi"].rms_deg < 0.5
