@@ -149,11 +149,10 @@ def run_case(bus_config: dict, filter_name: str, rate_hz: float, seconds: float,
         t0 = time.perf_counter()
         sent, errors = tool.send(rate_hz, seconds)
         t_send = time.perf_counter() - t0
-    # drain: wait until the runner has handled everything it received (or give up)
+    # wait until the runner has handled every sensor frame (or give up)
     t_end = time.monotonic() + 30
-    while time.monotonic() < t_end and runner.status.rx_frames < sent:
+    while time.monotonic() < t_end and runner.status.sensor_frames < sent:
         time.sleep(0.01)
-    drain_s = time.perf_counter() - t0 - t_send
     time.sleep(0.2)
     runner.stop()
     th.join(timeout=10)
@@ -166,15 +165,14 @@ def run_case(bus_config: dict, filter_name: str, rate_hz: float, seconds: float,
         "rate_hz": rate_hz,
         "fps": sent / t_send,
         "sent": sent,
-        "rx": st.rx_frames,
-        "lost": sent - st.rx_frames,
+        "rx": st.sensor_frames,
+        "lost": sent - st.sensor_frames,
         "send_errors": errors,
         "samples": st.samples,
         "att": len(lat),
         "p50": float(np.percentile(lat, 50)) if lat.size else math.nan,
         "p99": float(np.percentile(lat, 99)) if lat.size else math.nan,
         "max": float(lat.max()) if lat.size else math.nan,
-        "drain_s": drain_s,
     }
 
 
@@ -198,6 +196,7 @@ def main() -> None:
         f"{args.channel}; tool {'in its own process' if args.tool_process else 'on a thread'}; "
         f"anchor: one 8-byte frame on a full 1 Mbit/s bus = {ANCHOR_S * 1e6:.0f} us\n"
     )
+    run_case(bus_config, filters[0], 1000.0, 0.5, args.tool_process)  # warm-up, not reported
     print("Latency (sensor frame sent -> attitude frame on the bus), 4 sensor frames per sample:\n")
     print("| filter | sample rate | samples | attitude frames | p50 | p99 | max | p99 / anchor |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|")
@@ -211,17 +210,17 @@ def main() -> None:
             )
     print("\nThroughput (sensor frames/s offered; zero loss = every frame received and handled):\n")
     print(
-        "| filter | offered frames/s | achieved | / full bus | sent | lost | samples | p99 latency "
-        "| backlog drain |"
+        "| filter | offered frames/s | achieved | / full bus | sensor frames sent | lost | samples filtered "
+        "| p99 latency |"
     )
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
     for f in filters:
         for fps in (1000.0, 2000.0, 4000.0, FULL_BUS_FPS):
             r = run_case(bus_config, f, fps / 4.0, args.seconds, args.tool_process)
             print(
                 f"| {f} | {fps:,.0f} | {r['fps']:,.0f} | {r['fps'] / FULL_BUS_FPS:.2f} | {r['sent']} | "
                 f"{r['lost']} | "
-                f"{r['samples']} | {r['p99'] * 1e3:.2f} ms | {r['drain_s']:.2f} s |",
+                f"{r['samples']} | {r['p99'] * 1e3:.2f} ms |",
                 flush=True,
             )
 

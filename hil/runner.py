@@ -7,6 +7,8 @@ Threads
   filter, sends the attitude frames, logs them and calls the observers. Doing the work in the
   receive thread keeps the latency to one thread; frames that arrive meanwhile wait in the
   interface's queue (the socket buffer for SocketCAN), in order, so none is skipped.
+- Before the bus opens, the filter takes two steps on a made-up sample and is reset (a compiled
+  filter compiles on its first step).
 - The calling thread supervises: the run's duration, the accelerometer going stale (it then
   sends the last attitude again, flagged ``ACCEL_STALE``, once per sample period), and the bus
   going away: the Notifier's error, or :data:`SEND_FAILURES_TO_RECONNECT` failed sends in a row,
@@ -33,6 +35,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import replace
 
 import can
+import numpy as np
 
 from rssbench.filter.base import AttitudeEstimate, AttitudeFilter
 from rssbench.hil.assembler import Assembler
@@ -127,7 +130,25 @@ class Runner:
         self._status_id = codec.roles["status"].frame_id if "status" in codec.roles else None
         self._rate_hz = 1.0 / self.dt_s
         self._warned_rate = False
-        self.filter.reset()
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """One step on a made-up sample, then reset: a compiled filter (numba) compiles on its
+        first step (seconds), which must not happen while frames queue up."""
+        g = float(getattr(self.filter.config, "g_mps2", 9.81))
+        frame = SensorFrame(
+            t_s=0.0,
+            accel_mps2=np.array([0.5, 0.0, g]),
+            mag_nT=np.array([20000.0, 0.0, 40000.0]) if "mag" in self.codec.roles else None,
+            gyro_rps=np.zeros(3) if "gyro" in self.codec.roles else None,
+            rpm=0.0 if "status" in self.codec.roles else None,
+        )
+        try:
+            self.filter.reset()
+            self.filter.step(frame)
+            self.filter.step(replace(frame, t_s=self.dt_s))
+        finally:
+            self.filter.reset()
 
     # -- the bus ---------------------------------------------------------------------------------
     def open(self, bus: can.BusABC | None = None) -> None:
@@ -186,6 +207,8 @@ class Runner:
         if self.log is not None:
             self.log.on_message_received(msg)
         st.rx_frames += 1
+        if msg.arbitration_id in self._sensor_ids:
+            st.sensor_frames += 1
         try:
             try:
                 d = self.codec.decode(msg)

@@ -43,6 +43,7 @@ class HilStatus:
     """Counters of a run (live or replay). Printed on stderr and returned by the runner."""
 
     rx_frames: int = 0
+    sensor_frames: int = 0  #: received frames with a sensor ID of the DBC (good or bad)
     tx_frames: int = 0
     logged_frames: int = 0
     unknown_id: int = 0
