@@ -61,6 +61,8 @@ def run_batch(
     r, has_rpm = _channel("rpm", rpm, (k, n))
     out = np.empty((k, n, O_SIZE))
     par = filt.par
+    if not getattr(filt, "compiled", False):
+        raise InputError(f"batch: filter {filt.name} with these options runs in Python, not compiled")
     if isinstance(filt, fast_rss.FastRssUKF):
         st = np.empty((k, fast_rss.S_SIZE))
 

@@ -54,9 +54,11 @@ from rssbench.filter.fast_rows import (
     O_STF,
     O_T,
     O_TF,
+    estimate_to_row,
     row_to_estimate,
     rows_to_stream,
     stream_arrays,
+    uncompiled_options,
 )
 from rssbench.filter.paper_ukf import PaperUKF, WhiteUKF
 from rssbench.sim.stream import SensorFrame, SensorStream
@@ -333,17 +335,26 @@ def paper_config(filt: PaperUKF) -> np.ndarray:
     return par
 
 
+#: the :class:`PaperUKFParams` fields this kernel implements (any other away from its default:
+#: the filter runs its Python oracle)
+COMPILED_OPTIONS = frozenset(
+    {"alpha", "beta", "kappa", "q_std", "r_std_mps2", "p0_std", "use_noise_model", "redraw"}
+    | {"initial_inc_azi_rad"}
+)
+
+
 class _FastPaperMixin:
     """``reset``, ``step`` and ``run`` of a :class:`PaperUKF` through the compiled kernel.
 
     The Python attributes of the oracle (``ukf``, ``points``...) are left as built and not
-    advanced; the filter's state is :attr:`state` (layout in this module).
+    advanced; the filter's state is :attr:`state` (layout in this module). :attr:`compiled` is
+    False (every call runs the oracle) when the parameters set an option outside
+    :data:`COMPILED_OPTIONS`.
     """
-
-    compiled = True
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
+        self.compiled = not uncompiled_options(self.params, COMPILED_OPTIONS)
         self.par = paper_config(self)
         self.state = np.zeros(S_SIZE)
         self._row = np.zeros((1, O_SIZE))
@@ -359,6 +370,8 @@ class _FastPaperMixin:
             paper_reset(self.par, self.state)
 
     def step(self, frame: SensorFrame) -> AttitudeEstimate:
+        if not self.compiled:
+            return super().step(frame)
         self._t1[0] = frame.t_s
         self._a1[0] = frame.accel_mps2
         has_mag = frame.mag_nT is not None
@@ -372,10 +385,16 @@ class _FastPaperMixin:
 
     def run_into(self, stream: SensorStream, rows: np.ndarray) -> None:
         """Continue from the current state over ``stream``, writing ``(N, 15)`` output rows."""
+        if not self.compiled:
+            for i, frame in enumerate(stream.frames()):
+                estimate_to_row(super().step(frame), rows[i])
+            return
         t, accel, mag, has_mag, rpm, has_rpm, _, _ = stream_arrays(stream)
         paper_run(self.par, self.state, t, accel, mag, has_mag, rpm, has_rpm, rows)
 
     def run(self, stream: SensorStream) -> AttitudeStream:
+        if not self.compiled:
+            return super().run(stream)
         self.reset()
         rows = np.empty((len(stream), O_SIZE))
         self.run_into(stream, rows)

@@ -67,3 +67,26 @@ def stream_arrays(stream: SensorStream) -> tuple:
     rpm = f(stream.rpm, dtype=np.float64) if has_rpm else _NO_ROWS1
     gyro = f(stream.gyro_rps, dtype=np.float64) if has_gyro else _NO_ROWS3
     return t, accel, mag, has_mag, rpm, has_rpm, gyro, has_gyro
+
+
+def estimate_to_row(e: AttitudeEstimate, row: np.ndarray) -> None:
+    """Write estimate ``e`` into one output row (the Python fallback of the chunked path)."""
+    row[O_T] = e.t_s
+    row[O_Q : O_Q + 4] = e.q_nb
+    row[O_INC], row[O_AZI], row[O_TF] = e.inc_rad, e.azi_rad, e.tf_rad
+    row[O_SINC], row[O_SAZI], row[O_STF] = e.inc_sigma_rad, e.azi_sigma_rad, e.tf_sigma_rad
+    row[O_ACC : O_ACC + 3] = e.accel_filt_mps2
+    row[O_QUAL] = e.quality
+
+
+def uncompiled_options(params, compiled: frozenset[str]) -> list[str]:
+    """Fields of a parameter dataclass that a kernel does not implement and that differ from
+    their defaults: a filter with any of them runs its Python oracle instead (see the classes)."""
+    from dataclasses import fields
+
+    default = type(params)()
+    return [
+        f.name
+        for f in fields(params)
+        if f.name not in compiled and getattr(params, f.name) != getattr(default, f.name)
+    ]

@@ -65,9 +65,11 @@ from rssbench.filter.fast_rows import (
     O_STF,
     O_T,
     O_TF,
+    estimate_to_row,
     row_to_estimate,
     rows_to_stream,
     stream_arrays,
+    uncompiled_options,
 )
 from rssbench.filter.rss_ukf import DIP_CHECK_AFTER_S, GATE_CHI2, RssUKF
 from rssbench.sim.stream import GAP_FACTOR, Quality, SensorFrame, SensorStream
@@ -93,6 +95,7 @@ _C, C_SIZE = _layout(
         ("gyro_noise", 1), ("bias_walk", 1), ("vib_std", 1), ("vib_tau", 1), ("accel_var", 1),
         ("mag_var", 1), ("p0_att", 1), ("p0_bias", 1), ("field_on", 1), ("field", 3), ("noise_on", 1),
         ("decl", 1), ("vthr", 1), ("ewthr", 1), ("chi3", 1), ("chi6", 1), ("learn_s", 1), ("dip_after", 1),
+        ("heading", 1), ("chi4", 1),
         ("np", NP_SIZE),
     ]
 )  # fmt: skip
@@ -108,7 +111,7 @@ C_AVAR, C_MVAR, C_P0A, C_P0B = (_C[k] for k in ("accel_var", "mag_var", "p0_att"
 C_FIELD_ON, C_FIELD, C_NOISE_ON, C_DECL, C_VTHR, C_EWTHR, C_CHI3, C_CHI6, C_NP = (
     _C[k] for k in ("field_on", "field", "noise_on", "decl", "vthr", "ewthr", "chi3", "chi6", "np")
 )
-C_LEARN_S, C_DIP_AFTER = _C["learn_s"], _C["dip_after"]
+C_LEARN_S, C_DIP_AFTER, C_HEADING, C_CHI4 = (_C[k] for k in ("learn_s", "dip_after", "heading", "chi4"))
 
 # -- state vector ---------------------------------------------------------------------------------
 _S, S_SIZE = _layout(
@@ -382,7 +385,8 @@ def _predict(par, st, dt):
 
 @jit
 def _hx(par, st, m):
-    """Predicted accelerometer (and magnetometer, ``m == 6``) of every point into ``sh``."""
+    """Predicted accelerometer (and magnetometer, ``m == 6``, or the heading error of the
+    measured field, ``m == 4``: ``mag_heading_only``) of every point into ``sh``."""
     sf = st[S_SF : S_SF + NPTS * N].reshape((NPTS, N))
     sh = st[S_SH : S_SH + NPTS * 6].reshape((NPTS, 6))
     q0, q1, q2, q3 = st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3]
@@ -396,6 +400,8 @@ def _hx(par, st, m):
     g = par[C_G]
     pk0, pk1, pk2 = st[S_PK], st[S_PK + 1], st[S_PK + 2]
     bn0, bn1, bn2 = st[S_BN], st[S_BN + 1], st[S_BN + 2]
+    z3, z4, z5 = st[S_Z + 3], st[S_Z + 4], st[S_Z + 5]  # the measured field
+    ref_heading = math.atan2(bn1, bn0)
     for i in range(NPTS):
         d0, d1, d2, d3 = rotvec_to_quat(sf[i, 0], sf[i, 1], sf[i, 2])
         a, b, c, d = qmul(q0, q1, q2, q3, d0, d1, d2, d3)
@@ -410,6 +416,11 @@ def _hx(par, st, m):
         if m == 6:
             e0, e1, e2, e3 = qmul(a, b, c, d, j0, j1, j2, j3)
             sh[i, 3], sh[i, 4], sh[i, 5] = to_body(e0, e1, e2, e3, bn0, bn1, bn2)
+        elif m == 4:
+            # the measured field turned to NED by the point: its heading against the reference's
+            e0, e1, e2, e3 = qmul(a, b, c, d, j0, j1, j2, j3)
+            n0, n1, _ = to_body(e0, -e1, -e2, -e3, z3, z4, z5)
+            sh[i, 3] = wrap_pi(math.atan2(n1, n0) - ref_heading)
 
 
 @jit
@@ -484,18 +495,24 @@ def _update(par, st, t, a0, a1, a2, mag_ok, b0, b1, b2):
         use_mag = False
         quality |= MAG_DISTURBED
     st[S_MAGNOW] = 1.0 if use_mag else 0.0
-    m = 6 if use_mag else 3
+    heading = use_mag and par[C_HEADING] != 0.0
+    m = (4 if heading else 6) if use_mag else 3
     z, rd = st[S_Z : S_Z + 6], st[S_RD : S_RD + 6]
     z[0], z[1], z[2] = a0, a1, a2
-    z[3], z[4], z[5] = b0, b1, b2
+    z[3], z[4], z[5] = b0, b1, b2  # hx reads the measured field from here (heading only)
     for i in range(3):
         rd[i] = par[C_AVAR]
         rd[i + 3] = par[C_MVAR]
+    if heading:
+        sigma_heading = math.sqrt(par[C_MVAR]) / max(math.hypot(st[S_BN], st[S_BN + 1]), 1.0)
+        rd[3] = sigma_heading**2
     _hx(par, st, m)
+    if heading:
+        z[3] = 0.0  # the heading error measured: zero at the right attitude
     _innovation_cov(par, st, m)
     if par[C_USE_GATE] != 0.0:
         d2 = _mahalanobis2(st, m)
-        limit = par[C_CHI6] if m == 6 else par[C_CHI3]
+        limit = par[C_CHI6] if m == 6 else par[C_CHI4] if m == 4 else par[C_CHI3]
         if d2 > limit:
             for i in range(m):
                 rd[i] = rd[i] * (d2 / limit)
@@ -657,7 +674,20 @@ def rss_config(filt: RssUKF) -> np.ndarray:
     par[C_VTHR], par[C_EWTHR] = c.vertical_threshold_rad, c.east_west_threshold
     par[C_CHI3], par[C_CHI6] = GATE_CHI2[3], GATE_CHI2[6]
     par[C_LEARN_S], par[C_DIP_AFTER] = p.field_learn_s, DIP_CHECK_AFTER_S
+    par[C_HEADING], par[C_CHI4] = float(p.mag_heading_only), GATE_CHI2[4]
     return par
+
+
+#: the :class:`RssUKFParams` fields this kernel implements; a filter with any other field away
+#: from its default (an option added to the oracle and not ported yet) runs the Python oracle
+COMPILED_OPTIONS = frozenset(
+    {
+        "gyro_noise_rps", "gyro_bias_walk_rps", "vib_std_mps2", "vib_tau_s", "accel_std_mps2", "mag_std_nT",
+        "p0_attitude_rad", "p0_gyro_bias_rps", "use_gyro", "use_mag", "use_vibration_state",
+        "use_centripetal", "use_delay", "field_tolerance", "dip_tolerance_deg", "use_gate",
+        "mag_heading_only", "align_s", "field_learn_s", "alpha", "beta", "kappa",
+    }
+)  # fmt: skip
 
 
 class FastRssUKF(RssUKF):
@@ -665,13 +695,13 @@ class FastRssUKF(RssUKF):
 
     The oracle's Python attributes (``ukf``, ``q``...) are built but not advanced; the filter's
     state is :attr:`state` (layout in this module). ``start_from`` (rss-rts) is not compiled:
-    use :class:`RssUKF` for it.
+    use :class:`RssUKF` for it. :attr:`compiled` is False (and every call runs the oracle) when
+    the parameters set an option outside :data:`COMPILED_OPTIONS`.
     """
-
-    compiled = True
 
     def __init__(self, config, params=None) -> None:
         super().__init__(config, params)
+        self.compiled = not uncompiled_options(self.params, COMPILED_OPTIONS)
         self.par = rss_config(self)
         self.state = np.zeros(S_SIZE)
         self._row = np.zeros((1, O_SIZE))
@@ -689,12 +719,14 @@ class FastRssUKF(RssUKF):
 
     @property
     def initialised(self) -> bool:
-        return bool(self.state[S_INIT])
+        return bool(self.state[S_INIT]) if self.compiled else super().initialised
 
     def start_from(self, q_nb, x, P) -> None:
         raise NotImplementedError("FastRssUKF: start_from is not compiled; use RssUKF (rss-rts does)")
 
     def step(self, frame: SensorFrame):
+        if not self.compiled:
+            return super().step(frame)
         self._t1[0] = frame.t_s
         self._a1[0] = frame.accel_mps2
         has_mag, has_gyro = frame.mag_nT is not None, frame.gyro_rps is not None
@@ -713,10 +745,16 @@ class FastRssUKF(RssUKF):
 
     def run_into(self, stream: SensorStream, rows: np.ndarray) -> None:
         """Continue from the current state over ``stream``, writing ``(N, 15)`` output rows."""
+        if not self.compiled:
+            for i, frame in enumerate(stream.frames()):
+                estimate_to_row(super().step(frame), rows[i])
+            return
         t, accel, mag, has_mag, rpm, has_rpm, gyro, has_gyro = stream_arrays(stream)
         rss_run(self.par, self.state, t, accel, mag, has_mag, gyro, has_gyro, rpm, has_rpm, rows)
 
     def run(self, stream: SensorStream):
+        if not self.compiled:
+            return super().run(stream)
         self.reset()
         rows = np.empty((len(stream), O_SIZE))
         self.run_into(stream, rows)

@@ -167,6 +167,8 @@ RSS_VARIANTS = {
     "no-gyro-option": RssUKFParams(use_gyro=False),
     "vibration-state-no-delay": RssUKFParams(use_vibration_state=True, use_delay=False),
     "no-mag-option-no-lever-arm": RssUKFParams(use_mag=False, use_centripetal=False),
+    "heading-only-magnetometer": RssUKFParams(mag_heading_only=True),
+    "heading-only-gate": RssUKFParams(mag_heading_only=True, use_gate=True),
 }
 
 
@@ -351,3 +353,35 @@ def test_cli_filter_in_chunks_equals_one_shot(tmp_path, monkeypatch, mujoco_stre
     read = pq.read_table if suffix == ".parquet" else pacsv.read_csv
     a, b = read(tmp_path / f"chunked{suffix}"), read(tmp_path / f"whole{suffix}")
     assert a.num_rows == len(stream) and a.equals(b)
+
+
+def test_every_option_of_the_oracles_is_compiled():
+    """Fails when an option is added to a Python filter and not to its kernel (the filter would
+    then fall back to Python for it: correct, but slow)."""
+    from dataclasses import fields
+
+    from rssbench.filter import fast_paper, fast_rss
+
+    assert {f.name for f in fields(RssUKFParams)} == fast_rss.COMPILED_OPTIONS
+    assert {f.name for f in fields(PaperUKFParams)} == fast_paper.COMPILED_OPTIONS
+
+
+def test_an_option_the_kernel_lacks_falls_back_to_the_oracle(monkeypatch, mujoco_stream):
+    from rssbench.errors import InputError
+    from rssbench.filter import fast_rss
+
+    monkeypatch.setattr(fast_rss, "COMPILED_OPTIONS", fast_rss.COMPILED_OPTIONS - {"use_gate"})
+    s = spoil(cut(mujoco_stream, 200), seed=11)
+    cfg = FilterConfig.from_stream(s)
+    params = RssUKFParams(use_gate=True)
+    assert FastRssUKF(cfg).compiled  # the option at its default: still compiled
+    slow = FastRssUKF(cfg, params)
+    assert not slow.compiled
+    ref = RssUKF(cfg, params).run(s)
+    assert_bit_equal(slow.run(s), ref)  # the oracle's own numbers, not the kernel's
+    slow.reset()
+    rows = np.empty((len(s), O_SIZE))
+    slow.run_into(s, rows)
+    assert_bit_equal(rows_to_stream(rows, ref.meta), ref)
+    with pytest.raises(InputError, match="runs in Python"):
+        run_batch(slow, s.t_s[None], s.accel_mps2[None])
