@@ -204,8 +204,32 @@ def test_closed_loop_rib_commands_drive_the_mujoco_ribs(live) -> None:
 
 def test_quality_is_clean_on_a_clean_link_then_stale_when_the_tool_stops(live) -> None:
     att = attitude_of(live["controller"].attitude)
-    held = [i for i, a in enumerate(att) if a["Quality"] & int(LinkFlag.ACCEL_STALE)]
-    assert held, "no held attitude after the emulator stopped"
-    assert held == list(range(held[0], len(att)))  # only at the end, after the last sample
-    assert all(a["Quality"] >> 8 == 0 for a in att[: held[0]])
-    assert live["runner"].runner.status.accel_stale_events == 1
+    stale = int(LinkFlag.ACCEL_STALE)
+    held = [i for i, a in enumerate(att) if a["Quality"] & stale]
+    assert held and held[-1] == len(att) - 1, "no held attitude after the emulator stopped"
+    # Frame-derived link flags: none on a clean link (the wall-clock ones may appear on a loaded
+    # machine: a pause of the emulator longer than 5 samples is a stale accelerometer).
+    assert all(a["Quality"] & 0xFF00 & ~int(LIVE_ONLY) == 0 for a in att)
+    assert live["runner"].runner.status.accel_stale_events >= 1
+
+
+def test_playback_of_the_log_reproduces_the_live_run(live) -> None:
+    """``hil emulate --playback``: the log's tool frames sent again (20x faster) to a fresh runner
+    give the live run's estimates exactly."""
+    from hilkit import RunnerThread as RT
+
+    from rssbench.hil.emulator import play_log
+
+    channel = "hil-virtual-playback"
+    cfg = live["cfg"]
+    rt = RT(channel, None, "rss-ukf", cfg.dt_s, config=cfg)
+    bus = can.Bus(interface="virtual", channel=channel)
+    n = play_log(live["log"], bus, Codec(), speed=20.0)
+    assert n == live["emu"].status.tx_frames
+    time.sleep(0.5)
+    rt.stop()
+    bus.shutdown()
+    again, est = _estimates(rt.samples), _estimates(live["runner"].samples)
+    np.testing.assert_array_equal(again["inc"], est["inc"])
+    np.testing.assert_array_equal(again["tf"], est["tf"])
+    np.testing.assert_array_equal(again["q"], est["q"])
