@@ -11,9 +11,12 @@ import sys
 from pathlib import Path
 
 import can
+import numpy as np
+import pyarrow.csv as pacsv
 import pytest
 
 from rssbench.hil.logs import read_log
+from rssbench.hil.status import LIVE_ONLY
 
 SCENARIO = "rotating-150rpm-steering"
 SENSOR_IDS = (0x100, 0x101, 0x102, 0x103)
@@ -102,9 +105,15 @@ def test_replay_of_the_runner_log_equals_the_live_run(run_dir: Path) -> None:
     )
     assert r.returncode == 0, r.stdout + r.stderr
     assert "identical to the live run's: 600 of 600" in r.stdout
-    # The live run's estimates (written by the runner) and the replay's: the same file, byte for byte.
-    assert (run_dir / "att.csv").read_bytes() == (run_dir / "rep.csv").read_bytes()
-    assert len((run_dir / "att.csv").read_text().splitlines()) == 301
+    # The live run's estimates (written by the runner) and the replay's: equal, column by column
+    # (quality without the link flags only a live run can raise, such as BACKLOG on a loaded machine).
+    live, rep = pacsv.read_csv(run_dir / "att.csv"), pacsv.read_csv(run_dir / "rep.csv")
+    assert live.num_rows == rep.num_rows == 300 and live.column_names == rep.column_names
+    for name in live.column_names:
+        a, b = live.column(name).to_numpy(), rep.column(name).to_numpy()
+        if name == "quality":
+            a = a & ~int(LIVE_ONLY)
+        np.testing.assert_array_equal(a, b, err_msg=name)
 
 
 def test_candump_style_view_of_the_log(run_dir: Path) -> None:
