@@ -230,3 +230,25 @@ def test_cli_bad_inputs_exit_2_one_line(tmp_path: Path) -> None:
     for args, names in cases:
         _assert_user_error(rssbench(*args, cwd=tmp_path), *names)
     assert not (tmp_path / "out").exists()  # no log folder left behind by a failed start
+
+
+def test_filter_config_from_scenario_equals_the_offline_one() -> None:
+    """``--scenario`` gives the live filter exactly the configuration an offline run of the
+    simulated stream gets; without it dt comes from the DBC's cycle time."""
+    from rssbench.filter.base import FilterConfig
+    from rssbench.hil.setup import filter_config
+    from rssbench.sim.mujoco_sim import BhaSimulator
+    from rssbench.sim.scenario import load_scenario, with_overrides
+
+    s = with_overrides(load_scenario("paper"), duration_s=1.0)
+    offline = FilterConfig.from_stream(BhaSimulator(s).simulate())
+    live = filter_config(s.sensor.sample_rate_hz, "paper")
+    assert live.dt_s == pytest.approx(offline.dt_s, rel=1e-9)
+    assert (live.g_mps2, live.latitude_rad, live.declination_rad) == (
+        offline.g_mps2,
+        offline.latitude_rad,
+        offline.declination_rad,
+    )
+    assert live.options == offline.options
+    assert filter_config(Codec().sample_rate_hz()).dt_s == 0.01  # GenMsgCycleTime 10 ms
+    assert filter_config(250.0, declination_deg=-6.0).declination_rad == pytest.approx(math.radians(-6.0))
