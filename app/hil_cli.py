@@ -92,6 +92,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     log = TrafficLog(log_path)
     estimates = []
     observers = [lambda f, e, s: estimates.append(e)] if args.out is not None else []
+    view = _live_view(args, declination_rad=cfg.declination_rad)
+    if view is not None:
+        observers.append(view)  # never blocks: decimated, logged on its own thread
     runner = Runner(
         lambda: open_bus(config), codec, filt, cfg.dt_s, log=log, observers=observers, report=_report, bus=bus
     )
@@ -104,6 +107,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         status = runner.run(args.duration, status_every_s=args.status_every)
     finally:
         log.close()
+        if view is not None:
+            view.close()  # with --serve: the viewer stays up until Ctrl-C
     _report(f"done: {status.summary()}")
     print(
         f"{status.samples} samples filtered, {status.tx_frames} frames sent; "
@@ -146,8 +151,12 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
     log_path = check_log_path(args.log or _default_log("emulate"), reading=False)
     bus = open_bus(_bus_config(args))
     log = TrafficLog(log_path)
+    view = None
     try:
         emu = Emulator(scenario, bus, codec, speed=args.speed, log=log)
+        view = _live_view(args, model=emu.sim.model, root="tool")
+        if view is not None:
+            emu.on_chunk = lambda chunk: view.push_chunk(chunk, emu.status)
         signal.signal(signal.SIGTERM, lambda *_: emu.stop())
         duration = args.duration if args.duration is not None else scenario.duration_s
         _report(
@@ -158,9 +167,22 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
     finally:
         log.close()
         bus.shutdown()
+        if view is not None:
+            view.close()
     _report(f"done: {status.samples} samples, {status.tx_frames} frames sent, {status.commands} commands")
     print(f"{status.samples} samples sent; log {log_path} ({log.count} frames)")
     return 0
+
+
+def _live_view(args: argparse.Namespace, **kw):
+    """The Rerun live view the viewer flags ask for, or None (then Rerun is not imported)."""
+    from rssbench.viz.rerun_cli import wants_rerun
+
+    if not wants_rerun(args):
+        return None
+    from rssbench.viz.rerun_live import LiveView
+
+    return LiveView.from_args(args, **kw)
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
@@ -210,6 +232,8 @@ def _codec_args(p: argparse.ArgumentParser) -> None:
 
 def add_hil_parser(sub) -> None:
     """Add ``hil`` with ``run``, ``emulate`` and ``replay`` to the ``rssbench`` subparsers."""
+    from rssbench.viz.rerun_cli import add_rerun_args  # declares the flags; does not import rerun
+
     ph = sub.add_parser("hil", help="CAN hardware in the loop: live filtering, the simulated tool, replay")
     hs = ph.add_subparsers(dest="hil_command", required=True)
 
@@ -221,6 +245,7 @@ def add_hil_parser(sub) -> None:
     pr.add_argument("--log", help="traffic log, .blf/.asc/.log (default: out/hil/run-<time>.blf)")
     pr.add_argument("-o", "--out", help="also write the estimates (.csv or .parquet) at the end")
     pr.add_argument("--status-every", type=float, default=5.0, help="status line period, s (default 5)")
+    add_rerun_args(pr)
     pr.set_defaults(func=_cmd_run)
 
     pe = hs.add_parser("emulate", help="the MuJoCo simulator plays the tool on a bus (or --playback a log)")
@@ -235,6 +260,7 @@ def add_hil_parser(sub) -> None:
     pe.add_argument(
         "--all-frames", action="store_true", help="with --playback: every frame, not only the tool's"
     )
+    add_rerun_args(pe)
     pe.set_defaults(func=_cmd_emulate)
 
     pp = hs.add_parser("replay", help="a recorded log through the filter offline, as fast as possible")

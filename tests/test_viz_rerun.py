@@ -492,3 +492,52 @@ def test_cli_connect_logs_to_a_running_server(tmp_path, rerun_env):
     stream = read_stream(out / "stream.parquet")
     _, rpm = temporal(read_rrd(received), "/stick-slip/drilling/rpm/measured", "Scalars:scalars")
     np.testing.assert_array_equal(rpm[:, 0], stream.rpm)
+
+
+def test_hil_emulate_and_run_take_the_viewer_flags(tmp_path, rerun_env, monkeypatch):
+    """``hil emulate --save`` and ``hil run --save`` through the command line, on a virtual bus in
+    this process (the emulator on a thread). The emulator's recording holds every sample it sent:
+    its raw accelerometer equals the traffic log decoded by cantools, to the DBC's 0.005 m/s^2
+    step. The runner's holds its estimates: every logged inclination equals the one it wrote with
+    ``-o`` at the same time (the view is decimated, never different)."""
+    import signal
+    import time
+
+    import cantools
+    import pyarrow.csv as pacsv
+
+    from rssbench.hil.dbc import builtin_dbc_path
+    from rssbench.hil.logs import read_log
+
+    monkeypatch.setattr(signal, "signal", lambda *a: None)  # both commands run off the main thread here
+    chan = f"viewer-flags-{rerun_cli.free_port()}"
+    emu_rrd, run_rrd, emu_log, out = (tmp_path / n for n in ("emu.rrd", "run.rrd", "emu.blf", "att.csv"))
+    run_argv = ["hil", "run", "--interface", "virtual", "--channel", chan, "--duration", "8", "-f", "raw",
+                "--save", str(run_rrd), "--log", str(tmp_path / "run.blf"), "-o", str(out)]  # fmt: skip
+    rc: dict[str, int] = {}
+    runner = threading.Thread(target=lambda: rc.setdefault("run", main(run_argv)), daemon=True)
+    runner.start()
+    time.sleep(3.0)  # the runner opens the bus
+    emu_argv = ["hil", "emulate", "rotating-150rpm-steering", "--interface", "virtual", "--channel", chan,
+                "--duration", "3", "--save", str(emu_rrd), "--log", str(emu_log)]  # fmt: skip
+    assert main(emu_argv) == 0
+    runner.join(60)
+    assert rc.get("run") == 0
+    for path in (emu_rrd, run_rrd):
+        verify(path, rerun_env)
+    # The emulator: raw accelerometer z of every sample vs the log, decoded independently.
+    db = cantools.database.load_file(str(builtin_dbc_path()))
+    sent = [m for m in read_log(emu_log) if m.arbitration_id == 0x100]
+    az_bus = np.array([db.decode_message(0x100, bytes(m.data))["AccelZ"] for m in sent])
+    _, az = temporal(read_rrd(emu_rrd), "/tool/accel/z/raw", "Scalars:scalars")
+    assert az.shape[0] == az_bus.size > 250
+    np.testing.assert_allclose(az[:, 0], az_bus, atol=0.0025 + 1e-9)
+    # The runner: every logged inclination is one of its own estimates, at its time.
+    chunks = read_rrd(run_rrd)
+    t, inc = temporal(chunks, "/live/attitude/inclination/estimate", "Scalars:scalars")
+    table = pacsv.read_csv(out)
+    t_out, inc_out = table.column("t_s").to_numpy(), table.column("inc_deg").to_numpy()
+    assert 5 < t.size < t_out.size  # decimated to 25 Hz
+    idx = np.searchsorted(t_out, t - 1e-9)
+    np.testing.assert_allclose(t_out[idx], t, atol=1e-6)
+    np.testing.assert_allclose(inc[:, 0], inc_out[idx], atol=1e-6)
