@@ -133,11 +133,15 @@ def _filter_chunked(args: argparse.Namespace, overrides: dict) -> int:
     filt = make_filter(args.filter, cfg)
     filt.reset()
     meta = {"filter": filt.name, "north": filt.north}
+    report, last = _progress(), time.perf_counter()
     with AttitudeWriter(args.out) as out:
         for chunk in itertools.chain([first], chunks):
             rows = np.empty((len(chunk), O_SIZE))
             filt.run_into(chunk, rows)
             out.write(rows_to_stream(rows, meta))
+            if time.perf_counter() - last > 2.0:  # long files: a line every few seconds
+                report(f"{args.filter}: {out.rows:,} samples filtered")
+                last = time.perf_counter()
     print(f"{args.filter}: {out.rows} samples -> {out.path} (azimuth: {meta['north']} north)")
     return 0
 
