@@ -5,7 +5,9 @@ Compiled vs oracle is a tolerance, not bit equality: both UKFs use alpha = 1e-3,
 mean sums terms of ~1e5 x the points' spread and any round-off difference in a sigma point (numpy's
 SIMD atan2/exp vs libm, BLAS summation order) moves the result by ~1e-9 rad. The oracle itself
 moves that much when one input sample changes by one ulp
-(``test_the_oracle_itself_moves_1e_9_on_a_one_ulp_input_change``).
+(``test_the_oracle_itself_moves_1e_9_on_a_one_ulp_input_change``). With alpha = 1, where nothing
+amplifies round-off, compiled equals oracle to 1e-12
+(``test_compiled_equals_oracle_to_1e_12_with_well_conditioned_sigma_points``).
 Batched, chunked and step-vs-run are the same compiled code on the same numbers: bit equal.
 """
 
@@ -157,6 +159,43 @@ def test_the_oracle_itself_moves_1e_9_on_a_one_ulp_input_change(paper_stream):
     b = PaperUKF(cfg).run(cut(s, 300, accel_mps2=accel))
     moved = np.nanmax(np.abs(a.azi_rad - b.azi_rad))
     assert 1e-12 < moved < TOL_ANGLE
+
+
+# -- to 1e-12 where the arithmetic allows it ------------------------------------------------------
+TIGHT_VARIANTS = {
+    "paper-ukf": PaperUKFParams(alpha=1.0),
+    "paper-ukf-redraw": PaperUKFParams(alpha=1.0, redraw=True),
+    "rss-ukf": RssUKFParams(alpha=1.0),
+    "rss-ukf-gate-heading-only": RssUKFParams(alpha=1.0, use_gate=True, mag_heading_only=True),
+    "rss-ukf-no-gyro-align-vibration": RssUKFParams(
+        alpha=1.0, use_gyro=False, align_s=0.3, use_vibration_state=True
+    ),
+}
+
+
+@pytest.mark.parametrize("variant", list(TIGHT_VARIANTS))
+def test_compiled_equals_oracle_to_1e_12_with_well_conditioned_sigma_points(
+    mujoco_stream, paper_stream, variant
+):
+    """With alpha = 1 (weights of order 1, not 1e5) nothing amplifies round-off, and the kernels
+    reproduce their oracles to 1e-12 rad (angles, quaternion, sigmas) and 1e-11 m/s^2, with
+    identical flags, on the same bad input: the transcription is exact; the 1e-9 of the default
+    alpha = 1e-3 is the oracle's own round-off sensitivity."""
+    params = TIGHT_VARIANTS[variant]
+    if variant.startswith("paper"):
+        s = spoil(cut(paper_stream, 600))
+        cfg = FilterConfig.from_stream(s)
+        fast, ref = FastPaperUKF(cfg, params).run(s), PaperUKF(cfg, params).run(s)
+    else:
+        s = spoil(cut(mujoco_stream, 500), seed=2)
+        cfg = FilterConfig.from_stream(s)
+        fast, ref = FastRssUKF(cfg, params).run(s), RssUKF(cfg, params).run(s)
+    np.testing.assert_array_equal(fast.quality, ref.quality)
+    for name in (*FIELDS, "accel_filt_mps2"):
+        a, b = getattr(fast, name), getattr(ref, name)
+        np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=name)
+        tol = 1e-11 if name == "accel_filt_mps2" else 1e-12
+        np.testing.assert_allclose(a, b, rtol=0, atol=tol, err_msg=name)
 
 
 # -- rss-ukf ----------------------------------------------------------------------------------------
