@@ -1,0 +1,307 @@
+"""Running a sweep: a local process pool or a Dask cluster behind one small interface, and the
+results store that makes a sweep resumable.
+
+Results store (``DIR/results/``): one Parquet part file per finished run, ``run-<run_id>.parquet``,
+holding that run's rows (one per filter). The driver (the ``rssbench sweep`` process, not the
+workers) writes each part to a hidden temporary file in the same folder and renames it into place
+(``os.replace``, atomic on POSIX), so a kill at any moment leaves either the whole part or none:
+never a half row, and never two parts for one run (the name is the run id). Leftover temporary
+files are removed at the next start; readers ignore names starting with ``.``. The whole table is
+:func:`read_results` (``pyarrow.dataset`` over the parts).
+
+Resume: the run ids present are done and are not submitted again; a failed run (any of its rows
+``status = "failed"``) is kept as it is unless ``retry_failed``, which resubmits it and replaces
+its part. A folder holding runs that are not in the sweep is refused (a different sweep file or
+base scenario gives other run ids: use a new folder).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.dataset as ds
+import pyarrow.parquet as pq
+from tqdm import tqdm
+
+from rssbench.errors import InputError
+from rssbench.sweep import Run, Sweep
+from rssbench.sweep_run import FAILED, failed_rows, run_one
+
+Rows = list[dict[str, Any]]
+_ARROW = {bool: pa.bool_(), int: pa.int64(), float: pa.float64(), str: pa.string()}
+
+
+# --------------------------------------------------------------------------- executors
+
+
+class LocalExecutor:
+    """A process pool on this machine (``spawn`` workers: no state forked from the driver).
+
+    Parameters
+    ----------
+    workers : int
+        Worker processes.
+    """
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+        self._pool: ProcessPoolExecutor | None = None
+
+    def __enter__(self) -> LocalExecutor:
+        self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=get_context("spawn"))
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        assert self._pool is not None
+        self._pool.shutdown(wait=exc[0] is None, cancel_futures=True)
+
+    def map_unordered(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[tuple[Any, Any, str]]:
+        """``(item, result, "")`` as each finishes, or ``(item, None, error)`` where the task itself broke."""
+        assert self._pool is not None
+        futures = {self._pool.submit(fn, item): item for item in items}
+        for fut in as_completed(futures):
+            item = futures.pop(fut)
+            exc = fut.exception()
+            yield (item, None, f"{type(exc).__name__}: {exc}") if exc else (item, fut.result(), "")
+
+
+class DaskExecutor:
+    """The same tasks on an existing ``dask.distributed`` cluster (``tcp://HOST:PORT``).
+
+    The workers need only the installed package: the task is :func:`rssbench.sweep_run.run_one`,
+    pickled by reference, and its argument is plain data. Results come back to the driver, which
+    alone writes the results folder (no shared file system needed).
+    """
+
+    def __init__(self, address: str, timeout_s: float = 20.0) -> None:
+        self.address = address
+        self.timeout_s = timeout_s
+        self.client = None
+
+    def __enter__(self) -> DaskExecutor:
+        from distributed import Client
+
+        try:
+            self.client = Client(self.address, timeout=f"{self.timeout_s}s")
+        except (OSError, TimeoutError) as exc:
+            raise InputError(f"--scheduler {self.address}: cannot connect: {exc}") from None
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if self.client is not None:
+            self.client.close()
+
+    def map_unordered(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[tuple[Any, Any, str]]:
+        """As :meth:`LocalExecutor.map_unordered`; a lost worker or a task error is the item's error."""
+        from distributed import as_completed as dask_completed
+
+        items = list(items)
+        keys = [f"rssbench-{getattr(it, 'run_id', i)}-{i}" for i, it in enumerate(items)]
+        futures = [
+            self.client.submit(fn, item, key=key, retries=0) for item, key in zip(items, keys, strict=True)
+        ]
+        by_key = {f.key: item for f, item in zip(futures, items, strict=True)}
+        for fut, result in dask_completed(futures, with_results=True, raise_errors=False):
+            item = by_key.pop(fut.key)
+            fut.release()
+            if isinstance(result, BaseException):
+                yield item, None, f"{type(result).__name__}: {result}"
+            else:
+                yield item, result, ""
+
+
+# --------------------------------------------------------------------------- results store
+
+
+def results_dir(out_dir: Path) -> Path:
+    return Path(out_dir) / "results"
+
+
+def part_path(out_dir: Path, run_id: str) -> Path:
+    return results_dir(out_dir) / f"run-{run_id}.parquet"
+
+
+def schema(sweep: Sweep) -> pa.Schema:
+    """The columns of every part file of ``sweep``."""
+    cols = [
+        ("run_id", pa.string()),
+        ("run_index", pa.int64()),
+        ("filter", pa.string()),
+        ("status", pa.string()),
+        ("error", pa.string()),
+        *[(key, _ARROW[sweep.param_types[key]]) for key in sweep.keys],
+        *[(m, pa.float64()) for m in sweep.metrics],
+        ("samples", pa.int64()),
+        ("sim_s", pa.float64()),
+        ("filter_s", pa.float64()),
+        ("worker", pa.string()),
+    ]
+    return pa.schema(cols)
+
+
+def write_part(out_dir: Path, rows: Rows, table_schema: pa.Schema) -> Path:
+    """One run's rows as its part file, atomically (temporary file, then rename)."""
+    final = part_path(out_dir, rows[0]["run_id"])
+    tmp = final.with_name(f".tmp-{final.stem}-{os.getpid()}.parquet")
+    pq.write_table(pa.Table.from_pylist(rows, schema=table_schema), tmp)
+    os.replace(tmp, final)
+    return final
+
+
+def read_results(out_dir: Path, columns: list[str] | None = None) -> pa.Table:
+    """Every finished run's rows as one table (an empty table when none finished)."""
+    folder = results_dir(out_dir)
+    files = sorted(str(p) for p in folder.glob("run-*.parquet")) if folder.is_dir() else []
+    if not files:
+        return pa.table({})
+    return ds.dataset(files, format="parquet").to_table(columns=columns)
+
+
+def run_statuses(out_dir: Path) -> dict[str, str]:
+    """``run_id -> "ok" | "failed"`` of the finished runs (failed: any of its rows failed)."""
+    table = read_results(out_dir, ["run_id", "status"])
+    out: dict[str, str] = {}
+    if table.num_rows == 0:
+        return out
+    for rid, status in zip(table["run_id"].to_pylist(), table["status"].to_pylist(), strict=True):
+        if out.get(rid) != FAILED:
+            out[rid] = status
+    return out
+
+
+# --------------------------------------------------------------------------- the driver
+
+
+@dataclass(frozen=True)
+class SweepSummary:
+    """What one ``rssbench sweep`` invocation did."""
+
+    total: int
+    done_before: int
+    submitted: int
+    ok: int
+    failed: int
+    elapsed_s: float
+
+    def line(self) -> str:
+        return (
+            f"{self.total} runs: {self.done_before} done before, {self.submitted} submitted "
+            f"({self.ok} ok, {self.failed} failed) in {self.elapsed_s:.1f} s"
+        )
+
+
+def _prepare(sweep: Sweep, out_dir: Path) -> list[Run]:
+    runs = sweep.runs()
+    seen: dict[str, int] = {}
+    for run in runs:
+        if run.run_id in seen:
+            raise InputError(
+                f"{sweep.source}: vary gives the same run twice (runs {seen[run.run_id]} and {run.index}: "
+                f"{run.params}), expected distinct values"
+            )
+        seen[run.run_id] = run.index
+    folder = results_dir(out_dir)
+    folder.mkdir(parents=True, exist_ok=True)
+    for tmp in folder.glob(".tmp-*"):
+        tmp.unlink(missing_ok=True)  # a part that a kill interrupted before its rename
+    meta = {
+        "name": sweep.name,
+        "description": sweep.description,
+        "source": sweep.source,
+        "keys": sweep.keys,
+        "random_keys": list(sweep.random),
+        "filters": list(sweep.filters),
+        "metrics": list(sweep.metrics),
+        "runs": len(runs),
+    }
+    tmp = Path(out_dir) / ".sweep.json.tmp"
+    tmp.write_text(json.dumps(meta, indent=2))
+    os.replace(tmp, Path(out_dir) / "sweep.json")
+    return runs
+
+
+def run_sweep(
+    sweep: Sweep,
+    out_dir: Path,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    retry_failed: bool = False,
+    progress: bool = True,
+) -> SweepSummary:
+    """Run every run of ``sweep`` not yet in ``out_dir`` and append its rows as it finishes.
+
+    Parameters
+    ----------
+    sweep : Sweep
+        The validated sweep.
+    out_dir : Path
+        Output folder (``results/`` parts and ``sweep.json``); reused to resume.
+    workers : int, optional
+        Local worker processes (default: the machine's cores). Ignored with ``scheduler``.
+    scheduler : str, optional
+        A Dask scheduler address: the runs go to that cluster instead.
+    retry_failed : bool
+        Resubmit runs recorded as failed.
+    progress : bool
+        A tqdm bar on stderr (done / failed / remaining).
+    """
+    t0 = time.perf_counter()
+    out_dir = Path(out_dir)
+    runs = _prepare(sweep, out_dir)
+    statuses = run_statuses(out_dir)
+    ids = {r.run_id for r in runs}
+    foreign = sorted(set(statuses) - ids)
+    if foreign:
+        raise InputError(
+            f"{out_dir}: holds {len(foreign)} runs that are not in {sweep.source} (e.g. {foreign[0]}), "
+            "expected an empty folder or one of the same sweep"
+        )
+    todo = [r for r in runs if r.run_id not in statuses or (retry_failed and statuses[r.run_id] == FAILED)]
+    todo_ids = {r.run_id for r in todo}
+    done_failed = sum(1 for r in runs if statuses.get(r.run_id) == FAILED and r.run_id not in todo_ids)
+    done_before = len(runs) - len(todo)
+    print(
+        f"sweep {sweep.name}: {len(runs)} runs, {done_before} done before, {len(todo)} to run "
+        f"({'dask ' + scheduler if scheduler else f'{workers or os.cpu_count()} local workers'})",
+        file=sys.stderr,
+        flush=True,
+    )
+    table_schema = schema(sweep)
+    ok = failed = 0
+    if todo:
+        executor = DaskExecutor(scheduler) if scheduler else LocalExecutor(workers or os.cpu_count() or 1)
+        bar = tqdm(
+            total=len(runs),
+            initial=done_before,
+            unit="run",
+            file=sys.stderr,
+            disable=not progress,
+            smoothing=0,
+        )
+        bar.set_postfix(done=done_before, failed=done_failed, remaining=len(todo))
+        with executor, bar:
+            for run, rows, error in executor.map_unordered(run_one, todo):
+                if error:  # the task itself broke (a worker process died): recorded like a failed run
+                    rows = failed_rows(run, f"task lost: {error}")
+                write_part(out_dir, rows, table_schema)
+                if any(row["status"] == FAILED for row in rows):
+                    failed += 1
+                else:
+                    ok += 1
+                bar.update(1)
+                bar.set_postfix(
+                    done=done_before + ok + failed,
+                    failed=done_failed + failed,
+                    remaining=len(todo) - ok - failed,
+                )
+    return SweepSummary(len(runs), done_before, len(todo), ok, failed, time.perf_counter() - t0)

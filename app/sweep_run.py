@@ -1,0 +1,102 @@
+"""One sweep run, as a worker executes it: simulate -> filter -> metrics -> rows.
+
+:func:`run_one` is a plain top-level function of plain data, so that it pickles by reference
+for a process pool and for Dask workers (which need only the installed package). It never
+raises for a bad run: a scenario that fails validation, a simulator or a filter that raises,
+gives rows with ``status = "failed"`` and the error text, and the sweep goes on.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+import traceback
+from typing import Any
+
+import numpy as np
+
+from rssbench.sweep import Run
+
+OK, FAILED = "ok", "failed"
+
+
+def _error_text(exc: BaseException) -> str:
+    """One line: the exception type and message, and where it was raised (last frame)."""
+    frame = traceback.extract_tb(exc.__traceback__)[-1:] if exc.__traceback__ else []
+    where = f" (at {os.path.basename(frame[0].filename)}:{frame[0].lineno})" if frame else ""
+    return f"{type(exc).__name__}: {exc}{where}".replace("\n", " ")
+
+
+def failed_rows(run: Run, error: str, filters: tuple[str, ...] | None = None) -> list[dict[str, Any]]:
+    """The rows of a failed run (or of some of its filters): NaN metrics, the error text."""
+    return [
+        _row(run, name, FAILED, error, {}, float("nan"), float("nan"), 0) for name in filters or run.filters
+    ]
+
+
+def _row(
+    run: Run,
+    filt: str,
+    status: str,
+    error: str,
+    metrics: dict[str, float],
+    sim_s: float,
+    filter_s: float,
+    n: int,
+) -> dict[str, Any]:
+    row: dict[str, Any] = {
+        "run_id": run.run_id,
+        "run_index": run.index,
+        "filter": filt,
+        "status": status,
+        "error": error,
+        **run.params,
+    }
+    for m in run.metrics:
+        row[m] = float(metrics.get(m, float("nan")))
+    row.update(samples=n, sim_s=sim_s, filter_s=filter_s, worker=f"{socket.gethostname()}:{os.getpid()}")
+    return row
+
+
+def run_one(run: Run) -> list[dict[str, Any]]:
+    """Simulate ``run.scenario``, run each filter, keep ``run.metrics``: one row per filter."""
+    from rssbench.filter.base import FilterConfig
+    from rssbench.filter.metrics import attitude_errors
+    from rssbench.filter.registry import make_filter
+    from rssbench.sim.mujoco_sim import BhaSimulator
+    from rssbench.sim.scenario import scenario_from_dict
+
+    try:
+        scenario = scenario_from_dict(run.scenario, f"run {run.run_id}")
+        t0 = time.perf_counter()
+        stream = BhaSimulator(scenario).simulate()
+        sim_s = time.perf_counter() - t0
+    except Exception as exc:  # a bad combination or a simulator failure: recorded, not fatal
+        return failed_rows(run, _error_text(exc))
+    span = float(stream.t_s[-1] - stream.t_s[0]) if len(stream) else 0.0
+    settle = min(60.0, span / 3.0) if run.settle_s is None else run.settle_s
+    rows = []
+    for name in run.filters:
+        try:
+            cfg = FilterConfig.from_stream(stream)
+            t0 = time.perf_counter()
+            att = make_filter(name, cfg).run(stream)
+            filter_s = time.perf_counter() - t0
+            errors = attitude_errors(att, stream.truth, stream.t_s, settle, cfg.declination_rad)
+            metrics = {
+                f"{angle}_{stat}_deg": getattr(err, f"{stat}_deg")
+                for angle, err in errors.items()
+                for stat in ("rms", "p95", "max", "bias")
+            }
+            if not any(np.isfinite(metrics[m]) for m in run.metrics):
+                raise ValueError(f"no finite metric after the settle time {settle:g} s")
+            rows.append(_row(run, name, OK, "", metrics, sim_s, filter_s, len(stream)))
+        except Exception as exc:
+            rows.extend(failed_rows(run, _error_text(exc), (name,)))
+    return rows
+
+
+def noop(x: int) -> int:
+    """A task that does nothing (the benchmark times the scheduler's overhead with it)."""
+    return x
