@@ -17,6 +17,7 @@ import numpy as np
 from rssbench import __version__
 from rssbench.errors import InputError
 from rssbench.hil_cli import add_hil_parser
+from rssbench.sweep_cli import add_sweep_parser
 from rssbench.viz.rerun_cli import add_rerun_args
 
 
@@ -281,6 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
     pf.add_argument("--gravity", type=float, help="local gravity, m/s^2 (default: median |accel|)")
     pf.set_defaults(func=_cmd_filter)
     add_hil_parser(sub)
+    add_sweep_parser(sub)
     return p
 
 
