@@ -3,8 +3,9 @@
     python benchmarks/ablation_rss_ukf.py [--seconds 60]
 
 Each variant switches one part of the filter off (or the vibration state on) and is run on the
-same simulated stream; the table gives inclination, azimuth and toolface RMS error (degrees,
-after a third of the run), with ``raw`` as the anchor measured on the same stream.
+same simulated stream with the compiled filter (the Python oracle's results to 1e-7 rad). The table
+gives inclination, azimuth and toolface RMS error (degrees, after a third of the run), with ``raw``
+as the anchor measured on the same stream.
 """
 
 from __future__ import annotations
@@ -12,9 +13,10 @@ from __future__ import annotations
 import argparse
 
 from rssbench.filter.base import FilterConfig
+from rssbench.filter.fast_rss import FastRssUKF
 from rssbench.filter.metrics import attitude_errors
 from rssbench.filter.raw import RawSurvey
-from rssbench.filter.rss_ukf import RssUKF, RssUKFParams
+from rssbench.filter.rss_ukf import RssUKFParams
 from rssbench.sim.mujoco_sim import BhaSimulator
 from rssbench.sim.scenario import load_scenario, with_overrides
 
@@ -50,7 +52,7 @@ def main() -> None:
         settle = args.seconds / 3
 
         runs = {"raw (anchor)": RawSurvey(cfg).run(stream)}
-        runs.update({label: RssUKF(cfg, params).run(stream) for label, params in VARIANTS.items()})
+        runs.update({label: FastRssUKF(cfg, params).run(stream) for label, params in VARIANTS.items()})
         for label, att in runs.items():
             e = attitude_errors(att, stream.truth, stream.t_s, settle, cfg.declination_rad)
             print(

@@ -18,9 +18,10 @@ import platform
 import time
 
 from rssbench.filter.base import FilterConfig
+from rssbench.filter.fast_rss import FastRssUKF as RssUKF
 from rssbench.filter.metrics import angle_errors, attitude_errors, step_lag_s
 from rssbench.filter.registry import FILTERS, make_filter
-from rssbench.filter.rss_ukf import RssUKF, RssUKFParams
+from rssbench.filter.rss_ukf import RssUKFParams
 from rssbench.sim.mujoco_sim import BhaSimulator
 from rssbench.sim.paper_experiment import PaperExperiment, simulate
 from rssbench.sim.scenario import load_scenario, with_overrides
