@@ -21,8 +21,17 @@ Beyond the paper's filter (which rotates its state at the earth rate only):
   99.9% point (a wall impact, a saturated axis) is de-weighted in proportion (Huber-like) and
   flagged ``GATED``.
 
+- bad input never stops it and never makes it emit NaN: non-finite samples (``MISSING``), readings
+  at a sensor's full scale (``SATURATED``, ranges from the stream meta), gaps in time (``GAP``),
+  repeated or backward time (not used), a magnetometer whose total field or dip is off the
+  reference (``MAG_DISTURBED``: accelerometer-only update); before the first usable sample it
+  reports a finite know-nothing estimate (sigma pi, ``SETTLING``);
+- without a field model (a foreign file) the reference field's total and dip are learnt from
+  attitude-free terms, ``|B|`` and ``<G . B> / g``.
+
 State ``x = [dtheta (3), gyro bias (3), disturbance acceleration (3)]``. Options (``FilterConfig.options``)
-switch each part off for the ablation table.
+switch each part off for the ablation table. :class:`rssbench.filter.fast_rss.FastRssUKF` is this
+filter compiled (what the registry serves); this class is its test oracle.
 """
 
 from __future__ import annotations
