@@ -1,0 +1,302 @@
+"""Sweeps: the sweep file, a real local process pool, a real Dask scheduler with two worker
+processes on 127.0.0.1, a sweep killed midway and resumed, failed runs recorded, the report."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pytest
+
+from rssbench.cli import main
+from rssbench.errors import InputError
+from rssbench.filter.base import FilterConfig
+from rssbench.filter.metrics import attitude_errors
+from rssbench.filter.registry import make_filter
+from rssbench.sim.mujoco_sim import BhaSimulator
+from rssbench.sim.scenario import load_scenario, scenario_from_dict, scenario_to_dict
+from rssbench.sweep import load_sweep, sweep_from_dict
+from rssbench.sweep_exec import read_results
+
+BASE = "rotating-150rpm-steering"
+# 4 runs of 2 s: a collar wider than the 8.5 in hole is a cross-field error -> 2 failed runs.
+SMALL = f"""
+name = "small"
+base = "{BASE}"
+seed = 3
+filters = ["raw", "rss-ukf"]
+settle_s = 1.0
+[scenario]
+duration_s = 2.0
+[vary]
+"drive.rpm" = [60.0, 150.0]
+"bha.collar_od_in" = [6.75, 9.0]
+"bit.mesh_lateral" = {{ random = "uniform", low = 0.0, high = 0.1, n = 1 }}
+"""
+# 16 runs for the kill-and-resume test (a range over the whole-number seed).
+LONG = f"""
+base = "{BASE}"
+filters = ["raw", "rss-ukf"]
+metrics = ["inc_rms_deg", "tf_rms_deg"]
+settle_s = 1.0
+[scenario]
+duration_s = 3.0
+[vary]
+seed = {{ start = 0, stop = 15, num = 16 }}
+"""
+TIMING = ["sim_s", "filter_s", "worker"]  # measured, not computed: left out of comparisons
+
+
+def _sorted(table: pa.Table) -> dict[str, list]:
+    keep = [c for c in table.column_names if c not in TIMING]
+    return table.select(keep).sort_by([("run_id", "ascending"), ("filter", "ascending")]).to_pydict()
+
+
+def _same(a: dict[str, list], b: dict[str, list]) -> None:
+    assert a.keys() == b.keys()
+    for key in a:
+        x, y = a[key], b[key]
+        if x and isinstance(x[0], float):
+            np.testing.assert_array_equal(np.array(x), np.array(y), err_msg=key)  # NaN == NaN here
+        else:
+            assert x == y, key
+
+
+@pytest.fixture(scope="module")
+def small_file(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("sweepfile") / "small.toml"
+    path.write_text(SMALL)
+    return path
+
+
+@pytest.fixture(scope="module")
+def local_dir(small_file, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("local")
+    assert main(["sweep", str(small_file), "-o", str(out), "--workers", "2", "--no-progress"]) == 0
+    return out
+
+
+# ----------------------------------------------------------------------------- the sweep file
+
+
+def _sweep(**over):
+    data = {"base": BASE, "filters": ["raw"], "vary": {"drive.rpm": [60.0]}, **over}
+    return sweep_from_dict(data, "s.toml")
+
+
+@pytest.mark.parametrize(
+    ("over", "words"),
+    [
+        ({"colour": 1}, ["s.toml", "unknown key 'colour'"]),
+        ({"vary": {"drive.rmp": [1.0]}}, ["vary.'drive.rmp'", "not a scenario field"]),
+        ({"vary": {"drive": [1.0]}}, ["vary.'drive'", "not a scenario field"]),
+        ({"vary": {"drive.rpm": {"start": 1, "stop": 2, "num": 0}}}, ["num = 0", ">= 1"]),
+        ({"vary": {"drive.rpm": {"start": 1, "stop": 2}}}, ["vary.'drive.rpm'", "{start, stop, num}"]),
+        ({"vary": {"drive.rpm": ["fast"]}}, ["vary.'drive.rpm'[0]", "'fast'", "expected a finite number"]),
+        ({"vary": {"seed": [1.5]}}, ["vary.'seed'[0]", "whole number"]),
+        ({"vary": {"drive.rpm": {"random": "gamma", "n": 2}}}, ["'gamma'", "uniform"]),
+        ({"vary": {"drive.rpm": {"random": "uniform", "low": 2.0, "high": 1.0, "n": 2}}}, ["high = 1.0"]),
+        (
+            {
+                "vary": {
+                    "drive.rpm": {"random": "uniform", "low": 0.0, "high": 1.0, "n": 2},
+                    "hole.inc_deg": {"random": "uniform", "low": 0.0, "high": 1.0, "n": 3},
+                }
+            },
+            ["n = [2, 3]"],
+        ),
+        ({"filters": ["raw", "kalman"]}, ["filters", "'kalman' is unknown", "rss-ukf"]),
+        ({"metrics": ["inc_rms"]}, ["metrics", "'inc_rms' is unknown", "inc_rms_deg"]),
+        ({"scenario": {"hole": {"inc_deg": 500.0}}}, ["[scenario]", "hole.inc_deg = 500.0", "out of range"]),
+        ({"base": "nowhere"}, ["'nowhere'", "not built in"]),
+    ],
+)
+def test_sweep_file_errors_name_file_key_value(over, words):
+    with pytest.raises(InputError) as err:
+        _sweep(**over)
+    message = str(err.value)
+    assert "\n" not in message
+    for word in words:
+        assert word in message
+
+
+def test_cli_bad_sweep_file_is_one_line_exit_2(tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text(SMALL.replace('"rss-ukf"]', '"rss-ukf", "nope"]'))
+    assert main(["sweep", str(path), "-o", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        f"rssbench: error: {path}: filters: 'nope' is unknown, expected one of " + err[0].split("of ", 1)[1]
+    ]
+
+
+def test_expansion_product_ranges_draws_and_stable_ids(small_file, tmp_path):
+    sweep = load_sweep(small_file)
+    runs = sweep.runs()
+    assert len(runs) == len(sweep) == 4
+    assert [(r.params["drive.rpm"], r.params["bha.collar_od_in"]) for r in runs] == [
+        (60.0, 6.75), (60.0, 9.0), (150.0, 6.75), (150.0, 9.0)
+    ]  # fmt: skip
+    draws = [r.params["bit.mesh_lateral"] for r in runs]
+    assert len(set(draws)) == 4 and all(0.0 <= d <= 0.1 for d in draws)  # a draw per run
+    assert runs[1].scenario["bha"]["collar_od_in"] == 9.0 and runs[1].scenario["duration_s"] == 2.0
+    again = load_sweep(small_file).runs()
+    assert [r.run_id for r in again] == [r.run_id for r in runs]  # reproducible
+    assert len({r.run_id for r in runs}) == 4
+    other = tmp_path / "other.toml"
+    other.write_text(SMALL.replace("seed = 3", "seed = 4"))
+    assert {r.run_id for r in load_sweep(other).runs()}.isdisjoint({r.run_id for r in runs})
+    seeds = [r.params["seed"] for r in sweep_from_dict(
+        {"base": BASE, "filters": ["raw"], "vary": {"seed": {"start": 0, "stop": 6, "num": 4}}}
+    ).runs()]  # fmt: skip
+    assert seeds == [0, 2, 4, 6] and all(isinstance(s, int) for s in seeds)
+
+
+# ----------------------------------------------------------------------------- local and Dask
+
+
+def test_local_sweep_rows_failed_runs_and_a_direct_computation(local_dir):
+    table = read_results(local_dir)
+    rows = table.to_pylist()
+    assert len(rows) == 4 * 2  # one row per run x filter
+    failed = [r for r in rows if r["status"] == "failed"]
+    assert {r["bha.collar_od_in"] for r in failed} == {9.0} and len(failed) == 4
+    assert all("collar_od_in 9.0 must be below hole.diameter_in" in r["error"] for r in failed)
+    assert all(np.isnan(r["inc_rms_deg"]) for r in failed)
+    ok = [r for r in rows if r["status"] == "ok"]
+    assert len(ok) == 4 and all(r["error"] == "" and r["samples"] > 0 for r in ok)
+    # one row against the same run computed here, from the base scenario and the row's parameters
+    row = next(r for r in ok if r["filter"] == "rss-ukf" and r["drive.rpm"] == 150.0)
+    data = scenario_to_dict(load_scenario(BASE))
+    data["duration_s"] = 2.0
+    data["drive"]["rpm"] = row["drive.rpm"]
+    data["bha"]["collar_od_in"] = row["bha.collar_od_in"]
+    data["bit"]["mesh_lateral"] = row["bit.mesh_lateral"]
+    stream = BhaSimulator(scenario_from_dict(data)).simulate()
+    cfg = FilterConfig.from_stream(stream)
+    e = attitude_errors(
+        make_filter("rss-ukf", cfg).run(stream), stream.truth, stream.t_s, 1.0, cfg.declination_rad
+    )
+    for angle in ("inc", "azi", "tf"):
+        assert row[f"{angle}_rms_deg"] == e[angle].rms_deg
+        assert row[f"{angle}_p95_deg"] == e[angle].p95_deg
+    assert row["inc_rms_deg"] < 5.0  # the filter did its job: not a table of garbage
+    assert row["samples"] == len(stream)
+
+
+def test_dask_cluster_gives_the_same_table(small_file, local_dir, tmp_path):
+    from distributed import LocalCluster
+
+    out = tmp_path / "dask"
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        args = ["sweep", str(small_file), "-o", str(out), "--scheduler", cluster.scheduler_address]
+        assert main([*args, "--no-progress"]) == 0
+        worker_pids = {int(w.pid) for w in cluster.workers.values()}
+    table = read_results(out)
+    ran_on = {int(w.rsplit(":", 1)[1]) for w in table["worker"].to_pylist() if w}
+    assert ran_on <= worker_pids and os.getpid() not in ran_on  # on the cluster's processes
+    _same(_sorted(table), _sorted(read_results(local_dir)))
+
+
+def test_dask_unreachable_scheduler_is_an_input_error():
+    import socket
+
+    from rssbench.sweep_exec import DaskExecutor
+
+    with socket.socket() as s:  # a free port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with pytest.raises(InputError, match=f"--scheduler tcp://127.0.0.1:{port}: cannot connect"):
+        with DaskExecutor(f"tcp://127.0.0.1:{port}", timeout_s=2.0):
+            pass
+
+
+# ----------------------------------------------------------------------------- resume
+
+
+def _sweep_cmd(path: Path, out: Path) -> list[str]:
+    return [sys.executable, "-m", "rssbench", "sweep", str(path), "-o", str(out), "--workers", "1"]
+
+
+def test_killed_sweep_resumes_without_repeating_or_losing_a_run(tmp_path):
+    path = tmp_path / "long.toml"
+    path.write_text(LONG)
+    out = tmp_path / "out"
+    parts = out / "results"
+    proc = subprocess.Popen(
+        _sweep_cmd(path, out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
+    )
+    try:
+        deadline = time.monotonic() + 40
+        while len(list(parts.glob("run-*.parquet"))) < 3 and time.monotonic() < deadline:
+            assert proc.poll() is None, proc.communicate()
+            time.sleep(0.02)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the driver and its pool worker, mid-run
+        proc.communicate(timeout=10)
+    before = {p.name: p.stat().st_mtime_ns for p in parts.glob("run-*.parquet")}
+    assert 3 <= len(before) < 16, "the sweep should have been killed midway"
+    done = subprocess.run(_sweep_cmd(path, out), capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    summary = f"16 runs: {len(before)} done before, {16 - len(before)} submitted"
+    assert summary in done.stdout
+    for name, mtime in before.items():
+        assert (parts / name).stat().st_mtime_ns == mtime  # not recomputed
+    assert not list(parts.glob(".tmp-*"))
+    table = read_results(out)
+    ids = table.filter(pa.compute.equal(table["filter"], "raw"))["run_id"].to_pylist()
+    assert sorted(ids) == sorted(r.run_id for r in load_sweep(path).runs())  # each run exactly once
+    assert table.num_rows == 32 and set(table["status"].to_pylist()) == {"ok"}
+    assert set(table.filter(pa.compute.equal(table["filter"], "raw"))["seed"].to_pylist()) == set(range(16))
+
+
+def test_rerun_skips_failed_runs_unless_retry_failed(small_file, local_dir, tmp_path, capsys):
+    import shutil
+
+    out = tmp_path / "copy"
+    shutil.copytree(local_dir, out)
+    assert main(["sweep", str(small_file), "-o", str(out), "--no-progress"]) == 0
+    assert "4 runs: 4 done before, 0 submitted" in capsys.readouterr().out
+    assert (
+        main(["sweep", str(small_file), "-o", str(out), "--workers", "1", "--retry-failed", "--no-progress"])
+        == 0
+    )
+    assert "4 runs: 2 done before, 2 submitted (0 ok, 2 failed)" in capsys.readouterr().out
+    _same(_sorted(read_results(out)), _sorted(read_results(local_dir)))
+
+
+def test_folder_of_another_sweep_is_refused(local_dir, tmp_path, capsys):
+    import shutil
+
+    out = tmp_path / "copy"
+    shutil.copytree(local_dir, out)
+    other = tmp_path / "other.toml"
+    other.write_text(SMALL.replace("duration_s = 2.0", "duration_s = 2.5"))
+    assert main(["sweep", str(other), "-o", str(out), "--no-progress"]) == 2
+    assert "runs that are not in" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- report
+
+
+def test_sweep_report_table_and_figures(local_dir, capsys):
+    assert main(["sweep-report", str(local_dir)]) == 0
+    text = (local_dir / "report.md").read_text()
+    table = read_results(local_dir)
+    rss = [r for r in table.to_pylist() if r["filter"] == "rss-ukf" and r["status"] == "ok"]
+    median = float(np.median([r["inc_rms_deg"] for r in rss]))
+    assert f"| rss-ukf | 2 | 2 | {median:.3f} |" in text
+    assert "## Median RMS error vs rotary speed [r/min]" in text
+    assert text.count("must be below hole.diameter_in") == 2  # the two failed runs, once each
+    for key in ("drive_rpm", "bha_collar_od_in", "bit_mesh_lateral"):
+        png = local_dir / f"error_vs_{key}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
