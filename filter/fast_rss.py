@@ -120,7 +120,7 @@ _S, S_SIZE = _layout(
         ("wdot", 3), ("mtf", 1), ("mtf_set", 1), ("init", 1), ("mag_now", 1), ("bn", 3), ("bn_set", 1),
         ("last", O_SIZE), ("last_set", 1), ("al_t0", 1), ("al_t0_set", 1), ("al_sum", 5), ("al_n", 1),
         ("pk", 3), ("noise", NS_SIZE), ("learnt", 1), ("fsum", 2), ("fn", 1), ("t_init", 1), ("t0", 1),
-        ("t0_set", 1),
+        ("t0_set", 1), ("rate_known", 1),
         # scratch of one step
         ("sig", NPTS * N), ("L", N * N), ("sh", NPTS * 6), ("zp", 6), ("S", 36), ("pxz", N * 6),
         ("K", N * 6), ("KS", N * 6), ("Ls", 36), ("r", NPTS * N), ("qn", NPTS * 4), ("y", 6), ("z", 6),
@@ -133,8 +133,8 @@ S_Q, S_X, S_P, S_SF, S_TPREV, S_TPSET, S_W, S_WDOT, S_MTF, S_MTFSET, S_INIT, S_M
 S_BN, S_BNSET, S_LAST, S_LASTSET, S_ALT0, S_ALT0SET, S_ALSUM, S_ALN, S_PK, S_NOISE = (
     _S[k] for k in ("bn", "bn_set", "last", "last_set", "al_t0", "al_t0_set", "al_sum", "al_n", "pk", "noise")
 )  # fmt: skip
-S_LEARNT, S_FSUM, S_FN, S_TINIT, S_T0, S_T0SET = (
-    _S[k] for k in ("learnt", "fsum", "fn", "t_init", "t0", "t0_set")
+S_LEARNT, S_FSUM, S_FN, S_TINIT, S_T0, S_T0SET, S_RATEK = (
+    _S[k] for k in ("learnt", "fsum", "fn", "t_init", "t0", "t0_set", "rate_known")
 )
 S_SIG, S_L, S_SH, S_ZP, S_SS, S_PXZ, S_K, S_KS, S_LS, S_R, S_QN, S_Y, S_Z, S_RD, S_SIG3, S_L3, S_ANG, S_U = (
     _S[k]
@@ -323,6 +323,7 @@ def _align(par, st, t, gx, gy, gz, mag_ok, bx, by, bz):
 def _rate(par, st, t, has_mag, b0, b1, b2, has_gyro, w0, w1, w2):
     """Measured body rate: the gyro, or the magnetic toolface rate, plus the earth rate."""
     if par[C_USE_GYRO] != 0.0 and has_gyro and _usable(w0, w1, w2, par[C_LIMW]):
+        st[S_RATEK] = 1.0
         return w0, w1, w2
     r2 = 0.0
     mag_finite = has_mag and math.isfinite(b0) and math.isfinite(b1) and math.isfinite(b2)
@@ -330,6 +331,7 @@ def _rate(par, st, t, has_mag, b0, b1, b2, has_gyro, w0, w1, w2):
         mtf = mod2pi(math.atan2(-b1, b0))
         if st[S_MTFSET] != 0.0:
             r2 = wrap_pi(mtf - st[S_MTF]) / max(t - st[S_TPREV], 1e-9)
+            st[S_RATEK] = 1.0
         st[S_MTF], st[S_MTFSET] = mtf, 1.0
     elif mag_finite:
         st[S_MTF], st[S_MTFSET] = mod2pi(math.atan2(-b1, b0)), 1.0
@@ -580,7 +582,8 @@ def rss_step(par, st, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w2, 
     if par[C_NOISE_ON] != 0.0 and math.isfinite(rpm):
         noise_step(par[C_NP : C_NP + NP_SIZE], st[S_NOISE : S_NOISE + NS_SIZE], t, rpm, st[S_PK : S_PK + 3])
     if st[S_INIT] == 0.0:
-        if accel_ok:
+        # an off-axis sensor without a gyro waits for the rate of the second magnetometer sample
+        if accel_ok and (st[S_RATEK] != 0.0 or par[C_RADIUS] == 0.0 or not mag_ok):
             st[S_W], st[S_W + 1], st[S_W + 2] = m0, m1, m2
             g0, g1, g2 = a0 - st[S_PK], a1 - st[S_PK + 1], a2 - st[S_PK + 2]
             if par[C_RADIUS] != 0.0:

@@ -187,6 +187,7 @@ class RssUKF(AttitudeFilter):
         self._wdot = np.zeros(3)
         self._mtf_prev: float | None = None
         self._initialised = False
+        self._rate_known = False  # a rate was measured (gyro, or two magnetometer samples)
         self._mag_now = False
         self._last: AttitudeEstimate | None = None
         self._align_t0: float | None = None
@@ -259,12 +260,14 @@ class RssUKF(AttitudeFilter):
         """Measured body rate relative to inertial space (gyro), or from the magnetic toolface."""
         gyro = frame.gyro_rps
         if self.params.use_gyro and gyro is not None and self._usable(gyro, "gyro_range_rps"):
+            self._rate_known = True
             return np.asarray(gyro, dtype=float)
         w = np.zeros(3)
         if frame.mag_nT is not None and np.all(np.isfinite(frame.mag_nT)) and self._t_prev is not None:
             mtf = float(magnetic_toolface(frame.mag_nT))
             if self._mtf_prev is not None:
                 w[2] = float(wrap_pi(mtf - self._mtf_prev)) / max(frame.t_s - self._t_prev, 1e-9)
+                self._rate_known = True
             self._mtf_prev = mtf
         elif frame.mag_nT is not None and np.all(np.isfinite(frame.mag_nT)):
             self._mtf_prev = float(magnetic_toolface(frame.mag_nT))
@@ -375,7 +378,9 @@ class RssUKF(AttitudeFilter):
         if self._noise_model is not None and frame.rpm is not None and np.isfinite(frame.rpm):
             self._p_k = self._noise_model.step(frame.t_s, frame.rpm)
         if not self._initialised:
-            if accel_ok:
+            # An off-axis sensor needs the spin rate for its centripetal term: without a gyro,
+            # wait for the second magnetometer sample, which gives the rate.
+            if accel_ok and (self._rate_known or not self.radius_m or not mag_ok):
                 self._w = w_meas
                 gravity = (
                     frame.accel_mps2 - self._p_k + (self._lever_arm_acceleration() if self.radius_m else 0.0)
