@@ -298,10 +298,11 @@ def run_sweep(
                     failed += 1
                 else:
                     ok += 1
-                bar.update(1)
                 bar.set_postfix(
                     done=done_before + ok + failed,
                     failed=done_failed + failed,
                     remaining=len(todo) - ok - failed,
+                    refresh=False,
                 )
+                bar.update(1)
     return SweepSummary(len(runs), done_before, len(todo), ok, failed, time.perf_counter() - t0)

@@ -1,10 +1,11 @@
 """``rssbench sweep-report DIR``: a summary table (Markdown) and PNG figures of a sweep's results.
 
 ``DIR/report.md``: per filter, the runs ok / failed and the median and 95th percentile over runs of
-every kept metric; then, for each varied parameter, the median of each RMS metric per value; then
-the failed runs with their errors. ``DIR/error_vs_<key>.png``: each RMS metric against each varied
-numeric parameter (rotary speed, inclination, vibration level, ...), one colour per filter (the
-colours of :mod:`rssbench.viz.style`): every run as a dot, the median per value as a line.
+every kept metric; then, for each varied parameter (seeds excepted: they are repeats), the median
+of each RMS metric per value; then the failed runs with their errors. ``DIR/error_vs_<key>.png``:
+each RMS metric against each varied numeric parameter (rotary speed, inclination, vibration
+level, ...), one colour per filter (the colours of :mod:`rssbench.viz.style`): every run as a dot,
+the median per value as a line.
 """
 
 from __future__ import annotations
@@ -53,14 +54,15 @@ def sweep_report(out_dir: Path) -> str:
         raise InputError(f"{out_dir}: no finished runs in {out_dir / 'results'}")
     cols = table.to_pydict()
     filters = [f for f in meta["filters"] if f in set(cols["filter"])]
-    metrics, keys = meta["metrics"], meta["keys"]
+    metrics = meta["metrics"]
+    keys = [k for k in meta["keys"] if k != "seed"]  # seeds are repeats, not a parameter to plot
     filt = np.array(cols["filter"])
     ok = np.array(cols["status"]) == "ok"
     n_runs = len(set(cols["run_id"]))
     md = [
         f"# Sweep {meta['name']}",
         "",
-        f"{n_runs} of {meta['runs']} runs finished; varied: {', '.join(keys)}. Errors in degrees, "
+        f"{n_runs} of {meta['runs']} runs finished; varied: {', '.join(meta['keys'])}. Errors in degrees, "
         "statistics over the runs that succeeded.",
         "",
         "| filter | ok | failed | " + " | ".join(f"{m} median | {m} p95" for m in metrics) + " |",
