@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from rssbench.errors import InputError
@@ -27,6 +28,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     )
     print(summary.line())
     print(f"results in {Path(args.out) / 'results'}/ (rssbench sweep-report {args.out})")
+    if summary.lost:
+        print(
+            f"rssbench: {summary.lost} runs lost with a worker process that died: rerun to run them",
+            file=sys.stderr,
+        )
+        return 1
     return 0
 
 

@@ -11,8 +11,10 @@ files are removed at the next start; readers ignore names starting with ``.``. T
 
 Resume: the run ids present are done and are not submitted again; a failed run (any of its rows
 ``status = "failed"``) is kept as it is unless ``retry_failed``, which resubmits it and replaces
-its part. A folder holding runs that are not in the sweep is refused (a different sweep file or
-base scenario gives other run ids: use a new folder).
+its part. A run lost with its worker process (a crash of the process, not an exception in the
+run) is not recorded: the sweep finishes what it can, says how many were lost and exits with
+status 1, and a rerun submits them again. A folder holding runs that are not in the sweep is
+refused (a different sweep file or base scenario gives other run ids: use a new folder).
 """
 
 from __future__ import annotations
@@ -22,7 +24,8 @@ import os
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import CancelledError, ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
@@ -38,6 +41,8 @@ from rssbench.sweep import Run, Sweep
 from rssbench.sweep_run import FAILED, failed_rows, run_one
 
 Rows = list[dict[str, Any]]
+#: what an executor yields per task: (item, result or None, error text or "", lost)
+Outcome = tuple[Any, Any, str, bool]
 _ARROW = {bool: pa.bool_(), int: pa.int64(), float: pa.float64(), str: pa.string()}
 
 
@@ -65,14 +70,19 @@ class LocalExecutor:
         assert self._pool is not None
         self._pool.shutdown(wait=exc[0] is None, cancel_futures=True)
 
-    def map_unordered(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[tuple[Any, Any, str]]:
-        """``(item, result, "")`` as each finishes, or ``(item, None, error)`` where the task itself broke."""
+    def map_unordered(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[Outcome]:
+        """``(item, result, "", False)`` as each finishes; ``(item, None, error, lost)`` where the task
+        itself broke, ``lost`` when a worker process died (the pool is broken: every run still in it
+        is lost, none of them is to blame)."""
         assert self._pool is not None
         futures = {self._pool.submit(fn, item): item for item in items}
         for fut in as_completed(futures):
             item = futures.pop(fut)
             exc = fut.exception()
-            yield (item, None, f"{type(exc).__name__}: {exc}") if exc else (item, fut.result(), "")
+            if exc is None:
+                yield item, fut.result(), "", False
+            else:
+                yield item, None, f"{type(exc).__name__}: {exc}", isinstance(exc, BrokenProcessPool)
 
 
 class DaskExecutor:
@@ -101,8 +111,10 @@ class DaskExecutor:
         if self.client is not None:
             self.client.close()
 
-    def map_unordered(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[tuple[Any, Any, str]]:
-        """As :meth:`LocalExecutor.map_unordered`; a lost worker or a task error is the item's error."""
+    def map_unordered(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[Outcome]:
+        """As :meth:`LocalExecutor.map_unordered`. A task whose workers kept dying (Dask's
+        ``KilledWorker``, after its allowed failures) is an error of that run; a cancelled task (the
+        scheduler went away) is lost."""
         from distributed import as_completed as dask_completed
 
         items = list(items)
@@ -115,9 +127,10 @@ class DaskExecutor:
             item = by_key.pop(fut.key)
             fut.release()
             if isinstance(result, BaseException):
-                yield item, None, f"{type(result).__name__}: {result}"
+                lost = isinstance(result, CancelledError)
+                yield item, None, f"{type(result).__name__}: {result}", lost
             else:
-                yield item, result, ""
+                yield item, result, "", False
 
 
 # --------------------------------------------------------------------------- results store
@@ -192,11 +205,13 @@ class SweepSummary:
     ok: int
     failed: int
     elapsed_s: float
+    lost: int = 0
 
     def line(self) -> str:
+        lost = f", {self.lost} lost" if self.lost else ""
         return (
             f"{self.total} runs: {self.done_before} done before, {self.submitted} submitted "
-            f"({self.ok} ok, {self.failed} failed) in {self.elapsed_s:.1f} s"
+            f"({self.ok} ok, {self.failed} failed{lost}) in {self.elapsed_s:.1f} s"
         )
 
 
@@ -277,7 +292,7 @@ def run_sweep(
         flush=True,
     )
     table_schema = schema(sweep)
-    ok = failed = 0
+    ok = failed = lost = 0
     if todo:
         executor = DaskExecutor(scheduler) if scheduler else LocalExecutor(workers or os.cpu_count() or 1)
         bar = tqdm(
@@ -290,9 +305,12 @@ def run_sweep(
         )
         bar.set_postfix(done=done_before, failed=done_failed, remaining=len(todo))
         with executor, bar:
-            for run, rows, error in executor.map_unordered(run_one, todo):
-                if error:  # the task itself broke (a worker process died): recorded like a failed run
-                    rows = failed_rows(run, f"task lost: {error}")
+            for run, rows, error, was_lost in executor.map_unordered(run_one, todo):
+                if was_lost:  # not the run's fault: left unrecorded, so that a rerun submits it again
+                    lost += 1
+                    continue
+                if error:  # the task itself broke: recorded like a failed run
+                    rows = failed_rows(run, f"task failed: {error}")
                 write_part(out_dir, rows, table_schema)
                 if any(row["status"] == FAILED for row in rows):
                     failed += 1
@@ -301,8 +319,8 @@ def run_sweep(
                 bar.set_postfix(
                     done=done_before + ok + failed,
                     failed=done_failed + failed,
-                    remaining=len(todo) - ok - failed,
+                    remaining=len(todo) - ok - failed - lost,
                     refresh=False,
                 )
                 bar.update(1)
-    return SweepSummary(len(runs), done_before, len(todo), ok, failed, time.perf_counter() - t0)
+    return SweepSummary(len(runs), done_before, len(todo), ok, failed, time.perf_counter() - t0, lost)

@@ -259,6 +259,52 @@ def test_killed_sweep_resumes_without_repeating_or_losing_a_run(tmp_path):
     assert set(table.filter(pa.compute.equal(table["filter"], "raw"))["seed"].to_pylist()) == set(range(16))
 
 
+def _pool_workers(parent: int) -> list[int]:
+    """Pids of the process-pool workers (``spawn_main``, not the resource tracker) of ``parent``."""
+    pids = []
+    for proc in Path("/proc").iterdir():
+        try:
+            stat = (proc / "stat").read_text()
+            cmd = (proc / "cmdline").read_bytes().decode(errors="replace")
+        except (OSError, ValueError):
+            continue
+        if int(stat.rsplit(")", 1)[1].split()[1]) == parent and "spawn_main" in cmd:
+            pids.append(int(proc.name))
+    return pids
+
+
+def test_a_worker_process_that_dies_loses_its_runs_unrecorded_and_a_rerun_runs_them(tmp_path):
+    path = tmp_path / "long.toml"
+    path.write_text(LONG)
+    out = tmp_path / "out"
+    parts = out / "results"
+    proc = subprocess.Popen(
+        _sweep_cmd(path, out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
+    )
+    try:
+        deadline = time.monotonic() + 40
+        while len(list(parts.glob("run-*.parquet"))) < 2 and time.monotonic() < deadline:
+            assert proc.poll() is None, proc.communicate()
+            time.sleep(0.02)
+        workers = _pool_workers(proc.pid)
+        assert len(workers) == 1
+        os.kill(workers[0], signal.SIGKILL)  # the worker, not the driver
+        stdout, stderr = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    assert proc.returncode == 1, stderr
+    assert b"lost with a worker process that died: rerun" in stderr
+    done = len(list(parts.glob("run-*.parquet")))
+    assert 2 <= done < 16 and f"{16 - done} lost".encode() in stdout
+    assert set(read_results(out)["status"].to_pylist()) == {"ok"}  # nothing recorded as failed
+    again = subprocess.run(_sweep_cmd(path, out), capture_output=True, text=True, timeout=60)
+    assert again.returncode == 0, again.stderr
+    assert f"16 runs: {done} done before, {16 - done} submitted ({16 - done} ok, 0 failed)" in again.stdout
+    assert read_results(out).num_rows == 32
+
+
 def test_rerun_skips_failed_runs_unless_retry_failed(small_file, local_dir, tmp_path, capsys):
     import shutil
 
