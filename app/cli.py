@@ -198,7 +198,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         args.save = str(saved)
     with _rerun(args, "demo") as rerun:
         print(run_demo(s, Path(args.out), on_run=None if rerun is None else rerun.log_run))
-    extra = f", recording {saved} (rerun {saved})" if saved else ""
+    extra = f"; recording {saved} (open it with: rerun {saved})" if saved else ""
     print(f"stream, scenario, table and figures written to {args.out}/{extra}")
     return 0
 
