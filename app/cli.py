@@ -221,7 +221,11 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="rssbench", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(
+        prog="rssbench",
+        description="rssbench: a physics test bench and CAN hardware-in-the-loop interface for the attitude "
+        "measurement of push-the-bit rotary steerable tools",
+    )
     p.add_argument("--version", action="version", version=f"rssbench {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -235,7 +239,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_rerun_args(pp)
     pp.set_defaults(func=_cmd_paper)
 
-    pd = sub.add_parser("demo", help="simulate a scenario in MuJoCo, run every filter: table + figures")
+    pd = sub.add_parser("demo", help="simulate a scenario in MuJoCo, run every filter: table, figures, .rrd")
     pd.add_argument("--scenario", default="paper", help="built-in name or TOML file (default: paper)")
     pd.add_argument("-o", "--out", default="out/demo", help="output folder (default: out/demo)")
     pd.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
