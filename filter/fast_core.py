@@ -165,6 +165,23 @@ def cross_cov(
 
 
 @jit
+def cholesky_top_left(S: np.ndarray, m: int, Ls: np.ndarray) -> None:
+    """Lower Cholesky factor of the top-left ``m x m`` block of ``S`` into ``Ls`` (lower triangle
+    only; no positive-definiteness check: an innovation covariance with ``R > 0`` is)."""
+    for j in range(m):
+        s = S[j, j]
+        for k in range(j):
+            s -= Ls[j, k] * Ls[j, k]
+        d = math.sqrt(s)
+        Ls[j, j] = d
+        for i in range(j + 1, m):
+            t = S[i, j]
+            for k in range(j):
+                t -= Ls[i, k] * Ls[j, k]
+            Ls[i, j] = t / d
+
+
+@jit
 def kalman_update(
     x: np.ndarray,
     P: np.ndarray,
@@ -180,17 +197,7 @@ def kalman_update(
     ``P = sym(P - (K S) K^T)``; ``S`` is ``m x m`` in the top-left of its array."""
     n = x.shape[0]
     # S = Ls Ls^T (lower); solve for each row k of K: S k = Pxz[row]
-    for j in range(m):
-        s = S[j, j]
-        for k in range(j):
-            s -= Ls[j, k] * Ls[j, k]
-        d = math.sqrt(s)
-        Ls[j, j] = d
-        for i in range(j + 1, m):
-            t = S[i, j]
-            for k in range(j):
-                t -= Ls[i, k] * Ls[j, k]
-            Ls[i, j] = t / d
+    cholesky_top_left(S, m, Ls)
     for r in range(n):
         # forward: Ls u = b
         for i in range(m):
@@ -295,21 +302,8 @@ def to_body(q0, q1, q2, q3, v0, v1, v2):
 
 @jit
 def to_nav(q0, q1, q2, q3, v0, v1, v2):
-    """``C_nb(q) v`` (quadratic form, no normalisation)."""
-    c00 = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
-    c01 = 2.0 * (q1 * q2 - q0 * q3)
-    c02 = 2.0 * (q1 * q3 + q0 * q2)
-    c10 = 2.0 * (q1 * q2 + q0 * q3)
-    c11 = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3
-    c12 = 2.0 * (q2 * q3 - q0 * q1)
-    c20 = 2.0 * (q1 * q3 - q0 * q2)
-    c21 = 2.0 * (q2 * q3 + q0 * q1)
-    c22 = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
-    return (
-        c00 * v0 + c01 * v1 + c02 * v2,
-        c10 * v0 + c11 * v1 + c12 * v2,
-        c20 * v0 + c21 * v1 + c22 * v2,
-    )
+    """``C_nb(q) v``: :func:`to_body` of the conjugate (the negations are exact: the same bits)."""
+    return to_body(q0, -q1, -q2, -q3, v0, v1, v2)
 
 
 @jit

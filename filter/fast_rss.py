@@ -33,6 +33,7 @@ from rssbench.filter.fast_core import (
     NP_SIZE,
     NS_SIZE,
     RAD2DEG,
+    cholesky_top_left,
     clip1,
     cross_cov,
     jit,
@@ -444,17 +445,7 @@ def _mahalanobis2(st, m):
     S = st[S_SS : S_SS + 36].reshape((6, 6))
     Ls = st[S_LS : S_LS + 36].reshape((6, 6))
     u = st[S_U : S_U + 6]
-    for j in range(m):
-        s = S[j, j]
-        for k in range(j):
-            s -= Ls[j, k] * Ls[j, k]
-        d = math.sqrt(s)
-        Ls[j, j] = d
-        for i in range(j + 1, m):
-            t = S[i, j]
-            for k in range(j):
-                t -= Ls[i, k] * Ls[j, k]
-            Ls[i, j] = t / d
+    cholesky_top_left(S, m, Ls)
     acc = 0.0
     for i in range(m):
         t = st[S_Z + i] - st[S_ZP + i]

@@ -139,6 +139,7 @@ class RssUKF(AttitudeFilter):
             for key in ("accel_range_mps2", "mag_range_nT", "gyro_range_rps")
         }
         self.points = MerweScaledSigmaPoints(9, p.alpha, p.beta, p.kappa)
+        self._survey_points = MerweScaledSigmaPoints(3, 1.0, 2.0, 0.0)  # the output sigmas (7 points)
         self.ukf = UnscentedKalmanFilter(9, 6, self._fx, self._hx, self.points, redraw=True)
         self._w_ie_n = earth_rate_ned(config.latitude_rad, config.earth_rate_rps)
         self._g_n = np.array([0.0, 0.0, config.g_mps2])
@@ -467,7 +468,7 @@ class RssUKF(AttitudeFilter):
         c = self.config
         azi, inc, gtf = quat_to_survey(self.q)
         # Attitude sigmas: the error covariance through the survey angles (7 points, 3-D).
-        pts = MerweScaledSigmaPoints(3, 1.0, 2.0, 0.0)
+        pts = self._survey_points
         sig = pts.sigma_points(np.zeros(3), self.ukf.P[0:3, 0:3])
         a_i, i_i, t_i = quat_to_survey(quat_multiply(self.q, rotvec_to_quat(sig)))
 
