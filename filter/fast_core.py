@@ -20,7 +20,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import carray, njit, types
+from numba.extending import intrinsic
 
 TWO_PI = 2.0 * np.pi
 PI = np.pi
@@ -29,17 +30,58 @@ RAD2DEG = 180.0 / np.pi
 jit = njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
 
 
+# -- arrays without a reference count -----------------------------------------------------------
+@intrinsic
+def _f64_pointer(typingctx, address):
+    """The integer ``address`` as a ``double*`` (for :func:`unmanaged`)."""
+    ptr = types.CPointer(types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(ptr))
+
+    return ptr(address), codegen
+
+
+@jit
+def unmanaged(a: np.ndarray) -> np.ndarray:
+    """A view of the C-contiguous float64 array ``a`` that carries no reference count.
+
+    numba counts the references to an array atomically (``lock inc`` / ``lock dec``) each time a
+    view of it is made or passed to a compiled function that is not inlined; in the filter kernels
+    that was half of a step's time, and it is shared between the threads of a batch, whose counts
+    all land on one cache line. A view made by ``carray`` from the data pointer has no memory
+    owner, so the counts are skipped. It must not outlive ``a``: the kernels make these views at
+    the top of a ``*_run`` call, from arrays the caller holds for the whole call.
+    """
+    if not a.flags.c_contiguous:
+        raise ValueError("unmanaged: the array is not C-contiguous")
+    return carray(_f64_pointer(a.ctypes.data), a.shape)
+
+
 # -- scalars ------------------------------------------------------------------------------------
 @jit
 def mod2pi(x: float) -> float:
-    """``np.mod(x, 2 pi)`` (the result takes the sign of the divisor, as numpy's and Python's)."""
+    """``np.mod(x, 2 pi)`` (the result takes the sign of the divisor, as numpy's and Python's).
+
+    Bit for bit the floored modulo, ``fmod`` and the sign fix, but without the call for the
+    angles that are already within one turn: ``fmod(x, 2 pi)`` is exactly ``x`` for ``|x| < 2 pi``
+    (``fmod`` is exact), so the result is ``x``, or ``x + 2 pi`` rounded once for a negative ``x``,
+    or ``+0.0`` for a zero of either sign. The general ``%`` (a C call, 12% of a paper-ukf step)
+    runs only outside that range and for NaN.
+    """
+    if 0.0 < x < TWO_PI:
+        return x
+    if -TWO_PI < x < 0.0:
+        return x + TWO_PI
+    if x == 0.0:
+        return 0.0
     return x % TWO_PI
 
 
 @jit
 def wrap_pi(x: float) -> float:
     """``np.mod(x + pi, 2 pi) - pi``: :func:`rssbench.filter.attitude.wrap_pi`."""
-    return (x + PI) % TWO_PI - PI
+    return mod2pi(x + PI) - PI
 
 
 @jit

@@ -20,6 +20,7 @@ the survey of ``H`` on the normalised sigma points of ``x, P`` with the last mag
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 
@@ -38,6 +39,7 @@ from rssbench.filter.fast_core import (
     sigma_points,
     survey_to_quat,
     to_body,
+    unmanaged,
     ut_cov,
     ut_mean,
     wrap_pi,
@@ -97,6 +99,26 @@ S_SIG, S_L, S_SH, S_ZP, S_SS, S_PXZ, S_K, S_KS, S_LS, S_R, S_XM, S_F, S_ANG, S_Y
     _S[k] for k in ("sig", "L", "sh", "zp", "S", "pxz", "K", "KS", "Ls", "r", "xm", "F", "ang", "y")
 )
 
+#: the state vector's parts as arrays (views into it), made once per :func:`paper_run` call: a
+#: ``reshape`` costs a C call and two atomic reference counts, which made up half of a step's time
+#: (and contended between threads in a batch) when the step made its own views
+Views = namedtuple("Views", "x P sf sig L sh zp S pxz K KS Ls r4 r3 F ang y pk noise")
+
+
+@jit
+def views(st: np.ndarray) -> Views:
+    """The :class:`Views` of the state vector ``st``."""
+    return Views(
+        st[S_X : S_X + 4], st[S_P : S_P + 16].reshape((4, 4)), st[S_SF : S_SF + 36].reshape((9, 4)),
+        st[S_SIG : S_SIG + 36].reshape((9, 4)), st[S_L : S_L + 16].reshape((4, 4)),
+        st[S_SH : S_SH + 27].reshape((9, 3)), st[S_ZP : S_ZP + 3], st[S_SS : S_SS + 9].reshape((3, 3)),
+        st[S_PXZ : S_PXZ + 12].reshape((4, 3)), st[S_K : S_K + 12].reshape((4, 3)),
+        st[S_KS : S_KS + 12].reshape((4, 3)), st[S_LS : S_LS + 9].reshape((3, 3)),
+        st[S_R : S_R + 36].reshape((9, 4)), st[S_R : S_R + 27].reshape((9, 3)),
+        st[S_F : S_F + 16].reshape((4, 4)), st[S_ANG : S_ANG + 27].reshape((9, 3)), st[S_Y : S_Y + 3],
+        st[S_PK : S_PK + 3], st[S_NOISE : S_NOISE + NS_SIZE],
+    )  # fmt: skip
+
 
 @jit
 def paper_reset(par: np.ndarray, st: np.ndarray) -> None:
@@ -147,12 +169,8 @@ def _weighted_spread(ang: np.ndarray, col: int, Wc: np.ndarray) -> float:
 
 
 @jit
-def _estimate(par, st, t, quality, out):
-    x = st[S_X : S_X + 4]
-    P = st[S_P : S_P + 16].reshape((4, 4))
-    sig = st[S_SIG : S_SIG + 36].reshape((9, 4))
-    L = st[S_L : S_L + 16].reshape((4, 4))
-    ang = st[S_ANG : S_ANG + 27].reshape((9, 3))
+def _estimate(par, st, v, t, quality, out):
+    x, P, sig, L, ang = v.x, v.P, v.sig, v.L, v.ang
     Wc = par[C_WC : C_WC + 9]
     sigma_points(x, P, par[C_C], L, sig)
     has_mag = st[S_HASMAG] != 0.0
@@ -183,7 +201,7 @@ def _estimate(par, st, t, quality, out):
 
 
 @jit
-def _initialise(par, st, a0, a1, a2, mag_ok, b0, b1, b2):
+def _initialise(par, st, v, a0, a1, a2, mag_ok, b0, b1, b2):
     """The tracking transformation: survey the raw sample (magnetic north), to a quaternion."""
     inc = math.atan2(math.hypot(a0, a1), a2)
     gtf = mod2pi(math.atan2(a1, -a0))
@@ -198,17 +216,12 @@ def _initialise(par, st, a0, a1, a2, mag_ok, b0, b1, b2):
     q0, q1, q2, q3 = survey_to_quat(azi, inc, gtf)
     st[S_X], st[S_X + 1], st[S_X + 2], st[S_X + 3] = q0, q1, q2, q3
     st[S_INIT] = 1.0
+    sigma_points(v.x, v.P, par[C_C], v.L, v.sf)
 
 
 @jit
-def _predict(par, st, dt):
-    x = st[S_X : S_X + 4]
-    P = st[S_P : S_P + 16].reshape((4, 4))
-    sf = st[S_SF : S_SF + 36].reshape((9, 4))
-    sig = st[S_SIG : S_SIG + 36].reshape((9, 4))
-    L = st[S_L : S_L + 16].reshape((4, 4))
-    r = st[S_R : S_R + 36].reshape((9, 4))
-    F = st[S_F : S_F + 16].reshape((4, 4))
+def _predict(par, v, dt):
+    x, P, sf, sig, L, r, F = v.x, v.P, v.sf, v.sig, v.L, v.r4, v.F
     w0, w1, w2 = to_body(x[0], x[1], x[2], x[3], par[C_WIE], par[C_WIE + 1], par[C_WIE + 2])
     # F = I + dt A(w) / 2, A of eq. (10)
     h = 0.5 * dt
@@ -232,22 +245,11 @@ def _predict(par, st, dt):
 
 
 @jit
-def _update(par, st, a0, a1, a2):
-    x = st[S_X : S_X + 4]
-    P = st[S_P : S_P + 16].reshape((4, 4))
-    sf = st[S_SF : S_SF + 36].reshape((9, 4))
-    sh = st[S_SH : S_SH + 27].reshape((9, 3))
-    zp = st[S_ZP : S_ZP + 3]
-    S = st[S_SS : S_SS + 9].reshape((3, 3))
-    pxz = st[S_PXZ : S_PXZ + 12].reshape((4, 3))
-    K = st[S_K : S_K + 12].reshape((4, 3))
-    KS = st[S_KS : S_KS + 12].reshape((4, 3))
-    Ls = st[S_LS : S_LS + 9].reshape((3, 3))
-    r = st[S_R : S_R + 27].reshape((9, 3))
-    y = st[S_Y : S_Y + 3]
+def _update(par, v, a0, a1, a2):
+    x, P, sf, sh, zp, S, pxz, K, KS, Ls, r, y = v.x, v.P, v.sf, v.sh, v.zp, v.S, v.pxz, v.K, v.KS, v.Ls, v.r3, v.y
     Wm, Wc = par[C_WM : C_WM + 9], par[C_WC : C_WC + 9]
     g = par[C_G]
-    p0, p1, p2 = st[S_PK], st[S_PK + 1], st[S_PK + 2]
+    p0, p1, p2 = v.pk[0], v.pk[1], v.pk[2]
     for i in range(9):
         h0, h1, h2 = gravity_body(sf[i, 0], sf[i, 1], sf[i, 2], sf[i, 3], g)
         sh[i, 0], sh[i, 1], sh[i, 2] = h0 + p0, h1 + p1, h2 + p2
@@ -262,31 +264,24 @@ def _update(par, st, a0, a1, a2):
 
 
 @jit
-def paper_step(par, st, t, a0, a1, a2, has_mag, b0, b1, b2, rpm, out):
-    """One sample of :meth:`PaperUKF.step` (``rpm`` NaN: none); writes one output row."""
+def paper_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, rpm, out):
+    """One sample of :meth:`PaperUKF.step` (``rpm`` NaN: none); writes one output row.
+    ``v``: :func:`views` of ``st``."""
     accel_ok = math.isfinite(a0) and math.isfinite(a1) and math.isfinite(a2)
     mag_ok = has_mag and math.isfinite(b0) and math.isfinite(b1) and math.isfinite(b2)
     quality = 0 if accel_ok and (not has_mag or mag_ok) else MISSING
-    pk = st[S_PK : S_PK + 3]
+    pk = v.pk
     if par[C_NOISE] != 0.0 and math.isfinite(rpm):
-        noise_step(par[C_NP : C_NP + NP_SIZE], st[S_NOISE : S_NOISE + NS_SIZE], t, rpm, pk)
+        noise_step(par[C_NP : C_NP + NP_SIZE], v.noise, t, rpm, pk)
     else:
         pk[0] = pk[1] = pk[2] = 0.0
     if st[S_INIT] == 0.0:
         if accel_ok:
-            _initialise(par, st, a0, a1, a2, mag_ok, b0, b1, b2)
-            L = st[S_L : S_L + 16].reshape((4, 4))
-            sigma_points(
-                st[S_X : S_X + 4],
-                st[S_P : S_P + 16].reshape((4, 4)),
-                par[C_C],
-                L,
-                st[S_SF : S_SF + 36].reshape((9, 4)),
-            )
+            _initialise(par, st, v, a0, a1, a2, mag_ok, b0, b1, b2)
     else:
-        _predict(par, st, t - st[S_TPREV])
+        _predict(par, v, t - st[S_TPREV])
     if st[S_INIT] != 0.0 and accel_ok:
-        _update(par, st, a0, a1, a2)
+        _update(par, v, a0, a1, a2)
     st[S_TPREV] = t
     if mag_ok:
         st[S_MAG], st[S_MAG + 1], st[S_MAG + 2] = b0, b1, b2
@@ -297,19 +292,21 @@ def paper_step(par, st, t, a0, a1, a2, has_mag, b0, b1, b2, rpm, out):
         out[O_T] = t
         out[O_QUAL] = float(quality)
         return
-    _estimate(par, st, t, quality, out)
+    _estimate(par, st, v, t, quality, out)
 
 
 @jit
 def paper_run(par, st, t, accel, mag, has_mag, rpm, has_rpm, out):
     """:func:`paper_step` over every sample of a stream (``mag``/``rpm`` ignored where absent)."""
+    par, st, out = unmanaged(par), unmanaged(st), unmanaged(out)
+    v = views(st)
     for i in range(t.shape[0]):
         if has_mag:
             b0, b1, b2 = mag[i, 0], mag[i, 1], mag[i, 2]
         else:
             b0 = b1 = b2 = np.nan
         r = rpm[i] if has_rpm else np.nan
-        paper_step(par, st, t[i], accel[i, 0], accel[i, 1], accel[i, 2], has_mag, b0, b1, b2, r, out[i])
+        paper_step(par, st, v, t[i], accel[i, 0], accel[i, 1], accel[i, 2], has_mag, b0, b1, b2, r, out[i])
 
 
 # -- the registered filters -----------------------------------------------------------------------

@@ -49,6 +49,7 @@ from rssbench.filter.fast_core import (
     sigma_points,
     survey_to_quat,
     to_body,
+    unmanaged,
     ut_cov,
     ut_mean,
     wrap_pi,
@@ -620,6 +621,7 @@ def rss_step(par, st, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w2, 
 @jit
 def rss_run(par, st, t, accel, mag, has_mag, gyro, has_gyro, rpm, has_rpm, out):
     """:func:`rss_step` over every sample of a stream (absent channels ignored)."""
+    par, st, out = unmanaged(par), unmanaged(st), unmanaged(out)
     for i in range(t.shape[0]):
         if has_mag:
             b0, b1, b2 = mag[i, 0], mag[i, 1], mag[i, 2]

@@ -424,3 +424,32 @@ def test_an_option_the_kernel_lacks_falls_back_to_the_oracle(monkeypatch, mujoco
     assert_bit_equal(rows_to_stream(rows, ref.meta), ref)
     with pytest.raises(InputError, match="runs in Python"):
         run_batch(slow, s.t_s[None], s.accel_mps2[None])
+
+
+# -- the scalar building blocks -----------------------------------------------------------------
+def test_mod2pi_and_wrap_pi_fast_paths_are_bit_equal_to_numpy():
+    """The in-range shortcut of :func:`mod2pi` gives numpy's floored modulo bit for bit, at the
+    edges too (signed zeros, one ulp inside and outside a turn, subnormals, inf, NaN)."""
+    from rssbench.filter.fast_core import TWO_PI, mod2pi, wrap_pi
+
+    rng = np.random.default_rng(0)
+    edges = [0.0, -0.0, TWO_PI, -TWO_PI, np.pi, -np.pi, 5e-324, -5e-324, 1e-300, -1e-300, np.inf, -np.inf]
+    edges += [np.nextafter(v, d) for v in (TWO_PI, -TWO_PI, np.pi, -np.pi) for d in (0.0, 10.0, -10.0)]
+    xs = np.concatenate([rng.uniform(-30.0, 30.0, 20_000), rng.normal(0.0, 1e-12, 500), edges, [np.nan]])
+    with np.errstate(invalid="ignore"):
+        want_mod = np.mod(xs, TWO_PI)
+        want_wrap = np.mod(xs + np.pi, TWO_PI) - np.pi
+    got_mod = np.array([mod2pi(x) for x in xs])
+    got_wrap = np.array([wrap_pi(x) for x in xs])
+    # bit equality, NaN included (the views as integers compare signed zeros and NaN exactly)
+    np.testing.assert_array_equal(got_mod.view(np.int64) == want_mod.view(np.int64), True)
+    np.testing.assert_array_equal(got_wrap.view(np.int64) == want_wrap.view(np.int64), True)
+
+
+def test_unmanaged_view_refuses_a_strided_array():
+    from rssbench.filter.fast_core import unmanaged
+
+    a = np.arange(12.0)
+    np.testing.assert_array_equal(unmanaged(a.reshape(3, 4)), a.reshape(3, 4))
+    with pytest.raises(ValueError, match="not C-contiguous"):
+        unmanaged(a[::2])
