@@ -246,7 +246,8 @@ def _predict(par, v, dt):
 
 @jit
 def _update(par, v, a0, a1, a2):
-    x, P, sf, sh, zp, S, pxz, K, KS, Ls, r, y = v.x, v.P, v.sf, v.sh, v.zp, v.S, v.pxz, v.K, v.KS, v.Ls, v.r3, v.y
+    x, P, sf, sh, zp, S, pxz = v.x, v.P, v.sf, v.sh, v.zp, v.S, v.pxz
+    K, KS, Ls, r, y = v.K, v.KS, v.Ls, v.r3, v.y
     Wm, Wc = par[C_WM : C_WM + 9], par[C_WC : C_WC + 9]
     g = par[C_G]
     p0, p1, p2 = v.pk[0], v.pk[1], v.pk[2]
