@@ -85,6 +85,22 @@ def wrap_pi(x: float) -> float:
 
 
 @jit
+def diff_angle(y: float, x: float) -> float:
+    """``atan2(y, x)`` for the difference of two angles given as ``y = sin d * r``,
+    ``x = cos d * r``, as from ``a - b = atan2(y_a x_b - x_a y_b, x_a x_b + y_a y_b)``.
+
+    For ``|d| <= 1e-3`` (``x > 0``, ``|y| <= 1e-3 x``) it is the odd series of ``atan(y/x)`` to
+    ``u^9``; the next term is below ``1e-31 |u|``, so it is exact to round-off, and much cheaper
+    than the libm call. Everything else (larger differences, zeros, NaN) goes to ``math.atan2``.
+    """
+    if x > 0.0 and abs(y) <= 1e-3 * x:
+        u = y / x
+        u2 = u * u
+        return u * (1.0 - u2 * (1.0 / 3.0 - u2 * (0.2 - u2 * (1.0 / 7.0 - u2 * (1.0 / 9.0)))))
+    return math.atan2(y, x)
+
+
+@jit
 def clip1(x: float) -> float:
     """``np.clip(x, -1, 1)``."""
     if x < -1.0:

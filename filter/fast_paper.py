@@ -29,6 +29,7 @@ from rssbench.filter.fast_core import (
     NP_SIZE,
     NS_SIZE,
     cross_cov,
+    diff_angle,
     gravity_body,
     jit,
     kalman_update,
@@ -89,20 +90,20 @@ _S, S_SIZE = _layout(
         ("pk", 3), ("noise", NS_SIZE),
         # scratch of one step
         ("sig", 36), ("L", 16), ("sh", 27), ("zp", 3), ("S", 9), ("pxz", 12), ("K", 12), ("KS", 12),
-        ("Ls", 9), ("r", 36), ("xm", 4), ("F", 16), ("ang", 27), ("y", 3),
+        ("Ls", 9), ("r", 36), ("xm", 4), ("F", 16), ("y", 3),
     ]
 )  # fmt: skip
 S_X, S_P, S_SF, S_TPREV, S_INIT, S_HASMAG, S_MAG, S_PK, S_NOISE = (
     _S[k] for k in ("x", "P", "sf", "t_prev", "init", "has_mag", "mag", "pk", "noise")
 )
-S_SIG, S_L, S_SH, S_ZP, S_SS, S_PXZ, S_K, S_KS, S_LS, S_R, S_XM, S_F, S_ANG, S_Y = (
-    _S[k] for k in ("sig", "L", "sh", "zp", "S", "pxz", "K", "KS", "Ls", "r", "xm", "F", "ang", "y")
+S_SIG, S_L, S_SH, S_ZP, S_SS, S_PXZ, S_K, S_KS, S_LS, S_R, S_XM, S_F, S_Y = (
+    _S[k] for k in ("sig", "L", "sh", "zp", "S", "pxz", "K", "KS", "Ls", "r", "xm", "F", "y")
 )
 
 #: the state vector's parts as arrays (views into it), made once per :func:`paper_run` call: a
 #: ``reshape`` costs a C call and two atomic reference counts, which made up half of a step's time
 #: (and contended between threads in a batch) when the step made its own views
-Views = namedtuple("Views", "x P sf sig L sh zp S pxz K KS Ls r4 r3 F ang y pk noise")
+Views = namedtuple("Views", "x P sf sig sig3 L sh zp S pxz K KS Ls r4 r3 F y pk noise")
 
 
 @jit
@@ -110,12 +111,13 @@ def views(st: np.ndarray) -> Views:
     """The :class:`Views` of the state vector ``st``."""
     return Views(
         st[S_X : S_X + 4], st[S_P : S_P + 16].reshape((4, 4)), st[S_SF : S_SF + 36].reshape((9, 4)),
-        st[S_SIG : S_SIG + 36].reshape((9, 4)), st[S_L : S_L + 16].reshape((4, 4)),
+        st[S_SIG : S_SIG + 36].reshape((9, 4)), st[S_SIG : S_SIG + 36].reshape((9, 4, 1)),
+        st[S_L : S_L + 16].reshape((4, 4)),
         st[S_SH : S_SH + 27].reshape((9, 3)), st[S_ZP : S_ZP + 3], st[S_SS : S_SS + 9].reshape((3, 3)),
         st[S_PXZ : S_PXZ + 12].reshape((4, 3)), st[S_K : S_K + 12].reshape((4, 3)),
         st[S_KS : S_KS + 12].reshape((4, 3)), st[S_LS : S_LS + 9].reshape((3, 3)),
         st[S_R : S_R + 36].reshape((9, 4)), st[S_R : S_R + 27].reshape((9, 3)),
-        st[S_F : S_F + 16].reshape((4, 4)), st[S_ANG : S_ANG + 27].reshape((9, 3)), st[S_Y : S_Y + 3],
+        st[S_F : S_F + 16].reshape((4, 4)), st[S_Y : S_Y + 3],
         st[S_PK : S_PK + 3], st[S_NOISE : S_NOISE + NS_SIZE],
     )  # fmt: skip
 
@@ -156,48 +158,84 @@ def _survey_point(g0, g1, g2, has_mag, b0, b1, b2, mtf, flags, par):
 
 
 @jit
-def _weighted_spread(ang: np.ndarray, col: int, Wc: np.ndarray) -> float:
-    """``sqrt(max(sum_i Wc_i wrap(a_i - a_0)^2, 0))`` (NaN stays NaN)."""
-    acc = 0.0
-    a0 = ang[0, col]
-    for i in range(ang.shape[0]):
-        r = wrap_pi(ang[i, col] - a0)
-        acc += Wc[i] * (r * r)
-    if acc < 0.0:
-        acc = 0.0
-    return math.sqrt(acc)
+def _azimuth_yx(g0, g1, g2, b0, b1, b2):
+    """The two arguments of the magnetic azimuth's ``atan2`` (eq. 13 in ``survey``)."""
+    gg = g0 * g0 + g1 * g1 + g2 * g2
+    gdotb = g0 * b0 + g1 * b1 + g2 * b2
+    return math.sqrt(gg) * (g0 * b1 - g1 * b0), b2 * gg - g2 * gdotb
 
 
 @jit
-def _estimate(par, st, v, t, quality, out):
-    x, P, sig, L, ang = v.x, v.P, v.sig, v.L, v.ang
+def survey_points(par, sig, k, has_mag, b0, b1, b2, t, quality, out):
+    """The output row from the sigma points ``sig[:, :, k]`` (``(9, 4, lanes)``: this kernel's
+    own points are one lane, the batched kernel's :mod:`rssbench.filter.fast_paper_batch` many):
+    the survey of the centre point and the 1-sigma spreads
+    ``sqrt(sum_i Wc_i wrap(a_i - a_0)^2)`` of the points, with ``b`` the last magnetometer sample.
+
+    The centre point is surveyed as :func:`_survey_point` (libm ``atan2``). The other eight
+    enter only through their difference to it, which is taken directly as one angle,
+    ``a_i - a_0 = atan2(y_i x_0 - x_i y_0, x_i x_0 + y_i y_0)`` for ``a = atan2(y, x)``, with
+    :func:`diff_angle` (a short series for the sub-milliradian differences the points have,
+    exact to round-off): the oracle takes two ``atan2`` and a ``mod`` per angle and point, 27 C
+    calls that were half the step. Both are the same to round-off (the tests hold the kernel to
+    the oracle); the direct difference is if anything the more accurate, as it does not subtract
+    two rounded angles. A point's toolface is the magnetic one where that point is near vertical,
+    as in the oracle; the test uses ``inc_0 + (inc_i - inc_0)``, which can differ from the oracle's
+    own ``inc_i`` only within an ulp of the threshold.
+    """
     Wc = par[C_WC : C_WC + 9]
-    sigma_points(x, P, par[C_C], L, sig)
-    has_mag = st[S_HASMAG] != 0.0
-    b0, b1, b2 = st[S_MAG], st[S_MAG + 1], st[S_MAG + 2]
     decl = par[C_DECL] if par[C_DECL_ON] != 0.0 else 0.0
     mtf = mod2pi(mod2pi(math.atan2(-b1, b0)) + decl)
-    g = par[C_G]
-    inc0 = azi0 = gtf0 = tf0 = 0.0
-    q0 = 0
-    f0 = f1 = f2 = 0.0
-    for i in range(9):
-        n0, n1, n2, n3 = qnormalize(sig[i, 0], sig[i, 1], sig[i, 2], sig[i, 3])
+    g, vthr = par[C_G], par[C_VTHR]
+    n0, n1, n2, n3 = qnormalize(sig[0, 0, k], sig[0, 1, k], sig[0, 2, k], sig[0, 3, k])
+    f0, f1, f2 = gravity_body(n0, n1, n2, n3, g)
+    inc0, azi0, gtf0, tf0, q0 = _survey_point(f0, f1, f2, has_mag, b0, b1, b2, mtf, True, par)
+    rho0 = math.hypot(f0, f1)
+    ya0, xa0 = _azimuth_yx(f0, f1, f2, b0, b1, b2)
+    nv0 = inc0 < vthr
+    s_inc = s_azi = s_tf = 0.0
+    for i in range(1, 9):
+        n0, n1, n2, n3 = qnormalize(sig[i, 0, k], sig[i, 1, k], sig[i, 2, k], sig[i, 3, k])
         g0, g1, g2 = gravity_body(n0, n1, n2, n3, g)
-        inc, azi, gtf, tf, q = _survey_point(g0, g1, g2, has_mag, b0, b1, b2, mtf, i == 0, par)
-        ang[i, 0], ang[i, 1], ang[i, 2] = inc, azi, tf
-        if i == 0:
-            inc0, azi0, gtf0, tf0, q0 = inc, azi, gtf, tf, q
-            f0, f1, f2 = g0, g1, g2
+        rho = math.sqrt(g0 * g0 + g1 * g1)
+        d_inc = diff_angle(rho * f2 - g2 * rho0, g2 * f2 + rho * rho0)
+        d_gtf = diff_angle(g0 * f1 - g1 * f0, g0 * f0 + g1 * f1)
+        nv = inc0 + d_inc < vthr
+        if nv == nv0:
+            d_tf = 0.0 if nv else d_gtf
+        else:  # one of the two is near vertical: magnetic toolface against gravity toolface
+            tf = mtf if nv else mod2pi(math.atan2(g1, -g0))
+            d_tf = wrap_pi(tf - tf0)
+        w = Wc[i]
+        s_inc += w * (d_inc * d_inc)
+        s_tf += w * (d_tf * d_tf)
+        if has_mag:
+            ya, xa = _azimuth_yx(g0, g1, g2, b0, b1, b2)
+            d_azi = diff_angle(ya * xa0 - xa * ya0, xa * xa0 + ya * ya0)
+            s_azi += w * (d_azi * d_azi)
     out[O_T] = t
     qa, qb, qc, qd = survey_to_quat(azi0 if has_mag else 0.0, inc0, gtf0)
     out[O_Q], out[O_Q + 1], out[O_Q + 2], out[O_Q + 3] = qa, qb, qc, qd
     out[O_INC], out[O_AZI], out[O_TF] = inc0, azi0, tf0
-    out[O_SINC] = _weighted_spread(ang, 0, Wc)
-    out[O_SAZI] = _weighted_spread(ang, 1, Wc)
-    out[O_STF] = _weighted_spread(ang, 2, Wc)
+    out[O_SINC] = _root(s_inc)
+    out[O_SAZI] = _root(s_azi) if has_mag else np.nan
+    out[O_STF] = _root(s_tf)
     out[O_ACC], out[O_ACC + 1], out[O_ACC + 2] = f0, f1, f2
     out[O_QUAL] = float(quality | q0)
+
+
+@jit
+def _root(s):
+    """``sqrt(max(s, 0))``, NaN kept."""
+    return math.sqrt(s) if s > 0.0 else (0.0 if s == s else s)
+
+
+@jit
+def _estimate(par, st, v, t, quality, out):
+    """The output row: :func:`survey_points` of the sigma points of ``x, P``."""
+    sigma_points(v.x, v.P, par[C_C], v.L, v.sig)
+    has_mag = st[S_HASMAG] != 0.0
+    survey_points(par, v.sig3, 0, has_mag, st[S_MAG], st[S_MAG + 1], st[S_MAG + 2], t, quality, out)
 
 
 @jit
