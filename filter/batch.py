@@ -14,6 +14,7 @@ same speed for streams of more than a few hundred samples.
 
 from __future__ import annotations
 
+import itertools
 import os
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -21,10 +22,13 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from rssbench.errors import InputError
-from rssbench.filter import fast_paper, fast_rss
+from rssbench.filter import fast_paper, fast_paper_batch, fast_rss
 from rssbench.filter.base import AttitudeStream
 from rssbench.filter.fast_rows import O_SIZE, rows_to_stream
 from rssbench.sim.stream import SensorStream
+
+#: most streams one lane kernel advances together (its lane arrays stay in the core's L2 cache)
+LANES = 64
 
 BatchFilter = fast_paper.FastPaperUKF | fast_paper.FastWhiteUKF | fast_rss.FastRssUKF
 
@@ -46,11 +50,15 @@ def run_batch(
     gyro_rps: np.ndarray | None = None,
     rpm: np.ndarray | None = None,
     workers: int | None = None,
+    out: np.ndarray | None = None,
 ) -> np.ndarray:
     """Filter ``K`` streams: ``t_s (K, N)``, ``accel_mps2 (K, N, 3)``, optional ``mag_nT``,
     ``gyro_rps`` ``(K, N, 3)`` and ``rpm (K, N)``. Returns the output rows ``(K, N, 15)``
     (columns: :mod:`rssbench.filter.fast_rows`); ``filt`` supplies the configuration only.
-    ``workers``: threads (default: the cores this process may use)."""
+    ``workers``: threads (default: the cores this process may use). ``out``: a C-contiguous
+    float64 ``(K, N, 15)`` array to write the rows into (reused across the runs of a Monte Carlo
+    loop, it saves the page faults of a fresh array, which the threads would take one at a
+    time)."""
     t = np.ascontiguousarray(t_s, dtype=np.float64)
     if t.ndim != 2:
         raise InputError(f"batch t_s: shape {t.shape}, expected (K, N)")
@@ -59,7 +67,12 @@ def run_batch(
     mag, has_mag = _channel("mag_nT", mag_nT, (k, n, 3))
     gyro, has_gyro = _channel("gyro_rps", gyro_rps, (k, n, 3))
     r, has_rpm = _channel("rpm", rpm, (k, n))
-    out = np.empty((k, n, O_SIZE))
+    if out is None:
+        out = np.empty((k, n, O_SIZE))
+    elif out.shape != (k, n, O_SIZE) or out.dtype != np.float64 or not out.flags.c_contiguous:
+        raise InputError(
+            f"batch out: shape {out.shape} {out.dtype}, expected C-contiguous float64 {(k, n, O_SIZE)}"
+        )
     par = filt.par
     if not getattr(filt, "compiled", False):
         raise InputError(f"batch: filter {filt.name} with these options runs in Python, not compiled")
@@ -74,11 +87,25 @@ def run_batch(
 
     elif isinstance(filt, fast_paper._FastPaperMixin):
         st = np.empty((k, fast_paper.S_SIZE))
-
-        def one(i: int) -> None:
+        for i in range(k):
             fast_paper.paper_reset(par, st[i])
-            fast_paper.paper_run(par, st[i], t[i], accel[i], mag[i], has_mag, r[i], has_rpm, out[i])
+        workers = workers or len(os.sched_getaffinity(0))
+        # groups of lanes, at least one per worker, at most LANES lanes each
+        groups = max(workers, -(-k // LANES))
+        edges = np.linspace(0, k, groups + 1).round().astype(int)
+        spans = [(int(a), int(b)) for a, b in itertools.pairwise(edges) if b > a]
 
+        def group(span: tuple[int, int]) -> None:
+            a, b = span
+            lanes = fast_paper_batch.make_lanes(b - a)
+            m, rr = (mag[a:b] if has_mag else mag), (r[a:b] if has_rpm else r)
+            fast_paper_batch.paper_lanes_run(
+                par, st[a:b], lanes, t[a:b], accel[a:b], m, has_mag, rr, has_rpm, out[a:b]
+            )
+
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            list(pool.map(group, spans))
+        return out
     else:
         raise InputError(f"batch: filter {type(filt).__name__} has no compiled kernel")
     workers = workers or len(os.sched_getaffinity(0))

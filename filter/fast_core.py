@@ -28,6 +28,9 @@ PI = np.pi
 RAD2DEG = 180.0 / np.pi
 #: numpy's error model: x / 0 gives inf or NaN as in the numpy oracle (and no zero check per division)
 jit = njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
+#: the same, inlined into the caller by numba (small per-point helpers in the hot loops, where a
+#: call with a dozen scalar arguments and a tuple result costs more than the arithmetic)
+jit_inline = njit(cache=True, fastmath=False, nogil=True, error_model="numpy", inline="always")
 
 
 # -- arrays without a reference count -----------------------------------------------------------
@@ -84,19 +87,30 @@ def wrap_pi(x: float) -> float:
     return mod2pi(x + PI) - PI
 
 
+@jit_inline
+def small_angle_ok(y: float, x: float) -> bool:
+    """Whether :func:`small_angle` applies: ``x > 0`` and ``|y| <= 1e-3 x`` (false for NaN)."""
+    return x > 0.0 and abs(y) <= 1e-3 * x
+
+
+@jit_inline
+def small_angle(y: float, x: float) -> float:
+    """``atan(y / x)`` by its odd series to ``u^9``, for ``|u| = |y / x| <= 1e-3``: the next term
+    is below ``1e-31 |u|``, so this is exact to round-off (a handful of operations, against a
+    libm call; branch-free, so it vectorises over lanes)."""
+    u = y / x
+    u2 = u * u
+    return u * (1.0 - u2 * (1.0 / 3.0 - u2 * (0.2 - u2 * (1.0 / 7.0 - u2 * (1.0 / 9.0)))))
+
+
 @jit
 def diff_angle(y: float, x: float) -> float:
     """``atan2(y, x)`` for the difference of two angles given as ``y = sin d * r``,
-    ``x = cos d * r``, as from ``a - b = atan2(y_a x_b - x_a y_b, x_a x_b + y_a y_b)``.
-
-    For ``|d| <= 1e-3`` (``x > 0``, ``|y| <= 1e-3 x``) it is the odd series of ``atan(y/x)`` to
-    ``u^9``; the next term is below ``1e-31 |u|``, so it is exact to round-off, and much cheaper
-    than the libm call. Everything else (larger differences, zeros, NaN) goes to ``math.atan2``.
-    """
-    if x > 0.0 and abs(y) <= 1e-3 * x:
-        u = y / x
-        u2 = u * u
-        return u * (1.0 - u2 * (1.0 / 3.0 - u2 * (0.2 - u2 * (1.0 / 7.0 - u2 * (1.0 / 9.0)))))
+    ``x = cos d * r``, as from ``a - b = atan2(y_a x_b - x_a y_b, x_a x_b + y_a y_b)``:
+    :func:`small_angle` where it applies (the differences of sigma points, sub-milliradian),
+    ``math.atan2`` for everything else (larger differences, zeros, NaN)."""
+    if small_angle_ok(y, x):
+        return small_angle(y, x)
     return math.atan2(y, x)
 
 
@@ -307,7 +321,7 @@ def qmul(p0, p1, p2, p3, q0, q1, q2, q3):
     )
 
 
-@jit
+@jit_inline
 def qnormalize(q0, q1, q2, q3):
     """Unit quaternion with ``q0 >= 0`` (:func:`rssbench.filter.attitude.quat_normalize`)."""
     n = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
@@ -364,7 +378,7 @@ def to_nav(q0, q1, q2, q3, v0, v1, v2):
     return to_body(q0, -q1, -q2, -q3, v0, v1, v2)
 
 
-@jit
+@jit_inline
 def gravity_body(q0, q1, q2, q3, g):
     """Eq. (12), ``T(q) [0, 0, g]`` (:func:`rssbench.filter.attitude.gravity_body`)."""
     return (

@@ -32,6 +32,7 @@ from rssbench.filter.fast_core import (
     diff_angle,
     gravity_body,
     jit,
+    jit_inline,
     kalman_update,
     mod2pi,
     noise_params,
@@ -103,7 +104,7 @@ S_SIG, S_L, S_SH, S_ZP, S_SS, S_PXZ, S_K, S_KS, S_LS, S_R, S_XM, S_F, S_Y = (
 #: the state vector's parts as arrays (views into it), made once per :func:`paper_run` call: a
 #: ``reshape`` costs a C call and two atomic reference counts, which made up half of a step's time
 #: (and contended between threads in a batch) when the step made its own views
-Views = namedtuple("Views", "x P sf sig sig3 L sh zp S pxz K KS Ls r4 r3 F y pk noise")
+Views = namedtuple("Views", "x P sf sig L sh zp S pxz K KS Ls r4 r3 F y pk noise")
 
 
 @jit
@@ -111,8 +112,7 @@ def views(st: np.ndarray) -> Views:
     """The :class:`Views` of the state vector ``st``."""
     return Views(
         st[S_X : S_X + 4], st[S_P : S_P + 16].reshape((4, 4)), st[S_SF : S_SF + 36].reshape((9, 4)),
-        st[S_SIG : S_SIG + 36].reshape((9, 4)), st[S_SIG : S_SIG + 36].reshape((9, 4, 1)),
-        st[S_L : S_L + 16].reshape((4, 4)),
+        st[S_SIG : S_SIG + 36].reshape((9, 4)), st[S_L : S_L + 16].reshape((4, 4)),
         st[S_SH : S_SH + 27].reshape((9, 3)), st[S_ZP : S_ZP + 3], st[S_SS : S_SS + 9].reshape((3, 3)),
         st[S_PXZ : S_PXZ + 12].reshape((4, 3)), st[S_K : S_K + 12].reshape((4, 3)),
         st[S_KS : S_KS + 12].reshape((4, 3)), st[S_LS : S_LS + 9].reshape((3, 3)),
@@ -157,7 +157,7 @@ def _survey_point(g0, g1, g2, has_mag, b0, b1, b2, mtf, flags, par):
     return inc, azi, gtf, tf, q
 
 
-@jit
+@jit_inline
 def _azimuth_yx(g0, g1, g2, b0, b1, b2):
     """The two arguments of the magnetic azimuth's ``atan2`` (eq. 13 in ``survey``)."""
     gg = g0 * g0 + g1 * g1 + g2 * g2
@@ -165,63 +165,106 @@ def _azimuth_yx(g0, g1, g2, b0, b1, b2):
     return math.sqrt(gg) * (g0 * b1 - g1 * b0), b2 * gg - g2 * gdotb
 
 
-@jit
-def survey_points(par, sig, k, has_mag, b0, b1, b2, t, quality, out):
-    """The output row from the sigma points ``sig[:, :, k]`` (``(9, 4, lanes)``: this kernel's
-    own points are one lane, the batched kernel's :mod:`rssbench.filter.fast_paper_batch` many):
-    the survey of the centre point and the 1-sigma spreads
-    ``sqrt(sum_i Wc_i wrap(a_i - a_0)^2)`` of the points, with ``b`` the last magnetometer sample.
+@jit_inline
+def centre_point(par, s0, s1, s2, s3, has_mag, b0, b1, b2):
+    """The survey of the centre sigma point ``s``: ``(inc, azi, gtf, tf, quality)``, its gravity
+    ``f`` and the terms the other points are differenced against (``rho = |f_xy|`` and the
+    azimuth's ``atan2`` arguments)."""
+    n0, n1, n2, n3 = qnormalize(s0, s1, s2, s3)
+    f0, f1, f2 = gravity_body(n0, n1, n2, n3, par[C_G])
+    inc, azi, gtf, tf, q = _survey_point(f0, f1, f2, has_mag, b0, b1, b2, _mtf(par, b0, b1, b2), True, par)
+    ya, xa = _azimuth_yx(f0, f1, f2, b0, b1, b2)
+    return inc, azi, gtf, tf, q, f0, f1, f2, math.hypot(f0, f1), ya, xa
 
-    The centre point is surveyed as :func:`_survey_point` (libm ``atan2``). The other eight
-    enter only through their difference to it, which is taken directly as one angle,
-    ``a_i - a_0 = atan2(y_i x_0 - x_i y_0, x_i x_0 + y_i y_0)`` for ``a = atan2(y, x)``, with
-    :func:`diff_angle` (a short series for the sub-milliradian differences the points have,
-    exact to round-off): the oracle takes two ``atan2`` and a ``mod`` per angle and point, 27 C
-    calls that were half the step. Both are the same to round-off (the tests hold the kernel to
-    the oracle); the direct difference is if anything the more accurate, as it does not subtract
-    two rounded angles. A point's toolface is the magnetic one where that point is near vertical,
-    as in the oracle; the test uses ``inc_0 + (inc_i - inc_0)``, which can differ from the oracle's
-    own ``inc_i`` only within an ulp of the threshold.
-    """
-    Wc = par[C_WC : C_WC + 9]
+
+@jit_inline
+def _mtf(par, b0, b1, b2):
+    """The magnetic toolface of the field ``b`` (with the declination where one is set)."""
     decl = par[C_DECL] if par[C_DECL_ON] != 0.0 else 0.0
-    mtf = mod2pi(mod2pi(math.atan2(-b1, b0)) + decl)
-    g, vthr = par[C_G], par[C_VTHR]
-    n0, n1, n2, n3 = qnormalize(sig[0, 0, k], sig[0, 1, k], sig[0, 2, k], sig[0, 3, k])
-    f0, f1, f2 = gravity_body(n0, n1, n2, n3, g)
-    inc0, azi0, gtf0, tf0, q0 = _survey_point(f0, f1, f2, has_mag, b0, b1, b2, mtf, True, par)
-    rho0 = math.hypot(f0, f1)
-    ya0, xa0 = _azimuth_yx(f0, f1, f2, b0, b1, b2)
-    nv0 = inc0 < vthr
-    s_inc = s_azi = s_tf = 0.0
-    for i in range(1, 9):
-        n0, n1, n2, n3 = qnormalize(sig[i, 0, k], sig[i, 1, k], sig[i, 2, k], sig[i, 3, k])
-        g0, g1, g2 = gravity_body(n0, n1, n2, n3, g)
-        rho = math.sqrt(g0 * g0 + g1 * g1)
-        d_inc = diff_angle(rho * f2 - g2 * rho0, g2 * f2 + rho * rho0)
-        d_gtf = diff_angle(g0 * f1 - g1 * f0, g0 * f0 + g1 * f1)
-        nv = inc0 + d_inc < vthr
-        if nv == nv0:
-            d_tf = 0.0 if nv else d_gtf
-        else:  # one of the two is near vertical: magnetic toolface against gravity toolface
-            tf = mtf if nv else mod2pi(math.atan2(g1, -g0))
-            d_tf = wrap_pi(tf - tf0)
-        w = Wc[i]
-        s_inc += w * (d_inc * d_inc)
-        s_tf += w * (d_tf * d_tf)
-        if has_mag:
-            ya, xa = _azimuth_yx(g0, g1, g2, b0, b1, b2)
-            d_azi = diff_angle(ya * xa0 - xa * ya0, xa * xa0 + ya * ya0)
-            s_azi += w * (d_azi * d_azi)
+    return mod2pi(mod2pi(math.atan2(-b1, b0)) + decl)
+
+
+@jit_inline
+def point_args(par, s0, s1, s2, s3, f0, f1, f2, rho0, ya0, xa0, b0, b1, b2):
+    """For the sigma point ``s``: the ``(y, x)`` of its inclination, gravity toolface and
+    azimuth differences to the centre point (``a - b = atan2(y_a x_b - x_a y_b, x_a x_b + y_a y_b)``
+    for ``a = atan2(y_a, x_a)``), and its gravity's ``x, y``."""
+    n0, n1, n2, n3 = qnormalize(s0, s1, s2, s3)
+    g0, g1, g2 = gravity_body(n0, n1, n2, n3, par[C_G])
+    rho = math.sqrt(g0 * g0 + g1 * g1)
+    ya, xa = _azimuth_yx(g0, g1, g2, b0, b1, b2)
+    return (
+        rho * f2 - g2 * rho0, g2 * f2 + rho * rho0,
+        g0 * f1 - g1 * f0, g0 * f0 + g1 * f1,
+        ya * xa0 - xa * ya0, xa * xa0 + ya * ya0,
+        g0, g1,
+    )  # fmt: skip
+
+
+@jit_inline
+def tf_diff(par, has_mag, inc0, tf0, d_inc, d_gtf, g0, g1, b0, b1, b2):
+    """A point's toolface difference to the centre's: the gravity toolface's, zero where both
+    are near vertical (both magnetic), the explicit difference where only one is."""
+    if not has_mag:
+        return d_gtf
+    vthr = par[C_VTHR]
+    nv0, nv = inc0 < vthr, inc0 + d_inc < vthr
+    if nv == nv0:
+        return 0.0 if nv else d_gtf
+    tf = _mtf(par, b0, b1, b2) if nv else mod2pi(math.atan2(g1, -g0))
+    return wrap_pi(tf - tf0)
+
+
+@jit
+def write_row(out, t, quality, has_mag, inc, azi, gtf, tf, q, f0, f1, f2, s_inc, s_azi, s_tf):
+    """One output row from the centre point's survey and the weighted sums of squared differences."""
     out[O_T] = t
-    qa, qb, qc, qd = survey_to_quat(azi0 if has_mag else 0.0, inc0, gtf0)
+    qa, qb, qc, qd = survey_to_quat(azi if has_mag else 0.0, inc, gtf)
     out[O_Q], out[O_Q + 1], out[O_Q + 2], out[O_Q + 3] = qa, qb, qc, qd
-    out[O_INC], out[O_AZI], out[O_TF] = inc0, azi0, tf0
+    out[O_INC], out[O_AZI], out[O_TF] = inc, azi, tf
     out[O_SINC] = _root(s_inc)
     out[O_SAZI] = _root(s_azi) if has_mag else np.nan
     out[O_STF] = _root(s_tf)
     out[O_ACC], out[O_ACC + 1], out[O_ACC + 2] = f0, f1, f2
-    out[O_QUAL] = float(quality | q0)
+    out[O_QUAL] = float(quality | q)
+
+
+@jit
+def survey_points(par, sig, has_mag, b0, b1, b2, t, quality, out):
+    """The output row from the sigma points ``sig (9, 4)`` with ``b`` the last magnetometer
+    sample: the survey of the centre point and the 1-sigma spreads
+    ``sqrt(sum_i Wc_i wrap(a_i - a_0)^2)`` of the points.
+
+    The centre point is surveyed as :func:`_survey_point` (libm ``atan2``). The other eight
+    enter only through their difference to it, which is taken directly as one angle
+    (:func:`point_args`) with :func:`diff_angle` (a short series for the sub-milliradian
+    differences the points have, exact to round-off): the oracle takes two ``atan2`` and a
+    ``mod`` per angle and point, 27 C calls that were half the step. Both are the same to
+    round-off (the tests hold the kernel to the oracle); the direct difference is if anything the
+    more accurate, as it does not subtract two rounded angles. A point's toolface is the magnetic
+    one where that point is near vertical, as in the oracle; the test uses
+    ``inc_0 + (inc_i - inc_0)``, which can differ from the oracle's own ``inc_i`` only within an
+    ulp of the threshold. :func:`rssbench.filter.fast_paper_batch.survey_lanes` is this function
+    over many streams, from the same pieces.
+    """
+    Wc = par[C_WC : C_WC + 9]
+    inc0, azi0, gtf0, tf0, q0, f0, f1, f2, rho0, ya0, xa0 = centre_point(
+        par, sig[0, 0], sig[0, 1], sig[0, 2], sig[0, 3], has_mag, b0, b1, b2
+    )
+    s_inc = s_azi = s_tf = 0.0
+    for i in range(1, 9):
+        yi, xi, yg, xg, yz, xz, g0, g1 = point_args(
+            par, sig[i, 0], sig[i, 1], sig[i, 2], sig[i, 3], f0, f1, f2, rho0, ya0, xa0, b0, b1, b2
+        )
+        d_inc = diff_angle(yi, xi)
+        d_tf = tf_diff(par, has_mag, inc0, tf0, d_inc, diff_angle(yg, xg), g0, g1, b0, b1, b2)
+        w = Wc[i]
+        s_inc += w * (d_inc * d_inc)
+        s_tf += w * (d_tf * d_tf)
+        if has_mag:
+            d_azi = diff_angle(yz, xz)
+            s_azi += w * (d_azi * d_azi)
+    write_row(out, t, quality, has_mag, inc0, azi0, gtf0, tf0, q0, f0, f1, f2, s_inc, s_azi, s_tf)
 
 
 @jit
@@ -235,7 +278,7 @@ def _estimate(par, st, v, t, quality, out):
     """The output row: :func:`survey_points` of the sigma points of ``x, P``."""
     sigma_points(v.x, v.P, par[C_C], v.L, v.sig)
     has_mag = st[S_HASMAG] != 0.0
-    survey_points(par, v.sig3, 0, has_mag, st[S_MAG], st[S_MAG + 1], st[S_MAG + 2], t, quality, out)
+    survey_points(par, v.sig, has_mag, st[S_MAG], st[S_MAG + 1], st[S_MAG + 2], t, quality, out)
 
 
 @jit

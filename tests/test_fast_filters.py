@@ -453,3 +453,152 @@ def test_unmanaged_view_refuses_a_strided_array():
     np.testing.assert_array_equal(unmanaged(a.reshape(3, 4)), a.reshape(3, 4))
     with pytest.raises(ValueError, match="not C-contiguous"):
         unmanaged(a[::2])
+
+
+# -- the lane (SIMD over streams) kernel ----------------------------------------------------------
+def _random_spd(rng, n, k, bad_lanes=()):
+    """``k`` random ``n x n`` covariances as lanes ``(n, n, k)``; ``bad_lanes`` made indefinite."""
+    a = rng.normal(size=(k, n, n))
+    p = a @ a.transpose(0, 2, 1) + 0.1 * np.eye(n)
+    for j in bad_lanes:
+        p[j] -= 5.0 * np.abs(np.linalg.eigvalsh(p[j])).max() * np.outer(np.eye(n)[0], np.eye(n)[0])
+    return np.ascontiguousarray(p.transpose(1, 2, 0))
+
+
+def test_lane_algebra_is_bit_equal_to_the_scalar_functions():
+    """Each lane form against its scalar twin in fast_core, lane by lane, bit for bit, an
+    indefinite matrix (the eigen fallback) among them."""
+    from rssbench.filter import fast_core as fc
+    from rssbench.filter import fast_lanes as fl
+
+    rng = np.random.default_rng(7)
+    k, n, npts, m = 13, 4, 9, 3
+    P = _random_spd(rng, n, k, bad_lanes=(2, 9))
+    x = rng.normal(size=(n, k))
+    sig, L = np.zeros((npts, n, k)), np.zeros((n, n, k))
+    s, bad, one_a, one_out = np.zeros(k), np.zeros(k), np.zeros((n, n)), np.zeros((n, n))
+    fl.sigma_points_lanes(x, P, 0.7, L, sig, s, bad, one_a, one_out)
+    np.testing.assert_array_equal(np.flatnonzero(bad), [2, 9])
+    Wm, Wc = rng.normal(size=npts), rng.normal(size=npts)
+    mean, cov, r = np.zeros((n, k)), np.zeros((n, n, k)), np.zeros((npts, n, k))
+    fl.ut_mean_lanes(sig, Wm, n, mean)
+    fl.ut_cov_lanes(sig, mean, Wc, n, r, cov)
+    z = rng.normal(size=(npts, m, k))
+    zm, S, rz, pxz = np.zeros((m, k)), np.zeros((m, m, k)), np.zeros((npts, m, k)), np.zeros((n, m, k))
+    fl.ut_mean_lanes(z, Wm, m, zm)
+    fl.ut_cov_lanes(z, zm, np.abs(Wc), m, rz, S)
+    fl.cross_cov_lanes(sig, mean, z, zm, Wc, m, pxz)
+    y = rng.normal(size=(m, k))
+    xu, Pu = mean.copy(), _random_spd(rng, n, k)
+    P_before = Pu.copy()
+    Ls, Kg, KS = np.zeros((m, m, k)), np.zeros((n, m, k)), np.zeros((n, m, k))
+    fl.kalman_update_lanes(xu, Pu, S, pxz, y, m, Ls, Kg, KS, s)
+    for j in range(k):
+        sig1, L1 = np.zeros((npts, n)), np.zeros((n, n))
+        fc.sigma_points(x[:, j].copy(), P[:, :, j].copy(), 0.7, L1, sig1)
+        np.testing.assert_array_equal(sig[:, :, j], sig1)
+        mean1, cov1, r1 = np.zeros(n), np.zeros((n, n)), np.zeros((npts, n))
+        fc.ut_mean(sig1, Wm, n, mean1)
+        fc.ut_cov(sig1, mean1, Wc, n, r1, cov1)
+        np.testing.assert_array_equal(mean[:, j], mean1)
+        np.testing.assert_array_equal(cov[:, :, j], cov1)
+        z1 = np.ascontiguousarray(z[:, :, j])
+        zm1, S1, rz1, pxz1 = np.zeros(m), np.zeros((m, m)), np.zeros((npts, m)), np.zeros((n, m))
+        fc.ut_mean(z1, Wm, m, zm1)
+        fc.ut_cov(z1, zm1, np.abs(Wc), m, rz1, S1)
+        fc.cross_cov(sig1, mean1, z1, zm1, Wc, m, pxz1)
+        np.testing.assert_array_equal(S[:, :, j], S1)
+        np.testing.assert_array_equal(pxz[:, :, j], pxz1)
+        xu1, Pu1 = mean1.copy(), P_before[:, :, j].copy()
+        fc.kalman_update(
+            xu1, Pu1, S1, pxz1, y[:, j].copy(), m, np.zeros((m, m)), np.zeros((n, m)), np.zeros((n, m))
+        )
+        np.testing.assert_array_equal(xu[:, j], xu1)
+        np.testing.assert_array_equal(Pu[:, :, j], Pu1)
+
+
+def _lane_streams(name: str) -> list[SensorStream]:
+    """Streams of one kind, each spoilt differently (bad input of every kind at other samples)."""
+    if name == "near-vertical":
+        base = simulate(PaperExperiment(mounting="strapdown", inc_deg=3.0, duration_s=12.0, seed=4))
+    else:
+        base = simulate(PaperExperiment(mounting="roll-stabilised", duration_s=12.0, seed=2))
+    streams = [spoil(cut(base, 380), seed=k) for k in range(70)]
+    n = min(len(s) for s in streams)
+    streams = [cut(s, n) for s in streams]
+    if name == "no-magnetometer-no-rpm":
+        streams = [cut(s, n, mag_nT=None, rpm=None) for s in streams]
+    return streams
+
+
+LANE_CASES = {
+    "paper-ukf": (FastPaperUKF, None, "paper"),
+    "white-ukf": (FastWhiteUKF, None, "paper"),
+    "paper-ukf-redraw-alpha-1": (FastPaperUKF, PaperUKFParams(redraw=True, alpha=1.0), "paper"),
+    "paper-ukf-near-vertical": (FastPaperUKF, None, "near-vertical"),
+    "paper-ukf-no-magnetometer-no-rpm": (FastPaperUKF, None, "no-magnetometer-no-rpm"),
+}
+
+
+@pytest.mark.parametrize("case", list(LANE_CASES))
+def test_lane_kernel_is_bit_equal_to_the_single_stream_kernel(case):
+    """70 streams (two lane groups of the batch: more than LANES per worker would be one),
+    each with NaN, saturation, a gap and a magnetised collar at its own samples: every stream's
+    rows from the lane kernel equal its own single-stream run bit for bit."""
+    cls, params, kind = LANE_CASES[case]
+    streams = _lane_streams(kind)
+    filt = cls(FilterConfig.from_stream(streams[0]), params)
+    batched = run_streams(filt, streams)
+    for s, b in zip(streams, batched, strict=True):
+        assert_bit_equal(b, filt.run(s))
+    assert not np.array_equal(batched[0].inc_sigma_rad, batched[1].inc_sigma_rad, equal_nan=True)
+
+
+def test_near_vertical_toolface_spread_matches_the_oracle_to_1e_12():
+    """At 3 deg (the near-vertical threshold) the sigma points straddle it: some take the
+    magnetic toolface and some the gravity toolface, in the compiled spread as in the oracle's.
+    With alpha = 1 (see the tight test above: at 1e-3 the near-vertical azimuth spread, several
+    radians, carries the oracle's own 1e-9 round-off sensitivity)."""
+    s = simulate(PaperExperiment(mounting="strapdown", inc_deg=3.0, duration_s=20.0, seed=4))
+    cfg = FilterConfig.from_stream(s)
+    params = PaperUKFParams(alpha=1.0)
+    for stream in (s, cut(s, len(s), mag_nT=None)):
+        fast, ref = FastPaperUKF(cfg, params).run(stream), PaperUKF(cfg, params).run(stream)
+        np.testing.assert_array_equal(fast.quality, ref.quality)
+        for name in FIELDS:
+            a, b = getattr(fast, name), getattr(ref, name)
+            np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=name)
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12, err_msg=name)
+    near = (fast.quality & Quality.NEAR_VERTICAL) != 0
+    assert 0 < near.sum() < len(near)  # both sides of the threshold are visited
+
+
+def test_batch_writes_into_a_given_output_array_and_checks_it(paper_stream):
+    from rssbench.errors import InputError
+
+    streams = [cut(paper_stream, 200)] * 3
+    filt = FastPaperUKF(FilterConfig.from_stream(streams[0]))
+    t = np.stack([s.t_s for s in streams])
+    a = np.stack([s.accel_mps2 for s in streams])
+    out = np.full((3, 200, O_SIZE), 7.0)
+    got = run_batch(filt, t, a, out=out)
+    assert got is out and not np.any(out == 7.0)
+    np.testing.assert_array_equal(out, run_batch(filt, t, a))
+    with pytest.raises(InputError, match="batch out: shape"):
+        run_batch(filt, t, a, out=np.zeros((3, 199, O_SIZE)))
+
+
+def test_small_angle_series_equals_atan2_to_round_off():
+    from rssbench.filter.fast_core import diff_angle, small_angle, small_angle_ok
+
+    rng = np.random.default_rng(3)
+    d = np.concatenate([rng.uniform(-1e-3, 1e-3, 5000), rng.normal(0.0, 1e-7, 500)])
+    r = rng.uniform(0.1, 1e4, d.size)
+    y, x = r * np.sin(d), r * np.cos(d)
+    got = np.array([small_angle(a, b) for a, b in zip(y, x, strict=True)])
+    assert all(small_angle_ok(a, b) for a, b in zip(y, x, strict=True))
+    np.testing.assert_allclose(got, np.arctan2(y, x), rtol=4e-16, atol=0)
+    # outside the series' range, and at zeros and NaN, it is atan2 itself
+    for a, b in [(0.5, 1.0), (1.0, -1.0), (0.0, 0.0), (0.0, -1.0), (np.nan, 1.0), (2e-3, 1.0)]:
+        assert not small_angle_ok(a, b)
+        np.testing.assert_array_equal(diff_angle(a, b), np.arctan2(a, b))
