@@ -185,12 +185,13 @@ def _mtf(par, b0, b1, b2):
 
 
 @jit_inline
-def point_args(par, s0, s1, s2, s3, f0, f1, f2, rho0, ya0, xa0, b0, b1, b2):
+def point_args(g, s0, s1, s2, s3, f0, f1, f2, rho0, ya0, xa0, b0, b1, b2):
     """For the sigma point ``s``: the ``(y, x)`` of its inclination, gravity toolface and
     azimuth differences to the centre point (``a - b = atan2(y_a x_b - x_a y_b, x_a x_b + y_a y_b)``
-    for ``a = atan2(y_a, x_a)``), and its gravity's ``x, y``."""
+    for ``a = atan2(y_a, x_a)``), and its gravity's ``x, y`` (``g``: gravity; scalars only, so
+    that the lane loop that inlines it has no array to count references to)."""
     n0, n1, n2, n3 = qnormalize(s0, s1, s2, s3)
-    g0, g1, g2 = gravity_body(n0, n1, n2, n3, par[C_G])
+    g0, g1, g2 = gravity_body(n0, n1, n2, n3, g)
     rho = math.sqrt(g0 * g0 + g1 * g1)
     ya, xa = _azimuth_yx(g0, g1, g2, b0, b1, b2)
     return (
@@ -254,7 +255,7 @@ def survey_points(par, sig, has_mag, b0, b1, b2, t, quality, out):
     s_inc = s_azi = s_tf = 0.0
     for i in range(1, 9):
         yi, xi, yg, xg, yz, xz, g0, g1 = point_args(
-            par, sig[i, 0], sig[i, 1], sig[i, 2], sig[i, 3], f0, f1, f2, rho0, ya0, xa0, b0, b1, b2
+            par[C_G], sig[i, 0], sig[i, 1], sig[i, 2], sig[i, 3], f0, f1, f2, rho0, ya0, xa0, b0, b1, b2
         )
         d_inc = diff_angle(yi, xi)
         d_tf = tf_diff(par, has_mag, inc0, tf0, d_inc, diff_angle(yg, xg), g0, g1, b0, b1, b2)

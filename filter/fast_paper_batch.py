@@ -32,6 +32,7 @@ import numpy as np
 from rssbench.filter.fast_core import (
     NP_SIZE,
     NS_SIZE,
+    diff_angle,
     gravity_body,
     jit,
     noise_step,
@@ -56,6 +57,7 @@ from rssbench.filter.fast_paper import (
     C_Q,
     C_R,
     C_REDRAW,
+    C_VTHR,
     C_WC,
     C_WIE,
     C_WM,
@@ -81,17 +83,16 @@ _SHAPES = {
     "x": (4,), "P": (4, 4), "sig": (9, 4), "sf": (9, 4), "L": (4, 4), "r4": (9, 4), "F": (4, 4),
     "sh": (9, 3), "zp": (3,), "S": (3, 3), "r3": (9, 3), "pxz": (4, 3), "Kg": (4, 3), "KS": (4, 3),
     "Ls": (3, 3), "y": (3,), "acc": (3,), "pk": (3,), "dt": (), "s": (),
-    "cen": (11,), "sums": (3,), "bm": (3,), "hm": (), "qual": (), "tk": (),
+    "cen": (11,), "sums": (3,), "bm": (3,), "hm": (), "qual": (), "tk": (), "d": (3,),
 }  # fmt: skip
-Lanes = namedtuple("Lanes", [*_SHAPES, "pa", "d", "bad", "reg", "one_a", "one_out"])
+Lanes = namedtuple("Lanes", [*_SHAPES, "bad", "reg", "one_a", "one_out"])
 
 
 def make_lanes(k: int) -> Lanes:
     """Zeroed lane arrays for ``k`` lanes."""
     arrays = {name: np.zeros((*shape, k)) for name, shape in _SHAPES.items()}
     return Lanes(
-        **arrays, pa=np.zeros((k, 8)), d=np.zeros((k, 3)), bad=np.zeros(k), reg=np.zeros(k),
-        one_a=np.zeros((4, 4)), one_out=np.zeros((4, 4)),
+        **arrays, bad=np.zeros(k), reg=np.zeros(k), one_a=np.zeros((4, 4)), one_out=np.zeros((4, 4)),
     )  # fmt: skip
 
 
@@ -102,7 +103,7 @@ def _unmanaged_lanes(ln):
     return Lanes(
         u(ln.x), u(ln.P), u(ln.sig), u(ln.sf), u(ln.L), u(ln.r4), u(ln.F), u(ln.sh), u(ln.zp), u(ln.S),
         u(ln.r3), u(ln.pxz), u(ln.Kg), u(ln.KS), u(ln.Ls), u(ln.y), u(ln.acc), u(ln.pk), u(ln.dt),
-        u(ln.s), u(ln.cen), u(ln.sums), u(ln.bm), u(ln.hm), u(ln.qual), u(ln.tk), u(ln.pa), u(ln.d),
+        u(ln.s), u(ln.cen), u(ln.sums), u(ln.bm), u(ln.hm), u(ln.qual), u(ln.tk), u(ln.d),
         u(ln.bad), u(ln.reg), u(ln.one_a), u(ln.one_out),
     )  # fmt: skip
 
@@ -178,9 +179,10 @@ def survey_lanes(par, ln, t, out):
     differences too large for the series (``math.atan2``) and the toolface choice. The
     magnetometer of lane ``k`` is ``ln.bm[:, k]`` (``ln.hm[k]``: whether it has one), its
     input flags ``ln.qual[k]``; its row goes to ``out[k]``."""
-    sig, cen, pa, d, sums, bm, hm, reg = ln.sig, ln.cen, ln.pa, ln.d, ln.sums, ln.bm, ln.hm, ln.reg
+    sig, cen, d, sums, bm, hm, reg = ln.sig, ln.cen, ln.d, ln.sums, ln.bm, ln.hm, ln.reg
     nl = sig.shape[2]
     Wc = par[C_WC : C_WC + 9]
+    g = par[C_G]
     for k in range(nl):
         sums[0, k] = sums[1, k] = sums[2, k] = 0.0
         if reg[k] == 0.0:
@@ -200,40 +202,43 @@ def survey_lanes(par, ln, t, out):
         )
         cen[0, k], cen[1, k], cen[2, k], cen[3, k], cen[4, k] = inc, azi, gtf, tf, float(q)
         cen[5, k], cen[6, k], cen[7, k], cen[8, k], cen[9, k], cen[10, k] = f0, f1, f2, rho0, ya0, xa0
+    # rows as 1-D views made outside the lane loops: indexed by the lane alone, with three
+    # results, the loop vectorises
+    f0, f1, f2, rho0, ya0, xa0 = cen[5], cen[6], cen[7], cen[8], cen[9], cen[10]
+    bm0, bm1, bm2 = bm[0], bm[1], bm[2]
+    di, dg, dz = d[0], d[1], d[2]
     for i in range(1, 9):
-        for k in range(nl):  # vectorised over the lanes
-            yi, xi, yg, xg, yz, xz, g0, g1 = point_args(
-                par, sig[i, 0, k], sig[i, 1, k], sig[i, 2, k], sig[i, 3, k], cen[5, k], cen[6, k], cen[7, k],
-                cen[8, k], cen[9, k], cen[10, k], bm[0, k], bm[1, k], bm[2, k],
+        s0, s1, s2, s3 = sig[i, 0], sig[i, 1], sig[i, 2], sig[i, 3]
+        for k in range(nl):  # vectorised over the lanes; NaN where the series does not apply
+            a0, a1, a2, a3, a4, a5, _, _ = point_args(
+                g, s0[k], s1[k], s2[k], s3[k], f0[k], f1[k], f2[k], rho0[k], ya0[k], xa0[k],
+                bm0[k], bm1[k], bm2[k],
             )  # fmt: skip
-            pa[k, 0], pa[k, 1], pa[k, 2], pa[k, 3], pa[k, 4], pa[k, 5], pa[k, 6], pa[k, 7] = (
-                yi,
-                xi,
-                yg,
-                xg,
-                yz,
-                xz,
-                g0,
-                g1,
-            )
-            d[k, 0], d[k, 1], d[k, 2] = small_angle(yi, xi), small_angle(yg, xg), small_angle(yz, xz)
+            di[k] = small_angle(a0, a1) if small_angle_ok(a0, a1) else np.nan
+            dg[k] = small_angle(a2, a3) if small_angle_ok(a2, a3) else np.nan
+            dz[k] = small_angle(a4, a5) if small_angle_ok(a4, a5) else np.nan
         w = Wc[i]
         for k in range(nl):
             if reg[k] == 0.0:
                 continue
-            pk, dk = pa[k], d[k]
-            for c in range(3):
-                if not small_angle_ok(pk[2 * c], pk[2 * c + 1]):
-                    dk[c] = math.atan2(pk[2 * c], pk[2 * c + 1])
             has_mag = hm[k] != 0.0
-            d_inc = dk[0]
-            d_tf = tf_diff(
-                par, has_mag, cen[0, k], cen[3, k], d_inc, dk[1], pk[6], pk[7], bm[0, k], bm[1, k], bm[2, k]
-            )
+            d_inc, d_gtf, d_azi = di[k], dg[k], dz[k]
+            inc0, tf0 = cen[0, k], cen[3, k]
+            vthr = par[C_VTHR]
+            mixed = has_mag and (inc0 < vthr) != (inc0 + d_inc < vthr)
+            if d_inc != d_inc or d_gtf != d_gtf or d_azi != d_azi or mixed:  # rare: redo this point
+                a0, a1, a2, a3, a4, a5, gx, gy = point_args(
+                    g, s0[k], s1[k], s2[k], s3[k], f0[k], f1[k], f2[k], rho0[k], ya0[k], xa0[k],
+                    bm0[k], bm1[k], bm2[k],
+                )  # fmt: skip
+                d_inc, d_gtf, d_azi = diff_angle(a0, a1), diff_angle(a2, a3), diff_angle(a4, a5)
+                d_tf = tf_diff(par, has_mag, inc0, tf0, d_inc, d_gtf, gx, gy, bm0[k], bm1[k], bm2[k])
+            else:
+                d_tf = tf_diff(par, has_mag, inc0, tf0, d_inc, d_gtf, 0.0, 0.0, bm0[k], bm1[k], bm2[k])
             sums[0, k] += w * (d_inc * d_inc)
             sums[2, k] += w * (d_tf * d_tf)
             if has_mag:
-                sums[1, k] += w * (dk[2] * dk[2])
+                sums[1, k] += w * (d_azi * d_azi)
     for k in range(nl):
         if reg[k] != 0.0:
             write_row(

@@ -602,3 +602,16 @@ def test_small_angle_series_equals_atan2_to_round_off():
     for a, b in [(0.5, 1.0), (1.0, -1.0), (0.0, 0.0), (0.0, -1.0), (np.nan, 1.0), (2e-3, 1.0)]:
         assert not small_angle_ok(a, b)
         np.testing.assert_array_equal(diff_angle(a, b), np.arctan2(a, b))
+
+
+def test_unmanaged_lanes_keep_every_field_in_place():
+    """The reference-count-free copy of the lane arrays lists the fields by hand: each must
+    land under its own name (same shape, same memory)."""
+    from rssbench.filter import fast_paper_batch as fb
+
+    lanes = fb.make_lanes(5)
+    views = fb._unmanaged_lanes(lanes)
+    for name in fb.Lanes._fields:
+        a, v = getattr(lanes, name), getattr(views, name)
+        assert v.shape == a.shape and v.ctypes.data == a.ctypes.data, name
+    del views
