@@ -9,7 +9,9 @@ Rows, all measured in this run on this machine:
 - ``paper-ukf`` and ``rss-ukf`` as plain Python (the oracles) and compiled (the registered
   filters, ``run`` over ``--hours`` of 100 Hz data: the kinematic paper experiment for paper-ukf,
   the MuJoCo ``rotating-150rpm-steering`` scenario (tiled) for rss-ukf);
-- the same kernels batched: ``K x N`` independent streams at once on every core;
+- the same filters batched: ``K x N`` independent streams at once on every core (paper-ukf and
+  white-ukf by the lane kernel, SIMD over streams; rss-ukf by its single-stream kernel, one stream
+  per thread);
 - the MuJoCo simulator: real-time factor and its ratio to bare ``mj_step`` (see bench_sim.py
   for every scenario);
 - the HIL figures come from ``benchmarks/bench_hil.py`` (not run here).
@@ -205,7 +207,7 @@ def main() -> None:
 
     from rssbench.filter.base import FilterConfig
     from rssbench.filter.batch import run_batch
-    from rssbench.filter.fast_paper import FastPaperUKF
+    from rssbench.filter.fast_paper import FastPaperUKF, FastWhiteUKF
     from rssbench.filter.fast_rss import FastRssUKF
     from rssbench.filter.paper_ukf import PaperUKF
     from rssbench.filter.rss_ukf import RssUKF
@@ -265,7 +267,12 @@ def main() -> None:
     rows.append(("rss-ukf, compiled, step() per frame", f"{len(frames)} frames", len(frames) / t, sp,
                  f"{t / len(frames) * 1e6:.1f} us per frame"))  # fmt: skip
 
-    for label, filt, src in (("paper-ukf", fast_p, paper_long), ("rss-ukf", fast_r, mj_long)):
+    fast_w = FastWhiteUKF(FilterConfig.from_stream(paper_long))
+    batched = (
+        ("paper-ukf", fast_p, paper_long, False), ("paper-ukf", fast_p, paper_long, True),
+        ("white-ukf", fast_w, paper_long, False), ("rss-ukf", fast_r, mj_long, False),
+    )  # fmt: skip
+    for label, filt, src, reuse in batched:
         # K streams: the same n samples, each stream with its own accelerometer noise
         rng = np.random.default_rng(1)
         t_b = np.stack([src.t_s[:n]] * k)
@@ -276,8 +283,11 @@ def main() -> None:
         run_batch(
             filt, t_b[:2, :10], accel[:2, :10], *(None if a is None else a[:2, :10] for a in (mag, gyro, rpm))
         )
-        t, sp = best_of(lambda: run_batch(filt, t_b, accel, mag, gyro, rpm), args.repeats)  # noqa: B023
-        rows.append((f"{label}, compiled, batched", f"{k} x {n} streams", k * n / t, sp, "filter-steps/s"))
+        out = np.empty((k, n, 15)) if reuse else None
+        t, sp = best_of(lambda: run_batch(filt, t_b, accel, mag, gyro, rpm, out=out), args.repeats)  # noqa: B023
+        how = "lane kernel (SIMD over streams)" if label != "rss-ukf" else "single-stream kernel per thread"
+        note = f"filter-steps/s; {how}" + ("; output array reused (Monte Carlo loop)" if reuse else "")
+        rows.append((f"{label}, compiled, batched", f"{k} x {n} streams", k * n / t, sp, note))
 
     if args.sim_seconds > 0:
         sys.path.insert(0, str(Path(__file__).parent))
