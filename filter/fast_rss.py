@@ -19,8 +19,9 @@ unscented mean and covariance plus ``Q(dt)`` are the prediction, redrawn. The up
 ``T(q_i ⊗ exp(-w tau_a)) g + P(k) - a_lever`` and ``T(q_i ⊗ exp(-w tau_m)) B_n``, forms ``S``,
 ``Pxz``, ``K = Pxz S^-1``, and folds ``dtheta`` into ``q``.
 
-Not compiled: :meth:`RssUKF.start_from` (the warm start of the offline smoother ``rss-rts``,
-which runs on the Python class).
+The offline smoother ``rss-rts`` runs its two passes on this kernel: :func:`rss_start_from` is
+:meth:`RssUKF.start_from` (the backward pass's warm start) and :func:`rss_run_record` records the
+attitude and its covariance after each sample.
 """
 
 from __future__ import annotations
@@ -638,6 +639,43 @@ def rss_run(par, st, t, accel, mag, has_mag, gyro, has_gyro, rpm, has_rpm, out):
         )  # fmt: skip
 
 
+@jit
+def rss_start_from(par, st, q, x, P):
+    """:meth:`RssUKF.start_from`: a fresh state that continues from attitude ``q``, error state
+    ``x`` (its attitude part zeroed) and covariance ``sym(P)``, initialised, the dip check on."""
+    rss_reset(par, st)
+    st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3] = qnormalize(q[0], q[1], q[2], q[3])
+    for i in range(N):
+        st[S_X + i] = 0.0 if i < 3 else x[i]
+        for j in range(N):
+            st[S_P + N * i + j] = 0.5 * (P[i, j] + P[j, i])
+    st[S_INIT] = 1.0
+    st[S_TINIT] = -np.inf
+    sigma_points(
+        st[S_X : S_X + N], st[S_P : S_P + N * N].reshape((N, N)), par[C_C],
+        st[S_L : S_L + N * N].reshape((N, N)), st[S_SF : S_SF + NPTS * N].reshape((NPTS, N)),
+    )  # fmt: skip
+
+
+@jit
+def rss_run_record(par, st, t, accel, mag, has_mag, gyro, has_gyro, rpm, has_rpm, out, q_rec, p_rec):
+    """:func:`rss_run`, also recording after each sample the attitude ``q_rec (N, 4)`` and its
+    3x3 error covariance ``p_rec (N, 3, 3)`` (NaN before initialisation): the two passes of
+    ``rss-rts``."""
+    for i in range(t.shape[0]):
+        rss_run(
+            par, st, t[i : i + 1], accel[i : i + 1], mag[i : i + 1] if has_mag else mag, has_mag,
+            gyro[i : i + 1] if has_gyro else gyro, has_gyro, rpm[i : i + 1] if has_rpm else rpm, has_rpm,
+            out[i : i + 1],
+        )  # fmt: skip
+        init = st[S_INIT] != 0.0
+        for a in range(4):
+            q_rec[i, a] = st[S_Q + a] if init else np.nan
+        for a in range(3):
+            for b in range(3):
+                p_rec[i, a, b] = st[S_P + N * a + b] if init else np.nan
+
+
 # -- the registered filter ------------------------------------------------------------------------
 def rss_config(filt: RssUKF) -> np.ndarray:
     """The configuration vector of an :class:`RssUKF` (its params, config and stream options)."""
@@ -690,8 +728,8 @@ class FastRssUKF(RssUKF):
     """``rss-ukf`` compiled: :class:`RssUKF`'s results to round-off, every option included.
 
     The oracle's Python attributes (``ukf``, ``q``...) are built but not advanced; the filter's
-    state is :attr:`state` (layout in this module). ``start_from`` (rss-rts) is not compiled:
-    use :class:`RssUKF` for it. :attr:`compiled` is False (and every call runs the oracle) when
+    state is :attr:`state` (layout in this module); ``start_from`` and :meth:`run_recording` are
+    what ``rss-rts`` runs its two passes with. :attr:`compiled` is False (and every call runs the oracle) when
     the parameters set an option outside :data:`COMPILED_OPTIONS`.
     """
 
@@ -718,7 +756,35 @@ class FastRssUKF(RssUKF):
         return bool(self.state[S_INIT]) if self.compiled else super().initialised
 
     def start_from(self, q_nb, x, P) -> None:
-        raise NotImplementedError("FastRssUKF: start_from is not compiled; use RssUKF (rss-rts does)")
+        if not self.compiled:
+            super().start_from(q_nb, x, P)
+            return
+        q = np.asarray(q_nb, dtype=float)
+        rss_start_from(self.par, self.state, q, np.asarray(x, dtype=float), np.asarray(P, dtype=float))
+
+    @property
+    def nominal(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(q, x, P)``: the attitude, error state and covariance now (copies)."""
+        if not self.compiled:
+            return self.q.copy(), self.ukf.x.copy(), self.ukf.P.copy()
+        st = self.state
+        return st[S_Q : S_Q + 4].copy(), st[S_X : S_X + N].copy(), st[S_P : S_P + N * N].reshape(N, N).copy()
+
+    def run_recording(self, stream: SensorStream) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Continue over ``stream``: ``(rows (N, 15), q (N, 4), P_att (N, 3, 3))``, the attitude
+        and its error covariance after each sample (NaN before initialisation)."""
+        n = len(stream)
+        rows, q, p = np.empty((n, O_SIZE)), np.empty((n, 4)), np.empty((n, 3, 3))
+        if not self.compiled:
+            for i, frame in enumerate(stream.frames()):
+                estimate_to_row(super().step(frame), rows[i])
+                ok = super().initialised
+                q[i] = self.q if ok else np.nan
+                p[i] = self.ukf.P[0:3, 0:3] if ok else np.nan
+            return rows, q, p
+        t, accel, mag, has_mag, rpm, has_rpm, gyro, has_gyro = stream_arrays(stream)
+        rss_run_record(self.par, self.state, t, accel, mag, has_mag, gyro, has_gyro, rpm, has_rpm, rows, q, p)
+        return rows, q, p
 
     def step(self, frame: SensorFrame):
         if not self.compiled:

@@ -32,7 +32,8 @@ from rssbench.filter.attitude import (
     wrap_pi,
 )
 from rssbench.filter.base import AttitudeEstimate, AttitudeFilter, AttitudeStream, FilterConfig
-from rssbench.filter.rss_ukf import RssUKF
+from rssbench.filter.fast_rows import O_QUAL
+from rssbench.filter.fast_rss import FastRssUKF
 from rssbench.filter.sigma_points import MerweScaledSigmaPoints
 from rssbench.sim.noise import ColoredNoise, NoiseParams
 from rssbench.sim.stream import Quality, SensorFrame, SensorStream
@@ -54,26 +55,19 @@ class RssRTS(AttitudeFilter):
         raise InputError("rss-rts is an offline smoother: it needs the whole stream (use run, not step)")
 
     def _pass(
-        self, cfg: FilterConfig, stream: SensorStream, start: RssUKF | None = None
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, RssUKF]:
-        f = RssUKF(cfg)
+        self, cfg: FilterConfig, stream: SensorStream, start: FastRssUKF | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, FastRssUKF]:
+        """One pass of the compiled rss-ukf (its Python oracle where an option is not compiled):
+        the attitude, its 3x3 error covariance and the quality flags after each sample."""
+        f = FastRssUKF(cfg)
         if start is not None:
             # The backward pass starts where the forward one ended (time reversed: the gyro bias
             # changes sign), its covariance inflated so that the end is not counted twice.
-            x = start.ukf.x.copy()
+            q, x, P = start.nominal
             x[3:6] *= -1.0
-            f.start_from(start.q, x, BACKWARD_START_INFLATION * start.ukf.P)
-        n = len(stream)
-        q = np.full((n, 4), np.nan)
-        p = np.full((n, 3, 3), np.nan)
-        quality = np.zeros(n, dtype=np.uint16)
-        for i, frame in enumerate(stream.frames()):
-            est = f.step(frame)
-            quality[i] = est.quality
-            if f.initialised:
-                q[i] = f.q
-                p[i] = f.ukf.P[0:3, 0:3]
-        return q, p, quality, f
+            f.start_from(q, x, BACKWARD_START_INFLATION * P)
+        rows, q, p = f.run_recording(stream)
+        return q, p, rows[:, O_QUAL].astype(np.uint16), f
 
     def run(self, stream: SensorStream) -> AttitudeStream:
         cfg = self.config

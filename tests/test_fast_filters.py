@@ -21,7 +21,7 @@ from simkit import ideal_sensors
 from rssbench.filter.base import AttitudeStream, FilterConfig
 from rssbench.filter.batch import run_batch, run_streams
 from rssbench.filter.fast_paper import FastPaperUKF, FastWhiteUKF
-from rssbench.filter.fast_rows import O_SIZE, rows_to_stream
+from rssbench.filter.fast_rows import O_INC, O_SIZE, rows_to_stream
 from rssbench.filter.fast_rss import FastRssUKF
 from rssbench.filter.paper_ukf import PaperUKF, PaperUKFParams, WhiteUKF
 from rssbench.filter.registry import make_filter
@@ -324,14 +324,44 @@ def test_chunked_run_into_equals_one_shot(mujoco_stream, name):
     assert_bit_equal(rows_to_stream(rows, whole.meta), whole)
 
 
-def test_rss_rts_still_runs_on_the_python_filter(mujoco_stream):
+def test_rss_rts_runs_compiled_and_matches_its_python_passes(monkeypatch, mujoco_stream):
+    """Both passes of rss-rts (forward, and backward warm-started by ``start_from``) run the
+    compiled rss-ukf; with every option reported uncompiled they run the Python oracle, and the
+    smoothed outputs agree to the compiled-vs-oracle tolerances, flags exactly."""
+    from rssbench.filter import fast_rss
     from rssbench.filter.rss_rts import RssRTS
 
-    s = cut(mujoco_stream, 200)
-    out = RssRTS(FilterConfig.from_stream(s)).run(s)
-    assert np.all(np.isfinite(out.inc_rad))
-    with pytest.raises(NotImplementedError, match="start_from"):
-        FastRssUKF(FilterConfig.from_stream(s)).start_from(np.array([1.0, 0, 0, 0]), np.zeros(9), np.eye(9))
+    s = spoil(cut(mujoco_stream, 400), seed=4)
+    cfg = FilterConfig.from_stream(s)
+    compiled = RssRTS(cfg).run(s)
+    monkeypatch.setattr(fast_rss, "uncompiled_options", lambda params, allowed: {"everything"})
+    assert not FastRssUKF(cfg).compiled
+    python = RssRTS(cfg).run(s)
+    assert_matches_oracle(compiled, python)
+    assert np.all(np.isfinite(compiled.inc_rad[5:]))
+
+
+def test_compiled_start_from_equals_the_oracle(mujoco_stream):
+    s = cut(mujoco_stream, 120)
+    cfg = FilterConfig.from_stream(s)
+    rng = np.random.default_rng(2)
+    q = np.array([-0.3, 0.5, 0.6, 0.2])  # not unit, negative scalar part: normalised and flipped
+    x = rng.normal(0.0, 1e-3, 9)
+    a = rng.normal(0.0, 1e-3, (9, 9))
+    P = a @ a.T + 1e-6 * np.eye(9) + 1e-9 * rng.normal(size=(9, 9))  # slightly asymmetric
+    fast, ref = FastRssUKF(cfg), RssUKF(cfg)
+    fast.start_from(q, x, P)
+    ref.start_from(q, x, P)
+    qf, xf, Pf = fast.nominal
+    np.testing.assert_allclose(qf, ref.q, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(xf, ref.ukf.x, rtol=0, atol=0)
+    np.testing.assert_allclose(Pf, ref.ukf.P, rtol=0, atol=1e-18)
+    assert fast.initialised
+    rows, q_rec, p_rec = fast.run_recording(s)
+    ests = [ref.step(f) for f in s.frames()]  # the warm-started oracle, stepped (run would reset)
+    np.testing.assert_allclose(rows[:, O_INC], [e.inc_rad for e in ests], rtol=0, atol=TOL_ANGLE)
+    np.testing.assert_allclose(q_rec[-1], ref.q, rtol=0, atol=TOL_ANGLE)
+    np.testing.assert_allclose(p_rec[-1], ref.ukf.P[0:3, 0:3], rtol=0, atol=1e-12)
 
 
 def test_ideal_stream_fast_equals_oracle_to_the_same_tolerance():
