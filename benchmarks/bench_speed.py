@@ -1,6 +1,7 @@
 """Filter speed: the compiled filters, their Python oracles and filterpy's UKF, in one table.
 
     python benchmarks/bench_speed.py [--hours 1] [--repeats 3] [--batch 64x6000] [--sim-seconds 10] [--jit]
+                                     [--hil-seconds 2] [--memory-hours 1,24]
 
 Rows, all measured in this run on this machine:
 
@@ -14,7 +15,9 @@ Rows, all measured in this run on this machine:
   per thread);
 - the MuJoCo simulator: real-time factor and its ratio to bare ``mj_step`` (see bench_sim.py
   for every scenario);
-- the HIL figures come from ``benchmarks/bench_hil.py`` (not run here).
+- the HIL runner (``bench_hil.py``'s case, rss-ukf over python-can ``virtual``): p99 latency at
+  1 kHz against the time of one CAN frame, and the frame rate sustained when a full 1 Mbit/s
+  bus of sensor frames is offered (``--hil-seconds``; ``bench_hil.py`` covers every bus).
 
 Each timed row is the best of ``--repeats`` runs; the spread (max - min) / best is printed beside
 it. ``--jit`` also measures the numba compile time from a cold cache (a child process with an
@@ -201,6 +204,10 @@ def main() -> None:
     ap.add_argument("--sim-seconds", type=float, default=10.0, help="0: no simulator row")
     ap.add_argument("--jit", action="store_true", help="also measure the cold-cache compile time")
     ap.add_argument(
+        "--hil-seconds", type=float, default=2.0,
+        help="seconds per HIL case (bench_hil.py's runner over python-can virtual); 0: skip",
+    )  # fmt: skip
+    ap.add_argument(
         "--memory-hours", default="", help="e.g. 1,24: rssbench filter on files of that many hours (peak RSS)"
     )
     args = ap.parse_args()
@@ -302,6 +309,21 @@ def main() -> None:
                      args.sim_seconds / full, float("nan"), note))  # fmt: skip
         sim_anchor = args.sim_seconds / bare
 
+    if args.hil_seconds > 0:
+        sys.path.insert(0, str(Path(__file__).parent))
+        from bench_hil import ANCHOR_S, FULL_BUS_FPS, run_case
+
+        bus = {"interface": "virtual", "channel": "rssbench-bench-speed"}
+        run_case(bus, "rss-ukf", 1000.0, 0.5, False)  # warm-up, not reported
+        r = run_case(bus, "rss-ukf", 1000.0, args.hil_seconds, False)
+        note = f"p50 {r['p50'] * 1e3:.3f} ms, max {r['max'] * 1e3:.3f} ms, {r['att']} attitude frames"
+        rows.append(("HIL runner, rss-ukf, 1 kHz (4 sensor frames a sample), python-can virtual",
+                     f"{r['samples']} samples", r["p99"], float("nan"), note))  # fmt: skip
+        r = run_case(bus, "rss-ukf", FULL_BUS_FPS / 4.0, args.hil_seconds, False)
+        note = f"{r['lost']} of {r['sent']} sensor frames lost; p99 latency {r['p99'] * 1e3:.2f} ms"
+        rows.append(("HIL runner, rss-ukf, a full 1 Mbit/s bus of sensor frames offered",
+                     f"{r['sent']} frames", r["fps"], float("nan"), note))  # fmt: skip
+
     for hours in [float(h) for h in args.memory_hours.split(",") if h]:
         with tempfile.TemporaryDirectory() as tmp:
             src = Path(tmp) / "in.parquet"
@@ -322,14 +344,19 @@ def main() -> None:
     for name, work, rate, spread, note in rows:
         if name.startswith("MuJoCo"):
             rate_s, ratio = f"RTF {rate:,.0f}", f"{rate / sim_anchor:.2f}x bare mj_step"
+        elif name.startswith("HIL runner") and "1 kHz" in name:
+            rate_s, ratio = f"p99 {rate * 1e3:.3f} ms", f"{rate / ANCHOR_S:.1f}x one CAN frame time"
+        elif name.startswith("HIL runner"):
+            rate_s, ratio = f"{rate:,.0f} frames/s", f"{rate / FULL_BUS_FPS:.2f}x a full 1 Mbit/s bus"
         else:
             rate_s, ratio = f"{rate:,.0f} /s", f"{rate / fp_rate:,.1f}x filterpy"
         spread_s = "-" if np.isnan(spread) else f"{spread:.0%}"
         print(f"| {name} | {work} | {rate_s} | {ratio} | {spread_s} | {note} |")
-    hil = Path(__file__).parent / "bench_hil.py"
-    where = f"python benchmarks/{hil.name}" + ("" if hil.exists() else " (not in the tree yet)")
     print()
-    print(f"HIL latency and sustained frame rate vs the CAN frame-time limit: {where}")
+    print(
+        "HIL anchors: one 8-byte frame on a full 1 Mbit/s bus (143 us) and that bus's 7,000 frames/s; "
+        "every bus and rate: python benchmarks/bench_hil.py"
+    )
 
 
 if __name__ == "__main__":
