@@ -186,20 +186,13 @@ def survey_lanes(par, ln, t, out):
     for k in range(nl):
         sums[0, k] = sums[1, k] = sums[2, k] = 0.0
         if reg[k] == 0.0:
-            for c in range(11):
-                cen[c, k] = 0.0
+            for j in range(11):
+                cen[j, k] = 0.0
             continue
-        inc, azi, gtf, tf, q, f0, f1, f2, rho0, ya0, xa0 = centre_point(
-            par,
-            sig[0, 0, k],
-            sig[0, 1, k],
-            sig[0, 2, k],
-            sig[0, 3, k],
-            hm[k] != 0.0,
-            bm[0, k],
-            bm[1, k],
-            bm[2, k],
-        )
+        s0, s1, s2, s3 = sig[0, 0, k], sig[0, 1, k], sig[0, 2, k], sig[0, 3, k]
+        b0, b1, b2, has_mag = bm[0, k], bm[1, k], bm[2, k], hm[k] != 0.0
+        centre = centre_point(par, s0, s1, s2, s3, has_mag, b0, b1, b2)
+        inc, azi, gtf, tf, q, f0, f1, f2, rho0, ya0, xa0 = centre
         cen[0, k], cen[1, k], cen[2, k], cen[3, k], cen[4, k] = inc, azi, gtf, tf, float(q)
         cen[5, k], cen[6, k], cen[7, k], cen[8, k], cen[9, k], cen[10, k] = f0, f1, f2, rho0, ya0, xa0
     # rows as 1-D views made outside the lane loops: indexed by the lane alone, with three
@@ -226,7 +219,7 @@ def survey_lanes(par, ln, t, out):
             inc0, tf0 = cen[0, k], cen[3, k]
             vthr = par[C_VTHR]
             mixed = has_mag and (inc0 < vthr) != (inc0 + d_inc < vthr)
-            if d_inc != d_inc or d_gtf != d_gtf or d_azi != d_azi or mixed:  # rare: redo this point
+            if d_inc != d_inc or d_gtf != d_gtf or (has_mag and d_azi != d_azi) or mixed:  # rare: redo
                 a0, a1, a2, a3, a4, a5, gx, gy = point_args(
                     g, s0[k], s1[k], s2[k], s3[k], f0[k], f1[k], f2[k], rho0[k], ya0[k], xa0[k],
                     bm0[k], bm1[k], bm2[k],
