@@ -1,15 +1,19 @@
 """Many independent streams through one compiled filter at once (Monte Carlo, tuning sweeps).
 
-``K`` streams of ``N`` samples each, as arrays with a leading stream axis, are filtered by the
-same compiled function that ``step`` and ``run`` call (``paper_run`` / ``rss_run``), one stream per
-call, on a pool of threads (one per core): the kernels release the GIL, so the streams run in
-parallel. Every stream starts from the filter's fresh state and is independent of the others, so
-stream ``k`` of the result is bit for bit ``filt.run`` of stream ``k`` alone.
+``K`` streams of ``N`` samples each, as arrays with a leading stream axis. Every stream starts
+from the filter's fresh state and is independent of the others, and stream ``k`` of the result is
+bit for bit ``filt.run`` of stream ``k`` alone (tested).
+
+- ``paper-ukf`` and ``white-ukf``: the lane kernel of :mod:`rssbench.filter.fast_paper_batch`,
+  which advances up to :data:`LANES` streams together with the stream index innermost, so that
+  the matrix work vectorises across streams (SIMD); groups of lanes run on a pool of threads, one
+  per core (the kernels release the GIL).
+- ``rss-ukf``: its single-stream kernel (``rss_run``, the function ``step`` and ``run`` call), one
+  stream per call on the same pool.
 
 Why threads and not ``numba.prange``: a ``parallel=True`` wrapper compiles the whole kernel a
-second time (measured 9 s for paper-ukf and 12 s for rss-ukf from a cold cache, on top of 19 s
-and 29 s for the kernels); the thread pool reuses the single-stream machine code as it is, at the
-same speed for streams of more than a few hundred samples.
+second time (measured 9 s for paper-ukf and 12 s for rss-ukf from a cold cache); the thread pool
+reuses the machine code as it is, at the same speed for streams of more than a few hundred samples.
 """
 
 from __future__ import annotations
