@@ -572,9 +572,9 @@ LANE_CASES = {
 
 @pytest.mark.parametrize("case", list(LANE_CASES))
 def test_lane_kernel_is_bit_equal_to_the_single_stream_kernel(case):
-    """70 streams (two lane groups of the batch: more than LANES per worker would be one),
-    each with NaN, saturation, a gap and a magnetised collar at its own samples: every stream's
-    rows from the lane kernel equal its own single-stream run bit for bit."""
+    """70 streams (more than ``batch.LANES`` = 64, so at least two lane groups on any number of
+    cores), each with NaN, saturation, a gap and a magnetised collar at its own samples: every
+    stream's rows from the lane kernel equal its own single-stream run bit for bit."""
     cls, params, kind = LANE_CASES[case]
     streams = _lane_streams(kind)
     filt = cls(FilterConfig.from_stream(streams[0]), params)
