@@ -12,6 +12,7 @@ Batched, chunked and step-vs-run are the same compiled code on the same numbers:
 """
 
 import itertools
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -627,7 +628,9 @@ def test_small_angle_series_equals_atan2_to_round_off():
     y, x = r * np.sin(d), r * np.cos(d)
     got = np.array([small_angle(a, b) for a, b in zip(y, x, strict=True)])
     assert all(small_angle_ok(a, b) for a, b in zip(y, x, strict=True))
-    np.testing.assert_allclose(got, np.arctan2(y, x), rtol=4e-16, atol=0)
+    # a few ulp of libm's atan2 (a wrong series coefficient would be off by 1e-14 or more)
+    want = np.array([math.atan2(a, b) for a, b in zip(y, x, strict=True)])
+    np.testing.assert_allclose(got, want, rtol=1e-15, atol=0)
     # outside the series' range, and at zeros and NaN, it is atan2 itself
     for a, b in [(0.5, 1.0), (1.0, -1.0), (0.0, 0.0), (0.0, -1.0), (np.nan, 1.0), (2e-3, 1.0)]:
         assert not small_angle_ok(a, b)
