@@ -27,6 +27,7 @@ attitude and its covariance after each sample.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 
@@ -146,6 +147,26 @@ S_SIG, S_L, S_SH, S_ZP, S_SS, S_PXZ, S_K, S_KS, S_LS, S_R, S_QN, S_Y, S_Z, S_RD,
 )  # fmt: skip
 
 
+#: the state vector's matrices as views, made once per :func:`rss_run` call (a ``reshape`` per
+#: use cost a C call each, about 30 a step)
+Views = namedtuple("Views", "P sig3 L3 ang x sf sig L r9 qn sh S r6 Ls pxz K KS")
+
+
+@jit
+def views(st: np.ndarray) -> Views:
+    """The :class:`Views` of the state vector ``st``."""
+    return Views(
+        st[S_P : S_P + N * N].reshape((N, N)), st[S_SIG3 : S_SIG3 + 21].reshape((7, 3)),
+        st[S_L3 : S_L3 + 9].reshape((3, 3)), st[S_ANG : S_ANG + 21].reshape((7, 3)), st[S_X : S_X + N],
+        st[S_SF : S_SF + NPTS * N].reshape((NPTS, N)), st[S_SIG : S_SIG + NPTS * N].reshape((NPTS, N)),
+        st[S_L : S_L + N * N].reshape((N, N)), st[S_R : S_R + NPTS * N].reshape((NPTS, N)),
+        st[S_QN : S_QN + NPTS * 4].reshape((NPTS, 4)), st[S_SH : S_SH + NPTS * 6].reshape((NPTS, 6)),
+        st[S_SS : S_SS + 36].reshape((6, 6)), st[S_R : S_R + NPTS * 6].reshape((NPTS, 6)),
+        st[S_LS : S_LS + 36].reshape((6, 6)), st[S_PXZ : S_PXZ + N * 6].reshape((N, 6)),
+        st[S_K : S_K + N * 6].reshape((N, 6)), st[S_KS : S_KS + N * 6].reshape((N, 6)),
+    )  # fmt: skip
+
+
 @jit
 def rss_reset(par: np.ndarray, st: np.ndarray) -> None:
     """:meth:`RssUKF.reset`."""
@@ -228,13 +249,10 @@ def _spread(ang, col):
 
 
 @jit
-def _estimate(par, st, t, quality, out):
+def _estimate(par, st, v, t, quality, out):
     q0, q1, q2, q3 = st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3]
     azi, inc, gtf = quat_to_survey(q0, q1, q2, q3)
-    P = st[S_P : S_P + N * N].reshape((N, N))
-    sig3 = st[S_SIG3 : S_SIG3 + 21].reshape((7, 3))
-    L3 = st[S_L3 : S_L3 + 9].reshape((3, 3))
-    ang = st[S_ANG : S_ANG + 21].reshape((7, 3))
+    P, sig3, L3, ang = v.P, v.sig3, v.L3, v.ang
     zero = st[S_U : S_U + 3]
     zero[0] = zero[1] = zero[2] = 0.0
     sigma_points(zero, P[0:3, 0:3], 3.0, L3, sig3)
@@ -344,14 +362,8 @@ def _rate(par, st, t, has_mag, b0, b1, b2, has_gyro, w0, w1, w2):
 
 
 @jit
-def _predict(par, st, dt):
-    x = st[S_X : S_X + N]
-    P = st[S_P : S_P + N * N].reshape((N, N))
-    sf = st[S_SF : S_SF + NPTS * N].reshape((NPTS, N))
-    sig = st[S_SIG : S_SIG + NPTS * N].reshape((NPTS, N))
-    L = st[S_L : S_L + N * N].reshape((N, N))
-    r = st[S_R : S_R + NPTS * N].reshape((NPTS, N))
-    qn = st[S_QN : S_QN + NPTS * 4].reshape((NPTS, 4))
+def _predict(par, st, v, dt):
+    x, P, sf, sig, L, r, qn = v.x, v.P, v.sf, v.sig, v.L, v.r9, v.qn
     sigma_points(x, P, par[C_C], L, sig)
     # fx: every point through the quaternion kinematics
     q0, q1, q2, q3 = st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3]
@@ -389,11 +401,10 @@ def _predict(par, st, dt):
 
 
 @jit
-def _hx(par, st, m):
+def _hx(par, st, v, m):
     """Predicted accelerometer (and magnetometer, ``m == 6``, or the heading error of the
     measured field, ``m == 4``: ``mag_heading_only``) of every point into ``sh``."""
-    sf = st[S_SF : S_SF + NPTS * N].reshape((NPTS, N))
-    sh = st[S_SH : S_SH + NPTS * 6].reshape((NPTS, 6))
+    sf, sh = v.sf, v.sh
     q0, q1, q2, q3 = st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3]
     i0, i1, i2, i3 = _delayed(st, par[C_DELAY])
     j0, j1, j2, j3 = _delayed(st, par[C_MDELAY])
@@ -429,12 +440,10 @@ def _hx(par, st, m):
 
 
 @jit
-def _innovation_cov(par, st, m):
+def _innovation_cov(par, st, v, m):
     """``z_pred`` and ``S`` (with ``R = diag(rd)``) of the points in ``sh``."""
-    sh = st[S_SH : S_SH + NPTS * 6].reshape((NPTS, 6))
+    sh, S, r = v.sh, v.S, v.r6
     zp = st[S_ZP : S_ZP + 6]
-    S = st[S_SS : S_SS + 36].reshape((6, 6))
-    r = st[S_R : S_R + NPTS * 6].reshape((NPTS, 6))
     ut_mean(sh, par[C_WM : C_WM + NPTS], m, zp)
     ut_cov(sh, zp, par[C_WC : C_WC + NPTS], m, r, S)
     for i in range(m):
@@ -442,10 +451,9 @@ def _innovation_cov(par, st, m):
 
 
 @jit
-def _mahalanobis2(st, m):
+def _mahalanobis2(st, v, m):
     """``y^T S^-1 y`` (Cholesky of ``S``) with ``y = z - z_pred``."""
-    S = st[S_SS : S_SS + 36].reshape((6, 6))
-    Ls = st[S_LS : S_LS + 36].reshape((6, 6))
+    S, Ls = v.S, v.Ls
     u = st[S_U : S_U + 6]
     cholesky_top_left(S, m, Ls)
     acc = 0.0
@@ -478,7 +486,7 @@ def _mag_disturbed(par, st, t, b0, b1, b2):
 
 
 @jit
-def _update(par, st, t, a0, a1, a2, mag_ok, b0, b1, b2):
+def _update(par, st, v, t, a0, a1, a2, mag_ok, b0, b1, b2):
     if mag_ok and st[S_LEARNT] == 0.0 and st[S_BNSET] != 0.0:
         if t - st[S_T0] <= par[C_LEARN_S]:
             _learn_field(par, st, a0 - st[S_PK], a1 - st[S_PK + 1], a2 - st[S_PK + 2], b0, b1, b2)
@@ -501,40 +509,25 @@ def _update(par, st, t, a0, a1, a2, mag_ok, b0, b1, b2):
     if heading:
         sigma_heading = math.sqrt(par[C_MVAR]) / max(math.hypot(st[S_BN], st[S_BN + 1]), 1.0)
         rd[3] = sigma_heading**2
-    _hx(par, st, m)
+    _hx(par, st, v, m)
     if heading:
         z[3] = 0.0  # the heading error measured: zero at the right attitude
-    _innovation_cov(par, st, m)
+    _innovation_cov(par, st, v, m)
     if par[C_USE_GATE] != 0.0:
-        d2 = _mahalanobis2(st, m)
+        d2 = _mahalanobis2(st, v, m)
         limit = par[C_CHI6] if m == 6 else par[C_CHI4] if m == 4 else par[C_CHI3]
         if d2 > limit:
             for i in range(m):
                 rd[i] = rd[i] * (d2 / limit)
             quality |= GATED
-            _innovation_cov(par, st, m)
-    x = st[S_X : S_X + N]
-    P = st[S_P : S_P + N * N].reshape((N, N))
-    sf = st[S_SF : S_SF + NPTS * N].reshape((NPTS, N))
-    sh = st[S_SH : S_SH + NPTS * 6].reshape((NPTS, 6))
-    S = st[S_SS : S_SS + 36].reshape((6, 6))
+            _innovation_cov(par, st, v, m)
+    x, P, sf, sh, S, pxz = v.x, v.P, v.sf, v.sh, v.S, v.pxz
     zp = st[S_ZP : S_ZP + 6]
-    pxz = st[S_PXZ : S_PXZ + N * 6].reshape((N, 6))
     y = st[S_Y : S_Y + 6]
     cross_cov(sf, x, sh, zp, par[C_WC : C_WC + NPTS], m, pxz)
     for i in range(m):
         y[i] = z[i] - zp[i]
-    kalman_update(
-        x,
-        P,
-        S,
-        pxz,
-        y,
-        m,
-        st[S_LS : S_LS + 36].reshape((6, 6)),
-        st[S_K : S_K + N * 6].reshape((N, 6)),
-        st[S_KS : S_KS + N * 6].reshape((N, 6)),
-    )
+    kalman_update(x, P, S, pxz, y, m, v.Ls, v.K, v.KS)
     # Fold the attitude error into the nominal attitude and reset it.
     d0, d1, d2, d3 = rotvec_to_quat(x[0], x[1], x[2])
     a, b, c, d = qmul(st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3], d0, d1, d2, d3)
@@ -545,8 +538,9 @@ def _update(par, st, t, a0, a1, a2, mag_ok, b0, b1, b2):
 
 # -- one sample -----------------------------------------------------------------------------------
 @jit
-def rss_step(par, st, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w2, rpm, out):
-    """One sample of :meth:`RssUKF.step` (``rpm`` NaN: none); writes one output row."""
+def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w2, rpm, out):
+    """One sample of :meth:`RssUKF.step` (``rpm`` NaN: none); writes one output row. ``v``:
+    :func:`views` of ``st``."""
     if st[S_TPSET] != 0.0 and not t > st[S_TPREV]:
         _held(st, t, GAP | MISSING, out)  # time ran backwards or stood still: not used
         return
@@ -586,13 +580,7 @@ def rss_step(par, st, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w2, 
                 g0, g1, g2 = g0 + 0.0, g1 + 0.0, g2 + 0.0
             _align(par, st, t, g0, g1, g2, mag_ok, b0, b1, b2)
             if st[S_INIT] != 0.0:
-                sigma_points(
-                    st[S_X : S_X + N],
-                    st[S_P : S_P + N * N].reshape((N, N)),
-                    par[C_C],
-                    st[S_L : S_L + N * N].reshape((N, N)),
-                    st[S_SF : S_SF + NPTS * N].reshape((NPTS, N)),
-                )
+                sigma_points(v.x, v.P, par[C_C], v.L, v.sf)
     elif st[S_TPSET] == 0.0:
         st[S_W], st[S_W + 1], st[S_W + 2] = m0, m1, m2
     else:
@@ -604,39 +592,46 @@ def rss_step(par, st, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w2, 
         else:
             st[S_WDOT] = st[S_WDOT + 1] = st[S_WDOT + 2] = 0.0
         st[S_W], st[S_W + 1], st[S_W + 2] = m0, m1, m2
-        _predict(par, st, dt)
+        _predict(par, st, v, dt)
     if st[S_INIT] != 0.0 and accel_ok:
-        quality |= _update(par, st, t, a0, a1, a2, mag_ok, b0, b1, b2)
+        quality |= _update(par, st, v, t, a0, a1, a2, mag_ok, b0, b1, b2)
     st[S_TPREV], st[S_TPSET] = t, 1.0
     if st[S_INIT] == 0.0:
         _held(st, t, quality, out)
         return
     if not has_mag or par[C_USE_MAG] == 0.0:
         quality |= NO_MAG
-    _estimate(par, st, t, quality, out)
+    _estimate(par, st, v, t, quality, out)
     for k in range(O_SIZE):
         st[S_LAST + k] = out[k]
     st[S_LASTSET] = 1.0
 
 
 @jit
+def _sample(par, st, v, i, t, accel, mag, has_mag, gyro, has_gyro, rpm, has_rpm, out):
+    """:func:`rss_step` on sample ``i`` of the stream arrays (absent channels ignored)."""
+    if has_mag:
+        b0, b1, b2 = mag[i, 0], mag[i, 1], mag[i, 2]
+    else:
+        b0 = b1 = b2 = np.nan
+    if has_gyro:
+        w0, w1, w2 = gyro[i, 0], gyro[i, 1], gyro[i, 2]
+    else:
+        w0 = w1 = w2 = np.nan
+    r = rpm[i] if has_rpm else np.nan
+    rss_step(
+        par, st, v, t[i], accel[i, 0], accel[i, 1], accel[i, 2], has_mag, b0, b1, b2,
+        has_gyro, w0, w1, w2, r, out[i],
+    )  # fmt: skip
+
+
+@jit
 def rss_run(par, st, t, accel, mag, has_mag, gyro, has_gyro, rpm, has_rpm, out):
     """:func:`rss_step` over every sample of a stream (absent channels ignored)."""
     par, st, out = unmanaged(par), unmanaged(st), unmanaged(out)
+    v = views(st)
     for i in range(t.shape[0]):
-        if has_mag:
-            b0, b1, b2 = mag[i, 0], mag[i, 1], mag[i, 2]
-        else:
-            b0 = b1 = b2 = np.nan
-        if has_gyro:
-            w0, w1, w2 = gyro[i, 0], gyro[i, 1], gyro[i, 2]
-        else:
-            w0 = w1 = w2 = np.nan
-        r = rpm[i] if has_rpm else np.nan
-        rss_step(
-            par, st, t[i], accel[i, 0], accel[i, 1], accel[i, 2], has_mag, b0, b1, b2,
-            has_gyro, w0, w1, w2, r, out[i],
-        )  # fmt: skip
+        _sample(par, st, v, i, t, accel, mag, has_mag, gyro, has_gyro, rpm, has_rpm, out)
 
 
 @jit
@@ -662,12 +657,10 @@ def rss_run_record(par, st, t, accel, mag, has_mag, gyro, has_gyro, rpm, has_rpm
     """:func:`rss_run`, also recording after each sample the attitude ``q_rec (N, 4)`` and its
     3x3 error covariance ``p_rec (N, 3, 3)`` (NaN before initialisation): the two passes of
     ``rss-rts``."""
+    par, st, out = unmanaged(par), unmanaged(st), unmanaged(out)
+    v = views(st)
     for i in range(t.shape[0]):
-        rss_run(
-            par, st, t[i : i + 1], accel[i : i + 1], mag[i : i + 1] if has_mag else mag, has_mag,
-            gyro[i : i + 1] if has_gyro else gyro, has_gyro, rpm[i : i + 1] if has_rpm else rpm, has_rpm,
-            out[i : i + 1],
-        )  # fmt: skip
+        _sample(par, st, v, i, t, accel, mag, has_mag, gyro, has_gyro, rpm, has_rpm, out)
         init = st[S_INIT] != 0.0
         for a in range(4):
             q_rec[i, a] = st[S_Q + a] if init else np.nan
