@@ -220,6 +220,19 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_compile(args: argparse.Namespace) -> int:
+    import os
+
+    from rssbench.filter.warmup import compile_kernels
+
+    where = os.environ.get("NUMBA_CACHE_DIR") or "next to the sources (__pycache__)"
+    print(f"compiling the filter kernels into numba's cache, {where} (about a minute, once)")
+    for name, seconds in compile_kernels().items():
+        print(f"  {name}: {seconds:.2f} s")
+    print("done: later processes load the cached code")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="rssbench",
@@ -285,6 +298,10 @@ def build_parser() -> argparse.ArgumentParser:
     pf.add_argument("--latitude", type=float, help="latitude in degrees for the earth rate (default 36)")
     pf.add_argument("--gravity", type=float, help="local gravity, m/s^2 (default: median |accel|)")
     pf.set_defaults(func=_cmd_filter)
+    pk = sub.add_parser(
+        "compile", help="compile the filter kernels into numba's cache once (about a minute, then cached)"
+    )
+    pk.set_defaults(func=_cmd_compile)
     add_hil_parser(sub)
     add_sweep_parser(sub)
     return p

@@ -134,26 +134,9 @@ def filterpy_rate(stream, steps: int, repeats: int) -> tuple[float, float]:
 
 
 def cold_jit_seconds() -> dict[str, float]:
-    """Compile time of each kernel from an empty numba cache, in a child process."""
-    code = r"""
-import time, numpy as np
-from rssbench.filter.base import FilterConfig
-from rssbench.filter.fast_paper import FastPaperUKF
-from rssbench.filter.fast_rss import FastRssUKF
-from rssbench.filter.batch import run_batch
-from rssbench.sim.stream import SensorStream
-n = 50
-t = np.arange(n) * 0.01
-a = np.tile([0.0, 0.0, 9.8], (n, 1)); m = np.tile([2e4, 0.0, 4e4], (n, 1)); w = np.zeros((n, 3))
-s = SensorStream(t_s=t, accel_mps2=a, mag_nT=m, gyro_rps=w, rpm=np.full(n, 60.0))
-cfg = FilterConfig.from_stream(s)
-out = {}
-for name, f in (("paper-ukf", FastPaperUKF(cfg)), ("rss-ukf", FastRssUKF(cfg))):
-    t0 = time.perf_counter(); f.run(s); out[name] = time.perf_counter() - t0
-    t0 = time.perf_counter(); run_batch(f, t[None], a[None], m[None], w[None], np.full((1, n), 60.0))
-    out[name + " batched"] = time.perf_counter() - t0
-print(out)
-"""
+    """Compile time of each kernel from an empty numba cache, in a child process
+    (:func:`rssbench.filter.warmup.compile_kernels`, what ``rssbench compile`` runs)."""
+    code = "from rssbench.filter.warmup import compile_kernels; print(compile_kernels())"
     with tempfile.TemporaryDirectory() as tmp:
         env = {**os.environ, "NUMBA_CACHE_DIR": tmp}
         res = subprocess.run(

@@ -428,3 +428,27 @@ def test_compare_on_a_csv_written_by_hand_measures_errors_and_the_step_lag(tmp_p
     assert abs(float(rows[("raw", "inc")]["inc_step_lag_s"])) < 0.1  # raw follows at once
     assert 0.0 < float(rows[("rss-ukf", "inc")]["inc_step_lag_s"]) < 10.0
     assert "inc step lag s" in (tmp_path / "cmp" / "compare.md").read_text()
+
+
+# -- compile --------------------------------------------------------------------------------------
+
+
+def test_compile_fills_numba_cache_with_every_kernel(tmp_path: Path) -> None:
+    """``rssbench compile`` runs every compiled path once and leaves their machine code in the
+    cache it names (here an empty ``NUMBA_CACHE_DIR``, so this is the cold compile: about a minute)."""
+    import os
+
+    cache = tmp_path / "numba-cache"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    result = subprocess.run(
+        [sys.executable, "-m", "rssbench", "compile"], cwd=tmp_path, env=env, capture_output=True,
+        text=True, timeout=600,
+    )  # fmt: skip
+    assert_ok(result)
+    for name in ("paper-ukf, white-ukf", "rss-ukf", "rss-rts", "paper-ukf batched (lane kernel)"):
+        assert re.search(rf"^  {re.escape(name)}: [0-9.]+ s$", result.stdout, re.M), name
+    assert str(cache) in result.stdout
+    index = {p.name.split("-")[0] for p in cache.rglob("*.nbi")}
+    for kernel in ("fast_paper.paper_run", "fast_rss.rss_run", "fast_rss.rss_run_record",
+                   "fast_paper_batch.paper_lanes_run"):  # fmt: skip
+        assert kernel in index, (kernel, sorted(index))
