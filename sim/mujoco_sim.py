@@ -392,6 +392,10 @@ class BhaSimulator:
         self._controls(ctrl)
         mujoco.mj_getState(m, d, self._state0, self._spec)
         t0 = time.perf_counter()
+        # skip_checks: the wrapper's argument checks cost about 70 us a block (7% of a run); the
+        # arrays are this simulator's own, and must be C-contiguous for rollout to write into them
+        if not (sens_out.flags.c_contiguous and state_out.flags.c_contiguous and ctrl.flags.c_contiguous):
+            raise ValueError("_step_block: rollout's output and control arrays must be C-contiguous")
         self._rollout.rollout(
             [m],
             [d],
@@ -400,6 +404,8 @@ class BhaSimulator:
             initial_warmstart=d.qacc_warmstart[None].copy(),
             state=state_out[None],
             sensordata=sens_out[None],
+            nstep=ctrl.shape[0],
+            skip_checks=True,
         )
         self.physics_time_s += time.perf_counter() - t0
         final = state_out[-1]
