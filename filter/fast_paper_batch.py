@@ -11,9 +11,10 @@ one row of ``sts (K, S_SIZE)``); per sample a lane is
 
 - **regular** (initialised, with a finite accelerometer sample): its ``x, P`` are gathered into
   the lane arrays, predicted and updated there with the lane forms of the scalar functions (the
-  same operations in the same order), scattered back, and its output row is
-  :func:`fast_paper.survey_points` of its lane of the sigma points, the very function the
-  single-stream kernel calls;
+  same operations in the same order), scattered back, and its output row comes from
+  :func:`survey_lanes`, which is :func:`fast_paper.survey_points` built from the same pieces
+  (``centre_point``, ``point_args``, ``small_angle``, ``tf_diff``, ``write_row``) with the
+  eight points' differences taken over all lanes at once;
 - **anything else** (before the first usable sample, a missing sample): it takes the
   single-stream :func:`fast_paper.paper_step` on its own state vector, and its lane of the lane
   arrays gets harmless inputs (``dt = 0``, zero acceleration) whose results are dropped.
