@@ -437,9 +437,11 @@ def noise_params(noise) -> np.ndarray:
 
 
 @jit
-def _lateral_in(th, gain, xi):
+def _lateral_in(th, gain, xi, sin3th):
+    """The lateral input ``xi (psi + phi)`` of eq. (5) at phase ``th`` (``sin3th = sin(3 th)``,
+    the mesh term of eq. (2), computed once by the caller)."""
     phi = gain * (abs(math.sin(th + PI / 3.0)) + abs(math.sin(th + 5.0 * PI / 12.0)))
-    return xi * (math.sin(3.0 * th) + phi)
+    return xi * (sin3th + phi)
 
 
 @jit
@@ -466,10 +468,13 @@ def noise_step(par: np.ndarray, st: np.ndarray, t_s: float, rpm: float, out: np.
     j_term = par[NP_J] * math.exp(-(t_s - st[NS_T0]) / par[NP_JTAU])
     quarter = theta - PI / 2.0
     res = par[NP_RES]
-    u0, u1, u2 = _lateral_in(theta, gain, xi), _lateral_in(quarter, gain, xi), xi * math.sin(3.0 * theta)
+    s3 = math.sin(3.0 * theta)
+    u0 = _lateral_in(theta, gain, xi, s3)
+    u1 = _lateral_in(quarter, gain, xi, math.sin(3.0 * quarter))
+    u2 = xi * s3
     d0 = res * math.cos(theta) + j_term
     d1 = res * math.cos(quarter) + j_term
-    d2 = res * math.cos(theta) + j_term
+    d2 = d0  # the axial channel's cos(theta) term is the x channel's
     b0, b1, b2 = par[NP_B], par[NP_B + 1], par[NP_B + 2]
     a1, a2 = par[NP_A + 1], par[NP_A + 2]
     out[0] = _df2t(st, 0, u0, b0, b1, b2, a1, a2) + d0

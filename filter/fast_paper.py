@@ -134,10 +134,11 @@ def paper_reset(par: np.ndarray, st: np.ndarray) -> None:
 
 
 @jit
-def _survey_point(g0, g1, g2, has_mag, b0, b1, b2, mtf, flags, par):
-    """Survey of one point: ``(inc, azi, gtf, tf, quality)`` as :func:`rssbench.filter.survey.survey`;
-    ``mtf`` is the magnetic toolface (the same for every point); ``flags``: whether the quality
-    flags are wanted (the centre point's only: the other points give only the spread)."""
+def _survey_point(g0, g1, g2, has_mag, ya, xa, b0, b1, b2, par):
+    """Survey of the centre point: ``(inc, azi, gtf, tf, quality)`` as
+    :func:`rssbench.filter.survey.survey`, with ``ya, xa`` the arguments of the magnetic
+    azimuth's ``atan2`` (:func:`_azimuth_yx`); the magnetic toolface only where it is used (near
+    vertical)."""
     inc = math.atan2(math.hypot(g0, g1), g2)
     gtf = mod2pi(math.atan2(g1, -g0))
     q = 0
@@ -147,13 +148,11 @@ def _survey_point(g0, g1, g2, has_mag, b0, b1, b2, mtf, flags, par):
     if not has_mag:
         return inc, np.nan, gtf, gtf, q | NO_MAG
     decl = par[C_DECL] if par[C_DECL_ON] != 0.0 else 0.0
-    gg = g0 * g0 + g1 * g1 + g2 * g2
-    gdotb = g0 * b0 + g1 * b1 + g2 * b2
-    azi_mag = mod2pi(math.atan2(math.sqrt(gg) * (g0 * b1 - g1 * b0), b2 * gg - g2 * gdotb))
-    if flags and abs(math.sin(inc) * math.sin(azi_mag)) >= par[C_EWTHR]:
+    azi_mag = mod2pi(math.atan2(ya, xa))
+    if abs(math.sin(inc) * math.sin(azi_mag)) >= par[C_EWTHR]:
         q |= AZI_ILL
     azi = mod2pi(azi_mag + decl)
-    tf = mtf if near_vertical else gtf
+    tf = _mtf(par, b0, b1, b2) if near_vertical else gtf
     return inc, azi, gtf, tf, q
 
 
@@ -172,8 +171,8 @@ def centre_point(par, s0, s1, s2, s3, has_mag, b0, b1, b2):
     azimuth's ``atan2`` arguments)."""
     n0, n1, n2, n3 = qnormalize(s0, s1, s2, s3)
     f0, f1, f2 = gravity_body(n0, n1, n2, n3, par[C_G])
-    inc, azi, gtf, tf, q = _survey_point(f0, f1, f2, has_mag, b0, b1, b2, _mtf(par, b0, b1, b2), True, par)
     ya, xa = _azimuth_yx(f0, f1, f2, b0, b1, b2)
+    inc, azi, gtf, tf, q = _survey_point(f0, f1, f2, has_mag, ya, xa, b0, b1, b2, par)
     return inc, azi, gtf, tf, q, f0, f1, f2, math.hypot(f0, f1), ya, xa
 
 
