@@ -152,11 +152,11 @@ def cross_cov_lanes(sx, x, sz, z, Wc, m, out):
 
 
 @jit
-def kalman_update_lanes(x, P, S, Pxz, y, m, Ls, Kg, KS, s):
-    """:func:`fast_core.kalman_update` per lane: ``K = Pxz S^-1`` by the Cholesky solve,
-    ``x += K y``, ``P = sym(P - (K S) K^T)``; ``s``: scratch ``(K,)``."""
-    n, nl = x.shape[0], x.shape[1]
-    # cholesky_top_left
+def cholesky_top_left_lanes(S, m, Ls, s):
+    """:func:`fast_core.cholesky_top_left` per lane: the lower Cholesky factor of the top-left
+    ``m x m`` block of each lane of ``S`` into ``Ls`` (no positive-definiteness check: an
+    innovation covariance with ``R > 0`` is); ``s``: scratch ``(K,)``."""
+    nl = S.shape[2]
     for j in range(m):
         for k in range(nl):
             s[k] = S[j, j, k]
@@ -177,6 +177,14 @@ def kalman_update_lanes(x, P, S, Pxz, y, m, Ls, Kg, KS, s):
             lij = Ls[i, j]
             for k in range(nl):
                 lij[k] = s[k] / ljj[k]
+
+
+@jit
+def kalman_update_lanes(x, P, S, Pxz, y, m, Ls, Kg, KS, s):
+    """:func:`fast_core.kalman_update` per lane: ``K = Pxz S^-1`` by the Cholesky solve,
+    ``x += K y``, ``P = sym(P - (K S) K^T)``; ``s``: scratch ``(K,)``."""
+    n, nl = x.shape[0], x.shape[1]
+    cholesky_top_left_lanes(S, m, Ls, s)
     for r in range(n):
         for i in range(m):
             for k in range(nl):
