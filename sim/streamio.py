@@ -37,13 +37,18 @@ def _format(path: Path) -> str:
     raise InputError(f"{path}: unknown stream file type {suffix!r}, expected .csv or .parquet")
 
 
-def _read_table(path: Path) -> pa.Table:
+def _check_stream_file(path: Path) -> None:
+    """An existing, non-empty file, or the one-line error that says which it is not."""
     if not path.exists():
         raise InputError(f"{path}: no such file")
     if not path.is_file():
         raise InputError(f"{path}: not a file, expected a stream file")
     if path.stat().st_size == 0:
         raise InputError(f"{path}: empty file, expected a header row and samples")
+
+
+def _read_table(path: Path) -> pa.Table:
+    _check_stream_file(path)
     try:
         table = pacsv.read_csv(path) if _format(path) == "csv" else pq.read_table(path)
     except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
@@ -174,12 +179,7 @@ def iter_stream(path: str | Path, rows: int = CHUNK_ROWS) -> Iterator[SensorStre
     the file's first sample; time must increase across chunks too). Parquet is read by record
     batches; CSV by blocks, the interchange columns read as numbers (a text cell is an error)."""
     path = Path(path)
-    if not path.exists():
-        raise InputError(f"{path}: no such file")
-    if not path.is_file():
-        raise InputError(f"{path}: not a file, expected a stream file")
-    if path.stat().st_size == 0:
-        raise InputError(f"{path}: empty file, expected a header row and samples")
+    _check_stream_file(path)
     kind = _format(path)
     try:
         if kind == "parquet":
