@@ -41,7 +41,6 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from dataclasses import dataclass, fields, is_dataclass
 from pathlib import Path
 from typing import Any, get_type_hints
@@ -50,6 +49,7 @@ import numpy as np
 
 from rssbench.errors import InputError
 from rssbench.sim.scenario import Scenario, load_scenario, scenario_from_dict, scenario_to_dict
+from rssbench.sim.tomlfile import read_toml
 
 ANGLE_KEYS = ("inc", "azi", "tf")
 STATS = ("rms", "p95", "max", "bias")
@@ -369,10 +369,4 @@ def sweep_from_dict(data: dict[str, Any], source: str = "sweep", folder: Path | 
 def load_sweep(path: str | Path) -> Sweep:
     """Read and validate a sweep file."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: no such sweep file")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: not valid TOML: {exc}") from None
-    return sweep_from_dict(data, str(path), path.parent)
+    return sweep_from_dict(read_toml(path, "sweep file"), str(path), path.parent)

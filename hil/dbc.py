@@ -15,7 +15,6 @@ here, so that a raw value at a signal's limit is reported as saturated.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -26,6 +25,7 @@ import cantools
 import numpy as np
 
 from rssbench.errors import InputError
+from rssbench.sim.tomlfile import read_toml
 
 #: the built-in DBC shipped with rssbench
 DEFAULT_DBC = "rss_tool.dbc"
@@ -209,12 +209,7 @@ def load_mapping(mapping_path: str | Path | None = None, dbc_path: str | Path | 
     if mapping_path is not None:
         path = Path(mapping_path)
         source = str(path)
-        if not path.is_file():
-            raise InputError(f"{path}: no such mapping file, expected a TOML file")
-        try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise InputError(f"{path}: not valid TOML: {exc}") from None
+        data = read_toml(path, "mapping file, expected a TOML file")
         top = {"dbc", "sample_rate_hz", "checksum", "stale_periods", *ROLE_FIELDS}
         for key, value in data.items():
             if key not in top:

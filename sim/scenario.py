@@ -11,7 +11,6 @@ Units are in the key names; angles are degrees here (the user's edge) and radian
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from dataclasses import dataclass, field, fields, is_dataclass
 from importlib import resources
 from pathlib import Path
@@ -20,6 +19,7 @@ from typing import Any, get_type_hints
 import tomli_w
 
 from rssbench.errors import InputError
+from rssbench.sim.tomlfile import parse_toml
 
 
 def num(default: float, lo: float, hi: float, doc: str = "") -> Any:
@@ -279,11 +279,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             )
         source = f"built-in scenario {name_or_path}"
         raw = (resources.files("rssbench.models") / "scenarios" / f"{name_or_path}.toml").read_bytes()
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{source}: not valid TOML: {exc}") from None
-    return scenario_from_dict(data, source)
+    return scenario_from_dict(parse_toml(raw, source), source)
 
 
 def scenario_to_dict(s: Any) -> dict[str, Any]:

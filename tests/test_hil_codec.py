@@ -175,6 +175,7 @@ def test_user_dbc_through_mapping(tmp_path: Path) -> None:
         ('[mag]\nfoo = "MagX"\n', ["mag.foo", "unknown key"]),
         ('checksum = "md5"\n', ["checksum", "md5", "crc8-sae-j1850"]),
         ('dbc = "missing.dbc"\n', ["missing.dbc", "no such DBC"]),
+        ("[accel\n", ["bad.toml", "not valid TOML"]),
     ],
 )
 def test_bad_mapping_is_one_input_error(tmp_path: Path, toml: str, names: list[str]) -> None:
@@ -186,6 +187,11 @@ def test_bad_mapping_is_one_input_error(tmp_path: Path, toml: str, names: list[s
     assert "\n" not in text
     for n in names:
         assert n in text, (n, text)
+
+
+def test_missing_mapping_file_is_one_input_error(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match=r"nope\.toml: no such mapping file, expected a TOML file$"):
+        load_mapping(tmp_path / "nope.toml")
 
 
 def rssbench(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:

@@ -346,3 +346,15 @@ def test_sweep_report_table_and_figures(local_dir, capsys):
     for key in ("drive_rpm", "bha_collar_od_in", "bit_mesh_lateral"):
         png = local_dir / f"error_vs_{key}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_missing_or_invalid_sweep_file_is_one_input_error(tmp_path):
+    with pytest.raises(InputError, match=r"nope\.toml: no such sweep file$"):
+        load_sweep(tmp_path / "nope.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_bytes(b"[vary\n")
+    with pytest.raises(InputError, match=r"bad\.toml: not valid TOML: "):
+        load_sweep(bad)
+    bad.write_bytes(b"name = '\xff'\n")  # not UTF-8
+    with pytest.raises(InputError, match=r"bad\.toml: not valid TOML: "):
+        load_sweep(bad)
