@@ -218,32 +218,26 @@ def main() -> None:
         ("filterpy UKF, paper's model (anchor)", f"{args.python_samples} samples", fp_rate, fp_spread, "")
     )
 
-    short_p, short_r = head(paper_long, args.python_samples), head(mj, args.python_samples)
-    py_p = PaperUKF(FilterConfig.from_stream(short_p))
-    t, sp = best_of(lambda: py_p.run(short_p), args.repeats)
-    rows.append(("paper-ukf, Python (oracle)", f"{len(short_p)} samples", len(short_p) / t, sp, ""))
-
-    fast_p = FastPaperUKF(FilterConfig.from_stream(paper_long))
-    t0 = time.perf_counter()
-    fast_p.run(short_p)
-    first_p = time.perf_counter() - t0
-    t, sp = best_of(lambda: fast_p.run(paper_long), args.repeats)
-    rows.append(
-        ("paper-ukf, compiled", f"{args.hours:g} h at 100 Hz", n_long / t, sp, f"{t:.2f} s for the run")
-    )
-
-    py_r = RssUKF(FilterConfig.from_stream(short_r))
-    t, sp = best_of(lambda: py_r.run(short_r), args.repeats)
-    rows.append(("rss-ukf, Python (oracle)", f"{len(short_r)} samples", len(short_r) / t, sp, ""))
-
-    fast_r = FastRssUKF(FilterConfig.from_stream(mj_long))
-    t0 = time.perf_counter()
-    fast_r.run(short_r)
-    first_r = time.perf_counter() - t0
-    t, sp = best_of(lambda: fast_r.run(mj_long), args.repeats)
-    rows.append(
-        ("rss-ukf, compiled", f"{args.hours:g} h at 100 Hz", n_long / t, sp, f"{t:.2f} s for the run")
-    )
+    # the Python oracle on a short head, the compiled filter on the long stream (paper-ukf on the
+    # kinematic paper experiment, rss-ukf on the MuJoCo scenario)
+    fast, first = {}, {}
+    for label, py_cls, fast_cls, src, long in (
+        ("paper-ukf", PaperUKF, FastPaperUKF, paper_long, paper_long),
+        ("rss-ukf", RssUKF, FastRssUKF, mj, mj_long),
+    ):
+        short = head(src, args.python_samples)
+        py = py_cls(FilterConfig.from_stream(short))
+        t, sp = best_of(lambda: py.run(short), args.repeats)  # noqa: B023
+        rows.append((f"{label}, Python (oracle)", f"{len(short)} samples", len(short) / t, sp, ""))
+        f = fast[label] = fast_cls(FilterConfig.from_stream(long))
+        t0 = time.perf_counter()
+        f.run(short)  # loads the cached machine code (or compiles it): kept out of the timings
+        first[label] = time.perf_counter() - t0
+        t, sp = best_of(lambda: f.run(long), args.repeats)  # noqa: B023
+        rows.append(
+            (f"{label}, compiled", f"{args.hours:g} h at 100 Hz", n_long / t, sp, f"{t:.2f} s for the run")
+        )
+    fast_p, fast_r = fast["paper-ukf"], fast["rss-ukf"]
 
     # live: step() one frame at a time (the HIL path), compiled
     frames = list(head(mj, 2000).frames())
@@ -318,7 +312,10 @@ def main() -> None:
                 note = f"peak RSS {mb:.0f} MB, {wall:.1f} s wall"
                 rows.append((label, f"{n_rows:,} samples", n_rows / wall, float("nan"), note))
 
-    print(f"first call (cached machine code loaded): paper-ukf {first_p:.2f} s, rss-ukf {first_r:.2f} s")
+    print(
+        f"first call (cached machine code loaded): paper-ukf {first['paper-ukf']:.2f} s, "
+        f"rss-ukf {first['rss-ukf']:.2f} s"
+    )
     if args.jit:
         print("cold-cache compile (s):", {name: round(v, 1) for name, v in cold_jit_seconds().items()})
     print()

@@ -227,19 +227,29 @@ def _sweep_cmd(path: Path, out: Path) -> list[str]:
     return [sys.executable, "-m", "rssbench", "sweep", str(path), "-o", str(out), "--workers", "1"]
 
 
+def _start_sweep(path: Path, out: Path) -> subprocess.Popen:
+    """``rssbench sweep`` in its own process group (so that a test can kill it with its workers)."""
+    return subprocess.Popen(
+        _sweep_cmd(path, out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
+    )
+
+
+def _wait_for_runs(proc: subprocess.Popen, parts: Path, n: int) -> None:
+    """Until ``n`` run results are written (at most 40 s); the sweep must still be running."""
+    deadline = time.monotonic() + 40
+    while len(list(parts.glob("run-*.parquet"))) < n and time.monotonic() < deadline:
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.02)
+
+
 def test_killed_sweep_resumes_without_repeating_or_losing_a_run(tmp_path):
     path = tmp_path / "long.toml"
     path.write_text(LONG)
     out = tmp_path / "out"
     parts = out / "results"
-    proc = subprocess.Popen(
-        _sweep_cmd(path, out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
-    )
+    proc = _start_sweep(path, out)
     try:
-        deadline = time.monotonic() + 40
-        while len(list(parts.glob("run-*.parquet"))) < 3 and time.monotonic() < deadline:
-            assert proc.poll() is None, proc.communicate()
-            time.sleep(0.02)
+        _wait_for_runs(proc, parts, 3)
     finally:
         os.killpg(proc.pid, signal.SIGKILL)  # the driver and its pool worker, mid-run
         proc.communicate(timeout=10)
@@ -278,14 +288,9 @@ def test_a_worker_process_that_dies_loses_its_runs_unrecorded_and_a_rerun_runs_t
     path.write_text(LONG)
     out = tmp_path / "out"
     parts = out / "results"
-    proc = subprocess.Popen(
-        _sweep_cmd(path, out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
-    )
+    proc = _start_sweep(path, out)
     try:
-        deadline = time.monotonic() + 40
-        while len(list(parts.glob("run-*.parquet"))) < 2 and time.monotonic() < deadline:
-            assert proc.poll() is None, proc.communicate()
-            time.sleep(0.02)
+        _wait_for_runs(proc, parts, 2)
         workers = _pool_workers(proc.pid)
         assert len(workers) == 1
         os.kill(workers[0], signal.SIGKILL)  # the worker, not the driver
