@@ -84,7 +84,7 @@ _SHAPES = {
     "x": (4,), "P": (4, 4), "sig": (9, 4), "sf": (9, 4), "L": (4, 4), "r4": (9, 4), "F": (4, 4),
     "sh": (9, 3), "zp": (3,), "S": (3, 3), "r3": (9, 3), "pxz": (4, 3), "Kg": (4, 3), "KS": (4, 3),
     "Ls": (3, 3), "y": (3,), "acc": (3,), "pk": (3,), "dt": (), "s": (),
-    "cen": (11,), "sums": (3,), "bm": (3,), "hm": (), "qual": (), "tk": (), "d": (3,),
+    "cen": (11,), "sums": (3,), "bm": (3,), "hm": (), "qual": (), "d": (3,),
 }  # fmt: skip
 Lanes = namedtuple("Lanes", [*_SHAPES, "bad", "reg", "one_a", "one_out"])
 
@@ -104,7 +104,7 @@ def _unmanaged_lanes(ln):
     return Lanes(
         u(ln.x), u(ln.P), u(ln.sig), u(ln.sf), u(ln.L), u(ln.r4), u(ln.F), u(ln.sh), u(ln.zp), u(ln.S),
         u(ln.r3), u(ln.pxz), u(ln.Kg), u(ln.KS), u(ln.Ls), u(ln.y), u(ln.acc), u(ln.pk), u(ln.dt),
-        u(ln.s), u(ln.cen), u(ln.sums), u(ln.bm), u(ln.hm), u(ln.qual), u(ln.tk), u(ln.d),
+        u(ln.s), u(ln.cen), u(ln.sums), u(ln.bm), u(ln.hm), u(ln.qual), u(ln.d),
         u(ln.bad), u(ln.reg), u(ln.one_a), u(ln.one_out),
     )  # fmt: skip
 
@@ -300,8 +300,7 @@ def _lanes_sample(par, sts, ln, j, t, accel, mag, has_mag, rpm, has_rpm, out):
                 ln.qual[k] = float(MISSING)
         ln.bm[0, k], ln.bm[1, k], ln.bm[2, k] = st[S_MAG], st[S_MAG + 1], st[S_MAG + 2]
         ln.hm[k] = st[S_HASMAG]
-        ln.tk[k] = t[k, j]
-    survey_lanes(par, ln, ln.tk, out[:, j])
+    survey_lanes(par, ln, t[:, j], out[:, j])
 
 
 @jit
