@@ -91,14 +91,14 @@ _S, S_SIZE = _layout(
         ("pk", 3), ("noise", NS_SIZE),
         # scratch of one step
         ("sig", 36), ("L", 16), ("sh", 27), ("zp", 3), ("S", 9), ("pxz", 12), ("K", 12), ("KS", 12),
-        ("Ls", 9), ("r", 36), ("xm", 4), ("F", 16), ("y", 3),
+        ("Ls", 9), ("r", 36), ("F", 16), ("y", 3),
     ]
 )  # fmt: skip
 S_X, S_P, S_SF, S_TPREV, S_INIT, S_HASMAG, S_MAG, S_PK, S_NOISE = (
     _S[k] for k in ("x", "P", "sf", "t_prev", "init", "has_mag", "mag", "pk", "noise")
 )
-S_SIG, S_L, S_SH, S_ZP, S_SS, S_PXZ, S_K, S_KS, S_LS, S_R, S_XM, S_F, S_Y = (
-    _S[k] for k in ("sig", "L", "sh", "zp", "S", "pxz", "K", "KS", "Ls", "r", "xm", "F", "y")
+S_SIG, S_L, S_SH, S_ZP, S_SS, S_PXZ, S_K, S_KS, S_LS, S_R, S_F, S_Y = (
+    _S[k] for k in ("sig", "L", "sh", "zp", "S", "pxz", "K", "KS", "Ls", "r", "F", "y")
 )
 
 #: the state vector's parts as arrays (views into it), made once per :func:`paper_run` call: a
