@@ -1,5 +1,6 @@
-"""Compiled building blocks of the fast filters (numba, ``cache=True``): small-matrix linear
-algebra, the scaled unscented transform, quaternion and survey math, the paper's noise model.
+"""Compiled building blocks of the fast filters (numba, cached as :mod:`rssbench.filter.jitcache`
+says): small-matrix linear algebra, the scaled unscented transform, quaternion and survey math,
+the paper's noise model.
 
 Every function here is the scalar (per-sample, per-point) transcription of a vectorised numpy
 function elsewhere in the package, written so that it gives the same numbers to round-off: the
@@ -23,14 +24,17 @@ import numpy as np
 from numba import carray, njit, types
 from numba.extending import intrinsic
 
+# before any kernel is decorated: numba picks each kernel's cache folder at decoration time
+from rssbench.filter.jitcache import CACHING
+
 TWO_PI = 2.0 * np.pi
 PI = np.pi
 RAD2DEG = 180.0 / np.pi
 #: numpy's error model: x / 0 gives inf or NaN as in the numpy oracle (and no zero check per division)
-jit = njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
+jit = njit(cache=CACHING, fastmath=False, nogil=True, error_model="numpy")
 #: the same, inlined into the caller by numba (small per-point helpers in the hot loops, where a
 #: call with a dozen scalar arguments and a tuple result costs more than the arithmetic)
-jit_inline = njit(cache=True, fastmath=False, nogil=True, error_model="numpy", inline="always")
+jit_inline = njit(cache=CACHING, fastmath=False, nogil=True, error_model="numpy", inline="always")
 
 
 # -- arrays without a reference count -----------------------------------------------------------

@@ -1,0 +1,68 @@
+"""Where numba keeps the compiled filter kernels: the user's cache directory, never the package.
+
+numba's default is a ``__pycache__`` folder next to the sources. For an installed package that
+means writing into site-packages: files pip never recorded, which survive an uninstall and then
+shadow the next install of the package (a leftover ``rssbench/filter/__pycache__`` is imported as
+a namespace package), and which fail on a read-only installation. So before numba is imported
+(:mod:`rssbench.filter.fast_core` imports this module first) the cache is pointed at
+
+1. ``NUMBA_CACHE_DIR`` when the user set it (numba's own setting), else
+2. ``<user cache dir>/rssbench/numba`` (``platformdirs.user_cache_dir``: ``$XDG_CACHE_HOME`` or
+   ``~/.cache`` on Linux).
+
+numba mirrors each source file's absolute path below that folder, so an editable checkout and a
+regular install keep separate entries. When the folder cannot be created or written (a read-only
+image, no writable home) the kernels are compiled in memory in every process, and one line on
+stderr says so: nothing fails, only the first call of each kernel is slower.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import platformdirs
+
+#: the folder numba caches into, or None when no writable folder was found (compiled in memory)
+CACHE_DIR: Path | None = None
+#: whether the kernels are cached on disk (the ``cache=`` argument of every ``njit``)
+CACHING: bool = False
+
+
+def _writable(folder: Path) -> str | None:
+    """None when ``folder`` exists (made if needed) and a file can be written in it, else why not."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        return exc.strerror or type(exc).__name__
+    return None
+
+
+def configure() -> bool:
+    """Point numba's cache at the user's cache folder (or ``NUMBA_CACHE_DIR``); False, with one
+    line on stderr, when no folder is writable. Idempotent; called on import."""
+    global CACHE_DIR, CACHING
+    given = os.environ.get("NUMBA_CACHE_DIR")
+    folder = Path(given) if given else Path(platformdirs.user_cache_dir("rssbench")) / "numba"
+    problem = _writable(folder)
+    if problem is not None:
+        CACHE_DIR, CACHING = None, False
+        print(
+            f"rssbench: note: the compiled filters cannot be cached in {folder} ({problem}); "
+            "compiling them in memory (set NUMBA_CACHE_DIR to a writable folder to cache them)",
+            file=sys.stderr,
+        )
+        return False
+    CACHE_DIR, CACHING = folder, True
+    os.environ["NUMBA_CACHE_DIR"] = str(folder)  # numba reads it on import, and child processes inherit it
+    numba_config = sys.modules.get("numba.core.config")
+    if numba_config is not None:  # numba already imported by someone else: set its live value too
+        numba_config.CACHE_DIR = str(folder)
+    return True
+
+
+configure()
