@@ -50,7 +50,7 @@ from rssbench.sim.streamio import read_stream  # noqa: E402
 
 FILTER_NAMES = ("raw", "rss-ukf", "paper-ukf", "white-ukf", "vqf", "imufusion")
 PEERS: dict[str, type[AttitudeFilter]] = {"vqf": VqfPeer, "imufusion": ImufusionPeer}
-BROAD_DIR = Path("/work/shared/data/broad")
+BROAD_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "broad"  # beside the checkout
 QUICK_STREAMS = ("baseline", "no-gyro")
 QUICK_BROAD_SECONDS = 60.0  # trial 02 moves from 40 s on
 

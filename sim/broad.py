@@ -1,9 +1,10 @@
 """BROAD trials (Laidig et al. 2021, real IMU data with optical truth) as :class:`SensorStream`.
 
-A trial file (MATLAB v5, ``/work/shared/data/broad``, see its README) holds ``imu_gyr`` (rad/s),
-``imu_acc`` (m/s^2, specific force), ``imu_mag`` (microtesla), all in the IMU frame, the optical
-truth ``opt_quat`` (``[w, x, y, z]``, IMU to an ENU reference whose heading is magnetic north; NaN
-where the cameras lost the markers), ``opt_pos``, ``movement`` and ``sampling_rate``.
+A trial file (MATLAB v5, in ``shared/data/broad`` beside the checkout; see its README) holds
+``imu_gyr`` (rad/s), ``imu_acc`` (m/s^2, specific force), ``imu_mag`` (microtesla), all in the
+IMU frame, the optical truth ``opt_quat`` (``[w, x, y, z]``, IMU to an ENU reference whose heading
+is magnetic north; NaN where the cameras lost the markers), ``opt_pos``, ``movement`` and
+``sampling_rate``.
 
 Conversions to the project's conventions (ARCHITECTURE.md): the IMU's axes are the tool's axes;
 the accelerometer becomes the gravity convention (``G = -specific force``); the magnetometer nT;

@@ -18,7 +18,7 @@ from rssbench.filter.metrics_broad import broad_scores
 from rssbench.filter.vqf_peer import VqfPeer
 from rssbench.sim.broad import read_broad
 
-DATA = Path("/work/shared/data/broad")
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "broad"  # beside the checkout
 TRIALS = sorted(DATA.glob("*.mat"))
 pytestmark = pytest.mark.skipif(not TRIALS, reason="BROAD data not present")
 
