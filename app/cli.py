@@ -16,6 +16,7 @@ import numpy as np
 
 from rssbench import __version__
 from rssbench.errors import InputError
+from rssbench.filter.registry import DEFAULT_FILTER
 from rssbench.hil_cli import add_hil_parser
 from rssbench.sweep_cli import add_sweep_parser
 from rssbench.viz.rerun_cli import add_rerun_args
@@ -59,6 +60,9 @@ def _cmd_paper(args: argparse.Namespace) -> int:
         raise InputError(
             f"--duration: {args.duration!r}, expected more than the settle time {args.settle!r} s"
         )
+    from rssbench.filter.output import check_output_folder
+
+    check_output_folder(args.out)
     with _rerun(args, "paper") as rerun:
         table = run_paper(
             Path(args.out),
@@ -74,19 +78,23 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 
 
 def _cmd_filter(args: argparse.Namespace) -> int:
+    # Every input is checked before a filter's module is imported: the registry is lazy, and the
+    # compiled filters' modules (numba and its kernels) load only in make_filter, after the checks.
     from rssbench.filter.base import FilterConfig
     from rssbench.filter.output import check_output_path, write_attitude
-    from rssbench.filter.registry import FILTERS, make_filter
+    from rssbench.filter.registry import FILTERS, check_filter_name, make_filter
+    from rssbench.sim.stream import Quality
     from rssbench.sim.streamio import read_stream
 
     if args.list:
         width = max(len(n) for n in FILTERS)
-        for name, cls in FILTERS.items():
-            print(f"{name:<{width}}  {cls.summary}")
+        for e in FILTERS.entries():
+            default = "  (the default)" if e.name == DEFAULT_FILTER else ""
+            print(f"{e.name:<{width}}  {e.summary}{default}")
         return 0
     if args.stream is None or args.out is None:
         raise InputError("filter: expected STREAM and -o OUT (or --list)")
-    make_filter(args.filter, FilterConfig())  # fail on an unknown name before reading the file
+    entry = check_filter_name(args.filter)  # an unknown name fails before the file is read
     check_output_path(args.out)
     for flag, value in (
         ("--declination", args.declination),
@@ -104,21 +112,38 @@ def _cmd_filter(args: argparse.Namespace) -> int:
         "latitude_rad": None if args.latitude is None else float(np.deg2rad(args.latitude)),
         "g_mps2": args.gravity,
     }
-    if hasattr(FILTERS[args.filter], "run_into"):
+    if entry.chunked:
         return _filter_chunked(args, overrides)
     stream = read_stream(args.stream)
     cfg = FilterConfig.from_stream(stream, **overrides)
     _warn_alias(stream, cfg.dt_s)
     att = make_filter(args.filter, cfg).run(stream)
+    if stream.mag_nT is None:
+        att.meta["north"] = "none"  # no magnetometer: the azimuth refers to no north
     path = write_attitude(att, args.out)
-    print(f"{args.filter}: {len(att)} samples -> {path} (azimuth: {att.meta['north']} north)")
+    no_mag = int(np.count_nonzero(att.quality & Quality.NO_MAGNETOMETER))
+    note = _azimuth_note(att.meta["north"], no_mag, len(att))
+    print(f"{args.filter}: {len(att)} samples -> {path} ({note})")
     return 0
+
+
+def _azimuth_note(north: str, no_mag: int, n: int) -> str:
+    """What the console says about the azimuth: its north, or that it is unknown (no
+    magnetometer: flagged 8 with sigma 180 deg) on every sample or on some."""
+    if north == "none" or (n and no_mag == n):
+        return "azimuth: unknown (no magnetometer)"
+    note = f"azimuth: {north} north"
+    if no_mag:
+        note += f"; unknown (no magnetometer, quality 8) on {no_mag} samples"
+    return note
 
 
 def _filter_chunked(args: argparse.Namespace, overrides: dict) -> int:
     """A compiled filter over the file chunk by chunk (memory constant in the file's length):
     the state carries over, so the output equals a one-shot run. The nominal sample interval
-    (and, without site data, gravity) come from the first chunk (65,536 samples)."""
+    (and, without site data, gravity) come from the first chunk (65,536 samples), which is read
+    and checked before the filter (and so numba) is loaded. A bad row further on stops the run
+    with its one-line error and removes the partial output file."""
     import itertools
 
     from rssbench.filter.base import FilterConfig
@@ -126,6 +151,7 @@ def _filter_chunked(args: argparse.Namespace, overrides: dict) -> int:
     from rssbench.filter.output import AttitudeWriter
     from rssbench.filter.registry import make_filter
     from rssbench.sim import streamio
+    from rssbench.sim.stream import Quality
 
     chunks = streamio.iter_stream(args.stream, rows=streamio.CHUNK_ROWS)
     first = next(chunks)
@@ -133,17 +159,29 @@ def _filter_chunked(args: argparse.Namespace, overrides: dict) -> int:
     _warn_alias(first, cfg.dt_s)
     filt = make_filter(args.filter, cfg)
     filt.reset()
-    meta = {"filter": filt.name, "north": filt.north}
+    meta = filt.output_meta()
+    if first.mag_nT is None:
+        meta["north"] = "none"  # no magnetometer: the azimuth refers to no north
     report, last = _progress(), time.perf_counter()
-    with AttitudeWriter(args.out) as out:
-        for chunk in itertools.chain([first], chunks):
-            rows = np.empty((len(chunk), O_SIZE))
-            filt.run_into(chunk, rows)
-            out.write(rows_to_stream(rows, meta))
-            if time.perf_counter() - last > 2.0:  # long files: a line every few seconds
-                report(f"{args.filter}: {out.rows:,} samples filtered")
-                last = time.perf_counter()
-    print(f"{args.filter}: {out.rows} samples -> {out.path} (azimuth: {meta['north']} north)")
+    no_mag = 0
+    out = AttitudeWriter(args.out)
+    try:
+        with out:
+            for chunk in itertools.chain([first], chunks):
+                rows = np.empty((len(chunk), O_SIZE))
+                filt.run_into(chunk, rows)
+                att = rows_to_stream(rows, meta)
+                no_mag += int(np.count_nonzero(att.quality & Quality.NO_MAGNETOMETER))
+                out.write(att)
+                if time.perf_counter() - last > 2.0:  # long files: a line every few seconds
+                    report(f"{args.filter}: {out.rows:,} samples filtered")
+                    last = time.perf_counter()
+    except InputError:
+        if out.rows:
+            out.path.unlink(missing_ok=True)  # no partial output next to the error
+        raise
+    note = _azimuth_note(meta["north"], no_mag, out.rows)
+    print(f"{args.filter}: {out.rows} samples -> {out.path} ({note})")
     return 0
 
 
@@ -173,9 +211,11 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         return 0
     if args.scenario is None or args.out is None:
         raise InputError("sim: expected SCENARIO and -o DIR (or --list)")
+    from rssbench.filter.output import check_output_folder
     from rssbench.simulate import simulate_to_file
 
     s = _scenario(args)
+    check_output_folder(args.out)
     with _rerun(args, "sim") as rerun:
         run = simulate_to_file(s, Path(args.out), args.format, keep=rerun is not None)
         if rerun is not None:
@@ -186,10 +226,12 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    from rssbench.filter.output import check_output_folder
     from rssbench.simulate import run_demo
     from rssbench.viz.rerun_cli import wants_rerun
 
     s = _scenario(args)
+    check_output_folder(args.out)
     saved = None
     if not wants_rerun(args) and not args.no_rrd:
         # The demo's recording is part of its output: OUT/demo.rrd (open it with `rerun FILE`).
@@ -204,17 +246,16 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from rssbench.compare import run_compare
+    from rssbench.compare import compare, prepare_compare
 
     if args.duration is not None:
         _finite("--duration", args.duration)
     if args.settle is not None and not (np.isfinite(args.settle) and args.settle >= 0):
         raise InputError(f"--settle: {args.settle!r}, expected >= 0 seconds")
+    # Every input (files, scenarios, filter names, the folder) checked before anything runs.
+    plan = prepare_compare(args.inputs, args.filter, Path(args.out), args.duration, args.seed)
     with _rerun(args, "compare") as rerun:
-        on_run = None if rerun is None else rerun.log_run
-        text = run_compare(
-            args.inputs, args.filter, Path(args.out), args.settle, args.duration, args.seed, on_run
-        )
+        text = compare(plan, args.settle, None if rerun is None else rerun.log_run)
         print(text)
     print(f"compare.md, compare.csv and figures written to {args.out}/")
     return 0
@@ -244,11 +285,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     pp = sub.add_parser("paper", help="reproduce the paper's experiment (Fig. 4, Fig. 5) and print its table")
     pp.add_argument("-o", "--out", default="out/paper", help="output folder (default: out/paper)")
-    pp.add_argument("--duration", type=float, default=180.0, help="simulated seconds (default 180)")
+    pp.add_argument("--duration", type=float, default=180.0, help="simulated seconds (default: 180)")
     pp.add_argument(
-        "--settle", type=float, default=60.0, help="seconds excluded from the errors (default 60)"
+        "--settle", type=float, default=60.0, help="seconds excluded from the errors (default: 60)"
     )
-    pp.add_argument("--seed", type=int, default=0)
+    pp.add_argument("--seed", type=int, default=0, help="seed of the simulated sensor noise (default: 0)")
     add_rerun_args(pp)
     pp.set_defaults(func=_cmd_paper)
 
@@ -256,9 +297,11 @@ def build_parser() -> argparse.ArgumentParser:
     pd.add_argument("--scenario", default="paper", help="built-in name or TOML file (default: paper)")
     pd.add_argument("-o", "--out", default="out/demo", help="output folder (default: out/demo)")
     pd.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
-    pd.add_argument("--seed", type=int)
+    pd.add_argument("--seed", type=int, help="random seed of the simulation (default: the scenario's)")
     pd.add_argument(
-        "--no-rrd", action="store_true", help="no OUT/demo.rrd (written when no viewer flag is given)"
+        "--no-rrd",
+        action="store_true",
+        help="no OUT/demo.rrd (default: written when no viewer flag is given)",
     )
     add_rerun_args(pd)
     pd.set_defaults(func=_cmd_demo)
@@ -267,10 +310,15 @@ def build_parser() -> argparse.ArgumentParser:
         "sim", help="simulate a scenario in MuJoCo; writes the stream and the resolved scenario"
     )
     ps.add_argument("scenario", nargs="?", help="built-in scenario name (see --list) or a TOML file")
-    ps.add_argument("-o", "--out", help="output folder")
+    ps.add_argument("-o", "--out", help="output folder (no default: required with SCENARIO)")
     ps.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
-    ps.add_argument("--seed", type=int)
-    ps.add_argument("--format", choices=("parquet", "csv"), default="parquet")
+    ps.add_argument("--seed", type=int, help="random seed of the simulation (default: the scenario's)")
+    ps.add_argument(
+        "--format",
+        choices=("parquet", "csv"),
+        default="parquet",
+        help="stream file format: OUT/stream.parquet or OUT/stream.csv (default: parquet)",
+    )
     ps.add_argument("--list", action="store_true", help="list the built-in scenarios")
     add_rerun_args(ps)
     ps.set_defaults(func=_cmd_sim)
@@ -279,24 +327,51 @@ def build_parser() -> argparse.ArgumentParser:
     pc.add_argument(
         "inputs", nargs="+", help="scenarios (built-in names or TOML) and/or stream files with truth"
     )
-    pc.add_argument("-f", "--filter", action="append", help="a filter to run (repeatable; default: all)")
+    pc.add_argument(
+        "-f", "--filter", action="append", help="a filter to run (repeatable; default: every registered one)"
+    )
     pc.add_argument("-o", "--out", default="out/compare", help="output folder (default: out/compare)")
-    pc.add_argument("--settle", type=float, help="seconds excluded from the errors (default: a third, <= 60)")
+    pc.add_argument(
+        "--settle",
+        type=float,
+        help="seconds excluded from the errors (default: a third of each input, <= 60)",
+    )
     pc.add_argument(
         "--duration", type=float, help="simulated seconds for scenarios (default: the scenario's)"
     )
-    pc.add_argument("--seed", type=int)
+    pc.add_argument(
+        "--seed", type=int, help="random seed for scenarios (default: the scenario's; files: unused)"
+    )
     add_rerun_args(pc)
     pc.set_defaults(func=_cmd_compare)
 
     pf = sub.add_parser("filter", help="run one filter on a stream file (CSV or Parquet)")
     pf.add_argument("stream", nargs="?", help="stream file (.csv or .parquet)")
-    pf.add_argument("-f", "--filter", default="paper-ukf", help="filter name (see --list)")
-    pf.add_argument("-o", "--out", help="output file (.csv or .parquet)")
+    pf.add_argument(
+        "-f",
+        "--filter",
+        default=DEFAULT_FILTER,
+        help=f"filter name, see --list (default: {DEFAULT_FILTER}, the most accurate causal filter; "
+        "rss-rts smooths a logged stream further)",
+    )
+    pf.add_argument("-o", "--out", help="output file, .csv or .parquet (no default: required)")
     pf.add_argument("--list", action="store_true", help="list the registered filters")
-    pf.add_argument("--declination", type=float, help="declination in degrees, east positive: true azimuth")
-    pf.add_argument("--latitude", type=float, help="latitude in degrees for the earth rate (default 36)")
-    pf.add_argument("--gravity", type=float, help="local gravity, m/s^2 (default: median |accel|)")
+    pf.add_argument(
+        "--declination",
+        type=float,
+        help="declination in degrees, east positive: true azimuth "
+        "(default: the stream file's, else none: magnetic azimuth)",
+    )
+    pf.add_argument(
+        "--latitude",
+        type=float,
+        help="latitude in degrees for the earth rate (default: the stream file's, else 36)",
+    )
+    pf.add_argument(
+        "--gravity",
+        type=float,
+        help="local gravity, m/s^2 (default: the stream file's, else the median |accel|)",
+    )
     pf.set_defaults(func=_cmd_filter)
     pk = sub.add_parser(
         "compile", help="compile the filter kernels into numba's cache once (about a minute, then cached)"

@@ -1,31 +1,40 @@
-"""``rssbench compare``: every filter against the truth on the same streams, as tables and figures."""
+"""``rssbench compare``: every filter against the truth on the same streams, as tables and figures.
+
+Everything the command is given is checked before anything runs (:func:`prepare_compare`): every
+stream file is read (columns, values, truth), every scenario loaded and validated, every filter
+name known and the output folder makeable; only then are scenarios simulated, filters loaded
+(numba for the compiled ones) and files written. A bad input is a one-line error with nothing
+written.
+"""
 
 from __future__ import annotations
 
 import csv
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
-
-from tqdm import tqdm
+from typing import TYPE_CHECKING
 
 from rssbench.errors import InputError
 from rssbench.filter.base import AttitudeStream, FilterConfig
 from rssbench.filter.checks import mesh_alias_warning
 from rssbench.filter.metrics import attitude_errors, step_lag_s
-from rssbench.filter.registry import FILTERS, make_filter
-from rssbench.sim.mujoco_sim import BhaSimulator
-from rssbench.sim.scenario import load_scenario, with_overrides
+from rssbench.filter.output import check_output_folder
+from rssbench.filter.registry import FILTERS, check_filter_name, make_filter
+from rssbench.sim.scenario import Scenario, load_scenario, with_overrides
 from rssbench.sim.stream import SensorStream
 from rssbench.sim.streamio import read_stream
-from rssbench.simulate import RunHook
-from rssbench.viz.figures import error_distributions, fig4_accelerometer, fig5_attitude
+
+if TYPE_CHECKING:
+    from rssbench.simulate import RunHook
 
 STREAM_SUFFIXES = (".csv", ".parquet", ".pq")
 
 
-def load_input(spec: str, duration_s: float | None, seed: int | None) -> tuple[str, SensorStream]:
-    """A stream file someone recorded, or a scenario (built-in name or TOML) simulated now."""
+def check_input(spec: str, duration_s: float | None, seed: int | None) -> tuple[str, SensorStream | Scenario]:
+    """``(label, what)``: a stream file read and checked (it must have truth), or a scenario
+    (built-in name or TOML) loaded and validated with the overrides; nothing is simulated."""
     path = Path(spec)
     if path.suffix.lower() in STREAM_SUFFIXES:
         stream = read_stream(path)
@@ -33,7 +42,55 @@ def load_input(spec: str, duration_s: float | None, seed: int | None) -> tuple[s
             raise InputError(f"{path}: no truth columns, expected true_inc_deg, true_azi_deg, true_tf_deg")
         return path.stem, stream
     s = with_overrides(load_scenario(spec), duration_s=duration_s, seed=seed)
-    return s.name, BhaSimulator(s).simulate()
+    return s.name, s
+
+
+def load_input(spec: str, duration_s: float | None, seed: int | None) -> tuple[str, SensorStream]:
+    """A stream file someone recorded, or a scenario (built-in name or TOML) simulated now."""
+    label, what = check_input(spec, duration_s, seed)
+    return label, _stream(what)
+
+
+def _stream(what: SensorStream | Scenario) -> SensorStream:
+    if isinstance(what, SensorStream):
+        return what
+    from rssbench.sim.mujoco_sim import BhaSimulator
+
+    return BhaSimulator(what).simulate()
+
+
+@dataclass(frozen=True)
+class ComparePlan:
+    """Checked inputs of a comparison: ``(label, stream or scenario)`` each, filter names, folder."""
+
+    inputs: tuple[tuple[str, SensorStream | Scenario], ...]
+    filters: tuple[str, ...]
+    out_dir: Path
+
+
+def prepare_compare(
+    inputs: list[str],
+    filters: list[str] | None,
+    out_dir: Path,
+    duration_s: float | None = None,
+    seed: int | None = None,
+) -> ComparePlan:
+    """Check everything before anything runs: filter names (without importing any filter),
+    every input (streams read, scenarios validated), distinct labels (they name the figures),
+    and that the output folder can be made. Raises :class:`InputError`; writes nothing."""
+    names = tuple(filters or FILTERS)
+    for name in names:
+        check_filter_name(name)
+    checked: list[tuple[str, SensorStream | Scenario]] = []
+    for spec in inputs:
+        label, what = check_input(spec, duration_s, seed)
+        if any(label == other for other, _ in checked):
+            raise InputError(
+                f"{spec}: its name {label!r} is that of an earlier input, expected distinct names"
+            )
+        checked.append((label, what))
+    check_output_folder(out_dir)
+    return ComparePlan(tuple(checked), names, Path(out_dir))
 
 
 def run_compare(
@@ -48,17 +105,24 @@ def run_compare(
     """Run the filters on every input; write compare.md, compare.csv and figures; return the Markdown.
 
     ``on_run(label, stream, results, None)`` is called for each input once its filters have run.
+    All inputs are checked first (:func:`prepare_compare`).
     """
-    names = filters or list(FILTERS)
-    for name in names:
-        if name not in FILTERS:
-            raise InputError(f"filter name {name!r}: unknown, expected one of {sorted(FILTERS)}")
+    return compare(prepare_compare(inputs, filters, out_dir, duration_s, seed), settle_s, on_run)
+
+
+def compare(plan: ComparePlan, settle_s: float | None = None, on_run: RunHook | None = None) -> str:
+    """:func:`run_compare` on inputs :func:`prepare_compare` has checked."""
+    from tqdm import tqdm
+
+    from rssbench.viz.figures import error_distributions, fig4_accelerometer, fig5_attitude
+
+    names, out_dir = list(plan.filters), plan.out_dir
     out_dir.mkdir(parents=True, exist_ok=True)
     md: list[str] = []
     rows: list[dict] = []
     summary: dict[str, dict[str, str]] = {}
-    for spec in inputs:
-        label, stream = load_input(spec, duration_s, seed)
+    for label, what in plan.inputs:
+        stream = _stream(what)
         span = float(stream.t_s[-1] - stream.t_s[0])
         settle = min(60.0, span / 3.0) if settle_s is None else settle_s
         cfg = FilterConfig.from_stream(stream)

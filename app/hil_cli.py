@@ -17,8 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from rssbench.errors import InputError
-
-DEFAULT_FILTER = "rss-ukf"
+from rssbench.filter.registry import DEFAULT_FILTER  # the same default as ``rssbench filter``
 
 
 def _report(message: str) -> None:
@@ -58,9 +57,10 @@ def _finite(flag: str, value: float | None, positive: bool = False) -> None:
 
 
 def _filter(args: argparse.Namespace, codec):
-    from rssbench.filter.registry import make_filter
+    from rssbench.filter.registry import check_filter_name, make_filter
     from rssbench.hil.setup import filter_config
 
+    check_filter_name(args.filter)  # before the scenario is built or a kernel imported
     for flag, v in (("--declination", args.declination), ("--latitude", args.latitude)):
         _finite(flag, v)
     _finite("--gravity", args.gravity, positive=True)
@@ -80,13 +80,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from rssbench.hil.setup import open_bus
 
     _finite("--duration", args.duration, positive=True)
-    codec = _codec(args)
-    filt, cfg = _filter(args, codec)
     log_path = check_log_path(args.log or _default_log("run"), reading=False)
     if args.out is not None:
         from rssbench.filter.output import check_output_path
 
         check_output_path(args.out)
+    codec = _codec(args)
+    filt, cfg = _filter(args, codec)  # the filter (a compiled one loads numba) after the checks
     config = _bus_config(args)
     bus = open_bus(config)  # fail on a bad interface before anything else
     log = TrafficLog(log_path)
@@ -118,7 +118,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         from rssbench.filter.base import AttitudeStream
         from rssbench.filter.output import write_attitude
 
-        att = AttitudeStream.allocate(len(estimates), {"filter": filt.name, "north": filt.north})
+        att = AttitudeStream.allocate(len(estimates), filt.output_meta())
         for i, e in enumerate(estimates):
             att.store(i, e)
         print(f"attitude -> {write_attitude(att, args.out)}")
@@ -213,21 +213,39 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _filter_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("-f", "--filter", default=DEFAULT_FILTER, help=f"filter name (default {DEFAULT_FILTER})")
+    p.add_argument(
+        "-f",
+        "--filter",
+        default=DEFAULT_FILTER,
+        help=f"filter name, see rssbench filter --list (default: {DEFAULT_FILTER})",
+    )
     p.add_argument(
         "--sample-rate", type=float, help="sensor sample rate, Hz (default: mapping, else DBC cycle time)"
     )
     p.add_argument(
-        "--scenario", help="take site and sensor facts (field, gravity, delays) from this scenario"
+        "--scenario",
+        help="take site and sensor facts (field, gravity, delays) from this scenario "
+        "(default: none: g 9.78, latitude 36, magnetic azimuth, field learnt from the data)",
     )
-    p.add_argument("--declination", type=float, help="declination, degrees east: true azimuth")
-    p.add_argument("--latitude", type=float, help="latitude, degrees (earth rate)")
-    p.add_argument("--gravity", type=float, help="local gravity, m/s^2")
+    p.add_argument(
+        "--declination",
+        type=float,
+        help="declination, degrees east: true azimuth (default: the scenario's, else none: magnetic)",
+    )
+    p.add_argument(
+        "--latitude",
+        type=float,
+        help="latitude, degrees, for the earth rate (default: the scenario's, else 36)",
+    )
+    p.add_argument("--gravity", type=float, help="local gravity, m/s^2 (default: the scenario's, else 9.78)")
 
 
 def _codec_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dbc", help="DBC file (default: the built-in models/can/rss_tool.dbc)")
-    p.add_argument("--mapping", help="TOML file mapping your DBC's message and signal names")
+    p.add_argument(
+        "--mapping",
+        help="TOML file mapping your DBC's message and signal names (default: the built-in mapping)",
+    )
 
 
 def add_hil_parser(sub) -> None:
@@ -243,20 +261,24 @@ def add_hil_parser(sub) -> None:
     _filter_args(pr)
     pr.add_argument("--duration", type=float, help="stop after this many seconds (default: Ctrl-C)")
     pr.add_argument("--log", help="traffic log, .blf/.asc/.log (default: out/hil/run-<time>.blf)")
-    pr.add_argument("-o", "--out", help="also write the estimates (.csv or .parquet) at the end")
-    pr.add_argument("--status-every", type=float, default=5.0, help="status line period, s (default 5)")
+    pr.add_argument(
+        "-o", "--out", help="also write the estimates (.csv or .parquet) at the end (default: none)"
+    )
+    pr.add_argument("--status-every", type=float, default=5.0, help="status line period, s (default: 5)")
     add_rerun_args(pr)
     pr.set_defaults(func=_cmd_run)
 
     pe = hs.add_parser("emulate", help="the MuJoCo simulator plays the tool on a bus (or --playback a log)")
-    pe.add_argument("scenario", nargs="?", help="built-in scenario name or TOML file")
+    pe.add_argument("scenario", nargs="?", help="built-in scenario name or TOML file (or --playback)")
     _bus_args(pe)
     _codec_args(pe)
-    pe.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
+    pe.add_argument("--speed", type=float, default=1.0, help="times real time (default: 1)")
     pe.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
-    pe.add_argument("--seed", type=int)
+    pe.add_argument("--seed", type=int, help="random seed of the simulation (default: the scenario's)")
     pe.add_argument("--log", help="traffic log (default: out/hil/emulate-<time>.blf)")
-    pe.add_argument("--playback", help="send this log's tool frames instead of simulating")
+    pe.add_argument(
+        "--playback", help="send this log's tool frames instead of simulating (default: none: simulate)"
+    )
     pe.add_argument(
         "--all-frames", action="store_true", help="with --playback: every frame, not only the tool's"
     )
@@ -267,7 +289,7 @@ def add_hil_parser(sub) -> None:
     pp.add_argument("log_file", metavar="LOG", help="a .blf, .asc or candump .log file")
     _codec_args(pp)
     _filter_args(pp)
-    pp.add_argument("-o", "--out", help="write the estimates (.csv or .parquet)")
+    pp.add_argument("-o", "--out", help="write the estimates (.csv or .parquet) (default: none)")
     pp.add_argument(
         "--check", action="store_true", help="exit 1 unless the attitude frames equal the live run's"
     )

@@ -42,14 +42,16 @@ def simulate_to_file(
     sim = BhaSimulator(s)
     path = out_dir / f"stream.{fmt}"
     kept: list[SensorStream] = []
+    # Counted in samples (whole numbers): the simulator's own count, round(duration / dt), so
+    # that the bar ends exactly at its total (seconds as floats ended at 180.00000000000003/180.0).
+    total = round(s.duration_s / sim.sample_dt)
     with (
-        tqdm(
-            total=s.duration_s, unit="sim s", desc=f"simulating {s.name}", disable=quiet, leave=False
-        ) as bar,
+        tqdm(total=total, unit="sample", desc=f"simulating {s.name}", disable=quiet, leave=False) as bar,
         StreamWriter(path, meta=sim.meta()) as writer,
     ):
-        for chunk in sim.chunks(progress=bar.update):
+        for chunk in sim.chunks():
             writer.write(chunk)
+            bar.update(len(chunk))
             if keep:
                 kept.append(chunk)
     return SimRun(path, concatenate(kept) if keep else None, sim)
@@ -106,5 +108,5 @@ def run_demo(s: Scenario, out_dir: Path, quiet: bool = False, on_run: RunHook | 
     fig5_attitude(
         stream, results, out_dir / "fig5_attitude.png", f"{s.name}: attitude before and after filtering"
     )
-    render_bha(run.simulator, out_dir / "bha.png")  # skipped where no offscreen GL exists
+    render_bha(run.simulator, out_dir / "bha.png", stream=stream)  # skipped where no offscreen GL exists
     return table

@@ -52,9 +52,15 @@ def add_sweep_parser(sub: argparse._SubParsersAction) -> None:
         help="scenario sweep / Monte Carlo: simulate -> filter -> metrics per run, resumable Parquet table",
     )
     ps.add_argument("sweep", help="sweep file (TOML; see models/sweeps/example.toml)")
-    ps.add_argument("-o", "--out", required=True, help="output folder (rerun with the same one to resume)")
+    ps.add_argument(
+        "-o", "--out", required=True, help="output folder, required (rerun with the same one to resume)"
+    )
     ps.add_argument("--workers", type=int, help="local worker processes (default: the machine's cores)")
-    ps.add_argument("--scheduler", help="a Dask scheduler address (tcp://HOST:PORT): run on that cluster")
+    ps.add_argument(
+        "--scheduler",
+        help="a Dask scheduler address (tcp://HOST:PORT): run on that cluster "
+        "(default: none: a local process pool)",
+    )
     ps.add_argument("--retry-failed", action="store_true", help="resubmit the runs recorded as failed")
     ps.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     ps.set_defaults(func=_cmd_sweep)

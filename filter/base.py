@@ -22,6 +22,7 @@ Array = NDArray[np.float64]
 #: options a stream contributes about its own sensors (filters that do not model them ignore them)
 STREAM_OPTION_KEYS = frozenset(
     {
+        "estimate_gravity",
         "radial_offset_m",
         "sensor_delay_s",
         "mag_delay_s",
@@ -32,7 +33,7 @@ STREAM_OPTION_KEYS = frozenset(
     }
 )
 #: of those, the ones a stream's meta gives directly (``field_ned_nT`` is computed)
-_DIRECT_KEYS = tuple(sorted(STREAM_OPTION_KEYS - {"field_ned_nT"}))
+_DIRECT_KEYS = tuple(sorted(STREAM_OPTION_KEYS - {"field_ned_nT", "estimate_gravity"}))
 
 #: the paper's earth rate, 15.1 deg/h (the sidereal value is 15.041 deg/h)
 PAPER_EARTH_RATE_RPS = np.deg2rad(15.1) / 3600.0
@@ -88,6 +89,10 @@ class FilterConfig:
             # The stream says whether the paper's noise model is in it (simulated data).
             cfg = replace(cfg, options={**cfg.options, "use_noise_model": bool(meta["paper_noise_model"])})
         overrides = {k: v for k, v in overrides.items() if v is not None}
+        if "g_mps2" not in meta and "g_mps2" not in overrides:
+            # Nobody said what gravity is here: the median above is a first guess (vibration and
+            # the lever arm push it up), and the filters that can estimate it online do so.
+            cfg = replace(cfg, options={**cfg.options, "estimate_gravity": True})
         cfg = replace(cfg, **overrides)
         if not cfg.dt_s > 0.0:
             raise InputError(f"filter config dt_s: {cfg.dt_s!r}, expected > 0")
@@ -98,7 +103,14 @@ class FilterConfig:
 
 @dataclass(slots=True)
 class AttitudeEstimate:
-    """One filter output. Angles in radians; sigmas are 1-sigma (NaN where not modelled)."""
+    """One filter output. Angles in radians; sigmas are 1-sigma.
+
+    Sigmas are NaN in a filter that has no error model (``has_sigma`` False: ``raw``,
+    ``lowpass``; output files leave those columns out), and otherwise only where there is no
+    attitude at all (the paper's UKFs before their first valid sample). An azimuth that cannot
+    be known (no magnetometer: quality ``NO_MAGNETOMETER``) is finite, its value a placeholder,
+    and in every filter that reports sigmas its sigma is pi (180 deg), the "know nothing" value.
+    """
 
     t_s: float
     q_nb: Array
@@ -114,7 +126,9 @@ class AttitudeEstimate:
 
 @dataclass(frozen=True)
 class AttitudeStream:
-    """Columnar filter output; ``meta['north']`` says which north the azimuth refers to."""
+    """Columnar filter output; ``meta['north']`` says which north the azimuth refers to, and
+    ``meta['sigma'] == 'none'`` marks the output of a filter without an error model (its sigma
+    columns are NaN in memory and left out of files)."""
 
     t_s: Array
     q_nb: Array
@@ -165,6 +179,9 @@ class AttitudeFilter(ABC):
 
     name: ClassVar[str]
     summary: ClassVar[str]
+    #: whether the filter reports a 1-sigma of each angle; False (``raw``, ``lowpass``: no error
+    #: model): its sigmas are NaN and its output files have no sigma columns
+    has_sigma: ClassVar[bool] = True
 
     def __init__(self, config: FilterConfig) -> None:
         self.config = config
@@ -172,6 +189,15 @@ class AttitudeFilter(ABC):
     @property
     def north(self) -> str:
         return "magnetic" if self.config.declination_rad is None else "true"
+
+    def output_meta(self, **extra: Any) -> dict[str, Any]:
+        """The ``meta`` of this filter's :class:`AttitudeStream`: its name, its north and, for a
+        filter without an error model, ``sigma: 'none'`` (the writers then leave the sigma
+        columns out)."""
+        meta: dict[str, Any] = {"filter": self.name, "north": self.north}
+        if not self.has_sigma:
+            meta["sigma"] = "none"
+        return {**meta, **extra}
 
     @abstractmethod
     def reset(self) -> None:
@@ -184,7 +210,7 @@ class AttitudeFilter(ABC):
     def run(self, stream: SensorStream) -> AttitudeStream:
         """The whole stream from a fresh state: exactly ``[step(f) for f in stream.frames()]``."""
         self.reset()
-        out = AttitudeStream.allocate(len(stream), {"filter": self.name, "north": self.north})
+        out = AttitudeStream.allocate(len(stream), self.output_meta())
         for i, frame in enumerate(stream.frames()):
             out.store(i, self.step(frame))
         return out

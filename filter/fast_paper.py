@@ -14,7 +14,8 @@ Per sample (eqs. 10-12): ``w_b = T(q) w_ie``, ``F = I + dt A(w_b) / 2``; the pre
 the accelerometer ``H(X_i) + P(k)`` on the same points (the paper's reuse, or redrawn), forms
 ``S``, ``Pxz``, ``K = Pxz S^-1``, and corrects ``x``, ``P``; ``x`` is renormalised. The output is
 the survey of ``H`` on the normalised sigma points of ``x, P`` with the last magnetometer sample
-(centre point: the estimate; the spread: its 1-sigma).
+(centre point: the estimate; the spread: its 1-sigma). Without a magnetometer the azimuth is
+unknown, as in the oracle: flagged ``NO_MAGNETOMETER``, the placeholder 0, sigma pi.
 """
 
 from __future__ import annotations
@@ -146,7 +147,7 @@ def _survey_point(g0, g1, g2, has_mag, ya, xa, b0, b1, b2, par):
     if near_vertical:
         q |= NEAR_VERTICAL | AZI_ILL
     if not has_mag:
-        return inc, np.nan, gtf, gtf, q | NO_MAG
+        return inc, 0.0, gtf, gtf, q | NO_MAG  # azimuth unknown: the placeholder 0 (sigma pi)
     decl = par[C_DECL] if par[C_DECL_ON] != 0.0 else 0.0
     azi_mag = mod2pi(math.atan2(ya, xa))
     if abs(math.sin(inc) * math.sin(azi_mag)) >= par[C_EWTHR]:
@@ -223,7 +224,7 @@ def write_row(out, t, quality, has_mag, inc, azi, gtf, tf, q, f0, f1, f2, s_inc,
     out[O_Q], out[O_Q + 1], out[O_Q + 2], out[O_Q + 3] = qa, qb, qc, qd
     out[O_INC], out[O_AZI], out[O_TF] = inc, azi, tf
     out[O_SINC] = _root(s_inc)
-    out[O_SAZI] = _root(s_azi) if has_mag else np.nan
+    out[O_SAZI] = _root(s_azi) if has_mag else math.pi  # no magnetometer: azimuth unknown
     out[O_STF] = _root(s_tf)
     out[O_ACC], out[O_ACC + 1], out[O_ACC + 2] = f0, f1, f2
     out[O_QUAL] = float(quality | q)
@@ -372,7 +373,7 @@ def paper_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, rpm, out):
         for k in range(O_SIZE):
             out[k] = np.nan
         out[O_T] = t
-        out[O_QUAL] = float(quality)
+        out[O_QUAL] = float(quality | (0 if st[S_HASMAG] != 0.0 else NO_MAG))
         return
     _estimate(par, st, v, t, quality, out)
 

@@ -5,7 +5,8 @@ oracle), branch for branch: saturation, NaN and time-gap handling, repeated or b
 the magnetometer rate without a (usable) gyro, coarse alignment, the reference field learnt
 from the data when the stream has no field model, the magnetometer disturbance check (its dip
 part ``DIP_CHECK_AFTER_S`` after initialisation), sensor delays, the lever arm, the vibration
-state, the innovation gate and the paper's noise model when the stream carries it. The
+state, the innovation gate, the paper's noise model when the stream carries it, and the
+azimuth sigma of pi (azimuth unknown) on every sample flagged ``NO_MAGNETOMETER``. The
 filter's memory is one float64 vector ``state`` (the nominal attitude ``q``, the error state
 ``x`` and covariance ``P``, sigma points, rates, the held estimate, alignment and field-learning
 sums, the noise model's recursion and the scratch of one step), its configuration another
@@ -275,6 +276,8 @@ def _estimate(par, st, v, t, quality, out):
     out[O_Q], out[O_Q + 1], out[O_Q + 2], out[O_Q + 3] = q0, q1, q2, q3
     out[O_INC], out[O_AZI], out[O_TF] = inc, azi, tf
     out[O_SINC], out[O_SAZI], out[O_STF] = _spread(ang, 1), _spread(ang, 0), _spread(ang, 2)
+    if (quality | flags) & NO_MAG:
+        out[O_SAZI] = np.pi  # no magnetometer: the azimuth is unknown (the oracle's rule)
     out[O_ACC], out[O_ACC + 1], out[O_ACC + 2] = g0, g1, g2
     out[O_QUAL] = float(quality | flags)
 
@@ -596,11 +599,11 @@ def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w
     if st[S_INIT] != 0.0 and accel_ok:
         quality |= _update(par, st, v, t, a0, a1, a2, mag_ok, b0, b1, b2)
     st[S_TPREV], st[S_TPSET] = t, 1.0
+    if not has_mag or par[C_USE_MAG] == 0.0:
+        quality |= NO_MAG  # settling estimates too, as in the oracle
     if st[S_INIT] == 0.0:
         _held(st, t, quality, out)
         return
-    if not has_mag or par[C_USE_MAG] == 0.0:
-        quality |= NO_MAG
     _estimate(par, st, v, t, quality, out)
     for k in range(O_SIZE):
         st[S_LAST + k] = out[k]

@@ -18,10 +18,16 @@ DEFAULT_ORDER = 2
 
 class LowpassSurvey(AttitudeFilter):
     """Butterworth low-pass (``cutoff_hz``, ``order`` options) per axis, started in steady state
-    on the first valid sample; a non-finite sample leaves the filter untouched and is flagged."""
+    on the first valid sample; a non-finite sample leaves the filter untouched and is flagged.
+
+    No error model: the sigmas are NaN and output files have no sigma columns (``has_sigma``).
+    Without a magnetometer the azimuth cannot be known: every sample is flagged
+    ``NO_MAGNETOMETER`` and its azimuth is the placeholder 0 (finite; the quaternion uses the same).
+    """
 
     name = "lowpass"
     summary = "Butterworth low-pass on accelerometer and magnetometer, then survey math"
+    has_sigma = False
 
     def __init__(self, config: FilterConfig) -> None:
         super().__init__(config)
@@ -64,12 +70,14 @@ class LowpassSurvey(AttitudeFilter):
             vertical_threshold_rad=c.vertical_threshold_rad,
             east_west_threshold=c.east_west_threshold,
         )
-        azi = float(s.azi_rad) if b is not None else 0.0
+        inc = float(s.inc_rad)
+        # Without a magnetometer the azimuth is unknown: the placeholder 0 (NaN before any sample).
+        azi = float(s.azi_rad) if b is not None else (0.0 if inc == inc else np.nan)
         return AttitudeEstimate(
             frame.t_s,
-            survey_to_quat(azi, float(s.inc_rad), float(s.gtf_rad)),
-            float(s.inc_rad),
-            float(s.azi_rad),
+            survey_to_quat(0.0 if b is None else azi, inc, float(s.gtf_rad)),
+            inc,
+            azi,
             float(s.tf_rad),
             np.nan,
             np.nan,

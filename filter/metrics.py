@@ -50,7 +50,8 @@ def attitude_errors(
     (``est.meta['north'] == 'magnetic'``) the truth is moved to magnetic north with
     ``declination_rad`` first (without a declination the two norths are taken as equal).
     Where a sample is flagged ``NEAR_VERTICAL`` the reported toolface is the magnetic toolface,
-    so it is compared with ``A + T``.
+    so it is compared with ``A + T``. Where it is flagged ``NO_MAGNETOMETER`` its azimuth is a
+    placeholder (unknown, sigma pi): it is not counted (no magnetometer at all: NaN azimuth errors).
     """
     keep = t_s >= t_s[0] + settle_s
     true_azi = truth.azi_rad
@@ -58,9 +59,10 @@ def attitude_errors(
         true_azi = true_azi - declination_rad
     near_vertical = (est.quality & Quality.NEAR_VERTICAL) != 0
     true_tf = np.where(near_vertical, true_azi + truth.tf_rad, truth.tf_rad)
+    azi_known = keep & ((est.quality & Quality.NO_MAGNETOMETER) == 0)
     return {
         "inc": angle_errors(est.inc_rad[keep], truth.inc_rad[keep]),
-        "azi": angle_errors(est.azi_rad[keep], true_azi[keep]),
+        "azi": angle_errors(est.azi_rad[azi_known], true_azi[azi_known]),
         "tf": angle_errors(est.tf_rad[keep], true_tf[keep]),
     }
 

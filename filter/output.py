@@ -1,8 +1,15 @@
 """Filter output files: ``t_s, inc_deg, azi_deg, tf_deg``, their sigmas, ``quality`` and the
-filtered accelerometer ``fax_mps2, fay_mps2, faz_mps2`` (CSV or Parquet, by suffix)."""
+filtered accelerometer ``fax_mps2, fay_mps2, faz_mps2`` (CSV or Parquet, by suffix).
+
+A filter without an error model (``raw``, ``lowpass``: stream meta ``sigma: 'none'``) has no
+sigma: its files leave the three sigma columns out (:data:`NO_SIGMA_COLUMNS`) rather than write
+columns of NaN. The schema metadata says which filter wrote the file and which north its
+azimuth refers to (``none`` where no sample had a magnetometer: the azimuth is unknown).
+"""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +33,14 @@ COLUMNS = (
     "fay_mps2",
     "faz_mps2",
 )
+SIGMA_COLUMNS = ("inc_sigma_deg", "azi_sigma_deg", "tf_sigma_deg")
+#: the columns of a filter without an error model (``raw``, ``lowpass``)
+NO_SIGMA_COLUMNS = tuple(c for c in COLUMNS if c not in SIGMA_COLUMNS)
+
+
+def has_sigma(att: AttitudeStream) -> bool:
+    """Whether the stream's filter reports sigmas (False: ``meta['sigma'] == 'none'``)."""
+    return att.meta.get("sigma") != "none"
 
 
 def attitude_table(att: AttitudeStream) -> pa.Table:
@@ -42,7 +57,10 @@ def attitude_table(att: AttitudeStream) -> pa.Table:
         *att.accel_filt_mps2.T,
     ]
     meta = {"filter": str(att.meta.get("filter", "")), "north": str(att.meta.get("north", ""))}
-    return pa.table(dict(zip(COLUMNS, cols, strict=True))).replace_schema_metadata(meta)
+    table = dict(zip(COLUMNS, cols, strict=True))
+    if not has_sigma(att):
+        table = {name: table[name] for name in NO_SIGMA_COLUMNS}
+    return pa.table(table).replace_schema_metadata(meta)
 
 
 def check_output_path(path: str | Path) -> Path:
@@ -54,6 +72,27 @@ def check_output_path(path: str | Path) -> Path:
         raise InputError(f"{path}: is a folder, expected an output file name")
     if not path.parent.is_dir():
         raise InputError(f"{path}: folder {path.parent} does not exist")
+    return path
+
+
+def check_output_folder(path: str | Path) -> Path:
+    """Fail early (before any simulation or filtering) on an output folder that cannot be made
+    or written: an existing file, or a nearest existing parent that is not a writable folder.
+    Creates nothing."""
+    path = Path(path)
+    if path.exists():
+        if not path.is_dir():
+            raise InputError(f"{path}: is a file, expected an output folder")
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise InputError(f"{path}: folder not writable, expected a folder to write into")
+        return path
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise InputError(f"{path}: cannot make the folder: {parent} is a file")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"{path}: cannot make the folder: {parent} is not writable")
     return path
 
 

@@ -14,6 +14,9 @@ Model (eq. 11, with the resolutions recorded in docs/paper.md):
   measurement into a quaternion initialises the state;
 - output: the filtered accelerometer ``H(q(k))`` of eq. (12), then the survey equations on
   ``H(q(k))`` and the raw magnetometer give inclination, azimuth and toolface, as the paper does.
+  Without a magnetometer (none yet, or no magnetometer columns) the azimuth cannot be known: the
+  sample is flagged ``NO_MAGNETOMETER``, its azimuth is the placeholder 0 (finite; the quaternion
+  uses the same) and its azimuth sigma is pi (180 deg).
 
 The state equation only rotates ``q`` at the earth rate, so the filter is meant for a sensor
 frame that does not spin with the collar (a roll-stabilised unit); `rssbench paper` shows what
@@ -186,8 +189,10 @@ class PaperUKF(AttitudeFilter):
 
     # -- output ---------------------------------------------------------------------------------
     def _nothing_yet(self, t_s: float, quality: int) -> AttitudeEstimate:
-        """Before the first valid sample there is no attitude: NaN, flagged."""
+        """Before the first valid sample there is no attitude: NaN, flagged (``NO_MAGNETOMETER``
+        too while no magnetometer sample has been seen, as every later sample without one)."""
         nan = float("nan")
+        quality |= 0 if self._has_mag else int(Quality.NO_MAGNETOMETER)
         return AttitudeEstimate(t_s, np.full(4, nan), nan, nan, nan, nan, nan, nan, np.full(3, nan), quality)
 
     def _estimate(self, t_s: float, quality: int) -> AttitudeEstimate:
@@ -208,15 +213,17 @@ class PaperUKF(AttitudeFilter):
             r = wrap_pi(angles - angles[0])
             return float(np.sqrt(max(wc @ (r * r), 0.0)))
 
+        # Without a magnetometer the azimuth is unknown: the placeholder 0, sigma pi.
+        has_mag = mag is not None
         return AttitudeEstimate(
             t_s=t_s,
             # Consistent with the reported angles (and so with their north), not the raw state.
-            q_nb=survey_to_quat(s.azi_rad[0] if mag is not None else 0.0, s.inc_rad[0], s.gtf_rad[0]),
+            q_nb=survey_to_quat(s.azi_rad[0] if has_mag else 0.0, s.inc_rad[0], s.gtf_rad[0]),
             inc_rad=float(s.inc_rad[0]),
-            azi_rad=float(s.azi_rad[0]),
+            azi_rad=float(s.azi_rad[0]) if has_mag else 0.0,
             tf_rad=float(s.tf_rad[0]),
             inc_sigma_rad=sigma(s.inc_rad),
-            azi_sigma_rad=sigma(s.azi_rad),
+            azi_sigma_rad=sigma(s.azi_rad) if has_mag else float(np.pi),
             tf_sigma_rad=sigma(s.tf_rad),
             accel_filt_mps2=g_f[0].copy(),
             quality=int(quality | int(s.quality[0])),

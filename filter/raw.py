@@ -11,10 +11,16 @@ from rssbench.sim.stream import Quality, SensorFrame, SensorStream
 
 
 class RawSurvey(AttitudeFilter):
-    """Survey math on each sample; non-finite samples give NaN angles flagged ``MISSING``."""
+    """Survey math on each sample; non-finite samples give NaN angles flagged ``MISSING``.
+
+    No error model: the sigmas are NaN and output files have no sigma columns (``has_sigma``).
+    Without a magnetometer the azimuth cannot be known: every sample is flagged
+    ``NO_MAGNETOMETER`` and its azimuth is the placeholder 0 (finite; the quaternion uses the same).
+    """
 
     name = "raw"
     summary = "survey equations on every sample (no filtering)"
+    has_sigma = False
 
     def reset(self) -> None:  # stateless
         pass
@@ -54,11 +60,13 @@ class RawSurvey(AttitudeFilter):
         azi = np.where(np.isfinite(s.azi_rad), s.azi_rad, 0.0)
         q = survey_to_quat(azi, s.inc_rad, s.gtf_rad)
         quality = s.quality | np.where(missing, Quality.MISSING, 0).astype(np.uint16)
+        if mag is None:  # azimuth unknown: the placeholder 0 where the sample has an attitude at all
+            return q, s.inc_rad, np.where(np.isnan(s.inc_rad), np.nan, 0.0), s.tf_rad, quality
         return q, s.inc_rad, s.azi_rad, s.tf_rad, quality
 
     def run(self, stream: SensorStream) -> AttitudeStream:
         """Vectorised over the stream; equal to repeated :meth:`step` (same element-wise math)."""
-        out = AttitudeStream.allocate(len(stream), {"filter": self.name, "north": self.north})
+        out = AttitudeStream.allocate(len(stream), self.output_meta())
         q, inc, azi, tf, quality = self._columns(stream.accel_mps2, stream.mag_nT)
         out.t_s[:] = stream.t_s
         out.q_nb[:] = q

@@ -3,29 +3,131 @@
 ``white-ukf``, ``paper-ukf`` and ``rss-ukf`` are the compiled filters (:mod:`rssbench.filter.fast_paper`,
 :mod:`rssbench.filter.fast_rss`); the Python classes :class:`PaperUKF`, :class:`WhiteUKF` and
 :class:`RssUKF` they derive from are their oracles, used directly by tests and the ablation.
+
+The registry is lazy: importing it, listing the names and summaries and checking a name import no
+filter module (numba, scipy.signal, filterpy stay unloaded). A filter's module is imported the
+first time that filter is made (:func:`make_filter`) or its class asked for (:func:`filter_class`),
+so that a command checks all of its input before it pays for any kernel. The summaries live here
+for the same reason; a test holds each one equal to its class's ``summary``.
 """
 
 from __future__ import annotations
 
-from rssbench.errors import InputError
-from rssbench.filter.base import AttitudeFilter, FilterConfig
-from rssbench.filter.fast_paper import FastPaperUKF, FastWhiteUKF
-from rssbench.filter.fast_rss import FastRssUKF
-from rssbench.filter.lowpass import LowpassSurvey
-from rssbench.filter.paper_ukf import FilterpyUKF
-from rssbench.filter.raw import RawSurvey
-from rssbench.filter.rss_rts import RssRTS
+import importlib
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-FILTERS: dict[str, type[AttitudeFilter]] = {
-    cls.name: cls
-    for cls in (RawSurvey, LowpassSurvey, FastWhiteUKF, FastPaperUKF, FilterpyUKF, FastRssUKF, RssRTS)
-}
+from rssbench.errors import InputError
+
+if TYPE_CHECKING:
+    from rssbench.filter.base import AttitudeFilter, FilterConfig
+
+#: the filter ``rssbench filter`` runs without ``-f`` (and ``hil run``/``hil replay``): the most
+#: accurate causal one (``rss-rts``, offline only, smooths a logged stream further)
+DEFAULT_FILTER = "rss-ukf"
+
+
+@dataclass(frozen=True)
+class FilterEntry:
+    """One registered filter: where its class lives, and what ``--list`` says about it.
+
+    ``chunked``: the class has ``run_into`` (a compiled kernel), so ``rssbench filter`` streams the
+    file through it chunk by chunk; ``has_sigma``: the filter reports a 1-sigma of each angle
+    (``raw`` and ``lowpass`` have no error model, see :attr:`AttitudeFilter.has_sigma`).
+    """
+
+    name: str
+    module: str
+    cls: str
+    summary: str
+    chunked: bool = False
+    has_sigma: bool = True
+
+    def load(self) -> type[AttitudeFilter]:
+        """The filter class (imports its module: for a compiled filter, numba and its kernels)."""
+        return getattr(importlib.import_module(self.module), self.cls)
+
+
+_ENTRIES = (
+    FilterEntry(
+        "raw", "rssbench.filter.raw", "RawSurvey", "survey equations on every sample (no filtering)",
+        has_sigma=False,
+    ),
+    FilterEntry(
+        "lowpass", "rssbench.filter.lowpass", "LowpassSurvey",
+        "Butterworth low-pass on accelerometer and magnetometer, then survey math", has_sigma=False,
+    ),
+    FilterEntry(
+        "white-ukf", "rssbench.filter.fast_paper", "FastWhiteUKF",
+        "quaternion UKF, white accelerometer noise (the paper's ref. [1])", chunked=True,
+    ),
+    FilterEntry(
+        "paper-ukf", "rssbench.filter.fast_paper", "FastPaperUKF",
+        "the paper's 4-state quaternion UKF (earth-rate model, accelerometer + noise model)", chunked=True,
+    ),
+    FilterEntry(
+        "filterpy-ukf", "rssbench.filter.paper_ukf", "FilterpyUKF",
+        "filterpy's UnscentedKalmanFilter on the paper's model (the peer)",
+    ),
+    FilterEntry(
+        "rss-ukf", "rssbench.filter.fast_rss", "FastRssUKF",
+        "error-state quaternion UKF: gyro propagation, accel + mag, vibration state, delay, gating",
+        chunked=True,
+    ),
+    FilterEntry(
+        "rss-rts", "rssbench.filter.rss_rts", "RssRTS",
+        "offline forward-backward smoother of rss-ukf (logged data)",
+    ),
+)  # fmt: skip
+
+
+class _Registry(Mapping[str, "type[AttitudeFilter]"]):
+    """``FILTERS``: a read-only mapping name -> filter class, in registration order, whose
+    classes are imported on first access by name (iterating, ``in``, ``len`` import nothing)."""
+
+    def __init__(self, entries: tuple[FilterEntry, ...]) -> None:
+        self._entries = {e.name: e for e in entries}
+
+    def __getitem__(self, name: str) -> type[AttitudeFilter]:
+        return self._entries[name].load()
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._entries)
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._entries
+
+    def entry(self, name: str) -> FilterEntry:
+        """The registry entry of ``name`` (no import); an unknown name is an :class:`InputError`."""
+        try:
+            return self._entries[name]
+        except KeyError:
+            raise InputError(
+                f"filter name {name!r}: unknown, expected one of {sorted(self._entries)}"
+            ) from None
+
+    def entries(self) -> tuple[FilterEntry, ...]:
+        return tuple(self._entries.values())
+
+
+FILTERS = _Registry(_ENTRIES)
+
+
+def check_filter_name(name: str) -> FilterEntry:
+    """The entry of a registered filter name, without importing the filter; an unknown name is
+    an :class:`InputError`."""
+    return FILTERS.entry(name)
+
+
+def filter_class(name: str) -> type[AttitudeFilter]:
+    """The class of a registered filter (imports its module)."""
+    return check_filter_name(name).load()
 
 
 def make_filter(name: str, config: FilterConfig) -> AttitudeFilter:
     """A new filter by registered name; an unknown name is an :class:`InputError`."""
-    try:
-        cls = FILTERS[name]
-    except KeyError:
-        raise InputError(f"filter name {name!r}: unknown, expected one of {sorted(FILTERS)}") from None
-    return cls(config)
+    return filter_class(name)(config)

@@ -12,6 +12,8 @@ are fused on the attitude manifold,
 where ``P_f``, ``P_b`` are the passes' 3x3 attitude-error covariances. Where the stream carries
 the paper's noise model, its deterministic part is computed once and taken off the
 accelerometer before both passes. For re-processing logged data: ``step`` is not available.
+Without a magnetometer it follows rss-ukf's rule: flagged ``NO_MAGNETOMETER``, the azimuth the
+free-running heading (finite), its sigma pi (180 deg).
 """
 
 from __future__ import annotations
@@ -131,6 +133,9 @@ class RssRTS(AttitudeFilter):
         out.azi_rad[:] = np.where(nan, np.nan, azi)
         out.tf_rad[:] = np.where(nan, np.nan, tf)
         out.inc_sigma_rad[:], out.azi_sigma_rad[:], out.tf_sigma_rad[:] = sig.T
+        # Without a magnetometer (either pass) the azimuth is unknown: sigma pi, as in rss-ukf.
+        no_mag = (quality & Quality.NO_MAGNETOMETER) != 0
+        out.azi_sigma_rad[no_mag & finite] = np.pi
         g = np.array([0.0, 0.0, c.g_mps2])
         out.accel_filt_mps2[:] = np.where(
             nan[:, None], np.nan, rotate_to_body(np.where(finite[:, None], q_s, [1.0, 0.0, 0.0, 0.0]), g)

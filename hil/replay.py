@@ -91,9 +91,7 @@ def replay(
         if msg.arbitration_id in sensor_ids:
             asm.push(d)
     asm.finish()
-    att = AttitudeStream.allocate(
-        len(estimates), {"filter": filt.name, "north": filt.north, "log": str(path)}
-    )
+    att = AttitudeStream.allocate(len(estimates), filt.output_meta(log=str(path)))
     for i, e in enumerate(estimates):
         att.store(i, e)
     result = ReplayResult(att, frames, sent, status)

@@ -30,7 +30,7 @@ class Quality(enum.IntFlag):
     MISSING = 1  #: the sample had a non-finite value: prediction only, no update
     NEAR_VERTICAL = 2  #: gravity toolface undefined; the toolface reported is magnetic
     AZIMUTH_ILL_CONDITIONED = 4  #: near vertical or near horizontal east-west
-    NO_MAGNETOMETER = 8  #: no magnetometer: azimuth not measured
+    NO_MAGNETOMETER = 8  #: no magnetometer: azimuth unknown (a finite placeholder, sigma pi)
     SATURATED = 16  #: a sensor axis at its range limit
     GATED = 32  #: the measurement was rejected by the innovation gate
     SETTLING = 64  #: the filter has not yet converged (inside its settle time)

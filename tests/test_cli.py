@@ -11,7 +11,7 @@ import numpy as np
 import pyarrow.csv as pacsv
 import pytest
 
-from rssbench.filter.output import COLUMNS
+from rssbench.filter.output import COLUMNS, NO_SIGMA_COLUMNS
 from rssbench.sim.paper_experiment import PaperExperiment, simulate
 from rssbench.sim.stream import Quality
 from rssbench.sim.streamio import write_stream
@@ -82,7 +82,7 @@ def test_filter_list(tmp_path: Path) -> None:
 
 def test_filter_raw_writes_the_output_columns(stream_csv: Path, raw_out: Path) -> None:
     out = read_csv(raw_out)
-    assert tuple(out) == COLUMNS
+    assert tuple(out) == NO_SIGMA_COLUMNS  # raw has no error model: no sigma columns
     truth = read_csv(stream_csv)
     n = len(truth["t_s"])
     assert n == 2001
@@ -440,9 +440,11 @@ def test_compile_fills_numba_cache_with_every_kernel(tmp_path: Path) -> None:
 
     cache = tmp_path / "numba-cache"
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    # the cold compile is the point here (no work to cut): its bound is a hang guard, not a timing
+    # expectation (about a minute on an idle 2-core machine, several times that on a loaded one)
     result = subprocess.run(
         [sys.executable, "-m", "rssbench", "compile"], cwd=tmp_path, env=env, capture_output=True,
-        text=True, timeout=600,
+        text=True, timeout=3600,
     )  # fmt: skip
     assert_ok(result)
     for name in ("paper-ukf, white-ukf", "rss-ukf", "rss-rts", "paper-ukf batched (lane kernel)"):
@@ -452,3 +454,227 @@ def test_compile_fills_numba_cache_with_every_kernel(tmp_path: Path) -> None:
     for kernel in ("fast_paper.paper_run", "fast_rss.rss_run", "fast_rss.rss_run_record",
                    "fast_paper_batch.paper_lanes_run"):  # fmt: skip
         assert kernel in index, (kernel, sorted(index))
+
+
+# -- defaults and help (issue 14) -----------------------------------------------------------------
+
+
+def test_filter_defaults_to_rss_ukf_and_says_so(tmp_path: Path) -> None:
+    """The default is the best filter, the same for ``filter``, ``hil run`` and ``hil replay``;
+    ``--help`` and ``--list`` say which it is."""
+    from rssbench.cli import build_parser
+    from rssbench.filter.registry import DEFAULT_FILTER
+
+    assert DEFAULT_FILTER == "rss-ukf"
+    parser = build_parser()
+    for argv in (["filter", "x.csv", "-o", "o.csv"], ["hil", "run"], ["hil", "replay", "x.blf"]):
+        assert parser.parse_args(argv).filter == "rss-ukf", argv
+    result = rssbench(tmp_path, "filter", "--help")
+    assert_ok(result)
+    assert "(default: rss-ukf" in " ".join(result.stdout.split())
+    listing = rssbench(tmp_path, "filter", "--list")
+    assert_ok(listing)
+    marked = [line.split()[0] for line in listing.stdout.splitlines() if "(the default)" in line]
+    assert marked == ["rss-ukf"]
+
+
+def _parser_actions(parser, path: str = "rssbench"):
+    """Every (command path, action) of the parser tree, subcommands included."""
+    import argparse
+
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for choice in action._choices_actions:
+                yield f"{path} {choice.dest}", choice
+            for name, sub in action.choices.items():
+                yield from _parser_actions(sub, f"{path} {name}")
+        elif not isinstance(action, argparse._HelpAction):
+            yield path, action
+
+
+def test_every_option_has_a_help_text_that_states_its_default() -> None:
+    """Walks the whole parser tree: every option and subcommand (other than -h) has a help text;
+    one with a default value names it; each of our own options that takes a value says its
+    default (or that it is required). Rerun's and python-can's flags carry their own texts."""
+    import argparse
+
+    from can.cli import add_bus_arguments
+
+    from rssbench.cli import build_parser
+    from rssbench.viz.rerun_cli import add_rerun_args
+
+    foreign_parser = argparse.ArgumentParser(add_help=False)
+    add_rerun_args(foreign_parser)
+    add_bus_arguments(foreign_parser)
+    foreign = {a.dest for a in foreign_parser._actions}
+    no_help, no_default = [], []
+    for path, action in _parser_actions(build_parser()):
+        name = "/".join(action.option_strings) or action.dest
+        text = action.help
+        if not text or text == argparse.SUPPRESS:
+            no_help.append(f"{path} {name}")
+            continue
+        if not action.option_strings or action.dest in foreign:
+            continue
+        takes_value = action.nargs != 0
+        has_default = action.default not in (None, False, argparse.SUPPRESS)
+        if (has_default or takes_value) and "default" not in text and "required" not in text:
+            no_default.append(f"{path} {name}: {text!r}")
+    assert not no_help, no_help
+    assert not no_default, no_default
+
+
+# -- every input checked before anything runs (issue 14) -----------------------------------------
+
+#: modules that mean a filter kernel was loaded or a simulation started
+HEAVY = (
+    "numba",
+    "rssbench.filter.fast_rss",
+    "rssbench.filter.fast_paper",
+    "mujoco",
+    "rssbench.sim.mujoco_sim",
+)
+
+
+def run_main(cwd: Path, *args: str) -> tuple[int, str, list[str]]:
+    """``main(args)`` in a fresh interpreter: (exit status, stderr, the HEAVY modules it loaded)."""
+    import json
+
+    code = (
+        "import json, sys\n"
+        "from rssbench.cli import main\n"
+        f"rc = main({list(args)!r})\n"
+        f"print(json.dumps({{'rc': rc, 'loaded': [m for m in {HEAVY!r} if m in sys.modules]}}))\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True, timeout=300, check=False
+    )
+    assert result.stdout.strip(), result.stderr
+    report = json.loads(result.stdout.strip().splitlines()[-1])
+    return report["rc"], result.stderr, report["loaded"]
+
+
+def assert_one_line_error(rc: int, stderr: str, *names: str) -> None:
+    assert rc == 2, (rc, stderr)
+    lines = stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("rssbench: error:"), stderr
+    for name in names:
+        assert name in lines[0], (name, lines[0])
+
+
+def test_filter_list_imports_no_kernel(tmp_path: Path) -> None:
+    rc, _, loaded = run_main(tmp_path, "filter", "--list")
+    assert rc == 0 and loaded == []
+
+
+@pytest.mark.parametrize(
+    ("files", "args", "expected"),
+    [
+        ({}, ["absent.csv", "-o", "o.csv"], ["absent.csv", "no such file"]),
+        ({"noaz.csv": "t_s,ax_mps2,ay_mps2\n0,1,2\n"}, ["noaz.csv", "-o", "o.csv"], ["noaz.csv", "az_mps2"]),
+        (
+            {"back.csv": f"{HEADER}\n0.0,0,0,9.8\n0.25,0,0,9.8\n0.125,0,0,9.8\n"},
+            ["back.csv", "-o", "o.csv"],
+            ["back.csv", "row 3", "0.125"],
+        ),
+        ({"ok.csv": f"{HEADER}\n0,0,0,9.8\n"}, ["ok.csv", "-o", "nodir/o.csv"], ["nodir", "does not exist"]),
+        ({"ok.csv": f"{HEADER}\n0,0,0,9.8\n"}, ["ok.csv", "-o", "o.csv", "--latitude", "95"], ["--latitude"]),
+        ({"ok.csv": f"{HEADER}\n0,0,0,9.8\n"}, ["ok.csv", "-o", "o.csv", "-f", "nope"], ["'nope'"]),
+    ],
+    ids=["missing-file", "missing-column", "time-backwards", "output-folder", "latitude", "filter-name"],
+)
+def test_filter_checks_its_input_before_loading_any_kernel(tmp_path: Path, files, args, expected) -> None:
+    """The default filter (rss-ukf) is compiled: a bad input is its one-line error with numba and
+    the kernel modules never imported, and no output written."""
+    for name, content in files.items():
+        (tmp_path / name).write_text(content)
+    rc, stderr, loaded = run_main(tmp_path, "filter", *args)
+    assert_one_line_error(rc, stderr, *expected)
+    assert loaded == [], loaded
+    assert not (tmp_path / "o.csv").exists()
+
+
+@pytest.mark.parametrize(
+    ("files", "args", "expected"),
+    [
+        ({}, ["sliding", "absent.parquet"], ["absent.parquet", "no such file"]),
+        (
+            {"bad.toml": "[hole]\ninc_deg = 500\n"},
+            ["sliding", "bad.toml"],
+            ["bad.toml", "hole.inc_deg", "500"],
+        ),
+        ({"nt.csv": f"{HEADER}\n0,0,0,9.8\n0.1,0,0,9.8\n"}, ["sliding", "nt.csv"], ["nt.csv", "no truth"]),
+        ({}, ["sliding", "nonesuch"], ["'nonesuch'"]),
+        ({}, ["sliding", "-f", "raw", "-f", "nope"], ["'nope'"]),
+        ({}, ["sliding", "sliding"], ["'sliding'", "earlier input"]),
+        ({}, ["sliding", "--duration", "inf"], ["--duration"]),
+    ],
+    ids=[
+        "missing-file",
+        "bad-scenario",
+        "no-truth",
+        "unknown-scenario",
+        "filter-name",
+        "same-name",
+        "duration",
+    ],
+)
+def test_compare_checks_every_input_before_simulating(tmp_path: Path, files, args, expected) -> None:
+    """The bad input comes after a valid scenario: the error is the first thing the command does
+    (MuJoCo and the kernels never imported), and no output folder or figure is written."""
+    for name, content in files.items():
+        (tmp_path / name).write_text(content)
+    rc, stderr, loaded = run_main(tmp_path, "compare", *args, "-o", "cmp")
+    assert_one_line_error(rc, stderr, *expected)
+    assert loaded == [], loaded
+    assert not (tmp_path / "cmp").exists()
+    assert not list(tmp_path.rglob("*.png"))
+
+
+def test_compare_output_folder_that_is_a_file(tmp_path: Path) -> None:
+    (tmp_path / "cmp").write_text("a file")
+    rc, stderr, loaded = run_main(tmp_path, "compare", "sliding", "-o", "cmp")
+    assert_one_line_error(rc, stderr, "cmp", "is a file")
+    assert loaded == []
+
+
+# -- no magnetometer (issue 14) ---------------------------------------------------------------------
+
+
+def test_filter_without_a_magnetometer_says_the_azimuth_is_unknown(tmp_path: Path, stream_csv: Path) -> None:
+    """A stream without magnetometer columns: the console claims no north, every row is flagged
+    8, and (for a filter with an error model) its azimuth sigma is 180 deg. The default filter
+    (no -f) is rss-ukf."""
+    table = pacsv.read_csv(stream_csv).drop_columns(["mx_nT", "my_nT", "mz_nT"])
+    pacsv.write_csv(table, tmp_path / "nomag.csv")
+    for args, name in (([], "rss-ukf"), (["-f", "paper-ukf"], "paper-ukf"), (["-f", "raw"], "raw")):
+        result = rssbench(tmp_path, "filter", "nomag.csv", *args, "-o", f"{name}.csv")
+        assert_ok(result)
+        assert result.stdout.startswith(f"{name}: 2001 samples"), result.stdout
+        assert "azimuth: unknown (no magnetometer)" in result.stdout, result.stdout
+        assert "north" not in result.stdout
+        out = read_csv(tmp_path / f"{name}.csv")
+        assert np.all(out["quality"] & int(Quality.NO_MAGNETOMETER)), name
+        for col in ("inc_deg", "azi_deg", "tf_deg"):
+            assert np.all(np.isfinite(out[col])), (name, col)
+        if name == "raw":
+            assert tuple(out) == NO_SIGMA_COLUMNS
+        else:
+            assert tuple(out) == COLUMNS
+            np.testing.assert_array_equal(out["azi_sigma_deg"], 180.0)
+
+
+# -- progress bars (issue 14) -----------------------------------------------------------------------
+
+
+def test_progress_bars_count_whole_samples_without_warnings(tmp_path: Path) -> None:
+    """The simulation's bar counts samples (integers) and ends exactly at its total: no float
+    counts such as 10.049999999999999/30.0 and no tqdm warning on stderr."""
+    result = rssbench(tmp_path, "sim", "paper", "-o", "o", "--duration", "30")
+    assert_ok(result)
+    assert "Warning" not in result.stderr, result.stderr
+    counts = re.findall(r"(\S+)/(\S+) \[", result.stderr)
+    assert counts, result.stderr
+    for done, total in counts:
+        assert re.fullmatch(r"\d+", done) and re.fullmatch(r"\d+", total), (done, total)
+    assert ("1000", "1000") in counts  # 30 s every 0.03 s

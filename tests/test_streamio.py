@@ -17,7 +17,7 @@ import pytest
 
 from rssbench.errors import InputError
 from rssbench.filter.base import FilterConfig
-from rssbench.filter.output import COLUMNS, write_attitude
+from rssbench.filter.output import COLUMNS, NO_SIGMA_COLUMNS, write_attitude
 from rssbench.filter.raw import RawSurvey
 from rssbench.sim.paper_experiment import PaperExperiment, simulate
 from rssbench.sim.stream import SensorStream, Truth
@@ -332,7 +332,9 @@ def test_write_attitude_csv_columns_and_inclination(tmp_path: Path, sim_stream: 
     att = RawSurvey(FilterConfig.from_stream(sim_stream)).run(sim_stream)
     path = write_attitude(att, tmp_path / "att.csv")
     table = pacsv.read_csv(path)
-    assert tuple(table.column_names) == COLUMNS
+    # raw has no error model: no sigma columns (rather than columns of NaN)
+    assert tuple(table.column_names) == NO_SIGMA_COLUMNS
+    assert set(COLUMNS) - set(NO_SIGMA_COLUMNS) == {"inc_sigma_deg", "azi_sigma_deg", "tf_sigma_deg"}
     assert table.num_rows == len(sim_stream)
     np.testing.assert_array_equal(table.column("t_s").to_numpy(), sim_stream.t_s)
     inc_deg = table.column("inc_deg").to_numpy()
