@@ -470,10 +470,9 @@ def test_cli_connect_logs_to_a_running_server(tmp_path, rerun_env):
     ]
     server = subprocess.Popen(cmd, env=rerun_env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        for _ in range(200):
-            if rerun_cli.port_open(port):
-                break
-            threading.Event().wait(0.05)
+        from hilkit import wait_for
+
+        assert wait_for(lambda: rerun_cli.port_open(port)), "the Rerun server never listened"
         out = tmp_path / "sim"
         args = [
             "sim",
@@ -501,10 +500,11 @@ def test_hil_emulate_and_run_take_the_viewer_flags(tmp_path, rerun_env, monkeypa
     step. The runner's holds its estimates: every logged inclination equals the one it wrote with
     ``-o`` at the same time (the view is decimated, never different)."""
     import signal
-    import time
 
     import cantools
     import pyarrow.csv as pacsv
+    from can.interfaces import virtual
+    from hilkit import wait_for
 
     from rssbench.hil.dbc import builtin_dbc_path
     from rssbench.hil.logs import read_log
@@ -517,7 +517,9 @@ def test_hil_emulate_and_run_take_the_viewer_flags(tmp_path, rerun_env, monkeypa
     rc: dict[str, int] = {}
     runner = threading.Thread(target=lambda: rc.setdefault("run", main(run_argv)), daemon=True)
     runner.start()
-    time.sleep(3.0)  # the runner opens the bus
+    # the runner has opened its bus (frames queue there from now on), however long its start takes
+    assert wait_for(lambda: bool(virtual.channels.get(chan)) or not runner.is_alive())
+    assert runner.is_alive(), rc
     emu_argv = ["hil", "emulate", "rotating-150rpm-steering", "--interface", "virtual", "--channel", chan,
                 "--duration", "3", "--save", str(emu_rrd), "--log", str(emu_log)]  # fmt: skip
     assert main(emu_argv) == 0

@@ -37,6 +37,8 @@ CHROMIUM_FLAGS = (
     "--mute-audio",
     "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1",
 )
+#: one screenshot of a large recording, software-rendered on a busy machine, can take long
+CAPTURE_TIMEOUT_S = 120.0
 
 
 def chromium_path() -> str:
@@ -115,10 +117,13 @@ def screenshot_url(
     min_colors: int = 400,
     settle_s: float = 6.0,
     timeout_s: float = 90.0,
+    until_stable: bool = False,
 ) -> Shot:
     """Open ``url`` in headless Chromium and save a PNG once the page shows a rendered view: at
     least ``min_colors`` distinct colours, then ``settle_s`` more seconds for the data to stream
-    in. Raises RuntimeError if it never does within ``timeout_s`` (the last picture is saved)."""
+    in; with ``until_stable``, then until two pictures in a row are the same (every chunk loaded
+    and drawn: a large recording takes longer than ``settle_s`` on a busy machine). Raises
+    RuntimeError if it never does within ``timeout_s`` (the last picture is saved)."""
     port = free_port()
     profile = tempfile.mkdtemp(prefix="rssbench-chromium-")
     env_home = Path(profile) / "home"
@@ -160,17 +165,26 @@ def screenshot_url(
             t0 = time.monotonic()
             tools.call("Page.navigate", url=url)
             rendered_at = None
-            png = b""
+            png = previous = b""
             colors = 0
             while time.monotonic() - t0 < timeout_s:
                 time.sleep(2.0)
-                png = base64.b64decode(tools.call("Page.captureScreenshot", format="png")["data"])
+                png = base64.b64decode(
+                    tools.call("Page.captureScreenshot", timeout_s=CAPTURE_TIMEOUT_S, format="png")["data"]
+                )
                 colors, _ = image_stats(png)
                 if colors >= min_colors and rendered_at is None:
                     rendered_at = time.monotonic()
                 if rendered_at is not None and time.monotonic() - rendered_at >= settle_s:
-                    png = base64.b64decode(tools.call("Page.captureScreenshot", format="png")["data"])
+                    png = base64.b64decode(
+                        tools.call("Page.captureScreenshot", timeout_s=CAPTURE_TIMEOUT_S, format="png")[
+                            "data"
+                        ]
+                    )
                     colors, _ = image_stats(png)
+                    if until_stable and png != previous:
+                        previous = png  # still loading or drawing: look again in a while
+                        continue
                     out.write_bytes(png)
                     return Shot(png, time.monotonic() - t0, colors)
             out.write_bytes(png)

@@ -70,8 +70,8 @@ def build_blueprint(
                     rrb.Horizontal(
                         _view_3d(r, len(with_3d) > 1),
                         rrb.Vertical(
-                            _angle_view(r, "inclination", len(with_3d) > 1, legend=False),
-                            _angle_view(r, "toolface", len(with_3d) > 1, legend=False),
+                            _angle_view(r, "inclination", len(with_3d) > 1),
+                            _angle_view(r, "toolface", len(with_3d) > 1),
                         ),
                         column_shares=[3, 2],
                     )

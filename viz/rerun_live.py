@@ -11,7 +11,8 @@ call per signal every ``flush_s``), so neither the viewer nor Rerun's encoder ca
   (``hil emulate``; the emulator's ``on_chunk``): the simulated tool with its truth, every sample.
 
 Entity paths under ``/{root}`` (``live`` by default): ``accel/{x,y,z}/{raw,filtered}``,
-``attitude/{inclination,azimuth,toolface}/{raw,estimate,truth}`` (+ ``estimate/sigma``),
+``attitude/{inclination,azimuth,toolface}/{raw,estimate,truth}`` (+ ``estimate/sigma``, the
+edges of its +-1 sigma band, and ``band/estimate``, its fill: :func:`rssbench.viz.rerun_log.log_band`),
 ``drilling/...``, ``hil/frame_rate_hz``, ``hil/counters/{name}`` (error counters of ``status``),
 ``hil/totals/{name}`` (its frame and sample totals), ``hil/quality``; in 3D ``world/tool`` (the
 collar and ribs posed by the estimate), ``world/bha`` (the simulated BHA posed by its truth),
@@ -43,7 +44,12 @@ from rssbench.viz.rerun_blueprint import build_blueprint
 from rssbench.viz.rerun_cli import Viewer, open_recording
 from rssbench.viz.rerun_log import (
     BAND_ALPHA,
+    BAND_FILL_ALPHA,
+    BAND_LINES,
+    BAND_WIDTH,
     RunContents,
+    band,
+    band_name,
     degrees,
     log_accel,
     log_attitude,
@@ -319,12 +325,15 @@ class LiveView:
             sigma = np.rad2deg(rows[:, 15 + k])
             self._style(f"{base}/raw", ["raw"], [rgb("raw")], [0.6])
             self._style(f"{base}/estimate", ["estimate"], [rgb(ESTIMATE)])
-            self._style(
-                f"{base}/estimate/sigma", ["-1 sigma", "+1 sigma"], [rgb(ESTIMATE, BAND_ALPHA)] * 2, [0.6] * 2
-            )
+            label = band_name("estimate")
+            self._style(f"{base}/estimate/sigma", [label] * 2, [rgb(ESTIMATE, BAND_ALPHA)] * 2, [0.6] * 2)
+            fill_style = [rgb(ESTIMATE, BAND_FILL_ALPHA)] * BAND_LINES
+            self._style(f"{base}/band/estimate", [label] * BAND_LINES, fill_style, [BAND_WIDTH] * BAND_LINES)
+            edges, fill = band(value, sigma)
             self._scalars(f"{base}/raw", times, degrees(key, getattr(raw, f"{key}_rad")))
             self._scalars(f"{base}/estimate", times, value)
-            self._scalars(f"{base}/estimate/sigma", times, np.column_stack([value - sigma, value + sigma]))
+            self._scalars(f"{base}/estimate/sigma", times, edges)
+            self._scalars(f"{base}/band/estimate", times, fill)
         if np.isfinite(rpm).any():
             self._style(f"{root}/drilling/rpm/measured", ["rpm (measured)"], [rgb("rpm")])
             self._scalars(f"{root}/drilling/rpm/measured", times, rpm)

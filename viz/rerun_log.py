@@ -10,7 +10,8 @@ Entity paths (``{run}`` is the run's label, a path-safe slug; ``{f}`` a filter n
     /{run}/accel/{x,y,z}/gravity_truth  the noise-free gravity reading, where the truth has it
     /{run}/accel/{x,y,z}/{f}            each filter's filtered accelerometer H(q)
     /{run}/attitude/{inclination,azimuth,toolface}/{truth,raw,f}   degrees (Fig. 5)
-    /{run}/attitude/{angle}/{f}/sigma   the -1 sigma and +1 sigma band (two series)
+    /{run}/attitude/{angle}/{f}/sigma   the edges of the +-1 sigma band (two series)
+    /{run}/attitude/{angle}/band/{f}    its fill (``BAND_LINES`` series, see :func:`log_band`)
     /{run}/drilling/rpm/{measured,truth}, /{run}/drilling/wob_kN, /{run}/drilling/wall_force_kN,
     /{run}/drilling/rib_extension_mm/rib{i}
 
@@ -39,6 +40,21 @@ TIMELINE = "time"
 #: angle key of the survey -> entity name
 ANGLE_PATHS = {"inc": "inclination", "azi": "azimuth", "tf": "toolface"}
 BAND_ALPHA = 110
+#: Rerun 0.41 draws a time series as lines (``SeriesLines``) or points (``SeriesPoints``) and has
+#: no filled area between two series (checked in the installed SDK: no such archetype, nor a fill
+#: option on either), so the +-1 sigma band is drawn as ``BAND_LINES`` wide, faint lines evenly
+#: spaced between its edges, which are thin lines exactly at -1 and +1 sigma: the fill looks solid
+#: where the band is narrower than about ``BAND_LINES`` x ``BAND_WIDTH`` pixels on screen and
+#: hatched where it is wider (a filter's first seconds); it may spill half a line width beyond the
+#: edges. Edges and fill share one name, so the legend shows the band once. The viewer draws a
+#: plot's series in the order of their entity paths: the fills live under ``band/`` (before every
+#: filter's name) so that the estimates are drawn over them.
+BAND_LINES = 12
+BAND_WIDTH = 9.0
+BAND_FILL_ALPHA = 25
+#: a sigma beyond this is drawn as this: a filter that knows nothing says pi or more (the band
+#: would stretch the axis over thousands of degrees)
+SIGMA_CAP_DEG = 180.0
 
 
 def slug(name: str) -> str:
@@ -87,6 +103,41 @@ class RunContents:
     zoom: dict[str, tuple[float, float]] = field(default_factory=dict)  #: angle path -> y range
 
 
+def band_name(name: str) -> str:
+    """The legend name of a filter's +-1 sigma band."""
+    return f"{name} ±1 sigma"
+
+
+def band(value: Array, sigma_deg: Array) -> tuple[Array, Array]:
+    """The band's edges ``(N, 2)`` (value -+ sigma) and fill ``(N, BAND_LINES)``, sigma capped at
+    ``SIGMA_CAP_DEG``."""
+    value = np.asarray(value, dtype=np.float64)
+    sigma = np.minimum(np.asarray(sigma_deg, dtype=np.float64), SIGMA_CAP_DEG)
+    k = np.linspace(-1.0, 1.0, BAND_LINES + 2)[1:-1]
+    return np.column_stack([value - sigma, value + sigma]), value[:, None] + sigma[:, None] * k[None, :]
+
+
+def log_band(
+    rec: rr.RecordingStream,
+    path: str,
+    fill_path: str,
+    times: rr.TimeColumn,
+    value: Array,
+    sigma_deg: Array,
+    name: str,
+    color: str,
+) -> None:
+    """The +-1 sigma band around ``value``: its edges under ``path`` (two series), its fill under
+    ``fill_path`` (``BAND_LINES`` series between them), all named :func:`band_name`."""
+    label = band_name(name)
+    edges, fill = band(value, sigma_deg)
+    series(rec, path, times, edges, [label] * 2, [rgb(color, BAND_ALPHA)] * 2, [0.6, 0.6])
+    series(
+        rec, fill_path, times, fill, [label] * BAND_LINES, [rgb(color, BAND_FILL_ALPHA)] * BAND_LINES,
+        [BAND_WIDTH] * BAND_LINES,
+    )  # fmt: skip
+
+
 def log_accel(rec, root: str, stream: SensorStream, results: dict[str, AttitudeStream], times) -> None:
     """Fig. 4 as series: raw, the gravity truth (where known) and every filter, per axis."""
     err = stream.truth.extra.get("accel_error_mps2") if stream.truth is not None else None
@@ -122,21 +173,23 @@ def log_attitude(rec, root: str, stream: SensorStream, results: dict[str, Attitu
             half = {"inc": 4.0, "azi": 30.0, "tf": 30.0}[key]
             if np.ptp(true) < 2 * half:
                 zoom[angle] = (float(true.min() - half), float(true.max() + half))
+            elif key != "inc":  # a turning angle: the circle, not the autoscale of the bands
+                zoom[angle] = (0.0, 360.0)
         for name, att in results.items():
             value = degrees(key, getattr(att, f"{key}_rad"))
             width = 0.6 if name == "raw" else 1.5
             series(rec, f"{base}/{slug(name)}", times, value, [name], [rgb(name)], [width])
             sigma = np.rad2deg(getattr(att, f"{key}_sigma_rad"))
             if name != "raw" and np.isfinite(sigma).any():
-                band = np.column_stack([value - sigma, value + sigma])
-                series(
+                log_band(
                     rec,
                     f"{base}/{slug(name)}/sigma",
+                    f"{base}/band/{slug(name)}",
                     times,
-                    band,
-                    [f"{name} -1 sigma", f"{name} +1 sigma"],
-                    [rgb(name, BAND_ALPHA)] * 2,
-                    [0.6, 0.6],
+                    value,
+                    sigma,
+                    name,
+                    name,
                 )
     return zoom
 
