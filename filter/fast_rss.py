@@ -52,6 +52,7 @@ from rssbench.filter.fast_core import (
     sigma_points,
     survey_to_quat,
     to_body,
+    to_nav,
     unmanaged,
     ut_cov,
     ut_mean,
@@ -100,7 +101,7 @@ _C, C_SIZE = _layout(
         ("gyro_noise", 1), ("bias_walk", 1), ("vib_std", 1), ("vib_tau", 1), ("accel_var", 1),
         ("mag_var", 1), ("p0_att", 1), ("p0_bias", 1), ("field_on", 1), ("field", 3), ("noise_on", 1),
         ("decl", 1), ("vthr", 1), ("ewthr", 1), ("chi3", 1), ("chi6", 1), ("learn_s", 1), ("dip_after", 1),
-        ("heading", 1), ("chi4", 1),
+        ("heading", 1), ("chi4", 1), ("galign", 1), ("rate_f", 1), ("est_g", 1), ("g_nmax", 1),
         ("np", NP_SIZE),
     ]
 )  # fmt: skip
@@ -117,6 +118,7 @@ C_FIELD_ON, C_FIELD, C_NOISE_ON, C_DECL, C_VTHR, C_EWTHR, C_CHI3, C_CHI6, C_NP =
     _C[k] for k in ("field_on", "field", "noise_on", "decl", "vthr", "ewthr", "chi3", "chi6", "np")
 )
 C_LEARN_S, C_DIP_AFTER, C_HEADING, C_CHI4 = (_C[k] for k in ("learn_s", "dip_after", "heading", "chi4"))
+C_GALIGN, C_RATEF, C_ESTG, C_GNMAX = (_C[k] for k in ("galign", "rate_f", "est_g", "g_nmax"))
 
 # -- state vector ---------------------------------------------------------------------------------
 _S, S_SIZE = _layout(
@@ -125,7 +127,8 @@ _S, S_SIZE = _layout(
         ("wdot", 3), ("mtf", 1), ("mtf_set", 1), ("init", 1), ("mag_now", 1), ("bn", 3), ("bn_set", 1),
         ("last", O_SIZE), ("last_set", 1), ("al_t0", 1), ("al_t0_set", 1), ("al_sum", 5), ("al_n", 1),
         ("pk", 3), ("noise", NS_SIZE), ("learnt", 1), ("fsum", 2), ("fn", 1), ("t_init", 1), ("t0", 1),
-        ("t0_set", 1), ("rate_known", 1),
+        ("t0_set", 1), ("rate_known", 1), ("g", 1), ("qint", 4), ("al_tprev", 1), ("gsum", 6), ("gnm", 1),
+        ("gyro_now", 1), ("al_mode", 1), ("gacc", 3), ("gcnt", 1),
         # scratch of one step
         ("sig", NPTS * N), ("L", N * N), ("sh", NPTS * 6), ("zp", 6), ("S", 36), ("pxz", N * 6),
         ("K", N * 6), ("KS", N * 6), ("Ls", 36), ("r", NPTS * N), ("qn", NPTS * 4), ("y", 6), ("z", 6),
@@ -140,6 +143,9 @@ S_BN, S_BNSET, S_LAST, S_LASTSET, S_ALT0, S_ALT0SET, S_ALSUM, S_ALN, S_PK, S_NOI
 )  # fmt: skip
 S_LEARNT, S_FSUM, S_FN, S_TINIT, S_T0, S_T0SET, S_RATEK = (
     _S[k] for k in ("learnt", "fsum", "fn", "t_init", "t0", "t0_set", "rate_known")
+)
+S_G, S_QINT, S_ALTPREV, S_GSUM, S_GNM, S_GYRONOW, S_ALMODE, S_GACC, S_GCNT = (
+    _S[k] for k in ("g", "qint", "al_tprev", "gsum", "gnm", "gyro_now", "al_mode", "gacc", "gcnt")
 )
 S_SIG, S_L, S_SH, S_ZP, S_SS, S_PXZ, S_K, S_KS, S_LS, S_R, S_QN, S_Y, S_Z, S_RD, S_SIG3, S_L3, S_ANG, S_U = (
     _S[k]
@@ -174,6 +180,8 @@ def rss_reset(par: np.ndarray, st: np.ndarray) -> None:
     for i in range(S_SIZE):
         st[i] = 0.0
     st[S_Q] = 1.0
+    st[S_QINT] = 1.0
+    st[S_G] = par[C_G]
     for i in range(3):
         st[S_P + (N + 1) * i] = par[C_P0A] ** 2
         st[S_P + (N + 1) * (i + 3)] = par[C_P0B] ** 2
@@ -271,7 +279,7 @@ def _estimate(par, st, v, t, quality, out):
         flags |= AZI_ILL
     if st[S_BNSET] == 0.0:
         flags |= NO_MAG
-    g0, g1, g2 = to_body(q0, q1, q2, q3, 0.0, 0.0, par[C_G])
+    g0, g1, g2 = to_body(q0, q1, q2, q3, 0.0, 0.0, st[S_G])
     out[O_T] = t
     out[O_Q], out[O_Q + 1], out[O_Q + 2], out[O_Q + 3] = q0, q1, q2, q3
     out[O_INC], out[O_AZI], out[O_TF] = inc, azi, tf
@@ -289,7 +297,7 @@ def _learn_field(par, st, g0, g1, g2, b0, b1, b2):
     reference field's total and dip (attitude-free); its horizontal part points to the north of
     the azimuth (turned by the declination where one is known)."""
     st[S_FSUM] += math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
-    st[S_FSUM + 1] += (g0 * b0 + g1 * b1 + g2 * b2) / par[C_G]
+    st[S_FSUM + 1] += (g0 * b0 + g1 * b1 + g2 * b2) / st[S_G]
     st[S_FN] += 1.0
     total, vertical = st[S_FSUM] / st[S_FN], st[S_FSUM + 1] / st[S_FN]
     dip = math.asin(clip1(vertical / total))
@@ -342,13 +350,87 @@ def _align(par, st, t, gx, gy, gz, mag_ok, bx, by, bz):
     _initialise(par, st, gx, gy, gz, True, bx, by, bz, azi, inc, tf)
 
 
+@jit
+def _align_gyro(par, st, t, gx, gy, gz, mag_ok, bx, by, bz):
+    """:meth:`RssUKF._align_gyro`: the means of gravity and the field in the frame the gyro
+    carries along, turned back into the present body frame, through the survey equations."""
+    st[S_TINIT] = t
+    if st[S_ALT0SET] == 0.0:
+        st[S_ALT0], st[S_ALT0SET] = t, 1.0
+    else:
+        dt = t - st[S_ALTPREV]
+        d0, d1, d2, d3 = rotvec_to_quat(st[S_W] * dt, st[S_W + 1] * dt, st[S_W + 2] * dt)
+        a, b, c, d = qmul(st[S_QINT], st[S_QINT + 1], st[S_QINT + 2], st[S_QINT + 3], d0, d1, d2, d3)
+        st[S_QINT], st[S_QINT + 1], st[S_QINT + 2], st[S_QINT + 3] = qnormalize(a, b, c, d)
+    st[S_ALTPREV] = t
+    k0, k1, k2, k3 = st[S_QINT], st[S_QINT + 1], st[S_QINT + 2], st[S_QINT + 3]
+    n0, n1, n2 = to_nav(k0, k1, k2, k3, gx, gy, gz)
+    st[S_GSUM] += n0
+    st[S_GSUM + 1] += n1
+    st[S_GSUM + 2] += n2
+    if mag_ok:
+        n0, n1, n2 = to_nav(k0, k1, k2, k3, bx, by, bz)
+        st[S_GSUM + 3] += n0
+        st[S_GSUM + 4] += n1
+        st[S_GSUM + 5] += n2
+        st[S_GNM] += 1.0
+    st[S_ALN] += 1.0
+    if t - st[S_ALT0] + 1e-9 < par[C_GALIGN]:
+        return
+    n = st[S_ALN]
+    g0, g1, g2 = to_body(k0, k1, k2, k3, st[S_GSUM] / n, st[S_GSUM + 1] / n, st[S_GSUM + 2] / n)
+    g = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+    if par[C_ESTG] != 0.0:
+        st[S_G] = g
+        st[S_GACC], st[S_GACC + 1], st[S_GACC + 2] = 0.0, 0.0, g * n
+        st[S_GCNT] = n
+    inc = math.acos(clip1(g2 / g))
+    if st[S_GNM] == 0.0:
+        _initialise(par, st, gx, gy, gz, False, 0.0, 0.0, 0.0, 0.0, inc, math.atan2(g1, -g0))
+        return
+    nm = st[S_GNM]
+    f0, f1, f2 = to_body(k0, k1, k2, k3, st[S_GSUM + 3] / nm, st[S_GSUM + 4] / nm, st[S_GSUM + 5] / nm)
+    gf = g0 * f0 + g1 * f1 + g2 * f2
+    azi = math.atan2(g * (g0 * f1 - g1 * f0), g * g * f2 - g2 * gf)
+    azi += par[C_DECL]
+    if st[S_BNSET] == 0.0:
+        # the field's running means start from the window's (as if each of its samples gave them)
+        k = nm - 1.0
+        st[S_FSUM] = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2) * k
+        st[S_FSUM + 1] = gf / st[S_G] * k
+        st[S_FN] = k
+        _learn_field(par, st, g0, g1, g2, f0, f1, f2)
+    _initialise(par, st, g0, g1, g2, False, 0.0, 0.0, 0.0, azi, inc, math.atan2(g1, -g0))
+
+
+@jit
+def _update_gravity(par, st, a0, a1, a2):
+    """:meth:`RssUKF._update_gravity`: the length of the accelerometer's navigation-frame mean."""
+    n_max = par[C_GNMAX]
+    if st[S_GCNT] < n_max:
+        st[S_GCNT] += 1.0
+    else:
+        k = 1.0 - 1.0 / n_max
+        st[S_GACC] *= k
+        st[S_GACC + 1] *= k
+        st[S_GACC + 2] *= k
+    n0, n1, n2 = to_nav(st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3], a0, a1, a2)
+    st[S_GACC] += n0
+    st[S_GACC + 1] += n1
+    st[S_GACC + 2] += n2
+    s0, s1, s2 = st[S_GACC], st[S_GACC + 1], st[S_GACC + 2]
+    st[S_G] = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2) / min(st[S_GCNT], n_max)
+
+
 # -- model ----------------------------------------------------------------------------------------
 @jit
 def _rate(par, st, t, has_mag, b0, b1, b2, has_gyro, w0, w1, w2):
     """Measured body rate: the gyro, or the magnetic toolface rate, plus the earth rate."""
     if par[C_USE_GYRO] != 0.0 and has_gyro and _usable(w0, w1, w2, par[C_LIMW]):
         st[S_RATEK] = 1.0
+        st[S_GYRONOW] = 1.0
         return w0, w1, w2
+    st[S_GYRONOW] = 0.0
     r2 = 0.0
     mag_finite = has_mag and math.isfinite(b0) and math.isfinite(b1) and math.isfinite(b2)
     if mag_finite and st[S_TPSET] != 0.0:
@@ -397,7 +479,7 @@ def _predict(par, st, v, dt):
     # Q(dt)
     qv = par[C_VSTD] ** 2 * (1 - decay * decay) if use_vib else 0.0
     for i in range(3):
-        P[i, i] += (par[C_GN] * dt) ** 2
+        P[i, i] += par[C_GN] ** 2 * dt * (dt * par[C_RATEF])
         P[i + 3, i + 3] += par[C_BW] ** 2 * dt
         P[i + 6, i + 6] += qv + 1e-12
     sigma_points(x, P, par[C_C], L, sf)
@@ -416,7 +498,7 @@ def _hx(par, st, v, m):
     if radius:
         l0, l1, l2 = _lever_arm(par, st)
     use_vib = par[C_USE_VIB] != 0.0
-    g = par[C_G]
+    g = st[S_G]
     pk0, pk1, pk2 = st[S_PK], st[S_PK + 1], st[S_PK + 2]
     bn0, bn1, bn2 = st[S_BN], st[S_BN + 1], st[S_BN + 2]
     z3, z4, z5 = st[S_Z + 3], st[S_Z + 4], st[S_Z + 5]  # the measured field
@@ -492,7 +574,11 @@ def _mag_disturbed(par, st, t, b0, b1, b2):
 def _update(par, st, v, t, a0, a1, a2, mag_ok, b0, b1, b2):
     if mag_ok and st[S_LEARNT] == 0.0 and st[S_BNSET] != 0.0:
         if t - st[S_T0] <= par[C_LEARN_S]:
-            _learn_field(par, st, a0 - st[S_PK], a1 - st[S_PK + 1], a2 - st[S_PK + 2], b0, b1, b2)
+            g0, g1, g2 = a0 - st[S_PK], a1 - st[S_PK + 1], a2 - st[S_PK + 2]
+            if par[C_RADIUS] != 0.0:  # the lever arm's turning term removed, as in the oracle
+                l0, l1, l2 = _lever_arm(par, st)
+                g0, g1, g2 = g0 + l0, g1 + l1, g2 + l2
+            _learn_field(par, st, g0, g1, g2, b0, b1, b2)
         else:
             st[S_LEARNT] = 1.0
     quality = 0
@@ -512,6 +598,8 @@ def _update(par, st, v, t, a0, a1, a2, mag_ok, b0, b1, b2):
     if heading:
         sigma_heading = math.sqrt(par[C_MVAR]) / max(math.hypot(st[S_BN], st[S_BN + 1]), 1.0)
         rd[3] = sigma_heading**2
+    for i in range(m):
+        rd[i] = rd[i] * par[C_RATEF]
     _hx(par, st, v, m)
     if heading:
         z[3] = 0.0  # the heading error measured: zero at the right attitude
@@ -536,6 +624,8 @@ def _update(par, st, v, t, a0, a1, a2, mag_ok, b0, b1, b2):
     a, b, c, d = qmul(st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3], d0, d1, d2, d3)
     st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3] = qnormalize(a, b, c, d)
     x[0] = x[1] = x[2] = 0.0
+    if par[C_ESTG] != 0.0:
+        _update_gravity(par, st, a0 - st[S_PK], a1 - st[S_PK + 1], a2 - st[S_PK + 2])
     return quality
 
 
@@ -581,7 +671,12 @@ def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w
                 g0, g1, g2 = g0 + l0, g1 + l1, g2 + l2
             else:
                 g0, g1, g2 = g0 + 0.0, g1 + 0.0, g2 + 0.0
-            _align(par, st, t, g0, g1, g2, mag_ok, b0, b1, b2)
+            if st[S_ALMODE] == 0.0:  # decided at the first aligned sample, as in the oracle
+                st[S_ALMODE] = 1.0 if par[C_GALIGN] > 0.0 and st[S_GYRONOW] != 0.0 else 2.0
+            if st[S_ALMODE] == 1.0:
+                _align_gyro(par, st, t, g0, g1, g2, mag_ok, b0, b1, b2)
+            else:
+                _align(par, st, t, g0, g1, g2, mag_ok, b0, b1, b2)
             if st[S_INIT] != 0.0:
                 sigma_points(v.x, v.P, par[C_C], v.L, v.sf)
     elif st[S_TPSET] == 0.0:
@@ -705,6 +800,8 @@ def rss_config(filt: RssUKF) -> np.ndarray:
     par[C_CHI3], par[C_CHI6] = GATE_CHI2[3], GATE_CHI2[6]
     par[C_LEARN_S], par[C_DIP_AFTER] = p.field_learn_s, DIP_CHECK_AFTER_S
     par[C_HEADING], par[C_CHI4] = float(p.mag_heading_only), GATE_CHI2[4]
+    par[C_GALIGN], par[C_RATEF] = p.gyro_align_s, filt._rate_factor
+    par[C_ESTG], par[C_GNMAX] = float(filt._estimate_gravity), p.gravity_tau_s / c.dt_s
     return par
 
 
@@ -715,7 +812,8 @@ COMPILED_OPTIONS = frozenset(
         "gyro_noise_rps", "gyro_bias_walk_rps", "vib_std_mps2", "vib_tau_s", "accel_std_mps2", "mag_std_nT",
         "p0_attitude_rad", "p0_gyro_bias_rps", "use_gyro", "use_mag", "use_vibration_state",
         "use_centripetal", "use_delay", "field_tolerance", "dip_tolerance_deg", "use_gate",
-        "mag_heading_only", "align_s", "field_learn_s", "alpha", "beta", "kappa",
+        "mag_heading_only", "align_s", "field_learn_s", "alpha", "beta", "kappa", "gyro_align_s",
+        "reference_rate_hz", "scale_noise_with_rate", "gravity_tau_s",
     }
 )  # fmt: skip
 

@@ -27,7 +27,11 @@ Beyond the paper's filter (which rotates its state at the earth rate only):
   reference (``MAG_DISTURBED``: accelerometer-only update); before the first usable sample it
   reports a finite know-nothing estimate (sigma pi, ``SETTLING``);
 - without a field model (a foreign file) the reference field's total and dip are learnt from
-  attitude-free terms, ``|B|`` and ``<G . B> / g``.
+  attitude-free terms, ``|B|`` and ``<G . B> / g``;
+- without a magnetometer (no magnetometer columns, ``use_mag`` off, or no reference field yet)
+  the azimuth cannot be known: every such sample is flagged ``NO_MAGNETOMETER``, its azimuth is
+  the free-running heading (finite: 0 at the start, then the gyro's integral) and its azimuth
+  sigma is pi (180 deg); inclination and toolface are unaffected.
 
 State ``x = [dtheta (3), gyro bias (3), disturbance acceleration (3)]``. Options (``FilterConfig.options``)
 switch each part off for the ablation table. :class:`rssbench.filter.fast_rss.FastRssUKF` is this
@@ -49,6 +53,7 @@ from rssbench.filter.attitude import (
     quat_to_rotvec,
     quat_to_survey,
     rotate_to_body,
+    rotate_to_nav,
     rotvec_to_quat,
     survey_to_quat,
     wrap_pi,
@@ -99,11 +104,25 @@ class RssUKFParams:
     #: the magnetometer corrects the heading only (the horizontal direction of the measured field
     #: against the reference's), so that its errors and the reference dip cannot tilt the attitude
     mag_heading_only: bool = False
-    #: coarse alignment: the attitude starts from the means over this many seconds of terms that are
-    #: invariant to the rotation and linear in the accelerometer (see ``_align``); 0: the first
-    #: sample alone. Off by default: the bit's start-up transient in the first seconds of a run made
-    #: 1-2 s averages worse than one sample (measured on the MuJoCo scenarios)
+    #: coarse alignment without a gyro: the attitude starts from the means over this many seconds
+    #: of terms that are invariant to a rotation about the tool axis and linear in the
+    #: accelerometer (see ``_align``); 0: the first sample alone. Off by default: the bit's
+    #: start-up transient in the first seconds of a run made 1-2 s averages worse than one sample
+    #: (measured on the MuJoCo scenarios)
     align_s: float = 0.0
+    #: coarse alignment with a gyro: the accelerometer and magnetometer averaged over this many
+    #: seconds in the frame the gyro carries along (quasi-inertial, any motion: see
+    #: ``_align_gyro``); 0: the first sample alone (then ``align_s`` applies)
+    gyro_align_s: float = 1.0
+    #: the noise values above are per sample at this rate; at another rate they are scaled so that
+    #: the information per second is the same (the vibration is coloured: more samples of it are
+    #: not more independent measurements): ``R * (rate / reference)`` and a gyro noise density
+    reference_rate_hz: float = 100.0
+    scale_noise_with_rate: bool = True
+    #: without a site (gravity not given), gravity is estimated online: the magnitude of the
+    #: accelerometer's mean in the navigation frame (attitude errors do not change a vector's
+    #: length; vibration averages out), a running mean that becomes exponential after this long
+    gravity_tau_s: float = 30.0
     #: without a field model (stream meta), the reference field's total and dip are learnt from
     #: the data over this many seconds (see ``_learn_field``)
     field_learn_s: float = 10.0
@@ -142,7 +161,11 @@ class RssUKF(AttitudeFilter):
         self._survey_points = MerweScaledSigmaPoints(3, 1.0, 2.0, 0.0)  # the output sigmas (7 points)
         self.ukf = UnscentedKalmanFilter(9, 6, self._fx, self._hx, self.points, redraw=True)
         self._w_ie_n = earth_rate_ned(config.latitude_rad, config.earth_rate_rps)
-        self._g_n = np.array([0.0, 0.0, config.g_mps2])
+        self._estimate_gravity = bool(meta.get("estimate_gravity", False))
+        #: R multiplies by this (rate over the reference rate; 1 without the rate scaling)
+        self._rate_factor = (
+            1.0 / (config.dt_s * p.reference_rate_hz) if p.scale_noise_with_rate else 1.0
+        )
         # The paper's colored-noise model, where the stream says its accelerometer carries it:
         # its deterministic part is predicted from the reported rpm and added to the prediction.
         self._noise_model = (
@@ -187,6 +210,8 @@ class RssUKF(AttitudeFilter):
         self._w = np.zeros(3)
         self._wdot = np.zeros(3)
         self._mtf_prev: float | None = None
+        self._gyro_now = False  # this sample's rate is the gyro's
+        self._align_with_gyro: bool | None = None  # decided at the first aligned sample
         self._initialised = False
         self._rate_known = False  # a rate was measured (gyro, or two magnetometer samples)
         self._mag_now = False
@@ -199,6 +224,13 @@ class RssUKF(AttitudeFilter):
         self._t0: float | None = None
         self._align_sum = np.zeros(5)  # sums of the coarse-alignment terms (see _align)
         self._align_n = 0
+        self._g_n = np.array([0.0, 0.0, self.config.g_mps2])
+        self._q_int = np.array([1.0, 0.0, 0.0, 0.0])  # body to the gyro-carried frame (_align_gyro)
+        self._t_align_prev = 0.0
+        self._gyro_sum = np.zeros(6)  # sums of gravity and field in that frame
+        self._gyro_nm = 0
+        self._g_sum = np.zeros(3)  # the navigation-frame mean of the accelerometer (gravity estimate)
+        self._g_n_count = 0
         if self._noise_model is not None:
             self._noise_model.reset()
         self._p_k = np.zeros(3)
@@ -235,13 +267,59 @@ class RssUKF(AttitudeFilter):
         tf = float(magnetic_toolface(mag)) + float(np.arctan2(mean[3], mean[4]))
         self._initialise(accel, mag, (azi, inc, tf))
 
+    def _align_gyro(self, t_s: float, accel: np.ndarray, mag: np.ndarray | None) -> None:
+        """Coarse alignment under any motion: the accelerometer and the magnetometer averaged in
+        the frame the gyro carries along from the first sample (``q_int``, body to that frame,
+        propagated with the measured rate). In it gravity and the field stand still whatever the
+        tool does (spin, stick-slip, a hand turning it), so their means are linear in the readings
+        and the vibration averages out. After ``gyro_align_s`` seconds both means are turned back
+        into the present body frame and the survey equations give the attitude (with ``|G|`` the
+        mean's length, which is also the first gravity estimate when gravity is not given)."""
+        self._t_init = t_s
+        if self._align_t0 is None:
+            self._align_t0 = t_s
+        else:
+            dt = t_s - self._t_align_prev
+            self._q_int = quat_normalize(quat_multiply(self._q_int, rotvec_to_quat(self._w * dt)))
+        self._t_align_prev = t_s
+        self._gyro_sum[0:3] += rotate_to_nav(self._q_int, accel)
+        if mag is not None:
+            self._gyro_sum[3:6] += rotate_to_nav(self._q_int, mag)
+            self._gyro_nm += 1
+        self._align_n += 1
+        if t_s - self._align_t0 + 1e-9 < self.params.gyro_align_s:
+            return
+        gravity = rotate_to_body(self._q_int, self._gyro_sum[0:3] / self._align_n)  # now, body frame
+        g = float(np.linalg.norm(gravity))
+        if self._estimate_gravity:
+            self._g_n[2] = g
+            self._g_sum[:] = [0.0, 0.0, g * self._align_n]  # the running mean starts from it
+            self._g_n_count = self._align_n
+        gx, gy, gz = gravity
+        inc = float(np.arccos(np.clip(gz / g, -1.0, 1.0)))
+        if self._gyro_nm == 0:
+            self._initialise(accel, None, (0.0, inc, float(np.arctan2(gy, -gx))))
+            return
+        field = rotate_to_body(self._q_int, self._gyro_sum[3:6] / self._gyro_nm)
+        bx, by, bz = field
+        azi = float(np.arctan2(g * (gx * by - gy * bx), g * g * bz - gz * float(gravity @ field)))
+        azi += self.config.declination_rad or 0.0
+        if self._b_n is None:
+            # the reference field's running means start from the window's: as if each of its
+            # magnetometer samples had given the means' total and G . B / g
+            n = self._gyro_nm - 1
+            self._field_sum[:] = [float(np.linalg.norm(field)) * n, float(gravity @ field) / self._g_n[2] * n]
+            self._field_n = n
+            self._learn_field(gravity, field)
+        self._initialise(gravity, None, (azi, inc, float(np.arctan2(gy, -gx))))
+
     def _learn_field(self, accel: np.ndarray, mag: np.ndarray) -> None:
         """No field model given: the reference field from the data itself, from quantities that
         do not depend on the attitude: the total field ``|B|`` and the dip, ``sin(dip) = <G . B> /
         (g |B|)`` (a mean linear in the accelerometer, so vibration averages out), running means
         over the first ``field_learn_s`` seconds. Its horizontal part points to magnetic north,
         turned by the declination where one is known (the azimuth is then true)."""
-        self._field_sum += [float(np.linalg.norm(mag)), float(accel @ mag) / self.config.g_mps2]
+        self._field_sum += [float(np.linalg.norm(mag)), float(accel @ mag) / self._g_n[2]]
         self._field_n += 1
         total, vertical = self._field_sum / self._field_n
         dip = float(np.arcsin(np.clip(vertical / total, -1.0, 1.0)))
@@ -260,7 +338,10 @@ class RssUKF(AttitudeFilter):
     def _rate(self, frame: SensorFrame) -> np.ndarray:
         """Measured body rate relative to inertial space (gyro), or from the magnetic toolface."""
         gyro = frame.gyro_rps
-        if self.params.use_gyro and gyro is not None and self._usable(gyro, "gyro_range_rps"):
+        self._gyro_now = bool(
+            self.params.use_gyro and gyro is not None and self._usable(gyro, "gyro_range_rps")
+        )
+        if self._gyro_now:
             self._rate_known = True
             return np.asarray(gyro, dtype=float)
         w = np.zeros(3)
@@ -321,9 +402,10 @@ class RssUKF(AttitudeFilter):
         p = self.params
         a = np.exp(-dt / p.vib_tau_s)
         q_vib = p.vib_std_mps2**2 * (1 - a * a) if p.use_vibration_state else 0.0
-        return np.diag(
-            [(p.gyro_noise_rps * dt) ** 2] * 3 + [p.gyro_bias_walk_rps**2 * dt] * 3 + [q_vib + 1e-12] * 3
-        )
+        # the gyro noise is a density: per step its variance grows with dt (at the reference rate
+        # it is the per-sample value), as the measurement noise's information per second is fixed
+        q_gyro = p.gyro_noise_rps**2 * dt * (dt * self._rate_factor)
+        return np.diag([q_gyro] * 3 + [p.gyro_bias_walk_rps**2 * dt] * 3 + [q_vib + 1e-12] * 3)
 
     # -- stepping -------------------------------------------------------------------------------
     def _usable(self, v: np.ndarray, limit_key: str) -> bool:
@@ -386,7 +468,15 @@ class RssUKF(AttitudeFilter):
                 gravity = (
                     frame.accel_mps2 - self._p_k + (self._lever_arm_acceleration() if self.radius_m else 0.0)
                 )
-                self._align(frame.t_s, gravity, frame.mag_nT if mag_ok else None)
+                mag = frame.mag_nT if mag_ok else None
+                # with a gyro at the first aligned sample, the alignment averages in the frame
+                # the gyro carries (any motion), else in rotation-invariant terms
+                if self._align_with_gyro is None:
+                    self._align_with_gyro = p.gyro_align_s > 0.0 and self._gyro_now
+                if self._align_with_gyro:
+                    self._align_gyro(frame.t_s, gravity, mag)
+                else:
+                    self._align(frame.t_s, gravity, mag)
                 if self._initialised:
                     self.points.sigma_points(ukf.x, ukf.P, out=ukf.sigmas_f)
         elif self._t_prev is None:
@@ -400,10 +490,10 @@ class RssUKF(AttitudeFilter):
         if self._initialised and accel_ok:
             quality |= self._update(frame, mag_ok)
         self._t_prev = frame.t_s
+        if frame.mag_nT is None or not p.use_mag:
+            quality |= Quality.NO_MAGNETOMETER  # settling estimates too: every such sample says so
         if not self._initialised:
             return self._held(frame.t_s, quality)
-        if frame.mag_nT is None or not p.use_mag:
-            quality |= Quality.NO_MAGNETOMETER
         self._last = self._estimate(frame.t_s, quality)
         return self._last
 
@@ -432,7 +522,10 @@ class RssUKF(AttitudeFilter):
         p, ukf = self.params, self.ukf
         if mag_ok and not self._field_learnt and self._b_n is not None:
             if frame.t_s - self._t0 <= p.field_learn_s:
-                self._learn_field(frame.accel_mps2 - self._p_k, frame.mag_nT)
+                # gravity as the alignment sees it: the lever arm's turning term removed (it
+                # averages out only over whole turns, and is half of g at 150 r/min and 20 mm)
+                lever = self._lever_arm_acceleration() if self.radius_m else 0.0
+                self._learn_field(frame.accel_mps2 - self._p_k + lever, frame.mag_nT)
             else:
                 self._field_learnt = True
         use_mag = mag_ok and self._b_n is not None
@@ -449,6 +542,7 @@ class RssUKF(AttitudeFilter):
         else:
             z = np.concatenate([frame.accel_mps2, frame.mag_nT]) if use_mag else frame.accel_mps2
             r = np.array([p.accel_std_mps2**2] * 3 + ([p.mag_std_nT**2] * 3 if use_mag else []))
+        r = r * self._rate_factor  # the same information per second at any sample rate
         if p.use_gate:
             zp, s = unscented_transform(self._hx(ukf.sigmas_f), self.points.Wm, self.points.Wc, np.diag(r))
             dim = z.shape[0]
@@ -462,7 +556,22 @@ class RssUKF(AttitudeFilter):
         # Fold the attitude error into the nominal attitude and reset it.
         self.q = quat_normalize(quat_multiply(self.q, rotvec_to_quat(ukf.x[0:3])))
         ukf.x[0:3] = 0.0
+        if self._estimate_gravity:
+            self._update_gravity(frame.accel_mps2 - self._p_k)
         return quality
+
+    def _update_gravity(self, accel: np.ndarray) -> None:
+        """Gravity not given: the length of the accelerometer's mean in the navigation frame, a
+        running mean for ``gravity_tau_s`` seconds of samples, then exponential with that time
+        constant. A constant attitude error turns the mean but keeps its length; vibration, the
+        lever arm and lateral biases, which turn with the tool, average out."""
+        n_max = self.params.gravity_tau_s / self.config.dt_s
+        if self._g_n_count < n_max:
+            self._g_n_count += 1
+        else:
+            self._g_sum *= 1.0 - 1.0 / n_max
+        self._g_sum += rotate_to_nav(self.q, accel)
+        self._g_n[2] = float(np.linalg.norm(self._g_sum)) / min(self._g_n_count, n_max)
 
     def _estimate(self, t_s: float, quality: int) -> AttitudeEstimate:
         c = self.config
@@ -488,6 +597,9 @@ class RssUKF(AttitudeFilter):
             flags |= Quality.AZIMUTH_ILL_CONDITIONED
         if self._b_n is None:
             flags |= Quality.NO_MAGNETOMETER  # no reference field: azimuth is not measured
+        # Without a magnetometer the heading is the free-running one (0 at the start, then the
+        # gyro's integral): finite, but the azimuth is unknown, so its sigma is pi.
+        no_mag = (quality | flags) & Quality.NO_MAGNETOMETER
         g_f = rotate_to_body(self.q, self._g_n)
         return AttitudeEstimate(
             t_s,
@@ -496,7 +608,7 @@ class RssUKF(AttitudeFilter):
             azi,
             tf,
             sigma(i_i),
-            sigma(a_i),
+            float(np.pi) if no_mag else sigma(a_i),
             sigma(t_i),
             g_f,
             int(quality | flags),

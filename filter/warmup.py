@@ -1,11 +1,12 @@
 """Compile every filter kernel once, into numba's on-disk cache (``rssbench compile``).
 
 numba compiles a kernel the first time a process calls it and caches the machine code in the
-user's cache folder (``~/.cache/rssbench/numba``, or ``NUMBA_CACHE_DIR``: :mod:`rssbench.filter.jitcache`). From an empty cache that costs about 10 s
-(paper-ukf), 25 s (its lane kernel for batches) and 14 s (rss-ukf, which rss-rts runs) on the
-project's 2-core machine; a later process loads the cached code in a few hundredths of a second.
-Run this once after installing (or in a deployment image) so that no user, test or HIL rig pays
-the compile on its first sample.
+user's cache folder (``~/.cache/rssbench/numba``, or ``NUMBA_CACHE_DIR``:
+:mod:`rssbench.filter.jitcache`). From an empty cache that costs about 10 s (paper-ukf), 25 s
+(its lane kernel for batches) and 14 s (rss-ukf, which rss-rts runs) on the project's 2-core
+machine; a later process loads the cached code in a few hundredths of a second. Run this once
+after installing (or in a deployment image) so that no user, test or HIL rig pays the compile on
+its first sample.
 """
 
 from __future__ import annotations

@@ -32,8 +32,11 @@ from rssbench.sim.paper_experiment import PaperExperiment, simulate
 from rssbench.sim.scenario import DriveSpec, HoleSpec, Scenario, SensorSpec
 from rssbench.sim.stream import Quality, SensorFrame, SensorStream
 
-#: compiled vs oracle, absolute: radians (angles, quaternion), radians (sigmas), m/s^2
-TOL_ANGLE, TOL_SIGMA, TOL_ACCEL = 1e-7, 1e-8, 1e-6
+#: compiled vs oracle, absolute: radians (angles, quaternion), radians (sigmas), m/s^2. The sigmas
+#: share the angles' tolerance: the alpha = 1e-3 sigma points amplify a one-ulp difference to about
+#: 1e-8 rad on the spoilt, gated streams (measured: 1.8e-8 in the azimuth sigma of a 0.5 rad spread,
+#: angles 1e-8), whatever the alignment
+TOL_ANGLE, TOL_SIGMA, TOL_ACCEL = 1e-7, 1e-7, 1e-6
 FIELDS = ("t_s", "q_nb", "inc_rad", "azi_rad", "tf_rad", "inc_sigma_rad", "azi_sigma_rad", "tf_sigma_rad")
 
 

@@ -1,12 +1,16 @@
 """rss-ukf: the improved filter on MuJoCo streams with known answers, and its ablation switches."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
 from simkit import ideal_sensors
 
 from rssbench.filter.base import FilterConfig
+from rssbench.filter.fast_rss import FastRssUKF
 from rssbench.filter.metrics import attitude_errors
 from rssbench.filter.registry import make_filter
 from rssbench.filter.rss_ukf import RssUKF, RssUKFParams
@@ -19,7 +23,7 @@ from rssbench.sim.scenario import (
     Scenario,
     SensorSpec,
 )
-from rssbench.sim.stream import Quality, SensorStream
+from rssbench.sim.stream import Quality, SensorStream, Truth
 
 
 @pytest.fixture(scope="module")
@@ -118,7 +122,10 @@ def test_missing_samples_gate_and_run_equals_step(spinning):
     # Before the first usable sample: a finite "know nothing" estimate (sigma pi), flagged.
     assert np.all(np.isfinite(out.inc_rad)) and out.inc_sigma_rad[0] == pytest.approx(np.pi)
     assert out.quality[0] & Quality.MISSING and out.quality[0] & Quality.SETTLING
-    assert out.inc_sigma_rad[1] < 0.5
+    # the coarse alignment (gyro_align_s, 1 s by default) ends at the first sample after 1 s
+    first = int(np.flatnonzero(~out.quality & Quality.SETTLING)[0])
+    assert s.t_s[first] - s.t_s[1] == pytest.approx(RssUKFParams().gyro_align_s, abs=0.011)
+    assert np.all(out.quality[:first] & Quality.SETTLING) and out.inc_sigma_rad[first] < 0.5
     assert out.quality[400] & Quality.GATED
     assert abs(out.inc_rad[401] - out.inc_rad[399]) < np.deg2rad(0.5)  # the spike barely moved it
     f.reset()
@@ -269,3 +276,81 @@ def test_heading_only_magnetometer_keeps_its_errors_out_of_the_tilt():
     _, heading = errors(stream, RssUKFParams(mag_heading_only=True), settle=10.0)
     assert heading["tf"].rms_deg < 0.7 * full["tf"].rms_deg
     assert heading["inc"].rms_deg < 0.15 and heading["azi"].rms_deg < 0.5
+
+
+# -- what the filter learns by itself (issue 13), on streams from the independent generator -------
+
+
+def _foreign(**changes):
+    """A stream of tests/foreign_gen.py (numpy and scipy only: not the project's simulator)."""
+    import foreign_gen as fg
+
+    s = replace(fg.baseline(), **changes)
+    cols = fg.generate(s)
+    truth_q = Rotation.from_euler(
+        "ZYZ",
+        np.column_stack([cols["true_azi_deg"], cols["true_inc_deg"], cols["true_tf_deg"]]),
+        degrees=True,
+    ).as_quat(scalar_first=True)
+    g = np.column_stack([cols[k] for k in fg.ACCEL])
+    stream = SensorStream(
+        t_s=cols["t_s"], accel_mps2=g, mag_nT=np.column_stack([cols[k] for k in fg.MAG]),
+        gyro_rps=np.column_stack([cols[k] for k in fg.GYRO]),
+        truth=Truth(truth_q, *(np.deg2rad(cols[k]) for k in ("true_inc_deg", "true_azi_deg", "true_tf_deg"))),
+        meta={"declination_deg": s.declination_deg, "latitude_deg": s.latitude_deg},
+    )  # fmt: skip
+    return s, stream
+
+
+def test_gravity_is_estimated_when_nobody_gives_it():
+    """No gravity in the meta or the flags: the median |accel| (the old first guess) is pushed
+    up by the vibration; the filter's own estimate, the length of the accelerometer's mean in
+    the navigation frame, lands on the generator's g."""
+    s, stream = _foreign(duration_s=30.0)
+    cfg = FilterConfig.from_stream(stream)
+    assert cfg.options["estimate_gravity"] and cfg.g_mps2 > s.g_mps2 * 1.03  # the median: 3 % and more high
+    f = FastRssUKF(cfg)
+    f.run(stream)
+    from rssbench.filter.fast_rss import S_G
+
+    assert f.state[S_G] == pytest.approx(s.g_mps2, rel=1e-3)
+    oracle = RssUKF(cfg)
+    oracle.run(stream)
+    assert oracle._g_n[2] == pytest.approx(f.state[S_G], rel=1e-9)
+    # given, it is not estimated
+    assert "estimate_gravity" not in FilterConfig.from_stream(stream, g_mps2=9.8).options
+
+
+def test_gyro_alignment_averages_the_vibration_under_any_motion():
+    """A strapdown tool spinning at 120 r/min under 0.5 g of lateral vibration: one sample's
+    attitude is off by ten degrees; the mean over 1 s in the frame the gyro carries along is a
+    few degrees off, without the old rotation-invariant terms (which assume a spin about z). What
+    is left is the vibration the window does not average out: its 3x-rotary part turns at 2x and
+    4x in that frame, and 1 s of a 4 Hz tone of 0.5 g leaves about 0.5 g / (2 pi 4) = 0.2 m/s^2
+    (1.1 deg), with the white part about as much again."""
+    s, stream = _foreign(duration_s=3.0)
+    cfg = FilterConfig.from_stream(stream, g_mps2=s.g_mps2)
+    for align_s, limit in ((0.0, None), (1.0, 3.5)):
+        out = RssUKF(cfg, RssUKFParams(gyro_align_s=align_s)).run(stream)
+        first = int(np.flatnonzero(~out.quality & Quality.SETTLING)[0])
+        err = np.rad2deg(abs(out.inc_rad[first] - stream.truth.inc_rad[first]))
+        if limit is None:
+            single = err
+        else:
+            assert stream.t_s[first] >= 1.0 and err < limit and err < single / 3, (err, single)
+
+
+def test_noise_is_scaled_to_the_sample_rate():
+    """The same physics sampled at 50 and 200 Hz: with the noise given per sample at 100 Hz and
+    scaled to the rate, the filter's inclination sigma after 20 s is the same (the information
+    per second does not depend on how finely the coloured vibration is sampled); unscaled, the
+    200 Hz filter claims to know twice as much."""
+    sig = {}
+    for scaled in (True, False):
+        for hz in (50.0, 200.0):
+            s, stream = _foreign(duration_s=20.0, rate_hz=hz)
+            cfg = FilterConfig.from_stream(stream, g_mps2=s.g_mps2)
+            out = FastRssUKF(cfg, RssUKFParams(scale_noise_with_rate=scaled)).run(stream)
+            sig[scaled, hz] = float(np.median(out.inc_sigma_rad[stream.t_s > 15.0]))
+    assert sig[True, 200.0] == pytest.approx(sig[True, 50.0], rel=0.25)
+    assert sig[False, 200.0] < 0.7 * sig[False, 50.0]
