@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from rssbench import __version__
+from rssbench.describe_cli import add_description_args, describe_line, description_from_args
 from rssbench.errors import InputError
 from rssbench.filter.registry import DEFAULT_FILTER
 from rssbench.hil_cli import add_hil_parser
@@ -96,26 +97,13 @@ def _cmd_filter(args: argparse.Namespace) -> int:
         raise InputError("filter: expected STREAM and -o OUT (or --list)")
     entry = check_filter_name(args.filter)  # an unknown name fails before the file is read
     check_output_path(args.out)
-    for flag, value in (
-        ("--declination", args.declination),
-        ("--latitude", args.latitude),
-        ("--gravity", args.gravity),
-    ):
-        if value is not None:
-            _finite(flag, value)
-    if args.latitude is not None and abs(args.latitude) > 90:
-        raise InputError(f"--latitude: {args.latitude!r}, expected -90 to 90 degrees")
-    if args.gravity is not None and not args.gravity > 0:
-        raise InputError(f"--gravity: {args.gravity!r}, expected > 0 m/s^2")
-    overrides = {
-        "declination_rad": None if args.declination is None else float(np.deg2rad(args.declination)),
-        "latitude_rad": None if args.latitude is None else float(np.deg2rad(args.latitude)),
-        "g_mps2": args.gravity,
-    }
+    described = description_from_args(args, args.stream)  # flags, --tool, the sidecar: checked
     if entry.chunked:
-        return _filter_chunked(args, overrides)
-    stream = read_stream(args.stream)
-    cfg = FilterConfig.from_stream(stream, **overrides)
+        return _filter_chunked(args, described)
+    raw = read_stream(args.stream)
+    stream = described.apply(raw)
+    describe_line("filter", described, raw.meta, args.filter)
+    cfg = FilterConfig.from_stream(stream)
     _warn_alias(stream, cfg.dt_s)
     att = make_filter(args.filter, cfg).run(stream)
     if stream.mag_nT is None:
@@ -138,7 +126,7 @@ def _azimuth_note(north: str, no_mag: int, n: int) -> str:
     return note
 
 
-def _filter_chunked(args: argparse.Namespace, overrides: dict) -> int:
+def _filter_chunked(args: argparse.Namespace, described) -> int:
     """A compiled filter over the file chunk by chunk (memory constant in the file's length):
     the state carries over, so the output equals a one-shot run. The nominal sample interval
     (and, without site data, gravity) come from the first chunk (65,536 samples), which is read
@@ -153,9 +141,12 @@ def _filter_chunked(args: argparse.Namespace, overrides: dict) -> int:
     from rssbench.sim import streamio
     from rssbench.sim.stream import Quality
 
-    chunks = streamio.iter_stream(args.stream, rows=streamio.CHUNK_ROWS)
-    first = next(chunks)
-    cfg = FilterConfig.from_stream(first, **overrides)
+    raw_chunks = streamio.iter_stream(args.stream, rows=streamio.CHUNK_ROWS)
+    raw_first = next(raw_chunks)
+    first = described.apply(raw_first)  # tool axes and the resolved site, chunk by chunk
+    chunks = (described.apply(c) for c in raw_chunks)
+    describe_line("filter", described, raw_first.meta, args.filter)
+    cfg = FilterConfig.from_stream(first)
     _warn_alias(first, cfg.dt_s)
     filt = make_filter(args.filter, cfg)
     filt.reset()
@@ -253,7 +244,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     if args.settle is not None and not (np.isfinite(args.settle) and args.settle >= 0):
         raise InputError(f"--settle: {args.settle!r}, expected >= 0 seconds")
     # Every input (files, scenarios, filter names, the folder) checked before anything runs.
-    plan = prepare_compare(args.inputs, args.filter, Path(args.out), args.duration, args.seed)
+    plan = prepare_compare(
+        args.inputs, args.filter, Path(args.out), args.duration, args.seed,
+        describe=lambda path: description_from_args(args, path),
+    )  # fmt: skip
     with _rerun(args, "compare") as rerun:
         text = compare(plan, args.settle, None if rerun is None else rerun.log_run)
         print(text)
@@ -262,11 +256,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_compile(args: argparse.Namespace) -> int:
-    import os
-
+    from rssbench.filter import jitcache
     from rssbench.filter.warmup import compile_kernels
 
-    where = os.environ.get("NUMBA_CACHE_DIR") or "next to the sources (__pycache__)"
+    where = jitcache.CACHE_DIR or "nowhere writable: in memory, for this process only"
     print(f"compiling the filter kernels into numba's cache, {where} (about a minute, once)")
     for name, seconds in compile_kernels().items():
         print(f"  {name}: {seconds:.2f} s")
@@ -342,6 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
     pc.add_argument(
         "--seed", type=int, help="random seed for scenarios (default: the scenario's; files: unused)"
     )
+    add_description_args(pc)
     add_rerun_args(pc)
     pc.set_defaults(func=_cmd_compare)
 
@@ -356,22 +350,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     pf.add_argument("-o", "--out", help="output file, .csv or .parquet (no default: required)")
     pf.add_argument("--list", action="store_true", help="list the registered filters")
-    pf.add_argument(
-        "--declination",
-        type=float,
-        help="declination in degrees, east positive: true azimuth "
-        "(default: the stream file's, else none: magnetic azimuth)",
-    )
-    pf.add_argument(
-        "--latitude",
-        type=float,
-        help="latitude in degrees for the earth rate (default: the stream file's, else 36)",
-    )
-    pf.add_argument(
-        "--gravity",
-        type=float,
-        help="local gravity, m/s^2 (default: the stream file's, else the median |accel|)",
-    )
+    add_description_args(pf)
     pf.set_defaults(func=_cmd_filter)
     pk = sub.add_parser(
         "compile", help="compile the filter kernels into numba's cache once (about a minute, then cached)"

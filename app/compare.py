@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -66,6 +67,8 @@ class ComparePlan:
     inputs: tuple[tuple[str, SensorStream | Scenario], ...]
     filters: tuple[str, ...]
     out_dir: Path
+    #: the site and tool of each input (:mod:`rssbench.sim.describe`), None: the stream's own
+    descriptions: tuple | None = None
 
 
 def prepare_compare(
@@ -74,23 +77,28 @@ def prepare_compare(
     out_dir: Path,
     duration_s: float | None = None,
     seed: int | None = None,
+    describe: Callable | None = None,
 ) -> ComparePlan:
     """Check everything before anything runs: filter names (without importing any filter),
     every input (streams read, scenarios validated), distinct labels (they name the figures),
-    and that the output folder can be made. Raises :class:`InputError`; writes nothing."""
+    the site and tool of each (``describe(path or None)``: flags, ``--tool``, a sidecar), and
+    that the output folder can be made. Raises :class:`InputError`; writes nothing."""
     names = tuple(filters or FILTERS)
     for name in names:
         check_filter_name(name)
     checked: list[tuple[str, SensorStream | Scenario]] = []
+    descriptions = []
     for spec in inputs:
         label, what = check_input(spec, duration_s, seed)
+        if describe is not None:
+            descriptions.append(describe(spec if isinstance(what, SensorStream) else None))
         if any(label == other for other, _ in checked):
             raise InputError(
                 f"{spec}: its name {label!r} is that of an earlier input, expected distinct names"
             )
         checked.append((label, what))
     check_output_folder(out_dir)
-    return ComparePlan(tuple(checked), names, Path(out_dir))
+    return ComparePlan(tuple(checked), names, Path(out_dir), tuple(descriptions) if describe else None)
 
 
 def run_compare(
@@ -101,13 +109,15 @@ def run_compare(
     duration_s: float | None = None,
     seed: int | None = None,
     on_run: RunHook | None = None,
+    describe: Callable | None = None,
 ) -> str:
     """Run the filters on every input; write compare.md, compare.csv and figures; return the Markdown.
 
     ``on_run(label, stream, results, None)`` is called for each input once its filters have run.
     All inputs are checked first (:func:`prepare_compare`).
     """
-    return compare(prepare_compare(inputs, filters, out_dir, duration_s, seed), settle_s, on_run)
+    plan = prepare_compare(inputs, filters, out_dir, duration_s, seed, describe)
+    return compare(plan, settle_s, on_run)
 
 
 def compare(plan: ComparePlan, settle_s: float | None = None, on_run: RunHook | None = None) -> str:
@@ -121,8 +131,10 @@ def compare(plan: ComparePlan, settle_s: float | None = None, on_run: RunHook | 
     md: list[str] = []
     rows: list[dict] = []
     summary: dict[str, dict[str, str]] = {}
-    for label, what in plan.inputs:
+    for k, (label, what) in enumerate(plan.inputs):
         stream = _stream(what)
+        if plan.descriptions is not None:
+            stream = plan.descriptions[k].apply(stream)  # the same path a filter run takes
         span = float(stream.t_s[-1] - stream.t_s[0])
         settle = min(60.0, span / 3.0) if settle_s is None else settle_s
         cfg = FilterConfig.from_stream(stream)

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rssbench.describe_cli import add_description_args, description_from_args
 from rssbench.errors import InputError
 from rssbench.filter.registry import DEFAULT_FILTER  # the same default as ``rssbench filter``
 
@@ -61,12 +62,10 @@ def _filter(args: argparse.Namespace, codec):
     from rssbench.hil.setup import filter_config
 
     check_filter_name(args.filter)  # before the scenario is built or a kernel imported
-    for flag, v in (("--declination", args.declination), ("--latitude", args.latitude)):
-        _finite(flag, v)
-    _finite("--gravity", args.gravity, positive=True)
     _finite("--sample-rate", args.sample_rate, positive=True)
+    described = description_from_args(args, None)  # --site, the field and gravity flags, --tool
     rate = args.sample_rate or codec.sample_rate_hz()
-    cfg = filter_config(rate, args.scenario, args.declination, args.latitude, args.gravity)
+    cfg = filter_config(rate, args.scenario, described=described)
     return make_filter(args.filter, cfg), cfg
 
 
@@ -225,19 +224,9 @@ def _filter_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--scenario",
         help="take site and sensor facts (field, gravity, delays) from this scenario "
-        "(default: none: g 9.78, latitude 36, magnetic azimuth, field learnt from the data)",
+        "(default: none: --site and --tool, else gravity and the field learnt from the data)",
     )
-    p.add_argument(
-        "--declination",
-        type=float,
-        help="declination, degrees east: true azimuth (default: the scenario's, else none: magnetic)",
-    )
-    p.add_argument(
-        "--latitude",
-        type=float,
-        help="latitude, degrees, for the earth rate (default: the scenario's, else 36)",
-    )
-    p.add_argument("--gravity", type=float, help="local gravity, m/s^2 (default: the scenario's, else 9.78)")
+    add_description_args(p)
 
 
 def _codec_args(p: argparse.ArgumentParser) -> None:

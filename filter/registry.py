@@ -79,6 +79,16 @@ _ENTRIES = (
         "rss-rts", "rssbench.filter.rss_rts", "RssRTS",
         "offline forward-backward smoother of rss-ukf (logged data)",
     ),
+    FilterEntry(
+        "vqf", "rssbench.filter.vqf_peer", "VqfPeer",
+        "peer baseline: VQF (Laidig & Seel 2023, PyPI vqf), gyro + accel + mag, no covariance",
+        has_sigma=False,
+    ),
+    FilterEntry(
+        "imufusion", "rssbench.filter.imufusion_peer", "ImufusionPeer",
+        "peer baseline: Fusion AHRS (x-io, PyPI imufusion), gyro + accel + mag, no covariance",
+        has_sigma=False,
+    ),
 )  # fmt: skip
 
 

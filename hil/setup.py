@@ -43,13 +43,26 @@ def filter_config(
     declination_deg: float | None = None,
     latitude_deg: float | None = None,
     gravity_mps2: float | None = None,
+    described: Any = None,
 ) -> FilterConfig:
-    """The filter configuration of a live run or a replay (see the module docstring)."""
+    """The filter configuration of a live run or a replay (see the module docstring).
+
+    ``described``: a :class:`rssbench.sim.describe.Description` (``--site``, ``--tool`` and the
+    explicit field and gravity flags), applied over the scenario's facts, as ``rssbench filter``
+    applies it over a stream file's metadata. The tool's sensor axes are the CAN mapping's
+    business (it names the signals): a tool description with turned axes is refused here."""
     if not (np.isfinite(sample_rate_hz) and sample_rate_hz > 0):
         raise InputError(f"--sample-rate: {sample_rate_hz!r}, expected > 0 Hz")
     meta: dict[str, Any] = scenario_meta(scenario) if scenario is not None else {}
     meta["dt_s"] = 1.0 / sample_rate_hz
     empty = SensorStream(t_s=np.empty(0), accel_mps2=np.empty((0, 3)), meta=meta)
+    if described is not None:
+        if described.tool is not None and not described.tool.identity_axes:
+            raise InputError(
+                f"--tool {described.tool.source}: turned sensor axes, expected the tool's own on a CAN "
+                "bus (map the signals to tool axes in the --mapping file)"
+            )
+        empty = described.apply(empty)
     overrides: dict[str, Any] = {"dt_s": 1.0 / sample_rate_hz, "g_mps2": gravity_mps2}
     if declination_deg is not None:
         overrides["declination_rad"] = float(np.deg2rad(declination_deg))

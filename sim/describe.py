@@ -91,7 +91,15 @@ class Description:
         """One line: the site and tool used (and where from) and what is not known."""
         meta = {**(stream_meta or {}), **self.meta()}
         site = self.site.summary() if not self.site.empty else _meta_site(stream_meta or {})
-        tool = self.tool.summary() if self.tool is not None else "from the stream" if stream_meta else "none"
+        tool_keys = ("tool", "radial_offset_m", "sensor_delay_s", "accel_range_mps2")
+        from_file = any(k in (stream_meta or {}) for k in tool_keys)
+        tool = (
+            self.tool.summary()
+            if self.tool is not None
+            else "from the stream's metadata"
+            if from_file
+            else "none given"
+        )
         missing = [
             what
             for key, what in (

@@ -426,7 +426,11 @@ def test_compare_on_a_csv_written_by_hand_measures_errors_and_the_step_lag(tmp_p
     assert float(rows[("rss-ukf", "inc")]["rms_deg"]) < float(rows[("raw", "inc")]["rms_deg"]) / 3
     assert float(rows[("rss-ukf", "tf")]["rms_deg"]) < float(rows[("raw", "tf")]["rms_deg"]) / 3
     assert abs(float(rows[("raw", "inc")]["inc_step_lag_s"])) < 0.1  # raw follows at once
-    assert 0.0 < float(rows[("rss-ukf", "inc")]["inc_step_lag_s"]) < 10.0
+    # the step is not in the gyro (which says: a pure spin), so only the accelerometer moves the
+    # filter, slowly by design (it trusts the gyro's integral): a lag, capped by the 20 s window
+    assert 5.0 < float(rows[("rss-ukf", "inc")]["inc_step_lag_s"]) <= 20.0
+    # before the step it is unbiased: gravity (not in the file) estimated, not the median |accel|
+    assert float(rows[("rss-ukf", "inc")]["rms_deg"]) < 0.6
     assert "inc step lag s" in (tmp_path / "cmp" / "compare.md").read_text()
 
 

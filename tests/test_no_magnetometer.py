@@ -25,13 +25,20 @@ from rssbench.sim.stream import Quality, SensorStream
 
 @pytest.fixture(scope="module")
 def no_mag() -> SensorStream:
-    """12 s of the strapdown paper experiment (gyro, rpm, truth) with the magnetometer dropped."""
+    """12 s of the strapdown paper experiment (rpm, truth) with the magnetometer dropped, and a
+    gyro made from the truth (the body rate between samples: the peers need one)."""
+    from scipy.spatial.transform import Rotation
+
     s = simulate(PaperExperiment(mounting="strapdown", duration_s=12.0, seed=4))
-    return replace(s, mag_nT=None)
+    r = Rotation.from_quat(s.truth.q_nb, scalar_first=True)
+    w = (r[:-1].inv() * r[1:]).as_rotvec() / np.diff(s.t_s)[:, None]
+    return replace(s, mag_nT=None, gyro_rps=np.vstack([w, w[-1:]]))
 
 
 def test_every_registered_filter_is_covered():
-    assert list(FILTERS) == ["raw", "lowpass", "white-ukf", "paper-ukf", "filterpy-ukf", "rss-ukf", "rss-rts"]
+    assert list(FILTERS) == [
+        "raw", "lowpass", "white-ukf", "paper-ukf", "filterpy-ukf", "rss-ukf", "rss-rts", "vqf", "imufusion"
+    ]  # fmt: skip
 
 
 @pytest.mark.parametrize("name", list(FILTERS))
@@ -51,7 +58,7 @@ def test_without_a_magnetometer_every_filter_flags_an_unknown_azimuth(no_mag, na
         assert np.all(att.inc_sigma_rad[len(att) // 2 :] < np.deg2rad(20.0)), name  # inc is known
     else:
         # no error model: no sigma, and its file leaves the sigma columns out
-        assert name in ("raw", "lowpass")
+        assert name in ("raw", "lowpass", "vqf", "imufusion")
         for sig in (att.inc_sigma_rad, att.azi_sigma_rad, att.tf_sigma_rad):
             assert np.all(np.isnan(sig)), name
         np.testing.assert_array_equal(att.azi_rad, 0.0)  # the placeholder (the quaternion's too)

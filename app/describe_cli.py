@@ -1,0 +1,82 @@
+"""The site and tool flags, the same on every command that filters data (``filter``, ``compare``,
+``hil run``, ``hil replay``): what they are, how they are read (:mod:`rssbench.sim.describe`),
+and the one line each command prints about what it used and what it will estimate."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+#: what rss-ukf learns by itself, by what the user did not give (the line the commands print)
+_ESTIMATED = (
+    ("g_mps2", "gravity (the accelerometer's mean in the navigation frame)"),
+    ("total_field_nT", "the reference field's total and dip (|B| and <G . B>)"),
+)
+
+
+def add_description_args(p: argparse.ArgumentParser) -> None:
+    """The flags ``--site``, ``--field-total``, ``--dip``, ``--declination``, ``--gravity``,
+    ``--latitude`` and ``--tool``."""
+    g = p.add_argument_group(
+        "site and tool (flags win over --tool, which wins over a STREAM.toml sidecar and the file's metadata)"
+    )
+    g.add_argument(
+        "--site",
+        metavar="LAT,LON[,DATE[,TVD_M]]",
+        help="where the tool is: degrees north and east, ISO date (default 2026-12-01), true vertical "
+        "depth in m (default 0): gives the IGRF field and declination and WGS-84 normal gravity",
+    )
+    g.add_argument("--field-total", type=float, metavar="NT", help="total field, nT (default: --site's IGRF)")
+    g.add_argument("--dip", type=float, metavar="DEG", help="dip, degrees down (default: --site's IGRF)")
+    g.add_argument(
+        "--declination",
+        type=float,
+        metavar="DEG",
+        help="declination, degrees east: true azimuth "
+        "(default: --site's IGRF, the file's, else none: magnetic azimuth)",
+    )
+    g.add_argument(
+        "--gravity",
+        type=float,
+        metavar="M_S2",
+        help="local gravity, m/s^2 (default: --site's normal gravity, the file's, else estimated online)",
+    )
+    g.add_argument(
+        "--latitude",
+        type=float,
+        metavar="DEG",
+        help="latitude for the earth rate and normal gravity (default: --site's, the file's, else 36)",
+    )
+    g.add_argument(
+        "--tool",
+        metavar="FILE.toml|NAME",
+        help="the tool's description: sensor axes, radius, delays, ranges (a file, or a built-in: "
+        "rssbench.sim.tool.builtin_tools(); default: a STREAM.toml sidecar, else the file's metadata)",
+    )
+
+
+def description_from_args(args: argparse.Namespace, stream_path: str | Path | None):
+    """The :class:`rssbench.sim.describe.Description` of the flags (and a stream's sidecar)."""
+    from rssbench.sim.describe import describe, site_from_flags
+
+    site = site_from_flags(
+        site=args.site,
+        field_total_nT=args.field_total,
+        dip_deg=args.dip,
+        declination_deg=args.declination,
+        gravity_mps2=args.gravity,
+        latitude_deg=args.latitude,
+    )
+    return describe(stream_path, site, args.tool)
+
+
+def describe_line(command: str, description, stream_meta: dict[str, Any], filter_name: str | None) -> None:
+    """One line on stderr: the site and tool used, and what the filter estimates itself."""
+    line = f"rssbench {command}: {description.summary(stream_meta)}"
+    meta = {**stream_meta, **description.meta()}
+    if filter_name in ("rss-ukf", "rss-rts"):
+        learnt = [what for key, what in _ESTIMATED if key not in meta]
+        line += "; rss-ukf estimates: gyro bias" + "".join(f", {w}" for w in learnt)
+    print(line, file=sys.stderr, flush=True)
