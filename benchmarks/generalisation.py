@@ -63,14 +63,18 @@ def make(name: str, cfg: FilterConfig) -> AttitudeFilter:
     return PEERS[name](cfg) if name in PEERS else make_filter(name, cfg)
 
 
-def foreign_config(stream: SensorStream, site: dict[str, float]) -> FilterConfig:
-    """What ``rssbench filter STREAM --declination D --latitude L --gravity G`` builds."""
-    return FilterConfig.from_stream(
-        stream,
-        declination_rad=float(np.deg2rad(site["declination_deg"])),
-        latitude_rad=float(np.deg2rad(site["latitude_deg"])),
-        g_mps2=float(site["g_mps2"]),
-    )
+def foreign_config(stream: SensorStream, site: dict[str, float]) -> tuple[SensorStream, FilterConfig]:
+    """What ``rssbench filter STREAM --field-total F --dip D --declination DEC --latitude L``
+    builds: the site as a user knows it (the generator's field, its latitude for normal gravity
+    and the earth rate) and nothing else: no gravity, no sensor radius, no simulator metadata."""
+    from rssbench.sim.describe import describe, site_from_flags
+
+    given = site_from_flags(
+        field_total_nT=site["field_nT"], dip_deg=site["dip_deg"],
+        declination_deg=site["declination_deg"], latitude_deg=site["latitude_deg"],
+    )  # fmt: skip
+    described = describe(None, given).apply(stream)
+    return described, FilterConfig.from_stream(described)
 
 
 def score_foreign(est: AttitudeStream, stream: SensorStream, cfg: FilterConfig, settle_s: float) -> Cell:
@@ -135,8 +139,7 @@ def foreign_rows(
     rows = {}
     for label, s in scenarios.items():
         path = foreign_gen.write_csv(foreign_gen.generate(s), folder / f"{label}.csv")
-        stream = read_stream(path)  # the CSV path: no simulator metadata
-        cfg = foreign_config(stream, foreign_gen.site(s))
+        stream, cfg = foreign_config(read_stream(path), foreign_gen.site(s))  # the CSV path, the site
         rows[f"foreign: {label}"] = row(
             stream, cfg, lambda est, st=stream, c=cfg: score_foreign(est, st, c, settle_s), names
         )

@@ -27,7 +27,17 @@ Beyond the paper's filter (which rotates its state at the earth rate only):
   reference (``MAG_DISTURBED``: accelerometer-only update); before the first usable sample it
   reports a finite know-nothing estimate (sigma pi, ``SETTLING``);
 - without a field model (a foreign file) the reference field's total and dip are learnt from
-  attitude-free terms, ``|B|`` and ``<G . B> / g``;
+  attitude-free terms, ``|B|`` and ``<G . B> / g`` (gravity with the lever arm's turning term
+  removed);
+- without gravity (nobody gave a site or ``--gravity``) gravity is estimated online: the length
+  of the accelerometer's mean in the navigation frame (``_update_gravity``);
+- coarse alignment under any motion: with a gyro, the first ``gyro_align_s`` seconds of
+  accelerometer and magnetometer are averaged in the frame the gyro carries along
+  (``_align_gyro``), so that vibration averages out whether the tool spins, sticks and slips or
+  is turned by hand;
+- the tuning is per sample at ``reference_rate_hz`` (100 Hz) and scaled to the stream's rate
+  (``R`` with the rate, the gyro noise as a density), so that the filter has the same time
+  constants at 33 Hz and at 400 Hz;
 - without a magnetometer (no magnetometer columns, ``use_mag`` off, or no reference field yet)
   the azimuth cannot be known: every such sample is flagged ``NO_MAGNETOMETER``, its azimuth is
   the free-running heading (finite: 0 at the start, then the gyro's integral) and its azimuth
@@ -163,9 +173,7 @@ class RssUKF(AttitudeFilter):
         self._w_ie_n = earth_rate_ned(config.latitude_rad, config.earth_rate_rps)
         self._estimate_gravity = bool(meta.get("estimate_gravity", False))
         #: R multiplies by this (rate over the reference rate; 1 without the rate scaling)
-        self._rate_factor = (
-            1.0 / (config.dt_s * p.reference_rate_hz) if p.scale_noise_with_rate else 1.0
-        )
+        self._rate_factor = 1.0 / (config.dt_s * p.reference_rate_hz) if p.scale_noise_with_rate else 1.0
         # The paper's colored-noise model, where the stream says its accelerometer carries it:
         # its deterministic part is predicted from the reported rpm and added to the prediction.
         self._noise_model = (

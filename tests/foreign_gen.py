@@ -152,8 +152,13 @@ def factor_matrix() -> dict[str, ForeignScenario]:
 
 
 def site(s: ForeignScenario) -> dict[str, float]:
-    """What a user knows about the site besides the file: the command line's flags."""
-    return {"declination_deg": s.declination_deg, "latitude_deg": s.latitude_deg, "g_mps2": s.g_mps2}
+    """What a user knows about the site besides the file (the command line's flags): the field
+    (as a geomagnetic model gives it), the declination and the latitude. Not gravity: a user
+    gives the site, and gravity follows from it (or is estimated)."""
+    return {
+        "field_nT": s.field_nT, "dip_deg": s.dip_deg, "declination_deg": s.declination_deg,
+        "latitude_deg": s.latitude_deg,
+    }  # fmt: skip
 
 
 def field_ned_nT(s: ForeignScenario) -> np.ndarray:

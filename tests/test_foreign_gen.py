@@ -207,7 +207,7 @@ def test_optional_channels_and_the_site():
     assert not any(k in generate(replace(baseline(), duration_s=1.0, gyro=False)) for k in GYRO)
     assert not any(k in generate(replace(baseline(), duration_s=1.0, mag=False)) for k in MAG)
     s = baseline()
-    assert site(s) == {"declination_deg": -6.0, "latitude_deg": s.latitude_deg, "g_mps2": s.g_mps2}
+    assert site(s) == {"field_nT": 53000.0, "dip_deg": 53.0, "declination_deg": -6.0, "latitude_deg": 36.0}
     assert (s.field_nT, s.dip_deg, s.declination_deg) == (53000.0, 53.0, -6.0)
     # Same seed, same stream; another seed, another.
     a = generate(replace(s, duration_s=2.0))

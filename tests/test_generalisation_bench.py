@@ -45,18 +45,21 @@ def foreign(tmp_path_factory):
 def test_foreign_streams_take_the_csv_path_with_the_site_flags_only(foreign):
     s, stream = foreign
     assert set(stream.meta) == {"source"}  # no simulator metadata
-    cfg = bench.foreign_config(stream, site(s))
+    described, cfg = bench.foreign_config(stream, site(s))
     assert cfg.declination_rad == pytest.approx(np.deg2rad(-6.0))
     assert cfg.latitude_rad == pytest.approx(np.deg2rad(s.latitude_deg))
-    assert cfg.g_mps2 == s.g_mps2 and cfg.options == {}
-    assert cfg.dt_s == pytest.approx(0.01)
+    # gravity from the latitude (WGS-84 normal gravity), the field as given: nothing else
+    assert cfg.g_mps2 == pytest.approx(s.g_mps2, rel=1e-4) and "estimate_gravity" not in cfg.options
+    assert set(cfg.options) == {"field_ned_nT"}
+    assert np.linalg.norm(cfg.options["field_ned_nT"]) == pytest.approx(s.field_nT)
+    assert cfg.dt_s == pytest.approx(0.01) and described.accel_mps2 is stream.accel_mps2
 
 
 def test_score_foreign_is_the_rms_of_a_known_error_after_the_settle_time(foreign):
     s, stream = foreign
     tr = stream.truth
     t = stream.t_s
-    cfg = bench.foreign_config(stream, site(s))
+    _, cfg = bench.foreign_config(stream, site(s))
     late = t >= 2.0
     # 0.5 deg inclination and -2 deg azimuth error after the settle time, 30 deg before it
     d_inc = np.where(late, np.deg2rad(0.5), np.deg2rad(30.0))
