@@ -102,6 +102,7 @@ _C, C_SIZE = _layout(
         ("mag_var", 1), ("p0_att", 1), ("p0_bias", 1), ("field_on", 1), ("field", 3), ("noise_on", 1),
         ("decl", 1), ("vthr", 1), ("ewthr", 1), ("chi3", 1), ("chi6", 1), ("learn_s", 1), ("dip_after", 1),
         ("heading", 1), ("chi4", 1), ("galign", 1), ("rate_f", 1), ("est_g", 1), ("g_nmax", 1),
+        ("abias", 1), ("p0x", 1), ("abwalk", 1),
         ("np", NP_SIZE),
     ]
 )  # fmt: skip
@@ -119,6 +120,7 @@ C_FIELD_ON, C_FIELD, C_NOISE_ON, C_DECL, C_VTHR, C_EWTHR, C_CHI3, C_CHI6, C_NP =
 )
 C_LEARN_S, C_DIP_AFTER, C_HEADING, C_CHI4 = (_C[k] for k in ("learn_s", "dip_after", "heading", "chi4"))
 C_GALIGN, C_RATEF, C_ESTG, C_GNMAX = (_C[k] for k in ("galign", "rate_f", "est_g", "g_nmax"))
+C_ABIAS, C_P0X, C_ABWALK = (_C[k] for k in ("abias", "p0x", "abwalk"))
 
 # -- state vector ---------------------------------------------------------------------------------
 _S, S_SIZE = _layout(
@@ -185,7 +187,7 @@ def rss_reset(par: np.ndarray, st: np.ndarray) -> None:
     for i in range(3):
         st[S_P + (N + 1) * i] = par[C_P0A] ** 2
         st[S_P + (N + 1) * (i + 3)] = par[C_P0B] ** 2
-        st[S_P + (N + 1) * (i + 6)] = par[C_VSTD] ** 2
+        st[S_P + (N + 1) * (i + 6)] = par[C_P0X] ** 2
     if par[C_FIELD_ON] != 0.0:
         for i in range(3):
             st[S_BN + i] = par[C_FIELD + i]
@@ -466,18 +468,21 @@ def _predict(par, st, v, dt):
     m0, m1, m2, m3 = qnormalize(qn[0, 0], qn[0, 1], qn[0, 2], qn[0, 3])
     decay = math.exp(-dt / par[C_VTAU])
     use_vib = par[C_USE_VIB] != 0.0
+    use_bias = par[C_ABIAS] != 0.0
     for i in range(NPTS):
         a, b, c, d = qmul(m0, -m1, -m2, -m3, qn[i, 0], qn[i, 1], qn[i, 2], qn[i, 3])
         sf[i, 0], sf[i, 1], sf[i, 2] = quat_to_rotvec(a, b, c, d)
         for j in range(3, 6):
             sf[i, j] = sig[i, j]
         for j in range(6, 9):
-            sf[i, j] = sig[i, j] * decay if use_vib else 0.0
+            sf[i, j] = sig[i, j] * decay if use_vib else sig[i, j] if use_bias else 0.0
     st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3] = m0, m1, m2, m3
     ut_mean(sf, par[C_WM : C_WM + NPTS], N, x)
     ut_cov(sf, x, par[C_WC : C_WC + NPTS], N, r, P)
     # Q(dt)
     qv = par[C_VSTD] ** 2 * (1 - decay * decay) if use_vib else 0.0
+    if use_bias:
+        qv = par[C_ABWALK] ** 2 * dt
     for i in range(3):
         P[i, i] += par[C_GN] ** 2 * dt * (dt * par[C_RATEF])
         P[i + 3, i + 3] += par[C_BW] ** 2 * dt
@@ -497,7 +502,7 @@ def _hx(par, st, v, m):
     radius = par[C_RADIUS] != 0.0
     if radius:
         l0, l1, l2 = _lever_arm(par, st)
-    use_vib = par[C_USE_VIB] != 0.0
+    use_vib = par[C_USE_VIB] != 0.0 or par[C_ABIAS] != 0.0  # the third block is added either way
     g = st[S_G]
     pk0, pk1, pk2 = st[S_PK], st[S_PK + 1], st[S_PK + 2]
     bn0, bn1, bn2 = st[S_BN], st[S_BN + 1], st[S_BN + 2]
@@ -802,6 +807,7 @@ def rss_config(filt: RssUKF) -> np.ndarray:
     par[C_HEADING], par[C_CHI4] = float(p.mag_heading_only), GATE_CHI2[4]
     par[C_GALIGN], par[C_RATEF] = p.gyro_align_s, filt._rate_factor
     par[C_ESTG], par[C_GNMAX] = float(filt._estimate_gravity), p.gravity_tau_s / c.dt_s
+    par[C_ABIAS], par[C_P0X], par[C_ABWALK] = float(filt._accel_bias), filt._p0_third, p.accel_bias_walk_mps2
     return par
 
 
@@ -813,7 +819,8 @@ COMPILED_OPTIONS = frozenset(
         "p0_attitude_rad", "p0_gyro_bias_rps", "use_gyro", "use_mag", "use_vibration_state",
         "use_centripetal", "use_delay", "field_tolerance", "dip_tolerance_deg", "use_gate",
         "mag_heading_only", "align_s", "field_learn_s", "alpha", "beta", "kappa", "gyro_align_s",
-        "reference_rate_hz", "scale_noise_with_rate", "gravity_tau_s",
+        "reference_rate_hz", "scale_noise_with_rate", "gravity_tau_s", "use_accel_bias",
+        "p0_accel_bias_mps2", "accel_bias_walk_mps2",
     }
 )  # fmt: skip
 

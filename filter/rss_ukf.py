@@ -103,6 +103,15 @@ class RssUKFParams:
     use_gyro: bool = True  #: False: rotation rate from the magnetic toolface rate (no gyro)
     use_mag: bool = True
     use_vibration_state: bool = False  #: off by default: see the ablation in docs/results.md
+    #: the same three states as a body-fixed accelerometer offset (bias, and an unknown lever
+    #: arm's centripetal term at a steady speed), a random constant: separable from gravity once
+    #: the tool turns (gravity turns in the tool frame, the offset does not). The vibration
+    #: state, where switched on, takes the three states instead. Off by default: on the foreign
+    #: drilling streams it brings a 0.01 g bias from 0.27 to 0.10 deg of inclination, but on the
+    #: hand-held BROAD trials it makes the inclination several times worse (docs/results.md)
+    use_accel_bias: bool = False
+    p0_accel_bias_mps2: float = 0.1  #: its prior 1-sigma (0.01 g)
+    accel_bias_walk_mps2: float = 1e-4  #: its random walk per sqrt(s)
     use_centripetal: bool = True
     use_delay: bool = True
     #: a magnetometer sample whose total field differs from the reference by more than this
@@ -172,6 +181,9 @@ class RssUKF(AttitudeFilter):
         self.ukf = UnscentedKalmanFilter(9, 6, self._fx, self._hx, self.points, redraw=True)
         self._w_ie_n = earth_rate_ned(config.latitude_rad, config.earth_rate_rps)
         self._estimate_gravity = bool(meta.get("estimate_gravity", False))
+        #: the third state block: the vibration (if on), else the accelerometer bias (if on)
+        self._accel_bias = p.use_accel_bias and not p.use_vibration_state
+        self._p0_third = p.p0_accel_bias_mps2 if self._accel_bias else p.vib_std_mps2
         #: R multiplies by this (rate over the reference rate; 1 without the rate scaling)
         self._rate_factor = 1.0 / (config.dt_s * p.reference_rate_hz) if p.scale_noise_with_rate else 1.0
         # The paper's colored-noise model, where the stream says its accelerometer carries it:
@@ -208,7 +220,7 @@ class RssUKF(AttitudeFilter):
         self.q = np.array([1.0, 0.0, 0.0, 0.0])
         self.ukf.x = np.zeros(9)
         self.ukf.P = np.diag(
-            [p.p0_attitude_rad**2] * 3 + [p.p0_gyro_bias_rps**2] * 3 + [p.vib_std_mps2**2] * 3
+            [p.p0_attitude_rad**2] * 3 + [p.p0_gyro_bias_rps**2] * 3 + [self._p0_third**2] * 3
         )
         self._b_n: np.ndarray | None = (
             None if self._field_meta is None else np.asarray(self._field_meta, float)
@@ -376,8 +388,8 @@ class RssUKF(AttitudeFilter):
         out[:, 0:3] = quat_to_rotvec(quat_multiply(quat_conjugate(q_nom)[None, :], q_new))
         if p.use_vibration_state:
             out[:, 6:9] *= np.exp(-dt / p.vib_tau_s)
-        else:
-            out[:, 6:9] = 0.0
+        elif not self._accel_bias:
+            out[:, 6:9] = 0.0  # (an accelerometer bias stays as it is)
         self.q = q_nom
         return out
 
@@ -387,7 +399,7 @@ class RssUKF(AttitudeFilter):
         q_i = quat_multiply(q_now, rotvec_to_quat(-self._w * self.delay_s)[None, :])
         q_m = quat_multiply(q_now, rotvec_to_quat(-self._w * self.mag_delay_s)[None, :])
         g_b = rotate_to_body(q_i, self._g_n) + self._p_k
-        if self.params.use_vibration_state:
+        if self.params.use_vibration_state or self._accel_bias:
             g_b = g_b + sig[:, 6:9]
         if self.radius_m:
             g_b = g_b - self._lever_arm_acceleration()[None, :]
@@ -410,6 +422,8 @@ class RssUKF(AttitudeFilter):
         p = self.params
         a = np.exp(-dt / p.vib_tau_s)
         q_vib = p.vib_std_mps2**2 * (1 - a * a) if p.use_vibration_state else 0.0
+        if self._accel_bias:
+            q_vib = p.accel_bias_walk_mps2**2 * dt
         # the gyro noise is a density: per step its variance grows with dt (at the reference rate
         # it is the per-sample value), as the measurement noise's information per second is fixed
         q_gyro = p.gyro_noise_rps**2 * dt * (dt * self._rate_factor)

@@ -4,15 +4,17 @@ own (no ``test_`` prefix); needs ``RSSBENCH_VCAN`` (the interface name) and root
 
 from __future__ import annotations
 
+import errno
 import os
 import subprocess
 import threading
 import time
+from pathlib import Path
 
 import can
 import numpy as np
 import pytest
-from hilkit import RunnerThread, drain, sample_frames, wait_for
+from hilkit import BUS_ERRORS, WAIT_S, RunnerThread, drain, sample_frames, wait_for
 
 from rssbench.filter.base import FilterConfig
 from rssbench.filter.raw import RawSurvey
@@ -24,6 +26,7 @@ from rssbench.hil.status import LinkFlag
 IFACE = os.environ.get("RSSBENCH_VCAN", "")
 DT = 0.01
 CODEC = Codec()
+SENSOR_IDS = CODEC.sensor_ids
 
 pytestmark = pytest.mark.skipif(not IFACE, reason="run by test_hil_socketcan.py (RSSBENCH_VCAN unset)")
 
@@ -38,47 +41,107 @@ def bus() -> can.BusABC:
     return can.Bus(interface="socketcan", channel=IFACE)
 
 
-class Tool(threading.Thread):
-    """The tool's side on its own socket: ``n`` samples every ``period_s``, then stop."""
+def _errno(exc: BaseException) -> int | None:
+    """The OS error number behind a python-can error (``error_code``) or an ``OSError``."""
+    return getattr(exc, "error_code", None) or getattr(exc, "errno", None)
 
-    def __init__(self, n: int, period_s: float) -> None:
+
+class Tool(threading.Thread):
+    """The tool's side on its own socket, driven by the test: :meth:`go` ``n`` sends ``n`` more
+    samples (one every ``period_s``), then the tool holds (:attr:`held` set) and only receives,
+    until :meth:`close`. So the test knows exactly what was sent in each phase, whatever the
+    machine's speed.
+
+    It never gets more than ``window`` samples ahead of what the runner has received: a slow
+    runner (a loaded machine, QEMU's emulated CPU) then makes the tool wait instead of
+    overflowing the runner's socket buffer (about 270 frames), which would lose frames for a
+    reason that is not the code under test.
+
+    A failed send or receive (the interface is down) is recorded with its errno and the tool goes
+    on: the kernel keeps the socket bound through a down and up of the link, so it needs no reopen
+    (the runner, which cannot know, reopens with back-off). The tests assert on these records."""
+
+    def __init__(self, rt: RunnerThread, period_s: float, window: int = 16) -> None:
         super().__init__(daemon=True)
+        self.rt = rt
         self.bus = bus()
-        self.n, self.period_s = n, period_s
+        self.period_s, self.window = period_s, window
+        self.k = 0  # the next sample's counter
         self.sent: list[tuple[int, bytes]] = []
+        self.samples_sent = 0  # samples whose four frames all went out
         self.received: list[can.Message] = []
-        self.send_errors = 0
+        self.send_errors: list[int | None] = []  # errno of each failed send
+        self.recv_errors: list[BaseException] = []
+        self.held = threading.Event()
+        self._budget = 0
+        self._lock = threading.Lock()
+        self._closing = threading.Event()
+
+    def go(self, n: int) -> None:
+        """Send ``n`` more samples, then hold (without waiting: see :attr:`held`)."""
+        with self._lock:
+            self._budget = n
+            self.held.clear()
+
+    def run_samples(self, n: int) -> None:
+        """:meth:`go` ``n`` and wait until they are sent (a bounded wait: a hang guard)."""
+        self.go(n)
+        assert self.held.wait(WAIT_S), f"the tool sent {n - self._budget} of {n} samples"
+
+    def _runner_keeps_up(self) -> bool:
+        return self.rt.runner.status.rx_frames >= len(self.sent) - 4 * self.window
 
     def run(self) -> None:
-        for k in range(self.n):
-            for f in sample_frames(CODEC, k, DT):
-                try:
-                    self.bus.send(f, timeout=0.1)
-                    self.sent.append((f.arbitration_id, bytes(f.data)))
-                except can.CanError:
-                    self.send_errors += 1
-            self.received.extend(drain(self.bus, 1e-4, 0.01))
+        while not self._closing.is_set():
+            with self._lock:
+                send = self._budget > 0 and self._runner_keeps_up()
+                if self._budget == 0:
+                    self.held.set()
+            if send:
+                self._send_sample()
+                with self._lock:
+                    self._budget -= 1
+            self.received.extend(drain(self.bus, 1e-4, 0.01, errors=self.recv_errors))
             time.sleep(self.period_s)
 
-    def finish(self) -> None:
-        self.join(timeout=120)
-        self.received.extend(drain(self.bus, 0.2, 1.0))
+    def _send_sample(self) -> None:
+        ok = 0
+        for f in sample_frames(CODEC, self.k, DT):
+            try:
+                self.bus.send(f, timeout=0.1)
+            except BUS_ERRORS as exc:
+                self.send_errors.append(_errno(exc))
+                continue
+            self.sent.append((f.arbitration_id, bytes(f.data)))
+            ok += 1
+        self.samples_sent += ok == 4
+        self.k += 1
+
+    def attitude(self) -> list[can.Message]:
+        return [m for m in list(self.received) if m.arbitration_id == 0x200]
+
+    def close(self) -> None:
+        self._closing.set()
+        self.join(timeout=WAIT_S)
+        assert not self.is_alive()
+        self.received.extend(drain(self.bus, 1e-3, 1.0, errors=self.recv_errors))
         self.bus.shutdown()
 
 
 def test_socketcan_runner_zero_loss_and_replay_equal(tmp_path) -> None:
     rt = RunnerThread(IFACE, tmp_path / "vcan.blf", filt=raw_filter(), dt=DT, factory=bus)
-    tool = Tool(200, 0.002)
+    tool = Tool(rt, 0.002)
     tool.start()
-    tool.finish()
-    assert wait_for(lambda: rt.runner.status.rx_frames >= len(tool.sent), 20)
+    tool.run_samples(200)
+    assert wait_for(lambda: rt.runner.status.rx_frames >= len(tool.sent))
+    assert wait_for(lambda: len(tool.attitude()) >= 200)  # every sample's attitude reached the tool
+    tool.close()
     rt.stop()
     st = rt.runner.status
-    assert tool.send_errors == 0
+    assert tool.send_errors == [] and tool.recv_errors == []
     assert st.rx_frames == len(tool.sent) == 800 and st.samples == 200 and st.counter_gaps == 0
     assert st.internal_errors == 0 and st.bus_errors == 0
-    att = [m for m in tool.received if m.arbitration_id == 0x200]
-    assert len(att) >= 200
+    assert len(tool.attitude()) >= 200
     logged = [(m.arbitration_id, bytes(m.data)) for m in read_log(tmp_path / "vcan.blf") if m.is_rx]
     assert logged == tool.sent
     res = replay(tmp_path / "vcan.blf", Codec(), raw_filter(), DT)
@@ -88,35 +151,88 @@ def test_socketcan_runner_zero_loss_and_replay_equal(tmp_path) -> None:
 
 
 def _ip(*args: str) -> None:
-    subprocess.run(["ip", "link", "set", IFACE, *args], check=True, timeout=10)
+    subprocess.run(["ip", "link", "set", IFACE, *args], check=True, timeout=WAIT_S)
+
+
+def _link_up() -> bool:
+    return bool(int(Path(f"/sys/class/net/{IFACE}/flags").read_text(), 16) & 0x1)  # IFF_UP
+
+
+class Opener:
+    """The runner's bus factory: a plain SocketCAN bus, and a note of each one opened after the
+    link came back. (Binding to a down interface succeeds, with a pending "Network is down" that
+    makes the runner reconnect again; a socket bound after the link is back up has none, so a
+    runner holding one has finished reconnecting.) A bind during which the link changed state
+    (down, or back up) is done again: whether that socket saw the link down cannot be known."""
+
+    def __init__(self) -> None:
+        self.went_down = False  # set by the test once ``ip link set down`` has returned
+        self._fresh: list[can.BusABC] = []
+
+    def _state(self) -> tuple[bool, bool]:
+        return self.went_down, _link_up()
+
+    def __call__(self) -> can.BusABC:
+        while True:
+            before = self._state()
+            b = bus()
+            if self._state() == before:
+                break
+            b.shutdown()
+        if before == (True, True):
+            self._fresh.append(b)
+        return b
+
+    def holds_fresh(self, rt: RunnerThread) -> bool:
+        b = rt.runner.bus
+        return b is not None and any(b is f for f in self._fresh)
 
 
 def test_interface_down_and_up_the_runner_reconnects(tmp_path) -> None:
-    rt = RunnerThread(
-        IFACE, tmp_path / "down.blf", filt=raw_filter(), dt=DT, factory=bus, backoff_s=0.05, backoff_max_s=0.4
-    )
-    tool = Tool(400, 0.004)
+    opener = Opener()
+    log = tmp_path / "down.blf"
+    rt = RunnerThread(IFACE, log, filt=raw_filter(), dt=DT, factory=opener, backoff_s=0.05, backoff_max_s=0.4)
+    tool = Tool(rt, 0.004)
     tool.start()
-    assert wait_for(lambda: rt.runner.status.samples > 50, 20)
+    # The link goes down with no frame in flight: the tool holds and the runner has read them all.
+    tool.run_samples(60)
+    assert wait_for(lambda: rt.runner.status.sensor_frames == len(tool.sent) == 4 * 60)
     _ip("down")
-    time.sleep(0.5)
+    opener.went_down = True
+    # Five samples while the link is down: every send fails; the runner sees the bus go away.
+    tool.run_samples(5)
+    assert len(tool.sent) == 4 * 60 and tool.send_errors == [errno.ENETDOWN] * 20
+    assert wait_for(lambda: rt.runner.status.bus_errors >= 1)
     _ip("up")
-    tool.finish()
-    n_sent = len(tool.sent)
-    # frames the tool sent while the link was down failed at the tool (not in tool.sent); a few
-    # queued at the moment it went down may be dropped by the kernel
-    assert wait_for(lambda: rt.runner.status.rx_frames >= n_sent - 40, 20)
+    # The runner reopens on its own; once it holds a bus opened after the link came back, every
+    # frame sent reaches it.
+    assert wait_for(lambda: opener.holds_fresh(rt)), (rt.runner.status.summary(), rt.runner.status.last_error)
+    tool.run_samples(150)
+    assert wait_for(lambda: rt.runner.status.sensor_frames == len(tool.sent)), rt.runner.status.summary()
+
+    def recovered_then_flowing() -> bool:
+        q = [int(m.data[6] | (m.data[7] << 8)) for m in tool.attitude()]
+        first = next((i for i, v in enumerate(q) if v & LinkFlag.BUS_RECOVERED), None)
+        return first is not None and len(q) - first > 50
+
+    assert wait_for(recovered_then_flowing)  # attitude flows again, and says that something happened
+    tool.close()
     rt.stop()
     st = rt.runner.status
     print("status after down/up:", st.summary(), st.last_error)
     assert st.internal_errors == 0
-    assert tool.send_errors > 0  # the link really was down for a while
     assert st.bus_errors >= 1 and st.reconnects >= 1  # the runner saw it go away, and reopened
-    # attitude flows again after the interface came back, and says that something happened
-    q = [int(m.data[6] | (m.data[7] << 8)) for m in tool.received if m.arbitration_id == 0x200]
-    first = next(i for i, v in enumerate(q) if v & LinkFlag.BUS_RECOVERED)
-    assert len(q) - first > 50  # attitude frames keep coming after the reconnect
-    assert st.samples > 300
-    # every frame the runner received is in its log
-    rx = [m for m in read_log(tmp_path / "down.blf") if m.is_rx]
+    # the tool only ever saw the link down, and came through it on the same socket
+    assert all(_errno(e) == errno.ENETDOWN for e in tool.recv_errors), tool.recv_errors
+    assert tool.send_errors == [errno.ENETDOWN] * 20
+    # nothing sent was lost: every sample before the link went down and after the runner was back
+    assert tool.samples_sent == 210 and len(tool.sent) == 4 * 210
+    assert st.sensor_frames == len(tool.sent) and st.samples == 210
+    # every frame the runner received is in its log: the tool's, in the order sent, and maybe one
+    # it sent itself before a reconnect (to vcan its old socket and its new one are two sockets)
+    frames = [(m.is_rx, m.arbitration_id, bytes(m.data)) for m in read_log(log)]
+    rx = [f[1:] for f in frames if f[0]]
     assert len(rx) == st.rx_frames
+    assert [f for f in rx if f[0] in SENSOR_IDS] == tool.sent
+    own = {f[1:] for f in frames if not f[0]}
+    assert all(f in own for f in rx if f[0] not in SENSOR_IDS), [f for f in rx if f[0] not in SENSOR_IDS]

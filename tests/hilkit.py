@@ -1,4 +1,9 @@
-"""Helpers shared by the HIL tests: a synthetic tool, a runner on its own thread, log reading."""
+"""Helpers shared by the HIL tests: a synthetic tool, a runner on its own thread, log reading.
+
+No outcome here depends on the machine's speed: a test waits for a condition (:func:`wait_for`),
+never for a time, and every wait is bounded by :data:`WAIT_S`, a hang guard far above what any
+wait takes on a loaded machine (it returns as soon as its condition holds, so it costs nothing
+when the code is right)."""
 
 from __future__ import annotations
 
@@ -22,6 +27,11 @@ from rssbench.sim.stream import SensorStream
 DB = cantools.database.load_file(str(builtin_dbc_path()))
 FIELD_NED = np.array([20000.0, -2500.0, 42000.0])
 G = 9.78
+
+#: the bound of every wait in the HIL tests: a hang guard, not a timing expectation
+WAIT_S = 120.0
+#: what a receive on a bus that went away raises (SocketCAN: ``CanOperationError`` "Network is down")
+BUS_ERRORS = (can.CanError, OSError)
 
 
 def tool_values(k: int, dt: float, inc_deg: float = 30.0, azi_deg: float = 84.0, rpm: float = 60.0):
@@ -81,23 +91,51 @@ class RunnerThread:
 
     def stop(self) -> None:
         self.runner.stop()
-        self.thread.join(timeout=10)
+        self.thread.join(timeout=WAIT_S)
         assert not self.thread.is_alive()
         if self.log is not None:
             self.log.close()
 
 
-def drain(bus: can.BusABC, timeout: float = 0.3, max_s: float = 1.0) -> list[can.Message]:
+def drain(
+    bus: can.BusABC, timeout: float = 0.3, max_s: float = 1.0, errors: list[BaseException] | None = None
+) -> list[can.Message]:
     """Everything received until the bus has been quiet for ``timeout`` (at most ``max_s``: a
-    runner holding a stale attitude keeps sending)."""
+    runner holding a stale attitude keeps sending).
+
+    A receive error (the interface went down) ends the drain. With ``errors`` given it is appended
+    there and the frames received so far are returned, for a tool that must ride out a bus going
+    down and coming back (a SocketCAN socket stays bound through ``ip link set down``/``up``: the
+    error is reported once, then frames flow again); the test then checks what it collected.
+    Without ``errors`` it is raised: a bus that must not fail makes the test fail."""
     out = []
     t_end = time.monotonic() + max_s
-    while time.monotonic() < t_end and (m := bus.recv(timeout)) is not None:
+    while time.monotonic() < t_end:
+        try:
+            m = bus.recv(timeout)
+        except BUS_ERRORS as exc:
+            if errors is None:
+                raise
+            errors.append(exc)
+            break
+        if m is None:
+            break
         out.append(m)
     return out
 
 
-def wait_for(cond: Callable[[], bool], timeout: float = 10.0) -> bool:
+def drain_queued(bus: can.BusABC) -> list[can.Message]:
+    """Every frame already waiting on ``bus``, however many (no time limit: for when nothing sends
+    any more, e.g. after :meth:`RunnerThread.stop`; python-can's ``virtual`` bus queues every frame
+    sent on the channel before ``send`` returns)."""
+    out = []
+    while (m := bus.recv(0)) is not None:
+        out.append(m)
+    return out
+
+
+def wait_for(cond: Callable[[], bool], timeout: float = WAIT_S) -> bool:
+    """Poll ``cond`` until it holds (True) or ``timeout`` has passed (False: the caller asserts)."""
     t_end = time.monotonic() + timeout
     while time.monotonic() < t_end:
         if cond():

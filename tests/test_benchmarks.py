@@ -3,7 +3,6 @@ and prints one table whose every ratio is its row's rate over the anchor measure
 run; its helpers tile and cut streams correctly."""
 
 import re
-import subprocess
 import sys
 from pathlib import Path
 
@@ -17,17 +16,20 @@ def _number(text: str) -> float:
     return float(re.sub(r"[^0-9.]", "", text))
 
 
-def test_bench_speed_prints_every_row_with_its_ratio_to_the_same_runs_anchor():
-    res = subprocess.run(
-        [sys.executable, str(BENCH / "bench_speed.py"), "--hours", "0.01", "--repeats", "1",
-         "--batch", "3x200", "--sim-seconds", "0", "--hil-seconds", "0", "--python-samples", "300"],
-        capture_output=True, text=True, timeout=600, check=True,
-    )  # fmt: skip
-    rows = [
-        line.split("|")[1:-1]
-        for line in res.stdout.splitlines()
-        if line.startswith("| ") and "---" not in line
-    ]
+def test_bench_speed_prints_every_row_with_its_ratio_to_the_same_runs_anchor(monkeypatch, capsys):
+    """``main()`` in this process, not in a child: a child started with a cold numba cache compiled
+    every kernel the table has (about a minute on an idle 2-core machine, ten on a loaded one) under
+    a wall-clock limit. Here the kernels are the session's own (compiled once, or loaded from the
+    shared cache, for every test that runs them) and nothing waits on the clock; the workload
+    itself is tiny (a few seconds once compiled)."""
+    import bench_speed
+
+    argv = ["bench_speed.py", "--hours", "0.01", "--repeats", "1", "--batch", "3x200", "--sim-seconds", "0",
+            "--hil-seconds", "0", "--python-samples", "100"]  # fmt: skip
+    monkeypatch.setattr(sys, "argv", argv)
+    bench_speed.main()
+    out = capsys.readouterr().out
+    rows = [line.split("|")[1:-1] for line in out.splitlines() if line.startswith("| ") and "---" not in line]
     table = {r[0].strip(): [c.strip() for c in r[1:]] for r in rows[1:]}  # rows[0]: the header
     anchor = _number(table["filterpy UKF, paper's model (anchor)"][1])
     names = set(table)
@@ -38,9 +40,12 @@ def test_bench_speed_prints_every_row_with_its_ratio_to_the_same_runs_anchor():
     assert len(batched) == 4  # paper-ukf (fresh and reused output), white-ukf, rss-ukf
     for name, (_, rate, ratio, *_rest) in table.items():
         if ratio.endswith("x filterpy"):
-            want = _number(rate) / anchor
-            assert abs(_number(ratio) - want) <= 0.051 * max(want, 1.0), (name, rate, ratio, anchor)
-    assert "machine:" in res.stdout
+            # rates are printed to the unit, ratios to 0.1: the printed ratio lies within the
+            # rounding of the printed rate over the printed anchor (whatever the rates measured)
+            r = _number(rate)
+            lo, hi = (r - 0.5) / (anchor + 0.5), (r + 0.5) / (anchor - 0.5)
+            assert lo - 0.05 - 1e-9 <= _number(ratio) <= hi + 0.05 + 1e-9, (name, rate, ratio, anchor)
+    assert "machine:" in out
 
 
 def test_tiled_and_head_keep_time_running_and_channels_aligned():

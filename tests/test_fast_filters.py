@@ -212,6 +212,8 @@ RSS_VARIANTS = {
     "no-mag-option-no-lever-arm": RssUKFParams(use_mag=False, use_centripetal=False),
     "heading-only-magnetometer": RssUKFParams(mag_heading_only=True),
     "heading-only-gate": RssUKFParams(mag_heading_only=True, use_gate=True),
+    "accel-bias-state": RssUKFParams(use_accel_bias=True),
+    "no-gyro-alignment-no-rate-scaling": RssUKFParams(gyro_align_s=0.0, scale_noise_with_rate=False),
 }
 
 

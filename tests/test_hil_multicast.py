@@ -29,21 +29,27 @@ ip route add 224.0.0.0/4 dev lo
 test "$(ip -o link show | wc -l)" = 1   # nothing but loopback in this namespace
 PY="{py}"
 $PY -m rssbench hil run -i udp_multicast -c 239.74.163.2 --scenario {scenario} --log run.blf -o att.csv \
-    2> run.err > run.out &
+    --status-every 0.1 2> run.err > run.out &
 RUN=$!
-for i in $(seq 300); do grep -q "logging to" run.err 2>/dev/null && break; sleep 0.1; done
+# wait (no sleep as synchronisation, no time limit but the caller's hang guard) until the runner
+# is listening, then until it has filtered every sample the emulator sent
+until grep -q "logging to" run.err 2>/dev/null; do kill -0 $RUN; sleep 0.1; done
 $PY -m rssbench hil emulate {scenario} -i udp_multicast -c 239.74.163.2 --duration 3 --log emu.blf \
     2> emu.err > emu.out
-sleep 0.3
+until grep -q "samples {samples}," run.err; do kill -0 $RUN; sleep 0.1; done
 kill $RUN
 wait $RUN
 """
+SAMPLES = 300  # 3 s at the scenario's 100 Hz
+#: the bound on the two processes' run: a hang guard (a cold numba cache and a loaded machine make
+#: their start take a minute or more), not a timing expectation
+HANG_S = 900
 
 
 def _namespace_available() -> str | None:
     if shutil.which("unshare") is None or shutil.which("ip") is None:
         return "unshare or ip not installed"
-    r = subprocess.run(["unshare", "-n", "true"], capture_output=True, text=True, timeout=10, check=False)
+    r = subprocess.run(["unshare", "-n", "true"], capture_output=True, text=True, timeout=HANG_S, check=False)
     return None if r.returncode == 0 else f"unshare -n not permitted: {r.stderr.strip()}"
 
 
@@ -55,9 +61,9 @@ def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
             pytest.fail(f"udp_multicast test cannot run in CI: {why}")
         pytest.skip(why)
     d = tmp_path_factory.mktemp("multicast")
-    (d / "run.sh").write_text(SCRIPT.format(py=sys.executable, scenario=SCENARIO))
+    (d / "run.sh").write_text(SCRIPT.format(py=sys.executable, scenario=SCENARIO, samples=SAMPLES))
     r = subprocess.run(
-        ["unshare", "-n", "sh", "run.sh"], cwd=d, capture_output=True, text=True, timeout=120, check=False
+        ["unshare", "-n", "sh", "run.sh"], cwd=d, capture_output=True, text=True, timeout=HANG_S, check=False
     )
     errs = {n: (d / n).read_text() if (d / n).exists() else "" for n in ("run.err", "emu.err")}
     assert r.returncode == 0, (r.stdout, r.stderr, errs)
@@ -73,15 +79,21 @@ def test_every_frame_the_emulator_sent_reached_the_runner(run_dir: Path) -> None
         for m in read_log(run_dir / "run.blf")
         if m.is_rx and m.arbitration_id in SENSOR_IDS
     ]
-    assert len(sent) == 4 * 300
+    assert len(sent) == 4 * SAMPLES
     assert got == sent  # none lost, none reordered
 
 
 def test_the_emulator_received_the_attitude(run_dir: Path) -> None:
-    att = [m for m in read_log(run_dir / "emu.blf") if m.is_rx and m.arbitration_id == 0x200]
-    # all but the last one or two: the emulator stops listening after its last sample, while
-    # the runner sends that sample's attitude
-    assert len(att) >= 295
+    att = [(m.arbitration_id, bytes(m.data)) for m in read_log(run_dir / "emu.blf") if m.is_rx]
+    att = [a for a in att if a[0] == 0x200]
+    sent = [(m.arbitration_id, bytes(m.data)) for m in read_log(run_dir / "run.blf") if not m.is_rx]
+    sent = [a for a in sent if a[0] == 0x200]
+    # What the runner sent, in order, none lost and none changed, up to the emulator's stop: that
+    # comes right after its last sample, while the runner's answers to its last samples are still
+    # on the way (how many depends only on the machine's load, so no count of them is asserted;
+    # the runner's log and the candump test below hold all 300).
+    assert att, "the emulator received no attitude frame"
+    assert att == sent[: len(att)]
 
 
 def test_replay_of_the_runner_log_equals_the_live_run(run_dir: Path) -> None:
@@ -102,7 +114,7 @@ def test_replay_of_the_runner_log_equals_the_live_run(run_dir: Path) -> None:
         cwd=run_dir,
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=HANG_S,
         check=False,
     )
     assert r.returncode == 0, r.stdout + r.stderr
@@ -125,7 +137,7 @@ def test_candump_style_view_of_the_log(run_dir: Path) -> None:
         [sys.executable, "-m", "can.logconvert", str(run_dir / "run.blf"), str(out)],
         capture_output=True,
         text=True,
-        timeout=60,
+        timeout=HANG_S,
         check=True,
     )
     lines = out.read_text().splitlines()

@@ -9,7 +9,7 @@ import time
 import can
 import numpy as np
 import pytest
-from hilkit import DB, RunnerThread, drain, sample_frames, wait_for
+from hilkit import DB, WAIT_S, RunnerThread, drain, drain_queued, sample_frames, wait_for
 
 from rssbench.hil.dbc import Codec, FrameError
 from rssbench.hil.logs import read_log
@@ -68,16 +68,20 @@ def test_faults_are_counted_flagged_and_the_runner_keeps_going(tmp_path) -> None
             )
         if k == 100:
             frames[0] = CODEC.encode("accel", {"x": 1000.0, "y": 0.0, "z": 9.0}, counter=k)
-        if k == 150:
-            time.sleep(0.3)  # the tool goes quiet: accelerometer stale
+        if k == 150:  # the tool goes quiet until the runner holds its attitude (accelerometer stale)
+            assert wait_for(lambda n=sent: rt.runner.status.rx_frames == n)
+            h = rt.runner.status.heartbeats
+            assert wait_for(lambda h=h: rt.runner.status.heartbeats > h)
         for f in frames:
             tool.send(f)
             sent += 1
         time.sleep(0.001)
         received.extend(drain(tool, 1e-4))
     assert wait_for(lambda: rt.runner.status.rx_frames == sent)
-    received.extend(drain(tool, 0.2))
+    h = rt.runner.status.heartbeats  # ... and once more at the end
+    assert wait_for(lambda: rt.runner.status.accel_stale_events >= 2 and rt.runner.status.heartbeats > h)
     rt.stop()
+    received.extend(drain_queued(tool))  # all the runner sent (stopped: it sends no more)
     tool.shutdown()
     st = rt.runner.status
     assert rt.thread.is_alive() is False and st.internal_errors == 0, st.last_error
@@ -108,7 +112,11 @@ def test_faults_are_counted_flagged_and_the_runner_keeps_going(tmp_path) -> None
 
 
 class Tool(threading.Thread):
-    """Sends samples every 2 ms until stopped; remembers every frame it sent."""
+    """Sends samples every 2 ms until stopped, then an end marker (an ID the runner does not know:
+    once the runner has counted it in ``unknown_id`` it has had every frame before it, one bus
+    being in order); remembers every frame it sent."""
+
+    END = can.Message(arbitration_id=0x555, is_extended_id=False, data=bytes(8))
 
     def __init__(self, channel: str) -> None:
         super().__init__(daemon=True)
@@ -128,9 +136,16 @@ class Tool(threading.Thread):
             time.sleep(0.002)
 
     def stop(self) -> None:
+        """Stop sending, then send the end marker (the bus stays open: see :meth:`close`)."""
         self.stop_event.set()
-        self.join(timeout=5)
-        self.received.extend(drain(self.bus, 0.2))
+        self.join(timeout=WAIT_S)
+        assert not self.is_alive()
+        self.bus.send(self.END)
+        self.sent.append((self.END.arbitration_id, bytes(self.END.data)))
+
+    def close(self) -> None:
+        """After the runner has stopped: everything it sent, then the bus closes."""
+        self.received.extend(drain_queued(self.bus))
         self.bus.shutdown()
 
 
@@ -140,13 +155,18 @@ def test_bus_going_away_and_coming_back(tmp_path) -> None:
     tool = Tool(channel)
     tool.start()
     assert wait_for(lambda: rt.runner.status.samples > 50)
+    rx_before = rt.runner.status.rx_frames  # the runner has every frame before this one ...
     rt.runner.bus.shutdown()  # the socket closes under the runner
     assert wait_for(lambda: rt.runner.status.reconnects == 1)
+    # ... and will get every frame sent from here on (a bus is open): all after the one the tool
+    # may be sending at this moment
+    sent_reopened = len(tool.sent) + 1
     n_after = rt.runner.status.samples
     assert wait_for(lambda: rt.runner.status.samples > n_after + 50)
     tool.stop()
-    assert wait_for(lambda: rt.runner.status.rx_frames == len(tool.sent) - lost(rt, tool), 5)
+    assert wait_for(lambda: rt.runner.status.unknown_id == 1)  # the end marker: it has had them all
     rt.stop()
+    tool.close()
     st = rt.runner.status
     assert st.bus_errors == 1 and st.reconnects == 1 and st.internal_errors == 0
     q = quality_by_counter(tool.received)
@@ -154,19 +174,17 @@ def test_bus_going_away_and_coming_back(tmp_path) -> None:
     assert 1 <= len(recovered) <= 2  # on the first attitude after the reconnect (and a failed send)
     assert max(q) > recovered[0] + 40  # and attitude keeps flowing after it
     # No received frame is missing from the log: the log's frames are the tool's, in order,
-    # less one contiguous run sent while no bus was open.
+    # less one contiguous run (frames queued on the closed bus, then sent while none was open),
+    # lying between the last frame received before the close and the first sent after the reopen.
     logged = [(m.arbitration_id, bytes(m.data)) for m in read_log(tmp_path / "away.blf") if m.is_rx]
     assert len(logged) == st.rx_frames
     i = 0
     while i < len(logged) and logged[i] == tool.sent[i]:
         i += 1
     gap = len(tool.sent) - len(logged)
-    assert 0 <= gap < 200 and logged[i:] == tool.sent[i + gap :]
-
-
-def lost(rt: RunnerThread, tool: Tool) -> int:
-    """Frames the tool sent while the runner had no bus (what the log cannot hold)."""
-    return len(tool.sent) - rt.runner.status.rx_frames if rt.runner.status.reconnects else 0
+    assert 0 <= gap and logged[i:] == tool.sent[i + gap :]
+    # (none lost at all, if the tool sent nothing while no bus was open and none was queued)
+    assert gap == 0 or (rx_before <= i and i + gap <= sent_reopened), (rx_before, i, gap, sent_reopened)
 
 
 def _random_frames(rng: np.random.Generator, n: int) -> list[can.Message]:
@@ -248,9 +266,9 @@ def test_fuzz_runner_never_raises_never_sends_nan(tmp_path, filter_name: str, n:
         tool.send(f)
         if i % 2000 == 0:
             received.extend(drain(tool, 1e-4))
-    assert wait_for(lambda: rt.runner.status.rx_frames == n, 120)
-    received.extend(drain(tool, 0.3))
+    assert wait_for(lambda: rt.runner.status.rx_frames == n)
     rt.stop()
+    received.extend(drain_queued(tool))  # all the runner sent (stopped: it sends no more)
     tool.shutdown()
     st = rt.runner.status
     assert st.internal_errors == 0, st.last_error

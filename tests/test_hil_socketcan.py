@@ -19,6 +19,12 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 CASES = "tests/hil_vcan_cases.py"
 HOST_IFACE = "rssbvcan0"
+#: the bound on the cases' run (and the VM's boot): a hang guard, not a timing expectation. Booting
+#: the VM and running the cases under QEMU without KVM takes about 100 s on an idle 2-core machine
+#: and several times that on a loaded one.
+HANG_S = 1800.0
+#: the bound on one quick command (``ip``, ``modprobe``, reaping a killed VM): a hang guard too
+CMD_S = 120.0
 
 
 def _host_vcan() -> str | None:
@@ -27,13 +33,16 @@ def _host_vcan() -> str | None:
         return "vcan0"
     if shutil.which("ip") is None:
         return None
-    subprocess.run(["modprobe", "vcan"], capture_output=True, timeout=20, check=False)
+    subprocess.run(["modprobe", "vcan"], capture_output=True, timeout=CMD_S, check=False)
     r = subprocess.run(
-        ["ip", "link", "add", "dev", HOST_IFACE, "type", "vcan"], capture_output=True, timeout=10, check=False
+        ["ip", "link", "add", "dev", HOST_IFACE, "type", "vcan"],
+        capture_output=True,
+        timeout=CMD_S,
+        check=False,
     )
     if r.returncode != 0:
         return None
-    subprocess.run(["ip", "link", "set", "up", HOST_IFACE], check=True, timeout=10)
+    subprocess.run(["ip", "link", "set", "up", HOST_IFACE], check=True, timeout=CMD_S)
     return HOST_IFACE
 
 
@@ -87,7 +96,7 @@ class VmRun:
             start_new_session=True,
         )
 
-    def result(self, timeout: float = 400.0) -> tuple[int, str, float]:
+    def result(self, timeout: float = HANG_S) -> tuple[int, str, float]:
         try:
             rc = self.proc.wait(timeout=max(1.0, timeout - (time.monotonic() - self.t0)))
         except subprocess.TimeoutExpired:
@@ -99,7 +108,7 @@ class VmRun:
     def kill(self) -> None:
         if self.proc.poll() is None:
             os.killpg(self.proc.pid, signal.SIGKILL)  # vng, virtme-run and QEMU: its own session
-            self.proc.wait(timeout=10)
+            self.proc.wait(timeout=CMD_S)
 
 
 def start_background() -> VmRun | None:
@@ -112,10 +121,10 @@ def start_background() -> VmRun | None:
 
 def _host_can_make_vcan() -> bool:
     r = subprocess.run(
-        ["ip", "link", "add", "dev", HOST_IFACE, "type", "vcan"], capture_output=True, timeout=10
+        ["ip", "link", "add", "dev", HOST_IFACE, "type", "vcan"], capture_output=True, timeout=CMD_S
     )
     if r.returncode == 0:
-        subprocess.run(["ip", "link", "del", HOST_IFACE], capture_output=True, timeout=10, check=False)
+        subprocess.run(["ip", "link", "del", HOST_IFACE], capture_output=True, timeout=CMD_S, check=False)
     return r.returncode == 0
 
 
@@ -130,13 +139,13 @@ def test_socketcan_cases_on_vcan(request: pytest.FixtureRequest) -> None:
                 env=env,
                 capture_output=True,
                 text=True,
-                timeout=300,
+                timeout=HANG_S,
                 check=False,
             )
         finally:
             if iface == HOST_IFACE:
                 subprocess.run(
-                    ["ip", "link", "del", HOST_IFACE], capture_output=True, timeout=10, check=False
+                    ["ip", "link", "del", HOST_IFACE], capture_output=True, timeout=CMD_S, check=False
                 )
         rc, out = r.returncode, r.stdout + r.stderr
     else:

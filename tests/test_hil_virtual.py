@@ -10,7 +10,7 @@ import time
 import can
 import numpy as np
 import pytest
-from hilkit import DB, RunnerThread, attitude_of, stream_from_log
+from hilkit import DB, WAIT_S, RunnerThread, attitude_of, drain_queued, stream_from_log, wait_for
 
 from rssbench.filter.registry import make_filter
 from rssbench.hil.dbc import Codec
@@ -24,13 +24,20 @@ from rssbench.sim.mujoco_sim import concatenate
 from rssbench.sim.scenario import load_scenario, with_overrides
 
 SCENARIO = "rotating-150rpm-steering"
-DURATION_S = 4.0
+DURATION_S = 8.0  # rss-ukf aligns over its first second, then converges
 SPEED = 4.0
 TARGET_TF_DEG = 90.0
+STEER_CMD_ID = DB.get_message_by_name("RSS_STEER_CMD").frame_id
+
+
+def held(m: can.Message) -> bool:
+    """An attitude frame the runner sent again while the accelerometer was stale."""
+    return bool(DB.decode_message(0x200, bytes(m.data))["Quality"] & LinkFlag.ACCEL_STALE)
 
 
 class Controller(threading.Thread):
-    """A steering controller on the bus: after 100 attitude frames it steers toward 90 deg."""
+    """A steering controller on the bus: after 100 fresh attitude frames (the runner's held ones,
+    sent while a loaded machine pauses the emulator, do not count) it steers toward 90 deg."""
 
     def __init__(self, channel: str) -> None:
         super().__init__(daemon=True)
@@ -38,7 +45,9 @@ class Controller(threading.Thread):
         self.codec = Codec()
         self.stop_event = threading.Event()
         self.attitude: list[can.Message] = []
-        self.sent = 0
+        self.fresh = 0
+        self.sent = 0  #: commands sent (read it under :attr:`lock`: then no send is half done)
+        self.lock = threading.Lock()
         self.first_command_wall: float | None = None
 
     def run(self) -> None:
@@ -48,18 +57,21 @@ class Controller(threading.Thread):
             m = self.bus.recv(0.01)
             if m is not None and m.arbitration_id == 0x200:
                 self.attitude.append(m)
+                self.fresh += not held(m)
             now = time.monotonic()
-            if len(self.attitude) >= 100 and now >= next_cmd:
+            if self.fresh >= 100 and now >= next_cmd:
                 cmd = {"target_toolface": TARGET_TF_DEG, "steering_ratio": 1.0, "enable": 1.0}
-                self.bus.send(self.codec.encode("steer_cmd", cmd, counter=k))
+                with self.lock:
+                    self.bus.send(self.codec.encode("steer_cmd", cmd, counter=k))
+                    self.sent += 1
                 self.first_command_wall = self.first_command_wall or now
                 k += 1
-                self.sent += 1
                 next_cmd = now + 0.05 / SPEED
 
     def stop(self) -> None:
         self.stop_event.set()
-        self.join(timeout=5)
+        self.join(timeout=WAIT_S)
+        assert not self.is_alive()
         self.bus.shutdown()
 
 
@@ -77,9 +89,15 @@ def live(tmp_path_factory: pytest.TempPathFactory):
     s = with_overrides(load_scenario(SCENARIO), duration_s=DURATION_S)
     emu = Emulator(s, tool, Codec(), speed=SPEED, on_chunk=chunks.append)
     emu.run()
-    sent_during_emulation = ctl.sent
-    time.sleep(0.3)
+    with ctl.lock:  # every command sent so far is whole: counted here, and by the emulator or queued
+        sent_during_emulation = ctl.sent
+    # commands that reached the emulator's bus after it stopped listening (it counted the others)
+    unread = sum(m.arbitration_id == STEER_CMD_ID for m in drain_queued(tool))
+    # No sleep: the controller has had the attitude of every sample, then a held one (the tool
+    # stopped, no fresh attitude can follow); then the runner has had every command too.
+    assert wait_for(lambda: ctl.fresh == emu.status.samples and held(ctl.attitude[-1]))
     ctl.stop()
+    assert wait_for(lambda: rt.runner.status.rx_frames == emu.status.tx_frames + ctl.sent)
     rt.stop()
     tool.shutdown()
     return {
@@ -91,6 +109,7 @@ def live(tmp_path_factory: pytest.TempPathFactory):
         "controller": ctl,
         "log": tmp / "live.blf",
         "sent_during_emulation": sent_during_emulation,
+        "commands_unread": unread,
     }
 
 
@@ -129,7 +148,8 @@ def test_live_equals_offline_filter_on_the_same_frames(live) -> None:
 
 def test_live_tracks_the_simulated_truth(live) -> None:
     est, truth = _estimates(live["runner"].samples), live["stream"].truth
-    settle = est["t_s"] > 1.0
+    # rss-ukf aligns over its first second (gyro_align_s), then converges: judged from 3 s on
+    settle = est["t_s"] > 3.0
     d_inc = np.rad2deg(est["inc"][settle] - truth.inc_rad[settle])
     assert np.sqrt(np.mean(d_inc**2)) < 1.0 and np.max(np.abs(d_inc)) < 3.0  # steering ribs shake it
     d_tf = np.rad2deg(np.angle(np.exp(1j * (est["tf"][settle] - truth.tf_rad[settle]))))
@@ -176,7 +196,8 @@ def test_closed_loop_rib_commands_drive_the_mujoco_ribs(live) -> None:
     the pads extend in MuJoCo."""
     ctl, emu, stream = live["controller"], live["emu"], live["stream"]
     n = live["sent_during_emulation"]
-    assert n > 10 and n - 1 <= emu.status.commands <= n
+    # every command sent while the emulator ran was counted, or still waiting when it stopped
+    assert n > 10 and emu.status.commands <= n <= emu.status.commands + live["commands_unread"]
     assert len(ctl.attitude) >= 100
     extra = stream.truth.extra
     cmd = np.column_stack([extra[f"rib{i}_cmd"] for i in range(3)])
@@ -226,7 +247,8 @@ def test_playback_of_the_log_reproduces_the_live_run(live) -> None:
     bus = can.Bus(interface="virtual", channel=channel)
     n = play_log(live["log"], bus, Codec(), speed=20.0)
     assert n == live["emu"].status.tx_frames
-    time.sleep(0.5)
+    n_live = len(live["runner"].samples)
+    assert wait_for(lambda: rt.runner.status.rx_frames == n and len(rt.samples) >= n_live)
     rt.stop()
     bus.shutdown()
     again, est = _estimates(rt.samples), _estimates(live["runner"].samples)

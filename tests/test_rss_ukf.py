@@ -354,3 +354,28 @@ def test_noise_is_scaled_to_the_sample_rate():
             sig[scaled, hz] = float(np.median(out.inc_sigma_rad[stream.t_s > 15.0]))
     assert sig[True, 200.0] == pytest.approx(sig[True, 50.0], rel=0.25)
     assert sig[False, 200.0] < 0.7 * sig[False, 50.0]
+
+
+def test_the_accelerometer_bias_state_finds_a_bias_on_a_turning_tool():
+    """0.01 g on each axis (random signs, the generator's draw): while the tool turns, gravity
+    turns in the tool frame and a bias does not, so the states find it across the tool (along it
+    only roughly: there it trades against g cos I). What it does to the attitude is mixed (the
+    generalisation table in docs/results.md): the state is an option, off by default."""
+    import foreign_gen as fg
+
+    s, stream = _foreign(accel_bias_g=0.01, duration_s=90.0)
+    rng = np.random.default_rng(s.seed)  # the generator's draws, in its order, to get the bias
+    fg.vibration(s, stream.t_s, rng)
+    fg._signs(rng, (3,)), fg._signs(rng, (3, 3))
+    bias = s.accel_bias_g * s.g_mps2 * fg._signs(rng, (3,))
+    cfg = FilterConfig.from_stream(stream, g_mps2=s.g_mps2)
+    from rssbench.filter.fast_rss import S_X
+
+    f = FastRssUKF(cfg, RssUKFParams(use_accel_bias=True))
+    out = f.run(stream)
+    found = f.state[S_X + 6 : S_X + 9]
+    # across the tool (x, y), where gravity turns, to a fifth of the 0.098 m/s^2; along it (z) the
+    # bias trades against g cos I and only its sign is sure
+    np.testing.assert_allclose(found[:2], bias[:2], atol=0.03)
+    assert np.sign(found[2]) == np.sign(bias[2])
+    assert np.all(np.isfinite(out.inc_rad)) and not np.any(out.quality[out.t_s > 2.0] & Quality.SETTLING)

@@ -223,6 +223,11 @@ def test_dask_unreachable_scheduler_is_an_input_error():
 # ----------------------------------------------------------------------------- resume
 
 
+#: the bound on a sweep process (and on waiting for its runs): a hang guard, not a timing
+#: expectation (a sweep of this file takes seconds idle, and several times that on a loaded machine)
+HANG_S = 600
+
+
 def _sweep_cmd(path: Path, out: Path) -> list[str]:
     return [sys.executable, "-m", "rssbench", "sweep", str(path), "-o", str(out), "--workers", "1"]
 
@@ -235,10 +240,12 @@ def _start_sweep(path: Path, out: Path) -> subprocess.Popen:
 
 
 def _wait_for_runs(proc: subprocess.Popen, parts: Path, n: int) -> None:
-    """Until ``n`` run results are written (at most 40 s); the sweep must still be running."""
-    deadline = time.monotonic() + 40
-    while len(list(parts.glob("run-*.parquet"))) < n and time.monotonic() < deadline:
+    """Until ``n`` run results are written (a bounded wait: a hang guard); the sweep must still be
+    running."""
+    deadline = time.monotonic() + HANG_S
+    while len(list(parts.glob("run-*.parquet"))) < n:
         assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, f"fewer than {n} runs written in {HANG_S} s"
         time.sleep(0.02)
 
 
@@ -252,10 +259,10 @@ def test_killed_sweep_resumes_without_repeating_or_losing_a_run(tmp_path):
         _wait_for_runs(proc, parts, 3)
     finally:
         os.killpg(proc.pid, signal.SIGKILL)  # the driver and its pool worker, mid-run
-        proc.communicate(timeout=10)
+        proc.communicate(timeout=HANG_S)
     before = {p.name: p.stat().st_mtime_ns for p in parts.glob("run-*.parquet")}
     assert 3 <= len(before) < 16, "the sweep should have been killed midway"
-    done = subprocess.run(_sweep_cmd(path, out), capture_output=True, text=True, timeout=60)
+    done = subprocess.run(_sweep_cmd(path, out), capture_output=True, text=True, timeout=HANG_S)
     assert done.returncode == 0, done.stderr
     summary = f"16 runs: {len(before)} done before, {16 - len(before)} submitted"
     assert summary in done.stdout
@@ -294,7 +301,7 @@ def test_a_worker_process_that_dies_loses_its_runs_unrecorded_and_a_rerun_runs_t
         workers = _pool_workers(proc.pid)
         assert len(workers) == 1
         os.kill(workers[0], signal.SIGKILL)  # the worker, not the driver
-        stdout, stderr = proc.communicate(timeout=30)
+        stdout, stderr = proc.communicate(timeout=HANG_S)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
@@ -304,7 +311,7 @@ def test_a_worker_process_that_dies_loses_its_runs_unrecorded_and_a_rerun_runs_t
     done = len(list(parts.glob("run-*.parquet")))
     assert 2 <= done < 16 and f"{16 - done} lost".encode() in stdout
     assert set(read_results(out)["status"].to_pylist()) == {"ok"}  # nothing recorded as failed
-    again = subprocess.run(_sweep_cmd(path, out), capture_output=True, text=True, timeout=60)
+    again = subprocess.run(_sweep_cmd(path, out), capture_output=True, text=True, timeout=HANG_S)
     assert again.returncode == 0, again.stderr
     assert f"16 runs: {done} done before, {16 - done} submitted ({16 - done} ok, 0 failed)" in again.stdout
     assert read_results(out).num_rows == 32
