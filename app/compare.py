@@ -22,7 +22,7 @@ from rssbench.filter.base import AttitudeStream, FilterConfig
 from rssbench.filter.checks import mesh_alias_warning
 from rssbench.filter.metrics import attitude_errors, step_lag_s
 from rssbench.filter.output import check_output_folder
-from rssbench.filter.registry import FILTERS, check_filter_name, make_filter
+from rssbench.filter.registry import FILTERS, check_filter_name, make_filter, runnable
 from rssbench.sim.scenario import Scenario, load_scenario, with_overrides
 from rssbench.sim.stream import SensorStream
 from rssbench.sim.streamio import read_stream
@@ -148,7 +148,10 @@ def compare(plan: ComparePlan, settle_s: float | None = None, on_run: RunHook | 
             "| inc step lag s | us/sample |"
         )
         md.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-        for name in tqdm(names, desc=f"filtering {label}", unit="filter", leave=False):
+        runs, refused = runnable(names, stream)
+        if refused:
+            print(f"rssbench: note: {label}: no gyro: {', '.join(refused)} not run", file=sys.stderr)
+        for name in tqdm(runs, desc=f"filtering {label}", unit="filter", leave=False):
             t0 = time.perf_counter()
             att = make_filter(name, cfg).run(stream)
             us = 1e6 * (time.perf_counter() - t0) / len(stream)
@@ -192,7 +195,7 @@ def compare(plan: ComparePlan, settle_s: float | None = None, on_run: RunHook | 
             settle,
             cfg.declination_rad,
         )
-        best = next((n for n in ("rss-ukf", "paper-ukf") if n in results), names[-1])
+        best = next((n for n in ("rss-ukf", "paper-ukf") if n in results), next(iter(results)))
         fig4_accelerometer(
             stream,
             results[best],
@@ -202,7 +205,10 @@ def compare(plan: ComparePlan, settle_s: float | None = None, on_run: RunHook | 
     head = ["# Filter comparison", "", "Inclination / azimuth / toolface RMS error, degrees:", ""]
     head.append("| input | " + " | ".join(names) + " |")
     head.append("|---|" + "---:|" * len(names))
-    head += [f"| {label} | " + " | ".join(cells[n] for n in names) + " |" for label, cells in summary.items()]
+    head += [
+        f"| {label} | " + " | ".join(cells.get(n, "not run (no gyro)") for n in names) + " |"
+        for label, cells in summary.items()
+    ]
     text = "\n".join([*head, "", *md])
     (out_dir / "compare.md").write_text(text)
     with (out_dir / "compare.csv").open("w", newline="") as fh:

@@ -11,7 +11,7 @@ from tqdm import tqdm
 
 from rssbench.filter.base import AttitudeStream, FilterConfig
 from rssbench.filter.metrics import attitude_errors
-from rssbench.filter.registry import FILTERS, make_filter
+from rssbench.filter.registry import FILTERS, make_filter, runnable
 from rssbench.sim.mujoco_sim import BhaSimulator, concatenate
 from rssbench.sim.scenario import Scenario, dump_scenario
 from rssbench.sim.stream import SensorStream
@@ -61,7 +61,8 @@ def filter_table(stream: SensorStream, settle_s: float, names: list[str] | None 
     """Every filter on the stream; (rows, results) with errors after ``settle_s``."""
     cfg = FilterConfig.from_stream(stream)
     rows, results = [], {}
-    for name in tqdm(names or list(FILTERS), desc="filtering", unit="filter", disable=quiet, leave=False):
+    runs, _ = runnable(names or list(FILTERS), stream)  # the peers need a gyro
+    for name in tqdm(runs, desc="filtering", unit="filter", disable=quiet, leave=False):
         att: AttitudeStream = make_filter(name, cfg).run(stream)
         results[name] = att
         rows.append((name, attitude_errors(att, stream.truth, stream.t_s, settle_s, cfg.declination_rad)))

@@ -20,7 +20,7 @@ import time
 from rssbench.filter.base import FilterConfig
 from rssbench.filter.fast_rss import FastRssUKF as RssUKF
 from rssbench.filter.metrics import angle_errors, attitude_errors, step_lag_s
-from rssbench.filter.registry import FILTERS, make_filter
+from rssbench.filter.registry import FILTERS, make_filter, runnable
 from rssbench.filter.rss_ukf import RssUKFParams
 from rssbench.sim.mujoco_sim import BhaSimulator
 from rssbench.sim.paper_experiment import PaperExperiment, simulate
@@ -39,7 +39,7 @@ BASELINES = ("raw", "lowpass", "white-ukf", "paper-ukf", "filterpy-ukf")
 def errors_of(stream, settle_s: float) -> dict[str, tuple[float, float, float]]:
     cfg = FilterConfig.from_stream(stream)
     out = {}
-    for name in FILTERS:
+    for name in runnable(list(FILTERS), stream)[0]:  # the peers need a gyro
         e = attitude_errors(
             make_filter(name, cfg).run(stream), stream.truth, stream.t_s, settle_s, cfg.declination_rad
         )
@@ -112,6 +112,8 @@ def lag_table() -> None:
         cfg = FilterConfig.from_stream(st)
         before = (st.t_s >= 60.0) & (st.t_s < 120.0)
         for label, gyro in variants.items():
+            if gyro is None and not runnable([label], st)[0]:
+                continue  # a peer, and this kinematic stream has no gyro
             f = make_filter(label, cfg) if gyro is None else RssUKF(cfg, RssUKFParams(gyro_noise_rps=gyro))
             att = f.run(st)
             lag = step_lag_s(st.t_s, att.inc_rad, st.truth.inc_rad, window_s=60.0)

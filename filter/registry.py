@@ -43,6 +43,8 @@ class FilterEntry:
     summary: str
     chunked: bool = False
     has_sigma: bool = True
+    #: the channels the filter cannot run without (``"gyro"``: the peers integrate the rate)
+    needs: tuple[str, ...] = ()
 
     def load(self) -> type[AttitudeFilter]:
         """The filter class (imports its module: for a compiled filter, numba and its kernels)."""
@@ -82,12 +84,12 @@ _ENTRIES = (
     FilterEntry(
         "vqf", "rssbench.filter.vqf_peer", "VqfPeer",
         "peer baseline: VQF (Laidig & Seel 2023, PyPI vqf), gyro + accel + mag, no covariance",
-        has_sigma=False,
+        has_sigma=False, needs=("gyro",),
     ),
     FilterEntry(
         "imufusion", "rssbench.filter.imufusion_peer", "ImufusionPeer",
         "peer baseline: Fusion AHRS (x-io, PyPI imufusion), gyro + accel + mag, no covariance",
-        has_sigma=False,
+        has_sigma=False, needs=("gyro",),
     ),
 )  # fmt: skip
 
@@ -136,6 +138,18 @@ def check_filter_name(name: str) -> FilterEntry:
 def filter_class(name: str) -> type[AttitudeFilter]:
     """The class of a registered filter (imports its module)."""
     return check_filter_name(name).load()
+
+
+def runnable(names, stream) -> tuple[list[str], list[str]]:
+    """Of the filter ``names``, those that can run on ``stream`` and those that cannot (a peer
+    that integrates the gyro, on a stream without one), without importing any filter: for the
+    commands that run every filter (``compare``, ``demo``, the benchmarks)."""
+    ok, refused = [], []
+    for name in names:
+        needs = FILTERS._entries[name].needs
+        missing = "gyro" in needs and stream.gyro_rps is None
+        (refused if missing else ok).append(name)
+    return ok, refused
 
 
 def make_filter(name: str, config: FilterConfig) -> AttitudeFilter:

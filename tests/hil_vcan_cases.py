@@ -9,7 +9,6 @@ import os
 import subprocess
 import threading
 import time
-from pathlib import Path
 
 import can
 import numpy as np
@@ -154,59 +153,61 @@ def _ip(*args: str) -> None:
     subprocess.run(["ip", "link", "set", IFACE, *args], check=True, timeout=WAIT_S)
 
 
-def _link_up() -> bool:
-    return bool(int(Path(f"/sys/class/net/{IFACE}/flags").read_text(), 16) & 0x1)  # IFF_UP
+#: a frame of an ID the runner does not know (it counts it in ``unknown_id`` and logs it)
+PROBE = can.Message(arbitration_id=0x555, is_extended_id=False, data=bytes(8))
 
 
-class Opener:
-    """The runner's bus factory: a plain SocketCAN bus, and a note of each one opened after the
-    link came back. (Binding to a down interface succeeds, with a pending "Network is down" that
-    makes the runner reconnect again; a socket bound after the link is back up has none, so a
-    runner holding one has finished reconnecting.) A bind during which the link changed state
-    (down, or back up) is done again: whether that socket saw the link down cannot be known."""
+def _runner_settled(rt: RunnerThread, probe_bus: can.BusABC) -> bool:
+    """One probe round after the link came back: True once the runner holds a bus it will keep,
+    that receives every frame sent from now on.
 
-    def __init__(self) -> None:
-        self.went_down = False  # set by the test once ``ip link set down`` has returned
-        self._fresh: list[can.BusABC] = []
+    A socket that the runner bound while the link was down carries one pending "Network is
+    down"; the first receive or send on it consumes it. A receive that gets it makes the runner
+    reconnect (``bus_errors`` and then ``reconnects`` go up), a send that gets it is one failed
+    send, after which the socket works. So the round: no failure waiting for its reconnect
+    (``bus_errors == reconnects``), then a probe sent; it holds if the runner received the probe
+    (so its receive path had no error left, or had counted it already) and sent something after
+    (so its sends too, and a run of failed sends that reconnects would already be counted), both
+    with no failure and no reconnect counted meanwhile. Otherwise the runner is still changing
+    buses and the caller tries again."""
+    st = rt.runner.status
+    before = (st.bus_errors, st.reconnects)
+    if before[0] != before[1]:
+        return False
+    probes, tx = st.unknown_id, st.tx_frames
+    probe_bus.send(PROBE)
 
-    def _state(self) -> tuple[bool, bool]:
-        return self.went_down, _link_up()
+    def answered() -> bool:
+        return st.unknown_id > probes and st.tx_frames > tx
 
-    def __call__(self) -> can.BusABC:
-        while True:
-            before = self._state()
-            b = bus()
-            if self._state() == before:
-                break
-            b.shutdown()
-        if before == (True, True):
-            self._fresh.append(b)
-        return b
-
-    def holds_fresh(self, rt: RunnerThread) -> bool:
-        b = rt.runner.bus
-        return b is not None and any(b is f for f in self._fresh)
+    # the probe arrives on the runner's bus, or the runner finds that bus failed (nothing else
+    # can become of it: a bus is closed only after a failure)
+    assert wait_for(lambda: answered() or (st.bus_errors, st.reconnects) != before), st.summary()
+    return answered() and (st.bus_errors, st.reconnects) == before
 
 
 def test_interface_down_and_up_the_runner_reconnects(tmp_path) -> None:
-    opener = Opener()
     log = tmp_path / "down.blf"
-    rt = RunnerThread(IFACE, log, filt=raw_filter(), dt=DT, factory=opener, backoff_s=0.05, backoff_max_s=0.4)
+    rt = RunnerThread(IFACE, log, filt=raw_filter(), dt=DT, factory=bus, backoff_s=0.05, backoff_max_s=0.4)
     tool = Tool(rt, 0.004)
     tool.start()
     # The link goes down with no frame in flight: the tool holds and the runner has read them all.
     tool.run_samples(60)
     assert wait_for(lambda: rt.runner.status.sensor_frames == len(tool.sent) == 4 * 60)
     _ip("down")
-    opener.went_down = True
     # Five samples while the link is down: every send fails; the runner sees the bus go away.
     tool.run_samples(5)
     assert len(tool.sent) == 4 * 60 and tool.send_errors == [errno.ENETDOWN] * 20
     assert wait_for(lambda: rt.runner.status.bus_errors >= 1)
     _ip("up")
-    # The runner reopens on its own; once it holds a bus opened after the link came back, every
-    # frame sent reaches it.
-    assert wait_for(lambda: opener.holds_fresh(rt)), (rt.runner.status.summary(), rt.runner.status.last_error)
+    # The runner reopens on its own (how often, and whether before or after the link is back,
+    # depends on the machine's speed); once it has settled on a bus, every frame sent reaches it.
+    probe_bus = bus()  # bound after the link came back: no error pending
+    try:
+        st = rt.runner.status
+        assert wait_for(lambda: _runner_settled(rt, probe_bus)), (st.summary(), st.last_error)
+    finally:
+        probe_bus.shutdown()
     tool.run_samples(150)
     assert wait_for(lambda: rt.runner.status.sensor_frames == len(tool.sent)), rt.runner.status.summary()
 
@@ -228,11 +229,15 @@ def test_interface_down_and_up_the_runner_reconnects(tmp_path) -> None:
     # nothing sent was lost: every sample before the link went down and after the runner was back
     assert tool.samples_sent == 210 and len(tool.sent) == 4 * 210
     assert st.sensor_frames == len(tool.sent) and st.samples == 210
-    # every frame the runner received is in its log: the tool's, in the order sent, and maybe one
-    # it sent itself before a reconnect (to vcan its old socket and its new one are two sockets)
+    # every frame the runner received is in its log: the tool's, in the order sent, the probes it
+    # counted, and maybe one it sent itself before a reconnect (to vcan its old socket and its new
+    # one are two sockets)
     frames = [(m.is_rx, m.arbitration_id, bytes(m.data)) for m in read_log(log)]
     rx = [f[1:] for f in frames if f[0]]
     assert len(rx) == st.rx_frames
     assert [f for f in rx if f[0] in SENSOR_IDS] == tool.sent
+    probe = (PROBE.arbitration_id, bytes(PROBE.data))
+    assert 1 <= rx.count(probe) == st.unknown_id
     own = {f[1:] for f in frames if not f[0]}
-    assert all(f in own for f in rx if f[0] not in SENSOR_IDS), [f for f in rx if f[0] not in SENSOR_IDS]
+    others = [f for f in rx if f[0] not in SENSOR_IDS and f != probe]
+    assert all(f in own for f in others), others

@@ -682,3 +682,16 @@ def test_progress_bars_count_whole_samples_without_warnings(tmp_path: Path) -> N
     for done, total in counts:
         assert re.fullmatch(r"\d+", done) and re.fullmatch(r"\d+", total), (done, total)
     assert ("1000", "1000") in counts  # 30 s every 0.03 s
+
+
+def test_compare_runs_what_can_run_on_a_stream_without_a_gyro(tmp_path: Path) -> None:
+    """The peers integrate a gyro: on a stream without one, compare says so on one line, runs
+    the others, and the summary table says which did not run (the kinematic paper experiment has
+    no gyro)."""
+    src = write_stream(simulate(PaperExperiment(duration_s=20.0, seed=2)), tmp_path / "nogyro.csv")
+    result = rssbench(tmp_path, "compare", str(src), "-f", "raw", "-f", "vqf", "-o", "cmp")
+    assert_ok(result)
+    assert "nogyro: no gyro: vqf not run" in result.stderr
+    md = (tmp_path / "cmp" / "compare.md").read_text()
+    summary = next(line for line in md.splitlines() if line.startswith("| nogyro |"))
+    assert "not run (no gyro)" in summary and "| raw |" in md
