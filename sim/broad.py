@@ -14,16 +14,18 @@ azimuth is referred to the reference's north, which is magnetic: the meta's ``de
 0 so that filters report azimuth in that same north. ``truth.extra`` keeps ``movement`` (1.0
 where the benchmark scores a sample) and the optical position; NaN truth stays NaN.
 
-This module imports nothing from ``rssbench.filter`` (the survey angles are computed here).
+This module imports nothing from ``rssbench.filter``: the attitude conversions are scipy's.
 """
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy import io as sio
+from scipy.spatial.transform import Rotation
 
 from rssbench.errors import InputError
 from rssbench.sim.stream import SensorStream, Truth
@@ -39,39 +41,21 @@ BERLIN_LATITUDE_DEG = 52.51
 FIELDS = ("imu_gyr", "imu_acc", "imu_mag", "opt_quat", "movement", "sampling_rate")
 
 
-def hamilton(p: Array, q: Array) -> Array:
-    """Hamilton product ``p ⊗ q`` of ``(..., 4)`` scalar-first quaternions."""
-    p, q = np.broadcast_arrays(np.asarray(p, float), np.asarray(q, float))
-    p0, p1, p2, p3 = np.moveaxis(p, -1, 0)
-    q0, q1, q2, q3 = np.moveaxis(q, -1, 0)
-    return np.stack(
-        [
-            p0 * q0 - p1 * q1 - p2 * q2 - p3 * q3,
-            p0 * q1 + p1 * q0 + p2 * q3 - p3 * q2,
-            p0 * q2 - p1 * q3 + p2 * q0 + p3 * q1,
-            p0 * q3 + p1 * q2 - p2 * q1 + p3 * q0,
-        ],
-        axis=-1,
-    )
-
-
-def survey_angles(q_nb: Array) -> tuple[Array, Array, Array]:
-    """``(A, I, T)`` of ``q_nb`` (``C_nb = Rz(A) Ry(I) Rz(T)``): ``A, T`` in ``[0, 2 pi)``, ``I`` in
-    ``[0, pi]``; at ``I = 0`` or ``pi`` only one combination is defined, returned as ``A``, ``T = 0``.
-    NaN rows stay NaN."""
-    q = np.asarray(q_nb, float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    # Third column (the tool axis in NED) and third row of C_nb.
-    c02, c12, c22 = 2 * (x * z + w * y), 2 * (y * z - w * x), w * w - x * x - y * y + z * z
-    c20, c21 = 2 * (x * z - w * y), 2 * (y * z + w * x)
-    c00, c10 = w * w + x * x - y * y - z * z, 2 * (x * y + w * z)
-    s_i = np.hypot(c02, c12)
-    inc = np.arctan2(s_i, c22)
-    degenerate = s_i < 1e-12
-    azi = np.where(degenerate, np.arctan2(c10, c00), np.arctan2(c12, c02))
-    tf = np.where(degenerate, 0.0, np.arctan2(c21, -c20))
-    return np.mod(azi, 2 * np.pi), inc, np.mod(tf, 2 * np.pi)
+def truth_attitude(q_opt: Array) -> tuple[Array, Array, Array, Array]:
+    """The optical truth (IMU to ENU, ``[w, x, y, z]``) as ``q_nb`` (IMU to NED, scalar part
+    non-negative) and its survey angles ``(A, I, T)`` (``C_nb = Rz(A) Ry(I) Rz(T)``: scipy's
+    intrinsic ``ZYZ`` Euler angles; ``A, T`` in ``[0, 2 pi)``; at ``I = 0`` or ``pi`` scipy puts
+    the whole turn in ``A``). Rows where the cameras lost the markers (NaN) stay NaN."""
+    n = q_opt.shape[0]
+    ok = np.all(np.isfinite(q_opt), axis=1)
+    q_nb, angles = np.full((n, 4), np.nan), np.full((n, 3), np.nan)
+    r = Rotation.from_quat(Q_NED_ENU, scalar_first=True) * Rotation.from_quat(q_opt[ok], scalar_first=True)
+    q_nb[ok] = r.as_quat(canonical=True, scalar_first=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # gimbal lock at I = 0 or pi: T = 0, as said
+        angles[ok] = r.as_euler("ZYZ")
+    azi, inc, tf = angles.T
+    return q_nb, np.mod(azi, 2 * np.pi), inc, np.mod(tf, 2 * np.pi)
 
 
 def read_broad(path: str | Path) -> SensorStream:
@@ -96,9 +80,7 @@ def read_broad(path: str | Path) -> SensorStream:
     if movement.shape != (n,):
         raise InputError(f"{path}: field movement: {movement.shape[0]} samples, expected {n}")
     q_opt = np.asarray(d["opt_quat"], dtype=np.float64)
-    q_nb = hamilton(Q_NED_ENU, q_opt)
-    q_nb = np.where(q_nb[:, :1] < 0.0, -q_nb, q_nb)  # the scalar part non-negative (NaN stays NaN)
-    azi, inc, tf = survey_angles(q_nb)
+    q_nb, azi, inc, tf = truth_attitude(q_opt)
     extra = {"movement": movement}
     if "opt_pos" in d and np.shape(d["opt_pos"]) == (n, 3):
         # ENU metres to NED metres, one column each (what a stream file can hold)
