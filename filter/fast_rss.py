@@ -366,12 +366,17 @@ def _align_gyro(par, st, t, gx, gy, gz, mag_ok, bx, by, bz):
         st[S_QINT], st[S_QINT + 1], st[S_QINT + 2], st[S_QINT + 3] = qnormalize(a, b, c, d)
     st[S_ALTPREV] = t
     k0, k1, k2, k3 = st[S_QINT], st[S_QINT + 1], st[S_QINT + 2], st[S_QINT + 3]
-    n0, n1, n2 = to_nav(k0, k1, k2, k3, gx, gy, gz)
+    # each sensor reads the attitude its chain's delay ago (as _hx predicts it)
+    d0, d1, d2, d3 = _delayed(st, par[C_DELAY])
+    a, b, c, d = qmul(k0, k1, k2, k3, d0, d1, d2, d3)
+    n0, n1, n2 = to_nav(a, b, c, d, gx, gy, gz)
     st[S_GSUM] += n0
     st[S_GSUM + 1] += n1
     st[S_GSUM + 2] += n2
     if mag_ok:
-        n0, n1, n2 = to_nav(k0, k1, k2, k3, bx, by, bz)
+        d0, d1, d2, d3 = _delayed(st, par[C_MDELAY])
+        a, b, c, d = qmul(k0, k1, k2, k3, d0, d1, d2, d3)
+        n0, n1, n2 = to_nav(a, b, c, d, bx, by, bz)
         st[S_GSUM + 3] += n0
         st[S_GSUM + 4] += n1
         st[S_GSUM + 5] += n2
@@ -669,6 +674,11 @@ def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w
     if st[S_INIT] == 0.0:
         # an off-axis sensor without a gyro waits for the rate of the second magnetometer sample
         if accel_ok and (st[S_RATEK] != 0.0 or par[C_RADIUS] == 0.0 or not mag_ok):
+            if st[S_ALN] != 0.0 and st[S_TPSET] != 0.0 and t > st[S_TPREV]:
+                dt = t - st[S_TPREV]  # the spin-up's tangential term, as in the oracle
+                st[S_WDOT] = (m0 - st[S_W]) / dt
+                st[S_WDOT + 1] = (m1 - st[S_W + 1]) / dt
+                st[S_WDOT + 2] = (m2 - st[S_W + 2]) / dt
             st[S_W], st[S_W + 1], st[S_W + 2] = m0, m1, m2
             g0, g1, g2 = a0 - st[S_PK], a1 - st[S_PK + 1], a2 - st[S_PK + 2]
             if par[C_RADIUS] != 0.0:

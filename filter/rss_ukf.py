@@ -302,9 +302,12 @@ class RssUKF(AttitudeFilter):
             dt = t_s - self._t_align_prev
             self._q_int = quat_normalize(quat_multiply(self._q_int, rotvec_to_quat(self._w * dt)))
         self._t_align_prev = t_s
-        self._gyro_sum[0:3] += rotate_to_nav(self._q_int, accel)
+        # each sensor reads the attitude its chain's delay ago (as _hx predicts it)
+        q_a = quat_multiply(self._q_int, rotvec_to_quat(-self._w * self.delay_s))
+        self._gyro_sum[0:3] += rotate_to_nav(q_a, accel)
         if mag is not None:
-            self._gyro_sum[3:6] += rotate_to_nav(self._q_int, mag)
+            q_m = quat_multiply(self._q_int, rotvec_to_quat(-self._w * self.mag_delay_s))
+            self._gyro_sum[3:6] += rotate_to_nav(q_m, mag)
             self._gyro_nm += 1
         self._align_n += 1
         if t_s - self._align_t0 + 1e-9 < self.params.gyro_align_s:
@@ -486,6 +489,9 @@ class RssUKF(AttitudeFilter):
             # An off-axis sensor needs the spin rate for its centripetal term: without a gyro,
             # wait for the second magnetometer sample, which gives the rate.
             if accel_ok and (self._rate_known or not self.radius_m or not mag_ok):
+                if self._align_n and self._t_prev is not None and frame.t_s > self._t_prev:
+                    # the tangential term of a tool spinning up is part of the lever arm too
+                    self._wdot = (w_meas - self._w) / (frame.t_s - self._t_prev)
                 self._w = w_meas
                 gravity = (
                     frame.accel_mps2 - self._p_k + (self._lever_arm_acceleration() if self.radius_m else 0.0)

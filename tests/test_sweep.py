@@ -25,13 +25,14 @@ from rssbench.sweep import load_sweep, sweep_from_dict
 from rssbench.sweep_exec import read_results
 
 BASE = "rotating-150rpm-steering"
-# 4 runs of 2 s: a collar wider than the 8.5 in hole is a cross-field error -> 2 failed runs.
+# 4 runs of 2 s: a collar wider than the 8.5 in hole is a cross-field error -> 2 failed runs. The
+# errors count from 1.5 s: rss-ukf aligns over its first second (gyro_align_s), then settles.
 SMALL = f"""
 name = "small"
 base = "{BASE}"
 seed = 3
 filters = ["raw", "rss-ukf"]
-settle_s = 1.0
+settle_s = 1.5
 [scenario]
 duration_s = 2.0
 [vary]
@@ -181,7 +182,7 @@ def test_local_sweep_rows_failed_runs_and_a_direct_computation(local_dir):
     stream = BhaSimulator(scenario_from_dict(data)).simulate()
     cfg = FilterConfig.from_stream(stream)
     e = attitude_errors(
-        make_filter("rss-ukf", cfg).run(stream), stream.truth, stream.t_s, 1.0, cfg.declination_rad
+        make_filter("rss-ukf", cfg).run(stream), stream.truth, stream.t_s, 1.5, cfg.declination_rad
     )
     for angle in ("inc", "azi", "tf"):
         assert row[f"{angle}_rms_deg"] == e[angle].rms_deg
