@@ -13,7 +13,7 @@ import pytest
 
 from rssbench.filter.output import COLUMNS, NO_SIGMA_COLUMNS
 from rssbench.sim.paper_experiment import PaperExperiment, simulate
-from rssbench.sim.stream import Quality
+from rssbench.sim.stream import Quality, SensorStream
 from rssbench.sim.streamio import write_stream
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -695,3 +695,33 @@ def test_compare_runs_what_can_run_on_a_stream_without_a_gyro(tmp_path: Path) ->
     md = (tmp_path / "cmp" / "compare.md").read_text()
     summary = next(line for line in md.splitlines() if line.startswith("| nogyro |"))
     assert "not run (no gyro)" in summary and "| raw |" in md
+
+
+def test_site_and_tool_flags_reach_the_filter_as_a_sidecar_does(tmp_path: Path) -> None:
+    """The same readings written in a board's own axes (turned 90 deg, specific force) with
+    ``--tool`` describing it, and in tool axes with a sidecar giving the same site: the filter
+    output is the same, and the command says what it used."""
+    s = simulate(PaperExperiment(duration_s=10.0, seed=3))
+    tool_axes = write_stream(s, tmp_path / "tool.csv")
+    (tmp_path / "tool.toml").write_text('[site]\nlatitude_deg = 36.0\nlongitude_deg = 118.5\n')
+    board = SensorStream(
+        t_s=s.t_s, accel_mps2=-np.column_stack([-s.accel_mps2[:, 1], s.accel_mps2[:, 0], s.accel_mps2[:, 2]]),
+        mag_nT=np.column_stack([-s.mag_nT[:, 1], s.mag_nT[:, 0], s.mag_nT[:, 2]]), rpm=s.rpm, truth=s.truth,
+    )  # fmt: skip
+    board_csv = write_stream(board, tmp_path / "board.csv")
+    (tmp_path / "board-tool.toml").write_text(
+        '[accelerometer]\naxes = ["-y", "x", "z"]\nconvention = "specific_force"\n'
+        '[magnetometer]\naxes = ["-y", "x", "z"]\n'
+    )
+    a = rssbench(tmp_path, "filter", str(tool_axes), "-f", "paper-ukf", "-o", "a.csv")
+    b = rssbench(
+        tmp_path, "filter", str(board_csv), "-f", "paper-ukf", "-o", "b.csv", "--site", "36,118.5",
+        "--tool", "board-tool.toml",
+    )  # fmt: skip
+    assert_ok(a), assert_ok(b)
+    assert "sidecar" in a.stderr and "IGRF" in a.stderr and "(normal gravity)" in a.stderr
+    assert "board-tool.toml" in b.stderr and "specific_force" in b.stderr
+    ta, tb = pacsv.read_csv(tmp_path / "a.csv"), pacsv.read_csv(tmp_path / "b.csv")
+    for name in ("inc_deg", "azi_deg", "tf_deg"):
+        np.testing.assert_allclose(ta.column(name).to_numpy(), tb.column(name).to_numpy(), atol=1e-9)
+    assert "azimuth: true north" in a.stdout  # the IGRF's declination made it true
