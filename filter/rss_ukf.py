@@ -43,9 +43,11 @@ Beyond the paper's filter (which rotates its state at the earth rate only):
   the free-running heading (finite: 0 at the start, then the gyro's integral) and its azimuth
   sigma is pi (180 deg); inclination and toolface are unaffected.
 
-State ``x = [dtheta (3), gyro bias (3), disturbance acceleration (3)]``. Options (``FilterConfig.options``)
-switch each part off for the ablation table. :class:`rssbench.filter.fast_rss.FastRssUKF` is this
-filter compiled (what the registry serves); this class is its test oracle.
+State ``x = [dtheta (3), gyro bias (3), disturbance acceleration or accelerometer bias (3)]``
+(the third block is the vibration state, or with ``use_accel_bias`` a body-fixed offset, or
+unused). Options (``FilterConfig.options``) switch each part off for the ablation table.
+:class:`rssbench.filter.fast_rss.FastRssUKF` is this filter compiled (what the registry serves);
+this class is its test oracle.
 """
 
 from __future__ import annotations
