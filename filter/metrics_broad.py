@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from rssbench.filter.attitude import quat_conjugate, quat_multiply, quat_normalize
+
 Array = NDArray[np.float64]
 
 
@@ -36,24 +38,9 @@ class BroadScores:
 
 
 def error_quaternion(q_imu: ArrayLike, q_ref: ArrayLike) -> Array:
-    """``q_imu ⊗ conj(q_ref)``, both normalised first, the result normalised: ``(N, 4)``."""
-    a = np.asarray(q_imu, dtype=np.float64)
-    b = np.asarray(q_ref, dtype=np.float64)
-    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
-    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
-    a0, a1, a2, a3 = np.moveaxis(a, -1, 0)
-    b0, b1, b2, b3 = np.moveaxis(b, -1, 0)
-    b1, b2, b3 = -b1, -b2, -b3  # the conjugate
-    e = np.stack(
-        [
-            a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
-            a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
-            a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
-            a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0,
-        ],
-        axis=-1,
-    )
-    return e / np.linalg.norm(e, axis=-1, keepdims=True)
+    """``q_imu ⊗ conj(q_ref)``, both normalised first, the result normalised: ``(N, 4)`` (the
+    sign canonical: every metric below is the same for ``q`` and ``-q``)."""
+    return quat_normalize(quat_multiply(quat_normalize(q_imu), quat_conjugate(quat_normalize(q_ref))))
 
 
 def broad_errors(q_imu: ArrayLike, q_ref: ArrayLike) -> dict[str, Array]:
