@@ -61,7 +61,7 @@ def _cmd_paper(args: argparse.Namespace) -> int:
         raise InputError(
             f"--duration: {args.duration!r}, expected more than the settle time {args.settle!r} s"
         )
-    from rssbench.filter.output import check_output_folder
+    from rssbench.filter.interface.output import check_output_folder
 
     check_output_folder(args.out)
     with _rerun(args, "paper") as rerun:
@@ -81,8 +81,8 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 def _cmd_filter(args: argparse.Namespace) -> int:
     # Every input is checked before a filter's module is imported: the registry is lazy, and the
     # compiled filters' modules (numba and its kernels) load only in make_filter, after the checks.
-    from rssbench.filter.base import FilterConfig
-    from rssbench.filter.output import check_output_path, write_attitude
+    from rssbench.filter.interface.base import FilterConfig
+    from rssbench.filter.interface.output import check_output_path, write_attitude
     from rssbench.filter.registry import FILTERS, check_filter_name, make_filter
     from rssbench.sim.stream import Quality
     from rssbench.sim.streamio import read_stream
@@ -134,9 +134,9 @@ def _filter_chunked(args: argparse.Namespace, described) -> int:
     with its one-line error and removes the partial output file."""
     import itertools
 
-    from rssbench.filter.base import FilterConfig
-    from rssbench.filter.fast_rows import O_SIZE, rows_to_stream
-    from rssbench.filter.output import AttitudeWriter
+    from rssbench.filter.interface.base import FilterConfig
+    from rssbench.filter.interface.output import AttitudeWriter
+    from rssbench.filter.kernels.rows import O_SIZE, rows_to_stream
     from rssbench.filter.registry import make_filter
     from rssbench.sim import streamio
     from rssbench.sim.stream import Quality
@@ -178,7 +178,7 @@ def _filter_chunked(args: argparse.Namespace, described) -> int:
 
 def _warn_alias(stream, dt_s: float) -> None:
     """A warning on stderr when the bit's mesh vibration aliases at the stream's sample rate."""
-    from rssbench.filter.checks import mesh_alias_warning
+    from rssbench.filter.interface.checks import mesh_alias_warning
 
     warning = mesh_alias_warning(stream.rpm, 1.0 / dt_s)
     if warning:
@@ -202,7 +202,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         return 0
     if args.scenario is None or args.out is None:
         raise InputError("sim: expected SCENARIO and -o DIR (or --list)")
-    from rssbench.filter.output import check_output_folder
+    from rssbench.filter.interface.output import check_output_folder
     from rssbench.simulate import simulate_to_file
 
     s = _scenario(args)
@@ -217,7 +217,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from rssbench.filter.output import check_output_folder
+    from rssbench.filter.interface.output import check_output_folder
     from rssbench.simulate import run_demo
     from rssbench.viz.rerun_cli import wants_rerun
 
@@ -256,8 +256,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_compile(args: argparse.Namespace) -> int:
-    from rssbench.filter import jitcache
-    from rssbench.filter.warmup import compile_kernels
+    from rssbench.filter.kernels import jitcache
+    from rssbench.filter.kernels.warmup import compile_kernels
 
     where = jitcache.CACHE_DIR or "nowhere writable: in memory, for this process only"
     print(f"compiling the filter kernels into numba's cache, {where} (about a minute, once)")

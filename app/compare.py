@@ -18,10 +18,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from rssbench.errors import InputError
-from rssbench.filter.base import AttitudeStream, FilterConfig
-from rssbench.filter.checks import mesh_alias_warning
-from rssbench.filter.metrics import attitude_errors, step_lag_s
-from rssbench.filter.output import check_output_folder
+from rssbench.filter.interface.base import AttitudeStream, FilterConfig
+from rssbench.filter.interface.checks import mesh_alias_warning
+from rssbench.filter.interface.output import check_output_folder
+from rssbench.filter.metrics.truth import attitude_errors, step_lag_s
 from rssbench.filter.registry import FILTERS, check_filter_name, make_filter, runnable
 from rssbench.sim.scenario import Scenario, load_scenario, with_overrides
 from rssbench.sim.stream import SensorStream

@@ -81,7 +81,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _finite("--duration", args.duration, positive=True)
     log_path = check_log_path(args.log or _default_log("run"), reading=False)
     if args.out is not None:
-        from rssbench.filter.output import check_output_path
+        from rssbench.filter.interface.output import check_output_path
 
         check_output_path(args.out)
     codec = _codec(args)
@@ -114,8 +114,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         f"log {log_path} ({log.count} frames)"
     )
     if args.out is not None:
-        from rssbench.filter.base import AttitudeStream
-        from rssbench.filter.output import write_attitude
+        from rssbench.filter.interface.base import AttitudeStream
+        from rssbench.filter.interface.output import write_attitude
 
         att = AttitudeStream.allocate(len(estimates), filt.output_meta())
         for i, e in enumerate(estimates):
@@ -185,7 +185,7 @@ def _live_view(args: argparse.Namespace, **kw):
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from rssbench.filter.output import check_output_path, write_attitude
+    from rssbench.filter.interface.output import check_output_path, write_attitude
     from rssbench.hil.logs import check_log_path
     from rssbench.hil.replay import replay
 

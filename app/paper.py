@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rssbench.filter.base import AttitudeFilter, AttitudeStream, FilterConfig
-from rssbench.filter.metrics import AngleErrors, attitude_errors
+from rssbench.filter.interface.base import AttitudeFilter, AttitudeStream, FilterConfig
+from rssbench.filter.metrics.truth import AngleErrors, attitude_errors
 from rssbench.filter.paper_ukf import PaperUKF, PaperUKFParams
 from rssbench.filter.raw import RawSurvey
 from rssbench.sim.paper_experiment import PaperExperiment, simulate

@@ -9,8 +9,8 @@ from typing import Any
 
 from tqdm import tqdm
 
-from rssbench.filter.base import AttitudeStream, FilterConfig
-from rssbench.filter.metrics import attitude_errors
+from rssbench.filter.interface.base import AttitudeStream, FilterConfig
+from rssbench.filter.metrics.truth import attitude_errors
 from rssbench.filter.registry import FILTERS, make_filter, runnable
 from rssbench.sim.mujoco_sim import BhaSimulator, concatenate
 from rssbench.sim.scenario import Scenario, dump_scenario

@@ -53,7 +53,8 @@ from rssbench.sim.tomlfile import read_toml
 
 ANGLE_KEYS = ("inc", "azi", "tf")
 STATS = ("rms", "p95", "max", "bias")
-#: every metric a sweep may keep: ``{angle}_{stat}_deg`` of :func:`rssbench.filter.metrics.attitude_errors`
+#: every metric a sweep may keep: ``{angle}_{stat}_deg`` of
+#: :func:`rssbench.filter.metrics.truth.attitude_errors`
 METRICS = tuple(f"{a}_{s}_deg" for a in ANGLE_KEYS for s in STATS)
 DEFAULT_METRICS = tuple(f"{a}_{s}_deg" for a in ANGLE_KEYS for s in ("rms", "p95"))
 TOP_KEYS = {"name", "description", "base", "seed", "filters", "metrics", "settle_s", "scenario", "vary"}

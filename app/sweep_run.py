@@ -61,8 +61,8 @@ def _row(
 
 def run_one(run: Run) -> list[dict[str, Any]]:
     """Simulate ``run.scenario``, run each filter, keep ``run.metrics``: one row per filter."""
-    from rssbench.filter.base import FilterConfig
-    from rssbench.filter.metrics import attitude_errors
+    from rssbench.filter.interface.base import FilterConfig
+    from rssbench.filter.metrics.truth import attitude_errors
     from rssbench.filter.registry import make_filter
     from rssbench.sim.mujoco_sim import BhaSimulator
     from rssbench.sim.scenario import scenario_from_dict

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import argparse
 
-from rssbench.filter.base import FilterConfig
-from rssbench.filter.fast_rss import FastRssUKF
-from rssbench.filter.metrics import attitude_errors
+from rssbench.filter.interface.base import FilterConfig
+from rssbench.filter.kernels.rss import FastRssUKF
+from rssbench.filter.metrics.truth import attitude_errors
 from rssbench.filter.raw import RawSurvey
 from rssbench.filter.rss_ukf import RssUKFParams
 from rssbench.sim.mujoco_sim import BhaSimulator

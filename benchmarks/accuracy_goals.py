@@ -7,7 +7,7 @@
    inclination RMS to raw's.
 2. The goals table: target vs rss-ukf, rss-rts and the best baseline, met or not.
 3. Lag to a 1 deg inclination step (kinematic paper experiment, the step at 120 s; the delay of the
-   best-fitting delayed step, see ``rssbench.filter.metrics.step_lag_s``) against the noise before
+   best-fitting delayed step, see ``rssbench.filter.metrics.truth.step_lag_s``) against the noise before
    it, for every filter and for rss-ukf tuned faster.
 """
 
@@ -17,9 +17,9 @@ import argparse
 import platform
 import time
 
-from rssbench.filter.base import FilterConfig
-from rssbench.filter.fast_rss import FastRssUKF as RssUKF
-from rssbench.filter.metrics import angle_errors, attitude_errors, step_lag_s
+from rssbench.filter.interface.base import FilterConfig
+from rssbench.filter.kernels.rss import FastRssUKF as RssUKF
+from rssbench.filter.metrics.truth import angle_errors, attitude_errors, step_lag_s
 from rssbench.filter.registry import FILTERS, make_filter, runnable
 from rssbench.filter.rss_ukf import RssUKFParams
 from rssbench.sim.mujoco_sim import BhaSimulator

@@ -32,7 +32,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 from hilkit import tool_values
 
-from rssbench.filter.base import FilterConfig
+from rssbench.filter.interface.base import FilterConfig
 from rssbench.filter.registry import make_filter
 from rssbench.hil.dbc import Codec
 from rssbench.hil.runner import Runner

@@ -19,17 +19,17 @@ import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints as FpPoints
 from filterpy.kalman import UnscentedKalmanFilter as FpUKF
 
-from rssbench.filter.attitude import (
+from rssbench.filter.geometry.attitude import (
     earth_rate_ned,
     gravity_body,
     omega_matrix,
     rotate_to_body,
     survey_to_quat,
 )
-from rssbench.filter.base import FilterConfig
+from rssbench.filter.interface.base import FilterConfig
 from rssbench.filter.paper_ukf import PaperUKF
-from rssbench.filter.sigma_points import MerweScaledSigmaPoints
-from rssbench.filter.ukf import UnscentedKalmanFilter
+from rssbench.filter.unscented.sigma_points import MerweScaledSigmaPoints
+from rssbench.filter.unscented.ukf import UnscentedKalmanFilter
 from rssbench.sim.paper_experiment import PaperExperiment, simulate
 
 

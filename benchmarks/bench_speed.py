@@ -106,7 +106,7 @@ def filterpy_rate(stream, steps: int, repeats: int) -> tuple[float, float]:
     from filterpy.kalman import MerweScaledSigmaPoints as FpPoints
     from filterpy.kalman import UnscentedKalmanFilter as FpUKF
 
-    from rssbench.filter.attitude import (
+    from rssbench.filter.geometry.attitude import (
         earth_rate_ned,
         gravity_body,
         omega_matrix,
@@ -135,8 +135,8 @@ def filterpy_rate(stream, steps: int, repeats: int) -> tuple[float, float]:
 
 def cold_jit_seconds() -> dict[str, float]:
     """Compile time of each kernel from an empty numba cache, in a child process
-    (:func:`rssbench.filter.warmup.compile_kernels`, what ``rssbench compile`` runs)."""
-    code = "from rssbench.filter.warmup import compile_kernels; print(compile_kernels())"
+    (:func:`rssbench.filter.kernels.warmup.compile_kernels`, what ``rssbench compile`` runs)."""
+    code = "from rssbench.filter.kernels.warmup import compile_kernels; print(compile_kernels())"
     with tempfile.TemporaryDirectory() as tmp:
         env = {**os.environ, "NUMBA_CACHE_DIR": tmp}
         res = subprocess.run(
@@ -195,10 +195,10 @@ def main() -> None:
     )
     args = ap.parse_args()
 
-    from rssbench.filter.base import FilterConfig
-    from rssbench.filter.batch import run_batch
-    from rssbench.filter.fast_paper import FastPaperUKF, FastWhiteUKF
-    from rssbench.filter.fast_rss import FastRssUKF
+    from rssbench.filter.interface.base import FilterConfig
+    from rssbench.filter.kernels.batch import run_batch
+    from rssbench.filter.kernels.paper import FastPaperUKF, FastWhiteUKF
+    from rssbench.filter.kernels.rss import FastRssUKF
     from rssbench.filter.paper_ukf import PaperUKF
     from rssbench.filter.rss_ukf import RssUKF
     from rssbench.sim.mujoco_sim import BhaSimulator

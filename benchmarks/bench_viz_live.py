@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from rssbench.filter.base import FilterConfig
+from rssbench.filter.interface.base import FilterConfig
 from rssbench.filter.registry import make_filter
 from rssbench.sim.mujoco_sim import BhaSimulator
 from rssbench.sim.scenario import load_scenario, with_overrides

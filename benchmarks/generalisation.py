@@ -38,12 +38,12 @@ if str(TESTS) not in sys.path:
 import foreign_gen  # noqa: E402  (the generator lives with the tests: independent of the package)
 
 from rssbench.errors import InputError  # noqa: E402
-from rssbench.filter.base import AttitudeFilter, AttitudeStream, FilterConfig  # noqa: E402
-from rssbench.filter.imufusion_peer import ImufusionPeer  # noqa: E402
-from rssbench.filter.metrics import attitude_errors  # noqa: E402
-from rssbench.filter.metrics_broad import broad_scores  # noqa: E402
+from rssbench.filter.interface.base import AttitudeFilter, AttitudeStream, FilterConfig  # noqa: E402
+from rssbench.filter.metrics.broad import broad_scores  # noqa: E402
+from rssbench.filter.metrics.truth import attitude_errors  # noqa: E402
+from rssbench.filter.peers.imufusion_peer import ImufusionPeer  # noqa: E402
+from rssbench.filter.peers.vqf_peer import VqfPeer  # noqa: E402
 from rssbench.filter.registry import make_filter  # noqa: E402
-from rssbench.filter.vqf_peer import VqfPeer  # noqa: E402
 from rssbench.sim.broad import read_broad  # noqa: E402
 from rssbench.sim.stream import SensorStream  # noqa: E402
 from rssbench.sim.streamio import read_stream  # noqa: E402

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal
 
-from rssbench.filter.attitude import survey_to_quat
-from rssbench.filter.base import AttitudeEstimate, AttitudeFilter, FilterConfig
-from rssbench.filter.survey import survey
+from rssbench.filter.geometry.attitude import survey_to_quat
+from rssbench.filter.geometry.survey import survey
+from rssbench.filter.interface.base import AttitudeEstimate, AttitudeFilter, FilterConfig
 from rssbench.sim.stream import Quality, SensorFrame
 
 #: defaults: 2nd order at 0.5 Hz, below the mesh vibration (>= 1 Hz above 20 r/min)

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from rssbench.errors import InputError
-from rssbench.filter.attitude import (
+from rssbench.filter.geometry.attitude import (
     earth_rate_ned,
     gravity_body,
     omega_matrix,
@@ -40,10 +40,10 @@ from rssbench.filter.attitude import (
     survey_to_quat,
     wrap_pi,
 )
-from rssbench.filter.base import STREAM_OPTION_KEYS, AttitudeEstimate, AttitudeFilter, FilterConfig
-from rssbench.filter.sigma_points import MerweScaledSigmaPoints
-from rssbench.filter.survey import survey
-from rssbench.filter.ukf import UnscentedKalmanFilter
+from rssbench.filter.geometry.survey import survey
+from rssbench.filter.interface.base import STREAM_OPTION_KEYS, AttitudeEstimate, AttitudeFilter, FilterConfig
+from rssbench.filter.unscented.sigma_points import MerweScaledSigmaPoints
+from rssbench.filter.unscented.ukf import UnscentedKalmanFilter
 from rssbench.sim.noise import ColoredNoise, NoiseParams
 from rssbench.sim.stream import Quality, SensorFrame
 

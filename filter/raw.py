@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from rssbench.filter.attitude import survey_to_quat
-from rssbench.filter.base import AttitudeEstimate, AttitudeFilter, AttitudeStream
-from rssbench.filter.survey import survey
+from rssbench.filter.geometry.attitude import survey_to_quat
+from rssbench.filter.geometry.survey import survey
+from rssbench.filter.interface.base import AttitudeEstimate, AttitudeFilter, AttitudeStream
 from rssbench.sim.stream import Quality, SensorFrame, SensorStream
 
 

@@ -1,7 +1,7 @@
 """Filters by name: what ``rssbench filter -f NAME`` and ``rssbench filter --list`` reach.
 
-``white-ukf``, ``paper-ukf`` and ``rss-ukf`` are the compiled filters (:mod:`rssbench.filter.fast_paper`,
-:mod:`rssbench.filter.fast_rss`); the Python classes :class:`PaperUKF`, :class:`WhiteUKF` and
+``white-ukf``, ``paper-ukf`` and ``rss-ukf`` are the compiled filters (:mod:`rssbench.filter.kernels.paper`,
+:mod:`rssbench.filter.kernels.rss`); the Python classes :class:`PaperUKF`, :class:`WhiteUKF` and
 :class:`RssUKF` they derive from are their oracles, used directly by tests and the ablation.
 
 The registry is lazy: importing it, listing the names and summaries and checking a name import no
@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 from rssbench.errors import InputError
 
 if TYPE_CHECKING:
-    from rssbench.filter.base import AttitudeFilter, FilterConfig
+    from rssbench.filter.interface.base import AttitudeFilter, FilterConfig
 
 #: the filter ``rssbench filter`` runs without ``-f`` (and ``hil run``/``hil replay``): the most
 #: accurate causal one (``rss-rts``, offline only, smooths a logged stream further)
@@ -61,11 +61,11 @@ _ENTRIES = (
         "Butterworth low-pass on accelerometer and magnetometer, then survey math", has_sigma=False,
     ),
     FilterEntry(
-        "white-ukf", "rssbench.filter.fast_paper", "FastWhiteUKF",
+        "white-ukf", "rssbench.filter.kernels.paper", "FastWhiteUKF",
         "quaternion UKF, white accelerometer noise (the paper's ref. [1])", chunked=True,
     ),
     FilterEntry(
-        "paper-ukf", "rssbench.filter.fast_paper", "FastPaperUKF",
+        "paper-ukf", "rssbench.filter.kernels.paper", "FastPaperUKF",
         "the paper's 4-state quaternion UKF (earth-rate model, accelerometer + noise model)", chunked=True,
     ),
     FilterEntry(
@@ -73,7 +73,7 @@ _ENTRIES = (
         "filterpy's UnscentedKalmanFilter on the paper's model (the peer)",
     ),
     FilterEntry(
-        "rss-ukf", "rssbench.filter.fast_rss", "FastRssUKF",
+        "rss-ukf", "rssbench.filter.kernels.rss", "FastRssUKF",
         "error-state quaternion UKF: gyro propagation, accel + mag, vibration state, delay, gating",
         chunked=True,
     ),
@@ -82,12 +82,12 @@ _ENTRIES = (
         "offline forward-backward smoother of rss-ukf (logged data)",
     ),
     FilterEntry(
-        "vqf", "rssbench.filter.vqf_peer", "VqfPeer",
+        "vqf", "rssbench.filter.peers.vqf_peer", "VqfPeer",
         "peer baseline: VQF (Laidig & Seel 2023, PyPI vqf), gyro + accel + mag, no covariance",
         has_sigma=False, needs=("gyro",),
     ),
     FilterEntry(
-        "imufusion", "rssbench.filter.imufusion_peer", "ImufusionPeer",
+        "imufusion", "rssbench.filter.peers.imufusion_peer", "ImufusionPeer",
         "peer baseline: Fusion AHRS (x-io, PyPI imufusion), gyro + accel + mag, no covariance",
         has_sigma=False, needs=("gyro",),
     ),

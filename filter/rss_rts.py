@@ -23,7 +23,7 @@ from dataclasses import replace
 import numpy as np
 
 from rssbench.errors import InputError
-from rssbench.filter.attitude import (
+from rssbench.filter.geometry.attitude import (
     quat_conjugate,
     quat_multiply,
     quat_normalize,
@@ -33,10 +33,10 @@ from rssbench.filter.attitude import (
     rotvec_to_quat,
     wrap_pi,
 )
-from rssbench.filter.base import AttitudeEstimate, AttitudeFilter, AttitudeStream, FilterConfig
-from rssbench.filter.fast_rows import O_QUAL
-from rssbench.filter.fast_rss import FastRssUKF
-from rssbench.filter.sigma_points import MerweScaledSigmaPoints
+from rssbench.filter.interface.base import AttitudeEstimate, AttitudeFilter, AttitudeStream, FilterConfig
+from rssbench.filter.kernels.rows import O_QUAL
+from rssbench.filter.kernels.rss import FastRssUKF
+from rssbench.filter.unscented.sigma_points import MerweScaledSigmaPoints
 from rssbench.sim.noise import ColoredNoise, NoiseParams
 from rssbench.sim.stream import Quality, SensorFrame, SensorStream
 

@@ -46,7 +46,7 @@ Beyond the paper's filter (which rotates its state at the earth rate only):
 State ``x = [dtheta (3), gyro bias (3), disturbance acceleration or accelerometer bias (3)]``
 (the third block is the vibration state, or with ``use_accel_bias`` a body-fixed offset, or
 unused). Options (``FilterConfig.options``) switch each part off for the ablation table.
-:class:`rssbench.filter.fast_rss.FastRssUKF` is this filter compiled (what the registry serves);
+:class:`rssbench.filter.kernels.rss.FastRssUKF` is this filter compiled (what the registry serves);
 this class is its test oracle.
 """
 
@@ -57,7 +57,7 @@ from typing import Any
 
 import numpy as np
 
-from rssbench.filter.attitude import (
+from rssbench.filter.geometry.attitude import (
     earth_rate_ned,
     quat_conjugate,
     quat_multiply,
@@ -70,11 +70,11 @@ from rssbench.filter.attitude import (
     survey_to_quat,
     wrap_pi,
 )
-from rssbench.filter.base import AttitudeEstimate, AttitudeFilter, FilterConfig
-from rssbench.filter.sigma_points import MerweScaledSigmaPoints
-from rssbench.filter.survey import magnetic_toolface
-from rssbench.filter.ukf import UnscentedKalmanFilter
-from rssbench.filter.unscented import unscented_transform
+from rssbench.filter.geometry.survey import magnetic_toolface
+from rssbench.filter.interface.base import AttitudeEstimate, AttitudeFilter, FilterConfig
+from rssbench.filter.unscented.sigma_points import MerweScaledSigmaPoints
+from rssbench.filter.unscented.transform import unscented_transform
+from rssbench.filter.unscented.ukf import UnscentedKalmanFilter
 from rssbench.sim.noise import ColoredNoise, NoiseParams
 from rssbench.sim.stream import GAP_FACTOR, Quality, SensorFrame
 

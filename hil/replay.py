@@ -16,7 +16,7 @@ from pathlib import Path
 import can
 import numpy as np
 
-from rssbench.filter.base import AttitudeEstimate, AttitudeFilter, AttitudeStream
+from rssbench.filter.interface.base import AttitudeEstimate, AttitudeFilter, AttitudeStream
 from rssbench.hil.assembler import Assembler
 from rssbench.hil.dbc import Codec, FrameError
 from rssbench.hil.logs import read_log

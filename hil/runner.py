@@ -19,7 +19,7 @@ Observers
 ---------
 ``observers`` is a list of callables ``on_estimate(frame, estimate, status)`` called in the
 receive thread after each filter step: ``frame`` the :class:`~rssbench.sim.stream.SensorFrame`
-stepped, ``estimate`` its :class:`~rssbench.filter.base.AttitudeEstimate` with ``quality`` as sent
+stepped, ``estimate`` its :class:`~rssbench.filter.interface.base.AttitudeEstimate` with ``quality`` as sent
 (filter flags | link flags), ``status`` the live :class:`~rssbench.hil.status.HilStatus`. Keep them
 quick (they add to the latency); a live Rerun view (in ``rssbench.viz``) is one. An observer
 that raises is counted in ``status.internal_errors`` and does not stop the run.
@@ -37,7 +37,7 @@ from dataclasses import replace
 import can
 import numpy as np
 
-from rssbench.filter.base import AttitudeEstimate, AttitudeFilter
+from rssbench.filter.interface.base import AttitudeEstimate, AttitudeFilter
 from rssbench.hil.assembler import Assembler
 from rssbench.hil.dbc import Codec, FrameError
 from rssbench.hil.logs import TrafficLog

@@ -25,7 +25,7 @@ import can
 import numpy as np
 
 from rssbench.errors import InputError
-from rssbench.filter.base import FilterConfig
+from rssbench.filter.interface.base import FilterConfig
 from rssbench.sim.stream import SensorStream
 
 

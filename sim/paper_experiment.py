@@ -8,7 +8,7 @@ noise. The sensor frame is either roll-stabilised (held near the steering toolfa
 with a small residual wobble) or strapdown (spinning with the collar).
 
 This module uses scipy's Rotation for the truth so that it stays independent of the filter's
-own attitude math (:mod:`rssbench.filter.attitude` is checked against it).
+own attitude math (:mod:`rssbench.filter.geometry.attitude` is checked against it).
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ M_S2``). From the site come
 
 :class:`SiteDescription` holds what was given, each value with where it came from, and
 :meth:`SiteDescription.meta` turns it into the stream meta keys a filter reads
-(:meth:`rssbench.filter.base.FilterConfig.from_stream`). Explicit values win over those derived
+(:meth:`rssbench.filter.interface.base.FilterConfig.from_stream`). Explicit values win over those derived
 from the site.
 """
 

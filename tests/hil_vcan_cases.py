@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from hilkit import BUS_ERRORS, WAIT_S, RunnerThread, drain, sample_frames, wait_for
 
-from rssbench.filter.base import FilterConfig
+from rssbench.filter.interface.base import FilterConfig
 from rssbench.filter.raw import RawSurvey
 from rssbench.hil.dbc import Codec
 from rssbench.hil.logs import read_log

@@ -17,8 +17,8 @@ import can
 import cantools
 import numpy as np
 
-from rssbench.filter.attitude import rotate_to_body, survey_to_quat
-from rssbench.filter.base import AttitudeFilter, FilterConfig
+from rssbench.filter.geometry.attitude import rotate_to_body, survey_to_quat
+from rssbench.filter.interface.base import AttitudeFilter, FilterConfig
 from rssbench.hil.dbc import Codec, builtin_dbc_path
 from rssbench.hil.logs import TrafficLog
 from rssbench.hil.runner import Runner

@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
-from rssbench.filter import attitude as att
+from rssbench.filter.geometry import attitude as att
 
 RNG_SEED = 20150157
 N = 2000

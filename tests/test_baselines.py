@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from rssbench.filter.base import FilterConfig
+from rssbench.filter.geometry.survey import survey
+from rssbench.filter.interface.base import FilterConfig
 from rssbench.filter.lowpass import LowpassSurvey
-from rssbench.filter.metrics import attitude_errors
+from rssbench.filter.metrics.truth import attitude_errors
 from rssbench.filter.paper_ukf import FilterpyUKF, PaperUKF, PaperUKFParams, WhiteUKF
 from rssbench.filter.registry import FILTERS, make_filter
-from rssbench.filter.survey import survey
 from rssbench.sim.paper_experiment import PaperExperiment, simulate
 from rssbench.sim.stream import Quality, SensorStream
 

@@ -13,9 +13,9 @@ from scipy import io as sio
 from scipy.spatial.transform import Rotation
 
 from rssbench.errors import InputError
-from rssbench.filter.base import FilterConfig
-from rssbench.filter.metrics_broad import broad_scores
-from rssbench.filter.vqf_peer import VqfPeer
+from rssbench.filter.interface.base import FilterConfig
+from rssbench.filter.metrics.broad import broad_scores
+from rssbench.filter.peers.vqf_peer import VqfPeer
 from rssbench.sim.broad import read_broad
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "broad"  # beside the checkout

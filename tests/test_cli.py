@@ -11,7 +11,7 @@ import numpy as np
 import pyarrow.csv as pacsv
 import pytest
 
-from rssbench.filter.output import COLUMNS, NO_SIGMA_COLUMNS
+from rssbench.filter.interface.output import COLUMNS, NO_SIGMA_COLUMNS
 from rssbench.sim.paper_experiment import PaperExperiment, simulate
 from rssbench.sim.stream import Quality, SensorStream
 from rssbench.sim.streamio import write_stream
@@ -334,8 +334,8 @@ def test_compare_scenarios_and_a_recorded_stream(tmp_path: Path) -> None:
     """Tables and CSV against an independent computation of the same errors on the same file."""
     import csv
 
-    from rssbench.filter.base import FilterConfig
-    from rssbench.filter.metrics import attitude_errors
+    from rssbench.filter.interface.base import FilterConfig
+    from rssbench.filter.metrics.truth import attitude_errors
     from rssbench.filter.registry import make_filter
     from rssbench.sim.paper_experiment import PaperExperiment, simulate
     from rssbench.sim.streamio import read_stream, write_stream
@@ -455,8 +455,8 @@ def test_compile_fills_numba_cache_with_every_kernel(tmp_path: Path) -> None:
         assert re.search(rf"^  {re.escape(name)}: [0-9.]+ s$", result.stdout, re.M), name
     assert str(cache) in result.stdout
     index = {p.name.split("-")[0] for p in cache.rglob("*.nbi")}
-    for kernel in ("fast_paper.paper_run", "fast_rss.rss_run", "fast_rss.rss_run_record",
-                   "fast_paper_batch.paper_lanes_run"):  # fmt: skip
+    for kernel in ("paper.paper_run", "rss.rss_run", "rss.rss_run_record",
+                   "paper_batch.paper_lanes_run"):  # fmt: skip
         assert kernel in index, (kernel, sorted(index))
 
 
@@ -533,8 +533,8 @@ def test_every_option_has_a_help_text_that_states_its_default() -> None:
 #: modules that mean a filter kernel was loaded or a simulation started
 HEAVY = (
     "numba",
-    "rssbench.filter.fast_rss",
-    "rssbench.filter.fast_paper",
+    "rssbench.filter.kernels.rss",
+    "rssbench.filter.kernels.paper",
     "mujoco",
     "rssbench.sim.mujoco_sim",
 )

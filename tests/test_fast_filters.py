@@ -19,11 +19,11 @@ import numpy as np
 import pytest
 from simkit import ideal_sensors
 
-from rssbench.filter.base import AttitudeStream, FilterConfig
-from rssbench.filter.batch import run_batch, run_streams
-from rssbench.filter.fast_paper import FastPaperUKF, FastWhiteUKF
-from rssbench.filter.fast_rows import O_INC, O_SIZE, rows_to_stream
-from rssbench.filter.fast_rss import FastRssUKF
+from rssbench.filter.interface.base import AttitudeStream, FilterConfig
+from rssbench.filter.kernels.batch import run_batch, run_streams
+from rssbench.filter.kernels.paper import FastPaperUKF, FastWhiteUKF
+from rssbench.filter.kernels.rows import O_INC, O_SIZE, rows_to_stream
+from rssbench.filter.kernels.rss import FastRssUKF
 from rssbench.filter.paper_ukf import PaperUKF, PaperUKFParams, WhiteUKF
 from rssbench.filter.registry import make_filter
 from rssbench.filter.rss_ukf import RssUKF, RssUKFParams
@@ -334,7 +334,7 @@ def test_rss_rts_runs_compiled_and_matches_its_python_passes(monkeypatch, mujoco
     """Both passes of rss-rts (forward, and backward warm-started by ``start_from``) run the
     compiled rss-ukf; with every option reported uncompiled they run the Python oracle, and the
     smoothed outputs agree to the compiled-vs-oracle tolerances, flags exactly."""
-    from rssbench.filter import fast_rss
+    from rssbench.filter.kernels import rss as fast_rss
     from rssbench.filter.rss_rts import RssRTS
 
     s = spoil(cut(mujoco_stream, 400), seed=4)
@@ -414,7 +414,7 @@ def test_cli_filter_in_chunks_equals_one_shot(tmp_path, monkeypatch, mujoco_stre
     import pyarrow.parquet as pq
 
     from rssbench.cli import main
-    from rssbench.filter.output import write_attitude
+    from rssbench.filter.interface.output import write_attitude
     from rssbench.sim import streamio
 
     src = streamio.write_stream(spoil(cut(mujoco_stream, 600), seed=9), tmp_path / f"in{suffix}")
@@ -435,7 +435,8 @@ def test_every_option_of_the_oracles_is_compiled():
     then fall back to Python for it: correct, but slow)."""
     from dataclasses import fields
 
-    from rssbench.filter import fast_paper, fast_rss
+    from rssbench.filter.kernels import paper as fast_paper
+    from rssbench.filter.kernels import rss as fast_rss
 
     assert {f.name for f in fields(RssUKFParams)} == fast_rss.COMPILED_OPTIONS
     assert {f.name for f in fields(PaperUKFParams)} == fast_paper.COMPILED_OPTIONS
@@ -443,7 +444,7 @@ def test_every_option_of_the_oracles_is_compiled():
 
 def test_an_option_the_kernel_lacks_falls_back_to_the_oracle(monkeypatch, mujoco_stream):
     from rssbench.errors import InputError
-    from rssbench.filter import fast_rss
+    from rssbench.filter.kernels import rss as fast_rss
 
     monkeypatch.setattr(fast_rss, "COMPILED_OPTIONS", fast_rss.COMPILED_OPTIONS - {"use_gate"})
     s = spoil(cut(mujoco_stream, 200), seed=11)
@@ -466,7 +467,7 @@ def test_an_option_the_kernel_lacks_falls_back_to_the_oracle(monkeypatch, mujoco
 def test_mod2pi_and_wrap_pi_fast_paths_are_bit_equal_to_numpy():
     """The in-range shortcut of :func:`mod2pi` gives numpy's floored modulo bit for bit, at the
     edges too (signed zeros, one ulp inside and outside a turn, subnormals, inf, NaN)."""
-    from rssbench.filter.fast_core import TWO_PI, mod2pi, wrap_pi
+    from rssbench.filter.kernels.core import TWO_PI, mod2pi, wrap_pi
 
     rng = np.random.default_rng(0)
     edges = [0.0, -0.0, TWO_PI, -TWO_PI, np.pi, -np.pi, 5e-324, -5e-324, 1e-300, -1e-300, np.inf, -np.inf]
@@ -483,7 +484,7 @@ def test_mod2pi_and_wrap_pi_fast_paths_are_bit_equal_to_numpy():
 
 
 def test_unmanaged_view_refuses_a_strided_array():
-    from rssbench.filter.fast_core import unmanaged
+    from rssbench.filter.kernels.core import unmanaged
 
     a = np.arange(12.0)
     np.testing.assert_array_equal(unmanaged(a.reshape(3, 4)), a.reshape(3, 4))
@@ -504,8 +505,8 @@ def _random_spd(rng, n, k, bad_lanes=()):
 def test_lane_algebra_is_bit_equal_to_the_scalar_functions():
     """Each lane form against its scalar twin in fast_core, lane by lane, bit for bit, an
     indefinite matrix (the eigen fallback) among them."""
-    from rssbench.filter import fast_core as fc
-    from rssbench.filter import fast_lanes as fl
+    from rssbench.filter.kernels import core as fc
+    from rssbench.filter.kernels import lanes as fl
 
     rng = np.random.default_rng(7)
     k, n, npts, m = 13, 4, 9, 3
@@ -625,7 +626,7 @@ def test_batch_writes_into_a_given_output_array_and_checks_it(paper_stream):
 
 
 def test_small_angle_series_equals_atan2_to_round_off():
-    from rssbench.filter.fast_core import diff_angle, small_angle, small_angle_ok
+    from rssbench.filter.kernels.core import diff_angle, small_angle, small_angle_ok
 
     rng = np.random.default_rng(3)
     d = np.concatenate([rng.uniform(-1e-3, 1e-3, 5000), rng.normal(0.0, 1e-7, 500)])
@@ -645,7 +646,7 @@ def test_small_angle_series_equals_atan2_to_round_off():
 def test_unmanaged_lanes_keep_every_field_in_place():
     """The reference-count-free copy of the lane arrays lists the fields by hand: each must
     land under its own name (same shape, same memory)."""
-    from rssbench.filter import fast_paper_batch as fb
+    from rssbench.filter.kernels import paper_batch as fb
 
     lanes = fb.make_lanes(5)
     views = fb._unmanaged_lanes(lanes)

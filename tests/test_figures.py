@@ -27,7 +27,7 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from rssbench.filter.base import FilterConfig
+from rssbench.filter.interface.base import FilterConfig
 from rssbench.filter.registry import make_filter
 from rssbench.sim.paper_experiment import PaperExperiment, simulate
 from rssbench.sim.scenario import load_scenario, with_overrides

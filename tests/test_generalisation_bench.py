@@ -18,8 +18,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 import generalisation as bench
 
-from rssbench.filter.base import AttitudeStream, FilterConfig
-from rssbench.filter.vqf_peer import VqfPeer
+from rssbench.filter.interface.base import AttitudeStream, FilterConfig
+from rssbench.filter.peers.vqf_peer import VqfPeer
 from rssbench.sim.broad import read_broad
 from rssbench.sim.stream import SensorStream, Truth
 from rssbench.sim.streamio import read_stream

@@ -241,7 +241,7 @@ def test_cli_bad_inputs_exit_2_one_line(tmp_path: Path) -> None:
 def test_filter_config_from_scenario_equals_the_offline_one() -> None:
     """``--scenario`` gives the live filter exactly the configuration an offline run of the
     simulated stream gets; without it dt comes from the DBC's cycle time."""
-    from rssbench.filter.base import FilterConfig
+    from rssbench.filter.interface.base import FilterConfig
     from rssbench.hil.setup import filter_config
     from rssbench.sim.mujoco_sim import BhaSimulator
     from rssbench.sim.scenario import load_scenario, with_overrides

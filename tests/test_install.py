@@ -44,7 +44,7 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> Path:
         capture_output=True, text=True,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
-    assert (site / "rssbench" / "filter" / "fast_rss.py").is_file()
+    assert (site / "rssbench" / "filter" / "kernels" / "rss.py").is_file()
     assert not list(site.rglob("*.nbi")), "the wheel must not carry compiled caches"
     return site
 
@@ -85,7 +85,7 @@ def test_regular_install_caches_in_the_user_cache_not_in_the_package(installed: 
     leftovers = [p for p in installed.rglob("*") if p.suffix in (".nbi", ".nbc")]
     assert leftovers == [], leftovers[:3]
     cached = {p.name.split("-")[0] for p in (cache_home / "rssbench" / "numba").rglob("*.nbi")}
-    assert "fast_paper.paper_run" in cached, sorted(cached)
+    assert "paper.paper_run" in cached, sorted(cached)
 
 
 @pytest.mark.skipif(not _can_bind_read_only(), reason="needs a private mount namespace (unshare -m)")
@@ -98,7 +98,7 @@ def test_read_only_install_with_unwritable_home_filters(installed: Path, tmp_pat
         f'mount --bind "{installed}" "{installed}" && mount -o remount,bind,ro "{installed}" && '
         f'"{sys.executable}" -m rssbench filter "{data}" -f rss-ukf -o "{out / "ro.csv"}" && '
         f'"{sys.executable}" -c '
-        f'"import rssbench.hil.runner as r, rssbench.filter.fast_rss; print(r.__file__)"'
+        f'"import rssbench.hil.runner as r, rssbench.filter.kernels.rss; print(r.__file__)"'
     )
     result = subprocess.run(
         ["unshare", "-m", "sh", "-c", script], cwd=tmp_path,

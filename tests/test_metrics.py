@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from rssbench.filter.metrics import angle_errors, find_step, step_lag_s
+from rssbench.filter.metrics.truth import angle_errors, find_step, step_lag_s
 
 
 def test_step_lag_of_a_first_order_response_is_its_half_time():
@@ -36,7 +36,7 @@ def test_angle_errors_wrap_and_match_numpy():
 
 
 def test_mesh_alias_warning_names_the_alias_frequency():
-    from rssbench.filter.checks import mesh_alias_warning
+    from rssbench.filter.interface.checks import mesh_alias_warning
 
     assert mesh_alias_warning(np.full(100, 60.0), 100.0) is None  # 3 Hz mesh, 50 Hz Nyquist
     assert mesh_alias_warning(None, 100.0) is None

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from rssbench.filter.metrics_broad import broad_errors, broad_scores, error_quaternion
+from rssbench.filter.metrics.broad import broad_errors, broad_scores, error_quaternion
 
 Q_NED_ENU = np.array([0.0, np.sqrt(0.5), np.sqrt(0.5), 0.0])
 

@@ -15,9 +15,9 @@ import numpy as np
 import pyarrow.csv as pacsv
 import pytest
 
-from rssbench.filter.base import FilterConfig
-from rssbench.filter.metrics import attitude_errors
-from rssbench.filter.output import COLUMNS, NO_SIGMA_COLUMNS, write_attitude
+from rssbench.filter.interface.base import FilterConfig
+from rssbench.filter.interface.output import COLUMNS, NO_SIGMA_COLUMNS, write_attitude
+from rssbench.filter.metrics.truth import attitude_errors
 from rssbench.filter.registry import FILTERS, make_filter
 from rssbench.sim.paper_experiment import PaperExperiment, simulate
 from rssbench.sim.stream import Quality, SensorStream

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from rssbench.errors import InputError
-from rssbench.filter.attitude import omega_matrix, rotate_to_body
-from rssbench.filter.base import FilterConfig
-from rssbench.filter.metrics import attitude_errors
+from rssbench.filter.geometry.attitude import omega_matrix, rotate_to_body
+from rssbench.filter.interface.base import FilterConfig
+from rssbench.filter.metrics.truth import attitude_errors
 from rssbench.filter.paper_ukf import PaperUKF, PaperUKFParams
 from rssbench.filter.raw import RawSurvey
 from rssbench.filter.registry import FILTERS, make_filter
@@ -151,7 +151,7 @@ def test_initial_attitude_measured_with_drilling_stopped(stabilised):
     cfg = FilterConfig.from_stream(stabilised)
     given = PaperUKF(cfg, PaperUKFParams(initial_inc_azi_rad=(np.deg2rad(9.6), np.deg2rad(84.0))))
     given._initialise(stabilised.accel_mps2[0], stabilised.mag_nT[0])
-    from rssbench.filter.attitude import quat_to_survey
+    from rssbench.filter.geometry.attitude import quat_to_survey
 
     azi, inc, _ = quat_to_survey(given.ukf.x)
     assert np.rad2deg(inc) == pytest.approx(9.6, abs=1e-9)
@@ -178,7 +178,7 @@ def test_earth_rate_is_expressed_in_the_states_magnetic_frame(stabilised):
     """The state is referred to magnetic north: the earth rate is turned by -declination (scipy)."""
     from scipy.spatial.transform import Rotation
 
-    from rssbench.filter.attitude import earth_rate_ned
+    from rssbench.filter.geometry.attitude import earth_rate_ned
 
     cfg = FilterConfig.from_stream(stabilised)
     w_true = earth_rate_ned(cfg.latitude_rad, cfg.earth_rate_rps)

@@ -13,10 +13,10 @@ from foreign_gen import ACCEL, GYRO, MAG, baseline, generate
 from scipy.spatial.transform import Rotation
 
 from rssbench.errors import InputError
-from rssbench.filter.base import FilterConfig
-from rssbench.filter.imufusion_peer import ImufusionPeer
-from rssbench.filter.peer_output import Q_NED_ENU
-from rssbench.filter.vqf_peer import VqfPeer
+from rssbench.filter.interface.base import FilterConfig
+from rssbench.filter.peers.common import Q_NED_ENU
+from rssbench.filter.peers.imufusion_peer import ImufusionPeer
+from rssbench.filter.peers.vqf_peer import VqfPeer
 from rssbench.sim.stream import Quality, SensorStream
 
 PEERS = (VqfPeer, ImufusionPeer)
@@ -226,7 +226,7 @@ def test_no_magnetometer_gives_inclination_and_an_unknown_azimuth(peer, inc):
 
 @pytest.mark.parametrize("peer", PEERS, ids=lambda c: c.name)
 def test_no_error_model_no_sigmas_and_settling_flagged(peer, tmp_path):
-    from rssbench.filter.output import SIGMA_COLUMNS, write_attitude
+    from rssbench.filter.interface.output import SIGMA_COLUMNS, write_attitude
 
     s = noisy_stream(nan=False)
     a = s.accel_mps2.copy()

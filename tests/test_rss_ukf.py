@@ -9,9 +9,9 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 from simkit import ideal_sensors
 
-from rssbench.filter.base import FilterConfig
-from rssbench.filter.fast_rss import FastRssUKF
-from rssbench.filter.metrics import attitude_errors
+from rssbench.filter.interface.base import FilterConfig
+from rssbench.filter.kernels.rss import FastRssUKF
+from rssbench.filter.metrics.truth import attitude_errors
 from rssbench.filter.registry import make_filter
 from rssbench.filter.rss_ukf import RssUKF, RssUKFParams
 from rssbench.sim.mujoco_sim import BhaSimulator
@@ -311,7 +311,7 @@ def test_gravity_is_estimated_when_nobody_gives_it():
     assert cfg.options["estimate_gravity"] and cfg.g_mps2 > s.g_mps2 * 1.03  # the median: 3 % and more high
     f = FastRssUKF(cfg)
     f.run(stream)
-    from rssbench.filter.fast_rss import S_G
+    from rssbench.filter.kernels.rss import S_G
 
     assert f.state[S_G] == pytest.approx(s.g_mps2, rel=1e-3)
     oracle = RssUKF(cfg)
@@ -369,7 +369,7 @@ def test_the_accelerometer_bias_state_finds_a_bias_on_a_turning_tool():
     fg._signs(rng, (3,)), fg._signs(rng, (3, 3))
     bias = s.accel_bias_g * s.g_mps2 * fg._signs(rng, (3,))
     cfg = FilterConfig.from_stream(stream, g_mps2=s.g_mps2)
-    from rssbench.filter.fast_rss import S_X
+    from rssbench.filter.kernels.rss import S_X
 
     f = FastRssUKF(cfg, RssUKFParams(use_accel_bias=True))
     out = f.run(stream)

@@ -16,8 +16,8 @@ import pyarrow.parquet as pq
 import pytest
 
 from rssbench.errors import InputError
-from rssbench.filter.base import FilterConfig
-from rssbench.filter.output import COLUMNS, NO_SIGMA_COLUMNS, write_attitude
+from rssbench.filter.interface.base import FilterConfig
+from rssbench.filter.interface.output import COLUMNS, NO_SIGMA_COLUMNS, write_attitude
 from rssbench.filter.raw import RawSurvey
 from rssbench.sim.paper_experiment import PaperExperiment, simulate
 from rssbench.sim.stream import SensorStream, Truth

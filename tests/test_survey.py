@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from rssbench.filter.attitude import wrap_pi
-from rssbench.filter.survey import survey
+from rssbench.filter.geometry.attitude import wrap_pi
+from rssbench.filter.geometry.survey import survey
 from rssbench.sim.earth import Site
 from rssbench.sim.stream import Quality
 

@@ -16,8 +16,8 @@ import pytest
 
 from rssbench.cli import main
 from rssbench.errors import InputError
-from rssbench.filter.base import FilterConfig
-from rssbench.filter.metrics import attitude_errors
+from rssbench.filter.interface.base import FilterConfig
+from rssbench.filter.metrics.truth import attitude_errors
 from rssbench.filter.registry import make_filter
 from rssbench.sim.mujoco_sim import BhaSimulator
 from rssbench.sim.scenario import load_scenario, scenario_from_dict, scenario_to_dict

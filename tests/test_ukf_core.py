@@ -6,16 +6,16 @@ from filterpy.kalman import KalmanFilter
 from filterpy.kalman import MerweScaledSigmaPoints as FpPoints
 from filterpy.kalman import UnscentedKalmanFilter as FpUKF
 
-from rssbench.filter.attitude import (
+from rssbench.filter.geometry.attitude import (
     earth_rate_ned,
     gravity_body,
     omega_matrix,
     rotate_to_body,
     survey_to_quat,
 )
-from rssbench.filter.sigma_points import MerweScaledSigmaPoints, sqrt_psd
-from rssbench.filter.ukf import UnscentedKalmanFilter
-from rssbench.filter.unscented import unscented_transform
+from rssbench.filter.unscented.sigma_points import MerweScaledSigmaPoints, sqrt_psd
+from rssbench.filter.unscented.transform import unscented_transform
+from rssbench.filter.unscented.ukf import UnscentedKalmanFilter
 
 DT = 0.03
 G = 9.78

@@ -23,7 +23,7 @@ from rerun.chunk import RrdReader
 from scipy.spatial.transform import Rotation
 
 from rssbench.cli import main
-from rssbench.filter.base import FilterConfig
+from rssbench.filter.interface.base import FilterConfig
 from rssbench.filter.registry import make_filter
 from rssbench.sim.mujoco_sim import BhaSimulator, concatenate
 from rssbench.sim.scenario import load_scenario, with_overrides

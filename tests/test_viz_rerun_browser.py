@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from rssbench.filter.base import FilterConfig
+from rssbench.filter.interface.base import FilterConfig
 from rssbench.filter.registry import make_filter
 from rssbench.sim.mujoco_sim import BhaSimulator
 from rssbench.sim.scenario import load_scenario, with_overrides

@@ -33,7 +33,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from rssbench.filter.base import AttitudeStream
+from rssbench.filter.interface.base import AttitudeStream
 from rssbench.sim.stream import Quality, SensorStream
 from rssbench.viz.style import GRAVITY_TRUTH_LABEL, accel_label, angle_label, color, filtered_label
 
@@ -259,7 +259,7 @@ def _limits(p: _Panel, keep: np.ndarray) -> tuple[float, float]:
 
 
 def _rms_deg(att: AttitudeStream, stream: SensorStream, key: str, settle_s: float, declination_rad) -> float:
-    from rssbench.filter.metrics import attitude_errors
+    from rssbench.filter.metrics.truth import attitude_errors
 
     if stream.truth is None:
         return float("nan")
@@ -348,7 +348,7 @@ def error_distributions(
     declination_rad: float | None = None,
 ) -> Path:
     """Box plots of |error| per filter for inclination, azimuth and toolface (after ``settle_s``)."""
-    from rssbench.filter.attitude import wrap_pi
+    from rssbench.filter.geometry.attitude import wrap_pi
 
     tr = stream.truth
     keep = stream.t_s >= stream.t_s[0] + settle_s

@@ -20,7 +20,7 @@ import numpy as np
 import rerun as rr
 from numpy.typing import NDArray
 
-from rssbench.filter.attitude import rotate_to_nav
+from rssbench.filter.geometry.attitude import rotate_to_nav
 from rssbench.sim.stream import SensorStream
 
 Array = NDArray[np.float64]

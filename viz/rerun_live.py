@@ -33,10 +33,10 @@ import mujoco
 import numpy as np
 import rerun as rr
 
-from rssbench.filter.attitude import rotate_to_nav
-from rssbench.filter.base import AttitudeEstimate, FilterConfig
+from rssbench.filter.geometry.attitude import rotate_to_nav
+from rssbench.filter.geometry.survey import survey
+from rssbench.filter.interface.base import AttitudeEstimate, FilterConfig
 from rssbench.filter.raw import RawSurvey
-from rssbench.filter.survey import survey
 from rssbench.sim.mujoco_sim import concatenate
 from rssbench.sim.stream import SensorFrame, SensorStream
 from rssbench.viz import rerun_bha

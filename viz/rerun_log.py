@@ -28,8 +28,8 @@ import numpy as np
 import rerun as rr
 from numpy.typing import NDArray
 
-from rssbench.filter.attitude import rotate_to_nav
-from rssbench.filter.base import AttitudeStream
+from rssbench.filter.geometry.attitude import rotate_to_nav
+from rssbench.filter.interface.base import AttitudeStream
 from rssbench.sim.stream import SensorStream
 from rssbench.viz import rerun_bha
 from rssbench.viz.style import AXES, GRAVITY_TRUTH_LABEL, filtered_label, rgb

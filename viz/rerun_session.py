@@ -10,7 +10,7 @@ import argparse
 
 import mujoco
 
-from rssbench.filter.base import AttitudeStream
+from rssbench.filter.interface.base import AttitudeStream
 from rssbench.sim.stream import SensorStream
 from rssbench.viz.rerun_blueprint import build_blueprint
 from rssbench.viz.rerun_cli import APP_ID, Viewer, open_recording

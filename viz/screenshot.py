@@ -51,7 +51,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
-    from rssbench.filter.base import FilterConfig
+    from rssbench.filter.interface.base import FilterConfig
     from rssbench.filter.registry import make_filter
     from rssbench.sim.mujoco_sim import BhaSimulator
     from rssbench.sim.scenario import load_scenario, with_overrides

@@ -2,7 +2,7 @@
 
 numba compiles a kernel the first time a process calls it and caches the machine code in the
 user's cache folder (``~/.cache/rssbench/numba``, or ``NUMBA_CACHE_DIR``:
-:mod:`rssbench.filter.jitcache`). From an empty cache that costs about 10 s (paper-ukf), 25 s
+:mod:`rssbench.filter.kernels.jitcache`). From an empty cache that costs about 10 s (paper-ukf), 25 s
 (its lane kernel for batches) and 14 s (rss-ukf, which rss-rts runs) on the project's 2-core
 machine; a later process loads the cached code in a few hundredths of a second. Run this once
 after installing (or in a deployment image) so that no user, test or HIL rig pays the compile on
@@ -15,10 +15,10 @@ import time
 
 import numpy as np
 
-from rssbench.filter.base import FilterConfig
-from rssbench.filter.batch import run_batch
-from rssbench.filter.fast_paper import FastPaperUKF, FastWhiteUKF
-from rssbench.filter.fast_rss import FastRssUKF
+from rssbench.filter.interface.base import FilterConfig
+from rssbench.filter.kernels.batch import run_batch
+from rssbench.filter.kernels.paper import FastPaperUKF, FastWhiteUKF
+from rssbench.filter.kernels.rss import FastRssUKF
 from rssbench.filter.rss_rts import RssRTS
 from rssbench.sim.stream import SensorStream
 

@@ -4,7 +4,7 @@ through the PyPI package ``vqf`` (its C++ core), with its default parameters.
 
 VQF is the best public result on the BROAD real-data benchmark; here it is a peer to measure the
 project's filters against, on data the project did not make. Conversions (see
-:mod:`rssbench.filter.peer_output`): the accelerometer goes in as specific force (``-G``, m/s^2),
+:mod:`rssbench.filter.peers.common`): the accelerometer goes in as specific force (``-G``, m/s^2),
 the magnetometer in microtesla (VQF takes any consistent unit; microtesla is what its own data
 use), the gyro in rad/s; VQF's 9D quaternion rotates tool vectors into an ENU frame whose y axis
 is magnetic north, and is turned into NED (``Q_NED_ENU``), then to true north by the declination
@@ -20,7 +20,7 @@ where one is known.
   flagged ``GAP`` (VQF assumes a fixed sample time, the config's ``dt_s``); time that does not
   advance (a live source's repeat) is not used at all and the last estimate is held.
 - ``MAG_DISTURBED`` where VQF's magnetic disturbance detection says so.
-- Sigmas: no error model (NaN, ``has_sigma`` False), see :mod:`rssbench.filter.peer_output`.
+- Sigmas: no error model (NaN, ``has_sigma`` False), see :mod:`rssbench.filter.peers.common`.
 
 ``run`` feeds the stream to VQF's ``updateBatch`` (one C++ loop), split around the samples whose
 gyro is missing; ``updateBatch`` is the C++ loop over the same per-sample updates that ``step``
@@ -33,8 +33,8 @@ from __future__ import annotations
 import numpy as np
 from vqf import VQF
 
-from rssbench.filter.base import AttitudeEstimate, AttitudeFilter, AttitudeStream, FilterConfig
-from rssbench.filter.peer_output import (
+from rssbench.filter.interface.base import AttitudeEstimate, AttitudeFilter, AttitudeStream, FilterConfig
+from rssbench.filter.peers.common import (
     NT_PER_UT,
     estimate_of,
     finite_rows,

@@ -32,7 +32,7 @@ from collections import namedtuple
 
 import numpy as np
 
-from rssbench.filter.fast_core import (
+from rssbench.filter.kernels.core import (
     NP_SIZE,
     NS_SIZE,
     RAD2DEG,
@@ -58,8 +58,8 @@ from rssbench.filter.fast_core import (
     ut_mean,
     wrap_pi,
 )
-from rssbench.filter.fast_paper import _layout
-from rssbench.filter.fast_rows import (
+from rssbench.filter.kernels.paper import _layout
+from rssbench.filter.kernels.rows import (
     O_ACC,
     O_AZI,
     O_INC,

@@ -8,7 +8,7 @@ Differences from filterpy, on purpose:
 - ``fx`` and ``hx`` take *all* sigma points at once, ``(2 n + 1, n) -> (2 n + 1, m)``, so a model
   is written with vectorised numpy instead of a Python loop over points;
 - the square root of ``P`` falls back to a clipped eigen-decomposition when Cholesky fails
-  (:func:`rssbench.filter.sigma_points.sqrt_psd`), and ``P`` is kept exactly symmetric;
+  (:func:`rssbench.filter.unscented.sigma_points.sqrt_psd`), and ``P`` is kept exactly symmetric;
 - the gain is computed with a linear solve, not an explicit inverse of ``S``.
 
 Which sigma points the update uses is a choice (``redraw``): filterpy (2.0, the version tested
@@ -26,8 +26,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import linalg
 
-from rssbench.filter.sigma_points import MerweScaledSigmaPoints
-from rssbench.filter.unscented import cross_covariance, unscented_transform
+from rssbench.filter.unscented.sigma_points import MerweScaledSigmaPoints
+from rssbench.filter.unscented.transform import cross_covariance, unscented_transform
 
 Array = NDArray[np.float64]
 Residual = Callable[[Array, Array], Array]

@@ -4,7 +4,7 @@
 from the filter's fresh state and is independent of the others, and stream ``k`` of the result is
 bit for bit ``filt.run`` of stream ``k`` alone (tested).
 
-- ``paper-ukf`` and ``white-ukf``: the lane kernel of :mod:`rssbench.filter.fast_paper_batch`,
+- ``paper-ukf`` and ``white-ukf``: the lane kernel of :mod:`rssbench.filter.kernels.paper_batch`,
   which advances up to :data:`LANES` streams together with the stream index innermost, so that
   the matrix work vectorises across streams (SIMD); groups of lanes run on a pool of threads, one
   per core (the kernels release the GIL).
@@ -26,9 +26,11 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from rssbench.errors import InputError
-from rssbench.filter import fast_paper, fast_paper_batch, fast_rss
-from rssbench.filter.base import AttitudeStream
-from rssbench.filter.fast_rows import O_SIZE, rows_to_stream
+from rssbench.filter.interface.base import AttitudeStream
+from rssbench.filter.kernels import paper as fast_paper
+from rssbench.filter.kernels import paper_batch as fast_paper_batch
+from rssbench.filter.kernels import rss as fast_rss
+from rssbench.filter.kernels.rows import O_SIZE, rows_to_stream
 from rssbench.sim.stream import SensorStream
 
 #: most streams one lane kernel advances together (its lane arrays stay in the core's L2 cache)
@@ -58,7 +60,7 @@ def run_batch(
 ) -> np.ndarray:
     """Filter ``K`` streams: ``t_s (K, N)``, ``accel_mps2 (K, N, 3)``, optional ``mag_nT``,
     ``gyro_rps`` ``(K, N, 3)`` and ``rpm (K, N)``. Returns the output rows ``(K, N, 15)``
-    (columns: :mod:`rssbench.filter.fast_rows`); ``filt`` supplies the configuration only.
+    (columns: :mod:`rssbench.filter.kernels.rows`); ``filt`` supplies the configuration only.
     ``workers``: threads (default: the cores this process may use). ``out``: a C-contiguous
     float64 ``(K, N, 15)`` array to write the rows into (reused across the runs of a Monte Carlo
     loop, it saves the page faults of a fresh array, which the threads would take one at a

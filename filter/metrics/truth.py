@@ -7,8 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from rssbench.filter.attitude import wrap_pi
-from rssbench.filter.base import AttitudeStream
+from rssbench.filter.geometry.attitude import wrap_pi
+from rssbench.filter.interface.base import AttitudeStream
 from rssbench.sim.stream import Quality, Truth
 
 Array = NDArray[np.float64]

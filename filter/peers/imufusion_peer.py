@@ -9,7 +9,7 @@ estimator in front, as in that example. Option keys (``FilterConfig.options``):
 ``imufusion_gain``, ``imufusion_acceleration_rejection_deg``, ``imufusion_magnetic_rejection_deg``,
 ``imufusion_rejection_timeout_s``, ``imufusion_bias``.
 
-Units at its edge (see :mod:`rssbench.filter.peer_output`): gyro in deg/s, accelerometer as
+Units at its edge (see :mod:`rssbench.filter.peers.common`): gyro in deg/s, accelerometer as
 specific force in g (``-G / g``), magnetometer in microtesla ("any calibrated unit": Fusion uses
 only its direction). Each sample's period is its own time step (``set_sample_period``), so a gap
 is integrated over its length (and flagged ``GAP``).
@@ -23,7 +23,7 @@ is integrated over its length (and flagged ``GAP``).
   flagged ``MISSING``. Time that does not advance is not used; the last estimate is held.
 - Flags from Fusion's own state: ``SETTLING`` during its 3 s start-up gain ramp, ``GATED`` where it
   rejects the accelerometer, ``MAG_DISTURBED`` where it rejects the magnetometer.
-- Sigmas: no error model (NaN, ``has_sigma`` False), see :mod:`rssbench.filter.peer_output`.
+- Sigmas: no error model (NaN, ``has_sigma`` False), see :mod:`rssbench.filter.peers.common`.
 
 A property of Fusion's algorithm, measured and kept (the peer reports Fusion's output as it is):
 its feedback compares sample k's accelerometer and magnetometer with the quaternion from before
@@ -40,8 +40,8 @@ from __future__ import annotations
 import imufusion
 import numpy as np
 
-from rssbench.filter.base import AttitudeEstimate, AttitudeFilter, AttitudeStream, FilterConfig
-from rssbench.filter.peer_output import (
+from rssbench.filter.interface.base import AttitudeEstimate, AttitudeFilter, AttitudeStream, FilterConfig
+from rssbench.filter.peers.common import (
     NT_PER_UT,
     estimate_of,
     finite_rows,

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from rssbench.filter.attitude import TWO_PI
+from rssbench.filter.geometry.attitude import TWO_PI
 from rssbench.sim.stream import Quality
 
 Array = NDArray[np.float64]

@@ -4,7 +4,7 @@ numba's default is a ``__pycache__`` folder next to the sources. For an installe
 means writing into site-packages: files pip never recorded, which survive an uninstall and then
 shadow the next install of the package (a leftover ``rssbench/filter/__pycache__`` is imported as
 a namespace package), and which fail on a read-only installation. So before numba is imported
-(:mod:`rssbench.filter.fast_core` imports this module first) the cache is pointed at
+(:mod:`rssbench.filter.kernels.core` imports this module first) the cache is pointed at
 
 1. ``NUMBA_CACHE_DIR`` when the user set it (numba's own setting), else
 2. ``<user cache dir>/rssbench/numba`` (``platformdirs.user_cache_dir``: ``$XDG_CACHE_HOME`` or

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from rssbench.filter.attitude import quat_conjugate, quat_multiply, quat_normalize
+from rssbench.filter.geometry.attitude import quat_conjugate, quat_multiply, quat_normalize
 
 Array = NDArray[np.float64]
 

@@ -26,8 +26,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rssbench.errors import InputError
-from rssbench.filter.attitude import TWO_PI, gravity_body, quat_multiply, quat_normalize, quat_to_survey
-from rssbench.filter.base import AttitudeEstimate, AttitudeStream, FilterConfig
+from rssbench.filter.geometry.attitude import (
+    TWO_PI,
+    gravity_body,
+    quat_multiply,
+    quat_normalize,
+    quat_to_survey,
+)
+from rssbench.filter.interface.base import AttitudeEstimate, AttitudeStream, FilterConfig
 from rssbench.sim.stream import Quality
 
 Array = NDArray[np.float64]

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rssbench.filter.base import AttitudeEstimate, AttitudeStream
+from rssbench.filter.interface.base import AttitudeEstimate, AttitudeStream
 from rssbench.sim.stream import SensorStream
 
 O_T, O_Q, O_INC, O_AZI, O_TF, O_SINC, O_SAZI, O_STF, O_ACC, O_QUAL = 0, 1, 5, 6, 7, 8, 9, 10, 11, 14

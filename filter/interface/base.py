@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rssbench.errors import InputError
-from rssbench.filter.survey import DEFAULT_EAST_WEST_THRESHOLD, DEFAULT_VERTICAL_THRESHOLD_RAD
+from rssbench.filter.geometry.survey import DEFAULT_EAST_WEST_THRESHOLD, DEFAULT_VERTICAL_THRESHOLD_RAD
 from rssbench.sim.stream import SensorFrame, SensorStream
 
 Array = NDArray[np.float64]

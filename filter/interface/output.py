@@ -18,7 +18,7 @@ import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
 from rssbench.errors import InputError
-from rssbench.filter.base import AttitudeStream
+from rssbench.filter.interface.base import AttitudeStream
 
 COLUMNS = (
     "t_s",

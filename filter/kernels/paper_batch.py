@@ -4,9 +4,9 @@ A Monte Carlo study runs the same filter on ``K`` independent streams. Run one a
 each step of the 4-state UKF is a few hundred dependent floating-point operations on 4 x 4
 matrices: too short for SIMD and latency-bound. Here the ``K`` filters advance together, one
 sample at a time, and every matrix operation of the predict and update runs over all lanes
-(:mod:`rssbench.filter.fast_lanes`), so the compiler vectorises across streams.
+(:mod:`rssbench.filter.kernels.lanes`), so the compiler vectorises across streams.
 
-Each lane's state is the single-stream kernel's own state vector (:mod:`rssbench.filter.fast_paper`,
+Each lane's state is the single-stream kernel's own state vector (:mod:`rssbench.filter.kernels.paper`,
 one row of ``sts (K, S_SIZE)``); per sample a lane is
 
 - **regular** (initialised, with a finite accelerometer sample): its ``x, P`` are gathered into
@@ -30,7 +30,7 @@ from collections import namedtuple
 
 import numpy as np
 
-from rssbench.filter.fast_core import (
+from rssbench.filter.kernels.core import (
     NP_SIZE,
     NS_SIZE,
     diff_angle,
@@ -43,14 +43,14 @@ from rssbench.filter.fast_core import (
     to_body,
     unmanaged,
 )
-from rssbench.filter.fast_lanes import (
+from rssbench.filter.kernels.lanes import (
     cross_cov_lanes,
     kalman_update_lanes,
     sigma_points_lanes,
     ut_cov_lanes,
     ut_mean_lanes,
 )
-from rssbench.filter.fast_paper import (
+from rssbench.filter.kernels.paper import (
     C_C,
     C_G,
     C_NOISE,

@@ -1,4 +1,5 @@
-"""Lane-parallel (structure-of-arrays) forms of the small dense algebra of :mod:`rssbench.filter.fast_core`.
+"""Lane-parallel (structure-of-arrays) forms of the small dense algebra of
+:mod:`rssbench.filter.kernels.core`.
 
 A batch of ``K`` independent filters keeps each matrix as one array with the lane (stream) axis
 last, ``(rows, cols, K)``, and every operation runs its lane loop innermost: the same scalar
@@ -7,7 +8,7 @@ instructions (four or eight lanes per instruction) and the independent lanes fil
 that one filter's dependency chains leave empty.
 
 Each function here performs exactly the floating-point operations of its scalar twin in
-:mod:`rssbench.filter.fast_core`, in the same order (no fast-math, so no reassociation and no
+:mod:`rssbench.filter.kernels.core`, in the same order (no fast-math, so no reassociation and no
 fused multiply-add): a lane's numbers are bit for bit those of the scalar kernel, which is what
 ``tests/test_fast_filters.py::test_batched_equals_single_stream`` checks. Where the scalar code
 branches per matrix (a covariance that is not positive definite), the lane form computes every
@@ -20,7 +21,7 @@ import math
 
 import numpy as np
 
-from rssbench.filter.fast_core import jit, sqrt_psd
+from rssbench.filter.kernels.core import jit, sqrt_psd
 
 
 @jit

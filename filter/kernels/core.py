@@ -1,18 +1,19 @@
-"""Compiled building blocks of the fast filters (numba, cached as :mod:`rssbench.filter.jitcache`
+"""Compiled building blocks of the fast filters (numba, cached as :mod:`rssbench.filter.kernels.jitcache`
 says): small-matrix linear algebra, the scaled unscented transform, quaternion and survey math,
 the paper's noise model.
 
 Every function here is the scalar (per-sample, per-point) transcription of a vectorised numpy
 function elsewhere in the package, written so that it gives the same numbers to round-off: the
 same formulas, the same order of operations where it matters (the unscented mean is always taken
-as ``Y_0 + sum_{i>0} Wm_i (Y_i - Y_0)``, see :mod:`rssbench.filter.unscented`), the same branch
+as ``Y_0 + sum_{i>0} Wm_i (Y_i - Y_0)``, see :mod:`rssbench.filter.unscented.transform`), the same branch
 thresholds. Nothing allocates: outputs are written into arrays the caller owns (preallocated
 state and scratch), except the eigen-decomposition fallback of :func:`sqrt_psd`, which runs only
 when a covariance is not numerically positive definite (as in
-:func:`rssbench.filter.sigma_points.sqrt_psd`).
+:func:`rssbench.filter.unscented.sigma_points.sqrt_psd`).
 
-Oracles: :mod:`rssbench.filter.attitude`, :mod:`rssbench.filter.survey`,
-:mod:`rssbench.filter.sigma_points`, :mod:`rssbench.filter.unscented`, :mod:`rssbench.filter.ukf`
+Oracles: :mod:`rssbench.filter.geometry.attitude`, :mod:`rssbench.filter.geometry.survey`,
+:mod:`rssbench.filter.unscented.sigma_points`, :mod:`rssbench.filter.unscented.transform`,
+:mod:`rssbench.filter.unscented.ukf`
 and :class:`rssbench.sim.noise.ColoredNoise` (``tests/test_fast_filters.py``).
 """
 
@@ -25,7 +26,7 @@ from numba import carray, njit, types
 from numba.extending import intrinsic
 
 # before any kernel is decorated: numba picks each kernel's cache folder at decoration time
-from rssbench.filter.jitcache import CACHING
+from rssbench.filter.kernels.jitcache import CACHING
 
 TWO_PI = 2.0 * np.pi
 PI = np.pi
@@ -87,7 +88,7 @@ def mod2pi(x: float) -> float:
 
 @jit
 def wrap_pi(x: float) -> float:
-    """``np.mod(x + pi, 2 pi) - pi``: :func:`rssbench.filter.attitude.wrap_pi`."""
+    """``np.mod(x + pi, 2 pi) - pi``: :func:`rssbench.filter.geometry.attitude.wrap_pi`."""
     return mod2pi(x + PI) - PI
 
 
@@ -166,7 +167,7 @@ def cholesky(a: np.ndarray, scale: float, out: np.ndarray) -> bool:
 
 @jit
 def sqrt_psd(a: np.ndarray, scale: float, out: np.ndarray) -> bool:
-    """:func:`rssbench.filter.sigma_points.sqrt_psd` of ``scale * a``; True if it fell back to
+    """:func:`rssbench.filter.unscented.sigma_points.sqrt_psd` of ``scale * a``; True if it fell back to
     the clipped eigen-decomposition (which allocates; it runs only on a non-PD matrix)."""
     if cholesky(a, scale, out):
         return False
@@ -316,7 +317,7 @@ def kalman_update(
 # -- quaternions (scalar first, Hamilton) -------------------------------------------------------
 @jit
 def qmul(p0, p1, p2, p3, q0, q1, q2, q3):
-    """Hamilton product ``p ⊗ q`` as a 4-tuple (:func:`rssbench.filter.attitude.quat_multiply`)."""
+    """Hamilton product ``p ⊗ q`` as a 4-tuple (:func:`rssbench.filter.geometry.attitude.quat_multiply`)."""
     return (
         p0 * q0 - p1 * q1 - p2 * q2 - p3 * q3,
         p0 * q1 + p1 * q0 + p2 * q3 - p3 * q2,
@@ -327,7 +328,7 @@ def qmul(p0, p1, p2, p3, q0, q1, q2, q3):
 
 @jit_inline
 def qnormalize(q0, q1, q2, q3):
-    """Unit quaternion with ``q0 >= 0`` (:func:`rssbench.filter.attitude.quat_normalize`)."""
+    """Unit quaternion with ``q0 >= 0`` (:func:`rssbench.filter.geometry.attitude.quat_normalize`)."""
     n = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
     q0, q1, q2, q3 = q0 / n, q1 / n, q2 / n, q3 / n
     if q0 < 0.0:
@@ -337,7 +338,7 @@ def qnormalize(q0, q1, q2, q3):
 
 @jit
 def rotvec_to_quat(r0, r1, r2):
-    """:func:`rssbench.filter.attitude.rotvec_to_quat` for one rotation vector."""
+    """:func:`rssbench.filter.geometry.attitude.rotvec_to_quat` for one rotation vector."""
     angle = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
     half = 0.5 * angle
     if angle > 1e-8:
@@ -349,7 +350,7 @@ def rotvec_to_quat(r0, r1, r2):
 
 @jit
 def quat_to_rotvec(q0, q1, q2, q3):
-    """:func:`rssbench.filter.attitude.quat_to_rotvec` (normalises and takes ``q0 >= 0`` first)."""
+    """:func:`rssbench.filter.geometry.attitude.quat_to_rotvec` (normalises and takes ``q0 >= 0`` first)."""
     q0, q1, q2, q3 = qnormalize(q0, q1, q2, q3)
     s = math.sqrt(q1 * q1 + q2 * q2 + q3 * q3)
     angle = 2.0 * math.atan2(s, q0)
@@ -384,7 +385,7 @@ def to_nav(q0, q1, q2, q3, v0, v1, v2):
 
 @jit_inline
 def gravity_body(q0, q1, q2, q3, g):
-    """Eq. (12), ``T(q) [0, 0, g]`` (:func:`rssbench.filter.attitude.gravity_body`)."""
+    """Eq. (12), ``T(q) [0, 0, g]`` (:func:`rssbench.filter.geometry.attitude.gravity_body`)."""
     return (
         g * (2.0 * (q1 * q3 - q0 * q2)),
         g * (2.0 * (q2 * q3 + q0 * q1)),
@@ -394,7 +395,7 @@ def gravity_body(q0, q1, q2, q3, g):
 
 @jit
 def survey_to_quat(azi, inc, tf):
-    """:func:`rssbench.filter.attitude.survey_to_quat` (``q0 >= 0``)."""
+    """:func:`rssbench.filter.geometry.attitude.survey_to_quat` (``q0 >= 0``)."""
     a, i, t = azi / 2.0, inc / 2.0, tf / 2.0
     ci, si = math.cos(i), math.sin(i)
     s, d = a + t, a - t
@@ -406,7 +407,7 @@ def survey_to_quat(azi, inc, tf):
 
 @jit
 def quat_to_survey(q0, q1, q2, q3):
-    """:func:`rssbench.filter.attitude.quat_to_survey`: ``(A, I, T)`` of ``q`` (normalised first)."""
+    """:func:`rssbench.filter.geometry.attitude.quat_to_survey`: ``(A, I, T)`` of ``q`` (normalised first)."""
     q0, q1, q2, q3 = qnormalize(q0, q1, q2, q3)
     c00 = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
     c02 = 2.0 * (q1 * q3 + q0 * q2)

@@ -6,7 +6,7 @@ whole memory is one float64 vector (``state``, layout below: the UKF's ``x, P`` 
 the noise model's recursion, the flags, and the scratch space of a step), its configuration another
 (``par``). :func:`paper_run` loops over samples inside compiled code; ``step`` of the registered
 filter calls the same function on one sample, so offline and live share one code path and
-``run`` is exactly repeated ``step``. :mod:`rssbench.filter.batch` runs the same function over many
+``run`` is exactly repeated ``step``. :mod:`rssbench.filter.kernels.batch` runs the same function over many
 streams at once.
 
 Per sample (eqs. 10-12): ``w_b = T(q) w_ie``, ``F = I + dt A(w_b) / 2``; the predicted points are
@@ -25,8 +25,8 @@ from collections import namedtuple
 
 import numpy as np
 
-from rssbench.filter.base import AttitudeEstimate, AttitudeStream
-from rssbench.filter.fast_core import (
+from rssbench.filter.interface.base import AttitudeEstimate, AttitudeStream
+from rssbench.filter.kernels.core import (
     NP_SIZE,
     NS_SIZE,
     cross_cov,
@@ -47,7 +47,7 @@ from rssbench.filter.fast_core import (
     ut_mean,
     wrap_pi,
 )
-from rssbench.filter.fast_rows import (
+from rssbench.filter.kernels.rows import (
     O_ACC,
     O_AZI,
     O_INC,
@@ -137,7 +137,7 @@ def paper_reset(par: np.ndarray, st: np.ndarray) -> None:
 @jit
 def _survey_point(g0, g1, g2, has_mag, ya, xa, b0, b1, b2, par):
     """Survey of the centre point: ``(inc, azi, gtf, tf, quality)`` as
-    :func:`rssbench.filter.survey.survey`, with ``ya, xa`` the arguments of the magnetic
+    :func:`rssbench.filter.geometry.survey.survey`, with ``ya, xa`` the arguments of the magnetic
     azimuth's ``atan2`` (:func:`_azimuth_yx`); the magnetic toolface only where it is used (near
     vertical)."""
     inc = math.atan2(math.hypot(g0, g1), g2)
@@ -245,7 +245,7 @@ def survey_points(par, sig, has_mag, b0, b1, b2, t, quality, out):
     more accurate, as it does not subtract two rounded angles. A point's toolface is the magnetic
     one where that point is near vertical, as in the oracle; the test uses
     ``inc_0 + (inc_i - inc_0)``, which can differ from the oracle's own ``inc_i`` only within an
-    ulp of the threshold. :func:`rssbench.filter.fast_paper_batch.survey_lanes` is this function
+    ulp of the threshold. :func:`rssbench.filter.kernels.paper_batch.survey_lanes` is this function
     over many streams, from the same pieces.
     """
     Wc = par[C_WC : C_WC + 9]

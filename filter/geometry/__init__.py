@@ -1,0 +1,1 @@
+"""Quaternions, rotations and the survey equations: the math every filter shares."""

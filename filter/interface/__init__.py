@@ -1,0 +1,1 @@
+"""What every filter shares: its interface and configuration, its output files, stream checks."""

@@ -1,0 +1,1 @@
+"""Peer filters from other projects (VQF, Fusion AHRS) behind the project's interface."""

@@ -1,0 +1,1 @@
+"""A generic unscented Kalman filter core (after filterpy): sigma points, transform, filter."""
