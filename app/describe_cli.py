@@ -1,5 +1,5 @@
 """The site and tool flags, the same on every command that filters data (``filter``, ``compare``,
-``hil run``, ``hil replay``): what they are, how they are read (:mod:`rssbench.sim.describe`),
+``hil run``, ``hil replay``, ``sweep``): what they are, how they are read (:mod:`rssbench.sim.describe`),
 and the one line each command prints about what it used and what it will estimate."""
 
 from __future__ import annotations
@@ -16,12 +16,15 @@ _ESTIMATED = (
 )
 
 
-def add_description_args(p: argparse.ArgumentParser) -> None:
+def add_description_args(
+    p: argparse.ArgumentParser,
+    title: str = "site and tool (flags win over --tool, which wins over a STREAM.toml sidecar and the "
+    "file's metadata)",
+) -> argparse._ArgumentGroup:
     """The flags ``--site``, ``--field-total``, ``--dip``, ``--declination``, ``--gravity``,
-    ``--latitude`` and ``--tool``."""
-    g = p.add_argument_group(
-        "site and tool (flags win over --tool, which wins over a STREAM.toml sidecar and the file's metadata)"
-    )
+    ``--latitude`` and ``--tool``, in a group titled ``title`` (returned, for a command's own
+    flags beside them)."""
+    g = p.add_argument_group(title)
     g.add_argument(
         "--site",
         metavar="LAT,LON[,DATE[,TVD_M]]",
@@ -55,6 +58,7 @@ def add_description_args(p: argparse.ArgumentParser) -> None:
         help="the tool's description: sensor axes, radius, delays, ranges (a file, or a built-in: "
         "rssbench.sim.tool.builtin_tools(); default: a STREAM.toml sidecar, else the file's metadata)",
     )
+    return g
 
 
 def description_from_args(args: argparse.Namespace, stream_path: str | Path | None):

@@ -19,6 +19,13 @@ key, the value and what was expected)::
     "bit.mesh_lateral" = { random = "uniform", low = 0.0, high = 0.1, n = 2 }   # random draws
     seed = [0, 1]
 
+What the filters are given about the site and the tool (:mod:`rssbench.sweep_describe`; the flags
+of ``rssbench sweep`` win over these keys)::
+
+    metadata = "user"                     # "simulator" (default): the simulator's full metadata
+    site = "36.1,-97.1,2026-12-01,2500"   # as --site, or a table [site] (latitude_deg, ...)
+    tool = "mems-imu"                     # a built-in tool, or a tool TOML (relative to this file)
+
 The runs are the cartesian product of the lists and ranges; random specs add one more axis of
 ``n`` draws (every random spec must give the same ``n``), and each run draws its own values from
 one generator seeded by the sweep's ``seed``, in run order, so the expansion is reproducible.
@@ -31,7 +38,8 @@ run in the results (with the error), not a sweep-file error, since ranges and ra
 legitimately reach outside the allowed domain for some combinations.
 
 Each run has a stable id: a hash of everything that determines its rows (the resolved scenario,
-the filters, the metrics, the settle time). A resumed sweep uses it to tell which runs are done.
+the filters, the metrics, the settle time and, unless it is the default, the description the
+filters get). A resumed sweep uses it to tell which runs are done.
 """
 
 from __future__ import annotations
@@ -41,7 +49,7 @@ import hashlib
 import itertools
 import json
 import math
-from dataclasses import dataclass, fields, is_dataclass
+from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any, get_type_hints
 
@@ -49,7 +57,18 @@ import numpy as np
 
 from rssbench.errors import InputError
 from rssbench.sim.scenario import Scenario, load_scenario, scenario_from_dict, scenario_to_dict
+from rssbench.sim.site import SiteDescription
 from rssbench.sim.tomlfile import read_toml
+from rssbench.sim.tool import ToolDescription
+from rssbench.sweep_describe import KEYS as DESCRIPTION_KEYS
+from rssbench.sweep_describe import (
+    SweepDescription,
+    check_tool,
+    described_keys,
+    parse_description,
+    resolve_run,
+    with_flags,
+)
 
 ANGLE_KEYS = ("inc", "azi", "tf")
 STATS = ("rms", "p95", "max", "bias")
@@ -57,13 +76,28 @@ STATS = ("rms", "p95", "max", "bias")
 #: :func:`rssbench.filter.metrics.truth.attitude_errors`
 METRICS = tuple(f"{a}_{s}_deg" for a in ANGLE_KEYS for s in STATS)
 DEFAULT_METRICS = tuple(f"{a}_{s}_deg" for a in ANGLE_KEYS for s in ("rms", "p95"))
-TOP_KEYS = {"name", "description", "base", "seed", "filters", "metrics", "settle_s", "scenario", "vary"}
+TOP_KEYS = {
+    "name",
+    "description",
+    "base",
+    "seed",
+    "filters",
+    "metrics",
+    "settle_s",
+    "scenario",
+    "vary",
+    *DESCRIPTION_KEYS,
+}
 RANDOM_KINDS = {"uniform": ("low", "high"), "normal": ("mean", "std"), "integers": ("low", "high")}
 
 
 @dataclass(frozen=True)
 class Run:
-    """One run of a sweep: what a worker needs (plain data, so that it pickles small)."""
+    """One run of a sweep: what a worker needs (plain data, so that it pickles small).
+
+    ``scenario`` is the world to simulate (the description applied, :func:`resolve_run`);
+    ``metadata``, ``site`` and ``tool`` what its filters are given.
+    """
 
     run_id: str
     index: int
@@ -72,6 +106,9 @@ class Run:
     filters: tuple[str, ...]
     metrics: tuple[str, ...]
     settle_s: float | None
+    metadata: str = "simulator"
+    site: SiteDescription = field(default_factory=SiteDescription)
+    tool: ToolDescription | None = None
 
 
 @dataclass(frozen=True)
@@ -100,6 +137,8 @@ class Sweep:
         Dotted key -> the scenario field's Python type.
     source : str
         Where the sweep came from (for messages).
+    describe : SweepDescription
+        What the filters are given (the file's keys with the flags over them).
     """
 
     name: str
@@ -114,6 +153,7 @@ class Sweep:
     n_draws: int
     param_types: dict[str, type]
     source: str
+    describe: SweepDescription = field(default_factory=SweepDescription)
 
     @property
     def keys(self) -> list[str]:
@@ -136,24 +176,42 @@ class Sweep:
                 scenario = copy.deepcopy(self.base)
                 for key, value in params.items():
                     _set_dotted(scenario, key, value)
+                world, site = resolve_run(self.describe, scenario, f"{self.source}: run {len(out)}")
+                rid = run_id(world, self.filters, self.metrics, self.settle_s, self.describe.key())
                 out.append(
                     Run(
-                        run_id=run_id(scenario, self.filters, self.metrics, self.settle_s),
+                        run_id=rid,
                         index=len(out),
                         params=params,
-                        scenario=scenario,
+                        scenario=world,
                         filters=self.filters,
                         metrics=self.metrics,
                         settle_s=self.settle_s,
+                        metadata=self.describe.metadata,
+                        site=site,
+                        tool=self.describe.tool,
                     )
                 )
         return out
 
 
-def run_id(scenario: dict[str, Any], filters: tuple[str, ...], metrics: tuple[str, ...], settle_s) -> str:
-    """A stable 16-hex-digit id of a run: SHA-256 of its canonical JSON."""
+def run_id(
+    scenario: dict[str, Any],
+    filters: tuple[str, ...],
+    metrics: tuple[str, ...],
+    settle_s: float | None,
+    description: dict[str, Any] | None = None,
+) -> str:
+    """A stable 16-hex-digit id of a run: SHA-256 of its canonical JSON.
+
+    ``description`` is :meth:`SweepDescription.key`: None (the default description) leaves it
+    out, so that the ids of sweeps without one are those they had before descriptions existed.
+    """
+    data = {"scenario": scenario, "filters": list(filters), "metrics": list(metrics), "settle_s": settle_s}
+    if description is not None:
+        data["description"] = description
     blob = json.dumps(
-        {"scenario": scenario, "filters": list(filters), "metrics": list(metrics), "settle_s": settle_s},
+        data,
         sort_keys=True,
         separators=(",", ":"),
         default=str,
@@ -290,8 +348,27 @@ def _str_list(data: dict[str, Any], key: str, allowed: Any, source: str) -> tupl
     return tuple(value)
 
 
-def sweep_from_dict(data: dict[str, Any], source: str = "sweep", folder: Path | None = None) -> Sweep:
-    """A validated :class:`Sweep` from a parsed sweep file; ``folder`` resolves a relative ``base`` path."""
+def sweep_from_dict(
+    data: dict[str, Any],
+    source: str = "sweep",
+    folder: Path | None = None,
+    metadata: str | None = None,
+    site: SiteDescription | None = None,
+    tool: ToolDescription | None = None,
+) -> Sweep:
+    """A validated :class:`Sweep` from a parsed sweep file.
+
+    Parameters
+    ----------
+    data : dict
+        The parsed file.
+    source : str
+        Its name, for messages.
+    folder : Path, optional
+        Resolves a relative ``base`` (and ``tool``) path.
+    metadata, site, tool : optional
+        The command line's ``--metadata``, site flags and ``--tool``: they win over the file's keys.
+    """
     from rssbench.filter.registry import FILTERS
 
     for key in data:
@@ -351,6 +428,8 @@ def sweep_from_dict(data: dict[str, Any], source: str = "sweep", folder: Path | 
     draws = {spec["n"] for spec in random.values()}
     if len(draws) > 1:
         raise InputError(f"{source}: vary: random specs give n = {sorted(draws)}, expected one n for all")
+    describe = with_flags(parse_description(data, source, folder), metadata, site, tool)
+    _check_description(describe, base, list(vary), source)
     return Sweep(
         name=name,
         description=description,
@@ -364,10 +443,35 @@ def sweep_from_dict(data: dict[str, Any], source: str = "sweep", folder: Path | 
         n_draws=draws.pop() if draws else 1,
         param_types=types,
         source=source,
+        describe=describe,
     )
 
 
-def load_sweep(path: str | Path) -> Sweep:
-    """Read and validate a sweep file."""
+def _check_description(
+    describe: SweepDescription, base: dict[str, Any], keys: list[str], source: str
+) -> None:
+    """Refuse a varied key the description sets, a tool the simulator cannot be, and a described
+    world the scenario cannot hold (the base scenario with the description applied)."""
+    check_tool(describe, source)
+    fixed = described_keys(describe)
+    for key in keys:
+        if key in fixed:
+            raise InputError(
+                f"{source}: vary.{key!r}: set by {fixed[key]} in every run "
+                f"({describe.label()}), expected a key the description leaves free"
+            )
+    if describe.default:
+        return
+    world, _ = resolve_run(describe, base, f"{source}: base")
+    scenario_from_dict(world, f"{source}: the base scenario as the site and tool describe it")
+
+
+def load_sweep(
+    path: str | Path,
+    metadata: str | None = None,
+    site: SiteDescription | None = None,
+    tool: ToolDescription | None = None,
+) -> Sweep:
+    """Read and validate a sweep file (``metadata``, ``site``, ``tool``: the flags, over its keys)."""
     path = Path(path)
-    return sweep_from_dict(read_toml(path, "sweep file"), str(path), path.parent)
+    return sweep_from_dict(read_toml(path, "sweep file"), str(path), path.parent, metadata, site, tool)

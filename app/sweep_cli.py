@@ -5,8 +5,15 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+from rssbench.describe_cli import add_description_args, describe_line, description_from_args
 from rssbench.errors import InputError
+from rssbench.sweep_describe import METADATA
+
+if TYPE_CHECKING:
+    from rssbench.sim.tool import ToolDescription
+    from rssbench.sweep import Sweep
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -17,7 +24,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         raise InputError(f"--workers: {args.workers!r}, expected a whole number >= 1")
     if args.scheduler is not None and "://" not in args.scheduler:
         raise InputError(f"--scheduler: {args.scheduler!r}, expected an address such as tcp://HOST:8786")
-    sweep = load_sweep(args.sweep)
+    flags = description_from_args(args, None)  # the site flags and --tool, checked (no stream file)
+    sweep = load_sweep(args.sweep, metadata=args.metadata, site=flags.site, tool=flags.tool)
+    _print_description(sweep)
     summary = run_sweep(
         sweep,
         Path(args.out),
@@ -35,6 +44,41 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         )
         return 1
     return 0
+
+
+def _print_description(sweep: Sweep) -> None:
+    """Say on stderr what the filters are given, for the base scenario.
+
+    The line ``rssbench filter`` prints (:func:`rssbench.describe_cli.describe_line`: the site and
+    tool used, what is not given, what rss-ukf estimates itself), then a note of what a given tool
+    states that the simulated sensor does not have (the filters get the tool's values).
+    """
+    from rssbench.sim.describe import Description
+    from rssbench.sim.mujoco_sim import BhaSimulator
+    from rssbench.sim.scenario import scenario_from_dict
+    from rssbench.sweep_describe import resolve_run, sensor_facts, tool_mismatches
+
+    d = sweep.describe
+    world, site = resolve_run(d, sweep.base, f"{sweep.source}: base")
+    sim_meta = BhaSimulator(scenario_from_dict(world, f"{sweep.source}: base")).meta()
+    stream_meta = {"source": "a plain log"} if d.metadata == "user" else sim_meta
+    varied = d.metadata == "user" and any(k.startswith("site.") for k in sweep.keys)
+    each = "; the base scenario, each run its own site" if varied else ""
+    name = next((f for f in sweep.filters if f in ("rss-ukf", "rss-rts")), sweep.filters[0])
+    describe_line(f"sweep (metadata = {d.metadata}{each})", Description(site, d.tool), stream_meta, name)
+    _print_mismatches(d.tool, tool_mismatches(d.tool, sensor_facts(sim_meta, world)))
+
+
+def _print_mismatches(tool: ToolDescription | None, differ: list[str]) -> None:
+    """One note on stderr: the tool's values that the simulated sensor does not have, if any."""
+    if tool is None or not differ:
+        return
+    print(
+        f"rssbench sweep: note: tool {tool.name} states {'; '.join(differ)}: the filters are given "
+        "the tool's values, the simulated sensor keeps its own",
+        file=sys.stderr,
+        flush=True,
+    )
 
 
 def _cmd_sweep_report(args: argparse.Namespace) -> int:
@@ -63,6 +107,18 @@ def add_sweep_parser(sub: argparse._SubParsersAction) -> None:
     )
     ps.add_argument("--retry-failed", action="store_true", help="resubmit the runs recorded as failed")
     ps.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    g = add_description_args(
+        ps,
+        "site and tool the filters are given, and the simulated world is set to (flags win over the "
+        "sweep file's site, tool and metadata keys)",
+    )
+    g.add_argument(
+        "--metadata",
+        choices=METADATA,
+        help="what the filters get: 'simulator', the stream with the simulator's full metadata, or "
+        "'user', a plain log described only by the site and tool (default: the sweep file's, else "
+        "simulator)",
+    )
     ps.set_defaults(func=_cmd_sweep)
 
     pr = sub.add_parser("sweep-report", help="summary table and figures of a sweep's results")

@@ -14,7 +14,10 @@ Resume: the run ids present are done and are not submitted again; a failed run (
 its part. A run lost with its worker process (a crash of the process, not an exception in the
 run) is not recorded: the sweep finishes what it can, says how many were lost and exits with
 status 1, and a rerun submits them again. A folder holding runs that are not in the sweep is
-refused (a different sweep file or base scenario gives other run ids: use a new folder).
+refused (a different sweep file or base scenario gives other run ids: use a new folder), and so
+is one whose runs were given another site and tool description (``metadata``, ``site``, ``tool``:
+part of every run id; ``sweep.json`` records it as ``described``, and the refusal says what
+differs). The folder's ``sweep.json`` is written only once the folder is accepted.
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ from tqdm import tqdm
 
 from rssbench.errors import InputError
 from rssbench.sweep import Run, Sweep
+from rssbench.sweep_describe import GIVEN_COLUMNS
 from rssbench.sweep_run import FAILED, failed_rows, run_one
 
 Rows = list[dict[str, Any]]
@@ -154,6 +158,10 @@ def schema(sweep: Sweep) -> pa.Schema:
         ("error", pa.string()),
         *[(key, _ARROW[sweep.param_types[key]]) for key in sweep.keys],
         *[(m, pa.float64()) for m in sweep.metrics],
+        ("metadata", pa.string()),
+        ("site", pa.string()),
+        ("tool", pa.string()),
+        *[(column, pa.float64()) for column in GIVEN_COLUMNS],
         ("samples", pa.int64()),
         ("sim_s", pa.float64()),
         ("filter_s", pa.float64()),
@@ -215,6 +223,34 @@ class SweepSummary:
         )
 
 
+def description_meta(sweep: Sweep) -> dict[str, str]:
+    """What ``sweep.json`` records of the description the filters get."""
+    d = sweep.describe
+    return {"fingerprint": d.fingerprint(), "label": d.label(), "metadata": d.metadata}
+
+
+def _check_folder(sweep: Sweep, runs: list[Run], out_dir: Path) -> None:
+    """Refuse a folder holding runs that are not in ``sweep``; say so when the description differs."""
+    statuses = run_statuses(out_dir)
+    foreign = sorted(set(statuses) - {r.run_id for r in runs})
+    if not foreign:
+        return
+    why = ""
+    meta_path = Path(out_dir) / "sweep.json"
+    if meta_path.is_file():
+        try:
+            old = json.loads(meta_path.read_text()).get("described", {"fingerprint": "default"})
+        except ValueError:
+            old = {}
+        if old.get("fingerprint") != sweep.describe.fingerprint():
+            was = old.get("label", "metadata = 'simulator', site: none, tool: none")
+            why = f"; they were given another description ({was}; this sweep: {sweep.describe.label()})"
+    raise InputError(
+        f"{out_dir}: holds {len(foreign)} runs that are not in {sweep.source} (e.g. {foreign[0]}){why}, "
+        "expected an empty folder or one of the same sweep"
+    )
+
+
 def _prepare(sweep: Sweep, out_dir: Path) -> list[Run]:
     runs = sweep.runs()
     seen: dict[str, int] = {}
@@ -225,6 +261,7 @@ def _prepare(sweep: Sweep, out_dir: Path) -> list[Run]:
                 f"{run.params}), expected distinct values"
             )
         seen[run.run_id] = run.index
+    _check_folder(sweep, runs, out_dir)  # before sweep.json is rewritten: it describes the folder's runs
     folder = results_dir(out_dir)
     folder.mkdir(parents=True, exist_ok=True)
     for tmp in folder.glob(".tmp-*"):
@@ -238,6 +275,7 @@ def _prepare(sweep: Sweep, out_dir: Path) -> list[Run]:
         "filters": list(sweep.filters),
         "metrics": list(sweep.metrics),
         "runs": len(runs),
+        "described": description_meta(sweep),
     }
     tmp = Path(out_dir) / ".sweep.json.tmp"
     tmp.write_text(json.dumps(meta, indent=2))
@@ -274,13 +312,6 @@ def run_sweep(
     out_dir = Path(out_dir)
     runs = _prepare(sweep, out_dir)
     statuses = run_statuses(out_dir)
-    ids = {r.run_id for r in runs}
-    foreign = sorted(set(statuses) - ids)
-    if foreign:
-        raise InputError(
-            f"{out_dir}: holds {len(foreign)} runs that are not in {sweep.source} (e.g. {foreign[0]}), "
-            "expected an empty folder or one of the same sweep"
-        )
     todo = [r for r in runs if r.run_id not in statuses or (retry_failed and statuses[r.run_id] == FAILED)]
     todo_ids = {r.run_id for r in todo}
     done_failed = sum(1 for r in runs if statuses.get(r.run_id) == FAILED and r.run_id not in todo_ids)

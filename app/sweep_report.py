@@ -65,6 +65,7 @@ def sweep_report(out_dir: Path) -> str:
         f"{n_runs} of {meta['runs']} runs finished; varied: {', '.join(meta['keys'])}. Errors in degrees, "
         "statistics over the runs that succeeded.",
         "",
+        *([f"Filters given: {meta['described']['label']}.", ""] if "described" in meta else []),
         "| filter | ok | failed | " + " | ".join(f"{m} median | {m} p95" for m in metrics) + " |",
         "|---|---:|---:|" + "---:|---:|" * len(metrics),
     ]

@@ -2,9 +2,15 @@
 
     python benchmarks/generalisation.py [--quick] [--seconds 120] [--settle 60] [--broad DIR]
 
-One Markdown table on stdout. Rows are streams, columns filters (``raw``, ``rss-ukf``,
-``paper-ukf``, ``white-ukf`` from the registry; the peers ``vqf`` and ``imufusion`` from their
-classes), and a last column with rss-ukf's inclination error over the better peer's.
+Two Markdown tables on stdout; the command above regenerates both (about 70 s on 2 shared cores,
+20 s of it the MuJoCo rows; ``--quick``: 5 s).
+
+**The main table.** Rows are streams, columns filters (``raw``, ``rss-ukf``, ``paper-ukf``,
+``white-ukf`` from the registry; the peers ``vqf`` and ``imufusion`` from their classes), then
+rss-ukf's inclination error over the better peer's, then rss-ukf's 2-sigma coverage: the share of
+the scored samples whose inclination error ``|inc_est - inc_true|`` (wrapped) is within twice the
+inclination sigma rss-ukf reports (``sigma_coverage``; issue 13's goal: 90 % to 99 % on every
+stream).
 
 - Foreign streams: issue 13's factor matrix from the independent generator (tests/foreign_gen.py),
   each written to a plain CSV and read back through the project's stream reader, configured with
@@ -12,12 +18,27 @@ classes), and a last column with rss-ukf's inclination error over the better pee
   latitude and gravity: the ``rssbench filter`` flags; no simulator metadata). Cell: inclination
   RMS / azimuth RMS (deg, true north) after ``--settle`` seconds (``attitude_errors``); ``n/a``
   where the azimuth is unknown (no magnetometer).
+- MuJoCo scenarios (every built-in of ``rssbench.sim.scenario``, each simulated for ``--seconds``
+  whatever its own duration): written chunk by chunk by the stream writer as a plain CSV (which
+  keeps no metadata), read back and described with only what a user knows: the scenario's site as
+  ``--site LAT,LON,DATE,TVD_M`` gives it (the IGRF field, normal gravity) and the tool as ``--tool``
+  gives it (the built-in profile whose axes, radius and ranges match the simulated sensor, else a
+  tool file written from the scenario's sensor geometry). Cells as for the foreign streams.
 - BROAD trials (real IMU data with optical truth, sim/broad.py): the benchmark's own metric
-  (``metrics_broad``): inclination RMSE / heading RMSE (deg) over its movement samples.
+  (``metrics_broad``): inclination RMSE / heading RMSE (deg) over its movement samples; the
+  coverage over the same samples (the truth's survey inclination; samples the cameras lost skipped).
+
+**With and without metadata.** For rss-ukf on every foreign stream and MuJoCo scenario: the
+inclination RMS with the stream's full metadata (MuJoCo: the stream as simulated, with the
+simulator's meta: gravity, field, sensor radius, delays, ranges, whether the paper's noise model is
+in it; foreign: what the generator knows, as stream meta: gravity, latitude, field, declination,
+sensor radius, no delay), the same with the site and tool only (the main table's number: MuJoCo
+``--site`` and ``--tool``; foreign, the site's flags and no tool, so its radius stays unknown), and
+their difference (issue 13's goal: within 0.02 deg).
 
 A filter that refuses a stream (a peer without a gyro) shows ``refused``. ``--quick`` is a tiny run
-for the test of this code (two short foreign streams, one BROAD trial cut short); its numbers
-are not results.
+for the test of this code (two short foreign streams, two short MuJoCo scenarios, one BROAD trial
+cut short); its numbers are not results.
 """
 
 from __future__ import annotations
@@ -26,10 +47,11 @@ import argparse
 import sys
 import tempfile
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+import tomli_w
 
 TESTS = Path(__file__).resolve().parents[1] / "tests"
 if str(TESTS) not in sys.path:
@@ -40,22 +62,62 @@ import foreign_gen  # noqa: E402  (the generator lives with the tests: independe
 from rssbench.errors import InputError  # noqa: E402
 from rssbench.filter.interface.base import AttitudeFilter, AttitudeStream, FilterConfig  # noqa: E402
 from rssbench.filter.metrics.broad import broad_scores  # noqa: E402
-from rssbench.filter.metrics.truth import attitude_errors  # noqa: E402
+from rssbench.filter.metrics.truth import attitude_errors, sigma_coverage  # noqa: E402
 from rssbench.filter.peers.imufusion_peer import ImufusionPeer  # noqa: E402
 from rssbench.filter.peers.vqf_peer import VqfPeer  # noqa: E402
-from rssbench.filter.registry import make_filter  # noqa: E402
+from rssbench.filter.registry import check_filter_name, make_filter  # noqa: E402
 from rssbench.sim.broad import read_broad  # noqa: E402
+from rssbench.sim.describe import describe, site_from_flags  # noqa: E402
+from rssbench.sim.mujoco_sim import BhaSimulator, concatenate  # noqa: E402
+from rssbench.sim.scenario import Scenario, builtin_names, load_scenario, with_overrides  # noqa: E402
+from rssbench.sim.site import SiteDescription  # noqa: E402
 from rssbench.sim.stream import SensorStream  # noqa: E402
-from rssbench.sim.streamio import read_stream  # noqa: E402
+from rssbench.sim.streamio import StreamWriter, read_stream  # noqa: E402
+from rssbench.sim.tool import ToolDescription, builtin_tools  # noqa: E402
 
 FILTER_NAMES = ("raw", "rss-ukf", "paper-ukf", "white-ukf", "vqf", "imufusion")
 PEERS: dict[str, type[AttitudeFilter]] = {"vqf": VqfPeer, "imufusion": ImufusionPeer}
 BROAD_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "broad"  # beside the checkout
 QUICK_STREAMS = ("baseline", "no-gyro")
+#: a scenario whose sensor a built-in tool profile describes, and one (20 mm off axis) none does
+QUICK_SCENARIOS = ("sliding", "rotating-150rpm-steering")
 QUICK_BROAD_SECONDS = 60.0  # trial 02 moves from 40 s on
+
+#: the filter whose uncertainty and metadata dependence the benchmark measures (issue 13)
+IMPROVED = "rss-ukf"
+#: issue 13's goals: the 2-sigma coverage band, and the largest metadata effect on inclination
+COVERAGE_GOAL = (0.90, 0.99)
+META_GOAL_DEG = 0.02
+COVERAGE_COLUMN = f"{IMPROVED} 2\N{GREEK SMALL LETTER SIGMA} coverage"
+#: the meta keys a tool description states that a built-in profile must match (axes apart)
+TOOL_MATCH_KEYS = (
+    "radial_offset_m",
+    "sensor_angle_deg",
+    "accel_range_mps2",
+    "mag_range_nT",
+    "gyro_range_rps",
+)
 
 #: one cell: (inclination, azimuth or heading) in degrees (NaN: not defined), or None (refused)
 Cell = tuple[float, float] | None
+
+
+@dataclass(frozen=True)
+class Row:
+    """One stream's results.
+
+    Attributes
+    ----------
+    cells : a cell per filter (None: the filter refused the stream).
+    coverage : the 2-sigma inclination coverage (0 to 1) of each filter that reports a sigma
+        (registry ``has_sigma``) and ran.
+    inc_full_meta_deg : rss-ukf's inclination RMS with the stream's full metadata, the same samples
+        and truth (None: not measured, as on BROAD).
+    """
+
+    cells: dict[str, Cell]
+    coverage: dict[str, float]
+    inc_full_meta_deg: float | None = None
 
 
 def make(name: str, cfg: FilterConfig) -> AttitudeFilter:
@@ -67,8 +129,6 @@ def foreign_config(stream: SensorStream, site: dict[str, float]) -> tuple[Sensor
     """What ``rssbench filter STREAM --field-total F --dip D --declination DEC --latitude L``
     builds: the site as a user knows it (the generator's field, its latitude for normal gravity
     and the earth rate) and nothing else: no gravity, no sensor radius, no simulator metadata."""
-    from rssbench.sim.describe import describe, site_from_flags
-
     given = site_from_flags(
         field_total_nT=site["field_nT"], dip_deg=site["dip_deg"],
         declination_deg=site["declination_deg"], latitude_deg=site["latitude_deg"],
@@ -90,19 +150,42 @@ def score_broad(est: AttitudeStream, stream: SensorStream) -> Cell:
     return (s.inclination_rmse_deg, s.heading_rmse_deg)
 
 
+def cover_foreign(est: AttitudeStream, stream: SensorStream, settle_s: float) -> float:
+    """The share of the samples after ``settle_s`` whose inclination error is within 2 sigma."""
+    return sigma_coverage(est, stream.truth, stream.t_s, settle_s)
+
+
+def cover_broad(est: AttitudeStream, stream: SensorStream) -> float:
+    """The share of BROAD's movement samples whose inclination error is within 2 sigma."""
+    return sigma_coverage(est, stream.truth, stream.t_s, 0.0, where=stream.truth.extra["movement"] > 0)
+
+
 def row(
-    stream: SensorStream, cfg: FilterConfig, score: Callable[[AttitudeStream], Cell], names=FILTER_NAMES
-) -> dict[str, Cell]:
-    """Every filter on one stream: its cell, or None where it refuses the stream."""
-    out: dict[str, Cell] = {}
+    stream: SensorStream,
+    cfg: FilterConfig,
+    score: Callable[[AttitudeStream], Cell],
+    cover: Callable[[AttitudeStream], float],
+    names=FILTER_NAMES,
+    full: tuple[SensorStream, FilterConfig] | None = None,
+) -> Row:
+    """Every filter on one stream: its cell (None where it refuses the stream), the coverage of
+    those with a sigma, and, given ``full`` (the same samples with full metadata and its config),
+    rss-ukf's inclination RMS on it."""
+    cells: dict[str, Cell] = {}
+    coverage: dict[str, float] = {}
     for name in names:
         try:
             est = make(name, cfg).run(stream)
         except InputError:
-            out[name] = None
+            cells[name] = None
             continue
-        out[name] = score(est)
-    return out
+        cells[name] = score(est)
+        if check_filter_name(name).has_sigma:
+            coverage[name] = cover(est)
+    inc_full = None
+    if full is not None and IMPROVED in names:
+        inc_full = score(make(IMPROVED, full[1]).run(full[0]))[0]
+    return Row(cells, coverage, inc_full)
 
 
 def peer_ratio(cells: dict[str, Cell]) -> float:
@@ -120,29 +203,170 @@ def fmt_cell(c: Cell) -> str:
     return " / ".join("n/a" if not np.isfinite(v) else f"{v:.3f}" for v in c)
 
 
-def table(rows: dict[str, dict[str, Cell]], names=FILTER_NAMES) -> str:
-    """The Markdown table: one row per stream, one column per filter, then the ratio."""
+def fmt_share(x: float | None) -> str:
+    """A share (0 to 1) as a percentage with one decimal; ``n/a`` where not measured."""
+    return "n/a" if x is None or not np.isfinite(x) else f"{100.0 * x:.1f}%"
+
+
+def table(rows: dict[str, Row], names=FILTER_NAMES) -> str:
+    """The Markdown table: one row per stream, one column per filter, the ratio, the coverage."""
     lines = [
-        "| stream | " + " | ".join(names) + " | rss-ukf inc / best peer's |",
-        "|---|" + "---:|" * (len(names) + 1),
+        "| stream | " + " | ".join(names) + f" | {IMPROVED} inc / best peer's | {COVERAGE_COLUMN} |",
+        "|---|" + "---:|" * (len(names) + 2),
     ]
-    for label, cells in rows.items():
-        ratio = peer_ratio(cells)
-        r = "n/a" if not np.isfinite(ratio) else f"{ratio:.2f}x"
-        lines.append(f"| {label} | " + " | ".join(fmt_cell(cells[n]) for n in names) + f" | {r} |")
+    for label, r in rows.items():
+        ratio = peer_ratio(r.cells)
+        ratio_text = "n/a" if not np.isfinite(ratio) else f"{ratio:.2f}x"
+        cells = " | ".join(fmt_cell(r.cells[n]) for n in names)
+        lines.append(f"| {label} | {cells} | {ratio_text} | {fmt_share(r.coverage.get(IMPROVED))} |")
     return "\n".join(lines)
+
+
+def meta_table(rows: dict[str, Row]) -> str:
+    """The Markdown table of rss-ukf's inclination RMS with the full metadata and with the site
+    and tool only, their difference (site and tool only minus full) and whether it is within
+    ``META_GOAL_DEG``: one row per stream whose full-metadata run was measured."""
+    lines = [
+        f"| stream | full metadata | site and tool only | difference | within {META_GOAL_DEG:g} deg |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for label, r in rows.items():
+        own = r.cells.get(IMPROVED)
+        if r.inc_full_meta_deg is None or own is None:
+            continue
+        diff = own[0] - r.inc_full_meta_deg
+        ok = "yes" if abs(diff) <= META_GOAL_DEG else "no"
+        lines.append(f"| {label} | {r.inc_full_meta_deg:.3f} | {own[0]:.3f} | {diff:+.3f} | {ok} |")
+    return "\n".join(lines)
+
+
+def foreign_meta(s: foreign_gen.ForeignScenario) -> dict[str, float]:
+    """What the generator knows about its stream, as the stream meta keys a filter reads
+    (``FilterConfig.from_stream``): gravity, latitude, the field (total, dip, declination), the
+    sensor's radius, and no delay (the generator samples the motion at its time stamps)."""
+    return {
+        "dt_s": 1.0 / s.rate_hz, "g_mps2": s.g_mps2, "latitude_deg": s.latitude_deg,
+        "total_field_nT": s.field_nT, "dip_deg": s.dip_deg, "declination_deg": s.declination_deg,
+        "radial_offset_m": s.radius_m, "sensor_delay_s": 0.0, "mag_delay_s": 0.0,
+    }  # fmt: skip
+
+
+def with_meta(stream: SensorStream, meta: dict) -> tuple[SensorStream, FilterConfig]:
+    """The stream with ``meta`` over its own, and the configuration it gives."""
+    full = replace(stream, meta={**stream.meta, **meta})
+    return full, FilterConfig.from_stream(full)
 
 
 def foreign_rows(
     scenarios: dict[str, foreign_gen.ForeignScenario], settle_s: float, folder: Path, names=FILTER_NAMES
-) -> dict[str, dict[str, Cell]]:
+) -> dict[str, Row]:
+    """The foreign streams through CSV with the site's flags, and with the generator's own meta."""
     rows = {}
     for label, s in scenarios.items():
         path = foreign_gen.write_csv(foreign_gen.generate(s), folder / f"{label}.csv")
-        stream, cfg = foreign_config(read_stream(path), foreign_gen.site(s))  # the CSV path, the site
+        read = read_stream(path)
+        stream, cfg = foreign_config(read, foreign_gen.site(s))  # the CSV path, the site
         rows[f"foreign: {label}"] = row(
-            stream, cfg, lambda est, st=stream, c=cfg: score_foreign(est, st, c, settle_s), names
-        )
+            stream, cfg,
+            lambda est, st=stream, c=cfg: score_foreign(est, st, c, settle_s),
+            lambda est, st=stream: cover_foreign(est, st, settle_s),
+            names, full=with_meta(read, foreign_meta(s)),
+        )  # fmt: skip
+    return rows
+
+
+def site_flag(s: Scenario) -> str:
+    """The scenario's site as ``--site LAT,LON,DATE,TVD_M`` takes it."""
+    site = s.site
+    return f"{site.latitude_deg!r},{site.longitude_deg!r},{site.date},{site.depth_m!r}"
+
+
+def scenario_site(s: Scenario) -> SiteDescription:
+    """The site a user gives for the scenario's well: ``--site``, plus ``--field-total``, ``--dip``
+    and ``--declination`` where the scenario states its field instead of taking the IGRF's."""
+    site = s.site
+    if site.field_model == "explicit":
+        return site_from_flags(
+            site=site_flag(s), field_total_nT=site.total_field_nT, dip_deg=site.dip_deg,
+            declination_deg=site.declination_deg,
+        )  # fmt: skip
+    return site_from_flags(site=site_flag(s))
+
+
+def scenario_tool_table(s: Scenario) -> dict:
+    """The tool file a user writes for the simulated sensor: its axes (the tool's: the simulator
+    writes tool axes), convention, radius and angle (the site is on tool x) and ranges."""
+    sensor, identity = s.sensor, ["x", "y", "z"]
+    return {
+        "name": f"{s.name}-sensor",
+        "description": f"the sensor of scenario {s.name}, written from its geometry",
+        "accelerometer": {
+            "axes": identity, "convention": "gravity", "radius_m": sensor.radial_offset_m,
+            "angle_deg": 0.0, "range_mps2": sensor.accel.range_mps2,
+        },
+        "magnetometer": {"axes": identity, "range_nT": sensor.mag.range_nT},
+        "gyro": {"axes": identity, "range_rps": sensor.gyro.range_rps},
+    }  # fmt: skip
+
+
+def matching_profile(s: Scenario) -> str | None:
+    """The first built-in tool profile with the tool's own axes and the gravity convention whose
+    radius, angle (absent: 0) and ranges are the simulated sensor's; None if there is none."""
+    want = ToolDescription.from_table(scenario_tool_table(s), s.name).meta()
+    for name in builtin_tools():
+        tool = ToolDescription.load(name)
+        have = {"sensor_angle_deg": 0.0, **tool.meta()}
+        if tool.identity_axes and all(k in have and np.isclose(have[k], want[k]) for k in TOOL_MATCH_KEYS):
+            return name
+    return None
+
+
+def scenario_tool(s: Scenario, folder: Path) -> str | Path:
+    """What ``--tool`` is given: the matching built-in profile's name, else a tool file written
+    into ``folder`` from the scenario's sensor geometry."""
+    name = matching_profile(s)
+    if name is not None:
+        return name
+    path = folder / f"{s.name}-tool.toml"
+    path.write_text(tomli_w.dumps(scenario_tool_table(s)))
+    return path
+
+
+def simulate_csv(s: Scenario, path: Path) -> SensorStream:
+    """Simulate ``s`` and write it chunk by chunk to the CSV ``path`` with the stream writer (the
+    ``rssbench sim --format csv`` path: the CSV keeps none of the meta); returns the stream as
+    simulated, with its meta."""
+    sim = BhaSimulator(s)
+    parts = []
+    with StreamWriter(path, meta=sim.meta()) as writer:
+        for chunk in sim.chunks():
+            writer.write(chunk)
+            parts.append(chunk)
+    return concatenate(parts)
+
+
+def mujoco_config(stream: SensorStream, s: Scenario, path: Path) -> tuple[SensorStream, FilterConfig]:
+    """What ``rssbench filter PATH --site LAT,LON,DATE,TVD_M --tool TOOL`` builds for the CSV
+    ``stream`` read from ``path`` (a written tool file goes beside it)."""
+    described = describe(path, scenario_site(s), scenario_tool(s, path.parent)).apply(stream)
+    return described, FilterConfig.from_stream(described)
+
+
+def mujoco_rows(
+    scenarios: dict[str, Scenario], settle_s: float, folder: Path, names=FILTER_NAMES
+) -> dict[str, Row]:
+    """The MuJoCo scenarios through CSV with the site and tool only, and as simulated (full meta)."""
+    rows = {}
+    for label, s in scenarios.items():
+        path = folder / f"mujoco-{label}.csv"
+        simulated = simulate_csv(s, path)
+        stream, cfg = mujoco_config(read_stream(path), s, path)
+        rows[f"MuJoCo: {label}"] = row(
+            stream, cfg,
+            lambda est, st=stream, c=cfg: score_foreign(est, st, c, settle_s),
+            lambda est, st=stream: cover_foreign(est, st, settle_s),
+            names, full=(simulated, FilterConfig.from_stream(simulated)),
+        )  # fmt: skip
     return rows
 
 
@@ -161,23 +385,35 @@ def cut(stream: SensorStream, seconds: float) -> SensorStream:
     )  # fmt: skip
 
 
-def broad_rows(
-    paths: list[Path], seconds: float | None = None, names=FILTER_NAMES
-) -> dict[str, dict[str, Cell]]:
+def broad_rows(paths: list[Path], seconds: float | None = None, names=FILTER_NAMES) -> dict[str, Row]:
+    """The BROAD trials (cut to ``seconds``), configured from their own meta."""
     rows = {}
     for path in paths:
         stream = read_broad(path)
         if seconds is not None:
             stream = cut(stream, seconds)
         cfg = FilterConfig.from_stream(stream)  # its meta: the site (Berlin), declination 0
-        rows[f"BROAD: {path.stem}"] = row(stream, cfg, lambda est, st=stream: score_broad(est, st), names)
+        rows[f"BROAD: {path.stem}"] = row(
+            stream, cfg,
+            lambda est, st=stream: score_broad(est, st),
+            lambda est, st=stream: cover_broad(est, st),
+            names,
+        )  # fmt: skip
     return rows
+
+
+def mujoco_scenarios(seconds: float, quick: bool) -> dict[str, Scenario]:
+    """The built-in scenarios (``QUICK_SCENARIOS`` with ``quick``), each lasting ``seconds``."""
+    names = QUICK_SCENARIOS if quick else builtin_names()
+    return {name: with_overrides(load_scenario(name), duration_s=seconds) for name in names}
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a tiny run (the test's): not results")
-    ap.add_argument("--seconds", type=float, help="seconds per foreign stream (default 120; quick 70)")
+    ap.add_argument(
+        "--seconds", type=float, help="seconds per foreign stream and scenario (default 120; quick 70)"
+    )
     ap.add_argument(
         "--settle", type=float, default=60.0, help="seconds excluded from the errors (default 60)"
     )
@@ -190,21 +426,29 @@ def main(argv: list[str] | None = None) -> int:
     if args.quick:
         scenarios = {k: scenarios[k] for k in QUICK_STREAMS}
     scenarios = {k: replace(s, duration_s=seconds) for k, s in scenarios.items()}
+    sims = mujoco_scenarios(seconds, args.quick)
     trials = sorted(args.broad.glob("*.mat")) if args.broad.is_dir() else []
     if args.quick:
         trials = trials[:1]
     note = " (--quick: not results)" if args.quick else ""
+    lo, hi = (100 * g for g in COVERAGE_GOAL)
     print(f"# Generalisation: every filter on data the project did not make{note}\n")
-    print(
-        f"Foreign streams (tests/foreign_gen.py, {seconds:g} s each, through CSV with the site's flags only):"
-    )
-    print(f"inclination RMS / azimuth RMS (deg, true north) after {args.settle:g} s. BROAD trials: the")
-    print("benchmark's inclination RMSE / heading RMSE (deg) over its movement samples. Last column:")
-    print("rss-ukf's inclination error over the better peer's (vqf, imufusion).\n")
+    print(f"Foreign streams (tests/foreign_gen.py) and MuJoCo scenarios, {seconds:g} s each, through CSV")
+    print("with the site's flags only (MuJoCo: --site LAT,LON,DATE,TVD_M and --tool): inclination RMS /")
+    print(f"azimuth RMS (deg, true north) after {args.settle:g} s. BROAD trials: the benchmark's inclination")
+    print("RMSE / heading RMSE (deg) over its movement samples. Then rss-ukf's inclination error over the")
+    print("better peer's (vqf, imufusion), and the share of the same samples whose rss-ukf inclination")
+    print(f"error is within its reported 2 sigma (goal {lo:g} % to {hi:g} %).\n")
     with tempfile.TemporaryDirectory() as tmp:
         rows = foreign_rows(scenarios, args.settle, Path(tmp))
+        rows.update(mujoco_rows(sims, args.settle, Path(tmp)))
     rows.update(broad_rows(trials, QUICK_BROAD_SECONDS if args.quick else None))
     print(table(rows))
+    print(
+        f"\n{IMPROVED} inclination RMS (deg, after {args.settle:g} s) with the stream's full metadata and"
+        f" with the site and tool only (foreign: no tool; goal: within {META_GOAL_DEG:g} deg):\n"
+    )
+    print(meta_table(rows))
     return 0
 
 

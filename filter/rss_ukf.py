@@ -84,6 +84,10 @@ from rssbench.sim.stream import GAP_FACTOR, Quality, SensorFrame
 GATE_MARGIN = 4.0
 GATE_CHI2 = {3: 16.27 * GATE_MARGIN, 4: 18.47 * GATE_MARGIN, 6: 22.46 * GATE_MARGIN}
 
+#: a second difference's term in the accelerometer's white-noise estimate is at most this many
+#: times the estimate (``RssUKF._white_noise``)
+WHITE_CLIP = 9.0
+
 #: seconds after initialisation before the magnetometer's dip is checked against the attitude
 DIP_CHECK_AFTER_S = 10.0
 
@@ -97,6 +101,12 @@ class RssUKFParams:
     vib_std_mps2: float = 1.5  #: steady-state std of the disturbance acceleration state
     vib_tau_s: float = 0.5  #: its correlation time
     accel_std_mps2: float = 3.0  #: white (broadband) vibration left in the accelerometer
+    #: the accelerometer's white noise per sample at the reference rate (sensor noise and
+    #: quantisation): the least that integrating it into the velocity state adds to the
+    #: velocity's variance; more where the readings' second differences measure more
+    #: (``_white_noise``, over ``accel_white_tau_s``)
+    accel_white_mps2: float = 0.05
+    accel_white_tau_s: float = 2.0
     #: noise, interference and timing mismatch (about 3 deg of field direction): at 1000 nT the
     #: magnetometer pulled the inclination through the gyro-bias states (docs/results.md)
     mag_std_nT: float = 3000.0
@@ -113,6 +123,23 @@ class RssUKFParams:
     #: hand-held BROAD trials it makes the inclination several times worse (docs/results.md)
     use_accel_bias: bool = False
     p0_accel_bias_mps2: float = 0.1  #: its prior 1-sigma (0.01 g)
+    #: the third block as the sensor's velocity in the navigation frame, the accelerometer an
+    #: input to it (``v' = g_n - C_nb G``) and not a measurement: a body whose velocity stays
+    #: bounded (a hand, a BHA inside its hole) has a mean acceleration that goes to zero, so a
+    #: tilt error shows as a growing velocity. The velocity is measured as zero, with the
+    #: spread ``velocity_std_mps`` of a true velocity that lasts ``velocity_tau_s``
+    use_velocity_state: bool = True
+    velocity_std_mps: float = 0.1
+    velocity_tau_s: float = 1.0
+    #: at rest the velocity is zero to the accelerometer's noise: rest is ``rest_min_s`` seconds of
+    #: a rate (less the estimated bias) under ``rest_rate_dps`` and an accelerometer within
+    #: ``rest_accel_mps2`` of its ``rest_tau_s`` low-pass (the thresholds of VQF's rest detection);
+    #: the velocity's spread is then ``rest_velocity_std_mps``
+    rest_rate_dps: float = 2.0
+    rest_accel_mps2: float = 0.5
+    rest_min_s: float = 1.5
+    rest_tau_s: float = 0.5
+    rest_velocity_std_mps: float = 0.003
     accel_bias_walk_mps2: float = 1e-4  #: its random walk per sqrt(s)
     use_centripetal: bool = True
     use_delay: bool = True
@@ -182,10 +209,20 @@ class RssUKF(AttitudeFilter):
         self._survey_points = MerweScaledSigmaPoints(3, 1.0, 2.0, 0.0)  # the output sigmas (7 points)
         self.ukf = UnscentedKalmanFilter(9, 6, self._fx, self._hx, self.points, redraw=True)
         self._w_ie_n = earth_rate_ned(config.latitude_rad, config.earth_rate_rps)
-        self._estimate_gravity = bool(meta.get("estimate_gravity", False))
-        #: the third state block: the vibration (if on), else the accelerometer bias (if on)
-        self._accel_bias = p.use_accel_bias and not p.use_vibration_state
-        self._p0_third = p.p0_accel_bias_mps2 if self._accel_bias else p.vib_std_mps2
+        #: the third state block: the vibration (if on), else the velocity (if on), else the
+        #: accelerometer bias (if on)
+        self._velocity = p.use_velocity_state and not p.use_vibration_state
+        # Gravity not given: estimated online. With the velocity state, always: the velocity
+        # integrates the accelerometer's mean vertical reading less gravity, and that mean is
+        # this accelerometer's (its scale and bias along the vertical, the vibration's rectified
+        # part), which a site's normal gravity misses by parts in 1e4: enough to drift the
+        # velocity by a metre a second in ten minutes
+        self._estimate_gravity = bool(meta.get("estimate_gravity", False)) or self._velocity
+        self._accel_bias = p.use_accel_bias and not p.use_vibration_state and not self._velocity
+        self._p0_third = (
+            p.velocity_std_mps if self._velocity else p.p0_accel_bias_mps2 if self._accel_bias else p.vib_std_mps2
+        )
+        self._accel_in: np.ndarray | None = None  # this sample's gravity reading, the velocity's input
         #: R multiplies by this (rate over the reference rate; 1 without the rate scaling)
         self._rate_factor = 1.0 / (config.dt_s * p.reference_rate_hz) if p.scale_noise_with_rate else 1.0
         # The paper's colored-noise model, where the stream says its accelerometer carries it:
@@ -256,6 +293,11 @@ class RssUKF(AttitudeFilter):
         if self._noise_model is not None:
             self._noise_model.reset()
         self._p_k = np.zeros(3)
+        self._acc_lp: np.ndarray | None = None  # the accelerometer's low-pass (rest detection)
+        self._a_hist: list[np.ndarray] = []  # the last two readings that drove the velocity
+        self._white_ms = 0.0  # their second differences' mean square per axis, over 6
+        self._white_n = 0
+        self._rest_since: float | None = None  # when the rest conditions last began to hold
 
     def _align(self, t_s: float, accel: np.ndarray, mag: np.ndarray | None) -> None:
         """Coarse alignment: accumulate rotation-invariant terms that are linear in the
@@ -393,6 +435,11 @@ class RssUKF(AttitudeFilter):
         out[:, 0:3] = quat_to_rotvec(quat_multiply(quat_conjugate(q_nom)[None, :], q_new))
         if p.use_vibration_state:
             out[:, 6:9] *= np.exp(-dt / p.vib_tau_s)
+        elif self._velocity:
+            if self._accel_in is not None:
+                # v' = g_n - C_nb G at the attitude the (delayed) accelerometer saw
+                q_a = quat_multiply(q_new, rotvec_to_quat(-self._w * self.delay_s)[None, :])
+                out[:, 6:9] += (self._g_n[None, :] - rotate_to_nav(q_a, self._accel_in)) * dt
         elif not self._accel_bias:
             out[:, 6:9] = 0.0  # (an accelerometer bias stays as it is)
         self.q = q_nom
@@ -403,11 +450,14 @@ class RssUKF(AttitudeFilter):
         # Each sensor reports the attitude its chain's delay ago.
         q_i = quat_multiply(q_now, rotvec_to_quat(-self._w * self.delay_s)[None, :])
         q_m = quat_multiply(q_now, rotvec_to_quat(-self._w * self.mag_delay_s)[None, :])
-        g_b = rotate_to_body(q_i, self._g_n) + self._p_k
-        if self.params.use_vibration_state or self._accel_bias:
-            g_b = g_b + sig[:, 6:9]
-        if self.radius_m:
-            g_b = g_b - self._lever_arm_acceleration()[None, :]
+        if self._velocity:
+            g_b = sig[:, 6:9]  # the velocity, measured as zero
+        else:
+            g_b = rotate_to_body(q_i, self._g_n) + self._p_k
+            if self.params.use_vibration_state or self._accel_bias:
+                g_b = g_b + sig[:, 6:9]
+            if self.radius_m:
+                g_b = g_b - self._lever_arm_acceleration()[None, :]
         if not self._mag_now:
             return g_b
         if self.params.mag_heading_only:
@@ -429,6 +479,14 @@ class RssUKF(AttitudeFilter):
         q_vib = p.vib_std_mps2**2 * (1 - a * a) if p.use_vibration_state else 0.0
         if self._accel_bias:
             q_vib = p.accel_bias_walk_mps2**2 * dt
+        if self._velocity:
+            # the accelerometer's white noise integrated (the prior a density, as the gyro's;
+            # the measured one per sample), or, where this sample's reading could not be used,
+            # an unknown acceleration of accel_std
+            if self._accel_in is not None:
+                q_vib = max(p.accel_white_mps2**2 * self._rate_factor, self._white_ms) * dt * dt
+            else:
+                q_vib = p.accel_std_mps2**2 * self._rate_factor * dt * dt
         # the gyro noise is a density: per step its variance grows with dt (at the reference rate
         # it is the per-sample value), as the measurement noise's information per second is fixed
         q_gyro = p.gyro_noise_rps**2 * dt * (dt * self._rate_factor)
@@ -515,6 +573,11 @@ class RssUKF(AttitudeFilter):
             dt = frame.t_s - self._t_prev
             self._wdot = (w_meas - self._w) / dt if dt > 0 else np.zeros(3)
             self._w = w_meas
+            if self._velocity:  # this sample's reading drives the velocity (lever arm removed)
+                lever = self._lever_arm_acceleration() if self.radius_m else 0.0
+                self._accel_in = frame.accel_mps2 - self._p_k + lever if accel_ok else None
+                if accel_ok:
+                    self._white_noise(np.asarray(frame.accel_mps2, dtype=float))
             ukf.Q = self._noise(dt)
             ukf.predict(dt)
         if self._initialised and accel_ok:
@@ -568,11 +631,17 @@ class RssUKF(AttitudeFilter):
             self._mag_meas = np.asarray(frame.mag_nT, dtype=float)
             z = np.concatenate([frame.accel_mps2, [0.0]])
             sigma_heading = p.mag_std_nT / max(float(np.hypot(self._b_n[0], self._b_n[1])), 1.0)
-            r = np.array([p.accel_std_mps2**2] * 3 + [sigma_heading**2])
+            r = np.array([0.0] * 3 + [sigma_heading**2 * self._rate_factor])
         else:
-            z = np.concatenate([frame.accel_mps2, frame.mag_nT]) if use_mag else frame.accel_mps2
-            r = np.array([p.accel_std_mps2**2] * 3 + ([p.mag_std_nT**2] * 3 if use_mag else []))
-        r = r * self._rate_factor  # the same information per second at any sample rate
+            z = np.concatenate([frame.accel_mps2, frame.mag_nT]) if use_mag else np.array(frame.accel_mps2, dtype=float)
+            r = np.array([0.0] * 3 + [p.mag_std_nT**2 * self._rate_factor] * (3 if use_mag else 0))
+        # the same information per second at any sample rate
+        if self._velocity:
+            z[0:3] = 0.0  # the velocity, measured as zero: a true one of velocity_std for velocity_tau
+            v_std = p.rest_velocity_std_mps if self._at_rest(frame) else p.velocity_std_mps
+            r[0:3] = v_std**2 * 2.0 * p.velocity_tau_s / self.config.dt_s
+        else:
+            r[0:3] = p.accel_std_mps2**2 * self._rate_factor
         if p.use_gate:
             zp, s = unscented_transform(self._hx(ukf.sigmas_f), self.points.Wm, self.points.Wc, np.diag(r))
             dim = z.shape[0]
@@ -589,6 +658,48 @@ class RssUKF(AttitudeFilter):
         if self._estimate_gravity:
             self._update_gravity(frame.accel_mps2 - self._p_k)
         return quality
+
+    def _white_noise(self, accel: np.ndarray) -> None:
+        """The accelerometer's white noise per sample, measured: the mean square of the readings'
+        second differences ``a_k - 2 a_(k-1) + a_(k-2)`` over 6 (their variance for white noise
+        of variance 1), per axis (over 3 more), a running mean over ``accel_white_tau_s``, each
+        sample's term at most ``WHITE_CLIP`` times the mean (a tap or a shock is not white noise:
+        unclipped, one would blind the velocity for seconds; the clip costs white noise nothing,
+        as its terms exceed 9 times their mean with a probability of 6e-6). A second difference
+        all but cancels what the body really does: of a vibration at a tenth of the sample rate
+        it keeps 15 % of the variance, of white noise 600 %, and a 6 Hz one at 100 Hz 2 %."""
+        h = self._a_hist
+        if len(h) == 2:
+            d = accel - 2.0 * h[1] + h[0]
+            self._white_n += 1
+            k = max(1.0 / self._white_n, self.config.dt_s / self.params.accel_white_tau_s)
+            e = float(d @ d) / 18.0
+            if self._white_n > 1:  # robust: a tap or a shock adds at most 9 times the mean
+                e = min(e, WHITE_CLIP * self._white_ms)
+            self._white_ms += k * (e - self._white_ms)
+            h.pop(0)
+        h.append(accel.copy())
+
+    def _at_rest(self, frame: SensorFrame) -> bool:
+        """Rest: for ``rest_min_s``, the rate less the estimated bias under ``rest_rate_dps`` and
+        the accelerometer within ``rest_accel_mps2`` of its first-order low-pass (``rest_tau_s``)."""
+        p, t = self.params, frame.t_s
+        a = np.asarray(frame.accel_mps2, dtype=float)
+        if self._acc_lp is None:
+            self._acc_lp = a.copy()
+        self._acc_lp += min(self.config.dt_s / p.rest_tau_s, 1.0) * (a - self._acc_lp)
+        rate = float(np.linalg.norm(self._w - self.ukf.x[3:6]))
+        still = (
+            self._gyro_now
+            and rate < np.deg2rad(p.rest_rate_dps)
+            and float(np.linalg.norm(a - self._acc_lp)) < p.rest_accel_mps2
+        )
+        if not still:
+            self._rest_since = None
+            return False
+        if self._rest_since is None:
+            self._rest_since = t
+        return t - self._rest_since >= p.rest_min_s
 
     def _update_gravity(self, accel: np.ndarray) -> None:
         """Gravity not given: the length of the accelerometer's mean in the navigation frame, a

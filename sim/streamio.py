@@ -299,3 +299,29 @@ def write_stream(stream: SensorStream, path: str | Path) -> Path:
         table = table.replace_schema_metadata({"rssbench": json.dumps(scalar_meta)})
         pq.write_table(table, path)
     return path
+
+
+def csv_view(stream: SensorStream, source: str = "plain log") -> SensorStream:
+    """The stream as its CSV file would read back (:func:`write_stream` then :func:`read_stream`),
+    without writing one: the same sensor columns and truth, and of the meta only ``source``.
+
+    A CSV keeps the interchange columns and the truth, nothing of the meta (sample interval, site,
+    sensor radius, delays, ranges): a reader takes the interval from ``t_s`` and everything else
+    from a site and tool description. (The truth's further channels are kept whole here; a CSV
+    keeps those its reader infers as floats. No filter reads the truth.)
+
+    Parameters
+    ----------
+    stream : SensorStream
+        Any stream (the simulator's, with its full meta).
+    source : str
+        What the view's ``meta["source"]`` says (a CSV's is its path).
+
+    Returns
+    -------
+    SensorStream
+        The same arrays, ``meta == {"source": source}``.
+    """
+    import dataclasses
+
+    return dataclasses.replace(stream, meta={"source": source})

@@ -164,6 +164,37 @@ class ToolDescription:
             changes["gyro_rps"] = stream.gyro_rps @ axes_matrix(self.gyro.axes, f"{self.source}: gyro.")
         return replace(stream, **changes)
 
+    def to_sensor_axes(self, stream: SensorStream) -> SensorStream:
+        """The inverse of :meth:`to_tool_axes`: tool-axis columns (gravity convention) as this
+        tool's sensors would log them, ``sensor = M tool`` per sensor (the accelerometer in its
+        convention). Each sensor column is one signed tool column, copied exactly (a NaN dropout
+        stays in its own column).
+
+        Parameters
+        ----------
+        stream : SensorStream
+            A stream in tool axes, such as the simulator's.
+
+        Returns
+        -------
+        SensorStream
+            The stream a tool built as described would write; :meth:`to_tool_axes` of it gives
+            ``stream`` back.
+        """
+        if self.identity_axes:
+            return stream
+        m_a = axes_matrix(self.accelerometer.axes, f"{self.source}: accelerometer.")
+        if self.accelerometer.convention == "specific_force":
+            m_a = -m_a
+        changes: dict[str, Any] = {"accel_mps2": _signed_columns(stream.accel_mps2, m_a)}
+        if stream.mag_nT is not None:
+            m_m = axes_matrix(self.magnetometer.axes, f"{self.source}: magnetometer.")
+            changes["mag_nT"] = _signed_columns(stream.mag_nT, m_m)
+        if stream.gyro_rps is not None:
+            m_g = axes_matrix(self.gyro.axes, f"{self.source}: gyro.")
+            changes["gyro_rps"] = _signed_columns(stream.gyro_rps, m_g)
+        return replace(stream, **changes)
+
     def meta(self) -> dict[str, Any]:
         """The stream meta keys this description gives (only what it states)."""
         a, m, g = self.accelerometer.numbers, self.magnetometer.numbers, self.gyro.numbers
@@ -198,6 +229,12 @@ class ToolDescription:
         if "sensor_delay_s" in meta:
             bits.append(f"delay {meta['sensor_delay_s'] * 1e3:g} ms")
         return ", ".join(bits)
+
+
+def _signed_columns(rows: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """``rows @ m.T`` for a signed permutation ``m``, by copying columns (exact, NaN-safe)."""
+    cols = np.argmax(np.abs(m), axis=1)
+    return rows[:, cols] * m[np.arange(3), cols]
 
 
 def _mount(table: dict[str, Any], sensor: str, limits: dict, source: str) -> SensorMount:

@@ -212,7 +212,9 @@ RSS_VARIANTS = {
     "no-mag-option-no-lever-arm": RssUKFParams(use_mag=False, use_centripetal=False),
     "heading-only-magnetometer": RssUKFParams(mag_heading_only=True),
     "heading-only-gate": RssUKFParams(mag_heading_only=True, use_gate=True),
-    "accel-bias-state": RssUKFParams(use_accel_bias=True),
+    "accel-bias-state": RssUKFParams(use_accel_bias=True, use_velocity_state=False),
+    "accel-measured-gravity": RssUKFParams(use_velocity_state=False),
+    "velocity-state-gate": RssUKFParams(use_gate=True, velocity_std_mps=0.3),
     "no-gyro-alignment-no-rate-scaling": RssUKFParams(gyro_align_s=0.0, scale_noise_with_rate=False),
 }
 

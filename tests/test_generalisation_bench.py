@@ -1,6 +1,7 @@
-"""The generalisation benchmark's code (never its numbers as results): its scores on streams with a
-known error, its ratio column, the foreign streams' path (CSV, site flags only), and a ``--quick``
-run whose table holds what its own functions compute."""
+"""The generalisation benchmark's code (never its numbers as results): its scores and 2-sigma
+coverage on streams with a known error, its ratio column, the foreign streams' path (CSV, site flags
+only) and their full metadata, the MuJoCo scenarios' path (CSV, site and tool only), the table with
+and without metadata, and a ``--quick`` run whose tables hold what its own functions compute."""
 
 from __future__ import annotations
 
@@ -11,25 +12,34 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from foreign_gen import baseline, generate, noise_free, site, write_csv
+from foreign_gen import baseline, field_ned_nT, generate, noise_free, site, write_csv
 from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 import generalisation as bench
 
+from rssbench.errors import InputError
+from rssbench.filter.geometry.attitude import wrap_pi
 from rssbench.filter.interface.base import AttitudeStream, FilterConfig
+from rssbench.filter.metrics.truth import attitude_errors
 from rssbench.filter.peers.vqf_peer import VqfPeer
+from rssbench.filter.registry import make_filter
 from rssbench.sim.broad import read_broad
+from rssbench.sim.mujoco_sim import BhaSimulator
+from rssbench.sim.scenario import load_scenario, with_overrides
+from rssbench.sim.site import normal_gravity
 from rssbench.sim.stream import SensorStream, Truth
 from rssbench.sim.streamio import read_stream
+from rssbench.sim.tool import ToolDescription
 
 
-def estimate(t, q, inc, azi, tf, north="true") -> AttitudeStream:
+def estimate(t, q, inc, azi, tf, north="true", inc_sigma=None) -> AttitudeStream:
     n = t.size
     nan = np.full(n, np.nan)
     return AttitudeStream(
-        t_s=t, q_nb=q, inc_rad=inc, azi_rad=azi, tf_rad=tf, inc_sigma_rad=nan, azi_sigma_rad=nan,
+        t_s=t, q_nb=q, inc_rad=inc, azi_rad=azi, tf_rad=tf,
+        inc_sigma_rad=nan if inc_sigma is None else inc_sigma, azi_sigma_rad=nan,
         tf_sigma_rad=nan, accel_filt_mps2=np.zeros((n, 3)), quality=np.zeros(n, dtype=np.uint16),
         meta={"filter": "known", "north": north},
     )  # fmt: skip
@@ -99,13 +109,196 @@ def test_peer_ratio_and_table_cells():
     assert np.isnan(bench.peer_ratio({**cells, "vqf": None, "imufusion": None}))
     assert bench.fmt_cell(None) == "refused"
     assert bench.fmt_cell((0.1234, float("nan"))) == "0.123 / n/a"
+    assert bench.fmt_share(0.95449) == "95.4%" and bench.fmt_share(1.0) == "100.0%"
+    assert bench.fmt_share(None) == bench.fmt_share(float("nan")) == "n/a"
     names = ("rss-ukf", "vqf", "imufusion")
-    text = bench.table({"x": {n: cells[n] for n in names}}, names)
-    assert text.splitlines()[2] == "| x | 2.000 / 1.000 | 0.500 / 0.100 | 1.000 / 0.200 | 4.00x |"
+    rows = {"x": bench.Row({n: cells[n] for n in names}, {"rss-ukf": 0.9125})}
+    lines = bench.table(rows, names).splitlines()
+    assert lines[0].endswith("| rss-ukf inc / best peer's | rss-ukf 2\N{GREEK SMALL LETTER SIGMA} coverage |")
+    assert lines[2] == "| x | 2.000 / 1.000 | 0.500 / 0.100 | 1.000 / 0.200 | 4.00x | 91.2% |"
+    refused = {"y": bench.Row({**{n: cells[n] for n in names}, "rss-ukf": None}, {})}
+    assert (
+        bench.table(refused, names)
+        .splitlines()[2]
+        .endswith("| refused | 0.500 / 0.100 | 1.000 / 0.200 | n/a | n/a |")
+    )
 
 
-def parse(stdout: str) -> dict[str, dict[str, str]]:
-    lines = [ln for ln in stdout.splitlines() if ln.startswith("| ") and "---" not in ln]
+def test_coverage_is_the_share_of_known_errors_within_two_known_sigmas(foreign):
+    _, stream = foreign
+    tr, t = stream.truth, stream.t_s
+    late = t >= 2.0
+    n_late = int(late.sum())
+    # 0.5 deg off after the settle time: within 2 sigma (not 1) where sigma is 0.3 deg (every 4th
+    # sample), outside where it is 0.2 deg; 30 deg off before it, sigma 0.2 (outside, not counted)
+    sigma = np.deg2rad(np.where(np.arange(t.size) % 4 == 0, 0.3, 0.2))
+    d_inc = np.deg2rad(np.where(late, 0.5, 30.0))
+    est = estimate(t, tr.q_nb, tr.inc_rad - d_inc, tr.azi_rad, tr.tf_rad, inc_sigma=sigma)
+    want = np.count_nonzero(late & (np.arange(t.size) % 4 == 0)) / n_late
+    assert bench.cover_foreign(est, stream, settle_s=2.0) == pytest.approx(want, abs=1e-12)
+    assert 0.2 < want < 0.3
+    assert bench.cover_foreign(est, stream, settle_s=0.0) < want  # the 30 deg samples count now
+    assert bench.cover_foreign(replace(est, inc_sigma_rad=sigma / 2), stream, settle_s=2.0) == 0.0
+
+
+def test_broad_coverage_counts_movement_samples_with_a_truth():
+    n = 400
+    t = np.arange(n) * 0.01
+    idx = np.arange(n)
+    movement = (idx >= 100).astype(float)
+    truth_inc = np.where(idx % 10 == 0, np.nan, np.deg2rad(20.0))  # every 10th sample lost
+    zero = np.zeros(n)
+    stream = SensorStream(
+        t_s=t, accel_mps2=np.zeros((n, 3)),
+        truth=Truth(q_nb=np.zeros((n, 4)), inc_rad=truth_inc, azi_rad=zero, tf_rad=zero,
+                    extra={"movement": movement}),
+    )  # fmt: skip
+    # 1 deg off; sigma 0.6 deg on odd samples (within 2 sigma, not 1), 0.1 deg on even ones (outside)
+    sigma = np.deg2rad(np.where(idx % 2 == 1, 0.6, 0.1))
+    est = estimate(t, np.zeros((n, 4)), np.full(n, np.deg2rad(21.0)), zero, zero, inc_sigma=sigma)
+    counted = (idx >= 100) & (idx % 10 != 0)
+    want = np.count_nonzero(counted & (idx % 2 == 1)) / np.count_nonzero(counted)
+    assert bench.cover_broad(est, stream) == pytest.approx(want, abs=1e-12)
+    assert want == pytest.approx(150 / 270)
+
+
+class _Known:
+    """A stand-in filter: refuses ``vqf``; otherwise an estimate 0.5 deg off (0.25 deg with the
+    full metadata's config), sigma 0.3 deg (within 2 sigma) on half the samples."""
+
+    def __init__(self, name: str, cfg: FilterConfig, truth: Truth) -> None:
+        if name == "vqf":
+            raise InputError("refused")
+        self.off = np.deg2rad(0.25 if cfg.options.get("full") else 0.5)
+        self.truth = truth
+
+    def run(self, stream: SensorStream) -> AttitudeStream:
+        t, tr = stream.t_s, self.truth
+        sigma = np.deg2rad(np.where(np.arange(t.size) % 2 == 0, 0.3, 0.1))
+        return estimate(t, tr.q_nb, tr.inc_rad + self.off, tr.azi_rad, tr.tf_rad, inc_sigma=sigma)
+
+
+def test_row_measures_coverage_where_a_filter_has_a_sigma_and_the_full_metadata_run(foreign, monkeypatch):
+    s, stream = foreign
+    _, cfg = bench.foreign_config(stream, site(s))
+    monkeypatch.setattr(bench, "make", lambda name, c: _Known(name, c, stream.truth))
+    full = (stream, FilterConfig(options={"full": True}))
+    r = bench.row(
+        stream, cfg,
+        lambda est: bench.score_foreign(est, stream, cfg, 2.0),
+        lambda est: bench.cover_foreign(est, stream, 2.0),
+        names=("raw", "rss-ukf", "vqf"), full=full,
+    )  # fmt: skip
+    assert r.cells["vqf"] is None and r.cells["raw"][0] == pytest.approx(0.5, abs=1e-9)
+    assert set(r.coverage) == {"rss-ukf"}  # raw has no sigma, vqf refused
+    late = stream.t_s >= 2.0
+    assert r.coverage["rss-ukf"] == pytest.approx(np.mean(np.arange(stream.t_s.size)[late] % 2 == 0))
+    assert r.inc_full_meta_deg == pytest.approx(0.25, abs=1e-9)
+    without = bench.row(stream, cfg, lambda est: (0.0, 0.0), lambda est: 0.0, names=("raw", "rss-ukf"))
+    assert without.inc_full_meta_deg is None
+
+
+def test_meta_table_holds_the_difference_and_the_goal():
+    rows = {
+        "a": bench.Row({"rss-ukf": (0.130, 0.2)}, {}, inc_full_meta_deg=0.100),
+        "b": bench.Row({"rss-ukf": (0.090, 0.2)}, {}, inc_full_meta_deg=0.100),
+        "BROAD: c": bench.Row({"rss-ukf": (0.5, 0.5)}, {}),  # not measured: no row
+        "d": bench.Row({"rss-ukf": None}, {}, inc_full_meta_deg=0.1),  # refused: no row
+    }
+    lines = bench.meta_table(rows).splitlines()
+    assert lines[0] == "| stream | full metadata | site and tool only | difference | within 0.02 deg |"
+    assert lines[2:] == ["| a | 0.100 | 0.130 | +0.030 | no |", "| b | 0.100 | 0.090 | -0.010 | yes |"]
+
+
+def test_foreign_full_metadata_is_the_generators_own(foreign):
+    s0, stream = foreign
+    s = replace(s0, radius_m=0.05, g_mps2=9.81)
+    full, cfg = bench.with_meta(stream, bench.foreign_meta(s))
+    assert full.accel_mps2 is stream.accel_mps2 and full.meta["source"] == stream.meta["source"]
+    assert cfg.g_mps2 == 9.81 and "estimate_gravity" not in cfg.options  # the generator's gravity
+    assert cfg.latitude_rad == pytest.approx(np.deg2rad(s.latitude_deg))
+    assert cfg.declination_rad == pytest.approx(np.deg2rad(s.declination_deg))
+    np.testing.assert_allclose(cfg.options["field_ned_nT"], field_ned_nT(s), rtol=1e-12)
+    assert cfg.options["radial_offset_m"] == 0.05
+    assert cfg.options["sensor_delay_s"] == cfg.options["mag_delay_s"] == 0.0
+
+
+@pytest.fixture(scope="module")
+def mujoco(tmp_path_factory):
+    """Two seconds of each quick scenario through the benchmark's CSV path: (scenario, simulated,
+    read back, CSV path) by name."""
+    folder = tmp_path_factory.mktemp("mujoco")
+    out = {}
+    for name in bench.QUICK_SCENARIOS:
+        s = with_overrides(load_scenario(name), duration_s=2.0)
+        path = folder / f"{name}.csv"
+        out[name] = (s, bench.simulate_csv(s, path), read_stream(path), path)
+    return out
+
+
+def test_mujoco_streams_take_the_csv_path_with_the_site_and_tool_only(mujoco):
+    for name, (s, simulated, read, path) in mujoco.items():
+        assert set(read.meta) == {"source"}  # the CSV keeps none of the simulator's metadata
+        assert (
+            "sensor_delay_s" in simulated.meta
+            and simulated.meta["radial_offset_m"] == s.sensor.radial_offset_m
+        )
+        np.testing.assert_array_equal(read.accel_mps2, simulated.accel_mps2)
+        np.testing.assert_array_equal(read.truth.inc_rad, simulated.truth.inc_rad)
+        described, cfg = bench.mujoco_config(read, s, path)
+        full = FilterConfig.from_stream(simulated)
+        # the site as --site gives it: the same IGRF field and declination the simulator used
+        assert (
+            bench.site_flag(s)
+            == f"{s.site.latitude_deg!r},{s.site.longitude_deg!r},{s.site.date},{s.site.depth_m!r}"
+        )
+        assert cfg.latitude_rad == pytest.approx(full.latitude_rad)
+        assert cfg.declination_rad == pytest.approx(full.declination_rad, abs=1e-9)
+        np.testing.assert_allclose(cfg.options["field_ned_nT"], full.options["field_ned_nT"], atol=1e-6)
+        # gravity: the site's normal gravity (not the scenario's own g_mps2: a user does not know it)
+        assert cfg.g_mps2 == pytest.approx(normal_gravity(s.site.latitude_deg, s.site.depth_m))
+        # the tool: the sensor's radius and ranges, no delay (not part of what the tool file states)
+        assert cfg.options["radial_offset_m"] == s.sensor.radial_offset_m
+        assert cfg.options["accel_range_mps2"] == s.sensor.accel.range_mps2
+        assert "sensor_delay_s" not in cfg.options and "estimate_gravity" not in cfg.options
+        assert described.meta["tool"] == ("rssbench-strapdown" if name == "sliding" else f"{s.name}-sensor")
+
+
+def test_scenario_tool_is_the_matching_profile_else_a_file_of_the_sensor_geometry(tmp_path):
+    sliding = load_scenario("sliding")
+    assert (
+        sliding.sensor.radial_offset_m == 0.0
+        and bench.scenario_tool(sliding, tmp_path) == "rssbench-strapdown"
+    )
+    steering = load_scenario("rotating-150rpm-steering")
+    path = bench.scenario_tool(steering, tmp_path)
+    tool = ToolDescription.load(path)
+    assert tool.identity_axes and tool.meta()["radial_offset_m"] == 0.02 == steering.sensor.radial_offset_m
+    assert (
+        tool.meta()["sensor_angle_deg"] == 0.0
+        and tool.meta()["gyro_range_rps"] == steering.sensor.gyro.range_rps
+    )
+    # a range no profile states: no match either
+    s = replace(
+        sliding, sensor=replace(sliding.sensor, accel=replace(sliding.sensor.accel, range_mps2=300.0))
+    )
+    assert bench.matching_profile(s) is None
+    assert ToolDescription.load(bench.scenario_tool(s, tmp_path)).meta()["accel_range_mps2"] == 300.0
+
+
+def test_scenario_site_gives_an_explicit_field_as_the_field_flags():
+    s = load_scenario("sliding")
+    igrf = bench.scenario_site(s).meta()
+    assert igrf["field_source"] == "IGRF" and igrf["latitude_deg"] == s.site.latitude_deg
+    explicit = replace(s, site=replace(s.site, field_model="explicit", total_field_nT=50000.0, dip_deg=60.0,
+                                       declination_deg=3.0))  # fmt: skip
+    meta = bench.scenario_site(explicit).meta()
+    assert (meta["total_field_nT"], meta["dip_deg"], meta["declination_deg"]) == (50000.0, 60.0, 3.0)
+
+
+def parse(lines: list[str]) -> dict[str, dict[str, str]]:
+    """A Markdown table's rows by their first cell, each a dict by column heading."""
+    lines = [ln for ln in lines if "---" not in ln]
     head = [c.strip() for c in lines[0].split("|")[1:-1]]
     return {
         r[0]: dict(zip(head[1:], r[1:], strict=True))
@@ -113,31 +306,75 @@ def parse(stdout: str) -> dict[str, dict[str, str]]:
     }
 
 
+def tables(stdout: str) -> list[dict[str, dict[str, str]]]:
+    """Every Markdown table of the output, in order."""
+    blocks, block = [], []
+    for ln in [*stdout.splitlines(), ""]:
+        if ln.startswith("|"):
+            block.append(ln)
+        elif block:
+            blocks.append(parse(block))
+            block = []
+    return blocks
+
+
 def numbers(cell: str) -> list[float]:
     return [float("nan") if v == "n/a" else float(v) for v in cell.split(" / ")]
 
 
-def test_quick_run_prints_the_table_its_functions_compute(capsys):
+def share(cell: str) -> float:
+    return float("nan") if cell == "n/a" else float(cell.removesuffix("%")) / 100.0
+
+
+def test_quick_run_prints_the_tables_its_functions_compute(capsys, tmp_path):
     assert bench.main(["--quick"]) == 0
     out = capsys.readouterr().out
-    rows = parse(out)
+    main_rows, meta_rows = tables(out)
     broad = sorted(bench.BROAD_DIR.glob("*.mat"))[:1]
-    assert set(rows) == {"foreign: baseline", "foreign: no-gyro", *(f"BROAD: {p.stem}" for p in broad)}
-    for cells in rows.values():
-        assert set(cells) == {*bench.FILTER_NAMES, "rss-ukf inc / best peer's"}
+    measured = {"foreign: baseline", "foreign: no-gyro", *(f"MuJoCo: {n}" for n in bench.QUICK_SCENARIOS)}
+    assert set(main_rows) == {*measured, *(f"BROAD: {p.stem}" for p in broad)}
+    coverage = bench.COVERAGE_COLUMN
+    for cells in main_rows.values():
+        assert set(cells) == {*bench.FILTER_NAMES, "rss-ukf inc / best peer's", coverage}
+        assert 0.0 <= share(cells[coverage]) <= 1.0  # rss-ukf runs on every stream
     # the peers refuse a stream without a gyro; the project's filters run on it
-    assert rows["foreign: no-gyro"]["vqf"] == rows["foreign: no-gyro"]["imufusion"] == "refused"
-    assert rows["foreign: no-gyro"]["rss-ukf inc / best peer's"] == "n/a"
-    assert all(np.isfinite(numbers(rows["foreign: no-gyro"][n])).all() for n in ("raw", "rss-ukf"))
+    assert main_rows["foreign: no-gyro"]["vqf"] == main_rows["foreign: no-gyro"]["imufusion"] == "refused"
+    assert main_rows["foreign: no-gyro"]["rss-ukf inc / best peer's"] == "n/a"
+    assert all(np.isfinite(numbers(main_rows["foreign: no-gyro"][n])).all() for n in ("raw", "rss-ukf"))
     # the ratio column is rss-ukf's inclination over the better peer's, from the printed numbers
-    for label in ("foreign: baseline", *(f"BROAD: {p.stem}" for p in broad)):
-        r = rows[label]
+    for label in (
+        "foreign: baseline",
+        *(f"MuJoCo: {n}" for n in bench.QUICK_SCENARIOS),
+        *(f"BROAD: {p.stem}" for p in broad),
+    ):
+        r = main_rows[label]
         best = min(numbers(r["vqf"])[0], numbers(r["imufusion"])[0])
         ratio = float(re.sub("x$", "", r["rss-ukf inc / best peer's"]))
         assert ratio == pytest.approx(numbers(r["rss-ukf"])[0] / best, rel=0.01, abs=0.01)
-    assert "not results" in out
+    # with and without metadata: every foreign and MuJoCo row, the second number the main table's
+    assert set(meta_rows) == measured
+    for label, r in meta_rows.items():
+        full, own, diff = (float(r[k]) for k in ("full metadata", "site and tool only", "difference"))
+        assert own == numbers(main_rows[label]["rss-ukf"])[0]
+        assert diff == pytest.approx(own - full, abs=1.5e-3)
+        assert r["within 0.02 deg"] == ("yes" if abs(diff) <= bench.META_GOAL_DEG else "no")
+    assert "not results" in out and "full metadata" in out
+    # Cells recomputed apart from the table's plumbing:
+    # rss-ukf's coverage on the baseline, the CSV path, in plain numpy
+    s = replace(baseline(), duration_s=70.0)
+    stream, cfg = bench.foreign_config(read_stream(write_csv(generate(s), tmp_path / "b.csv")), site(s))
+    est = make_filter("rss-ukf", cfg).run(stream)
+    late = stream.t_s >= 60.0
+    err = np.abs(wrap_pi(est.inc_rad - stream.truth.inc_rad))[late]
+    want = np.mean(err <= 2.0 * est.inc_sigma_rad[late])
+    assert share(main_rows["foreign: baseline"][coverage]) == pytest.approx(want, abs=6e-4)
+    # rss-ukf with the simulator's metadata on the sliding scenario, simulated again in memory
+    sim = BhaSimulator(with_overrides(load_scenario("sliding"), duration_s=70.0)).simulate()
+    full_cfg = FilterConfig.from_stream(sim)
+    e = attitude_errors(make_filter("rss-ukf", full_cfg).run(sim), sim.truth, sim.t_s, 60.0)
+    assert float(meta_rows["MuJoCo: sliding"]["full metadata"]) == pytest.approx(e["inc"].rms_deg, abs=6e-4)
     if broad:  # one cell recomputed apart from the table's plumbing: vqf on the cut BROAD trial
         stream = bench.cut(read_broad(broad[0]), bench.QUICK_BROAD_SECONDS)
         assert np.any(stream.truth.extra["movement"] > 0)  # the cut keeps scored samples
         want = bench.score_broad(VqfPeer(FilterConfig.from_stream(stream)).run(stream), stream)
-        np.testing.assert_allclose(numbers(rows[f"BROAD: {broad[0].stem}"]["vqf"]), want, atol=6e-4)
+        np.testing.assert_allclose(numbers(main_rows[f"BROAD: {broad[0].stem}"]["vqf"]), want, atol=6e-4)

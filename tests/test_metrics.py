@@ -3,7 +3,9 @@
 import numpy as np
 import pytest
 
-from rssbench.filter.metrics.truth import angle_errors, find_step, step_lag_s
+from rssbench.filter.interface.base import AttitudeStream
+from rssbench.filter.metrics.truth import angle_errors, find_step, sigma_coverage, step_lag_s
+from rssbench.sim.stream import Truth
 
 
 def test_step_lag_of_a_first_order_response_is_its_half_time():
@@ -43,3 +45,58 @@ def test_mesh_alias_warning_names_the_alias_frequency():
     # 300 r/min at 3 lobes = 15 Hz, sampled at 16 Hz: Nyquist 8 Hz, alias |15 - 16| = 1 Hz.
     w = mesh_alias_warning(np.full(100, 300.0), 16.0)
     assert w is not None and "15.0 Hz" in w and "aliases to 1.00 Hz" in w
+
+
+def _inc_estimate(t, inc, sigma) -> AttitudeStream:
+    n = t.size
+    zero, q = np.zeros(n), np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    return AttitudeStream(
+        t_s=t, q_nb=q, inc_rad=inc, azi_rad=zero, tf_rad=zero, inc_sigma_rad=sigma,
+        azi_sigma_rad=sigma, tf_sigma_rad=sigma, accel_filt_mps2=np.zeros((n, 3)),
+        quality=np.zeros(n, dtype=np.uint16),
+    )  # fmt: skip
+
+
+def test_sigma_coverage_of_gaussian_errors_is_the_normal_probability():
+    """Errors drawn N(0, sigma_i^2) with each sample's own sigma: P(|e| <= k sigma) = erf(k / sqrt 2),
+    95.45 % at k = 2 and 68.27 % at k = 1; the binomial standard error at n = 40,000 is 0.1 % (2 sigma)
+    and 0.23 % (1 sigma): the tolerances are 4 of them."""
+    from math import erf, sqrt
+
+    rng = np.random.default_rng(7)
+    n = 40_000
+    t = np.arange(n) * 0.01
+    sigma = np.deg2rad(rng.uniform(0.05, 2.0, n))
+    truth_inc = np.deg2rad(rng.uniform(5.0, 85.0, n))
+    inc = truth_inc + sigma * rng.standard_normal(n)
+    truth = Truth(q_nb=np.zeros((n, 4)), inc_rad=truth_inc, azi_rad=np.zeros(n), tf_rad=np.zeros(n))
+    est = _inc_estimate(t, inc, sigma)
+    assert sigma_coverage(est, truth, t, 0.0) == pytest.approx(erf(2 / sqrt(2)), abs=0.004)
+    assert erf(2 / sqrt(2)) == pytest.approx(0.9545, abs=1e-4)
+    assert sigma_coverage(est, truth, t, 0.0, k=1.0) == pytest.approx(erf(1 / sqrt(2)), abs=0.009)
+    # sigmas half the truth: 2 reported sigmas are one true sigma
+    assert sigma_coverage(_inc_estimate(t, inc, sigma / 2), truth, t, 0.0) == pytest.approx(
+        erf(1 / sqrt(2)), abs=0.009
+    )
+
+
+def test_sigma_coverage_counts_after_the_settle_time_where_asked_and_skips_nan():
+    t = np.arange(100.0)
+    truth = Truth(
+        q_nb=np.zeros((100, 4)), inc_rad=np.full(100, 0.5), azi_rad=np.zeros(100), tf_rad=np.zeros(100)
+    )
+    err = np.where(np.arange(100) % 5 == 0, 0.3, 0.1)  # every 5th sample outside 2 x 0.1
+    err[:50] = 1.0  # before the settle time: all outside, not counted
+    est = _inc_estimate(t, 0.5 + err, np.full(100, 0.1))
+    assert sigma_coverage(est, truth, t, 50.0) == pytest.approx(0.8)
+    # the error is wrapped: 2 pi more is the same inclination
+    wrapped = _inc_estimate(t, 0.5 + err + 2 * np.pi, np.full(100, 0.1))
+    assert sigma_coverage(wrapped, truth, t, 50.0) == pytest.approx(0.8)
+    # a mask: only the samples outside (every 5th) are left
+    assert sigma_coverage(est, truth, t, 50.0, where=np.arange(100) % 5 == 0) == pytest.approx(0.0)
+    # NaN truth (lost) and NaN sigma (no error model) samples are skipped; none left: NaN
+    lost = Truth(q_nb=truth.q_nb, inc_rad=np.where(np.arange(100) % 5 == 0, np.nan, 0.5),
+                 azi_rad=truth.azi_rad, tf_rad=truth.tf_rad)  # fmt: skip
+    assert sigma_coverage(est, lost, t, 50.0) == pytest.approx(1.0)
+    assert np.isnan(sigma_coverage(_inc_estimate(t, 0.5 + err, np.full(100, np.nan)), truth, t, 0.0))
+    assert np.isnan(sigma_coverage(est, truth, t, 200.0))

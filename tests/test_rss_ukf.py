@@ -102,7 +102,10 @@ def test_without_a_magnetometer_inclination_and_toolface_still_work(spinning):
 
 
 def test_missing_samples_gate_and_run_equals_step(spinning):
-    """With the gate on (off by default, see the ablation) an impact spike is de-weighted."""
+    """With the gate on (off by default, see the ablation) an impact spike in an accelerometer
+    measurement of gravity is de-weighted; as the velocity state's input (the default) it adds
+    0.8 m/s for one sample, against a velocity of 0.1 m/s spread for a second: it barely moves
+    the attitude either."""
     n = 600
     accel = spinning.accel_mps2[:n].copy()
     accel[[0, 300, 301]] = np.nan
@@ -116,7 +119,9 @@ def test_missing_samples_gate_and_run_equals_step(spinning):
         meta=spinning.meta,
     )
     cfg = FilterConfig.from_stream(s)
-    f = RssUKF(cfg, RssUKFParams(use_gate=True))
+    default = RssUKF(cfg).run(s)
+    assert abs(default.inc_rad[401] - default.inc_rad[399]) < np.deg2rad(0.5)
+    f = RssUKF(cfg, RssUKFParams(use_gate=True, use_velocity_state=False))
     out = f.run(s)
     assert out.quality[300] & Quality.MISSING and out.quality[301] & Quality.MISSING
     # Before the first usable sample: a finite "know nothing" estimate (sigma pi), flagged.
@@ -267,13 +272,15 @@ def test_without_a_field_model_the_reference_is_learnt_from_attitude_free_terms(
 def test_heading_only_magnetometer_keeps_its_errors_out_of_the_tilt():
     """A tool that does not turn (sliding) with a magnetometer that has the ISCWSA errors: fused
     as a full vector, the field's direction error turns the attitude about the tool axis (gravity
-    toolface); fused as a heading only, it cannot."""
+    toolface); fused as a heading only, it cannot. (With the accelerometer as a measurement of
+    gravity: with the velocity state, the default, the full vector's pull measures the same as
+    the heading's, 0.17 deg, both left to the accelerometer's own misalignment.)"""
     from rssbench.sim.scenario import load_scenario, with_overrides
 
     s = with_overrides(load_scenario("sliding"), duration_s=30.0)
     stream = BhaSimulator(s).simulate()
-    _, full = errors(stream, settle=10.0)
-    _, heading = errors(stream, RssUKFParams(mag_heading_only=True), settle=10.0)
+    _, full = errors(stream, RssUKFParams(use_velocity_state=False), settle=10.0)
+    _, heading = errors(stream, RssUKFParams(mag_heading_only=True, use_velocity_state=False), settle=10.0)
     assert heading["tf"].rms_deg < 0.7 * full["tf"].rms_deg
     assert heading["inc"].rms_deg < 0.15 and heading["azi"].rms_deg < 0.5
 
@@ -331,7 +338,9 @@ def test_gyro_alignment_averages_the_vibration_under_any_motion():
     s, stream = _foreign(duration_s=3.0)
     cfg = FilterConfig.from_stream(stream, g_mps2=s.g_mps2)
     for align_s, limit in ((0.0, None), (1.0, 3.5)):
-        out = RssUKF(cfg, RssUKFParams(gyro_align_s=align_s)).run(stream)
+        # the first estimate after the alignment and its first update: a gravity measurement's
+        # (the velocity state's first update does not move the tilt)
+        out = RssUKF(cfg, RssUKFParams(gyro_align_s=align_s, use_velocity_state=False)).run(stream)
         first = int(np.flatnonzero(~out.quality & Quality.SETTLING)[0])
         err = np.rad2deg(abs(out.inc_rad[first] - stream.truth.inc_rad[first]))
         if limit is None:
@@ -350,7 +359,8 @@ def test_noise_is_scaled_to_the_sample_rate():
         for hz in (50.0, 200.0):
             s, stream = _foreign(duration_s=20.0, rate_hz=hz)
             cfg = FilterConfig.from_stream(stream, g_mps2=s.g_mps2)
-            out = FastRssUKF(cfg, RssUKFParams(scale_noise_with_rate=scaled)).run(stream)
+            params = RssUKFParams(scale_noise_with_rate=scaled, use_velocity_state=False)
+            out = FastRssUKF(cfg, params).run(stream)
             sig[scaled, hz] = float(np.median(out.inc_sigma_rad[stream.t_s > 15.0]))
     assert sig[True, 200.0] == pytest.approx(sig[True, 50.0], rel=0.25)
     assert sig[False, 200.0] < 0.7 * sig[False, 50.0]
@@ -371,7 +381,7 @@ def test_the_accelerometer_bias_state_finds_a_bias_on_a_turning_tool():
     cfg = FilterConfig.from_stream(stream, g_mps2=s.g_mps2)
     from rssbench.filter.kernels.rss import S_X
 
-    f = FastRssUKF(cfg, RssUKFParams(use_accel_bias=True))
+    f = FastRssUKF(cfg, RssUKFParams(use_accel_bias=True, use_velocity_state=False))
     out = f.run(stream)
     found = f.state[S_X + 6 : S_X + 9]
     # across the tool (x, y), where gravity turns, to a fifth of the 0.098 m/s^2; along it (z) the
@@ -379,3 +389,90 @@ def test_the_accelerometer_bias_state_finds_a_bias_on_a_turning_tool():
     np.testing.assert_allclose(found[:2], bias[:2], atol=0.03)
     assert np.sign(found[2]) == np.sign(bias[2])
     assert np.all(np.isfinite(out.inc_rad)) and not np.any(out.quality[out.t_s > 2.0] & Quality.SETTLING)
+
+
+# -- the velocity state: a body whose velocity stays bounded (issue 13, general motion) ---------
+
+
+def _rest_error_after(stream, truth_q, params: RssUKFParams, tilt_deg: float, after_s: float) -> float:
+    """Warm-start the compiled filter ``tilt_deg`` off in tilt at the stream's start and return
+    its inclination error (deg) ``after_s`` seconds later."""
+    cfg = FilterConfig.from_stream(stream, g_mps2=9.7975)
+    f = FastRssUKF(cfg, params)
+    q_off = (Rotation.from_quat(truth_q[0], scalar_first=True) * Rotation.from_rotvec([np.deg2rad(tilt_deg), 0, 0]))
+    P = np.diag([np.deg2rad(3.0) ** 2] * 3 + [0.003**2] * 3 + [params.velocity_std_mps**2] * 3)
+    f.start_from(q_off.as_quat(scalar_first=True), np.zeros(9), P)
+    i_end = int(np.searchsorted(stream.t_s, stream.t_s[0] + after_s))
+    for i in range(i_end + 1):
+        est = f.step(stream.frame(i))
+    return float(np.rad2deg(abs(est.inc_rad - stream.truth.inc_rad[i_end])))
+
+
+def test_at_rest_a_tilt_error_is_corrected_in_seconds():
+    """A tool at rest (the generator's with no rotation and no vibration: a survey station, a
+    hand put down), started 2 deg off in tilt. With the velocity state and rest detected, the
+    velocity is known to be zero to the accelerometer's noise, so a tilt error shows within a
+    second as a growing velocity: 10 s later it is gone. With the accelerometer as a measurement
+    of gravity under 3 m/s^2 of white vibration (the drilling prior, what the filter did before)
+    a third of the error is still there (0.6 deg measured)."""
+    s, stream = _foreign(duration_s=12.0, rpm=0.0, vib_3x_g=0.0, vib_white_g=0.0)
+    q = stream.truth.q_nb
+    fast = _rest_error_after(stream, q, RssUKFParams(), 2.0, 10.0)
+    slow = _rest_error_after(stream, q, RssUKFParams(use_velocity_state=False), 2.0, 10.0)
+    assert fast < 0.05, fast
+    assert slow > 0.3 and slow > 10 * fast, (slow, fast)
+
+
+def test_rest_is_detected_only_when_the_tool_is_still():
+    """``_at_rest``: after ``rest_min_s`` of a still tool, and never on a turning one."""
+    for rpm, expect in ((0.0, True), (120.0, False)):
+        s, stream = _foreign(duration_s=4.0, rpm=rpm, vib_3x_g=0.0, vib_white_g=0.0)
+        f = RssUKF(FilterConfig.from_stream(stream, g_mps2=s.g_mps2))
+        seen = []
+        for fr in stream.frames():
+            f.step(fr)
+            seen.append(f._rest_since is not None and fr.t_s - f._rest_since >= f.params.rest_min_s)
+        assert any(seen) is expect
+        if expect:  # not before the alignment (1 s) plus rest_min_s
+            first = stream.t_s[seen.index(True)]
+            assert 2.4 <= first <= 2.8, first
+
+
+def test_white_noise_is_measured_from_second_differences_and_ignores_taps():
+    """``_white_noise``: for white noise of a known sigma the estimate is sigma^2 (a closed form:
+    a second difference of white noise has variance 6 sigma^2); a tone of variance V at a tenth
+    of the sample rate, a real motion, adds ``(2 - 2 cos(2 pi / 10))^2 V / 18`` (its second
+    difference's variance over the same 6, spread over 3 axes): 0.8 % of V, not 100 %; a 5 g tap
+    every second (unclipped, 90 times the white noise's estimate) is clipped: its three second
+    differences count 9 times the mean each, which leaves the estimate at most ``0.97 / (1 -
+    0.27) = 1.33`` times the white noise's."""
+    rng = np.random.default_rng(3)
+    cfg = FilterConfig(dt_s=0.01)
+    n, sigma = 4000, 0.3
+    t = np.arange(n) * 0.01
+    white = rng.normal(0.0, sigma, (n, 3))
+    tone = np.zeros((n, 3))
+    tone[:, 0] = 2 * 9.81 * np.sin(2 * np.pi * 10.0 * t)
+    taps = np.zeros((n, 3))
+    taps[::100, 2] = 5 * 9.81
+    tone_share = (2 - 2 * np.cos(2 * np.pi / 10)) ** 2 * (2 * 9.81) ** 2 / 2 / 18
+    for extra, lo, hi in ((0.0, 1.0, 1.0), (tone, 1.0 + tone_share / sigma**2, 1.0 + tone_share / sigma**2),
+                          (taps, 1.0, 1.33)):  # fmt: skip
+        f = RssUKF(cfg)
+        for a in white + extra:
+            f._white_noise(a)
+        assert 0.93 * lo <= f._white_ms / sigma**2 <= 1.07 * hi, (f._white_ms / sigma**2, lo, hi)
+
+
+def test_the_velocity_state_averages_an_unknown_lever_arm_over_turns():
+    """A sensor 50 mm off the axis at 120 r/min (0.8 g of centripetal acceleration) and nobody
+    says so (no tool file): as a measurement of gravity the reading is 0.8 g off, and only the
+    rotation averages it; as the input of a velocity it adds a velocity that turns with the
+    tool and is zero over each turn, so it barely tilts the attitude."""
+    s, stream = _foreign(duration_s=120.0, radius_m=0.05)
+    cfg = FilterConfig.from_stream(stream, g_mps2=s.g_mps2)
+    inc = {}
+    for vel in (True, False):
+        out = FastRssUKF(cfg, RssUKFParams(use_velocity_state=vel)).run(stream)
+        inc[vel] = attitude_errors(out, stream.truth, stream.t_s, 60.0, cfg.declination_rad)["inc"].rms_deg
+    assert inc[True] < 0.1 and inc[True] < 0.7 * inc[False], inc

@@ -3,6 +3,8 @@ processes on 127.0.0.1, a sweep killed midway and resumed, failed runs recorded,
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import signal
 import subprocess
@@ -371,3 +373,244 @@ def test_missing_or_invalid_sweep_file_is_one_input_error(tmp_path):
     bad.write_bytes(b"name = '\xff'\n")  # not UTF-8
     with pytest.raises(InputError, match=r"bad\.toml: not valid TOML: "):
         load_sweep(bad)
+
+
+# ----------------------------------------------------------------------------- site and tool
+
+USER_SITE = "36.1,-97.1,2026-12-01,2500"
+#: the top of a sweep file without a description (keys before tables: TOML)
+BODY = (
+    f'base = "{BASE}"\nfilters = ["raw"]\nsettle_s = 1.0\n[scenario]\nduration_s = 2.0\n[vary]\nseed = [4]\n'
+)
+USER = f'metadata = "user"\nsite = "{USER_SITE}"\ntool = "mems-imu"\n' + BODY.replace(
+    'filters = ["raw"]', 'filters = ["raw", "paper-ukf"]'
+)
+
+
+def _somigliana(lat_deg: float, tvd_m: float) -> float:
+    """WGS-84 normal gravity (Somigliana) plus the free-air and Bouguer terms for 2,670 kg/m^3."""
+    s2 = np.sin(np.radians(lat_deg)) ** 2
+    surface = 9.7803253359 * (1 + 0.00193185265241 * s2) / np.sqrt(1 - 0.00669437999013 * s2)
+    return float(surface + (0.3086e-5 - 4 * np.pi * 6.674e-11 * 2670.0) * tvd_m)
+
+
+def _rows(**keys) -> dict[str, dict]:
+    """The rows of the one run of a tiny sweep with ``keys`` (run in this process, by the worker's
+    own function), by filter."""
+    from rssbench.sweep_run import run_one
+
+    data = {"base": BASE, "filters": ["raw"], "settle_s": 1.0, "scenario": {"duration_s": 2.0}}
+    sweep = sweep_from_dict({**data, "vary": {"seed": [4]}, **keys}, "s.toml")
+    return {row["filter"]: row for row in run_one(sweep.runs()[0])}
+
+
+@pytest.fixture(scope="module")
+def user_dir(tmp_path_factory) -> tuple[Path, str]:
+    """A real user-mode sweep (site and tool from the file): its folder and what it printed on stderr."""
+    import contextlib
+    import io
+
+    root = tmp_path_factory.mktemp("user")
+    (root / "user.toml").write_text(USER)
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        args = ["sweep", str(root / "user.toml"), "-o", str(root / "out"), "--workers", "1", "--no-progress"]
+        assert main(args) == 0
+    return root / "out", err.getvalue()
+
+
+def test_user_mode_gives_the_filters_a_plain_log_described_by_the_site_and_tool(user_dir, tmp_path):
+    import dataclasses
+
+    from rssbench.cli import build_parser
+    from rssbench.describe_cli import description_from_args
+    from rssbench.sim.streamio import csv_view, read_stream, write_stream
+
+    out, err = user_dir
+    rows = {r["filter"]: r for r in read_results(out).to_pylist()}
+    assert set(rows) == {"raw", "paper-ukf"} and {r["status"] for r in rows.values()} == {"ok"}
+    row = rows["paper-ukf"]
+    assert (row["metadata"], row["site"], row["tool"]) == ("user", f"--site {USER_SITE}", "mems-imu")
+    # The world, built here: the base scenario at the given site, with its normal gravity.
+    data = scenario_to_dict(load_scenario(BASE))
+    data.update(duration_s=2.0, seed=4)
+    g = _somigliana(36.1, 2500.0)
+    data["site"].update(latitude_deg=36.1, longitude_deg=-97.1, date="2026-12-01", depth_m=2500.0, g_mps2=g)
+    stream = BhaSimulator(scenario_from_dict(data)).simulate()
+    sim = stream.meta
+    assert sim["radial_offset_m"] == 0.02 and sim["sensor_delay_s"] > 0.005  # the simulator knows them...
+    assert np.isnan(row["given_radial_offset_m"]) and np.isnan(row["given_sensor_delay_s"])  # ...not the user
+    assert row["given_g_mps2"] == pytest.approx(g, abs=1e-9) and row["given_latitude_deg"] == 36.1
+    for key in ("total_field_nT", "dip_deg", "declination_deg"):  # the IGRF there: the world's own field
+        assert row[f"given_{key}"] == pytest.approx(sim[key], rel=1e-12)
+    # The same run as a user runs it: the mems-imu board's CSV log (specific force: -G), read with
+    # `rssbench filter log.csv --site ... --tool mems-imu`'s description.
+    csv = write_stream(dataclasses.replace(stream, accel_mps2=-stream.accel_mps2), tmp_path / "log.csv")
+    logged = read_stream(csv)
+    view = csv_view(stream, "x")
+    assert set(logged.meta) == set(view.meta) == {"source"}
+    np.testing.assert_array_equal(view.gyro_rps, logged.gyro_rps)
+    args = build_parser().parse_args(
+        ["filter", str(csv), "-o", "a.csv", "--site", USER_SITE, "--tool", "mems-imu"]
+    )
+    user = description_from_args(args, csv).apply(logged)
+    np.testing.assert_array_equal(user.accel_mps2, stream.accel_mps2)
+    cfg = FilterConfig.from_stream(user)
+    assert "radial_offset_m" not in cfg.options and "sensor_delay_s" not in cfg.options
+    assert cfg.g_mps2 == row["given_g_mps2"]
+    e = attitude_errors(
+        make_filter("paper-ukf", cfg).run(user), user.truth, user.t_s, 1.0, cfg.declination_rad
+    )
+    for angle in ("inc", "azi", "tf"):
+        assert row[f"{angle}_rms_deg"] == pytest.approx(e[angle].rms_deg, rel=1e-9, abs=1e-12)
+    assert row["inc_rms_deg"] < 15.0  # a filter's result, not garbage
+    # What it printed: what the filters got, and where the tool's datasheet differs from the simulation.
+    line = next(x for x in err.splitlines() if x.startswith("rssbench sweep (metadata = user): site: "))
+    assert "36.1 N -97.1 E 2026-12-01 TVD 2500 m" in line and "(normal gravity)" in line
+    assert "tool: mems-imu" in line and "not given: sensor radius" in line
+    assert "accel_range_mps2 156.9 (simulated 160" in err
+
+
+def test_a_tools_axes_are_in_its_log_and_the_description_turns_them_back():
+    from rssbench.sim.tool import ToolDescription
+
+    plain = _rows(metadata="user")["raw"]
+    board = _rows(metadata="user", tool="example-rotated-board")["raw"]  # sensor x = tool -y, radius 0.02
+    for m in ("inc_rms_deg", "azi_rms_deg", "tf_rms_deg", "tf_p95_deg"):
+        assert board[m] == plain[m]  # the filter saw the same tool-axis stream (the base radius is 0.02 too)
+    assert np.isnan(plain["given_radial_offset_m"]) and plain["tool"] == ""
+    assert (board["given_radial_offset_m"], board["given_sensor_delay_s"]) == (0.02, 0.002)  # the tool's
+    tool = ToolDescription.load("example-rotated-board")
+    stream = BhaSimulator(
+        scenario_from_dict({**scenario_to_dict(load_scenario(BASE)), "duration_s": 0.5})
+    ).simulate()
+    log = tool.to_sensor_axes(stream)
+    np.testing.assert_array_equal(log.accel_mps2[:, 0], -stream.accel_mps2[:, 1])
+    np.testing.assert_array_equal(log.mag_nT[:, 1], stream.mag_nT[:, 0])
+    np.testing.assert_array_equal(tool.to_tool_axes(log).gyro_rps, stream.gyro_rps)
+
+
+def test_user_mode_knows_the_scenarios_own_site_and_a_given_site_moves_the_world():
+    explicit = {"field_model": "explicit", "total_field_nT": 50000.0, "dip_deg": 60.0, "declination_deg": 4.0}
+    row = _rows(metadata="user", scenario={"duration_s": 2.0, "site": explicit})["raw"]
+    given = [row[f"given_{k}"] for k in ("total_field_nT", "dip_deg", "declination_deg", "latitude_deg")]
+    assert given == [50000.0, 60.0, 4.0, 36.0]  # the explicit field is part of what the user knows
+    assert row["given_g_mps2"] == pytest.approx(_somigliana(36.0, 2500.0), abs=1e-9)
+    assert row["site"] == "--site 36,118.5,2026-12-01,2500 --field-total 50000 --dip 60 --declination 4"
+    # --site replaces the location whole: its IGRF, its normal gravity, in the simulated world too
+    data = {"base": BASE, "filters": ["raw"], "scenario": {"site": explicit}, "vary": {"seed": [0]}}
+    run = sweep_from_dict({**data, "metadata": "user", "site": "30,-95"}, "s.toml").runs()[0]
+    site = run.scenario["site"]
+    where = [site[k] for k in ("field_model", "latitude_deg", "date", "depth_m")]
+    assert where == ["igrf", 30, "2026-12-01", 0]
+    assert site["g_mps2"] == pytest.approx(_somigliana(30.0, 0.0), abs=1e-9)
+    sim = BhaSimulator(scenario_from_dict(run.scenario)).meta()
+    assert sim["declination_deg"] == pytest.approx(run.site.meta()["declination_deg"], rel=1e-12)
+    # the default description changes nothing: the run ids of the sweeps from before
+    run = sweep_from_dict(data, "s.toml").runs()[0]
+    blob = json.dumps(
+        {"scenario": run.scenario, "filters": ["raw"], "metrics": list(run.metrics), "settle_s": None},
+        sort_keys=True,
+        separators=(",", ":"),
+        default=str,
+    )
+    assert run.run_id == hashlib.sha256(blob.encode()).hexdigest()[:16]
+    assert run.scenario["site"] == {**scenario_to_dict(load_scenario(BASE))["site"], **explicit}
+
+
+def test_flags_win_over_the_sweep_files_description(tmp_path, capsys):
+    path = tmp_path / "user.toml"
+    path.write_text(USER)
+    out = tmp_path / "out"
+    flags = ["--metadata", "simulator", "--site", "30,-95,2026-06-01,1000", "--declination", "1.5"]
+    args = ["sweep", str(path), "-o", str(out), "--workers", "1", "--no-progress", *flags]
+    assert main([*args, "--tool", "example-rotated-board"]) == 0
+    rows = read_results(out).to_pylist()
+    assert len(rows) == 2 and {r["status"] for r in rows} == {"ok"}
+    site = "--site 30,-95,2026-06-01,1000 --declination 1.5"
+    assert {(r["metadata"], r["site"], r["tool"]) for r in rows} == {
+        ("simulator", site, "example-rotated-board")
+    }
+    row = rows[0]
+    given = [row[f"given_{k}"] for k in ("latitude_deg", "declination_deg", "sensor_delay_s")]
+    assert given == [30, 1.5, 0.002]
+    assert row["given_g_mps2"] == pytest.approx(_somigliana(30.0, 1000.0), abs=1e-9)
+    err = capsys.readouterr().err
+    assert "rssbench sweep (metadata = simulator): site: 30 N -95 E 2026-06-01 TVD 1000 m" in err
+    assert "declination +1.50" in err
+    sweep = load_sweep(path, metadata="user")  # the file's site and tool stay where no flag is given
+    assert (sweep.describe.metadata, sweep.describe.tool.name, sweep.describe.site.latitude_deg) == (
+        "user", "mems-imu", 36.1
+    )  # fmt: skip
+
+
+def test_resuming_with_another_description_is_refused_and_the_folder_left_alone(user_dir, tmp_path, capsys):
+    import shutil
+
+    out = tmp_path / "copy"
+    shutil.copytree(user_dir[0], out)
+    path = tmp_path / "user.toml"
+    path.write_text(USER)
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    for flags, says in (
+        (["--metadata", "simulator"], "this sweep: metadata = 'simulator'"),
+        (["--tool", "rssbench-strapdown"], "tool: rssbench-strapdown"),
+        (["--gravity", "9.81"], "--gravity 9.81"),
+    ):
+        assert main(["sweep", str(path), "-o", str(out), "--no-progress", *flags]) == 2
+        err = capsys.readouterr().err.strip().splitlines()[-1]
+        assert err.startswith(f"rssbench: error: {out}: holds 1 runs that are not in {path}")
+        assert "another description (metadata = 'user', site: --site 36.1,-97.1,2026-12-01,2500" in err
+        assert says in err
+        assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before  # sweep.json too
+    assert main(["sweep", str(path), "-o", str(out), "--no-progress"]) == 0  # the same one resumes
+    assert "1 runs: 1 done before, 0 submitted" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("head", "flags", "words"),
+    [
+        ('metadata = "csv"\n', [], ["{path}: metadata = 'csv'", "expected one of ['simulator', 'user']"]),
+        ('site = "36.1"\n', [], ["{path}: site: '36.1'", "expected LAT,LON[,DATE[,TVD_M]]"]),
+        ('site = "36.1,-97.1,yesterday"\n', [], ["{path}: site date: 'yesterday'", "ISO date"]),
+        ("site = 36.1\n", [], ["{path}: site = 36.1", "or a table [site]"]),
+        ('tool = "turned.toml"\n', [], ["{path}: tool", "accelerometer.angle_deg = 30", "expected 0"]),
+        ('tool = "nope"\n', [], ["{path}: tool = 'nope'", "mems-imu"]),
+        ('metadata = "user"\n', ["--gravity", "9.6"], ["{path}: the base scenario as", "site.g_mps2 = 9.6"]),
+        ("", ["--tool", "nope"], ["--tool 'nope'", "built-in"]),
+        ("", ["--site", "36,500"], ["--site longitude: '500'", "-180 to 360 deg"]),
+    ],
+)
+def test_bad_site_tool_or_metadata_is_one_line_exit_2(tmp_path, capsys, head, flags, words):
+    (tmp_path / "turned.toml").write_text("[accelerometer]\nradius_m = 0.02\nangle_deg = 30.0\n")
+    path = tmp_path / "bad.toml"
+    path.write_text(head + BODY)
+    assert main(["sweep", str(path), "-o", str(tmp_path / "out"), "--no-progress", *flags]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("rssbench: error: "), err
+    for word in words:
+        assert word.format(path=path) in err[0]
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    ("over", "words"),
+    [
+        ({"site": {"latitude_deg": 36.0, "depth": 3.0}}, ["s.toml: site.depth: unknown key", "tvd_m"]),
+        ({"site": {"longitude_deg": 10.0}}, ["s.toml: site.longitude_deg without site.latitude_deg"]),
+        ({"site": {"total_field_nT": 80000.0}}, ["site.total_field_nT = 80000.0 is out of range", "70000"]),
+        ({"metadata": "user", "vary": {"site.g_mps2": [9.8]}}, ["vary.'site.g_mps2'", "normal gravity"]),
+        ({"site": "30,-95", "vary": {"site.date": ["2020-01-01"]}}, ["vary.'site.date'", "the site given"]),
+        (
+            {"tool": "example-rotated-board", "vary": {"sensor.radial_offset_m": [0.0]}},
+            ["vary.'sensor.radial_offset_m'", "accelerometer.radius_m"],
+        ),
+    ],
+)
+def test_description_errors_name_file_key_value(over, words):
+    with pytest.raises(InputError) as err:
+        _sweep(**over)
+    message = str(err.value)
+    assert "\n" not in message
+    for word in words:
+        assert word in message

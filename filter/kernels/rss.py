@@ -77,7 +77,7 @@ from rssbench.filter.kernels.rows import (
     stream_arrays,
     uncompiled_options,
 )
-from rssbench.filter.rss_ukf import DIP_CHECK_AFTER_S, GATE_CHI2, RssUKF
+from rssbench.filter.rss_ukf import DIP_CHECK_AFTER_S, GATE_CHI2, WHITE_CLIP, RssUKF
 from rssbench.sim.stream import GAP_FACTOR, Quality, SensorFrame, SensorStream
 
 MISSING, NEAR_VERTICAL, AZI_ILL, NO_MAG = 1, 2, 4, 8
@@ -102,7 +102,8 @@ _C, C_SIZE = _layout(
         ("mag_var", 1), ("p0_att", 1), ("p0_bias", 1), ("field_on", 1), ("field", 3), ("noise_on", 1),
         ("decl", 1), ("vthr", 1), ("ewthr", 1), ("chi3", 1), ("chi6", 1), ("learn_s", 1), ("dip_after", 1),
         ("heading", 1), ("chi4", 1), ("galign", 1), ("rate_f", 1), ("est_g", 1), ("g_nmax", 1),
-        ("abias", 1), ("p0x", 1), ("abwalk", 1),
+        ("abias", 1), ("p0x", 1), ("abwalk", 1), ("vel", 1), ("a_white", 1), ("r_vel", 1), ("r_rest", 1),
+        ("rest_rate", 1), ("rest_acc", 1), ("rest_min", 1), ("rest_alpha", 1), ("white_tau", 1),
         ("np", NP_SIZE),
     ]
 )  # fmt: skip
@@ -121,6 +122,9 @@ C_FIELD_ON, C_FIELD, C_NOISE_ON, C_DECL, C_VTHR, C_EWTHR, C_CHI3, C_CHI6, C_NP =
 C_LEARN_S, C_DIP_AFTER, C_HEADING, C_CHI4 = (_C[k] for k in ("learn_s", "dip_after", "heading", "chi4"))
 C_GALIGN, C_RATEF, C_ESTG, C_GNMAX = (_C[k] for k in ("galign", "rate_f", "est_g", "g_nmax"))
 C_ABIAS, C_P0X, C_ABWALK = (_C[k] for k in ("abias", "p0x", "abwalk"))
+C_VEL, C_AWHITE, C_RVEL, C_RREST = (_C[k] for k in ("vel", "a_white", "r_vel", "r_rest"))
+C_RRATE, C_RACC, C_RMIN, C_RALPHA = (_C[k] for k in ("rest_rate", "rest_acc", "rest_min", "rest_alpha"))
+C_WTAU = _C["white_tau"]
 
 # -- state vector ---------------------------------------------------------------------------------
 _S, S_SIZE = _layout(
@@ -130,7 +134,9 @@ _S, S_SIZE = _layout(
         ("last", O_SIZE), ("last_set", 1), ("al_t0", 1), ("al_t0_set", 1), ("al_sum", 5), ("al_n", 1),
         ("pk", 3), ("noise", NS_SIZE), ("learnt", 1), ("fsum", 2), ("fn", 1), ("t_init", 1), ("t0", 1),
         ("t0_set", 1), ("rate_known", 1), ("g", 1), ("qint", 4), ("al_tprev", 1), ("gsum", 6), ("gnm", 1),
-        ("gyro_now", 1), ("al_mode", 1), ("gacc", 3), ("gcnt", 1),
+        ("gyro_now", 1), ("al_mode", 1), ("gacc", 3), ("gcnt", 1), ("ain", 3), ("ain_ok", 1),
+        ("alp", 3), ("alp_set", 1), ("rest_t", 1), ("rest_set", 1),
+        ("ahist", 6), ("ahist_n", 1), ("white_ms", 1), ("white_n", 1),
         # scratch of one step
         ("sig", NPTS * N), ("L", N * N), ("sh", NPTS * 6), ("zp", 6), ("S", 36), ("pxz", N * 6),
         ("K", N * 6), ("KS", N * 6), ("Ls", 36), ("r", NPTS * N), ("qn", NPTS * 4), ("y", 6), ("z", 6),
@@ -149,6 +155,10 @@ S_LEARNT, S_FSUM, S_FN, S_TINIT, S_T0, S_T0SET, S_RATEK = (
 S_G, S_QINT, S_ALTPREV, S_GSUM, S_GNM, S_GYRONOW, S_ALMODE, S_GACC, S_GCNT = (
     _S[k] for k in ("g", "qint", "al_tprev", "gsum", "gnm", "gyro_now", "al_mode", "gacc", "gcnt")
 )
+S_AIN, S_AINOK, S_ALP, S_ALPSET, S_RESTT, S_RESTSET = (
+    _S[k] for k in ("ain", "ain_ok", "alp", "alp_set", "rest_t", "rest_set")
+)
+S_AHIST, S_AHISTN, S_WMS, S_WN = (_S[k] for k in ("ahist", "ahist_n", "white_ms", "white_n"))
 S_SIG, S_L, S_SH, S_ZP, S_SS, S_PXZ, S_K, S_KS, S_LS, S_R, S_QN, S_Y, S_Z, S_RD, S_SIG3, S_L3, S_ANG, S_U = (
     _S[k]
     for k in ("sig", "L", "sh", "zp", "S", "pxz", "K", "KS", "Ls", "r", "qn", "y", "z", "rd", "sig3", "L3",
@@ -225,6 +235,57 @@ def _lever_arm(par, st):
 def _delayed(st, delay):
     """``exp(-w delay)`` as a quaternion."""
     return rotvec_to_quat(-st[S_W] * delay, -st[S_W + 1] * delay, -st[S_W + 2] * delay)
+
+
+@jit
+def _white_noise(par, st, a0, a1, a2):
+    """:meth:`RssUKF._white_noise`: the running mean square of the readings' second
+    differences over 18 (6 per axis, 3 axes)."""
+    h = st[S_AHIST : S_AHIST + 6]  # the reading before last, then the last
+    if st[S_AHISTN] == 2.0:
+        d0 = a0 - 2.0 * h[3] + h[0]
+        d1 = a1 - 2.0 * h[4] + h[1]
+        d2 = a2 - 2.0 * h[5] + h[2]
+        st[S_WN] += 1.0
+        k = max(1.0 / st[S_WN], par[C_WTAU])
+        e = (d0 * d0 + d1 * d1 + d2 * d2) / 18.0
+        if st[S_WN] > 1.0:  # robust, as in the oracle
+            e = min(e, WHITE_CLIP * st[S_WMS])
+        st[S_WMS] += k * (e - st[S_WMS])
+        h[0], h[1], h[2] = h[3], h[4], h[5]
+        h[3], h[4], h[5] = a0, a1, a2
+    else:
+        j = int(st[S_AHISTN]) * 3
+        h[j], h[j + 1], h[j + 2] = a0, a1, a2
+        st[S_AHISTN] += 1.0
+
+
+@jit
+def _at_rest(par, st, v, t, a0, a1, a2):
+    """:meth:`RssUKF._at_rest`: the rate less the estimated bias and the accelerometer's
+    deviation from its low-pass under their thresholds for ``rest_min_s``."""
+    alp = st[S_ALP : S_ALP + 3]
+    if st[S_ALPSET] == 0.0:
+        alp[0], alp[1], alp[2] = a0, a1, a2
+        st[S_ALPSET] = 1.0
+    k = par[C_RALPHA]
+    alp[0] += k * (a0 - alp[0])
+    alp[1] += k * (a1 - alp[1])
+    alp[2] += k * (a2 - alp[2])
+    x = v.x
+    r0, r1, r2 = st[S_W] - x[3], st[S_W + 1] - x[4], st[S_W + 2] - x[5]
+    e0, e1, e2 = a0 - alp[0], a1 - alp[1], a2 - alp[2]
+    still = (
+        st[S_GYRONOW] != 0.0
+        and math.sqrt(r0 * r0 + r1 * r1 + r2 * r2) < par[C_RRATE]
+        and math.sqrt(e0 * e0 + e1 * e1 + e2 * e2) < par[C_RACC]
+    )
+    if not still:
+        st[S_RESTSET] = 0.0
+        return False
+    if st[S_RESTSET] == 0.0:
+        st[S_RESTT], st[S_RESTSET] = t, 1.0
+    return t - st[S_RESTT] >= par[C_RMIN]
 
 
 # -- output ---------------------------------------------------------------------------------------
@@ -474,11 +535,23 @@ def _predict(par, st, v, dt):
     decay = math.exp(-dt / par[C_VTAU])
     use_vib = par[C_USE_VIB] != 0.0
     use_bias = par[C_ABIAS] != 0.0
+    use_vel = par[C_VEL] != 0.0 and not use_vib
+    ain = use_vel and st[S_AINOK] != 0.0
+    i0, i1, i2, i3 = _delayed(st, par[C_DELAY])
+    g = st[S_G]
     for i in range(NPTS):
         a, b, c, d = qmul(m0, -m1, -m2, -m3, qn[i, 0], qn[i, 1], qn[i, 2], qn[i, 3])
         sf[i, 0], sf[i, 1], sf[i, 2] = quat_to_rotvec(a, b, c, d)
         for j in range(3, 6):
             sf[i, j] = sig[i, j]
+        if use_vel:
+            n0 = n1 = n2 = 0.0
+            if ain:  # v' = g_n - C_nb G at the attitude the (delayed) accelerometer saw
+                a, b, c, d = qmul(qn[i, 0], qn[i, 1], qn[i, 2], qn[i, 3], i0, i1, i2, i3)
+                u0, u1, u2 = to_nav(a, b, c, d, st[S_AIN], st[S_AIN + 1], st[S_AIN + 2])
+                n0, n1, n2 = (0.0 - u0) * dt, (0.0 - u1) * dt, (g - u2) * dt
+            sf[i, 6], sf[i, 7], sf[i, 8] = sig[i, 6] + n0, sig[i, 7] + n1, sig[i, 8] + n2
+            continue
         for j in range(6, 9):
             sf[i, j] = sig[i, j] * decay if use_vib else sig[i, j] if use_bias else 0.0
     st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3] = m0, m1, m2, m3
@@ -488,6 +561,11 @@ def _predict(par, st, v, dt):
     qv = par[C_VSTD] ** 2 * (1 - decay * decay) if use_vib else 0.0
     if use_bias:
         qv = par[C_ABWALK] ** 2 * dt
+    if use_vel:  # the accelerometer's white noise integrated (at least the prior), or unknown
+        if ain:
+            qv = max(par[C_AWHITE] ** 2 * par[C_RATEF], st[S_WMS]) * dt * dt
+        else:
+            qv = par[C_AVAR] * par[C_RATEF] * dt * dt
     for i in range(3):
         P[i, i] += par[C_GN] ** 2 * dt * (dt * par[C_RATEF])
         P[i + 3, i + 3] += par[C_BW] ** 2 * dt
@@ -507,7 +585,8 @@ def _hx(par, st, v, m):
     radius = par[C_RADIUS] != 0.0
     if radius:
         l0, l1, l2 = _lever_arm(par, st)
-    use_vib = par[C_USE_VIB] != 0.0 or par[C_ABIAS] != 0.0  # the third block is added either way
+    use_vel = par[C_VEL] != 0.0 and par[C_USE_VIB] == 0.0
+    use_vib = (par[C_USE_VIB] != 0.0 or par[C_ABIAS] != 0.0) and not use_vel  # the third block, added
     g = st[S_G]
     pk0, pk1, pk2 = st[S_PK], st[S_PK + 1], st[S_PK + 2]
     bn0, bn1, bn2 = st[S_BN], st[S_BN + 1], st[S_BN + 2]
@@ -523,6 +602,8 @@ def _hx(par, st, v, m):
             g0, g1, g2 = g0 + sf[i, 6], g1 + sf[i, 7], g2 + sf[i, 8]
         if radius:
             g0, g1, g2 = g0 - l0, g1 - l1, g2 - l2
+        if use_vel:
+            g0, g1, g2 = sf[i, 6], sf[i, 7], sf[i, 8]  # the velocity, measured as zero
         sh[i, 0], sh[i, 1], sh[i, 2] = g0, g1, g2
         if m == 6:
             e0, e1, e2, e3 = qmul(a, b, c, d, j0, j1, j2, j3)
@@ -610,6 +691,11 @@ def _update(par, st, v, t, a0, a1, a2, mag_ok, b0, b1, b2):
         rd[3] = sigma_heading**2
     for i in range(m):
         rd[i] = rd[i] * par[C_RATEF]
+    if par[C_VEL] != 0.0:
+        # the velocity, measured as zero (its spread at rest or in motion), R per sample
+        z[0] = z[1] = z[2] = 0.0
+        r_v = par[C_RREST] if _at_rest(par, st, v, t, a0, a1, a2) else par[C_RVEL]
+        rd[0] = rd[1] = rd[2] = r_v
     _hx(par, st, v, m)
     if heading:
         z[3] = 0.0  # the heading error measured: zero at the right attitude
@@ -705,6 +791,15 @@ def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w
         else:
             st[S_WDOT] = st[S_WDOT + 1] = st[S_WDOT + 2] = 0.0
         st[S_W], st[S_W + 1], st[S_W + 2] = m0, m1, m2
+        if par[C_VEL] != 0.0:  # this sample's reading drives the velocity (lever arm removed)
+            st[S_AINOK] = 1.0 if accel_ok else 0.0
+            if accel_ok:
+                g0, g1, g2 = a0 - st[S_PK], a1 - st[S_PK + 1], a2 - st[S_PK + 2]
+                if par[C_RADIUS] != 0.0:
+                    l0, l1, l2 = _lever_arm(par, st)
+                    g0, g1, g2 = g0 + l0, g1 + l1, g2 + l2
+                st[S_AIN], st[S_AIN + 1], st[S_AIN + 2] = g0, g1, g2
+                _white_noise(par, st, a0, a1, a2)
         _predict(par, st, v, dt)
     if st[S_INIT] != 0.0 and accel_ok:
         quality |= _update(par, st, v, t, a0, a1, a2, mag_ok, b0, b1, b2)
@@ -818,6 +913,12 @@ def rss_config(filt: RssUKF) -> np.ndarray:
     par[C_GALIGN], par[C_RATEF] = p.gyro_align_s, filt._rate_factor
     par[C_ESTG], par[C_GNMAX] = float(filt._estimate_gravity), p.gravity_tau_s / c.dt_s
     par[C_ABIAS], par[C_P0X], par[C_ABWALK] = float(filt._accel_bias), filt._p0_third, p.accel_bias_walk_mps2
+    par[C_VEL], par[C_AWHITE] = float(filt._velocity), p.accel_white_mps2
+    par[C_RVEL] = p.velocity_std_mps**2 * 2.0 * p.velocity_tau_s / c.dt_s
+    par[C_RREST] = p.rest_velocity_std_mps**2 * 2.0 * p.velocity_tau_s / c.dt_s
+    par[C_RRATE], par[C_RACC] = np.deg2rad(p.rest_rate_dps), p.rest_accel_mps2
+    par[C_RMIN], par[C_RALPHA] = p.rest_min_s, min(c.dt_s / p.rest_tau_s, 1.0)
+    par[C_WTAU] = c.dt_s / p.accel_white_tau_s
     return par
 
 
@@ -830,7 +931,9 @@ COMPILED_OPTIONS = frozenset(
         "use_centripetal", "use_delay", "field_tolerance", "dip_tolerance_deg", "use_gate",
         "mag_heading_only", "align_s", "field_learn_s", "alpha", "beta", "kappa", "gyro_align_s",
         "reference_rate_hz", "scale_noise_with_rate", "gravity_tau_s", "use_accel_bias",
-        "p0_accel_bias_mps2", "accel_bias_walk_mps2",
+        "p0_accel_bias_mps2", "accel_bias_walk_mps2", "use_velocity_state", "velocity_std_mps",
+        "velocity_tau_s", "accel_white_mps2", "rest_rate_dps", "rest_accel_mps2", "rest_min_s",
+        "rest_tau_s", "rest_velocity_std_mps", "accel_white_tau_s",
     }
 )  # fmt: skip
 

@@ -67,6 +67,43 @@ def attitude_errors(
     }
 
 
+def sigma_coverage(
+    est: AttitudeStream,
+    truth: Truth,
+    t_s: Array,
+    settle_s: float,
+    k: float = 2.0,
+    where: NDArray[np.bool_] | None = None,
+) -> float:
+    """The fraction of samples whose inclination error is within ``k`` reported sigmas.
+
+    Parameters
+    ----------
+    est : the filter's output (``inc_rad`` and its 1-sigma ``inc_sigma_rad``).
+    truth : the truth (``inc_rad``).
+    t_s : sample times, seconds.
+    settle_s : samples before ``t_s[0] + settle_s`` are not counted.
+    k : the multiple of the sigma (2: the two-sided 95.45 % of a Gaussian error).
+    where : optional mask of the samples to count (BROAD's movement phases); ANDed with the
+        settle time.
+
+    Returns
+    -------
+    The fraction (0 to 1) of the counted samples with ``|wrap(inc_est - inc_true)| <= k sigma``;
+    samples whose error or sigma is not finite (truth lost, a filter without an error model) are
+    skipped; NaN when no sample is left.
+    """
+    keep = np.asarray(t_s) >= t_s[0] + settle_s
+    if where is not None:
+        keep &= np.asarray(where, dtype=bool)
+    err = np.abs(wrap_pi(np.asarray(est.inc_rad) - np.asarray(truth.inc_rad)))
+    sigma = np.asarray(est.inc_sigma_rad)
+    keep &= np.isfinite(err) & np.isfinite(sigma)
+    if not keep.any():
+        return float("nan")
+    return float(np.mean(err[keep] <= k * sigma[keep]))
+
+
 def find_step(true_rad: Array, min_step_rad: float = float(np.deg2rad(0.2))) -> int | None:
     """Index of the first sample where the truth jumps by at least ``min_step_rad``, or None."""
     jumps = np.flatnonzero(np.abs(np.diff(np.asarray(true_rad))) >= min_step_rad)
