@@ -10,9 +10,11 @@ from pathlib import Path
 from typing import Any
 
 #: what rss-ukf learns by itself, by what the user did not give (the line the commands print)
-_ESTIMATED = (
-    ("g_mps2", "gravity (the accelerometer's mean in the navigation frame)"),
-    ("total_field_nT", "the reference field's total and dip (|B| and <G . B>)"),
+_ESTIMATED = (("total_field_nT", "the reference field's total and dip (|B| and <G . B>)"),)
+#: what it estimates whatever was given (its default: the velocity state, rss_ukf.RssUKFParams)
+_ALWAYS = (
+    "gyro bias, velocity (bounded: the accelerometer's mean goes to zero), the accelerometer's white "
+    "noise, gravity (its mean vertical reading, whatever a site gives)"
 )
 
 
@@ -82,5 +84,5 @@ def describe_line(command: str, description, stream_meta: dict[str, Any], filter
     meta = {**stream_meta, **description.meta()}
     if filter_name in ("rss-ukf", "rss-rts"):
         learnt = [what for key, what in _ESTIMATED if key not in meta]
-        line += "; rss-ukf estimates: gyro bias" + "".join(f", {w}" for w in learnt)
+        line += f"; rss-ukf estimates: {_ALWAYS}" + "".join(f", {w}" for w in learnt)
     print(line, file=sys.stderr, flush=True)

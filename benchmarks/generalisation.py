@@ -47,7 +47,7 @@ import argparse
 import sys
 import tempfile
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -89,6 +89,20 @@ IMPROVED = "rss-ukf"
 COVERAGE_GOAL = (0.90, 0.99)
 META_GOAL_DEG = 0.02
 COVERAGE_COLUMN = f"{IMPROVED} 2\N{GREEK SMALL LETTER SIGMA} coverage"
+
+#: the ablation: each part rss-ukf estimates or assumes switched off (or the option on), as options
+ABLATION: dict[str, dict[str, object]] = {
+    "rss-ukf (default)": {},
+    "- velocity state (the accelerometer measures gravity, 3 m/s^2 white)": {"use_velocity_state": False},
+    "- rest detection": {"rest_rate_dps": 0.0},
+    "- white noise measured (its 0.05 m/s^2 prior only)": {"accel_white_tau_s": 0.0},
+    "- gravity estimated where the site gives it": {"velocity_estimates_gravity": False},
+    "- alignment in the gyro's frame (the first sample)": {"gyro_align_s": 0.0},
+    "- lever arm (the tool's radius)": {"use_centripetal": False},
+    "+ magnetometer as a heading only": {"mag_heading_only": True},
+}
+#: the stream groups of the ablation table: a row label's prefix
+GROUPS = ("foreign", "MuJoCo", "BROAD")
 #: the meta keys a tool description states that a built-in profile must match (axes apart)
 TOOL_MATCH_KEYS = (
     "radial_offset_m",
@@ -113,11 +127,13 @@ class Row:
         (registry ``has_sigma``) and ran.
     inc_full_meta_deg : rss-ukf's inclination RMS with the stream's full metadata, the same samples
         and truth (None: not measured, as on BROAD).
+    ablation : rss-ukf's (inclination, heading or azimuth) error per :data:`ABLATION` variant.
     """
 
     cells: dict[str, Cell]
     coverage: dict[str, float]
     inc_full_meta_deg: float | None = None
+    ablation: dict[str, Cell] = field(default_factory=dict)
 
 
 def make(name: str, cfg: FilterConfig) -> AttitudeFilter:
@@ -185,7 +201,12 @@ def row(
     inc_full = None
     if full is not None and IMPROVED in names:
         inc_full = score(make(IMPROVED, full[1]).run(full[0]))[0]
-    return Row(cells, coverage, inc_full)
+    ablation = {}
+    if IMPROVED in names:
+        for label, options in ABLATION.items():
+            variant = replace(cfg, options={**cfg.options, **options})
+            ablation[label] = score(make(IMPROVED, variant).run(stream))
+    return Row(cells, coverage, inc_full, ablation)
 
 
 def peer_ratio(cells: dict[str, Cell]) -> float:
@@ -219,6 +240,28 @@ def table(rows: dict[str, Row], names=FILTER_NAMES) -> str:
         ratio_text = "n/a" if not np.isfinite(ratio) else f"{ratio:.2f}x"
         cells = " | ".join(fmt_cell(r.cells[n]) for n in names)
         lines.append(f"| {label} | {cells} | {ratio_text} | {fmt_share(r.coverage.get(IMPROVED))} |")
+    return "\n".join(lines)
+
+
+def ablation_table(rows: dict[str, Row]) -> str:
+    """The ablation: per :data:`ABLATION` variant, rss-ukf's mean inclination error (and mean
+    azimuth or heading error) over each group of streams, and how many of the group's streams the
+    variant makes more than 5 % worse in inclination than the default."""
+    groups = {g: [r for label, r in rows.items() if label.startswith(g + ":") and r.ablation] for g in GROUPS}
+    groups = {g: rs for g, rs in groups.items() if rs}
+    head = " | ".join(f"{g} ({len(rs)}): inc / azi, worse" for g, rs in groups.items())
+    lines = [f"| variant | {head} |", "|---|" + "---:|" * len(groups)]
+    default = next(iter(ABLATION))
+    for label in ABLATION:
+        cells = []
+        for rs in groups.values():
+            inc = np.array([r.ablation[label][0] for r in rs])
+            azi = np.array([r.ablation[label][1] for r in rs])
+            base = np.array([r.ablation[default][0] for r in rs])
+            worse = int(np.sum(inc > 1.05 * base))
+            mean_azi = f"{np.nanmean(azi):.3f}" if np.any(np.isfinite(azi)) else "n/a"
+            cells.append(f"{np.mean(inc):.3f} / {mean_azi}, {worse}")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -449,6 +492,12 @@ def main(argv: list[str] | None = None) -> int:
         f" with the site and tool only (foreign: no tool; goal: within {META_GOAL_DEG:g} deg):\n"
     )
     print(meta_table(rows))
+    print(
+        f"\nAblation: {IMPROVED} with one part switched off (or on), on the same streams: the mean"
+        " inclination / azimuth (BROAD: heading) error over each group, deg, and the number of the"
+        " group's streams whose inclination it makes more than 5 % worse:\n"
+    )
+    print(ablation_table(rows))
     return 0
 
 

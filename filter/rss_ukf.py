@@ -104,9 +104,11 @@ class RssUKFParams:
     #: the accelerometer's white noise per sample at the reference rate (sensor noise and
     #: quantisation): the least that integrating it into the velocity state adds to the
     #: velocity's variance; more where the readings' second differences measure more
-    #: (``_white_noise``, over ``accel_white_tau_s``)
+    #: (``_white_noise``, over ``accel_white_tau_s``; 0: not measured, the prior alone)
     accel_white_mps2: float = 0.05
     accel_white_tau_s: float = 2.0
+    #: with the velocity state, gravity is estimated even where the site gives it (see ``__init__``)
+    velocity_estimates_gravity: bool = True
     #: noise, interference and timing mismatch (about 3 deg of field direction): at 1000 nT the
     #: magnetometer pulled the inclination through the gyro-bias states (docs/results.md)
     mag_std_nT: float = 3000.0
@@ -217,11 +219,12 @@ class RssUKF(AttitudeFilter):
         # this accelerometer's (its scale and bias along the vertical, the vibration's rectified
         # part), which a site's normal gravity misses by parts in 1e4: enough to drift the
         # velocity by a metre a second in ten minutes
-        self._estimate_gravity = bool(meta.get("estimate_gravity", False)) or self._velocity
-        self._accel_bias = p.use_accel_bias and not p.use_vibration_state and not self._velocity
-        self._p0_third = (
-            p.velocity_std_mps if self._velocity else p.p0_accel_bias_mps2 if self._accel_bias else p.vib_std_mps2
+        self._estimate_gravity = bool(meta.get("estimate_gravity", False)) or (
+            self._velocity and p.velocity_estimates_gravity
         )
+        self._accel_bias = p.use_accel_bias and not p.use_vibration_state and not self._velocity
+        third = p.p0_accel_bias_mps2 if self._accel_bias else p.vib_std_mps2
+        self._p0_third = p.velocity_std_mps if self._velocity else third
         self._accel_in: np.ndarray | None = None  # this sample's gravity reading, the velocity's input
         #: R multiplies by this (rate over the reference rate; 1 without the rate scaling)
         self._rate_factor = 1.0 / (config.dt_s * p.reference_rate_hz) if p.scale_noise_with_rate else 1.0
@@ -576,7 +579,7 @@ class RssUKF(AttitudeFilter):
             if self._velocity:  # this sample's reading drives the velocity (lever arm removed)
                 lever = self._lever_arm_acceleration() if self.radius_m else 0.0
                 self._accel_in = frame.accel_mps2 - self._p_k + lever if accel_ok else None
-                if accel_ok:
+                if accel_ok and p.accel_white_tau_s > 0.0:
                     self._white_noise(np.asarray(frame.accel_mps2, dtype=float))
             ukf.Q = self._noise(dt)
             ukf.predict(dt)
@@ -633,7 +636,8 @@ class RssUKF(AttitudeFilter):
             sigma_heading = p.mag_std_nT / max(float(np.hypot(self._b_n[0], self._b_n[1])), 1.0)
             r = np.array([0.0] * 3 + [sigma_heading**2 * self._rate_factor])
         else:
-            z = np.concatenate([frame.accel_mps2, frame.mag_nT]) if use_mag else np.array(frame.accel_mps2, dtype=float)
+            accel = np.array(frame.accel_mps2, dtype=float)  # a copy: the velocity's z is zeroed below
+            z = np.concatenate([accel, frame.mag_nT]) if use_mag else accel
             r = np.array([0.0] * 3 + [p.mag_std_nT**2 * self._rate_factor] * (3 if use_mag else 0))
         # the same information per second at any sample rate
         if self._velocity:

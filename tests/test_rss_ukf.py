@@ -399,7 +399,8 @@ def _rest_error_after(stream, truth_q, params: RssUKFParams, tilt_deg: float, af
     its inclination error (deg) ``after_s`` seconds later."""
     cfg = FilterConfig.from_stream(stream, g_mps2=9.7975)
     f = FastRssUKF(cfg, params)
-    q_off = (Rotation.from_quat(truth_q[0], scalar_first=True) * Rotation.from_rotvec([np.deg2rad(tilt_deg), 0, 0]))
+    tilt = Rotation.from_rotvec([np.deg2rad(tilt_deg), 0.0, 0.0])
+    q_off = Rotation.from_quat(truth_q[0], scalar_first=True) * tilt
     P = np.diag([np.deg2rad(3.0) ** 2] * 3 + [0.003**2] * 3 + [params.velocity_std_mps**2] * 3)
     f.start_from(q_off.as_quat(scalar_first=True), np.zeros(9), P)
     i_end = int(np.searchsorted(stream.t_s, stream.t_s[0] + after_s))
@@ -415,7 +416,7 @@ def test_at_rest_a_tilt_error_is_corrected_in_seconds():
     second as a growing velocity: 10 s later it is gone. With the accelerometer as a measurement
     of gravity under 3 m/s^2 of white vibration (the drilling prior, what the filter did before)
     a third of the error is still there (0.6 deg measured)."""
-    s, stream = _foreign(duration_s=12.0, rpm=0.0, vib_3x_g=0.0, vib_white_g=0.0)
+    _, stream = _foreign(duration_s=12.0, rpm=0.0, vib_3x_g=0.0, vib_white_g=0.0)
     q = stream.truth.q_nb
     fast = _rest_error_after(stream, q, RssUKFParams(), 2.0, 10.0)
     slow = _rest_error_after(stream, q, RssUKFParams(use_velocity_state=False), 2.0, 10.0)

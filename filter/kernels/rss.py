@@ -799,7 +799,8 @@ def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w
                     l0, l1, l2 = _lever_arm(par, st)
                     g0, g1, g2 = g0 + l0, g1 + l1, g2 + l2
                 st[S_AIN], st[S_AIN + 1], st[S_AIN + 2] = g0, g1, g2
-                _white_noise(par, st, a0, a1, a2)
+                if par[C_WTAU] > 0.0:
+                    _white_noise(par, st, a0, a1, a2)
         _predict(par, st, v, dt)
     if st[S_INIT] != 0.0 and accel_ok:
         quality |= _update(par, st, v, t, a0, a1, a2, mag_ok, b0, b1, b2)
@@ -918,7 +919,7 @@ def rss_config(filt: RssUKF) -> np.ndarray:
     par[C_RREST] = p.rest_velocity_std_mps**2 * 2.0 * p.velocity_tau_s / c.dt_s
     par[C_RRATE], par[C_RACC] = np.deg2rad(p.rest_rate_dps), p.rest_accel_mps2
     par[C_RMIN], par[C_RALPHA] = p.rest_min_s, min(c.dt_s / p.rest_tau_s, 1.0)
-    par[C_WTAU] = c.dt_s / p.accel_white_tau_s
+    par[C_WTAU] = c.dt_s / p.accel_white_tau_s if p.accel_white_tau_s > 0.0 else 0.0
     return par
 
 
@@ -933,7 +934,7 @@ COMPILED_OPTIONS = frozenset(
         "reference_rate_hz", "scale_noise_with_rate", "gravity_tau_s", "use_accel_bias",
         "p0_accel_bias_mps2", "accel_bias_walk_mps2", "use_velocity_state", "velocity_std_mps",
         "velocity_tau_s", "accel_white_mps2", "rest_rate_dps", "rest_accel_mps2", "rest_min_s",
-        "rest_tau_s", "rest_velocity_std_mps", "accel_white_tau_s",
+        "rest_tau_s", "rest_velocity_std_mps", "accel_white_tau_s", "velocity_estimates_gravity",
     }
 )  # fmt: skip
 
