@@ -8,12 +8,21 @@ Beyond the paper's filter (which rotates its state at the earth rate only):
   nominal attitude);
 - propagation with the measured rotation: the gyro minus its estimated bias minus the earth rate
   in the tool frame, or, without a gyro, the rate of the magnetic toolface about the tool axis;
-- the accelerometer and the magnetometer in one update (inclination-only when there is no
-  magnetometer);
-- colored accelerometer noise as state: a first-order Gauss-Markov disturbance acceleration in the
-  tool frame (rib pushes, wall contact), plus the known centripetal and tangential acceleration
-  of a sensor ``radial_offset_m`` off the axis, plus, where the stream carries the paper's noise
-  model (meta ``paper_noise_model``), that model's deterministic part as in ``paper-ukf``;
+- the accelerometer as the input of a velocity (the default, ``use_velocity_state``): the
+  sensor's velocity in the navigation frame is a state, ``v' = g_n - C_nb G`` (the reading at the
+  attitude the delayed accelerometer saw, the known centripetal and tangential acceleration of a
+  sensor ``radial_offset_m`` off the axis removed, and, where the stream carries the paper's
+  noise model, that model's deterministic part), and it is measured as zero with the spread of a
+  real velocity (``velocity_std_mps`` over ``velocity_tau_s``; at rest, detected as VQF does, to
+  ``rest_velocity_std_mps``). A body whose velocity stays bounded (a BHA in its hole, a hand) has
+  a mean acceleration that goes to zero, so a tilt error shows as a growing velocity whatever
+  vibration, taps, rib pushes or motion do in between. What integrating adds to the velocity's
+  variance is the accelerometer's white noise, measured from the readings' second differences
+  (``_white_noise``); gravity is estimated online (``_update_gravity``);
+- or (``use_velocity_state`` off) the accelerometer as a measurement of gravity with white
+  vibration ``accel_std_mps2``, with optionally a first-order Gauss-Markov disturbance
+  acceleration state in the tool frame (rib pushes, wall contact) or a body-fixed bias state;
+- the magnetometer in the same update (inclination-only when there is no magnetometer);
 - the sensors' group delay (stream meta ``sensor_delay_s``): the measurement is predicted at the
   attitude that long ago, ``q ⊗ exp(-w delay)``;
 - an optional innovation gate (off by default: on the MuJoCo runs it did worse than none, see
@@ -29,8 +38,9 @@ Beyond the paper's filter (which rotates its state at the earth rate only):
 - without a field model (a foreign file) the reference field's total and dip are learnt from
   attitude-free terms, ``|B|`` and ``<G . B> / g`` (gravity with the lever arm's turning term
   removed);
-- without gravity (nobody gave a site or ``--gravity``) gravity is estimated online: the length
-  of the accelerometer's mean in the navigation frame (``_update_gravity``);
+- gravity is estimated online (with the velocity state always, else when nobody gave a site or
+  ``--gravity``): the length of the accelerometer's mean in the navigation frame
+  (``_update_gravity``);
 - coarse alignment under any motion: with a gyro, the first ``gyro_align_s`` seconds of
   accelerometer and magnetometer are averaged in the frame the gyro carries along
   (``_align_gyro``), so that vibration averages out whether the tool spins, sticks and slips or
@@ -43,9 +53,10 @@ Beyond the paper's filter (which rotates its state at the earth rate only):
   the free-running heading (finite: 0 at the start, then the gyro's integral) and its azimuth
   sigma is pi (180 deg); inclination and toolface are unaffected.
 
-State ``x = [dtheta (3), gyro bias (3), disturbance acceleration or accelerometer bias (3)]``
-(the third block is the vibration state, or with ``use_accel_bias`` a body-fixed offset, or
-unused). Options (``FilterConfig.options``) switch each part off for the ablation table.
+State ``x = [dtheta (3), gyro bias (3), third block (3)]``: the third block is the velocity
+(default), or the vibration state (``use_vibration_state``, which takes precedence), or with
+``use_accel_bias`` and no velocity state a body-fixed accelerometer offset, or unused. Options
+(``FilterConfig.options``) switch each part off for the ablation table.
 :class:`rssbench.filter.kernels.rss.FastRssUKF` is this filter compiled (what the registry serves);
 this class is its test oracle.
 """

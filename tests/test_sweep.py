@@ -93,6 +93,16 @@ def _sweep(**over):
     return sweep_from_dict(data, "s.toml")
 
 
+def _assert_one_line_error(over: dict, words: list[str]) -> None:
+    """The sweep file ``over`` is refused with one line holding every one of ``words``."""
+    with pytest.raises(InputError) as err:
+        _sweep(**over)
+    message = str(err.value)
+    assert "\n" not in message
+    for word in words:
+        assert word in message
+
+
 @pytest.mark.parametrize(
     ("over", "words"),
     [
@@ -121,12 +131,7 @@ def _sweep(**over):
     ],
 )
 def test_sweep_file_errors_name_file_key_value(over, words):
-    with pytest.raises(InputError) as err:
-        _sweep(**over)
-    message = str(err.value)
-    assert "\n" not in message
-    for word in words:
-        assert word in message
+    _assert_one_line_error(over, words)
 
 
 def test_cli_bad_sweep_file_is_one_line_exit_2(tmp_path, capsys):
@@ -608,9 +613,4 @@ def test_bad_site_tool_or_metadata_is_one_line_exit_2(tmp_path, capsys, head, fl
     ],
 )
 def test_description_errors_name_file_key_value(over, words):
-    with pytest.raises(InputError) as err:
-        _sweep(**over)
-    message = str(err.value)
-    assert "\n" not in message
-    for word in words:
-        assert word in message
+    _assert_one_line_error(over, words)

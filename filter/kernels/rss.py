@@ -4,7 +4,8 @@ A transcription of :class:`rssbench.filter.rss_ukf.RssUKF` (which stays as the p
 oracle), branch for branch: saturation, NaN and time-gap handling, repeated or backward time,
 the magnetometer rate without a (usable) gyro, coarse alignment, the reference field learnt
 from the data when the stream has no field model, the magnetometer disturbance check (its dip
-part ``DIP_CHECK_AFTER_S`` after initialisation), sensor delays, the lever arm, the vibration
+part ``DIP_CHECK_AFTER_S`` after initialisation), sensor delays, the lever arm, the velocity
+state (the accelerometer its input, rest detection, the white noise measured), the vibration
 state, the innovation gate, the paper's noise model when the stream carries it, and the
 azimuth sigma of pi (azimuth unknown) on every sample flagged ``NO_MAGNETOMETER``. The
 filter's memory is one float64 vector ``state`` (the nominal attitude ``q``, the error state
@@ -16,8 +17,10 @@ calls it on one sample, so offline and live share one code path.
 Per sample, with ``n = 9`` and ``2 n + 1`` sigma points of ``x, P``: each point's attitude
 ``q ⊗ exp(dtheta_i)`` is propagated through ``exp((w - b_i - T(q_i) w_ie) dt)``, the new nominal
 attitude is the centre point's, and the points are re-expressed as ``log(q_nom^-1 ⊗ q_i)``; the
-unscented mean and covariance plus ``Q(dt)`` are the prediction, redrawn. The update predicts
-``T(q_i ⊗ exp(-w tau_a)) g + P(k) - a_lever`` and ``T(q_i ⊗ exp(-w tau_m)) B_n``, forms ``S``,
+unscented mean and covariance plus ``Q(dt)`` are the prediction, redrawn (with the velocity
+state each point's velocity also integrates ``g_n - T(q_i ⊗ exp(-w tau_a))^T G``). The update
+predicts the velocity (measured as zero) or ``T(q_i ⊗ exp(-w tau_a)) g + P(k) - a_lever``, and
+``T(q_i ⊗ exp(-w tau_m)) B_n``, forms ``S``,
 ``Pxz``, ``K = Pxz S^-1``, and folds ``dtheta`` into ``q``.
 
 The offline smoother ``rss-rts`` runs its two passes on this kernel: :func:`rss_start_from` is
