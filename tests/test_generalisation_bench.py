@@ -329,7 +329,7 @@ def share(cell: str) -> float:
 def test_quick_run_prints_the_tables_its_functions_compute(capsys, tmp_path):
     assert bench.main(["--quick"]) == 0
     out = capsys.readouterr().out
-    main_rows, meta_rows = tables(out)
+    main_rows, meta_rows, ablation_rows = tables(out)
     broad = sorted(bench.BROAD_DIR.glob("*.mat"))[:1]
     measured = {"foreign: baseline", "foreign: no-gyro", *(f"MuJoCo: {n}" for n in bench.QUICK_SCENARIOS)}
     assert set(main_rows) == {*measured, *(f"BROAD: {p.stem}" for p in broad)}
@@ -359,6 +359,18 @@ def test_quick_run_prints_the_tables_its_functions_compute(capsys, tmp_path):
         assert diff == pytest.approx(own - full, abs=1.5e-3)
         assert r["within 0.02 deg"] == ("yes" if abs(diff) <= bench.META_GOAL_DEG else "no")
     assert "not results" in out and "full metadata" in out
+    # the ablation: one row per variant; the default's group means are the main table's rss-ukf
+    # column averaged over the group; a variant off changes something somewhere
+    assert list(ablation_rows) == list(bench.ABLATION)
+    default = ablation_rows[next(iter(bench.ABLATION))]
+    for heading, cell in default.items():
+        group = heading.split(" (")[0]
+        labels = [k for k in main_rows if k.startswith(group + ":")]
+        assert heading.startswith(f"{group} ({len(labels)})")
+        inc_azi, worse = cell.rsplit(", ", 1)
+        want = np.mean([numbers(main_rows[k]["rss-ukf"])[0] for k in labels])
+        assert numbers(inc_azi)[0] == pytest.approx(want, abs=1.5e-3) and worse == "0"
+    assert any(r != default for r in ablation_rows.values())
     # Cells recomputed apart from the table's plumbing:
     # rss-ukf's coverage on the baseline, the CSV path, in plain numpy
     s = replace(baseline(), duration_s=70.0)

@@ -37,15 +37,21 @@ def _can_bind_read_only() -> bool:
 
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The package installed by pip (built from this checkout) into a folder of its own."""
+    """The package installed by pip (built from this checkout) into a folder of its own: quietly
+    (setuptools warns of no folder it "would ignore"), with every data file of ``models/``."""
     site = tmp_path_factory.mktemp("site")
     result = subprocess.run(
-        [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target", str(site), str(REPO)],
+        [sys.executable, "-m", "pip", "install", "--verbose", "--no-deps", "--target", str(site), str(REPO)],
         capture_output=True, text=True,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
+    assert "would be ignored" not in result.stdout + result.stderr
     assert (site / "rssbench" / "filter" / "kernels" / "rss.py").is_file()
     assert not list(site.rglob("*.nbi")), "the wheel must not carry compiled caches"
+    data = {p.relative_to(REPO / "models") for p in (REPO / "models").rglob("*") if p.is_file()}
+    data = {p for p in data if "__pycache__" not in p.parts}
+    shipped = {p.relative_to(site / "rssbench" / "models") for p in (site / "rssbench" / "models").rglob("*")}
+    assert data <= shipped, sorted(data - shipped)
     return site
 
 
