@@ -96,7 +96,7 @@ def _cmd_filter(args: argparse.Namespace) -> int:
     if args.stream is None or args.out is None:
         raise InputError("filter: expected STREAM and -o OUT (or --list)")
     entry = check_filter_name(args.filter)  # an unknown name fails before the file is read
-    check_output_path(args.out)
+    check_output_path(args.out, inputs=[args.stream])
     described = description_from_args(args, args.stream)  # flags, --tool, the sidecar: checked
     if entry.chunked:
         return _filter_chunked(args, described)
@@ -156,21 +156,16 @@ def _filter_chunked(args: argparse.Namespace, described) -> int:
     report, last = _progress(), time.perf_counter()
     no_mag = 0
     out = AttitudeWriter(args.out)
-    try:
-        with out:
-            for chunk in itertools.chain([first], chunks):
-                rows = np.empty((len(chunk), O_SIZE))
-                filt.run_into(chunk, rows)
-                att = rows_to_stream(rows, meta)
-                no_mag += int(np.count_nonzero(att.quality & Quality.NO_MAGNETOMETER))
-                out.write(att)
-                if time.perf_counter() - last > 2.0:  # long files: a line every few seconds
-                    report(f"{args.filter}: {out.rows:,} samples filtered")
-                    last = time.perf_counter()
-    except InputError:
-        if out.rows:
-            out.path.unlink(missing_ok=True)  # no partial output next to the error
-        raise
+    with out:  # written to a partial file, moved onto the output only when complete
+        for chunk in itertools.chain([first], chunks):
+            rows = np.empty((len(chunk), O_SIZE))
+            filt.run_into(chunk, rows)
+            att = rows_to_stream(rows, meta)
+            no_mag += int(np.count_nonzero(att.quality & Quality.NO_MAGNETOMETER))
+            out.write(att)
+            if time.perf_counter() - last > 2.0:  # long files: a line every few seconds
+                report(f"{args.filter}: {out.rows:,} samples filtered")
+                last = time.perf_counter()
     note = _azimuth_note(meta["north"], no_mag, out.rows)
     print(f"{args.filter}: {out.rows} samples -> {out.path} ({note})")
     return 0

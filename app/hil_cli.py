@@ -191,7 +191,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
     check_log_path(args.log_file, reading=True)
     if args.out is not None:
-        check_output_path(args.out)
+        check_output_path(args.out, inputs=[args.log_file])
     codec = _codec(args)
     filt, cfg = _filter(args, codec)
     t0 = time.perf_counter()

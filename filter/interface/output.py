@@ -1,6 +1,12 @@
 """Filter output files: ``t_s, inc_deg, azi_deg, tf_deg``, their sigmas, ``quality`` and the
 filtered accelerometer ``fax_mps2, fay_mps2, faz_mps2`` (CSV or Parquet, by suffix).
 
+Every output is written to a hidden partial file beside it (``.NAME.PID.partial``) and moved
+onto its name only once complete (``os.replace``, atomic on one file system): an interrupted
+run, a full disk or a bad row leaves no file that looks complete, and an existing output stays
+as it was until the new one is whole. A path that is one of the run's inputs (itself, a
+symbolic or a hard link to it) is refused before anything is read.
+
 A filter without an error model (``raw``, ``lowpass``: stream meta ``sigma: 'none'``) has no
 sigma: its files leave the three sigma columns out (:data:`NO_SIGMA_COLUMNS`) rather than write
 columns of NaN. The schema metadata says which filter wrote the file and which north its
@@ -10,6 +16,7 @@ azimuth refers to (``none`` where no sample had a magnetometer: the azimuth is u
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -63,9 +70,28 @@ def attitude_table(att: AttitudeStream) -> pa.Table:
     return pa.table(table).replace_schema_metadata(meta)
 
 
-def check_output_path(path: str | Path) -> Path:
-    """Fail early (before any filtering) on an output path that cannot be written."""
+def is_same_file(a: str | Path, b: str | Path) -> bool:
+    """Whether ``a`` and ``b`` name one file: the same path, a symbolic link to it (either way,
+    through any folder links) or a hard link (the same device and inode)."""
+    a, b = Path(a), Path(b)
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+    except OSError:
+        pass
+    return a.resolve() == b.resolve()
+
+
+def check_output_path(path: str | Path, inputs: Sequence[str | Path] = ()) -> Path:
+    """Fail early (before any filtering) on an output path that cannot be written, or that is
+    one of ``inputs`` (writing it would destroy the data being read)."""
     path = Path(path)
+    for src in inputs:
+        if src is not None and is_same_file(path, src):
+            raise InputError(
+                f"{path}: is the input {src} (the same file or a link to it): writing it would "
+                "destroy the input; expected another output file"
+            )
     if path.suffix.lower() not in (".csv", ".parquet", ".pq"):
         raise InputError(f"{path}: unknown output type {path.suffix.lower()!r}, expected .csv or .parquet")
     if path.is_dir():
@@ -96,25 +122,40 @@ def check_output_folder(path: str | Path) -> Path:
     return path
 
 
+def partial_path(path: Path) -> Path:
+    """The hidden file an output is written to before it is complete."""
+    return path.with_name(f".{path.name}.{os.getpid()}.partial")
+
+
 def write_attitude(att: AttitudeStream, path: str | Path) -> Path:
+    """The whole attitude stream to ``path`` (CSV or Parquet), atomically (see the module)."""
     path = check_output_path(path)
     table = attitude_table(att)
+    tmp = partial_path(path)
     try:
         if path.suffix.lower() == ".csv":
-            pacsv.write_csv(table, path)
+            pacsv.write_csv(table, tmp)
         else:
-            pq.write_table(table, path)
+            pq.write_table(table, tmp)
+        os.replace(tmp, path)
     except (pa.ArrowException, OSError) as exc:
+        tmp.unlink(missing_ok=True)
         raise InputError(f"{path}: cannot write: {exc}") from None
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return path
 
 
 class AttitudeWriter:
     """Append filter output chunk by chunk to one CSV or Parquet file (memory constant in the
-    run length); the file is the one :func:`write_attitude` writes for the whole stream."""
+    run length); the file is the one :func:`write_attitude` writes for the whole stream. The
+    chunks go to a partial file that becomes ``path`` on :meth:`close` (a ``with`` block that
+    ends normally); a block left by an exception, or :meth:`abort`, removes it."""
 
     def __init__(self, path: str | Path) -> None:
         self.path = check_output_path(path)
+        self._tmp = partial_path(self.path)
         self._writer: pq.ParquetWriter | pacsv.CSVWriter | None = None
         self.rows = 0
 
@@ -123,21 +164,41 @@ class AttitudeWriter:
         try:
             if self._writer is None:
                 if self.path.suffix.lower() == ".csv":
-                    self._writer = pacsv.CSVWriter(self.path, table.schema)
+                    self._writer = pacsv.CSVWriter(self._tmp, table.schema)
                 else:
-                    self._writer = pq.ParquetWriter(self.path, table.schema)
+                    self._writer = pq.ParquetWriter(self._tmp, table.schema)
             self._writer.write_table(table)
         except (pa.ArrowException, OSError) as exc:
             raise InputError(f"{self.path}: cannot write: {exc}") from None
         self.rows += table.num_rows
 
     def close(self) -> None:
-        if self._writer is not None:
+        """Finish the file and move it onto ``path`` (nothing written: no file)."""
+        if self._writer is None:
+            return
+        try:
             self._writer.close()
             self._writer = None
+            os.replace(self._tmp, self.path)
+        except (pa.ArrowException, OSError) as exc:
+            self.abort()
+            raise InputError(f"{self.path}: cannot write: {exc}") from None
+
+    def abort(self) -> None:
+        """Drop what was written: the partial file is removed, ``path`` is left as it was."""
+        if self._writer is not None:
+            try:
+                self._writer.close()
+            except (pa.ArrowException, OSError):
+                pass
+            self._writer = None
+        self._tmp.unlink(missing_ok=True)
 
     def __enter__(self) -> AttitudeWriter:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
