@@ -10,6 +10,8 @@ the file, the column, the row and the value.
 
 from __future__ import annotations
 
+import csv
+import re
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -45,6 +47,33 @@ def _check_stream_file(path: Path) -> None:
         raise InputError(f"{path}: not a file, expected a stream file")
     if path.stat().st_size == 0:
         raise InputError(f"{path}: empty file, expected a header row and samples")
+
+
+_BAD_CELL = re.compile(r"In CSV column #(\d+): CSV conversion error to double: invalid value '(.*)'")
+
+
+def _raise_bad_cell(path: Path, exc: Exception) -> None:
+    """Arrow's "In CSV column #K: ... invalid value 'X'" as the one-line error the one-shot
+    reader gives (``column NAME, row N: 'X' is not a number``): the column from its index, the
+    row by scanning the file for the first cell of that column that is not a number (the error
+    path only). Returns (does nothing) for any other error."""
+    m = _BAD_CELL.search(str(exc))
+    if m is None or path.suffix.lower() not in (".csv", ".txt"):
+        return
+    col = int(m.group(1))
+    nulls = set(pacsv.ConvertOptions().null_values)  # what Arrow reads as missing, not as bad
+    with open(path, newline="", encoding="utf-8", errors="replace") as f:
+        reader = csv.reader(f)
+        names = next(reader, [])
+        for row, cells in enumerate(reader, start=1):
+            if col >= len(cells) or cells[col] in nulls:
+                continue
+            try:
+                float(cells[col])
+            except ValueError:
+                name = names[col] if col < len(names) else f"#{col}"
+                bad = cells[col][:40]
+                raise InputError(f"{path}: column {name}, row {row}: {bad!r} is not a number") from None
 
 
 def _read_table(path: Path) -> pa.Table:
@@ -197,6 +226,7 @@ def iter_stream(path: str | Path, rows: int = CHUNK_ROWS) -> Iterator[SensorStre
             )
             schema, batches = reader.schema, reader
     except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
+        _raise_bad_cell(path, exc)
         first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
         raise InputError(f"{path}: cannot parse: {first}") from None
     dup = sorted({n for n in schema.names if schema.names.count(n) > 1})
@@ -211,6 +241,7 @@ def iter_stream(path: str | Path, rows: int = CHUNK_ROWS) -> Iterator[SensorStre
         except StopIteration:
             break
         except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
+            _raise_bad_cell(path, exc)
             first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
             raise InputError(f"{path}: cannot parse near row {row0 + 1}: {first}") from None
         if batch.num_rows == 0:

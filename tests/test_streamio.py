@@ -395,3 +395,24 @@ def test_truth_extras_round_trip_and_chunked_writer_equals_one_shot(
         )
         if suffix == "parquet":
             assert got.meta["g_mps2"] == 9.78
+
+
+@pytest.mark.parametrize("bad_row", [5, 10_000])
+def test_the_chunked_reader_names_the_column_and_row_of_a_text_cell(tmp_path, bad_row):
+    """A text cell in the first block or in a later one: the chunked reader (what the compiled
+    filters read through) names the column and the row as the one-shot reader does, instead of
+    Arrow's "In CSV column #1"; a missing cell (NA) before it is not taken for the bad one."""
+    from rssbench.errors import InputError
+    from rssbench.sim.streamio import iter_stream
+
+    lines = ["t_s,ax_mps2,ay_mps2,az_mps2"] + [f"{i * 0.01:.2f},0,0,9.8" for i in range(20_000)]
+    lines[2] = "0.01,NA,0,9.8"
+    lines[bad_row] = lines[bad_row].replace(",0,0,", ",0,x1,", 1)
+    path = tmp_path / "bad.csv"
+    path.write_text("\n".join(lines) + "\n")
+    want = f"{path}: column ay_mps2, row {bad_row}: 'x1' is not a number"
+    with pytest.raises(InputError) as one_shot:
+        read_stream(path)
+    with pytest.raises(InputError) as chunked:
+        list(iter_stream(path, rows=100))
+    assert str(chunked.value) == str(one_shot.value) == want
