@@ -13,7 +13,10 @@ where ``P_f``, ``P_b`` are the passes' 3x3 attitude-error covariances. Where the
 the paper's noise model, its deterministic part is computed once and taken off the
 accelerometer before both passes. For re-processing logged data: ``step`` is not available.
 Without a magnetometer it follows rss-ukf's rule: flagged ``NO_MAGNETOMETER``, the azimuth the
-free-running heading (finite), its sigma pi (180 deg).
+free-running heading (finite), its sigma pi (180 deg). The backward pass starts from what the
+forward one learnt (the reference field where the stream has no field model, and gravity), as a
+warm start does not align; where neither pass has an attitude the output is rss-ukf's "know
+nothing" (angles 0, sigmas pi, flagged ``SETTLING``): never NaN.
 """
 
 from __future__ import annotations
@@ -85,7 +88,7 @@ class RssRTS(AttitudeFilter):
         q_f, p_f, qual_f, fwd = self._pass(fwd_cfg, fwd_stream)
         rev = slice(None, None, -1)
         back_stream = SensorStream(
-            t_s=stream.t_s[-1] - stream.t_s[rev],
+            t_s=-stream.t_s[rev],  # negated, exactly (t_end - t loses the digits of a large t)
             accel_mps2=accel[rev],
             mag_nT=None if stream.mag_nT is None else stream.mag_nT[rev],
             gyro_rps=None if stream.gyro_rps is None else -stream.gyro_rps[rev],
@@ -97,7 +100,14 @@ class RssRTS(AttitudeFilter):
             "sensor_delay_s": -float(opts.get("sensor_delay_s", 0.0)),
             "mag_delay_s": -float(opts.get("mag_delay_s", opts.get("sensor_delay_s", 0.0))),
         }
+        # What the forward pass learnt, the backward one starts from: the reference field (a
+        # warm start does not align, so it would never learn one: no azimuth at all) and gravity.
+        field, g = fwd.learnt
+        if field is not None and "field_ned_nT" not in back_opts:
+            back_opts["field_ned_nT"] = field.tolist()
         back_cfg = replace(cfg, earth_rate_rps=-cfg.earth_rate_rps, options=back_opts)
+        if fwd.initialised and np.isfinite(g) and g > 0.0:
+            back_cfg = replace(back_cfg, g_mps2=g)
         q_b, p_b, qual_b, _ = self._pass(back_cfg, back_stream, start=fwd if fwd.initialised else None)
         q_b, p_b, qual_b = q_b[rev], p_b[rev], qual_b[rev]
         return self._fuse(stream, q_f, p_f, q_b, p_b, qual_f | qual_b)
@@ -127,21 +137,25 @@ class RssRTS(AttitudeFilter):
             for j, v in enumerate((i_i, a_i, t_i)):
                 r = wrap_pi(v - v[0])
                 sig[i, j] = np.sqrt(max(pts.Wc @ (r * r), 0.0))
+        # Where neither pass has an attitude (before either aligned, an all-dropout stream) the
+        # estimate is rss-ukf's "know nothing": identity, angles 0, sigma pi, flagged SETTLING.
         nan = ~finite
-        out.q_nb[:] = np.where(nan[:, None], np.nan, q_s)
-        out.inc_rad[:] = np.where(nan, np.nan, inc)
-        out.azi_rad[:] = np.where(nan, np.nan, azi)
-        out.tf_rad[:] = np.where(nan, np.nan, tf)
+        out.q_nb[:] = np.where(nan[:, None], [1.0, 0.0, 0.0, 0.0], q_s)
+        out.inc_rad[:] = np.where(nan, 0.0, inc)
+        out.azi_rad[:] = np.where(nan, 0.0, azi)
+        out.tf_rad[:] = np.where(nan, 0.0, tf)
+        sig[nan] = np.pi
         out.inc_sigma_rad[:], out.azi_sigma_rad[:], out.tf_sigma_rad[:] = sig.T
         # Without a magnetometer (either pass) the azimuth is unknown: sigma pi, as in rss-ukf.
         no_mag = (quality & Quality.NO_MAGNETOMETER) != 0
         out.azi_sigma_rad[no_mag & finite] = np.pi
         g = np.array([0.0, 0.0, c.g_mps2])
         out.accel_filt_mps2[:] = np.where(
-            nan[:, None], np.nan, rotate_to_body(np.where(finite[:, None], q_s, [1.0, 0.0, 0.0, 0.0]), g)
+            nan[:, None], 0.0, rotate_to_body(np.where(finite[:, None], q_s, [1.0, 0.0, 0.0, 0.0]), g)
         )
         flags = np.where(near_vertical, Quality.NEAR_VERTICAL | Quality.AZIMUTH_ILL_CONDITIONED, 0).astype(
             np.uint16
         )
         out.quality[:] = (quality & ~np.uint16(Quality.NEAR_VERTICAL)) | flags
+        out.quality[nan] |= np.uint16(Quality.SETTLING)
         return out

@@ -95,6 +95,18 @@ from rssbench.sim.stream import GAP_FACTOR, Quality, SensorFrame
 GATE_MARGIN = 4.0
 GATE_CHI2 = {3: 16.27 * GATE_MARGIN, 4: 18.47 * GATE_MARGIN, 6: 22.46 * GATE_MARGIN}
 
+#: readings beyond these are physically impossible for any accelerometer (2000 g: shock-rated
+#: ones), magnetometer (10 mT: 100 times a fluxgate's range) or gyro (1000 rad/s): they are
+#: not used and flagged ``SATURATED`` where the stream states no smaller full scale (a 1e300
+#: cell would otherwise overflow the filter's squares)
+PHYSICAL_LIMITS = {"accel_range_mps2": 2000 * 9.80665, "mag_range_nT": 1e7, "gyro_range_rps": 1e3}
+#: a magnetometer reading weaker than this (the earth's field is 22,000 nT or more everywhere) is
+#: a dead or shielded sensor: not used, flagged ``MAG_DISTURBED``
+MIN_FIELD_NT = 1000.0
+#: a gap in time longer than this restarts the filter (flagged ``GAP``, then ``SETTLING`` while
+#: it aligns again): what the tool did meanwhile is unknown, and no covariance can say it
+RESTART_GAP_S = 60.0
+
 #: a second difference's term in the accelerometer's white-noise estimate is at most this many
 #: times the estimate (``RssUKF._white_noise``)
 WHITE_CLIP = 9.0
@@ -215,8 +227,8 @@ class RssUKF(AttitudeFilter):
         self._field_meta = meta.get("field_ned_nT")
         # A reading at (or beyond) a sensor's full scale is clipped: not used, flagged SATURATED.
         self._limits = {
-            key: float(meta[key]) * (1.0 - 1e-9) if meta.get(key) else np.inf
-            for key in ("accel_range_mps2", "mag_range_nT", "gyro_range_rps")
+            key: min(float(meta[key]) * (1.0 - 1e-9) if meta.get(key) else np.inf, limit)
+            for key, limit in PHYSICAL_LIMITS.items()
         }
         self.points = MerweScaledSigmaPoints(9, p.alpha, p.beta, p.kappa)
         self._survey_points = MerweScaledSigmaPoints(3, 1.0, 2.0, 0.0)  # the output sigmas (7 points)
@@ -525,6 +537,9 @@ class RssUKF(AttitudeFilter):
             mag_finite = bool(np.all(np.isfinite(frame.mag_nT)))
             mag_ok = mag_finite and self._usable(frame.mag_nT, "mag_range_nT")
             quality |= 0 if mag_ok else (Quality.SATURATED if mag_finite else Quality.MISSING)
+            if mag_ok and float(np.linalg.norm(frame.mag_nT)) < MIN_FIELD_NT:
+                mag_ok = False  # a dead or shielded magnetometer
+                quality |= Quality.MAG_DISTURBED
         gyro = frame.gyro_rps
         if p.use_gyro and gyro is not None and np.all(np.isfinite(gyro)):
             if not self._usable(gyro, "gyro_range_rps"):
@@ -551,7 +566,12 @@ class RssUKF(AttitudeFilter):
         if self._t_prev is not None and not frame.t_s > self._t_prev:
             # Time ran backwards or stood still (a live source's repeat): the sample is not used.
             return self._held(frame.t_s, Quality.GAP | Quality.MISSING)
+        restart = self._t_prev is not None and frame.t_s - self._t_prev > RESTART_GAP_S
+        if restart:
+            self.reset()  # a gap no propagation can bridge: start again from this sample
         accel_ok, mag_ok, quality = self._input_flags(frame)
+        if restart:
+            quality |= Quality.GAP
         if self._t0 is None:
             self._t0 = frame.t_s
         if self._t_prev is not None and frame.t_s - self._t_prev > GAP_FACTOR * self.config.dt_s:

@@ -65,7 +65,8 @@ class FilterConfig:
             cfg = replace(cfg, g_mps2=float(meta["g_mps2"]))
         elif len(stream):
             # A file with no site data: the median accelerometer magnitude is the local gravity.
-            norms = np.linalg.norm(stream.accel_mps2, axis=1)
+            with np.errstate(over="ignore"):  # a 1e300 cell: inf, left out below
+                norms = np.linalg.norm(stream.accel_mps2, axis=1)
             finite = norms[np.isfinite(norms)]
             if finite.size:
                 cfg = replace(cfg, g_mps2=float(np.median(finite)))

@@ -80,7 +80,14 @@ from rssbench.filter.kernels.rows import (
     stream_arrays,
     uncompiled_options,
 )
-from rssbench.filter.rss_ukf import DIP_CHECK_AFTER_S, GATE_CHI2, WHITE_CLIP, RssUKF
+from rssbench.filter.rss_ukf import (
+    DIP_CHECK_AFTER_S,
+    GATE_CHI2,
+    MIN_FIELD_NT,
+    RESTART_GAP_S,
+    WHITE_CLIP,
+    RssUKF,
+)
 from rssbench.sim.stream import GAP_FACTOR, Quality, SensorFrame, SensorStream
 
 MISSING, NEAR_VERTICAL, AZI_ILL, NO_MAG = 1, 2, 4, 8
@@ -736,8 +743,11 @@ def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w
     if st[S_TPSET] != 0.0 and not t > st[S_TPREV]:
         _held(st, t, GAP | MISSING, out)  # time ran backwards or stood still: not used
         return
-    # input flags
     quality = 0
+    if st[S_TPSET] != 0.0 and t - st[S_TPREV] > RESTART_GAP_S:
+        rss_reset(par, st)  # a gap no propagation can bridge: start again, as the oracle
+        quality |= GAP
+    # input flags
     accel_finite = math.isfinite(a0) and math.isfinite(a1) and math.isfinite(a2)
     accel_ok = accel_finite and _usable(a0, a1, a2, par[C_LIMA])
     if not accel_finite:
@@ -750,6 +760,9 @@ def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w
         mag_ok = mag_finite and _usable(b0, b1, b2, par[C_LIMM])
         if not mag_ok:
             quality |= SATURATED if mag_finite else MISSING
+        elif math.sqrt(b0 * b0 + b1 * b1 + b2 * b2) < MIN_FIELD_NT:
+            mag_ok = False  # a dead or shielded magnetometer, as in the oracle
+            quality |= MAG_DISTURBED
     if par[C_USE_GYRO] != 0.0 and has_gyro and math.isfinite(w0) and math.isfinite(w1) and math.isfinite(w2):
         if not _usable(w0, w1, w2, par[C_LIMW]):
             quality |= SATURATED
@@ -987,6 +1000,15 @@ class FastRssUKF(RssUKF):
             return self.q.copy(), self.ukf.x.copy(), self.ukf.P.copy()
         st = self.state
         return st[S_Q : S_Q + 4].copy(), st[S_X : S_X + N].copy(), st[S_P : S_P + N * N].reshape(N, N).copy()
+
+    @property
+    def learnt(self) -> tuple[np.ndarray | None, float]:
+        """``(field_ned_nT, g_mps2)``: the reference field now (None: none yet) and gravity."""
+        if not self.compiled:
+            return (None if self._b_n is None else self._b_n.copy()), float(self._g_n[2])
+        st = self.state
+        field = st[S_BN : S_BN + 3].copy() if st[S_BNSET] != 0.0 else None
+        return field, float(st[S_G])
 
     def run_recording(self, stream: SensorStream) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Continue over ``stream``: ``(rows (N, 15), q (N, 4), P_att (N, 3, 3))``, the attitude
