@@ -64,7 +64,14 @@ def test_web_viewer_shows_the_recording(tmp_path, monkeypatch):
     grpc_port, web_port = free_port(), free_port()
     viewer = start_viewer(web_port=web_port, grpc_port=grpc_port, files=(str(rrd),), env=env)
     try:
-        shot = screenshot_url(web_url(web_port, grpc_port), tmp_path / "view.png", timeout_s=120.0)
+        rib = tuple(round(255 * float(c)) for c in sim.model.geom_rgba[sim.model.geom("rib0").id][:3])
+
+        def drawn(png: bytes) -> bool:  # the wait is on the data being on the picture, not a time
+            pic = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
+            return pixels_near(pic, rgb("rss-ukf")) > 200 and pixels_near(pic, rib) > 100
+
+        url = web_url(web_port, grpc_port)
+        shot = screenshot_url(url, tmp_path / "view.png", timeout_s=240.0, ready=drawn)
     finally:
         stop_process(viewer)
     assert viewer.poll() is not None  # the native viewer stopped by its own PID
@@ -76,5 +83,4 @@ def test_web_viewer_shows_the_recording(tmp_path, monkeypatch):
     # The data is drawn, not only the viewer's frame: the rss-ukf curve's green and the ribs' orange
     # (the MuJoCo model's own rib colour) are on the picture.
     assert pixels_near(img, rgb("rss-ukf")) > 200
-    rib = tuple(round(255 * float(c)) for c in sim.model.geom_rgba[sim.model.geom("rib0").id][:3])
     assert pixels_near(img, rib) > 100

@@ -18,6 +18,7 @@ import subprocess
 import tempfile
 import time
 import urllib.request
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -118,12 +119,15 @@ def screenshot_url(
     settle_s: float = 6.0,
     timeout_s: float = 90.0,
     until_stable: bool = False,
+    ready: Callable[[bytes], bool] | None = None,
 ) -> Shot:
     """Open ``url`` in headless Chromium and save a PNG once the page shows a rendered view: at
     least ``min_colors`` distinct colours, then ``settle_s`` more seconds for the data to stream
     in; with ``until_stable``, then until two pictures in a row are the same (every chunk loaded
-    and drawn: a large recording takes longer than ``settle_s`` on a busy machine). Raises
-    RuntimeError if it never does within ``timeout_s`` (the last picture is saved)."""
+    and drawn: a large recording takes longer than ``settle_s`` on a busy machine); with
+    ``ready``, then until ``ready(png)`` says what must be on the picture is there (a condition,
+    not a time: a loaded machine draws late). Raises RuntimeError if it never does within
+    ``timeout_s`` (the last picture is saved)."""
     port = free_port()
     profile = tempfile.mkdtemp(prefix="rssbench-chromium-")
     env_home = Path(profile) / "home"
@@ -185,6 +189,8 @@ def screenshot_url(
                     if until_stable and png != previous:
                         previous = png  # still loading or drawing: look again in a while
                         continue
+                    if ready is not None and not ready(png):
+                        continue  # not drawn yet: look again in a while
                     out.write_bytes(png)
                     return Shot(png, time.monotonic() - t0, colors)
             out.write_bytes(png)
