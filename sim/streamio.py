@@ -179,6 +179,25 @@ def _stream_from_table(
     return SensorStream(t_s=t, accel_mps2=accel, mag_nT=mag, gyro_rps=gyro, rpm=rpm, truth=truth, meta=meta)
 
 
+#: the numbers of a stream's metadata that the filters read, and the range a real one lies in
+META_LIMITS: dict[str, tuple[float, float]] = {
+    "dt_s": (1e-6, 3600.0),
+    "sample_rate_hz": (1e-3, 1e6),
+    "g_mps2": (9.0, 10.5),
+    "latitude_deg": (-90.0, 90.0),
+    "longitude_deg": (-180.0, 360.0),
+    "declination_deg": (-180.0, 180.0),
+    "total_field_nT": (1000.0, 100000.0),
+    "dip_deg": (-90.0, 90.0),
+    "radial_offset_m": (-1.0, 1.0),
+    "sensor_delay_s": (-1.0, 1.0),
+    "mag_delay_s": (-1.0, 1.0),
+    "accel_range_mps2": (0.0, 1e6),
+    "mag_range_nT": (0.0, 1e9),
+    "gyro_range_rps": (0.0, 1e5),
+}
+
+
 def _file_meta(path: Path, schema: pa.Schema) -> dict:
     """The stream meta of a file: its source, and the ``rssbench`` schema metadata of Parquet."""
     meta = {"source": str(path)}
@@ -189,10 +208,16 @@ def _file_meta(path: Path, schema: pa.Schema) -> dict:
             extra = json.loads(schema.metadata[b"rssbench"])
         except ValueError:
             raise InputError(f"{path}: schema metadata 'rssbench' is not JSON") from None
-        for key in ("dt_s", "g_mps2", "latitude_deg", "declination_deg"):
+        if not isinstance(extra, dict):
+            kind = type(extra).__name__
+            raise InputError(f"{path}: schema metadata 'rssbench' is a JSON {kind}, expected an object")
+        for key, (lo, hi) in META_LIMITS.items():
             value = extra.get(key)
-            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
-                raise InputError(f"{path}: metadata {key}: {value!r}, expected a number")
+            if value is None:
+                continue
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not (number and lo <= value <= hi):  # NaN and infinities fail the range test
+                raise InputError(f"{path}: metadata {key}: {value!r}, expected a number {lo:g} to {hi:g}")
         meta.update(extra)
         meta["source"] = str(path)
     return meta

@@ -416,3 +416,40 @@ def test_the_chunked_reader_names_the_column_and_row_of_a_text_cell(tmp_path, ba
     with pytest.raises(InputError) as chunked:
         list(iter_stream(path, rows=100))
     assert str(chunked.value) == str(one_shot.value) == want
+
+
+@pytest.mark.parametrize(
+    ("payload", "words"),
+    [
+        (b"[1, 2]", ["schema metadata 'rssbench' is a JSON list", "expected an object"]),
+        (b'{"g_mps2": "9.8"}', ["metadata g_mps2: '9.8'", "expected a number 9 to 10.5"]),
+        (b'{"declination_deg": NaN}', ["metadata declination_deg: nan", "-180 to 180"]),
+        (b'{"latitude_deg": NaN}', ["metadata latitude_deg: nan"]),
+        (b'{"g_mps2": 1e300}', ["metadata g_mps2: 1e+300"]),
+        (b'{"radial_offset_m": true}', ["metadata radial_offset_m: True"]),
+        (b'{"dt_s": -0.01}', ["metadata dt_s: -0.01"]),
+    ],
+)
+def test_bad_parquet_metadata_is_one_line_naming_key_and_value(tmp_path, payload, words):
+    """A Parquet file whose ``rssbench`` metadata the filters cannot use: one line naming the
+    file, the key and the value (before: a traceback, or NaN through every filter)."""
+    import subprocess
+    import sys
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    n = 200
+    table = pa.table({"t_s": np.arange(n) * 0.01, "ax_mps2": np.zeros(n), "ay_mps2": np.zeros(n),
+                      "az_mps2": np.full(n, 9.8)})  # fmt: skip
+    path = tmp_path / "meta.parquet"
+    pq.write_table(table.replace_schema_metadata({b"rssbench": payload}), path)
+    for name in ("raw", "rss-ukf"):
+        out = tmp_path / "o.csv"
+        cmd = [sys.executable, "-m", "rssbench", "filter", str(path), "-f", name, "-o", str(out)]
+        result = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+        line = result.stderr.strip().splitlines()[-1]
+        assert len(result.stderr.strip().splitlines()) == 1 and str(path) in line
+        for word in words:
+            assert word in line, (word, line)
