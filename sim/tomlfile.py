@@ -10,9 +10,10 @@ from rssbench.errors import InputError
 
 
 def parse_toml(raw: bytes, source: str) -> dict[str, Any]:
-    """The table of the UTF-8 TOML text ``raw``; ``source`` names it in the error."""
+    """The table of the UTF-8 TOML text ``raw`` (a byte-order mark, as some Windows editors
+    write, is allowed); ``source`` names it in the error."""
     try:
-        return tomllib.loads(raw.decode("utf-8"))
+        return tomllib.loads(raw.decode("utf-8-sig"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise InputError(f"{source}: not valid TOML: {exc}") from None
 

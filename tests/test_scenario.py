@@ -89,3 +89,14 @@ def test_overrides_are_validated():
     assert (s.duration_s, s.seed) == (5.0, 3)
     with pytest.raises(InputError, match="duration_s = -1"):
         with_overrides(s, duration_s=-1.0)
+
+
+def test_a_byte_order_mark_is_allowed(tmp_path):
+    """A scenario saved by an editor that writes a UTF-8 byte-order mark reads as without one
+    (before: 'not valid TOML: Invalid statement (at line 1, column 1)')."""
+    text = 'name = "bom"\n[drive]\nrpm = 90.0\n'
+    plain, marked = tmp_path / "plain.toml", tmp_path / "marked.toml"
+    plain.write_text(text, encoding="utf-8")
+    marked.write_bytes(b"\xef\xbb\xbf" + text.encode("utf-8"))
+    assert load_scenario(marked) == dataclasses.replace(load_scenario(plain))
+    assert load_scenario(marked).drive.rpm == 90.0
