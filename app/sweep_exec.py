@@ -179,10 +179,45 @@ def write_part(out_dir: Path, rows: Rows, table_schema: pa.Schema) -> Path:
     return final
 
 
-def read_results(out_dir: Path, columns: list[str] | None = None) -> pa.Table:
-    """Every finished run's rows as one table (an empty table when none finished)."""
+def _parts(out_dir: Path) -> tuple[list[Path], list[tuple[Path, str]]]:
+    """The folder's part files: those that read, and the damaged ones with why (a truncated or
+    empty file, whatever made it: a full disk, a copy cut short; its footer does not read)."""
     folder = results_dir(out_dir)
-    files = sorted(str(p) for p in folder.glob("run-*.parquet")) if folder.is_dir() else []
+    good: list[Path] = []
+    bad: list[tuple[Path, str]] = []
+    for p in sorted(folder.glob("run-*.parquet")) if folder.is_dir() else []:
+        try:
+            pq.read_metadata(p)
+        except (pa.ArrowException, OSError) as exc:
+            bad.append((p, (str(exc).strip().splitlines() or [type(exc).__name__])[0]))
+        else:
+            good.append(p)
+    return good, bad
+
+
+def damaged_parts(out_dir: Path) -> list[tuple[Path, str]]:
+    """The folder's part files that do not read, with why."""
+    return _parts(out_dir)[1]
+
+
+def set_aside_damaged(out_dir: Path) -> list[Path]:
+    """Move the damaged part files into ``results/damaged/`` (one line on stderr each): their runs
+    are then not finished, and the sweep runs them again. Returns where they went."""
+    moved = []
+    for path, why in damaged_parts(out_dir):
+        dest = results_dir(out_dir) / "damaged" / path.name
+        dest.parent.mkdir(exist_ok=True)
+        os.replace(path, dest)
+        line = f"rssbench sweep: {path}: damaged ({why}): moved to {dest}, its run is run again"
+        print(line, file=sys.stderr)
+        moved.append(dest)
+    return moved
+
+
+def read_results(out_dir: Path, columns: list[str] | None = None) -> pa.Table:
+    """Every finished run's rows as one table (an empty table when none finished); a damaged
+    part file is left out (:func:`damaged_parts` says which)."""
+    files = [str(p) for p in _parts(out_dir)[0]]
     if not files:
         return pa.table({})
     return ds.dataset(files, format="parquet").to_table(columns=columns)
@@ -266,6 +301,7 @@ def _prepare(sweep: Sweep, out_dir: Path) -> list[Run]:
     folder.mkdir(parents=True, exist_ok=True)
     for tmp in folder.glob(".tmp-*"):
         tmp.unlink(missing_ok=True)  # a part that a kill interrupted before its rename
+    set_aside_damaged(out_dir)  # the folder is this sweep's: a damaged part's run is run again
     meta = {
         "name": sweep.name,
         "description": sweep.description,

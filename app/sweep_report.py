@@ -11,6 +11,7 @@ the median per value as a line.
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import matplotlib
@@ -20,7 +21,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from rssbench.errors import InputError
-from rssbench.sweep_exec import read_results
+from rssbench.sweep_exec import damaged_parts, read_results
 from rssbench.viz.style import color
 
 LABELS = {
@@ -49,6 +50,8 @@ def sweep_report(out_dir: Path) -> str:
     if not meta_path.is_file():
         raise InputError(f"{out_dir}: no sweep.json, expected the -o folder of rssbench sweep")
     meta = json.loads(meta_path.read_text())
+    for path, why in damaged_parts(out_dir):  # reported and left out (rssbench sweep reruns them)
+        print(f"rssbench sweep-report: {path}: damaged ({why}): left out of the report", file=sys.stderr)
     table = read_results(out_dir)
     if table.num_rows == 0:
         raise InputError(f"{out_dir}: no finished runs in {out_dir / 'results'}")

@@ -614,3 +614,28 @@ def test_bad_site_tool_or_metadata_is_one_line_exit_2(tmp_path, capsys, head, fl
 )
 def test_description_errors_name_file_key_value(over, words):
     _assert_one_line_error(over, words)
+
+
+def test_a_damaged_part_is_reported_set_aside_and_its_run_redone(small_file, local_dir, tmp_path, capsys):
+    """One part truncated to half, another emptied (a full disk, a copy cut short): before, both
+    ``sweep-report`` and a resumed ``sweep`` stopped with an ArrowInvalid traceback. Now the
+    report leaves them out with a line each, and the sweep moves them to results/damaged/ and
+    runs their two runs again: the table is the undamaged sweep's."""
+    import shutil
+
+    out = tmp_path / "copy"
+    shutil.copytree(local_dir, out)
+    parts = sorted((out / "results").glob("run-*.parquet"))
+    half, empty = parts[0], parts[1]
+    half.write_bytes(half.read_bytes()[: half.stat().st_size // 2])
+    empty.write_bytes(b"")
+    capsys.readouterr()
+    assert main(["sweep-report", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.count(": damaged (") == 2
+    assert str(half) in err and str(empty) in err
+    assert main(["sweep", str(small_file), "-o", str(out), "--workers", "1", "--no-progress"]) == 0
+    captured = capsys.readouterr()
+    assert "4 runs: 2 done before, 2 submitted" in captured.out
+    assert sorted(p.name for p in (out / "results" / "damaged").iterdir()) == sorted([half.name, empty.name])
+    _same(_sorted(read_results(out)), _sorted(read_results(local_dir)))
