@@ -203,7 +203,29 @@ class Scenario:
         from rssbench.sim.noise import NoiseParams
 
         NoiseParams.from_dict(self.noise, source=f"{source}: noise")
+        self._check_date(source)
         return self
+
+    def _check_date(self, source: str) -> None:
+        """``site.date`` an ISO date inside the IGRF model's range (when the field comes from it),
+        checked with the rest of the file, before anything is written."""
+        import datetime
+
+        from rssbench.sim.geomag import model_date_range
+
+        try:
+            when = datetime.date.fromisoformat(self.site.date)
+        except (TypeError, ValueError):
+            date = self.site.date
+            raise InputError(f"{source}: site.date = {date!r}, expected an ISO date YYYY-MM-DD") from None
+        if self.site.field_model != "igrf":
+            return
+        first, last = model_date_range()
+        if not first <= when <= last:
+            raise InputError(
+                f"{source}: site.date = {self.site.date!r} is outside the IGRF model's range "
+                f"{first.isoformat()} to {last.isoformat()}"
+            )
 
 
 def _from_mapping(cls: type, data: dict[str, Any], path: str, source: str) -> Any:

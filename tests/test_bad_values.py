@@ -121,3 +121,14 @@ def test_rts_survives_a_time_of_1e300():
     assert np.all(np.isfinite(out.inc_rad)) and out.quality[-1] & Quality.GAP
     # where neither pass has an attitude: the know-nothing estimate, flagged
     assert out.quality[-1] & Quality.SETTLING and out.inc_sigma_rad[-1] == pytest.approx(np.pi)
+
+
+def test_a_dead_accelerometer_names_the_file():
+    """An all-zero accelerometer and no gravity given: the median |accel| is 0, which no filter
+    can use; the error names the stream and says why (before: 'filter config g_mps2: 0.0')."""
+    from rssbench.errors import InputError
+
+    s = _still(2.0)
+    dead = replace(s, accel_mps2=np.zeros_like(s.accel_mps2), meta={"source": "dead.csv"})
+    with pytest.raises(InputError, match=r"^dead\.csv: filter config g_mps2: 0\.0 \(the median \|accel\|"):
+        FilterConfig.from_stream(dead)

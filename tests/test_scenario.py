@@ -66,6 +66,8 @@ def test_partial_file_fills_defaults(tmp_path):
         ("[sensor]\nsample_rate_hz = 300.0\n", ["physics_rate_hz / sample_rate_hz", "whole number"]),
         ("[noise]\nxi = -2.0\n", ["noise.xi", "out of range"]),
         ("[hole\n", ["not valid TOML"]),
+        ('[site]\ndate = "2400-01-01"\n', ["s.toml", "site.date = '2400-01-01'", "IGRF model's range"]),
+        ('[site]\ndate = "tomorrow"\n', ["s.toml", "site.date = 'tomorrow'", "ISO date"]),
     ],
 )
 def test_bad_values_are_one_line_errors(tmp_path, text, needles):
@@ -100,3 +102,22 @@ def test_a_byte_order_mark_is_allowed(tmp_path):
     marked.write_bytes(b"\xef\xbb\xbf" + text.encode("utf-8"))
     assert load_scenario(marked) == dataclasses.replace(load_scenario(plain))
     assert load_scenario(marked).drive.rpm == 90.0
+
+
+def test_a_bad_date_stops_the_simulation_before_anything_is_written(tmp_path):
+    """``rssbench sim`` on a scenario whose date the IGRF cannot take: one line naming the file
+    and the key, and no output folder (before: 'date: ... outside' without either, after the
+    folder and its scenario.toml were written)."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "late.toml"
+    path.write_text('name = "late"\n[site]\ndate = "2400-01-01"\n')
+    out = tmp_path / "out"
+    result = subprocess.run(
+        [sys.executable, "-m", "rssbench", "sim", str(path), "-o", str(out), "--duration", "1"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert f"{path}: site.date = '2400-01-01'" in result.stderr.strip().splitlines()[-1]
+    assert not out.exists()

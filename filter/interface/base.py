@@ -98,7 +98,10 @@ class FilterConfig:
         if not cfg.dt_s > 0.0:
             raise InputError(f"filter config dt_s: {cfg.dt_s!r}, expected > 0")
         if not cfg.g_mps2 > 0.0:
-            raise InputError(f"filter config g_mps2: {cfg.g_mps2!r}, expected > 0")
+            src = meta.get("source", "stream")
+            given = "g_mps2" in meta or "g_mps2" in overrides
+            why = "" if given else " (the median |accel|: a dead accelerometer?)"
+            raise InputError(f"{src}: filter config g_mps2: {cfg.g_mps2!r}{why}, expected > 0")
         return cfg
 
 
