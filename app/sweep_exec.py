@@ -22,6 +22,8 @@ differs). The folder's ``sweep.json`` is written only once the folder is accepte
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import os
 import sys
@@ -286,6 +288,33 @@ def _check_folder(sweep: Sweep, runs: list[Run], out_dir: Path) -> None:
     )
 
 
+@contextlib.contextmanager
+def folder_lock(out_dir: Path) -> Iterator[None]:
+    """Hold ``out_dir/.sweep.lock`` (an exclusive ``flock``) for the block: a second ``rssbench
+    sweep`` on the same folder stops with one line instead of redoing the first one's runs. The
+    kernel releases the lock when the holder dies, even by ``kill -9``: no stale lock."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / ".sweep.lock", "a+") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            holder = f.read().strip() or "?"
+            raise InputError(
+                f"{out_dir}: another rssbench sweep (pid {holder}) is running in this folder, "
+                "expected one sweep per folder at a time"
+            ) from None
+        f.seek(0)
+        f.truncate()
+        f.write(str(os.getpid()))
+        f.flush()
+        try:
+            yield
+        finally:
+            f.truncate(0)
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
 def _prepare(sweep: Sweep, out_dir: Path) -> list[Run]:
     runs = sweep.runs()
     seen: dict[str, int] = {}
@@ -327,7 +356,8 @@ def run_sweep(
     retry_failed: bool = False,
     progress: bool = True,
 ) -> SweepSummary:
-    """Run every run of ``sweep`` not yet in ``out_dir`` and append its rows as it finishes.
+    """Run every run of ``sweep`` not yet in ``out_dir`` and append its rows as it finishes (one
+    sweep per folder at a time: :func:`folder_lock`).
 
     Parameters
     ----------
@@ -344,6 +374,19 @@ def run_sweep(
     progress : bool
         A tqdm bar on stderr (done / failed / remaining).
     """
+    with folder_lock(Path(out_dir)):
+        return _run_sweep_locked(sweep, Path(out_dir), workers, scheduler, retry_failed, progress)
+
+
+def _run_sweep_locked(
+    sweep: Sweep,
+    out_dir: Path,
+    workers: int | None,
+    scheduler: str | None,
+    retry_failed: bool,
+    progress: bool,
+) -> SweepSummary:
+    """:func:`run_sweep`'s work, the folder locked."""
     t0 = time.perf_counter()
     out_dir = Path(out_dir)
     runs = _prepare(sweep, out_dir)

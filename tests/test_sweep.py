@@ -639,3 +639,26 @@ def test_a_damaged_part_is_reported_set_aside_and_its_run_redone(small_file, loc
     assert "4 runs: 2 done before, 2 submitted" in captured.out
     assert sorted(p.name for p in (out / "results" / "damaged").iterdir()) == sorted([half.name, empty.name])
     _same(_sorted(read_results(out)), _sorted(read_results(local_dir)))
+
+
+def test_a_second_sweep_on_a_busy_folder_is_refused_and_a_killed_ones_lock_is_gone(tmp_path, capsys):
+    """Two sweeps into one folder redid each other's runs. Now the second stops with one line
+    naming the first's pid; after the first is killed (-9: it never unlocks) the folder is free
+    again, as the kernel drops a dead process's flock."""
+    from rssbench.sweep_exec import folder_lock
+
+    path = tmp_path / "long.toml"
+    path.write_text(LONG)
+    out = tmp_path / "out"
+    proc = _start_sweep(path, out)
+    try:
+        _wait_for_runs(proc, out / "results", 1)
+        capsys.readouterr()
+        assert main(["sweep", str(path), "-o", str(out), "--no-progress"]) == 2
+        err = capsys.readouterr().err
+        assert "Traceback" not in err and f"another rssbench sweep (pid {proc.pid})" in err.splitlines()[-1]
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate(timeout=HANG_S)
+    with folder_lock(out):  # free: no stale lock after a kill -9
+        pass
