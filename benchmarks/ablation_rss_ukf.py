@@ -22,6 +22,9 @@ from rssbench.sim.scenario import load_scenario, with_overrides
 
 VARIANTS = {
     "rss-ukf (default)": RssUKFParams(),
+    "- velocity state (accelerometer measures gravity)": RssUKFParams(use_velocity_state=False),
+    "- rest detection": RssUKFParams(rest_rate_dps=0.0),
+    "- white noise measured": RssUKFParams(accel_white_tau_s=0.0),
     "+ vibration state": RssUKFParams(use_vibration_state=True),
     "- sensor delay": RssUKFParams(use_delay=False),
     "- lever arm": RssUKFParams(use_centripetal=False),
