@@ -9,16 +9,16 @@ from typing import TYPE_CHECKING
 
 from rssbench.describe_cli import add_description_args, describe_line, description_from_args
 from rssbench.errors import InputError
-from rssbench.sweep_describe import METADATA
+from rssbench.sweep.describe import METADATA
 
 if TYPE_CHECKING:
     from rssbench.sim.tool import ToolDescription
-    from rssbench.sweep import Sweep
+    from rssbench.sweep.spec import Sweep
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from rssbench.sweep import load_sweep
-    from rssbench.sweep_exec import run_sweep
+    from rssbench.sweep.execute import run_sweep
+    from rssbench.sweep.spec import load_sweep
 
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers: {args.workers!r}, expected a whole number >= 1")
@@ -56,7 +56,7 @@ def _print_description(sweep: Sweep) -> None:
     from rssbench.sim.describe import Description
     from rssbench.sim.mujoco_sim import BhaSimulator
     from rssbench.sim.scenario import scenario_from_dict
-    from rssbench.sweep_describe import resolve_run, sensor_facts, tool_mismatches
+    from rssbench.sweep.describe import resolve_run, sensor_facts, tool_mismatches
 
     d = sweep.describe
     world, site = resolve_run(d, sweep.base, f"{sweep.source}: base")
@@ -82,7 +82,7 @@ def _print_mismatches(tool: ToolDescription | None, differ: list[str]) -> None:
 
 
 def _cmd_sweep_report(args: argparse.Namespace) -> int:
-    from rssbench.sweep_report import sweep_report
+    from rssbench.sweep.report import sweep_report
 
     print(sweep_report(Path(args.dir)))
     print(f"report.md and figures written to {args.dir}/")

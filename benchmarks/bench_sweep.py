@@ -25,9 +25,9 @@ from concurrent.futures import wait as cf_wait
 from multiprocessing import get_context
 from pathlib import Path
 
-from rssbench.sweep import sweep_from_dict
-from rssbench.sweep_exec import read_results, run_sweep
-from rssbench.sweep_run import noop
+from rssbench.sweep.execute import read_results, run_sweep
+from rssbench.sweep.run import noop
+from rssbench.sweep.spec import sweep_from_dict
 
 
 def _cpu() -> str:

@@ -168,7 +168,7 @@ def test_compare_figures_on_a_spinning_tool(saved, tmp_path: Path) -> None:
 
 
 def test_sweep_report_figure(saved, tmp_path: Path) -> None:
-    from rssbench.sweep_report import _figure
+    from rssbench.sweep.report import _figure
 
     rng = np.random.default_rng(0)
     rpm = np.repeat([60.0, 100.0, 150.0], 4)

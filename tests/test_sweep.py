@@ -23,8 +23,8 @@ from rssbench.filter.metrics.truth import attitude_errors
 from rssbench.filter.registry import make_filter
 from rssbench.sim.mujoco_sim import BhaSimulator
 from rssbench.sim.scenario import load_scenario, scenario_from_dict, scenario_to_dict
-from rssbench.sweep import load_sweep, sweep_from_dict
-from rssbench.sweep_exec import read_results
+from rssbench.sweep.execute import read_results
+from rssbench.sweep.spec import load_sweep, sweep_from_dict
 
 BASE = "rotating-150rpm-steering"
 # 4 runs of 2 s: a collar wider than the 8.5 in hole is a cross-field error -> 2 failed runs. The
@@ -218,7 +218,7 @@ def test_dask_cluster_gives_the_same_table(small_file, local_dir, tmp_path):
 def test_dask_unreachable_scheduler_is_an_input_error():
     import socket
 
-    from rssbench.sweep_exec import DaskExecutor
+    from rssbench.sweep.execute import DaskExecutor
 
     with socket.socket() as s:  # a free port nobody listens on
         s.bind(("127.0.0.1", 0))
@@ -402,7 +402,7 @@ def _somigliana(lat_deg: float, tvd_m: float) -> float:
 def _rows(**keys) -> dict[str, dict]:
     """The rows of the one run of a tiny sweep with ``keys`` (run in this process, by the worker's
     own function), by filter."""
-    from rssbench.sweep_run import run_one
+    from rssbench.sweep.run import run_one
 
     data = {"base": BASE, "filters": ["raw"], "settle_s": 1.0, "scenario": {"duration_s": 2.0}}
     sweep = sweep_from_dict({**data, "vary": {"seed": [4]}, **keys}, "s.toml")
@@ -645,7 +645,7 @@ def test_a_second_sweep_on_a_busy_folder_is_refused_and_a_killed_ones_lock_is_go
     """Two sweeps into one folder redid each other's runs. Now the second stops with one line
     naming the first's pid; after the first is killed (-9: it never unlocks) the folder is free
     again, as the kernel drops a dead process's flock."""
-    from rssbench.sweep_exec import folder_lock
+    from rssbench.sweep.execute import folder_lock
 
     path = tmp_path / "long.toml"
     path.write_text(LONG)

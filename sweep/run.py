@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 
 from rssbench.sim.stream import SensorStream
-from rssbench.sweep import Run
-from rssbench.sweep_describe import GIVEN_COLUMNS, site_text
+from rssbench.sweep.describe import GIVEN_COLUMNS, site_text
+from rssbench.sweep.spec import Run
 
 OK, FAILED = "ok", "failed"
 

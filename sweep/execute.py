@@ -42,9 +42,9 @@ import pyarrow.parquet as pq
 from tqdm import tqdm
 
 from rssbench.errors import InputError
-from rssbench.sweep import Run, Sweep
-from rssbench.sweep_describe import GIVEN_COLUMNS
-from rssbench.sweep_run import FAILED, failed_rows, run_one
+from rssbench.sweep.describe import GIVEN_COLUMNS
+from rssbench.sweep.run import FAILED, failed_rows, run_one
+from rssbench.sweep.spec import Run, Sweep
 
 Rows = list[dict[str, Any]]
 #: what an executor yields per task: (item, result or None, error text or "", lost)
@@ -94,7 +94,7 @@ class LocalExecutor:
 class DaskExecutor:
     """The same tasks on an existing ``dask.distributed`` cluster (``tcp://HOST:PORT``).
 
-    The workers need only the installed package: the task is :func:`rssbench.sweep_run.run_one`,
+    The workers need only the installed package: the task is :func:`rssbench.sweep.run.run_one`,
     pickled by reference, and its argument is plain data. Results come back to the driver, which
     alone writes the results folder (no shared file system needed).
     """

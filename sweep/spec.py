@@ -19,7 +19,7 @@ key, the value and what was expected)::
     "bit.mesh_lateral" = { random = "uniform", low = 0.0, high = 0.1, n = 2 }   # random draws
     seed = [0, 1]
 
-What the filters are given about the site and the tool (:mod:`rssbench.sweep_describe`; the flags
+What the filters are given about the site and the tool (:mod:`rssbench.sweep.describe`; the flags
 of ``rssbench sweep`` win over these keys)::
 
     metadata = "user"                     # "simulator" (default): the simulator's full metadata
@@ -60,8 +60,8 @@ from rssbench.sim.scenario import Scenario, load_scenario, scenario_from_dict, s
 from rssbench.sim.site import SiteDescription
 from rssbench.sim.tomlfile import read_toml
 from rssbench.sim.tool import ToolDescription
-from rssbench.sweep_describe import KEYS as DESCRIPTION_KEYS
-from rssbench.sweep_describe import (
+from rssbench.sweep.describe import KEYS as DESCRIPTION_KEYS
+from rssbench.sweep.describe import (
     SweepDescription,
     check_tool,
     described_keys,

@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from rssbench.errors import InputError
-from rssbench.sweep_exec import damaged_parts, read_results
+from rssbench.sweep.execute import damaged_parts, read_results
 from rssbench.viz.style import color
 
 LABELS = {
