@@ -409,11 +409,69 @@ class BhaSimulator:
         )
         self.physics_time_s += time.perf_counter() - t0
         final = state_out[-1]
-        if not np.all(np.isfinite(final)):
-            raise RuntimeError(f"MuJoCo became unstable near t = {self.t:.2f} s")
+        self._check_diverged(state_out)
         mujoco.mj_setState(m, d, final, self._spec)
         d.qacc_warmstart[:] = d.qacc  # the last accelerations rollout left in d: next block's warm start
         self.t += ctrl.shape[0] * self.dt
+
+    def _check_diverged(self, states: Array) -> None:
+        """Stop with one line when the physics diverged in this block: a non-finite state; time
+        that does not advance (MuJoCo resets a simulation it finds unstable, and its clock with
+        it: the "time-order" error a stream reader would give later); the collar far outside its
+        hole (10 clearances beyond the wall) or spinning at 10 times the drive's speed (at least
+        1000 r/min). The line names the scenario, the time and the likely parameter: the spring
+        that is stiffest for the physics step."""
+        s = self.scenario
+        t = states[:, 0]
+        what, first = None, 0
+
+        def at(bad: Array) -> int:
+            return int(np.flatnonzero(bad)[0])
+
+        finite = np.all(np.isfinite(states), axis=1)
+        advancing = np.diff(np.concatenate([[self.t], t])) > 0.0
+        if not np.all(finite):
+            what, first = "the state became NaN or infinite", at(~finite)
+        elif not np.all(advancing):
+            what, first = "MuJoCo found it unstable and reset it", at(~advancing)
+        else:
+            qpos, qvel = states[:, self._qpos_slice], states[:, self._qvel_slice]
+            lateral = np.hypot(qpos[:, self._q["lat_x"]], qpos[:, self._q["lat_y"]])
+            clearance = 0.5 * (s.hole.diameter_in - s.bha.collar_od_in) * 0.0254
+            rpm = np.abs(qvel[:, self._v["spin"]]) * 60.0 / (2 * np.pi)
+            far, fast = lateral > 10.0 * clearance + 0.05, rpm > max(10.0 * s.drive.rpm, 1000.0)
+            if np.any(far):
+                first = at(far)
+                off, mm = lateral[first], clearance * 1e3
+                what = f"the collar {off:.3g} m off the hole's axis (clearance {mm:.0f} mm)"
+            elif np.any(fast):
+                first = at(fast)
+                what = f"the collar spinning at {rpm[first]:.3g} r/min (drive.rpm = {s.drive.rpm:g})"
+        if what is None:
+            return
+        name, wdt = self.stiffest_spring()
+        when = self.t + (first + 1) * self.dt
+        raise InputError(
+            f"{s.name}: the simulation diverged near t = {when:.3f} s: {what}; likely {name} too stiff "
+            f"for sensor.physics_rate_hz = {s.sensor.physics_rate_hz:g} (omega dt = {wdt:.2g}, "
+            "expected well under 2): lower it or raise the physics rate"
+        )
+
+    def stiffest_spring(self) -> tuple[str, float]:
+        """The scenario's spring with the largest ``omega dt`` (``omega = sqrt(k / inertia)``
+        against the physics step; an undamped explicit step is unstable above 2): its key and
+        that number. The masses are the model's: the collar's and the BHA's polar inertia."""
+        s, m = self.scenario, self.model
+        mass = float(m.body_subtreemass[1]) if m.nbody > 1 else 1.0
+        springs = {
+            "bha.lateral_stiffness_Npm": s.bha.lateral_stiffness_Npm / mass,
+            "bha.axial_stiffness_Npm": s.bha.axial_stiffness_Npm / mass,
+        }
+        if s.drive.mode == "string":
+            k_string = s.drive.string_stiffness_Nm_per_rad
+            springs["drive.string_stiffness_Nm_per_rad"] = k_string / s.bha.bha_inertia_kgm2
+        name = max(springs, key=springs.get)
+        return name, float(np.sqrt(springs[name]) * self.dt)
 
     def _site_velocity_now(self) -> Array:
         """World-frame velocity of the sensor site in the current state (one ``mj_forward``;

@@ -314,3 +314,44 @@ def test_mean_acceleration_of_a_steering_collar_is_zero():
     # The vibration is ~10 m/s^2 RMS on the lateral axes; its mean must vanish.
     assert a_nav[keep, :2].std(axis=0).min() > 3.0
     assert np.abs(mean).max() < 0.015
+
+
+@pytest.mark.parametrize(
+    ("overrides", "words"),
+    [
+        (  # every value in range, together unstable: before, exit 0 with the collar 1.47 km out
+            {"drive": {"mode": "string", "rpm": 400.0, "string_stiffness_Nm_per_rad": 1.0e6,
+                       "string_damping_Nms_per_rad": 0.0},
+             "bha": {"bha_inertia_kgm2": 0.1}, "sensor": {"physics_rate_hz": 100.0, "sample_rate_hz": 100.0}},
+            ["off the hole's axis", "drive.string_stiffness_Nm_per_rad", "physics_rate_hz = 100"],
+        ),
+        (  # before: MuJoCo's instability warnings, then a misleading time-order error
+            {"bha": {"axial_stiffness_Npm": 1.0e10, "axial_damping_Nspm": 0.0}},
+            ["MuJoCo found it unstable and reset it", "bha.axial_stiffness_Npm"],
+        ),
+    ],
+)
+def test_a_diverging_simulation_stops_with_one_line_naming_the_likely_parameter(overrides, words):
+    from rssbench.errors import InputError
+    from rssbench.sim.scenario import scenario_from_dict, scenario_to_dict
+
+    data = scenario_to_dict(with_overrides(load_scenario("rotating-150rpm-steering"), duration_s=2.0))
+    for table, values in overrides.items():
+        data[table] = {**data[table], **values}
+    sim = BhaSimulator(scenario_from_dict(data, "test"))
+    name, wdt = sim.stiffest_spring()
+    assert name in words and wdt > 2.0  # the hint names the spring the step cannot hold
+    with pytest.raises(InputError) as err:
+        sim.simulate()
+    msg = str(err.value)
+    assert "\n" not in msg and "diverged near t = " in msg
+    for word in words:
+        assert word in msg, (word, msg)
+
+
+def test_the_built_in_scenarios_springs_are_well_inside_the_stable_step():
+    """The hint's number on the scenarios that run: far below the explicit limit of 2."""
+    from rssbench.sim.scenario import builtin_names
+
+    for name in builtin_names():
+        assert BhaSimulator(load_scenario(name)).stiffest_spring()[1] < 1.0, name
