@@ -543,3 +543,36 @@ def test_hil_emulate_and_run_take_the_viewer_flags(tmp_path, rerun_env, monkeypa
     idx = np.searchsorted(t_out, t - 1e-9)
     np.testing.assert_allclose(t_out[idx], t, atol=1e-6)
     np.testing.assert_allclose(inc[:, 0], inc_out[idx], atol=1e-6)
+
+
+def test_sigterm_stops_a_served_viewer(tmp_path, rerun_env):
+    """``kill -TERM`` of ``rssbench paper --serve`` while it serves: before, the command died and
+    left the Rerun server listening; now SIGTERM takes Ctrl-C's path, which stops the viewer it
+    started (its ports close) and exits."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    grpc_port, web_port = rerun_cli.free_port(), rerun_cli.free_port()
+    env = {**os.environ, **rerun_env, "RSSBENCH_RERUN_GRPC_PORT": str(grpc_port),
+           "RSSBENCH_RERUN_WEB_PORT": str(web_port), "PYTHONUNBUFFERED": "1"}  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rssbench", "paper", "-o", str(tmp_path / "out"), "--serve"],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        for line in proc.stderr:  # a wait on what the command says, bounded by the test's timeout
+            if "serving the web viewer" in line:
+                break
+        assert rerun_cli.port_open(web_port) and rerun_cli.port_open(grpc_port)
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    deadline = time.monotonic() + 30.0
+    while (rerun_cli.port_open(web_port) or rerun_cli.port_open(grpc_port)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not rerun_cli.port_open(web_port) and not rerun_cli.port_open(grpc_port)
