@@ -160,9 +160,13 @@ def _filter_chunked(args: argparse.Namespace, described) -> int:
     out = AttitudeWriter(args.out)
     with out:  # written to a partial file, moved onto the output only when complete
         for chunk in itertools.chain([first], chunks):
-            rows = np.empty((len(chunk), O_SIZE))
-            filt.run_into(chunk, rows)
-            att = rows_to_stream(rows, meta)
+            if hasattr(filt, "run_into"):  # a compiled kernel: its state carries over
+                rows = np.empty((len(chunk), O_SIZE))
+                filt.run_into(chunk, rows)
+                att = rows_to_stream(rows, meta)
+            else:  # a stateless filter (raw): each chunk's run is the stream's
+                att = filt.run(chunk)
+                att.meta.update(meta)
             no_mag += int(np.count_nonzero(att.quality & Quality.NO_MAGNETOMETER))
             out.write(att)
             if time.perf_counter() - last > 2.0:  # long files: a line every few seconds

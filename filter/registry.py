@@ -32,8 +32,10 @@ DEFAULT_FILTER = "rss-ukf"
 class FilterEntry:
     """One registered filter: where its class lives, and what ``--list`` says about it.
 
-    ``chunked``: the class has ``run_into`` (a compiled kernel), so ``rssbench filter`` streams the
-    file through it chunk by chunk; ``has_sigma``: the filter reports a 1-sigma of each angle
+    ``chunked``: ``rssbench filter`` streams the file through it chunk by chunk, in memory
+    constant in the file's length: the class has ``run_into`` (a compiled kernel, its state
+    carried from chunk to chunk) or is stateless (``raw``: each chunk's ``run`` is the stream's);
+    ``has_sigma``: the filter reports a 1-sigma of each angle
     (``raw`` and ``lowpass`` have no error model, see :attr:`AttitudeFilter.has_sigma`).
     """
 
@@ -54,7 +56,7 @@ class FilterEntry:
 _ENTRIES = (
     FilterEntry(
         "raw", "rssbench.filter.raw", "RawSurvey", "survey equations on every sample (no filtering)",
-        has_sigma=False,
+        has_sigma=False, chunked=True,
     ),
     FilterEntry(
         "lowpass", "rssbench.filter.lowpass", "LowpassSurvey",

@@ -408,7 +408,9 @@ def test_iter_stream_errors_name_the_file_row_of_a_later_chunk(tmp_path):
         list(iter_stream(path, rows=100))
 
 
-@pytest.mark.parametrize("name, suffix", [("rss-ukf", ".parquet"), ("paper-ukf", ".csv")])
+@pytest.mark.parametrize(
+    "name, suffix", [("rss-ukf", ".parquet"), ("paper-ukf", ".csv"), ("raw", ".csv"), ("raw", ".parquet")]
+)
 def test_cli_filter_in_chunks_equals_one_shot(tmp_path, monkeypatch, mujoco_stream, name, suffix):
     """rssbench filter reads, filters and writes chunk by chunk; the file equals the one-shot run.
     (A CSV has no site data: gravity would be the median |accel| of the first chunk, so it is given.)"""
@@ -429,7 +431,9 @@ def test_cli_filter_in_chunks_equals_one_shot(tmp_path, monkeypatch, mujoco_stre
     write_attitude(whole, tmp_path / f"whole{suffix}")
     read = pq.read_table if suffix == ".parquet" else pacsv.read_csv
     a, b = read(tmp_path / f"chunked{suffix}"), read(tmp_path / f"whole{suffix}")
-    assert a.num_rows == len(stream) and a.equals(b)
+    assert a.num_rows == len(stream) and a.schema == b.schema
+    for column in a.column_names:  # NaN equal to NaN (raw's missing samples), else bit-equal
+        np.testing.assert_array_equal(a[column].to_numpy(), b[column].to_numpy(), err_msg=column)
 
 
 def test_every_option_of_the_oracles_is_compiled():
