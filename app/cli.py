@@ -12,6 +12,7 @@ import signal
 import sys
 import threading
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -368,20 +369,42 @@ def _terminate(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
+def _printable_char(c: str) -> str:
+    if c == "\ufffd":  # what an undecodable byte became
+        return "?"
+    if c.isprintable():
+        return c
+    return f"\\x{ord(c):02x}" if ord(c) < 256 else f"\\u{ord(c):04x}"
+
+
+def printable(text: str, limit: int = 300) -> str:
+    """``text`` as one printable line: control characters and undecodable bytes (a binary file's
+    content echoed by a parser) escaped, and cut at ``limit`` characters."""
+    out = "".join(_printable_char(c) for c in text)
+    return out if len(out) <= limit else out[: limit - 3] + "..."
+
+
+def _one_line_warning(message, category, filename, lineno, line=None) -> str:
+    """A Python warning as one line on stderr, as the errors are (no source line, no path)."""
+    return f"rssbench: warning: {category.__name__}: {printable(str(message))}\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
+    format_warning, warnings.formatwarning = warnings.formatwarning, _one_line_warning
     try:
         return int(args.func(args))
     except InputError as exc:
-        print(f"rssbench: error: {exc}", file=sys.stderr)
+        print(f"rssbench: error: {printable(str(exc), limit=1000)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("rssbench: interrupted", file=sys.stderr)
         return 130
     finally:
+        warnings.formatwarning = format_warning
         if main_thread:
             signal.signal(signal.SIGTERM, previous)
 

@@ -725,3 +725,33 @@ def test_site_and_tool_flags_reach_the_filter_as_a_sidecar_does(tmp_path: Path) 
     for name in ("inc_deg", "azi_deg", "tf_deg"):
         np.testing.assert_allclose(ta.column(name).to_numpy(), tb.column(name).to_numpy(), atol=1e-9)
     assert "azimuth: true north" in a.stdout  # the IGRF's declination made it true
+
+
+def test_errors_and_warnings_are_one_printable_line(tmp_path, monkeypatch, capsys):
+    """A binary file given as a stream: the parser's message echoes its bytes, which now come out
+    escaped, one line; a Python warning raised under a command is one line too (before: the
+    warnings module's two lines, the source path and the offending source line)."""
+    import warnings
+
+    from rssbench import cli
+
+    binary = tmp_path / "bin.csv"
+    binary.write_bytes(bytes(range(256)) * 2)
+    assert cli.main(["filter", str(binary), "-o", str(tmp_path / "o.csv")]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and err.startswith(f"rssbench: error: {binary}")
+    assert all(c.isprintable() for c in err.rstrip("\n"))
+
+    seen = []
+
+    def noisy(args):  # the command's body: how a warning raised here would be printed
+        seen.append(warnings.formatwarning("three\nlines\nhere", RuntimeWarning, "/src/x.py", 7, "x = 1"))
+        return 0
+
+    args = cli.build_parser().parse_args(["filter", "--list"])
+    args.func = noisy
+    monkeypatch.setattr(cli, "build_parser", lambda: type("P", (), {"parse_args": lambda self, a: args})())
+    before = warnings.formatwarning
+    assert cli.main(["filter", "--list"]) == 0
+    assert seen == ["rssbench: warning: RuntimeWarning: three\\x0alines\\x0ahere\n"]
+    assert warnings.formatwarning is before  # restored after the command
