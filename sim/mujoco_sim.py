@@ -25,6 +25,7 @@ from __future__ import annotations
 import datetime
 import math
 import time
+from collections import deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
@@ -103,6 +104,18 @@ def _wrap(x: Array) -> Array:
     return np.mod(x + np.pi, 2 * np.pi) - np.pi
 
 
+#: MuJoCo's last warnings (an unstable step, a full contact buffer), kept here instead of
+#: MuJoCo's default of printing them to stdout and appending them to ``MUJOCO_LOG.TXT`` in the
+#: working directory: a diverging simulation is reported by ``_check_diverged`` with one line.
+MUJOCO_WARNINGS: deque[str] = deque(maxlen=16)
+
+
+def _keep_mujoco_warnings() -> None:
+    """Route MuJoCo's warnings into ``MUJOCO_WARNINGS``, unless the caller installed a handler."""
+    if mujoco.get_mju_user_warning() is None:
+        mujoco.set_mju_user_warning(MUJOCO_WARNINGS.append)
+
+
 class BhaSimulator:
     """Simulate scenario ``s`` in MuJoCo.
 
@@ -114,6 +127,7 @@ class BhaSimulator:
     """
 
     def __init__(self, s: Scenario, rib_command: RibCommand | None = None) -> None:
+        _keep_mujoco_warnings()
         self.scenario = s
         self.rib_command = rib_command
         self.field = site_field(s)

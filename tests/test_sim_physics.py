@@ -331,13 +331,16 @@ def test_mean_acceleration_of_a_steering_collar_is_zero():
         ),
     ],
 )
-def test_a_diverging_simulation_stops_with_one_line_naming_the_likely_parameter(overrides, words):
+def test_a_diverging_simulation_stops_with_one_line_naming_the_likely_parameter(
+    overrides, words, tmp_path, monkeypatch, capfd
+):
     from rssbench.errors import InputError
     from rssbench.sim.scenario import scenario_from_dict, scenario_to_dict
 
     data = scenario_to_dict(with_overrides(load_scenario("rotating-150rpm-steering"), duration_s=2.0))
     for table, values in overrides.items():
         data[table] = {**data[table], **values}
+    monkeypatch.chdir(tmp_path)
     sim = BhaSimulator(scenario_from_dict(data, "test"))
     name, wdt = sim.stiffest_spring()
     assert name in words and wdt > 2.0  # the hint names the spring the step cannot hold
@@ -347,6 +350,10 @@ def test_a_diverging_simulation_stops_with_one_line_naming_the_likely_parameter(
     assert "\n" not in msg and "diverged near t = " in msg
     for word in words:
         assert word in msg, (word, msg)
+    # MuJoCo's own warning is kept, not printed and not appended to MUJOCO_LOG.TXT in the
+    # working directory (it was, and a log file landed in the repository)
+    out, _ = capfd.readouterr()
+    assert "WARNING" not in out and not (tmp_path / "MUJOCO_LOG.TXT").exists()
 
 
 def test_the_built_in_scenarios_springs_are_well_inside_the_stable_step():
