@@ -94,7 +94,7 @@ def _cmd_filter(args: argparse.Namespace) -> int:
         width = max(len(n) for n in FILTERS)
         for e in FILTERS.entries():
             default = "  (the default)" if e.name == DEFAULT_FILTER else ""
-            print(f"{e.name:<{width}}  {e.summary}{default}")
+            print(f"{e.name:<{width}}  {e.summary}{default}{e.memory_note()}")
         return 0
     if args.stream is None or args.out is None:
         raise InputError("filter: expected STREAM and -o OUT (or --list)")
@@ -103,6 +103,7 @@ def _cmd_filter(args: argparse.Namespace) -> int:
     described = description_from_args(args, args.stream)  # flags, --tool, the sidecar: checked
     if entry.chunked:
         return _filter_chunked(args, described)
+    _check_rows(args.stream, entry)
     raw = read_stream(args.stream)
     stream = described.apply(raw)
     describe_line("filter", described, raw.meta, args.filter)
@@ -118,6 +119,18 @@ def _cmd_filter(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_rows(path: str, entry) -> None:
+    """Refuse, with one line and before reading it, a file too long for a filter that holds
+    the whole stream in memory (``FilterEntry.max_rows``: the smoother)."""
+    from rssbench.sim.streamio import count_rows
+
+    if entry.max_rows is not None and (n := count_rows(path)) > entry.max_rows:
+        raise InputError(
+            f"{path}: {n:,} samples, expected at most {entry.max_rows:,} for {entry.name} (it holds the "
+            "whole stream in memory, about 1 KB a sample): cut the file, or use a chunked filter (rss-ukf)"
+        )
+
+
 def _azimuth_note(north: str, no_mag: int, n: int) -> str:
     """What the console says about the azimuth: its north, or that it is unknown (no
     magnetometer: flagged 8 with sigma 180 deg) on every sample or on some."""
@@ -130,8 +143,8 @@ def _azimuth_note(north: str, no_mag: int, n: int) -> str:
 
 
 def _filter_chunked(args: argparse.Namespace, described) -> int:
-    """A compiled filter over the file chunk by chunk (memory constant in the file's length):
-    the state carries over, so the output equals a one-shot run. The nominal sample interval
+    """A filter over the file chunk by chunk (memory constant in the file's length): the
+    state carries over (``run_into``), so the output equals a one-shot run. The nominal sample interval
     (and, without site data, gravity) come from the first chunk (65,536 samples), which is read
     and checked before the filter (and so numba) is loaded. A bad row further on stops the run
     with its one-line error and removes the partial output file."""
@@ -161,13 +174,9 @@ def _filter_chunked(args: argparse.Namespace, described) -> int:
     out = AttitudeWriter(args.out)
     with out:  # written to a partial file, moved onto the output only when complete
         for chunk in itertools.chain([first], chunks):
-            if hasattr(filt, "run_into"):  # a compiled kernel: its state carries over
-                rows = np.empty((len(chunk), O_SIZE))
-                filt.run_into(chunk, rows)
-                att = rows_to_stream(rows, meta)
-            else:  # a stateless filter (raw): each chunk's run is the stream's
-                att = filt.run(chunk)
-                att.meta.update(meta)
+            rows = np.empty((len(chunk), O_SIZE))
+            filt.run_into(chunk, rows)  # the state carries over: the chunks' rows are the stream's
+            att = rows_to_stream(rows, meta)
             no_mag += int(np.count_nonzero(att.quality & Quality.NO_MAGNETOMETER))
             out.write(att)
             if time.perf_counter() - last > 2.0:  # long files: a line every few seconds

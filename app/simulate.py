@@ -33,12 +33,12 @@ class SimRun:
 def simulate_to_file(
     s: Scenario, out_dir: Path, fmt: str = "parquet", keep: bool = False, quiet: bool = False
 ) -> SimRun:
-    """Simulate ``s`` into ``out_dir/stream.<fmt>`` chunk by chunk, plus ``out_dir/scenario.toml``.
+    """Simulate ``s`` into ``out_dir/stream.<fmt>`` chunk by chunk (atomically: a partial file
+    until the last chunk), then ``out_dir/scenario.toml``.
 
     Memory stays constant in the duration unless ``keep`` asks for the whole stream back.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
-    dump_scenario(s, out_dir / "scenario.toml")
     sim = BhaSimulator(s)
     path = out_dir / f"stream.{fmt}"
     kept: list[SensorStream] = []
@@ -54,6 +54,8 @@ def simulate_to_file(
             bar.update(len(chunk))
             if keep:
                 kept.append(chunk)
+    # the resolved scenario only beside a complete stream (a diverged run leaves neither)
+    dump_scenario(s, out_dir / "scenario.toml")
     return SimRun(path, concatenate(kept) if keep else None, sim)
 
 

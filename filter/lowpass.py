@@ -40,12 +40,12 @@ class LowpassSurvey(AttitudeFilter):
         self._last = np.full((2, 3), np.nan)
         self.reset()
 
-    def reset(self) -> None:
+    def _reset(self) -> None:
         self._started = False
         self._zi[:] = 0.0
         self._last[:] = np.nan
 
-    def step(self, frame: SensorFrame) -> AttitudeEstimate:
+    def _step(self, frame: SensorFrame) -> AttitudeEstimate:
         accel = frame.accel_mps2
         mag = frame.mag_nT
         ok = bool(np.all(np.isfinite(accel))) and (mag is None or bool(np.all(np.isfinite(mag))))

@@ -130,7 +130,7 @@ class PaperUKF(AttitudeFilter):
     def _hx(self, sigmas: np.ndarray) -> np.ndarray:
         return gravity_body(sigmas, self.config.g_mps2) + self._p_k
 
-    def reset(self) -> None:
+    def _reset(self) -> None:
         p = self.params
         self.ukf.x = np.array([1.0, 0.0, 0.0, 0.0])
         self.ukf.P = np.eye(4) * p.p0_std**2
@@ -156,7 +156,7 @@ class PaperUKF(AttitudeFilter):
         self.ukf.x = survey_to_quat(azi, inc, float(s.gtf_rad))
         self._initialised = True
 
-    def step(self, frame: SensorFrame) -> AttitudeEstimate:
+    def _step(self, frame: SensorFrame) -> AttitudeEstimate:
         ukf = self.ukf
         accel_ok = bool(np.all(np.isfinite(frame.accel_mps2)))
         mag_ok = frame.mag_nT is not None and bool(np.all(np.isfinite(frame.mag_nT)))

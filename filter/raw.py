@@ -22,7 +22,7 @@ class RawSurvey(AttitudeFilter):
     summary = "survey equations on every sample (no filtering)"
     has_sigma = False
 
-    def reset(self) -> None:  # stateless
+    def _reset(self) -> None:  # stateless
         pass
 
     def _survey(self, accel: np.ndarray, mag: np.ndarray | None):
@@ -35,7 +35,7 @@ class RawSurvey(AttitudeFilter):
             east_west_threshold=c.east_west_threshold,
         )
 
-    def step(self, frame: SensorFrame) -> AttitudeEstimate:
+    def _step(self, frame: SensorFrame) -> AttitudeEstimate:
         accel = frame.accel_mps2[None, :]
         mag = None if frame.mag_nT is None else frame.mag_nT[None, :]
         out = self._columns(accel, mag)
@@ -53,7 +53,8 @@ class RawSurvey(AttitudeFilter):
         )
 
     def _columns(self, accel: np.ndarray, mag: np.ndarray | None):
-        s = self._survey(accel, mag)
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):  # NaN rows: flagged
+            s = self._survey(accel, mag)
         missing = ~np.all(np.isfinite(accel), axis=-1)
         if mag is not None:
             missing |= ~np.all(np.isfinite(mag), axis=-1)
@@ -64,7 +65,7 @@ class RawSurvey(AttitudeFilter):
             return q, s.inc_rad, np.where(np.isnan(s.inc_rad), np.nan, 0.0), s.tf_rad, quality
         return q, s.inc_rad, s.azi_rad, s.tf_rad, quality
 
-    def run(self, stream: SensorStream) -> AttitudeStream:
+    def _run(self, stream: SensorStream) -> AttitudeStream:
         """Vectorised over the stream; equal to repeated :meth:`step` (same element-wise math)."""
         out = AttitudeStream.allocate(len(stream), self.output_meta())
         q, inc, azi, tf, quality = self._columns(stream.accel_mps2, stream.mag_nT)

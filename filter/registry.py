@@ -23,6 +23,11 @@ from rssbench.errors import InputError
 if TYPE_CHECKING:
     from rssbench.filter.interface.base import AttitudeFilter, FilterConfig
 
+#: the smoother keeps both passes of the whole stream in memory: 650 to 780 bytes a sample measured
+#: (100,000 and 400,000 samples), about 1 KB with the stream itself; 4,000,000 samples (11 h at
+#: 100 Hz) is about 4 GB
+SMOOTHER_MAX_ROWS = 4_000_000
+
 #: the filter ``rssbench filter`` runs without ``-f`` (and ``hil run``/``hil replay``): the most
 #: accurate causal one (``rss-rts``, offline only, smooths a logged stream further)
 DEFAULT_FILTER = "rss-ukf"
@@ -33,8 +38,8 @@ class FilterEntry:
     """One registered filter: where its class lives, and what ``--list`` says about it.
 
     ``chunked``: ``rssbench filter`` streams the file through it chunk by chunk, in memory
-    constant in the file's length: the class has ``run_into`` (a compiled kernel, its state
-    carried from chunk to chunk) or is stateless (``raw``: each chunk's ``run`` is the stream's);
+    constant in the file's length (``run_into``: the state carried from chunk to chunk); only
+    the smoother, which runs the whole stream backward, is not;
     ``has_sigma``: the filter reports a 1-sigma of each angle
     (``raw`` and ``lowpass`` have no error model, see :attr:`AttitudeFilter.has_sigma`).
     """
@@ -47,6 +52,15 @@ class FilterEntry:
     has_sigma: bool = True
     #: the channels the filter cannot run without (``"gyro"``: the peers integrate the rate)
     needs: tuple[str, ...] = ()
+    #: a filter that holds the whole stream in memory (not ``chunked``): the most samples a
+    #: command gives it (larger files are refused with one line, before they are read)
+    max_rows: int | None = None
+
+    def memory_note(self) -> str:
+        """What ``--list`` says about the filter's memory: nothing for a chunked filter."""
+        if self.chunked or self.max_rows is None:
+            return ""
+        return f" [whole file in memory, about 1 KB a sample: at most {self.max_rows:,} samples]"
 
     def load(self) -> type[AttitudeFilter]:
         """The filter class (imports its module: for a compiled filter, numba and its kernels)."""
@@ -61,6 +75,7 @@ _ENTRIES = (
     FilterEntry(
         "lowpass", "rssbench.filter.lowpass", "LowpassSurvey",
         "Butterworth low-pass on accelerometer and magnetometer, then survey math", has_sigma=False,
+        chunked=True,
     ),
     FilterEntry(
         "white-ukf", "rssbench.filter.kernels.paper", "FastWhiteUKF",
@@ -72,7 +87,7 @@ _ENTRIES = (
     ),
     FilterEntry(
         "filterpy-ukf", "rssbench.filter.paper_ukf", "FilterpyUKF",
-        "filterpy's UnscentedKalmanFilter on the paper's model (the peer)",
+        "filterpy's UnscentedKalmanFilter on the paper's model (the peer)", chunked=True,
     ),
     FilterEntry(
         "rss-ukf", "rssbench.filter.kernels.rss", "FastRssUKF",
@@ -82,16 +97,17 @@ _ENTRIES = (
     FilterEntry(
         "rss-rts", "rssbench.filter.rss_rts", "RssRTS",
         "offline forward-backward smoother of rss-ukf (logged data)",
+        max_rows=SMOOTHER_MAX_ROWS,
     ),
     FilterEntry(
         "vqf", "rssbench.filter.peers.vqf_peer", "VqfPeer",
         "peer baseline: VQF (Laidig & Seel 2023, PyPI vqf), gyro + accel + mag, no covariance",
-        has_sigma=False, needs=("gyro",),
+        has_sigma=False, needs=("gyro",), chunked=True,
     ),
     FilterEntry(
         "imufusion", "rssbench.filter.peers.imufusion_peer", "ImufusionPeer",
         "peer baseline: Fusion AHRS (x-io, PyPI imufusion), gyro + accel + mag, no covariance",
-        has_sigma=False, needs=("gyro",),
+        has_sigma=False, needs=("gyro",), chunked=True,
     ),
 )  # fmt: skip
 

@@ -51,13 +51,18 @@ class RssRTS(AttitudeFilter):
     """Forward-backward smoother of rss-ukf; see the module docstring."""
 
     name = "rss-rts"
+    channels = ("accel", "mag", "gyro")
+    screens_itself = True  # its two rss-ukf passes do
     summary = "offline forward-backward smoother of rss-ukf (logged data)"
 
-    def reset(self) -> None:
+    def _reset(self) -> None:
         pass
 
-    def step(self, frame: SensorFrame) -> AttitudeEstimate:
+    def _step(self, frame: SensorFrame) -> AttitudeEstimate:
         raise InputError("rss-rts is an offline smoother: it needs the whole stream (use run, not step)")
+
+    def _run_into(self, stream: SensorStream, rows: np.ndarray) -> None:
+        raise InputError("rss-rts is an offline smoother: it needs the whole stream (use run, not run_into)")
 
     def _pass(
         self, cfg: FilterConfig, stream: SensorStream, start: FastRssUKF | None = None
@@ -74,7 +79,7 @@ class RssRTS(AttitudeFilter):
         rows, q, p = f.run_recording(stream)
         return q, p, rows[:, O_QUAL].astype(np.uint16), f
 
-    def run(self, stream: SensorStream) -> AttitudeStream:
+    def _run(self, stream: SensorStream) -> AttitudeStream:
         cfg = self.config
         accel = stream.accel_mps2
         if cfg.options.get("use_noise_model") is True and stream.rpm is not None:

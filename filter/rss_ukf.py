@@ -83,6 +83,8 @@ from rssbench.filter.geometry.attitude import (
 )
 from rssbench.filter.geometry.survey import magnetic_toolface
 from rssbench.filter.interface.base import AttitudeEstimate, AttitudeFilter, FilterConfig
+from rssbench.filter.interface.guard import MIN_FIELD_NT, RESTART_GAP_S
+from rssbench.filter.interface.guard import PHYSICAL_LIMITS as _LIMITS
 from rssbench.filter.unscented.sigma_points import MerweScaledSigmaPoints
 from rssbench.filter.unscented.transform import unscented_transform
 from rssbench.filter.unscented.ukf import UnscentedKalmanFilter
@@ -95,17 +97,11 @@ from rssbench.sim.stream import GAP_FACTOR, Quality, SensorFrame
 GATE_MARGIN = 4.0
 GATE_CHI2 = {3: 16.27 * GATE_MARGIN, 4: 18.47 * GATE_MARGIN, 6: 22.46 * GATE_MARGIN}
 
-#: readings beyond these are physically impossible for any accelerometer (2000 g: shock-rated
-#: ones), magnetometer (10 mT: 100 times a fluxgate's range) or gyro (1000 rad/s): they are
-#: not used and flagged ``SATURATED`` where the stream states no smaller full scale (a 1e300
-#: cell would otherwise overflow the filter's squares)
-PHYSICAL_LIMITS = {"accel_range_mps2": 2000 * 9.80665, "mag_range_nT": 1e7, "gyro_range_rps": 1e3}
-#: a magnetometer reading weaker than this (the earth's field is 22,000 nT or more everywhere) is
-#: a dead or shielded sensor: not used, flagged ``MAG_DISTURBED``
-MIN_FIELD_NT = 1000.0
-#: a gap in time longer than this restarts the filter (flagged ``GAP``, then ``SETTLING`` while
-#: it aligns again): what the tool did meanwhile is unknown, and no covariance can say it
-RESTART_GAP_S = 60.0
+#: the guard's physical limits (filter/interface/guard.py) by the stream option each one caps:
+#: rss-ukf applies them in its kernel, where the stream states no smaller full scale; it checks
+#: the dead magnetometer (``MIN_FIELD_NT``) and restarts after ``RESTART_GAP_S`` there too
+_UNITS = {"accel": "mps2", "mag": "nT", "gyro": "rps"}
+PHYSICAL_LIMITS = {f"{k}_range_{_UNITS[k]}": v for k, v in _LIMITS.items()}
 
 #: a second difference's term in the accelerometer's white-noise estimate is at most this many
 #: times the estimate (``RssUKF._white_noise``)
@@ -214,6 +210,8 @@ class RssUKF(AttitudeFilter):
     """The improved colored-noise filter; see the module docstring."""
 
     name = "rss-ukf"
+    channels = ("accel", "mag", "gyro")
+    screens_itself = True  # limits, dead magnetometer and restart in the kernel
     summary = "error-state quaternion UKF: gyro propagation, accel + mag, vibration state, delay, gating"
 
     def __init__(self, config: FilterConfig, params: RssUKFParams | None = None) -> None:
@@ -280,7 +278,7 @@ class RssUKF(AttitudeFilter):
         self.points.sigma_points(self.ukf.x, self.ukf.P, out=self.ukf.sigmas_f)
 
     # -- set-up ---------------------------------------------------------------------------------
-    def reset(self) -> None:
+    def _reset(self) -> None:
         p = self.params
         self.q = np.array([1.0, 0.0, 0.0, 0.0])
         self.ukf.x = np.zeros(9)
@@ -561,14 +559,14 @@ class RssUKF(AttitudeFilter):
             int(quality | Quality.SETTLING),
         )  # fmt: skip
 
-    def step(self, frame: SensorFrame) -> AttitudeEstimate:
+    def _step(self, frame: SensorFrame) -> AttitudeEstimate:
         p, ukf = self.params, self.ukf
         if self._t_prev is not None and not frame.t_s > self._t_prev:
             # Time ran backwards or stood still (a live source's repeat): the sample is not used.
             return self._held(frame.t_s, Quality.GAP | Quality.MISSING)
         restart = self._t_prev is not None and frame.t_s - self._t_prev > RESTART_GAP_S
         if restart:
-            self.reset()  # a gap no propagation can bridge: start again from this sample
+            self._reset()  # a gap no propagation can bridge: start again from this sample
         accel_ok, mag_ok, quality = self._input_flags(frame)
         if restart:
             quality |= Quality.GAP

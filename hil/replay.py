@@ -20,7 +20,7 @@ from rssbench.filter.interface.base import AttitudeEstimate, AttitudeFilter, Att
 from rssbench.hil.assembler import Assembler
 from rssbench.hil.dbc import Codec, FrameError
 from rssbench.hil.logs import read_log
-from rssbench.hil.status import KIND_FLAGS, LIVE_ONLY, HilStatus, LinkFlag
+from rssbench.hil.status import KIND_FLAGS, LIVE_ONLY, HilStatus, LinkFlag, wire_quality
 from rssbench.sim.stream import SensorFrame
 
 
@@ -63,7 +63,7 @@ def replay(
 
     def on_sample(frame: SensorFrame, flags: int, k: int) -> None:
         est = filt.step(frame)
-        quality = int(est.quality) | flags
+        quality = wire_quality(est.quality, flags)
         est = replace(est, quality=quality)
         status.samples += 1
         estimates.append(est)

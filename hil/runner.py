@@ -41,7 +41,7 @@ from rssbench.filter.interface.base import AttitudeEstimate, AttitudeFilter
 from rssbench.hil.assembler import Assembler
 from rssbench.hil.dbc import Codec, FrameError
 from rssbench.hil.logs import TrafficLog
-from rssbench.hil.status import KIND_FLAGS, HilStatus, LinkFlag
+from rssbench.hil.status import KIND_FLAGS, HilStatus, LinkFlag, wire_quality
 from rssbench.sim.stream import SensorFrame
 
 Observer = Callable[[SensorFrame, AttitudeEstimate, HilStatus], None]
@@ -244,7 +244,7 @@ class Runner:
         est = self.filter.step(frame)
         st = self.status
         st.samples += 1
-        quality = int(est.quality) | flags | self._live_flags
+        quality = wire_quality(est.quality, flags | self._live_flags)
         self._live_flags = 0
         if not (math.isfinite(est.inc_rad) and math.isfinite(est.azi_rad) and math.isfinite(est.tf_rad)):
             st.non_finite += 1

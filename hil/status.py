@@ -26,6 +26,23 @@ class LinkFlag(enum.IntFlag):
     BACKLOG = 1 << 15  #: the runner is more than ``backlog_limit`` frames behind the bus
 
 
+#: the filter's flags that fit bits 0-7 of the attitude frame's ``Quality`` (all but ``GAP``)
+FILTER_BITS = 0xFF
+_FILTER_GAP = 256  #: ``rssbench.sim.stream.Quality.GAP`` (bit 8 in output files)
+
+
+def wire_quality(filter_quality: int, link: int = 0) -> int:
+    """The attitude frame's 16-bit ``Quality``: the filter's flags in bits 0-7, the link's in
+    8-15. The filter's ``GAP`` (time ran on beyond ``GAP_FACTOR`` intervals: in files, bit 8) goes
+    out as ``COUNTER_GAP`` (bit 10: on a bus, samples lost), never as bit 8, which on the wire
+    says "accelerometer stale, attitude held" (before, every sample after a gap said so)."""
+    q = int(filter_quality)
+    out = q & FILTER_BITS
+    if q & _FILTER_GAP:
+        out |= LinkFlag.COUNTER_GAP
+    return (out | int(link)) & 0xFFFF
+
+
 #: flags that depend on wall-clock events, not on the frames: ``hil replay`` cannot reproduce them
 LIVE_ONLY = LinkFlag.ACCEL_STALE | LinkFlag.BUS_RECOVERED | LinkFlag.BACKLOG
 

@@ -10,7 +10,9 @@ the file, the column, the row and the value.
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import os
 import re
 from collections.abc import Iterator
 from pathlib import Path
@@ -47,6 +49,26 @@ def _check_stream_file(path: Path) -> None:
         raise InputError(f"{path}: not a file, expected a stream file")
     if path.stat().st_size == 0:
         raise InputError(f"{path}: empty file, expected a header row and samples")
+
+
+def count_rows(path: str | Path) -> int:
+    """Samples in a stream file without reading them: a Parquet file's footer, or a CSV file's
+    line count (read in 16 MiB blocks) less its header. What a command checks against a filter's
+    ``max_rows`` before it loads the whole file."""
+    path = Path(path)
+    _check_stream_file(path)
+    if _format(path) == "parquet":
+        try:
+            return int(pq.ParquetFile(path).metadata.num_rows)
+        except (pa.ArrowException, OSError) as exc:
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+            raise InputError(f"{path}: cannot parse: {first}") from None
+    lines, last = 0, b"\n"
+    with path.open("rb") as f:
+        while block := f.read(1 << 24):
+            lines += block.count(b"\n")
+            last = block[-1:]
+    return max(lines + (last != b"\n") - 1, 0)
 
 
 _BAD_CELL = re.compile(r"In CSV column #(\d+): CSV conversion error to double: invalid value '(.*)'")
@@ -300,10 +322,19 @@ def stream_table(stream: SensorStream) -> pa.Table:
     return pa.table(cols)
 
 
+def partial_path(path: Path) -> Path:
+    """The hidden file an output is written to before it is complete (the same folder, so that
+    ``os.replace`` onto the output is atomic)."""
+    return path.with_name(f".{path.name}.{os.getpid()}.partial")
+
+
 class StreamWriter:
     """Append stream chunks to one CSV or Parquet file: memory stays constant in the run length.
 
-    Use as a context manager; the first chunk fixes the columns.
+    Use as a context manager; the first chunk fixes the columns. The chunks go to a hidden
+    partial file (:func:`partial_path`) that replaces ``path`` only when the writer closes
+    without an error: a run that fails or is killed midway leaves no stream that looks complete
+    (and an older file at ``path`` as it was).
     """
 
     def __init__(self, path: str | Path, meta: dict | None = None) -> None:
@@ -311,6 +342,7 @@ class StreamWriter:
         self.kind = _format(self.path)
         self.meta = meta or {}
         self._writer = None
+        self._tmp = partial_path(self.path)
         self.rows = 0
 
     def write(self, stream: SensorStream) -> None:
@@ -321,39 +353,57 @@ class StreamWriter:
 
                 scalar = {k: v for k, v in self.meta.items() if isinstance(v, (int, float, str, bool))}
                 table = table.replace_schema_metadata({"rssbench": json.dumps(scalar)})
-                self._writer = pq.ParquetWriter(self.path, table.schema)
+                self._writer = pq.ParquetWriter(self._tmp, table.schema)
             else:
-                self._writer = pacsv.CSVWriter(self.path, table.schema)
+                self._writer = pacsv.CSVWriter(self._tmp, table.schema)
             self._schema = table.schema
         self._writer.write_table(table.cast(self._schema) if self.kind == "parquet" else table)
         self.rows += table.num_rows
 
     def close(self) -> None:
+        """Finish the file and move it onto ``path``."""
         if self._writer is not None:
             self._writer.close()
             self._writer = None
+            os.replace(self._tmp, self.path)
+
+    def abort(self) -> None:
+        """Drop what was written: ``path`` is left as it was."""
+        if self._writer is not None:
+            with contextlib.suppress(Exception):
+                self._writer.close()
+            self._writer = None
+        self._tmp.unlink(missing_ok=True)
 
     def __enter__(self) -> StreamWriter:
         return self
 
     def __exit__(self, *exc) -> None:
-        self.close()
+        if exc[0] is None:
+            self.close()
+        else:
+            self.abort()
 
 
 def write_stream(stream: SensorStream, path: str | Path) -> Path:
-    """Write ``stream`` as CSV or Parquet (by suffix). Parquet also keeps the stream's meta."""
+    """Write ``stream`` as CSV or Parquet (by suffix), atomically (a partial file, then
+    ``os.replace``). Parquet also keeps the stream's meta."""
     path = Path(path)
     table = stream_table(stream)
-    if _format(path) == "csv":
-        pacsv.write_csv(table, path)
-    else:
-        import json
+    tmp = partial_path(path)
+    try:
+        if _format(path) == "csv":
+            pacsv.write_csv(table, tmp)
+        else:
+            import json
 
-        scalar_meta = {
-            k: v for k, v in stream.meta.items() if isinstance(v, (int, float, str, bool)) and k != "source"
-        }
-        table = table.replace_schema_metadata({"rssbench": json.dumps(scalar_meta)})
-        pq.write_table(table, path)
+            scalar = (int, float, str, bool)
+            scalar_meta = {k: v for k, v in stream.meta.items() if isinstance(v, scalar) and k != "source"}
+            table = table.replace_schema_metadata({"rssbench": json.dumps(scalar_meta)})
+            pq.write_table(table, tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
 
 

@@ -138,7 +138,10 @@ def test_paper_ukf_matches_its_oracle_on_bad_input(paper_stream, params):
     cfg = FilterConfig.from_stream(s)
     fast = FastPaperUKF(cfg, params).run(s)
     assert_matches_oracle(fast, PaperUKF(cfg, params).run(s))
-    assert np.any(fast.quality & Quality.MISSING) and np.isnan(fast.inc_rad[0])
+    assert np.any(fast.quality & Quality.MISSING)
+    # no attitude before the first valid sample: the guard's placeholder, flagged, never NaN
+    assert fast.quality[0] & Quality.SETTLING and fast.inc_rad[0] == 0.0
+    assert fast.inc_sigma_rad[0] == np.pi
 
 
 def test_paper_ukf_matches_its_oracle_on_a_mujoco_stream_without_declination(mujoco_stream):

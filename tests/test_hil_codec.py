@@ -258,3 +258,17 @@ def test_filter_config_from_scenario_equals_the_offline_one() -> None:
     assert live.options == offline.options
     assert filter_config(Codec().sample_rate_hz()).dt_s == 0.01  # GenMsgCycleTime 10 ms
     assert filter_config(250.0, declination_deg=-6.0).declination_rad == pytest.approx(math.radians(-6.0))
+
+
+def test_the_filters_gap_goes_on_the_wire_as_counter_gap_not_accel_stale():
+    """Issue 15, defect 3: the filter's GAP (256) is bit 8, which on the wire is ACCEL_STALE
+    ("attitude held"): a replay then took real frames for heartbeats. The filter's bits 0-7 go
+    out as they are, its GAP as COUNTER_GAP, and the link's flags beside them."""
+    from rssbench.hil.status import LinkFlag, wire_quality
+    from rssbench.sim.stream import Quality
+
+    q = wire_quality(Quality.GAP | Quality.SETTLING | Quality.MAG_DISTURBED)
+    assert q == LinkFlag.COUNTER_GAP | Quality.SETTLING | Quality.MAG_DISTURBED
+    assert not q & LinkFlag.ACCEL_STALE
+    assert wire_quality(Quality.MISSING, LinkFlag.ACCEL_STALE) == LinkFlag.ACCEL_STALE | Quality.MISSING
+    assert wire_quality(0xFF) == 0xFF  # every other filter flag unchanged

@@ -4,6 +4,7 @@ its name only once complete (issue 16's first two defects), checked on real file
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import subprocess
@@ -141,3 +142,101 @@ def test_kill_9_mid_run_leaves_no_file_that_looks_complete(tmp_path):
     assert proc.returncode == -signal.SIGKILL
     assert partial.is_file() and partial.stat().st_size > 1_000_000
     assert not out.exists()
+
+
+# -- memory: every filter chunked but the smoother, which states its limit (issue 16, defect 10) --
+
+
+@pytest.mark.parametrize("suffix", ["csv", "parquet"])
+def test_count_rows_reads_no_samples_and_agrees_with_the_reader(tmp_path, suffix):
+    from rssbench.sim.streamio import count_rows, read_stream
+
+    path = write_stream(_still_stream(137), tmp_path / f"log.{suffix}")
+    assert count_rows(path) == len(read_stream(path)) == 137
+    if suffix == "csv":  # no newline after the last row: still 137
+        path.write_text(path.read_text().rstrip("\n"))
+        assert count_rows(path) == 137
+
+
+def test_the_smoother_refuses_a_file_beyond_its_stated_size_with_one_line(tmp_path, monkeypatch, capsys):
+    """rss-rts holds both passes of the whole stream (about 1 KB a sample): --list says so, and
+    a longer file than its limit is refused before it is read, naming the file, the count and
+    the limit. The limit lowered to 100 here (it is 4,000,000)."""
+    from rssbench.cli import main
+    from rssbench.filter import registry
+
+    assert main(["filter", "--list"]) == 0
+    listed = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()}
+    assert "at most 4,000,000 samples" in listed["rss-rts"]
+    assert [n for n, line in listed.items() if "whole file in memory" in line] == ["rss-rts"]
+    src = write_stream(_still_stream(101), tmp_path / "log.csv")
+    entry = registry.FILTERS.entry("rss-rts")
+    monkeypatch.setitem(registry.FILTERS._entries, "rss-rts", dataclasses.replace(entry, max_rows=100))
+    assert main(["filter", str(src), "-f", "rss-rts", "-o", str(tmp_path / "att.csv")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "log.csv: 101 samples, expected at most 100 for rss-rts" in err
+    assert not (tmp_path / "att.csv").exists()
+
+
+@pytest.mark.parametrize("name", ["lowpass", "filterpy-ukf", "vqf", "imufusion"])
+def test_the_python_filters_stream_the_file_chunk_by_chunk(tmp_path, monkeypatch, name):
+    """lowpass, filterpy-ukf and the peers now go through run_into chunk by chunk (memory
+    constant in the file's length, like the compiled ones): the file written in chunks of 64
+    equals one run of the whole stream."""
+    from rssbench.cli import main
+    from rssbench.filter.interface.base import FilterConfig
+    from rssbench.filter.registry import FILTERS, make_filter
+    from rssbench.sim import streamio
+
+    assert FILTERS.entry(name).chunked
+    s = _still_stream(300)
+    src = write_stream(s, tmp_path / "log.parquet")
+    monkeypatch.setattr(streamio, "CHUNK_ROWS", 64)
+    out = tmp_path / "att.parquet"
+    assert main(["filter", str(src), "-f", name, "-o", str(out), "--gravity", "9.81"]) == 0
+    import pyarrow.parquet as pq
+
+    got = pq.read_table(out).to_pydict()
+    whole = make_filter(name, FilterConfig.from_stream(streamio.read_stream(src), g_mps2=9.81)).run(s)
+    np.testing.assert_allclose(got["inc_deg"], np.rad2deg(whole.inc_rad), rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(got["quality"], whole.quality)
+
+
+def test_a_stream_writer_that_fails_leaves_the_older_file_and_no_partial(tmp_path):
+    """StreamWriter (rssbench sim, the benchmarks) writes a hidden partial file and moves it into
+    place only on a clean close: before, a failure midway left a stream that parsed cleanly."""
+    from rssbench.sim.streamio import StreamWriter, read_stream
+
+    for suffix in ("csv", "parquet"):
+        path = tmp_path / f"stream.{suffix}"
+        write_stream(_still_stream(5), path)
+        with pytest.raises(RuntimeError), StreamWriter(path) as w:
+            w.write(_still_stream(50))
+            raise RuntimeError("the simulation failed midway")
+        assert len(read_stream(path)) == 5  # the older file, untouched
+        whole = _still_stream(100)
+        with StreamWriter(path) as w:
+            w.write(SensorStream(t_s=whole.t_s[:50], accel_mps2=whole.accel_mps2[:50]))
+            w.write(SensorStream(t_s=whole.t_s[50:], accel_mps2=whole.accel_mps2[50:]))
+        assert len(read_stream(path)) == 100
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["stream.csv", "stream.parquet"]
+
+
+def test_a_diverging_simulation_leaves_an_empty_output_folder(tmp_path, capsys):
+    """``rssbench sim`` on a scenario whose physics diverges: one line, exit 2, and neither a
+    stream nor the resolved scenario.toml (it used to be written first, and stayed)."""
+    import tomli_w
+
+    from rssbench.cli import main
+    from rssbench.sim.scenario import load_scenario, scenario_to_dict
+
+    data = scenario_to_dict(load_scenario("paper"))
+    data["duration_s"] = 1.0
+    data["bha"] = {**data["bha"], "axial_stiffness_Npm": 1.0e10, "axial_damping_Nspm": 0.0}
+    src = tmp_path / "stiff.toml"
+    src.write_text(tomli_w.dumps(data))
+    out = tmp_path / "out"
+    assert main(["sim", str(src), "-o", str(out)]) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("rssbench: error:")]
+    assert len(err) == 1 and "diverged" in err[0]
+    assert not out.exists() or sorted(p.name for p in out.iterdir()) == []

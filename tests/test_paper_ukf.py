@@ -124,7 +124,8 @@ def test_nan_samples_are_predicted_through_and_flagged(stabilised):
     np.testing.assert_array_equal(flagged, holes)
     assert np.all(np.isfinite(filt.ukf.x)) and np.all(np.isfinite(filt.ukf.P))
     assert np.all(np.isfinite(out.inc_rad[1:]))
-    assert np.isnan(out.inc_rad[0]) and np.isnan(out.q_nb[0]).all()  # nothing to report before data
+    # nothing to report before data: the guard's placeholder (angles 0, sigma pi), flagged
+    assert out.inc_rad[0] == 0.0 and out.inc_sigma_rad[0] == np.pi and out.quality[0] & Quality.SETTLING
     # an estimate carried through three missing samples stays close to its neighbours
     assert abs(out.inc_rad[703] - out.inc_rad[699]) < np.deg2rad(0.2)
     raw = RawSurvey(cfg).run(s)

@@ -6,6 +6,7 @@ offline data and is, by construction, exactly repeated ``step``.
 
 from __future__ import annotations
 
+import itertools
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
@@ -15,6 +16,7 @@ from numpy.typing import NDArray
 
 from rssbench.errors import InputError
 from rssbench.filter.geometry.survey import DEFAULT_EAST_WEST_THRESHOLD, DEFAULT_VERTICAL_THRESHOLD_RAD
+from rssbench.filter.interface.guard import Guard
 from rssbench.sim.stream import SensorFrame, SensorStream
 
 Array = NDArray[np.float64]
@@ -166,6 +168,13 @@ class AttitudeStream:
             meta=meta,
         )
 
+    @classmethod
+    def concatenate(cls, parts: list[AttitudeStream], meta: dict[str, Any]) -> AttitudeStream:
+        """The ``parts`` one after the other."""
+        names = ("t_s", "q_nb", "inc_rad", "azi_rad", "tf_rad", "inc_sigma_rad", "azi_sigma_rad")
+        names += ("tf_sigma_rad", "accel_filt_mps2", "quality")
+        return cls(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in names}, meta=meta)
+
     def store(self, i: int, e: AttitudeEstimate) -> None:
         """Write estimate ``e`` into row ``i``."""
         self.t_s[i] = e.t_s
@@ -179,16 +188,29 @@ class AttitudeStream:
 
 
 class AttitudeFilter(ABC):
-    """Base class: subclasses implement :meth:`reset` and :meth:`step`; :meth:`run` loops."""
+    """Base class: subclasses implement :meth:`_reset`, :meth:`_step` and, where faster than
+    repeated steps, :meth:`_run` (and :meth:`_run_into` for a compiled kernel).
+
+    The public :meth:`reset`, :meth:`step`, :meth:`run` and :meth:`run_into` put every input
+    and output through the filter's :class:`~rssbench.filter.interface.guard.Guard`: readings no
+    sensor can give are not used and flagged, gaps flagged, a gap beyond ``RESTART_GAP_S``
+    restarts the filter, and no angle leaves non-finite.
+    """
 
     name: ClassVar[str]
     summary: ClassVar[str]
     #: whether the filter reports a 1-sigma of each angle; False (``raw``, ``lowpass``: no error
     #: model): its sigmas are NaN and its output files have no sigma columns
     has_sigma: ClassVar[bool] = True
+    #: the channels the filter uses: a non-finite value in one flags the sample ``MISSING``
+    channels: ClassVar[tuple[str, ...]] = ("accel", "mag")
+    #: the filter applies the physical limits, the dead-magnetometer check and the restart
+    #: itself (``rss-ukf``, in its kernel): the guard only flags gaps and holds
+    screens_itself: ClassVar[bool] = False
 
     def __init__(self, config: FilterConfig) -> None:
         self.config = config
+        self.guard = Guard(config.dt_s, self.channels, self.screens_itself, self.has_sigma)
 
     @property
     def north(self) -> str:
@@ -203,18 +225,97 @@ class AttitudeFilter(ABC):
             meta["sigma"] = "none"
         return {**meta, **extra}
 
-    @abstractmethod
-    def reset(self) -> None:
-        """Forget all state: the next ``step`` is the first."""
+    # --- what a filter implements ----------------------------------------------------------
 
     @abstractmethod
+    def _reset(self) -> None:
+        """Forget all state: the next ``_step`` is the first."""
+
+    @abstractmethod
+    def _step(self, frame: SensorFrame) -> AttitudeEstimate:
+        """Consume one (screened) frame, return the estimate at its time."""
+
+    def _run(self, stream: SensorStream) -> AttitudeStream:
+        """Continue from the current state over a (screened) stream: by default repeated
+        :meth:`_step`; a filter overrides it with the same result, faster."""
+        out = AttitudeStream.allocate(len(stream), self.output_meta())
+        for i, frame in enumerate(stream.frames()):
+            out.store(i, self._step(frame))
+        return out
+
+    def _run_into(self, stream: SensorStream, rows: NDArray[np.float64]) -> None:
+        """Continue over a (screened) stream, writing ``(N, 15)`` output rows (the layout of
+        :mod:`rssbench.filter.kernels.rows`): by default :meth:`_run`'s columns."""
+        from rssbench.filter.kernels.rows import stream_to_rows
+
+        stream_to_rows(self._run(stream), rows)
+
+    # --- what every caller uses --------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Forget all state: the next ``step`` is the first."""
+        self.guard.reset()
+        self._reset()
+
     def step(self, frame: SensorFrame) -> AttitudeEstimate:
-        """Consume one frame, return the estimate at its time."""
+        """Consume one frame, return the estimate at its time (live data)."""
+        frame, flags, restart = self.guard.screen_frame(frame)
+        if restart:
+            self._reset()
+        e = self._step(frame)
+        q = np.asarray(e.q_nb, dtype=np.float64)[None, :].copy()
+        col = lambda v: np.array([v], dtype=np.float64)  # noqa: E731
+        inc, azi, tf = col(e.inc_rad), col(e.azi_rad), col(e.tf_rad)
+        sig = (col(e.inc_sigma_rad), col(e.azi_sigma_rad), col(e.tf_sigma_rad))
+        quality = np.array([e.quality], dtype=np.uint16)
+        self.guard.finish(q, inc, azi, tf, sig, quality, np.array([flags], dtype=np.uint16))
+        e.q_nb, e.inc_rad, e.azi_rad, e.tf_rad = q[0], float(inc[0]), float(azi[0]), float(tf[0])
+        e.inc_sigma_rad, e.azi_sigma_rad, e.tf_sigma_rad = (float(s[0]) for s in sig)
+        e.quality = int(quality[0])
+        return e
 
     def run(self, stream: SensorStream) -> AttitudeStream:
         """The whole stream from a fresh state: exactly ``[step(f) for f in stream.frames()]``."""
         self.reset()
-        out = AttitudeStream.allocate(len(stream), self.output_meta())
-        for i, frame in enumerate(stream.frames()):
-            out.store(i, self.step(frame))
+        screened, flags, restarts = self.guard.screen(stream)
+        if not restarts:
+            out = self._run(screened)
+        else:
+            parts = []
+            for a, b in _segments(len(stream), restarts):
+                if a in restarts:
+                    self._reset()
+                parts.append(self._run(_rows(screened, a, b)))
+            out = AttitudeStream.concatenate(parts, parts[0].meta)
+        self.guard.finish(
+            out.q_nb, out.inc_rad, out.azi_rad, out.tf_rad,
+            (out.inc_sigma_rad, out.azi_sigma_rad, out.tf_sigma_rad), out.quality, flags,
+        )  # fmt: skip
         return out
+
+    def run_into(self, stream: SensorStream, rows: NDArray[np.float64]) -> None:
+        """Continue from the current state over ``stream`` (a chunk of a longer one), writing
+        ``(N, 15)`` output rows: chunk after chunk, exactly :meth:`run` of the whole."""
+        from rssbench.filter.kernels.rows import finish_rows
+
+        screened, flags, restarts = self.guard.screen(stream)
+        for a, b in _segments(len(stream), restarts):
+            if a in restarts:
+                self._reset()
+            self._run_into(_rows(screened, a, b) if (a, b) != (0, len(stream)) else screened, rows[a:b])
+        finish_rows(self.guard, rows, flags)
+
+
+def _segments(n: int, restarts: list[int]) -> list[tuple[int, int]]:
+    """The ``[a, b)`` pieces of ``n`` samples cut at the ``restarts``."""
+    cuts = sorted({0, *restarts, n})
+    return [(a, b) for a, b in itertools.pairwise(cuts) if b > a]
+
+
+def _rows(stream: SensorStream, a: int, b: int) -> SensorStream:
+    """Samples ``[a, b)`` of ``stream`` (views; no truth)."""
+    cut = lambda x: None if x is None else x[a:b]  # noqa: E731
+    return replace(
+        stream, t_s=stream.t_s[a:b], accel_mps2=stream.accel_mps2[a:b], mag_nT=cut(stream.mag_nT),
+        gyro_rps=cut(stream.gyro_rps), rpm=cut(stream.rpm), truth=None,
+    )  # fmt: skip

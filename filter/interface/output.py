@@ -26,6 +26,7 @@ import pyarrow.parquet as pq
 
 from rssbench.errors import InputError
 from rssbench.filter.interface.base import AttitudeStream
+from rssbench.sim.streamio import partial_path
 
 COLUMNS = (
     "t_s",
@@ -120,11 +121,6 @@ def check_output_folder(path: str | Path) -> Path:
     if not os.access(parent, os.W_OK | os.X_OK):
         raise InputError(f"{path}: cannot make the folder: {parent} is not writable")
     return path
-
-
-def partial_path(path: Path) -> Path:
-    """The hidden file an output is written to before it is complete."""
-    return path.with_name(f".{path.name}.{os.getpid()}.partial")
 
 
 def write_attitude(att: AttitudeStream, path: str | Path) -> Path:

@@ -27,10 +27,11 @@ import numpy as np
 
 from rssbench.errors import InputError
 from rssbench.filter.interface.base import AttitudeStream
+from rssbench.filter.interface.guard import Guard
 from rssbench.filter.kernels import paper as fast_paper
 from rssbench.filter.kernels import paper_batch as fast_paper_batch
 from rssbench.filter.kernels import rss as fast_rss
-from rssbench.filter.kernels.rows import O_SIZE, rows_to_stream
+from rssbench.filter.kernels.rows import O_SIZE, finish_rows, rows_to_stream, stream_to_rows
 from rssbench.sim.stream import SensorStream
 
 #: most streams one lane kernel advances together (its lane arrays stay in the core's L2 cache)
@@ -79,9 +80,56 @@ def run_batch(
         raise InputError(
             f"batch out: shape {out.shape} {out.dtype}, expected C-contiguous float64 {(k, n, O_SIZE)}"
         )
-    par = filt.par
     if not getattr(filt, "compiled", False):
         raise InputError(f"batch: filter {filt.name} with these options runs in Python, not compiled")
+    if not isinstance(filt, fast_rss.FastRssUKF | fast_paper._FastPaperMixin):
+        raise InputError(f"batch: filter {type(filt).__name__} has no compiled kernel")
+    # Every stream through the filter's guard, as filt.run would (filter/interface/guard.py):
+    # impossible readings made non-finite (the channel copied first: the caller's arrays stay as
+    # they were), flags joined and no angle left non-finite after. A stream that must restart
+    # (a gap beyond RESTART_GAP_S) runs alone through filt.run, which cuts it there.
+    flags = np.zeros((k, n), dtype=np.uint16)
+    guards, alone, owned = [], [], set()
+    chans = {"accel_mps2": accel, "mag_nT": mag if has_mag else None, "gyro_rps": gyro if has_gyro else None}
+    for i in range(k):
+        g = Guard(filt.config.dt_s, filt.channels, filt.screens_itself, filt.has_sigma)
+        one = SensorStream(t_s=t[i], **{name: None if a is None else a[i] for name, a in chans.items()})
+        screened, flags[i], restarts = g.screen(one)
+        guards.append(g)
+        if restarts:
+            alone.append(i)
+        for name, a in chans.items() if screened is not one else ():
+            new = getattr(screened, name)
+            if a is not None and new is not getattr(one, name):
+                if name not in owned:
+                    chans[name] = a = a.copy()
+                    owned.add(name)
+                a[i] = new
+    accel = chans["accel_mps2"]
+    mag, gyro = (chans["mag_nT"] if has_mag else mag), (chans["gyro_rps"] if has_gyro else gyro)
+    keep = [i for i in range(k) if i not in alone]
+    if alone:
+        pick = lambda a, has: a[keep] if has else a  # noqa: E731
+        sub = np.empty((len(keep), n, O_SIZE))
+        if keep:
+            _kernels(filt, t[keep], accel[keep], pick(mag, has_mag), has_mag, pick(gyro, has_gyro), has_gyro,
+                     pick(r, has_rpm), has_rpm, workers, sub)  # fmt: skip
+        out[keep] = sub
+        for i in alone:
+            given = {"accel_mps2": accel_mps2, "mag_nT": mag_nT, "gyro_rps": gyro_rps, "rpm": rpm}
+            one = SensorStream(t_s=t[i], **{k_: None if a is None else a[i] for k_, a in given.items()})
+            stream_to_rows(filt.run(one), out[i])
+    else:
+        _kernels(filt, t, accel, mag, has_mag, gyro, has_gyro, r, has_rpm, workers, out)
+    for i in keep:
+        finish_rows(guards[i], out[i], flags[i])
+    return out
+
+
+def _kernels(filt, t, accel, mag, has_mag, gyro, has_gyro, r, has_rpm, workers, out) -> None:
+    """The kernels over ``K`` (screened) streams, into ``out (K, N, 15)``."""
+    k = t.shape[0]
+    par = filt.par
     if isinstance(filt, fast_rss.FastRssUKF):
         st = np.empty((k, fast_rss.S_SIZE))
 
@@ -91,33 +139,29 @@ def run_batch(
                 par, st[i], t[i], accel[i], mag[i], has_mag, gyro[i], has_gyro, r[i], has_rpm, out[i]
             )
 
-    elif isinstance(filt, fast_paper._FastPaperMixin):
-        st = np.empty((k, fast_paper.S_SIZE))
-        for i in range(k):
-            fast_paper.paper_reset(par, st[i])
         workers = workers or len(os.sched_getaffinity(0))
-        # groups of lanes, at least one per worker, at most LANES lanes each
-        groups = max(workers, -(-k // LANES))
-        edges = np.linspace(0, k, groups + 1).round().astype(int)
-        spans = [(int(a), int(b)) for a, b in itertools.pairwise(edges) if b > a]
-
-        def group(span: tuple[int, int]) -> None:
-            a, b = span
-            lanes = fast_paper_batch.make_lanes(b - a)
-            m, rr = (mag[a:b] if has_mag else mag), (r[a:b] if has_rpm else r)
-            fast_paper_batch.paper_lanes_run(
-                par, st[a:b], lanes, t[a:b], accel[a:b], m, has_mag, rr, has_rpm, out[a:b]
-            )
-
         with ThreadPoolExecutor(max_workers=workers) as pool:
-            list(pool.map(group, spans))
-        return out
-    else:
-        raise InputError(f"batch: filter {type(filt).__name__} has no compiled kernel")
+            list(pool.map(one, range(k)))
+        return
+    st = np.empty((k, fast_paper.S_SIZE))
+    for i in range(k):
+        fast_paper.paper_reset(par, st[i])
     workers = workers or len(os.sched_getaffinity(0))
+    # groups of lanes, at least one per worker, at most LANES lanes each
+    groups = max(workers, -(-k // LANES))
+    edges = np.linspace(0, k, groups + 1).round().astype(int)
+    spans = [(int(a), int(b)) for a, b in itertools.pairwise(edges) if b > a]
+
+    def group(span: tuple[int, int]) -> None:
+        a, b = span
+        lanes = fast_paper_batch.make_lanes(b - a)
+        m, rr = (mag[a:b] if has_mag else mag), (r[a:b] if has_rpm else r)
+        fast_paper_batch.paper_lanes_run(
+            par, st[a:b], lanes, t[a:b], accel[a:b], m, has_mag, rr, has_rpm, out[a:b]
+        )
+
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        list(pool.map(one, range(k)))
-    return out
+        list(pool.map(group, spans))
 
 
 def run_streams(filt: BatchFilter, streams: Sequence[SensorStream]) -> list[AttitudeStream]:

@@ -444,14 +444,14 @@ class _FastPaperMixin:
         self._r1 = np.zeros(1)
         self.reset()
 
-    def reset(self) -> None:
-        super().reset()
+    def _reset(self) -> None:
+        super()._reset()
         if hasattr(self, "state"):
             paper_reset(self.par, self.state)
 
-    def step(self, frame: SensorFrame) -> AttitudeEstimate:
+    def _step(self, frame: SensorFrame) -> AttitudeEstimate:
         if not self.compiled:
-            return super().step(frame)
+            return super()._step(frame)
         self._t1[0] = frame.t_s
         self._a1[0] = frame.accel_mps2
         has_mag = frame.mag_nT is not None
@@ -463,21 +463,20 @@ class _FastPaperMixin:
         paper_run(self.par, self.state, self._t1, self._a1, self._m1, has_mag, self._r1, has_rpm, self._row)
         return row_to_estimate(self._row[0])
 
-    def run_into(self, stream: SensorStream, rows: np.ndarray) -> None:
+    def _run_into(self, stream: SensorStream, rows: np.ndarray) -> None:
         """Continue from the current state over ``stream``, writing ``(N, 15)`` output rows."""
         if not self.compiled:
             for i, frame in enumerate(stream.frames()):
-                estimate_to_row(super().step(frame), rows[i])
+                estimate_to_row(super()._step(frame), rows[i])
             return
         t, accel, mag, has_mag, rpm, has_rpm, _, _ = stream_arrays(stream)
         paper_run(self.par, self.state, t, accel, mag, has_mag, rpm, has_rpm, rows)
 
-    def run(self, stream: SensorStream) -> AttitudeStream:
+    def _run(self, stream: SensorStream) -> AttitudeStream:
         if not self.compiled:
-            return super().run(stream)
-        self.reset()
+            return super()._run(stream)
         rows = np.empty((len(stream), O_SIZE))
-        self.run_into(stream, rows)
+        self._run_into(stream, rows)
         return rows_to_stream(rows, {"filter": self.name, "north": self.north})
 
 

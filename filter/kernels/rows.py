@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from rssbench.filter.interface.base import AttitudeEstimate, AttitudeStream
+from rssbench.filter.interface.guard import Guard
 from rssbench.sim.stream import SensorStream
 
 O_T, O_Q, O_INC, O_AZI, O_TF, O_SINC, O_SAZI, O_STF, O_ACC, O_QUAL = 0, 1, 5, 6, 7, 8, 9, 10, 11, 14
@@ -34,6 +35,25 @@ def rows_to_stream(rows: np.ndarray, meta: dict) -> AttitudeStream:
         quality=rows[:, O_QUAL].astype(np.uint16),
         meta=meta,
     )
+
+
+def stream_to_rows(att: AttitudeStream, rows: np.ndarray) -> None:
+    """Write an :class:`AttitudeStream` into output rows ``(N, 15)`` (the inverse of
+    :func:`rows_to_stream`)."""
+    rows[:, O_T] = att.t_s
+    rows[:, O_Q : O_Q + 4] = att.q_nb
+    rows[:, O_INC], rows[:, O_AZI], rows[:, O_TF] = att.inc_rad, att.azi_rad, att.tf_rad
+    rows[:, O_SINC], rows[:, O_SAZI], rows[:, O_STF] = att.inc_sigma_rad, att.azi_sigma_rad, att.tf_sigma_rad
+    rows[:, O_ACC : O_ACC + 3] = att.accel_filt_mps2
+    rows[:, O_QUAL] = att.quality
+
+
+def finish_rows(guard: Guard, rows: np.ndarray, flags: np.ndarray) -> None:
+    """:meth:`Guard.finish` over output rows ``(N, 15)``, in place."""
+    guard.finish(
+        rows[:, O_Q : O_Q + 4], rows[:, O_INC], rows[:, O_AZI], rows[:, O_TF],
+        (rows[:, O_SINC], rows[:, O_SAZI], rows[:, O_STF]), rows[:, O_QUAL], flags,
+    )  # fmt: skip
 
 
 def row_to_estimate(row: np.ndarray) -> AttitudeEstimate:

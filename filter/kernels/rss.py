@@ -977,8 +977,8 @@ class FastRssUKF(RssUKF):
         self._r1 = np.zeros(1)
         self.reset()
 
-    def reset(self) -> None:
-        super().reset()
+    def _reset(self) -> None:
+        super()._reset()
         if hasattr(self, "state"):
             rss_reset(self.par, self.state)
 
@@ -1017,7 +1017,7 @@ class FastRssUKF(RssUKF):
         rows, q, p = np.empty((n, O_SIZE)), np.empty((n, 4)), np.empty((n, 3, 3))
         if not self.compiled:
             for i, frame in enumerate(stream.frames()):
-                estimate_to_row(super().step(frame), rows[i])
+                estimate_to_row(super()._step(frame), rows[i])
                 ok = super().initialised
                 q[i] = self.q if ok else np.nan
                 p[i] = self.ukf.P[0:3, 0:3] if ok else np.nan
@@ -1026,9 +1026,9 @@ class FastRssUKF(RssUKF):
         rss_run_record(self.par, self.state, t, accel, mag, has_mag, gyro, has_gyro, rpm, has_rpm, rows, q, p)
         return rows, q, p
 
-    def step(self, frame: SensorFrame):
+    def _step(self, frame: SensorFrame):
         if not self.compiled:
-            return super().step(frame)
+            return super()._step(frame)
         self._t1[0] = frame.t_s
         self._a1[0] = frame.accel_mps2
         has_mag, has_gyro = frame.mag_nT is not None, frame.gyro_rps is not None
@@ -1045,19 +1045,18 @@ class FastRssUKF(RssUKF):
         )  # fmt: skip
         return row_to_estimate(self._row[0])
 
-    def run_into(self, stream: SensorStream, rows: np.ndarray) -> None:
+    def _run_into(self, stream: SensorStream, rows: np.ndarray) -> None:
         """Continue from the current state over ``stream``, writing ``(N, 15)`` output rows."""
         if not self.compiled:
             for i, frame in enumerate(stream.frames()):
-                estimate_to_row(super().step(frame), rows[i])
+                estimate_to_row(super()._step(frame), rows[i])
             return
         t, accel, mag, has_mag, rpm, has_rpm, gyro, has_gyro = stream_arrays(stream)
         rss_run(self.par, self.state, t, accel, mag, has_mag, gyro, has_gyro, rpm, has_rpm, rows)
 
-    def run(self, stream: SensorStream):
+    def _run(self, stream: SensorStream):
         if not self.compiled:
-            return super().run(stream)
-        self.reset()
+            return super()._run(stream)
         rows = np.empty((len(stream), O_SIZE))
-        self.run_into(stream, rows)
+        self._run_into(stream, rows)
         return rows_to_stream(rows, {"filter": self.name, "north": self.north})

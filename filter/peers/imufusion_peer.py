@@ -62,6 +62,7 @@ class ImufusionPeer(AttitudeFilter):
     name = "imufusion"
     summary = "peer baseline: Fusion AHRS (x-io, PyPI imufusion), gyro + accel + mag, no covariance"
     has_sigma = False  # no error model: NaN sigmas, no sigma columns in files
+    channels = ("accel", "mag", "gyro")
 
     def __init__(self, config: FilterConfig) -> None:
         super().__init__(config)
@@ -80,7 +81,7 @@ class ImufusionPeer(AttitudeFilter):
         self._rate = rate
         self.reset()
 
-    def reset(self) -> None:
+    def _reset(self) -> None:
         settings = imufusion.AhrsSettings(**self._settings)
         # imufusion 1.3.3's AhrsSettings constructor ignores its convention argument (measured: it
         # stays NWU); the attribute takes it.
@@ -137,7 +138,7 @@ class ImufusionPeer(AttitudeFilter):
         return np.asarray(a.get_quaternion(), dtype=np.float64), quality, settling
 
     # -- live ------------------------------------------------------------------------------------
-    def step(self, frame: SensorFrame) -> AttitudeEstimate:
+    def _step(self, frame: SensorFrame) -> AttitudeEstimate:
         require_gyro(self.name, frame.gyro_rps is not None)
         if self._t_prev is not None and not frame.t_s > self._t_prev:
             return held_estimate(self._last, frame.t_s)
@@ -153,10 +154,9 @@ class ImufusionPeer(AttitudeFilter):
         return self._last
 
     # -- offline ---------------------------------------------------------------------------------
-    def run(self, stream: SensorStream) -> AttitudeStream:
+    def _run(self, stream: SensorStream) -> AttitudeStream:
         """The per-sample updates of :meth:`step`, then one vectorised conversion (equal to step)."""
         require_gyro(self.name, stream.gyro_rps is not None)
-        self.reset()
         n = len(stream)
         q = np.empty((n, 4))
         quality = np.zeros(n, dtype=np.uint16)

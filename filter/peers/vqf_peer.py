@@ -54,20 +54,21 @@ class VqfPeer(AttitudeFilter):
     name = "vqf"
     summary = "peer baseline: VQF (Laidig & Seel 2023, PyPI vqf), gyro + accel + mag, no covariance"
     has_sigma = False  # no error model: NaN sigmas, no sigma columns in files
+    channels = ("accel", "mag", "gyro")
 
     def __init__(self, config: FilterConfig) -> None:
         super().__init__(config)
         self.vqf_params = dict(config.options.get("vqf_params", {}))
         self.reset()
 
-    def reset(self) -> None:
+    def _reset(self) -> None:
         self._vqf = VQF(float(self.config.dt_s), **self.vqf_params)
         self._t_prev: float | None = None
         self._seen_accel = False
         self._last: AttitudeEstimate | None = None
 
     # -- live ------------------------------------------------------------------------------------
-    def step(self, frame: SensorFrame) -> AttitudeEstimate:
+    def _step(self, frame: SensorFrame) -> AttitudeEstimate:
         require_gyro(self.name, frame.gyro_rps is not None)
         if self._t_prev is not None and not frame.t_s > self._t_prev:
             return held_estimate(self._last, frame.t_s)
@@ -110,10 +111,9 @@ class VqfPeer(AttitudeFilter):
         return self._last
 
     # -- offline ---------------------------------------------------------------------------------
-    def run(self, stream: SensorStream) -> AttitudeStream:
+    def _run(self, stream: SensorStream) -> AttitudeStream:
         """The stream through ``updateBatch``; exactly repeated :meth:`step` (see the module doc)."""
         require_gyro(self.name, stream.gyro_rps is not None)
-        self.reset()
         n = len(stream)
         gyr = np.ascontiguousarray(stream.gyro_rps, dtype=np.float64)
         acc = np.ascontiguousarray(-stream.accel_mps2, dtype=np.float64)
@@ -149,10 +149,11 @@ class VqfPeer(AttitudeFilter):
                 q[stop] = v.getQuat9D() if has_mag else v.getQuat6D()
             start = stop + 1
         quality |= np.where(dist, Quality.MAG_DISTURBED, 0).astype(np.uint16)
-        settling = ~np.maximum.accumulate(a_ok) if n else np.zeros(0, dtype=bool)
+        # settling until the first accelerometer sample, this call's or an earlier chunk's
+        settling = ~(np.maximum.accumulate(a_ok) | self._seen_accel) if n else np.zeros(0, dtype=bool)
         cols = peer_columns(ned_from_enu(q), self.config, has_mag=has_mag, quality=quality, settling=settling)
         # Leave the live state where repeated step would: the next step continues the stream.
         self._t_prev = float(stream.t_s[-1]) if n else None
-        self._seen_accel = bool(a_ok.any()) if n else False
+        self._seen_accel = self._seen_accel or bool(a_ok.any())
         self._last = estimate_of(stream.t_s[-1], tuple(c[-1:] for c in cols)) if n else None
         return stream_of(stream.t_s, cols, output_meta(self.name, self.north))

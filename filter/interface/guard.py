@@ -1,0 +1,184 @@
+"""What every filter's input and output pass through: never a traceback from a value the stream
+reader accepts, never a NaN angle, every sample that is not nominal flagged (issue 16).
+
+The reader accepts any finite or non-finite number and any strictly increasing time. A filter
+sees the stream only after :meth:`Guard.screen`, and its output leaves only after
+:meth:`Guard.finish`:
+
+**In** (per sample, vectorised over a stream or chunk):
+
+- a reading beyond any sensor's range (:data:`PHYSICAL_LIMITS`: 2,000 g, 10^7 nT, 1,000 rad/s)
+  is physically impossible: that channel of that sample becomes non-finite (not used) and the
+  sample is flagged ``SATURATED``;
+- a magnetometer reading under :data:`MIN_FIELD_NT` (the earth's field is 22,000 nT or more
+  everywhere: a dead sensor) is not used, flagged ``MAG_DISTURBED``;
+- a non-finite value in a channel the filter uses (:attr:`AttitudeFilter.channels`) is flagged
+  ``MISSING``;
+- more than ``GAP_FACTOR`` nominal intervals since the previous sample is flagged ``GAP``; more
+  than :data:`RESTART_GAP_S` (no propagation bridges an hour of pumps off, and a time of 1e300
+  overflows any covariance) restarts the filter from its initial state at that sample.
+
+**Out**: an angle that is still not finite (no valid sample yet, or every channel of a sample
+missing in a filter without a prediction) becomes the last finite estimate (flagged ``MISSING``),
+or before any, the placeholder 0 with the quaternion of (0, 0, 0), flagged ``SETTLING``, its
+sigmas pi (know nothing) in a filter that reports sigmas. An azimuth that alone is not finite (no
+magnetometer) becomes the placeholder 0, flagged ``NO_MAGNETOMETER``, sigma pi.
+
+``rss-ukf`` and ``rss-rts`` check the physical limits, the dead magnetometer and the restart
+themselves, inside the kernel (``screens_itself``): for them the guard only flags gaps and holds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rssbench.sim.stream import GAP_FACTOR, Quality, SensorFrame, SensorStream
+
+Array = NDArray[np.float64]
+
+#: beyond these no sensor reads (2,000 g; 10^7 nT, 200 times the earth's field; 1,000 rad/s,
+#: 9,500 r/min): a value past them is not a measurement but a corrupt one
+PHYSICAL_LIMITS = {"accel": 2000.0 * 9.80665, "mag": 1.0e7, "gyro": 1.0e3}
+#: a magnetometer reading weaker than this is a dead sensor (the earth's field is 22,000 nT or
+#: more everywhere): the magnetometer is not used on that sample
+MIN_FIELD_NT = 1000.0
+#: a gap longer than this restarts a filter: no propagation bridges it (and a time of 1e300
+#: would overflow any covariance)
+RESTART_GAP_S = 60.0
+
+_CHANNEL = {"accel": "accel_mps2", "mag": "mag_nT", "gyro": "gyro_rps"}
+_PLACEHOLDER_Q = np.array([1.0, 0.0, 0.0, 0.0])  # the quaternion of inclination, azimuth, toolface 0
+
+
+class Guard:
+    """The screen and finish of one filter instance; carries the previous sample's time and the
+    last finite estimate from call to call (a stream, its chunks, or live frames).
+
+    Parameters
+    ----------
+    dt_s : the nominal sample interval (gaps are ``GAP_FACTOR`` of it).
+    channels : the channels the filter uses (``"accel"``, ``"mag"``, ``"gyro"``).
+    screens_itself : the filter applies the physical limits, the dead-magnetometer check and the
+        restart itself (``rss-ukf``): the guard leaves those to it.
+    has_sigma : the filter reports sigmas (the placeholder's are then pi).
+    """
+
+    def __init__(self, dt_s: float, channels: tuple[str, ...], screens_itself: bool, has_sigma: bool) -> None:
+        self.gap_s = GAP_FACTOR * dt_s
+        self.channels = channels
+        self.screens_itself = screens_itself
+        self.has_sigma = has_sigma
+        self._held = np.zeros(8)  # q (4), inc, azi, tf, and whether one is held
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous time and the held estimate."""
+        self.last_t: float | None = None
+        self._held[:] = 0.0
+
+    # --- in --------------------------------------------------------------------------------
+
+    def screen(self, stream: SensorStream) -> tuple[SensorStream, NDArray[np.uint16], list[int]]:
+        """``(stream, flags, restarts)``: the stream with impossible readings made non-finite (a
+        copy of each channel that has any), the flags of each sample, and the indices where the
+        filter must restart (a gap beyond :data:`RESTART_GAP_S` before them)."""
+        n = len(stream)
+        flags = np.zeros(n, dtype=np.uint16)
+        changed = {}
+        if not self.screens_itself:
+            for key, attr in _CHANNEL.items():
+                x = getattr(stream, attr)
+                if x is None:
+                    continue
+                over = np.any(np.abs(x) > PHYSICAL_LIMITS[key], axis=1)
+                flags[over] |= np.uint16(Quality.SATURATED)
+                unusable = over
+                if key == "mag":
+                    with np.errstate(over="ignore", invalid="ignore"):
+                        dead = np.sqrt(np.einsum("ij,ij->i", x, x)) < MIN_FIELD_NT
+                    flags[dead & ~over] |= np.uint16(Quality.MAG_DISTURBED)
+                    unusable = over | dead
+                if unusable.any():
+                    x = x.copy()
+                    x[unusable] = np.nan
+                    changed[attr] = x
+        for key in self.channels:
+            x = changed.get(_CHANNEL[key], getattr(stream, _CHANNEL[key]))
+            if x is not None:
+                flags[~np.all(np.isfinite(x), axis=1)] |= np.uint16(Quality.MISSING)
+        dt = np.diff(stream.t_s, prepend=stream.t_s[0] if self.last_t is None else self.last_t)
+        flags[dt > self.gap_s] |= np.uint16(Quality.GAP)
+        restarts = [] if self.screens_itself else np.flatnonzero(dt > RESTART_GAP_S).tolist()
+        if n:
+            self.last_t = float(stream.t_s[-1])
+        return (replace(stream, **changed) if changed else stream), flags, restarts
+
+    def screen_frame(self, frame: SensorFrame) -> tuple[SensorFrame, int, bool]:
+        """:meth:`screen` of one live frame (the same rules, without building arrays):
+        ``(frame, flags, restart)``."""
+        flags, changed = 0, {}
+        if not self.screens_itself:
+            for key, attr in _CHANNEL.items():
+                x = getattr(frame, attr)
+                if x is None:
+                    continue
+                over = bool(np.any(np.abs(x) > PHYSICAL_LIMITS[key]))
+                dead = key == "mag" and not over and float(np.sqrt(x @ x)) < MIN_FIELD_NT
+                if over:
+                    flags |= Quality.SATURATED
+                if dead:
+                    flags |= Quality.MAG_DISTURBED
+                if over or dead:
+                    changed[attr] = np.full(3, np.nan)
+        for key in self.channels:
+            x = changed.get(_CHANNEL[key], getattr(frame, _CHANNEL[key]))
+            if x is not None and not bool(np.all(np.isfinite(x))):
+                flags |= Quality.MISSING
+        dt = 0.0 if self.last_t is None else frame.t_s - self.last_t
+        if dt > self.gap_s:
+            flags |= Quality.GAP
+        self.last_t = frame.t_s
+        restart = not self.screens_itself and dt > RESTART_GAP_S
+        return (replace(frame, **changed) if changed else frame), int(flags), restart
+
+    # --- out -------------------------------------------------------------------------------
+
+    def finish(
+        self, q: Array, inc: Array, azi: Array, tf: Array, sigmas: tuple[Array, Array, Array], quality: Array,
+        flags: NDArray[np.uint16],
+    ) -> None:  # fmt: skip
+        """In place, over one output batch (arrays or columns of the kernels' rows): the input
+        ``flags`` joined to ``quality``, then no angle left non-finite (see the module)."""
+        s_inc, s_azi, s_tf = sigmas
+        quality[:] = quality.astype(np.uint16) | flags
+        no_azi = ~np.isfinite(azi) & np.isfinite(inc)
+        if no_azi.any():
+            azi[no_azi] = 0.0
+            s_azi[no_azi] = np.pi
+            quality[no_azi] = quality[no_azi].astype(np.uint16) | np.uint16(Quality.NO_MAGNETOMETER)
+        bad = ~(np.isfinite(inc) & np.isfinite(azi) & np.isfinite(tf) & np.all(np.isfinite(q), axis=1))
+        if bad.any():
+            n = inc.shape[0]
+            last_good = np.maximum.accumulate(np.where(~bad, np.arange(n), -1))
+            rows = np.flatnonzero(bad)
+            src = last_good[rows]
+            inside = src >= 0
+            r_in, s_in = rows[inside], src[inside]
+            q[r_in], inc[r_in], azi[r_in], tf[r_in] = q[s_in], inc[s_in], azi[s_in], tf[s_in]
+            before = rows[~inside]
+            if self._held[7]:  # the last finite estimate of an earlier batch
+                q[before], inc[before] = self._held[:4], self._held[4]
+                azi[before], tf[before] = self._held[5], self._held[6]
+            else:  # nothing known yet: the placeholder
+                q[before], inc[before], azi[before], tf[before] = _PLACEHOLDER_Q, 0.0, 0.0, 0.0
+                quality[before] = quality[before].astype(np.uint16) | np.uint16(Quality.SETTLING)
+                if self.has_sigma:
+                    s_inc[before] = s_azi[before] = s_tf[before] = np.pi
+            quality[rows] = quality[rows].astype(np.uint16) | np.uint16(Quality.MISSING)
+        good = np.flatnonzero(~bad)
+        if good.size:
+            j = good[-1]
+            self._held[:4], self._held[4:7], self._held[7] = q[j], (inc[j], azi[j], tf[j]), 1.0
