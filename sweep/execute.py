@@ -55,6 +55,26 @@ _ARROW = {bool: pa.bool_(), int: pa.int64(), float: pa.float64(), str: pa.string
 # --------------------------------------------------------------------------- executors
 
 
+#: how often a pool worker checks that its driver is still alive (s)
+ORPHAN_CHECK_S = 0.5
+
+
+def die_with_driver(driver_pid: int) -> None:
+    """A pool worker's initializer: a daemon thread that ends the worker (``os._exit``) as soon
+    as its driver is gone (killed with -9, it cannot tell its workers: they were re-parented and
+    ran on, about 390 MB each, until their current run ended). The parent pid is polled because
+    ``PR_SET_PDEATHSIG`` fires when the *thread* that started the worker ends, which in a
+    process pool is not the driver's end."""
+    import threading
+
+    def watch() -> None:
+        while os.getppid() == driver_pid:
+            time.sleep(ORPHAN_CHECK_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="rssbench-die-with-driver", daemon=True).start()
+
+
 class LocalExecutor:
     """A process pool on this machine (``spawn`` workers: no state forked from the driver).
 
@@ -69,7 +89,10 @@ class LocalExecutor:
         self._pool: ProcessPoolExecutor | None = None
 
     def __enter__(self) -> LocalExecutor:
-        self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=get_context("spawn"))
+        self._pool = ProcessPoolExecutor(
+            max_workers=self.workers, mp_context=get_context("spawn"),
+            initializer=die_with_driver, initargs=(os.getpid(),),
+        )  # fmt: skip
         return self
 
     def __exit__(self, *exc: Any) -> None:

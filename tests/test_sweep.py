@@ -3,6 +3,7 @@ processes on 127.0.0.1, a sweep killed midway and resumed, failed runs recorded,
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -323,6 +324,38 @@ def test_a_worker_process_that_dies_loses_its_runs_unrecorded_and_a_rerun_runs_t
     assert again.returncode == 0, again.stderr
     assert f"16 runs: {done} done before, {16 - done} submitted ({16 - done} ok, 0 failed)" in again.stdout
     assert read_results(out).num_rows == 32
+
+
+def _alive(pid: int) -> bool:
+    """The process exists and has not ended (a zombie waiting for its reaper has)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state not in ("Z", "X")
+
+
+def test_a_killed_driver_takes_its_workers_with_it(tmp_path):
+    """kill -9 of the driver alone (not its group): before, its pool workers were re-parented
+    and ran on for minutes (about 390 MB each); now each ends within a second or so."""
+    path = tmp_path / "long.toml"
+    path.write_text(LONG)
+    out = tmp_path / "out"
+    proc = _start_sweep(path, out)
+    try:
+        _wait_for_runs(proc, out / "results", 1)
+        workers = _pool_workers(proc.pid)
+        assert len(workers) == 1
+        os.kill(proc.pid, signal.SIGKILL)  # the driver only (its pipes stay open while workers live)
+        deadline = time.monotonic() + 20.0
+        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        alive = [w for w in workers if _alive(w)]
+        assert not alive, f"workers {alive} outlived their driver"
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate(timeout=HANG_S)
 
 
 def test_rerun_skips_failed_runs_unless_retry_failed(small_file, local_dir, tmp_path, capsys):
