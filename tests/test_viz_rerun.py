@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import subprocess
 import sys
 import threading
@@ -295,8 +296,17 @@ def test_serve_binds_127_0_0_1_only(run, monkeypatch, tmp_path):
     grpc_port, web_port = rerun_cli.free_port(), rerun_cli.free_port()
     monkeypatch.setenv("RSSBENCH_RERUN_GRPC_PORT", str(grpc_port))
     monkeypatch.setenv("RSSBENCH_RERUN_WEB_PORT", str(web_port))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))  # the user's cache folder
     viewer = open_recording(flags(serve=True))
     try:
+        # the served viewer's own config (not the user's): Rerun's analytics off there
+        environ = Path(f"/proc/{viewer.served.pid}/environ").read_text().split("\0")
+        env = dict(kv.split("=", 1) for kv in environ if "=" in kv)
+        assert env["XDG_CONFIG_HOME"].startswith(str(tmp_path / "cache"))
+        config = subprocess.run(
+            [str(rerun_binary()), "analytics", "config"], env=env, capture_output=True, text=True, timeout=60
+        )
+        assert json.loads(config.stdout)["analytics_enabled"] is False
         listening = _listening_ports_tcp4()
         assert listening.get(grpc_port) == "127.0.0.1"
         assert listening.get(web_port) == "127.0.0.1"

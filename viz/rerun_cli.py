@@ -234,7 +234,12 @@ def open_recording(
         for port in (grpc_port, web_port):
             if port_open(port):
                 raise InputError(f"--serve: port {port} on {HOST} is in use, expected a free port")
-        served = start_viewer(web_port=web_port, grpc_port=grpc_port)
+        # the server runs with its own Rerun config, analytics off (a viewer served for a
+        # recording of a tool's data reports nothing to anyone): under the user's cache folder
+        import platformdirs
+
+        private = private_config_env(Path(platformdirs.user_cache_dir("rssbench")) / "rerun-served")
+        served = start_viewer(web_port=web_port, grpc_port=grpc_port, env=private)
         url = web_url(web_port, grpc_port)
         print(f"rerun: web viewer at {url}", file=sys.stderr, flush=True)
         sinks.append(rr.GrpcSink(grpc_url(grpc_port)))
