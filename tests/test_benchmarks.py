@@ -67,3 +67,66 @@ def test_tiled_and_head_keep_time_running_and_channels_aligned():
     h = head(t, 5)
     np.testing.assert_array_equal(h.t_s, t.t_s[:5])
     np.testing.assert_array_equal(h.accel_mps2, t.accel_mps2[:5])
+
+
+def test_reliability_classifier_and_its_quick_table(tmp_path, capsys):
+    """``benchmarks/reliability.py``: its classifier on outputs and refusals built here (a correct
+    output is clean; a NaN inclination, an unflagged gap, a lost row, a changed input, a refusal
+    of two lines or one that leaves a partial file are wrong; an escaped exception is a traceback),
+    then ``--quick`` end to end in this process: the table's header and its total row."""
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+    import reliability
+    from reliability import CLEAN, Columns, Run, classify, not_nominal, snapshot
+
+    n = 6
+    t = np.arange(n) * 0.01
+    t[3:] += 1.0  # a gap before row 3
+    cols = Columns(t, np.tile([0.0, 0.0, 9.8], (n, 1)), np.tile([2e4, 0.0, 4e4], (n, 1)), None)
+    flags = not_nominal(cols, ("accel", "mag", "gyro"))
+    assert np.flatnonzero(np.logical_or.reduce(list(flags.values()))).tolist() == [3]
+    expect = (n, flags)
+    gap = np.array([0, 0, 0, 256, 0, 0])
+    error = "rssbench: error: stream.csv: column t_s, row 4: empty or NaN, expected a time\n"
+    site = "rssbench filter: site: nothing given; tool: none given\n"
+
+    def verdict(name, run, inc=None, quality=gap, rows=n, extra=None, **kw):
+        folder = tmp_path / name
+        folder.mkdir()
+        out = folder / "attitude.csv"
+        before = snapshot(folder)
+        if inc is not None:
+            zero = np.zeros(rows)
+            cols = {"t_s": t[:rows], "inc_deg": inc[:rows], "azi_deg": zero, "tf_deg": zero}
+            pacsv.write_csv(pa.table({**cols, "quality": quality[:rows]}), out)
+        if extra:
+            (folder / extra).write_text("t_s\n")
+        return classify(run, out, before, expect, **kw)
+
+    ok, refused = Run(0, "rss-ukf: 6 samples"), Run(2, "", error)
+    assert verdict("correct", ok, inc=np.full(n, 35.0)) == CLEAN
+    nan_inc = np.full(n, 35.0)
+    nan_inc[4] = np.nan
+    v = verdict("nan", ok, inc=nan_inc)
+    assert v.kind == "wrong" and "inc_deg not finite" in v.why, v
+    v = verdict("unflagged", ok, inc=np.full(n, 35.0), quality=np.zeros(n, dtype=int))
+    assert v.kind == "wrong" and "quality 0" in v.why and "row 3" in v.why, v
+    assert verdict("short", ok, inc=np.full(n, 35.0), rows=n - 1).kind == "wrong"
+    assert verdict("input", ok, inc=np.full(n, 35.0), input_changed=True).kind == "wrong"
+    assert verdict("refused", refused) == CLEAN
+    assert verdict("refused-after-site-line", Run(2, "", site + error)) == CLEAN
+    assert verdict("strict", Run(2, "", site + error), strict=True).kind == "wrong"
+    two = Run(2, "", error + "Traceback (most recent call last):\n")
+    assert verdict("two-lines", two).kind == "wrong"
+    v = verdict("partial", refused, extra=".attitude.csv.123.partial")
+    assert v.kind == "wrong" and "partial" in v.why, v
+    assert verdict("left", refused, inc=np.full(n, 35.0)).kind == "wrong"  # a refusal that wrote
+    assert verdict("exception", Run(None, error="ValueError: boom")).kind == "traceback"
+
+    assert reliability.main(["--quick"]) == 0
+    out = capsys.readouterr().out
+    assert "| category | tried | clean | traceback | wrong |" in out
+    total = next(line for line in out.splitlines() if line.startswith("| **total** |"))
+    tried, clean, tracebacks, wrong = (int(c) for c in total.split("|")[2:6])
+    assert tried == 10 and clean + tracebacks + wrong == tried  # 3 cases (2 in both formats) x 2 filters
+    assert reliability.GOAL in out
