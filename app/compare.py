@@ -23,6 +23,7 @@ from rssbench.filter.interface.checks import mesh_alias_warning
 from rssbench.filter.interface.output import check_output_folder
 from rssbench.filter.metrics.truth import attitude_errors, step_lag_s
 from rssbench.filter.registry import FILTERS, check_filter_name, make_filter, runnable
+from rssbench.sim.atomic import atomic_file, write_text
 from rssbench.sim.scenario import Scenario, load_scenario, with_overrides
 from rssbench.sim.stream import SensorStream
 from rssbench.sim.streamio import read_stream
@@ -210,8 +211,8 @@ def compare(plan: ComparePlan, settle_s: float | None = None, on_run: RunHook | 
         for label, cells in summary.items()
     ]
     text = "\n".join([*head, "", *md])
-    (out_dir / "compare.md").write_text(text)
-    with (out_dir / "compare.csv").open("w", newline="") as fh:
+    write_text(out_dir / "compare.md", text)
+    with atomic_file(out_dir / "compare.csv") as tmp, tmp.open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)

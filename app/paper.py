@@ -12,6 +12,7 @@ from rssbench.filter.interface.base import AttitudeFilter, AttitudeStream, Filte
 from rssbench.filter.metrics.truth import AngleErrors, attitude_errors
 from rssbench.filter.paper_ukf import PaperUKF, PaperUKFParams
 from rssbench.filter.raw import RawSurvey
+from rssbench.sim.atomic import write_text
 from rssbench.sim.paper_experiment import PaperExperiment, simulate
 from rssbench.sim.stream import SensorStream
 from rssbench.viz.figures import fig4_accelerometer, fig5_attitude
@@ -95,7 +96,7 @@ def run_paper(
         f"Errors in degrees after {settle_s:g} s of settling; {duration_s:g} s at ts = 0.03 s, seed {seed}. "
         "Azimuth is true azimuth (declination -6.7 deg applied).\n"
     )
-    (out_dir / "paper_results.md").write_text(note + "\n" + table)
+    write_text(out_dir / "paper_results.md", note + "\n" + table)
     for mounting, (stream, results) in runs.items():
         if on_run is not None:
             on_run(mounting, stream, results, None)

@@ -12,6 +12,7 @@ from tqdm import tqdm
 from rssbench.filter.interface.base import AttitudeStream, FilterConfig
 from rssbench.filter.metrics.truth import attitude_errors
 from rssbench.filter.registry import FILTERS, make_filter, runnable
+from rssbench.sim.atomic import write_text
 from rssbench.sim.mujoco_sim import BhaSimulator, concatenate
 from rssbench.sim.scenario import Scenario, dump_scenario
 from rssbench.sim.stream import SensorStream
@@ -101,7 +102,7 @@ def run_demo(s: Scenario, out_dir: Path, quiet: bool = False, on_run: RunHook | 
         f"Scenario {s.name!r} ({s.sensor.mounting} sensor, {s.duration_s:g} s, seed {s.seed}): errors in "
         f"degrees after {settle:g} s; azimuth referred to {north} north.",
     )
-    (out_dir / "results.md").write_text(table)
+    write_text(out_dir / "results.md", table)
     fig4_accelerometer(
         stream,
         results["paper-ukf"],

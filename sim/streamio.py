@@ -23,6 +23,7 @@ import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
 from rssbench.errors import InputError
+from rssbench.sim.atomic import partial_path
 from rssbench.sim.stream import SensorStream, Truth, first_non_increasing
 
 ACCEL = ("ax_mps2", "ay_mps2", "az_mps2")
@@ -320,12 +321,6 @@ def stream_table(stream: SensorStream) -> pa.Table:
         # Further truth channels (rpm, rib extensions, wall force...): one column each.
         cols.update({name: v for name, v in tr.extra.items() if np.ndim(v) == 1})
     return pa.table(cols)
-
-
-def partial_path(path: Path) -> Path:
-    """The hidden file an output is written to before it is complete (the same folder, so that
-    ``os.replace`` onto the output is atomic)."""
-    return path.with_name(f".{path.name}.{os.getpid()}.partial")
 
 
 class StreamWriter:

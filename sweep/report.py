@@ -21,6 +21,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from rssbench.errors import InputError
+from rssbench.sim.atomic import save_figure, write_text
 from rssbench.sweep.execute import damaged_parts, read_results
 from rssbench.viz.style import color
 
@@ -119,7 +120,7 @@ def sweep_report(out_dir: Path) -> str:
         lines = key not in meta.get("random_keys", [])
         _figure(cols, key, filters, rms, ok, lines, out_dir / f"error_vs_{key.replace('.', '_')}.png")
     text = "\n".join(md) + "\n"
-    (out_dir / "report.md").write_text(text)
+    write_text(out_dir / "report.md", text)
     return text
 
 
@@ -152,5 +153,5 @@ def _figure(
     axes[-1, 0].set_xlabel(_label(key))
     fig.suptitle(f"error vs {_label(key)}")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, dpi=100)
     plt.close(fig)

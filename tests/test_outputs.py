@@ -240,3 +240,28 @@ def test_a_diverging_simulation_leaves_an_empty_output_folder(tmp_path, capsys):
     err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("rssbench: error:")]
     assert len(err) == 1 and "diverged" in err[0]
     assert not out.exists() or sorted(p.name for p in out.iterdir()) == []
+
+
+def test_reports_and_figures_are_written_atomically(tmp_path):
+    """compare.md/.csv, results.md, report.md and every figure go through sim/atomic.py: an
+    error midway leaves the older file and no partial; a figure is a real PNG at its name."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from rssbench.sim.atomic import atomic_file, save_figure, write_text
+
+    out = write_text(tmp_path / "compare.md", "old table\n")
+    with pytest.raises(OSError), atomic_file(out) as tmp:
+        tmp.write_text("half a new tab")
+        raise OSError(28, "No space left on device")
+    assert out.read_text() == "old table\n"
+    write_text(out, "new table\n")
+    assert out.read_text() == "new table\n"
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [1, 0])
+    png = save_figure(fig, tmp_path / "fig.png", dpi=50)
+    plt.close(fig)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["compare.md", "fig.png"]

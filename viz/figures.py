@@ -34,6 +34,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from rssbench.filter.interface.base import AttitudeStream
+from rssbench.sim.atomic import save_figure
 from rssbench.sim.stream import Quality, SensorStream
 from rssbench.viz.style import GRAVITY_TRUTH_LABEL, accel_label, angle_label, color, filtered_label
 
@@ -57,7 +58,7 @@ OFF_SCALE_RE = re.compile(r"^(.*?) (?:off scale|clipped)(?::|$)")
 
 def _finish(fig: plt.Figure, axes, path: Path) -> Path:
     axes[-1].set_xlabel("time [s]")
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -376,6 +377,6 @@ def error_distributions(
         ax.grid(alpha=0.3, which="both")
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path

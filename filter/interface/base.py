@@ -262,17 +262,7 @@ class AttitudeFilter(ABC):
         frame, flags, restart = self.guard.screen_frame(frame)
         if restart:
             self._reset()
-        e = self._step(frame)
-        q = np.asarray(e.q_nb, dtype=np.float64)[None, :].copy()
-        col = lambda v: np.array([v], dtype=np.float64)  # noqa: E731
-        inc, azi, tf = col(e.inc_rad), col(e.azi_rad), col(e.tf_rad)
-        sig = (col(e.inc_sigma_rad), col(e.azi_sigma_rad), col(e.tf_sigma_rad))
-        quality = np.array([e.quality], dtype=np.uint16)
-        self.guard.finish(q, inc, azi, tf, sig, quality, np.array([flags], dtype=np.uint16))
-        e.q_nb, e.inc_rad, e.azi_rad, e.tf_rad = q[0], float(inc[0]), float(azi[0]), float(tf[0])
-        e.inc_sigma_rad, e.azi_sigma_rad, e.tf_sigma_rad = (float(s[0]) for s in sig)
-        e.quality = int(quality[0])
-        return e
+        return self.guard.finish_estimate(self._step(frame), flags)
 
     def run(self, stream: SensorStream) -> AttitudeStream:
         """The whole stream from a fresh state: exactly ``[step(f) for f in stream.frames()]``."""

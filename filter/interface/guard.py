@@ -30,12 +30,17 @@ themselves, inside the kernel (``screens_itself``): for them the guard only flag
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from rssbench.sim.stream import GAP_FACTOR, Quality, SensorFrame, SensorStream
+
+if TYPE_CHECKING:
+    from rssbench.filter.interface.base import AttitudeEstimate
 
 Array = NDArray[np.float64]
 
@@ -117,25 +122,27 @@ class Guard:
         return (replace(stream, **changed) if changed else stream), flags, restarts
 
     def screen_frame(self, frame: SensorFrame) -> tuple[SensorFrame, int, bool]:
-        """:meth:`screen` of one live frame (the same rules, without building arrays):
-        ``(frame, flags, restart)``."""
+        """:meth:`screen` of one live frame, the same rules in scalar arithmetic (a few
+        microseconds: the live path): ``(frame, flags, restart)``."""
         flags, changed = 0, {}
-        if not self.screens_itself:
-            for key, attr in _CHANNEL.items():
-                x = getattr(frame, attr)
-                if x is None:
-                    continue
-                over = bool(np.any(np.abs(x) > PHYSICAL_LIMITS[key]))
-                dead = key == "mag" and not over and float(np.sqrt(x @ x)) < MIN_FIELD_NT
-                if over:
+        for key, attr in _CHANNEL.items():
+            x = getattr(frame, attr)
+            if x is None:
+                continue
+            a, b, c = x.tolist()
+            unusable = False
+            if not self.screens_itself:
+                lim = PHYSICAL_LIMITS[key]
+                if abs(a) > lim or abs(b) > lim or abs(c) > lim:
                     flags |= Quality.SATURATED
-                if dead:
+                    unusable = True
+                elif key == "mag" and math.sqrt(a * a + b * b + c * c) < MIN_FIELD_NT:
                     flags |= Quality.MAG_DISTURBED
-                if over or dead:
+                    unusable = True
+                if unusable:
                     changed[attr] = np.full(3, np.nan)
-        for key in self.channels:
-            x = changed.get(_CHANNEL[key], getattr(frame, _CHANNEL[key]))
-            if x is not None and not bool(np.all(np.isfinite(x))):
+            finite = math.isfinite(a) and math.isfinite(b) and math.isfinite(c)
+            if key in self.channels and (unusable or not finite):
                 flags |= Quality.MISSING
         dt = 0.0 if self.last_t is None else frame.t_s - self.last_t
         if dt > self.gap_s:
@@ -182,3 +189,24 @@ class Guard:
         if good.size:
             j = good[-1]
             self._held[:4], self._held[4:7], self._held[7] = q[j], (inc[j], azi[j], tf[j]), 1.0
+
+    def finish_estimate(self, e: AttitudeEstimate, flags: int) -> AttitudeEstimate:
+        """:meth:`finish` of one live estimate, in place: the scalar path where it is finite
+        (the usual case), else the arrays' path."""
+        q = e.q_nb
+        q0, q1, q2, q3 = q.tolist()
+        if math.isfinite(e.inc_rad + e.azi_rad + e.tf_rad + q0 + q1 + q2 + q3):
+            e.quality = int(e.quality) | flags
+            self._held[:4] = q
+            self._held[4], self._held[5], self._held[6], self._held[7] = e.inc_rad, e.azi_rad, e.tf_rad, 1.0
+            return e
+        qa = np.array([q], dtype=np.float64)
+        col = lambda v: np.array([v], dtype=np.float64)  # noqa: E731
+        inc, azi, tf = col(e.inc_rad), col(e.azi_rad), col(e.tf_rad)
+        sig = (col(e.inc_sigma_rad), col(e.azi_sigma_rad), col(e.tf_sigma_rad))
+        quality = np.array([e.quality], dtype=np.uint16)
+        self.finish(qa, inc, azi, tf, sig, quality, np.array([flags], dtype=np.uint16))
+        e.q_nb, e.inc_rad, e.azi_rad, e.tf_rad = qa[0], float(inc[0]), float(azi[0]), float(tf[0])
+        e.inc_sigma_rad, e.azi_sigma_rad, e.tf_sigma_rad = (float(v[0]) for v in sig)
+        e.quality = int(quality[0])
+        return e

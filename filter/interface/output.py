@@ -26,7 +26,7 @@ import pyarrow.parquet as pq
 
 from rssbench.errors import InputError
 from rssbench.filter.interface.base import AttitudeStream
-from rssbench.sim.streamio import partial_path
+from rssbench.sim.atomic import partial_path
 
 COLUMNS = (
     "t_s",
