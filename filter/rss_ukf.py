@@ -109,6 +109,11 @@ WHITE_CLIP = 9.0
 
 #: seconds after initialisation before the magnetometer's dip is checked against the attitude
 DIP_CHECK_AFTER_S = 10.0
+#: the alignment waits this long after the first sample for one that has every channel the
+#: stream carries (a tool's first sample often lacks its magnetometer or gyro frame: aligned on,
+#: the filter learnt no reference field and had no azimuth for the whole run), then aligns on
+#: what it has
+ALIGN_WAIT_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -580,7 +585,11 @@ class RssUKF(AttitudeFilter):
         if not self._initialised:
             # An off-axis sensor needs the spin rate for its centripetal term: without a gyro,
             # wait for the second magnetometer sample, which gives the rate.
-            if accel_ok and (self._rate_known or not self.radius_m or not mag_ok):
+            complete = (frame.mag_nT is None or not p.use_mag or mag_ok) and (
+                frame.gyro_rps is None or not p.use_gyro or self._gyro_now
+            )
+            waiting = not complete and self._align_n == 0 and frame.t_s - self._t0 < ALIGN_WAIT_S
+            if accel_ok and not waiting and (self._rate_known or not self.radius_m or not mag_ok):
                 if self._align_n and self._t_prev is not None and frame.t_s > self._t_prev:
                     # the tangential term of a tool spinning up is part of the lever arm too
                     self._wdot = (w_meas - self._w) / (frame.t_s - self._t_prev)

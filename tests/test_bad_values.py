@@ -132,3 +132,24 @@ def test_a_dead_accelerometer_names_the_file():
     dead = replace(s, accel_mps2=np.zeros_like(s.accel_mps2), meta={"source": "dead.csv"})
     with pytest.raises(InputError, match=r"^dead\.csv: filter config g_mps2: 0\.0 \(the median \|accel\|"):
         FilterConfig.from_stream(dead)
+
+
+def test_the_first_sample_without_magnetometer_and_gyro_does_not_lose_the_azimuth():
+    """A live tool's first sample often lacks its magnetometer and gyro frames (NaN). Aligned on
+    it, rss-ukf learnt no field and flagged NO_MAGNETOMETER for the whole run (issue 15, defect
+    5). The alignment now waits, ALIGN_WAIT_S at most, for a sample with every channel: the
+    azimuth is known, kernel and oracle alike."""
+    from rssbench.filter.rss_ukf import ALIGN_WAIT_S
+
+    s = _still(20.0)
+    mag, gyro = s.mag_nT.copy(), s.gyro_rps.copy()
+    mag[0], gyro[0] = np.nan, np.nan
+    out = _assert_finite_and_equal(replace(s, mag_nT=mag, gyro_rps=gyro))
+    assert not np.any(out.quality[1:] & Quality.NO_MAGNETOMETER)
+    e = attitude_errors(out, s.truth, s.t_s, 5.0, FilterConfig.from_stream(s).declination_rad)
+    assert e["azi"].rms_deg < 0.5
+    # a magnetometer that never comes: aligned without it after ALIGN_WAIT_S, as before
+    none = np.full_like(mag, np.nan)
+    out = _assert_finite_and_equal(replace(s, mag_nT=none))
+    aligned = np.flatnonzero(~(out.quality & Quality.SETTLING).astype(bool))
+    assert aligned.size and s.t_s[aligned[0]] >= ALIGN_WAIT_S

@@ -81,6 +81,7 @@ from rssbench.filter.kernels.rows import (
     uncompiled_options,
 )
 from rssbench.filter.rss_ukf import (
+    ALIGN_WAIT_S,
     DIP_CHECK_AFTER_S,
     GATE_CHI2,
     MIN_FIELD_NT,
@@ -775,7 +776,12 @@ def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w
         noise_step(par[C_NP : C_NP + NP_SIZE], st[S_NOISE : S_NOISE + NS_SIZE], t, rpm, st[S_PK : S_PK + 3])
     if st[S_INIT] == 0.0:
         # an off-axis sensor without a gyro waits for the rate of the second magnetometer sample
-        if accel_ok and (st[S_RATEK] != 0.0 or par[C_RADIUS] == 0.0 or not mag_ok):
+        # the first aligned sample waits (ALIGN_WAIT_S at most) for one with every channel, as
+        # the oracle
+        use_mag, use_gyro = has_mag and par[C_USE_MAG] != 0.0, has_gyro and par[C_USE_GYRO] != 0.0
+        complete = (not use_mag or mag_ok) and (not use_gyro or st[S_GYRONOW] != 0.0)
+        waiting = not complete and st[S_ALN] == 0.0 and t - st[S_T0] < ALIGN_WAIT_S
+        if accel_ok and not waiting and (st[S_RATEK] != 0.0 or par[C_RADIUS] == 0.0 or not mag_ok):
             if st[S_ALN] != 0.0 and st[S_TPSET] != 0.0 and t > st[S_TPREV]:
                 dt = t - st[S_TPREV]  # the spin-up's tangential term, as in the oracle
                 st[S_WDOT] = (m0 - st[S_W]) / dt
