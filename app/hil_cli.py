@@ -44,10 +44,33 @@ def _bus_config(args: argparse.Namespace) -> dict:
     return config
 
 
-def _codec(args: argparse.Namespace):
-    from rssbench.hil.dbc import Codec, load_mapping
+def _log_channel(config: dict):
+    """The bus's channel for the traffic log: ``--channel``, else python-can's configuration's."""
+    channel = config.get("channel")
+    if channel is None:
+        from can.util import load_config
 
-    return Codec(load_mapping(args.mapping, args.dbc))
+        try:
+            channel = load_config(config={k: v for k, v in config.items() if v is not None}).get("channel")
+        except Exception:  # the bus is open already: its configuration loads; if not, the default
+            channel = None
+    return channel
+
+
+def _codec(args: argparse.Namespace):
+    """The codec of ``--dbc``/``--mapping``, with the tool's sensor axes (``--tool``, else the
+    mapping's ``tool``: described once, for the filter and the frames alike)."""
+    from rssbench.hil.dbc import Codec, load_mapping
+    from rssbench.hil.setup import apply_tool
+    from rssbench.sim.tool import ToolDescription
+
+    codec = Codec(load_mapping(args.mapping, args.dbc))
+    if getattr(args, "tool", None) is None and codec.mapping.tool is not None:
+        args.tool = codec.mapping.tool  # the filter's description takes it too
+    tool = getattr(args, "tool", None)
+    if tool is not None:
+        apply_tool(codec, ToolDescription.load(tool))
+    return codec
 
 
 def _finite(flag: str, value: float | None, positive: bool = False) -> None:
@@ -88,7 +111,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     filt, cfg = _filter(args, codec)  # the filter (a compiled one loads numba) after the checks
     config = _bus_config(args)
     bus = open_bus(config)  # fail on a bad interface before anything else
-    log = TrafficLog(log_path)
+    log = TrafficLog(log_path, channel=_log_channel(config))
     estimates = []
     observers = [lambda f, e, s: estimates.append(e)] if args.out is not None else []
     view = _live_view(args, declination_rad=cfg.declination_rad)
@@ -148,8 +171,9 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
 
     scenario = with_overrides(load_scenario(args.scenario), seed=args.seed)
     log_path = check_log_path(args.log or _default_log("emulate"), reading=False)
-    bus = open_bus(_bus_config(args))
-    log = TrafficLog(log_path)
+    config = _bus_config(args)
+    bus = open_bus(config)
+    log = TrafficLog(log_path, channel=_log_channel(config))
     view = None
     try:
         emu = Emulator(scenario, bus, codec, speed=args.speed, log=log)
@@ -197,6 +221,13 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     res = replay(args.log_file, codec, filt, cfg.dt_s)
     wall = time.perf_counter() - t0
+    if res.skipped.count:
+        _report(f"warning: {res.skipped.warning(args.log_file)}")
+    if args.check and not res.logged_attitude:
+        raise InputError(
+            f"{args.log_file}: no attitude frames to check against (none sent, Tx, in the log), "
+            "expected the log of a `hil run` for --check"
+        )
     _report(f"replayed in {wall:.2f} s: {res.status.summary()}")
     print(
         f"{len(res.attitude)} samples through {filt.name} "
@@ -280,6 +311,8 @@ def add_hil_parser(sub) -> None:
     _filter_args(pp)
     pp.add_argument("-o", "--out", help="write the estimates (.csv or .parquet) (default: none)")
     pp.add_argument(
-        "--check", action="store_true", help="exit 1 unless the attitude frames equal the live run's"
+        "--check",
+        action="store_true",
+        help="exit 1 unless the attitude frames equal the live run's (a log without them: an error)",
     )
     pp.set_defaults(func=_cmd_replay)

@@ -60,7 +60,11 @@ class Assembler:
     emit : called with each assembled sample.
     status : the counters to update.
     stale_periods : silence, in sample periods, after which a channel is stale.
-    counter_modulo : the counter's range (256 for an 8-bit counter).
+    counter_modulo : samples in one counter cycle (256 for an 8-bit counter; the codec's
+        :meth:`~rssbench.hil.dbc.Codec.counter_modulo` from the DBC signal's width).
+    parts : the messages each role's fields come in (``Codec.role_parts()``; default: one each).
+    axes : per role, the signed permutation ``M`` of the tool description (``sensor = M tool``):
+        the assembled sample is in tool axes (``tool = M^T sensor``).
     """
 
     def __init__(
@@ -71,6 +75,8 @@ class Assembler:
         status: HilStatus | None = None,
         stale_periods: float = 5.0,
         counter_modulo: int = 256,
+        parts: dict[str, tuple[str, ...]] | None = None,
+        axes: dict[str, np.ndarray] | None = None,
     ) -> None:
         if "accel" not in roles:
             raise ValueError("the accelerometer role is required")
@@ -84,11 +90,16 @@ class Assembler:
         self._k0: int | None = None
         self._open: int | None = None  #: sample index of the slot being filled
         self._emitted = -(1 << 62)  #: highest sample index sent on
-        self._last_k = dict.fromkeys(self.roles, -(1 << 62))
-        self._present: set[str] = set()
+        self.parts = {r: tuple((parts or {}).get(r) or ("",)) for r in self.roles}
+        self.axes = {r: np.asarray(m, dtype=float) for r, m in (axes or {}).items() if r in self.roles}
+        self._last_k = {(r, p): -(1 << 62) for r in self.roles for p in self.parts[r]}
+        self._present: set[str] = set()  #: roles with every part in
+        self._seen: dict[str, set[str]] = {}  #: parts in, per role, of the open sample
+        self._fields: dict[str, dict[str, float]] = {}  #: field values, per role
         self._values: dict[str, tuple[float, ...]] = {}
         self._sat = False
         self._latest: dict[str, tuple[float, ...]] = {}  # counter-less pairing
+        self._latest_fields: dict[str, dict[str, float]] = {}
         self.stale_periods = stale_periods
         self._missed = dict.fromkeys(self.roles, 1 << 30)  #: samples sent on without the channel
 
@@ -103,9 +114,10 @@ class Assembler:
 
     # -- input -----------------------------------------------------------------------------------
     def push(self, d: Decoded) -> None:
-        """One decoded sensor frame (role in :data:`SENSOR_ROLES`)."""
+        """One decoded sensor frame part (role in :data:`SENSOR_ROLES`)."""
         role = d.role
-        if role not in self._last_k:
+        key = (role, d.part if d.part in self.parts.get(role, ()) else self.parts.get(role, ("",))[0])
+        if key not in self._last_k:
             return
         t = round(d.timestamp, 6)
         if d.saturated:
@@ -114,7 +126,7 @@ class Assembler:
             self._push_uncounted(d, t)
             return
         k = self._unwrap(d.counter, t)
-        last = self._last_k[role]
+        last = self._last_k[key]
         if k <= last:
             self.status.repeats += 1
             self.pending_flags |= LinkFlag.REPEAT
@@ -124,7 +136,7 @@ class Assembler:
             self.status.counter_gaps += gap
             self.status.per_channel_gaps[role] = self.status.per_channel_gaps.get(role, 0) + gap
             self.pending_flags |= LinkFlag.COUNTER_GAP
-        self._last_k[role] = k
+        self._last_k[key] = k
         if k <= self._emitted:
             self.status.late += 1
             self.pending_flags |= LinkFlag.REPEAT
@@ -135,11 +147,11 @@ class Assembler:
         if self._open is None:
             self._open = k
             self._present.clear()
+            self._seen.clear()
+            self._fields.clear()
             self._values.clear()
             self._sat = False
-        self._present.add(role)
-        self._values[role] = self._tuple(role, d)
-        self._sat |= d.saturated
+        self._add(role, key[1], d)
         # The first sample waits for the next one (which channels the tool sends is not yet
         # known); after it, a sample goes on as soon as its expected channels are in.
         if self._k0 is not None and all(
@@ -147,18 +159,34 @@ class Assembler:
         ):
             self._flush(t)
 
+    def _add(self, role: str, part: str, d: Decoded) -> None:
+        """A part of ``role`` into the open sample: the role is in once all its parts are. A
+        saturated part spoils its role's vector for this sample: not used (NaN), flagged."""
+        self._seen.setdefault(role, set()).add(part)
+        fields = self._fields.setdefault(role, {})
+        fields.update(d.values)
+        if d.saturated:
+            fields["_saturated"] = 1.0
+            self._sat = True
+        if self._seen[role] >= set(self.parts[role]):
+            self._present.add(role)
+            self._values[role] = self._tuple(role, fields)
+
     def finish(self) -> None:
         """End of input: send on the sample being filled, if it has its accelerometer frame."""
         if self._open is not None:
             self._flush(None)
 
     # -- internals -------------------------------------------------------------------------------
-    @staticmethod
-    def _tuple(role: str, d: Decoded) -> tuple[float, ...]:
-        v = d.values
+    def _tuple(self, role: str, v: dict[str, float]) -> tuple[float, ...]:
+        """A role's values as the filter takes them: NaN where saturated, in tool axes."""
         if role == "status":
             return (v.get("rpm", float("nan")),)
-        return (v["x"], v["y"], v["z"])
+        if "_saturated" in v:
+            return _NAN3
+        xyz = (v.get("x", float("nan")), v.get("y", float("nan")), v.get("z", float("nan")))
+        m = self.axes.get(role)
+        return xyz if m is None else tuple((np.asarray(xyz) @ m).tolist())
 
     def _unwrap(self, counter: int, t: float) -> int:
         if self._ref is None:
@@ -200,7 +228,11 @@ class Assembler:
     def _push_uncounted(self, d: Decoded, t: float) -> None:
         role = d.role
         if role != "accel":
-            self._latest[role] = self._tuple(role, d)
+            fields = self._latest_fields.setdefault(role, {})
+            fields.update(d.values)
+            if d.saturated:
+                fields["_saturated"] = 1.0
+            self._latest[role] = self._tuple(role, fields)
             return
         if self._ref is None:
             k = 0
@@ -212,8 +244,11 @@ class Assembler:
                 self.pending_flags |= LinkFlag.COUNTER_GAP
         self._ref = (k, t)
         self._open = k
-        self._values = {"accel": self._tuple(role, d), **self._latest}
+        accel = dict(d.values)
+        if d.saturated:
+            accel["_saturated"] = 1.0
+        self._values = {"accel": self._tuple(role, accel), **self._latest}
         self._present = set(self._values)
-        self._sat = d.saturated
-        self._latest = {}
+        self._sat = d.saturated or any("_saturated" in f for f in self._latest_fields.values())
+        self._latest, self._latest_fields = {}, {}
         self._flush(t)

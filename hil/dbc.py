@@ -36,7 +36,7 @@ ROLE_FIELDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "mag": (("x", "y", "z"), ("counter", "checksum")),
     "gyro": (("x", "y", "z"), ("counter", "checksum")),
     "status": (("rpm",), ("counter", "checksum", "sample_rate", "tool_flags", "rib_active")),
-    "attitude": (("inclination", "azimuth", "toolface", "quality"), ("counter", "checksum")),
+    "attitude": (("inclination", "azimuth", "toolface"), ("quality", "counter", "checksum")),
     "attitude_sigma": (("inc_sigma", "azi_sigma", "tf_sigma"), ("counter", "checksum")),
     "rib_cmd": (("rib0", "rib1", "rib2"), ("counter", "checksum")),
     "steer_cmd": (("target_toolface", "steering_ratio"), ("enable", "counter", "checksum")),
@@ -85,7 +85,13 @@ for _role in DEFAULT_ROLES.values():
 #: SI unit each role's values are in inside rssbench (a mapping's ``unit_scale`` converts to it)
 ROLE_UNITS = {"accel": "m/s^2", "mag": "nT", "gyro": "rad/s", "status": "r/min (rpm)"}
 
-CHECKSUMS = ("crc8-sae-j1850", "none")
+#: the checksum algorithms a mapping can name (``checksum``, or per role ``checksum_algorithm``):
+#: CRC-8/SAE-J1850 (poly 0x1D, init and xorout 0xFF), CRC-8/AUTOSAR (poly 0x2F, init and xorout
+#: 0xFF), AUTOSAR E2E profile 1 (CRC-8 poly 0x1D over the 16-bit Data ID, low byte first, then the
+#: data; init 0x00, xorout 0x00; a 4-bit counter 0-14), the XOR of the covered bytes, or none
+CHECKSUMS = ("crc8-sae-j1850", "crc8-autosar", "e2e-p1", "xor", "none")
+#: the counter's cycle under E2E profile 1 (0-14: 15 is the invalid value)
+E2E_P1_COUNTER_MODULO = 15
 
 
 def _crc8_table(poly: int = 0x1D) -> tuple[int, ...]:
@@ -98,16 +104,40 @@ def _crc8_table(poly: int = 0x1D) -> tuple[int, ...]:
     return tuple(table)
 
 
-_CRC8 = _crc8_table()
+_CRC8 = _crc8_table(0x1D)
+_CRC8_AUTOSAR = _crc8_table(0x2F)
+
+
+def _crc8(data: bytes | bytearray, table: tuple[int, ...], init: int, xorout: int) -> int:
+    crc = init
+    for b in data:
+        crc = table[crc ^ b]
+    return crc ^ xorout
 
 
 def crc8_sae_j1850(data: bytes | bytearray) -> int:
     """CRC-8/SAE-J1850: poly 0x1D, init 0xFF, no reflection, xorout 0xFF (check("123456789") = 0x4B)."""
-    crc = 0xFF
-    table = _CRC8
+    return _crc8(data, _CRC8, 0xFF, 0xFF)
+
+
+def crc8_autosar(data: bytes | bytearray) -> int:
+    """CRC-8/AUTOSAR: poly 0x2F, init 0xFF, no reflection, xorout 0xFF (check("123456789") = 0xDF)."""
+    return _crc8(data, _CRC8_AUTOSAR, 0xFF, 0xFF)
+
+
+def crc8_e2e_p1(data_id: int, data: bytes | bytearray) -> int:
+    """AUTOSAR E2E profile 1 (Data ID mode "both"): ``Crc_CalculateCRC8`` chained over the Data
+    ID's low byte, its high byte and the data, which is CRC-8 poly 0x1D with init 0x00 and xorout
+    0x00 over those bytes (the library's 0xFF start and final XORs cancel)."""
+    return _crc8(bytes((data_id & 0xFF, (data_id >> 8) & 0xFF)) + bytes(data), _CRC8, 0x00, 0x00)
+
+
+def xor8(data: bytes | bytearray) -> int:
+    """The XOR of the bytes."""
+    out = 0
     for b in data:
-        crc = table[crc ^ b]
-    return crc ^ 0xFF
+        out ^= b
+    return out
 
 
 class FrameError(Exception):
@@ -130,16 +160,30 @@ class SignalSpec:
     minimum: float | None
     maximum: float | None
 
+    @property
+    def bipolar(self) -> bool:
+        """Whether the physical range spans both signs (a measurement, not a magnitude or a
+        code): both raw limits then mean "at full scale"."""
+        return self.raw_min * self.scale + self.offset < 0.0 < self.raw_max * self.scale + self.offset
+
 
 @dataclass(frozen=True)
 class RoleSpec:
-    """One role: its DBC message, the signal of each field, the unit conversion."""
+    """One role's part in one DBC message: the signal of each field it carries, the unit
+    conversion, the counter and the checksum. A role has one part per message that carries
+    some of its fields (usually one); a message may carry parts of several roles."""
 
     role: str
     message: Any  #: cantools Message
     signals: dict[str, SignalSpec]
     unit_scale: float = 1.0
     checksum_byte: int | None = None  #: data byte holding the checksum (None: no checksum)
+    checksum_algorithm: str = "none"
+    checksum_id_bytes: int = 0  #: low bytes of the frame ID the checksum covers (LSB first)
+    data_id: int = 0  #: the E2E Data ID
+    counter_modulo: int | None = None  #: samples in one counter cycle (None: no counter)
+    counter_step: int = 1  #: counter increment per sample
+    counter_start: int = 0  #: counter value of sample 0
 
     @property
     def frame_id(self) -> int:
@@ -149,16 +193,22 @@ class RoleSpec:
     def length(self) -> int:
         return int(self.message.length)
 
+    @property
+    def part(self) -> str:
+        return str(self.message.name)
+
 
 @dataclass
 class Decoded:
-    """A decoded sensor or command frame: SI values per field, the counter, saturation."""
+    """A decoded sensor or command frame part: SI values per field, the sample counter (the
+    raw counter turned into samples: start and step removed), saturation."""
 
     role: str
     values: dict[str, float]
     counter: int | None
     saturated: bool
     timestamp: float
+    part: str = ""  #: the message this part came in (a role may span several)
 
 
 def _signal_spec(sig: Any) -> SignalSpec:
@@ -186,19 +236,64 @@ class Mapping:
     source: str = "built-in mapping"
     stale_periods: float = 5.0
     extra: dict[str, Any] = field(default_factory=dict)
+    tool: str | None = None  #: the tool description (``--tool``'s default): sensor axes and more
 
 
 def builtin_dbc_path() -> Path:
     return Path(str(resources.files("rssbench.models") / "can" / DEFAULT_DBC))
 
 
+#: per-role keys of a mapping besides ``message`` and the role's fields
+ROLE_OPTIONS = (
+    "unit_scale", "counter_step", "counter_start", "counter_modulo", "checksum_algorithm",
+    "checksum_id_bytes", "data_id",
+)  # fmt: skip
+
+
+def _check_role_table(path: Path, key: str, value: Any, problems: list[str]) -> None:
+    req, opt = ROLE_FIELDS[key]
+    allowed = {"message", *ROLE_OPTIONS, *req, *opt}
+    if not isinstance(value, dict):
+        problems.append(f"{key} = {value!r}, expected a table")
+        return
+    for k, v in value.items():
+        if k not in allowed:
+            problems.append(f"unknown key '{key}.{k}', expected one of {sorted(allowed)}")
+        elif k == "message":
+            names = v if isinstance(v, list) else None
+            ok = isinstance(v, str) or (bool(names) and all(isinstance(x, str) and x for x in names))
+            if not ok:
+                problems.append(f"{key}.message = {v!r}, expected a message name or a list of names")
+        elif k == "unit_scale":
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v == 0:
+                problems.append(f"{key}.unit_scale = {v!r}, expected a finite non-zero number")
+        elif k == "checksum_algorithm":
+            if v not in CHECKSUMS:
+                problems.append(f"{key}.checksum_algorithm = {v!r}, expected one of {list(CHECKSUMS)}")
+        elif k in ("counter_step", "counter_start", "counter_modulo", "checksum_id_bytes", "data_id"):
+            lo = {"counter_step": 1, "counter_modulo": 2}.get(k, 0)
+            hi = {"checksum_id_bytes": 4, "data_id": 0xFFFF}.get(k, 1 << 32)
+            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+                problems.append(f"{key}.{k} = {v!r}, expected a whole number in [{lo}, {hi}]")
+        elif not isinstance(v, str):
+            problems.append(f"{key}.{k} = {v!r}, expected a signal name string")
+
+
 def load_mapping(mapping_path: str | Path | None = None, dbc_path: str | Path | None = None) -> Mapping:
     """The mapping from a TOML file (or the built-in one), with ``dbc_path`` overriding its ``dbc``.
 
-    TOML keys: ``dbc`` (path, relative to the TOML file), ``sample_rate_hz``, ``checksum``
-    (``"crc8-sae-j1850"`` or ``"none"``), ``stale_periods``, and one table per role with
-    ``message``, the field names (``x = "AX"``, ...) and ``unit_scale``. A role table with
-    ``message = ""`` removes that role (a tool without a gyro). Unknown keys are errors.
+    Top-level keys: ``dbc`` (path, relative to the TOML file), ``sample_rate_hz``, ``checksum``
+    (the default algorithm, :data:`CHECKSUMS`), ``stale_periods``, ``tool`` (a tool description
+    file, relative to the TOML file, or a built-in name: the sensors' axes; ``--tool`` wins), and
+    one table per role: ``message`` (a name, or a list of names when the role's fields are spread
+    over several messages), the fields (``x = "AX"``; ``"MSG.SIG"`` where a name is ambiguous),
+    and the options of :data:`ROLE_OPTIONS`. Several roles may name one message (accelerometer
+    and magnetometer in one frame).
+
+    With the built-in DBC (or no mapping file), roles and fields not named keep the built-in
+    names and ``message = ""`` removes a role. A mapping file for any other DBC maps only the
+    roles it names, and each must name all its required fields. Every problem is reported at
+    once, in one line.
     """
     roles = {k: dict(v) for k, v in DEFAULT_ROLES.items()}
     sample_rate = None
@@ -206,57 +301,114 @@ def load_mapping(mapping_path: str | Path | None = None, dbc_path: str | Path | 
     stale = 5.0
     source = "built-in mapping"
     dbc = builtin_dbc_path()
+    tool = None
+    data: dict[str, Any] = {}
+    problems: list[str] = []
+    path = None
     if mapping_path is not None:
         path = Path(mapping_path)
         source = str(path)
         data = read_toml(path, "mapping file, expected a TOML file")
-        top = {"dbc", "sample_rate_hz", "checksum", "stale_periods", *ROLE_FIELDS}
+        top = {"dbc", "sample_rate_hz", "checksum", "stale_periods", "tool", *ROLE_FIELDS}
         for key, value in data.items():
             if key not in top:
-                raise InputError(f"{path}: unknown key {key!r}, expected one of {sorted(top)}")
-            if key == "dbc":
+                problems.append(f"unknown key {key!r}, expected one of {sorted(top)}")
+            elif key == "dbc":
                 if not isinstance(value, str):
-                    raise InputError(f"{path}: dbc = {value!r}, expected a path string")
-                dbc = (path.parent / value) if not Path(value).is_absolute() else Path(value)
+                    problems.append(f"dbc = {value!r}, expected a path string")
+                else:
+                    dbc = (path.parent / value) if not Path(value).is_absolute() else Path(value)
+            elif key == "tool":
+                if not isinstance(value, str) or not value:
+                    problems.append(f"tool = {value!r}, expected a tool file path or a built-in name")
+                else:
+                    local = path.parent / value
+                    tool = str(local) if value.endswith(".toml") and local.exists() else value
             elif key == "sample_rate_hz":
                 if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value <= 1e5:
-                    raise InputError(f"{path}: sample_rate_hz = {value!r}, expected a number in (0, 1e5]")
-                sample_rate = float(value)
+                    problems.append(f"sample_rate_hz = {value!r}, expected a number in (0, 1e5]")
+                else:
+                    sample_rate = float(value)
             elif key == "stale_periods":
                 if isinstance(value, bool) or not isinstance(value, (int, float)) or not 1 <= value <= 1e4:
-                    raise InputError(f"{path}: stale_periods = {value!r}, expected a number >= 1")
-                stale = float(value)
+                    problems.append(f"stale_periods = {value!r}, expected a number >= 1")
+                else:
+                    stale = float(value)
             elif key == "checksum":
                 if value not in CHECKSUMS:
-                    raise InputError(f"{path}: checksum = {value!r}, expected one of {list(CHECKSUMS)}")
-                checksum = value
-            else:
-                if not isinstance(value, dict):
-                    raise InputError(f"{path}: {key} = {value!r}, expected a table")
-                req, opt = ROLE_FIELDS[key]
-                allowed = {"message", "unit_scale", *req, *opt}
-                for k, v in value.items():
-                    if k not in allowed:
-                        raise InputError(
-                            f"{path}: unknown key '{key}.{k}', expected one of {sorted(allowed)}"
-                        )
-                    if k == "unit_scale":
-                        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                            raise InputError(f"{path}: {key}.unit_scale = {v!r}, expected a finite number")
-                    elif not isinstance(v, str):
-                        raise InputError(f"{path}: {key}.{k} = {v!r}, expected a name string")
-                if value.get("message") == "":
-                    roles.pop(key)
+                    problems.append(f"checksum = {value!r}, expected one of {list(CHECKSUMS)}")
                 else:
-                    # optional fields not named in the user's table are not mapped (their DBC
-                    # may have no counter); the required ones default to the built-in names
-                    roles[key] = {k: v for k, v in roles[key].items() if k in req or k == "message"}
-                    roles[key].update(value)
+                    checksum = value
+            else:
+                _check_role_table(path, key, value, problems)
     if dbc_path is not None:
         dbc = Path(dbc_path)
-    if "accel" not in roles:
-        raise InputError(f"{source}: accel.message is empty, expected the accelerometer message name")
-    return Mapping(dbc, roles, sample_rate, checksum, source, stale)
+    if not dbc.is_file():
+        raise InputError(f"{dbc}: no such DBC file, expected a .dbc file")
+    # a mapping file for another tool's DBC maps only what it names (without a mapping file the
+    # built-in names are looked for in whichever DBC is given)
+    builtin = mapping_path is None or dbc.resolve() == builtin_dbc_path().resolve()
+    if not builtin:
+        roles = {}
+    for key, value in data.items():
+        if key not in ROLE_FIELDS or not isinstance(value, dict):
+            continue
+        req, _ = ROLE_FIELDS[key]
+        if value.get("message") == "":
+            roles.pop(key, None)
+        elif builtin:
+            # a counter or checksum not named in the user's table is not mapped (their frames may
+            # have none); the other fields default to the built-in names
+            roles[key] = {k: v for k, v in roles[key].items() if k not in ("counter", "checksum")}
+            roles[key].update(value)
+        else:
+            missing = [f"{key}.{f}" for f in ("message", *req) if f not in value]
+            if missing:
+                problems.append(f"{', '.join(missing)} not mapped, expected every one named for a role of "
+                                f"{dbc.name}")  # fmt: skip
+            roles[key] = dict(value)
+    if "accel" not in roles and not problems:
+        problems.append("accel is not mapped, expected the accelerometer message (the [accel] table)")
+    if problems:
+        raise InputError(f"{source}: " + "; ".join(problems))
+    return Mapping(dbc, roles, sample_rate, checksum, source, stale, tool=tool)
+
+
+def _find_signal(
+    source: str, dbc_name: str, role: str, fld: str, sig_name: str, messages: list[Any]
+) -> tuple[Any, Any]:
+    """The (message, signal) a field names among the role's messages: ``SIG`` (unique) or ``MSG.SIG``."""
+    if "." in sig_name:
+        m_name, s_name = sig_name.split(".", 1)
+        pool = [m for m in messages if m.name == m_name]
+    else:
+        s_name, pool = sig_name, messages
+    hits = [(m, s) for m in pool for s in m.signals if s.name == s_name]
+    if len(hits) == 1:
+        return hits[0]
+    where = " or ".join(m.name for m in messages)
+    if not hits:
+        names = sorted(s.name for m in messages for s in m.signals)
+        raise InputError(
+            f"{source}: {role}.{fld} = {sig_name!r}: not a signal of {where} in {dbc_name}, "
+            f"expected one of {names}"
+        )
+    raise InputError(
+        f"{source}: {role}.{fld} = {sig_name!r}: in several of {where}, expected it as MESSAGE.{s_name}"
+    )
+
+
+def _checksum_byte(source: str, role: str, sig: Any) -> int:
+    """The data byte an 8-bit checksum signal occupies, Intel or Motorola (cantools numbers a
+    Motorola signal by its most significant bit: a whole byte ``b`` starts at bit ``8 b + 7``)."""
+    aligned = sig.start % 8 == (0 if sig.byte_order == "little_endian" else 7)
+    if sig.length != 8 or not aligned:
+        order = "Intel" if sig.byte_order == "little_endian" else "Motorola"
+        raise InputError(
+            f"{source}: {role}.checksum = {sig.name!r}: {order} start bit {sig.start}, length {sig.length}, "
+            "expected one whole byte (length 8 on a byte boundary)"
+        )
+    return sig.start // 8
 
 
 class Codec:
@@ -277,48 +429,106 @@ class Codec:
         except Exception as exc:
             line = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             raise InputError(f"{path}: not a readable DBC file: {line}") from None
-        self.roles: dict[str, RoleSpec] = {}
+        self.parts: dict[str, list[RoleSpec]] = {}
         names = sorted(m.name for m in self.db.messages)
+        src = mapping.source
         for role, table in mapping.roles.items():
-            name = table["message"]
-            try:
-                msg = self.db.get_message_by_name(name)
-            except KeyError:
-                raise InputError(
-                    f"{mapping.source}: {role}.message = {name!r}: not in {path.name}, "
-                    f"expected one of {names}"
-                ) from None
-            sigs = {s.name: s for s in msg.signals}
-            specs: dict[str, SignalSpec] = {}
+            wanted = table["message"] if isinstance(table["message"], list) else [table["message"]]
+            messages = []
+            for name in wanted:
+                try:
+                    messages.append(self.db.get_message_by_name(name))
+                except KeyError:
+                    raise InputError(
+                        f"{src}: {role}.message = {name!r}: not in {path.name}, expected one of {names}"
+                    ) from None
+            fields: dict[str, dict[str, Any]] = {m.name: {} for m in messages}
             for fld, sig_name in table.items():
-                if fld in ("message", "unit_scale"):
+                if fld == "message" or fld in ROLE_OPTIONS:
                     continue
-                if sig_name not in sigs:
-                    raise InputError(
-                        f"{mapping.source}: {role}.{fld} = {sig_name!r}: not a signal of {name} in "
-                        f"{path.name}, expected one of {sorted(sigs)}"
-                    )
-                specs[fld] = _signal_spec(sigs[sig_name])
-            checksum_byte = None
-            if "checksum" in specs and mapping.checksum != "none":
-                s = sigs[specs["checksum"].name]
-                if s.length != 8 or s.start % 8 or s.byte_order != "little_endian":
-                    raise InputError(
-                        f"{mapping.source}: {role}.checksum = {s.name!r}: start bit {s.start}, length "
-                        f"{s.length}, expected one whole byte (start a multiple of 8, length 8)"
-                    )
-                checksum_byte = s.start // 8
-            self.roles[role] = RoleSpec(role, msg, specs, float(table.get("unit_scale", 1.0)), checksum_byte)
-        self.by_id: dict[int, RoleSpec] = {r.frame_id: r for r in self.roles.values()}
-        self.sensor_ids = frozenset(r.frame_id for k, r in self.roles.items() if k in SENSOR_ROLES)
-        self._raw_names = {
-            role: {fld: s.name for fld, s in spec.signals.items()} for role, spec in self.roles.items()
-        }
+                if fld in ("counter", "checksum") and len(messages) > 1:
+                    for m in messages:  # each message its own counter (and checksum, where it has one)
+                        s = next((x for x in m.signals if x.name == sig_name.split(".")[-1]), None)
+                        if s is None and fld == "checksum":
+                            continue
+                        if s is None:
+                            raise InputError(
+                                f"{src}: {role}.{fld} = {sig_name!r}: not a signal of {m.name} in "
+                                f"{path.name}, expected that signal in each of the role's messages"
+                            )
+                        fields[m.name][fld] = s
+                    continue
+                m, s = _find_signal(src, path.name, role, fld, sig_name, messages)
+                fields[m.name][fld] = s
+            algorithm = table.get("checksum_algorithm", mapping.checksum)
+            parts = []
+            for m in messages:
+                sigs = fields[m.name]
+                specs = {fld: _signal_spec(s) for fld, s in sigs.items()}
+                checksum_byte = None
+                if "checksum" in sigs and algorithm != "none":
+                    checksum_byte = _checksum_byte(src, role, sigs["checksum"])
+                modulo = None
+                step = int(table.get("counter_step", 1))
+                if "counter" in specs:
+                    default = E2E_P1_COUNTER_MODULO if algorithm == "e2e-p1" else specs["counter"].raw_max + 1
+                    raw_mod = int(table.get("counter_modulo", default))
+                    if raw_mod % step:
+                        raise InputError(
+                            f"{src}: {role}.counter_step = {step}: does not divide the counter's cycle "
+                            f"{raw_mod}, expected a divisor"
+                        )
+                    modulo = raw_mod // step
+                id_bytes = table.get("checksum_id_bytes", 2 if algorithm == "crc8-sae-j1850" else 0)
+                parts.append(RoleSpec(
+                    role, m, specs, float(table.get("unit_scale", 1.0)), checksum_byte, algorithm,
+                    int(id_bytes), int(table.get("data_id", m.frame_id & 0xFFFF)), modulo, step,
+                    int(table.get("counter_start", 0)),
+                ))  # fmt: skip
+            self.parts[role] = parts
+        # a role's fields over its parts: each required one somewhere
+        for role, parts in self.parts.items():
+            have = {f for p in parts for f in p.signals}
+            missing = [f for f in ROLE_FIELDS[role][0] if f not in have]
+            if missing:
+                raise InputError(f"{src}: {role}: fields {missing} not in any of its messages, expected all")
+        #: the first (usually only) part of each role: what encoding a single role uses
+        self.roles: dict[str, RoleSpec] = {r: p[0] for r, p in self.parts.items()}
+        self.parts_by_id: dict[int, list[RoleSpec]] = {}
+        for parts in self.parts.values():
+            for p in parts:
+                self.parts_by_id.setdefault(p.frame_id, []).append(p)
+        #: frame ID -> its (first) part, for the frames of one role
+        self.by_id: dict[int, RoleSpec] = {fid: ps[0] for fid, ps in self.parts_by_id.items()}
+        self.sensor_ids = frozenset(
+            p.frame_id for k, ps in self.parts.items() if k in SENSOR_ROLES for p in ps
+        )
+        #: per sensor role, the signed permutation of the tool description (``sensor = M tool``),
+        #: set by :func:`rssbench.hil.setup.apply_tool` (the mapping's ``tool`` or ``--tool``)
+        self.tool_axes: dict[str, np.ndarray] = {}
+
+    def assembler_options(self) -> dict[str, Any]:
+        """What an :class:`~rssbench.hil.assembler.Assembler` needs to know of this codec."""
+        return {"counter_modulo": self.counter_modulo(), "parts": self.role_parts(), "axes": self.tool_axes}
 
     # -- facts from the DBC ----------------------------------------------------------------------
     @property
     def sensor_roles(self) -> tuple[str, ...]:
         return tuple(r for r in SENSOR_ROLES if r in self.roles)
+
+    def role_parts(self) -> dict[str, tuple[str, ...]]:
+        """The messages each sensor role's fields come in (what the assembler waits for)."""
+        return {r: tuple(p.part for p in self.parts[r]) for r in self.sensor_roles}
+
+    def counter_modulo(self) -> int:
+        """Samples in one counter cycle (the sensor roles agree on it; 256 without counters)."""
+        mods = {p.counter_modulo for r in self.sensor_roles for p in self.parts[r] if p.counter_modulo}
+        if len(mods) > 1:
+            raise InputError(
+                f"{self.mapping.source}: the sensor counters cycle over {sorted(mods)} samples, "
+                "expected one cycle"
+            )
+        return mods.pop() if mods else 256
 
     def sample_rate_hz(self) -> float:
         """The mapping's ``sample_rate_hz``, else the accelerometer message's cycle time, else 100 Hz."""
@@ -330,27 +540,47 @@ class Codec:
     # -- checksum --------------------------------------------------------------------------------
     def _checksum(self, spec: RoleSpec, data: bytes | bytearray) -> int:
         i = spec.checksum_byte
+        body = bytes(data[:i]) + bytes(data[i + 1 :])
+        alg = spec.checksum_algorithm
+        if alg == "e2e-p1":
+            return crc8_e2e_p1(spec.data_id, body)
         fid = spec.frame_id
-        head = bytes((fid & 0xFF, (fid >> 8) & 0xFF))
-        return crc8_sae_j1850(head + bytes(data[:i]) + bytes(data[i + 1 :]))
+        head = bytes((fid >> (8 * j)) & 0xFF for j in range(spec.checksum_id_bytes))
+        if alg == "crc8-sae-j1850":
+            return crc8_sae_j1850(head + body)
+        if alg == "crc8-autosar":
+            return crc8_autosar(head + body)
+        return xor8(head + body)
 
     # -- decoding --------------------------------------------------------------------------------
     def decode(self, msg: can.Message) -> Decoded:
-        """Decode a received frame of a known role; raises :class:`FrameError` otherwise."""
+        """Decode a received frame of one role; raises :class:`FrameError` otherwise (a frame
+        that carries several roles: :meth:`decode_all`)."""
+        return self.decode_all(msg)[0]
+
+    def decode_all(self, msg: can.Message) -> list[Decoded]:
+        """Every role part a received frame carries (usually one); raises :class:`FrameError`
+        for a frame that cannot be used."""
         if msg.is_error_frame or msg.is_remote_frame:
             raise FrameError("bad_frame", "error or remote frame")
-        spec = self.by_id.get(msg.arbitration_id)
-        if spec is None or msg.is_extended_id != bool(spec.message.is_extended_frame):
+        parts = self.parts_by_id.get(msg.arbitration_id)
+        if parts is None or msg.is_extended_id != bool(parts[0].message.is_extended_frame):
             raise FrameError("unknown_id", f"ID 0x{msg.arbitration_id:X}")
+        first = parts[0]
         data = msg.data
-        if msg.dlc != spec.length or len(data) != spec.length:
-            raise FrameError("bad_dlc", f"{spec.message.name}: DLC {msg.dlc}, expected {spec.length}")
-        if spec.checksum_byte is not None and data[spec.checksum_byte] != self._checksum(spec, data):
-            raise FrameError("checksum", f"{spec.message.name}: checksum mismatch")
+        if msg.dlc != first.length or len(data) != first.length:
+            raise FrameError("bad_dlc", f"{first.message.name}: DLC {msg.dlc}, expected {first.length}")
+        for spec in parts:
+            if spec.checksum_byte is not None and data[spec.checksum_byte] != self._checksum(spec, data):
+                raise FrameError("checksum", f"{spec.message.name}: checksum mismatch")
         try:
-            raw = spec.message.decode(bytes(data), decode_choices=False, scaling=False)
+            raw = first.message.decode(bytes(data), decode_choices=False, scaling=False)
         except Exception as exc:  # cantools raises several types on malformed data
-            raise FrameError("bad_frame", f"{spec.message.name}: {exc}") from None
+            raise FrameError("bad_frame", f"{first.message.name}: {exc}") from None
+        return [self._values(spec, raw, float(msg.timestamp)) for spec in parts]
+
+    @staticmethod
+    def _values(spec: RoleSpec, raw: dict[str, Any], timestamp: float) -> Decoded:
         values: dict[str, float] = {}
         saturated = False
         counter = None
@@ -358,63 +588,106 @@ class Codec:
         for fld, s in spec.signals.items():
             r = int(raw[s.name])
             if fld == "counter":
-                counter = r
+                # the sample counter: the raw one less its start, over its step, in its cycle
+                cycle = spec.counter_modulo * spec.counter_step
+                counter = ((r - spec.counter_start) % cycle) // spec.counter_step
             elif fld != "checksum":
-                if s.raw_min != 0 and (r == s.raw_min or r == s.raw_max):
-                    saturated = True  # a signed measurement at its range limit
+                if s.bipolar and (r == s.raw_min or r == s.raw_max):
+                    saturated = True  # a measurement at its range limit, signed or with an offset
                 values[fld] = (r * s.scale + s.offset) * us
-        return Decoded(spec.role, values, counter, saturated, float(msg.timestamp))
+        return Decoded(spec.role, values, counter, saturated, timestamp, spec.part)
 
     # -- encoding --------------------------------------------------------------------------------
     def encode(
         self, role: str, values: dict[str, float], timestamp: float = 0.0, counter: int | None = None
     ) -> can.Message:
-        """Encode SI ``values`` (field -> value) of ``role``; out-of-range values saturate at the raw
-        limits, NaN becomes the raw maximum (the DBC's not-available code); the counter wraps; the
-        checksum is computed."""
-        spec = self.roles[role]
+        """Encode SI ``values`` (field -> value) of ``role`` (a role in one message of its own;
+        else :meth:`encode_sample`); out-of-range values saturate at the raw limits, NaN becomes
+        the raw maximum (the DBC's not-available code); the counter wraps; the checksum is
+        computed."""
+        parts = self.parts[role]
+        if len(parts) > 1 or len(self.parts_by_id[parts[0].frame_id]) > 1:
+            msgs = self.encode_sample({role: values}, counter, timestamp)
+            return msgs[0]
+        return self._encode_message([(parts[0], values)], timestamp, counter)
+
+    def encode_sample(
+        self, values: dict[str, dict[str, float]], counter: int | None = None, timestamp: float = 0.0
+    ) -> list[can.Message]:
+        """One sample's frames: every message that carries a part of a role in ``values``
+        (role -> field -> SI value), each role's part in it, one frame per message."""
+        by_msg: dict[int, list[tuple[RoleSpec, dict[str, float]]]] = {}
+        for role, vals in values.items():
+            for p in self.parts[role]:
+                by_msg.setdefault(p.frame_id, []).append((p, vals))
+        return [self._encode_message(items, timestamp, counter) for items in by_msg.values()]
+
+    def _encode_message(
+        self, items: list[tuple[RoleSpec, dict[str, float]]], timestamp: float, counter: int | None
+    ) -> can.Message:
+        first = items[0][0]
         raw: dict[str, int] = {}
-        us = spec.unit_scale
-        for fld, s in spec.signals.items():
-            if fld == "counter":
-                raw[s.name] = 0 if counter is None else int(counter) % (s.raw_max + 1)
-                continue
-            if fld == "checksum":
-                raw[s.name] = 0
-                continue
-            v = values.get(fld, 0.0)
-            if v is None or not math.isfinite(v):
-                raw[s.name] = s.raw_max
-                continue
-            r = round((v / us - s.offset) / s.scale)
-            raw[s.name] = min(max(r, s.raw_min), s.raw_max)
-        for sig in spec.message.signals:  # signals of the message no role field names: zero
+        for spec, values in items:
+            us = spec.unit_scale
+            for fld, s in spec.signals.items():
+                if fld == "counter":
+                    k = 0 if counter is None else int(counter)
+                    cycle = spec.counter_modulo * spec.counter_step
+                    raw[s.name] = (spec.counter_start + (k % spec.counter_modulo) * spec.counter_step) % cycle
+                    continue
+                if fld == "checksum":
+                    raw[s.name] = 0
+                    continue
+                v = values.get(fld, 0.0)
+                if v is None or not math.isfinite(v):
+                    raw[s.name] = s.raw_max
+                    continue
+                if fld == "quality":  # bit flags: the bits the signal has room for, never clamped
+                    raw[s.name] = int(v) & s.raw_max
+                    continue
+                r = round((v / us - s.offset) / s.scale)
+                raw[s.name] = min(max(r, s.raw_min), s.raw_max)
+        for sig in first.message.signals:  # signals of the message no role field names: zero
             raw.setdefault(sig.name, 0)
-        data = bytearray(spec.message.encode(raw, scaling=False, strict=False))
-        if spec.checksum_byte is not None:
-            data[spec.checksum_byte] = self._checksum(spec, data)
+        data = bytearray(first.message.encode(raw, scaling=False, strict=False))
+        for spec, _ in items:
+            if spec.checksum_byte is not None:
+                data[spec.checksum_byte] = self._checksum(spec, data)
         return can.Message(
             timestamp=timestamp,
-            arbitration_id=spec.frame_id,
-            is_extended_id=bool(spec.message.is_extended_frame),
+            arbitration_id=first.frame_id,
+            is_extended_id=bool(first.message.is_extended_frame),
             data=data,
             is_rx=False,
         )
 
+    @staticmethod
+    def _angle(spec: RoleSpec, fld: str, deg: float) -> float:
+        """An angle in the range its DBC signal states: [-180, 180) where the signal's minimum
+        is negative, else [0, 360)."""
+        s = spec.signals[fld]
+        if not math.isfinite(deg):
+            return math.nan
+        if s.minimum is not None and s.minimum < 0.0:
+            return (deg + 180.0) % 360.0 - 180.0
+        return deg % 360.0
+
     def encode_attitude(
         self, est: Any, quality: int, counter: int, timestamp: float = 0.0
     ) -> list[can.Message]:
-        """The attitude frames of one estimate (degrees on the bus); NaN angles -> not available."""
+        """The attitude frames of one estimate (degrees on the bus; azimuth and toolface in the
+        range their signals state); NaN angles -> not available. No ``attitude`` role mapped:
+        none. The quality goes out in the bits its signal has (masked, never clamped)."""
+        if "attitude" not in self.roles:
+            return []
         out = []
-        inc = math.degrees(est.inc_rad)
-        azi = math.degrees(est.azi_rad) % 360.0 if math.isfinite(est.azi_rad) else math.nan
-        tf = math.degrees(est.tf_rad) % 360.0 if math.isfinite(est.tf_rad) else math.nan
         spec = self.roles["attitude"]
+        inc = math.degrees(est.inc_rad)
         inc_max = spec.signals["inclination"].maximum or 180.0
         vals = {
             "inclination": min(max(inc, 0.0), inc_max) if math.isfinite(inc) else math.nan,
-            "azimuth": azi,
-            "toolface": tf,
+            "azimuth": self._angle(spec, "azimuth", math.degrees(est.azi_rad)),
+            "toolface": self._angle(spec, "toolface", math.degrees(est.tf_rad)),
             "quality": float(int(quality) & 0xFFFF),
         }
         out.append(self.encode("attitude", vals, timestamp, counter))

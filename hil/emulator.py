@@ -68,6 +68,13 @@ def _wrap(x: float) -> float:
     return (x + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def _xyz(v: np.ndarray, m: np.ndarray | None) -> dict[str, float]:
+    """A tool-axis vector as the sensor reads it (``sensor = M tool``, the tool description's
+    axes), by field."""
+    x, y, z = (v if m is None else m @ v).tolist()
+    return {"x": x, "y": y, "z": z}
+
+
 class Emulator:
     """The simulated tool on a bus.
 
@@ -175,8 +182,9 @@ class Emulator:
 
     def run(self, duration_s: float | None = None) -> HilStatus:
         """Simulate and send until ``duration_s`` of simulated time (default: the scenario's)."""
-        codec, enc = self.codec, self.codec.encode
+        codec = self.codec
         roles = set(codec.sensor_roles)
+        axes = codec.tool_axes
         notifier = can.Notifier(self.bus, [_CommandListener(self)], timeout=0.05)
         k = 0
         t_wall0 = None
@@ -191,22 +199,20 @@ class Emulator:
                     delay = due - time.monotonic()
                     if delay > 0:
                         time.sleep(delay)
-                    a = chunk.accel_mps2[i]
-                    self._send(enc("accel", {"x": a[0], "y": a[1], "z": a[2]}, counter=k))
+                    values = {"accel": _xyz(chunk.accel_mps2[i], axes.get("accel"))}
                     if "mag" in roles:
-                        m = chunk.mag_nT[i]
-                        self._send(enc("mag", {"x": m[0], "y": m[1], "z": m[2]}, counter=k))
+                        values["mag"] = _xyz(chunk.mag_nT[i], axes.get("mag"))
                     if "gyro" in roles:
-                        w = chunk.gyro_rps[i]
-                        self._send(enc("gyro", {"x": w[0], "y": w[1], "z": w[2]}, counter=k))
+                        values["gyro"] = _xyz(chunk.gyro_rps[i], axes.get("gyro"))
                     if "status" in roles:
-                        status = {
+                        values["status"] = {
                             "rpm": float(chunk.rpm[i]),
                             "sample_rate": self.sample_rate_hz,
                             "tool_flags": float(TOOL_FLAG_EMULATED),
                             "rib_active": float(self._rib_active),
                         }
-                        self._send(enc("status", status, counter=k))
+                    for msg in self.codec.encode_sample(values, counter=k):  # one frame per message
+                        self._send(msg)
                     k += 1
                     self.status.samples += 1
                 if self.on_chunk is not None:

@@ -4,12 +4,23 @@ Every frame a run receives is logged from the receive thread before it is decode
 frame it sends right after sending, marked ``is_rx = False`` (BLF and ASC keep the direction as
 ``Rx``/``Tx``, candump as ``R``/``T``). ASC is written with absolute timestamps
 (``relative_timestamp=False`` on reading) so that a replay sees the live run's bus times.
+
+A candump log names the bus's channel on every line: :class:`TrafficLog` writes the channel it was
+made with for a frame without one (every frame this side sends, and those of an interface that
+leaves it unset), not python-can's default ``vcan0``. A malformed candump line is skipped and counted
+(:class:`SkippedLines`), the lines after it are read on; a damaged BLF or ASC is an error naming
+the file.
 """
 
 from __future__ import annotations
 
+import re
+import struct
+import sys
 import threading
+import zlib
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import can
@@ -37,13 +48,19 @@ class TrafficLog(can.Listener):
     Notifier), and closes the file only in :meth:`close`.
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, channel: str | int | None = None) -> None:
+        """``channel``: the bus's channel, which a candump log names for the frames that carry none
+        (None: python-can's default, ``vcan0``). BLF and ASC number their channels: python-can's
+        defaults there."""
         self.path = check_log_path(path, reading=False)
+        self.channel = _log_channel(channel)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise InputError(f"{self.path}: cannot create its folder: {exc}") from None
-        self._writer = can.Logger(str(self.path))
+        candump = self.path.suffix.lower() == ".log"
+        kwargs = {"channel": self.channel} if candump and self.channel is not None else {}
+        self._writer = can.Logger(str(self.path), **kwargs)
         self._lock = threading.Lock()
         self.count = 0
         self._closed = False
@@ -72,9 +89,92 @@ class TrafficLog(can.Listener):
                 self._writer.stop()
 
 
-def read_log(path: str | Path) -> Iterator[can.Message]:
-    """The frames of a log in file order, bus timestamps as recorded."""
+def _log_channel(channel: str | int | None) -> str | int | None:
+    """A channel name a candump line can hold (one word: blanks become ``_``); None if empty."""
+    if channel is None or isinstance(channel, int):
+        return channel
+    name = re.sub(r"\s+", "_", str(channel).strip())
+    return name or None
+
+
+#: the longest part of a skipped line a warning quotes
+QUOTE_CHARS = 80
+
+
+@dataclass
+class SkippedLines:
+    """The malformed lines of a candump log that :func:`read_log` skipped."""
+
+    count: int = 0
+    first_line: int = 0  #: number (1-based) of the first one
+    first_text: str = ""  #: its text, cut to :data:`QUOTE_CHARS`
+
+    def add(self, number: int, text: str) -> None:
+        if not self.count:
+            text = text.rstrip("\r\n")
+            self.first_line = number
+            self.first_text = text if len(text) <= QUOTE_CHARS else text[: QUOTE_CHARS - 3] + "..."
+        self.count += 1
+
+    def describe(self) -> str:
+        """``N malformed line(s) skipped, the first at line L: 'text'``"""
+        s = "s" if self.count != 1 else ""
+        first = f"the first at line {self.first_line}: {self.first_text!r}"
+        return f"{self.count} malformed line{s} skipped, {first}"
+
+    def warning(self, path: str | Path) -> str:
+        """The one warning line for ``path``."""
+        return f"{path}: {self.describe()}, expected candump -L lines '(time) channel ID#DATA [R|T]'"
+
+
+class _NumberedLines:
+    """A text file's lines for python-can's candump reader, counted; the reader's ``stop`` (which
+    closes its file) leaves the file open, for a new reader after a malformed line."""
+
+    def __init__(self, file) -> None:
+        self.file = file
+        self.number = 0
+        self.text = ""
+
+    def __iter__(self) -> _NumberedLines:
+        return self
+
+    def __next__(self) -> str:
+        self.text = next(self.file)
+        self.number += 1
+        return self.text
+
+    def close(self) -> None:
+        pass
+
+
+def _read_candump(p: Path, skipped: SkippedLines) -> Iterator[can.Message]:
+    """python-can's candump reader line after line; a line it cannot parse is skipped and counted."""
+    with p.open(encoding="utf-8", errors="replace") as f:
+        lines = _NumberedLines(f)
+        while True:
+            try:
+                yield from can.CanutilsLogReader(lines)
+                return
+            except (ValueError, IndexError):  # this line only: the next reader goes on after it
+                skipped.add(lines.number, lines.text)
+
+
+def read_log(path: str | Path, skipped: SkippedLines | None = None) -> Iterator[can.Message]:
+    """The frames of a log in file order, bus timestamps as recorded.
+
+    A malformed line of a candump ``.log`` is skipped and counted in ``skipped``; without
+    ``skipped``, one warning line on stderr at the end says how many and which was the first."""
     p = check_log_path(path, reading=True)
+    if p.suffix.lower() == ".log":
+        own = skipped if skipped is not None else SkippedLines()
+        try:
+            yield from _read_candump(p, own)
+        except OSError as exc:
+            raise InputError(f"{p}: not a readable CAN log: {exc}") from None
+        if skipped is None and own.count:
+            print(f"rssbench: warning: {own.warning(p)}", file=sys.stderr, flush=True)
+        return
     kwargs = {"relative_timestamp": False} if p.suffix.lower() == ".asc" else {}
     try:
         reader = can.LogReader(str(p), **kwargs)
@@ -82,7 +182,7 @@ def read_log(path: str | Path) -> Iterator[can.Message]:
         raise InputError(f"{p}: not a readable CAN log: {exc}") from None
     try:
         yield from reader
-    except (ValueError, OSError, EOFError) as exc:
+    except (ValueError, OSError, EOFError, struct.error, zlib.error) as exc:  # a damaged BLF: zlib's
         raise InputError(f"{p}: not a readable CAN log: {exc}") from None
     finally:
         reader.stop()

@@ -6,20 +6,26 @@ with their recorded timestamps: the samples, and so the estimates, are exactly t
 run. The attitude frames the live run sent (``is_rx = False`` in the log) are compared with the
 ones the replay encodes, ignoring the live-only link flags (:data:`~rssbench.hil.status.LIVE_ONLY`)
 and the held frames sent while the accelerometer was stale.
+
+A log without a single frame is refused (:class:`~rssbench.errors.InputError` naming it); the
+malformed lines of a candump log are skipped, counted in ``status.bad_log_lines`` and described in
+:attr:`ReplayResult.skipped`.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import can
 import numpy as np
 
+from rssbench.errors import InputError
 from rssbench.filter.interface.base import AttitudeEstimate, AttitudeFilter, AttitudeStream
 from rssbench.hil.assembler import Assembler
 from rssbench.hil.dbc import Codec, FrameError
-from rssbench.hil.logs import read_log
+from rssbench.hil.logs import SkippedLines, read_log
 from rssbench.hil.status import KIND_FLAGS, LIVE_ONLY, HilStatus, LinkFlag, wire_quality
 from rssbench.sim.stream import SensorFrame
 
@@ -35,13 +41,14 @@ class ReplayResult:
     logged_attitude: int = 0  #: attitude frames the live run sent (held ones excluded)
     matched: int = 0  #: of those, identical to the replay's (live-only flags masked)
     mismatches: list[str] = field(default_factory=list)
+    skipped: SkippedLines = field(default_factory=SkippedLines)  #: malformed candump lines skipped
 
 
 def _mask_live(codec: Codec, msg: can.Message) -> bytes:
     """The frame's bytes with the live-only link flags cleared (attitude role), checksum redone."""
     spec = codec.by_id.get(msg.arbitration_id)
-    if spec is None or spec.role != "attitude":
-        return bytes(msg.data)
+    if spec is None or spec.role != "attitude" or "quality" not in spec.signals:
+        return bytes(msg.data)  # (an attitude without quality has no live-only flags to mask)
     raw = spec.message.decode(bytes(msg.data), decode_choices=False, scaling=False)
     qname = spec.signals["quality"].name
     raw[qname] = int(raw[qname]) & ~int(LIVE_ONLY) & 0xFFFF
@@ -66,49 +73,69 @@ def replay(
         quality = wire_quality(est.quality, flags)
         est = replace(est, quality=quality)
         status.samples += 1
+        if not (math.isfinite(est.inc_rad) and math.isfinite(est.azi_rad) and math.isfinite(est.tf_rad)):
+            status.non_finite += 1
         estimates.append(est)
         frames.append(frame)
         sent.extend(codec.encode_attitude(est, quality, k))
 
     filt.reset()
-    asm = Assembler(codec.sensor_roles, dt_s, on_sample, status, stale)
+    asm = Assembler(codec.sensor_roles, dt_s, on_sample, status, stale, **codec.assembler_options())
     logged: list[can.Message] = []
     sensor_ids = codec.sensor_ids
     att_ids = {codec.roles[r].frame_id for r in ("attitude", "attitude_sigma") if r in codec.roles}
-    for msg in read_log(path):
+    skipped = SkippedLines()
+    n_frames = 0
+    for msg in read_log(path, skipped=skipped):
+        n_frames += 1
         if not msg.is_rx:
             if msg.arbitration_id in att_ids:
                 logged.append(msg)
             continue
         status.rx_frames += 1
         try:
-            d = codec.decode(msg)
+            decoded = codec.decode_all(msg)
         except FrameError as e:
             status.count(e.kind)
             if msg.arbitration_id in sensor_ids:
                 asm.flag(KIND_FLAGS.get(e.kind, LinkFlag.BAD_FRAME))
             continue
         if msg.arbitration_id in sensor_ids:
-            asm.push(d)
+            for d in decoded:
+                asm.push(d)
+    status.bad_log_lines = skipped.count
+    if not n_frames:
+        why = f" ({skipped.describe()})" if skipped.count else ""
+        raise InputError(f"{path}: no frames{why}, expected a CAN log holding the tool's frames")
     asm.finish()
     att = AttitudeStream.allocate(len(estimates), filt.output_meta(log=str(path)))
     for i, e in enumerate(estimates):
         att.store(i, e)
-    result = ReplayResult(att, frames, sent, status)
+    result = ReplayResult(att, frames, sent, status, skipped=skipped)
     _compare(codec, result, logged)
     return result
 
 
 def _compare(codec: Codec, result: ReplayResult, logged: list[can.Message]) -> None:
     """Match the live run's attitude frames (minus held ones) against the replay's, in order."""
+    if "attitude" not in codec.roles:
+        return  # no attitude role mapped: nothing was sent, nothing to match
     att_id = codec.roles["attitude"].frame_id
     stale_bit = int(LinkFlag.ACCEL_STALE)
+    # a held attitude says so in its quality; an attitude without a quality signal repeats the
+    # last frame, byte for byte (its sample counter too)
+    has_quality = "quality" in codec.roles["attitude"].signals
     live: list[can.Message] = []
     skip_next_sigma = False
+    previous = None
     for m in logged:
         if m.arbitration_id == att_id:
             q = codec.decode_attitude(m)
-            held = q is not None and int(q.get("quality", 0)) & stale_bit
+            if has_quality:
+                held = q is not None and int(q.get("quality", 0)) & stale_bit
+            else:
+                held = bytes(m.data) == previous
+            previous = bytes(m.data)
             skip_next_sigma = bool(held)
             if not held:
                 live.append(m)

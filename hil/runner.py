@@ -27,10 +27,12 @@ that raises is counted in ``status.internal_errors`` and does not stop the run.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 
@@ -64,6 +66,10 @@ class _Receiver(can.Listener):
 
     def stop(self) -> None:
         pass
+
+
+#: how many of the runner's latest sent frames a looped-back frame is matched against
+ECHO_WINDOW = 64
 
 
 class Runner:
@@ -109,7 +115,9 @@ class Runner:
         self.status = HilStatus()
         stale = codec.mapping.stale_periods if stale_periods is None else stale_periods
         self.stale_s = stale * self.dt_s
-        self.assembler = Assembler(codec.sensor_roles, self.dt_s, self._on_sample, self.status, stale)
+        self.assembler = Assembler(
+            codec.sensor_roles, self.dt_s, self._on_sample, self.status, stale, **codec.assembler_options()
+        )
         self.backoff_s = backoff_s
         self.backoff_max_s = backoff_max_s
         self.backlog_s = 20 * self.dt_s if backlog_s is None else backlog_s
@@ -120,14 +128,15 @@ class Runner:
         self._failed = threading.Event()
         self._stop = threading.Event()
         self._send_lock = threading.Lock()
+        #: the frames this runner sent lately: a bus that loops them back (udp_multicast) must not
+        #: have them counted and logged a second time as received
+        self._echo: deque[tuple[int, bytes]] = deque(maxlen=ECHO_WINDOW)
         self._live_flags = 0
         self._send_failures = 0
         self._last: tuple[AttitudeEstimate, int] | None = None
         self._last_accel_wall: float | None = None
         self._accel_stale = False
         self._sensor_ids = codec.sensor_ids
-        self._accel_id = codec.roles["accel"].frame_id
-        self._status_id = codec.roles["status"].frame_id if "status" in codec.roles else None
         self._rate_hz = 1.0 / self.dt_s
         self._warned_rate = False
         self._warm_up()
@@ -201,6 +210,12 @@ class Runner:
     # -- receive path (the Notifier's thread) ----------------------------------------------------
     def _on_rx(self, msg: can.Message) -> None:
         st = self.status
+        if self._echo and (msg.arbitration_id, bytes(msg.data)) in self._echo:
+            try:
+                self._echo.remove((msg.arbitration_id, bytes(msg.data)))  # our own frame, looped back
+                return
+            except ValueError:  # sent meanwhile from the other thread: not ours to skip twice
+                pass
         # SocketCAN marks frames from another socket of the same host (all of vcan) as not
         # received (MSG_DONTROUTE); to this node they were: the log says Rx.
         msg.is_rx = True
@@ -211,7 +226,7 @@ class Runner:
             st.sensor_frames += 1
         try:
             try:
-                d = self.codec.decode(msg)
+                decoded = self.codec.decode_all(msg)
             except FrameError as e:
                 st.count(e.kind)
                 if msg.arbitration_id in self._sensor_ids:
@@ -223,22 +238,27 @@ class Runner:
             if lag > self.backlog_s:
                 self._live_flags |= LinkFlag.BACKLOG
                 st.backlog_max = max(st.backlog_max, int(lag / self.dt_s))
-            if msg.arbitration_id == self._accel_id:
-                self._last_accel_wall = time.monotonic()
-            elif msg.arbitration_id == self._status_id:
-                rate = d.values.get("sample_rate")
-                if rate and abs(rate - self._rate_hz) > max(0.1, 1e-3 * self._rate_hz):
-                    st.rate_mismatch += 1
-                    if not self._warned_rate:
-                        self._warned_rate = True
-                        self.report(
-                            f"the tool reports SampleRate {rate:g} Hz, configured {self._rate_hz:g} Hz "
-                            "(--sample-rate)"
-                        )
-            self.assembler.push(d)
+            for d in decoded:
+                if d.role == "accel":
+                    self._last_accel_wall = time.monotonic()
+                elif d.role == "status":
+                    self._check_rate(d)
+                self.assembler.push(d)
         except Exception as exc:  # nothing may escape into the bus thread
             st.internal_errors += 1
             st.last_error = f"{type(exc).__name__}: {exc}"
+
+    def _check_rate(self, d) -> None:
+        """The tool's ``SampleRate`` against the configured rate (one warning, then counted)."""
+        rate = d.values.get("sample_rate")
+        if rate and abs(rate - self._rate_hz) > max(0.1, 1e-3 * self._rate_hz):
+            self.status.rate_mismatch += 1
+            if not self._warned_rate:
+                self._warned_rate = True
+                self.report(
+                    f"the tool reports SampleRate {rate:g} Hz, configured {self._rate_hz:g} Hz "
+                    "(--sample-rate)"
+                )
 
     def _on_sample(self, frame: SensorFrame, flags: int, k: int) -> None:
         est = self.filter.step(frame)
@@ -267,9 +287,13 @@ class Runner:
                     st.send_errors += 1
                     continue
                 m.timestamp = time.time()
+                echo = (m.arbitration_id, bytes(m.data))
+                self._echo.append(echo)  # before sending: a loop-back can be quicker than send
                 try:
                     bus.send(m, timeout=0.05)
                 except (can.CanError, OSError, ValueError) as exc:
+                    with contextlib.suppress(ValueError):
+                        self._echo.remove(echo)
                     st.send_errors += 1
                     self._send_failures += 1
                     self._live_flags |= LinkFlag.BUS_RECOVERED

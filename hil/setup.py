@@ -49,19 +49,14 @@ def filter_config(
 
     ``described``: a :class:`rssbench.sim.describe.Description` (``--site``, ``--tool`` and the
     explicit field and gravity flags), applied over the scenario's facts, as ``rssbench filter``
-    applies it over a stream file's metadata. The tool's sensor axes are the CAN mapping's
-    business (it names the signals): a tool description with turned axes is refused here."""
+    applies it over a stream file's metadata. The tool's sensor axes turn the frames' values
+    into tool axes in the assembler (:func:`apply_tool`)."""
     if not (np.isfinite(sample_rate_hz) and sample_rate_hz > 0):
         raise InputError(f"--sample-rate: {sample_rate_hz!r}, expected > 0 Hz")
     meta: dict[str, Any] = scenario_meta(scenario) if scenario is not None else {}
     meta["dt_s"] = 1.0 / sample_rate_hz
     empty = SensorStream(t_s=np.empty(0), accel_mps2=np.empty((0, 3)), meta=meta)
     if described is not None:
-        if described.tool is not None and not described.tool.identity_axes:
-            raise InputError(
-                f"--tool {described.tool.source}: turned sensor axes, expected the tool's own on a CAN "
-                "bus (map the signals to tool axes in the --mapping file)"
-            )
         empty = described.apply(empty)
     overrides: dict[str, Any] = {"dt_s": 1.0 / sample_rate_hz, "g_mps2": gravity_mps2}
     if declination_deg is not None:
@@ -71,6 +66,20 @@ def filter_config(
             raise InputError(f"--latitude: {latitude_deg!r}, expected -90 to 90 degrees")
         overrides["latitude_rad"] = float(np.deg2rad(latitude_deg))
     return FilterConfig.from_stream(empty, **overrides)
+
+
+def apply_tool(codec: Any, tool: Any) -> None:
+    """Give ``codec`` the sensor axes of ``tool`` (a :class:`rssbench.sim.tool.ToolDescription`):
+    the assembler turns each sample into tool axes, the emulator writes its frames in sensor
+    axes. ``tool.axes = ["-y", "x", "z"]`` is a tool whose sensor x reads the tool's -y."""
+    from rssbench.sim.tool import axes_matrix
+
+    mounts = {"accel": tool.accelerometer, "mag": tool.magnetometer, "gyro": tool.gyro}
+    codec.tool_axes = {
+        role: axes_matrix(m.axes, f"{tool.source}: {role}.")
+        for role, m in mounts.items()
+        if role in codec.roles and tuple(m.axes) != ("x", "y", "z")
+    }
 
 
 def open_bus(config: dict[str, Any]) -> can.BusABC:

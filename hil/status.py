@@ -83,6 +83,7 @@ class HilStatus:
     non_finite: int = 0  #: estimates with a non-finite angle (sent as not available)
     backlog_max: int = 0
     rate_mismatch: int = 0  #: status frames whose SampleRate differs from the configured rate
+    bad_log_lines: int = 0  #: malformed candump lines a replay skipped (replay only)
     last_error: str = ""
     per_channel_gaps: dict[str, int] = field(default_factory=dict)
 
@@ -93,7 +94,7 @@ class HilStatus:
         return asdict(self)
 
     def summary(self) -> str:
-        """One line of the counters that matter."""
+        """One line of the counters that matter (``bad_log_lines``, a replay's, only when not 0)."""
         keys = (
             "rx_frames",
             "tx_frames",
@@ -103,13 +104,18 @@ class HilStatus:
             "late",
             "checksum",
             "bad_dlc",
+            "bad_frame",
             "unknown_id",
             "saturated",
             "missing_channel",
+            "non_finite",
             "accel_stale_events",
+            "heartbeats",
             "bus_errors",
             "reconnects",
             "send_errors",
             "internal_errors",
         )
+        if self.bad_log_lines:
+            keys += ("bad_log_lines",)
         return ", ".join(f"{k} {getattr(self, k)}" for k in keys)

@@ -155,8 +155,11 @@ def test_saturated_frame_flags_the_sample() -> None:
     for r in ROLES[1:]:
         h.send(r, 1)
     h.sample(2)
-    assert h.out[1][1] & Quality.SATURATED and h.out[1][0].accel_mps2[0] == pytest.approx(163.835)
+    # flagged, and not fed to the filter (issue 15, defect 4: five saturated samples moved the
+    # attitude by degrees): the whole vector is unusable, the filter predicts through it
+    assert h.out[1][1] & Quality.SATURATED and np.all(np.isnan(h.out[1][0].accel_mps2))
     assert h.status.saturated == 1
+    assert np.all(np.isfinite(h.out[0][0].accel_mps2)) and np.all(np.isfinite(h.out[2][0].accel_mps2))
 
 
 def test_without_counters_the_accelerometer_closes_a_sample(tmp_path) -> None:

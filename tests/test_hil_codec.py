@@ -159,7 +159,8 @@ def test_user_dbc_through_mapping(tmp_path: Path) -> None:
         '[gyro]\nmessage = ""\n'
     )
     c = Codec(load_mapping(cfg))
-    assert c.sample_rate_hz() == 250.0 and c.sensor_roles == ("accel", "mag", "status")
+    # another tool's DBC: only the roles its mapping names are mapped (not the built-in names)
+    assert c.sample_rate_hz() == 250.0 and c.sensor_roles == ("accel",) and "attitude" not in c.roles
     m = DB.get_message_by_name("RSS_ACCEL")  # same layout; the user's scale is in g
     raw = {"AccelX": 2000, "AccelY": -1000, "AccelZ": 19600, "Counter": 9, "Checksum": 77}
     d = c.decode(can.Message(arbitration_id=0x100, is_extended_id=False, data=m.encode(raw, scaling=False)))

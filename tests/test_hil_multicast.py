@@ -143,3 +143,12 @@ def test_candump_style_view_of_the_log(run_dir: Path) -> None:
     lines = out.read_text().splitlines()
     assert sum(" 200#" in ln for ln in lines) >= 300
     assert isinstance(next(iter(can.LogReader(str(out)))), can.Message)
+
+
+def test_the_runners_own_frames_are_not_logged_as_received(run_dir: Path) -> None:
+    """udp_multicast loops every frame back to its sender: the runner's attitude frames came back
+    and were logged (and counted) a second time, as received (issue 15, defect 10)."""
+    frames = list(read_log(run_dir / "run.blf"))
+    tx = [m for m in frames if not m.is_rx and m.arbitration_id in (0x200, 0x201)]
+    rx = [m for m in frames if m.is_rx and m.arbitration_id in (0x200, 0x201)]
+    assert len(tx) >= 2 * SAMPLES and rx == []
