@@ -520,6 +520,14 @@ class Codec:
         """The messages each sensor role's fields come in (what the assembler waits for)."""
         return {r: tuple(p.part for p in self.parts[r]) for r in self.sensor_roles}
 
+    def attitude_can_say_held(self) -> bool:
+        """Whether the attitude frame can carry the link flag "accelerometer stale, attitude held"
+        (a quality signal of at least 9 bits). If not, the runner sends no held heartbeats: a
+        repeated attitude nobody can tell from a fresh one would mislead a controller; silence
+        does not."""
+        spec = self.roles.get("attitude")
+        return spec is not None and "quality" in spec.signals and spec.signals["quality"].raw_max >= 0x1FF
+
     def counter_modulo(self) -> int:
         """Samples in one counter cycle (the sensor roles agree on it; 256 without counters)."""
         mods = {p.counter_modulo for r in self.sensor_roles for p in self.parts[r] if p.counter_modulo}

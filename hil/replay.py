@@ -122,20 +122,15 @@ def _compare(codec: Codec, result: ReplayResult, logged: list[can.Message]) -> N
         return  # no attitude role mapped: nothing was sent, nothing to match
     att_id = codec.roles["attitude"].frame_id
     stale_bit = int(LinkFlag.ACCEL_STALE)
-    # a held attitude says so in its quality; an attitude without a quality signal repeats the
-    # last frame, byte for byte (its sample counter too)
-    has_quality = "quality" in codec.roles["attitude"].signals
+    # a held attitude says so in its quality; where the quality signal has no room for that bit
+    # (none, or 8 bits) the runner sends no held frames at all (Codec.attitude_can_say_held)
+    can_hold = codec.attitude_can_say_held()
     live: list[can.Message] = []
     skip_next_sigma = False
-    previous = None
     for m in logged:
         if m.arbitration_id == att_id:
-            q = codec.decode_attitude(m)
-            if has_quality:
-                held = q is not None and int(q.get("quality", 0)) & stale_bit
-            else:
-                held = bytes(m.data) == previous
-            previous = bytes(m.data)
+            q = codec.decode_attitude(m) if can_hold else None
+            held = q is not None and int(q.get("quality", 0)) & stale_bit
             skip_next_sigma = bool(held)
             if not held:
                 live.append(m)

@@ -342,7 +342,7 @@ class Runner:
         if not self._accel_stale:
             self._accel_stale = True
             self.status.accel_stale_events += 1
-        if self._last is not None:
+        if self._last is not None and self.codec.attitude_can_say_held():
             est, k = self._last
             quality = int(est.quality) | LinkFlag.ACCEL_STALE | self._live_flags
             self.status.heartbeats += 1

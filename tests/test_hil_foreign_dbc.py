@@ -420,3 +420,47 @@ def test_e2e_tool_over_udp_multicast_in_a_namespace(tmp_path):
 
     own = [m for m in read_log(tmp_path / "run.blf") if m.is_rx and m.arbitration_id == 432]
     assert own == []  # the runner's attitude frames, looped back, are not logged as received
+
+
+def test_a_tool_that_restarts_midway_replays_bit_for_bit(tmp_path):
+    """The tool goes quiet for 1.5 s and comes back with its 4-bit counter from 0 (a power
+    cycle): the runner places the samples by the bus clock and ``hil replay --check`` of its log
+    reproduces every attitude frame bit for bit. This DBC's 8-bit Flags cannot say "attitude
+    held" (bit 8): the runner counts the silence but sends no held frames, which a controller
+    could not tell from fresh ones."""
+    import time
+
+    from rssbench.hil.logs import TrafficLog
+    from rssbench.hil.replay import replay
+
+    codec = _codec("motorola-4bit")
+    sender = Sender(EXAMPLES / "motorola-4bit.dbc", "motorola-4bit")
+    accel, mag = _truth_body()
+    cfg = FilterConfig(dt_s=DT, g_mps2=G)
+    log = TrafficLog(tmp_path / "run.blf")
+    runner = Runner(lambda: can.Bus(interface="virtual", channel="foreign-restart"), codec,
+                    make_filter("rss-ukf", cfg), DT, log=log, report=lambda m: None)  # fmt: skip
+    runner.open()
+    thread = threading.Thread(target=runner.run, daemon=True)
+    thread.start()
+    tool = can.Bus(interface="virtual", channel="foreign-restart")
+    try:
+        for part in range(2):
+            for k in range(300):
+                for f in sender.frames(k, accel, mag, np.zeros(3)):
+                    tool.send(f)
+                time.sleep(DT)  # in real time: the restart's silence is measured by the bus clock
+            if part == 0:
+                assert wait_for(lambda: runner.status.accel_stale_events > 0)
+                time.sleep(1.5)
+        assert wait_for(lambda: runner.status.rx_frames == 2 * 300 * 3)
+    finally:
+        runner.stop()
+        thread.join(WAIT_S)
+        log.close()
+        tool.shutdown()
+    st = runner.status
+    assert st.samples == 600 and st.internal_errors == 0 and st.heartbeats == 0
+    rep = replay(tmp_path / "run.blf", codec, make_filter("rss-ukf", cfg), DT)
+    assert rep.status.samples == 600
+    assert rep.logged_attitude == 600 and rep.matched == 600, rep.mismatches
