@@ -92,6 +92,8 @@ class Guard:
         filter must restart (a gap beyond :data:`RESTART_GAP_S` before them)."""
         n = len(stream)
         flags = np.zeros(n, dtype=np.uint16)
+        if n == 0:
+            return stream, flags, []
         changed = {}
         if not self.screens_itself:
             for key, attr in _CHANNEL.items():
@@ -117,8 +119,7 @@ class Guard:
         dt = np.diff(stream.t_s, prepend=stream.t_s[0] if self.last_t is None else self.last_t)
         flags[dt > self.gap_s] |= np.uint16(Quality.GAP)
         restarts = [] if self.screens_itself else np.flatnonzero(dt > RESTART_GAP_S).tolist()
-        if n:
-            self.last_t = float(stream.t_s[-1])
+        self.last_t = float(stream.t_s[-1])
         return (replace(stream, **changed) if changed else stream), flags, restarts
 
     def screen_frame(self, frame: SensorFrame) -> tuple[SensorFrame, int, bool]:
