@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 sys.path.insert(0, str(BENCH))
@@ -130,3 +131,33 @@ def test_reliability_classifier_and_its_quick_table(tmp_path, capsys):
     tried, clean, tracebacks, wrong = (int(c) for c in total.split("|")[2:6])
     assert tried == 10 and clean + tracebacks + wrong == tried  # 3 cases (2 in both formats) x 2 filters
     assert reliability.GOAL in out
+
+
+def test_bench_guard_measures_both_paths_and_its_ratios(capsys):
+    """bench_guard's table: one row per filter, guarded and bare rates of the same run, the
+    ratio their quotient; the bare path really skips the guard (a 1e300 cell: guarded flagged,
+    bare not)."""
+    import bench_guard
+
+    args = ["--seconds", "3", "--frames", "100", "--repeats", "1", "--filters", "raw,rss-ukf"]
+    assert bench_guard.main(args) == 0
+    out = capsys.readouterr().out
+    rows = [line for line in out.splitlines() if line.startswith("| raw") or line.startswith("| rss-ukf")]
+    assert len(rows) == 2
+    for line in rows:
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        run, bare, ratio = (float(c.split()[0].replace(",", "")) for c in cells[1:4])
+        assert ratio == pytest.approx(run / bare, rel=0.02, abs=0.006)
+    from dataclasses import replace
+
+    from rssbench.filter.interface.base import FilterConfig
+    from rssbench.filter.registry import make_filter
+    from rssbench.sim.stream import Quality
+
+    s = bench_guard._stream(1.0)
+    accel = s.accel_mps2.copy()
+    accel[5, 0] = 1e300
+    s = replace(s, accel_mps2=accel)
+    f = make_filter("raw", FilterConfig.from_stream(s, g_mps2=9.8))
+    assert f.run(s).quality[5] & Quality.SATURATED
+    assert not f._run(s).quality[5] & Quality.SATURATED
