@@ -2,20 +2,23 @@
 
 Every user error is one line on stderr (``rssbench: error: ...``) and exit status 2, never a
 traceback.
+
+Building the parser imports no numpy, scipy, MuJoCo, Rerun, matplotlib, Dask, pyarrow, numba or
+python-can (issue 18: ``--help`` and ``--list`` start in a fraction of a second): each command
+imports what it uses inside its function, and ``tests/test_startup_imports.py`` pins that.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import signal
 import sys
 import threading
 import time
 import warnings
 from pathlib import Path
-
-import numpy as np
 
 from rssbench import __version__
 from rssbench.describe_cli import add_description_args, describe_line, description_from_args
@@ -27,7 +30,7 @@ from rssbench.viz.rerun_cli import add_rerun_args
 
 
 def _finite(flag: str, value: float) -> None:
-    if not np.isfinite(value):
+    if not math.isfinite(value):
         raise InputError(f"{flag}: {value!r}, expected a finite number")
 
 
@@ -84,11 +87,8 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 def _cmd_filter(args: argparse.Namespace) -> int:
     # Every input is checked before a filter's module is imported: the registry is lazy, and the
     # compiled filters' modules (numba and its kernels) load only in make_filter, after the checks.
-    from rssbench.filter.interface.base import FilterConfig
-    from rssbench.filter.interface.output import check_output_path, write_attitude
+    # --list needs the registry alone (no numpy, no pyarrow: issue 18).
     from rssbench.filter.registry import FILTERS, check_filter_name, make_filter
-    from rssbench.sim.stream import Quality
-    from rssbench.sim.streamio import read_stream
 
     if args.list:
         width = max(len(n) for n in FILTERS)
@@ -98,6 +98,13 @@ def _cmd_filter(args: argparse.Namespace) -> int:
         return 0
     if args.stream is None or args.out is None:
         raise InputError("filter: expected STREAM and -o OUT (or --list)")
+    import numpy as np
+
+    from rssbench.filter.interface.base import FilterConfig
+    from rssbench.filter.interface.output import check_output_path, write_attitude
+    from rssbench.sim.stream import Quality
+    from rssbench.sim.streamio import read_stream
+
     entry = check_filter_name(args.filter)  # an unknown name fails before the file is read
     check_output_path(args.out, inputs=[args.stream])
     described = description_from_args(args, args.stream)  # flags, --tool, the sidecar: checked
@@ -149,6 +156,8 @@ def _filter_chunked(args: argparse.Namespace, described) -> int:
     and checked before the filter (and so numba) is loaded. A bad row further on stops the run
     with its one-line error and removes the partial output file."""
     import itertools
+
+    import numpy as np
 
     from rssbench.filter.interface.base import FilterConfig
     from rssbench.filter.interface.output import AttitudeWriter
@@ -205,11 +214,11 @@ def _scenario(args: argparse.Namespace):
 
 
 def _cmd_sim(args: argparse.Namespace) -> int:
-    from rssbench.sim.scenario import builtin_names, load_scenario
+    from rssbench.sim.scenario import builtin_description, builtin_names
 
     if args.list:
         for name in builtin_names():
-            print(f"{name:<26}  {load_scenario(name).description}")
+            print(f"{name:<26}  {builtin_description(name)}")
         return 0
     if args.scenario is None or args.out is None:
         raise InputError("sim: expected SCENARIO and -o DIR (or --list)")
@@ -252,7 +261,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     if args.duration is not None:
         _finite("--duration", args.duration)
-    if args.settle is not None and not (np.isfinite(args.settle) and args.settle >= 0):
+    if args.settle is not None and not (math.isfinite(args.settle) and args.settle >= 0):
         raise InputError(f"--settle: {args.settle!r}, expected >= 0 seconds")
     # Every input (files, scenarios, filter names, the folder) checked before anything runs.
     plan = prepare_compare(

@@ -3,18 +3,19 @@
 Bus flags are python-can's own (``can.cli.add_bus_arguments``: ``-i/--interface``,
 ``-c/--channel``, ``-b/--bitrate``, ``--fd``, ``--data-bitrate``, ``--timing``, ``--bus-kwargs``);
 without ``--interface`` python-can's configuration file applies. Progress and status lines go
-to stderr; results to stdout.
+to stderr; results to stdout. The flags are declared here as ``add_bus_arguments`` declares them
+(a test pins them to it), so that building the command line imports neither python-can nor numpy
+(issue 18); python-can is imported when a command opens a bus or parses ``--timing``/``--bus-kwargs``.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 import time
 from pathlib import Path
-
-import numpy as np
 
 from rssbench.describe_cli import add_description_args, description_from_args
 from rssbench.errors import InputError
@@ -25,13 +26,99 @@ def _report(message: str) -> None:
     print(f"rssbench hil: {message}", file=sys.stderr, flush=True)
 
 
-def _bus_args(parser: argparse.ArgumentParser) -> None:
-    from can.cli import add_bus_arguments
+class _CanAction(argparse.Action):
+    """A flag whose values python-can's own action ``can.cli.<can_action>`` parses, imported only
+    when the flag is given (its errors and output are python-can's)."""
 
-    add_bus_arguments(parser)
-    for action in parser._actions:  # an unknown interface is our one-line error, not argparse's
-        if action.dest == "interface":
-            action.choices = None
+    can_action = ""
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        import can.cli
+
+        real = getattr(can.cli, self.can_action)(
+            self.option_strings, self.dest, nargs=self.nargs, default=self.default,
+            metavar=self.metavar, help=self.help,
+        )  # fmt: skip
+        real(parser, namespace, values, option_string)
+
+
+class _BitTimingAction(_CanAction):
+    can_action = "_BitTimingAction"
+
+
+class _BusKwargsAction(_CanAction):
+    can_action = "_BusKwargsAction"
+
+
+def _bus_args(parser: argparse.ArgumentParser) -> None:
+    """python-can's bus flags, as ``can.cli.add_bus_arguments(parser)`` (python-can 4.6) adds them,
+    except that ``--interface`` has no choices: an unknown interface is our one-line error, not
+    argparse's."""
+    group = parser.add_argument_group("bus arguments")
+    group.add_argument(
+        "-c",
+        "--channel",
+        dest="channel",
+        default=argparse.SUPPRESS,
+        metavar="CHANNEL",
+        help=r"Most backend interfaces require some sort of channel. For "
+        r"example with the serial interface the channel might be a rfcomm"
+        r' device: "/dev/rfcomm0". With the socketcan interface valid '
+        r'channel examples include: "can0", "vcan0".',
+    )
+    group.add_argument(
+        "-i",
+        "--interface",
+        dest="interface",
+        default=argparse.SUPPRESS,
+        help="""Specify the backend CAN interface to use. If left blank,
+                        fall back to reading from configuration files.""",
+    )
+    group.add_argument(
+        "-b",
+        "--bitrate",
+        dest="bitrate",
+        type=int,
+        default=argparse.SUPPRESS,
+        metavar="BITRATE",
+        help="Bitrate to use for the CAN bus.",
+    )
+    group.add_argument(
+        "--fd", dest="fd", default=argparse.SUPPRESS, action="store_true", help="Activate CAN-FD support"
+    )
+    group.add_argument(
+        "--data-bitrate",
+        dest="data_bitrate",
+        type=int,
+        default=argparse.SUPPRESS,
+        metavar="DATA_BITRATE",
+        help="Bitrate to use for the data phase in case of CAN-FD.",
+    )
+    group.add_argument(
+        "--timing",
+        dest="timing",
+        action=_BitTimingAction,
+        nargs=argparse.ONE_OR_MORE,
+        default=argparse.SUPPRESS,
+        metavar="TIMING_ARG",
+        help="Configure bit rate and bit timing. For example, use "
+        "`--timing f_clock=8_000_000 tseg1=5 tseg2=2 sjw=2 brp=2 nof_samples=1` for classical CAN "
+        "or `--timing f_clock=80_000_000 nom_tseg1=119 nom_tseg2=40 nom_sjw=40 nom_brp=1 "
+        "data_tseg1=29 data_tseg2=10 data_sjw=10 data_brp=1` for CAN FD. "
+        "Check the python-can documentation to verify whether your "
+        "CAN interface supports the `timing` argument.",
+    )
+    group.add_argument(
+        "--bus-kwargs",
+        dest="bus_kwargs",
+        action=_BusKwargsAction,
+        nargs=argparse.ONE_OR_MORE,
+        default=argparse.SUPPRESS,
+        metavar="BUS_KWARG",
+        help="Pass keyword arguments down to the instantiation of the bus class. "
+        "For example, `-i vector -c 1 --bus-kwargs app_name=MyCanApp serial=1234` is equivalent "
+        "to opening the bus with `can.Bus('vector', channel=1, app_name='MyCanApp', serial=1234)",
+    )
 
 
 def _bus_config(args: argparse.Namespace) -> dict:
@@ -76,7 +163,7 @@ def _codec(args: argparse.Namespace):
 def _finite(flag: str, value: float | None, positive: bool = False) -> None:
     if value is None:
         return
-    if not np.isfinite(value) or (positive and not value > 0):
+    if not math.isfinite(value) or (positive and not value > 0):
         raise InputError(f"{flag}: {value!r}, expected a finite number{' > 0' if positive else ''}")
 
 

@@ -9,11 +9,14 @@ from typing import TYPE_CHECKING
 
 from rssbench.describe_cli import add_description_args, describe_line, description_from_args
 from rssbench.errors import InputError
-from rssbench.sweep.describe import METADATA
 
 if TYPE_CHECKING:
     from rssbench.sim.tool import ToolDescription
     from rssbench.sweep.spec import Sweep
+
+#: the choices of --metadata: :data:`rssbench.sweep.describe.METADATA`, written out so that building
+#: the parser does not import the sweep engine (and numpy, issue 18); a test holds the two equal
+METADATA = ("simulator", "user")
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:

@@ -6,7 +6,9 @@ The quartz-flex servo accelerometer of eq. (1),
 
 is used normalised to unit DC gain, ``G(s) / G(0)``: ``Rc`` and ``S0`` only set the volts per
 m/s^2 of the raw output, which a calibrated tool divides out. It is discretised with
-``scipy.signal.cont2discrete`` (bilinear) at the stream's sample interval.
+``scipy.signal.cont2discrete`` (bilinear) at the stream's sample interval. ``scipy.signal`` (0.5 s
+to import) is imported by the functions that call it, not with this module, which the filters'
+modules import for :class:`NoiseParams` (issue 18).
 
 With the rotation phase ``theta(t) = integral of 2 pi n(t) / 60 dt`` (``n`` in r/min):
 
@@ -30,7 +32,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import signal
 
 from rssbench.errors import InputError
 
@@ -117,6 +118,8 @@ def paper_F(p: NoiseParams, l_rps: ArrayLike) -> Array:
 
 def discrete_accelerometer(p: NoiseParams, dt_s: float) -> tuple[Array, Array]:
     """``(b, a)`` of the normalised eq. (1) discretised with the bilinear transform at ``dt_s``."""
+    from scipy import signal
+
     num, den = normalised_transfer_function(p)
     b, a, _ = signal.cont2discrete((num, den), dt_s, method="bilinear")
     b = np.ravel(b)
@@ -169,6 +172,8 @@ class ColoredNoise:
     # -- whole series ---------------------------------------------------------------------------
     def generate(self, t_s: ArrayLike, rpm: ArrayLike) -> Array:
         """Noise ``(N, 3)`` (m/s^2, tool x, y, z) for time ``t_s`` and rotary speed ``rpm`` (r/min)."""
+        from scipy import signal
+
         t = np.asarray(t_s, dtype=np.float64)
         n = np.asarray(rpm, dtype=np.float64)
         if t.ndim != 1 or n.shape != t.shape:
@@ -183,6 +188,8 @@ class ColoredNoise:
         return signal.lfilter(self.b, self.a, u, axis=0) + direct
 
     def _running_variance(self, n: Array) -> Array:
+        from scipy import signal
+
         a = self._alpha
         zi1 = signal.lfiltic([a], [1.0, a - 1.0], [n[0]], [n[0]])
         m1 = signal.lfilter([a], [1.0, a - 1.0], n, zi=zi1)[0]

@@ -285,6 +285,15 @@ def builtin_names() -> list[str]:
     return sorted(p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
+def builtin_description(name: str) -> str:
+    """The ``description`` of the built-in scenario ``name``, read from its file alone: what
+    ``rssbench sim --list`` prints, without validating the file (:func:`load_scenario` does), so that
+    the listing imports neither numpy nor the IGRF model (issue 18; the tests load every built-in)."""
+    source = f"built-in scenario {name}"
+    raw = (resources.files("rssbench.models") / "scenarios" / f"{name}.toml").read_bytes()
+    return str(parse_toml(raw, source).get("description", ""))
+
+
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """A built-in scenario by name, or a TOML file by path."""
     text_path = Path(name_or_path)

@@ -23,6 +23,7 @@ import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
 from rssbench.errors import InputError
+from rssbench.sim.arrowcols import column_float64
 from rssbench.sim.atomic import partial_path
 from rssbench.sim.stream import SensorStream, Truth, first_non_increasing
 
@@ -127,7 +128,7 @@ def _column(path: Path, table: pa.Table, name: str, row0: int = 0) -> np.ndarray
                         f"{path}: column {name}, row {row0 + row + 1}: {v!r} is not a number"
                     ) from None
         raise InputError(f"{path}: column {name}: type {col.type}, expected numbers")
-    arr = col.to_numpy(zero_copy_only=False).astype(np.float64)
+    arr = column_float64(col)  # col.to_numpy(zero_copy_only=False).astype(np.float64), without pandas
     inf = np.flatnonzero(np.isinf(arr))
     if inf.size:
         raise InputError(

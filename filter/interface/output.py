@@ -26,6 +26,7 @@ import pyarrow.parquet as pq
 
 from rssbench.errors import InputError
 from rssbench.filter.interface.base import AttitudeStream
+from rssbench.sim.arrowcols import arrow_array
 from rssbench.sim.atomic import partial_path
 
 COLUMNS = (
@@ -68,7 +69,8 @@ def attitude_table(att: AttitudeStream) -> pa.Table:
     table = dict(zip(COLUMNS, cols, strict=True))
     if not has_sigma(att):
         table = {name: table[name] for name in NO_SIGMA_COLUMNS}
-    return pa.table(table).replace_schema_metadata(meta)
+    # arrow_array: pa.array without pyarrow's pandas import (issue 18)
+    return pa.table({name: arrow_array(v) for name, v in table.items()}).replace_schema_metadata(meta)
 
 
 def is_same_file(a: str | Path, b: str | Path) -> bool:
