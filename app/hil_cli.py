@@ -310,6 +310,12 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - t0
     if res.skipped.count:
         _report(f"warning: {res.skipped.warning(args.log_file)}")
+    if not len(res.attitude):
+        ids = ", ".join(f"0x{i:X}" for i in sorted(codec.sensor_ids))
+        raise InputError(
+            f"{args.log_file}: {res.status.rx_frames} received frames, no sensor sample among them, "
+            f"expected the mapping's sensor frames (IDs {ids}; another tool's log needs its --mapping)"
+        )
     if args.check and not res.logged_attitude:
         raise InputError(
             f"{args.log_file}: no attitude frames to check against (none sent, Tx, in the log), "

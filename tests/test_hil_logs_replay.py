@@ -300,3 +300,18 @@ def test_replay_refuses_an_empty_log(tmp_path, capsys, suffix: str) -> None:
     rc, out, err = _replay(capsys, str(path))
     assert rc != 0 and out == ""
     _one_error_line(err, f"empty{suffix}", "no frames")
+
+
+def test_a_log_of_frames_that_are_not_the_mappings_is_refused(tmp_path, capsys):
+    """A log whose frames are all of other IDs (another tool's, without its --mapping) gave
+    exit 0 with 0 samples; it is refused with one line naming the file and the expected IDs."""
+    from rssbench.cli import main
+
+    path = tmp_path / "other.log"
+    with can.Logger(str(path)) as log:
+        for k in range(20):
+            log.on_message_received(can.Message(timestamp=1000.0 + 0.01 * k, arbitration_id=0x7E0,
+                                                is_extended_id=False, data=bytes(8), is_rx=True))  # fmt: skip
+    assert main(["hil", "replay", str(path)]) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if "error" in line]
+    assert len(err) == 1 and "other.log: 20 received frames, no sensor sample" in err[0] and "0x100" in err[0]
