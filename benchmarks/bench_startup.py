@@ -27,6 +27,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from machine import cpu_name
+
 #: the command line, timing the first chunk handed to a filter (stderr: ``T_FIRST_CHUNK <clock>``)
 FIRST_CHUNK = r"""
 import runpy, sys, time
@@ -44,16 +46,6 @@ runpy.run_module("rssbench", run_name="__main__", alter_sys=True)
 """
 
 _TOP_LEVEL = re.compile(r"import time:\s+\d+ \|\s+(\d+) \| (\S.*)$")
-
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def _wall(argv: list[str]) -> float:
@@ -113,7 +105,7 @@ def _measure(opts: argparse.Namespace, tmp: Path) -> None:
     first = statistics.median(_first_chunk_s(filt) for _ in range(opts.runs))
     load = max(load, os.getloadavg()[0])
     print(
-        f"machine: {_cpu()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
+        f"machine: {cpu_name()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
         f"load average up to {load:.1f}; median of {opts.runs} runs (imports: of 3)\n"
     )
     print("| command | wall s | imports s (-X importtime) |")

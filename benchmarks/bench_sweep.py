@@ -25,19 +25,11 @@ from concurrent.futures import wait as cf_wait
 from multiprocessing import get_context
 from pathlib import Path
 
+from machine import cpu_name
+
 from rssbench.sweep.execute import read_results, run_sweep
 from rssbench.sweep.run import noop
 from rssbench.sweep.spec import sweep_from_dict
-
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def _sweep(runs: int, duration_s: float):
@@ -110,7 +102,7 @@ def main() -> None:
 
     anchor = args.runs / results["local, 1 worker"][0] * 60.0
     print(
-        f"machine: {_cpu()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
+        f"machine: {cpu_name()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
         f"load average up to {load:.1f}; sweep: {args.runs} runs x {args.duration:g} s simulated, "
         f"raw + rss-ukf; best of {args.repeat}"
     )

@@ -248,6 +248,14 @@ def _start_sweep(path: Path, out: Path) -> subprocess.Popen:
     )
 
 
+def _long_sweep(tmp_path: Path) -> tuple[Path, Path, subprocess.Popen]:
+    """The 16-run ``LONG`` sweep started in ``tmp_path``: (its file, its folder, the driver)."""
+    path = tmp_path / "long.toml"
+    path.write_text(LONG)
+    out = tmp_path / "out"
+    return path, out, _start_sweep(path, out)
+
+
 def _wait_for_runs(proc: subprocess.Popen, parts: Path, n: int) -> None:
     """Until ``n`` run results are written (a bounded wait: a hang guard); the sweep must still be
     running."""
@@ -259,11 +267,8 @@ def _wait_for_runs(proc: subprocess.Popen, parts: Path, n: int) -> None:
 
 
 def test_killed_sweep_resumes_without_repeating_or_losing_a_run(tmp_path):
-    path = tmp_path / "long.toml"
-    path.write_text(LONG)
-    out = tmp_path / "out"
+    path, out, proc = _long_sweep(tmp_path)
     parts = out / "results"
-    proc = _start_sweep(path, out)
     try:
         _wait_for_runs(proc, parts, 3)
     finally:
@@ -300,11 +305,8 @@ def _pool_workers(parent: int) -> list[int]:
 
 
 def test_a_worker_process_that_dies_loses_its_runs_unrecorded_and_a_rerun_runs_them(tmp_path):
-    path = tmp_path / "long.toml"
-    path.write_text(LONG)
-    out = tmp_path / "out"
+    path, out, proc = _long_sweep(tmp_path)
     parts = out / "results"
-    proc = _start_sweep(path, out)
     try:
         _wait_for_runs(proc, parts, 2)
         workers = _pool_workers(proc.pid)
@@ -338,10 +340,7 @@ def _alive(pid: int) -> bool:
 def test_a_killed_driver_takes_its_workers_with_it(tmp_path):
     """kill -9 of the driver alone (not its group): before, its pool workers were re-parented
     and ran on for minutes (about 390 MB each); now each ends within a second or so."""
-    path = tmp_path / "long.toml"
-    path.write_text(LONG)
-    out = tmp_path / "out"
-    proc = _start_sweep(path, out)
+    _, out, proc = _long_sweep(tmp_path)
     try:
         _wait_for_runs(proc, out / "results", 1)
         workers = _pool_workers(proc.pid)
@@ -680,10 +679,7 @@ def test_a_second_sweep_on_a_busy_folder_is_refused_and_a_killed_ones_lock_is_go
     again, as the kernel drops a dead process's flock."""
     from rssbench.sweep.execute import folder_lock
 
-    path = tmp_path / "long.toml"
-    path.write_text(LONG)
-    out = tmp_path / "out"
-    proc = _start_sweep(path, out)
+    path, out, proc = _long_sweep(tmp_path)
     try:
         _wait_for_runs(proc, out / "results", 1)
         capsys.readouterr()
