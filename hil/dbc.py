@@ -164,7 +164,8 @@ class SignalSpec:
     def bipolar(self) -> bool:
         """Whether the physical range spans both signs (a measurement, not a magnitude or a
         code): both raw limits then mean "at full scale"."""
-        return self.raw_min * self.scale + self.offset < 0.0 < self.raw_max * self.scale + self.offset
+        lo, hi = sorted((self.raw_min * self.scale + self.offset, self.raw_max * self.scale + self.offset))
+        return lo < 0.0 < hi  # (a negative factor, an axis flipped in the DBC, swaps the ends)
 
 
 @dataclass(frozen=True)
@@ -471,8 +472,15 @@ class Codec:
                 modulo = None
                 step = int(table.get("counter_step", 1))
                 if "counter" in specs:
-                    default = E2E_P1_COUNTER_MODULO if algorithm == "e2e-p1" else specs["counter"].raw_max + 1
+                    c = specs["counter"]
+                    span = c.raw_max - c.raw_min + 1  # the values the signal can hold
+                    default = E2E_P1_COUNTER_MODULO if algorithm == "e2e-p1" else span
                     raw_mod = int(table.get("counter_modulo", default))
+                    if raw_mod > span:
+                        raise InputError(
+                            f"{src}: {role}.counter_modulo = {raw_mod}: more than the {span} values of "
+                            f"{m.name}.{c.name}, expected at most {span}"
+                        )
                     if raw_mod % step:
                         raise InputError(
                             f"{src}: {role}.counter_step = {step}: does not divide the counter's cycle "
@@ -485,6 +493,11 @@ class Codec:
                     int(id_bytes), int(table.get("data_id", m.frame_id & 0xFFFF)), modulo, step,
                     int(table.get("counter_start", 0)),
                 ))  # fmt: skip
+            if len(parts) > 1 and role not in SENSOR_ROLES:
+                raise InputError(
+                    f"{src}: {role}.message = {wanted}: several messages, expected one (only the sensor "
+                    "roles may be spread over several)"
+                )
             self.parts[role] = parts
         # a role's fields over its parts: each required one somewhere
         for role, parts in self.parts.items():
@@ -492,6 +505,7 @@ class Codec:
             missing = [f for f in ROLE_FIELDS[role][0] if f not in have]
             if missing:
                 raise InputError(f"{src}: {role}: fields {missing} not in any of its messages, expected all")
+        self._check_shared_messages()
         #: the first (usually only) part of each role: what encoding a single role uses
         self.roles: dict[str, RoleSpec] = {r: p[0] for r, p in self.parts.items()}
         self.parts_by_id: dict[int, list[RoleSpec]] = {}
@@ -510,6 +524,31 @@ class Codec:
     def assembler_options(self) -> dict[str, Any]:
         """What an :class:`~rssbench.hil.assembler.Assembler` needs to know of this codec."""
         return {"counter_modulo": self.counter_modulo(), "parts": self.role_parts(), "axes": self.tool_axes}
+
+    def _check_shared_messages(self) -> None:
+        """Roles that share a message share its counter and checksum: their settings must agree
+        (else every frame would fail one role's checksum, or carry two sample indices)."""
+        keys = ("checksum_byte", "checksum_algorithm", "checksum_id_bytes", "data_id", "counter_modulo",
+                "counter_step", "counter_start")  # fmt: skip
+        by_msg: dict[int, list[RoleSpec]] = {}
+        for parts in self.parts.values():
+            for p in parts:
+                by_msg.setdefault(p.frame_id, []).append(p)
+        for parts in by_msg.values():
+            first = parts[0]
+            for other in parts[1:]:
+                for k in keys:
+                    mine, theirs = getattr(first, k), getattr(other, k)
+                    shared = k.startswith("checksum") or k == "data_id"
+                    if not shared and ("counter" not in first.signals or "counter" not in other.signals):
+                        continue
+                    if shared and (first.checksum_byte is None or other.checksum_byte is None):
+                        continue
+                    if mine != theirs:
+                        raise InputError(
+                            f"{self.mapping.source}: {first.role} and {other.role} share {first.part} but "
+                            f"differ in its {k} ({mine!r} and {theirs!r}), expected the same"
+                        )
 
     # -- facts from the DBC ----------------------------------------------------------------------
     @property

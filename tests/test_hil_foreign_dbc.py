@@ -464,3 +464,51 @@ def test_a_tool_that_restarts_midway_replays_bit_for_bit(tmp_path):
     rep = replay(tmp_path / "run.blf", codec, make_filter("rss-ukf", cfg), DT)
     assert rep.status.samples == 600
     assert rep.logged_attitude == 600 and rep.matched == 600, rep.mismatches
+
+
+def test_a_negative_factor_still_saturates(tmp_path):
+    """An axis flipped in the DBC (factor -0.001): both raw ends are still full scale (the
+    physical range was taken as empty, and a clipped reading went to the filter as valid)."""
+    dbc = _one_signal_dbc(tmp_path, ' SG_ AccX : 0|16@1- (-0.001,0) [-32.767|32.768] "m/s2" H')
+    mapping = tmp_path / "m.toml"
+    mapping.write_text(
+        f'dbc = "{dbc}"\nchecksum = "none"\n[accel]\nmessage = "ACC"\nx = "AccX"\ny = "AccY"\nz = "AccZ"\n'
+    )
+    codec = Codec(load_mapping(mapping))
+    msg = cantools.database.load_file(str(dbc)).get_message_by_name("ACC")
+    for raw_x, sat in ((32767, True), (-32768, True), (1000, False)):
+        data = msg.encode({"AccX": raw_x, "AccY": 100, "AccZ": 9000}, scaling=False)
+        d = codec.decode(can.Message(arbitration_id=256, is_extended_id=False, data=data))
+        assert d.saturated is sat, raw_x
+
+
+def _mag_table(text: str, old: str, new: str) -> str:
+    head, mag = text.split("[mag]\n", 1)
+    return head + "[mag]\n" + mag.replace(old, new, 1)
+
+
+@pytest.mark.parametrize(
+    ("edit", "words"),
+    [
+        (lambda t: _mag_table(t, "checksum_id_bytes = 0", "checksum_id_bytes = 2"),
+         ["accel and mag share IMU_Z", "checksum_id_bytes (0 and 2)"]),
+        (lambda t: _mag_table(t, 'counter = "Counter"', 'counter = "Counter"\ncounter_start = 3'),
+         ["accel and mag share IMU_XY", "counter_start"]),
+        (lambda t: t.replace('message = "HOST_ATT"', 'message = ["HOST_ATT", "IMU_Z"]'),
+         ["attitude.message", "several messages"]),
+        (lambda t: t.replace("[accel]\n", "[accel]\ncounter_modulo = 512\n"),
+         ["accel.counter_modulo = 512", "at most 256"]),
+    ],
+)  # fmt: skip
+def test_mappings_that_cannot_work_are_refused_at_load(tmp_path, edit, words):
+    """Roles sharing a frame with different counter or checksum settings (every frame would fail
+    one role's checksum, or carry two sample indices); an attitude over several messages (it
+    could not be sent); a counter cycle beyond its signal (encoding overflowed at sample 256)."""
+    text = (EXAMPLES / "combined.toml").read_text()
+    text = text.replace('dbc = "combined.dbc"', f'dbc = "{EXAMPLES / "combined.dbc"}"')
+    mapping = tmp_path / "m.toml"
+    mapping.write_text(edit(text))
+    with pytest.raises(InputError) as err:
+        Codec(load_mapping(mapping))
+    for w in words:
+        assert w in str(err.value), (w, str(err.value))

@@ -142,3 +142,20 @@ def test_live_steps_equal_the_run_through_the_guard(name):
     np.testing.assert_allclose([e.inc_rad for e in steps], out.inc_rad, rtol=0, atol=1e-12)
     np.testing.assert_array_equal([e.quality for e in steps], out.quality)
     assert out.quality[120] & Quality.GAP and 3600.0 > RESTART_GAP_S
+
+
+@pytest.mark.parametrize("name", ["vqf", "imufusion", "rss-ukf", "paper-ukf"])
+def test_the_guards_flags_stay_on_their_own_sample(name):
+    """A flagged frame (a 1e300 accelerometer) then a clean one that repeats its time: the
+    repeat's estimate must not carry the flagged frame's SATURATED (the guard wrote its flags
+    into the estimate object the peers keep and hand out again for a repeated time)."""
+    from rssbench.sim.stream import SensorFrame
+
+    cfg = FilterConfig.from_stream(BASE, g_mps2=9.7975)
+    f = make_filter(name, cfg)
+    for i in range(10):
+        f.step(BASE.frame(i))
+    bad = BASE.frame(10)
+    f.step(SensorFrame(bad.t_s, np.array([1e300, 0.0, 9.8]), bad.mag_nT, bad.gyro_rps))
+    again = f.step(BASE.frame(10))
+    assert not again.quality & Quality.SATURATED, again.quality

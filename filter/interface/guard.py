@@ -197,10 +197,11 @@ class Guard:
         q = e.q_nb
         q0, q1, q2, q3 = q.tolist()
         if math.isfinite(e.inc_rad + e.azi_rad + e.tf_rad + q0 + q1 + q2 + q3):
-            e.quality = int(e.quality) | flags
             self._held[:4] = q
             self._held[4], self._held[5], self._held[6], self._held[7] = e.inc_rad, e.azi_rad, e.tf_rad, 1.0
-            return e
+            # a copy where it changes: a filter may keep its estimate (the peers' held one)
+            return replace(e, quality=int(e.quality) | flags) if flags else e
+        e = replace(e, q_nb=q.copy())
         qa = np.array([q], dtype=np.float64)
         col = lambda v: np.array([v], dtype=np.float64)  # noqa: E731
         inc, azi, tf = col(e.inc_rad), col(e.azi_rad), col(e.tf_rad)
