@@ -116,7 +116,9 @@ def _cmd_filter(args: argparse.Namespace) -> int:
     describe_line("filter", described, raw.meta, args.filter)
     cfg = FilterConfig.from_stream(stream)
     _warn_alias(stream, cfg.dt_s)
-    att = make_filter(args.filter, cfg).run(stream)
+    filt = make_filter(args.filter, cfg)
+    _compile_note(args.filter)
+    att = filt.run(stream)
     if stream.mag_nT is None:
         att.meta["north"] = "none"  # no magnetometer: the azimuth refers to no north
     path = write_attitude(att, args.out)
@@ -174,6 +176,7 @@ def _filter_chunked(args: argparse.Namespace, described) -> int:
     cfg = FilterConfig.from_stream(first)
     _warn_alias(first, cfg.dt_s)
     filt = make_filter(args.filter, cfg)
+    _compile_note(args.filter)
     filt.reset()
     meta = filt.output_meta()
     if first.mag_nT is None:
@@ -194,6 +197,30 @@ def _filter_chunked(args: argparse.Namespace, described) -> int:
     note = _azimuth_note(meta["north"], no_mag, out.rows)
     print(f"{args.filter}: {out.rows} samples -> {out.path} ({note})")
     return 0
+
+
+#: the compiled filters' main kernel (what a cold cache compiles first)
+_KERNELS = {
+    "rss-ukf": ("rssbench.filter.kernels.rss", "rss_run"),
+    "rss-rts": ("rssbench.filter.kernels.rss", "rss_run_record"),
+    "paper-ukf": ("rssbench.filter.kernels.paper", "paper_run"),
+    "white-ukf": ("rssbench.filter.kernels.paper", "paper_run"),
+}
+
+
+def _compile_note(*names: str) -> None:
+    """One line on stderr when a compiled filter's kernel is not in numba's cache yet: the
+    first run compiles it (about a minute), which would otherwise look like a hang."""
+    import importlib
+
+    wanted = [_KERNELS[n] for n in names if n in _KERNELS]
+    kernels = [getattr(importlib.import_module(m), f) for m, f in wanted]
+    if not kernels:
+        return
+    from rssbench.filter.kernels.jitcache import COMPILE_NOTE, cold
+
+    if cold(*kernels):
+        print(COMPILE_NOTE, file=sys.stderr, flush=True)
 
 
 def _warn_alias(stream, dt_s: float) -> None:
@@ -243,6 +270,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     s = _scenario(args)
     check_output_folder(args.out)
+    _compile_note("paper-ukf", "rss-ukf")  # the demo runs every filter
     saved = None
     if not wants_rerun(args) and not args.no_rrd:
         # The demo's recording is part of its output: OUT/demo.rrd (open it with `rerun FILE`).

@@ -755,3 +755,24 @@ def test_errors_and_warnings_are_one_printable_line(tmp_path, monkeypatch, capsy
     assert cli.main(["filter", "--list"]) == 0
     assert seen == ["rssbench: warning: RuntimeWarning: three\\x0alines\\x0ahere\n"]
     assert warnings.formatwarning is before  # restored after the command
+
+
+def test_a_cold_kernel_cache_is_announced_once(tmp_path, monkeypatch, capsys):
+    """Issue 18: a first run from an empty numba cache compiles for about a minute; the command
+    says so once, before it starts. Warm here (the kernels are cached), so the check says False
+    for the real kernel; the announcement itself with the check made to say cold."""
+    from rssbench.cli import main
+    from rssbench.filter.kernels import jitcache, rss
+    from rssbench.sim.stream import SensorStream
+    from rssbench.sim.streamio import write_stream
+
+    rss.FastRssUKF  # noqa: B018  (the module loaded, its kernel cached by earlier tests)
+    n = 50
+    s = SensorStream(t_s=np.arange(n) * 0.01, accel_mps2=np.tile([0.0, 0.0, 9.8], (n, 1)))
+    src = write_stream(s, tmp_path / "s.csv")
+    assert main(["filter", str(src), "-o", str(tmp_path / "a.csv")]) == 0
+    assert jitcache.cold(rss.rss_run) is False
+    assert jitcache.COMPILE_NOTE not in capsys.readouterr().err
+    monkeypatch.setattr(jitcache, "cold", lambda *d: True)
+    assert main(["filter", str(src), "-o", str(tmp_path / "b.csv")]) == 0
+    assert capsys.readouterr().err.count(jitcache.COMPILE_NOTE) == 1

@@ -66,3 +66,24 @@ def configure() -> bool:
 
 
 configure()
+
+
+def cold(*dispatchers) -> bool:
+    """Whether any of these numba functions has no machine code in the cache yet (its index file
+    is missing: the next call compiles, about a minute for the filters from an empty cache).
+    Best effort, from numba's cache object; False where that cannot be read."""
+    for d in dispatchers:
+        try:
+            index = Path(d._cache._cache_file._index_path)
+        except AttributeError:
+            continue
+        if CACHING and not index.exists():
+            return True
+    return False
+
+
+#: what the command line says, once, before a cold kernel compiles
+COMPILE_NOTE = (
+    "rssbench: note: compiling the filter kernels into the cache once (about a minute on 2 cores; "
+    "`rssbench compile` does it ahead)"
+)
