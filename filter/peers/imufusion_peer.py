@@ -12,7 +12,7 @@ estimator in front, as in that example. Option keys (``FilterConfig.options``):
 Units at its edge (see :mod:`rssbench.filter.peers.common`): gyro in deg/s, accelerometer as
 specific force in g (``-G / g``), magnetometer in microtesla ("any calibrated unit": Fusion uses
 only its direction). Each sample's period is its own time step (``set_sample_period``), so a gap
-is integrated over its length (and flagged ``GAP``).
+is integrated over its length (and flagged ``GAP`` by the filters' guard).
 
 - No gyro: refused with an :class:`InputError` naming the missing columns (Fusion without a gyro
   is a complementary filter holding a zero rate, useless on a rotating tool).
@@ -51,7 +51,7 @@ from rssbench.filter.peers.common import (
     require_gyro,
     stream_of,
 )
-from rssbench.sim.stream import GAP_FACTOR, Quality, SensorFrame, SensorStream
+from rssbench.sim.stream import Quality, SensorFrame, SensorStream
 
 RAD_TO_DEG = 180.0 / np.pi
 
@@ -103,8 +103,6 @@ class ImufusionPeer(AttitudeFilter):
         a = self._ahrs
         quality = 0
         dt = float(self.config.dt_s) if self._t_prev is None else t_s - self._t_prev
-        if self._t_prev is not None and dt > GAP_FACTOR * self.config.dt_s:
-            quality |= Quality.GAP
         self._t_prev = t_s
         a.set_sample_period(dt)
         zero = np.zeros(3)

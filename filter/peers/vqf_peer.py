@@ -17,8 +17,9 @@ where one is known.
 - A non-finite sample: that sensor's update is skipped (VQF's own "ignore" for the accelerometer
   and the magnetometer; a missing gyro sample rotates nothing), the estimate carries on from the
   others and the sample is flagged ``MISSING``. A time step over ``GAP_FACTOR`` intervals is
-  flagged ``GAP`` (VQF assumes a fixed sample time, the config's ``dt_s``); time that does not
-  advance (a live source's repeat) is not used at all and the last estimate is held.
+  flagged ``GAP`` by the guard every filter has (VQF assumes a fixed sample time, the config's
+  ``dt_s``); time that does not advance (a live source's repeat) is not used at all and the last
+  estimate is held.
 - ``MAG_DISTURBED`` where VQF's magnetic disturbance detection says so.
 - Sigmas: no error model (NaN, ``has_sigma`` False), see :mod:`rssbench.filter.peers.common`.
 
@@ -45,7 +46,7 @@ from rssbench.filter.peers.common import (
     require_gyro,
     stream_of,
 )
-from rssbench.sim.stream import GAP_FACTOR, Quality, SensorFrame, SensorStream
+from rssbench.sim.stream import Quality, SensorFrame, SensorStream
 
 
 class VqfPeer(AttitudeFilter):
@@ -73,8 +74,6 @@ class VqfPeer(AttitudeFilter):
         if self._t_prev is not None and not frame.t_s > self._t_prev:
             return held_estimate(self._last, frame.t_s)
         quality = 0
-        if self._t_prev is not None and frame.t_s - self._t_prev > GAP_FACTOR * self.config.dt_s:
-            quality |= Quality.GAP
         self._t_prev = frame.t_s
         v = self._vqf
         gyr = np.asarray(frame.gyro_rps, dtype=np.float64)
@@ -127,9 +126,6 @@ class VqfPeer(AttitudeFilter):
             m_ok = finite_rows(mag)
             mag[~m_ok] = 0.0  # likewise for the magnetometer
             quality |= np.where(m_ok, 0, Quality.MISSING).astype(np.uint16)
-        if n > 1:
-            gap = np.diff(stream.t_s) > GAP_FACTOR * self.config.dt_s
-            quality[1:] |= np.where(gap, Quality.GAP, 0).astype(np.uint16)
         key = "quat9D" if has_mag else "quat6D"
         q = np.empty((n, 4))
         dist = np.zeros(n, dtype=bool)
