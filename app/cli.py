@@ -185,8 +185,11 @@ def _filter_chunked(args: argparse.Namespace, described) -> int:
     no_mag = 0
     out = AttitudeWriter(args.out)
     with out:  # written to a partial file, moved onto the output only when complete
+        buffer = np.empty((len(first), O_SIZE))  # one output buffer, reused chunk after chunk
         for chunk in itertools.chain([first], chunks):
-            rows = np.empty((len(chunk), O_SIZE))
+            if len(chunk) > len(buffer):
+                buffer = np.empty((len(chunk), O_SIZE))
+            rows = buffer[: len(chunk)]
             filt.run_into(chunk, rows)  # the state carries over: the chunks' rows are the stream's
             att = rows_to_stream(rows, meta)
             no_mag += int(np.count_nonzero(att.quality & Quality.NO_MAGNETOMETER))

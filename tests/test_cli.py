@@ -776,3 +776,18 @@ def test_a_cold_kernel_cache_is_announced_once(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(jitcache, "cold", lambda *d: True)
     assert main(["filter", str(src), "-o", str(tmp_path / "b.csv")]) == 0
     assert capsys.readouterr().err.count(jitcache.COMPILE_NOTE) == 1
+
+
+def test_cold_reads_numbas_cache_index(tmp_path):
+    """``jitcache.cold``: True when a kernel's cache index file is missing, False once it exists
+    (the object path is numba's FunctionCache, read as the real dispatchers carry it)."""
+    from types import SimpleNamespace
+
+    from rssbench.filter.kernels import jitcache
+
+    index = tmp_path / "rss.rss_run-1.py311.nbi"
+    fake = SimpleNamespace(_cache=SimpleNamespace(_cache_file=SimpleNamespace(_index_path=str(index))))
+    assert jitcache.cold(fake) is jitcache.CACHING
+    index.write_bytes(b"")
+    assert jitcache.cold(fake) is False
+    assert jitcache.cold(SimpleNamespace()) is False  # not a cached dispatcher: no claim
