@@ -56,9 +56,9 @@ def load_input(spec: str, duration_s: float | None, seed: int | None) -> tuple[s
 def _stream(what: SensorStream | Scenario) -> SensorStream:
     if isinstance(what, SensorStream):
         return what
-    from rssbench.sim.mujoco_sim import BhaSimulator
+    from rssbench.hil.closed_loop import simulate
 
-    return BhaSimulator(what).simulate()
+    return simulate(what)  # the filter in the loop where the scenario asks for it
 
 
 @dataclass(frozen=True)

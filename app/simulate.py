@@ -12,6 +12,7 @@ from tqdm import tqdm
 from rssbench.filter.interface.base import AttitudeStream, FilterConfig
 from rssbench.filter.metrics.truth import attitude_errors
 from rssbench.filter.registry import FILTERS, make_filter, runnable
+from rssbench.hil.closed_loop import simulate_chunks
 from rssbench.sim.atomic import write_text
 from rssbench.sim.mujoco_sim import BhaSimulator, concatenate
 from rssbench.sim.scenario import Scenario, dump_scenario
@@ -40,7 +41,7 @@ def simulate_to_file(
     Memory stays constant in the duration unless ``keep`` asks for the whole stream back.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
-    sim = BhaSimulator(s)
+    sim, chunks = simulate_chunks(s)  # the filter in the loop where the scenario asks for it
     path = out_dir / f"stream.{fmt}"
     kept: list[SensorStream] = []
     # Counted in samples (whole numbers): the simulator's own count, round(duration / dt), so
@@ -50,7 +51,7 @@ def simulate_to_file(
         tqdm(total=total, unit="sample", desc=f"simulating {s.name}", disable=quiet, leave=False) as bar,
         StreamWriter(path, meta=sim.meta()) as writer,
     ):
-        for chunk in sim.chunks():
+        for chunk in chunks:
             writer.write(chunk)
             bar.update(len(chunk))
             if keep:

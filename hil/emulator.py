@@ -9,17 +9,17 @@ time) of its arrival: a closed loop between a controller on the bus and the simu
 
 Commands (``models/can/rss_tool.dbc``): ``RSS_RIB_CMD`` sets the three pad forces (0..1 of full)
 directly; ``RSS_STEER_CMD`` (``Enable`` = 1) makes the emulated tool time its own pads, pushing
-opposite ``TargetToolface`` with ``SteeringRatio`` of full force (the scenario's rib window and
-ramp). The latest valid command of either kind wins; a command older than ``command_timeout_s``
-of wall time retracts the ribs (fail-safe). Frames with a bad checksum or DLC are counted and
-ignored.
+opposite ``TargetToolface`` (the scenario's rib window, ramp and lead) for ``SteeringRatio`` of
+each steering cycle: the duty cycle, the one meaning of a steering ratio in rssbench
+(:mod:`rssbench.sim.ribs`). The latest valid command of either kind wins; a command older than
+``command_timeout_s`` of wall time retracts the ribs (fail-safe). Frames with a bad checksum or
+DLC are counted and ignored.
 
 :func:`play_log` sends a recorded log's tool frames back onto a bus at their recorded pace.
 """
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from collections.abc import Callable
@@ -32,8 +32,8 @@ import numpy as np
 from rssbench.hil.dbc import Codec, FrameError
 from rssbench.hil.logs import TrafficLog, read_log
 from rssbench.hil.status import HilStatus
-from rssbench.sim.bha_model import RIB_POSITIONS_DEG
 from rssbench.sim.mujoco_sim import CONTROL_BLOCK_S, BhaSimulator
+from rssbench.sim.ribs import Steer
 from rssbench.sim.scenario import Scenario
 from rssbench.sim.stream import SensorStream
 
@@ -62,10 +62,6 @@ class _CommandListener(can.Listener):
 
     def stop(self) -> None:
         pass
-
-
-def _wrap(x: float) -> float:
-    return (x + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _xyz(v: np.ndarray, m: np.ndarray | None) -> dict[str, float]:
@@ -111,9 +107,8 @@ class Emulator:
         self.sample_rate_hz = float(scenario.sensor.sample_rate_hz)
         self._command: Command | None = None
         self._stop = threading.Event()
-        self._beta = np.deg2rad(RIB_POSITIONS_DEG)
-        self._rib_active = 0
-        self.applied: list[tuple[float, np.ndarray]] = []  #: (sim time, rib forces) per control block
+        #: (sim time, the command applied: pad forces, a Steer or None) per control block
+        self.applied: list[tuple[float, np.ndarray | Steer | None]] = []
 
     # -- commands in -------------------------------------------------------------------------------
     def _on_rx(self, msg: can.Message) -> None:
@@ -136,33 +131,28 @@ class Emulator:
             st.commands += 1
             self._command = Command(d.role, d.values, time.monotonic())
 
-    def _rib_command(self, t: float, toolface: float, rpm: float) -> np.ndarray:
-        """The simulator's callback, once per control block: pad forces from the latest command."""
+    def _rib_command(self, t: float, toolface: float, rpm: float) -> np.ndarray | Steer | None:
+        """The simulator's callback, once per control block: the latest command, if it is fresh.
+
+        A ``rib_cmd`` gives the three pad forces for the block; a ``steer_cmd`` (target toolface,
+        steering ratio: the duty cycle, as in a scenario) lets the tool time its own pads, step by
+        step (:class:`rssbench.sim.ribs.RibTiming`)."""
         cmd = self._command
-        forces = np.zeros(3)
+        out: np.ndarray | Steer | None = None
         if cmd is not None and time.monotonic() - cmd.wall_s <= self.command_timeout_s:
             v = cmd.values
             if cmd.kind == "rib_cmd":
-                forces[:] = [v.get("rib0", 0.0), v.get("rib1", 0.0), v.get("rib2", 0.0)]
+                out = np.clip([v.get("rib0", 0.0), v.get("rib1", 0.0), v.get("rib2", 0.0)], 0.0, 1.0)
             elif v.get("enable", 1.0) >= 0.5:
-                forces[:] = self._steer(toolface, rpm, v)
-        forces = np.clip(forces, 0.0, 1.0)
-        self._rib_active = int(sum(1 << i for i in range(3) if forces[i] > 0.0))
-        self.applied.append((t, forces.copy()))
-        return forces
+                ratio = min(max(float(v.get("steering_ratio", 0.0)), 0.0), 1.0)
+                out = Steer(float(v.get("target_toolface", 0.0)), ratio)
+        self.applied.append((t, out))
+        return out
 
-    def _steer(self, toolface: float, rpm: float, v: dict[str, float]) -> np.ndarray:
-        """The tool's own pad timing: push opposite the target toolface in the scenario's window,
-        at the middle of the coming block."""
-        r = self.scenario.ribs
-        push = math.radians(v.get("target_toolface", 0.0)) + math.pi
-        theta = toolface + rpm * 2.0 * math.pi / 60.0 * 0.5 * CONTROL_BLOCK_S
-        ramp = max(math.radians(r.ramp_deg), 1e-9)
-        out = np.zeros(3)
-        for i, beta in enumerate(self._beta):
-            margin = 0.5 * math.radians(r.window_deg) - abs(_wrap(theta + beta - push))
-            out[i] = min(max(margin / ramp, 0.0), 1.0)
-        return out * float(v.get("steering_ratio", 0.0))
+    def _rib_bits(self) -> int:
+        """The status frame's ribs-on bits: the pads that pushed in the last control block."""
+        f = self.sim.rib_forces_block
+        return int(sum(1 << i for i in range(3) if f[i] > 0.0))
 
     # -- frames out --------------------------------------------------------------------------------
     def _send(self, msg: can.Message) -> None:
@@ -209,7 +199,7 @@ class Emulator:
                             "rpm": float(chunk.rpm[i]),
                             "sample_rate": self.sample_rate_hz,
                             "tool_flags": float(TOOL_FLAG_EMULATED),
-                            "rib_active": float(self._rib_active),
+                            "rib_active": float(self._rib_bits()),
                         }
                     for msg in self.codec.encode_sample(values, counter=k):  # one frame per message
                         self._send(msg)

@@ -4,8 +4,9 @@ World frame = NED (x north, y east, z down), so gravity is ``+g`` on z and MuJoC
 ``magnetometer`` reads the NED field directly. Kinematic tree::
 
     world
-    ├── hole            static, C_nb = Rz(A) Ry(I): z along the hole axis downhole, x to the high side
-    │   │               geoms: a ring of wall boxes at the gauge radius (contact)
+    ├── hole            mocap, C_nb = Rz(A) Ry(I): z along the hole axis downhole, x to the high side;
+    │   │               re-posed each control block to the hole's tangent at the sensor's depth as
+    │   │               the bit drills (rssbench.sim.borehole); geoms: a ring of wall planes (contact)
     │   └── carriage    slide x, slide y (lateral, BHA bending spring), slide z (axial, bit-rock spring)
     │       ├── collar  hinge z (rotation; armature = the lumped BHA inertia), the strapdown sensor site
     │       │   └── rib0, rib1, rib2   radial slides at 0/120/240 deg, hydraulic position servos
@@ -149,8 +150,15 @@ def build_mjcf(s: Scenario, field_ned_nT: np.ndarray) -> str:
             solref="0.004 1" solimp="0.9 0.95 0.001"/>
     </default>
     <default class="rib">
-      <joint type="slide" axis="1 0 0" range="0 {_f(ext)}" damping="{_f(s.ribs.damping_Nspm)}" armature="1"
-             stiffness="{_f(s.ribs.retract_stiffness_Npm)}" solreflimit="0.005 1"/>
+      <!-- The stroke stop is hard: its time constant the shortest the step holds (2 dt, MuJoCo's
+           safe minimum), impedance 0.99 (a pad held out at 20 kN overruns it by 0.01 mm; it was
+           4 mm). armature: the moving mass of piston and the fluid it drives through its
+           restrictor, 100 kg and at least 5 damping x dt: the hydraulic damping, integrated
+           implicitly while the constraints see the explicit mass, would otherwise set a pad
+           ringing on its stop or chattering on the wall (1 mm at 22 kN on a stiff collar). -->
+      <joint type="slide" axis="1 0 0" range="0 {_f(ext)}" damping="{_f(s.ribs.damping_Nspm)}"
+             armature="{_f(max(100.0, 5.0 * s.ribs.damping_Nspm * dt))}" stiffness="{_f(s.ribs.retract_stiffness_Npm)}"
+             solreflimit="{_f(2.0 * dt)} 1" solimplimit="0.99 0.99 0.001"/>
       <geom type="box" contype="2" conaffinity="1" friction="{_f(s.bha.wall_friction)}" mass="5"
             rgba="0.95 0.55 0.1 1" solref="0.004 1" solimp="0.9 0.95 0.001"/>
       <motor ctrlrange="-{_f(RETRACT_FRACTION)} 1" gear="{_f(s.ribs.force_kN * 1e3)}"/>
@@ -159,7 +167,7 @@ def build_mjcf(s: Scenario, field_ned_nT: np.ndarray) -> str:
   </default>
   <worldbody>
     <light name="top" pos="0 0 -6" dir="0 0 1"/>
-    <body name="hole" quat="{_v(hole_quat(s))}">
+    <body name="hole" mocap="true" quat="{_v(hole_quat(s))}">
 {chr(10).join(wall)}
       <body name="carriage">
         <inertial pos="0 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>
@@ -208,7 +216,9 @@ def build_mjcf(s: Scenario, field_ned_nT: np.ndarray) -> str:
   </tendon>
   <actuator>
     <velocity name="spin_drive" joint="spin" kv="{_f(kv_spin)}"/>
-    <velocity name="top_drive" joint="td_spin" kv="5000"/>
+    <!-- the top drive's PI speed controller: its proportional part; the integral torque is added
+         to the command by the simulator, per control block (rssbench.sim.mujoco_sim) -->
+    <velocity name="top_drive" joint="td_spin" kv="{_f(s.drive.top_drive_kp_Nms_per_rad)}"/>
     <motor name="bit_assist" joint="spin" ctrlrange="-1e6 1e6"/>
     <motor name="bit_axial" joint="axial" ctrlrange="-1e7 1e7"/>
     <motor name="bit_lat_x" joint="lat_x" ctrlrange="-1e7 1e7"/>

@@ -38,8 +38,10 @@ from scipy.spatial.transform import Rotation
 
 from rssbench.errors import InputError
 from rssbench.sim.bha_model import RETRACT_FRACTION, RIB_POSITIONS_DEG, build_mjcf, dimensions, hole_quat
+from rssbench.sim.borehole import Borehole, RevolutionMean, SteeringModel, hole_rotation, schedule_side_force
 from rssbench.sim.geomag import Field, igrf_field
 from rssbench.sim.noise import ColoredNoise, NoiseParams, discrete_accelerometer
+from rssbench.sim.ribs import RibTiming, Steer
 from rssbench.sim.scenario import Scenario
 from rssbench.sim.sensors import AxisErrors, SensorChain
 from rssbench.sim.stream import SensorStream, Truth
@@ -49,11 +51,16 @@ Array = NDArray[np.float64]
 #: controls (rib schedule or callback, bit torque, drive) are refreshed at this interval
 CONTROL_BLOCK_S = 0.05
 
+#: the per-step record of the hole (``BhaSimulator._drill``): quaternion (4), hole-frame rate (3),
+#: sensor depth, inclination, azimuth, side force (2), the bit's dogleg severity
+HOLE_COLS = 13
+
 #: integral gain of the roll-stabilised unit's toolface servo, 1/s
 CU_INTEGRAL_GAIN = 5.0
 
-#: a rib command callback: (time s, collar toolface rad, collar rpm) -> 3 pad forces, 0..1 of full
-RibCommand = Callable[[float, float, float], Array]
+#: a rib command callback: (time s, collar toolface rad, collar rpm) -> 3 pad forces, 0..1 of full,
+#: or a :class:`Steer` (the tool times its pads for that target and steering ratio), or None (pads in)
+RibCommand = Callable[[float, float, float], "Array | Steer | None"]
 
 
 @dataclass(frozen=True)
@@ -167,10 +174,30 @@ class BhaSimulator:
         self._quat_cols = self._sensor_cols(f"quat_{unit}")
         self._gravity = np.array(m.opt.gravity)
         self._angle_joint = "spin" if strap else "cu_spin"
-        self._q_hole = Rotation.from_quat(hole_quat(s), scalar_first=True)
+        self._q_hole0 = Rotation.from_quat(hole_quat(s), scalar_first=True)
         w_ie = np.deg2rad(s.site.earth_rate_deg_per_h) / 3600.0
         lat = np.deg2rad(s.site.latitude_deg)
-        self._w_ie_hole = self._q_hole.inv().apply([w_ie * np.cos(lat), 0.0, -w_ie * np.sin(lat)])
+        self._w_ie_n = np.array([w_ie * np.cos(lat), 0.0, -w_ie * np.sin(lat)])
+        self._hole_mocap = int(m.body_mocapid[m.body("hole").id])
+        self._touch_cols = self._sensor_cols("touch_rib0").start  # rib0, rib1, rib2 follow
+        dr = s.drilling
+        f_max = dr.side_force_at_max_kN * 1e3 or schedule_side_force(
+            s.ribs.force_kN * 1e3, s.ribs.window_deg, s.ribs.ramp_deg, len(RIB_POSITIONS_DEG)
+        )
+        #: the steering model: the pads' revolution-mean side force to the hole's curvature
+        self.steering = SteeringModel(
+            dr.dls_max_deg_per_30m, f_max, dr.build_tendency_deg_per_30m, dr.walk_deg_per_30m
+        )
+        self._rop_mps = dr.rop_m_per_h / 3600.0
+        # the pads' travel: the clearance, plus the collar's stand-off from the wall they push
+        # (the mean side force at full steering over the lateral stiffness)
+        self.ribs = RibTiming(s.ribs, self.dims.clearance_m + f_max / s.bha.lateral_stiffness_Npm)
+        #: the toolface the pads are timed from: None, the true one; or ``(t, toolface rad, rate
+        #: rad/s)``, a filter's, set by a closed loop before each control block
+        self.toolface_estimate: tuple[float, float, float] | None = None
+        self.rib_forces_block = np.zeros(3)
+        self._block_steer: Steer | None = None  # the steering command of the block being run
+        self._block_tf_offset = 0.0  # the timing toolface less the true one at the block's start
         self._rib_beta = np.deg2rad(RIB_POSITIONS_DEG)
         self._configure_drive()
         # Controls are computed once per block of physics steps (the rotation phase extrapolated
@@ -180,6 +207,8 @@ class BhaSimulator:
         self._grain_samples = math.lcm(self.block_steps, self.decimation) // self.decimation
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self._nstate = mujoco.mj_stateSize(m, self._spec)
+        self._control_spec = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_MOCAP_QUAT
+        self._control_buf = np.empty((self.block_steps, mujoco.mj_stateSize(m, self._control_spec)))
         self._state0 = np.empty(self._nstate)
         self._qpos_slice = slice(1, 1 + m.nq)  # FULLPHYSICS: time, qpos, qvel, act, ...
         self._qvel_slice = slice(1 + m.nq, 1 + m.nq + m.nv)
@@ -205,6 +234,20 @@ class BhaSimulator:
             m.actuator_gainprm[self._act["spin_drive"], 0] = 0.0
             m.actuator_biasprm[self._act["spin_drive"], 2] = 0.0
             m.dof_frictionloss[self._v["spin"]] = self._t_static
+            # The pipe's own inertia: a third of it lumped with the BHA at the collar (J = J_BHA +
+            # J_pipe / 3, the first torsional mode of a string fixed at the top drive).
+            m.dof_armature[self._v["spin"]] += s.drive.pipe_inertia_kgm2 / 3.0
+            # The top drive's PI speed controller: MuJoCo's velocity actuator (kv = kp) and an
+            # integral torque added per control block (_controls): the block is a sample-and-hold,
+            # stable while ki * block < kp (the lag it integrates decays by ki * block / kp a block).
+            dr = s.drive
+            if dr.top_drive_ki_Nm_per_rad * CONTROL_BLOCK_S >= dr.top_drive_kp_Nms_per_rad:
+                raise InputError(
+                    f"drive.top_drive_ki_Nm_per_rad = {dr.top_drive_ki_Nm_per_rad:g} with "
+                    f"top_drive_kp_Nms_per_rad = {dr.top_drive_kp_Nms_per_rad:g}: the integral "
+                    f"updated every {CONTROL_BLOCK_S:g} s is unstable, expected ki below "
+                    f"{dr.top_drive_kp_Nms_per_rad / CONTROL_BLOCK_S:g} (kp / {CONTROL_BLOCK_S:g} s)"
+                )
         else:
             m.actuator_gainprm[self._act["top_drive"], 0] = 0.0
             m.actuator_biasprm[self._act["top_drive"], 2] = 0.0
@@ -256,16 +299,26 @@ class BhaSimulator:
         elif s.drive.mode == "string":
             w0 = 2 * np.pi * s.drive.rpm / 60.0
             d.qvel[self._v["spin"]] = d.qvel[self._v["td_spin"]] = w0
-            # The string starts wound up to the bit torque at that speed (no start-up transient).
-            torque = self._t_dynamic + (self._t_static - self._t_dynamic) * np.exp(
-                -w0 / s.bit.stribeck_speed_rps
+            # The string starts wound up to the torque at that speed, the bit's and the viscous
+            # drag of the collar's joint and bearing (no start-up transient), and the top drive's
+            # integral term starts holding that torque (with ki = 0 there is none: P only).
+            m = self.model
+            drag = m.dof_damping[self._v["spin"]] + m.tendon_damping[m.tendon("bearing").id]
+            torque = (
+                drag * w0
+                + self._t_dynamic
+                + (self._t_static - self._t_dynamic) * np.exp(-w0 / s.bit.stribeck_speed_rps)
             )
             d.qpos[self._q["td_spin"]] = torque / s.drive.string_stiffness_Nm_per_rad
+            self._td_integral = float(torque) if s.drive.top_drive_ki_Nm_per_rad > 0.0 else 0.0
+            #: the commanded top-drive angle: the integral term is ki times the lag behind it
+            self._td_ref = float(d.qpos[self._q["td_spin"]])
+            self._td_integral0 = self._td_integral
         d.qpos[q["cu_spin"]] = np.deg2rad(s.sensor.stabilised_toolface_deg)
         # Static lateral sag of everything the carriage carries, toward the low side.
         m = self.model
         mass = m.body_subtreemass[m.body("carriage").id]
-        g_hole = self._q_hole.inv().apply([0.0, 0.0, s.site.g_mps2])
+        g_hole = self._q_hole0.inv().apply([0.0, 0.0, s.site.g_mps2])
         d.qpos[q["lat_x"]] = mass * g_hole[0] / s.bha.lateral_stiffness_Npm
         d.qpos[q["lat_y"]] = mass * g_hole[1] / s.bha.lateral_stiffness_Npm
         d.qpos[q["axial"]] = mass * g_hole[2] / s.bha.axial_stiffness_Npm
@@ -276,9 +329,18 @@ class BhaSimulator:
             g_radial = g_hole[0] * np.cos(theta + beta) + g_hole[1] * np.sin(theta + beta)
             k = max(s.ribs.retract_stiffness_Npm, 1e-9)
             d.qpos[q[f"rib{i}"]] = np.clip(m_rib * g_radial / k, 0.0, s.ribs.max_extension_mm * 1e-3)
+        self._set_hole(self._q_hole0)
         mujoco.mj_forward(self.model, d)
         self.t = 0.0
         self._cu_integral = 0.0
+        dr = s.drilling
+        self.borehole = Borehole(dr.start_md_m, np.deg2rad(s.hole.inc_deg), np.deg2rad(s.hole.azi_deg))
+        self._inc_azi = (np.deg2rad(s.hole.inc_deg), np.deg2rad(s.hole.azi_deg))
+        self._w_hole = np.zeros(3)  # the hole frame's rate (hole axes) over the block just run
+        self._side = RevolutionMean(max_s=5.0)
+        self.ribs.trim_rad = 0.0  # the adaptive lead learns again
+        self._side_force = np.zeros(2)  # the revolution-mean side force on the tool, hole frame, N
+        self._k_bit = np.zeros(2)  # the hole's curvature at the bit, hole frame, rad/m
         self.physics_time_s = 0.0  #: wall time spent inside MuJoCo (benchmarks: overhead ratio)
 
     def _omega_cmd(self, t: float | Array) -> float | Array:
@@ -303,7 +365,17 @@ class BhaSimulator:
         theta = theta0 + omega * (t - self.t)
         out[:] = 0.0
         if s.drive.mode == "string":
-            out[:, a["top_drive"]] = 2 * np.pi * s.drive.rpm / 60.0
+            # The top drive's PI speed controller: torque = kp (w_cmd - w) + ki * lag, the lag the
+            # integral of the speed error (the commanded angle minus the top drive's, exact over
+            # each block); MuJoCo's velocity actuator gives kp (ctrl - w), so the integral torque
+            # rides on its command as integral / kp.
+            dr = s.drive
+            w_cmd = 2 * np.pi * dr.rpm / 60.0
+            if dr.top_drive_ki_Nm_per_rad > 0.0:
+                lag = self._td_ref - float(d.qpos[self._q["td_spin"]])
+                self._td_integral = self._td_integral0 + dr.top_drive_ki_Nm_per_rad * lag
+            out[:, a["top_drive"]] = w_cmd + self._td_integral / dr.top_drive_kp_Nms_per_rad
+            self._td_ref += w_cmd * k_steps * self.dt
             # Stribeck: friction T_d + (T_s - T_d) exp(-|w| / w_s) while turning. The constraint
             # supplies T_s against the motion; this assisting torque takes the excess back off.
             excess = (self._t_static - self._t_dynamic) * (
@@ -312,12 +384,17 @@ class BhaSimulator:
             out[:, a["bit_assist"]] = np.sign(omega) * excess
         else:
             out[:, a["spin_drive"]] = self._omega_cmd(t)
+        # The bit's angle drives the mesh excitation: the collar's, or in sliding the mud motor's
+        # turn on top of it (the collar stands still, the motor turns the bit).
+        bit = theta
+        if s.drive.mode == "sliding" and s.drive.motor_rpm > 0.0:
+            bit = theta + 2 * np.pi * s.drive.motor_rpm / 60.0 * t
         wob = s.bit.wob_kN * 1e3
-        mesh = np.sin(s.bit.mesh_lobes * theta)
+        mesh = np.sin(s.bit.mesh_lobes * bit)
         out[:, a["bit_axial"]] = wob * (1.0 + s.bit.mesh_axial * mesh)
         lateral = s.bit.mesh_lateral * wob * mesh
-        out[:, a["bit_lat_x"]] = lateral * np.cos(theta)
-        out[:, a["bit_lat_y"]] = lateral * np.sin(theta)
+        out[:, a["bit_lat_x"]] = lateral * np.cos(bit)
+        out[:, a["bit_lat_y"]] = lateral * np.sin(bit)
         # Roll-stabilised unit: MuJoCo's P-D servo plus an integral term here (per block), so
         # that the bearing drag of the spinning collar leaves no steady toolface offset.
         target = np.deg2rad(s.sensor.stabilised_toolface_deg)
@@ -325,31 +402,38 @@ class BhaSimulator:
         self._cu_integral += CU_INTEGRAL_GAIN * error * k_steps * self.dt
         out[:, a["cu_servo"]] = target + self._cu_integral
         ribs = slice(a["rib0"], a["rib2"] + 1)
+        cmd: Array | Steer | None = None
+        self._block_steer = None
         if self.rib_command is not None:
-            out[:, ribs] = np.clip(
-                self.rib_command(self.t, theta0 % (2 * np.pi), omega * 60 / (2 * np.pi)),
-                0.0,
-                1.0,
-            )
+            cmd = self.rib_command(self.t, theta0 % (2 * np.pi), omega * 60 / (2 * np.pi))
         elif s.ribs.enabled and s.drive.mode != "sliding":
-            out[:, ribs] = self.rib_schedule(t, theta)
-        else:
-            out[:, ribs] = 0.0
+            cmd = Steer(s.ribs.target_toolface_deg, s.ribs.steering_ratio)
+        if isinstance(cmd, Steer):
+            out[:, ribs] = self._time_pads(t, theta, omega, cmd)
+        elif cmd is not None:
+            out[:, ribs] = np.clip(cmd, 0.0, 1.0)
+        self.rib_forces_block = out[:, ribs].max(axis=0)  #: each pad's largest force in the block
         # A pad commanded to zero is vented and pulled in.
         np.copyto(out[:, ribs], -RETRACT_FRACTION, where=out[:, ribs] <= 0.0)
 
-    def rib_schedule(self, t: Array, theta: Array) -> Array:
-        """Rib pad forces (K, 3), 0..1 of full force: a rib pushes while within half the window of the push
-        direction (opposite the target toolface), ramping over ``ramp_deg`` at the window's edges,
-        during the steering part of each cycle."""
+    def rib_schedule(self, t: Array, theta: Array, omega: float = 0.0) -> Array:
+        """Rib pad forces (K, 3), 0..1 of full force, for the scenario's target toolface and
+        steering ratio (:class:`rssbench.sim.ribs.RibTiming`: the window, the duty cycle, the lead)."""
         r = self.scenario.ribs
-        push = np.deg2rad(r.target_toolface_deg) + np.pi
-        rib_tf = theta[:, None] + self._rib_beta[None, :]
-        margin = 0.5 * np.deg2rad(r.window_deg) - np.abs(_wrap(rib_tf - push))
-        ramp = max(np.deg2rad(r.ramp_deg), 1e-9)
-        profile = np.clip(margin / ramp, 0.0, 1.0)  # trapezoid: ramps at the window's edges
-        steering = np.mod(t, r.steering_cycle_s) < r.steering_ratio * r.steering_cycle_s
-        return np.where(steering[:, None], profile, 0.0)
+        return self.ribs.forces(t, theta, omega, np.deg2rad(r.target_toolface_deg), r.steering_ratio)
+
+    def _time_pads(self, t: Array, theta: Array, omega: float, cmd: Steer) -> Array:
+        """The pads for a steering command, timed from the true collar angle ``theta`` or, where a
+        closed loop set ``toolface_estimate`` = ``(t, toolface, rate)``, from that estimate carried
+        forward at its rate: a filter's toolface error then becomes a steering error."""
+        est = self.toolface_estimate
+        self._block_steer, self._block_tf_offset = cmd, 0.0
+        if est is not None:
+            t_est, tf_est, rate_est = est
+            seen = tf_est + rate_est * (t - t_est)
+            self._block_tf_offset = float(_wrap(np.array(seen[0] - theta[0])))
+            theta, omega = seen, rate_est
+        return self.ribs.forces(t, theta, omega, np.deg2rad(cmd.target_tf_deg), cmd.ratio)
 
     # -- stepping -------------------------------------------------------------------------------
     def chunks(
@@ -376,10 +460,11 @@ class BhaSimulator:
             sens = np.empty((steps, m.nsensordata))
             states = np.empty((steps + 1, self._nstate))  # row 0: the state before the chunk
             ctrl = np.empty((steps, m.nu))
+            hole = np.empty((steps, HOLE_COLS))
             mujoco.mj_getState(m, self.data, states[0], self._spec)
             for k0 in range(0, steps, self.block_steps):
                 k1 = min(k0 + self.block_steps, steps)
-                self._step_block(sens[k0:k1], states[k0 + 1 : k1 + 1], ctrl[k0:k1])
+                self._step_block(sens[k0:k1], states[k0 + 1 : k1 + 1], ctrl[k0:k1], hole[k0:k1])
             v_next = self._site_velocity_now()
             # A sensor reading of step k describes the state *before* that step: row k of
             # ``states``. A sample is the reading of the last step of its decimation group.
@@ -394,27 +479,37 @@ class BhaSimulator:
                 seen[:, self._qvel_slice],
                 ctrl[pick, a["rib0"] : a["rib2"] + 1],
                 ctrl[pick, a["bit_axial"]],
+                hole,
             )
             done += n
             if progress is not None:
                 progress(n * self.sample_dt)
 
-    def _step_block(self, sens_out: Array, state_out: Array, ctrl: Array) -> None:
+    def _step_block(self, sens_out: Array, state_out: Array, ctrl: Array, hole_out: Array) -> None:
         """One control block: controls for each step from the current state, then MuJoCo's
-        rollout (a C loop over ``mj_step``) from the current full state, warm start included."""
+        rollout (a C loop over ``mj_step``) from the current full state, warm start included;
+        then the bit drills the block's length (:meth:`_drill`), which re-poses the hole."""
         m, d = self.model, self.data
         self._controls(ctrl)
         mujoco.mj_getState(m, d, self._state0, self._spec)
+        theta0 = float(d.qpos[self._q["spin"]])
         t0 = time.perf_counter()
         # skip_checks: the wrapper's argument checks cost about 70 us a block (7% of a run); the
         # arrays are this simulator's own, and must be C-contiguous for rollout to write into them
         if not (sens_out.flags.c_contiguous and state_out.flags.c_contiguous and ctrl.flags.c_contiguous):
             raise ValueError("_step_block: rollout's output and control arrays must be C-contiguous")
+        # rollout resets what its state spec leaves out, the hole's mocap pose among it: the pose
+        # goes in with the controls, on every step
+        k = ctrl.shape[0]
+        control = self._control_buf[:k]
+        control[:, : m.nu] = ctrl
+        control[:, m.nu :] = d.mocap_quat[self._hole_mocap]
         self._rollout.rollout(
             [m],
             [d],
             self._state0[None],
-            ctrl[None],
+            control[None],
+            control_spec=self._control_spec,
             initial_warmstart=d.qacc_warmstart[None].copy(),
             state=state_out[None],
             sensordata=sens_out[None],
@@ -425,8 +520,71 @@ class BhaSimulator:
         final = state_out[-1]
         self._check_diverged(state_out)
         mujoco.mj_setState(m, d, final, self._spec)
+        d.mocap_quat[self._hole_mocap] = control[-1, m.nu :]
         d.qacc_warmstart[:] = d.qacc  # the last accelerations rollout left in d: next block's warm start
+        self._drill(sens_out, state_out, theta0, hole_out)
         self.t += ctrl.shape[0] * self.dt
+
+    def _set_hole(self, rot: Rotation) -> None:
+        """Pose the hole body (MuJoCo's mocap) at ``rot`` = ``C_nb`` of the hole frame."""
+        self._q_hole = rot
+        q = rot.as_quat(scalar_first=True)
+        self.data.mocap_quat[self._hole_mocap] = q if q[0] >= 0 else -q
+
+    def _drill(self, sens: Array, states: Array, theta0: float, hole_out: Array) -> None:
+        """After a control block: record the hole each step saw, measure the pads' side force,
+        drill the bit ahead by the block's length at the steering model's curvature and re-pose
+        the hole to its tangent at the sensor's new depth (``rssbench.sim.borehole``).
+
+        ``hole_out`` (steps, ``HOLE_COLS``) gets, per physics step: the hole's quaternion, the
+        rate of the hole frame (the earth rate plus the hole's own turning over this block, in
+        hole axes: what a gyro on the tool sees besides the collar's spin), the sensor's measured
+        depth, the hole's inclination and azimuth there, the revolution-mean side force on the
+        tool (hole frame) and the dogleg severity the bit is drilling.
+        """
+        k = sens.shape[0]
+        h = k * self.dt
+        s = self.scenario
+        q_old = self._q_hole
+        md_sensor = self.borehole.bit_md_m - s.sensor.distance_behind_bit_m
+        # The wall's reaction to each pad: toward theta + beta + pi, theta the collar's angle
+        # before the step that the touch sensor reports.
+        theta = np.empty(k)
+        theta[0] = theta0
+        theta[1:] = states[:-1, self._qpos_slice.start + self._q["spin"]]
+        ang = theta[:, None] + self._rib_beta[None, :]
+        touch = sens[:, self._touch_cols : self._touch_cols + 3]
+        impulse = -self.dt * np.array([np.sum(touch * np.cos(ang)), np.sum(touch * np.sin(ang))])
+        turn = float(states[-1, self._qpos_slice.start + self._q["spin"]]) - theta0
+        self._side_force = self._side.add(impulse, h, turn)
+        cmd = self._block_steer
+        if (
+            cmd is not None
+            and cmd.ratio > 0
+            and np.hypot(*self._side_force) > 0.1 * self.steering.side_force_at_max_N
+        ):
+            # the tool's own view of its pad forces: referred to the toolface it times them by
+            measured = float(np.arctan2(self._side_force[1], self._side_force[0])) + self._block_tf_offset
+            self.ribs.learn(measured, np.deg2rad(cmd.target_tf_deg), h)
+        self._k_bit = self.steering.curvature(self._side_force)
+        w_hole = np.zeros(3)
+        if self._rop_mps > 0.0:
+            self.borehole.drill(self._rop_mps * h, self._k_bit)
+            self.borehole.prune(md_sensor - 1.0)
+            inc, azi = self.borehole.attitude_at(self.borehole.bit_md_m - s.sensor.distance_behind_bit_m)
+            q_new = hole_rotation(inc, azi)
+            w_hole = (q_old.inv() * q_new).as_rotvec() / h
+            self._set_hole(q_new)
+            inc_azi_new = (inc, azi)
+        else:
+            inc_azi_new = self._inc_azi
+        hole_out[:, 0:4] = q_old.as_quat(scalar_first=True)
+        hole_out[:, 4:7] = q_old.inv().apply(self._w_ie_n) + w_hole
+        hole_out[:, 7] = md_sensor + self._rop_mps * self.dt * np.arange(k)
+        hole_out[:, 8:10] = self._inc_azi
+        hole_out[:, 10:12] = self._side_force
+        hole_out[:, 12] = np.rad2deg(np.hypot(*self._k_bit)) * 30.0
+        self._inc_azi = inc_azi_new
 
     def _check_diverged(self, states: Array) -> None:
         """Stop with one line when the physics diverged in this block: a non-finite state; time
@@ -474,7 +632,9 @@ class BhaSimulator:
     def stiffest_spring(self) -> tuple[str, float]:
         """The scenario's spring with the largest ``omega dt`` (``omega = sqrt(k / inertia)``
         against the physics step; an undamped explicit step is unstable above 2): its key and
-        that number. The masses are the model's: the collar's and the BHA's polar inertia."""
+        that number. The masses are the model's: the collar's and the BHA's polar inertia (with a
+        third of the pipe's in string mode). The pads' stroke stops are not listed: their time
+        constant is 2 dt whatever the rate (``bha_model``), omega dt about 0.5."""
         s, m = self.scenario, self.model
         mass = float(m.body_subtreemass[1]) if m.nbody > 1 else 1.0
         springs = {
@@ -483,7 +643,8 @@ class BhaSimulator:
         }
         if s.drive.mode == "string":
             k_string = s.drive.string_stiffness_Nm_per_rad
-            springs["drive.string_stiffness_Nm_per_rad"] = k_string / s.bha.bha_inertia_kgm2
+            j_collar = s.bha.bha_inertia_kgm2 + s.drive.pipe_inertia_kgm2 / 3.0  # as _configure_drive
+            springs["drive.string_stiffness_Nm_per_rad"] = k_string / j_collar
         name = max(springs, key=springs.get)
         return name, float(np.sqrt(springs[name]) * self.dt)
 
@@ -505,16 +666,17 @@ class BhaSimulator:
         site = Rotation.from_quat(sens[:, self._quat_cols], scalar_first=True)
         return site.inv().apply(a_world - self._gravity[None, :])
 
-    def _assemble(self, sens, v_next, t, qpos, qvel, ribs_cmd, wob) -> SensorStream:
+    def _assemble(self, sens, v_next, t, qpos, qvel, ribs_cmd, wob, hole) -> SensorStream:
         s, q = self.scenario, self._q
         n = qpos.shape[0]
         angle_phys = sens[:, 22] if s.sensor.mounting == "strapdown" else sens[:, 23]
         raw = sens[:, self._sens]
         g_phys = -self._specific_force(sens, v_next)  # specific force -> gravity convention
-        # Earth rate in the sensor frame: R_z(angle)^T applied to the hole-frame vector.
+        # The earth rate and the hole's own turning (MuJoCo moves the hole as a mocap body, which
+        # its gyro does not see) in the sensor frame: R_z(angle)^T applied to the hole-frame vector.
         c, sn = np.cos(angle_phys), np.sin(angle_phys)
-        wh = self._w_ie_hole
-        earth = np.column_stack([c * wh[0] + sn * wh[1], -sn * wh[0] + c * wh[1], np.full_like(c, wh[2])])
+        wh = hole[:, 4:7]
+        earth = np.column_stack([c * wh[:, 0] + sn * wh[:, 1], -sn * wh[:, 0] + c * wh[:, 1], wh[:, 2]])
         accel, sat_a = self.chains["accel"].process(g_phys)
         mag, sat_m = self.chains["mag"].process(raw[:, 3:6])
         gyro, sat_g = self.chains["gyro"].process(raw[:, 6:9] + earth)
@@ -523,7 +685,8 @@ class BhaSimulator:
             for i in range(n):
                 accel[i] += self.colored.step(float(t[i]), float(rpm[i]))
         angle = qpos[:, q[self._angle_joint]]
-        rot = self._q_hole * Rotation.from_euler("z", angle[:, None])
+        hole = hole[self.decimation - 1 :: self.decimation]  # the samples' rows, as ``seen``
+        rot = Rotation.from_quat(hole[:, 0:4], scalar_first=True) * Rotation.from_euler("z", angle[:, None])
         q_nb = rot.as_quat(scalar_first=True)
         q_nb *= np.where(q_nb[:, :1] < 0.0, -1.0, 1.0)
         # Wall-contact force: the mean over the sample interval (impulse / time) of all touches.
@@ -535,14 +698,18 @@ class BhaSimulator:
             "true_lateral_x_mm": qpos[:, q["lat_x"]] * 1e3,
             "true_lateral_y_mm": qpos[:, q["lat_y"]] * 1e3,
             "saturated": (sat_a | sat_m | sat_g).astype(np.float64),
+            "true_md_m": hole[:, 7],
+            "true_side_force_N": np.hypot(hole[:, 10], hole[:, 11]),
+            "true_side_force_tf_deg": np.mod(np.rad2deg(np.arctan2(hole[:, 11], hole[:, 10])), 360.0),
+            "true_bit_dls_deg_per_30m": hole[:, 12],
         }
         for i in range(3):
             extra[f"true_rib{i}_ext_mm"] = qpos[:, q[f"rib{i}"]] * 1e3
             extra[f"rib{i}_cmd"] = ribs_cmd[:, i]
         truth = Truth(
             q_nb=q_nb,
-            inc_rad=np.full(n, np.deg2rad(s.hole.inc_deg)),
-            azi_rad=np.full(n, np.deg2rad(s.hole.azi_deg)),
+            inc_rad=hole[:, 8].copy(),
+            azi_rad=hole[:, 9].copy(),
             tf_rad=np.mod(angle, 2 * np.pi),
             extra=extra,
         )

@@ -84,6 +84,38 @@ class DriveSpec:
     rpm_swing_period_s: float = num(20.0, 0.1, 1000.0)
     string_stiffness_Nm_per_rad: float = num(314.0, 1.0, 1.0e6, "GJ/L: 3,000 m of 5 in drill pipe")
     string_damping_Nms_per_rad: float = num(20.0, 0.0, 1.0e5)
+    pipe_inertia_kgm2: float = num(
+        280.0,
+        0.0,
+        1.0e5,
+        "polar inertia of the drill pipe (3,000 m of 5 in: 280); string mode lumps a third of it "
+        "with the BHA at the collar (J = J_BHA + J_pipe / 3, the first torsional mode's "
+        "approximation), so the first mode's period is 2 pi sqrt(J / string_stiffness)",
+    )
+    top_drive_kp_Nms_per_rad: float = num(
+        5000.0,
+        100.0,
+        1.0e6,
+        "string mode: the top drive's PI speed controller, proportional gain (torque per rad/s of "
+        "speed error); far above the string's impedance sqrt(k J) (about 260), a stiff drive",
+    )
+    top_drive_ki_Nm_per_rad: float = num(
+        8000.0,
+        0.0,
+        1.0e5,
+        "the PI controller's integral gain (torque per rad of accumulated lag), so that the mean "
+        "speed is the command under the bit's torque; ki / (2 pi kp) is the speed loop's recovery "
+        "bandwidth (0.25 Hz here; 0.1-1 Hz for a real drive); 0: proportional only, the mean speed "
+        "sags by torque / kp. ki * 0.05 s (the control block) must stay below kp",
+    )
+    motor_rpm: float = num(
+        0.0,
+        0.0,
+        400.0,
+        "sliding mode: the mud motor's bit speed; the bit turns while the collar stands still, so "
+        "the tri-cone mesh excitation (weight-on-bit and lateral vibration) runs at "
+        "bit.mesh_lobes x motor_rpm; 0: no motor (a bit at rest). Not used in the other modes",
+    )
 
 
 @dataclass(frozen=True)
@@ -104,16 +136,110 @@ class BitSpec:
 class RibSpec:
     """Three steering ribs at 120 deg; a rib extends while it passes the push direction."""
 
+    # defaults of the pad hydraulics (not fields: no annotation): 100 bar x 20 cm^2 = 20 kN
+    PAD_PRESSURE_BAR = 100.0
+    PAD_PISTON_AREA_CM2 = 20.0
+
     enabled: bool = True
     target_toolface_deg: float = num(0.0, 0.0, 360.0, "steering direction (the ribs push opposite)")
-    steering_ratio: float = num(1.0, 0.0, 1.0, "fraction of each steering cycle spent steering")
+    steering_ratio: float = num(
+        1.0, 0.0, 1.0, "duty cycle: the fraction of each steering cycle spent steering (rssbench.sim.ribs)"
+    )
     steering_cycle_s: float = num(10.0, 0.1, 1000.0)
     window_deg: float = num(120.0, 1.0, 360.0, "arc of the turn over which a rib is extended")
     ramp_deg: float = num(20.0, 0.0, 180.0, "arc over which a rib ramps out and back in (hydraulic)")
     max_extension_mm: float = num(25.0, 1.0, 100.0, "pad stroke")
-    force_kN: float = num(20.0, 0.0, 500.0, "hydraulic pad force when fully on")
+    force_kN: float = num(
+        20.0,
+        0.0,
+        500.0,
+        "hydraulic pad force when fully on: pressure_bar x piston_area_cm2 where either of those is "
+        "off its default (a given force_kN is then replaced); with both at their defaults (100 bar "
+        "x 20 cm^2 = 20 kN) a given force_kN sets the force directly, as in older files",
+    )
     damping_Nspm: float = num(2.0e4, 1.0, 1.0e7, "hydraulic flow limit: pad speed = force / damping")
     retract_stiffness_Npm: float = num(2.0e4, 0.0, 1.0e7, "spring pulling an idle pad back in")
+    lead: str = choice(
+        "adaptive",
+        ("adaptive", "hydraulic", "none", "fixed"),
+        "open the window early for the pad's travel to the wall (rssbench.sim.ribs); fixed: lead_deg",
+    )
+    lead_deg: float = num(0.0, -180.0, 180.0, "the lead when lead = 'fixed', degrees of collar turn")
+    pressure_bar: float = num(
+        PAD_PRESSURE_BAR,
+        0.0,
+        500.0,
+        "pressure drop across the pad pistons (bore to annulus) when a pad is fully on; the pad "
+        "force is this times piston_area_cm2",
+    )
+    piston_area_cm2: float = num(PAD_PISTON_AREA_CM2, 0.1, 100.0, "pad piston area")
+
+    def __post_init__(self) -> None:
+        # The pad force is pressure x area (1 bar x 1 cm^2 = 10 N). Both at their defaults, the
+        # force is force_kN as given (files written before the pressure existed, and a resolved
+        # dump varied in force_kN, keep their force); either set, it derives the force.
+        if (self.pressure_bar, self.piston_area_cm2) != (self.PAD_PRESSURE_BAR, self.PAD_PISTON_AREA_CM2):
+            object.__setattr__(self, "force_kN", self.pressure_bar * self.piston_area_cm2 / 100.0)
+
+
+@dataclass(frozen=True)
+class DrillingSpec:
+    """The bit drilling ahead and the hole it cuts (``rssbench.sim.borehole``): the steering model
+    turns the pads' revolution-averaged side force into the hole's curvature."""
+
+    rop_m_per_h: float = num(
+        0.0,
+        0.0,
+        3600.0,
+        "rate of penetration; 0: the bit does not advance and the hole is the straight tube of "
+        "[hole]. The steering model is kinematic (curvature per metre, whatever the speed), so a "
+        "rate far above a real one (5-60 m/h) is a time compression of the slow axis",
+    )
+    start_md_m: float = num(1000.0, 0.0, 20000.0, "the bit's measured depth at t = 0")
+    dls_max_deg_per_30m: float = num(8.0, 0.0, 30.0, "the tool's maximum dogleg severity")
+    side_force_at_max_kN: float = num(
+        0.0,
+        0.0,
+        1000.0,
+        "revolution-mean side force for the maximum dogleg; 0: the ribs' at steering ratio 1, from "
+        "the schedule's geometry (so that a steering ratio r builds at r times the maximum)",
+    )
+    build_tendency_deg_per_30m: float = num(0.0, -10.0, 10.0, "formation/BHA tendency: + builds")
+    walk_deg_per_30m: float = num(0.0, -10.0, 10.0, "formation walk: + turns right")
+
+
+@dataclass(frozen=True)
+class ControlSpec:
+    """Steering in a closed loop (``rssbench.hil.closed_loop``, what ``rssbench sim`` runs): the pads
+    timed from a filter's toolface, and an attitude controller (``rssbench.sim.control``) that sets
+    the target toolface and steering ratio from the filter's inclination and azimuth."""
+
+    toolface: str = choice(
+        "truth",
+        ("truth", "filter"),
+        "the toolface the pads are timed from: the true one, or the filter's (its error then "
+        "becomes a steering error; strapdown sensors only)",
+    )
+    filter: str = field(
+        default="rss-ukf", metadata={"doc": "the filter in the loop (rssbench filter --list)"}
+    )
+    mode: str = choice(
+        "off",
+        ("off", "hold", "build"),
+        "off: the [ribs] target and steering ratio; hold: keep the attitude measured at engage_after_s; "
+        "build: steer to target_inc_deg / target_azi_deg, then hold",
+    )
+    target_inc_deg: float = num(0.0, 0.0, 120.0, "build: the target inclination")
+    target_azi_deg: float = num(0.0, 0.0, 360.0, "build: the target azimuth (true)")
+    hold_azimuth: bool = field(
+        default=True, metadata={"doc": "steer the azimuth too (off: inclination only)"}
+    )
+    engage_after_s: float = num(
+        5.0, 0.0, 1.0e6, "the controller and the filter's toolface take over after this"
+    )
+    lookahead_m: float = num(5.0, 1.0, 1000.0, "the hole over which an attitude error is steered out")
+    integral_m: float = num(20.0, 1.0, 1.0e5, "integral time, in metres drilled (formation tendency)")
+    rate_deg_per_30m: float = num(0.0, 0.0, 30.0, "the most dogleg the controller asks for; 0: the tool's")
 
 
 @dataclass(frozen=True)
@@ -173,6 +299,8 @@ class Scenario:
     drive: DriveSpec = field(default_factory=DriveSpec)
     bit: BitSpec = field(default_factory=BitSpec)
     ribs: RibSpec = field(default_factory=RibSpec)
+    drilling: DrillingSpec = field(default_factory=DrillingSpec)
+    control: ControlSpec = field(default_factory=ControlSpec)
     sensor: SensorSpec = field(default_factory=SensorSpec)
     noise: dict[str, float] = field(default_factory=dict, metadata={"doc": "overrides of NoiseParams"})
 

@@ -98,13 +98,13 @@ def run_one(run: Run) -> list[dict[str, Any]]:
     from rssbench.filter.interface.base import FilterConfig
     from rssbench.filter.metrics.truth import attitude_errors
     from rssbench.filter.registry import make_filter
-    from rssbench.sim.mujoco_sim import BhaSimulator
+    from rssbench.hil.closed_loop import simulate
     from rssbench.sim.scenario import scenario_from_dict
 
     try:
         scenario = scenario_from_dict(run.scenario, f"run {run.run_id}")
         t0 = time.perf_counter()
-        stream = BhaSimulator(scenario).simulate()
+        stream = simulate(scenario)  # the filter in the loop where the scenario asks for it
         sim_s = time.perf_counter() - t0
         stream = filters_stream(stream, run)
     except Exception as exc:  # a bad combination or a simulator failure: recorded, not fatal

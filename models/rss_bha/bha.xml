@@ -18,8 +18,15 @@
             solref="0.004 1" solimp="0.9 0.95 0.001"/>
     </default>
     <default class="rib">
-      <joint type="slide" axis="1 0 0" range="0 0.025" damping="20000" armature="1"
-             stiffness="20000" solreflimit="0.005 1"/>
+      <!-- The stroke stop is hard: its time constant the shortest the step holds (2 dt, MuJoCo's
+           safe minimum), impedance 0.99 (a pad held out at 20 kN overruns it by 0.01 mm; it was
+           4 mm). armature: the moving mass of piston and the fluid it drives through its
+           restrictor, 100 kg and at least 5 damping x dt: the hydraulic damping, integrated
+           implicitly while the constraints see the explicit mass, would otherwise set a pad
+           ringing on its stop or chattering on the wall (1 mm at 22 kN on a stiff collar). -->
+      <joint type="slide" axis="1 0 0" range="0 0.025" damping="20000"
+             armature="100" stiffness="20000"
+             solreflimit="0.002 1" solimplimit="0.99 0.99 0.001"/>
       <geom type="box" contype="2" conaffinity="1" friction="0.3" mass="5"
             rgba="0.95 0.55 0.1 1" solref="0.004 1" solimp="0.9 0.95 0.001"/>
       <motor ctrlrange="-0.25 1" gear="20000"/>
@@ -28,7 +35,7 @@
   </default>
   <worldbody>
     <light name="top" pos="0 0 -6" dir="0 0 1"/>
-    <body name="hole" quat="0.71782278 -0.173183745 0.192340034 0.646330534">
+    <body name="hole" mocap="true" quat="0.71782278 -0.173183745 0.192340034 0.646330534">
       <geom name="wall0" class="wall" pos="0.10795 0 0" quat="0.707106781 0 -0.707106781 0" size="2.3 0.0214725901 0.01"/>
       <geom name="wall1" class="wall" pos="0.0997327955 0.0413106765 0" quat="0.693519923 0.13794969 -0.693519923 0.13794969" size="2.3 0.0214725901 0.01"/>
       <geom name="wall2" class="wall" pos="0.076332177 0.076332177 0" quat="0.653281482 0.27059805 -0.653281482 0.27059805" size="2.3 0.0214725901 0.01"/>
@@ -106,6 +113,8 @@
   </tendon>
   <actuator>
     <velocity name="spin_drive" joint="spin" kv="26000"/>
+    <!-- the top drive's PI speed controller: its proportional part; the integral torque is added
+         to the command by the simulator, per control block (rssbench.sim.mujoco_sim) -->
     <velocity name="top_drive" joint="td_spin" kv="5000"/>
     <motor name="bit_assist" joint="spin" ctrlrange="-1e6 1e6"/>
     <motor name="bit_axial" joint="axial" ctrlrange="-1e7 1e7"/>

@@ -1,0 +1,232 @@
+"""The borehole the bit drills: a kinematic push-the-bit steering model and the path it makes.
+
+Steering model
+--------------
+A push-the-bit tool steers by pressing its pads against the wall: the wall pushes back, and the
+bit, pushed sideways while it drills, cuts a curved hole. The model here is the kinematic one of
+the steady-state push-the-bit analyses (Perneder and Detournay 2013; Kremers, Detournay and van
+de Wouw 2016, in the regime where the hole's curvature has settled to the tool's steering force):
+the hole's curvature at the bit is proportional to the **revolution-averaged side force** of the
+pads, in its direction, up to the tool's maximum, plus the formation's own tendencies:
+
+    k = min(|F| / F_max, 1) * DLS_max * F / |F|  +  [build_tendency, walk]        (hole frame)
+
+- ``F`` is the mean over the last whole turn of the collar of the wall's reaction to the pads
+  (the force on the tool, ``-sum_i N_i [cos(theta + beta_i), sin(theta + beta_i)]`` for pad ``i``
+  at angle ``beta_i`` on a collar turned ``theta`` from the high side, ``N_i`` its contact force);
+- the hole frame is ``x`` = high side, ``y`` = right looking downhole, so a force toward toolface
+  ``phi`` builds the hole toward toolface ``phi`` (``phi = 0``: build, 90 deg: turn right);
+- ``F_max`` is the revolution-mean side force at which the tool reaches ``DLS_max`` (8 deg/30 m,
+  a typical push-the-bit tool). By default it is the side force of the rib schedule at a steering
+  ratio of 1, from the schedule's geometry alone (:func:`schedule_side_force`): so a steering
+  ratio of ``r`` builds at ``r * DLS_max`` when the pads deliver what they are commanded, and
+  the benchmark (``benchmarks/steering.py``) measures how closely the MuJoCo pads do;
+- ``build_tendency`` (positive builds) and ``walk`` (positive turns right) are the formation and
+  BHA tendencies, in deg/30 m of dogleg along the high side and the right side.
+
+Dogleg severity is the curvature in deg/30 m (the drilling unit); inside, radians per metre.
+
+Borehole
+--------
+:class:`Borehole` keeps the bit's path as stations (measured depth and unit tangent, NED). Between
+two stations the hole is the circular arc of minimum curvature (each leg is drilled at a constant
+curvature, so this is exact), so the tangent at any depth is the spherical interpolation of its
+stations' tangents. The tool's axis at the sensor is the hole's tangent at the sensor's depth,
+``distance_behind_bit`` behind the bit: the sensor sees the bit's steering that much later.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+Array = NDArray[np.float64]
+
+#: dogleg severity's length: degrees per this many metres
+DLS_PER_M = 30.0
+#: below this sine of the inclination the azimuth of a tangent is undefined: the last one is kept
+VERTICAL_SIN = 1e-9
+
+
+def dls_to_curvature(dls_deg_per_30m: float) -> float:
+    """Dogleg severity in deg/30 m to curvature in rad/m."""
+    return float(np.deg2rad(dls_deg_per_30m) / DLS_PER_M)
+
+
+def curvature_to_dls(k_rad_per_m: float | Array) -> float | Array:
+    """Curvature in rad/m to dogleg severity in deg/30 m."""
+    return np.rad2deg(k_rad_per_m) * DLS_PER_M
+
+
+def schedule_side_force(force_N: float, window_deg: float, ramp_deg: float, n_ribs: int = 3) -> float:
+    """Revolution-mean side force of pads that push ``force_N`` in a trapezoidal window.
+
+    Each of ``n_ribs`` pads pushes while it is within half the window of the push direction, at
+    full force over the plateau ``|phi| <= w/2 - r`` and ramping linearly to zero at
+    ``|phi| = w/2`` (``w`` the window, ``r`` the ramp). Only the component along the push
+    direction survives the mean over a turn:
+
+        F = n / (2 pi) * F_pad * integral p(phi) cos(phi) dphi = n F_pad (cos a - cos b) / (pi r)
+
+    with ``a = w/2 - r`` and ``b = w/2``; for ``r -> 0`` it is ``n F_pad sin(w/2) / pi``.
+    """
+    b = 0.5 * np.deg2rad(min(window_deg, 360.0))
+    r = min(np.deg2rad(ramp_deg), b)
+    a = b - r
+    if r < 1e-9:
+        integral = 2.0 * np.sin(b)
+    else:
+        integral = 2.0 * (np.cos(a) - np.cos(b)) / r
+    return float(n_ribs * force_N * integral / (2.0 * np.pi))
+
+
+@dataclass(frozen=True)
+class SteeringModel:
+    """Side force to hole curvature (see the module docstring). Curvatures in rad/m."""
+
+    dls_max_deg_per_30m: float
+    side_force_at_max_N: float
+    build_tendency_deg_per_30m: float = 0.0
+    walk_deg_per_30m: float = 0.0
+
+    def curvature(self, force_xy_N: Array) -> Array:
+        """The hole frame curvature ``[k_high, k_right]`` (rad/m) for a side force (N)."""
+        f = np.asarray(force_xy_N, dtype=float)
+        mag = float(np.hypot(f[0], f[1]))
+        k_max = dls_to_curvature(self.dls_max_deg_per_30m)
+        tendency = np.array(
+            [dls_to_curvature(self.build_tendency_deg_per_30m), dls_to_curvature(self.walk_deg_per_30m)]
+        )
+        if mag <= 0.0 or self.side_force_at_max_N <= 0.0:
+            return tendency
+        return min(mag / self.side_force_at_max_N, 1.0) * k_max * f / mag + tendency
+
+    def dls(self, force_xy_N: Array) -> float:
+        """Dogleg severity (deg/30 m) for a side force (N)."""
+        return float(curvature_to_dls(float(np.hypot(*self.curvature(force_xy_N)))))
+
+
+def tangent(inc_rad: float, azi_rad: float) -> Array:
+    """Unit tangent ``[sin I cos A, sin I sin A, cos I]`` (NED)."""
+    si = np.sin(inc_rad)
+    return np.array([si * np.cos(azi_rad), si * np.sin(azi_rad), np.cos(inc_rad)])
+
+
+def survey_angles(t: Array, azi_before: float) -> tuple[float, float]:
+    """Inclination and azimuth (radians, azimuth in ``[0, 2 pi)``) of a unit tangent; where the
+    tangent is vertical the azimuth is undefined and ``azi_before`` is kept."""
+    horizontal = float(np.hypot(t[0], t[1]))
+    inc = float(np.arctan2(horizontal, t[2]))
+    azi = float(np.mod(np.arctan2(t[1], t[0]), 2 * np.pi)) if horizontal > VERTICAL_SIN else azi_before
+    return inc, azi
+
+
+def hole_rotation(inc_rad: float, azi_rad: float) -> Rotation:
+    """The hole frame ``C_nb = Rz(A) Ry(I)``: z along the hole downhole, x to the high side."""
+    return Rotation.from_euler("ZY", [azi_rad, inc_rad])
+
+
+def _slerp(t1: Array, t2: Array, f: float) -> Array:
+    """Unit vector ``f`` of the way along the great circle from ``t1`` to ``t2``."""
+    c = float(np.clip(t1 @ t2, -1.0, 1.0))
+    beta = float(np.arccos(c))
+    if beta < 1e-12:
+        v = t1 + f * (t2 - t1)
+    else:
+        v = (np.sin((1.0 - f) * beta) * t1 + np.sin(f * beta) * t2) / np.sin(beta)
+    return v / np.linalg.norm(v)
+
+
+class Borehole:
+    """The bit's path: stations of measured depth and unit tangent (NED), drilled leg by leg.
+
+    Parameters
+    ----------
+    md_m : the bit's measured depth at the start.
+    inc_rad, azi_rad : the hole's attitude there (and everywhere above it: the hole so far is straight).
+    """
+
+    def __init__(self, md_m: float, inc_rad: float, azi_rad: float) -> None:
+        self.md: list[float] = [float(md_m)]
+        self.t: list[Array] = [tangent(inc_rad, azi_rad)]
+        self.azi: list[float] = [float(np.mod(azi_rad, 2 * np.pi))]
+        self.inc: list[float] = [float(inc_rad)]
+        self.k: list[Array] = [np.zeros(2)]  # the curvature of the leg that ends at each station
+
+    @property
+    def bit_md_m(self) -> float:
+        return self.md[-1]
+
+    def drill(self, dmd_m: float, k_hole_xy: Array) -> None:
+        """Drill ``dmd_m`` further at constant curvature ``k_hole_xy`` (rad/m, the bit's hole frame)."""
+        if dmd_m <= 0.0:
+            return
+        inc, azi = self.inc[-1], self.azi[-1]
+        frame = hole_rotation(inc, azi).as_matrix()
+        t0 = self.t[-1]
+        k_ned = frame[:, 0] * k_hole_xy[0] + frame[:, 1] * k_hole_xy[1]  # dt/ds, normal to t0
+        kappa = float(np.linalg.norm(k_ned))
+        if kappa * dmd_m < 1e-15:
+            t1 = t0.copy()
+        else:
+            n = k_ned / kappa
+            angle = kappa * dmd_m
+            t1 = np.cos(angle) * t0 + np.sin(angle) * n
+            t1 /= np.linalg.norm(t1)
+        inc1, azi1 = survey_angles(t1, azi)
+        self.md.append(self.md[-1] + float(dmd_m))
+        self.t.append(t1)
+        self.inc.append(inc1)
+        self.azi.append(azi1)
+        self.k.append(np.asarray(k_hole_xy, dtype=float).copy())
+
+    def tangent_at(self, md_m: float) -> Array:
+        """The hole's unit tangent at depth ``md_m`` (above the first station: the first tangent)."""
+        md = self.md
+        if md_m <= md[0]:
+            return self.t[0].copy()
+        if md_m >= md[-1]:
+            return self.t[-1].copy()
+        i = int(np.searchsorted(md, md_m, side="right"))  # md[i-1] <= md_m < md[i]
+        f = (md_m - md[i - 1]) / (md[i] - md[i - 1])
+        return _slerp(self.t[i - 1], self.t[i], f)
+
+    def attitude_at(self, md_m: float) -> tuple[float, float]:
+        """Inclination and azimuth (radians) of the hole at ``md_m``."""
+        md = self.md
+        i = int(np.clip(np.searchsorted(md, md_m, side="right"), 1, len(md))) - 1
+        return survey_angles(self.tangent_at(md_m), self.azi[i])
+
+    def prune(self, keep_from_md_m: float) -> None:
+        """Forget stations wholly above ``keep_from_md_m`` (the simulator only looks a few metres back)."""
+        i = int(np.searchsorted(self.md, keep_from_md_m, side="right")) - 1
+        if i > 0:
+            del self.md[:i], self.t[:i], self.azi[:i], self.inc[:i], self.k[:i]
+
+
+class RevolutionMean:
+    """The mean side force over the last whole turn of the collar (or the last ``max_s`` seconds
+    when it turns slower than that: sliding, a stuck bit), from control-block sums."""
+
+    def __init__(self, max_s: float) -> None:
+        self.max_s = max_s
+        self._blocks: list[tuple[Array, float, float]] = []  # (force integral N s, seconds, turn rad)
+
+    def add(self, force_integral_Ns: Array, seconds: float, turn_rad: float) -> Array:
+        """Add one block and return the mean force (N) over the last turn."""
+        self._blocks.append((np.asarray(force_integral_Ns, float), float(seconds), abs(float(turn_rad))))
+        turn = sum(b[2] for b in self._blocks)
+        span = sum(b[1] for b in self._blocks)
+        while len(self._blocks) > 1:
+            _, s0, a0 = self._blocks[0]
+            if turn - a0 >= 2 * np.pi or span - s0 >= self.max_s:
+                self._blocks.pop(0)
+                turn -= a0
+                span -= s0
+            else:
+                break
+        total = np.sum([b[0] for b in self._blocks], axis=0)
+        return total / max(span, 1e-12)

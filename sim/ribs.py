@@ -1,0 +1,132 @@
+"""The pads' timing: which rib pushes how hard at each instant, for a target toolface and a
+steering ratio. One definition for the scenario's schedule, the CAN steering command that
+``hil emulate`` obeys and the attitude controller (``rssbench.sim.control``).
+
+- **Window.** A rib pushes while it is within half the window of the push direction (opposite
+  the target toolface: the wall's reaction pushes the bit toward the target), at full force over
+  the plateau and ramping over ``ramp_deg`` at the window's edges (hydraulic valve opening).
+- **Steering ratio** is a duty cycle, everywhere: the tool steers (the window above) for the first
+  ``ratio`` of each steering cycle (``ribs.steering_cycle_s``) and rests (pads in) for the rest, so
+  the revolution-mean side force, and the dogleg, scale with it (``rssbench.sim.borehole``). It
+  is not a force scale: the pads always push at full pressure when they push.
+- **Lead.** A pad takes time to cross the gap to the wall (the hydraulic flow limits its speed to
+  ``force / damping`` times the valve's opening), so its force starts late while it still ends
+  with the window, and the side force points past the target, in the direction of rotation.
+  The schedule opens the window early by that lag: the direction of the force the pad delivers,
+  from its travel across the gap at the spin rate (:meth:`RibTiming._lag`, ``ribs.lead =
+  "hydraulic"``). By default (``"adaptive"``) the tool also corrects that estimate with the
+  direction of the force it measures on its pads (:meth:`RibTiming.learn`): pad contact, the
+  walls and the collar's own motion make the real lag differ from the hydraulic one.
+  ``"none"`` turns the lead off, ``"fixed"`` uses ``ribs.lead_deg``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rssbench.sim.bha_model import RIB_POSITIONS_DEG
+from rssbench.sim.scenario import RibSpec
+
+Array = NDArray[np.float64]
+
+_BETA = np.deg2rad(RIB_POSITIONS_DEG)
+
+
+@dataclass(frozen=True)
+class Steer:
+    """A steering command: push toward ``target_tf_deg`` at steering ratio ``ratio`` (the duty
+    cycle); the tool times its own pads (what a ``steer_cmd`` frame asks of ``hil emulate``)."""
+
+    target_tf_deg: float
+    ratio: float
+
+
+def _wrap(x: Array) -> Array:
+    return np.mod(x + np.pi, 2 * np.pi) - np.pi
+
+
+class RibTiming:
+    """Pad forces (0..1 of full force) of the three ribs for a collar angle and a command.
+
+    Parameters
+    ----------
+    ribs : the scenario's ribs.
+    gap_m : the pad's travel to the wall where it pushes: the radial clearance, plus how far the
+        collar stands off that wall while the pads push it toward the target.
+    """
+
+    #: the hydraulic lead is tabulated up to this spin rate (rad/s: 480 r/min) and interpolated
+    LEAD_TABLE_RPS = 50.0
+    #: the adaptive lead's time constant, seconds of steering
+    TRIM_TAU_S = 10.0
+
+    def __init__(self, ribs: RibSpec, gap_m: float) -> None:
+        self.ribs = ribs
+        self.half_window = 0.5 * np.deg2rad(ribs.window_deg)
+        self.ramp = max(np.deg2rad(ribs.ramp_deg), 1e-9)
+        self.pad_speed_mps = ribs.force_kN * 1e3 / ribs.damping_Nspm  # the pad's free speed
+        self.gap_m = gap_m
+        self._omega_table = np.linspace(0.0, self.LEAD_TABLE_RPS, 101)
+        self._lag_table = np.array([self._lag(w) for w in self._omega_table])
+        #: the learnt correction of the lead (``lead = "adaptive"``), radians (see :meth:`learn`)
+        self.trim_rad = 0.0
+
+    def _lag(self, omega: float) -> float:
+        """How far past the push direction the pad's force centre falls at spin rate ``omega``:
+        the pad starts out when its window opens, at the free speed times the valve's opening
+        (the trapezoid), and pushes only once it has crossed the gap; from then on its force is
+        the schedule's, to the window's end. The force centre is the direction of the mean of
+        ``p(phi) [cos phi, sin phi]`` over what it delivers (``phi`` from the push direction)."""
+        b = self.half_window
+        phi = np.linspace(-b, b, 2001)
+        p = np.clip((b - np.abs(phi)) / self.ramp, 0.0, 1.0)
+        if omega <= 0.0:
+            return 0.0
+        dphi = phi[1] - phi[0]
+        x = np.cumsum(p * self.pad_speed_mps * dphi / omega)  # extension reached at each angle
+        delivered = np.where(x >= self.gap_m, p, 0.0)
+        if not delivered.any():
+            return 0.0
+        return float(np.arctan2(np.sum(delivered * np.sin(phi)), np.sum(delivered * np.cos(phi))))
+
+    def lead_rad(self, omega_rps: float | Array) -> float | Array:
+        """The angle the window opens early at spin rate ``omega_rps`` (see the module docstring)."""
+        if self.ribs.lead == "none":
+            return 0.0 * np.asarray(omega_rps)
+        if self.ribs.lead == "fixed":
+            return np.deg2rad(self.ribs.lead_deg) * np.sign(omega_rps)
+        w = np.asarray(omega_rps, dtype=float)
+        lead = np.interp(np.abs(w), self._omega_table, self._lag_table)
+        if self.ribs.lead == "adaptive":
+            lead = lead + self.trim_rad
+        return np.sign(w) * lead
+
+    def learn(self, measured_tf_rad: float, target_tf_rad: float, seconds: float) -> None:
+        """``lead = "adaptive"``: turn the lead toward the force direction the tool measures on its
+        pads (their pressures, referred to its own toolface), with time constant ``TRIM_TAU_S``: a
+        force past the target (a late pad) opens the window earlier. The hydraulic lag is what it
+        learns; a toolface error of the tool's own estimate is invisible to it (the pads and
+        their pressures are both referred to it)."""
+        if self.ribs.lead != "adaptive":
+            return
+        err = float(_wrap(np.array(measured_tf_rad - target_tf_rad)))
+        self.trim_rad = float(np.clip(self.trim_rad + min(seconds / self.TRIM_TAU_S, 1.0) * err, -1.0, 1.0))
+
+    def steering(self, t: Array, ratio: float) -> Array:
+        """Whether the tool steers at times ``t``: the first ``ratio`` of each steering cycle."""
+        cycle = self.ribs.steering_cycle_s
+        return np.mod(t, cycle) < ratio * cycle
+
+    def forces(
+        self, t: Array, theta: Array, omega_rps: float | Array, target_tf_rad: float, ratio: float
+    ) -> Array:
+        """Pad forces ``(K, 3)`` at times ``t`` for a collar at toolface ``theta`` (its angle from
+        the high side) turning at ``omega_rps``, steering toward ``target_tf_rad`` at ``ratio``."""
+        theta = np.asarray(theta, dtype=float)
+        push = np.broadcast_to(target_tf_rad + np.pi - self.lead_rad(omega_rps), theta.shape)
+        margin = self.half_window - np.abs(_wrap(theta[:, None] + _BETA[None, :] - push[:, None]))
+        profile = np.clip(margin / self.ramp, 0.0, 1.0)  # trapezoid: ramps at the window's edges
+        return np.where(self.steering(np.asarray(t), ratio)[:, None], profile, 0.0)
