@@ -284,6 +284,57 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_steer(args: argparse.Namespace) -> int:
+    from rssbench.hil.setup import open_bus
+    from rssbench.hil.steer import SteerController
+    from rssbench.sim.control import AttitudeController
+
+    for flag, value, positive in (
+        ("--rop", args.rop, True), ("--speed", args.speed, True), ("--duration", args.duration, True),
+        ("--dls-max", args.dls_max, True), ("--cycle", args.cycle, True),
+        ("--sample-rate", args.sample_rate, True), ("--lookahead", args.lookahead, True),
+        ("--integral", args.integral, True), ("--rate", args.rate, False),
+        ("--start-md", args.start_md, False),
+    ):  # fmt: skip
+        _finite(flag, value, positive)
+    if args.rate < 0 or args.start_md < 0:
+        bad = ("--rate", args.rate) if args.rate < 0 else ("--start-md", args.start_md)
+        raise InputError(f"{bad[0]}: {bad[1]!r}, expected a number >= 0")
+    if args.mode == "build" and (args.target_inc is None or args.target_azi is None):
+        raise InputError("hil steer --mode build: expected --target-inc DEG and --target-azi DEG")
+    for flag, value, hi in (
+        ("--target-inc", args.target_inc, 180.0),
+        ("--target-azi", args.target_azi, 360.0),
+    ):
+        if value is not None and not (math.isfinite(value) and 0.0 <= value <= hi):
+            raise InputError(f"{flag}: {value!r}, expected 0 to {hi:g} degrees")
+    codec = _codec(args)
+    if "attitude" not in codec.roles or "steer_cmd" not in codec.roles:
+        raise InputError(
+            f"{codec.mapping.source}: expected the attitude and steer_cmd roles mapped for hil steer"
+        )
+    controller = AttitudeController(
+        args.mode, args.dls_max, args.cycle, args.target_inc, args.target_azi,
+        lookahead_m=args.lookahead, integral_m=args.integral, rate_deg_per_30m=args.rate or 0.0,
+    )  # fmt: skip
+    rate = args.sample_rate or codec.sample_rate_hz()
+    bus = open_bus(_bus_config(args))
+    ctl = SteerController(bus, codec, controller, rate, args.rop, args.start_md, period_s=0.05 / args.speed)
+    signal.signal(signal.SIGTERM, lambda *_: ctl.stop())
+    _report(
+        f"steering ({args.mode}) on {args.interface or '(config)'} {args.channel or ''} at {rate:g} samples/s"
+    )
+    try:
+        status = ctl.run(args.duration)
+    finally:
+        bus.shutdown()
+    last = status.last
+    where = f"; last command {last.target_tf_deg:.1f} deg at ratio {last.ratio:.2f}" if last else ""
+    used = f"{status.used} of {status.attitude_frames} attitude frames steered on"
+    print(f"{used}, {status.commands} commands sent{where}")
+    return 0
+
+
 def _live_view(args: argparse.Namespace, **kw):
     """The Rerun live view the viewer flags ask for, or None (then Rerun is not imported)."""
     from rssbench.viz.rerun_cli import wants_rerun
@@ -362,7 +413,7 @@ def _codec_args(p: argparse.ArgumentParser) -> None:
 
 
 def add_hil_parser(sub) -> None:
-    """Add ``hil`` with ``run``, ``emulate`` and ``replay`` to the ``rssbench`` subparsers."""
+    """Add ``hil`` with ``run``, ``emulate``, ``steer`` and ``replay`` to the ``rssbench`` subparsers."""
     from rssbench.viz.rerun_cli import add_rerun_args  # declares the flags; does not import rerun
 
     ph = sub.add_parser("hil", help="CAN hardware in the loop: live filtering, the simulated tool, replay")
@@ -397,6 +448,38 @@ def add_hil_parser(sub) -> None:
     )
     add_rerun_args(pe)
     pe.set_defaults(func=_cmd_emulate)
+
+    ps = hs.add_parser(
+        "steer", help="the attitude controller on the bus: attitude frames in, steering commands out"
+    )
+    _bus_args(ps)
+    _codec_args(ps)
+    ps.add_argument(
+        "--mode", choices=("hold", "build"), default="hold", help="hold the attitude, or build to a target"
+    )
+    ps.add_argument("--target-inc", type=float, help="build: target inclination, deg")
+    ps.add_argument("--target-azi", type=float, help="build: target azimuth, deg (the filter's north)")
+    ps.add_argument(
+        "--rop", type=float, required=True, help="rate of penetration, m/h (the depth the controller assumes)"
+    )
+    ps.add_argument("--start-md", type=float, default=0.0, help="measured depth at the start, m (default: 0)")
+    ps.add_argument(
+        "--dls-max", type=float, default=8.0, help="the tool's maximum dogleg, deg/30 m (default: 8)"
+    )
+    ps.add_argument(
+        "--rate", type=float, default=0.0, help="planned dogleg, deg/30 m (default: the tool's maximum)"
+    )
+    ps.add_argument("--cycle", type=float, default=10.0, help="steering cycle, tool seconds (default: 10)")
+    ps.add_argument(
+        "--lookahead", type=float, default=5.0, help="metres an error is steered out over (default: 5)"
+    )
+    ps.add_argument(
+        "--integral", type=float, default=20.0, help="integral time, metres drilled (default: 20)"
+    )
+    ps.add_argument("--sample-rate", type=float, help="the tool's samples/s (default: the mapping's)")
+    ps.add_argument("--speed", type=float, default=1.0, help="the emulator's times real time (default: 1)")
+    ps.add_argument("--duration", type=float, help="stop after this many wall seconds (default: Ctrl-C)")
+    ps.set_defaults(func=_cmd_steer)
 
     pp = hs.add_parser("replay", help="a recorded log through the filter offline, as fast as possible")
     pp.add_argument("log_file", metavar="LOG", help="a .blf, .asc or candump .log file")
