@@ -76,7 +76,8 @@ class BhaSpec:
 
 @dataclass(frozen=True)
 class DriveSpec:
-    """Rotation: prescribed rpm at the collar, or a top drive turning the string (stick-slip)."""
+    """Rotation: prescribed rpm at the collar, a PI-controlled top drive turning the string
+    (stick-slip), or sliding (the collar held still, a mud motor turning the bit)."""
 
     mode: str = choice("prescribed", ("prescribed", "string", "sliding"))
     rpm: float = num(60.0, 0.0, 400.0, "prescribed collar rpm, or top-drive rpm in string mode")

@@ -8,7 +8,8 @@ import pytest
 from rssbench.errors import InputError
 from rssbench.sim.scenario import Scenario, builtin_names, dump_scenario, load_scenario, with_overrides
 
-BUILTINS = {"paper", "rotating-150rpm-steering", "stick-slip", "near-vertical", "horizontal-east", "sliding"}
+BUILTINS = {"paper", "rotating-150rpm-steering", "stick-slip", "near-vertical", "horizontal-east", "sliding",
+            "build-10-40", "turn", "tangent-hold", "controller-step"}  # fmt: skip
 
 
 def write(tmp_path, text):
@@ -30,6 +31,12 @@ def test_builtins_exist_and_load():
     sl = load_scenario("sliding")
     assert sl.drive.mode == "sliding" and not sl.ribs.enabled
     assert load_scenario("stick-slip").drive.mode == "string"
+    # the steering scenarios drill (600 m/h) with rss-ukf's toolface and attitude in the loop
+    for name, mode in (("build-10-40", "build"), ("turn", "build"), ("tangent-hold", "hold"),
+                       ("controller-step", "build")):  # fmt: skip
+        s = load_scenario(name)
+        assert s.drilling.rop_m_per_h == 600.0 and s.control.mode == mode and s.control.toolface == "filter"
+    assert load_scenario("build-10-40").control.rate_deg_per_30m == 3.0
 
 
 @pytest.mark.parametrize("name", sorted(BUILTINS))

@@ -320,9 +320,18 @@ def test_mean_acceleration_of_a_steering_collar_is_zero():
     ("overrides", "words"),
     [
         (  # every value in range, together unstable: before, exit 0 with the collar 1.47 km out
-            {"drive": {"mode": "string", "rpm": 400.0, "string_stiffness_Nm_per_rad": 1.0e6,
-                       "string_damping_Nms_per_rad": 0.0},
-             "bha": {"bha_inertia_kgm2": 0.1}, "sensor": {"physics_rate_hz": 100.0, "sample_rate_hz": 100.0}},
+            # (no pipe inertia: a third of the default 280 kg m^2 at the collar would hold this step)
+            {
+                "drive": {
+                    "mode": "string",
+                    "rpm": 400.0,
+                    "string_stiffness_Nm_per_rad": 1.0e6,
+                    "string_damping_Nms_per_rad": 0.0,
+                    "pipe_inertia_kgm2": 0.0,
+                },
+                "bha": {"bha_inertia_kgm2": 0.1},
+                "sensor": {"physics_rate_hz": 100.0, "sample_rate_hz": 100.0},
+            },
             ["off the hole's axis", "drive.string_stiffness_Nm_per_rad", "physics_rate_hz = 100"],
         ),
         (  # before: MuJoCo's instability warnings, then a misleading time-order error
@@ -362,3 +371,155 @@ def test_the_built_in_scenarios_springs_are_well_inside_the_stable_step():
 
     for name in builtin_names():
         assert BhaSimulator(load_scenario(name)).stiffest_spring()[1] < 1.0, name
+
+
+# -- drill-string physics (issue 17, item 4) ----------------------------------------------------
+
+
+def _top_drive_angles(sim: BhaSimulator, chunk_s: float = 10.0) -> dict[int, float]:
+    """The top drive's angle (rad) at the end of each chunk, by whole second."""
+    angles = {}
+    for _ in sim.chunks(chunk_s=chunk_s):
+        angles[round(sim.t)] = float(sim.data.qpos[sim._q["td_spin"]])
+    return angles
+
+
+def test_the_top_drive_pi_controller_holds_the_commanded_mean_speed():
+    """The integral term makes the mean top-drive speed the command under the bit's torque, over
+    the last 2/3 of a 60 s stick-slip run (the exact mean: the angle turned over the time). A
+    proportional-only servo (ki = 0, before: kv 5000 alone) sags by torque / kp: 28 of 40 r/min."""
+    s = with_overrides(load_scenario("stick-slip"), duration_s=60.0)
+    a = _top_drive_angles(BhaSimulator(s))
+    rpm = (a[60] - a[20]) / 40.0 * 60.0 / (2 * np.pi)
+    assert rpm == pytest.approx(s.drive.rpm, rel=0.01)
+    p_only = replace(s, drive=replace(s.drive, top_drive_ki_Nm_per_rad=0.0))
+    a = _top_drive_angles(BhaSimulator(p_only))
+    assert (a[60] - a[20]) / 40.0 * 60.0 / (2 * np.pi) < 0.8 * s.drive.rpm
+
+
+def test_an_unstable_top_drive_integral_gain_is_an_input_error():
+    from rssbench.errors import InputError
+
+    s = load_scenario("stick-slip")
+    bad = replace(s, drive=replace(s.drive, top_drive_kp_Nms_per_rad=1000.0, top_drive_ki_Nm_per_rad=5.0e4))
+    with pytest.raises(InputError, match=r"drive\.top_drive_ki_Nm_per_rad"):
+        BhaSimulator(bad)
+
+
+def test_the_first_torsional_mode_has_the_lumped_pipe_inertia():
+    """String mode lumps a third of the pipe's inertia with the BHA (J = J_BHA + J_pipe / 3): a
+    wound-up string released with no bit friction rings at 2 pi sqrt(J / k) (5.30 s; 4.04 s
+    without the pipe). Measured from the collar's speed crossing zero upward; the top drive's PI
+    controller is not a rigid end (its integral term is a spring in series), 1.6% longer here."""
+    s = with_overrides(load_scenario("stick-slip"), duration_s=30.0)
+    s = replace(
+        s,
+        drive=replace(s.drive, rpm=0.0),
+        bit=replace(s.bit, mu_static=0.0, mu_dynamic=0.0, mesh_axial=0.0, mesh_lateral=0.0),
+        ribs=replace(s.ribs, enabled=False),
+    )
+    sim = BhaSimulator(s)
+    j = s.bha.bha_inertia_kgm2 + s.drive.pipe_inertia_kgm2 / 3.0
+    spin = sim._v["spin"]
+    assert sim.model.dof_armature[spin] + sim.dims.collar_axial_inertia_kgm2 == pytest.approx(j)
+    sim.data.qpos[sim._q["spin"]] = -1.0  # the collar a radian behind the top drive
+    mujoco.mj_forward(sim.model, sim.data)
+    st = sim.simulate()
+    rpm, t = st.truth.extra["true_rpm"], st.t_s
+    up = np.flatnonzero((rpm[:-1] < 0.0) & (rpm[1:] >= 0.0))
+    crossings = t[up] - rpm[up] * (t[up + 1] - t[up]) / (rpm[up + 1] - rpm[up])
+    assert len(crossings) >= 4
+    period = np.mean(np.diff(crossings))
+    assert period == pytest.approx(2 * np.pi * np.sqrt(j / s.drive.string_stiffness_Nm_per_rad), rel=0.03)
+    # prescribed mode keeps the BHA's inertia alone
+    prescribed = BhaSimulator(replace(s, drive=replace(s.drive, mode="prescribed")))
+    assert prescribed.model.dof_armature[spin] + sim.dims.collar_axial_inertia_kgm2 == pytest.approx(
+        s.bha.bha_inertia_kgm2
+    )
+
+
+def _pad_out(s: Scenario) -> tuple[np.ndarray, np.ndarray, BhaSimulator]:
+    """Pad 0 full on from t = 0, the others in: its extension (mm) and the stream's times."""
+    sim = BhaSimulator(s, rib_command=lambda t, tf, rpm: np.array([1.0, 0.0, 0.0]))
+    st = sim.simulate()
+    return st.truth.extra["true_rib0_ext_mm"], st.t_s, sim
+
+
+def test_the_pads_stroke_stop_is_hard(steering_150):
+    """In a hole too wide for the pad to reach the wall, a pad held out at full force overruns
+    its 25 mm stroke by under 0.5 mm (0.01 mm; before: 4.1 mm held, 6.2 mm at the impact). An
+    impact at the pad's flow-limited speed (force / damping = 1 m/s) can overshoot by up to about
+    v x the stop's time constant (2 physics steps): under 1 mm, in the free hole (0.08 mm) and in
+    the steering scenario (0.5 mm; before: 3.8 mm)."""
+    s = Scenario(
+        duration_s=3.0,
+        drive=DriveSpec(mode="sliding"),
+        hole=HoleSpec(inc_deg=30.0, diameter_in=12.25),
+        bit=quiet_bit(),
+    )
+    ext, t, _ = _pad_out(s)
+    stroke = s.ribs.max_extension_mm
+    held = ext[t > 1.0]
+    assert np.ptp(held) < 0.01  # at rest on the stop, no ringing
+    assert 0.0 <= held.mean() - stroke < 0.5
+    assert ext.max() - stroke < 1.0
+    peak = max(steering_150.truth.extra[f"true_rib{i}_ext_mm"].max() for i in range(3))
+    assert peak - stroke < 1.0
+
+
+def test_the_pad_force_is_pressure_times_piston_area():
+    """150 bar on 15 cm^2 is 22.5 kN: the piston's force on the pad, and the wall's reaction
+    along the pad's axis (the contacts' share of the pad joint's constraint force) less the
+    retract spring's pull at that extension; the collar held stiffly so that the pad ends on the
+    wall short of its stop. (Not the touch sensor: it sums the normal forces, and the flat pad's
+    edges rest on the 16-sided hole's two planes at +-22.5 deg, not on the one facing it: 1 / cos
+    22.5 deg = 8% more.) The defaults are 100 bar x 20 cm^2 = 20 kN, and a file that gives
+    ribs.force_kN alone (older files) keeps that force."""
+    assert RibSpec().force_kN == 20.0 == RibSpec.PAD_PRESSURE_BAR * RibSpec.PAD_PISTON_AREA_CM2 / 100.0
+    assert RibSpec(force_kN=30.0).force_kN == 30.0
+    ribs = RibSpec(pressure_bar=150.0, piston_area_cm2=15.0)
+    assert ribs.force_kN == pytest.approx(22.5)
+    from rssbench.sim.scenario import scenario_from_dict, scenario_to_dict
+
+    resolved = scenario_to_dict(Scenario())  # what a sweep varies: either key takes effect
+
+    def varied(**ribs) -> float:
+        return scenario_from_dict({**resolved, "ribs": {**resolved["ribs"], **ribs}}).ribs.force_kN
+
+    assert varied(pressure_bar=150.0) == 30.0 and varied(force_kN=25.0) == 25.0
+    s = Scenario(
+        duration_s=2.0,
+        drive=DriveSpec(mode="sliding"),
+        hole=HoleSpec(inc_deg=30.0),
+        bit=quiet_bit(),
+        ribs=ribs,
+        bha=replace(Scenario().bha, lateral_stiffness_Npm=2.0e7),
+    )
+    ext, t, sim = _pad_out(s)
+    late = t > 1.0
+    assert ext[late].max() < s.ribs.max_extension_mm - 0.5  # on the wall, not the stop
+    m, d = sim.model, sim.data
+    mujoco.mj_forward(m, d)
+    dof = m.jnt_dofadr[m.joint("rib0").id]
+    assert d.qfrc_actuator[dof] == pytest.approx(150.0e5 * 15.0e-4)  # p x A, in newtons
+    wall = -float(d.qfrc_constraint[dof])
+    spring = s.ribs.retract_stiffness_Npm * float(d.qpos[sim._q["rib0"]])
+    assert wall == pytest.approx(150.0e5 * 15.0e-4 - spring, rel=0.01)
+
+
+def test_sliding_has_weight_on_bit_vibration_from_the_mud_motor():
+    """In sliding the collar stands still, the mud motor turns the bit: the tri-cone's mesh
+    excitation puts the axial acceleration's spectral peak at lobes x motor rpm (before: no
+    vibration at all, sin(lobes x theta) of a collar at rest is a constant)."""
+    s = with_overrides(load_scenario("sliding"), duration_s=20.0)
+    assert s.drive.motor_rpm > 0.0
+    st = BhaSimulator(s).simulate()
+    assert np.abs(st.truth.extra["true_rpm"]).max() < 1.0  # the collar does not turn
+    fs = s.sensor.sample_rate_hz
+    az = st.accel_mps2[:, 2]
+    f, pxx = signal.welch(az - az.mean(), fs=fs, nperseg=1024)
+    assert f[np.argmax(pxx)] == pytest.approx(s.bit.mesh_lobes * s.drive.motor_rpm / 60.0, abs=0.15)
+    assert st.truth.extra["true_wob_N"].std() > 0.05 * s.bit.wob_kN * 1e3  # the weight on bit varies
+    assert st.accel_mps2[:, :2].std(axis=0).min() > 0.5  # and the bit shakes the tool sideways
+    still = BhaSimulator(replace(s, drive=replace(s.drive, motor_rpm=0.0))).simulate()
+    assert still.truth.extra["true_wob_N"].std() == 0.0  # no motor: a bit at rest
