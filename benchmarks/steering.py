@@ -19,7 +19,9 @@ Three tables (docs/results.md, "Steering"):
    step's overshoot (goal 0.5 deg).
 3. **Position from the surveys**: the ``build-10-40`` scenario drilled for ``--survey-m`` metres
    with rss-ukf in the loop; every filter's attitude (run offline on the same stream) and the
-   truth surveyed every 30 m by minimum curvature; the 3D distance at the last station (goal 1 m).
+   truth surveyed every 30 m by minimum curvature from a tie-in at the depth reached after
+   ``SURVEY_SETTLE_S``; the 3D distance at the last station (goal 1 m), beside the ISCWSA MWD
+   Rev4 1-sigma position uncertainty of that path (welleng) as the reference scale.
 
 The rate of penetration is 600 m/h (a 20x time compression of 30 m/h: the steering model is
 kinematic, its curvature per metre does not depend on the speed; the filter sees the attitude
@@ -36,7 +38,7 @@ import numpy as np
 
 from rssbench.filter.geometry.min_curvature import minimum_curvature, stations
 from rssbench.filter.interface.base import FilterConfig
-from rssbench.filter.metrics.surveys import position_error, survey_positions
+from rssbench.filter.metrics.surveys import position_error
 from rssbench.filter.registry import make_filter, runnable
 from rssbench.hil.closed_loop import ClosedLoop
 from rssbench.sim.borehole import hole_rotation, tangent
@@ -48,6 +50,8 @@ SETTLE_M = 3.0
 #: the hold's error is counted after this much hole (the controller learning the formation)
 HOLD_SKIP_M = 30.0
 ROP_M_PER_H = 600.0
+#: the surveys tie in after this long (every filter has settled; 10 m of hole at 600 m/h)
+SURVEY_SETTLE_S = 60.0
 
 
 def dogleg_of(stream, behind_bit_m: float, settle_m: float = SETTLE_M) -> dict[str, float]:
@@ -126,10 +130,11 @@ def closed_loop_table(quick: bool) -> list[str]:
             reach_m = float(md[reach[0]] - md[0]) if reach.size else float("nan")
             tf_err = np.rad2deg(np.abs(np.angle(np.exp(1j * (run.attitude.tf_rad - tr.tf_rad)))))
             tf_rms = float(np.sqrt(np.mean(tf_err[run.stream.t_s > s.control.engage_after_s] ** 2)))
+            pos = survey_error(run.stream, run.attitude, settle_s=s.control.engage_after_s).final_m
             rows.append(
                 f"| {name} | {source} | {md[-1] - md[0]:.0f} | {ctl:.3f} | {np.max(np.abs(err)):.3f} | "
                 f"{np.sqrt(np.mean(err**2)):.3f} | {overshoot:.3f} | {reach_m:.1f} | {tf_rms:.2f} | "
-                f"{wall:.0f} s |"
+                f"{pos:.3f} | {wall:.0f} s |"
             )
             print(rows[-1], flush=True)
     return rows
@@ -143,6 +148,22 @@ def run_target(run, s) -> float:
     return float(np.rad2deg(run.target_inc_rad))
 
 
+def survey_error(stream, att, settle_s: float, every_m: float = 30.0):
+    """The 3D distance between the truth's and ``att``'s minimum-curvature paths, station by
+    station every ``every_m``, both tied in at the depth the sensor had after ``settle_s`` (a
+    filter's first estimates are placeholders: a survey starts once the tool reports one)."""
+    tr = stream.truth
+    keep = stream.t_s >= min(settle_s, 0.25 * float(stream.t_s[-1]))
+    md = tr.extra["true_md_m"][keep]
+    t = stream.t_s[keep]
+
+    def path(inc, azi):
+        st = stations(t, md, inc[keep], azi[keep], every_m)
+        return minimum_curvature(st.md_m, st.inc_rad, st.azi_rad)
+
+    return position_error(path(tr.inc_rad, tr.azi_rad), path(att.inc_rad, att.azi_rad))
+
+
 def survey_table(metres: float) -> list[str]:
     base = load_scenario("build-10-40")
     seconds = metres / (base.drilling.rop_m_per_h / 3600.0)
@@ -153,22 +174,46 @@ def survey_table(metres: float) -> list[str]:
     sim_wall = time.perf_counter() - t0
     stream = run.stream
     md = stream.truth.extra["true_md_m"]
-    truth = survey_positions(stream.truth, md, every_m=30.0, t_s=stream.t_s)
     rows = []
     cfg = FilterConfig.from_stream(stream)
     names, _ = runnable(["rss-ukf", "paper-ukf", "white-ukf", "lowpass", "raw", "vqf", "imufusion"], stream)
     for name in names:
         t1 = time.perf_counter()
         att = make_filter(name, cfg).run(stream)
-        pos = survey_positions(att, md, every_m=30.0)
-        err = position_error(truth, pos)
+        err = survey_error(stream, att, settle_s=SURVEY_SETTLE_S)
         rows.append(
             f"| {name} | {md[-1] - md[0]:.0f} | {np.rad2deg(stream.truth.inc_rad[-1]):.2f} | "
             f"{err.final_m:.3f} | {np.max(err.distance_m):.3f} | {time.perf_counter() - t1:.1f} s |"
         )
         print(rows[-1], flush=True)
     print(f"(simulated {seconds:.0f} s with rss-ukf in the loop in {sim_wall:.0f} s)")
+    print(iscwsa_scale(stream, every_m=30.0))
     return rows
+
+
+def iscwsa_scale(stream, every_m: float) -> str:
+    """The reference scale: the ISCWSA MWD Rev4 1-sigma position uncertainty at the last station
+    of the true path (welleng, the test extra), or a note where welleng is not installed."""
+    try:
+        import welleng.survey as ws
+    except ImportError:
+        return "(welleng not installed: no ISCWSA MWD reference)"
+    tr, meta = stream.truth, stream.meta
+    st = stations(stream.t_s, tr.extra["true_md_m"], tr.inc_rad, tr.azi_rad, every_m)
+    header = ws.SurveyHeader(
+        azi_reference="true", convergence=0.0, deg=True, b_total=meta["total_field_nT"],
+        dip=meta["dip_deg"], declination=meta["declination_deg"], latitude=meta["latitude_deg"],
+        G=meta["g_mps2"],
+    )  # fmt: skip
+    survey = ws.Survey(
+        md=st.md_m - st.md_m[0], inc=np.rad2deg(st.inc_rad), azi=np.rad2deg(st.azi_rad), header=header,
+        error_model="ISCWSA MWD Rev4",
+    )  # fmt: skip
+    sd = np.sqrt(np.diag(survey.cov_nev[-1]))
+    return (
+        f"ISCWSA MWD Rev4 1-sigma at the last station (welleng): north {sd[0]:.2f} m, east {sd[1]:.2f} m, "
+        f"vertical {sd[2]:.2f} m"
+    )
 
 
 def main() -> None:
@@ -188,9 +233,9 @@ def main() -> None:
     print("\n### Closed loop through the filter (inclination, deg)\n")
     print(
         "| scenario | pads timed from | hole, m | target | max abs error | RMS error | overshoot | "
-        "within 0.2 deg after | toolface RMS, deg | wall |"
+        "within 0.2 deg after | toolface RMS, deg | position error at the end, m | wall |"
     )
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     closed_loop_table(a.quick)
     print(
         "\n### Position from each filter's surveys (build-10-40, rss-ukf in the loop, stations every 30 m)\n"

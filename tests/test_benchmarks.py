@@ -161,3 +161,52 @@ def test_bench_guard_measures_both_paths_and_its_ratios(capsys):
     f = make_filter("raw", FilterConfig.from_stream(s, g_mps2=9.8))
     assert f.run(s).quality[5] & Quality.SATURATED
     assert not f._run(s).quality[5] & Quality.SATURATED
+
+
+def _arc_stream(k_high: float, k_right: float, metres: float = 30.0):
+    """A stream whose truth is a hole of constant curvature (from Borehole), the sensor at the
+    bit (no lag), 1 m/s, with a constant 'model' DLS column."""
+    from rssbench.sim.borehole import Borehole, curvature_to_dls
+    from rssbench.sim.stream import SensorStream, Truth
+
+    hole = Borehole(0.0, np.deg2rad(30.0), np.deg2rad(84.0))
+    n = int(metres / 0.1)
+    for _ in range(n):
+        hole.drill(0.1, np.array([k_high, k_right]))
+    inc, azi, md = np.array(hole.inc), np.array(hole.azi), np.array(hole.md)
+    m = md.size
+    extra = {
+        "true_md_m": md,
+        "true_bit_dls_deg_per_30m": np.full(m, curvature_to_dls(np.hypot(k_high, k_right))),
+    }
+    truth = Truth(
+        q_nb=np.tile([1.0, 0, 0, 0], (m, 1)), inc_rad=inc, azi_rad=azi, tf_rad=np.zeros(m), extra=extra
+    )
+    return SensorStream(t_s=md.copy(), accel_mps2=np.zeros((m, 3)), truth=truth, meta={})
+
+
+@pytest.mark.parametrize("tf_deg", [0.0, 90.0, 200.0])
+def test_steering_bench_measures_an_arcs_dogleg_and_direction(tf_deg):
+    from steering import dogleg_of
+
+    from rssbench.sim.borehole import dls_to_curvature
+
+    k = dls_to_curvature(4.0)
+    tf = np.deg2rad(tf_deg)
+    d = dogleg_of(_arc_stream(k * np.cos(tf), k * np.sin(tf)), behind_bit_m=0.0)
+    assert d["dls"] == pytest.approx(4.0, rel=1e-3)
+    assert d["model"] == pytest.approx(4.0)
+    assert (d["tf"] - tf_deg + 180.0) % 360.0 - 180.0 == pytest.approx(0.0, abs=0.2)
+
+
+def test_steering_bench_survey_error_is_zero_for_the_truth_and_grows_with_a_tilt():
+    from types import SimpleNamespace
+
+    from steering import survey_error
+
+    st = _arc_stream(0.0, 0.0, metres=300.0)
+    same = SimpleNamespace(inc_rad=st.truth.inc_rad, azi_rad=st.truth.azi_rad)
+    assert survey_error(st, same, settle_s=0.0).final_m == pytest.approx(0.0, abs=1e-9)
+    tilted = SimpleNamespace(inc_rad=st.truth.inc_rad + np.deg2rad(0.1), azi_rad=st.truth.azi_rad)
+    # a 0.1 deg inclination error over the 300 m after the tie-in: 300 m x 0.1 deg
+    assert survey_error(st, tilted, settle_s=0.0).final_m == pytest.approx(300.0 * np.deg2rad(0.1), rel=1e-3)
