@@ -203,6 +203,11 @@ def compare(plan: ComparePlan, settle_s: float | None = None, on_run: RunHook | 
             out_dir / f"{tag}_accelerometer.png",
             f"{label}: raw vs filtered accelerometer ({best})",
         )
+        from rssbench.viz.figures import fig_trajectory
+
+        fig_trajectory(  # only where the hole advances
+            stream, results, out_dir / f"{tag}_trajectory.png", f"{label}: the well, truth and every filter"
+        )
     head = ["# Filter comparison", "", "Inclination / azimuth / toolface RMS error, degrees:", ""]
     head.append("| input | " + " | ".join(names) + " |")
     head.append("|---|" + "---:|" * len(names))

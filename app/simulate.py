@@ -113,5 +113,10 @@ def run_demo(s: Scenario, out_dir: Path, quiet: bool = False, on_run: RunHook | 
     fig5_attitude(
         stream, results, out_dir / "fig5_attitude.png", f"{s.name}: attitude before and after filtering"
     )
+    from rssbench.viz.figures import fig_trajectory
+
+    fig_trajectory(  # only where the hole advances
+        stream, results, out_dir / "trajectory.png", f"{s.name}: the well, truth and every filter's survey"
+    )
     render_bha(run.simulator, out_dir / "bha.png", stream=stream)  # skipped where no offscreen GL exists
     return table

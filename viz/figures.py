@@ -32,7 +32,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.ticker import FuncFormatter
 
+from rssbench.filter.geometry.min_curvature import MinCurvature
 from rssbench.filter.interface.base import AttitudeStream
 from rssbench.sim.atomic import save_figure
 from rssbench.sim.stream import Quality, SensorStream
@@ -377,6 +379,141 @@ def error_distributions(
         ax.grid(alpha=0.3, which="both")
     fig.suptitle(title)
     fig.tight_layout()
+    save_figure(fig, path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# -- trajectory ----------------------------------------------------------------------------------------
+
+#: the hole must advance at least this far (measured depth, m) to be drawn: a shorter one is a dot
+#: (a straight scenario has no rate of penetration; a few seconds at 30 m/h drill centimetres)
+MIN_ADVANCE_M = 1.0
+
+
+@dataclass(frozen=True)
+class WellPaths:
+    """The minimum-curvature paths of the truth and of each filter, surveyed at the same stations
+    (the truth's measured depth every ``every_m``, and its first and last sample), in NED metres
+    relative to the first station; the views of the well (:func:`fig_trajectory`, Rerun's
+    :mod:`rssbench.viz.rerun_well`) all draw these."""
+
+    t_s: np.ndarray  #: when the sensor reached each station
+    truth: MinCurvature
+    filters: dict[str, MinCurvature] = field(default_factory=dict)
+    skipped: dict[str, str] = field(default_factory=dict)  #: filter -> why it has no path
+
+
+def hole_md(stream: SensorStream) -> np.ndarray | None:
+    """The sensor's measured depth (``true_md_m``), or None where the stream has none or the hole
+    advances less than ``MIN_ADVANCE_M``."""
+    md = None if stream.truth is None else stream.truth.extra.get("true_md_m")
+    if md is None or len(md) < 2:
+        return None
+    md = np.asarray(md, dtype=np.float64)
+    if not np.isfinite(md).all() or md[-1] - md[0] < MIN_ADVANCE_M:
+        return None
+    return md
+
+
+def well_paths(
+    stream: SensorStream, results: dict[str, AttitudeStream], every_m: float = 30.0
+) -> WellPaths | None:
+    """The paths of the truth and of each filter in ``results`` (None where the hole does not
+    advance: :func:`hole_md`).
+
+    Every path starts at the first station (a survey's tie-in) and takes the truth's depths (the
+    pipe tally). A filter whose azimuth refers to magnetic north is turned to true north with the
+    stream's declination, where known. Filters with no azimuth (quality ``NO_MAGNETOMETER`` on
+    every sample), with no finite attitude or of another length are in ``skipped`` instead.
+    """
+    from dataclasses import replace
+
+    from rssbench.errors import InputError
+    from rssbench.filter.geometry.min_curvature import stations
+    from rssbench.filter.metrics.surveys import survey_positions
+
+    md = hole_md(stream)
+    if md is None:
+        return None
+    tr = stream.truth
+    st = stations(stream.t_s, md, tr.inc_rad, tr.azi_rad, every_m)
+    out = WellPaths(t_s=st.t_s, truth=survey_positions(tr, md, every_m, t_s=stream.t_s))
+    declination = stream.meta.get("declination_deg")
+    for name, att in results.items():
+        if len(att) != len(stream):
+            out.skipped[name] = f"{len(att)} samples, the stream has {len(stream)}"
+            continue
+        if len(att) and np.all((np.asarray(att.quality) & Quality.NO_MAGNETOMETER) != 0):
+            out.skipped[name] = "no azimuth (no magnetometer)"
+            continue
+        if att.meta.get("north") == "magnetic" and declination is not None:
+            att = replace(att, azi_rad=att.azi_rad + np.deg2rad(float(declination)))
+        try:
+            out.filters[name] = survey_positions(att, md, every_m, t_s=stream.t_s)
+        except InputError as e:
+            out.skipped[name] = str(e)
+    return out
+
+
+def vertical_section_azimuth(truth: MinCurvature) -> float:
+    """The azimuth (rad) of the vertical section: from the first to the last station of ``truth``
+    (north where the hole is vertical)."""
+    n, e = truth.north_m[-1] - truth.north_m[0], truth.east_m[-1] - truth.east_m[0]
+    return float(np.arctan2(e, n)) if np.hypot(n, e) > 1e-9 else 0.0
+
+
+def fig_trajectory(
+    stream: SensorStream,
+    results: dict[str, AttitudeStream],
+    path: Path,
+    title: str,
+    every_m: float = 30.0,
+) -> Path | None:
+    """The well: the vertical section (TVD, downward, against the horizontal displacement along the
+    azimuth from the first to the last true station) and the plan view (north against east),
+    the truth with its stations and each filter's minimum-curvature path, each filter's legend
+    entry with its distance from the truth at the last station. Returns None and writes nothing
+    where the hole does not advance (:func:`hole_md`)."""
+    from rssbench.filter.metrics.surveys import position_error
+
+    paths = well_paths(stream, results, every_m)
+    if paths is None:
+        return None
+    vs_azi = vertical_section_azimuth(paths.truth)
+    c, s = np.cos(vs_azi), np.sin(vs_azi)
+    fig, (side, plan) = plt.subplots(1, 2, figsize=(11, 5.2), layout="constrained")
+    for i, (name, mc) in enumerate([("truth", paths.truth), *paths.filters.items()]):
+        if name == "truth":
+            style = {"color": color("truth"), "lw": 2.2, "marker": "o", "ms": 4, "label": "truth"}
+            style["zorder"] = 5
+        else:
+            off = position_error(paths.truth, mc).final_m
+            style = {
+                "color": color(name),
+                "lw": 0.8 if name == "raw" else 1.4,
+                "label": f"{name}: {off:.2f} m off at the last station",
+                "zorder": 6 + i / 100,
+            }
+        side.plot(c * mc.north_m + s * mc.east_m, -mc.tvd_m, **style)
+        plan.plot(mc.east_m, mc.north_m, **style)
+    # TVD grows downward: the axis holds -TVD and its ticks say TVD (an inverted axis has its
+    # limits upside down, which every reader of get_ylim() then has to know)
+    side.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{-v + 0.0:g}"))
+    side.set_xlabel(f"vertical section along {np.rad2deg(vs_azi) % 360.0:.1f}° [m]")
+    side.set_ylabel("TVD below the first station [m]")
+    side.set_title("vertical section", fontsize=9)
+    plan.set_xlabel("east [m]")
+    plan.set_ylabel("north [m]")
+    plan.set_title("plan view", fontsize=9)
+    for ax in (side, plan):
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(alpha=0.3)
+    md = paths.truth.md_m
+    note = f"MD {md[0]:.1f} to {md[-1]:.1f} m, {len(md)} stations every {every_m:g} m, minimum curvature"
+    if paths.skipped:
+        note += "  ·  not drawn: " + "; ".join(f"{n}: {why}" for n, why in paths.skipped.items())
+    _legend_above(fig, side, 2, f"{title}\n{note}")
     save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path

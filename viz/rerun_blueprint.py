@@ -121,6 +121,11 @@ def build_blueprint(
                 "Drilling",
             )
         )
+    wells = [(r.label, r.well) for r in runs if r.well]
+    if wells:  # the well path in 3D and its dogleg over depth (rerun_well imports rerun_log)
+        from rssbench.viz.rerun_well import well_tab
+
+        tabs.append(well_tab(wells))
     if hil_root is not None:
         tabs.append(
             rrb.Grid(

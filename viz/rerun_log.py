@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -33,6 +34,9 @@ from rssbench.filter.interface.base import AttitudeStream
 from rssbench.sim.stream import SensorStream
 from rssbench.viz import rerun_bha
 from rssbench.viz.style import AXES, GRAVITY_TRUTH_LABEL, filtered_label, rgb
+
+if TYPE_CHECKING:  # rerun_well imports this module
+    from rssbench.viz.rerun_well import WellContents
 
 Array = NDArray[np.float64]
 
@@ -101,6 +105,7 @@ class RunContents:
     has_3d: bool = False
     eye: tuple[Array, Array] | None = None  #: 3D camera (position, look target), NED
     zoom: dict[str, tuple[float, float]] = field(default_factory=dict)  #: angle path -> y range
+    well: WellContents | None = None  #: the well paths drawn; None: the hole stood still
 
 
 def band_name(name: str) -> str:
@@ -270,6 +275,10 @@ def log_run(
     log_accel(rec, root, stream, results, times)
     out.zoom = log_attitude(rec, root, stream, results, times)
     out.drilling = log_drilling(rec, root, stream, times)
+    if results:  # the well path, where the hole advances (rerun_well imports this module)
+        from rssbench.viz.rerun_well import log_well
+
+        out.well = log_well(rec, stream, results, root=root)
     if draw_3d and len(stream):
         out.eye = log_world(rec, root, stream, results, times, model or rerun_bha.model_for_stream(stream))
         out.has_3d = True
