@@ -455,12 +455,22 @@ def add_hil_parser(sub) -> None:
     _bus_args(ps)
     _codec_args(ps)
     ps.add_argument(
-        "--mode", choices=("hold", "build"), default="hold", help="hold the attitude, or build to a target"
+        "--mode",
+        choices=("hold", "build"),
+        default="hold",
+        help="hold the attitude, or build to a target (default: hold)",
     )
-    ps.add_argument("--target-inc", type=float, help="build: target inclination, deg")
-    ps.add_argument("--target-azi", type=float, help="build: target azimuth, deg (the filter's north)")
+    ps.add_argument("--target-inc", type=float, help="build: target inclination, deg (required with build)")
     ps.add_argument(
-        "--rop", type=float, required=True, help="rate of penetration, m/h (the depth the controller assumes)"
+        "--target-azi",
+        type=float,
+        help="build: target azimuth, deg, the filter's north (required with build)",
+    )
+    ps.add_argument(
+        "--rop",
+        type=float,
+        required=True,
+        help="rate of penetration, m/h: the depth the controller assumes (required)",
     )
     ps.add_argument("--start-md", type=float, default=0.0, help="measured depth at the start, m (default: 0)")
     ps.add_argument(
