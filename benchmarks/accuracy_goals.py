@@ -1,11 +1,17 @@
 """The accuracy goals of the improved filter, measured: one command, three tables.
 
-    python benchmarks/accuracy_goals.py [--seconds 180] [--settle 60]
+    python benchmarks/accuracy_goals.py [--seconds 180] [--settle 60] [--field known|site]
 
 1. Every registered filter on the MuJoCo scenarios of the goals (``--seconds`` each, errors after
    ``--settle`` s), with ``raw`` as the anchor: RMS errors and the ratio of each filter's
    inclination RMS to raw's.
 2. The goals table: target vs rss-ukf, rss-rts and the best baseline, met or not.
+The goals are the filter's own errors: by default (``--field known``) the simulated world's field
+is the model field the filter is handed (no ISCWSA field errors, no drill-string magnetisation,
+issue 17's defaults), because no filter handed the model field can remove those; ``--field site``
+keeps them (the azimuth then carries the seeded declination error: docs/results.md, "Sensor and
+field realism"). The gyro's turn-on bias and walk, the BHA sag and every sensor error stay on.
+
 3. Lag to a 1 deg inclination step (kinematic paper experiment, the step at 120 s; the delay of the
    best-fitting delayed step, see ``rssbench.filter.metrics.truth.step_lag_s``) against the noise before
    it, for every filter and for rss-ukf tuned faster.
@@ -24,7 +30,7 @@ from rssbench.filter.registry import FILTERS, make_filter, runnable
 from rssbench.filter.rss_ukf import RssUKFParams
 from rssbench.sim.mujoco_sim import BhaSimulator
 from rssbench.sim.paper_experiment import PaperExperiment, simulate
-from rssbench.sim.scenario import load_scenario, with_overrides
+from rssbench.sim.scenario import load_scenario, with_known_field, with_overrides
 
 #: scenario -> (inclination, azimuth, toolface) RMS goals in degrees (None: reported only)
 GOALS = {
@@ -52,6 +58,10 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=180.0)
     ap.add_argument("--settle", type=float, default=60.0)
     ap.add_argument("--lag-only", action="store_true", help="only the step-lag table (part 3)")
+    ap.add_argument(
+        "--field", choices=("known", "site"), default="known",
+        help="known: the world's field is the one the filters are handed; site: with its errors",
+    )  # fmt: skip
     args = ap.parse_args()
     print(f"machine: {platform.machine()}, {platform.processor() or platform.platform()}; "
           f"{args.seconds:g} s per run, RMS errors in degrees after {args.settle:g} s")  # fmt: skip
@@ -67,6 +77,8 @@ def tables(args: argparse.Namespace, results: dict) -> None:
     """Parts 1 and 2: every filter on the goal scenarios, and the goals table."""
     for name in GOALS:
         s = with_overrides(load_scenario(name), duration_s=args.seconds)
+        if args.field == "known":
+            s = with_known_field(s)
         results[f"{name} (MuJoCo)"] = errors_of(BhaSimulator(s).simulate(), args.settle)
     kin = simulate(PaperExperiment(duration_s=args.seconds))
     results["paper (kinematic, the paper's own assumptions)"] = errors_of(kin, args.settle)

@@ -219,7 +219,7 @@ def iscwsa_scale(stream, every_m: float) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="short runs (checks the code, not the goals)")
-    ap.add_argument("--seconds", type=float, default=60.0, help="simulated seconds per DLS case")
+    ap.add_argument("--seconds", type=float, default=120.0, help="simulated seconds per DLS case")
     ap.add_argument("--survey-m", type=float, default=1000.0, help="metres drilled for the survey table")
     a = ap.parse_args()
     seconds = 12.0 if a.quick else a.seconds

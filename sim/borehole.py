@@ -37,6 +37,8 @@ stations' tangents. The tool's axis at the sensor is the hole's tangent at the s
 
 from __future__ import annotations
 
+import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,7 +55,7 @@ VERTICAL_SIN = 1e-9
 
 def dls_to_curvature(dls_deg_per_30m: float) -> float:
     """Dogleg severity in deg/30 m to curvature in rad/m."""
-    return float(np.deg2rad(dls_deg_per_30m) / DLS_PER_M)
+    return math.radians(dls_deg_per_30m) / DLS_PER_M
 
 
 def curvature_to_dls(k_rad_per_m: float | Array) -> float | Array:
@@ -94,15 +96,15 @@ class SteeringModel:
 
     def curvature(self, force_xy_N: Array) -> Array:
         """The hole frame curvature ``[k_high, k_right]`` (rad/m) for a side force (N)."""
-        f = np.asarray(force_xy_N, dtype=float)
-        mag = float(np.hypot(f[0], f[1]))
+        fx, fy = float(force_xy_N[0]), float(force_xy_N[1])
+        mag = math.hypot(fx, fy)
         k_max = dls_to_curvature(self.dls_max_deg_per_30m)
-        tendency = np.array(
-            [dls_to_curvature(self.build_tendency_deg_per_30m), dls_to_curvature(self.walk_deg_per_30m)]
-        )
-        if mag <= 0.0 or self.side_force_at_max_N <= 0.0:
-            return tendency
-        return min(mag / self.side_force_at_max_N, 1.0) * k_max * f / mag + tendency
+        kx = dls_to_curvature(self.build_tendency_deg_per_30m)
+        ky = dls_to_curvature(self.walk_deg_per_30m)
+        if mag > 0.0 and self.side_force_at_max_N > 0.0:
+            gain = min(mag / self.side_force_at_max_N, 1.0) * k_max / mag
+            kx, ky = kx + gain * fx, ky + gain * fy
+        return np.array([kx, ky])
 
     def dls(self, force_xy_N: Array) -> float:
         """Dogleg severity (deg/30 m) for a side force (N)."""
@@ -209,24 +211,32 @@ class Borehole:
 
 class RevolutionMean:
     """The mean side force over the last whole turn of the collar (or the last ``max_s`` seconds
-    when it turns slower than that: sliding, a stuck bit), from control-block sums."""
+    when it turns slower than that: sliding, a stuck bit), from control-block sums (running
+    totals: constant work per block)."""
 
     def __init__(self, max_s: float) -> None:
         self.max_s = max_s
-        self._blocks: list[tuple[Array, float, float]] = []  # (force integral N s, seconds, turn rad)
+        self._blocks: deque[tuple[float, float, float, float]] = deque()  # (Fx s, Fy s, s, turn rad)
+        self._fx = self._fy = self._span = self._turn = 0.0
 
-    def add(self, force_integral_Ns: Array, seconds: float, turn_rad: float) -> Array:
+    def add(self, force_integral_Ns: tuple[float, float] | Array, seconds: float, turn_rad: float) -> Array:
         """Add one block and return the mean force (N) over the last turn."""
-        self._blocks.append((np.asarray(force_integral_Ns, float), float(seconds), abs(float(turn_rad))))
-        turn = sum(b[2] for b in self._blocks)
-        span = sum(b[1] for b in self._blocks)
+        fx, fy = float(force_integral_Ns[0]), float(force_integral_Ns[1])
+        turn = abs(float(turn_rad))
+        self._blocks.append((fx, fy, float(seconds), turn))
+        self._fx += fx
+        self._fy += fy
+        self._span += seconds
+        self._turn += turn
         while len(self._blocks) > 1:
-            _, s0, a0 = self._blocks[0]
-            if turn - a0 >= 2 * np.pi or span - s0 >= self.max_s:
-                self._blocks.pop(0)
-                turn -= a0
-                span -= s0
+            ox, oy, s0, a0 = self._blocks[0]
+            if self._turn - a0 >= 2 * np.pi or self._span - s0 >= self.max_s:
+                self._blocks.popleft()
+                self._fx -= ox
+                self._fy -= oy
+                self._span -= s0
+                self._turn -= a0
             else:
                 break
-        total = np.sum([b[0] for b in self._blocks], axis=0)
-        return total / max(span, 1e-12)
+        span = max(self._span, 1e-12)
+        return np.array([self._fx / span, self._fy / span])

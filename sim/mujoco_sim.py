@@ -63,25 +63,67 @@ CU_INTEGRAL_GAIN = 5.0
 RibCommand = Callable[[float, float, float], "Array | Steer | None"]
 
 
+#: spawn key of the field-uncertainty draws' Generator, ``SeedSequence(seed, spawn_key=(key,))``:
+#: independent of the sensor chains' ``default_rng(seed)``, whose draws it leaves unchanged
+FIELD_SPAWN_KEY = 0x6669656C64  # "field"
+
+
 @dataclass(frozen=True)
 class SiteField:
+    """The site's geomagnetic field. ``field``: the model's (IGRF or explicit), what a user is
+    handed (the stream's meta, the committed ``bha.xml``); ``true``: the field at the tool, what
+    the magnetometer reads (MuJoCo's ``opt.magnetic``, set in :meth:`BhaSimulator.reset`): the
+    model's plus ``errors`` = (total field nT, dip deg, declination deg), all 0 without
+    ``site.field_uncertainty``."""
+
     field: Field
     source: str
+    true: Field | None = None
+    errors: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        if self.true is None:
+            object.__setattr__(self, "true", self.field)
 
 
-def site_field(s: Scenario) -> SiteField:
-    """The scenario's geomagnetic field: IGRF at latitude, longitude, depth and date, or explicit."""
+def _model_field(s: Scenario) -> tuple[Field, str]:
     site = s.site
     if site.field_model == "explicit":
-        return SiteField(Field(site.total_field_nT, site.dip_deg, site.declination_deg), "explicit")
+        return Field(site.total_field_nT, site.dip_deg, site.declination_deg), "explicit"
     try:
         date = datetime.date.fromisoformat(site.date)
     except ValueError:
         raise InputError(f"site.date = {site.date!r}, expected an ISO date such as 2026-12-01") from None
     f = igrf_field(site.latitude_deg, site.longitude_deg, date, altitude_m=-site.depth_m)
-    return SiteField(
-        f, f"IGRF at {site.latitude_deg:g} N {site.longitude_deg:g} E, {site.date}, {site.depth_m:g} m TVD"
+    return f, f"IGRF at {site.latitude_deg:g} N {site.longitude_deg:g} E, {site.date}, {site.depth_m:g} m TVD"
+
+
+def site_field(s: Scenario) -> SiteField:
+    """The scenario's geomagnetic field: the model's (IGRF at latitude, longitude, depth and date,
+    or explicit) and the true one at the tool.
+
+    With ``site.field_uncertainty = "iscwsa"`` the true field differs from the model's by one
+    seeded draw, ``standard_normal(3)`` in the order total field, dip, declination, times
+    ``site.total_field_sigma_nT``, ``dip_sigma_deg`` and ``declination_sigma_deg``, from
+    ``default_rng(SeedSequence(s.seed, spawn_key=(FIELD_SPAWN_KEY,)))`` (the same seed, the same
+    errors; the sensor chains' draws are not touched). A dip beyond +-90 deg is clipped to it.
+    """
+    site = s.site
+    f, source = _model_field(s)
+    if site.field_uncertainty == "none":
+        return SiteField(f, source)
+    n = np.random.default_rng(np.random.SeedSequence(s.seed, spawn_key=(FIELD_SPAWN_KEY,))).standard_normal(3)
+    errors = (
+        float(site.total_field_sigma_nT * n[0]),
+        float(site.dip_sigma_deg * n[1]),
+        float(site.declination_sigma_deg * n[2]),
     )
+    true = Field(
+        f.total_nT + errors[0],
+        float(np.clip(f.dip_deg + errors[1], -90.0, 90.0)),
+        f.declination_deg + errors[2],
+    )
+    return SiteField(f, source, true, errors)
 
 
 def _axis_errors(spec, unit: str) -> AxisErrors:
@@ -280,11 +322,25 @@ class BhaSimulator:
             if s.sensor.accel.quartz_dynamics
             else None
         )
+        from dataclasses import replace
+
+        gyro_errors = replace(self.phys_errors["gyro"], bias_walk=s.sensor.gyro.bias_walk_rps_per_sqrt_s)
         self.chains = {
             "accel": SensorChain(self.phys_errors["accel"], self.dt, self.decimation, rng, dynamics=dyn),
             "mag": SensorChain(self.phys_errors["mag"], self.dt, self.decimation, rng),
-            "gyro": SensorChain(self.phys_errors["gyro"], self.dt, self.decimation, rng),
+            "gyro": SensorChain(gyro_errors, self.dt, self.decimation, rng),
         }
+        # Draws appended after the chains' (theirs are unchanged whatever these knobs are): the
+        # drill string's axial magnetisation at the sensor, nT along the tool axis, one per run.
+        #: the axial magnetic interference the magnetometer sees on top of the earth's field, nT
+        self.mag_axial_interference_nT = float(s.sensor.mag.axial_interference_nT * rng.standard_normal())
+        # The magnetometer reads the TRUE field (site_field: the model's plus its seeded errors),
+        # while the model (self.xml, bha.xml) is built with the model's: set at run time (not
+        # without field errors, where the XML's 9 digits stay, as before).
+        #: the field MuJoCo's magnetometer reads, NED nT (``field_ned_nT``: the model's)
+        self.true_field_ned_nT = self.field.true.ned_nT()
+        if self.field.true is not self.field.field:
+            self.model.opt.magnetic[:] = self.true_field_ned_nT
         self.sensor_delay_s = chain_delay_s(self.chains["accel"], dyn, self.dt)
         self.mag_delay_s = chain_delay_s(self.chains["mag"], None, self.dt)
         self.colored = (
@@ -529,7 +585,9 @@ class BhaSimulator:
         """Pose the hole body (MuJoCo's mocap) at ``rot`` = ``C_nb`` of the hole frame."""
         self._q_hole = rot
         q = rot.as_quat(scalar_first=True)
-        self.data.mocap_quat[self._hole_mocap] = q if q[0] >= 0 else -q
+        self._hole_quat = q if q[0] >= 0 else -q
+        self.data.mocap_quat[self._hole_mocap] = self._hole_quat
+        self._earth_hole = rot.inv().apply(self._w_ie_n)  # the earth rate in hole axes
 
     def _drill(self, sens: Array, states: Array, theta0: float, hole_out: Array) -> None:
         """After a control block: record the hole each step saw, measure the pads' side force,
@@ -545,29 +603,33 @@ class BhaSimulator:
         k = sens.shape[0]
         h = k * self.dt
         s = self.scenario
-        q_old = self._q_hole
+        q_old, quat_old, earth_old = self._q_hole, self._hole_quat, self._earth_hole
         md_sensor = self.borehole.bit_md_m - s.sensor.distance_behind_bit_m
         # The wall's reaction to each pad: toward theta + beta + pi, theta the collar's angle
         # before the step that the touch sensor reports.
+        spin = self._qpos_slice.start + self._q["spin"]
         theta = np.empty(k)
         theta[0] = theta0
-        theta[1:] = states[:-1, self._qpos_slice.start + self._q["spin"]]
+        theta[1:] = states[:-1, spin]
         ang = theta[:, None] + self._rib_beta[None, :]
         touch = sens[:, self._touch_cols : self._touch_cols + 3]
-        impulse = -self.dt * np.array([np.sum(touch * np.cos(ang)), np.sum(touch * np.sin(ang))])
-        turn = float(states[-1, self._qpos_slice.start + self._q["spin"]]) - theta0
+        impulse = (
+            -self.dt * float(np.vdot(touch, np.cos(ang))),
+            -self.dt * float(np.vdot(touch, np.sin(ang))),
+        )
+        turn = float(states[-1, spin]) - theta0
         self._side_force = self._side.add(impulse, h, turn)
         cmd = self._block_steer
         if (
             cmd is not None
             and cmd.ratio > 0
-            and np.hypot(*self._side_force) > 0.1 * self.steering.side_force_at_max_N
+            and math.hypot(self._side_force[0], self._side_force[1]) > 0.1 * self.steering.side_force_at_max_N
         ):
             # the tool's own view of its pad forces: referred to the toolface it times them by
             measured = float(np.arctan2(self._side_force[1], self._side_force[0])) + self._block_tf_offset
             self.ribs.learn(measured, np.deg2rad(cmd.target_tf_deg), h)
         self._k_bit = self.steering.curvature(self._side_force)
-        w_hole = np.zeros(3)
+        w_hole = 0.0
         if self._rop_mps > 0.0:
             self.borehole.drill(self._rop_mps * h, self._k_bit)
             self.borehole.prune(md_sensor - 1.0)
@@ -578,12 +640,12 @@ class BhaSimulator:
             inc_azi_new = (inc, azi)
         else:
             inc_azi_new = self._inc_azi
-        hole_out[:, 0:4] = q_old.as_quat(scalar_first=True)
-        hole_out[:, 4:7] = q_old.inv().apply(self._w_ie_n) + w_hole
+        hole_out[:, 0:4] = quat_old
+        hole_out[:, 4:7] = earth_old + w_hole
         hole_out[:, 7] = md_sensor + self._rop_mps * self.dt * np.arange(k)
         hole_out[:, 8:10] = self._inc_azi
         hole_out[:, 10:12] = self._side_force
-        hole_out[:, 12] = np.rad2deg(np.hypot(*self._k_bit)) * 30.0
+        hole_out[:, 12] = math.degrees(math.hypot(self._k_bit[0], self._k_bit[1])) * 30.0
         self._inc_azi = inc_azi_new
 
     def _check_diverged(self, states: Array) -> None:
@@ -676,9 +738,38 @@ class BhaSimulator:
         # its gyro does not see) in the sensor frame: R_z(angle)^T applied to the hole-frame vector.
         c, sn = np.cos(angle_phys), np.sin(angle_phys)
         wh = hole[:, 4:7]
+        mag_in = raw[:, 3:6]
+        sag = np.deg2rad(s.sensor.sag_deg)
+        if sag > 0.0:
+            # BHA sag: the collar bends under its weight, and at the sensor its axis is tilted
+            # toward the hole's low side by sigma = sag sin(inc) (ISCWSA SAG's weight): the tool
+            # frame is C_hole Ry(-sigma) Rz(angle), turned about the hole frame's y axis (x is the
+            # high side), so that the tool's inclination is the hole's less sigma, its azimuth and
+            # toolface the hole's. The tilt stays on the low side while the collar turns (the
+            # collar turns through its bent shape), so it is not a fixed rotation in the collar: a
+            # vector v in MuJoCo's sensor frame C_hole Rz(angle) reads Rz^T Ry(sigma) Rz v. The
+            # gyro sees the hole's rate in the tilted frame, Ry(sigma) w_hole, plus the spin about
+            # the tool's own axis, plus the sag's change with the inclination (-d sigma/dt about y).
+            sigma = sag * np.sin(hole[:, 8])
+            cs, ss = np.cos(sigma), np.sin(sigma)
+
+            def tilt(v: Array) -> Array:
+                ux, uy = c * v[:, 0] - sn * v[:, 1], sn * v[:, 0] + c * v[:, 1]  # Rz v
+                wx, wz = cs * ux + ss * v[:, 2], -ss * ux + cs * v[:, 2]  # Ry(sigma) Rz v
+                return np.column_stack([c * wx + sn * uy, -sn * wx + c * uy, wz])  # Rz^T ...
+
+            g_phys, mag_in = tilt(g_phys), tilt(mag_in)
+            wh = np.column_stack([cs * wh[:, 0] + ss * wh[:, 2], wh[:, 1], -ss * wh[:, 0] + cs * wh[:, 2]])
+            if self._rop_mps > 0.0:
+                # the hole's own build rate: its rate about y less the earth rate's share
+                earth_h = Rotation.from_quat(hole[:, 0:4], scalar_first=True).inv().apply(self._w_ie_n)
+                wh[:, 1] -= sag * np.cos(hole[:, 8]) * (hole[:, 5] - earth_h[:, 1])
         earth = np.column_stack([c * wh[:, 0] + sn * wh[:, 1], -sn * wh[:, 0] + c * wh[:, 1], wh[:, 2]])
+        if self.mag_axial_interference_nT != 0.0:
+            # the drill string's magnetisation: a field along the tool axis, before the sensor's errors
+            mag_in = mag_in + np.array([0.0, 0.0, self.mag_axial_interference_nT])
         accel, sat_a = self.chains["accel"].process(g_phys)
-        mag, sat_m = self.chains["mag"].process(raw[:, 3:6])
+        mag, sat_m = self.chains["mag"].process(mag_in)
         gyro, sat_g = self.chains["gyro"].process(raw[:, 6:9] + earth)
         rpm = qvel[:, self._v["spin"]] * 60.0 / (2 * np.pi)
         if self.colored is not None:
@@ -686,7 +777,13 @@ class BhaSimulator:
                 accel[i] += self.colored.step(float(t[i]), float(rpm[i]))
         angle = qpos[:, q[self._angle_joint]]
         hole = hole[self.decimation - 1 :: self.decimation]  # the samples' rows, as ``seen``
-        rot = Rotation.from_quat(hole[:, 0:4], scalar_first=True) * Rotation.from_euler("z", angle[:, None])
+        rot = Rotation.from_quat(hole[:, 0:4], scalar_first=True)
+        tool_inc = hole[:, 8].copy()
+        if sag > 0.0:  # the truth is the TOOL's attitude (what a filter estimates): sagged
+            sigma_s = sag * np.sin(hole[:, 8])
+            rot = rot * Rotation.from_euler("y", -sigma_s[:, None])
+            tool_inc -= sigma_s
+        rot = rot * Rotation.from_euler("z", angle[:, None])
         q_nb = rot.as_quat(scalar_first=True)
         q_nb *= np.where(q_nb[:, :1] < 0.0, -1.0, 1.0)
         # Wall-contact force: the mean over the sample interval (impulse / time) of all touches.
@@ -702,13 +799,17 @@ class BhaSimulator:
             "true_side_force_N": np.hypot(hole[:, 10], hole[:, 11]),
             "true_side_force_tf_deg": np.mod(np.rad2deg(np.arctan2(hole[:, 11], hole[:, 10])), 360.0),
             "true_bit_dls_deg_per_30m": hole[:, 12],
+            # the hole's own attitude at the sensor (what a survey should report); the truth
+            # columns are the tool's, sagged from it by sensor.sag_deg x sin(inc)
+            "true_hole_inc_deg": np.rad2deg(hole[:, 8]),
+            "true_hole_azi_deg": np.rad2deg(hole[:, 9]),
         }
         for i in range(3):
             extra[f"true_rib{i}_ext_mm"] = qpos[:, q[f"rib{i}"]] * 1e3
             extra[f"rib{i}_cmd"] = ribs_cmd[:, i]
         truth = Truth(
             q_nb=q_nb,
-            inc_rad=hole[:, 8].copy(),
+            inc_rad=tool_inc,
             azi_rad=hole[:, 9].copy(),
             tf_rad=np.mod(angle, 2 * np.pi),
             extra=extra,
@@ -734,6 +835,16 @@ class BhaSimulator:
             "dip_deg": f.dip_deg,
             "total_field_nT": f.total_nT,
             "field_source": self.field.source,
+            # the field at the tool, which the magnetometer reads: the model's above (what a user is
+            # handed) plus site.field_uncertainty's seeded errors; not for the filters
+            "true_total_field_nT": self.field.true.total_nT,
+            "true_dip_deg": self.field.true.dip_deg,
+            "true_declination_deg": self.field.true.declination_deg,
+            "field_uncertainty": s.site.field_uncertainty,
+            # the drill string's axial magnetisation drawn for this run (nT along the tool axis),
+            # and the BHA sag (the tool axis tilts sag_deg x sin(inc) toward the low side)
+            "true_axial_interference_nT": self.mag_axial_interference_nT,
+            "sag_deg": s.sensor.sag_deg,
             # whether the paper's colored-noise model is in the accelerometer (filters that model
             # it, like paper-ukf, switch their copy of it on or off accordingly)
             "paper_noise_model": bool(s.sensor.accel.colored_noise),

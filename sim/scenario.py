@@ -45,6 +45,31 @@ class SiteSpec:
     total_field_nT: float = num(52507.0, 20000.0, 70000.0, "used when field_model = 'explicit'")
     dip_deg: float = num(54.4, -90.0, 90.0, "used when field_model = 'explicit'")
     declination_deg: float = num(-7.2, -180.0, 180.0, "used when field_model = 'explicit'")
+    field_uncertainty: str = choice(
+        "iscwsa",
+        ("iscwsa", "none"),
+        "the true field at the tool differs from the model field (IGRF or explicit, what a user is "
+        "handed and the stream's meta reports) by a seeded draw of total-field, dip and declination "
+        "errors with the 1-sigma values below (rssbench.sim.mujoco_sim.site_field); none: the model "
+        "field is exact",
+    )
+    total_field_sigma_nT: float = num(
+        130.0,
+        0.0,
+        5000.0,
+        "1-sigma of the model's total-field error: the ISCWSA-2000 global-model value, which BGGM "
+        "validations reproduce (136 nT; Maus and Nair, ISCWSA meeting 33, HDGM release)",
+    )
+    dip_sigma_deg: float = num(
+        0.2,
+        0.0,
+        5.0,
+        "1-sigma of the model's dip error: an assumption of the same order as the global models' "
+        "(not a term of the ISCWSA MWD Rev4/Rev5 tables, which carry declination only)",
+    )
+    declination_sigma_deg: float = num(
+        0.36, 0.0, 10.0, "1-sigma of the model's declination error: ISCWSA MWD DECG (global model)"
+    )
 
 
 @dataclass(frozen=True)
@@ -263,16 +288,39 @@ class MagSpec:
     noise_nT: float = num(10.0, 0.0, 10000.0)
     range_nT: float = num(100000.0, 1000.0, 1.0e6)
     lsb_nT: float = num(1.0, 0.0, 1000.0)
+    axial_interference_nT: float = num(
+        220.0,
+        0.0,
+        1.0e5,
+        "1-sigma of the drill string's magnetisation at the sensor, a field along the tool axis (z): "
+        "ISCWSA MWD AMIL, 220 nT; drawn once per run from the seed (a constant of the run, like a "
+        "bias, on the ideal field before the sensor's own errors); 0: none",
+    )
 
 
 @dataclass(frozen=True)
 class GyroSpec:
-    bias_rps: float = num(0.0, 0.0, 1.0)
+    bias_rps: float = num(
+        0.003,
+        0.0,
+        1.0,
+        "1-sigma of the turn-on bias per axis, 0.17 deg/s: an assumption for an MEMS rate gyro at "
+        "downhole temperature (industrial MEMS datasheets give a bias repeatability of tenths of a "
+        "deg/s over temperature; an MWD-grade unit is calibrated to about that)",
+    )
     scale: float = num(1e-3, 0.0, 0.1)
     misalignment_deg: float = num(0.1, 0.0, 5.0)
     noise_rps: float = num(0.001, 0.0, 10.0)
     range_rps: float = num(60.0, 0.1, 1000.0)
     lsb_rps: float = num(0.0, 0.0, 1.0)
+    bias_walk_rps_per_sqrt_s: float = num(
+        2e-5,
+        0.0,
+        0.1,
+        "random walk of the bias per axis (rate random walk), rad/s per sqrt(s): 2e-5 is about "
+        "250 deg/h/sqrt(h), an assumption for a vibrating downhole MEMS gyro (the bias wanders "
+        "0.015 deg/s in 3 minutes, a tenth of its turn-on value); 0: a constant bias",
+    )
 
 
 @dataclass(frozen=True)
@@ -286,6 +334,15 @@ class SensorSpec:
     accel: AccelSpec = field(default_factory=AccelSpec)
     mag: MagSpec = field(default_factory=MagSpec)
     gyro: GyroSpec = field(default_factory=GyroSpec)
+    sag_deg: float = num(
+        0.2,
+        0.0,
+        5.0,
+        "BHA sag: the tool (sensor) axis tilted toward the hole's low side by sag_deg x sin(inc), "
+        "so the tool reads an inclination that much lower than the hole's (ISCWSA MWD SAG, 0.2 deg, "
+        "weight sin I); the truth columns are the tool's attitude, true_hole_inc_deg and "
+        "true_hole_azi_deg the hole's",
+    )
 
 
 @dataclass(frozen=True)
@@ -453,6 +510,15 @@ def dump_scenario(s: Scenario, path: str | Path) -> Path:
         f"# resolved scenario {s.name!r}: every default filled in\n" + tomli_w.dumps(scenario_to_dict(s))
     )
     return path
+
+
+def with_known_field(s: Scenario) -> Scenario:
+    """``s`` in a world whose magnetic field is the model field the filters are handed: no
+    ISCWSA field errors (``site.field_uncertainty = "none"``) and no drill-string magnetisation
+    (``sensor.mag.axial_interference_nT = 0``). What a measure of a filter's own error needs: no
+    filter handed the model field can remove those, and they are the same for every filter."""
+    sensor = dataclasses.replace(s.sensor, mag=dataclasses.replace(s.sensor.mag, axial_interference_nT=0.0))
+    return dataclasses.replace(s, site=dataclasses.replace(s.site, field_uncertainty="none"), sensor=sensor)
 
 
 def with_overrides(s: Scenario, duration_s: float | None = None, seed: int | None = None) -> Scenario:

@@ -16,7 +16,10 @@ Order of operations
    value at the output sample instant).
 4. **Misalignment and scale factor**: ``v = diag(1 + s) @ M @ v`` with ``M`` the small-angle
    rotation :meth:`scipy.spatial.transform.Rotation.from_rotvec` of the drawn angles.
-5. **Bias**: ``v = v + b``.
+5. **Bias**: ``v = v + b + w_k``, with ``b`` the turn-on bias drawn at construction and ``w_k`` its
+   random walk (``bias_walk``, in units/sqrt(s)): ``w_k = w_(k-1) + bias_walk sqrt(dt_out) n_k``
+   from ``w_0 = 0``, one standard-normal step per output sample and axis, so that at output
+   sample ``k`` (time ``k dt_out`` after the start) the walk's variance is ``bias_walk^2 k dt_out``.
 6. **White noise**: ``v = v + noise * n`` with ``n`` standard normal, one draw per output
    sample and axis.
 7. **Saturation**: any ``|v| > range`` is clipped to ``+-range`` and the sample flagged.
@@ -36,9 +39,13 @@ scale ``standard_normal(3)``, misalignment angles ``standard_normal(3)`` (each t
 1-sigma; all three are drawn even where the 1-sigma is 0, so the order never changes), then
 one 128-bit seed (``integers(0, 2**32, size=4)``) for the chain's private noise Generator. The
 per-sample white noise is drawn from that private Generator in :meth:`SensorChain.process`, chunk
-by chunk, in output-sample order. So several chains may share one Generator without the order
-of their ``process`` calls changing any number, and :meth:`SensorChain.reset` replays the same
-noise.
+by chunk, in output-sample order. The bias random walk's steps come from a second private
+Generator, seeded from the same 128-bit seed with ``spawn_key=(1,)`` (``WALK_SPAWN_KEY``): no draw
+is taken from the shared Generator for it, so a chain with the walk on or off leaves every other
+number (its own white noise, the next chains' draws) unchanged bit for bit, and with
+``bias_walk = 0`` no step is drawn at all. So several chains may share one Generator without the
+order of their ``process`` calls changing any number, and :meth:`SensorChain.reset` replays the
+same noise and walk.
 """
 
 from __future__ import annotations
@@ -59,6 +66,9 @@ Array = NDArray[np.float64]
 ANTI_ALIAS_ORDER = 4
 ANTI_ALIAS_CUTOFF = 0.4
 
+#: spawn key of the bias random walk's private Generator (the white noise's has none)
+WALK_SPAWN_KEY = 1
+
 
 @dataclass(frozen=True)
 class AxisErrors:
@@ -70,6 +80,7 @@ class AxisErrors:
     noise: float = 0.0  #: white-noise std per sample at the OUTPUT rate (units of the sensor)
     range: float = math.inf  #: saturation limit of ``|value|`` per axis (units of the sensor)
     quantisation: float = 0.0  #: LSB size (units of the sensor); 0 = no quantisation
+    bias_walk: float = 0.0  #: random walk of the bias, units of the sensor per sqrt(s); 0 = none
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -106,6 +117,8 @@ class SensorChain:
     ----------
     drawn : the drawn errors, read-only: ``bias`` (3,), ``scale`` (3,), ``misalignment`` (3, 3)
         rotation matrix, and ``misalignment_rotvec_rad`` (3,), the rotation vector it came from.
+    bias_now : the bias at the last output sample processed, read-only (3,): the turn-on bias plus
+        the random walk so far (the turn-on bias before the first ``process`` call).
     output_dt_s : sample interval of the output, s.
     sos : the anti-aliasing filter's second-order sections, or None where it is skipped.
     """
@@ -163,6 +176,8 @@ class SensorChain:
         scale = errors.scale * rng.standard_normal(3)
         rotvec = np.deg2rad(errors.misalignment_deg * rng.standard_normal(3))
         self._noise_seed = np.random.SeedSequence(rng.integers(0, 2**32, size=4).tolist())
+        self._walk_seed = np.random.SeedSequence(self._noise_seed.entropy, spawn_key=(WALK_SPAWN_KEY,))
+        self._walk_step = errors.bias_walk * math.sqrt(self.output_dt_s)
         m = Rotation.from_rotvec(rotvec).as_matrix()
         self.drawn: dict[str, Array] = {
             "bias": _read_only(bias),
@@ -185,6 +200,12 @@ class SensorChain:
         self._sos_zi = None
         self._started = False
         self._noise_rng = np.random.default_rng(self._noise_seed)
+        self._walk_rng = np.random.default_rng(self._walk_seed)
+        self._walk = np.zeros(3)
+
+    @property
+    def bias_now(self) -> Array:
+        return _read_only(self._bias + self._walk)
 
     def process(self, ideal: ArrayLike) -> tuple[Array, NDArray[np.bool_]]:
         """Run the next chunk of ideal readings through the chain.
@@ -233,8 +254,14 @@ class SensorChain:
         # way whatever the chunk size (a BLAS matmul may change its summation with the size)
         g = self._gain
         v = v[:, 0:1] * g[:, 0] + v[:, 1:2] * g[:, 1] + v[:, 2:3] * g[:, 2]
-        # (5) bias
+        # (5) bias, and its random walk: a running sum carried between chunks, accumulated one
+        # sample after the other (np.cumsum is sequential), so chunking never changes a number
         v += self._bias
+        if self._walk_step > 0.0:
+            steps = self._walk_step * self._walk_rng.standard_normal(v.shape)
+            walk = np.cumsum(np.vstack([self._walk[None, :], steps]), axis=0)[1:]
+            self._walk = walk[-1].copy()
+            v += walk
         # (6) white noise
         e = self.errors
         if e.noise > 0.0:

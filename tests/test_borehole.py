@@ -161,7 +161,7 @@ def test_revolution_mean_keeps_exactly_the_last_turn():
     stuck = RevolutionMean(max_s=5.0)
     for _ in range(20):
         stuck.add(np.array([1.0, 0.0]), 1.0, 0.0)  # no rotation: the last 5 s
-    assert sum(b[1] for b in stuck._blocks) == pytest.approx(5.0)
+    assert sum(b[2] for b in stuck._blocks) == pytest.approx(5.0)  # (Fx s, Fy s, seconds, turn)
 
 
 def _kinematic_plant(ctl, model, md0, inc0, azi0, metres, rop_mps=1.0, dt=0.5, delay_m=0.0):

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
-from simkit import ideal_sensors
+from simkit import ideal_sensors, known_field
 
 from rssbench.filter.interface.base import FilterConfig
 from rssbench.filter.kernels.rss import FastRssUKF
@@ -38,7 +38,7 @@ def spinning() -> SensorStream:
         hole=HoleSpec(inc_deg=30.0, azi_deg=84.0),
         sensor=ideal_sensors(mounting="strapdown", radial_offset_m=0.02),
     )
-    return BhaSimulator(s).simulate()
+    return BhaSimulator(known_field(s)).simulate()  # the filter's own error: the field it is handed
 
 
 def errors(stream, params=None, settle=5.0, **options):
@@ -144,13 +144,15 @@ def test_rts_smoother_beats_the_forward_filter_and_is_offline_only(spinning):
     from rssbench.filter.rss_rts import RssRTS
 
     noisy = BhaSimulator(
-        Scenario(
-            duration_s=15.0,
-            drive=DriveSpec(rpm=150.0),
-            hole=HoleSpec(inc_deg=30.0, azi_deg=84.0),
-            sensor=SensorSpec(mounting="strapdown", radial_offset_m=0.02),
+        known_field(
+            Scenario(
+                duration_s=15.0,
+                drive=DriveSpec(rpm=150.0),
+                hole=HoleSpec(inc_deg=30.0, azi_deg=84.0),
+                sensor=SensorSpec(mounting="strapdown", radial_offset_m=0.02),
+            )
         )
-    ).simulate()  # ribs steering, vibration and the default sensor errors
+    ).simulate()  # ribs steering, vibration and the default sensor errors (the site's field known)
     cfg = FilterConfig.from_stream(noisy)
     decl = cfg.declination_rad
     fwd = attitude_errors(RssUKF(cfg).run(noisy), noisy.truth, noisy.t_s, 5.0, decl)
@@ -277,7 +279,10 @@ def test_heading_only_magnetometer_keeps_its_errors_out_of_the_tilt():
     the heading's, 0.17 deg, both left to the accelerometer's own misalignment.)"""
     from rssbench.sim.scenario import load_scenario, with_overrides
 
-    s = with_overrides(load_scenario("sliding"), duration_s=30.0)
+    s = known_field(with_overrides(load_scenario("sliding"), duration_s=30.0))
+    # without the gyro's turn-on bias (on by default since issue 17): a tool that does not turn
+    # has not learnt it in 30 s, and its tilt would hide what this test compares
+    s = replace(s, sensor=replace(s.sensor, gyro=replace(s.sensor.gyro, bias_rps=0.0)))
     stream = BhaSimulator(s).simulate()
     _, full = errors(stream, RssUKFParams(use_velocity_state=False), settle=10.0)
     _, heading = errors(stream, RssUKFParams(mag_heading_only=True, use_velocity_state=False), settle=10.0)

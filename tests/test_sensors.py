@@ -1,6 +1,7 @@
 """The sensor-error chain: each stage against an independent oracle, and chunked == one-shot."""
 
 import itertools
+import math
 
 import numpy as np
 import pytest
@@ -264,3 +265,66 @@ def test_k_not_a_multiple_of_the_decimation():
 def test_bad_input_is_an_input_error(bad):
     with pytest.raises(InputError):
         bad()
+
+
+# -- the bias random walk (issue 17, item 4) -----------------------------------------------------
+
+WALK_ERRORS = AxisErrors(**{**ALL_ERRORS.__dict__, "bias_walk": 0.02})
+
+
+def test_bias_walk_variance_grows_linearly_with_time():
+    """Over 3000 seeds x 3 axes the walk's variance at t is bias_walk^2 t (5% at 9000 samples is
+    about 3 standard errors of a variance), and its mean stays at 0; the turn-on bias is apart."""
+    walk, dt, n = 0.01, 0.01, 400
+    x = np.zeros((n, 3))
+    paths = np.array([chain(AxisErrors(bias_walk=walk), dt=dt, seed=s).process(x)[0] for s in range(3000)])
+    t = dt * np.arange(1, n + 1)
+    var = paths.reshape(-1, n, 3).transpose(0, 2, 1).reshape(-1, n).var(axis=0)
+    for k in (9, 49, 199, 399):
+        assert var[k] / (walk**2 * t[k]) == pytest.approx(1.0, abs=0.05), k
+    slope = np.polyfit(t, var, 1)
+    assert slope[0] == pytest.approx(walk**2, rel=0.05)
+    assert abs(slope[1]) < 0.05 * walk**2 * t[-1]  # through the origin: no step at the start
+    assert np.abs(paths[:, -1].mean(axis=0)).max() < 4 * walk * np.sqrt(t[-1] / 3000)
+
+
+def test_bias_walk_draws_come_from_their_own_generator():
+    """The walk's steps: bias_walk sqrt(dt_out) standard normals from
+    SeedSequence(noise seed entropy, spawn_key=(1,)), summed sample by sample; the white noise and
+    the next chain's draws from the shared Generator are the same with the walk on or off."""
+    x = full_input()
+    rng_on, rng_off = np.random.default_rng(21), np.random.default_rng(21)
+    on = SensorChain(WALK_ERRORS, 1e-4, 10, rng_on)
+    off = SensorChain(ALL_ERRORS, 1e-4, 10, rng_off)
+    assert_array_equal(rng_on.standard_normal(5), rng_off.standard_normal(5))  # no extra shared draw
+    quiet = {**ALL_ERRORS.__dict__, "range": math.inf, "quantisation": 0.0}
+    rng_on, rng_off = np.random.default_rng(21), np.random.default_rng(21)
+    v_on, _ = SensorChain(AxisErrors(**{**quiet, "bias_walk": 0.02}), 1e-4, 10, rng_on).process(x)
+    v_off, _ = SensorChain(AxisErrors(**quiet), 1e-4, 10, rng_off).process(x)
+    oracle = np.random.default_rng(21)
+    oracle.standard_normal(9)  # bias, scale, misalignment
+    entropy = oracle.integers(0, 2**32, size=4).tolist()
+    steps = (
+        0.02
+        * np.sqrt(1e-3)
+        * np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(1,))).standard_normal((1000, 3))
+    )
+    np.testing.assert_allclose(v_on - v_off, np.cumsum(steps, axis=0), rtol=0, atol=1e-12)
+    assert np.abs(v_on - v_off).max() > 1e-3  # it did walk
+    v, _ = on.process(x)
+    assert_array_equal(on.bias_now, on.drawn["bias"] + np.cumsum(steps, axis=0)[-1])
+    assert not np.array_equal(v, off.process(x)[0])
+
+
+@pytest.mark.parametrize("sizes", [[1000] * 10, [10, 0, 2990, 4000, 3000], [10] * 1000])
+def test_bias_walk_chunked_equals_one_shot_and_reset_replays_it(sizes):
+    x = full_input()
+    make = lambda: chain(WALK_ERRORS, dt=1e-4, decimation=10, seed=21)  # noqa: E731
+    whole, _ = make().process(x)
+    c = make()
+    edges = np.cumsum([0, *sizes])
+    parts = [c.process(x[a:b])[0] for a, b in itertools.pairwise(edges)]
+    assert_array_equal(np.concatenate(parts), whole)
+    c.reset()
+    assert_array_equal(c.bias_now, c.drawn["bias"])
+    assert_array_equal(c.process(x)[0], whole)

@@ -15,6 +15,7 @@ from rssbench.sim.bha_model import RETRACT_FRACTION, build_mjcf
 from rssbench.sim.geomag import igrf_field
 from rssbench.sim.mujoco_sim import BhaSimulator, site_field
 from rssbench.sim.scenario import (
+    DrillingSpec,
     DriveSpec,
     HoleSpec,
     RibSpec,
@@ -59,23 +60,30 @@ def test_every_builtin_scenario_steps_2_s_without_warnings(name):
     ],
 )
 def test_at_rest_sensors_read_gravity_and_the_field(inc, azi, mounting, tf):
-    """No rotation, no vibration, no noise: accel = C_nb^T [0, 0, g], mag = C_nb^T B_ned (scipy)."""
+    """No rotation, no vibration, no noise: accel = C_nb^T [0, 0, g], mag = C_nb^T B_ned (scipy).
+
+    Issue 17 changed two expected numbers (the sensors still have no errors of their own): the
+    truth is the TOOL's attitude, sagged toward the low side by sensor.sag_deg x sin(inc) from the
+    hole's (inc 50 deg: 0.153 deg), and the magnetometer reads the TRUE field (the model's plus
+    the seeded site.field_uncertainty errors, sim.true_field_ned_nT) plus the drill string's axial
+    interference along the tool axis (none on these ideal sensors)."""
     s = Scenario(
         duration_s=2.0,
         drive=DriveSpec(mode="sliding"),
         ribs=RibSpec(enabled=False),
         bit=quiet_bit(),
         hole=HoleSpec(inc_deg=inc, azi_deg=azi),
-        sensor=ideal_sensors(mounting=mounting, stabilised_toolface_deg=tf),
+        sensor=ideal_sensors(mounting=mounting, stabilised_toolface_deg=tf, sag_deg=0.2),
     )
     sim = BhaSimulator(s)
     st = sim.simulate()
     r = Rotation.from_quat(st.truth.q_nb, scalar_first=True)
-    expected_r = Rotation.from_euler("ZYZ", np.deg2rad([azi, inc, tf]))
+    tool_inc = inc - s.sensor.sag_deg * np.sin(np.deg2rad(inc))
+    expected_r = Rotation.from_euler("ZYZ", np.deg2rad([azi, tool_inc, tf]))
     np.testing.assert_allclose(np.abs((r[-1].inv() * expected_r).magnitude()), 0.0, atol=1e-6)
     settled = st.t_s > 1.5
     g = r.inv().apply([0.0, 0.0, s.site.g_mps2])
-    b = r.inv().apply(sim.field_ned_nT)
+    b = r.inv().apply(sim.true_field_ned_nT) + np.array([0.0, 0.0, sim.mag_axial_interference_nT])
     np.testing.assert_allclose(st.accel_mps2[settled], g[settled], atol=1e-6)
     np.testing.assert_allclose(st.mag_nT[settled], b[settled], atol=1e-6 * np.linalg.norm(sim.field_ned_nT))
 
@@ -159,13 +167,18 @@ def test_strapdown_radial_acceleration_is_omega_squared_r():
 
 
 def test_gyro_reads_the_spin_plus_the_earth_rate():
+    """The earth rate in the TOOL's frame (the truth, sagged from the hole's by sensor.sag_deg x
+    sin(inc)). Issue 17: the gyro's bias random walk, on by default, is turned off here: over 4 s
+    it wanders about 4e-5 rad/s, above this test's 1e-5 and 2e-5 tolerances."""
+    sensor = ideal_sensors(mounting="strapdown", sag_deg=0.2)  # a sagged tool
     s = Scenario(
         duration_s=4.0,
         drive=DriveSpec(mode="prescribed", rpm=60.0),
         ribs=RibSpec(enabled=False),
         bit=quiet_bit(),
-        sensor=ideal_sensors(mounting="strapdown"),
+        sensor=replace(sensor, gyro=replace(sensor.gyro, bias_walk_rps_per_sqrt_s=0.0)),
     )
+    assert s.sensor.sag_deg > 0.0 and s.hole.inc_deg > 0.0
     st = BhaSimulator(s).simulate()
     keep = st.t_s > 1.0
     w_earth = np.deg2rad(s.site.earth_rate_deg_per_h) / 3600
@@ -523,3 +536,208 @@ def test_sliding_has_weight_on_bit_vibration_from_the_mud_motor():
     assert st.accel_mps2[:, :2].std(axis=0).min() > 0.5  # and the bit shakes the tool sideways
     still = BhaSimulator(replace(s, drive=replace(s.drive, motor_rpm=0.0))).simulate()
     assert still.truth.extra["true_wob_N"].std() == 0.0  # no motor: a bit at rest
+
+
+# -- sensor and field realism (issue 17, item 4) ------------------------------------------------
+
+
+def _realism_off(sensor):
+    """The sensor with issue 17's new knobs off: no sag, no axial interference, no gyro bias walk."""
+    return replace(
+        sensor,
+        sag_deg=0.0,
+        mag=replace(sensor.mag, axial_interference_nT=0.0),
+        gyro=replace(sensor.gyro, bias_walk_rps_per_sqrt_s=0.0),
+    )
+
+
+def _at_rest(inc=60.0, azi=200.0, sensor=None, seed=0, **site) -> Scenario:
+    return Scenario(
+        duration_s=2.0,
+        seed=seed,
+        drive=DriveSpec(mode="sliding"),
+        ribs=RibSpec(enabled=False),
+        bit=quiet_bit(),
+        hole=HoleSpec(inc_deg=inc, azi_deg=azi),
+        site=replace(Scenario().site, **site),
+        sensor=_realism_off(ideal_sensors(mounting="strapdown")) if sensor is None else sensor,
+    )
+
+
+@pytest.mark.parametrize(
+    ("mounting", "sag_deg"), [("strapdown", 0.2), ("roll-stabilised", 0.2), ("strapdown", 5.0)]
+)
+def test_sag_tilts_the_tool_toward_the_low_side_and_the_truth_is_the_tool(mounting, sag_deg):
+    """Ideal sensors at rest, inc 60 deg: the accelerometer's gravity direction is the TOOL's
+    (the truth), off the hole's by the sag angle sag_deg x sin(inc), toward the low side (the
+    tool reads a lower inclination); azimuth and toolface are the hole's; the magnetometer and the
+    gyro (the earth rate) read in the same tilted frame. true_hole_inc_deg keeps the hole's."""
+    sensor = replace(
+        _realism_off(ideal_sensors(mounting=mounting, stabilised_toolface_deg=40.0)), sag_deg=sag_deg
+    )
+    s = _at_rest(inc=60.0, azi=200.0, sensor=sensor, field_uncertainty="none")
+    sim = BhaSimulator(s)
+    st = sim.simulate()
+    settled = st.t_s > 1.5
+    sigma = np.deg2rad(sag_deg * np.sin(np.deg2rad(60.0)))
+    g = st.accel_mps2[settled]
+    tool_inc = np.arccos(g[:, 2] / np.linalg.norm(g, axis=1))  # gravity convention: G = C^T [0 0 g]
+    np.testing.assert_allclose(tool_inc, np.deg2rad(60.0) - sigma, atol=1e-7)
+    np.testing.assert_allclose(st.truth.inc_rad[settled], np.deg2rad(60.0) - sigma, atol=1e-12)
+    np.testing.assert_allclose(st.truth.extra["true_hole_inc_deg"], 60.0, atol=1e-12)
+    np.testing.assert_allclose(st.truth.extra["true_hole_azi_deg"], 200.0, atol=1e-12)
+    np.testing.assert_allclose(np.rad2deg(st.truth.azi_rad), 200.0, atol=1e-12)
+    gtf = np.arctan2(g[:, 1], -g[:, 0])  # the gravity toolface: unchanged by the sag
+    np.testing.assert_allclose(np.angle(np.exp(1j * (gtf - st.truth.tf_rad[settled]))), 0.0, atol=1e-6)
+    r = Rotation.from_quat(st.truth.q_nb, scalar_first=True)[settled]
+    np.testing.assert_allclose(g, r.inv().apply([0.0, 0.0, s.site.g_mps2]), atol=1e-6)
+    # the angle between what the accelerometer sees and the hole's gravity is the sag angle
+    hole = Rotation.from_euler("ZYZ", np.column_stack([np.full(len(g), np.deg2rad(200.0)),
+                               np.full(len(g), np.deg2rad(60.0)), st.truth.tf_rad[settled]]))  # fmt: skip
+    g_hole = hole.inv().apply([0.0, 0.0, s.site.g_mps2])
+    off = np.arccos(np.clip(np.sum(g * g_hole, axis=1) / np.linalg.norm(g, axis=1) / s.site.g_mps2, -1, 1))
+    np.testing.assert_allclose(off, sigma, atol=1e-6)
+    b = st.mag_nT[settled]
+    np.testing.assert_allclose(b, r.inv().apply(sim.true_field_ned_nT), atol=1e-6 * np.linalg.norm(b[0]))
+    w_ie = np.deg2rad(s.site.earth_rate_deg_per_h) / 3600
+    lat = np.deg2rad(s.site.latitude_deg)
+    earth_b = r.inv().apply([w_ie * np.cos(lat), 0.0, -w_ie * np.sin(lat)])
+    np.testing.assert_allclose(st.gyro_rps[settled], earth_b, atol=1e-8)  # 5 deg: 6e-6 rad/s if untilted
+
+
+def test_the_magnetometers_axial_offset_is_the_drawn_interference():
+    """The drill string's magnetisation: a constant field along the tool axis, 220 nT 1-sigma
+    times one standard normal from the run's Generator after the three chains' draws (each:
+    9 normals and a 4-word seed); ideal sensors, so the offset is exactly [0, 0, B]."""
+    seed = 4
+    on = _realism_off(ideal_sensors(mounting="strapdown"))
+    on = replace(on, mag=replace(on.mag, axial_interference_nT=220.0))
+    sim = BhaSimulator(_at_rest(sensor=on, seed=seed))
+    st = sim.simulate()
+    ref = BhaSimulator(_at_rest(seed=seed)).simulate()
+    rng = np.random.default_rng(seed)
+    for _ in range(3):
+        rng.standard_normal(9)
+        rng.integers(0, 2**32, size=4)
+    b = 220.0 * rng.standard_normal()
+    assert abs(b) > 20.0
+    assert sim.mag_axial_interference_nT == b == st.meta["true_axial_interference_nT"]
+    np.testing.assert_allclose(st.mag_nT - ref.mag_nT, np.tile([0.0, 0.0, b], (len(st), 1)), atol=1e-6)
+    np.testing.assert_array_equal(st.accel_mps2, ref.accel_mps2)
+    np.testing.assert_array_equal(st.gyro_rps, ref.gyro_rps)
+
+
+def test_meta_keeps_the_model_field_and_the_true_field_differs_by_the_drawn_errors():
+    """site.field_uncertainty = "iscwsa": the field at the tool is the model's (IGRF, in the meta
+    as a user would have it) plus total-field, dip and declination errors drawn from the seed
+    (130 nT, 0.2 deg, 0.36 deg 1-sigma); the magnetometer reads the true one: |B| and the dip
+    from <G, B> are the true field's. "none": the true field is the model's."""
+    from rssbench.sim.mujoco_sim import FIELD_SPAWN_KEY
+
+    seed = 7
+    s = _at_rest(seed=seed)
+    assert s.site.field_uncertainty == "iscwsa"
+    sf = site_field(s)
+    igrf = igrf_field(s.site.latitude_deg, s.site.longitude_deg, datetime.date(2026, 12, 1), -s.site.depth_m)
+    assert sf.field == igrf
+    n = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(FIELD_SPAWN_KEY,))).standard_normal(3)
+    drawn = np.array([130.0, 0.2, 0.36]) * n
+    true = np.array([sf.true.total_nT, sf.true.dip_deg, sf.true.declination_deg])
+    np.testing.assert_allclose(true - [igrf.total_nT, igrf.dip_deg, igrf.declination_deg], drawn, atol=1e-9)
+    np.testing.assert_allclose(sf.errors, drawn, rtol=1e-15)
+    assert np.all(np.abs(drawn) > 0.05 * np.array([130.0, 0.2, 0.36]))  # a draw that shows
+    sim = BhaSimulator(s)
+    st = sim.simulate()
+    m = st.meta
+    assert (m["total_field_nT"], m["dip_deg"], m["declination_deg"]) == (
+        igrf.total_nT, igrf.dip_deg, igrf.declination_deg)  # fmt: skip
+    assert (m["true_total_field_nT"], m["true_dip_deg"], m["true_declination_deg"]) == tuple(true)
+    assert m["field_source"].startswith("IGRF") and m["field_uncertainty"] == "iscwsa"
+    settled = st.t_s > 1.5
+    g, b = st.accel_mps2[settled], st.mag_nT[settled]
+    np.testing.assert_allclose(np.linalg.norm(b, axis=1), sf.true.total_nT, atol=0.05)
+    dip = np.rad2deg(np.arcsin(np.sum(g * b, axis=1) / np.linalg.norm(g, axis=1) / np.linalg.norm(b, axis=1)))
+    np.testing.assert_allclose(dip, sf.true.dip_deg, atol=1e-6)
+    # the declination error: the horizontal field, in the NED frame of the (true) tool attitude
+    r = Rotation.from_quat(st.truth.q_nb[settled], scalar_first=True)
+    b_ned = r.apply(b)
+    dec = np.rad2deg(np.arctan2(b_ned[:, 1], b_ned[:, 0]))
+    np.testing.assert_allclose(dec - igrf.declination_deg, drawn[2], atol=1e-6)
+    none = site_field(replace(s, site=replace(s.site, field_uncertainty="none")))
+    assert none.true == none.field == igrf and none.errors == (0.0, 0.0, 0.0)
+    assert site_field(replace(s, seed=8)).errors != sf.errors and site_field(s).errors == sf.errors
+
+
+def test_each_realism_knob_off_leaves_the_other_streams_unchanged():
+    """Issue 17's knobs draw apart from the rest: from the shared Generator only after the three
+    chains' draws (the axial interference), from their own spawned Generators (the gyro's bias
+    walk, the field errors), so switching one on changes only the channel it belongs to, bit for
+    bit. (With all of them off the stream is the one before issue 17, bit for bit: checked against
+    that code on five built-in scenarios when they were added.)"""
+    base = with_overrides(load_scenario("rotating-150rpm-steering"), duration_s=2.0)
+    sensor = replace(_realism_off(base.sensor), gyro=replace(base.sensor.gyro, bias_rps=0.0,
+                                                             bias_walk_rps_per_sqrt_s=0.0))  # fmt: skip
+    off = replace(base, sensor=sensor, site=replace(base.site, field_uncertainty="none"))
+    ref = BhaSimulator(off).simulate()
+
+    def run(**kw):
+        return BhaSimulator(replace(off, **kw)).simulate()
+
+    def same(a, b, channels):
+        for c in ("accel_mps2", "mag_nT", "gyro_rps"):
+            equal = np.array_equal(getattr(a, c), getattr(b, c))
+            assert equal == (c not in channels), c
+        np.testing.assert_array_equal(a.truth.q_nb, b.truth.q_nb)
+
+    same(run(site=base.site), ref, {"mag_nT"})
+    same(run(sensor=replace(sensor, mag=base.sensor.mag)), ref, {"mag_nT"})
+    same(
+        run(sensor=replace(sensor, gyro=replace(sensor.gyro, bias_walk_rps_per_sqrt_s=2e-5))),
+        ref,
+        {"gyro_rps"},
+    )
+    same(run(sensor=replace(sensor, gyro=replace(sensor.gyro, bias_rps=0.003))), ref, {"gyro_rps"})
+    sag = run(sensor=replace(sensor, sag_deg=0.2))
+    assert not np.array_equal(sag.truth.q_nb, ref.truth.q_nb)
+    np.testing.assert_array_equal(sag.truth.extra["true_hole_inc_deg"], np.rad2deg(ref.truth.inc_rad))
+    assert all(
+        not np.array_equal(getattr(sag, c), getattr(ref, c)) for c in ("accel_mps2", "mag_nT", "gyro_rps")
+    )
+    # the defaults: every knob on
+    d = Scenario()
+    assert (d.site.field_uncertainty, d.sensor.sag_deg, d.sensor.mag.axial_interference_nT) == (
+        "iscwsa",
+        0.2,
+        220.0,
+    )
+    assert (d.sensor.gyro.bias_rps, d.sensor.gyro.bias_walk_rps_per_sqrt_s) == (0.003, 2e-5)
+
+
+def test_the_gyro_integrates_to_the_sagged_tool_attitude_while_the_hole_builds():
+    """The collar still, the hole building at 10 deg/30 m (1 m/s) and a large sag (5 deg): the
+    ideal gyro less the earth rate, integrated from the true start, reaches the TOOL's true end
+    attitude. The sag itself changes by 0.25 deg on the way (5 deg x the change of sin(inc)); the
+    gyro carries that change too (its -d sigma/dt term), or the end would be off by about as much."""
+    sensor = replace(_realism_off(ideal_sensors()), sag_deg=5.0)
+    s = Scenario(
+        duration_s=10.0,
+        sensor=replace(sensor, accel=replace(sensor.accel, quartz_dynamics=False)),
+        bit=quiet_bit(),
+        drive=DriveSpec(mode="prescribed", rpm=0.0),
+        ribs=RibSpec(enabled=False),
+        drilling=DrillingSpec(rop_m_per_h=3600.0, build_tendency_deg_per_30m=10.0),
+        site=replace(Scenario().site, field_uncertainty="none"),
+    )
+    st = BhaSimulator(s).simulate()
+    lat, w_ie = np.deg2rad(s.site.latitude_deg), np.deg2rad(s.site.earth_rate_deg_per_h) / 3600.0
+    earth_n = w_ie * np.array([np.cos(lat), 0.0, -np.sin(lat)])
+    truth = Rotation.from_quat(st.truth.q_nb, scalar_first=True)
+    q = truth[0]
+    for w in st.gyro_rps[:-1]:
+        q = q * Rotation.from_rotvec((w - q.inv().apply(earth_n)) * st.dt_s)
+    hole_inc = np.deg2rad(st.truth.extra["true_hole_inc_deg"])
+    sag_change = 5.0 * (np.sin(hole_inc[-1]) - np.sin(hole_inc[0]))
+    assert sag_change > 0.2
+    np.testing.assert_allclose(st.truth.inc_rad, hole_inc - np.deg2rad(5.0) * np.sin(hole_inc), atol=1e-12)
+    # to one control block, as without the sag (test_steering_sim: 0.013 deg there)
+    assert np.rad2deg((q.inv() * truth[-1]).magnitude()) < 0.02

@@ -190,12 +190,21 @@ def test_offline_3d_geometry_and_poses(run, tmp_path):
         static(chunks, f"{world}/bha/rib2/rib2", "Boxes3D:half_sizes")[0], model.geom_size[r]
     )
 
-    # The collar's pose over time: for a strapdown sensor its rotation is the true attitude.
+    # The collar's pose over time: for a strapdown sensor it is the hole's attitude (the truth's
+    # true_hole_*) turned by the tool's toolface; the tool's own attitude is the hole's sagged by
+    # sensor.sag_deg x sin(inc) toward the low side (issue 17), which the drawing leaves out.
     _, q = temporal(chunks, f"{world}/bha/collar", "Transform3D:quaternion")
     assert q.shape == (len(stream), 4)
     got = Rotation.from_quat(q)  # scipy's default order is Rerun's xyzw
+    ex = stream.truth.extra
+    hole = Rotation.from_euler(
+        "ZY", np.deg2rad(np.column_stack([ex["true_hole_azi_deg"], ex["true_hole_inc_deg"]]))
+    )
+    drawn = hole * Rotation.from_euler("z", stream.truth.tf_rad[:, None])
+    assert np.max((got.inv() * drawn).magnitude()) < 1e-5  # float32
     true = Rotation.from_quat(stream.truth.q_nb, scalar_first=True)
-    assert np.max((got.inv() * true).magnitude()) < 1e-5  # float32
+    sag = np.deg2rad(s.sensor.sag_deg * np.sin(np.deg2rad(s.hole.inc_deg)))
+    assert np.max((got.inv() * true).magnitude()) == pytest.approx(sag, rel=0.05)
     # A rib slides out along its own x axis by the rib extension of the truth.
     _, p_rib = temporal(chunks, f"{world}/bha/rib0", "Transform3D:translation")
     _, p_col = temporal(chunks, f"{world}/bha/collar", "Transform3D:translation")

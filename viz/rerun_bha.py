@@ -19,6 +19,7 @@ import mujoco
 import numpy as np
 import rerun as rr
 from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
 
 from rssbench.filter.geometry.attitude import rotate_to_nav
 from rssbench.sim.stream import SensorStream
@@ -146,15 +147,39 @@ def stream_qpos(model: mujoco.MjModel, stream: SensorStream, spin0_rad: float = 
     return qpos
 
 
-def body_poses(model: mujoco.MjModel, qpos: Array, bodies: list[int]) -> tuple[Array, Array]:
+def stream_hole_quat(model: mujoco.MjModel, stream: SensorStream) -> Array | None:
+    """The hole's pose ``(N, 4)`` (scalar first) at each sample, where the truth carries it
+    (``true_hole_inc_deg``, ``true_hole_azi_deg``: a hole that curves as the bit drills) and the
+    model's hole is a mocap body; else None (the model's own pose)."""
+    extra = stream.truth.extra if stream.truth is not None else {}
+    if "true_hole_inc_deg" not in extra or "true_hole_azi_deg" not in extra:
+        return None
+    try:
+        if int(model.body_mocapid[model.body("hole").id]) < 0:
+            return None
+    except KeyError:
+        return None
+    rot = Rotation.from_euler(
+        "ZY", np.deg2rad(np.column_stack([extra["true_hole_azi_deg"], extra["true_hole_inc_deg"]]))
+    )
+    return rot.as_quat(scalar_first=True)
+
+
+def body_poses(
+    model: mujoco.MjModel, qpos: Array, bodies: list[int], hole_quat: Array | None = None
+) -> tuple[Array, Array]:
     """World positions ``(N, B, 3)`` and scalar-first quaternions ``(N, B, 4)`` of ``bodies`` at
-    each row of ``qpos``, by MuJoCo's forward kinematics."""
+    each row of ``qpos`` (and of ``hole_quat``, the hole's mocap pose, where given), by MuJoCo's
+    forward kinematics."""
     data = mujoco.MjData(model)
     n = qpos.shape[0]
     pos = np.empty((n, len(bodies), 3))
     quat = np.empty((n, len(bodies), 4))
+    mocap = int(model.body_mocapid[model.body("hole").id]) if hole_quat is not None else -1
     for k in range(n):
         data.qpos[:] = qpos[k]
+        if mocap >= 0:
+            data.mocap_quat[mocap] = hole_quat[k]
         mujoco.mj_kinematics(model, data)
         pos[k] = data.xpos[bodies]
         quat[k] = data.xquat[bodies]
@@ -194,7 +219,8 @@ def log_bha_motion(
     ``qpos`` (default: :func:`stream_qpos`); returns the bit-face positions ``(N, 3)`` where the
     arrows start."""
     bodies = drawn_bodies(model)
-    pos, quat = body_poses(model, stream_qpos(model, stream) if qpos is None else qpos, bodies)
+    qpos = stream_qpos(model, stream) if qpos is None else qpos
+    pos, quat = body_poses(model, qpos, bodies, stream_hole_quat(model, stream))
     for j, b in enumerate(bodies):
         if int(model.body_weldid[b]) != 0:
             rec.send_columns(
