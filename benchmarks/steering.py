@@ -21,7 +21,9 @@ Three tables (docs/results.md, "Steering"):
    with rss-ukf in the loop; every filter's attitude (run offline on the same stream) and the
    truth surveyed every 30 m by minimum curvature from a tie-in at the depth reached after
    ``SURVEY_SETTLE_S``; the 3D distance at the last station (goal 1 m), beside the ISCWSA MWD
-   Rev4 1-sigma position uncertainty of that path (welleng) as the reference scale.
+   Rev4 1-sigma position uncertainty of that path (welleng) as the reference scale. Against the
+   tool's attitude (the filter's own error) and against the hole's path (the tool is sagged
+   from it by ``sensor.sag_deg x sin(inc)``), raw and with that sag model applied.
 
 The rate of penetration is 600 m/h (a 20x time compression of 30 m/h: the steering model is
 kinematic, its curvature per metre does not depend on the speed; the filter sees the attitude
@@ -148,10 +150,16 @@ def run_target(run, s) -> float:
     return float(np.rad2deg(run.target_inc_rad))
 
 
-def survey_error(stream, att, settle_s: float, every_m: float = 30.0):
+def survey_error(
+    stream, att, settle_s: float, every_m: float = 30.0, hole: bool = False, sag_deg: float = 0.0
+):
     """The 3D distance between the truth's and ``att``'s minimum-curvature paths, station by
     station every ``every_m``, both tied in at the depth the sensor had after ``settle_s`` (a
-    filter's first estimates are placeholders: a survey starts once the tool reports one)."""
+    filter's first estimates are placeholders: a survey starts once the tool reports one).
+
+    ``hole``: against the hole's own path (``true_hole_*``) instead of the tool's attitude, with
+    the filter's inclination corrected by a BHA sag model of ``sag_deg x sin(inc)`` (what a user
+    computes from the BHA's geometry; 0: uncorrected)."""
     tr = stream.truth
     keep = stream.t_s >= min(settle_s, 0.25 * float(stream.t_s[-1]))
     md = tr.extra["true_md_m"][keep]
@@ -161,7 +169,13 @@ def survey_error(stream, att, settle_s: float, every_m: float = 30.0):
         st = stations(t, md, inc[keep], azi[keep], every_m)
         return minimum_curvature(st.md_m, st.inc_rad, st.azi_rad)
 
-    return position_error(path(tr.inc_rad, tr.azi_rad), path(att.inc_rad, att.azi_rad))
+    inc = np.asarray(att.inc_rad)
+    if hole:
+        ref = path(np.deg2rad(tr.extra["true_hole_inc_deg"]), np.deg2rad(tr.extra["true_hole_azi_deg"]))
+        inc = inc + np.deg2rad(sag_deg) * np.sin(inc)
+    else:
+        ref = path(tr.inc_rad, tr.azi_rad)
+    return position_error(ref, path(inc, att.azi_rad))
 
 
 def survey_table(metres: float) -> list[str]:
@@ -181,9 +195,12 @@ def survey_table(metres: float) -> list[str]:
         t1 = time.perf_counter()
         att = make_filter(name, cfg).run(stream)
         err = survey_error(stream, att, settle_s=SURVEY_SETTLE_S)
+        raw_hole = survey_error(stream, att, SURVEY_SETTLE_S, hole=True)
+        corrected = survey_error(stream, att, SURVEY_SETTLE_S, hole=True, sag_deg=s.sensor.sag_deg)
         rows.append(
             f"| {name} | {md[-1] - md[0]:.0f} | {np.rad2deg(stream.truth.inc_rad[-1]):.2f} | "
-            f"{err.final_m:.3f} | {np.max(err.distance_m):.3f} | {time.perf_counter() - t1:.1f} s |"
+            f"{err.final_m:.3f} | {np.max(err.distance_m):.3f} | {raw_hole.final_m:.3f} | "
+            f"{corrected.final_m:.3f} | {time.perf_counter() - t1:.1f} s |"
         )
         print(rows[-1], flush=True)
     print(f"(simulated {seconds:.0f} s with rss-ukf in the loop in {sim_wall:.0f} s)")
@@ -241,9 +258,10 @@ def main() -> None:
         "\n### Position from each filter's surveys (build-10-40, rss-ukf in the loop, stations every 30 m)\n"
     )
     print(
-        "| filter | hole, m | final inc | position error at the last station, m | largest, m | filter wall |"
+        "| filter | hole, m | final inc | error at the last station vs the tool's path, m | largest, m "
+        "| vs the hole's path, m | the same, sag-corrected, m | wall |"
     )
-    print("|---|---:|---:|---:|---:|---:|")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
     survey_table(20.0 if a.quick else a.survey_m)
 
 

@@ -210,3 +210,19 @@ def test_steering_bench_survey_error_is_zero_for_the_truth_and_grows_with_a_tilt
     tilted = SimpleNamespace(inc_rad=st.truth.inc_rad + np.deg2rad(0.1), azi_rad=st.truth.azi_rad)
     # a 0.1 deg inclination error over the 300 m after the tie-in: 300 m x 0.1 deg
     assert survey_error(st, tilted, settle_s=0.0).final_m == pytest.approx(300.0 * np.deg2rad(0.1), rel=1e-3)
+
+
+def test_steering_bench_sag_model_brings_the_tools_survey_onto_the_holes_path():
+    from types import SimpleNamespace
+
+    from steering import survey_error
+
+    st = _arc_stream(0.0, 0.0, metres=300.0)
+    tool = st.truth.inc_rad
+    sag = np.deg2rad(0.2) * np.sin(tool)  # the tool reads lower than the hole by 0.2 deg x sin(inc)
+    st.truth.extra["true_hole_inc_deg"] = np.rad2deg(tool + sag)
+    st.truth.extra["true_hole_azi_deg"] = np.rad2deg(st.truth.azi_rad)
+    att = SimpleNamespace(inc_rad=tool, azi_rad=st.truth.azi_rad)
+    raw = survey_error(st, att, settle_s=0.0, hole=True).final_m
+    assert raw == pytest.approx(300.0 * np.deg2rad(0.2) * np.sin(np.deg2rad(30.0)), rel=0.01)
+    assert survey_error(st, att, settle_s=0.0, hole=True, sag_deg=0.2).final_m < 1e-3 * raw
