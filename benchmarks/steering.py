@@ -45,7 +45,7 @@ from rssbench.filter.registry import make_filter, runnable
 from rssbench.hil.closed_loop import ClosedLoop
 from rssbench.sim.borehole import hole_rotation, tangent
 from rssbench.sim.mujoco_sim import BhaSimulator
-from rssbench.sim.scenario import DrillingSpec, load_scenario
+from rssbench.sim.scenario import DrillingSpec, load_scenario, with_known_field
 
 #: the first metres of each run are left out: the sensor's 1.5 m behind the bit and the first turn
 SETTLE_M = 3.0
@@ -178,8 +178,10 @@ def survey_error(
     return position_error(ref, path(inc, att.azi_rad))
 
 
-def survey_table(metres: float) -> list[str]:
+def survey_table(metres: float, field: str = "site") -> list[str]:
     base = load_scenario("build-10-40")
+    if field == "known":  # the filters' own error: the world's field is the model they are handed
+        base = with_known_field(base)
     seconds = metres / (base.drilling.rop_m_per_h / 3600.0)
     s = replace(base, duration_s=seconds, control=replace(base.control, toolface="filter"))
     t0 = time.perf_counter()
@@ -238,31 +240,40 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="short runs (checks the code, not the goals)")
     ap.add_argument("--seconds", type=float, default=120.0, help="simulated seconds per DLS case")
     ap.add_argument("--survey-m", type=float, default=1000.0, help="metres drilled for the survey table")
+    ap.add_argument(
+        "--survey-field", choices=("site", "known"), default="site",
+        help="site: the world's field with its ISCWSA errors; known: the model field the filters are handed",
+    )  # fmt: skip
+    ap.add_argument("--only", choices=("dls", "loop", "survey"), help="one table only")
     a = ap.parse_args()
     seconds = 12.0 if a.quick else a.seconds
-    print("\n### Dogleg severity against the steering model (open loop, 150 r/min, 600 m/h)\n")
-    print(
-        "| target tf | steering ratio | DLS, truth survey | model at delivered force | ratio | nominal "
-        "(ratio x max) | ratio | build tf | off | hole | wall |"
-    )
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    dls_table(seconds)
-    print("\n### Closed loop through the filter (inclination, deg)\n")
-    print(
-        "| scenario | pads timed from | hole, m | target | max abs error | RMS error | overshoot | "
-        "within 0.2 deg after | toolface RMS, deg | position error at the end, m | wall |"
-    )
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    closed_loop_table(a.quick)
-    print(
-        "\n### Position from each filter's surveys (build-10-40, rss-ukf in the loop, stations every 30 m)\n"
-    )
-    print(
-        "| filter | hole, m | final inc | error at the last station vs the tool's path, m | largest, m "
-        "| vs the hole's path, m | the same, sag-corrected, m | wall |"
-    )
-    print("|---|---:|---:|---:|---:|---:|---:|---:|")
-    survey_table(20.0 if a.quick else a.survey_m)
+    if a.only in (None, "dls"):
+        print("\n### Dogleg severity against the steering model (open loop, 150 r/min, 600 m/h)\n")
+        print(
+            "| target tf | steering ratio | DLS, truth survey | model at delivered force | ratio | nominal "
+            "(ratio x max) | ratio | build tf | off | hole | wall |"
+        )
+        print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+        dls_table(seconds)
+    if a.only in (None, "loop"):
+        print("\n### Closed loop through the filter (inclination, deg)\n")
+        print(
+            "| scenario | pads timed from | hole, m | target | max abs error | RMS error | overshoot | "
+            "within 0.2 deg after | toolface RMS, deg | position error at the end, m | wall |"
+        )
+        print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+        closed_loop_table(a.quick)
+    if a.only in (None, "survey"):
+        print(
+            "\n### Position from each filter's surveys (build-10-40, rss-ukf in the loop, stations every "
+            f"30 m; the world's field: {a.survey_field})\n"
+        )
+        print(
+            "| filter | hole, m | final inc | error at the last station vs the tool's path, m | largest, m "
+            "| vs the hole's path, m | the same, sag-corrected, m | wall |"
+        )
+        print("|---|---:|---:|---:|---:|---:|---:|---:|")
+        survey_table(20.0 if a.quick else a.survey_m, a.survey_field)
 
 
 if __name__ == "__main__":
