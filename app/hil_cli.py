@@ -481,10 +481,10 @@ def add_hil_parser(sub) -> None:
     )
     ps.add_argument("--cycle", type=float, default=10.0, help="steering cycle, tool seconds (default: 10)")
     ps.add_argument(
-        "--lookahead", type=float, default=5.0, help="metres an error is steered out over (default: 5)"
+        "--lookahead", type=float, default=3.0, help="metres an error is steered out over (default: 3)"
     )
     ps.add_argument(
-        "--integral", type=float, default=20.0, help="integral time, metres drilled (default: 20)"
+        "--integral", type=float, default=12.0, help="integral time, metres drilled (default: 12)"
     )
     ps.add_argument("--sample-rate", type=float, help="the tool's samples/s (default: the mapping's)")
     ps.add_argument("--speed", type=float, default=1.0, help="the emulator's times real time (default: 1)")

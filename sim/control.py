@@ -74,8 +74,8 @@ class AttitudeController:
         cycle_s: float,
         target_inc_deg: float | None = None,
         target_azi_deg: float | None = None,
-        lookahead_m: float = 5.0,
-        integral_m: float = 20.0,
+        lookahead_m: float = 3.0,
+        integral_m: float = 12.0,
         hold_azimuth: bool = True,
         rate_deg_per_30m: float = 0.0,
     ) -> None:

@@ -263,8 +263,15 @@ class ControlSpec:
     engage_after_s: float = num(
         5.0, 0.0, 1.0e6, "the controller and the filter's toolface take over after this"
     )
-    lookahead_m: float = num(5.0, 1.0, 1000.0, "the hole over which an attitude error is steered out")
-    integral_m: float = num(20.0, 1.0, 1.0e5, "integral time, in metres drilled (formation tendency)")
+    lookahead_m: float = num(
+        3.0,
+        1.0,
+        1000.0,
+        "the hole an attitude error is steered out over: twice the sensor's 1.5 m behind the bit",
+    )
+    integral_m: float = num(
+        12.0, 1.0, 1.0e5, "integral time, in metres drilled (formation tendency): 4 lookaheads"
+    )
     rate_deg_per_30m: float = num(0.0, 0.0, 30.0, "the most dogleg the controller asks for; 0: the tool's")
 
 
