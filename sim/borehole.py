@@ -131,6 +131,43 @@ def hole_rotation(inc_rad: float, azi_rad: float) -> Rotation:
     return Rotation.from_euler("ZY", [azi_rad, inc_rad])
 
 
+def hole_quat(inc_rad: float, azi_rad: float) -> Array:
+    """:func:`hole_rotation` as a scalar-first quaternion, in closed form (the simulator needs it
+    every control block): ``q_z(A) q_y(I) = [ca cb, -sa sb, ca sb, sa cb]``, ``a = A/2, b = I/2``."""
+    ca, sa = math.cos(0.5 * azi_rad), math.sin(0.5 * azi_rad)
+    cb, sb = math.cos(0.5 * inc_rad), math.sin(0.5 * inc_rad)
+    q = np.array([ca * cb, -sa * sb, ca * sb, sa * cb])
+    return q if q[0] >= 0.0 else -q
+
+
+def quat_rotvec_between(q1: Array, q2: Array) -> Array:
+    """The rotation vector of ``q1^* q2`` (scalar-first unit quaternions): the turn from frame 1
+    to frame 2, in frame 1's axes."""
+    w1, x1, y1, z1 = q1
+    w2, x2, y2, z2 = q2
+    w = w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2
+    v = np.array([
+        w1 * x2 - x1 * w2 - y1 * z2 + z1 * y2,
+        w1 * y2 - y1 * w2 - z1 * x2 + x1 * z2,
+        w1 * z2 - z1 * w2 - x1 * y2 + y1 * x2,
+    ])  # fmt: skip
+    if w < 0.0:
+        w, v = -w, -v
+    n = math.sqrt(float(v @ v))
+    return v * (2.0 * math.atan2(n, w) / n) if n > 1e-300 else 2.0 * v
+
+
+def rotate_to_frame(q: Array, v: Array) -> Array:
+    """``C^T v`` for the frame of scalar-first unit quaternion ``q`` (``C`` from the frame to NED)."""
+    w, x, y, z = (float(c) for c in q)
+    a, b, c = (float(e) for e in v)
+    return np.array([
+        (1 - 2 * (y * y + z * z)) * a + 2 * (x * y + w * z) * b + 2 * (x * z - w * y) * c,
+        2 * (x * y - w * z) * a + (1 - 2 * (x * x + z * z)) * b + 2 * (y * z + w * x) * c,
+        2 * (x * z + w * y) * a + 2 * (y * z - w * x) * b + (1 - 2 * (x * x + y * y)) * c,
+    ])  # fmt: skip
+
+
 def _slerp(t1: Array, t2: Array, f: float) -> Array:
     """Unit vector ``f`` of the way along the great circle from ``t1`` to ``t2``."""
     c = float(np.clip(t1 @ t2, -1.0, 1.0))
@@ -167,9 +204,10 @@ class Borehole:
         if dmd_m <= 0.0:
             return
         inc, azi = self.inc[-1], self.azi[-1]
-        frame = hole_rotation(inc, azi).as_matrix()
+        ci, si, ca, sa = math.cos(inc), math.sin(inc), math.cos(azi), math.sin(azi)
+        high, right = np.array([ci * ca, ci * sa, -si]), np.array([-sa, ca, 0.0])  # hole x, y (NED)
         t0 = self.t[-1]
-        k_ned = frame[:, 0] * k_hole_xy[0] + frame[:, 1] * k_hole_xy[1]  # dt/ds, normal to t0
+        k_ned = high * k_hole_xy[0] + right * k_hole_xy[1]  # dt/ds, normal to t0
         kappa = float(np.linalg.norm(k_ned))
         if kappa * dmd_m < 1e-15:
             t1 = t0.copy()

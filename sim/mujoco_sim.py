@@ -38,7 +38,15 @@ from scipy.spatial.transform import Rotation
 
 from rssbench.errors import InputError
 from rssbench.sim.bha_model import RETRACT_FRACTION, RIB_POSITIONS_DEG, build_mjcf, dimensions, hole_quat
-from rssbench.sim.borehole import Borehole, RevolutionMean, SteeringModel, hole_rotation, schedule_side_force
+from rssbench.sim.borehole import (
+    Borehole,
+    RevolutionMean,
+    SteeringModel,
+    quat_rotvec_between,
+    rotate_to_frame,
+    schedule_side_force,
+)
+from rssbench.sim.borehole import hole_quat as quat_of_hole
 from rssbench.sim.geomag import Field, igrf_field
 from rssbench.sim.noise import ColoredNoise, NoiseParams, discrete_accelerometer
 from rssbench.sim.ribs import RibTiming, Steer
@@ -241,6 +249,7 @@ class BhaSimulator:
         self._block_steer: Steer | None = None  # the steering command of the block being run
         self._block_tf_offset = 0.0  # the timing toolface less the true one at the block's start
         self._rib_beta = np.deg2rad(RIB_POSITIONS_DEG)
+        self._cos_beta, self._sin_beta = np.cos(self._rib_beta), np.sin(self._rib_beta)
         self._configure_drive()
         # Controls are computed once per block of physics steps (the rotation phase extrapolated
         # within it), then MuJoCo runs the block without returning to Python. Chunks are whole
@@ -385,7 +394,7 @@ class BhaSimulator:
             g_radial = g_hole[0] * np.cos(theta + beta) + g_hole[1] * np.sin(theta + beta)
             k = max(s.ribs.retract_stiffness_Npm, 1e-9)
             d.qpos[q[f"rib{i}"]] = np.clip(m_rib * g_radial / k, 0.0, s.ribs.max_extension_mm * 1e-3)
-        self._set_hole(self._q_hole0)
+        self._set_hole(self._q_hole0.as_quat(scalar_first=True))
         mujoco.mj_forward(self.model, d)
         self.t = 0.0
         self._cu_integral = 0.0
@@ -581,13 +590,12 @@ class BhaSimulator:
         self._drill(sens_out, state_out, theta0, hole_out)
         self.t += ctrl.shape[0] * self.dt
 
-    def _set_hole(self, rot: Rotation) -> None:
-        """Pose the hole body (MuJoCo's mocap) at ``rot`` = ``C_nb`` of the hole frame."""
-        self._q_hole = rot
-        q = rot.as_quat(scalar_first=True)
+    def _set_hole(self, q: Array) -> None:
+        """Pose the hole body (MuJoCo's mocap) at ``q``, the scalar-first quaternion of ``C_nb`` of
+        the hole frame (closed-form quaternion algebra: this runs every control block)."""
         self._hole_quat = q if q[0] >= 0 else -q
         self.data.mocap_quat[self._hole_mocap] = self._hole_quat
-        self._earth_hole = rot.inv().apply(self._w_ie_n)  # the earth rate in hole axes
+        self._earth_hole = rotate_to_frame(self._hole_quat, self._w_ie_n)  # the earth rate, hole axes
 
     def _drill(self, sens: Array, states: Array, theta0: float, hole_out: Array) -> None:
         """After a control block: record the hole each step saw, measure the pads' side force,
@@ -603,7 +611,7 @@ class BhaSimulator:
         k = sens.shape[0]
         h = k * self.dt
         s = self.scenario
-        q_old, quat_old, earth_old = self._q_hole, self._hole_quat, self._earth_hole
+        quat_old, earth_old = self._hole_quat, self._earth_hole
         md_sensor = self.borehole.bit_md_m - s.sensor.distance_behind_bit_m
         # The wall's reaction to each pad: toward theta + beta + pi, theta the collar's angle
         # before the step that the touch sensor reports.
@@ -611,12 +619,11 @@ class BhaSimulator:
         theta = np.empty(k)
         theta[0] = theta0
         theta[1:] = states[:-1, spin]
-        ang = theta[:, None] + self._rib_beta[None, :]
         touch = sens[:, self._touch_cols : self._touch_cols + 3]
-        impulse = (
-            -self.dt * float(np.vdot(touch, np.cos(ang))),
-            -self.dt * float(np.vdot(touch, np.sin(ang))),
-        )
+        # sum_i N_i [cos, sin](theta + beta_i), by the angle sums: two sines and cosines a step
+        c, sn = np.cos(theta), np.sin(theta)
+        tc, ts = touch @ self._cos_beta, touch @ self._sin_beta
+        impulse = (-self.dt * float(c @ tc - sn @ ts), -self.dt * float(sn @ tc + c @ ts))
         turn = float(states[-1, spin]) - theta0
         self._side_force = self._side.add(impulse, h, turn)
         cmd = self._block_steer
@@ -634,8 +641,8 @@ class BhaSimulator:
             self.borehole.drill(self._rop_mps * h, self._k_bit)
             self.borehole.prune(md_sensor - 1.0)
             inc, azi = self.borehole.attitude_at(self.borehole.bit_md_m - s.sensor.distance_behind_bit_m)
-            q_new = hole_rotation(inc, azi)
-            w_hole = (q_old.inv() * q_new).as_rotvec() / h
+            q_new = quat_of_hole(inc, azi)
+            w_hole = quat_rotvec_between(quat_old, q_new) / h
             self._set_hole(q_new)
             inc_azi_new = (inc, azi)
         else:

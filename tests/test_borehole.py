@@ -243,3 +243,18 @@ def test_rotation_conventions_agree_with_scipy():
     r = hole_rotation(30 * DEG, 84 * DEG)
     ref = Rotation.from_euler("ZY", [84, 30], degrees=True)
     np.testing.assert_allclose(r.as_matrix(), ref.as_matrix(), atol=1e-15)
+
+
+def test_closed_form_quaternions_agree_with_scipy():
+    from rssbench.sim.borehole import hole_quat, quat_rotvec_between, rotate_to_frame
+
+    rng = np.random.default_rng(3)
+    for inc, azi in rng.uniform([0.0, -1.0], [np.pi, 7.0], size=(50, 2)):
+        ref = hole_rotation(inc, azi)
+        q = hole_quat(inc, azi)
+        assert (Rotation.from_quat(q, scalar_first=True).inv() * ref).magnitude() < 1e-12
+        other = hole_rotation(inc + 0.01, azi - 0.02)
+        q2 = hole_quat(inc + 0.01, azi - 0.02)
+        np.testing.assert_allclose(quat_rotvec_between(q, q2), (ref.inv() * other).as_rotvec(), atol=1e-12)
+        v = rng.normal(size=3)
+        np.testing.assert_allclose(rotate_to_frame(q, v), ref.inv().apply(v), atol=1e-12)
