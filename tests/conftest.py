@@ -16,3 +16,23 @@ def pytest_unconfigure(config: pytest.Config) -> None:
     run = getattr(config, "_rssbench_vm", None)
     if run is not None:
         run.kill()
+
+
+@pytest.fixture
+def saved(monkeypatch):
+    """The figures saved while the test runs, kept open to be inspected."""
+    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
+
+    figures: list = []
+    real_savefig, real_close = Figure.savefig, plt.close
+
+    def savefig(self, *args, **kwargs):
+        figures.append(self)
+        return real_savefig(self, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", savefig)
+    monkeypatch.setattr(plt, "close", lambda *args, **kwargs: None)
+    yield figures
+    for fig in figures:
+        real_close(fig)

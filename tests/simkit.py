@@ -19,3 +19,17 @@ def ideal_sensors(**kw) -> SensorSpec:
 def quiet_bit() -> BitSpec:
     """No weight on bit and no mesh excitation."""
     return BitSpec(wob_kN=0.0, mesh_axial=0.0, mesh_lateral=0.0)
+
+
+def integrate_gyro(stream, site):
+    """The attitude the stream's gyro, less the earth rate at ``site``, carries the true start to
+    (rectangular steps at the sample rate): a scipy Rotation, the last sample's."""
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    lat, w_ie = np.deg2rad(site.latitude_deg), np.deg2rad(site.earth_rate_deg_per_h) / 3600.0
+    earth_n = w_ie * np.array([np.cos(lat), 0.0, -np.sin(lat)])
+    q = Rotation.from_quat(stream.truth.q_nb[0], scalar_first=True)
+    for w in stream.gyro_rps[:-1]:
+        q = q * Rotation.from_rotvec((w - q.inv().apply(earth_n)) * stream.dt_s)
+    return q

@@ -39,23 +39,6 @@ SAME_AS = re.compile(r" \(= [^)]*\)$")
 WRAPPED = ("azimuth", "toolface")
 
 
-@pytest.fixture
-def saved(monkeypatch):
-    """The figures saved while the test runs, kept open to be inspected."""
-    figures: list[Figure] = []
-    real_savefig, real_close = Figure.savefig, plt.close
-
-    def savefig(self, *args, **kwargs):
-        figures.append(self)
-        return real_savefig(self, *args, **kwargs)
-
-    monkeypatch.setattr(Figure, "savefig", savefig)
-    monkeypatch.setattr(plt, "close", lambda *args, **kwargs: None)
-    yield figures
-    for fig in figures:
-        real_close(fig)
-
-
 def declared_off_scale(ax) -> set[str]:
     """The series the axes says are off its scale (its left title: ``NAME off scale: ...``)."""
     names = set()

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import signal
 from scipy.spatial.transform import Rotation
-from simkit import ideal_sensors, quiet_bit
+from simkit import ideal_sensors, integrate_gyro, quiet_bit
 
 from rssbench.sim.bha_model import RETRACT_FRACTION, build_mjcf
 from rssbench.sim.geomag import igrf_field
@@ -729,12 +729,8 @@ def test_the_gyro_integrates_to_the_sagged_tool_attitude_while_the_hole_builds()
         site=replace(Scenario().site, field_uncertainty="none"),
     )
     st = BhaSimulator(s).simulate()
-    lat, w_ie = np.deg2rad(s.site.latitude_deg), np.deg2rad(s.site.earth_rate_deg_per_h) / 3600.0
-    earth_n = w_ie * np.array([np.cos(lat), 0.0, -np.sin(lat)])
     truth = Rotation.from_quat(st.truth.q_nb, scalar_first=True)
-    q = truth[0]
-    for w in st.gyro_rps[:-1]:
-        q = q * Rotation.from_rotvec((w - q.inv().apply(earth_n)) * st.dt_s)
+    q = integrate_gyro(st, s.site)
     hole_inc = np.deg2rad(st.truth.extra["true_hole_inc_deg"])
     sag_change = 5.0 * (np.sin(hole_inc[-1]) - np.sin(hole_inc[0]))
     assert sag_change > 0.2

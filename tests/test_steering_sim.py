@@ -6,7 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
-from simkit import ideal_sensors, quiet_bit
+from simkit import ideal_sensors, integrate_gyro, quiet_bit
 
 from rssbench.errors import InputError
 from rssbench.filter.geometry.min_curvature import minimum_curvature, stations
@@ -73,12 +73,8 @@ def test_the_gyro_sees_the_hole_turning():
     chain's real group delay to the comparison)."""
     s = _quiet(0.0, 10.0, rop_m_per_h=3600.0, walk_deg_per_30m=8.0)
     st = BhaSimulator(s).simulate()
-    lat, w_ie = np.deg2rad(s.site.latitude_deg), np.deg2rad(s.site.earth_rate_deg_per_h) / 3600.0
-    earth_n = w_ie * np.array([np.cos(lat), 0.0, -np.sin(lat)])
     truth = Rotation.from_quat(st.truth.q_nb, scalar_first=True)
-    q = truth[0]
-    for w in st.gyro_rps[:-1]:
-        q = q * Rotation.from_rotvec((w - q.inv().apply(earth_n)) * st.dt_s)
+    q = integrate_gyro(st, s.site)
     turned = np.rad2deg((truth[-1] * truth[0].inv()).magnitude())
     assert turned > 2.0
     # to one control block (0.013 deg here): a sample reports the hole posed at its block's start

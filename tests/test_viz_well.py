@@ -15,12 +15,10 @@ from __future__ import annotations
 
 import dataclasses
 
-import matplotlib.pyplot as plt
 import numpy as np
 import pyarrow as pa
 import pytest
 import rerun.blueprint as rrb
-from matplotlib.figure import Figure
 from test_figures import problems
 from test_viz_rerun import flags, read_rrd, static, verify
 
@@ -45,23 +43,6 @@ def _private_rerun_config(tmp_path_factory, monkeypatch) -> None:
     env = private_config_env(tmp_path_factory.mktemp("rerun-config"))
     for var in ("XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME"):
         monkeypatch.setenv(var, env[var])
-
-
-@pytest.fixture
-def saved(monkeypatch):
-    """The figures saved while the test runs, kept open to be inspected."""
-    figures: list[Figure] = []
-    real_savefig, real_close = Figure.savefig, plt.close
-
-    def savefig(self, *args, **kwargs):
-        figures.append(self)
-        return real_savefig(self, *args, **kwargs)
-
-    monkeypatch.setattr(Figure, "savefig", savefig)
-    monkeypatch.setattr(plt, "close", lambda *args, **kwargs: None)
-    yield figures
-    for fig in figures:
-        real_close(fig)
 
 
 def arc_stream(length_m: float = LENGTH, n: int = 3001) -> SensorStream:
