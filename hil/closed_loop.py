@@ -79,7 +79,6 @@ class ClosedLoop:
         self.controller = make_controller(s)
         self.sim = BhaSimulator(s, rib_command=self._command)
         self._steer = Steer(s.ribs.target_toolface_deg, s.ribs.steering_ratio if s.ribs.enabled else 0.0)
-        self._md = float("nan")
         self.filter: AttitudeFilter | None = None
         self.estimates: list[AttitudeEstimate] = []
         self.commands: list[tuple[float, Steer]] = []
@@ -97,10 +96,10 @@ class ClosedLoop:
         if t < c.engage_after_s:
             return
         if c.toolface == "filter":
-            rate = float(chunk.gyro_rps[-1, 2]) if chunk.gyro_rps is not None else 0.0
+            rate = float(chunk.gyro_rps[-1, 2])  # the simulated tool always streams its gyro
             self.sim.toolface_estimate = (t, float(last.tf_rad), rate)
         if self.controller is not None:
-            md = float(chunk.truth.extra["true_md_m"][-1]) if chunk.truth is not None else self._md
+            md = float(chunk.truth.extra["true_md_m"][-1])  # the depth the surface measures
             # the next block starts one sample later: the command for that time
             self._steer = self.controller.update(t + self.sim.sample_dt, md, last.inc_rad, last.azi_rad)
 
