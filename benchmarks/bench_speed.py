@@ -293,7 +293,10 @@ def main() -> None:
         bus = {"interface": "virtual", "channel": "rssbench-bench-speed"}
         run_case(bus, "rss-ukf", 1000.0, 0.5, False)  # warm-up, not reported
         r = run_case(bus, "rss-ukf", 1000.0, args.hil_seconds, False)
-        note = f"p50 {r['p50'] * 1e3:.3f} ms, max {r['max'] * 1e3:.3f} ms, {r['att']} attitude frames"
+        note = (
+            f"p50 {r['p50'] * 1e3:.3f} ms, p99.9 {r['p999'] * 1e3:.3f} ms, max {r['max'] * 1e3:.3f} ms, "
+            f"{r['att']} attitude frames; one run (5 runs and their controls: bench_hil.py --repeat 5)"
+        )
         rows.append(("HIL runner, rss-ukf, 1 kHz (4 sensor frames a sample), python-can virtual",
                      f"{r['samples']} samples", r["p99"], float("nan"), note))  # fmt: skip
         r = run_case(bus, "rss-ukf", FULL_BUS_FPS / 4.0, args.hil_seconds, False)

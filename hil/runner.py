@@ -9,6 +9,12 @@ Threads
   interface's queue (the socket buffer for SocketCAN), in order, so none is skipped.
 - Before the bus opens, the filter takes two steps on a made-up sample and is reset (a compiled
   filter compiles on its first step).
+- While :meth:`Runner.run` runs, the objects that existed when it started (the interpreter, numpy,
+  numba and the filter: over 100,000 of them) are frozen out of Python's garbage collector
+  (:func:`frozen_heap`): a full collection of them took 50-160 ms on the 2-core machine, and one
+  falling on a frame stalled every thread of the process (issue 18). The collector still runs,
+  over what the run itself allocates, its young collections after a sample has been sent rather
+  than inside one (:func:`collect_young`); the objects are handed back when the run ends.
 - The calling thread supervises: the run's duration, the accelerometer going stale (it then
   sends the last attitude again, flagged ``ACCEL_STALE``, once per sample period), and the bus
   going away: the Notifier's error, or :data:`SEND_FAILURES_TO_RECONNECT` failed sends in a row,
@@ -28,6 +34,7 @@ that raises is counted in ``status.internal_errors`` and does not stop the run.
 from __future__ import annotations
 
 import contextlib
+import gc
 import math
 import sys
 import threading
@@ -70,6 +77,76 @@ class _Receiver(can.Listener):
 
 #: how many of the runner's latest sent frames a looped-back frame is matched against
 ECHO_WINDOW = 64
+
+_heap_lock = threading.Lock()
+_heap_holders = 0  #: runs inside :func:`frozen_heap` now (several runners may share a process)
+_heap_ours = False  #: whether the freeze in force is ours to undo
+
+
+#: after a sample, a young collection is run once the collector's count reaches this share of its
+#: first threshold: in the gap before the next sample, not on an allocation inside one
+GC_EARLY_SHARE = 0.5
+
+
+def collect_young() -> None:
+    """Run the collection of the young generations that the collector is about to run anyway.
+
+    Python collects generation 0 when its count of new container objects passes the first
+    threshold (700), on whichever allocation crosses it, in whichever thread: in a live run that
+    is inside a sample (decoding, filtering, sending), 0.1-1 ms with the interpreter lock held.
+    Called after a sample has been sent, this runs that collection (generation 1 where the
+    collector would have taken it: its own rule, one generation-0 collection in ``threshold1``)
+    at :data:`GC_EARLY_SHARE` of the threshold, so that the automatic one is not reached. A
+    collector that is disabled is left alone.
+
+    Generation 2 is never collected here. Inside a :func:`frozen_heap` of ours, what survives a
+    generation-1 collection (all of it in generation 2 then) is frozen as well, so that what a
+    long run keeps (an observer's list of estimates: ``hil run --out``) is never walked by a
+    generation-2 collection either, however long the list grows. Such objects are still freed
+    by their reference counts; only a reference cycle among them waits for the end of the run
+    (the receive path makes none: all it allocates is freed by reference counting)."""
+    if not gc.isenabled():
+        return
+    c0, c1, _ = gc.get_count()
+    t0, t1, _ = gc.get_threshold()
+    if not t0 or c0 < GC_EARLY_SHARE * t0:
+        return
+    if c1 < t1:
+        gc.collect(0)
+        return
+    gc.collect(1)
+    with _heap_lock:
+        if _heap_holders and _heap_ours:
+            gc.freeze()  # the survivors (all in generation 2 now) join the frozen heap
+
+
+@contextlib.contextmanager
+def frozen_heap():
+    """Keep the objects that exist now out of the garbage collector's collections until the last
+    of the nested or concurrent ``with frozen_heap()`` blocks ends (:func:`gc.freeze`, then
+    :func:`gc.unfreeze`).
+
+    A full (generation 2) collection walks every tracked object of the process; with numpy,
+    scipy, numba and cantools loaded that is 127,000 objects (220,000 in ``bench_speed.py``), and
+    it held the interpreter lock for 50-160 ms on the 2-core machine, every thread of the process
+    stopped: the stall of issue 18 (p99 10 ms, max 55 ms at 1 kHz). Frozen, they are skipped
+    (0.1 ms for a full collection then); the collector still collects what the run allocates.
+    Freezing moves lists, it copies nothing (cheap); garbage among the frozen objects waits until
+    the block ends. A freeze made by someone else (:func:`gc.get_freeze_count` above zero when
+    the first block starts) is left in place, and added to."""
+    global _heap_holders, _heap_ours
+    with _heap_lock:
+        if _heap_holders == 0:
+            _heap_ours = gc.get_freeze_count() == 0
+            gc.freeze()
+        _heap_holders += 1
+    try:
+        yield
+    finally:
+        with _heap_lock:
+            _heap_holders -= 1
+            if _heap_holders == 0 and _heap_ours:
+                gc.unfreeze()
 
 
 class Runner:
@@ -277,6 +354,7 @@ class Runner:
             except Exception as exc:
                 st.internal_errors += 1
                 st.last_error = f"observer: {type(exc).__name__}: {exc}"
+        collect_young()
 
     def _send(self, msgs: list[can.Message]) -> None:
         st = self.status
@@ -308,6 +386,10 @@ class Runner:
     # -- supervision (the caller's thread) -------------------------------------------------------
     def run(self, duration_s: float | None = None, status_every_s: float | None = None) -> HilStatus:
         """Receive and filter until ``duration_s`` (None: until :meth:`stop` or Ctrl-C)."""
+        with frozen_heap():
+            return self._run(duration_s, status_every_s)
+
+    def _run(self, duration_s: float | None, status_every_s: float | None) -> HilStatus:
         if self._notifier is None:
             first, self._first_bus = self._first_bus, None
             self.open(first)
