@@ -22,6 +22,7 @@ steering ratio. One definition for the scenario's schedule, the CAN steering com
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -98,11 +99,13 @@ class RibTiming:
             return 0.0 * np.asarray(omega_rps)
         if self.ribs.lead == "fixed":
             return np.deg2rad(self.ribs.lead_deg) * np.sign(omega_rps)
+        trim = self.trim_rad if self.ribs.lead == "adaptive" else 0.0
+        if np.ndim(omega_rps) == 0:  # the simulator's case, once a block: no arrays
+            w = float(omega_rps)
+            lead = float(np.interp(abs(w), self._omega_table, self._lag_table)) + trim
+            return math.copysign(lead, w) if w != 0.0 else 0.0
         w = np.asarray(omega_rps, dtype=float)
-        lead = np.interp(np.abs(w), self._omega_table, self._lag_table)
-        if self.ribs.lead == "adaptive":
-            lead = lead + self.trim_rad
-        return np.sign(w) * lead
+        return np.sign(w) * (np.interp(np.abs(w), self._omega_table, self._lag_table) + trim)
 
     def learn(self, measured_tf_rad: float, target_tf_rad: float, seconds: float) -> None:
         """``lead = "adaptive"``: turn the lead toward the force direction the tool measures on its
@@ -112,8 +115,8 @@ class RibTiming:
         their pressures are both referred to it)."""
         if self.ribs.lead != "adaptive":
             return
-        err = float(_wrap(np.array(measured_tf_rad - target_tf_rad)))
-        self.trim_rad = float(np.clip(self.trim_rad + min(seconds / self.TRIM_TAU_S, 1.0) * err, -1.0, 1.0))
+        err = math.remainder(measured_tf_rad - target_tf_rad, 2.0 * math.pi)  # in [-pi, pi]
+        self.trim_rad = min(max(self.trim_rad + min(seconds / self.TRIM_TAU_S, 1.0) * err, -1.0), 1.0)
 
     def steering(self, t: Array, ratio: float) -> Array:
         """Whether the tool steers at times ``t``: the first ``ratio`` of each steering cycle."""
@@ -126,7 +129,8 @@ class RibTiming:
         """Pad forces ``(K, 3)`` at times ``t`` for a collar at toolface ``theta`` (its angle from
         the high side) turning at ``omega_rps``, steering toward ``target_tf_rad`` at ``ratio``."""
         theta = np.asarray(theta, dtype=float)
-        push = np.broadcast_to(target_tf_rad + np.pi - self.lead_rad(omega_rps), theta.shape)
-        margin = self.half_window - np.abs(_wrap(theta[:, None] + _BETA[None, :] - push[:, None]))
+        push = target_tf_rad + np.pi - self.lead_rad(omega_rps)  # a number, or one per step
+        offset = theta[:, None] + _BETA[None, :] - (push if np.ndim(push) == 0 else push[:, None])
+        margin = self.half_window - np.abs(_wrap(offset))
         profile = np.clip(margin / self.ramp, 0.0, 1.0)  # trapezoid: ramps at the window's edges
         return np.where(self.steering(np.asarray(t), ratio)[:, None], profile, 0.0)
