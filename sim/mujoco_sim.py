@@ -401,7 +401,6 @@ class BhaSimulator:
         dr = s.drilling
         self.borehole = Borehole(dr.start_md_m, np.deg2rad(s.hole.inc_deg), np.deg2rad(s.hole.azi_deg))
         self._inc_azi = (np.deg2rad(s.hole.inc_deg), np.deg2rad(s.hole.azi_deg))
-        self._w_hole = np.zeros(3)  # the hole frame's rate (hole axes) over the block just run
         self._side = RevolutionMean(max_s=5.0)
         self.ribs.trim_rad = 0.0  # the adaptive lead learns again
         self._side_force = np.zeros(2)  # the revolution-mean side force on the tool, hole frame, N
@@ -480,12 +479,6 @@ class BhaSimulator:
         self.rib_forces_block = out[:, ribs].max(axis=0)  #: each pad's largest force in the block
         # A pad commanded to zero is vented and pulled in.
         np.copyto(out[:, ribs], -RETRACT_FRACTION, where=out[:, ribs] <= 0.0)
-
-    def rib_schedule(self, t: Array, theta: Array, omega: float = 0.0) -> Array:
-        """Rib pad forces (K, 3), 0..1 of full force, for the scenario's target toolface and
-        steering ratio (:class:`rssbench.sim.ribs.RibTiming`: the window, the duty cycle, the lead)."""
-        r = self.scenario.ribs
-        return self.ribs.forces(t, theta, omega, np.deg2rad(r.target_toolface_deg), r.steering_ratio)
 
     def _time_pads(self, t: Array, theta: Array, omega: float, cmd: Steer) -> Array:
         """The pads for a steering command, timed from the true collar angle ``theta`` or, where a
