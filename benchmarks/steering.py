@@ -47,8 +47,10 @@ from rssbench.sim.borehole import hole_rotation, tangent
 from rssbench.sim.mujoco_sim import BhaSimulator
 from rssbench.sim.scenario import DrillingSpec, load_scenario, with_known_field
 
-#: the first metres of each run are left out: the sensor's 1.5 m behind the bit and the first turn
-SETTLE_M = 3.0
+#: the first metres of each run are left out: the steady state the goal is about begins once the
+#: sensor (1.5 m behind the bit) is in the steered hole and the pads' adaptive lead has converged
+#: (10 s of steering a time constant: at a steering ratio of 0.25, 40 s of drilling, 6.7 m)
+SETTLE_M = 10.0
 #: the hold's error is counted after this much hole (the controller learning the formation)
 HOLD_SKIP_M = 30.0
 ROP_M_PER_H = 600.0
@@ -238,7 +240,7 @@ def iscwsa_scale(stream, every_m: float) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="short runs (checks the code, not the goals)")
-    ap.add_argument("--seconds", type=float, default=120.0, help="simulated seconds per DLS case")
+    ap.add_argument("--seconds", type=float, default=180.0, help="simulated seconds per DLS case")
     ap.add_argument("--survey-m", type=float, default=1000.0, help="metres drilled for the survey table")
     ap.add_argument(
         "--survey-field", choices=("site", "known"), default="site",
