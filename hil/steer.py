@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import can
@@ -30,6 +31,9 @@ from rssbench.sim.control import AttitudeController
 from rssbench.sim.ribs import Steer
 from rssbench.sim.stream import Quality
 
+#: how many of the controller's latest decisions ``SteerStatus.history`` keeps
+HISTORY = 1000
+
 
 @dataclass
 class SteerStatus:
@@ -38,7 +42,8 @@ class SteerStatus:
     commands: int = 0
     send_errors: int = 0
     last: Steer | None = None
-    history: list[tuple[float, float, float, Steer]] = field(default_factory=list)  #: (t, md, inc, cmd)
+    #: the latest ``HISTORY`` decisions, (t, md, inc, cmd): bounded, a live run goes on for days
+    history: deque[tuple[float, float, float, Steer]] = field(default_factory=lambda: deque(maxlen=HISTORY))
 
 
 class SteerController:

@@ -193,7 +193,6 @@ class Borehole:
         self.t: list[Array] = [tangent(inc_rad, azi_rad)]
         self.azi: list[float] = [float(np.mod(azi_rad, 2 * np.pi))]
         self.inc: list[float] = [float(inc_rad)]
-        self.k: list[Array] = [np.zeros(2)]  # the curvature of the leg that ends at each station
 
     @property
     def bit_md_m(self) -> float:
@@ -221,7 +220,6 @@ class Borehole:
         self.t.append(t1)
         self.inc.append(inc1)
         self.azi.append(azi1)
-        self.k.append(np.asarray(k_hole_xy, dtype=float).copy())
 
     def tangent_at(self, md_m: float) -> Array:
         """The hole's unit tangent at depth ``md_m`` (above the first station: the first tangent)."""
@@ -244,7 +242,7 @@ class Borehole:
         """Forget stations wholly above ``keep_from_md_m`` (the simulator only looks a few metres back)."""
         i = int(np.searchsorted(self.md, keep_from_md_m, side="right")) - 1
         if i > 0:
-            del self.md[:i], self.t[:i], self.azi[:i], self.inc[:i], self.k[:i]
+            del self.md[:i], self.t[:i], self.azi[:i], self.inc[:i]
 
 
 class RevolutionMean:

@@ -24,6 +24,7 @@ steers the inclination alone.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,10 +34,6 @@ from rssbench.sim.ribs import Steer
 
 #: below this sine of the inclination the azimuth error is not used
 NEAR_VERTICAL_SIN = 0.05
-
-
-def _wrap(x: float) -> float:
-    return float(np.mod(x + np.pi, 2 * np.pi) - np.pi)
 
 
 @dataclass
@@ -108,7 +105,7 @@ class AttitudeController:
             st.target_azi_rad = azi_rad
         sin_i = float(np.sin(inc_rad))
         e_high = st.target_inc_rad - inc_rad
-        e_right = _wrap(st.target_azi_rad - azi_rad) * sin_i
+        e_right = math.remainder(st.target_azi_rad - azi_rad, 2 * math.pi) * sin_i
         if not self.hold_azimuth or sin_i < NEAR_VERTICAL_SIN:
             e_right = 0.0
         e = np.array([e_high, e_right])
