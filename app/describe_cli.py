@@ -13,9 +13,13 @@ from typing import Any
 _ESTIMATED = (("total_field_nT", "the reference field's total and dip (|B| and <G . B>)"),)
 #: what it estimates whatever was given (its default: the velocity state, rss_ukf.RssUKFParams)
 _ALWAYS = (
-    "gyro bias, velocity (bounded: the accelerometer's mean goes to zero), the accelerometer's white "
-    "noise, gravity (its mean vertical reading, whatever a site gives)"
+    "gyro bias, velocity (bounded: the accelerometer's mean goes to zero), the accelerometer's white noise"
 )
+#: with gravity given (a site, --gravity, the file) the accelerometer's bias, else gravity itself
+_GRAVITY = {
+    True: "the accelerometer's bias (its vertical specific force against the given gravity)",
+    False: "gravity (the accelerometer's mean vertical reading: nobody gave it)",
+}
 
 
 def add_description_args(
@@ -84,5 +88,6 @@ def describe_line(command: str, description, stream_meta: dict[str, Any], filter
     meta = {**stream_meta, **description.meta()}
     if filter_name in ("rss-ukf", "rss-rts"):
         learnt = [what for key, what in _ESTIMATED if key not in meta]
+        learnt.insert(0, _GRAVITY["g_mps2" in meta])
         line += f"; rss-ukf estimates: {_ALWAYS}" + "".join(f", {w}" for w in learnt)
     print(line, file=sys.stderr, flush=True)

@@ -24,9 +24,11 @@ stream).
   ``--site LAT,LON,DATE,TVD_M`` gives it (the IGRF field, normal gravity) and the tool as ``--tool``
   gives it (the built-in profile whose axes, radius and ranges match the simulated sensor, else a
   tool file written from the scenario's sensor geometry). Cells as for the foreign streams.
-- BROAD trials (real IMU data with optical truth, sim/broad.py): the benchmark's own metric
-  (``metrics_broad``): inclination RMSE / heading RMSE (deg) over its movement samples; the
-  coverage over the same samples (the truth's survey inclination; samples the cameras lost skipped).
+- BROAD trials (real IMU data with optical truth, sim/broad.py), described with what a user knows:
+  the site (Berlin's latitude: normal gravity; declination 0, the reference's north being
+  magnetic). Cell: the benchmark's own metric (``metrics_broad``): inclination RMSE / heading RMSE
+  (deg) over its movement samples; the coverage over the same samples (the truth's survey
+  inclination; samples the cameras lost skipped).
 
 **With and without metadata.** For rss-ukf on every foreign stream and MuJoCo scenario: the
 inclination RMS with the stream's full metadata (MuJoCo: the stream as simulated, with the
@@ -96,7 +98,10 @@ ABLATION: dict[str, dict[str, object]] = {
     "- velocity state (the accelerometer measures gravity, 3 m/s^2 white)": {"use_velocity_state": False},
     "- rest detection": {"rest_rate_dps": 0.0},
     "- white noise measured (its 0.05 m/s^2 prior only)": {"accel_white_tau_s": 0.0},
-    "- gravity estimated where the site gives it": {"velocity_estimates_gravity": False},
+    "- accelerometer bias (gravity estimated instead)": {"estimate_accel_bias": False},
+    "- only the bias the data determined taken off (the whole estimate)": {
+        "accel_bias_determined_only": False
+    },
     "- alignment in the gyro's frame (the first sample)": {"gyro_align_s": 0.0},
     "- lever arm (the tool's radius)": {"use_centripetal": False},
     "+ magnetometer as a heading only": {"mag_heading_only": True},
@@ -110,6 +115,7 @@ TOOL_MATCH_KEYS = (
     "accel_range_mps2",
     "mag_range_nT",
     "gyro_range_rps",
+    "accel_bias_mps2",
 )
 
 #: one cell: (inclination, azimuth or heading) in degrees (NaN: not defined), or None (refused)
@@ -345,7 +351,7 @@ def scenario_tool_table(s: Scenario) -> dict:
         "description": f"the sensor of scenario {s.name}, written from its geometry",
         "accelerometer": {
             "axes": identity, "convention": "gravity", "radius_m": sensor.radial_offset_m,
-            "angle_deg": 0.0, "range_mps2": sensor.accel.range_mps2,
+            "angle_deg": 0.0, "range_mps2": sensor.accel.range_mps2, "bias_mps2": sensor.accel.bias_mps2,
         },
         "magnetometer": {"axes": identity, "range_nT": sensor.mag.range_nT},
         "gyro": {"axes": identity, "range_rps": sensor.gyro.range_rps},
@@ -435,7 +441,11 @@ def broad_rows(paths: list[Path], seconds: float | None = None, names=FILTER_NAM
         stream = read_broad(path)
         if seconds is not None:
             stream = cut(stream, seconds)
-        cfg = FilterConfig.from_stream(stream)  # its meta: the site (Berlin), declination 0
+        # what a user knows: the site (Berlin's latitude: normal gravity), the reference's north
+        # (magnetic: declination 0, in the meta)
+        given = site_from_flags(latitude_deg=stream.meta["latitude_deg"], declination_deg=0.0)
+        stream = describe(None, given).apply(stream)
+        cfg = FilterConfig.from_stream(stream)
         rows[f"BROAD: {path.stem}"] = row(
             stream, cfg,
             lambda est, st=stream: score_broad(est, st),

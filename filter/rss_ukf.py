@@ -18,7 +18,14 @@ Beyond the paper's filter (which rotates its state at the earth rate only):
   a mean acceleration that goes to zero, so a tilt error shows as a growing velocity whatever
   vibration, taps, rib pushes or motion do in between. What integrating adds to the velocity's
   variance is the accelerometer's white noise, measured from the readings' second differences
-  (``_white_noise``); gravity is estimated online (``_update_gravity``);
+  (``_white_noise``);
+- with the velocity state and a gravity the user gave (a site's normal gravity, ``--gravity``):
+  the accelerometer's bias, from the vertical specific force, which a tilt error leaves alone
+  (``_update_accel_bias``: a 3-state Kalman filter beside the UKF, one update per second, its
+  prior the tool's ``bias_mps2``); on a tool turning about its axis this is the axial bias, the
+  one no rotation separates from the tilt. Only the part the data determined is taken off the
+  readings. Without a given gravity, gravity is estimated instead (``_update_gravity``): the two
+  are then one unknown;
 - or (``use_velocity_state`` off) the accelerometer as a measurement of gravity with white
   vibration ``accel_std_mps2``, with optionally a first-order Gauss-Markov disturbance
   acceleration state in the tool frame (rib pushes, wall contact) or a body-fixed bias state;
@@ -38,9 +45,9 @@ Beyond the paper's filter (which rotates its state at the earth rate only):
 - without a field model (a foreign file) the reference field's total and dip are learnt from
   attitude-free terms, ``|B|`` and ``<G . B> / g`` (gravity with the lever arm's turning term
   removed);
-- gravity is estimated online (with the velocity state always, else when nobody gave a site or
-  ``--gravity``): the length of the accelerometer's mean in the navigation frame
-  (``_update_gravity``);
+- gravity is estimated online where nobody gave a site or ``--gravity`` (and, with the velocity
+  state, where the bias is not estimated): the length of the accelerometer's mean in the
+  navigation frame (``_update_gravity``);
 - coarse alignment under any motion: with a gyro, the first ``gyro_align_s`` seconds of
   accelerometer and magnetometer are averaged in the frame the gyro carries along
   (``_align_gyro``), so that vibration averages out whether the tool spins, sticks and slips or
@@ -107,6 +114,12 @@ PHYSICAL_LIMITS = {f"{k}_range_{_UNITS[k]}": v for k, v in _LIMITS.items()}
 #: times the estimate (``RssUKF._white_noise``)
 WHITE_CLIP = 9.0
 
+#: the accelerometer-bias estimate's measurement noise (the scatter of its window means) starts
+#: from its prior as if this many windows had shown it, and is then matched from the innovations
+#: over about ACCEL_BIAS_MATCH_WINDOWS windows (``RssUKF._update_accel_bias``)
+ACCEL_BIAS_PRIOR_WINDOWS = 10
+ACCEL_BIAS_MATCH_WINDOWS = 30
+
 #: seconds after initialisation before the magnetometer's dip is checked against the attitude
 DIP_CHECK_AFTER_S = 10.0
 #: the alignment waits this long after the first sample for one that has every channel the
@@ -131,8 +144,18 @@ class RssUKFParams:
     #: (``_white_noise``, over ``accel_white_tau_s``; 0: not measured, the prior alone)
     accel_white_mps2: float = 0.05
     accel_white_tau_s: float = 2.0
-    #: with the velocity state, gravity is estimated even where the site gives it (see ``__init__``)
+    #: with the velocity state, gravity is estimated even where the site gives it (see
+    #: ``__init__``); off by default where the accelerometer's bias is estimated instead
     velocity_estimates_gravity: bool = True
+    #: with the velocity state and a gravity the user gave (a site): the accelerometer's bias is
+    #: estimated from the vertical specific force, which a tilt error does not change (see
+    #: ``_update_accel_bias``), instead of gravity; its prior 1-sigma is ``p0_accel_bias_mps2``
+    estimate_accel_bias: bool = True
+    #: the window (s) over which the vertical specific force is averaged for one bias update
+    accel_bias_window_s: float = 1.0
+    #: take off the readings only the part of the bias estimate the data determined, ``(I - P /
+    #: p0^2) b`` (False: the whole estimate; see ``_update_accel_bias``)
+    accel_bias_determined_only: bool = True
     #: noise, interference and timing mismatch (about 3 deg of field direction): at 1000 nT the
     #: magnetometer pulled the inclination through the gyro-bias states (docs/results.md)
     mag_std_nT: float = 3000.0
@@ -245,8 +268,13 @@ class RssUKF(AttitudeFilter):
         # this accelerometer's (its scale and bias along the vertical, the vibration's rectified
         # part), which a site's normal gravity misses by parts in 1e4: enough to drift the
         # velocity by a metre a second in ten minutes
-        self._estimate_gravity = bool(meta.get("estimate_gravity", False)) or (
-            self._velocity and p.velocity_estimates_gravity
+        gravity_given = not bool(meta.get("estimate_gravity", False))
+        #: the accelerometer's bias, estimated where gravity is known (_update_accel_bias), its
+        #: prior 1-sigma the tool's (stream meta ``accel_bias_mps2``: a tool file's ``bias_mps2``)
+        self._p0_bias = float(meta.get("accel_bias_mps2", p.p0_accel_bias_mps2))
+        self._bias_est = self._velocity and p.estimate_accel_bias and gravity_given and self._p0_bias > 0.0
+        self._estimate_gravity = not gravity_given or (
+            self._velocity and p.velocity_estimates_gravity and not self._bias_est
         )
         self._accel_bias = p.use_accel_bias and not p.use_vibration_state and not self._velocity
         third = p.p0_accel_bias_mps2 if self._accel_bias else p.vib_std_mps2
@@ -268,6 +296,12 @@ class RssUKF(AttitudeFilter):
     def initialised(self) -> bool:
         """Whether a usable sample has set the attitude (before it, estimates are placeholders)."""
         return self._initialised
+
+    @property
+    def accel_bias(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(bias, covariance)``: the accelerometer bias estimate (m/s^2, tool frame) and its 3x3
+        covariance now (zero and the prior where it is not estimated: ``_update_accel_bias``)."""
+        return self._b_a.copy(), self._P_ba.copy()
 
     def start_from(self, q_nb: np.ndarray, x: np.ndarray, P: np.ndarray) -> None:
         """Warm start: the next ``step`` continues from attitude ``q_nb``, error state ``x`` and
@@ -327,6 +361,14 @@ class RssUKF(AttitudeFilter):
         self._white_ms = 0.0  # their second differences' mean square per axis, over 6
         self._white_n = 0
         self._rest_since: float | None = None  # when the rest conditions last began to hold
+        self._b_a = np.zeros(3)  # the accelerometer's bias estimate (_update_accel_bias)
+        self._b_used = np.zeros(3)  # the part of it that is taken off the readings
+        self._P_ba = np.eye(3) * self._p0_bias**2
+        self._ba_sum = np.zeros(4)  # this window's sums: vertical specific force, "down" in the body
+        self._ba_n = 0
+        self._ba_t0: float | None = None
+        self._ba_r = (self.params.velocity_std_mps / self.params.accel_bias_window_s) ** 2
+        self._ba_windows = 0
 
     def _align(self, t_s: float, accel: np.ndarray, mag: np.ndarray | None) -> None:
         """Coarse alignment: accumulate rotation-invariant terms that are linear in the
@@ -616,7 +658,7 @@ class RssUKF(AttitudeFilter):
             self._w = w_meas
             if self._velocity:  # this sample's reading drives the velocity (lever arm removed)
                 lever = self._lever_arm_acceleration() if self.radius_m else 0.0
-                self._accel_in = frame.accel_mps2 - self._p_k + lever if accel_ok else None
+                self._accel_in = frame.accel_mps2 - self._p_k + lever - self._b_used if accel_ok else None
                 if accel_ok and p.accel_white_tau_s > 0.0:
                     self._white_noise(np.asarray(frame.accel_mps2, dtype=float))
             ukf.Q = self._noise(dt)
@@ -699,7 +741,69 @@ class RssUKF(AttitudeFilter):
         ukf.x[0:3] = 0.0
         if self._estimate_gravity:
             self._update_gravity(frame.accel_mps2 - self._p_k)
+        if self._bias_est and self._accel_in is not None and frame.t_s - self._t_init >= DIP_CHECK_AFTER_S:
+            self._update_accel_bias(frame.t_s, self._accel_in + self._b_used)
         return quality
+
+    def _update_accel_bias(self, t_s: float, gravity_reading: np.ndarray) -> None:
+        """The accelerometer's bias from the vertical specific force, where gravity ``g`` is known.
+
+        A body whose velocity stays bounded has a mean vertical specific force ``g``; a tilt error
+        turns the reading about a horizontal axis and changes its vertical component only to
+        second order, so what is left over, ``y = <(C_nb G)_z> - g`` over a window of
+        ``accel_bias_window_s``, is the bias seen along the vertical, ``y = <u> . b`` with ``u =
+        C_bn e_z`` (down in the tool frame) plus the window's true mean vertical acceleration.
+        Each window is one scalar Kalman update of the three biases (a random constant with a
+        walk of ``accel_bias_walk_mps2``). A tool spinning about its axis sweeps ``u`` round a
+        cone: its axial bias (which no rotation separates from the tilt) is then observable
+        through the known gravity, as long as the axis is not horizontal; a hand that turns the
+        sensor through several attitudes makes all three observable. The measurement noise is
+        the window means' own scatter, matched from the innovations (a robust running mean of
+        ``e^2 - u P u``, each term at most ``WHITE_CLIP`` times the mean, so that a tap is not
+        taken as noise for long), and an innovation beyond 3 sigma is de-weighted (Huber). What
+        is taken off the readings is the part of the estimate the data determined (see the end)."""
+        p = self.params
+        q_a = quat_multiply(self.q, rotvec_to_quat(-self._w * self.delay_s))
+        if self._ba_t0 is None:
+            self._ba_t0 = t_s
+        self._ba_sum[0] += rotate_to_nav(q_a, gravity_reading)[2]
+        self._ba_sum[1:4] += rotate_to_body(q_a, np.array([0.0, 0.0, 1.0]))
+        self._ba_n += 1
+        if t_s - self._ba_t0 + 1e-9 < p.accel_bias_window_s:
+            return
+        y = self._ba_sum[0] / self._ba_n - self._g_n[2]
+        u = self._ba_sum[1:4] / self._ba_n
+        self._P_ba += np.eye(3) * (p.accel_bias_walk_mps2**2 * (t_s - self._ba_t0))
+        self._ba_sum[:] = 0.0
+        self._ba_t0 = None
+        n = self._ba_n
+        self._ba_n = 0
+        e = y - float(u @ self._b_a)
+        upu = float(u @ self._P_ba @ u)
+        # the window means' scatter, matched from the innovations: a robust running mean that
+        # starts from the prior (as if ACCEL_BIAS_PRIOR_WINDOWS windows had shown it), never
+        # below what the accelerometer's measured white noise leaves in a mean of n readings
+        self._ba_windows += 1
+        k = max(1.0 / (self._ba_windows + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
+        term = min(max(e * e - upu, 0.0), WHITE_CLIP * self._ba_r)
+        self._ba_r += k * (term - self._ba_r)
+        r = max(self._ba_r, self._white_ms / n)
+        s = upu + r
+        if e * e > 9.0 * s:
+            s *= e * e / (9.0 * s)  # Huber: an outlier window (a tap, a shock) is de-weighted
+        gain = self._P_ba @ u / s
+        self._b_a = self._b_a + gain * e
+        self._P_ba = self._P_ba - np.outer(gain, gain) * s
+        self._P_ba = 0.5 * (self._P_ba + self._P_ba.T)
+        # Taken off the readings: the estimate less its part that only the prior holds, (I - P /
+        # p0^2) b. Where the data have not determined a direction (across a tool that does not
+        # turn, along the vertical of a sensor that stays level) a motion the model lacks (a
+        # hand's lever arm, a misalignment) can still move the estimate by its prior's sigma, and
+        # a bias across the vertical is a tilt: taken off whole, 0.01 g there tilted BROAD's
+        # trials by half a degree. A direction the data pin (P << p0^2) is taken off whole.
+        self._b_used = self._b_a.copy()
+        if p.accel_bias_determined_only:
+            self._b_used -= self._P_ba @ self._b_a / self._p0_bias**2
 
     def _white_noise(self, accel: np.ndarray) -> None:
         """The accelerometer's white noise per sample, measured: the mean square of the readings'

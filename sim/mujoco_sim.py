@@ -856,6 +856,8 @@ class BhaSimulator:
             "accel_range_mps2": s.sensor.accel.range_mps2,
             "mag_range_nT": s.sensor.mag.range_nT,
             "gyro_range_rps": s.sensor.gyro.range_rps,
+            # the accelerometer's bias, 1-sigma (the class of the sensor, not this run's draw)
+            "accel_bias_mps2": s.sensor.accel.bias_mps2,
         }
 
     def simulate(self, duration_s: float | None = None) -> SensorStream:

@@ -219,6 +219,7 @@ META_LIMITS: dict[str, tuple[float, float]] = {
     "accel_range_mps2": (0.0, 1e6),
     "mag_range_nT": (0.0, 1e9),
     "gyro_range_rps": (0.0, 1e5),
+    "accel_bias_mps2": (0.0, 10.0),
 }
 
 

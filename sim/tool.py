@@ -54,6 +54,7 @@ _NUMBERS = {
         "delay_s": (0.0, 1.0, "s"),
         "range_mps2": (0.0, 1.0e5, "m/s^2"),
         "noise_mps2": (0.0, 100.0, "m/s^2"),
+        "bias_mps2": (0.0, 10.0, "m/s^2"),
     },
     "magnetometer": {
         "delay_s": (0.0, 1.0, "s"),
@@ -208,6 +209,7 @@ class ToolDescription:
             ("mag_range_nT", m.get("range_nT")),
             ("gyro_range_rps", g.get("range_rps")),
             ("accel_noise_mps2", a.get("noise_mps2")),
+            ("accel_bias_mps2", a.get("bias_mps2")),
             ("mag_noise_nT", m.get("noise_nT")),
             ("gyro_noise_rps", g.get("noise_rps")),
         )

@@ -73,6 +73,7 @@ _SENSOR_FACTS = {
     "mag_range_nT": "sensor.mag.range_nT",
     "gyro_range_rps": "sensor.gyro.range_rps",
     "accel_noise_mps2": "sensor.accel.noise_mps2",
+    "accel_bias_mps2": "sensor.accel.bias_mps2",
     "mag_noise_nT": "sensor.mag.noise_nT",
     "gyro_noise_rps": "sensor.gyro.noise_rps",
 }
@@ -263,6 +264,7 @@ def sensor_facts(sim_meta: dict[str, Any], scenario: dict[str, Any]) -> dict[str
     sensor = scenario["sensor"]
     noise = {
         "accel_noise_mps2": sensor["accel"]["noise_mps2"],
+        "accel_bias_mps2": sensor["accel"]["bias_mps2"],
         "mag_noise_nT": sensor["mag"]["noise_nT"],
         "gyro_noise_rps": sensor["gyro"]["noise_rps"],
     }

@@ -210,13 +210,15 @@ def test_a_bad_sidecar_is_one_line(tmp_path: Path) -> None:
 
 def test_the_commands_line_says_what_rss_ukf_estimates(capsys) -> None:
     """``describe_line``: the field's total and dip are said to be learnt only where nobody gave
-    them; the velocity and gravity always (rss-ukf's default, the velocity state, estimates gravity
-    whatever a site gives); a filter that estimates nothing gets no such clause."""
+    them; the velocity always; gravity where nobody gave it, and the accelerometer's bias where a
+    site (its latitude: normal gravity) did; a filter that estimates nothing gets no such clause."""
     from rssbench.describe_cli import describe_line
     from rssbench.filter.rss_ukf import RssUKFParams
 
-    assert RssUKFParams().use_velocity_state and RssUKFParams().velocity_estimates_gravity
-    site = describe(None, site_from_flags(field_total_nT=50000.0, dip_deg=60.0, declination_deg=1.0))
+    assert RssUKFParams().use_velocity_state and RssUKFParams().estimate_accel_bias
+    site = describe(
+        None, site_from_flags(field_total_nT=50000.0, dip_deg=60.0, declination_deg=1.0, latitude_deg=30.0)
+    )
     bare = describe(None, site_from_flags(declination_deg=1.0))
     lines = {}
     for label, d, name in (("site", site, "rss-ukf"), ("bare", bare, "rss-ukf"), ("raw", bare, "raw")):
@@ -224,7 +226,9 @@ def test_the_commands_line_says_what_rss_ukf_estimates(capsys) -> None:
         lines[label] = capsys.readouterr().err.strip()
     assert all(len(v.splitlines()) == 1 for v in lines.values())
     for label in ("site", "bare"):
-        assert "rss-ukf estimates: gyro bias, velocity" in lines[label] and "gravity" in lines[label]
+        assert "rss-ukf estimates: gyro bias, velocity" in lines[label]
+    assert "the accelerometer's bias" in lines["site"] and "gravity (" not in lines["site"]
+    assert "gravity (" in lines["bare"] and "the accelerometer's bias" not in lines["bare"]
     assert "reference field's total and dip" in lines["bare"]
     assert "reference field's total and dip" not in lines["site"]
     assert "estimates" not in lines["raw"]

@@ -49,6 +49,10 @@ def assert_matches_oracle(fast: AttitudeStream, ref: AttitudeStream) -> None:
         tol = TOL_ACCEL if name == "accel_filt_mps2" else TOL_SIGMA if "sigma" in name else TOL_ANGLE
         if name == "t_s":
             tol = 0.0
+        if name == "azi_rad":
+            # the azimuth's round-off grows as 1 / sin(inc) toward the vertical (the paper's
+            # roll-stabilised run sits at 4 deg of inclination): compared where it is conditioned
+            a, b = a * np.minimum(np.sin(ref.inc_rad), 1.0), b * np.minimum(np.sin(ref.inc_rad), 1.0)
         np.testing.assert_allclose(a, b, rtol=0, atol=tol, err_msg=name)
 
 
@@ -203,6 +207,36 @@ def test_compiled_equals_oracle_to_1e_12_with_well_conditioned_sigma_points(
         np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=name)
         tol = 1e-11 if name == "accel_filt_mps2" else 1e-12
         np.testing.assert_allclose(a, b, rtol=0, atol=tol, err_msg=name)
+
+
+def test_the_accelerometer_bias_estimate_is_transcribed_exactly():
+    """The bias estimate (issue 13: the site's gravity given, windows of the vertical specific
+    force from 10 s after initialisation) on 18 s of a biased stream from the independent
+    generator, spoilt with bad input: with alpha = 1 the kernel reproduces the oracle's bias and
+    its covariance to 1e-12 and every output to 1e-11 (3.5 times the samples of the 1e-12 test
+    above, its round-off a little further along)."""
+    import foreign_gen as fg
+
+    gen = replace(fg.baseline(), accel_bias_g=0.01, duration_s=18.0)
+    cols = fg.generate(gen)
+    stream = SensorStream(
+        t_s=cols["t_s"], accel_mps2=np.column_stack([cols[k] for k in fg.ACCEL]),
+        mag_nT=np.column_stack([cols[k] for k in fg.MAG]),
+        gyro_rps=np.column_stack([cols[k] for k in fg.GYRO]),
+        meta={"g_mps2": gen.g_mps2, "total_field_nT": gen.field_nT, "dip_deg": gen.dip_deg,
+              "declination_deg": gen.declination_deg, "latitude_deg": gen.latitude_deg},
+    )  # fmt: skip
+    s = spoil(stream, seed=5)
+    cfg = FilterConfig.from_stream(s)
+    params = RssUKFParams(alpha=1.0, accel_bias_window_s=0.5)
+    fast_f, ref_f = FastRssUKF(cfg, params), RssUKF(cfg, params)
+    fast, ref = fast_f.run(s), ref_f.run(s)
+    assert ref_f._bias_est and abs(ref_f.accel_bias[0][2]) > 0.02  # it ran, and moved
+    np.testing.assert_allclose(fast_f.accel_bias[0], ref_f.accel_bias[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fast_f.accel_bias[1], ref_f.accel_bias[1], rtol=0, atol=1e-14)
+    np.testing.assert_array_equal(fast.quality, ref.quality)
+    for name in FIELDS:
+        np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), rtol=0, atol=1e-11, err_msg=name)
 
 
 # -- rss-ukf ----------------------------------------------------------------------------------------

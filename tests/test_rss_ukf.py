@@ -396,6 +396,63 @@ def test_the_accelerometer_bias_state_finds_a_bias_on_a_turning_tool():
     assert np.all(np.isfinite(out.inc_rad)) and not np.any(out.quality[out.t_s > 2.0] & Quality.SETTLING)
 
 
+def _generator_bias(s) -> np.ndarray:
+    """The accelerometer bias tests/foreign_gen.py drew for scenario ``s`` (its draws, in its order)."""
+    import foreign_gen as fg
+
+    rng = np.random.default_rng(s.seed)
+    fg.vibration(s, np.arange(round(s.duration_s * s.rate_hz)) / s.rate_hz, rng)
+    fg._signs(rng, (3,)), fg._signs(rng, (3, 3))
+    return s.accel_bias_g * s.g_mps2 * fg._signs(rng, (3,))
+
+
+def test_the_accelerometer_bias_is_found_from_the_sites_gravity():
+    """0.01 g on each axis (the generator's random signs) on a tool spinning at 120 r/min, with
+    the site's gravity given. The axial bias is what tilts the attitude (no rotation separates it
+    from gravity: it stays put in the navigation frame), and it is what the vertical specific
+    force minus the known g shows: the estimate lands on the generator's to 0.02 m/s^2 (the
+    0.1 g white vibration leaves 0.013 m/s^2 in 80 s of window means), with a 1-sigma that covers
+    that error, and the inclination error after 60 s falls by more than half against the same
+    filter without it. Across the tool the bias turns with the tool, averages out of the
+    velocity, and its estimate stays near its prior's zero. Kernel and oracle agree to
+    round-off on the bias and on every output."""
+    s, stream = _foreign(accel_bias_g=0.01, duration_s=90.0)
+    bias = _generator_bias(s)
+    site = {"g_mps2": s.g_mps2, "total_field_nT": s.field_nT, "dip_deg": s.dip_deg}  # what --site gives
+    stream = replace(stream, meta={**stream.meta, **site})
+    cfg = FilterConfig.from_stream(stream)
+    f = FastRssUKF(cfg)
+    out = f.run(stream)
+    found, cov = f.accel_bias
+    assert abs(found[2] - bias[2]) < 0.02 and abs(found[2] - bias[2]) < 3.0 * np.sqrt(cov[2, 2])
+    assert np.all(np.abs(found[:2]) < 0.03)
+    without = FastRssUKF(cfg, RssUKFParams(estimate_accel_bias=False)).run(stream)
+    err = attitude_errors(out, stream.truth, stream.t_s, 60.0)["inc"].rms_deg
+    err_without = attitude_errors(without, stream.truth, stream.t_s, 60.0)["inc"].rms_deg
+    assert err < 0.5 * err_without, (err, err_without)
+    oracle = RssUKF(cfg)
+    ref = oracle.run(stream)
+    # (round-off: the default alpha's sigma-point weights of 1e5 amplify it to 1e-9 in the first
+    # thousand samples, test_fast_filters; over 9,000 it stays under 1e-7)
+    np.testing.assert_allclose(oracle.accel_bias[0], found, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(oracle.accel_bias[1], cov, rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(ref.inc_rad, out.inc_rad, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(ref.azi_rad, out.azi_rad, rtol=0, atol=1e-7)
+    np.testing.assert_array_equal(ref.quality, out.quality)
+
+
+def test_without_gravity_the_bias_is_not_estimated_and_gravity_is():
+    """Nobody gave gravity: the axial bias and g are then one unknown (both shift the vertical
+    specific force), so the filter estimates g, as before, and leaves the bias at zero."""
+    _, stream = _foreign(accel_bias_g=0.01, duration_s=20.0)
+    cfg = FilterConfig.from_stream(stream)
+    assert cfg.options["estimate_gravity"]
+    f = FastRssUKF(cfg)
+    f.run(stream)
+    np.testing.assert_array_equal(f.accel_bias[0], np.zeros(3))
+    assert f.learnt[1] != cfg.g_mps2
+
+
 # -- the velocity state: a body whose velocity stays bounded (issue 13, general motion) ---------
 
 
@@ -474,9 +531,12 @@ def test_the_velocity_state_averages_an_unknown_lever_arm_over_turns():
     """A sensor 50 mm off the axis at 120 r/min (0.8 g of centripetal acceleration) and nobody
     says so (no tool file): as a measurement of gravity the reading is 0.8 g off, and only the
     rotation averages it; as the input of a velocity it adds a velocity that turns with the
-    tool and is zero over each turn, so it barely tilts the attitude."""
+    tool and is zero over each turn, so it barely tilts the attitude. (The site is given as a
+    user's ``--site`` gives it: gravity and the field.)"""
     s, stream = _foreign(duration_s=120.0, radius_m=0.05)
-    cfg = FilterConfig.from_stream(stream, g_mps2=s.g_mps2)
+    site = {"g_mps2": s.g_mps2, "total_field_nT": s.field_nT, "dip_deg": s.dip_deg}
+    stream = replace(stream, meta={**stream.meta, **site})
+    cfg = FilterConfig.from_stream(stream)
     inc = {}
     for vel in (True, False):
         out = FastRssUKF(cfg, RssUKFParams(use_velocity_state=vel)).run(stream)

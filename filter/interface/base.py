@@ -32,6 +32,7 @@ STREAM_OPTION_KEYS = frozenset(
         "accel_range_mps2",
         "mag_range_nT",
         "gyro_range_rps",
+        "accel_bias_mps2",
     }
 )
 #: of those, the ones a stream's meta gives directly (``field_ned_nT`` is computed)

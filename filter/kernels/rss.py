@@ -5,7 +5,8 @@ oracle), branch for branch: saturation, NaN and time-gap handling, repeated or b
 the magnetometer rate without a (usable) gyro, coarse alignment, the reference field learnt
 from the data when the stream has no field model, the magnetometer disturbance check (its dip
 part ``DIP_CHECK_AFTER_S`` after initialisation), sensor delays, the lever arm, the velocity
-state (the accelerometer its input, rest detection, the white noise measured), the vibration
+state (the accelerometer its input, rest detection, the white noise measured, the accelerometer
+bias from the vertical specific force where gravity is given), the vibration
 state, the innovation gate, the paper's noise model when the stream carries it, and the
 azimuth sigma of pi (azimuth unknown) on every sample flagged ``NO_MAGNETOMETER``. The
 filter's memory is one float64 vector ``state`` (the nominal attitude ``q``, the error state
@@ -81,6 +82,8 @@ from rssbench.filter.kernels.rows import (
     uncompiled_options,
 )
 from rssbench.filter.rss_ukf import (
+    ACCEL_BIAS_MATCH_WINDOWS,
+    ACCEL_BIAS_PRIOR_WINDOWS,
     ALIGN_WAIT_S,
     DIP_CHECK_AFTER_S,
     GATE_CHI2,
@@ -115,7 +118,7 @@ _C, C_SIZE = _layout(
         ("heading", 1), ("chi4", 1), ("galign", 1), ("rate_f", 1), ("est_g", 1), ("g_nmax", 1),
         ("abias", 1), ("p0x", 1), ("abwalk", 1), ("vel", 1), ("a_white", 1), ("r_vel", 1), ("r_rest", 1),
         ("rest_rate", 1), ("rest_acc", 1), ("rest_min", 1), ("rest_alpha", 1), ("white_tau", 1),
-        ("np", NP_SIZE),
+        ("ba_on", 1), ("ba_win", 1), ("ba_p0", 1), ("ba_r0", 1), ("ba_det", 1), ("np", NP_SIZE),
     ]
 )  # fmt: skip
 C_G, C_GAPDT, C_RADIUS, C_DELAY, C_MDELAY, C_LIMA, C_LIMM, C_LIMW = (
@@ -136,6 +139,7 @@ C_ABIAS, C_P0X, C_ABWALK = (_C[k] for k in ("abias", "p0x", "abwalk"))
 C_VEL, C_AWHITE, C_RVEL, C_RREST = (_C[k] for k in ("vel", "a_white", "r_vel", "r_rest"))
 C_RRATE, C_RACC, C_RMIN, C_RALPHA = (_C[k] for k in ("rest_rate", "rest_acc", "rest_min", "rest_alpha"))
 C_WTAU = _C["white_tau"]
+C_BAON, C_BAWIN, C_BAP0, C_BAR0, C_BADET = (_C[k] for k in ("ba_on", "ba_win", "ba_p0", "ba_r0", "ba_det"))
 
 # -- state vector ---------------------------------------------------------------------------------
 _S, S_SIZE = _layout(
@@ -148,6 +152,8 @@ _S, S_SIZE = _layout(
         ("gyro_now", 1), ("al_mode", 1), ("gacc", 3), ("gcnt", 1), ("ain", 3), ("ain_ok", 1),
         ("alp", 3), ("alp_set", 1), ("rest_t", 1), ("rest_set", 1),
         ("ahist", 6), ("ahist_n", 1), ("white_ms", 1), ("white_n", 1),
+        ("ba", 3), ("ba_used", 3), ("Pba", 9), ("ba_sum", 4), ("ba_n", 1), ("ba_t0", 1), ("ba_t0_set", 1),
+        ("ba_r", 1), ("ba_w", 1),
         # scratch of one step
         ("sig", NPTS * N), ("L", N * N), ("sh", NPTS * 6), ("zp", 6), ("S", 36), ("pxz", N * 6),
         ("K", N * 6), ("KS", N * 6), ("Ls", 36), ("r", NPTS * N), ("qn", NPTS * 4), ("y", 6), ("z", 6),
@@ -170,6 +176,9 @@ S_AIN, S_AINOK, S_ALP, S_ALPSET, S_RESTT, S_RESTSET = (
     _S[k] for k in ("ain", "ain_ok", "alp", "alp_set", "rest_t", "rest_set")
 )
 S_AHIST, S_AHISTN, S_WMS, S_WN = (_S[k] for k in ("ahist", "ahist_n", "white_ms", "white_n"))
+S_BA, S_BAU, S_PBA, S_BASUM, S_BAN, S_BAT0, S_BAT0SET, S_BAR, S_BAW = (
+    _S[k] for k in ("ba", "ba_used", "Pba", "ba_sum", "ba_n", "ba_t0", "ba_t0_set", "ba_r", "ba_w")
+)
 S_SIG, S_L, S_SH, S_ZP, S_SS, S_PXZ, S_K, S_KS, S_LS, S_R, S_QN, S_Y, S_Z, S_RD, S_SIG3, S_L3, S_ANG, S_U = (
     _S[k]
     for k in ("sig", "L", "sh", "zp", "S", "pxz", "K", "KS", "Ls", "r", "qn", "y", "z", "rd", "sig3", "L3",
@@ -209,6 +218,8 @@ def rss_reset(par: np.ndarray, st: np.ndarray) -> None:
         st[S_P + (N + 1) * i] = par[C_P0A] ** 2
         st[S_P + (N + 1) * (i + 3)] = par[C_P0B] ** 2
         st[S_P + (N + 1) * (i + 6)] = par[C_P0X] ** 2
+        st[S_PBA + 4 * i] = par[C_BAP0] ** 2
+    st[S_BAR] = par[C_BAR0]
     if par[C_FIELD_ON] != 0.0:
         for i in range(3):
             st[S_BN + i] = par[C_FIELD + i]
@@ -733,7 +744,72 @@ def _update(par, st, v, t, a0, a1, a2, mag_ok, b0, b1, b2):
     x[0] = x[1] = x[2] = 0.0
     if par[C_ESTG] != 0.0:
         _update_gravity(par, st, a0 - st[S_PK], a1 - st[S_PK + 1], a2 - st[S_PK + 2])
+    if par[C_BAON] != 0.0 and st[S_AINOK] != 0.0 and t - st[S_TINIT] >= par[C_DIP_AFTER]:
+        _update_accel_bias(
+            par, st, t, st[S_AIN] + st[S_BAU], st[S_AIN + 1] + st[S_BAU + 1], st[S_AIN + 2] + st[S_BAU + 2]
+        )
     return quality
+
+
+@jit
+def _update_accel_bias(par, st, t, g0, g1, g2):
+    """:meth:`RssUKF._update_accel_bias`: the vertical specific force's window mean less the
+    known gravity, one scalar Kalman update of the three biases per window."""
+    d0, d1, d2, d3 = _delayed(st, par[C_DELAY])
+    q0, q1, q2, q3 = qmul(st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3], d0, d1, d2, d3)
+    if st[S_BAT0SET] == 0.0:
+        st[S_BAT0], st[S_BAT0SET] = t, 1.0
+    _, _, vz = to_nav(q0, q1, q2, q3, g0, g1, g2)
+    u0, u1, u2 = to_body(q0, q1, q2, q3, 0.0, 0.0, 1.0)
+    st[S_BASUM] += vz
+    st[S_BASUM + 1] += u0
+    st[S_BASUM + 2] += u1
+    st[S_BASUM + 3] += u2
+    st[S_BAN] += 1.0
+    if t - st[S_BAT0] + 1e-9 < par[C_BAWIN]:
+        return
+    n = st[S_BAN]
+    y = st[S_BASUM] / n - st[S_G]
+    u = st[S_U : S_U + 3]  # scratch: the window's mean "down" in the tool frame
+    u[0], u[1], u[2] = st[S_BASUM + 1] / n, st[S_BASUM + 2] / n, st[S_BASUM + 3] / n
+    P = st[S_PBA : S_PBA + 9]
+    walk = par[C_ABWALK] ** 2 * (t - st[S_BAT0])
+    for i in range(3):
+        P[4 * i] += walk
+    for i in range(4):
+        st[S_BASUM + i] = 0.0
+    st[S_BAT0SET] = 0.0
+    st[S_BAN] = 0.0
+    e = y - (u[0] * st[S_BA] + u[1] * st[S_BA + 1] + u[2] * st[S_BA + 2])
+    pu0 = P[0] * u[0] + P[1] * u[1] + P[2] * u[2]
+    pu1 = P[3] * u[0] + P[4] * u[1] + P[5] * u[2]
+    pu2 = P[6] * u[0] + P[7] * u[1] + P[8] * u[2]
+    upu = u[0] * pu0 + u[1] * pu1 + u[2] * pu2
+    st[S_BAW] += 1.0
+    k = max(1.0 / (st[S_BAW] + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
+    term = min(max(e * e - upu, 0.0), WHITE_CLIP * st[S_BAR])
+    st[S_BAR] += k * (term - st[S_BAR])
+    r = max(st[S_BAR], st[S_WMS] / n)
+    s = upu + r
+    if e * e > 9.0 * s:
+        s *= e * e / (9.0 * s)  # Huber, as in the oracle
+    k0, k1, k2 = pu0 / s, pu1 / s, pu2 / s
+    st[S_BA] += k0 * e
+    st[S_BA + 1] += k1 * e
+    st[S_BA + 2] += k2 * e
+    kk = (k0, k1, k2)
+    for i in range(3):
+        for j in range(3):
+            P[3 * i + j] -= kk[i] * kk[j] * s
+    for i in range(3):
+        for j in range(i + 1, 3):
+            m = 0.5 * (P[3 * i + j] + P[3 * j + i])
+            P[3 * i + j] = P[3 * j + i] = m
+    # taken off the readings: (I - P / p0^2) b, the part the data determined (as the oracle)
+    inv = 1.0 / par[C_BAP0] ** 2 if par[C_BADET] != 0.0 else 0.0
+    b0, b1, b2 = st[S_BA], st[S_BA + 1], st[S_BA + 2]
+    for i in range(3):
+        st[S_BAU + i] = st[S_BA + i] - (P[3 * i] * b0 + P[3 * i + 1] * b1 + P[3 * i + 2] * b2) * inv
 
 
 # -- one sample -----------------------------------------------------------------------------------
@@ -820,7 +896,9 @@ def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w
                 if par[C_RADIUS] != 0.0:
                     l0, l1, l2 = _lever_arm(par, st)
                     g0, g1, g2 = g0 + l0, g1 + l1, g2 + l2
-                st[S_AIN], st[S_AIN + 1], st[S_AIN + 2] = g0, g1, g2
+                st[S_AIN] = g0 - st[S_BAU]
+                st[S_AIN + 1] = g1 - st[S_BAU + 1]
+                st[S_AIN + 2] = g2 - st[S_BAU + 2]
                 if par[C_WTAU] > 0.0:
                     _white_noise(par, st, a0, a1, a2)
         _predict(par, st, v, dt)
@@ -942,6 +1020,9 @@ def rss_config(filt: RssUKF) -> np.ndarray:
     par[C_RRATE], par[C_RACC] = np.deg2rad(p.rest_rate_dps), p.rest_accel_mps2
     par[C_RMIN], par[C_RALPHA] = p.rest_min_s, min(c.dt_s / p.rest_tau_s, 1.0)
     par[C_WTAU] = c.dt_s / p.accel_white_tau_s if p.accel_white_tau_s > 0.0 else 0.0
+    par[C_BAON], par[C_BAWIN], par[C_BAP0] = float(filt._bias_est), p.accel_bias_window_s, filt._p0_bias
+    par[C_BAR0] = (p.velocity_std_mps / p.accel_bias_window_s) ** 2
+    par[C_BADET] = float(p.accel_bias_determined_only)
     return par
 
 
@@ -957,6 +1038,7 @@ COMPILED_OPTIONS = frozenset(
         "p0_accel_bias_mps2", "accel_bias_walk_mps2", "use_velocity_state", "velocity_std_mps",
         "velocity_tau_s", "accel_white_mps2", "rest_rate_dps", "rest_accel_mps2", "rest_min_s",
         "rest_tau_s", "rest_velocity_std_mps", "accel_white_tau_s", "velocity_estimates_gravity",
+        "estimate_accel_bias", "accel_bias_window_s", "accel_bias_determined_only",
     }
 )  # fmt: skip
 
@@ -1015,6 +1097,13 @@ class FastRssUKF(RssUKF):
         st = self.state
         field = st[S_BN : S_BN + 3].copy() if st[S_BNSET] != 0.0 else None
         return field, float(st[S_G])
+
+    @property
+    def accel_bias(self) -> tuple[np.ndarray, np.ndarray]:
+        if not self.compiled:
+            return super().accel_bias
+        st = self.state
+        return st[S_BA : S_BA + 3].copy(), st[S_PBA : S_PBA + 9].reshape(3, 3).copy()
 
     def run_recording(self, stream: SensorStream) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Continue over ``stream``: ``(rows (N, 15), q (N, 4), P_att (N, 3, 3))``, the attitude
