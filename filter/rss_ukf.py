@@ -80,6 +80,7 @@ from rssbench.filter.geometry.attitude import (
     quat_conjugate,
     quat_multiply,
     quat_normalize,
+    quat_to_dcm,
     quat_to_rotvec,
     quat_to_survey,
     rotate_to_body,
@@ -365,6 +366,8 @@ class RssUKF(AttitudeFilter):
         self._b_used = np.zeros(3)  # the part of it that is taken off the readings
         self._P_ba = np.eye(3) * self._p0_bias**2
         self._ba_sum = np.zeros(4)  # this window's sums: vertical specific force, "down" in the body
+        self._ba_dcm = np.zeros((3, 3))  # and of C_nb: its mean is how a bias reaches the tilt
+        self._ba_mean_dcm: np.ndarray | None = None  # the last whole window's mean C_nb
         self._ba_n = 0
         self._ba_t0: float | None = None
         self._ba_r = (self.params.velocity_std_mps / self.params.accel_bias_window_s) ** 2
@@ -768,6 +771,7 @@ class RssUKF(AttitudeFilter):
             self._ba_t0 = t_s
         self._ba_sum[0] += rotate_to_nav(q_a, gravity_reading)[2]
         self._ba_sum[1:4] += rotate_to_body(q_a, np.array([0.0, 0.0, 1.0]))
+        self._ba_dcm += quat_to_dcm(q_a)
         self._ba_n += 1
         if t_s - self._ba_t0 + 1e-9 < p.accel_bias_window_s:
             return
@@ -775,6 +779,8 @@ class RssUKF(AttitudeFilter):
         u = self._ba_sum[1:4] / self._ba_n
         self._P_ba += np.eye(3) * (p.accel_bias_walk_mps2**2 * (t_s - self._ba_t0))
         self._ba_sum[:] = 0.0
+        self._ba_mean_dcm = self._ba_dcm / self._ba_n
+        self._ba_dcm = np.zeros((3, 3))
         self._ba_t0 = None
         n = self._ba_n
         self._ba_n = 0
@@ -860,12 +866,27 @@ class RssUKF(AttitudeFilter):
         self._g_sum += rotate_to_nav(self.q, accel)
         self._g_n[2] = float(np.linalg.norm(self._g_sum)) / min(self._g_n_count, n_max)
 
+    def _attitude_cov(self) -> np.ndarray:
+        """The reported attitude error covariance: the UKF's, plus what the accelerometer bias
+        estimate's own uncertainty does to the tilt (it lives beside the UKF, whose covariance
+        does not know it). The velocity state zeroes the mean acceleration, so a bias error ``db``
+        leaves the tilt that cancels the horizontal part of its mean in the navigation frame,
+        ``<C_nb> db`` over the last window (a lateral bias of a tool spinning about its axis
+        averages out of it; an axial one does not): ``dtheta_n = e_z x <C_nb> db / g``, turned into
+        the body frame of the error state; its covariance ``J P_b J^T``."""
+        p3 = self.ukf.P[0:3, 0:3]
+        if not self._bias_est or self._ba_mean_dcm is None:
+            return p3
+        tilt = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]]) / self._g_n[2]
+        j = quat_to_dcm(self.q).T @ tilt @ self._ba_mean_dcm
+        return p3 + j @ self._P_ba @ j.T
+
     def _estimate(self, t_s: float, quality: int) -> AttitudeEstimate:
         c = self.config
         azi, inc, gtf = quat_to_survey(self.q)
         # Attitude sigmas: the error covariance through the survey angles (7 points, 3-D).
         pts = self._survey_points
-        sig = pts.sigma_points(np.zeros(3), self.ukf.P[0:3, 0:3])
+        sig = pts.sigma_points(np.zeros(3), self._attitude_cov())
         a_i, i_i, t_i = quat_to_survey(quat_multiply(self.q, rotvec_to_quat(sig)))
 
         def sigma(v: np.ndarray) -> float:

@@ -49,9 +49,10 @@ def assert_matches_oracle(fast: AttitudeStream, ref: AttitudeStream) -> None:
         tol = TOL_ACCEL if name == "accel_filt_mps2" else TOL_SIGMA if "sigma" in name else TOL_ANGLE
         if name == "t_s":
             tol = 0.0
-        if name == "azi_rad":
-            # the azimuth's round-off grows as 1 / sin(inc) toward the vertical (the paper's
-            # roll-stabilised run sits at 4 deg of inclination): compared where it is conditioned
+        if name in ("azi_rad", "azi_sigma_rad", "tf_rad", "tf_sigma_rad"):
+            # the azimuth's and toolface's (and their sigmas') round-off grows as 1 / sin(inc) near vertical
+            # (the paper's roll-stabilised run sits at 4 deg of inclination): compared where it is
+            # conditioned
             a, b = a * np.minimum(np.sin(ref.inc_rad), 1.0), b * np.minimum(np.sin(ref.inc_rad), 1.0)
         np.testing.assert_allclose(a, b, rtol=0, atol=tol, err_msg=name)
 

@@ -441,6 +441,36 @@ def test_the_accelerometer_bias_is_found_from_the_sites_gravity():
     np.testing.assert_array_equal(ref.quality, out.quality)
 
 
+def test_the_reported_tilt_sigma_carries_the_bias_estimates_own_uncertainty():
+    """The bias estimate lives beside the UKF, so its uncertainty is added to the reported
+    attitude covariance: a bias error ``db`` leaves the tilt that cancels the horizontal part of
+    ``<C_nb> db``. On a tool spinning about its axis only the axial bias survives the mean, so the
+    inclination's variance grows by the closed form ``(sin I)^2 P_bz / g^2``, even though the
+    lateral biases are still at their prior of 0.1 m/s^2 (which, taken sample by sample, would add
+    half a degree)."""
+    s, stream = _foreign(duration_s=30.0)
+    site = {"g_mps2": s.g_mps2, "total_field_nT": s.field_nT, "dip_deg": s.dip_deg}
+    stream = replace(stream, meta={**stream.meta, **site})
+    f = RssUKF(FilterConfig.from_stream(stream))
+    f.run(stream)
+    from rssbench.filter.geometry.attitude import quat_multiply, quat_to_survey, rotvec_to_quat
+
+    # the inclination's gradient with respect to the body-frame attitude error
+    eps = 1e-6
+    grad = np.array(
+        [(quat_to_survey(quat_multiply(f.q, rotvec_to_quat(eps * e)))[1] - quat_to_survey(f.q)[1]) / eps
+         for e in np.eye(3)]
+    )  # fmt: skip
+    extra = grad @ (f._attitude_cov() - f.ukf.P[0:3, 0:3]) @ grad
+    p_b = f.accel_bias[1]
+    assert p_b[0, 0] > 0.9 * 0.1**2  # across the tool: still the prior
+    inc = stream.truth.inc_rad[-1]
+    closed = np.sin(inc) ** 2 * p_b[2, 2] / s.g_mps2**2
+    assert extra == pytest.approx(closed, rel=0.05)
+    # against what the lateral prior would add sample by sample: (0.1 / g)^2, a third of a degree
+    assert extra < 0.05 * (0.1 / s.g_mps2) ** 2
+
+
 def test_without_gravity_the_bias_is_not_estimated_and_gravity_is():
     """Nobody gave gravity: the axial bias and g are then one unknown (both shift the vertical
     specific force), so the filter estimates g, as before, and leaves the bias at zero."""

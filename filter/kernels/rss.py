@@ -153,11 +153,11 @@ _S, S_SIZE = _layout(
         ("alp", 3), ("alp_set", 1), ("rest_t", 1), ("rest_set", 1),
         ("ahist", 6), ("ahist_n", 1), ("white_ms", 1), ("white_n", 1),
         ("ba", 3), ("ba_used", 3), ("Pba", 9), ("ba_sum", 4), ("ba_n", 1), ("ba_t0", 1), ("ba_t0_set", 1),
-        ("ba_r", 1), ("ba_w", 1),
+        ("ba_r", 1), ("ba_w", 1), ("ba_dcm", 9), ("ba_mdcm", 9), ("ba_mdcm_set", 1),
         # scratch of one step
         ("sig", NPTS * N), ("L", N * N), ("sh", NPTS * 6), ("zp", 6), ("S", 36), ("pxz", N * 6),
         ("K", N * 6), ("KS", N * 6), ("Ls", 36), ("r", NPTS * N), ("qn", NPTS * 4), ("y", 6), ("z", 6),
-        ("rd", 6), ("sig3", 21), ("L3", 9), ("ang", 21), ("u", 6),
+        ("rd", 6), ("sig3", 21), ("L3", 9), ("ang", 21), ("u", 6), ("Pr", 9), ("J", 9),
     ]
 )  # fmt: skip
 S_Q, S_X, S_P, S_SF, S_TPREV, S_TPSET, S_W, S_WDOT, S_MTF, S_MTFSET, S_INIT, S_MAGNOW = (
@@ -179,6 +179,8 @@ S_AHIST, S_AHISTN, S_WMS, S_WN = (_S[k] for k in ("ahist", "ahist_n", "white_ms"
 S_BA, S_BAU, S_PBA, S_BASUM, S_BAN, S_BAT0, S_BAT0SET, S_BAR, S_BAW = (
     _S[k] for k in ("ba", "ba_used", "Pba", "ba_sum", "ba_n", "ba_t0", "ba_t0_set", "ba_r", "ba_w")
 )
+S_BADCM, S_BAMDCM, S_BAMSET = (_S[k] for k in ("ba_dcm", "ba_mdcm", "ba_mdcm_set"))
+S_PR, S_J = _S["Pr"], _S["J"]
 S_SIG, S_L, S_SH, S_ZP, S_SS, S_PXZ, S_K, S_KS, S_LS, S_R, S_QN, S_Y, S_Z, S_RD, S_SIG3, S_L3, S_ANG, S_U = (
     _S[k]
     for k in ("sig", "L", "sh", "zp", "S", "pxz", "K", "KS", "Ls", "r", "qn", "y", "z", "rd", "sig3", "L3",
@@ -188,7 +190,7 @@ S_SIG, S_L, S_SH, S_ZP, S_SS, S_PXZ, S_K, S_KS, S_LS, S_R, S_QN, S_Y, S_Z, S_RD,
 
 #: the state vector's matrices as views, made once per :func:`rss_run` call (a ``reshape`` per
 #: use cost a C call each, about 30 a step)
-Views = namedtuple("Views", "P sig3 L3 ang x sf sig L r9 qn sh S r6 Ls pxz K KS")
+Views = namedtuple("Views", "P sig3 L3 ang x sf sig L r9 qn sh S r6 Ls pxz K KS Pr")
 
 
 @jit
@@ -203,6 +205,7 @@ def views(st: np.ndarray) -> Views:
         st[S_SS : S_SS + 36].reshape((6, 6)), st[S_R : S_R + NPTS * 6].reshape((NPTS, 6)),
         st[S_LS : S_LS + 36].reshape((6, 6)), st[S_PXZ : S_PXZ + N * 6].reshape((N, 6)),
         st[S_K : S_K + N * 6].reshape((N, 6)), st[S_KS : S_KS + N * 6].reshape((N, 6)),
+        st[S_PR : S_PR + 9].reshape((3, 3)),
     )  # fmt: skip
 
 
@@ -343,13 +346,41 @@ def _spread(ang, col):
 
 
 @jit
+def _attitude_cov(st, v):
+    """:meth:`RssUKF._attitude_cov` into ``v.Pr``: the UKF's attitude covariance plus ``J P_b J^T``,
+    ``J = C_bn [e_z x] <C_nb> / g`` (the accelerometer bias estimate's uncertainty as tilt)."""
+    P, pr = v.P, v.Pr
+    for i in range(3):
+        for j in range(3):
+            pr[i, j] = P[i, j]
+    if st[S_BAMSET] == 0.0:
+        return
+    q0, q1, q2, q3 = st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3]
+    m = st[S_BAMDCM : S_BAMDCM + 9]
+    jm = st[S_J : S_J + 9]
+    g = st[S_G]
+    for k in range(3):  # column k of J: C_bn (e_z x <C_nb> e_k) / g
+        a0, a1 = -m[3 + k] / g, m[k] / g
+        jm[k], jm[3 + k], jm[6 + k] = to_body(q0, q1, q2, q3, a0, a1, 0.0)
+    pb = st[S_PBA : S_PBA + 9]
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for a in range(3):
+                for b in range(3):
+                    acc += jm[3 * i + a] * pb[3 * a + b] * jm[3 * j + b]
+            pr[i, j] += acc
+
+
+@jit
 def _estimate(par, st, v, t, quality, out):
     q0, q1, q2, q3 = st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3]
     azi, inc, gtf = quat_to_survey(q0, q1, q2, q3)
-    P, sig3, L3, ang = v.P, v.sig3, v.L3, v.ang
+    sig3, L3, ang = v.sig3, v.L3, v.ang
+    _attitude_cov(st, v)
     zero = st[S_U : S_U + 3]
     zero[0] = zero[1] = zero[2] = 0.0
-    sigma_points(zero, P[0:3, 0:3], 3.0, L3, sig3)
+    sigma_points(zero, v.Pr, 3.0, L3, sig3)
     for i in range(7):
         d0, d1, d2, d3 = rotvec_to_quat(sig3[i, 0], sig3[i, 1], sig3[i, 2])
         a, b, c, d = qmul(q0, q1, q2, q3, d0, d1, d2, d3)
@@ -765,6 +796,12 @@ def _update_accel_bias(par, st, t, g0, g1, g2):
     st[S_BASUM + 1] += u0
     st[S_BASUM + 2] += u1
     st[S_BASUM + 3] += u2
+    for j in range(3):  # C_nb's columns: the body axes in the navigation frame
+        e0, e1, e2 = (1.0 if j == 0 else 0.0), (1.0 if j == 1 else 0.0), (1.0 if j == 2 else 0.0)
+        c0, c1, c2 = to_nav(q0, q1, q2, q3, e0, e1, e2)
+        st[S_BADCM + j] += c0
+        st[S_BADCM + 3 + j] += c1
+        st[S_BADCM + 6 + j] += c2
     st[S_BAN] += 1.0
     if t - st[S_BAT0] + 1e-9 < par[C_BAWIN]:
         return
@@ -778,6 +815,10 @@ def _update_accel_bias(par, st, t, g0, g1, g2):
         P[4 * i] += walk
     for i in range(4):
         st[S_BASUM + i] = 0.0
+    for i in range(9):
+        st[S_BAMDCM + i] = st[S_BADCM + i] / n
+        st[S_BADCM + i] = 0.0
+    st[S_BAMSET] = 1.0
     st[S_BAT0SET] = 0.0
     st[S_BAN] = 0.0
     e = y - (u[0] * st[S_BA] + u[1] * st[S_BA + 1] + u[2] * st[S_BA + 2])
