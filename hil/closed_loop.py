@@ -13,6 +13,11 @@ through them; then, before the next block,
 
 Until ``control.engage_after_s`` (the filter settling) the tool steers as its ``[ribs]`` table
 says, timed from the true toolface. ``hil steer`` closes the same loop over a CAN bus.
+
+Memory stays constant in the run's length: the filter's estimates go into a preallocated buffer
+of output rows (the layout of :mod:`rssbench.filter.kernels.rows`, what ``rssbench filter``
+writes) and only the latest estimate object is kept, for the controller; :meth:`ClosedLoop.run`,
+which returns the filter's whole output, keeps each chunk's rows (about 120 bytes a sample).
 """
 
 from __future__ import annotations
@@ -20,8 +25,12 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
+import numpy as np
+from numpy.typing import NDArray
+
 from rssbench.errors import InputError
 from rssbench.filter.interface.base import AttitudeEstimate, AttitudeFilter, AttitudeStream, FilterConfig
+from rssbench.filter.kernels.rows import O_SIZE, estimate_to_row, rows_to_stream
 from rssbench.filter.registry import check_filter_name, make_filter
 from rssbench.sim.control import AttitudeController
 from rssbench.sim.mujoco_sim import CONTROL_BLOCK_S, BhaSimulator, concatenate
@@ -80,7 +89,11 @@ class ClosedLoop:
         self.sim = BhaSimulator(s, rib_command=self._command)
         self._steer = Steer(s.ribs.target_toolface_deg, s.ribs.steering_ratio if s.ribs.enabled else 0.0)
         self.filter: AttitudeFilter | None = None
-        self.estimates: list[AttitudeEstimate] = []
+        #: the in-loop filter's latest estimate (what the pads' timing and the controller use)
+        self.latest: AttitudeEstimate | None = None
+        #: the in-loop filter's output rows (``rssbench.filter.kernels.rows``), one array a chunk,
+        #: where :meth:`chunks` was asked to keep them (``keep_attitude``; :meth:`run` does)
+        self.attitude_rows: list[NDArray[np.float64]] = []
         self.commands: list[tuple[float, Steer]] = []
 
     def _command(self, t: float, toolface: float, rpm: float) -> Steer | None:
@@ -103,39 +116,72 @@ class ClosedLoop:
             # the next block starts one sample later: the command for that time
             self._steer = self.controller.update(t + self.sim.sample_dt, md, last.inc_rad, last.azi_rad)
 
+    def _filter_block(self, block: SensorStream, rows: NDArray[np.float64]) -> AttitudeEstimate:
+        """Step the filter through the block's samples (live, one frame at a time, as ``hil
+        steer`` does), each estimate into its output row of ``rows``; the last estimate."""
+        if self.filter is None:
+            self.filter = make_filter(self.scenario.control.filter, FilterConfig.from_stream(block))
+        step = self.filter.step
+        e = step(block.frame(0))
+        estimate_to_row(e, rows[0])
+        for i in range(1, len(block)):
+            e = step(block.frame(i))
+            estimate_to_row(e, rows[i])
+        return e
+
     def chunks(
         self,
         duration_s: float | None = None,
         chunk_s: float = 10.0,
         progress: Callable[[float], None] | None = None,
+        keep_attitude: bool = False,
     ) -> Iterator[SensorStream]:
         """Run the loop for ``duration_s`` (default: the scenario's), yielding the stream in chunks
-        of about ``chunk_s`` (whole control blocks, as :meth:`BhaSimulator.chunks`); the in-loop
-        filter's estimates pile up in ``estimates``."""
+        of about ``chunk_s`` (whole control blocks, as :meth:`BhaSimulator.chunks`). The in-loop
+        filter's estimates are written into one preallocated buffer of output rows, a chunk's
+        worth; with ``keep_attitude`` each chunk's rows are kept in ``attitude_rows``, else the
+        buffer is reused (memory constant in the run's length)."""
         per = max(1, round(chunk_s / CONTROL_BLOCK_S))
         parts: list[SensorStream] = []
+        buf: NDArray[np.float64] | None = None  # this chunk's output rows
+        used = 0
         for block in self.sim.chunks(duration_s, chunk_s=CONTROL_BLOCK_S, progress=progress):
-            if self.filter is None:
-                self.filter = make_filter(self.scenario.control.filter, FilterConfig.from_stream(block))
-            step = self.filter.step
-            self.estimates.extend(step(block.frame(i)) for i in range(len(block)))
-            self._after_block(block, self.estimates[-1])
+            n = len(block)
+            if buf is None or used + n > buf.shape[0]:
+                grown = np.empty((max(per * n, used + n), O_SIZE))
+                if buf is not None:
+                    grown[:used] = buf[:used]
+                buf = grown
+            self.latest = self._filter_block(block, buf[used : used + n])
+            used += n
+            self._after_block(block, self.latest)
             parts.append(block)
             if len(parts) == per:
-                yield concatenate(parts)
-                parts = []
+                yield self._chunk(parts, buf[:used], keep_attitude)
+                parts, used = [], 0
+                if keep_attitude:
+                    buf = None  # kept: the next chunk gets a buffer of its own
         if parts:
-            yield concatenate(parts)
+            yield self._chunk(parts, buf[:used], keep_attitude)
+
+    def _chunk(self, parts: list[SensorStream], rows: NDArray[np.float64], keep: bool) -> SensorStream:
+        """The chunk of blocks ``parts`` as one stream; its output ``rows`` kept where asked."""
+        if keep:
+            self.attitude_rows.append(rows)
+        return concatenate(parts)
+
+    def attitude(self) -> AttitudeStream:
+        """The in-loop filter's output kept so far (``keep_attitude``) as one stream."""
+        rows = np.concatenate(self.attitude_rows) if self.attitude_rows else np.empty((0, O_SIZE))
+        return rows_to_stream(rows, meta={"filter": self.scenario.control.filter})
 
     def run(
         self, duration_s: float | None = None, progress: Callable[[float], None] | None = None
     ) -> ClosedLoopRun:
         """Run the loop for ``duration_s`` (default: the scenario's): the stream, the in-loop
         filter's output and the commands."""
-        stream = concatenate(list(self.chunks(duration_s, progress=progress)))
-        att = AttitudeStream.allocate(len(self.estimates), meta={"filter": self.scenario.control.filter})
-        for i, e in enumerate(self.estimates):
-            att.store(i, e)
+        stream = concatenate(list(self.chunks(duration_s, progress=progress, keep_attitude=True)))
+        att = self.attitude()
         st = self.controller.state if self.controller is not None else None
         targets = (st.target_inc_rad, st.target_azi_rad) if st is not None else (None, None)
         nan = float("nan")

@@ -37,6 +37,7 @@ stations' tangents. The tool's axis at the sensor is the hole's tangent at the s
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -117,12 +118,20 @@ def tangent(inc_rad: float, azi_rad: float) -> Array:
     return np.array([si * np.cos(azi_rad), si * np.sin(azi_rad), np.cos(inc_rad)])
 
 
+def _floats(v: Array) -> list[float]:
+    """The components of a vector as Python floats (the same numbers: scalar arithmetic on them
+    rounds as numpy's element by element, without numpy's per-scalar overhead)."""
+    return v.tolist() if isinstance(v, np.ndarray) else [float(c) for c in v]
+
+
 def survey_angles(t: Array, azi_before: float) -> tuple[float, float]:
     """Inclination and azimuth (radians, azimuth in ``[0, 2 pi)``) of a unit tangent; where the
     tangent is vertical the azimuth is undefined and ``azi_before`` is kept."""
-    horizontal = float(np.hypot(t[0], t[1]))
-    inc = float(np.arctan2(horizontal, t[2]))
-    azi = float(np.mod(np.arctan2(t[1], t[0]), 2 * np.pi)) if horizontal > VERTICAL_SIN else azi_before
+    x, y, z = _floats(t)
+    horizontal = float(np.hypot(x, y))
+    inc = float(np.arctan2(horizontal, z))
+    # Python's % on floats is numpy's mod (the same numbers, without a numpy scalar)
+    azi = float(np.arctan2(y, x)) % (2 * np.pi) if horizontal > VERTICAL_SIN else azi_before
     return inc, azi
 
 
@@ -143,24 +152,23 @@ def hole_quat(inc_rad: float, azi_rad: float) -> Array:
 def quat_rotvec_between(q1: Array, q2: Array) -> Array:
     """The rotation vector of ``q1^* q2`` (scalar-first unit quaternions): the turn from frame 1
     to frame 2, in frame 1's axes."""
-    w1, x1, y1, z1 = q1
-    w2, x2, y2, z2 = q2
+    w1, x1, y1, z1 = _floats(q1)
+    w2, x2, y2, z2 = _floats(q2)
     w = w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2
-    v = np.array([
-        w1 * x2 - x1 * w2 - y1 * z2 + z1 * y2,
-        w1 * y2 - y1 * w2 - z1 * x2 + x1 * z2,
-        w1 * z2 - z1 * w2 - x1 * y2 + y1 * x2,
-    ])  # fmt: skip
+    vx = w1 * x2 - x1 * w2 - y1 * z2 + z1 * y2
+    vy = w1 * y2 - y1 * w2 - z1 * x2 + x1 * z2
+    vz = w1 * z2 - z1 * w2 - x1 * y2 + y1 * x2
     if w < 0.0:
-        w, v = -w, -v
+        w, vx, vy, vz = -w, -vx, -vy, -vz
+    v = np.array([vx, vy, vz])
     n = math.sqrt(float(v @ v))
     return v * (2.0 * math.atan2(n, w) / n) if n > 1e-300 else 2.0 * v
 
 
 def rotate_to_frame(q: Array, v: Array) -> Array:
     """``C^T v`` for the frame of scalar-first unit quaternion ``q`` (``C`` from the frame to NED)."""
-    w, x, y, z = (float(c) for c in q)
-    a, b, c = (float(e) for e in v)
+    w, x, y, z = _floats(q)
+    a, b, c = _floats(v)
     return np.array([
         (1 - 2 * (y * y + z * z)) * a + 2 * (x * y + w * z) * b + 2 * (x * z - w * y) * c,
         2 * (x * y - w * z) * a + (1 - 2 * (x * x + z * z)) * b + 2 * (y * z + w * x) * c,
@@ -168,19 +176,31 @@ def rotate_to_frame(q: Array, v: Array) -> Array:
     ])  # fmt: skip
 
 
+def _norm(v: Array) -> float:
+    """``np.linalg.norm`` of a vector, which is ``sqrt(v.dot(v))``, without its checks (the
+    simulator runs it every control block): the same number."""
+    return math.sqrt(float(v.dot(v)))
+
+
 def _slerp(t1: Array, t2: Array, f: float) -> Array:
     """Unit vector ``f`` of the way along the great circle from ``t1`` to ``t2``."""
-    c = float(np.clip(t1 @ t2, -1.0, 1.0))
+    c = min(max(float(t1 @ t2), -1.0), 1.0)
     beta = float(np.arccos(c))
     if beta < 1e-12:
         v = t1 + f * (t2 - t1)
     else:
-        v = (np.sin((1.0 - f) * beta) * t1 + np.sin(f * beta) * t2) / np.sin(beta)
-    return v / np.linalg.norm(v)
+        # (sin((1 - f) beta) t1 + sin(f beta) t2) / sin(beta), component by component (libm's
+        # sin is numpy's float64 one: tests/test_sim_kernels.py checks it)
+        a, b, d = math.sin((1.0 - f) * beta), math.sin(f * beta), math.sin(beta)
+        v = np.array([(a * p + b * q) / d for p, q in zip(_floats(t1), _floats(t2), strict=True)])
+    return v / _norm(v)
 
 
 class Borehole:
     """The bit's path: stations of measured depth and unit tangent (NED), drilled leg by leg.
+    The stations are Python lists, searched with :mod:`bisect` (``np.searchsorted`` on a list
+    converts all of it first: at 30 m/h the simulator keeps some 6,000 stations, a control block
+    looks them up three times).
 
     Parameters
     ----------
@@ -204,17 +224,19 @@ class Borehole:
             return
         inc, azi = self.inc[-1], self.azi[-1]
         ci, si, ca, sa = math.cos(inc), math.sin(inc), math.cos(azi), math.sin(azi)
-        high, right = np.array([ci * ca, ci * sa, -si]), np.array([-sa, ca, 0.0])  # hole x, y (NED)
+        k0, k1 = float(k_hole_xy[0]), float(k_hole_xy[1])
         t0 = self.t[-1]
-        k_ned = high * k_hole_xy[0] + right * k_hole_xy[1]  # dt/ds, normal to t0
-        kappa = float(np.linalg.norm(k_ned))
+        # dt/ds, normal to t0: high k0 + right k1, with the hole's x (high) = [ci ca, ci sa, -si]
+        # and y (right) = [-sa, ca, 0] in NED, component by component
+        k_ned = [ci * ca * k0 + -sa * k1, ci * sa * k0 + ca * k1, -si * k0 + 0.0 * k1]
+        kappa = _norm(np.array(k_ned))
         if kappa * dmd_m < 1e-15:
             t1 = t0.copy()
         else:
-            n = k_ned / kappa
-            angle = kappa * dmd_m
-            t1 = np.cos(angle) * t0 + np.sin(angle) * n
-            t1 /= np.linalg.norm(t1)
+            angle = kappa * dmd_m  # t1 = cos(angle) t0 + sin(angle) k_ned / kappa, normalised
+            c, sn = math.cos(angle), math.sin(angle)
+            t1 = np.array([c * p + sn * (q / kappa) for p, q in zip(_floats(t0), k_ned, strict=True)])
+            t1 /= _norm(t1)
         inc1, azi1 = survey_angles(t1, azi)
         self.md.append(self.md[-1] + float(dmd_m))
         self.t.append(t1)
@@ -228,19 +250,19 @@ class Borehole:
             return self.t[0].copy()
         if md_m >= md[-1]:
             return self.t[-1].copy()
-        i = int(np.searchsorted(md, md_m, side="right"))  # md[i-1] <= md_m < md[i]
+        i = bisect.bisect_right(md, md_m)  # md[i-1] <= md_m < md[i]
         f = (md_m - md[i - 1]) / (md[i] - md[i - 1])
         return _slerp(self.t[i - 1], self.t[i], f)
 
     def attitude_at(self, md_m: float) -> tuple[float, float]:
         """Inclination and azimuth (radians) of the hole at ``md_m``."""
         md = self.md
-        i = int(np.clip(np.searchsorted(md, md_m, side="right"), 1, len(md))) - 1
+        i = min(max(bisect.bisect_right(md, md_m), 1), len(md)) - 1
         return survey_angles(self.tangent_at(md_m), self.azi[i])
 
     def prune(self, keep_from_md_m: float) -> None:
         """Forget stations wholly above ``keep_from_md_m`` (the simulator only looks a few metres back)."""
-        i = int(np.searchsorted(self.md, keep_from_md_m, side="right")) - 1
+        i = bisect.bisect_right(self.md, keep_from_md_m) - 1
         if i > 0:
             del self.md[:i], self.t[:i], self.azi[:i], self.inc[:i]
 

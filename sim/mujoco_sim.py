@@ -49,7 +49,7 @@ from rssbench.sim.borehole import (
 from rssbench.sim.borehole import hole_quat as quat_of_hole
 from rssbench.sim.geomag import Field, igrf_field
 from rssbench.sim.noise import ColoredNoise, NoiseParams, discrete_accelerometer
-from rssbench.sim.ribs import RibTiming, Steer
+from rssbench.sim.ribs import Compiled, RibTiming, Steer, _wrap
 from rssbench.sim.scenario import Scenario
 from rssbench.sim.sensors import AxisErrors, SensorChain
 from rssbench.sim.stream import SensorStream, Truth
@@ -157,8 +157,100 @@ def chain_delay_s(chain: SensorChain, dynamics, dt: float, f_hz: float = 1.0) ->
     return delay * dt
 
 
-def _wrap(x: Array) -> Array:
-    return np.mod(x + np.pi, 2 * np.pi) - np.pi
+def _block_ok(
+    states: Array, t_prev: float, lat_x: int, lat_y: int, spin_v: int, far_m: float, fast_rpm: float
+) -> bool:
+    """Whether every step of a block passes :meth:`BhaSimulator._check_diverged`'s tests, in one
+    pass: each state finite, its time after the one before (``t_prev`` before the first), the
+    collar within ``far_m`` of the hole's axis and slower than ``fast_rpm``; the same numbers as
+    the step-by-step numpy tests (``hypot`` is libm's in both). Compiled as :data:`block_ok`."""
+    prev = t_prev
+    for i in range(states.shape[0]):
+        for j in range(states.shape[1]):
+            if not math.isfinite(states[i, j]):
+                return False
+        if not states[i, 0] > prev:
+            return False
+        prev = states[i, 0]
+        if math.hypot(states[i, lat_x], states[i, lat_y]) > far_m:
+            return False
+        if abs(states[i, spin_v]) * 60.0 / (2 * np.pi) > fast_rpm:
+            return False
+    return True
+
+
+#: :func:`_block_ok`, compiled
+block_ok = Compiled(_block_ok)
+
+
+def _drive_columns(
+    t0: float, steps_dt: Array, theta0: float, omega: float, c: Array, cols: NDArray[np.int64],
+    t: Array, theta: Array, out: Array,
+) -> None:  # fmt: skip
+    """The per-step columns of :meth:`BhaSimulator._controls`, step by step: the times
+    ``t = t0 + steps_dt`` and the collar's angle ``theta = theta0 + omega (t - t0)`` (into ``t``
+    and ``theta``); where ``spin``, the prescribed speed ``2 pi / 60 (rpm + swing sin(2 pi t /
+    period))``; the bit's angle ``theta + motor t`` (``motor``: the mud motor's rad/s, or 0) and
+    its tri-cone excitation, axial ``wob (1 + mesh_axial sin(lobes bit))`` and lateral
+    ``mesh_lateral wob sin(lobes bit) [cos, sin](bit)``, into ``out``'s columns ``cols`` = (spin
+    drive, bit axial, bit lateral x, y). ``c`` = (spin 1 or 0, rpm, swing, period, motor, lobes,
+    wob, mesh_axial, mesh_lateral). The operations are those of the array expressions, in their
+    order (``sin`` and ``cos`` are libm's, as numpy's float64 ones are), so the same numbers.
+    Compiled as :data:`drive_columns`."""
+    spin, rpm, swing, period, motor, lobes, wob, mesh_axial, mesh_lateral = (
+        c[0] != 0.0, c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8],
+    )  # fmt: skip
+    for i in range(steps_dt.shape[0]):
+        ti = t0 + steps_dt[i]
+        th = theta0 + omega * (ti - t0)
+        t[i] = ti
+        theta[i] = th
+        if spin:
+            out[i, cols[0]] = 2 * np.pi / 60.0 * (rpm + swing * math.sin(2 * np.pi * ti / period))
+        bit = th + motor * ti if motor != 0.0 else th
+        mesh = math.sin(lobes * bit)
+        out[i, cols[1]] = wob * (1.0 + mesh_axial * mesh)
+        lateral = mesh_lateral * wob * mesh
+        out[i, cols[2]] = lateral * math.cos(bit)
+        out[i, cols[3]] = lateral * math.sin(bit)
+
+
+#: :func:`_drive_columns`, compiled
+drive_columns = Compiled(_drive_columns)
+
+
+def _retract_pads(pads: Array, retract: float, largest: Array) -> None:
+    """Each pad's largest force of the block into ``largest`` (``pads.max(axis=0)``: NaN wins),
+    then every force at or below zero replaced by ``retract`` (``np.copyto(pads, retract,
+    where=pads <= 0)``: a pad commanded to zero is vented and pulled in). Compiled as
+    :data:`retract_pads`."""
+    for j in range(pads.shape[1]):
+        top = pads[0, j]
+        for i in range(1, pads.shape[0]):
+            v = pads[i, j]
+            if not (top >= v or top != top):  # np.maximum: the first where equal, NaN wins
+                top = v
+        largest[j] = top
+        for i in range(pads.shape[0]):
+            if pads[i, j] <= 0.0:
+                pads[i, j] = retract
+
+
+#: :func:`_retract_pads`, compiled
+retract_pads = Compiled(_retract_pads)
+
+
+def _fill_hole(hole: Array, row: Array, md0: float, md_steps: Array, md_col: int) -> None:
+    """Every step's row of the hole record ``hole`` = ``row``, but for column ``md_col``, the
+    sensor's depth ``md0 + md_steps``. Compiled as :data:`fill_hole`."""
+    for i in range(hole.shape[0]):
+        for j in range(hole.shape[1]):
+            hole[i, j] = row[j]
+        hole[i, md_col] = md0 + md_steps[i]
+
+
+#: :func:`_fill_hole`, compiled
+fill_hole = Compiled(_fill_hole)
 
 
 #: MuJoCo's last warnings (an unstable step, a full contact buffer), kept here instead of
@@ -248,6 +340,7 @@ class BhaSimulator:
         self.rib_forces_block = np.zeros(3)
         self._block_steer: Steer | None = None  # the steering command of the block being run
         self._block_tf_offset = 0.0  # the timing toolface less the true one at the block's start
+        self._block_target_rad = 0.0  # its target toolface, rad
         self._rib_beta = np.deg2rad(RIB_POSITIONS_DEG)
         self._cos_beta, self._sin_beta = np.cos(self._rib_beta), np.sin(self._rib_beta)
         self._configure_drive()
@@ -264,6 +357,41 @@ class BhaSimulator:
         self._qpos_slice = slice(1, 1 + m.nq)  # FULLPHYSICS: time, qpos, qvel, act, ...
         self._qvel_slice = slice(1 + m.nq, 1 + m.nq + m.nv)
         self._rollout = rollout.Rollout(nthread=0)
+        self._models, self._datas = [m], [self.data]
+        self._state0_rows = self._state0[None]  # rollout's (1, nstate) initial state: a view
+        self._warm = np.empty((1, m.nv))  # and its initial warm start
+        qpos0, qvel0 = self._qpos_slice.start, self._qvel_slice.start  # state columns
+        self._spin_col = int(qpos0 + self._q["spin"])
+        #: _check_diverged's columns: lateral x, y and the collar's spin rate
+        self._check_cols = (
+            int(qpos0 + self._q["lat_x"]),
+            int(qpos0 + self._q["lat_y"]),
+            int(qvel0 + self._v["spin"]),
+        )
+        self._rib_cols = slice(self._act["rib0"], self._act["rib2"] + 1)
+        # Per-block buffers and constants (_controls, _drill): a block allocates nothing it can
+        # reuse. The step offsets are the expressions the block used to compute, sliced.
+        n = self.block_steps
+        self._steps_dt = self.dt * np.arange(n)  # the steps' times from the block's start
+        self._md_steps = self._rop_mps * self.dt * np.arange(n)  # the sensor's depth from the block's
+        self._t_buf, self._theta_buf = np.empty(n), np.empty(n)
+        self._drill_theta, self._drill_cos, self._drill_sin = np.empty(n), np.empty(n), np.empty(n)
+        self._hole_row = np.zeros(HOLE_COLS)
+        dr, sliding = s.drive, s.drive.mode == "sliding"
+        motor = 2 * np.pi * dr.motor_rpm / 60.0 if sliding and dr.motor_rpm > 0.0 else 0.0
+        #: drive_columns' constants and columns (spin drive, bit axial, bit lateral x, y)
+        self._drive_c = np.array([
+            float(dr.mode not in ("string", "sliding")), dr.rpm, dr.rpm_swing, dr.rpm_swing_period_s, motor,
+            s.bit.mesh_lobes, s.bit.wob_kN * 1e3, s.bit.mesh_axial, s.bit.mesh_lateral,
+        ], dtype=float)  # fmt: skip
+        drive_cols = ("spin_drive", "bit_axial", "bit_lat_x", "bit_lat_y")
+        self._drive_cols = np.array([self._act[c] for c in drive_cols], dtype=np.int64)
+        self._schedule_steer = Steer(s.ribs.target_toolface_deg, s.ribs.steering_ratio)
+        self._cu_target = np.deg2rad(s.sensor.stabilised_toolface_deg)
+        # _check_diverged's limits: 10 clearances beyond the wall, 10 times the drive's speed
+        clearance = 0.5 * (s.hole.diameter_in - s.bha.collar_od_in) * 0.0254
+        self._far_m = 10.0 * clearance + 0.05
+        self._fast_rpm = max(10.0 * s.drive.rpm, 1000.0)
         self._check_sag()
         self.reset()
 
@@ -420,13 +548,17 @@ class BhaSimulator:
 
     # -- controls -------------------------------------------------------------------------------
     def _controls(self, out: Array) -> None:
-        """Controls for each physics step of the next block, written into ``out`` (steps, nu)."""
+        """Controls for each physics step of the next block, written into ``out`` (steps, nu).
+
+        The per-step columns come from compiled passes (:data:`drive_columns`, the pads'
+        :data:`rssbench.sim.ribs.pad_profile`, :data:`retract_pads`) into the simulator's block
+        buffers: the operations of the array expressions they replace, in their order (the same
+        numbers, ``tests/test_sim_kernels.py``), without a dozen numpy calls and allocations."""
         s, d, a = self.scenario, self.data, self._act
         k_steps = out.shape[0]
-        t = self.t + self.dt * np.arange(k_steps)
+        t, theta = self._t_buf[:k_steps], self._theta_buf[:k_steps]
         theta0 = float(d.qpos[self._q["spin"]])
         omega = float(d.qvel[self._v["spin"]])
-        theta = theta0 + omega * (t - self.t)
         out[:] = 0.0
         if s.drive.mode == "string":
             # The top drive's PI speed controller: torque = kp (w_cmd - w) + ki * lag, the lag the
@@ -446,52 +578,47 @@ class BhaSimulator:
                 1.0 - np.exp(-abs(omega) / s.bit.stribeck_speed_rps)
             )
             out[:, a["bit_assist"]] = np.sign(omega) * excess
-        else:
-            out[:, a["spin_drive"]] = self._omega_cmd(t)
-        # The bit's angle drives the mesh excitation: the collar's, or in sliding the mud motor's
-        # turn on top of it (the collar stands still, the motor turns the bit).
-        bit = theta
-        if s.drive.mode == "sliding" and s.drive.motor_rpm > 0.0:
-            bit = theta + 2 * np.pi * s.drive.motor_rpm / 60.0 * t
-        wob = s.bit.wob_kN * 1e3
-        mesh = np.sin(s.bit.mesh_lobes * bit)
-        out[:, a["bit_axial"]] = wob * (1.0 + s.bit.mesh_axial * mesh)
-        lateral = s.bit.mesh_lateral * wob * mesh
-        out[:, a["bit_lat_x"]] = lateral * np.cos(bit)
-        out[:, a["bit_lat_y"]] = lateral * np.sin(bit)
+        # The steps' times and the collar's angle, extrapolated at the current speed; the spin
+        # command (prescribed: _omega_cmd; sliding: none); the bit's angle, the collar's or in
+        # sliding the mud motor's turn on top of it (the collar stands still, the motor turns the
+        # bit), drives the tri-cone mesh excitation: all of it in one compiled pass.
+        steps = self._steps_dt[:k_steps]
+        drive_columns(self.t, steps, theta0, omega, self._drive_c, self._drive_cols, t, theta, out)
         # Roll-stabilised unit: MuJoCo's P-D servo plus an integral term here (per block), so
         # that the bearing drag of the spinning collar leaves no steady toolface offset.
-        target = np.deg2rad(s.sensor.stabilised_toolface_deg)
-        error = float(_wrap(np.array(target - d.qpos[self._q["cu_spin"]])))
+        target = self._cu_target
+        error = _wrap(float(target - d.qpos[self._q["cu_spin"]]))
         self._cu_integral += CU_INTEGRAL_GAIN * error * k_steps * self.dt
         out[:, a["cu_servo"]] = target + self._cu_integral
-        ribs = slice(a["rib0"], a["rib2"] + 1)
+        pads = out[:, self._rib_cols]
         cmd: Array | Steer | None = None
         self._block_steer = None
         if self.rib_command is not None:
             cmd = self.rib_command(self.t, theta0 % (2 * np.pi), omega * 60 / (2 * np.pi))
         elif s.ribs.enabled and s.drive.mode != "sliding":
-            cmd = Steer(s.ribs.target_toolface_deg, s.ribs.steering_ratio)
+            cmd = self._schedule_steer
         if isinstance(cmd, Steer):
-            out[:, ribs] = self._time_pads(t, theta, omega, cmd)
+            self._time_pads(t, theta, omega, cmd, out=pads)
         elif cmd is not None:
-            out[:, ribs] = np.clip(cmd, 0.0, 1.0)
-        self.rib_forces_block = out[:, ribs].max(axis=0)  #: each pad's largest force in the block
-        # A pad commanded to zero is vented and pulled in.
-        np.copyto(out[:, ribs], -RETRACT_FRACTION, where=out[:, ribs] <= 0.0)
+            pads[:] = np.clip(cmd, 0.0, 1.0)
+        #: each pad's largest force in the block; then a pad commanded to zero is vented and pulled in
+        self.rib_forces_block = np.empty(pads.shape[1])
+        retract_pads(pads, -RETRACT_FRACTION, self.rib_forces_block)
 
-    def _time_pads(self, t: Array, theta: Array, omega: float, cmd: Steer) -> Array:
+    def _time_pads(self, t: Array, theta: Array, omega: float, cmd: Steer, out: Array | None = None) -> Array:
         """The pads for a steering command, timed from the true collar angle ``theta`` or, where a
         closed loop set ``toolface_estimate`` = ``(t, toolface, rate)``, from that estimate carried
-        forward at its rate: a filter's toolface error then becomes a steering error."""
+        forward at its rate: a filter's toolface error then becomes a steering error. ``out``: an
+        optional ``(K, 3)`` array to write them into (:meth:`RibTiming.forces`)."""
         est = self.toolface_estimate
         self._block_steer, self._block_tf_offset = cmd, 0.0
+        self._block_target_rad = np.deg2rad(cmd.target_tf_deg)
         if est is not None:
             t_est, tf_est, rate_est = est
             seen = tf_est + rate_est * (t - t_est)
-            self._block_tf_offset = float(_wrap(np.array(seen[0] - theta[0])))
+            self._block_tf_offset = _wrap(float(seen[0] - theta[0]))
             theta, omega = seen, rate_est
-        return self.ribs.forces(t, theta, omega, np.deg2rad(cmd.target_tf_deg), cmd.ratio)
+        return self.ribs.forces(t, theta, omega, self._block_target_rad, cmd.ratio, out=out)
 
     # -- stepping -------------------------------------------------------------------------------
     def chunks(
@@ -550,7 +677,7 @@ class BhaSimulator:
         m, d = self.model, self.data
         self._controls(ctrl)
         mujoco.mj_getState(m, d, self._state0, self._spec)
-        theta0 = float(d.qpos[self._q["spin"]])
+        theta0 = float(self._state0[self._spin_col])  # d.qpos of the spin joint
         t0 = time.perf_counter()
         # skip_checks: the wrapper's argument checks cost about 70 us a block (7% of a run); the
         # arrays are this simulator's own, and must be C-contiguous for rollout to write into them
@@ -562,26 +689,26 @@ class BhaSimulator:
         control = self._control_buf[:k]
         control[:, : m.nu] = ctrl
         control[:, m.nu :] = d.mocap_quat[self._hole_mocap]
+        self._warm[0] = d.qacc_warmstart
         self._rollout.rollout(
-            [m],
-            [d],
-            self._state0[None],
+            self._models,
+            self._datas,
+            self._state0_rows,
             control[None],
             control_spec=self._control_spec,
-            initial_warmstart=d.qacc_warmstart[None].copy(),
+            initial_warmstart=self._warm,
             state=state_out[None],
             sensordata=sens_out[None],
-            nstep=ctrl.shape[0],
+            nstep=k,
             skip_checks=True,
         )
         self.physics_time_s += time.perf_counter() - t0
-        final = state_out[-1]
         self._check_diverged(state_out)
-        mujoco.mj_setState(m, d, final, self._spec)
+        mujoco.mj_setState(m, d, state_out[-1], self._spec)
         d.mocap_quat[self._hole_mocap] = control[-1, m.nu :]
         d.qacc_warmstart[:] = d.qacc  # the last accelerations rollout left in d: next block's warm start
         self._drill(sens_out, state_out, theta0, hole_out)
-        self.t += ctrl.shape[0] * self.dt
+        self.t += k * self.dt
 
     def _set_hole(self, q: Array) -> None:
         """Pose the hole body (MuJoCo's mocap) at ``q``, the scalar-first quaternion of ``C_nb`` of
@@ -608,26 +735,23 @@ class BhaSimulator:
         md_sensor = self.borehole.bit_md_m - s.sensor.distance_behind_bit_m
         # The wall's reaction to each pad: toward theta + beta + pi, theta the collar's angle
         # before the step that the touch sensor reports.
-        spin = self._qpos_slice.start + self._q["spin"]
-        theta = np.empty(k)
+        spin = self._spin_col
+        theta = self._drill_theta[:k]
         theta[0] = theta0
         theta[1:] = states[:-1, spin]
         touch = sens[:, self._touch_cols : self._touch_cols + 3]
         # sum_i N_i [cos, sin](theta + beta_i), by the angle sums: two sines and cosines a step
-        c, sn = np.cos(theta), np.sin(theta)
+        c, sn = np.cos(theta, out=self._drill_cos[:k]), np.sin(theta, out=self._drill_sin[:k])
         tc, ts = touch @ self._cos_beta, touch @ self._sin_beta
         impulse = (-self.dt * float(c @ tc - sn @ ts), -self.dt * float(sn @ tc + c @ ts))
         turn = float(states[-1, spin]) - theta0
         self._side_force = self._side.add(impulse, h, turn)
+        fx, fy = float(self._side_force[0]), float(self._side_force[1])
         cmd = self._block_steer
-        if (
-            cmd is not None
-            and cmd.ratio > 0
-            and math.hypot(self._side_force[0], self._side_force[1]) > 0.1 * self.steering.side_force_at_max_N
-        ):
+        if cmd is not None and cmd.ratio > 0 and math.hypot(fx, fy) > 0.1 * self.steering.side_force_at_max_N:
             # the tool's own view of its pad forces: referred to the toolface it times them by
-            measured = float(np.arctan2(self._side_force[1], self._side_force[0])) + self._block_tf_offset
-            self.ribs.learn(measured, np.deg2rad(cmd.target_tf_deg), h)
+            measured = float(np.arctan2(fy, fx)) + self._block_tf_offset
+            self.ribs.learn(measured, self._block_target_rad, h)
         self._k_bit = self.steering.curvature(self._side_force)
         w_hole = 0.0
         if self._rop_mps > 0.0:
@@ -640,12 +764,14 @@ class BhaSimulator:
             inc_azi_new = (inc, azi)
         else:
             inc_azi_new = self._inc_azi
-        hole_out[:, 0:4] = quat_old
-        hole_out[:, 4:7] = earth_old + w_hole
-        hole_out[:, 7] = md_sensor + self._rop_mps * self.dt * np.arange(k)
-        hole_out[:, 8:10] = self._inc_azi
-        hole_out[:, 10:12] = self._side_force
-        hole_out[:, 12] = math.degrees(math.hypot(self._k_bit[0], self._k_bit[1])) * 30.0
+        # one row, every step's, but for the depth: md_sensor + rop dt arange(k)
+        row = self._hole_row
+        row[0:4] = quat_old
+        row[4:7] = earth_old + w_hole
+        row[8:10] = self._inc_azi
+        row[10], row[11] = fx, fy
+        row[12] = math.degrees(math.hypot(self._k_bit[0], self._k_bit[1])) * 30.0
+        fill_hole(hole_out, row, md_sensor, self._md_steps[:k], 7)
         self._inc_azi = inc_azi_new
 
     def _check_diverged(self, states: Array) -> None:
@@ -654,7 +780,15 @@ class BhaSimulator:
         it: the "time-order" error a stream reader would give later); the collar far outside its
         hole (10 clearances beyond the wall) or spinning at 10 times the drive's speed (at least
         1000 r/min). The line names the scenario, the time and the likely parameter: the spring
-        that is stiffest for the physics step."""
+        that is stiffest for the physics step.
+
+        Every block gets one compiled pass (:data:`block_ok`); only one that fails it gets the
+        step-by-step look (:meth:`_diverged`), which says where and why."""
+        if not block_ok(states, self.t, *self._check_cols, self._far_m, self._fast_rpm):
+            self._diverged(states)
+
+    def _diverged(self, states: Array) -> None:
+        """:meth:`_check_diverged`, step by step: raises where the block diverged."""
         s = self.scenario
         t = states[:, 0]
         what, first = None, 0
@@ -723,8 +857,11 @@ class BhaSimulator:
     def _specific_force(self, sens: Array, v_next: Array) -> Array:
         """Site-frame specific force of every physics step from the site's velocity change
         (the acceleration the integrator applied during that step)."""
-        v = np.vstack([sens[:, self._vel_cols], v_next[None, :]])
-        a_world = np.diff(v, axis=0) / self.dt
+        vel = sens[:, self._vel_cols]  # the velocity differences, step to step (np.diff)
+        a_world = np.empty(vel.shape)
+        np.subtract(vel[1:], vel[:-1], out=a_world[:-1])
+        np.subtract(v_next, vel[-1], out=a_world[-1])
+        a_world /= self.dt
         site = Rotation.from_quat(sens[:, self._quat_cols], scalar_first=True)
         return site.inv().apply(a_world - self._gravity[None, :])
 

@@ -23,7 +23,9 @@ steering ratio. One definition for the scenario's schedule, the CAN steering com
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -45,8 +47,73 @@ class Steer:
     ratio: float
 
 
-def _wrap(x: Array) -> Array:
-    return np.mod(x + np.pi, 2 * np.pi) - np.pi
+#: a full turn, radians
+TWO_PI = 2.0 * math.pi
+
+
+def _wrap(x: Array | float) -> Array | float:
+    """An angle (or each of an array's) wrapped into ``[-pi, pi)``: ``mod(x + pi, 2 pi) - pi``.
+    A float stays a float, without numpy's scalar overhead: Python's ``%`` on floats is numpy's
+    ``mod`` (``fmod``, then the divisor added where the signs differ), the same numbers."""
+    if isinstance(x, float):
+        return (x + math.pi) % TWO_PI - math.pi
+    return np.mod(x + np.pi, TWO_PI) - np.pi
+
+
+class Compiled:
+    """A numba-compiled twin of the plain-Python function ``py_func`` (``njit``, cached like the
+    filter kernels: :mod:`rssbench.filter.kernels.jitcache`), compiled, or loaded from the cache,
+    on its first call: importing the module that defines one does not import numba."""
+
+    def __init__(self, py_func: Callable[..., Any]) -> None:
+        self.py_func = py_func
+        self._jit: Callable[..., Any] | None = None
+        self.__doc__ = py_func.__doc__
+
+    def __call__(self, *args: Any) -> Any:
+        if self._jit is None:
+            from numba import njit
+
+            from rssbench.filter.kernels.jitcache import CACHING
+
+            self._jit = njit(cache=CACHING, nogil=True, error_model="numpy")(self.py_func)
+        return self._jit(*args)
+
+
+def _pad_profile(
+    theta: Array,
+    beta: Array,
+    push: float,
+    half_window: float,
+    ramp: float,
+    t: Array,
+    cycle: float,
+    steer_s: float,
+    out: Array,
+) -> None:
+    """:meth:`RibTiming.forces` for one push direction, step by step into ``out`` (K, ribs): the
+    trapezoid ``clip((half_window - |wrap(theta + beta - push)|) / ramp, 0, 1)`` where the tool
+    steers (``mod(t, cycle) < steer_s``, ``steer_s = ratio * cycle``), else 0. The operations
+    are numpy's, one by one (``%`` on floats is ``np.mod``; the clip keeps NaN and -0 as
+    ``np.clip`` does), so the same numbers; compiled as :data:`pad_profile`."""
+    for i in range(theta.shape[0]):
+        steering = t[i] % cycle < steer_s
+        for j in range(beta.shape[0]):
+            if not steering:
+                out[i, j] = 0.0
+                continue
+            x = theta[i] + beta[j] - push
+            x = (x + math.pi) % TWO_PI - math.pi
+            p = (half_window - abs(x)) / ramp
+            if p < 0.0:
+                p = 0.0
+            if p > 1.0:
+                p = 1.0
+            out[i, j] = p
+
+
+#: :func:`_pad_profile`, compiled
+pad_profile = Compiled(_pad_profile)
 
 
 class RibTiming:
@@ -100,7 +167,7 @@ class RibTiming:
         if self.ribs.lead == "fixed":
             return np.deg2rad(self.ribs.lead_deg) * np.sign(omega_rps)
         trim = self.trim_rad if self.ribs.lead == "adaptive" else 0.0
-        if np.ndim(omega_rps) == 0:  # the simulator's case, once a block: no arrays
+        if isinstance(omega_rps, float) or np.ndim(omega_rps) == 0:  # the simulator's case: no arrays
             w = float(omega_rps)
             lead = float(np.interp(abs(w), self._omega_table, self._lag_table)) + trim
             return math.copysign(lead, w) if w != 0.0 else 0.0
@@ -124,13 +191,42 @@ class RibTiming:
         return np.mod(t, cycle) < ratio * cycle
 
     def forces(
-        self, t: Array, theta: Array, omega_rps: float | Array, target_tf_rad: float, ratio: float
+        self,
+        t: Array,
+        theta: Array,
+        omega_rps: float | Array,
+        target_tf_rad: float,
+        ratio: float,
+        out: Array | None = None,
     ) -> Array:
         """Pad forces ``(K, 3)`` at times ``t`` for a collar at toolface ``theta`` (its angle from
-        the high side) turning at ``omega_rps``, steering toward ``target_tf_rad`` at ``ratio``."""
+        the high side) turning at ``omega_rps``, steering toward ``target_tf_rad`` at ``ratio``.
+
+        ``out``: an optional ``(K, 3)`` array to write them into (the simulator's per-block
+        buffer: no allocation), returned. With one spin rate (a number, the simulator's case)
+        they come from :data:`pad_profile`, compiled: the same numbers as the array expressions
+        of the other case, in a microsecond instead of a dozen numpy calls.
+        """
         theta = np.asarray(theta, dtype=float)
         push = target_tf_rad + np.pi - self.lead_rad(omega_rps)  # a number, or one per step
-        offset = theta[:, None] + _BETA[None, :] - (push if np.ndim(push) == 0 else push[:, None])
-        margin = self.half_window - np.abs(_wrap(offset))
-        profile = np.clip(margin / self.ramp, 0.0, 1.0)  # trapezoid: ramps at the window's edges
-        return np.where(self.steering(np.asarray(t), ratio)[:, None], profile, 0.0)
+        if out is None:
+            out = np.empty((theta.shape[0], len(_BETA)))
+        if not isinstance(push, float) and np.ndim(push) != 0:
+            offset = theta[:, None] + _BETA[None, :] - push[:, None]
+            margin = self.half_window - np.abs(_wrap(offset))
+            profile = np.clip(margin / self.ramp, 0.0, 1.0)  # trapezoid: ramps at the window's edges
+            out[:] = np.where(self.steering(np.asarray(t), ratio)[:, None], profile, 0.0)
+            return out
+        cycle = self.ribs.steering_cycle_s
+        pad_profile(
+            np.ascontiguousarray(theta),
+            _BETA,
+            float(push),
+            float(self.half_window),
+            float(self.ramp),
+            np.ascontiguousarray(t, dtype=float),
+            float(cycle),
+            float(ratio * cycle),
+            out,
+        )
+        return out

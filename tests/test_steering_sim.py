@@ -1,6 +1,7 @@
 """The MuJoCo tool drilling a curved hole, and the loop closed through the filter
 (``BhaSimulator`` with ``[drilling]``, ``hil/closed_loop.py``)."""
 
+import gc
 from dataclasses import replace
 
 import numpy as np
@@ -10,6 +11,8 @@ from simkit import ideal_sensors, integrate_gyro, quiet_bit
 
 from rssbench.errors import InputError
 from rssbench.filter.geometry.min_curvature import minimum_curvature, stations
+from rssbench.filter.interface.base import AttitudeEstimate, FilterConfig
+from rssbench.filter.registry import make_filter
 from rssbench.hil.closed_loop import ClosedLoop, in_the_loop, simulate
 from rssbench.sim.borehole import hole_rotation, tangent
 from rssbench.sim.mujoco_sim import BhaSimulator
@@ -184,3 +187,31 @@ def test_without_the_filter_in_the_loop_simulate_is_the_simulator_alone():
     assert not in_the_loop(s)
     a, b = simulate(s), BhaSimulator(s).simulate()
     np.testing.assert_array_equal(a.accel_mps2, b.accel_mps2)
+
+
+def _estimates_alive() -> int:
+    gc.collect()
+    return sum(isinstance(o, AttitudeEstimate) for o in gc.get_objects())
+
+
+def test_the_loop_holds_no_estimates_and_run_returns_the_filters_rows():
+    """Memory constant in the run's length: streaming the loop's chunks (``rssbench sim``) leaves
+    no estimate objects but the latest and keeps no rows; ``run`` keeps each chunk's output rows,
+    which are exactly what the filter gives on the stream it steered."""
+    s = replace(load_scenario("controller-step"), duration_s=8.0)
+    before = _estimates_alive()
+    loop = ClosedLoop(s)
+    assert sum(len(chunk) for chunk in loop.chunks(chunk_s=2.0)) == 800
+    assert _estimates_alive() - before <= 1 and loop.latest is not None
+    assert loop.attitude_rows == []
+    del loop
+    run = ClosedLoop(s).run()
+    st = run.stream
+    first = replace(st, t_s=st.t_s[:5], accel_mps2=st.accel_mps2[:5], mag_nT=st.mag_nT[:5],
+                    gyro_rps=st.gyro_rps[:5], rpm=st.rpm[:5], truth=None)  # fmt: skip
+    offline = make_filter(s.control.filter, FilterConfig.from_stream(first)).run(st)
+    assert run.attitude.meta == {"filter": s.control.filter}
+    angles = ("t_s", "q_nb", "inc_rad", "azi_rad", "tf_rad", "inc_sigma_rad", "azi_sigma_rad", "tf_sigma_rad")
+    for name in (*angles, "accel_filt_mps2", "quality"):
+        got, want = getattr(run.attitude, name), getattr(offline, name)
+        np.testing.assert_array_equal(got, want, err_msg=name, strict=True)
