@@ -12,6 +12,8 @@ A tool description is a TOML file (``--tool FILE.toml``, or a built-in profile b
     angle_deg = 0.0                # its angular position about the axis, from tool x toward tool y
     delay_s = 0.0                  # the chain's group delay (the reading is this late)
     range_mps2 = 160.0             # full scale (a reading at it is saturated); 0 or absent: unknown
+    noise_mps2 = 0.01              # white noise, 1-sigma per sample
+    bias_mps2 = 0.004              # bias, 1-sigma per axis: rss-ukf's prior for its bias estimate
     [magnetometer]
     axes = ["x", "y", "z"]
     delay_s = 0.0

@@ -161,6 +161,31 @@ def test_builtin_tools_load() -> None:
         ToolDescription.load("no-such-tool")
 
 
+def test_the_tools_accelerometer_bias_is_rss_ukfs_prior(tmp_path: Path) -> None:
+    """A tool file's ``bias_mps2`` reaches rss-ukf as the prior 1-sigma of its bias estimate
+    (the built-in MWD profile: ISCWSA's 0.004 m/s^2); without it, the default 0.01 g; 0 switches
+    the estimate off; beyond 10 m/s^2 the file is refused, naming the key."""
+    from rssbench.filter.interface.base import FilterConfig
+    from rssbench.filter.rss_ukf import RssUKF, RssUKFParams
+
+    stream, _ = _tool_stream()
+    site = site_from_flags(latitude_deg=30.0, field_total_nT=50000.0, dip_deg=50.0, declination_deg=0.0)
+    priors = {}
+    for label, tool in (("mwd", "rssbench-strapdown"), ("none", None)):
+        described = describe(None, site, tool).apply(stream)
+        f = RssUKF(FilterConfig.from_stream(described))
+        priors[label] = (f._p0_bias, f._bias_est, float(np.sqrt(f.accel_bias[1][0, 0])))
+    assert priors["mwd"] == (0.004, True, 0.004)
+    assert priors["none"] == (RssUKFParams().p0_accel_bias_mps2, True, 0.1)
+    path = tmp_path / "zero.toml"
+    path.write_text("[accelerometer]\nbias_mps2 = 0.0\n")
+    described = describe(None, site, str(path)).apply(stream)
+    assert not RssUKF(FilterConfig.from_stream(described))._bias_est
+    path.write_text("[accelerometer]\nbias_mps2 = 20.0\n")
+    with pytest.raises(InputError, match="accelerometer.bias_mps2"):
+        ToolDescription.load(path)
+
+
 # -- sidecars and precedence ---------------------------------------------------------------------
 
 
