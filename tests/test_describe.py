@@ -182,7 +182,7 @@ def test_the_tools_accelerometer_bias_is_rss_ukfs_prior(tmp_path: Path) -> None:
     described = describe(None, site, str(path)).apply(stream)
     assert not RssUKF(FilterConfig.from_stream(described))._bias_est
     path.write_text("[accelerometer]\nbias_mps2 = 20.0\n")
-    with pytest.raises(InputError, match="accelerometer.bias_mps2"):
+    with pytest.raises(InputError, match=r"accelerometer\.bias_mps2"):
         ToolDescription.load(path)
 
 
