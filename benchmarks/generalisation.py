@@ -10,7 +10,9 @@ Two Markdown tables on stdout; the command above regenerates both (about 70 s on
 rss-ukf's inclination error over the better peer's, then rss-ukf's 2-sigma coverage: the share of
 the scored samples whose inclination error ``|inc_est - inc_true|`` (wrapped) is within twice the
 inclination sigma rss-ukf reports (``sigma_coverage``; issue 13's goal: 90 % to 99 % on every
-stream).
+stream), and its errors in units of that sigma, RMS (``normalised_error_rms``: 1 honest, below
+1 too cautious, above overconfident; it says by how much where a short run's correlated errors
+make the coverage all or nothing).
 
 - Foreign streams: issue 13's factor matrix from the independent generator (tests/foreign_gen.py),
   each written to a plain CSV and read back through the project's stream reader, configured with
@@ -64,7 +66,11 @@ import foreign_gen  # noqa: E402  (the generator lives with the tests: independe
 from rssbench.errors import InputError  # noqa: E402
 from rssbench.filter.interface.base import AttitudeFilter, AttitudeStream, FilterConfig  # noqa: E402
 from rssbench.filter.metrics.broad import broad_scores  # noqa: E402
-from rssbench.filter.metrics.truth import attitude_errors, sigma_coverage  # noqa: E402
+from rssbench.filter.metrics.truth import (  # noqa: E402
+    attitude_errors,
+    normalised_error_rms,
+    sigma_coverage,
+)
 from rssbench.filter.peers.imufusion_peer import ImufusionPeer  # noqa: E402
 from rssbench.filter.peers.vqf_peer import VqfPeer  # noqa: E402
 from rssbench.filter.registry import check_filter_name, make_filter  # noqa: E402
@@ -91,6 +97,8 @@ IMPROVED = "rss-ukf"
 COVERAGE_GOAL = (0.90, 0.99)
 META_GOAL_DEG = 0.02
 COVERAGE_COLUMN = f"{IMPROVED} 2\N{GREEK SMALL LETTER SIGMA} coverage"
+#: rss-ukf's inclination errors in units of its reported sigma, RMS (1: honest)
+HONESTY_COLUMN = f"{IMPROVED} error / \N{GREEK SMALL LETTER SIGMA}"
 
 #: the ablation: each part rss-ukf estimates or assumes switched off (or the option on), as options
 ABLATION: dict[str, dict[str, object]] = {
@@ -139,6 +147,8 @@ class Row:
     cells: dict[str, Cell]
     coverage: dict[str, float]
     inc_full_meta_deg: float | None = None
+    #: rss-ukf's normalised inclination error RMS (``normalised_error_rms``; None: not measured)
+    honesty: float | None = None
     ablation: dict[str, Cell] = field(default_factory=dict)
 
 
@@ -150,7 +160,7 @@ def make(name: str, cfg: FilterConfig) -> AttitudeFilter:
 def foreign_config(stream: SensorStream, site: dict[str, float]) -> tuple[SensorStream, FilterConfig]:
     """What ``rssbench filter STREAM --field-total F --dip D --declination DEC --latitude L``
     builds: the site as a user knows it (the generator's field, its latitude for normal gravity
-    and the earth rate) and nothing else: no gravity, no sensor radius, no simulator metadata."""
+    and the earth rate) and nothing else: no sensor radius, no tool, no simulator metadata."""
     given = site_from_flags(
         field_total_nT=site["field_nT"], dip_deg=site["dip_deg"],
         declination_deg=site["declination_deg"], latitude_deg=site["latitude_deg"],
@@ -182,6 +192,16 @@ def cover_broad(est: AttitudeStream, stream: SensorStream) -> float:
     return sigma_coverage(est, stream.truth, stream.t_s, 0.0, where=stream.truth.extra["movement"] > 0)
 
 
+def honesty_foreign(est: AttitudeStream, stream: SensorStream, settle_s: float) -> float:
+    """The inclination errors after ``settle_s`` in units of their sigma, RMS (1: honest)."""
+    return normalised_error_rms(est, stream.truth, stream.t_s, settle_s)
+
+
+def honesty_broad(est: AttitudeStream, stream: SensorStream) -> float:
+    """The same over BROAD's movement samples."""
+    return normalised_error_rms(est, stream.truth, stream.t_s, 0.0, where=stream.truth.extra["movement"] > 0)
+
+
 def row(
     stream: SensorStream,
     cfg: FilterConfig,
@@ -189,12 +209,14 @@ def row(
     cover: Callable[[AttitudeStream], float],
     names=FILTER_NAMES,
     full: tuple[SensorStream, FilterConfig] | None = None,
+    honesty: Callable[[AttitudeStream], float] | None = None,
 ) -> Row:
     """Every filter on one stream: its cell (None where it refuses the stream), the coverage of
-    those with a sigma, and, given ``full`` (the same samples with full metadata and its config),
-    rss-ukf's inclination RMS on it."""
+    those with a sigma, given ``full`` (the same samples with full metadata and its config)
+    rss-ukf's inclination RMS on it, and given ``honesty`` rss-ukf's errors in sigmas."""
     cells: dict[str, Cell] = {}
     coverage: dict[str, float] = {}
+    honest = None
     for name in names:
         try:
             est = make(name, cfg).run(stream)
@@ -204,6 +226,8 @@ def row(
         cells[name] = score(est)
         if check_filter_name(name).has_sigma:
             coverage[name] = cover(est)
+        if name == IMPROVED and honesty is not None:
+            honest = honesty(est)
     inc_full = None
     if full is not None and IMPROVED in names:
         inc_full = score(make(IMPROVED, full[1]).run(full[0]))[0]
@@ -212,7 +236,7 @@ def row(
         for label, options in ABLATION.items():
             variant = replace(cfg, options={**cfg.options, **options})
             ablation[label] = score(make(IMPROVED, variant).run(stream))
-    return Row(cells, coverage, inc_full, ablation)
+    return Row(cells, coverage, inc_full, honest, ablation)
 
 
 def peer_ratio(cells: dict[str, Cell]) -> float:
@@ -236,16 +260,20 @@ def fmt_share(x: float | None) -> str:
 
 
 def table(rows: dict[str, Row], names=FILTER_NAMES) -> str:
-    """The Markdown table: one row per stream, one column per filter, the ratio, the coverage."""
+    """The Markdown table: one row per stream, one column per filter, the ratio, the coverage and
+    the errors in sigmas."""
     lines = [
-        "| stream | " + " | ".join(names) + f" | {IMPROVED} inc / best peer's | {COVERAGE_COLUMN} |",
-        "|---|" + "---:|" * (len(names) + 2),
-    ]
+        "| stream | " + " | ".join(names)
+        + f" | {IMPROVED} inc / best peer's | {COVERAGE_COLUMN} | {HONESTY_COLUMN} |",
+        "|---|" + "---:|" * (len(names) + 3),
+    ]  # fmt: skip
     for label, r in rows.items():
         ratio = peer_ratio(r.cells)
         ratio_text = "n/a" if not np.isfinite(ratio) else f"{ratio:.2f}x"
         cells = " | ".join(fmt_cell(r.cells[n]) for n in names)
-        lines.append(f"| {label} | {cells} | {ratio_text} | {fmt_share(r.coverage.get(IMPROVED))} |")
+        honest = "n/a" if r.honesty is None or not np.isfinite(r.honesty) else f"{r.honesty:.2f}"
+        share = fmt_share(r.coverage.get(IMPROVED))
+        lines.append(f"| {label} | {cells} | {ratio_text} | {share} | {honest} |")
     return "\n".join(lines)
 
 
@@ -320,6 +348,7 @@ def foreign_rows(
             lambda est, st=stream, c=cfg: score_foreign(est, st, c, settle_s),
             lambda est, st=stream: cover_foreign(est, st, settle_s),
             names, full=with_meta(read, foreign_meta(s)),
+            honesty=lambda est, st=stream: honesty_foreign(est, st, settle_s),
         )  # fmt: skip
     return rows
 
@@ -415,6 +444,7 @@ def mujoco_rows(
             lambda est, st=stream, c=cfg: score_foreign(est, st, c, settle_s),
             lambda est, st=stream: cover_foreign(est, st, settle_s),
             names, full=(simulated, FilterConfig.from_stream(simulated)),
+            honesty=lambda est, st=stream: honesty_foreign(est, st, settle_s),
         )  # fmt: skip
     return rows
 
@@ -450,7 +480,7 @@ def broad_rows(paths: list[Path], seconds: float | None = None, names=FILTER_NAM
             stream, cfg,
             lambda est, st=stream: score_broad(est, st),
             lambda est, st=stream: cover_broad(est, st),
-            names,
+            names, honesty=lambda est, st=stream: honesty_broad(est, st),
         )  # fmt: skip
     return rows
 
@@ -490,8 +520,9 @@ def main(argv: list[str] | None = None) -> int:
     print("with the site's flags only (MuJoCo: --site LAT,LON,DATE,TVD_M and --tool): inclination RMS /")
     print(f"azimuth RMS (deg, true north) after {args.settle:g} s. BROAD trials: the benchmark's inclination")
     print("RMSE / heading RMSE (deg) over its movement samples. Then rss-ukf's inclination error over the")
-    print("better peer's (vqf, imufusion), and the share of the same samples whose rss-ukf inclination")
-    print(f"error is within its reported 2 sigma (goal {lo:g} % to {hi:g} %).\n")
+    print("better peer's (vqf, imufusion), the share of the same samples whose rss-ukf inclination")
+    print(f"error is within its reported 2 sigma (goal {lo:g} % to {hi:g} %), and rss-ukf's errors in")
+    print("units of its sigma, RMS (1: honest).\n")
     with tempfile.TemporaryDirectory() as tmp:
         rows = foreign_rows(scenarios, args.settle, Path(tmp))
         rows.update(mujoco_rows(sims, args.settle, Path(tmp)))

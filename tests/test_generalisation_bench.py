@@ -112,15 +112,17 @@ def test_peer_ratio_and_table_cells():
     assert bench.fmt_share(0.95449) == "95.4%" and bench.fmt_share(1.0) == "100.0%"
     assert bench.fmt_share(None) == bench.fmt_share(float("nan")) == "n/a"
     names = ("rss-ukf", "vqf", "imufusion")
-    rows = {"x": bench.Row({n: cells[n] for n in names}, {"rss-ukf": 0.9125})}
+    rows = {"x": bench.Row({n: cells[n] for n in names}, {"rss-ukf": 0.9125}, honesty=1.234)}
     lines = bench.table(rows, names).splitlines()
-    assert lines[0].endswith("| rss-ukf inc / best peer's | rss-ukf 2\N{GREEK SMALL LETTER SIGMA} coverage |")
-    assert lines[2] == "| x | 2.000 / 1.000 | 0.500 / 0.100 | 1.000 / 0.200 | 4.00x | 91.2% |"
+    sigma = "\N{GREEK SMALL LETTER SIGMA}"
+    head = f"| rss-ukf inc / best peer's | rss-ukf 2{sigma} coverage | rss-ukf error / {sigma} |"
+    assert lines[0].endswith(head)
+    assert lines[2] == "| x | 2.000 / 1.000 | 0.500 / 0.100 | 1.000 / 0.200 | 4.00x | 91.2% | 1.23 |"
     refused = {"y": bench.Row({**{n: cells[n] for n in names}, "rss-ukf": None}, {})}
     assert (
         bench.table(refused, names)
         .splitlines()[2]
-        .endswith("| refused | 0.500 / 0.100 | 1.000 / 0.200 | n/a | n/a |")
+        .endswith("| refused | 0.500 / 0.100 | 1.000 / 0.200 | n/a | n/a | n/a |")
     )
 
 
@@ -139,6 +141,10 @@ def test_coverage_is_the_share_of_known_errors_within_two_known_sigmas(foreign):
     assert 0.2 < want < 0.3
     assert bench.cover_foreign(est, stream, settle_s=0.0) < want  # the 30 deg samples count now
     assert bench.cover_foreign(replace(est, inc_sigma_rad=sigma / 2), stream, settle_s=2.0) == 0.0
+    # in sigmas: 0.5 deg over 0.3 on a quarter of the samples, over 0.2 on the rest (RMS)
+    share = np.mean(np.arange(t.size)[late] % 4 == 0)
+    want_rms = np.sqrt(share * (0.5 / 0.3) ** 2 + (1 - share) * (0.5 / 0.2) ** 2)
+    assert bench.honesty_foreign(est, stream, settle_s=2.0) == pytest.approx(want_rms, rel=1e-9)
 
 
 def test_broad_coverage_counts_movement_samples_with_a_truth():
@@ -333,10 +339,11 @@ def test_quick_run_prints_the_tables_its_functions_compute(capsys, tmp_path):
     broad = sorted(bench.BROAD_DIR.glob("*.mat"))[:1]
     measured = {"foreign: baseline", "foreign: no-gyro", *(f"MuJoCo: {n}" for n in bench.QUICK_SCENARIOS)}
     assert set(main_rows) == {*measured, *(f"BROAD: {p.stem}" for p in broad)}
-    coverage = bench.COVERAGE_COLUMN
+    coverage, honesty = bench.COVERAGE_COLUMN, bench.HONESTY_COLUMN
     for cells in main_rows.values():
-        assert set(cells) == {*bench.FILTER_NAMES, "rss-ukf inc / best peer's", coverage}
+        assert set(cells) == {*bench.FILTER_NAMES, "rss-ukf inc / best peer's", coverage, honesty}
         assert 0.0 <= share(cells[coverage]) <= 1.0  # rss-ukf runs on every stream
+        assert float(cells[honesty]) > 0.0
     # the peers refuse a stream without a gyro; the project's filters run on it
     assert main_rows["foreign: no-gyro"]["vqf"] == main_rows["foreign: no-gyro"]["imufusion"] == "refused"
     assert main_rows["foreign: no-gyro"]["rss-ukf inc / best peer's"] == "n/a"

@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 
 from rssbench.filter.interface.base import AttitudeStream
-from rssbench.filter.metrics.truth import angle_errors, find_step, sigma_coverage, step_lag_s
+from rssbench.filter.metrics.truth import (
+    angle_errors,
+    find_step,
+    normalised_error_rms,
+    sigma_coverage,
+    step_lag_s,
+)
 from rssbench.sim.stream import Truth
 
 
@@ -78,6 +84,11 @@ def test_sigma_coverage_of_gaussian_errors_is_the_normal_probability():
     assert sigma_coverage(_inc_estimate(t, inc, sigma / 2), truth, t, 0.0) == pytest.approx(
         erf(1 / sqrt(2)), abs=0.009
     )
+    # the errors in units of their sigma: RMS 1 (standard error 1/sqrt(2n) = 0.35 %), 2 with the
+    # halved sigmas
+    assert normalised_error_rms(est, truth, t, 0.0) == pytest.approx(1.0, abs=0.015)
+    halved = _inc_estimate(t, inc, sigma / 2)
+    assert normalised_error_rms(halved, truth, t, 0.0) == pytest.approx(2.0, abs=0.03)
 
 
 def test_sigma_coverage_counts_after_the_settle_time_where_asked_and_skips_nan():

@@ -104,6 +104,29 @@ def sigma_coverage(
     return float(np.mean(err[keep] <= k * sigma[keep]))
 
 
+def normalised_error_rms(
+    est: AttitudeStream,
+    truth: Truth,
+    t_s: Array,
+    settle_s: float,
+    where: NDArray[np.bool_] | None = None,
+) -> float:
+    """``sqrt(mean((e_i / sigma_i)^2))``: the inclination errors in units of their reported
+    sigma, RMS over the same samples as :func:`sigma_coverage` (1: the sigma is honest on average;
+    2: the errors are twice what the filter says; 0.5: it is twice too cautious). Unlike a
+    coverage, it says by how much and which way, also where the errors of a short run are
+    strongly correlated. NaN when no sample is left."""
+    keep = np.asarray(t_s) >= t_s[0] + settle_s
+    if where is not None:
+        keep &= np.asarray(where, dtype=bool)
+    err = wrap_pi(np.asarray(est.inc_rad) - np.asarray(truth.inc_rad))
+    sigma = np.asarray(est.inc_sigma_rad)
+    keep &= np.isfinite(err) & np.isfinite(sigma) & (sigma > 0.0)
+    if not keep.any():
+        return float("nan")
+    return float(np.sqrt(np.mean((err[keep] / sigma[keep]) ** 2)))
+
+
 def find_step(true_rad: Array, min_step_rad: float = float(np.deg2rad(0.2))) -> int | None:
     """Index of the first sample where the truth jumps by at least ``min_step_rad``, or None."""
     jumps = np.flatnonzero(np.abs(np.diff(np.asarray(true_rad))) >= min_step_rad)
