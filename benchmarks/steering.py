@@ -25,6 +25,13 @@ Three tables (docs/results.md, "Steering"):
    tool's attitude (the filter's own error) and against the hole's path (the tool is sagged
    from it by ``sensor.sag_deg x sin(inc)``), raw and with that sag model applied.
 
+4. **The same survey on a stream the project did not make** (``--only foreign``): the
+   independent generator (``tests/foreign_gen.py``: strapdown, 120 r/min, 0.5 g of vibration, a
+   gyro with its turn-on bias) building at 1 deg/30 m from 35 deg for ``--survey-m`` metres at
+   600 m/h, written as a plain CSV and read back with the site's flags only; every filter's
+   attitude and the generator's truth surveyed every 30 m from a tie-in after
+   ``SURVEY_SETTLE_S``: the 3D distance at the last station.
+
 The rate of penetration is 600 m/h (a 20x time compression of 30 m/h: the steering model is
 kinematic, its curvature per metre does not depend on the speed; the filter sees the attitude
 change 20 times faster than in a real well, which is the harder case for it).
@@ -212,6 +219,54 @@ def survey_table(metres: float, field: str = "site") -> list[str]:
     return rows
 
 
+#: the foreign build: 1 deg/30 m at 600 m/h, in deg/s
+FOREIGN_BUILD_DPS = 1.0 / 30.0 * ROP_M_PER_H / 3600.0
+
+
+def foreign_survey_table(metres: float) -> list[str]:
+    """Table 4: the generator's build through CSV, surveyed by each filter and by its truth."""
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    tests = Path(__file__).resolve().parents[1] / "tests"
+    if str(tests) not in sys.path:
+        sys.path.insert(0, str(tests))
+    import foreign_gen  # the generator lives with the tests: independent of the package
+
+    from rssbench.sim.describe import describe, site_from_flags
+    from rssbench.sim.streamio import read_stream
+
+    seconds = metres / (ROP_M_PER_H / 3600.0)
+    gen = replace(foreign_gen.baseline(), duration_s=seconds, build_dps=FOREIGN_BUILD_DPS)
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = foreign_gen.write_csv(foreign_gen.generate(gen), Path(tmp) / "build.csv")
+        stream = read_stream(path)
+    site = foreign_gen.site(gen)
+    given = site_from_flags(
+        field_total_nT=site["field_nT"], dip_deg=site["dip_deg"],
+        declination_deg=site["declination_deg"], latitude_deg=site["latitude_deg"],
+    )  # fmt: skip
+    stream = describe(None, given).apply(stream)
+    made_s = time.perf_counter() - t0
+    md = stream.t_s * (ROP_M_PER_H / 3600.0)
+    stream = replace(stream, truth=replace(stream.truth, extra={**stream.truth.extra, "true_md_m": md}))
+    cfg = FilterConfig.from_stream(stream)
+    rows = []
+    for name in ("rss-ukf", "vqf", "imufusion", "paper-ukf", "raw"):
+        t1 = time.perf_counter()
+        att = make_filter(name, cfg).run(stream)
+        err = survey_error(stream, att, settle_s=SURVEY_SETTLE_S)
+        rows.append(
+            f"| {name} | {md[-1] - md[0]:.0f} | {np.rad2deg(stream.truth.inc_rad[-1]):.2f} | "
+            f"{err.final_m:.3f} | {np.max(err.distance_m):.3f} | {time.perf_counter() - t1:.1f} s |"
+        )
+        print(rows[-1], flush=True)
+    print(f"(generated, written and read back in {made_s:.0f} s)")
+    return rows
+
+
 def iscwsa_scale(stream, every_m: float) -> str:
     """The reference scale: the ISCWSA MWD Rev4 1-sigma position uncertainty at the last station
     of the true path (welleng, the test extra), or a note where welleng is not installed."""
@@ -246,7 +301,7 @@ def main() -> None:
         "--survey-field", choices=("site", "known"), default="site",
         help="site: the world's field with its ISCWSA errors; known: the model field the filters are handed",
     )  # fmt: skip
-    ap.add_argument("--only", choices=("dls", "loop", "survey"), help="one table only")
+    ap.add_argument("--only", choices=("dls", "loop", "survey", "foreign"), help="one table only")
     a = ap.parse_args()
     seconds = 12.0 if a.quick else a.seconds
     if a.only in (None, "dls"):
@@ -276,6 +331,14 @@ def main() -> None:
         )
         print("|---|---:|---:|---:|---:|---:|---:|---:|")
         survey_table(20.0 if a.quick else a.survey_m, a.survey_field)
+    if a.only in (None, "foreign"):
+        print(
+            "\n### Position from the surveys of a stream the project did not make (tests/foreign_gen.py, "
+            "1 deg/30 m from 35 deg, 600 m/h, CSV with the site's flags, stations every 30 m)\n"
+        )
+        print("| filter | hole, m | final inc | error at the last station, m | largest, m | wall |")
+        print("|---|---:|---:|---:|---:|---:|")
+        foreign_survey_table(20.0 if a.quick else a.survey_m)
 
 
 if __name__ == "__main__":

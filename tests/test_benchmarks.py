@@ -226,3 +226,20 @@ def test_steering_bench_sag_model_brings_the_tools_survey_onto_the_holes_path():
     raw = survey_error(st, att, settle_s=0.0, hole=True).final_m
     assert raw == pytest.approx(300.0 * np.deg2rad(0.2) * np.sin(np.deg2rad(30.0)), rel=0.01)
     assert survey_error(st, att, settle_s=0.0, hole=True, sag_deg=0.2).final_m < 1e-3 * raw
+
+
+def test_steering_bench_surveys_the_independent_generators_build():
+    """Table 4 on a short build from tests/foreign_gen.py: a row per filter, each with the depth
+    drilled at 600 m/h, the generator's final inclination (35 deg plus the build), and a finite
+    position error; rss-ukf's far below the raw survey's."""
+    from steering import FOREIGN_BUILD_DPS, ROP_M_PER_H, foreign_survey_table
+
+    rows = foreign_survey_table(10.0)
+    cells = {r.split("|")[1].strip(): [c.strip() for c in r.split("|")[2:-1]] for r in rows}
+    assert set(cells) == {"rss-ukf", "vqf", "imufusion", "paper-ukf", "raw"}
+    seconds = 10.0 / (ROP_M_PER_H / 3600.0)
+    for name, (hole, inc, final, largest, _) in cells.items():
+        assert float(hole) == pytest.approx(10.0, abs=0.1)
+        assert float(inc) == pytest.approx(35.0 + FOREIGN_BUILD_DPS * seconds, abs=0.05)
+        assert np.isfinite(float(final)) and float(largest) >= float(final)
+    assert float(cells["rss-ukf"][2]) < 0.1 * float(cells["raw"][2])
