@@ -120,6 +120,10 @@ WHITE_CLIP = 9.0
 #: over about ACCEL_BIAS_MATCH_WINDOWS windows (``RssUKF._update_accel_bias``)
 ACCEL_BIAS_PRIOR_WINDOWS = 10
 ACCEL_BIAS_MATCH_WINDOWS = 30
+#: the bias estimate starts once the reported inclination sigma is below this (rad): a tilt error
+#: d changes the vertical specific force by g d^2 / 2, 0.0015 m/s^2 at 1 deg (a sixtieth of
+#: 0.01 g); from a fixed 10 s after the alignment instead, the foreign streams lost 0.01-0.03 deg
+ACCEL_BIAS_TILT_SIGMA = float(np.deg2rad(1.0))
 
 #: seconds after initialisation before the magnetometer's dip is checked against the attitude
 DIP_CHECK_AFTER_S = 10.0
@@ -744,7 +748,8 @@ class RssUKF(AttitudeFilter):
         ukf.x[0:3] = 0.0
         if self._estimate_gravity:
             self._update_gravity(frame.accel_mps2 - self._p_k)
-        if self._bias_est and self._accel_in is not None and frame.t_s - self._t_init >= DIP_CHECK_AFTER_S:
+        tilt_known = self._last is not None and self._last.inc_sigma_rad < ACCEL_BIAS_TILT_SIGMA
+        if self._bias_est and self._accel_in is not None and tilt_known:
             self._update_accel_bias(frame.t_s, self._accel_in + self._b_used)
         return quality
 
@@ -757,7 +762,8 @@ class RssUKF(AttitudeFilter):
         ``accel_bias_window_s``, is the bias seen along the vertical, ``y = <u> . b`` with ``u =
         C_bn e_z`` (down in the tool frame) plus the window's true mean vertical acceleration.
         Each window is one scalar Kalman update of the three biases (a random constant with a
-        walk of ``accel_bias_walk_mps2``). A tool spinning about its axis sweeps ``u`` round a
+        walk of ``accel_bias_walk_mps2``), from the first sample whose reported inclination sigma
+        is under ``ACCEL_BIAS_TILT_SIGMA``. A tool spinning about its axis sweeps ``u`` round a
         cone: its axial bias (which no rotation separates from the tilt) is then observable
         through the known gravity, as long as the axis is not horizontal; a hand that turns the
         sensor through several attitudes makes all three observable. The measurement noise is

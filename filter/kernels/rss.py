@@ -84,6 +84,7 @@ from rssbench.filter.kernels.rows import (
 from rssbench.filter.rss_ukf import (
     ACCEL_BIAS_MATCH_WINDOWS,
     ACCEL_BIAS_PRIOR_WINDOWS,
+    ACCEL_BIAS_TILT_SIGMA,
     ALIGN_WAIT_S,
     DIP_CHECK_AFTER_S,
     GATE_CHI2,
@@ -775,7 +776,10 @@ def _update(par, st, v, t, a0, a1, a2, mag_ok, b0, b1, b2):
     x[0] = x[1] = x[2] = 0.0
     if par[C_ESTG] != 0.0:
         _update_gravity(par, st, a0 - st[S_PK], a1 - st[S_PK + 1], a2 - st[S_PK + 2])
-    if par[C_BAON] != 0.0 and st[S_AINOK] != 0.0 and t - st[S_TINIT] >= par[C_DIP_AFTER]:
+    if (
+        par[C_BAON] != 0.0 and st[S_AINOK] != 0.0 and st[S_LASTSET] != 0.0
+        and st[S_LAST + O_SINC] < ACCEL_BIAS_TILT_SIGMA
+    ):  # fmt: skip
         _update_accel_bias(
             par, st, t, st[S_AIN] + st[S_BAU], st[S_AIN + 1] + st[S_BAU + 1], st[S_AIN + 2] + st[S_BAU + 2]
         )
