@@ -10,7 +10,10 @@ from pathlib import Path
 from typing import Any
 
 #: what rss-ukf learns by itself, by what the user did not give (the line the commands print)
-_ESTIMATED = (("total_field_nT", "the reference field's total and dip (|B| and <G . B>)"),)
+_ESTIMATED = (
+    ("total_field_nT", "the reference field's total and dip (|B| and <G . B>)"),
+    ("radial_offset_m", "the sensor's lever arm (from the rotation: w x (w x r) + w' x r)"),
+)
 #: what it estimates whatever was given (its default: the velocity state, rss_ukf.RssUKFParams)
 _ALWAYS = (
     "gyro bias, velocity (bounded: the accelerometer's mean goes to zero), the accelerometer's white noise"

@@ -111,7 +111,8 @@ ABLATION: dict[str, dict[str, object]] = {
         "accel_bias_determined_only": False
     },
     "- alignment in the gyro's frame (the first sample)": {"gyro_align_s": 0.0},
-    "- lever arm (the tool's radius)": {"use_centripetal": False},
+    "- lever arm (the tool's radius, given or estimated)": {"use_centripetal": False},
+    "- lever arm estimated where no radius is given": {"estimate_lever_arm": False},
     "+ magnetometer as a heading only": {"mag_heading_only": True},
 }
 #: the stream groups of the ablation table: a row label's prefix

@@ -26,6 +26,10 @@ Beyond the paper's filter (which rotates its state at the earth rate only):
   one no rotation separates from the tilt. Only the part the data determined is taken off the
   readings. Without a given gravity, gravity is estimated instead (``_update_gravity``): the two
   are then one unknown;
+- with the velocity state and a gyro, where nobody gave the sensor's radius: its lever arm,
+  from the body-frame residual of the reading, which the rotation makes ``-(w x (w x r) + w' x
+  r)`` (``_update_lever_arm``, the same windowed Kalman filter): a spinning tool shows the radial
+  components, a hand turning the sensor all three;
 - or (``use_velocity_state`` off) the accelerometer as a measurement of gravity with white
   vibration ``accel_std_mps2``, with optionally a first-order Gauss-Markov disturbance
   acceleration state in the tool frame (rib pushes, wall contact) or a body-fixed bias state;
@@ -161,6 +165,11 @@ class RssUKFParams:
     #: take off the readings only the part of the bias estimate the data determined, ``(I - P /
     #: p0^2) b`` (False: the whole estimate; see ``_update_accel_bias``)
     accel_bias_determined_only: bool = True
+    #: with the velocity state and a gyro, where nobody gave the sensor's place (``radius_m``):
+    #: its lever arm ``r`` (tool frame, m) from the body-frame residual of the reading, which the
+    #: rotation makes ``-(w x (w x r) + wdot x r)`` (``_update_lever_arm``); prior 1-sigma per axis
+    estimate_lever_arm: bool = True
+    p0_lever_arm_m: float = 0.05
     #: noise, interference and timing mismatch (about 3 deg of field direction): at 1000 nT the
     #: magnetometer pulled the inclination through the gyro-bias states (docs/results.md)
     mag_std_nT: float = 3000.0
@@ -253,6 +262,11 @@ class RssUKF(AttitudeFilter):
         p = self.params
         meta = config.options
         self.radius_m = float(meta.get("radial_offset_m", 0.0)) if p.use_centripetal else 0.0
+        #: the lever arm is estimated where nobody gave the sensor's radius (_update_lever_arm)
+        self._lever_est = (
+            p.use_centripetal and p.estimate_lever_arm and "radial_offset_m" not in meta
+            and p.use_velocity_state and not p.use_vibration_state and p.use_gyro
+        )  # fmt: skip
         self.delay_s = float(meta.get("sensor_delay_s", 0.0)) if p.use_delay else 0.0
         self.mag_delay_s = float(meta.get("mag_delay_s", self.delay_s)) if p.use_delay else 0.0
         self._field_meta = meta.get("field_ned_nT")
@@ -367,6 +381,14 @@ class RssUKF(AttitudeFilter):
         self._white_n = 0
         self._rest_since: float | None = None  # when the rest conditions last began to hold
         self._b_a = np.zeros(3)  # the accelerometer's bias estimate (_update_accel_bias)
+        self._r_est = np.zeros(3)  # the lever arm's estimate (_update_lever_arm), tool frame, m
+        self._r_used = np.zeros(3)  # the part of it the lever-arm term uses
+        self._P_r = np.eye(3) * self.params.p0_lever_arm_m**2
+        self._la_sum = np.zeros(12)  # this window's sums: the residual (3), w x w x + wdot x (9)
+        self._la_n = 0
+        self._la_t0: float | None = None
+        self._la_r = np.full(3, (self.params.velocity_std_mps / self.params.accel_bias_window_s) ** 2)
+        self._la_windows = 0
         self._b_used = np.zeros(3)  # the part of it that is taken off the readings
         self._P_ba = np.eye(3) * self._p0_bias**2
         self._ba_sum = np.zeros(4)  # this window's sums: vertical specific force, "down" in the body
@@ -547,8 +569,10 @@ class RssUKF(AttitudeFilter):
         return np.concatenate([g_b, rotate_to_body(q_m, self._b_n)], axis=1)
 
     def _lever_arm_acceleration(self) -> np.ndarray:
-        """Sensor at r on the tool x axis: the reading is G = R^T (g - a), a = w x (w x r) + wdot x r."""
-        w, wd, r = self._w, self._wdot, np.array([self.radius_m, 0.0, 0.0])
+        """Sensor at r (on the tool x axis at the given radius, or the estimate): the reading is
+        G = R^T (g - a), a = w x (w x r) + wdot x r."""
+        w, wd = self._w, self._wdot
+        r = self._r_used if self._lever_est else np.array([self.radius_m, 0.0, 0.0])
         return np.cross(w, np.cross(w, r)) + np.cross(wd, r)
 
     def _noise(self, dt: float) -> np.ndarray:
@@ -664,7 +688,7 @@ class RssUKF(AttitudeFilter):
             self._wdot = (w_meas - self._w) / dt if dt > 0 else np.zeros(3)
             self._w = w_meas
             if self._velocity:  # this sample's reading drives the velocity (lever arm removed)
-                lever = self._lever_arm_acceleration() if self.radius_m else 0.0
+                lever = self._lever_arm_acceleration() if self.radius_m or self._lever_est else 0.0
                 self._accel_in = frame.accel_mps2 - self._p_k + lever - self._b_used if accel_ok else None
                 if accel_ok and p.accel_white_tau_s > 0.0:
                     self._white_noise(np.asarray(frame.accel_mps2, dtype=float))
@@ -751,7 +775,57 @@ class RssUKF(AttitudeFilter):
         tilt_known = self._last is not None and self._last.inc_sigma_rad < ACCEL_BIAS_TILT_SIGMA
         if self._bias_est and self._accel_in is not None and tilt_known:
             self._update_accel_bias(frame.t_s, self._accel_in + self._b_used)
+        if self._lever_est and self._accel_in is not None and tilt_known and self._gyro_now:
+            self._update_lever_arm(frame.t_s, self._accel_in - self._lever_arm_acceleration())
         return quality
+
+    def _update_lever_arm(self, t_s: float, reading: np.ndarray) -> None:
+        """The sensor's lever arm ``r`` from the rotation, where nobody gave it.
+
+        A sensor ``r`` off the point whose velocity stays bounded reads ``G = C_bn g - a`` with
+        ``a = w x (w x r) + wdot x r`` (the centripetal and tangential terms): the residual ``G -
+        C_bn g`` (the reading less the bias taken off, gravity at the attitude the delayed
+        accelerometer saw) is ``-A r``, ``A = [w x]^2 + [wdot x]``, linear in ``r``. Over a window
+        of ``accel_bias_window_s`` the residual's and ``A``'s means give three scalar Kalman
+        updates of ``r`` (a random constant); gravity's and a vibration's turning parts average
+        out of them. A tool spinning about its axis determines the radial components (at 120
+        r/min a 50 mm radius is 0.8 g), never the axial one; a sensor that does not turn, none.
+        The noise is matched from the innovations, as for the bias; the term uses the part of the
+        estimate the data determined, ``(I - P / p0^2) r``."""
+        p = self.params
+        q_a = quat_multiply(self.q, rotvec_to_quat(-self._w * self.delay_s))
+        if self._la_t0 is None:
+            self._la_t0 = t_s
+        w, wd = self._w, self._wdot
+        wx = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+        wdx = np.array([[0.0, -wd[2], wd[1]], [wd[2], 0.0, -wd[0]], [-wd[1], wd[0], 0.0]])
+        self._la_sum[0:3] += reading - rotate_to_body(q_a, self._g_n)
+        self._la_sum[3:12] += (wx @ wx + wdx).ravel()
+        self._la_n += 1
+        if t_s - self._la_t0 + 1e-9 < p.accel_bias_window_s:
+            return
+        n = self._la_n
+        y = self._la_sum[0:3] / n
+        a = self._la_sum[3:12].reshape(3, 3) / n
+        self._la_sum[:] = 0.0
+        self._la_n = 0
+        self._la_t0 = None
+        self._la_windows += 1
+        k = max(1.0 / (self._la_windows + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
+        for i in range(3):  # one scalar update per axis: y_i = -A_i . r
+            h = -a[i]
+            e = y[i] - float(h @ self._r_est)
+            hph = float(h @ self._P_r @ h)
+            term = min(max(e * e - hph, 0.0), WHITE_CLIP * self._la_r[i])
+            self._la_r[i] += k * (term - self._la_r[i])
+            s = hph + max(self._la_r[i], self._white_ms / n)
+            if e * e > 9.0 * s:
+                s *= e * e / (9.0 * s)
+            gain = self._P_r @ h / s
+            self._r_est = self._r_est + gain * e
+            self._P_r = self._P_r - np.outer(gain, gain) * s
+            self._P_r = 0.5 * (self._P_r + self._P_r.T)
+        self._r_used = self._r_est - self._P_r @ self._r_est / p.p0_lever_arm_m**2
 
     def _update_accel_bias(self, t_s: float, gravity_reading: np.ndarray) -> None:
         """The accelerometer's bias from the vertical specific force, where gravity ``g`` is known.

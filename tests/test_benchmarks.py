@@ -238,7 +238,7 @@ def test_steering_bench_surveys_the_independent_generators_build():
     cells = {r.split("|")[1].strip(): [c.strip() for c in r.split("|")[2:-1]] for r in rows}
     assert set(cells) == {"rss-ukf", "vqf", "imufusion", "paper-ukf", "raw"}
     seconds = 10.0 / (ROP_M_PER_H / 3600.0)
-    for name, (hole, inc, final, largest, _) in cells.items():
+    for hole, inc, final, largest, _ in cells.values():
         assert float(hole) == pytest.approx(10.0, abs=0.1)
         assert float(inc) == pytest.approx(35.0 + FOREIGN_BUILD_DPS * seconds, abs=0.05)
         assert np.isfinite(float(final)) and float(largest) >= float(final)

@@ -23,7 +23,7 @@ from rssbench.filter.interface.base import AttitudeStream, FilterConfig
 from rssbench.filter.kernels.batch import run_batch, run_streams
 from rssbench.filter.kernels.paper import FastPaperUKF, FastWhiteUKF
 from rssbench.filter.kernels.rows import O_INC, O_SIZE, rows_to_stream
-from rssbench.filter.kernels.rss import FastRssUKF
+from rssbench.filter.kernels.rss import S_LAR, FastRssUKF
 from rssbench.filter.paper_ukf import PaperUKF, PaperUKFParams, WhiteUKF
 from rssbench.filter.registry import make_filter
 from rssbench.filter.rss_ukf import RssUKF, RssUKFParams
@@ -211,14 +211,15 @@ def test_compiled_equals_oracle_to_1e_12_with_well_conditioned_sigma_points(
 
 
 def test_the_accelerometer_bias_estimate_is_transcribed_exactly():
-    """The bias estimate (issue 13: the site's gravity given, windows of the vertical specific
-    force from 10 s after initialisation) on 18 s of a biased stream from the independent
-    generator, spoilt with bad input: with alpha = 1 the kernel reproduces the oracle's bias and
+    """The bias and lever-arm estimates (issue 13: the site's gravity given, no radius: windows
+    of the vertical specific force and of the body-frame residual once the tilt is known) on 18 s
+    of a biased, off-axis, stick-slipping stream from the independent generator, spoilt with bad
+    input: with alpha = 1 the kernel reproduces the oracle's bias and
     its covariance to 1e-12 and every output to 1e-11 (3.5 times the samples of the 1e-12 test
     above, its round-off a little further along)."""
     import foreign_gen as fg
 
-    gen = replace(fg.baseline(), accel_bias_g=0.01, duration_s=18.0)
+    gen = replace(fg.baseline(), accel_bias_g=0.01, duration_s=18.0, radius_m=0.03, stick_slip=True)
     cols = fg.generate(gen)
     stream = SensorStream(
         t_s=cols["t_s"], accel_mps2=np.column_stack([cols[k] for k in fg.ACCEL]),
@@ -233,6 +234,8 @@ def test_the_accelerometer_bias_estimate_is_transcribed_exactly():
     fast_f, ref_f = FastRssUKF(cfg, params), RssUKF(cfg, params)
     fast, ref = fast_f.run(s), ref_f.run(s)
     assert ref_f._bias_est and abs(ref_f.accel_bias[0][2]) > 0.02  # it ran, and moved
+    assert ref_f._lever_est and abs(ref_f._r_est[0]) > 0.01
+    np.testing.assert_allclose(fast_f.state[S_LAR : S_LAR + 3], ref_f._r_est, rtol=0, atol=1e-12)
     np.testing.assert_allclose(fast_f.accel_bias[0], ref_f.accel_bias[0], rtol=0, atol=1e-12)
     np.testing.assert_allclose(fast_f.accel_bias[1], ref_f.accel_bias[1], rtol=0, atol=1e-14)
     np.testing.assert_array_equal(fast.quality, ref.quality)

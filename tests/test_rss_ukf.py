@@ -471,6 +471,36 @@ def test_the_reported_tilt_sigma_carries_the_bias_estimates_own_uncertainty():
     assert extra < 0.05 * (0.1 / s.g_mps2) ** 2
 
 
+def test_an_unknown_lever_arm_is_found_from_the_rotation():
+    """A sensor 50 mm off the axis at 120 r/min (0.8 g of centripetal acceleration), the site
+    given but no radius: the body-frame residual of the reading is ``-(w x (w x r) + wdot x r)``,
+    so the rotation gives the radial components of ``r``: the estimate lands on the generator's
+    [0.05, 0, 0] to 3 mm, the axial component (which no spin about the axis shows) stays at its
+    prior and is not used, and the inclination error after 60 s is within 0.01 deg of the same
+    filter told the radius, and below the one that neither knows nor estimates it."""
+    s, stream = _foreign(duration_s=120.0, radius_m=0.05)
+    site = {"g_mps2": s.g_mps2, "total_field_nT": s.field_nT, "dip_deg": s.dip_deg}
+    stream = replace(stream, meta={**stream.meta, **site})
+    told = replace(stream, meta={**stream.meta, "radial_offset_m": 0.05})
+    err = {}
+    for label, st_, params in (
+        ("estimated", stream, None), ("told", told, None),
+        ("neither", stream, RssUKFParams(estimate_lever_arm=False)),
+    ):  # fmt: skip
+        cfg = FilterConfig.from_stream(st_)
+        f = FastRssUKF(cfg, params)
+        out = f.run(st_)
+        err[label] = attitude_errors(out, st_.truth, st_.t_s, 60.0)["inc"].rms_deg
+        if label == "estimated":
+            from rssbench.filter.kernels.rss import S_LAP, S_LAR, S_LAU
+
+            r, used = f.state[S_LAR : S_LAR + 3], f.state[S_LAU : S_LAU + 3]
+            p_zz = f.state[S_LAP + 8]
+    np.testing.assert_allclose(r[:2], [0.05, 0.0], atol=0.003)
+    assert p_zz > 0.9 * 0.05**2 and abs(used[2]) < 1e-3
+    assert abs(err["estimated"] - err["told"]) < 0.01 and err["estimated"] < err["neither"], err
+
+
 def test_without_gravity_the_bias_is_not_estimated_and_gravity_is():
     """Nobody gave gravity: the axial bias and g are then one unknown (both shift the vertical
     specific force), so the filter estimates g, as before, and leaves the bias at zero."""

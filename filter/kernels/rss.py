@@ -119,7 +119,8 @@ _C, C_SIZE = _layout(
         ("heading", 1), ("chi4", 1), ("galign", 1), ("rate_f", 1), ("est_g", 1), ("g_nmax", 1),
         ("abias", 1), ("p0x", 1), ("abwalk", 1), ("vel", 1), ("a_white", 1), ("r_vel", 1), ("r_rest", 1),
         ("rest_rate", 1), ("rest_acc", 1), ("rest_min", 1), ("rest_alpha", 1), ("white_tau", 1),
-        ("ba_on", 1), ("ba_win", 1), ("ba_p0", 1), ("ba_r0", 1), ("ba_det", 1), ("np", NP_SIZE),
+        ("ba_on", 1), ("ba_win", 1), ("ba_p0", 1), ("ba_r0", 1), ("ba_det", 1),
+        ("la_on", 1), ("la_p0", 1), ("np", NP_SIZE),
     ]
 )  # fmt: skip
 C_G, C_GAPDT, C_RADIUS, C_DELAY, C_MDELAY, C_LIMA, C_LIMM, C_LIMW = (
@@ -141,6 +142,7 @@ C_VEL, C_AWHITE, C_RVEL, C_RREST = (_C[k] for k in ("vel", "a_white", "r_vel", "
 C_RRATE, C_RACC, C_RMIN, C_RALPHA = (_C[k] for k in ("rest_rate", "rest_acc", "rest_min", "rest_alpha"))
 C_WTAU = _C["white_tau"]
 C_BAON, C_BAWIN, C_BAP0, C_BAR0, C_BADET = (_C[k] for k in ("ba_on", "ba_win", "ba_p0", "ba_r0", "ba_det"))
+C_LAON, C_LAP0 = _C["la_on"], _C["la_p0"]
 
 # -- state vector ---------------------------------------------------------------------------------
 _S, S_SIZE = _layout(
@@ -155,6 +157,8 @@ _S, S_SIZE = _layout(
         ("ahist", 6), ("ahist_n", 1), ("white_ms", 1), ("white_n", 1),
         ("ba", 3), ("ba_used", 3), ("Pba", 9), ("ba_sum", 4), ("ba_n", 1), ("ba_t0", 1), ("ba_t0_set", 1),
         ("ba_r", 1), ("ba_w", 1), ("ba_dcm", 9), ("ba_mdcm", 9), ("ba_mdcm_set", 1),
+        ("la_r", 3), ("la_used", 3), ("la_P", 9), ("la_sum", 12), ("la_n", 1), ("la_t0", 1), ("la_t0_set", 1),
+        ("la_rr", 3), ("la_w", 1),
         # scratch of one step
         ("sig", NPTS * N), ("L", N * N), ("sh", NPTS * 6), ("zp", 6), ("S", 36), ("pxz", N * 6),
         ("K", N * 6), ("KS", N * 6), ("Ls", 36), ("r", NPTS * N), ("qn", NPTS * 4), ("y", 6), ("z", 6),
@@ -181,6 +185,9 @@ S_BA, S_BAU, S_PBA, S_BASUM, S_BAN, S_BAT0, S_BAT0SET, S_BAR, S_BAW = (
     _S[k] for k in ("ba", "ba_used", "Pba", "ba_sum", "ba_n", "ba_t0", "ba_t0_set", "ba_r", "ba_w")
 )
 S_BADCM, S_BAMDCM, S_BAMSET = (_S[k] for k in ("ba_dcm", "ba_mdcm", "ba_mdcm_set"))
+S_LAR, S_LAU, S_LAP, S_LASUM, S_LAN, S_LAT0, S_LAT0SET, S_LARR, S_LAW = (
+    _S[k] for k in ("la_r", "la_used", "la_P", "la_sum", "la_n", "la_t0", "la_t0_set", "la_rr", "la_w")
+)
 S_PR, S_J = _S["Pr"], _S["J"]
 S_SIG, S_L, S_SH, S_ZP, S_SS, S_PXZ, S_K, S_KS, S_LS, S_R, S_QN, S_Y, S_Z, S_RD, S_SIG3, S_L3, S_ANG, S_U = (
     _S[k]
@@ -223,6 +230,8 @@ def rss_reset(par: np.ndarray, st: np.ndarray) -> None:
         st[S_P + (N + 1) * (i + 3)] = par[C_P0B] ** 2
         st[S_P + (N + 1) * (i + 6)] = par[C_P0X] ** 2
         st[S_PBA + 4 * i] = par[C_BAP0] ** 2
+        st[S_LAP + 4 * i] = par[C_LAP0] ** 2
+        st[S_LARR + i] = par[C_BAR0]
     st[S_BAR] = par[C_BAR0]
     if par[C_FIELD_ON] != 0.0:
         for i in range(3):
@@ -247,13 +256,17 @@ def _cross(a0, a1, a2, b0, b1, b2):
 
 @jit
 def _lever_arm(par, st):
-    """``w x (w x r) + wdot x r`` for the sensor at ``r = [radius, 0, 0]``."""
+    """``w x (w x r) + wdot x r`` for the sensor at ``r = [radius, 0, 0]``, or at the estimate's
+    part the data determined where the lever arm is estimated."""
     w0, w1, w2 = st[S_W], st[S_W + 1], st[S_W + 2]
     d0, d1, d2 = st[S_WDOT], st[S_WDOT + 1], st[S_WDOT + 2]
-    r = par[C_RADIUS]
-    c0, c1, c2 = _cross(w0, w1, w2, r, 0.0, 0.0)
+    if par[C_LAON] != 0.0:
+        r0, r1, r2 = st[S_LAU], st[S_LAU + 1], st[S_LAU + 2]
+    else:
+        r0, r1, r2 = par[C_RADIUS], 0.0, 0.0
+    c0, c1, c2 = _cross(w0, w1, w2, r0, r1, r2)
     e0, e1, e2 = _cross(w0, w1, w2, c0, c1, c2)
-    f0, f1, f2 = _cross(d0, d1, d2, r, 0.0, 0.0)
+    f0, f1, f2 = _cross(d0, d1, d2, r0, r1, r2)
     return e0 + f0, e1 + f1, e2 + f2
 
 
@@ -783,7 +796,76 @@ def _update(par, st, v, t, a0, a1, a2, mag_ok, b0, b1, b2):
         _update_accel_bias(
             par, st, t, st[S_AIN] + st[S_BAU], st[S_AIN + 1] + st[S_BAU + 1], st[S_AIN + 2] + st[S_BAU + 2]
         )
+    if (
+        par[C_LAON] != 0.0 and st[S_AINOK] != 0.0 and st[S_LASTSET] != 0.0
+        and st[S_LAST + O_SINC] < ACCEL_BIAS_TILT_SIGMA and st[S_GYRONOW] != 0.0
+    ):  # fmt: skip
+        l0, l1, l2 = _lever_arm(par, st)
+        _update_lever_arm(par, st, t, st[S_AIN] - l0, st[S_AIN + 1] - l1, st[S_AIN + 2] - l2)
     return quality
+
+
+@jit
+def _update_lever_arm(par, st, t, g0, g1, g2):
+    """:meth:`RssUKF._update_lever_arm`: the body-frame residual of the reading, ``-A r`` with
+    ``A = [w x]^2 + [wdot x]``, three scalar Kalman updates of ``r`` per window."""
+    d0, d1, d2, d3 = _delayed(st, par[C_DELAY])
+    q0, q1, q2, q3 = qmul(st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3], d0, d1, d2, d3)
+    if st[S_LAT0SET] == 0.0:
+        st[S_LAT0], st[S_LAT0SET] = t, 1.0
+    b0, b1, b2 = to_body(q0, q1, q2, q3, 0.0, 0.0, st[S_G])
+    sm = st[S_LASUM : S_LASUM + 12]
+    sm[0] += g0 - b0
+    sm[1] += g1 - b1
+    sm[2] += g2 - b2
+    w0, w1, w2 = st[S_W], st[S_W + 1], st[S_W + 2]
+    e0, e1, e2 = st[S_WDOT], st[S_WDOT + 1], st[S_WDOT + 2]
+    wx = (0.0, -w2, w1, w2, 0.0, -w0, -w1, w0, 0.0)
+    ex = (0.0, -e2, e1, e2, 0.0, -e0, -e1, e0, 0.0)
+    for i in range(3):
+        for j in range(3):
+            acc = wx[3 * i] * wx[j] + wx[3 * i + 1] * wx[3 + j] + wx[3 * i + 2] * wx[6 + j]
+            sm[3 + 3 * i + j] += acc + ex[3 * i + j]
+    st[S_LAN] += 1.0
+    if t - st[S_LAT0] + 1e-9 < par[C_BAWIN]:
+        return
+    n = st[S_LAN]
+    for i in range(12):
+        sm[i] = sm[i] / n  # the window's means, in place
+    st[S_LAN] = 0.0
+    st[S_LAT0SET] = 0.0
+    st[S_LAW] += 1.0
+    k = max(1.0 / (st[S_LAW] + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
+    r, P = st[S_LAR : S_LAR + 3], st[S_LAP : S_LAP + 9]
+    for i in range(3):  # y_i = -A_i . r
+        h0, h1, h2 = -sm[3 + 3 * i], -sm[3 + 3 * i + 1], -sm[3 + 3 * i + 2]
+        e = sm[i] - (h0 * r[0] + h1 * r[1] + h2 * r[2])
+        p0 = P[0] * h0 + P[1] * h1 + P[2] * h2
+        p1 = P[3] * h0 + P[4] * h1 + P[5] * h2
+        p2 = P[6] * h0 + P[7] * h1 + P[8] * h2
+        hph = h0 * p0 + h1 * p1 + h2 * p2
+        term = min(max(e * e - hph, 0.0), WHITE_CLIP * st[S_LARR + i])
+        st[S_LARR + i] += k * (term - st[S_LARR + i])
+        s = hph + max(st[S_LARR + i], st[S_WMS] / n)
+        if e * e > 9.0 * s:
+            s *= e * e / (9.0 * s)
+        k0, k1, k2 = p0 / s, p1 / s, p2 / s
+        r[0] += k0 * e
+        r[1] += k1 * e
+        r[2] += k2 * e
+        kk = (k0, k1, k2)
+        for a in range(3):
+            for b in range(3):
+                P[3 * a + b] -= kk[a] * kk[b] * s
+        for a in range(3):
+            for b in range(a + 1, 3):
+                m = 0.5 * (P[3 * a + b] + P[3 * b + a])
+                P[3 * a + b] = P[3 * b + a] = m
+    for i in range(12):
+        sm[i] = 0.0
+    inv = 1.0 / par[C_LAP0] ** 2
+    for i in range(3):
+        st[S_LAU + i] = r[i] - (P[3 * i] * r[0] + P[3 * i + 1] * r[1] + P[3 * i + 2] * r[2]) * inv
 
 
 @jit
@@ -938,7 +1020,7 @@ def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w
             st[S_AINOK] = 1.0 if accel_ok else 0.0
             if accel_ok:
                 g0, g1, g2 = a0 - st[S_PK], a1 - st[S_PK + 1], a2 - st[S_PK + 2]
-                if par[C_RADIUS] != 0.0:
+                if par[C_RADIUS] != 0.0 or par[C_LAON] != 0.0:
                     l0, l1, l2 = _lever_arm(par, st)
                     g0, g1, g2 = g0 + l0, g1 + l1, g2 + l2
                 st[S_AIN] = g0 - st[S_BAU]
@@ -1068,6 +1150,7 @@ def rss_config(filt: RssUKF) -> np.ndarray:
     par[C_BAON], par[C_BAWIN], par[C_BAP0] = float(filt._bias_est), p.accel_bias_window_s, filt._p0_bias
     par[C_BAR0] = (p.velocity_std_mps / p.accel_bias_window_s) ** 2
     par[C_BADET] = float(p.accel_bias_determined_only)
+    par[C_LAON], par[C_LAP0] = float(filt._lever_est), p.p0_lever_arm_m
     return par
 
 
@@ -1083,7 +1166,8 @@ COMPILED_OPTIONS = frozenset(
         "p0_accel_bias_mps2", "accel_bias_walk_mps2", "use_velocity_state", "velocity_std_mps",
         "velocity_tau_s", "accel_white_mps2", "rest_rate_dps", "rest_accel_mps2", "rest_min_s",
         "rest_tau_s", "rest_velocity_std_mps", "accel_white_tau_s", "velocity_estimates_gravity",
-        "estimate_accel_bias", "accel_bias_window_s", "accel_bias_determined_only",
+        "estimate_accel_bias", "accel_bias_window_s", "accel_bias_determined_only", "estimate_lever_arm",
+        "p0_lever_arm_m",
     }
 )  # fmt: skip
 
