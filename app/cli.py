@@ -314,6 +314,16 @@ def _cmd_compile(args: argparse.Namespace) -> int:
     print(f"compiling the filter kernels into numba's cache, {where} (about a minute, once)")
     for name, seconds in compile_kernels().items():
         print(f"  {name}: {seconds:.2f} s")
+    # the simulator's per-block passes (sim/ribs.py, sim/mujoco_sim.py) compile on their first
+    # block: a fifth of a second of a steering scenario runs each of them
+    import time
+
+    from rssbench.sim.mujoco_sim import BhaSimulator
+    from rssbench.sim.scenario import load_scenario, with_overrides
+
+    t0 = time.perf_counter()
+    BhaSimulator(with_overrides(load_scenario("rotating-150rpm-steering"), duration_s=0.2)).simulate()
+    print(f"  simulator: {time.perf_counter() - t0:.2f} s")
     print("done: later processes load the cached code")
     return 0
 

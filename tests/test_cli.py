@@ -451,12 +451,13 @@ def test_compile_fills_numba_cache_with_every_kernel(tmp_path: Path) -> None:
         text=True, timeout=3600,
     )  # fmt: skip
     assert_ok(result)
-    for name in ("paper-ukf, white-ukf", "rss-ukf", "rss-rts", "paper-ukf batched (lane kernel)"):
+    kernels = ("paper-ukf, white-ukf", "rss-ukf", "rss-rts", "paper-ukf batched (lane kernel)", "simulator")
+    for name in kernels:
         assert re.search(rf"^  {re.escape(name)}: [0-9.]+ s$", result.stdout, re.M), name
     assert str(cache) in result.stdout
     index = {p.name.split("-")[0] for p in cache.rglob("*.nbi")}
     for kernel in ("paper.paper_run", "rss.rss_run", "rss.rss_run_record",
-                   "paper_batch.paper_lanes_run"):  # fmt: skip
+                   "paper_batch.paper_lanes_run", "ribs._pad_profile", "mujoco_sim._block_ok"):  # fmt: skip
         assert kernel in index, (kernel, sorted(index))
 
 
