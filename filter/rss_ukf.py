@@ -813,19 +813,10 @@ class RssUKF(AttitudeFilter):
         self._la_windows += 1
         k = max(1.0 / (self._la_windows + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
         for i in range(3):  # one scalar update per axis: y_i = -A_i . r
-            h = -a[i]
-            e = y[i] - float(h @ self._r_est)
-            hph = float(h @ self._P_r @ h)
-            term = min(max(e * e - hph, 0.0), WHITE_CLIP * self._la_r[i])
-            self._la_r[i] += k * (term - self._la_r[i])
-            s = hph + max(self._la_r[i], self._white_ms / n)
-            if e * e > 9.0 * s:
-                s *= e * e / (9.0 * s)
-            gain = self._P_r @ h / s
-            self._r_est = self._r_est + gain * e
-            self._P_r = self._P_r - np.outer(gain, gain) * s
-            self._P_r = 0.5 * (self._P_r + self._P_r.T)
-        self._r_used = self._r_est - self._P_r @ self._r_est / p.p0_lever_arm_m**2
+            self._r_est, self._P_r = self._windowed_update(
+                self._r_est, self._P_r, -a[i], y[i], self._la_r, i, k, self._white_ms / n
+            )
+        self._r_used = self._determined(self._r_est, self._P_r, p.p0_lever_arm_m)
 
     def _update_accel_bias(self, t_s: float, gravity_reading: np.ndarray) -> None:
         """The accelerometer's bias from the vertical specific force, where gravity ``g`` is known.
@@ -864,32 +855,50 @@ class RssUKF(AttitudeFilter):
         self._ba_t0 = None
         n = self._ba_n
         self._ba_n = 0
-        e = y - float(u @ self._b_a)
-        upu = float(u @ self._P_ba @ u)
-        # the window means' scatter, matched from the innovations: a robust running mean that
-        # starts from the prior (as if ACCEL_BIAS_PRIOR_WINDOWS windows had shown it), never
-        # below what the accelerometer's measured white noise leaves in a mean of n readings
         self._ba_windows += 1
         k = max(1.0 / (self._ba_windows + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
-        term = min(max(e * e - upu, 0.0), WHITE_CLIP * self._ba_r)
-        self._ba_r += k * (term - self._ba_r)
-        r = max(self._ba_r, self._white_ms / n)
-        s = upu + r
+        noise = np.array([self._ba_r])
+        self._b_a, self._P_ba = self._windowed_update(
+            self._b_a, self._P_ba, u, y, noise, 0, k, self._white_ms / n
+        )
+        self._ba_r = float(noise[0])
+        # Taken off the readings: the estimate less its part that only the prior holds. Where the
+        # data have not determined a direction (across a tool that does not turn, along the
+        # vertical of a sensor that stays level) a motion the model lacks (a hand's lever arm, a
+        # misalignment) can still move the estimate by its prior's sigma, and a bias across the
+        # vertical is a tilt: taken off whole, 0.01 g there tilted BROAD's trials by half a degree.
+        p0 = self._p0_bias if p.accel_bias_determined_only else 0.0
+        self._b_used = self._determined(self._b_a, self._P_ba, p0)
+
+    @staticmethod
+    def _windowed_update(
+        x: np.ndarray, P: np.ndarray, h: np.ndarray, y: float, noise: np.ndarray, i: int, k: float,
+        floor: float,
+    ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """One scalar Kalman update of a 3-state estimate ``x`` (covariance ``P``) beside the UKF
+        with ``y = h . x`` (the bias and lever-arm estimates' window means). Its noise,
+        ``noise[i]`` (updated in place), is the window means' scatter matched from the
+        innovations: a robust running mean with weight ``k`` (which starts from the prior, as if
+        ``ACCEL_BIAS_PRIOR_WINDOWS`` windows had shown it), each term at most ``WHITE_CLIP`` times
+        the mean, never below ``floor`` (what the accelerometer's measured white noise leaves in a
+        window's mean); an innovation beyond 3 sigma is de-weighted (Huber: a tap, a shock)."""
+        e = y - float(h @ x)
+        hph = float(h @ P @ h)
+        term = min(max(e * e - hph, 0.0), WHITE_CLIP * noise[i])
+        noise[i] += k * (term - noise[i])
+        s = hph + max(noise[i], floor)
         if e * e > 9.0 * s:
-            s *= e * e / (9.0 * s)  # Huber: an outlier window (a tap, a shock) is de-weighted
-        gain = self._P_ba @ u / s
-        self._b_a = self._b_a + gain * e
-        self._P_ba = self._P_ba - np.outer(gain, gain) * s
-        self._P_ba = 0.5 * (self._P_ba + self._P_ba.T)
-        # Taken off the readings: the estimate less its part that only the prior holds, (I - P /
-        # p0^2) b. Where the data have not determined a direction (across a tool that does not
-        # turn, along the vertical of a sensor that stays level) a motion the model lacks (a
-        # hand's lever arm, a misalignment) can still move the estimate by its prior's sigma, and
-        # a bias across the vertical is a tilt: taken off whole, 0.01 g there tilted BROAD's
-        # trials by half a degree. A direction the data pin (P << p0^2) is taken off whole.
-        self._b_used = self._b_a.copy()
-        if p.accel_bias_determined_only:
-            self._b_used -= self._P_ba @ self._b_a / self._p0_bias**2
+            s *= e * e / (9.0 * s)
+        gain = P @ h / s
+        P = P - np.outer(gain, gain) * s
+        return x + gain * e, 0.5 * (P + P.T)
+
+    @staticmethod
+    def _determined(x: np.ndarray, P: np.ndarray, p0: float) -> np.ndarray:
+        """The part of an estimate ``x`` (prior ``N(0, p0^2 I)``, posterior covariance ``P``) the
+        data determined: ``(I - P / p0^2) x``; where ``P << p0^2`` it is ``x`` whole, where the
+        data said nothing (``P = p0^2``) zero. ``p0`` 0: ``x`` whole."""
+        return x.copy() if p0 == 0.0 else x - P @ x / p0**2
 
     def _white_noise(self, accel: np.ndarray) -> None:
         """The accelerometer's white noise per sample, measured: the mean square of the readings'

@@ -806,6 +806,45 @@ def _update(par, st, v, t, a0, a1, a2, mag_ok, b0, b1, b2):
 
 
 @jit
+def _windowed_update(x, P, h0, h1, h2, y, st, noise_at, k, floor):
+    """:meth:`RssUKF._windowed_update`: one scalar Kalman update of the 3-state estimate ``x``
+    (covariance ``P``, row-major) with ``y = h . x``; its noise, ``st[noise_at]``, matched from
+    the innovation (a robust running mean with weight ``k``) and never below ``floor``; Huber
+    beyond 3 sigma."""
+    e = y - (h0 * x[0] + h1 * x[1] + h2 * x[2])
+    p0 = P[0] * h0 + P[1] * h1 + P[2] * h2
+    p1 = P[3] * h0 + P[4] * h1 + P[5] * h2
+    p2 = P[6] * h0 + P[7] * h1 + P[8] * h2
+    hph = h0 * p0 + h1 * p1 + h2 * p2
+    term = min(max(e * e - hph, 0.0), WHITE_CLIP * st[noise_at])
+    st[noise_at] += k * (term - st[noise_at])
+    s = hph + max(st[noise_at], floor)
+    if e * e > 9.0 * s:
+        s *= e * e / (9.0 * s)  # Huber, as in the oracle
+    k0, k1, k2 = p0 / s, p1 / s, p2 / s
+    x[0] += k0 * e
+    x[1] += k1 * e
+    x[2] += k2 * e
+    kk = (k0, k1, k2)
+    for a in range(3):
+        for b in range(3):
+            P[3 * a + b] -= kk[a] * kk[b] * s
+    for a in range(3):
+        for b in range(a + 1, 3):
+            m = 0.5 * (P[3 * a + b] + P[3 * b + a])
+            P[3 * a + b] = P[3 * b + a] = m
+
+
+@jit
+def _determined(x, P, p0, out):
+    """:meth:`RssUKF._determined`: ``(I - P / p0^2) x`` into ``out`` (``p0`` 0: ``x`` whole)."""
+    inv = 1.0 / p0**2 if p0 != 0.0 else 0.0
+    x0, x1, x2 = x[0], x[1], x[2]
+    for i in range(3):
+        out[i] = x[i] - (P[3 * i] * x0 + P[3 * i + 1] * x1 + P[3 * i + 2] * x2) * inv
+
+
+@jit
 def _update_lever_arm(par, st, t, g0, g1, g2):
     """:meth:`RssUKF._update_lever_arm`: the body-frame residual of the reading, ``-A r`` with
     ``A = [w x]^2 + [wdot x]``, three scalar Kalman updates of ``r`` per window."""
@@ -839,33 +878,10 @@ def _update_lever_arm(par, st, t, g0, g1, g2):
     r, P = st[S_LAR : S_LAR + 3], st[S_LAP : S_LAP + 9]
     for i in range(3):  # y_i = -A_i . r
         h0, h1, h2 = -sm[3 + 3 * i], -sm[3 + 3 * i + 1], -sm[3 + 3 * i + 2]
-        e = sm[i] - (h0 * r[0] + h1 * r[1] + h2 * r[2])
-        p0 = P[0] * h0 + P[1] * h1 + P[2] * h2
-        p1 = P[3] * h0 + P[4] * h1 + P[5] * h2
-        p2 = P[6] * h0 + P[7] * h1 + P[8] * h2
-        hph = h0 * p0 + h1 * p1 + h2 * p2
-        term = min(max(e * e - hph, 0.0), WHITE_CLIP * st[S_LARR + i])
-        st[S_LARR + i] += k * (term - st[S_LARR + i])
-        s = hph + max(st[S_LARR + i], st[S_WMS] / n)
-        if e * e > 9.0 * s:
-            s *= e * e / (9.0 * s)
-        k0, k1, k2 = p0 / s, p1 / s, p2 / s
-        r[0] += k0 * e
-        r[1] += k1 * e
-        r[2] += k2 * e
-        kk = (k0, k1, k2)
-        for a in range(3):
-            for b in range(3):
-                P[3 * a + b] -= kk[a] * kk[b] * s
-        for a in range(3):
-            for b in range(a + 1, 3):
-                m = 0.5 * (P[3 * a + b] + P[3 * b + a])
-                P[3 * a + b] = P[3 * b + a] = m
+        _windowed_update(r, P, h0, h1, h2, sm[i], st, S_LARR + i, k, st[S_WMS] / n)
     for i in range(12):
         sm[i] = 0.0
-    inv = 1.0 / par[C_LAP0] ** 2
-    for i in range(3):
-        st[S_LAU + i] = r[i] - (P[3 * i] * r[0] + P[3 * i + 1] * r[1] + P[3 * i + 2] * r[2]) * inv
+    _determined(r, P, par[C_LAP0], st[S_LAU : S_LAU + 3])
 
 
 @jit
@@ -907,36 +923,12 @@ def _update_accel_bias(par, st, t, g0, g1, g2):
     st[S_BAMSET] = 1.0
     st[S_BAT0SET] = 0.0
     st[S_BAN] = 0.0
-    e = y - (u[0] * st[S_BA] + u[1] * st[S_BA + 1] + u[2] * st[S_BA + 2])
-    pu0 = P[0] * u[0] + P[1] * u[1] + P[2] * u[2]
-    pu1 = P[3] * u[0] + P[4] * u[1] + P[5] * u[2]
-    pu2 = P[6] * u[0] + P[7] * u[1] + P[8] * u[2]
-    upu = u[0] * pu0 + u[1] * pu1 + u[2] * pu2
     st[S_BAW] += 1.0
     k = max(1.0 / (st[S_BAW] + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
-    term = min(max(e * e - upu, 0.0), WHITE_CLIP * st[S_BAR])
-    st[S_BAR] += k * (term - st[S_BAR])
-    r = max(st[S_BAR], st[S_WMS] / n)
-    s = upu + r
-    if e * e > 9.0 * s:
-        s *= e * e / (9.0 * s)  # Huber, as in the oracle
-    k0, k1, k2 = pu0 / s, pu1 / s, pu2 / s
-    st[S_BA] += k0 * e
-    st[S_BA + 1] += k1 * e
-    st[S_BA + 2] += k2 * e
-    kk = (k0, k1, k2)
-    for i in range(3):
-        for j in range(3):
-            P[3 * i + j] -= kk[i] * kk[j] * s
-    for i in range(3):
-        for j in range(i + 1, 3):
-            m = 0.5 * (P[3 * i + j] + P[3 * j + i])
-            P[3 * i + j] = P[3 * j + i] = m
+    b = st[S_BA : S_BA + 3]
+    _windowed_update(b, P, u[0], u[1], u[2], y, st, S_BAR, k, st[S_WMS] / n)
     # taken off the readings: (I - P / p0^2) b, the part the data determined (as the oracle)
-    inv = 1.0 / par[C_BAP0] ** 2 if par[C_BADET] != 0.0 else 0.0
-    b0, b1, b2 = st[S_BA], st[S_BA + 1], st[S_BA + 2]
-    for i in range(3):
-        st[S_BAU + i] = st[S_BA + i] - (P[3 * i] * b0 + P[3 * i + 1] * b1 + P[3 * i + 2] * b2) * inv
+    _determined(b, P, par[C_BAP0] if par[C_BADET] != 0.0 else 0.0, st[S_BAU : S_BAU + 3])
 
 
 # -- one sample -----------------------------------------------------------------------------------
