@@ -390,6 +390,7 @@ class RssUKF(AttitudeFilter):
         self._la_r = np.full(3, (self.params.velocity_std_mps / self.params.accel_bias_window_s) ** 2)
         self._la_windows = 0
         self._b_used = np.zeros(3)  # the part of it that is taken off the readings
+        self._cal_started = False  # the bias and lever-arm estimates have started
         self._P_ba = np.eye(3) * self._p0_bias**2
         self._ba_sum = np.zeros(4)  # this window's sums: vertical specific force, "down" in the body
         self._ba_dcm = np.zeros((3, 3))  # and of C_nb: its mean is how a bias reaches the tilt
@@ -772,7 +773,11 @@ class RssUKF(AttitudeFilter):
         ukf.x[0:3] = 0.0
         if self._estimate_gravity:
             self._update_gravity(frame.accel_mps2 - self._p_k)
-        tilt_known = self._last is not None and self._last.inc_sigma_rad < ACCEL_BIAS_TILT_SIGMA
+        # the estimates start once the tilt is known (and go on: the sigma they add themselves
+        # must not stop them)
+        if not self._cal_started and self._last is not None:
+            self._cal_started = self._last.inc_sigma_rad < ACCEL_BIAS_TILT_SIGMA
+        tilt_known = self._cal_started
         if self._bias_est and self._accel_in is not None and tilt_known:
             self._update_accel_bias(frame.t_s, self._accel_in + self._b_used)
         if self._lever_est and self._accel_in is not None and tilt_known and self._gyro_now:

@@ -501,6 +501,22 @@ def test_an_unknown_lever_arm_is_found_from_the_rotation():
     assert abs(err["estimated"] - err["told"]) < 0.01 and err["estimated"] < err["neither"], err
 
 
+def test_the_estimates_go_on_once_started_whatever_sigma_they_add():
+    """The bias estimate starts once the reported inclination sigma is under 1 deg, and goes on:
+    on a roll-stabilised sensor (it does not turn, so the bias across it is a tilt no data
+    separate) with a 0.3 m/s^2 prior, the sigma the estimate adds itself is 1.7 deg, and still a
+    window a second is taken until the end."""
+    s, stream = _foreign(duration_s=40.0, roll_stabilised=True)
+    site = {"g_mps2": s.g_mps2, "total_field_nT": s.field_nT, "dip_deg": s.dip_deg, "accel_bias_mps2": 0.3}
+    stream = replace(stream, meta={**stream.meta, **site})
+    f = FastRssUKF(FilterConfig.from_stream(stream))
+    out = f.run(stream)
+    from rssbench.filter.kernels.rss import S_BAW
+
+    assert np.rad2deg(out.inc_sigma_rad[-1]) > 1.0
+    assert f.state[S_BAW] > 30  # a window a second from the first seconds on
+
+
 def test_without_gravity_the_bias_is_not_estimated_and_gravity_is():
     """Nobody gave gravity: the axial bias and g are then one unknown (both shift the vertical
     specific force), so the filter estimates g, as before, and leaves the bias at zero."""

@@ -158,7 +158,7 @@ _S, S_SIZE = _layout(
         ("ba", 3), ("ba_used", 3), ("Pba", 9), ("ba_sum", 4), ("ba_n", 1), ("ba_t0", 1), ("ba_t0_set", 1),
         ("ba_r", 1), ("ba_w", 1), ("ba_dcm", 9), ("ba_mdcm", 9), ("ba_mdcm_set", 1),
         ("la_r", 3), ("la_used", 3), ("la_P", 9), ("la_sum", 12), ("la_n", 1), ("la_t0", 1), ("la_t0_set", 1),
-        ("la_rr", 3), ("la_w", 1),
+        ("la_rr", 3), ("la_w", 1), ("cal_on", 1),
         # scratch of one step
         ("sig", NPTS * N), ("L", N * N), ("sh", NPTS * 6), ("zp", 6), ("S", 36), ("pxz", N * 6),
         ("K", N * 6), ("KS", N * 6), ("Ls", 36), ("r", NPTS * N), ("qn", NPTS * 4), ("y", 6), ("z", 6),
@@ -185,6 +185,7 @@ S_BA, S_BAU, S_PBA, S_BASUM, S_BAN, S_BAT0, S_BAT0SET, S_BAR, S_BAW = (
     _S[k] for k in ("ba", "ba_used", "Pba", "ba_sum", "ba_n", "ba_t0", "ba_t0_set", "ba_r", "ba_w")
 )
 S_BADCM, S_BAMDCM, S_BAMSET = (_S[k] for k in ("ba_dcm", "ba_mdcm", "ba_mdcm_set"))
+S_CALON = _S["cal_on"]
 S_LAR, S_LAU, S_LAP, S_LASUM, S_LAN, S_LAT0, S_LAT0SET, S_LARR, S_LAW = (
     _S[k] for k in ("la_r", "la_used", "la_P", "la_sum", "la_n", "la_t0", "la_t0_set", "la_rr", "la_w")
 )
@@ -789,17 +790,13 @@ def _update(par, st, v, t, a0, a1, a2, mag_ok, b0, b1, b2):
     x[0] = x[1] = x[2] = 0.0
     if par[C_ESTG] != 0.0:
         _update_gravity(par, st, a0 - st[S_PK], a1 - st[S_PK + 1], a2 - st[S_PK + 2])
-    if (
-        par[C_BAON] != 0.0 and st[S_AINOK] != 0.0 and st[S_LASTSET] != 0.0
-        and st[S_LAST + O_SINC] < ACCEL_BIAS_TILT_SIGMA
-    ):  # fmt: skip
+    if st[S_CALON] == 0.0 and st[S_LASTSET] != 0.0 and st[S_LAST + O_SINC] < ACCEL_BIAS_TILT_SIGMA:
+        st[S_CALON] = 1.0  # the estimates start once the tilt is known, and go on (the oracle's latch)
+    if par[C_BAON] != 0.0 and st[S_AINOK] != 0.0 and st[S_CALON] != 0.0:
         _update_accel_bias(
             par, st, t, st[S_AIN] + st[S_BAU], st[S_AIN + 1] + st[S_BAU + 1], st[S_AIN + 2] + st[S_BAU + 2]
         )
-    if (
-        par[C_LAON] != 0.0 and st[S_AINOK] != 0.0 and st[S_LASTSET] != 0.0
-        and st[S_LAST + O_SINC] < ACCEL_BIAS_TILT_SIGMA and st[S_GYRONOW] != 0.0
-    ):  # fmt: skip
+    if par[C_LAON] != 0.0 and st[S_AINOK] != 0.0 and st[S_CALON] != 0.0 and st[S_GYRONOW] != 0.0:
         l0, l1, l2 = _lever_arm(par, st)
         _update_lever_arm(par, st, t, st[S_AIN] - l0, st[S_AIN + 1] - l1, st[S_AIN + 2] - l2)
     return quality
