@@ -156,47 +156,52 @@ def _filter_chunked(args: argparse.Namespace, described) -> int:
     state carries over (``run_into``), so the output equals a one-shot run. The nominal sample interval
     (and, without site data, gravity) come from the first chunk (65,536 samples), which is read
     and checked before the filter (and so numba) is loaded. A bad row further on stops the run
-    with its one-line error and removes the partial output file."""
+    with its one-line error and removes the partial output file.
+
+    Only the sensor columns are read (no filter reads the truth). The next chunk is read, and the
+    last one written, by threads beside the filter (``ReadAhead``, ``AttitudeWriter(background=
+    True)``): the same chunks in the same order, the same file."""
     import itertools
 
     import numpy as np
 
     from rssbench.filter.interface.base import FilterConfig
     from rssbench.filter.interface.output import AttitudeWriter
-    from rssbench.filter.kernels.rows import O_SIZE, rows_to_stream
+    from rssbench.filter.kernels.rows import O_QUAL, O_SIZE
     from rssbench.filter.registry import make_filter
     from rssbench.sim import streamio
     from rssbench.sim.stream import Quality
 
-    raw_chunks = streamio.iter_stream(args.stream, rows=streamio.CHUNK_ROWS)
+    raw_chunks = streamio.iter_stream(args.stream, rows=streamio.CHUNK_ROWS, columns=streamio.SENSOR_COLUMNS)
     raw_first = next(raw_chunks)
     first = described.apply(raw_first)  # tool axes and the resolved site, chunk by chunk
-    chunks = (described.apply(c) for c in raw_chunks)
-    describe_line("filter", described, raw_first.meta, args.filter)
-    cfg = FilterConfig.from_stream(first)
-    _warn_alias(first, cfg.dt_s)
-    filt = make_filter(args.filter, cfg)
-    _compile_note(args.filter)
-    filt.reset()
-    meta = filt.output_meta()
-    if first.mag_nT is None:
-        meta["north"] = "none"  # no magnetometer: the azimuth refers to no north
-    report, last = _progress(), time.perf_counter()
-    no_mag = 0
-    out = AttitudeWriter(args.out)
-    with out:  # written to a partial file, moved onto the output only when complete
-        buffer = np.empty((len(first), O_SIZE))  # one output buffer, reused chunk after chunk
-        for chunk in itertools.chain([first], chunks):
-            if len(chunk) > len(buffer):
-                buffer = np.empty((len(chunk), O_SIZE))
-            rows = buffer[: len(chunk)]
-            filt.run_into(chunk, rows)  # the state carries over: the chunks' rows are the stream's
-            att = rows_to_stream(rows, meta)
-            no_mag += int(np.count_nonzero(att.quality & Quality.NO_MAGNETOMETER))
-            out.write(att)
-            if time.perf_counter() - last > 2.0:  # long files: a line every few seconds
-                report(f"{args.filter}: {out.rows:,} samples filtered")
-                last = time.perf_counter()
+    with streamio.ReadAhead(raw_chunks) as ahead:  # the second chunk read while numba loads
+        chunks = (described.apply(c) for c in ahead)
+        describe_line("filter", described, raw_first.meta, args.filter)
+        cfg = FilterConfig.from_stream(first)
+        _warn_alias(first, cfg.dt_s)
+        filt = make_filter(args.filter, cfg)
+        _compile_note(args.filter)
+        filt.reset()
+        meta = filt.output_meta()
+        if first.mag_nT is None:
+            meta["north"] = "none"  # no magnetometer: the azimuth refers to no north
+        report, last = _progress(), time.perf_counter()
+        no_mag = 0
+        out = AttitudeWriter(args.out, background=True)
+        with out:  # written to a partial file, moved onto the output only when complete
+            buffer = np.empty((len(first), O_SIZE))  # one output buffer, reused chunk after chunk
+            for chunk in itertools.chain([first], chunks):
+                if len(chunk) > len(buffer):
+                    buffer = np.empty((len(chunk), O_SIZE))
+                rows = buffer[: len(chunk)]
+                filt.run_into(chunk, rows)  # the state carries over: the chunks' rows are the stream's
+                quality = rows[:, O_QUAL].astype(np.uint16)
+                no_mag += int(np.count_nonzero(quality & Quality.NO_MAGNETOMETER))
+                out.write_rows(rows, meta)  # copied out: the buffer is free again
+                if time.perf_counter() - last > 2.0:  # long files: a line every few seconds
+                    report(f"{args.filter}: {out.rows:,} samples filtered")
+                    last = time.perf_counter()
     note = _azimuth_note(meta["north"], no_mag, out.rows)
     print(f"{args.filter}: {out.rows} samples -> {out.path} ({note})")
     return 0

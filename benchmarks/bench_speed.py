@@ -17,7 +17,14 @@ Rows, all measured in this run on this machine:
   for every scenario);
 - the HIL runner (``bench_hil.py``'s case, rss-ukf over python-can ``virtual``): p99 latency at
   1 kHz against the time of one CAN frame, and the frame rate sustained when a full 1 Mbit/s
-  bus of sensor frames is offered (``--hil-seconds``; ``bench_hil.py`` covers every bus).
+  bus of sensor frames is offered (``--hil-seconds``; ``bench_hil.py`` covers every bus);
+- ``rssbench filter`` end to end (read, filter, write; issue 18), CSV in and out and Parquet in and
+  out, on files as ``rssbench sim`` writes them (the MuJoCo scenario tiled, truth columns
+  included): ``-f raw``, the I/O path, is the anchor of ``-f rss-ukf`` on the same format. The
+  rate is the samples of the long file less the short one's over the difference of the best wall
+  times (fresh processes: start-up cancels; ``--io-samples SHORT,LONG``); the rss-ukf row's note
+  gives its kernel alone on the same chunks (``run_into``, in this process) and the kernel's
+  share of the end-to-end time.
 
 Each timed row is the best of ``--repeats`` runs; the spread (max - min) / best is printed beside
 it. ``--jit`` also measures the numba compile time from a cold cache (a child process with an
@@ -178,6 +185,89 @@ def filter_file_child(src: Path, name: str) -> tuple[float, float]:
     return float(mb), float(wall)
 
 
+def tiled_with_truth(stream, n: int):
+    """:func:`tiled`, the truth tiled along (the columns ``rssbench sim`` writes)."""
+    import dataclasses
+
+    from rssbench.sim.stream import Truth
+
+    out, tr = tiled(stream, n), stream.truth
+    if tr is None:
+        return out
+    reps = -(-n // len(stream))
+
+    def tile(a):
+        return np.concatenate([a] * reps)[:n]
+
+    extra = {k: tile(v) for k, v in tr.extra.items() if np.ndim(v) == 1}
+    truth = Truth(q_nb=tile(tr.q_nb), inc_rad=tile(tr.inc_rad), azi_rad=tile(tr.azi_rad),
+                  tf_rad=tile(tr.tf_rad), extra=extra)  # fmt: skip
+    return dataclasses.replace(out, truth=truth)
+
+
+def filter_wall(src: Path, name: str, out: Path) -> float:
+    """Wall seconds of ``rssbench filter SRC -f NAME -o OUT`` in a fresh process."""
+    argv = [sys.executable, "-m", "rssbench", "filter", str(src), "-f", name, "-o", str(out)]
+    t0 = time.perf_counter()
+    subprocess.run(argv, capture_output=True, check=True)
+    return time.perf_counter() - t0
+
+
+def kernel_rate(src: Path, name: str, repeats: int) -> float:
+    """``run_into`` alone over the chunks of ``src`` (read before, as ``rssbench filter`` reads
+    them, the filter configured from the first), samples/s: best of ``repeats``."""
+    from rssbench.filter.interface.base import FilterConfig
+    from rssbench.filter.kernels.rows import O_SIZE
+    from rssbench.filter.registry import make_filter
+    from rssbench.sim import streamio
+
+    chunks = list(streamio.iter_stream(src, columns=streamio.SENSOR_COLUMNS))
+    filt = make_filter(name, FilterConfig.from_stream(chunks[0]))
+    rows = np.empty((max(len(c) for c in chunks), O_SIZE))
+
+    def once():
+        filt.reset()
+        for c in chunks:
+            filt.run_into(c, rows[: len(c)])
+
+    t, _ = best_of(once, repeats)
+    return sum(len(c) for c in chunks) / t
+
+
+def end_to_end_rows(stream, short: int, long: int, repeats: int) -> tuple[list[tuple], dict[str, str]]:
+    """``rssbench filter`` end to end, CSV and Parquet: ``-f raw`` (the anchor), then ``-f rss-ukf``.
+    The rows of :func:`main`'s table, and each row's ratio to its anchor (same format, this run)."""
+    from rssbench.sim.streamio import write_stream
+
+    rows, ratios = [], {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for fmt, label in (("csv", "CSV"), ("parquet", "Parquet")):
+            files = {n: Path(tmp) / f"in{n}.{fmt}" for n in (short, long)}
+            for n, path in files.items():
+                write_stream(tiled_with_truth(stream, n), path)
+            anchor = float("nan")
+            for name in ("raw", "rss-ukf"):
+                walls: dict[int, list[float]] = {short: [], long: []}
+                for _ in range(repeats):  # interleaved: a burst of load falls on both sizes
+                    for n in (short, long):
+                        walls[n].append(filter_wall(files[n], name, Path(tmp) / f"out.{fmt}"))
+                dt = min(walls[long]) - min(walls[short])
+                rate = (long - short) / dt if dt > 0 else float("nan")
+                spread = (max(walls[long]) - min(walls[long])) / min(walls[long])
+                note = (f"best wall {min(walls[long]):.2f} s ({long:,}) less {min(walls[short]):.2f} s "
+                        f"({short:,}), fresh processes, best of {repeats}")  # fmt: skip
+                if name == "raw":
+                    anchor = rate
+                    row = f"rssbench filter -f raw, {label} in and out, end to end (the I/O path; anchor)"
+                else:
+                    k = kernel_rate(files[long], name, repeats)
+                    note += f"; the kernel alone (run_into) {k:,.0f} /s, {rate / k:.0%} of the time in it"
+                    row = f"rssbench filter -f {name}, {label} in and out, end to end"
+                rows.append((row, f"{long - short:,} samples", rate, spread, note))
+                ratios[row] = f"{rate / anchor:.2f}x raw ({label})"
+    return rows, ratios
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--hours", type=float, default=1.0, help="hours of 100 Hz data for the compiled rows")
@@ -193,6 +283,10 @@ def main() -> None:
     ap.add_argument(
         "--memory-hours", default="", help="e.g. 1,24: rssbench filter on files of that many hours (peak RSS)"
     )
+    ap.add_argument(
+        "--io-samples", default="20000,200000",
+        help="SHORT,LONG: the files of the rssbench filter end-to-end rows (0: no such rows)",
+    )  # fmt: skip
     args = ap.parse_args()
 
     from rssbench.filter.interface.base import FilterConfig
@@ -315,6 +409,12 @@ def main() -> None:
                 note = f"peak RSS {mb:.0f} MB, {wall:.1f} s wall"
                 rows.append((label, f"{n_rows:,} samples", n_rows / wall, float("nan"), note))
 
+    io_ratios: dict[str, str] = {}  # the end-to-end rows' ratios to raw (their anchor)
+    if args.io_samples != "0":
+        short_n, long_n = (int(v) for v in args.io_samples.split(","))
+        io_rows, io_ratios = end_to_end_rows(mj, short_n, long_n, args.repeats)
+        rows.extend(io_rows)
+
     print(
         f"first call (cached machine code loaded): paper-ukf {first['paper-ukf']:.2f} s, "
         f"rss-ukf {first['rss-ukf']:.2f} s"
@@ -331,6 +431,8 @@ def main() -> None:
             rate_s, ratio = f"p99 {rate * 1e3:.3f} ms", f"{rate / ANCHOR_S:.1f}x one CAN frame time"
         elif name.startswith("HIL runner"):
             rate_s, ratio = f"{rate:,.0f} frames/s", f"{rate / FULL_BUS_FPS:.2f}x a full 1 Mbit/s bus"
+        elif name in io_ratios:
+            rate_s, ratio = f"{rate:,.0f} /s", io_ratios[name]
         else:
             rate_s, ratio = f"{rate:,.0f} /s", f"{rate / fp_rate:,.1f}x filterpy"
         spread_s = "-" if np.isnan(spread) else f"{spread:.0%}"

@@ -12,10 +12,14 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import math
 import os
+import queue
 import re
-from collections.abc import Iterator
+import threading
+from collections.abc import Collection, Iterator
 from pathlib import Path
+from typing import Generic, TypeVar
 
 import numpy as np
 import pyarrow as pa
@@ -32,6 +36,8 @@ MAG = ("mx_nT", "my_nT", "mz_nT")
 GYRO = ("wx_rps", "wy_rps", "wz_rps")
 TRUTH_ANGLES = ("true_inc_deg", "true_azi_deg", "true_tf_deg")
 TRUTH_Q = ("true_q0", "true_q1", "true_q2", "true_q3")
+
+T = TypeVar("T")
 
 
 def _format(path: Path) -> str:
@@ -74,6 +80,15 @@ def count_rows(path: str | Path) -> int:
 
 
 _BAD_CELL = re.compile(r"In CSV column #(\d+): CSV conversion error to double: invalid value '(.*)'")
+#: the line number Arrow's serial CSV reader puts in its messages (the threaded one gives none)
+_ARROW_ROW = re.compile(r"\bRow #(\d+): ")
+
+
+def _arrow_message(exc: BaseException) -> str:
+    """The first line of an Arrow error, as the threaded CSV reader words it (no "Row #N: ";
+    the errors name the row themselves)."""
+    first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+    return _ARROW_ROW.sub("", first, count=1)
 
 
 def _raise_bad_cell(path: Path, exc: Exception) -> None:
@@ -81,7 +96,7 @@ def _raise_bad_cell(path: Path, exc: Exception) -> None:
     reader gives (``column NAME, row N: 'X' is not a number``): the column from its index, the
     row by scanning the file for the first cell of that column that is not a number (the error
     path only). Returns (does nothing) for any other error."""
-    m = _BAD_CELL.search(str(exc))
+    m = _BAD_CELL.search(_arrow_message(exc))
     if m is None or path.suffix.lower() not in (".csv", ".txt"):
         return
     col = int(m.group(1))
@@ -250,60 +265,215 @@ def _file_meta(path: Path, schema: pa.Schema) -> dict:
 
 #: rows per chunk of :func:`iter_stream` (about 6 MB of sensor columns)
 CHUNK_ROWS = 65536
+#: the columns a filter reads (``iter_stream(..., columns=SENSOR_COLUMNS)``): no truth
+SENSOR_COLUMNS = ("t_s", *ACCEL, *MAG, *GYRO, "rpm")
 
 
-def iter_stream(path: str | Path, rows: int = CHUNK_ROWS) -> Iterator[SensorStream]:
+def _selected(names: list[str], columns: Collection[str] | None) -> list[str] | None:
+    """The file's ``names`` among ``columns``, in file order (None: every column). A file with
+    a repeated name, or with none of ``columns``, is read whole (its one-line error is then the
+    full read's)."""
+    if columns is None or len(set(names)) != len(names):
+        return None
+    return [n for n in names if n in columns] or None
+
+
+#: the block the CSV reader parses at a time where the chunks need not follow its blocks
+READ_BLOCK = 1 << 21
+
+
+def _first_block_rows(path: Path, block_size: int) -> float | None:
+    """The samples in the first batch of Arrow's CSV reader with blocks of ``block_size`` bytes:
+    the complete lines in the file's first ``block_size`` bytes less the header (inf where the
+    whole file is one block), counted in pieces of 1 MiB. None where that count could be wrong:
+    a carriage return, an empty line or a quote after the header."""
+    if path.stat().st_size <= block_size:
+        return math.inf
+    newlines, left, header, quoted = 0, block_size, True, False  # quoted: in the unfinished line
+    last = b"\n"  # the byte before the piece (a first line that is empty is an empty line)
+    with path.open("rb") as f:
+        while left > 0 and (piece := f.read(min(1 << 20, left))):
+            left -= len(piece)
+            at = np.flatnonzero(np.frombuffer(piece, np.uint8) == 10)  # the newlines
+            if b"\r" in piece or np.any(np.diff(at) == 1) or (last == b"\n" and piece[:1] == b"\n"):
+                return None
+            start = 0
+            if header and at.size:
+                header, start = False, int(at[0]) + 1
+            if at.size and not header:
+                end = int(at[-1]) + 1
+                if quoted or piece.find(b'"', start, end) >= 0:
+                    return None
+                quoted = piece.find(b'"', end) >= 0
+            elif not header:
+                quoted = quoted or piece.find(b'"') >= 0
+            newlines += at.size
+            last = piece[-1:]
+    return newlines - 1 if not header and newlines > 1 else None
+
+
+def _sliced(batches: Iterator[pa.RecordBatch], rows: int) -> Iterator[pa.Table]:
+    """Each batch in tables of at most ``rows`` rows."""
+    for batch in batches:
+        for start in range(0, batch.num_rows, rows):
+            yield pa.Table.from_batches([batch.slice(start, rows)])
+
+
+def _regrouped(batches: Iterator[pa.RecordBatch], first: int, rows: int) -> Iterator[pa.Table]:
+    """The batches' rows in tables of ``first`` rows, then ``rows`` each, then what is left."""
+    pending: list[pa.RecordBatch] = []
+    have, want = 0, first
+    for batch in batches:
+        pending.append(batch)
+        have += batch.num_rows
+        while have >= want:
+            table = pa.Table.from_batches(pending)
+            yield table.slice(0, want)
+            rest = table.slice(want)
+            pending, have, want = rest.to_batches(), rest.num_rows, rows
+    if have:
+        yield pa.Table.from_batches(pending)
+
+
+def iter_stream(
+    path: str | Path, rows: int = CHUNK_ROWS, columns: Collection[str] | None = None
+) -> Iterator[SensorStream]:
     """Read a stream file chunk by chunk (at most ``rows`` samples each, memory constant in the
     file's length), with the checks and error messages of :func:`read_stream` (rows counted from
     the file's first sample; time must increase across chunks too). Parquet is read by record
-    batches; CSV by blocks, the interchange columns read as numbers (a text cell is an error)."""
+    batches; CSV by blocks, the interchange columns read as numbers (a text cell is an error).
+
+    ``columns``: read only these (where the file has them; e.g. :data:`SENSOR_COLUMNS`, what a
+    filter reads: the truth columns are then neither parsed nor checked and the chunks have no
+    truth). The first chunk (what a filter takes its sample interval and gravity from) is that of
+    a full read; the others may be cut elsewhere (CSV: parsed in blocks of :data:`READ_BLOCK`).
+    """
     path = Path(path)
     _check_stream_file(path)
     kind = _format(path)
+    first = None  # the rows of the first chunk, where the chunks are regrouped
+    counted = math.inf  # the rows of a full read's first block (its errors came out of open_csv)
     try:
         if kind == "parquet":
             pf = pq.ParquetFile(path)
             schema = pf.schema_arrow
-            batches = pf.iter_batches(batch_size=rows)
+            batches = pf.iter_batches(batch_size=rows, columns=_selected(schema.names, columns))
         else:
-            names = pacsv.open_csv(path).schema.names
+            serial = pacsv.ReadOptions(use_threads=False)  # the header (and one block), nothing ahead
+            names = pacsv.open_csv(path, read_options=serial).schema.names
+            include = _selected(names, columns)
             known = {"t_s", "rpm", *ACCEL, *MAG, *GYRO, *TRUTH_ANGLES, *TRUTH_Q}
-            types = {n: pa.float64() for n in names if n in known}
+            types = {n: pa.float64() for n in (names if include is None else include) if n in known}
+            # The blocks of a full read: the first block's batch is the first chunk (and every
+            # inferred column's type comes from it). Where every column read has its type and
+            # that batch's rows can be counted, smaller blocks give the same first chunk.
+            block = max(1 << 16, rows * 16 * len(names))
+            if include is not None and all(n in types for n in include):
+                if (n_first := _first_block_rows(path, block)) is not None:
+                    counted, first, block = n_first, int(min(rows, n_first)), min(block, READ_BLOCK)
             reader = pacsv.open_csv(
                 path,
-                read_options=pacsv.ReadOptions(block_size=max(1 << 16, rows * 16 * len(names))),
-                convert_options=pacsv.ConvertOptions(column_types=types),
+                # serial: one block parsed per chunk asked for (ReadAhead overlaps it with the
+                # filter), not the whole file read ahead into memory on the first chunk
+                read_options=pacsv.ReadOptions(block_size=block, use_threads=False),
+                convert_options=pacsv.ConvertOptions(column_types=types, include_columns=include),
             )
             schema, batches = reader.schema, reader
     except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
         _raise_bad_cell(path, exc)
-        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
-        raise InputError(f"{path}: cannot parse: {first}") from None
+        raise InputError(f"{path}: cannot parse: {_arrow_message(exc)}") from None
     dup = sorted({n for n in schema.names if schema.names.count(n) > 1})
     if dup:
         raise InputError(f"{path}: column {dup[0]} appears {schema.names.count(dup[0])} times, expected once")
     meta = _file_meta(path, schema)
     row0, t_last = 0, None
-    it = iter(batches)
+    tables = _sliced(batches, rows) if first is None else _regrouped(batches, first, rows)
     while True:
         try:
-            batch = next(it)
+            table = next(tables)
         except StopIteration:
             break
         except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
             _raise_bad_cell(path, exc)
-            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
-            raise InputError(f"{path}: cannot parse near row {row0 + 1}: {first}") from None
-        if batch.num_rows == 0:
-            continue
-        for start in range(0, batch.num_rows, rows):
-            table = pa.Table.from_batches([batch.slice(start, rows)])
-            stream = _stream_from_table(path, table, meta, row0, t_last)
-            row0 += len(stream)
-            t_last = float(stream.t_s[-1])
-            yield stream
+            row = row0 + 1  # the chunk's first row; regrouped, the row itself (line N: row N - 1)
+            if first is not None and (m := _ARROW_ROW.search(str(exc))):
+                row = int(m.group(1)) - 1
+                if row <= counted:  # in a full read's first block: the error of its open_csv
+                    raise InputError(f"{path}: cannot parse: {_arrow_message(exc)}") from None
+            raise InputError(f"{path}: cannot parse near row {row}: {_arrow_message(exc)}") from None
+        stream = _stream_from_table(path, table, meta, row0, t_last)
+        row0 += len(stream)
+        t_last = float(stream.t_s[-1])
+        yield stream
     if row0 == 0:
         raise InputError(f"{path}: no samples after the header row")
+
+
+class ReadAhead(Generic[T]):
+    """``chunks`` as they come, produced by a thread of their own (started at once) at most
+    ``depth`` ahead: Arrow parses with the interpreter lock released, so the next chunk is read
+    while the caller works on this one. An error of ``chunks`` comes out where it came, after the
+    chunks before it. :meth:`close` (or leaving a ``with`` block) stops the thread."""
+
+    def __init__(self, chunks: Iterator[T], depth: int = 1) -> None:
+        self._chunks = chunks
+        self._slots: queue.Queue = queue.Queue(maxsize=depth)
+        self._stop = threading.Event()
+        self._done = False
+        self._thread = threading.Thread(target=self._produce, name="rssbench-reader", daemon=True)
+        self._thread.start()
+
+    def _put(self, item: tuple) -> bool:
+        while not self._stop.is_set():
+            try:
+                self._slots.put(item, timeout=0.05)
+                return True
+            except queue.Full:
+                pass
+        return False
+
+    def _produce(self) -> None:
+        try:
+            for chunk in self._chunks:
+                if not self._put((chunk, None)):
+                    return
+            self._put((_END, None))
+        except BaseException as exc:
+            self._put((_END, exc))
+        finally:
+            close = getattr(self._chunks, "close", None)
+            if close is not None:
+                with contextlib.suppress(Exception):
+                    close()
+
+    def __iter__(self) -> ReadAhead[T]:
+        return self
+
+    def __next__(self) -> T:
+        if self._done:
+            raise StopIteration
+        item, exc = self._slots.get()
+        if item is _END:
+            self.close()
+            if exc is not None:
+                raise exc
+            raise StopIteration
+        return item
+
+    def close(self) -> None:
+        """Stop the thread (what it had read ahead is dropped)."""
+        self._done = True
+        self._stop.set()
+        self._thread.join()
+
+    def __enter__(self) -> ReadAhead[T]:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+_END = object()  # the end of ReadAhead's chunks
 
 
 def stream_table(stream: SensorStream) -> pa.Table:

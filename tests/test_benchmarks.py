@@ -26,7 +26,7 @@ def test_bench_speed_prints_every_row_with_its_ratio_to_the_same_runs_anchor(mon
     import bench_speed
 
     argv = ["bench_speed.py", "--hours", "0.01", "--repeats", "1", "--batch", "3x200", "--sim-seconds", "0",
-            "--hil-seconds", "0", "--python-samples", "100"]  # fmt: skip
+            "--hil-seconds", "0", "--python-samples", "100", "--io-samples", "300,3000"]  # fmt: skip
     monkeypatch.setattr(sys, "argv", argv)
     bench_speed.main()
     out = capsys.readouterr().out
@@ -46,6 +46,15 @@ def test_bench_speed_prints_every_row_with_its_ratio_to_the_same_runs_anchor(mon
             r = _number(rate)
             lo, hi = (r - 0.5) / (anchor + 0.5), (r + 0.5) / (anchor - 0.5)
             assert lo - 0.05 - 1e-9 <= _number(ratio) <= hi + 0.05 + 1e-9, (name, rate, ratio, anchor)
+    # rssbench filter end to end: raw (the I/O path) the anchor of rss-ukf, each format its own
+    for label in ("CSV", "Parquet"):
+        raw = table[f"rssbench filter -f raw, {label} in and out, end to end (the I/O path; anchor)"]
+        ukf = table[f"rssbench filter -f rss-ukf, {label} in and out, end to end"]
+        assert raw[2] == f"1.00x raw ({label})" or "nan" in raw[1]
+        assert ukf[2].endswith(f"x raw ({label})") and "the kernel alone (run_into)" in ukf[4]
+        if "nan" not in raw[1] + ukf[1]:  # a tiny workload: the difference of two walls may be noise
+            r, a = _number(ukf[1]), _number(raw[1])
+            assert abs(_number(ukf[2].split("x")[0]) - r / a) <= 0.005 + (r + 0.5) / (a - 0.5) - r / a
     assert "machine:" in out
 
 

@@ -15,7 +15,10 @@ azimuth refers to (``none`` where no sample had a magnetometer: the azimuth is u
 
 from __future__ import annotations
 
+import contextlib
 import os
+import queue
+import threading
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -43,6 +46,9 @@ COLUMNS = (
     "faz_mps2",
 )
 SIGMA_COLUMNS = ("inc_sigma_deg", "azi_sigma_deg", "tf_sigma_deg")
+#: how output Parquet files are written: no dictionary pages (filter output is almost all
+#: distinct floats, where a dictionary is pure cost: 8x the write time and a bigger file)
+PARQUET_OPTIONS: dict = {"use_dictionary": False}
 #: the columns of a filter without an error model (``raw``, ``lowpass``)
 NO_SIGMA_COLUMNS = tuple(c for c in COLUMNS if c not in SIGMA_COLUMNS)
 
@@ -71,6 +77,33 @@ def attitude_table(att: AttitudeStream) -> pa.Table:
         table = {name: table[name] for name in NO_SIGMA_COLUMNS}
     # arrow_array: pa.array without pyarrow's pandas import (issue 18)
     return pa.table({name: arrow_array(v) for name, v in table.items()}).replace_schema_metadata(meta)
+
+
+def rows_table(rows: np.ndarray, meta: dict) -> pa.Table:
+    """:func:`attitude_table` of ``rows_to_stream(rows, meta)`` (the compiled filters' output rows
+    ``(N, 15)``, :mod:`rssbench.filter.kernels.rows`), straight from the rows: the same table,
+    without the stream's copies (and nothing computed for columns the file leaves out)."""
+    from rssbench.filter.kernels import rows as r
+
+    deg = np.rad2deg
+    cols = {
+        "t_s": lambda: rows[:, r.O_T],
+        "inc_deg": lambda: deg(rows[:, r.O_INC]),
+        "azi_deg": lambda: deg(rows[:, r.O_AZI]),
+        "tf_deg": lambda: deg(rows[:, r.O_TF]),
+        "inc_sigma_deg": lambda: deg(rows[:, r.O_SINC]),
+        "azi_sigma_deg": lambda: deg(rows[:, r.O_SAZI]),
+        "tf_sigma_deg": lambda: deg(rows[:, r.O_STF]),
+        "quality": lambda: rows[:, r.O_QUAL].astype(np.uint16).astype(np.int64),
+        "fax_mps2": lambda: rows[:, r.O_ACC],
+        "fay_mps2": lambda: rows[:, r.O_ACC + 1],
+        "faz_mps2": lambda: rows[:, r.O_ACC + 2],
+    }
+    names = COLUMNS if meta.get("sigma") != "none" else NO_SIGMA_COLUMNS
+    schema_meta = {"filter": str(meta.get("filter", "")), "north": str(meta.get("north", ""))}
+    # arrow_array copies a strided column into a contiguous one (rows_to_stream's .copy())
+    table = pa.table({name: arrow_array(cols[name]()) for name in names})
+    return table.replace_schema_metadata(schema_meta)
 
 
 def is_same_file(a: str | Path, b: str | Path) -> bool:
@@ -134,7 +167,7 @@ def write_attitude(att: AttitudeStream, path: str | Path) -> Path:
         if path.suffix.lower() == ".csv":
             pacsv.write_csv(table, tmp)
         else:
-            pq.write_table(table, tmp)
+            pq.write_table(table, tmp, **PARQUET_OPTIONS)
         os.replace(tmp, path)
     except (pa.ArrowException, OSError) as exc:
         tmp.unlink(missing_ok=True)
@@ -149,29 +182,84 @@ class AttitudeWriter:
     """Append filter output chunk by chunk to one CSV or Parquet file (memory constant in the
     run length); the file is the one :func:`write_attitude` writes for the whole stream. The
     chunks go to a partial file that becomes ``path`` on :meth:`close` (a ``with`` block that
-    ends normally); a block left by an exception, or :meth:`abort`, removes it."""
+    ends normally); a block left by an exception, or :meth:`abort`, removes it.
 
-    def __init__(self, path: str | Path) -> None:
+    ``background=True``: the tables are encoded and written by a thread of the writer's own (Arrow
+    releases the interpreter lock there), at most two waiting, so that the file's formatting runs
+    beside the filter; a write error comes out of the next :meth:`write` or :meth:`close`."""
+
+    def __init__(self, path: str | Path, background: bool = False) -> None:
         self.path = check_output_path(path)
         self._tmp = partial_path(self.path)
         self._writer: pq.ParquetWriter | pacsv.CSVWriter | None = None
         self.rows = 0
+        self._background = background
+        self._queue: queue.Queue | None = None
+        self._thread: threading.Thread | None = None
+        self._error: InputError | None = None
 
     def write(self, att: AttitudeStream) -> None:
-        table = attitude_table(att)
+        """Append the stream's rows."""
+        self.write_table(attitude_table(att))
+
+    def write_rows(self, rows: np.ndarray, meta: dict) -> None:
+        """Append output rows ``(N, 15)`` (copied out here: ``rows`` may be reused at once)."""
+        self.write_table(rows_table(rows, meta))
+
+    def write_table(self, table: pa.Table) -> None:
+        """Append an :func:`attitude_table` (in the background writer: queued)."""
+        if not self._background:
+            self._write_now(table)
+        else:
+            self._raise_pending()
+            if self._thread is None:
+                self._queue = queue.Queue(maxsize=2)
+                self._thread = threading.Thread(target=self._work, name="rssbench-writer", daemon=True)
+                self._thread.start()
+            self._queue.put(table)
+        self.rows += table.num_rows
+
+    def _write_now(self, table: pa.Table) -> None:
         try:
             if self._writer is None:
                 if self.path.suffix.lower() == ".csv":
                     self._writer = pacsv.CSVWriter(self._tmp, table.schema)
                 else:
-                    self._writer = pq.ParquetWriter(self._tmp, table.schema)
+                    self._writer = pq.ParquetWriter(self._tmp, table.schema, **PARQUET_OPTIONS)
             self._writer.write_table(table)
         except (pa.ArrowException, OSError) as exc:
             raise InputError(f"{self.path}: cannot write: {exc}") from None
-        self.rows += table.num_rows
+
+    def _work(self) -> None:
+        """The background thread: write what comes, until ``None`` (after an error: drop it)."""
+        assert self._queue is not None
+        while (table := self._queue.get()) is not None:
+            if self._error is None:
+                try:
+                    self._write_now(table)
+                except InputError as exc:
+                    self._error = exc
+                except BaseException as exc:  # not expected: still a one-line error
+                    self._error = InputError(f"{self.path}: cannot write: {exc!r}")
+
+    def _raise_pending(self) -> None:
+        if self._error is not None:
+            raise self._error
+
+    def _stop(self) -> None:
+        """Let the background thread finish what is queued, and end it."""
+        if self._thread is not None:
+            assert self._queue is not None
+            self._queue.put(None)
+            self._thread.join()
+            self._thread = None
 
     def close(self) -> None:
         """Finish the file and move it onto ``path`` (nothing written: no file)."""
+        self._stop()
+        if self._error is not None:
+            self.abort()
+            raise self._error
         if self._writer is None:
             return
         try:
@@ -184,6 +272,13 @@ class AttitudeWriter:
 
     def abort(self) -> None:
         """Drop what was written: the partial file is removed, ``path`` is left as it was."""
+        if self._thread is not None:
+            assert self._queue is not None
+            self._error = self._error or InputError(f"{self.path}: aborted")  # the rest: dropped
+            with contextlib.suppress(queue.Empty):
+                while True:
+                    self._queue.get_nowait()
+            self._stop()
         if self._writer is not None:
             try:
                 self._writer.close()
@@ -197,6 +292,10 @@ class AttitudeWriter:
 
     def __exit__(self, exc_type: object, *exc: object) -> None:
         if exc_type is None:
-            self.close()
+            try:
+                self.close()
+            except BaseException:  # Ctrl-C while the last tables are written: still no partial file
+                self.abort()
+                raise
         else:
             self.abort()
