@@ -115,11 +115,27 @@ def _raise_bad_cell(path: Path, exc: Exception) -> None:
                 raise InputError(f"{path}: column {name}, row {row}: {bad!r} is not a number") from None
 
 
+def _number_columns(names: Collection[str]) -> dict[str, pa.DataType]:
+    """The CSV columns read as float64 whatever their first block looks like: the interchange
+    columns and every truth column (``true_*``). Arrow guesses a column's type from the file's
+    first block, so a truth column whose first block holds only whole numbers (a hole azimuth of
+    exactly 84, a weight on bit of 1000 N) became int64: a later fraction was then a parse error,
+    and a whole-number truth column was dropped from the stream."""
+    known = {"t_s", "rpm", *ACCEL, *MAG, *GYRO, *TRUTH_ANGLES, *TRUTH_Q}
+    return {n: pa.float64() for n in names if n in known or n.startswith("true_")}
+
+
 def _read_table(path: Path) -> pa.Table:
     _check_stream_file(path)
     try:
-        table = pacsv.read_csv(path) if _format(path) == "csv" else pq.read_table(path)
+        if _format(path) == "csv":
+            header = pacsv.open_csv(path, read_options=pacsv.ReadOptions(use_threads=False)).schema.names
+            options = pacsv.ConvertOptions(column_types=_number_columns(header))
+            table = pacsv.read_csv(path, convert_options=options)
+        else:
+            table = pq.read_table(path)
     except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
+        _raise_bad_cell(path, exc)  # a text cell in a number column: its column and row
         first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
         raise InputError(f"{path}: cannot parse: {first}") from None
     names = table.column_names
@@ -362,8 +378,7 @@ def iter_stream(
             serial = pacsv.ReadOptions(use_threads=False)  # the header (and one block), nothing ahead
             names = pacsv.open_csv(path, read_options=serial).schema.names
             include = _selected(names, columns)
-            known = {"t_s", "rpm", *ACCEL, *MAG, *GYRO, *TRUTH_ANGLES, *TRUTH_Q}
-            types = {n: pa.float64() for n in (names if include is None else include) if n in known}
+            types = _number_columns(names if include is None else include)
             # The blocks of a full read: the first block's batch is the first chunk (and every
             # inferred column's type comes from it). Where every column read has its type and
             # that batch's rows can be counted, smaller blocks give the same first chunk.

@@ -453,3 +453,28 @@ def test_bad_parquet_metadata_is_one_line_naming_key_and_value(tmp_path, payload
         assert len(result.stderr.strip().splitlines()) == 1 and str(path) in line
         for word in words:
             assert word in line, (word, line)
+
+
+def test_whole_number_truth_columns_read_as_numbers_past_the_first_block(tmp_path):
+    """A truth column whose first block holds only whole numbers (a hole azimuth of exactly 84,
+    then 84.5 further on; a weight on bit of 1000 N throughout) is read as float64: Arrow's guess
+    from the first block made the first an int64 that failed on the later fraction (in chunks),
+    and dropped the second from the truth (whole file)."""
+    import numpy as np
+
+    from rssbench.sim.stream import SensorStream, Truth
+    from rssbench.sim.streamio import iter_stream, read_stream, write_stream
+
+    n = 20_000
+    z = np.zeros(n)
+    azi = np.where(np.arange(n) < 15_000, 84.0, 84.5)
+    extra = {"true_hole_azi_deg": azi, "true_wob_N": np.full(n, 1000.0)}
+    truth = Truth(q_nb=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)), inc_rad=z, azi_rad=z, tf_rad=z, extra=extra)
+    stream = SensorStream(t_s=np.arange(n) * 0.01, accel_mps2=np.tile([0.0, 0.0, 9.8], (n, 1)), truth=truth)
+    path = write_stream(stream, tmp_path / "whole.csv")
+    assert open(path).readlines()[1].rstrip().endswith(",84,1000")  # written as whole numbers
+    whole = read_stream(path)
+    np.testing.assert_array_equal(whole.truth.extra["true_wob_N"], extra["true_wob_N"])
+    chunks = list(iter_stream(path, rows=1000))
+    got = np.concatenate([c.truth.extra["true_hole_azi_deg"] for c in chunks])
+    np.testing.assert_array_equal(got, azi)
