@@ -6,7 +6,9 @@ the magnetometer rate without a (usable) gyro, coarse alignment, the reference f
 from the data when the stream has no field model, the magnetometer disturbance check (its dip
 part ``DIP_CHECK_AFTER_S`` after initialisation), sensor delays, the lever arm, the velocity
 state (the accelerometer its input, rest detection, the white noise measured, the accelerometer
-bias from the vertical specific force where gravity is given), the vibration
+bias from the vertical specific force where gravity is given, the sensor's lever arm from the
+rotation where no radius is given, both windowed Kalman filters beside the UKF whose
+uncertainty the reported attitude covariance carries), the vibration
 state, the innovation gate, the paper's noise model when the stream carries it, and the
 azimuth sigma of pi (azimuth unknown) on every sample flagged ``NO_MAGNETOMETER``. The
 filter's memory is one float64 vector ``state`` (the nominal attitude ``q``, the error state
