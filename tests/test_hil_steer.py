@@ -61,9 +61,13 @@ def test_the_controller_steers_on_the_filters_attitude(loop):
     late = cmds[len(cmds) // 2 :]
     # 5 deg low: a full build toward the high side
     assert all(c.ratio == pytest.approx(1.0) and abs((c.target_tf_deg + 180) % 360 - 180) < 10 for c in late)
-    # the controller's clock: samples over the sample rate, its depth that times the ROP
-    t, md, _, _ = st.history[-1]
-    assert md == pytest.approx(loop["scenario"].drilling.start_md_m + 600.0 / 3600.0 * t)
+    # the controller's depth (the bus carries none: the samples' clock times the ROP) advances
+    # as the simulated sensor's measured depth does in the simulator's truth (the controller
+    # uses depth increments; its origin, --start-md, is the bit's, 1.5 m ahead of the sensor's)
+    stream = loop["stream"]
+    (t1, md1, _, _), (t2, md2, _, _) = st.history[len(st.history) // 2], st.history[-1]
+    true_md = np.interp([t1, t2], stream.t_s, stream.truth.extra["true_md_m"])
+    assert t2 - t1 > 4.0 and md2 - md1 == pytest.approx(true_md[1] - true_md[0], abs=0.005)
 
 
 def test_the_tool_rests_until_the_filter_has_an_attitude_then_builds(loop):
