@@ -36,6 +36,8 @@ MAG = ("mx_nT", "my_nT", "mz_nT")
 GYRO = ("wx_rps", "wy_rps", "wz_rps")
 TRUTH_ANGLES = ("true_inc_deg", "true_azi_deg", "true_tf_deg")
 TRUTH_Q = ("true_q0", "true_q1", "true_q2", "true_q3")
+#: the columns of the interchange format itself (every other column is a truth extra)
+INTERCHANGE = frozenset({"t_s", "rpm", *ACCEL, *MAG, *GYRO, *TRUTH_ANGLES, *TRUTH_Q})
 
 T = TypeVar("T")
 
@@ -121,8 +123,7 @@ def _number_columns(names: Collection[str]) -> dict[str, pa.DataType]:
     first block, so a truth column whose first block holds only whole numbers (a hole azimuth of
     exactly 84, a weight on bit of 1000 N) became int64: a later fraction was then a parse error,
     and a whole-number truth column was dropped from the stream."""
-    known = {"t_s", "rpm", *ACCEL, *MAG, *GYRO, *TRUTH_ANGLES, *TRUTH_Q}
-    return {n: pa.float64() for n in names if n in known or n.startswith("true_")}
+    return {n: pa.float64() for n in names if n in INTERCHANGE or n.startswith("true_")}
 
 
 def _read_table(path: Path) -> pa.Table:
@@ -224,11 +225,10 @@ def _stream_from_table(
 
             q = Rotation.from_euler("ZYZ", np.deg2rad(angles[:, [1, 0, 2]])).as_quat(scalar_first=True)
         rad = np.deg2rad(angles)
-        known = {"t_s", "rpm", *ACCEL, *MAG, *GYRO, *TRUTH_ANGLES, *TRUTH_Q}
         extra = {
             name: _column(path, table, name, row0)
             for name in table.column_names
-            if name not in known and pa.types.is_floating(table.schema.field(name).type)
+            if name not in INTERCHANGE and pa.types.is_floating(table.schema.field(name).type)
         }
         truth = Truth(q_nb=q, inc_rad=rad[:, 0], azi_rad=rad[:, 1], tf_rad=rad[:, 2], extra=extra)
     return SensorStream(t_s=t, accel_mps2=accel, mag_nT=mag, gyro_rps=gyro, rpm=rpm, truth=truth, meta=meta)
