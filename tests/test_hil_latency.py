@@ -106,15 +106,22 @@ def test_collect_young_runs_the_collection_due_soon_and_only_then():
     del keep
 
 
-def _young_rounds(rounds: int, share: int, keep: list) -> list[tuple[list[int], int]]:
+def _frozen(obj) -> bool:
+    """Whether ``obj`` is in the permanent generation (:func:`gc.get_objects` lists the others)."""
+    return not any(o is obj for o in gc.get_objects())
+
+
+def _young_rounds(rounds: int, share: int, keep: list) -> list[tuple[list[int], bool]]:
     """``rounds`` of: keep ``share`` new lists, :func:`collect_young`; per round the generations
-    collected and how much the freeze count grew."""
+    collected and whether the round's last new list was frozen by it.
+
+    Asked of the list itself, not read from :func:`gc.get_freeze_count`: a frozen object that
+    another thread of the process frees meanwhile lowers the count (seen in CI under load)."""
     out = []
     for _ in range(rounds):
         keep += [[] for _ in range(share)]
-        n = gc.get_freeze_count()
         gens = _collections(collect_young)
-        out.append((gens, gc.get_freeze_count() - n))
+        out.append((gens, _frozen(keep[-1])))
     return out
 
 
@@ -137,11 +144,11 @@ def test_inside_a_frozen_heap_the_survivors_of_a_generation_1_collection_are_fro
     with frozen_heap():
         rounds = _young_rounds(3 * t1, share, keep)
     assert any(g == [1] for g, _ in rounds)
-    for gens, grew in rounds:
-        assert (grew >= share) if gens == [1] else (grew == 0), (gens, grew)
-    assert gc.get_freeze_count() == 0
+    for gens, frozen in rounds:
+        assert frozen == (gens == [1]), (gens, frozen)  # generation 1's survivors only
+    assert gc.get_freeze_count() == 0 and not _frozen(keep[-1])
     rounds = _young_rounds(3 * t1, share, keep)  # outside a frozen heap: nothing frozen
-    assert any(g == [1] for g, _ in rounds) and all(grew == 0 for _, grew in rounds)
+    assert any(g == [1] for g, _ in rounds) and not any(frozen for _, frozen in rounds)
     del keep
 
 
