@@ -595,3 +595,30 @@ def test_sigterm_stops_a_served_viewer(tmp_path, rerun_env):
     while (rerun_cli.port_open(web_port) or rerun_cli.port_open(grpc_port)) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert not rerun_cli.port_open(web_port) and not rerun_cli.port_open(grpc_port)
+
+
+def test_an_interrupt_anywhere_in_close_still_stops_the_served_viewer(tmp_path, rerun_env):
+    """A Ctrl-C (or SIGTERM) that lands before the wait for it begins, here in the flush: the
+    server ``--serve`` started runs in a session of its own and must not outlive the command."""
+    import time
+
+    grpc_port, web_port = rerun_cli.free_port(), rerun_cli.free_port()
+    served = rerun_cli.start_viewer(web_port=web_port, grpc_port=grpc_port, env=rerun_env)
+    rec = rr.RecordingStream("rssbench-test-close", recording_id="close")
+    rec.set_sinks(rr.GrpcSink(rerun_cli.grpc_url(grpc_port)))
+
+    def interrupted() -> None:
+        raise KeyboardInterrupt
+
+    rec.flush = interrupted  # the interrupt, where the old code had no clean-up around it
+    viewer = rerun_cli.Viewer(rec, served=served, url="x", wait_on_close=True)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            viewer.close()
+        assert served.poll() is not None  # stopped, by its own PID
+    finally:
+        rerun_cli.stop_process(served)
+    deadline = time.monotonic() + 30.0
+    while (rerun_cli.port_open(web_port) or rerun_cli.port_open(grpc_port)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not rerun_cli.port_open(web_port) and not rerun_cli.port_open(grpc_port)

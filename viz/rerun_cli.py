@@ -175,20 +175,26 @@ class Viewer:
         if self._closed:
             return
         self._closed = True
-        if blueprint is not None:
-            self.rec.send_blueprint(blueprint)
-        self.rec.flush()
-        if (self.wait_on_close if wait is None else wait) and self.served is not None:
-            print(
-                f"rerun: serving the web viewer at {self.url} (Ctrl-C to stop)", file=sys.stderr, flush=True
-            )
-            try:
-                while self.served.poll() is None:
-                    time.sleep(0.5)
-            except KeyboardInterrupt:
-                pass
-        self.rec.disconnect()
-        stop_process(self.served)
+        try:
+            if blueprint is not None:
+                self.rec.send_blueprint(blueprint)
+            self.rec.flush()
+            if (self.wait_on_close if wait is None else wait) and self.served is not None:
+                print(
+                    f"rerun: serving the web viewer at {self.url} (Ctrl-C to stop)",
+                    file=sys.stderr, flush=True,
+                )  # fmt: skip
+                try:
+                    while self.served.poll() is None:
+                        time.sleep(0.5)
+                except KeyboardInterrupt:
+                    pass
+            self.rec.disconnect()
+        finally:
+            # whatever interrupts the above (a SIGTERM that lands between the line and the wait,
+            # seen in CI under load), the server we started stops: it runs in a session of its
+            # own, and would outlive us listening on its ports
+            stop_process(self.served)
 
 
 def _check_save(path: str) -> Path:
