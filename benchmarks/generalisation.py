@@ -113,6 +113,7 @@ ABLATION: dict[str, dict[str, object]] = {
     "- alignment in the gyro's frame (the first sample)": {"gyro_align_s": 0.0},
     "- lever arm (the tool's radius, given or estimated)": {"use_centripetal": False},
     "- lever arm estimated where no radius is given": {"estimate_lever_arm": False},
+    "- magnetometer hard iron estimated": {"estimate_mag_bias": False},
     "+ magnetometer as a heading only": {"mag_heading_only": True},
 }
 #: the stream groups of the ablation table: a row label's prefix
@@ -383,7 +384,10 @@ def scenario_tool_table(s: Scenario) -> dict:
             "axes": identity, "convention": "gravity", "radius_m": sensor.radial_offset_m,
             "angle_deg": 0.0, "range_mps2": sensor.accel.range_mps2, "bias_mps2": sensor.accel.bias_mps2,
         },
-        "magnetometer": {"axes": identity, "range_nT": sensor.mag.range_nT},
+        "magnetometer": {
+            "axes": identity, "range_nT": sensor.mag.range_nT,
+            "bias_nT": float(np.hypot(sensor.mag.bias_nT, sensor.mag.axial_interference_nT)),
+        },
         "gyro": {"axes": identity, "range_rps": sensor.gyro.range_rps},
     }  # fmt: skip
 

@@ -129,6 +129,10 @@ ACCEL_BIAS_MATCH_WINDOWS = 30
 #: 0.01 g); from a fixed 10 s after the alignment instead, the foreign streams lost 0.01-0.03 deg
 ACCEL_BIAS_TILT_SIGMA = float(np.deg2rad(1.0))
 
+#: a window of the hard-iron estimate counts where the tool turned at least this far about its
+#: axis in it, one way (rad; ``RssUKF._update_mag_bias``)
+MAG_BIAS_TURN_RAD = 2.0 * np.pi
+
 #: seconds after initialisation before the magnetometer's dip is checked against the attitude
 DIP_CHECK_AFTER_S = 10.0
 #: the alignment waits this long after the first sample for one that has every channel the
@@ -170,6 +174,22 @@ class RssUKFParams:
     #: rotation makes ``-(w x (w x r) + wdot x r)`` (``_update_lever_arm``); prior 1-sigma per axis
     estimate_lever_arm: bool = True
     p0_lever_arm_m: float = 0.05
+    #: the magnetometer's hard iron ``h`` (its bias and the drill string's magnetisation: a field
+    #: fixed in the tool frame), from the residual against the reference field (site or learnt)
+    #: across what heading and toolface errors move, in windows the tool turned through
+    #: (``_update_mag_bias``); prior 1-sigma per axis ``p0_mag_bias_nT`` (or the tool's stream
+    #: meta ``mag_bias_nT``: ISCWSA MWD's magnetometer bias, 70 nT, and axial interference, 220 nT)
+    estimate_mag_bias: bool = True
+    p0_mag_bias_nT: float = 250.0
+    #: the reference field's own error, vertical and horizontal, 1-sigma: a site's model (ISCWSA:
+    #: the global model's total field and dip, about 150 nT each), or a learnt field (which holds
+    #: the hard iron the learning saw: twice its prior, with this in quadrature)
+    p0_field_nT: float = 150.0
+    #: the scatter of a window's mean residual at the start (a field direction known to about
+    #: 0.1 deg); then matched from the innovations, never below the magnetometer's white noise
+    #: ``mag_white_nT`` per sample (or the tool's ``mag_noise_nT``) over the window
+    mag_window_nT: float = 100.0
+    mag_white_nT: float = 10.0
     #: noise, interference and timing mismatch (about 3 deg of field direction): at 1000 nT the
     #: magnetometer pulled the inclination through the gyro-bias states (docs/results.md)
     mag_std_nT: float = 3000.0
@@ -292,6 +312,18 @@ class RssUKF(AttitudeFilter):
         #: prior 1-sigma the tool's (stream meta ``accel_bias_mps2``: a tool file's ``bias_mps2``)
         self._p0_bias = float(meta.get("accel_bias_mps2", p.p0_accel_bias_mps2))
         self._bias_est = self._velocity and p.estimate_accel_bias and gravity_given and self._p0_bias > 0.0
+        #: the magnetometer's hard iron, estimated against the reference field (_update_mag_bias),
+        #: its prior the tool's (stream meta ``mag_bias_nT``: a tool file's magnetometer ``bias_nT``)
+        self._p0_mag_bias = float(meta.get("mag_bias_nT", p.p0_mag_bias_nT))
+        self._mag_bias_est = p.estimate_mag_bias and p.use_mag and self._p0_mag_bias > 0.0
+        self._mag_white = float(meta.get("mag_noise_nT", p.mag_white_nT))
+        p0_field = (
+            p.p0_field_nT
+            if self._field_meta is not None
+            else float(np.hypot(p.p0_field_nT, 2.0 * self._p0_mag_bias))
+        )
+        #: the prior 1-sigma of the hard-iron estimate's five states: h (3), the field's errors (2)
+        self._p0_mb = np.array([self._p0_mag_bias] * 3 + [p0_field] * 2)
         self._estimate_gravity = not gravity_given or (
             self._velocity and p.velocity_estimates_gravity and not self._bias_est
         )
@@ -399,6 +431,16 @@ class RssUKF(AttitudeFilter):
         self._ba_t0: float | None = None
         self._ba_r = (self.params.velocity_std_mps / self.params.accel_bias_window_s) ** 2
         self._ba_windows = 0
+        self._m_est = np.zeros(5)  # hard iron (3) and the reference field's errors (2): _update_mag_bias
+        self._P_m = np.diag(self._p0_mb**2)
+        self._m_used = np.zeros(3)  # the part of the hard iron taken off the readings
+        self._b_ref: np.ndarray | None = None  # the reference field the estimate is against
+        #: this window's sums: P r (3), P - I (9), P u_v (3), P u_h (3), the turn about the axis
+        self._mb_sum = np.zeros(19)
+        self._mb_n = 0
+        self._mb_t0: float | None = None
+        self._mb_r = np.full(3, self.params.mag_window_nT**2)
+        self._mb_windows = 0
 
     def _align(self, t_s: float, accel: np.ndarray, mag: np.ndarray | None) -> None:
         """Coarse alignment: accumulate rotation-invariant terms that are linear in the
@@ -728,28 +770,30 @@ class RssUKF(AttitudeFilter):
 
     def _update(self, frame: SensorFrame, mag_ok: bool) -> int:
         p, ukf = self.params, self.ukf
+        # the reading less the hard iron the estimate has determined (_update_mag_bias)
+        mag = np.asarray(frame.mag_nT, dtype=float) - self._m_used if mag_ok else None
         if mag_ok and not self._field_learnt and self._b_n is not None:
             if frame.t_s - self._t0 <= p.field_learn_s:
                 # gravity as the alignment sees it: the lever arm's turning term removed (it
                 # averages out only over whole turns, and is half of g at 150 r/min and 20 mm)
                 lever = self._lever_arm_acceleration() if self.radius_m else 0.0
-                self._learn_field(frame.accel_mps2 - self._p_k + lever, frame.mag_nT)
+                self._learn_field(frame.accel_mps2 - self._p_k + lever, mag)
             else:
                 self._field_learnt = True
         use_mag = mag_ok and self._b_n is not None
         quality = 0
-        if use_mag and self._mag_disturbed(frame.mag_nT, frame.t_s):
+        if use_mag and self._mag_disturbed(mag, frame.t_s):
             use_mag = False
             quality |= Quality.MAG_DISTURBED
         self._mag_now = use_mag  # hx predicts the magnetometer only when it is there
         if use_mag and p.mag_heading_only:
-            self._mag_meas = np.asarray(frame.mag_nT, dtype=float)
+            self._mag_meas = mag
             z = np.concatenate([frame.accel_mps2, [0.0]])
             sigma_heading = p.mag_std_nT / max(float(np.hypot(self._b_n[0], self._b_n[1])), 1.0)
             r = np.array([0.0] * 3 + [sigma_heading**2 * self._rate_factor])
         else:
             accel = np.array(frame.accel_mps2, dtype=float)  # a copy: the velocity's z is zeroed below
-            z = np.concatenate([accel, frame.mag_nT]) if use_mag else accel
+            z = np.concatenate([accel, mag]) if use_mag else accel
             r = np.array([0.0] * 3 + [p.mag_std_nT**2 * self._rate_factor] * (3 if use_mag else 0))
         # the same information per second at any sample rate
         if self._velocity:
@@ -782,7 +826,89 @@ class RssUKF(AttitudeFilter):
             self._update_accel_bias(frame.t_s, self._accel_in + self._b_used)
         if self._lever_est and self._accel_in is not None and tilt_known and self._gyro_now:
             self._update_lever_arm(frame.t_s, self._accel_in - self._lever_arm_acceleration())
+        if self._mag_bias_est and use_mag and tilt_known and self._field_learnt:
+            self._update_mag_bias(frame.t_s, frame.mag_nT)
+        elif self._mb_n:
+            self._mb_sum[:] = 0.0  # a window needs every sample of it
+            self._mb_n = 0
+            self._mb_t0 = None
         return quality
+
+    def _update_mag_bias(self, t_s: float, reading: np.ndarray) -> None:
+        """The magnetometer's hard iron ``h`` against the reference field.
+
+        The reading is ``m = C_bn B + h``, ``h`` fixed in the tool frame (the sensor's bias, the
+        drill string's magnetisation), and the magnetometer itself steers the attitude: what a
+        hard iron does shows as an attitude error. The attitude errors that move the reading
+        first are a heading error (a turn about the vertical: along ``u_e = C_bn e_e``, magnetic
+        east in the tool frame) and a toolface error (a turn about the tool axis: along ``z x
+        C_bn B``), the two a turning, vibrating tool has most of. So each sample's residual ``r
+        = m - C_bn B_ref`` (at the attitude the delayed magnetometer saw) is taken across both,
+        ``P r`` with ``P = I - u_e u_e^T - u_t u_t^T`` (``u_t`` the toolface direction made
+        orthogonal to ``u_e``, unit): ``P r = P h + P u_v dB_v + P u_h dB_h`` (``u_v``, ``u_h``:
+        down and magnetic north in the tool frame; ``dB`` the reference field's own errors, a
+        site's model missing the local field by about 150 nT, or a learnt field holding the hard
+        iron the learning saw). Its window means over ``accel_bias_window_s`` are three scalar
+        Kalman updates (tool axes) of the five random constants.
+
+        A window counts only where the tool turned through ``MAG_BIAS_TURN_RAD`` about its axis
+        in it: then the tool-frame directions of the remaining (tilt) errors and of the field
+        turn, and average out of the mean, while ``h`` stays; a lateral hard iron of 150 nT is
+        found to 5 nT in a minute (tested). A hand-held sensor or a sliding tool does not turn
+        so, and its slow attitude errors would pass for a hard iron (on BROAD's hand-held
+        trials, whose field is not uniform in the room, an estimate from every window made the
+        heading 1.0-1.9 deg worse). The axial part is seen only through the site's field and the
+        remaining direction, and stays near its prior (the short-collar correction proper, which
+        trusts the site's field, is left: a toolface lag moves the same components). The noise
+        is matched as for the accelerometer's bias; the part of ``h`` the data determined is
+        taken off the readings."""
+        p = self.params
+        if self._b_ref is None:
+            self._b_ref = self._b_n.copy()  # the site's field, or the learnt one
+        b = self._b_ref
+        b_h = float(np.hypot(b[0], b[1]))
+        if b_h < 1.0:
+            return  # at a magnetic pole: no horizontal field
+        if self._mb_t0 is None:
+            self._mb_t0 = t_s
+        q_m = quat_multiply(self.q, rotvec_to_quat(-self._w * self.mag_delay_s))
+        u_v = rotate_to_body(q_m, np.array([0.0, 0.0, 1.0]))
+        u_h = rotate_to_body(q_m, np.array([b[0] / b_h, b[1] / b_h, 0.0]))
+        u_e = np.cross(u_v, u_h)
+        field = b[2] * u_v + b_h * u_h
+        r = reading - field
+        # and across what a toolface error (a turn about the tool axis) moves: z x field
+        u_t = np.array([-field[1], field[0], 0.0])
+        u_t -= u_e * float(u_e @ u_t)
+        norm_t = float(np.linalg.norm(u_t))
+        u_t = u_t / norm_t if norm_t > 1e-3 * b_h else np.zeros(3)
+        self._mb_sum[0:3] += r - u_e * float(u_e @ r) - u_t * float(u_t @ r)
+        self._mb_sum[3:12] -= (np.outer(u_e, u_e) + np.outer(u_t, u_t)).ravel()
+        self._mb_sum[12:15] += u_v - u_t * float(u_t @ u_v)  # P u_v (u_e is across u_v and u_h)
+        self._mb_sum[15:18] += u_h - u_t * float(u_t @ u_h)
+        self._mb_sum[18] += self._w[2] * self.config.dt_s
+        self._mb_n += 1
+        if t_s - self._mb_t0 + 1e-9 < p.accel_bias_window_s:
+            return
+        n = self._mb_n
+        mean = self._mb_sum / n
+        turned = abs(float(self._mb_sum[18]))
+        self._mb_sum[:] = 0.0
+        self._mb_n = 0
+        self._mb_t0 = None
+        if turned < MAG_BIAS_TURN_RAD:
+            return  # a window the tool did not turn through: attitude errors do not average out
+        self._mb_windows += 1
+        k = max(1.0 / (self._mb_windows + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
+        floor = self._mag_white**2 / n
+        proj = np.eye(3) + mean[3:12].reshape(3, 3)  # <P>
+        for i in range(3):  # one scalar update per tool axis
+            h_row = np.array([*proj[i], mean[12 + i], mean[15 + i]])
+            self._m_est, self._P_m = self._windowed_update(
+                self._m_est, self._P_m, h_row, mean[i], self._mb_r, i, k, floor
+            )
+        used = self._determined(self._m_est, self._P_m, self._p0_mb)
+        self._m_used = used[0:3]
 
     def _update_lever_arm(self, t_s: float, reading: np.ndarray) -> None:
         """The sensor's lever arm ``r`` from the rotation, where nobody gave it.
@@ -899,11 +1025,13 @@ class RssUKF(AttitudeFilter):
         return x + gain * e, 0.5 * (P + P.T)
 
     @staticmethod
-    def _determined(x: np.ndarray, P: np.ndarray, p0: float) -> np.ndarray:
-        """The part of an estimate ``x`` (prior ``N(0, p0^2 I)``, posterior covariance ``P``) the
-        data determined: ``(I - P / p0^2) x``; where ``P << p0^2`` it is ``x`` whole, where the
-        data said nothing (``P = p0^2``) zero. ``p0`` 0: ``x`` whole."""
-        return x.copy() if p0 == 0.0 else x - P @ x / p0**2
+    def _determined(x: np.ndarray, P: np.ndarray, p0: float | np.ndarray) -> np.ndarray:
+        """The part of an estimate ``x`` (prior ``N(0, diag(p0^2))``, posterior covariance ``P``)
+        the data determined: ``(I - P diag(p0)^-2) x``; where ``P << p0^2`` it is ``x`` whole,
+        where the data said nothing (``P = p0^2``) zero. ``p0`` 0 (a scalar): ``x`` whole."""
+        if np.ndim(p0) == 0:
+            return x.copy() if p0 == 0.0 else x - P @ x / p0**2
+        return x - P @ (x / np.asarray(p0) ** 2)
 
     def _white_noise(self, accel: np.ndarray) -> None:
         """The accelerometer's white noise per sample, measured: the mean square of the readings'

@@ -995,6 +995,9 @@ class BhaSimulator:
             "gyro_range_rps": s.sensor.gyro.range_rps,
             # the accelerometer's bias, 1-sigma (the class of the sensor, not this run's draw)
             "accel_bias_mps2": s.sensor.accel.bias_mps2,
+            # the magnetometer's hard iron, 1-sigma per axis: its bias and the drill string's
+            # axial magnetisation in quadrature
+            "mag_bias_nT": float(np.hypot(s.sensor.mag.bias_nT, s.sensor.mag.axial_interference_nT)),
         }
 
     def simulate(self, duration_s: float | None = None) -> SensorStream:

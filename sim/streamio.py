@@ -251,6 +251,8 @@ META_LIMITS: dict[str, tuple[float, float]] = {
     "mag_range_nT": (0.0, 1e9),
     "gyro_range_rps": (0.0, 1e5),
     "accel_bias_mps2": (0.0, 10.0),
+    "mag_bias_nT": (0.0, 1.0e5),
+    "mag_noise_nT": (0.0, 1.0e5),
 }
 
 

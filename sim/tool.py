@@ -18,6 +18,8 @@ A tool description is a TOML file (``--tool FILE.toml``, or a built-in profile b
     axes = ["x", "y", "z"]
     delay_s = 0.0
     range_nT = 100000.0
+    bias_nT = 230.0                # hard iron (its bias, the drill string's magnetisation), 1-sigma
+                                   # per axis: rss-ukf's prior for its hard-iron estimate
     [gyro]
     axes = ["x", "y", "z"]
     range_rps = 60.0
@@ -62,6 +64,7 @@ _NUMBERS = {
         "delay_s": (0.0, 1.0, "s"),
         "range_nT": (0.0, 1.0e7, "nT"),
         "noise_nT": (0.0, 1.0e5, "nT"),
+        "bias_nT": (0.0, 1.0e5, "nT"),
     },
     "gyro": {
         "range_rps": (0.0, 1.0e4, "rad/s"),
@@ -213,6 +216,7 @@ class ToolDescription:
             ("accel_noise_mps2", a.get("noise_mps2")),
             ("accel_bias_mps2", a.get("bias_mps2")),
             ("mag_noise_nT", m.get("noise_nT")),
+            ("mag_bias_nT", m.get("bias_nT")),
             ("gyro_noise_rps", g.get("noise_rps")),
         )
         out.update({k: v for k, v in pairs if v is not None})

@@ -145,6 +145,9 @@ def factor_matrix() -> dict[str, ForeignScenario]:
         "inc-45deg": replace(b, inc_deg=45.0),
         "inc-89deg": replace(b, inc_deg=89.0),
         "roll-stabilised": replace(b, roll_stabilised=True),
+        # the drill string's magnetisation at the sensor: 300 nT along the axis (1.4 sigma of
+        # ISCWSA MWD's axial interference) and 180 nT across it
+        "mag-hard-iron": replace(b, mag_bias_nT=(150.0, -100.0, 300.0)),
         # 0.02 deg/s: 2.4 deg over the run, far faster than drilling builds (~0.001 deg/s), so
         # that a filter that lags shows it
         "build-0.02dps": replace(b, build_dps=0.02),

@@ -23,7 +23,7 @@ from rssbench.filter.interface.base import AttitudeStream, FilterConfig
 from rssbench.filter.kernels.batch import run_batch, run_streams
 from rssbench.filter.kernels.paper import FastPaperUKF, FastWhiteUKF
 from rssbench.filter.kernels.rows import O_INC, O_SIZE, rows_to_stream
-from rssbench.filter.kernels.rss import S_LAR, FastRssUKF
+from rssbench.filter.kernels.rss import S_LAR, S_MBU, FastRssUKF
 from rssbench.filter.paper_ukf import PaperUKF, PaperUKFParams, WhiteUKF
 from rssbench.filter.registry import make_filter
 from rssbench.filter.rss_ukf import RssUKF, RssUKFParams
@@ -241,6 +241,63 @@ def test_the_accelerometer_bias_estimate_is_transcribed_exactly():
     np.testing.assert_array_equal(fast.quality, ref.quality)
     for name in FIELDS:
         np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), rtol=0, atol=1e-11, err_msg=name)
+
+
+def test_the_hard_iron_estimate_is_transcribed_exactly():
+    """The magnetometer's hard-iron estimate (the site's field given: window means of the residual
+    across the heading and toolface directions, where the tool turned through a whole turn) on
+    25 s of the independent generator's hard iron (150, -100, 300) nT, spoilt with bad input: with
+    alpha = 1 the kernel reproduces the oracle's five states to 1e-9 nT (measured 2e-12, and
+    1e-11 on the lost attitude below), their covariance to 1e-9 nT^2 (measured 2e-11 and 9e-11)
+    and every output (and the filtered accelerometer) to 1e-11.
+
+    Stick-slipping, the sensors' full scales in the meta (spoil's readings at them are then
+    flagged, not used as a 100 g sample) and spoil's gyro dropouts put back (on each the oracle
+    takes the rate from the magnetic toolface against that of the last dropout, seconds old, and
+    a spinning tool loses its attitude: no hard iron is left to find): 16 windows of 41 pass the
+    turn gate (the rest stick), 4 are cut short by bad magnetometer samples, and the lateral hard
+    iron is found to 7 and 10 nT. Steady 120 r/min and spoilt whole: the attitude is lost and the
+    magnetometer flagged disturbed after 10 s; the estimate stops where it was, equal all the same."""
+    import foreign_gen as fg
+
+    def hard_iron(stick_slip: bool) -> SensorStream:
+        gen = replace(
+            fg.baseline(), mag_bias_nT=(150.0, -100.0, 300.0), duration_s=25.0, stick_slip=stick_slip
+        )
+        cols = fg.generate(gen)
+        gyro = np.column_stack([cols[k] for k in fg.GYRO])
+        meta = {"g_mps2": gen.g_mps2, "total_field_nT": gen.field_nT, "dip_deg": gen.dip_deg,
+                "declination_deg": gen.declination_deg, "latitude_deg": gen.latitude_deg,
+                "mag_bias_nT": 230.0, "mag_noise_nT": 20.0}  # fmt: skip
+        if stick_slip:
+            meta.update(accel_range_mps2=196.0, mag_range_nT=1e5, gyro_range_rps=50.0)
+        stream = SensorStream(
+            t_s=cols["t_s"], accel_mps2=np.column_stack([cols[k] for k in fg.ACCEL]),
+            mag_nT=np.column_stack([cols[k] for k in fg.MAG]), gyro_rps=gyro, meta=meta,
+        )  # fmt: skip
+        s = spoil(stream, seed=5)
+        return replace(s, gyro_rps=gyro[np.isin(stream.t_s, s.t_s)]) if stick_slip else s
+
+    params = RssUKFParams(alpha=1.0, accel_bias_window_s=0.5)
+    for stick_slip in (True, False):
+        s = hard_iron(stick_slip)
+        cfg = FilterConfig.from_stream(s)
+        fast_f, ref_f = FastRssUKF(cfg, params), RssUKF(cfg, params)
+        assert fast_f.compiled
+        fast, ref = fast_f.run(s), ref_f.run(s)
+        assert ref_f._mag_bias_est and ref_f._p0_mag_bias == 230.0 and ref_f._mag_white == 20.0
+        assert ref_f._mb_windows > 10 and abs(ref_f._m_est[0]) > 50.0  # it ran, and moved
+        if stick_slip:  # and found the lateral hard iron
+            np.testing.assert_allclose(ref_f._m_est[0:2], [150.0, -100.0], rtol=0, atol=20.0)
+        x, P = fast_f.mag_bias
+        np.testing.assert_allclose(x, ref_f._m_est, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(P, ref_f._P_m, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(fast_f.state[S_MBU : S_MBU + 3], ref_f._m_used, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(fast.quality, ref.quality)
+        for name in (*FIELDS, "accel_filt_mps2"):
+            np.testing.assert_allclose(
+                getattr(fast, name), getattr(ref, name), rtol=0, atol=1e-11, err_msg=f"{name} {stick_slip=}"
+            )
 
 
 # -- rss-ukf ----------------------------------------------------------------------------------------

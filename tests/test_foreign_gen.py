@@ -238,6 +238,7 @@ def test_factor_matrix_is_issue_13s():
         "vib-2g": {"vib_3x_g": 2.0},
         "shocks-5g": {"shock_g": 5.0},
         "inc-1deg": {"inc_deg": 1.0},
+        "mag-hard-iron": {"mag_bias_nT": (150.0, -100.0, 300.0)},
         "inc-45deg": {"inc_deg": 45.0},
         "inc-89deg": {"inc_deg": 89.0},
         "roll-stabilised": {"roll_stabilised": True},

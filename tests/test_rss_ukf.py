@@ -618,3 +618,37 @@ def test_the_velocity_state_averages_an_unknown_lever_arm_over_turns():
         out = FastRssUKF(cfg, RssUKFParams(use_velocity_state=vel)).run(stream)
         inc[vel] = attitude_errors(out, stream.truth, stream.t_s, 60.0, cfg.declination_rad)["inc"].rms_deg
     assert inc[True] < 0.1 and inc[True] < 0.7 * inc[False], inc
+
+
+def test_a_hard_iron_is_found_where_the_tool_turns_and_left_alone_where_it_does_not():
+    """The drill string's magnetisation, [150, -100, 300] nT in the tool frame, on the independent
+    generator's spinning tool (the site's field given): the oracle's estimate finds the lateral
+    part to 5 nT from the residual across heading and toolface errors, takes it off the readings
+    and makes the azimuth and the inclination better than the same filter without it; the axial
+    part (seen only through the site's field) is not claimed, its sigma stays above half its
+    prior. On a roll-stabilised sensor (it does not turn) no window counts and the output is the
+    filter's without the estimate."""
+    hard = (150.0, -100.0, 300.0)
+    s, stream = _foreign(duration_s=60.0, mag_bias_nT=hard)
+    site = {"g_mps2": s.g_mps2, "total_field_nT": s.field_nT, "dip_deg": s.dip_deg, "declination_deg": -6.0}
+    stream = replace(stream, meta={**stream.meta, **site})
+    cfg = FilterConfig.from_stream(stream)
+    err, filters = {}, {}
+    for label, params in (("estimated", None), ("not", RssUKFParams(estimate_mag_bias=False))):
+        f = RssUKF(cfg, params)
+        e = attitude_errors(f.run(stream), stream.truth, stream.t_s, 30.0, cfg.declination_rad)
+        err[label], filters[label] = (e["inc"].rms_deg, e["azi"].rms_deg), f
+    f = filters["estimated"]
+    np.testing.assert_allclose(f._m_est[:2], hard[:2], atol=5.0)
+    np.testing.assert_allclose(f._m_used[:2], hard[:2], atol=5.0)
+    assert np.sqrt(f._P_m[2, 2]) > 0.5 * 250.0  # the axial part: not claimed
+    assert np.all(filters["not"]._m_est == 0.0) and filters["not"]._mb_windows == 0
+    assert err["estimated"][0] < err["not"][0] and err["estimated"][1] < 0.85 * err["not"][1], err
+
+    _, still = _foreign(duration_s=20.0, mag_bias_nT=hard, roll_stabilised=True)
+    still = replace(still, meta={**still.meta, **site})
+    cfg2 = FilterConfig.from_stream(still)
+    on, off = RssUKF(cfg2), RssUKF(cfg2, RssUKFParams(estimate_mag_bias=False))
+    out_on, out_off = on.run(still), off.run(still)
+    assert on._mb_windows == 0 and np.all(on._m_used == 0.0)
+    np.testing.assert_array_equal(out_on.q_nb, out_off.q_nb)

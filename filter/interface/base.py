@@ -33,6 +33,8 @@ STREAM_OPTION_KEYS = frozenset(
         "mag_range_nT",
         "gyro_range_rps",
         "accel_bias_mps2",
+        "mag_bias_nT",
+        "mag_noise_nT",
     }
 )
 #: of those, the ones a stream's meta gives directly (``field_ned_nT`` is computed)

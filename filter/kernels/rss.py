@@ -8,7 +8,9 @@ part ``DIP_CHECK_AFTER_S`` after initialisation), sensor delays, the lever arm, 
 state (the accelerometer its input, rest detection, the white noise measured, the accelerometer
 bias from the vertical specific force where gravity is given, the sensor's lever arm from the
 rotation where no radius is given, both windowed Kalman filters beside the UKF whose
-uncertainty the reported attitude covariance carries), the vibration
+uncertainty the reported attitude covariance carries), the magnetometer's hard iron against the
+reference field in windows the tool turned through (a 5-state windowed Kalman filter, the part
+it determined taken off the readings), the vibration
 state, the innovation gate, the paper's noise model when the stream carries it, and the
 azimuth sigma of pi (azimuth unknown) on every sample flagged ``NO_MAGNETOMETER``. The
 filter's memory is one float64 vector ``state`` (the nominal attitude ``q``, the error state
@@ -90,6 +92,7 @@ from rssbench.filter.rss_ukf import (
     ALIGN_WAIT_S,
     DIP_CHECK_AFTER_S,
     GATE_CHI2,
+    MAG_BIAS_TURN_RAD,
     MIN_FIELD_NT,
     RESTART_GAP_S,
     WHITE_CLIP,
@@ -122,7 +125,8 @@ _C, C_SIZE = _layout(
         ("abias", 1), ("p0x", 1), ("abwalk", 1), ("vel", 1), ("a_white", 1), ("r_vel", 1), ("r_rest", 1),
         ("rest_rate", 1), ("rest_acc", 1), ("rest_min", 1), ("rest_alpha", 1), ("white_tau", 1),
         ("ba_on", 1), ("ba_win", 1), ("ba_p0", 1), ("ba_r0", 1), ("ba_det", 1),
-        ("la_on", 1), ("la_p0", 1), ("np", NP_SIZE),
+        ("la_on", 1), ("la_p0", 1), ("dt", 1), ("mb_on", 1), ("mb_p0", 5), ("mb_r0", 1), ("mb_white", 1),
+        ("np", NP_SIZE),
     ]
 )  # fmt: skip
 C_G, C_GAPDT, C_RADIUS, C_DELAY, C_MDELAY, C_LIMA, C_LIMM, C_LIMW = (
@@ -145,6 +149,7 @@ C_RRATE, C_RACC, C_RMIN, C_RALPHA = (_C[k] for k in ("rest_rate", "rest_acc", "r
 C_WTAU = _C["white_tau"]
 C_BAON, C_BAWIN, C_BAP0, C_BAR0, C_BADET = (_C[k] for k in ("ba_on", "ba_win", "ba_p0", "ba_r0", "ba_det"))
 C_LAON, C_LAP0 = _C["la_on"], _C["la_p0"]
+C_DT, C_MBON, C_MBP0, C_MBR0, C_MBWHITE = (_C[k] for k in ("dt", "mb_on", "mb_p0", "mb_r0", "mb_white"))
 
 # -- state vector ---------------------------------------------------------------------------------
 _S, S_SIZE = _layout(
@@ -161,10 +166,13 @@ _S, S_SIZE = _layout(
         ("ba_r", 1), ("ba_w", 1), ("ba_dcm", 9), ("ba_mdcm", 9), ("ba_mdcm_set", 1),
         ("la_r", 3), ("la_used", 3), ("la_P", 9), ("la_sum", 12), ("la_n", 1), ("la_t0", 1), ("la_t0_set", 1),
         ("la_rr", 3), ("la_w", 1), ("cal_on", 1),
+        ("mb_x", 5), ("mb_used", 3), ("mb_P", 25), ("mb_ref", 3), ("mb_ref_set", 1), ("mb_sum", 19),
+        ("mb_n", 1), ("mb_t0", 1), ("mb_t0_set", 1), ("mb_rr", 3), ("mb_w", 1),
         # scratch of one step
         ("sig", NPTS * N), ("L", N * N), ("sh", NPTS * 6), ("zp", 6), ("S", 36), ("pxz", N * 6),
         ("K", N * 6), ("KS", N * 6), ("Ls", 36), ("r", NPTS * N), ("qn", NPTS * 4), ("y", 6), ("z", 6),
-        ("rd", 6), ("sig3", 21), ("L3", 9), ("ang", 21), ("u", 6), ("Pr", 9), ("J", 9),
+        ("rd", 6), ("sig3", 21), ("L3", 9), ("ang", 21), ("u", 6), ("Pr", 9), ("J", 9), ("wu_h", 5),
+        ("wu_g", 5),
     ]
 )  # fmt: skip
 S_Q, S_X, S_P, S_SF, S_TPREV, S_TPSET, S_W, S_WDOT, S_MTF, S_MTFSET, S_INIT, S_MAGNOW = (
@@ -191,7 +199,12 @@ S_CALON = _S["cal_on"]
 S_LAR, S_LAU, S_LAP, S_LASUM, S_LAN, S_LAT0, S_LAT0SET, S_LARR, S_LAW = (
     _S[k] for k in ("la_r", "la_used", "la_P", "la_sum", "la_n", "la_t0", "la_t0_set", "la_rr", "la_w")
 )
-S_PR, S_J = _S["Pr"], _S["J"]
+S_MBX, S_MBU, S_MBP, S_MBREF, S_MBREFSET, S_MBSUM, S_MBN, S_MBT0, S_MBT0SET, S_MBRR, S_MBW = (
+    _S[k]
+    for k in ("mb_x", "mb_used", "mb_P", "mb_ref", "mb_ref_set", "mb_sum", "mb_n", "mb_t0", "mb_t0_set",
+              "mb_rr", "mb_w")
+)  # fmt: skip
+S_PR, S_J, S_WUH, S_WUG = _S["Pr"], _S["J"], _S["wu_h"], _S["wu_g"]
 S_SIG, S_L, S_SH, S_ZP, S_SS, S_PXZ, S_K, S_KS, S_LS, S_R, S_QN, S_Y, S_Z, S_RD, S_SIG3, S_L3, S_ANG, S_U = (
     _S[k]
     for k in ("sig", "L", "sh", "zp", "S", "pxz", "K", "KS", "Ls", "r", "qn", "y", "z", "rd", "sig3", "L3",
@@ -236,6 +249,10 @@ def rss_reset(par: np.ndarray, st: np.ndarray) -> None:
         st[S_LAP + 4 * i] = par[C_LAP0] ** 2
         st[S_LARR + i] = par[C_BAR0]
     st[S_BAR] = par[C_BAR0]
+    for i in range(5):
+        st[S_MBP + 6 * i] = par[C_MBP0 + i] ** 2
+    for i in range(3):
+        st[S_MBRR + i] = par[C_MBR0]
     if par[C_FIELD_ON] != 0.0:
         for i in range(3):
             st[S_BN + i] = par[C_FIELD + i]
@@ -732,7 +749,12 @@ def _mag_disturbed(par, st, t, b0, b1, b2):
 
 
 @jit
-def _update(par, st, v, t, a0, a1, a2, mag_ok, b0, b1, b2):
+def _update(par, st, v, t, a0, a1, a2, mag_ok, m0, m1, m2):
+    """The measurement update; ``m0, m1, m2`` the raw magnetometer reading, of which everything
+    but the hard-iron estimate uses ``b = m - h_used`` (:func:`_update_mag_bias`)."""
+    b0, b1, b2 = m0, m1, m2
+    if mag_ok:  # the reading less the hard iron the estimate has determined, as in the oracle
+        b0, b1, b2 = m0 - st[S_MBU], m1 - st[S_MBU + 1], m2 - st[S_MBU + 2]
     if mag_ok and st[S_LEARNT] == 0.0 and st[S_BNSET] != 0.0:
         if t - st[S_T0] <= par[C_LEARN_S]:
             g0, g1, g2 = a0 - st[S_PK], a1 - st[S_PK + 1], a2 - st[S_PK + 2]
@@ -801,37 +823,53 @@ def _update(par, st, v, t, a0, a1, a2, mag_ok, b0, b1, b2):
     if par[C_LAON] != 0.0 and st[S_AINOK] != 0.0 and st[S_CALON] != 0.0 and st[S_GYRONOW] != 0.0:
         l0, l1, l2 = _lever_arm(par, st)
         _update_lever_arm(par, st, t, st[S_AIN] - l0, st[S_AIN + 1] - l1, st[S_AIN + 2] - l2)
+    if par[C_MBON] != 0.0 and use_mag and st[S_CALON] != 0.0 and st[S_LEARNT] != 0.0:
+        _update_mag_bias(par, st, t, m0, m1, m2)  # the raw reading
+    elif st[S_MBN] != 0.0:
+        for i in range(19):
+            st[S_MBSUM + i] = 0.0  # a window needs every sample of it
+        st[S_MBN] = 0.0
+        st[S_MBT0SET] = 0.0
     return quality
 
 
 @jit
-def _windowed_update(x, P, h0, h1, h2, y, st, noise_at, k, floor):
-    """:meth:`RssUKF._windowed_update`: one scalar Kalman update of the 3-state estimate ``x``
-    (covariance ``P``, row-major) with ``y = h . x``; its noise, ``st[noise_at]``, matched from
-    the innovation (a robust running mean with weight ``k``) and never below ``floor``; Huber
-    beyond 3 sigma."""
-    e = y - (h0 * x[0] + h1 * x[1] + h2 * x[2])
-    p0 = P[0] * h0 + P[1] * h1 + P[2] * h2
-    p1 = P[3] * h0 + P[4] * h1 + P[5] * h2
-    p2 = P[6] * h0 + P[7] * h1 + P[8] * h2
-    hph = h0 * p0 + h1 * p1 + h2 * p2
+def _windowed_update(x, P, h, y, st, noise_at, k, floor):
+    """:meth:`RssUKF._windowed_update`: one scalar Kalman update of the ``n``-state estimate ``x``
+    (``n = len(x)``: 3, or 5 for the hard iron; covariance ``P``, ``n x n`` row-major) with ``y =
+    h . x`` (``h``: its first ``n``); its noise, ``st[noise_at]``, matched from the innovation (a
+    robust running mean with weight ``k``) and never below ``floor``; Huber beyond 3 sigma. The
+    sums run in index order from 0.0: for ``n = 3`` the three-term sums of the 3-state form,
+    bit for bit."""
+    n = x.shape[0]
+    g = st[S_WUG : S_WUG + n]  # P h, then the gain
+    e = 0.0
+    for j in range(n):
+        e += h[j] * x[j]
+    e = y - e
+    hph = 0.0
+    for a in range(n):
+        acc = 0.0
+        for b in range(n):
+            acc += P[n * a + b] * h[b]
+        g[a] = acc
+        hph += h[a] * acc
     term = min(max(e * e - hph, 0.0), WHITE_CLIP * st[noise_at])
     st[noise_at] += k * (term - st[noise_at])
     s = hph + max(st[noise_at], floor)
     if e * e > 9.0 * s:
         s *= e * e / (9.0 * s)  # Huber, as in the oracle
-    k0, k1, k2 = p0 / s, p1 / s, p2 / s
-    x[0] += k0 * e
-    x[1] += k1 * e
-    x[2] += k2 * e
-    kk = (k0, k1, k2)
-    for a in range(3):
-        for b in range(3):
-            P[3 * a + b] -= kk[a] * kk[b] * s
-    for a in range(3):
-        for b in range(a + 1, 3):
-            m = 0.5 * (P[3 * a + b] + P[3 * b + a])
-            P[3 * a + b] = P[3 * b + a] = m
+    for a in range(n):
+        g[a] = g[a] / s
+    for a in range(n):
+        x[a] += g[a] * e
+    for a in range(n):
+        for b in range(n):
+            P[n * a + b] -= g[a] * g[b] * s
+    for a in range(n):
+        for b in range(a + 1, n):
+            m = 0.5 * (P[n * a + b] + P[n * b + a])
+            P[n * a + b] = P[n * b + a] = m
 
 
 @jit
@@ -841,6 +879,91 @@ def _determined(x, P, p0, out):
     x0, x1, x2 = x[0], x[1], x[2]
     for i in range(3):
         out[i] = x[i] - (P[3 * i] * x0 + P[3 * i + 1] * x1 + P[3 * i + 2] * x2) * inv
+
+
+@jit
+def _determined_diag(x, P, p0, out):
+    """:meth:`RssUKF._determined` with a prior ``N(0, diag(p0^2))`` (``p0`` a vector): the first
+    ``len(out)`` components of ``x - P (x / p0^2)`` into ``out``."""
+    n = x.shape[0]
+    for i in range(out.shape[0]):
+        acc = 0.0
+        for j in range(n):
+            acc += P[n * i + j] * (x[j] / p0[j] ** 2)
+        out[i] = x[i] - acc
+
+
+@jit
+def _update_mag_bias(par, st, t, m0, m1, m2):
+    """:meth:`RssUKF._update_mag_bias`: the residual of the raw reading ``m`` against the reference
+    field at the attitude the delayed magnetometer saw, across the heading (``u_e``) and toolface
+    (``u_t``) directions, ``P r = P h + P u_v dB_v + P u_h dB_h``; per window the tool turned
+    through ``MAG_BIAS_TURN_RAD``, three scalar Kalman updates of the five states (``h``, the
+    field's two errors); the part of ``h`` the data determined is taken off the readings."""
+    if st[S_MBREFSET] == 0.0:
+        for i in range(3):
+            st[S_MBREF + i] = st[S_BN + i]  # the site's field, or the learnt one
+        st[S_MBREFSET] = 1.0
+    f0, f1, f2 = st[S_MBREF], st[S_MBREF + 1], st[S_MBREF + 2]
+    b_h = math.hypot(f0, f1)
+    if b_h < 1.0:
+        return  # at a magnetic pole: no horizontal field
+    if st[S_MBT0SET] == 0.0:
+        st[S_MBT0], st[S_MBT0SET] = t, 1.0
+    d0, d1, d2, d3 = _delayed(st, par[C_MDELAY])
+    q0, q1, q2, q3 = qmul(st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3], d0, d1, d2, d3)
+    v0, v1, v2 = to_body(q0, q1, q2, q3, 0.0, 0.0, 1.0)  # down
+    h0, h1, h2 = to_body(q0, q1, q2, q3, f0 / b_h, f1 / b_h, 0.0)  # magnetic north
+    e0, e1, e2 = _cross(v0, v1, v2, h0, h1, h2)  # magnetic east
+    b0, b1, b2 = f2 * v0 + b_h * h0, f2 * v1 + b_h * h1, f2 * v2 + b_h * h2  # the field
+    r0, r1, r2 = m0 - b0, m1 - b1, m2 - b2
+    # the toolface direction z x field, made orthogonal to u_e, unit
+    c = e0 * -b1 + e1 * b0 + e2 * 0.0
+    t0, t1, t2 = -b1 - e0 * c, b0 - e1 * c, 0.0 - e2 * c
+    norm_t = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+    if norm_t > 1e-3 * b_h:
+        t0, t1, t2 = t0 / norm_t, t1 / norm_t, t2 / norm_t
+    else:
+        t0 = t1 = t2 = 0.0
+    sm = st[S_MBSUM : S_MBSUM + 19]
+    er, tr = e0 * r0 + e1 * r1 + e2 * r2, t0 * r0 + t1 * r1 + t2 * r2
+    sm[0] += r0 - e0 * er - t0 * tr
+    sm[1] += r1 - e1 * er - t1 * tr
+    sm[2] += r2 - e2 * er - t2 * tr
+    ee, tt = (e0, e1, e2), (t0, t1, t2)
+    for a in range(3):
+        for b in range(3):
+            sm[3 + 3 * a + b] -= ee[a] * ee[b] + tt[a] * tt[b]
+    dv, dh = t0 * v0 + t1 * v1 + t2 * v2, t0 * h0 + t1 * h1 + t2 * h2
+    sm[12] += v0 - t0 * dv  # P u_v (u_e is across u_v and u_h)
+    sm[13] += v1 - t1 * dv
+    sm[14] += v2 - t2 * dv
+    sm[15] += h0 - t0 * dh
+    sm[16] += h1 - t1 * dh
+    sm[17] += h2 - t2 * dh
+    sm[18] += st[S_W + 2] * par[C_DT]  # the turn about the axis
+    st[S_MBN] += 1.0
+    if t - st[S_MBT0] + 1e-9 < par[C_BAWIN]:
+        return
+    n = st[S_MBN]
+    turned = abs(sm[18])
+    for i in range(19):
+        sm[i] = sm[i] / n  # the window's means, in place
+    st[S_MBN] = 0.0
+    st[S_MBT0SET] = 0.0
+    if turned >= MAG_BIAS_TURN_RAD:  # else a window the tool did not turn through
+        st[S_MBW] += 1.0
+        k = max(1.0 / (st[S_MBW] + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
+        floor = par[C_MBWHITE] ** 2 / n
+        x, P, h = st[S_MBX : S_MBX + 5], st[S_MBP : S_MBP + 25], st[S_WUH : S_WUH + 5]
+        for i in range(3):  # one scalar update per tool axis: row i of <P> (I + the sums), P u_v, P u_h
+            for j in range(3):
+                h[j] = (1.0 if i == j else 0.0) + sm[3 + 3 * i + j]
+            h[3], h[4] = sm[12 + i], sm[15 + i]
+            _windowed_update(x, P, h, sm[i], st, S_MBRR + i, k, floor)
+        _determined_diag(x, P, par[C_MBP0 : C_MBP0 + 5], st[S_MBU : S_MBU + 3])
+    for i in range(19):
+        sm[i] = 0.0
 
 
 @jit
@@ -875,9 +998,10 @@ def _update_lever_arm(par, st, t, g0, g1, g2):
     st[S_LAW] += 1.0
     k = max(1.0 / (st[S_LAW] + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
     r, P = st[S_LAR : S_LAR + 3], st[S_LAP : S_LAP + 9]
+    h = st[S_WUH : S_WUH + 3]
     for i in range(3):  # y_i = -A_i . r
-        h0, h1, h2 = -sm[3 + 3 * i], -sm[3 + 3 * i + 1], -sm[3 + 3 * i + 2]
-        _windowed_update(r, P, h0, h1, h2, sm[i], st, S_LARR + i, k, st[S_WMS] / n)
+        h[0], h[1], h[2] = -sm[3 + 3 * i], -sm[3 + 3 * i + 1], -sm[3 + 3 * i + 2]
+        _windowed_update(r, P, h, sm[i], st, S_LARR + i, k, st[S_WMS] / n)
     for i in range(12):
         sm[i] = 0.0
     _determined(r, P, par[C_LAP0], st[S_LAU : S_LAU + 3])
@@ -925,7 +1049,7 @@ def _update_accel_bias(par, st, t, g0, g1, g2):
     st[S_BAW] += 1.0
     k = max(1.0 / (st[S_BAW] + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
     b = st[S_BA : S_BA + 3]
-    _windowed_update(b, P, u[0], u[1], u[2], y, st, S_BAR, k, st[S_WMS] / n)
+    _windowed_update(b, P, u, y, st, S_BAR, k, st[S_WMS] / n)
     # taken off the readings: (I - P / p0^2) b, the part the data determined (as the oracle)
     _determined(b, P, par[C_BAP0] if par[C_BADET] != 0.0 else 0.0, st[S_BAU : S_BAU + 3])
 
@@ -1142,6 +1266,9 @@ def rss_config(filt: RssUKF) -> np.ndarray:
     par[C_BAR0] = (p.velocity_std_mps / p.accel_bias_window_s) ** 2
     par[C_BADET] = float(p.accel_bias_determined_only)
     par[C_LAON], par[C_LAP0] = float(filt._lever_est), p.p0_lever_arm_m
+    par[C_DT], par[C_MBON] = c.dt_s, float(filt._mag_bias_est)
+    par[C_MBP0 : C_MBP0 + 5] = filt._p0_mb
+    par[C_MBR0], par[C_MBWHITE] = p.mag_window_nT**2, filt._mag_white
     return par
 
 
@@ -1158,7 +1285,8 @@ COMPILED_OPTIONS = frozenset(
         "velocity_tau_s", "accel_white_mps2", "rest_rate_dps", "rest_accel_mps2", "rest_min_s",
         "rest_tau_s", "rest_velocity_std_mps", "accel_white_tau_s", "velocity_estimates_gravity",
         "estimate_accel_bias", "accel_bias_window_s", "accel_bias_determined_only", "estimate_lever_arm",
-        "p0_lever_arm_m",
+        "p0_lever_arm_m", "estimate_mag_bias", "p0_mag_bias_nT", "p0_field_nT", "mag_window_nT",
+        "mag_white_nT",
     }
 )  # fmt: skip
 
@@ -1224,6 +1352,16 @@ class FastRssUKF(RssUKF):
             return super().accel_bias
         st = self.state
         return st[S_BA : S_BA + 3].copy(), st[S_PBA : S_PBA + 9].reshape(3, 3).copy()
+
+    @property
+    def mag_bias(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(estimate, covariance)``: the hard-iron estimate's five states (the hard iron, nT, tool
+        frame, and the reference field's vertical and horizontal errors) and their 5x5 covariance
+        now (zero and the prior where it is not estimated: :meth:`RssUKF._update_mag_bias`)."""
+        if not self.compiled:
+            return self._m_est.copy(), self._P_m.copy()
+        st = self.state
+        return st[S_MBX : S_MBX + 5].copy(), st[S_MBP : S_MBP + 25].reshape(5, 5).copy()
 
     def run_recording(self, stream: SensorStream) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Continue over ``stream``: ``(rows (N, 15), q (N, 4), P_att (N, 3, 3))``, the attitude
