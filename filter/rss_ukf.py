@@ -382,7 +382,8 @@ class RssUKF(AttitudeFilter):
         self._w_prev = np.zeros(3)
         self._w = np.zeros(3)
         self._wdot = np.zeros(3)
-        self._mtf_prev: float | None = None
+        self._mtf_prev: float | None = None  # the last magnetometer sample's toolface, and its time
+        self._mtf_t = 0.0
         self._gyro_now = False  # this sample's rate is the gyro's
         self._align_with_gyro: bool | None = None  # decided at the first aligned sample
         self._initialised = False
@@ -546,24 +547,33 @@ class RssUKF(AttitudeFilter):
 
     # -- model ----------------------------------------------------------------------------------
     def _rate(self, frame: SensorFrame) -> np.ndarray:
-        """Measured body rate relative to inertial space (gyro), or from the magnetic toolface."""
-        gyro = frame.gyro_rps
+        """Measured body rate relative to inertial space: the gyro; on a sample without a usable
+        gyro, the rate of the magnetic toolface about the tool axis since the last magnetometer
+        sample (its toolface is kept on every sample, so that a gyro's dropout on a spinning tool
+        turns it by what the magnetometer saw turn: against an older toolface, a dropout took
+        the turn of seconds over one interval, or none at all, and the attitude was lost), and
+        where that is not known either (no magnetometer, or its last sample older than
+        ``GAP_FACTOR`` intervals) the last rate, held."""
+        gyro, mag = frame.gyro_rps, frame.mag_nT
         self._gyro_now = bool(
             self.params.use_gyro and gyro is not None and self._usable(gyro, "gyro_range_rps")
         )
+        mtf = float(magnetic_toolface(mag)) if mag is not None and np.all(np.isfinite(mag)) else None
+        mtf_prev, mtf_t = self._mtf_prev, self._mtf_t
+        if mtf is not None:
+            self._mtf_prev, self._mtf_t = mtf, frame.t_s
         if self._gyro_now:
             self._rate_known = True
             return np.asarray(gyro, dtype=float)
-        w = np.zeros(3)
-        if frame.mag_nT is not None and np.all(np.isfinite(frame.mag_nT)) and self._t_prev is not None:
-            mtf = float(magnetic_toolface(frame.mag_nT))
-            if self._mtf_prev is not None:
-                w[2] = float(wrap_pi(mtf - self._mtf_prev)) / max(frame.t_s - self._t_prev, 1e-9)
-                self._rate_known = True
-            self._mtf_prev = mtf
-        elif frame.mag_nT is not None and np.all(np.isfinite(frame.mag_nT)):
-            self._mtf_prev = float(magnetic_toolface(frame.mag_nT))
-        return w + rotate_to_body(self.q, self._w_ie_n)
+        recent = mtf_prev is not None and 0.0 < frame.t_s - mtf_t <= GAP_FACTOR * self.config.dt_s
+        if mtf is not None and recent:
+            w = np.zeros(3)
+            w[2] = float(wrap_pi(mtf - mtf_prev)) / (frame.t_s - mtf_t)
+            self._rate_known = True
+            return w + rotate_to_body(self.q, self._w_ie_n)
+        if self._rate_known:
+            return self._w.copy()  # held
+        return rotate_to_body(self.q, self._w_ie_n)
 
     def _fx(self, sig: np.ndarray, dt: float) -> np.ndarray:
         """Propagate every sigma point through the quaternion kinematics; re-express the

@@ -246,18 +246,12 @@ def test_the_accelerometer_bias_estimate_is_transcribed_exactly():
 def test_the_hard_iron_estimate_is_transcribed_exactly():
     """The magnetometer's hard-iron estimate (the site's field given: window means of the residual
     across the heading and toolface directions, where the tool turned through a whole turn) on
-    25 s of the independent generator's hard iron (150, -100, 300) nT, spoilt with bad input: with
-    alpha = 1 the kernel reproduces the oracle's five states to 1e-9 nT (measured 2e-12, and
-    1e-11 on the lost attitude below), their covariance to 1e-9 nT^2 (measured 2e-11 and 9e-11)
-    and every output (and the filtered accelerometer) to 1e-11.
-
-    Stick-slipping, the sensors' full scales in the meta (spoil's readings at them are then
-    flagged, not used as a 100 g sample) and spoil's gyro dropouts put back (on each the oracle
-    takes the rate from the magnetic toolface against that of the last dropout, seconds old, and
-    a spinning tool loses its attitude: no hard iron is left to find): 16 windows of 41 pass the
-    turn gate (the rest stick), 4 are cut short by bad magnetometer samples, and the lateral hard
-    iron is found to 7 and 10 nT. Steady 120 r/min and spoilt whole: the attitude is lost and the
-    magnetometer flagged disturbed after 10 s; the estimate stops where it was, equal all the same."""
+    25 s of the independent generator's hard iron (150, -100, 300) nT, stick-slipping and steady,
+    spoilt with bad input (gyro dropouts among it, each turned by the magnetometer's toolface):
+    with alpha = 1 the kernel reproduces the oracle's five states to 1e-9 nT, their covariance to
+    1e-9 nT^2 and every output (and the filtered accelerometer) to 1e-11, and the oracle finds the
+    lateral hard iron to 20 nT on both. The sensors' full scales are in the stick-slip stream's
+    meta (spoil's readings at them are then flagged, not used as a 100 g sample)."""
     import foreign_gen as fg
 
     def hard_iron(stick_slip: bool) -> SensorStream:
@@ -275,8 +269,7 @@ def test_the_hard_iron_estimate_is_transcribed_exactly():
             t_s=cols["t_s"], accel_mps2=np.column_stack([cols[k] for k in fg.ACCEL]),
             mag_nT=np.column_stack([cols[k] for k in fg.MAG]), gyro_rps=gyro, meta=meta,
         )  # fmt: skip
-        s = spoil(stream, seed=5)
-        return replace(s, gyro_rps=gyro[np.isin(stream.t_s, s.t_s)]) if stick_slip else s
+        return spoil(stream, seed=5)
 
     params = RssUKFParams(alpha=1.0, accel_bias_window_s=0.5)
     for stick_slip in (True, False):
@@ -287,8 +280,7 @@ def test_the_hard_iron_estimate_is_transcribed_exactly():
         fast, ref = fast_f.run(s), ref_f.run(s)
         assert ref_f._mag_bias_est and ref_f._p0_mag_bias == 230.0 and ref_f._mag_white == 20.0
         assert ref_f._mb_windows > 10 and abs(ref_f._m_est[0]) > 50.0  # it ran, and moved
-        if stick_slip:  # and found the lateral hard iron
-            np.testing.assert_allclose(ref_f._m_est[0:2], [150.0, -100.0], rtol=0, atol=20.0)
+        np.testing.assert_allclose(ref_f._m_est[0:2], [150.0, -100.0], rtol=0, atol=20.0)  # found
         x, P = fast_f.mag_bias
         np.testing.assert_allclose(x, ref_f._m_est, rtol=0, atol=1e-9)
         np.testing.assert_allclose(P, ref_f._P_m, rtol=0, atol=1e-9)

@@ -652,3 +652,29 @@ def test_a_hard_iron_is_found_where_the_tool_turns_and_left_alone_where_it_does_
     out_on, out_off = on.run(still), off.run(still)
     assert on._mb_windows == 0 and np.all(on._m_used == 0.0)
     np.testing.assert_array_equal(out_on.q_nb, out_off.q_nb)
+
+
+def test_a_gyro_dropout_on_a_spinning_tool_turns_it_by_what_the_magnetometer_saw():
+    """Five single-sample gyro dropouts (NaN) on the independent generator's tool at 120 r/min
+    (7.2 deg a sample), and two samples with neither gyro nor magnetometer: the rate of each comes
+    from the magnetic toolface's turn since the last sample (or is held), so the run stays within
+    0.01 deg of the clean one and the magnetometer is never flagged disturbed. Before, the rate
+    of a dropout was the toolface's turn since the previous dropout (seconds earlier) over one
+    interval, or none at the first: the attitude was lost and the dip check locked the
+    magnetometer out for the rest of the run."""
+    s, stream = _foreign(duration_s=40.0)
+    site = {"g_mps2": s.g_mps2, "total_field_nT": s.field_nT, "dip_deg": s.dip_deg}
+    stream = replace(stream, meta={**stream.meta, **site})
+    gyro, mag = stream.gyro_rps.copy(), stream.mag_nT.copy()
+    drops = [1503, 1811, 2207, 2790, 3333]
+    gyro[drops] = np.nan
+    gyro[[2500, 3001]] = np.nan
+    mag[[2500, 3001]] = np.nan
+    spoilt = replace(stream, gyro_rps=gyro, mag_nT=mag)
+    cfg = FilterConfig.from_stream(stream)
+    clean, bad = RssUKF(cfg).run(stream), RssUKF(cfg).run(spoilt)
+    e_clean = attitude_errors(clean, stream.truth, stream.t_s, 20.0)
+    e_bad = attitude_errors(bad, stream.truth, stream.t_s, 20.0)
+    assert abs(e_bad["inc"].rms_deg - e_clean["inc"].rms_deg) < 0.01
+    assert abs(e_bad["tf"].rms_deg - e_clean["tf"].rms_deg) < 0.05
+    assert not np.any(bad.quality[1500:] & Quality.MAG_DISTURBED)

@@ -155,7 +155,8 @@ C_DT, C_MBON, C_MBP0, C_MBR0, C_MBWHITE = (_C[k] for k in ("dt", "mb_on", "mb_p0
 _S, S_SIZE = _layout(
     [
         ("q", 4), ("x", N), ("P", N * N), ("sf", NPTS * N), ("t_prev", 1), ("tp_set", 1), ("w", 3),
-        ("wdot", 3), ("mtf", 1), ("mtf_set", 1), ("init", 1), ("mag_now", 1), ("bn", 3), ("bn_set", 1),
+        ("wdot", 3), ("mtf", 1), ("mtf_set", 1), ("mtf_t", 1), ("init", 1), ("mag_now", 1), ("bn", 3),
+        ("bn_set", 1),
         ("last", O_SIZE), ("last_set", 1), ("al_t0", 1), ("al_t0_set", 1), ("al_sum", 5), ("al_n", 1),
         ("pk", 3), ("noise", NS_SIZE), ("learnt", 1), ("fsum", 2), ("fn", 1), ("t_init", 1), ("t0", 1),
         ("t0_set", 1), ("rate_known", 1), ("g", 1), ("qint", 4), ("al_tprev", 1), ("gsum", 6), ("gnm", 1),
@@ -178,6 +179,7 @@ _S, S_SIZE = _layout(
 S_Q, S_X, S_P, S_SF, S_TPREV, S_TPSET, S_W, S_WDOT, S_MTF, S_MTFSET, S_INIT, S_MAGNOW = (
     _S[k] for k in ("q", "x", "P", "sf", "t_prev", "tp_set", "w", "wdot", "mtf", "mtf_set", "init", "mag_now")
 )  # fmt: skip
+S_MTFT = _S["mtf_t"]
 S_BN, S_BNSET, S_LAST, S_LASTSET, S_ALT0, S_ALT0SET, S_ALSUM, S_ALN, S_PK, S_NOISE = (
     _S[k] for k in ("bn", "bn_set", "last", "last_set", "al_t0", "al_t0_set", "al_sum", "al_n", "pk", "noise")
 )  # fmt: skip
@@ -580,25 +582,30 @@ def _update_gravity(par, st, a0, a1, a2):
 # -- model ----------------------------------------------------------------------------------------
 @jit
 def _rate(par, st, t, has_mag, b0, b1, b2, has_gyro, w0, w1, w2):
-    """Measured body rate: the gyro, or the magnetic toolface rate, plus the earth rate."""
-    if par[C_USE_GYRO] != 0.0 and has_gyro and _usable(w0, w1, w2, par[C_LIMW]):
+    """:meth:`RssUKF._rate`: the gyro; without one, the magnetic toolface's turn since the last
+    magnetometer sample (kept on every sample) about the tool axis, or the last rate held; plus
+    the earth rate."""
+    gyro_now = par[C_USE_GYRO] != 0.0 and has_gyro and _usable(w0, w1, w2, par[C_LIMW])
+    mag_finite = has_mag and math.isfinite(b0) and math.isfinite(b1) and math.isfinite(b2)
+    had, prev, prev_t = st[S_MTFSET] != 0.0, st[S_MTF], st[S_MTFT]
+    mtf = 0.0
+    if mag_finite:
+        mtf = mod2pi(math.atan2(-b1, b0))
+        st[S_MTF], st[S_MTFT], st[S_MTFSET] = mtf, t, 1.0
+    if gyro_now:
         st[S_RATEK] = 1.0
         st[S_GYRONOW] = 1.0
         return w0, w1, w2
     st[S_GYRONOW] = 0.0
-    r2 = 0.0
-    mag_finite = has_mag and math.isfinite(b0) and math.isfinite(b1) and math.isfinite(b2)
-    if mag_finite and st[S_TPSET] != 0.0:
-        mtf = mod2pi(math.atan2(-b1, b0))
-        if st[S_MTFSET] != 0.0:
-            r2 = wrap_pi(mtf - st[S_MTF]) / max(t - st[S_TPREV], 1e-9)
-            st[S_RATEK] = 1.0
-        st[S_MTF], st[S_MTFSET] = mtf, 1.0
-    elif mag_finite:
-        st[S_MTF], st[S_MTFSET] = mod2pi(math.atan2(-b1, b0)), 1.0
     q0, q1, q2, q3 = st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3]
     e0, e1, e2 = to_body(q0, q1, q2, q3, par[C_WIE], par[C_WIE + 1], par[C_WIE + 2])
-    return 0.0 + e0, 0.0 + e1, r2 + e2
+    dtm = t - prev_t
+    if mag_finite and had and 0.0 < dtm <= par[C_GAPDT]:
+        st[S_RATEK] = 1.0
+        return 0.0 + e0, 0.0 + e1, wrap_pi(mtf - prev) / dtm + e2
+    if st[S_RATEK] != 0.0:
+        return st[S_W], st[S_W + 1], st[S_W + 2]  # held
+    return 0.0 + e0, 0.0 + e1, 0.0 + e2
 
 
 @jit
