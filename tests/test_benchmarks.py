@@ -252,3 +252,37 @@ def test_steering_bench_surveys_the_independent_generators_build():
         assert float(inc) == pytest.approx(35.0 + FOREIGN_BUILD_DPS * seconds, abs=0.05)
         assert np.isfinite(float(final)) and float(largest) >= float(final)
     assert float(cells["rss-ukf"][2]) < 0.1 * float(cells["raw"][2])
+
+
+def test_hard_iron_bench_draws_iscwsa_errors_and_counts_its_wins(capsys):
+    """The draws: a hard iron and a field error of the stated sizes (the sample of 400 draws has
+    their sigmas to 10 %), the truth's own inclination where the draw put it; the table: RMS over
+    the draws, the ratio to the anchor (the last variant) and the draws each variant won, checked
+    on a results array written here; the quick run prints a row per draw."""
+    import hard_iron as hi
+
+    rng = np.random.default_rng(0)
+    hs, dv, dh = [], [], []
+    for k in range(400):
+        s, site = hi.draw(rng, k, 1.0)
+        dip = np.deg2rad(site["dip_deg"])
+        dv.append(site["field_nT"] * np.sin(dip) - s.field_nT * np.sin(np.deg2rad(s.dip_deg)))
+        dh.append(site["field_nT"] * np.cos(dip) - s.field_nT * np.cos(np.deg2rad(s.dip_deg)))
+        hs.append(s.mag_bias_nT)
+    np.testing.assert_allclose(np.std(hs, axis=0), hi.HARD_IRON_SIGMA_NT, rtol=0.1)
+    np.testing.assert_allclose([np.std(dv), np.std(dh)], hi.FIELD_SIGMA_NT, rtol=0.1)
+    s, _ = hi.draw(np.random.default_rng(1), 0, 2.0)
+    st = hi.stream_of(s)
+    np.testing.assert_allclose(np.rad2deg(st.truth.inc_rad), s.inc_deg, atol=1e-9)
+
+    results = np.array([[[0.1, 0.2], [0.2, 0.2]], [[0.3, 0.1], [0.1, 0.4]]])  # (draws, variants, 2)
+    lines = hi.table(results).splitlines()
+    rms_with = np.sqrt((0.1**2 + 0.3**2) / 2)
+    rms_anchor = np.sqrt((0.2**2 + 0.1**2) / 2)
+    assert f"| {rms_with:.3f} | {rms_with / rms_anchor:.2f}x |" in lines[2]
+    assert lines[2].endswith("| 1 / 1 of 2 |") and lines[3].endswith("| 1 / 0 of 2 |")  # ties win nothing
+    assert "| 1.00x |" in lines[3]
+
+    assert hi.main(["--quick"]) == 0
+    out = capsys.readouterr().out
+    assert "| 0 | " in out and "| 1 | " in out and "| without (anchor) |" in out
