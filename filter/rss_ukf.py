@@ -30,6 +30,12 @@ Beyond the paper's filter (which rotates its state at the earth rate only):
   from the body-frame residual of the reading, which the rotation makes ``-(w x (w x r) + w' x
   r)`` (``_update_lever_arm``, the same windowed Kalman filter): a spinning tool shows the radial
   components, a hand turning the sensor all three;
+- the magnetometer's hard iron (its bias, the drill string's magnetisation), from the residual
+  against the reference field across what heading and toolface errors move, in the seconds the
+  tool turns a whole turn (``_update_mag_bias``, the same windowed Kalman filter, five states
+  with the reference field's two errors; prior the tool's magnetometer ``bias_nT``): a spinning
+  tool's lateral hard iron to a few nT, its axial part as well as the site's field allows; a
+  sensor that does not turn (a hand, a sliding or roll-stabilised tool) is left alone;
 - or (``use_velocity_state`` off) the accelerometer as a measurement of gravity with white
   vibration ``accel_std_mps2``, with optionally a first-order Gauss-Markov disturbance
   acceleration state in the tool frame (rib pushes, wall contact) or a body-fixed bias state;
@@ -867,11 +873,12 @@ class RssUKF(AttitudeFilter):
         found to 5 nT in a minute (tested). A hand-held sensor or a sliding tool does not turn
         so, and its slow attitude errors would pass for a hard iron (on BROAD's hand-held
         trials, whose field is not uniform in the room, an estimate from every window made the
-        heading 1.0-1.9 deg worse). The axial part is seen only through the site's field and the
-        remaining direction, and stays near its prior (the short-collar correction proper, which
-        trusts the site's field, is left: a toolface lag moves the same components). The noise
-        is matched as for the accelerometer's bias; the part of ``h`` the data determined is
-        taken off the readings."""
+        heading 0.4-1.3 deg worse). The axial part is seen only along the one direction left and
+        only against the site's field, so no better than that field (the short-collar correction:
+        its sigma stays at 140-220 nT of a 230-250 nT prior, and a field error taken for axial
+        interference is the estimate's one large loss, ``benchmarks/hard_iron.py``). The noise is
+        matched as for the accelerometer's bias; the part of ``h`` the data determined is taken
+        off the readings."""
         p = self.params
         if self._b_ref is None:
             self._b_ref = self._b_n.copy()  # the site's field, or the learnt one
