@@ -916,13 +916,12 @@ class RssUKF(AttitudeFilter):
         if turned < MAG_BIAS_TURN_RAD:
             return  # a window the tool did not turn through: attitude errors do not average out
         self._mb_windows += 1
-        k = max(1.0 / (self._mb_windows + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
         floor = self._mag_white**2 / n
         proj = np.eye(3) + mean[3:12].reshape(3, 3)  # <P>
         for i in range(3):  # one scalar update per tool axis
             h_row = np.array([*proj[i], mean[12 + i], mean[15 + i]])
             self._m_est, self._P_m = self._windowed_update(
-                self._m_est, self._P_m, h_row, mean[i], self._mb_r, i, k, floor
+                self._m_est, self._P_m, h_row, mean[i], self._mb_r, i, self._mb_windows, floor
             )
         used = self._determined(self._m_est, self._P_m, self._p0_mb)
         self._m_used = used[0:3]
@@ -959,10 +958,9 @@ class RssUKF(AttitudeFilter):
         self._la_n = 0
         self._la_t0 = None
         self._la_windows += 1
-        k = max(1.0 / (self._la_windows + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
         for i in range(3):  # one scalar update per axis: y_i = -A_i . r
             self._r_est, self._P_r = self._windowed_update(
-                self._r_est, self._P_r, -a[i], y[i], self._la_r, i, k, self._white_ms / n
+                self._r_est, self._P_r, -a[i], y[i], self._la_r, i, self._la_windows, self._white_ms / n
             )
         self._r_used = self._determined(self._r_est, self._P_r, p.p0_lever_arm_m)
 
@@ -1004,10 +1002,9 @@ class RssUKF(AttitudeFilter):
         n = self._ba_n
         self._ba_n = 0
         self._ba_windows += 1
-        k = max(1.0 / (self._ba_windows + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
         noise = np.array([self._ba_r])
         self._b_a, self._P_ba = self._windowed_update(
-            self._b_a, self._P_ba, u, y, noise, 0, k, self._white_ms / n
+            self._b_a, self._P_ba, u, y, noise, 0, self._ba_windows, self._white_ms / n
         )
         self._ba_r = float(noise[0])
         # Taken off the readings: the estimate less its part that only the prior holds. Where the
@@ -1020,16 +1017,18 @@ class RssUKF(AttitudeFilter):
 
     @staticmethod
     def _windowed_update(
-        x: np.ndarray, P: np.ndarray, h: np.ndarray, y: float, noise: np.ndarray, i: int, k: float,
-        floor: float,
+        x: np.ndarray, P: np.ndarray, h: np.ndarray, y: float, noise: np.ndarray, i: int,
+        windows: int, floor: float,
     ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-        """One scalar Kalman update of a 3-state estimate ``x`` (covariance ``P``) beside the UKF
-        with ``y = h . x`` (the bias and lever-arm estimates' window means). Its noise,
-        ``noise[i]`` (updated in place), is the window means' scatter matched from the
-        innovations: a robust running mean with weight ``k`` (which starts from the prior, as if
-        ``ACCEL_BIAS_PRIOR_WINDOWS`` windows had shown it), each term at most ``WHITE_CLIP`` times
-        the mean, never below ``floor`` (what the accelerometer's measured white noise leaves in a
-        window's mean); an innovation beyond 3 sigma is de-weighted (Huber: a tap, a shock)."""
+        """One scalar Kalman update of an estimate ``x`` (covariance ``P``) beside the UKF with
+        ``y = h . x`` (the bias, lever-arm and hard-iron estimates' window means; ``windows``:
+        this one's count). Its noise, ``noise[i]`` (updated in place), is the window means'
+        scatter matched from the innovations: a robust running mean that starts from the prior as
+        if ``ACCEL_BIAS_PRIOR_WINDOWS`` windows had shown it and then runs over about
+        ``ACCEL_BIAS_MATCH_WINDOWS``, each term at most ``WHITE_CLIP`` times the mean, never below
+        ``floor`` (what the sensor's white noise leaves in a window's mean); an innovation beyond
+        3 sigma is de-weighted (Huber: a tap, a shock)."""
+        k = max(1.0 / (windows + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
         e = y - float(h @ x)
         hph = float(h @ P @ h)
         term = min(max(e * e - hph, 0.0), WHITE_CLIP * noise[i])

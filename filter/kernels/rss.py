@@ -841,13 +841,15 @@ def _update(par, st, v, t, a0, a1, a2, mag_ok, m0, m1, m2):
 
 
 @jit
-def _windowed_update(x, P, h, y, st, noise_at, k, floor):
+def _windowed_update(x, P, h, y, st, noise_at, windows, floor):
     """:meth:`RssUKF._windowed_update`: one scalar Kalman update of the ``n``-state estimate ``x``
     (``n = len(x)``: 3, or 5 for the hard iron; covariance ``P``, ``n x n`` row-major) with ``y =
     h . x`` (``h``: its first ``n``); its noise, ``st[noise_at]``, matched from the innovation (a
-    robust running mean with weight ``k``) and never below ``floor``; Huber beyond 3 sigma. The
+    robust running mean over the ``windows`` so far) and never below ``floor``; Huber beyond 3
+    sigma. The
     sums run in index order from 0.0: for ``n = 3`` the three-term sums of the 3-state form,
     bit for bit."""
+    k = max(1.0 / (windows + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
     n = x.shape[0]
     g = st[S_WUG : S_WUG + n]  # P h, then the gain
     e = 0.0
@@ -960,14 +962,13 @@ def _update_mag_bias(par, st, t, m0, m1, m2):
     st[S_MBT0SET] = 0.0
     if turned >= MAG_BIAS_TURN_RAD:  # else a window the tool did not turn through
         st[S_MBW] += 1.0
-        k = max(1.0 / (st[S_MBW] + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
         floor = par[C_MBWHITE] ** 2 / n
         x, P, h = st[S_MBX : S_MBX + 5], st[S_MBP : S_MBP + 25], st[S_WUH : S_WUH + 5]
         for i in range(3):  # one scalar update per tool axis: row i of <P> (I + the sums), P u_v, P u_h
             for j in range(3):
                 h[j] = (1.0 if i == j else 0.0) + sm[3 + 3 * i + j]
             h[3], h[4] = sm[12 + i], sm[15 + i]
-            _windowed_update(x, P, h, sm[i], st, S_MBRR + i, k, floor)
+            _windowed_update(x, P, h, sm[i], st, S_MBRR + i, st[S_MBW], floor)
         _determined_diag(x, P, par[C_MBP0 : C_MBP0 + 5], st[S_MBU : S_MBU + 3])
     for i in range(19):
         sm[i] = 0.0
@@ -1003,12 +1004,11 @@ def _update_lever_arm(par, st, t, g0, g1, g2):
     st[S_LAN] = 0.0
     st[S_LAT0SET] = 0.0
     st[S_LAW] += 1.0
-    k = max(1.0 / (st[S_LAW] + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
     r, P = st[S_LAR : S_LAR + 3], st[S_LAP : S_LAP + 9]
     h = st[S_WUH : S_WUH + 3]
     for i in range(3):  # y_i = -A_i . r
         h[0], h[1], h[2] = -sm[3 + 3 * i], -sm[3 + 3 * i + 1], -sm[3 + 3 * i + 2]
-        _windowed_update(r, P, h, sm[i], st, S_LARR + i, k, st[S_WMS] / n)
+        _windowed_update(r, P, h, sm[i], st, S_LARR + i, st[S_LAW], st[S_WMS] / n)
     for i in range(12):
         sm[i] = 0.0
     _determined(r, P, par[C_LAP0], st[S_LAU : S_LAU + 3])
@@ -1054,9 +1054,8 @@ def _update_accel_bias(par, st, t, g0, g1, g2):
     st[S_BAT0SET] = 0.0
     st[S_BAN] = 0.0
     st[S_BAW] += 1.0
-    k = max(1.0 / (st[S_BAW] + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
     b = st[S_BA : S_BA + 3]
-    _windowed_update(b, P, u, y, st, S_BAR, k, st[S_WMS] / n)
+    _windowed_update(b, P, u, y, st, S_BAR, st[S_BAW], st[S_WMS] / n)
     # taken off the readings: (I - P / p0^2) b, the part the data determined (as the oracle)
     _determined(b, P, par[C_BAP0] if par[C_BADET] != 0.0 else 0.0, st[S_BAU : S_BAU + 3])
 
