@@ -263,8 +263,9 @@ def test_the_background_writer_writes_the_file_the_plain_one_does(tmp_path, suff
         with AttitudeWriter(paths[background], background=background) as w:
             for k in range(7):
                 buffer[:] = _rows(100, seed=k)  # one buffer, reused at once: write_rows copied it
-                w.write_rows(buffer, meta)
-        assert w.rows == 700
+                # a one-row chunk too (its columns are contiguous views of the buffer)
+                w.write_rows(buffer[:1] if k == 3 else buffer, meta)
+        assert w.rows == 601
     if suffix == ".csv":
         assert paths[True].read_bytes() == paths[False].read_bytes()
     else:
@@ -276,16 +277,21 @@ def test_a_background_write_error_comes_out_with_no_partial_file(tmp_path, monke
     out.write_text("the previous run's output\n")
     w = AttitudeWriter(out, background=True)
     calls = []
+    real = w._write_now
 
-    def failing(table: pa.Table) -> None:
+    def failing_second(table: pa.Table) -> None:  # the first chunk written for real: a partial file
         calls.append(table.num_rows)
+        if len(calls) == 1:
+            real(table)
+            assert [p.name for p in tmp_path.iterdir()] != ["att.csv"]  # the partial file is there
+            return
         raise InputError(f"{out}: cannot write: disk full")
 
-    monkeypatch.setattr(w, "_write_now", failing)
+    monkeypatch.setattr(w, "_write_now", failing_second)
     with pytest.raises(InputError, match="disk full"), w:
         for _ in range(20):
             w.write_rows(_rows(10), {"filter": "x", "north": "magnetic"})
-    assert calls == [10]  # the rest dropped after the first error
+    assert calls == [10, 10]  # the rest dropped after the first error
     assert w._thread is None
     assert out.read_text() == "the previous run's output\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["att.csv"]

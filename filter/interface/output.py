@@ -87,7 +87,7 @@ def rows_table(rows: np.ndarray, meta: dict) -> pa.Table:
 
     deg = np.rad2deg
     cols = {
-        "t_s": lambda: rows[:, r.O_T],
+        "t_s": lambda: rows[:, r.O_T].copy(),
         "inc_deg": lambda: deg(rows[:, r.O_INC]),
         "azi_deg": lambda: deg(rows[:, r.O_AZI]),
         "tf_deg": lambda: deg(rows[:, r.O_TF]),
@@ -95,13 +95,15 @@ def rows_table(rows: np.ndarray, meta: dict) -> pa.Table:
         "azi_sigma_deg": lambda: deg(rows[:, r.O_SAZI]),
         "tf_sigma_deg": lambda: deg(rows[:, r.O_STF]),
         "quality": lambda: rows[:, r.O_QUAL].astype(np.uint16).astype(np.int64),
-        "fax_mps2": lambda: rows[:, r.O_ACC],
-        "fay_mps2": lambda: rows[:, r.O_ACC + 1],
-        "faz_mps2": lambda: rows[:, r.O_ACC + 2],
+        "fax_mps2": lambda: rows[:, r.O_ACC].copy(),
+        "fay_mps2": lambda: rows[:, r.O_ACC + 1].copy(),
+        "faz_mps2": lambda: rows[:, r.O_ACC + 2].copy(),
     }
     names = COLUMNS if meta.get("sigma") != "none" else NO_SIGMA_COLUMNS
     schema_meta = {"filter": str(meta.get("filter", "")), "north": str(meta.get("north", ""))}
-    # arrow_array copies a strided column into a contiguous one (rows_to_stream's .copy())
+    # every column its own copy (rows_to_stream's .copy()): arrow_array wraps a contiguous array
+    # without copying, and a one-row column of the caller's buffer is contiguous, so a table
+    # queued for the background writer would read the next chunk the buffer is reused for
     table = pa.table({name: arrow_array(cols[name]()) for name in names})
     return table.replace_schema_metadata(schema_meta)
 
