@@ -389,7 +389,7 @@ class BhaSimulator:
         self._schedule_steer = Steer(s.ribs.target_toolface_deg, s.ribs.steering_ratio)
         self._cu_target = np.deg2rad(s.sensor.stabilised_toolface_deg)
         # _check_diverged's limits: 10 clearances beyond the wall, 10 times the drive's speed
-        clearance = 0.5 * (s.hole.diameter_in - s.bha.collar_od_in) * 0.0254
+        self._clearance_m = clearance = 0.5 * (s.hole.diameter_in - s.bha.collar_od_in) * 0.0254
         self._far_m = 10.0 * clearance + 0.05
         self._fast_rpm = max(10.0 * s.drive.rpm, 1000.0)
         self._check_sag()
@@ -805,12 +805,11 @@ class BhaSimulator:
         else:
             qpos, qvel = states[:, self._qpos_slice], states[:, self._qvel_slice]
             lateral = np.hypot(qpos[:, self._q["lat_x"]], qpos[:, self._q["lat_y"]])
-            clearance = 0.5 * (s.hole.diameter_in - s.bha.collar_od_in) * 0.0254
             rpm = np.abs(qvel[:, self._v["spin"]]) * 60.0 / (2 * np.pi)
-            far, fast = lateral > 10.0 * clearance + 0.05, rpm > max(10.0 * s.drive.rpm, 1000.0)
+            far, fast = lateral > self._far_m, rpm > self._fast_rpm  # the limits block_ok checks
             if np.any(far):
                 first = at(far)
-                off, mm = lateral[first], clearance * 1e3
+                off, mm = lateral[first], self._clearance_m * 1e3
                 what = f"the collar {off:.3g} m off the hole's axis (clearance {mm:.0f} mm)"
             elif np.any(fast):
                 first = at(fast)
