@@ -71,8 +71,7 @@ def count_rows(path: str | Path) -> int:
         try:
             return int(pq.ParquetFile(path).metadata.num_rows)
         except (pa.ArrowException, OSError) as exc:
-            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
-            raise InputError(f"{path}: cannot parse: {first}") from None
+            raise InputError(f"{path}: cannot parse: {_first_line(exc)}") from None
     lines, last = 0, b"\n"
     with path.open("rb") as f:
         while block := f.read(1 << 24):
@@ -86,11 +85,15 @@ _BAD_CELL = re.compile(r"In CSV column #(\d+): CSV conversion error to double: i
 _ARROW_ROW = re.compile(r"\bRow #(\d+): ")
 
 
+def _first_line(exc: BaseException) -> str:
+    """An error's first line (its type's name where it says nothing)."""
+    return (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+
+
 def _arrow_message(exc: BaseException) -> str:
     """The first line of an Arrow error, as the threaded CSV reader words it (no "Row #N: ";
     the errors name the row themselves)."""
-    first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
-    return _ARROW_ROW.sub("", first, count=1)
+    return _ARROW_ROW.sub("", _first_line(exc), count=1)
 
 
 def _raise_bad_cell(path: Path, exc: Exception) -> None:
@@ -137,8 +140,7 @@ def _read_table(path: Path) -> pa.Table:
             table = pq.read_table(path)
     except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
         _raise_bad_cell(path, exc)  # a text cell in a number column: its column and row
-        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
-        raise InputError(f"{path}: cannot parse: {first}") from None
+        raise InputError(f"{path}: cannot parse: {_first_line(exc)}") from None
     names = table.column_names
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
