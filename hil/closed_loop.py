@@ -116,17 +116,16 @@ class ClosedLoop:
             # the next block starts one sample later: the command for that time
             self._steer = self.controller.update(t + self.sim.sample_dt, md, last.inc_rad, last.azi_rad)
 
-    def _filter_block(self, block: SensorStream, rows: NDArray[np.float64]) -> AttitudeEstimate:
+    def _filter_block(self, block: SensorStream, rows: NDArray[np.float64] | None) -> AttitudeEstimate:
         """Step the filter through the block's samples (live, one frame at a time, as ``hil
-        steer`` does), each estimate into its output row of ``rows``; the last estimate."""
+        steer`` does), each estimate into its output row of ``rows`` where given; the last one."""
         if self.filter is None:
             self.filter = make_filter(self.scenario.control.filter, FilterConfig.from_stream(block))
         step = self.filter.step
-        e = step(block.frame(0))
-        estimate_to_row(e, rows[0])
-        for i in range(1, len(block)):
+        for i in range(len(block)):
             e = step(block.frame(i))
-            estimate_to_row(e, rows[i])
+            if rows is not None:
+                estimate_to_row(e, rows[i])
         return e
 
     def chunks(
@@ -137,37 +136,30 @@ class ClosedLoop:
         keep_attitude: bool = False,
     ) -> Iterator[SensorStream]:
         """Run the loop for ``duration_s`` (default: the scenario's), yielding the stream in chunks
-        of about ``chunk_s`` (whole control blocks, as :meth:`BhaSimulator.chunks`). The in-loop
-        filter's estimates are written into one preallocated buffer of output rows, a chunk's
-        worth; with ``keep_attitude`` each chunk's rows are kept in ``attitude_rows``, else the
-        buffer is reused (memory constant in the run's length)."""
+        of about ``chunk_s`` (whole control blocks, as :meth:`BhaSimulator.chunks`). With
+        ``keep_attitude`` the in-loop filter's estimates are kept as output rows, a chunk's worth
+        in ``attitude_rows`` each; else only the last one (``latest``: memory constant in the
+        run's length, and no rows written)."""
         per = max(1, round(chunk_s / CONTROL_BLOCK_S))
         parts: list[SensorStream] = []
-        buf: NDArray[np.float64] | None = None  # this chunk's output rows
-        used = 0
+        rows: list[NDArray[np.float64]] = []  # this chunk's output rows, a block's each
         for block in self.sim.chunks(duration_s, chunk_s=CONTROL_BLOCK_S, progress=progress):
-            n = len(block)
-            if buf is None or used + n > buf.shape[0]:
-                grown = np.empty((max(per * n, used + n), O_SIZE))
-                if buf is not None:
-                    grown[:used] = buf[:used]
-                buf = grown
-            self.latest = self._filter_block(block, buf[used : used + n])
-            used += n
+            out = np.empty((len(block), O_SIZE)) if keep_attitude else None
+            self.latest = self._filter_block(block, out)
+            if out is not None:
+                rows.append(out)
             self._after_block(block, self.latest)
             parts.append(block)
             if len(parts) == per:
-                yield self._chunk(parts, buf[:used], keep_attitude)
-                parts, used = [], 0
-                if keep_attitude:
-                    buf = None  # kept: the next chunk gets a buffer of its own
+                yield self._chunk(parts, rows)
+                parts, rows = [], []
         if parts:
-            yield self._chunk(parts, buf[:used], keep_attitude)
+            yield self._chunk(parts, rows)
 
-    def _chunk(self, parts: list[SensorStream], rows: NDArray[np.float64], keep: bool) -> SensorStream:
-        """The chunk of blocks ``parts`` as one stream; its output ``rows`` kept where asked."""
-        if keep:
-            self.attitude_rows.append(rows)
+    def _chunk(self, parts: list[SensorStream], rows: list[NDArray[np.float64]]) -> SensorStream:
+        """The chunk of blocks ``parts`` as one stream; its output ``rows`` kept where there are."""
+        if rows:
+            self.attitude_rows.append(np.concatenate(rows))
         return concatenate(parts)
 
     def attitude(self) -> AttitudeStream:
