@@ -49,7 +49,7 @@ from rssbench.sim.borehole import (
 from rssbench.sim.borehole import hole_quat as quat_of_hole
 from rssbench.sim.geomag import Field, igrf_field
 from rssbench.sim.noise import ColoredNoise, NoiseParams, discrete_accelerometer
-from rssbench.sim.ribs import Compiled, RibTiming, Steer, _wrap
+from rssbench.sim.ribs import Compiled, RibTiming, Steer, wrap_angle
 from rssbench.sim.scenario import Scenario
 from rssbench.sim.sensors import AxisErrors, SensorChain
 from rssbench.sim.stream import SensorStream, Truth
@@ -265,6 +265,26 @@ def _keep_mujoco_warnings() -> None:
         mujoco.set_mju_user_warning(MUJOCO_WARNINGS.append)
 
 
+#: the sensors of :func:`rssbench.sim.bha_model.build_mjcf` that no stream reads: MuJoCo's own
+#: accelerometers (the stream's comes from the site's velocity change: the module docstring)
+UNREAD_SENSORS = ("accel_strapdown", "accel_stabilised")
+
+
+def runtime_model(xml: str, mounting: str) -> mujoco.MjModel:
+    """The model the simulator runs: ``xml`` compiled without the sensors its stream does not read,
+    MuJoCo's accelerometers (:data:`UNREAD_SENSORS`: an accelerometer makes every step run
+    ``mj_rnePostConstraint``) and those of the other mounting's sensor site. Sensors do not act
+    on the physics: the states are the full model's, bit for bit, and the sensors kept read the
+    same numbers; a step costs about 5% less. ``xml`` (what a user is handed, ``bha.xml``)
+    keeps them all."""
+    other = "stabilised" if mounting == "strapdown" else "strapdown"
+    spec = mujoco.MjSpec.from_string(xml)
+    for sensor in list(spec.sensors):
+        if sensor.name in UNREAD_SENSORS or sensor.name.endswith(f"_{other}"):
+            spec.delete(sensor)
+    return spec.compile()
+
+
 class BhaSimulator:
     """Simulate scenario ``s`` in MuJoCo.
 
@@ -282,8 +302,15 @@ class BhaSimulator:
         self.field = site_field(s)
         self.field_ned_nT = self.field.field.ned_nT()
         self.xml = build_mjcf(s, self.field_ned_nT)
-        self.model = mujoco.MjModel.from_xml_string(self.xml)
+        #: the model MuJoCo runs: :attr:`xml`'s, less the sensors the stream does not read
+        #: (:func:`runtime_model`)
+        self.model = runtime_model(self.xml, s.sensor.mounting)
         self.data = mujoco.MjData(self.model)
+        # views of the data's arrays the blocks read and write (each attribute access of MjData
+        # makes a new numpy view; these stay valid: mj_resetData and mj_setState write in place)
+        d = self.data
+        self._qpos, self._qvel, self._qacc, self._qacc_warmstart = d.qpos, d.qvel, d.qacc, d.qacc_warmstart
+        self._mocap_quat = d.mocap_quat
         self.dims = dimensions(s)
         m = self.model
         self.dt = float(m.opt.timestep)
@@ -310,8 +337,11 @@ class BhaSimulator:
         }
         self._v = {name: m.jnt_dofadr[m.joint(name).id] for name in ("spin", "cu_spin", "td_spin")}
         strap = s.sensor.mounting == "strapdown"
-        self._sens = slice(0, 9) if strap else slice(9, 18)
         unit = "strapdown" if strap else "stabilised"
+        self._mag_cols, self._gyro_cols = self._sensor_cols(f"mag_{unit}"), self._sensor_cols(f"gyro_{unit}")
+        self._angle_col = self._sensor_cols(f"angle_{unit}").start
+        #: the four touch sensors (collar, rib0, rib1, rib2: consecutive)
+        self._touch_all = slice(self._sensor_cols("touch_collar").start, self._sensor_cols("touch_rib2").stop)
         self._vel_cols = self._sensor_cols(f"vel_{unit}")
         self._quat_cols = self._sensor_cols(f"quat_{unit}")
         self._gravity = np.array(m.opt.gravity)
@@ -337,10 +367,12 @@ class BhaSimulator:
         #: the toolface the pads are timed from: None, the true one; or ``(t, toolface rad, rate
         #: rad/s)``, a filter's, set by a closed loop before each control block
         self.toolface_estimate: tuple[float, float, float] | None = None
-        self.rib_forces_block = np.zeros(3)
+        #: each pad's largest force in the last control block (0..1 of full), written in place
+        self.rib_forces_block = np.zeros(len(RIB_POSITIONS_DEG))
         self._block_steer: Steer | None = None  # the steering command of the block being run
         self._block_tf_offset = 0.0  # the timing toolface less the true one at the block's start
         self._block_target_rad = 0.0  # its target toolface, rad
+        self._target_deg, self._target_rad = 0.0, np.deg2rad(0.0)  # the last target, deg and rad
         self._rib_beta = np.deg2rad(RIB_POSITIONS_DEG)
         self._cos_beta, self._sin_beta = np.cos(self._rib_beta), np.sin(self._rib_beta)
         self._configure_drive()
@@ -392,10 +424,20 @@ class BhaSimulator:
         self._clearance_m = clearance = 0.5 * (s.hole.diameter_in - s.bha.collar_od_in) * 0.0254
         self._far_m = 10.0 * clearance + 0.05
         self._fast_rpm = max(10.0 * s.drive.rpm, 1000.0)
+        #: the per-block kernels: their Compiled wrappers until :meth:`chunks` binds the
+        #: dispatchers themselves (:meth:`_bind_kernels`)
+        self._k_drive, self._k_retract, self._k_fill = drive_columns, retract_pads, fill_hole
+        self._k_ok = block_ok
         self._check_sag()
         self.reset()
 
     # -- set-up ---------------------------------------------------------------------------------
+    def _bind_kernels(self) -> None:
+        """The per-block kernels' numba dispatchers (compiled or loaded from the cache now), called
+        directly: no wrapper call a kernel, four a block."""
+        self._k_drive, self._k_retract = drive_columns.compiled(), retract_pads.compiled()
+        self._k_fill, self._k_ok = fill_hole.compiled(), block_ok.compiled()
+
     def _sensor_cols(self, name: str) -> slice:
         sensor = self.model.sensor(name)
         return slice(int(sensor.adr[0]), int(sensor.adr[0] + sensor.dim[0]))
@@ -488,7 +530,7 @@ class BhaSimulator:
         d, q = self.data, self._q
         # Start in equilibrium: lateral sag and the axial spring pre-loaded by the weight on bit.
         if s.drive.mode == "prescribed":
-            d.qvel[self._v["spin"]] = self._omega_cmd(0.0)
+            d.qvel[self._v["spin"]] = self._spin_command(0.0)
         elif s.drive.mode == "string":
             w0 = 2 * np.pi * s.drive.rpm / 60.0
             d.qvel[self._v["spin"]] = d.qvel[self._v["td_spin"]] = w0
@@ -535,16 +577,14 @@ class BhaSimulator:
         self._k_bit = np.zeros(2)  # the hole's curvature at the bit, hole frame, rad/m
         self.physics_time_s = 0.0  #: wall time spent inside MuJoCo (benchmarks: overhead ratio)
 
-    def _omega_cmd(self, t: float | Array) -> float | Array:
-        dr = self.scenario.drive
-        if dr.mode == "sliding":
-            return 0.0 * np.asarray(t)
-        return (
-            2
-            * np.pi
-            / 60.0
-            * (dr.rpm + dr.rpm_swing * np.sin(2 * np.pi * np.asarray(t) / dr.rpm_swing_period_s))
-        )
+    def _spin_command(self, t: float) -> float:
+        """The prescribed spin speed at time ``t``, rad/s: the spin column of :func:`_drive_columns`
+        (the one formula, ``2 pi / 60 (rpm + swing sin(2 pi t / period))``) for one step at ``t``,
+        plain Python (the simulator's start: numba not needed yet)."""
+        out = np.zeros((1, self.model.nu))
+        one, cols = np.zeros(1), self._drive_cols
+        _drive_columns(t, one, 0.0, 0.0, self._drive_c, cols, np.empty(1), np.empty(1), out)
+        return float(out[0, cols[0]])
 
     # -- controls -------------------------------------------------------------------------------
     def _controls(self, out: Array) -> None:
@@ -554,11 +594,11 @@ class BhaSimulator:
         :data:`rssbench.sim.ribs.pad_profile`, :data:`retract_pads`) into the simulator's block
         buffers: the operations of the array expressions they replace, in their order (the same
         numbers, ``tests/test_sim_kernels.py``), without a dozen numpy calls and allocations."""
-        s, d, a = self.scenario, self.data, self._act
+        s, qpos, a = self.scenario, self._qpos, self._act
         k_steps = out.shape[0]
         t, theta = self._t_buf[:k_steps], self._theta_buf[:k_steps]
-        theta0 = float(d.qpos[self._q["spin"]])
-        omega = float(d.qvel[self._v["spin"]])
+        theta0 = float(qpos[self._q["spin"]])
+        omega = float(self._qvel[self._v["spin"]])
         out[:] = 0.0
         if s.drive.mode == "string":
             # The top drive's PI speed controller: torque = kp (w_cmd - w) + ki * lag, the lag the
@@ -568,7 +608,7 @@ class BhaSimulator:
             dr = s.drive
             w_cmd = 2 * np.pi * dr.rpm / 60.0
             if dr.top_drive_ki_Nm_per_rad > 0.0:
-                lag = self._td_ref - float(d.qpos[self._q["td_spin"]])
+                lag = self._td_ref - float(qpos[self._q["td_spin"]])
                 self._td_integral = self._td_integral0 + dr.top_drive_ki_Nm_per_rad * lag
             out[:, a["top_drive"]] = w_cmd + self._td_integral / dr.top_drive_kp_Nms_per_rad
             self._td_ref += w_cmd * k_steps * self.dt
@@ -579,15 +619,15 @@ class BhaSimulator:
             )
             out[:, a["bit_assist"]] = np.sign(omega) * excess
         # The steps' times and the collar's angle, extrapolated at the current speed; the spin
-        # command (prescribed: _omega_cmd; sliding: none); the bit's angle, the collar's or in
+        # command (prescribed: _spin_command's formula; sliding: none); the bit's angle, the collar's or in
         # sliding the mud motor's turn on top of it (the collar stands still, the motor turns the
         # bit), drives the tri-cone mesh excitation: all of it in one compiled pass.
         steps = self._steps_dt[:k_steps]
-        drive_columns(self.t, steps, theta0, omega, self._drive_c, self._drive_cols, t, theta, out)
+        self._k_drive(self.t, steps, theta0, omega, self._drive_c, self._drive_cols, t, theta, out)
         # Roll-stabilised unit: MuJoCo's P-D servo plus an integral term here (per block), so
         # that the bearing drag of the spinning collar leaves no steady toolface offset.
         target = self._cu_target
-        error = _wrap(float(target - d.qpos[self._q["cu_spin"]]))
+        error = wrap_angle(float(target - qpos[self._q["cu_spin"]]))
         self._cu_integral += CU_INTEGRAL_GAIN * error * k_steps * self.dt
         out[:, a["cu_servo"]] = target + self._cu_integral
         pads = out[:, self._rib_cols]
@@ -601,9 +641,9 @@ class BhaSimulator:
             self._time_pads(t, theta, omega, cmd, out=pads)
         elif cmd is not None:
             pads[:] = np.clip(cmd, 0.0, 1.0)
-        #: each pad's largest force in the block; then a pad commanded to zero is vented and pulled in
-        self.rib_forces_block = np.empty(pads.shape[1])
-        retract_pads(pads, -RETRACT_FRACTION, self.rib_forces_block)
+        # each pad's largest force in the block (into rib_forces_block); then a pad commanded to
+        # zero is vented and pulled in
+        self._k_retract(pads, -RETRACT_FRACTION, self.rib_forces_block)
 
     def _time_pads(self, t: Array, theta: Array, omega: float, cmd: Steer, out: Array | None = None) -> Array:
         """The pads for a steering command, timed from the true collar angle ``theta`` or, where a
@@ -612,11 +652,13 @@ class BhaSimulator:
         optional ``(K, 3)`` array to write them into (:meth:`RibTiming.forces`)."""
         est = self.toolface_estimate
         self._block_steer, self._block_tf_offset = cmd, 0.0
-        self._block_target_rad = np.deg2rad(cmd.target_tf_deg)
+        if cmd.target_tf_deg != self._target_deg:  # the same command block after block: kept
+            self._target_deg, self._target_rad = cmd.target_tf_deg, np.deg2rad(cmd.target_tf_deg)
+        self._block_target_rad = self._target_rad
         if est is not None:
             t_est, tf_est, rate_est = est
             seen = tf_est + rate_est * (t - t_est)
-            self._block_tf_offset = _wrap(float(seen[0] - theta[0]))
+            self._block_tf_offset = wrap_angle(float(seen[0] - theta[0]))
             theta, omega = seen, rate_est
         return self.ribs.forces(t, theta, omega, self._block_target_rad, cmd.ratio, out=out)
 
@@ -638,6 +680,7 @@ class BhaSimulator:
             )
         g = self._grain_samples
         per_chunk = max(1, round(chunk_s / (self.sample_dt * g))) * g
+        self._bind_kernels()
         done = 0
         while done < total:
             n = min(per_chunk, total - done)
@@ -678,7 +721,6 @@ class BhaSimulator:
         self._controls(ctrl)
         mujoco.mj_getState(m, d, self._state0, self._spec)
         theta0 = float(self._state0[self._spin_col])  # d.qpos of the spin joint
-        t0 = time.perf_counter()
         # skip_checks: the wrapper's argument checks cost about 70 us a block (7% of a run); the
         # arrays are this simulator's own, and must be C-contiguous for rollout to write into them
         if not (sens_out.flags.c_contiguous and state_out.flags.c_contiguous and ctrl.flags.c_contiguous):
@@ -688,8 +730,9 @@ class BhaSimulator:
         k = ctrl.shape[0]
         control = self._control_buf[:k]
         control[:, : m.nu] = ctrl
-        control[:, m.nu :] = d.mocap_quat[self._hole_mocap]
-        self._warm[0] = d.qacc_warmstart
+        control[:, m.nu :] = self._hole_quat  # d.mocap_quat of the hole (_set_hole)
+        self._warm[0] = self._qacc_warmstart
+        t0 = time.perf_counter()
         self._rollout.rollout(
             self._models,
             self._datas,
@@ -705,8 +748,8 @@ class BhaSimulator:
         self.physics_time_s += time.perf_counter() - t0
         self._check_diverged(state_out)
         mujoco.mj_setState(m, d, state_out[-1], self._spec)
-        d.mocap_quat[self._hole_mocap] = control[-1, m.nu :]
-        d.qacc_warmstart[:] = d.qacc  # the last accelerations rollout left in d: next block's warm start
+        self._mocap_quat[self._hole_mocap] = control[-1, m.nu :]
+        self._qacc_warmstart[:] = self._qacc  # the last accelerations rollout left: the next warm start
         self._drill(sens_out, state_out, theta0, hole_out)
         self.t += k * self.dt
 
@@ -740,7 +783,9 @@ class BhaSimulator:
         theta[0] = theta0
         theta[1:] = states[:-1, spin]
         touch = sens[:, self._touch_cols : self._touch_cols + 3]
-        # sum_i N_i [cos, sin](theta + beta_i), by the angle sums: two sines and cosines a step
+        # sum_i N_i [cos, sin](theta + beta_i), by the angle sums: two sines and cosines a step.
+        # numpy's, not a compiled pass: ``@`` sums in BLAS's order, which a loop does not repeat,
+        # and the closed loop grows an ulp here to 4e-9 of the wall force in 10 s (controller-step)
         c, sn = np.cos(theta, out=self._drill_cos[:k]), np.sin(theta, out=self._drill_sin[:k])
         tc, ts = touch @ self._cos_beta, touch @ self._sin_beta
         impulse = (-self.dt * float(c @ tc - sn @ ts), -self.dt * float(sn @ tc + c @ ts))
@@ -771,7 +816,7 @@ class BhaSimulator:
         row[8:10] = self._inc_azi
         row[10], row[11] = fx, fy
         row[12] = math.degrees(math.hypot(self._k_bit[0], self._k_bit[1])) * 30.0
-        fill_hole(hole_out, row, md_sensor, self._md_steps[:k], 7)
+        self._k_fill(hole_out, row, md_sensor, self._md_steps[:k], 7)
         self._inc_azi = inc_azi_new
 
     def _check_diverged(self, states: Array) -> None:
@@ -784,7 +829,8 @@ class BhaSimulator:
 
         Every block gets one compiled pass (:data:`block_ok`); only one that fails it gets the
         step-by-step look (:meth:`_diverged`), which says where and why."""
-        if not block_ok(states, self.t, *self._check_cols, self._far_m, self._fast_rpm):
+        lat_x, lat_y, spin_v = self._check_cols
+        if not self._k_ok(states, self.t, lat_x, lat_y, spin_v, self._far_m, self._fast_rpm):
             self._diverged(states)
 
     def _diverged(self, states: Array) -> None:
@@ -867,14 +913,13 @@ class BhaSimulator:
     def _assemble(self, sens, v_next, t, qpos, qvel, ribs_cmd, wob, hole) -> SensorStream:
         s, q = self.scenario, self._q
         n = qpos.shape[0]
-        angle_phys = sens[:, 22] if s.sensor.mounting == "strapdown" else sens[:, 23]
-        raw = sens[:, self._sens]
+        angle_phys = sens[:, self._angle_col]
         g_phys = -self._specific_force(sens, v_next)  # specific force -> gravity convention
         # The earth rate and the hole's own turning (MuJoCo moves the hole as a mocap body, which
         # its gyro does not see) in the sensor frame: R_z(angle)^T applied to the hole-frame vector.
         c, sn = np.cos(angle_phys), np.sin(angle_phys)
         wh = hole[:, 4:7]
-        mag_in = raw[:, 3:6]
+        mag_in = sens[:, self._mag_cols]
         sag = np.deg2rad(s.sensor.sag_deg)
         if sag > 0.0:
             # BHA sag: the collar bends under its weight, and at the sensor its axis is tilted
@@ -906,7 +951,7 @@ class BhaSimulator:
             mag_in = mag_in + np.array([0.0, 0.0, self.mag_axial_interference_nT])
         accel, sat_a = self.chains["accel"].process(g_phys)
         mag, sat_m = self.chains["mag"].process(mag_in)
-        gyro, sat_g = self.chains["gyro"].process(raw[:, 6:9] + earth)
+        gyro, sat_g = self.chains["gyro"].process(sens[:, self._gyro_cols] + earth)
         rpm = qvel[:, self._v["spin"]] * 60.0 / (2 * np.pi)
         if self.colored is not None:
             for i in range(n):
@@ -923,7 +968,7 @@ class BhaSimulator:
         q_nb = rot.as_quat(scalar_first=True)
         q_nb *= np.where(q_nb[:, :1] < 0.0, -1.0, 1.0)
         # Wall-contact force: the mean over the sample interval (impulse / time) of all touches.
-        touch = sens.reshape(n, self.decimation, -1)[:, :, 18:22].sum(axis=2).mean(axis=1)
+        touch = sens.reshape(n, self.decimation, -1)[:, :, self._touch_all].sum(axis=2).mean(axis=1)
         extra = {
             "true_rpm": rpm,
             "true_wob_N": wob,

@@ -33,6 +33,9 @@ from numpy.typing import NDArray
 from rssbench.sim.bha_model import RIB_POSITIONS_DEG
 from rssbench.sim.scenario import RibSpec
 
+#: a full turn, radians (defined here: the simulator imports nothing of the filters at import)
+TWO_PI = 2.0 * math.pi
+
 Array = NDArray[np.float64]
 
 _BETA = np.deg2rad(RIB_POSITIONS_DEG)
@@ -47,37 +50,41 @@ class Steer:
     ratio: float
 
 
-#: a full turn, radians
-TWO_PI = 2.0 * math.pi
-
-
-def _wrap(x: Array | float) -> Array | float:
-    """An angle (or each of an array's) wrapped into ``[-pi, pi)``: ``mod(x + pi, 2 pi) - pi``.
-    A float stays a float, without numpy's scalar overhead: Python's ``%`` on floats is numpy's
-    ``mod`` (``fmod``, then the divisor added where the signs differ), the same numbers."""
+def wrap_angle(x: Array | float) -> Array | float:
+    """An angle (or each of an array's) wrapped into ``[-pi, pi)``: ``mod(x + pi, 2 pi) - pi``
+    (:func:`rssbench.filter.geometry.attitude.wrap_pi`'s numbers). A float stays a float, without
+    numpy's scalar overhead: Python's ``%`` on floats is numpy's ``mod`` (``fmod``, then the divisor
+    added where the signs differ), the same numbers. The simulator's one wrap helper."""
     if isinstance(x, float):
         return (x + math.pi) % TWO_PI - math.pi
     return np.mod(x + np.pi, TWO_PI) - np.pi
 
 
 class Compiled:
-    """A numba-compiled twin of the plain-Python function ``py_func`` (``njit``, cached like the
-    filter kernels: :mod:`rssbench.filter.kernels.jitcache`), compiled, or loaded from the cache,
-    on its first call: importing the module that defines one does not import numba."""
+    """A numba-compiled twin of the plain-Python function ``py_func``, compiled, or loaded from
+    numba's cache, on its first call: importing the module that defines one does not import numba.
+
+    It is compiled as the filter kernels are, with :data:`rssbench.filter.kernels.core.jit` (their
+    options, and their cache: :mod:`rssbench.filter.kernels.jitcache`, imported before numba so
+    that numba's cache folder is set when numba loads). :meth:`compiled` gives the dispatcher
+    itself, for a caller that calls it every control block (no wrapper in between)."""
 
     def __init__(self, py_func: Callable[..., Any]) -> None:
         self.py_func = py_func
         self._jit: Callable[..., Any] | None = None
         self.__doc__ = py_func.__doc__
 
-    def __call__(self, *args: Any) -> Any:
+    def compiled(self) -> Callable[..., Any]:
+        """The numba dispatcher (made on the first call)."""
         if self._jit is None:
-            from numba import njit
+            from rssbench.filter.kernels import jitcache  # noqa: F401  (first: numba's cache folder)
+            from rssbench.filter.kernels.core import jit
 
-            from rssbench.filter.kernels.jitcache import CACHING
+            self._jit = jit(self.py_func)
+        return self._jit
 
-            self._jit = njit(cache=CACHING, nogil=True, error_model="numpy")(self.py_func)
-        return self._jit(*args)
+    def __call__(self, *args: Any) -> Any:
+        return (self._jit or self.compiled())(*args)
 
 
 def _pad_profile(
@@ -135,12 +142,14 @@ class RibTiming:
         self.ribs = ribs
         self.half_window = 0.5 * np.deg2rad(ribs.window_deg)
         self.ramp = max(np.deg2rad(ribs.ramp_deg), 1e-9)
+        self._half_window_f, self._ramp_f = float(self.half_window), float(self.ramp)  # for pad_profile
         self.pad_speed_mps = ribs.force_kN * 1e3 / ribs.damping_Nspm  # the pad's free speed
         self.gap_m = gap_m
         self._omega_table = np.linspace(0.0, self.LEAD_TABLE_RPS, 101)
         self._lag_table = np.array([self._lag(w) for w in self._omega_table])
         #: the learnt correction of the lead (``lead = "adaptive"``), radians (see :meth:`learn`)
         self.trim_rad = 0.0
+        self._lead_fixed = float(np.deg2rad(ribs.lead_deg))  # lead = "fixed", radians
 
     def _lag(self, omega: float) -> float:
         """How far past the push direction the pad's force centre falls at spin rate ``omega``:
@@ -161,17 +170,26 @@ class RibTiming:
         return float(np.arctan2(np.sum(delivered * np.sin(phi)), np.sum(delivered * np.cos(phi))))
 
     def lead_rad(self, omega_rps: float | Array) -> float | Array:
-        """The angle the window opens early at spin rate ``omega_rps`` (see the module docstring)."""
+        """The angle the window opens early at spin rate ``omega_rps`` (see the module docstring):
+        a float for a float (the simulator's case, once a block: no numpy scalars), else an array."""
+        if isinstance(omega_rps, float):
+            w = omega_rps
+            if self.ribs.lead == "none":
+                return 0.0 * w
+            if self.ribs.lead == "fixed":  # np.sign's numbers: 1, -1, 0, or NaN
+                sign = 1.0 if w > 0.0 else -1.0 if w < 0.0 else 0.0 if w == 0.0 else math.nan
+                return self._lead_fixed * sign
+            trim = self.trim_rad if self.ribs.lead == "adaptive" else 0.0
+            lead = float(np.interp(abs(w), self._omega_table, self._lag_table)) + trim
+            return math.copysign(lead, w) if w != 0.0 else 0.0
         if self.ribs.lead == "none":
             return 0.0 * np.asarray(omega_rps)
         if self.ribs.lead == "fixed":
             return np.deg2rad(self.ribs.lead_deg) * np.sign(omega_rps)
         trim = self.trim_rad if self.ribs.lead == "adaptive" else 0.0
-        if isinstance(omega_rps, float) or np.ndim(omega_rps) == 0:  # the simulator's case: no arrays
-            w = float(omega_rps)
-            lead = float(np.interp(abs(w), self._omega_table, self._lag_table)) + trim
-            return math.copysign(lead, w) if w != 0.0 else 0.0
         w = np.asarray(omega_rps, dtype=float)
+        if w.ndim == 0:
+            return float(self.lead_rad(float(w)))
         return np.sign(w) * (np.interp(np.abs(w), self._omega_table, self._lag_table) + trim)
 
     def learn(self, measured_tf_rad: float, target_tf_rad: float, seconds: float) -> None:
@@ -207,26 +225,29 @@ class RibTiming:
         they come from :data:`pad_profile`, compiled: the same numbers as the array expressions
         of the other case, in a microsecond instead of a dozen numpy calls.
         """
+        if out is None:
+            out = np.empty((np.shape(theta)[0], len(_BETA)))
+        cycle = float(self.ribs.steering_cycle_s)
+        if isinstance(omega_rps, float):  # the simulator's case: one spin rate, floats only
+            push = target_tf_rad + math.pi - self.lead_rad(omega_rps)
+            pad_profile(
+                np.ascontiguousarray(theta, dtype=float),
+                _BETA,
+                push,
+                self._half_window_f,
+                self._ramp_f,
+                np.ascontiguousarray(t, dtype=float),
+                cycle,
+                ratio * cycle,
+                out,
+            )
+            return out
         theta = np.asarray(theta, dtype=float)
         push = target_tf_rad + np.pi - self.lead_rad(omega_rps)  # a number, or one per step
-        if out is None:
-            out = np.empty((theta.shape[0], len(_BETA)))
-        if not isinstance(push, float) and np.ndim(push) != 0:
-            offset = theta[:, None] + _BETA[None, :] - push[:, None]
-            margin = self.half_window - np.abs(_wrap(offset))
-            profile = np.clip(margin / self.ramp, 0.0, 1.0)  # trapezoid: ramps at the window's edges
-            out[:] = np.where(self.steering(np.asarray(t), ratio)[:, None], profile, 0.0)
-            return out
-        cycle = self.ribs.steering_cycle_s
-        pad_profile(
-            np.ascontiguousarray(theta),
-            _BETA,
-            float(push),
-            float(self.half_window),
-            float(self.ramp),
-            np.ascontiguousarray(t, dtype=float),
-            float(cycle),
-            float(ratio * cycle),
-            out,
-        )
+        if np.ndim(push) == 0:
+            return self.forces(t, theta, float(omega_rps), target_tf_rad, ratio, out=out)
+        offset = theta[:, None] + _BETA[None, :] - push[:, None]
+        margin = self.half_window - np.abs(wrap_angle(offset))
+        profile = np.clip(margin / self.ramp, 0.0, 1.0)  # trapezoid: ramps at the window's edges
+        out[:] = np.where(self.steering(np.asarray(t), ratio)[:, None], profile, 0.0)
         return out

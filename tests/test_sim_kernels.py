@@ -6,15 +6,25 @@ equal the array code they replace."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
+import mujoco
 import numpy as np
 import pytest
 
 from rssbench.errors import InputError
 from rssbench.sim import borehole as bh
 from rssbench.sim.bha_model import RETRACT_FRACTION
-from rssbench.sim.mujoco_sim import BhaSimulator, block_ok, drive_columns, fill_hole, retract_pads
-from rssbench.sim.ribs import _BETA, TWO_PI, RibTiming, _wrap, pad_profile
+from rssbench.sim.mujoco_sim import (
+    UNREAD_SENSORS,
+    BhaSimulator,
+    block_ok,
+    drive_columns,
+    fill_hole,
+    retract_pads,
+    runtime_model,
+)
+from rssbench.sim.ribs import _BETA, TWO_PI, RibTiming, pad_profile, wrap_angle
 from rssbench.sim.scenario import RibSpec, Scenario, load_scenario, with_overrides
 
 RNG = np.random.default_rng(2026)
@@ -36,8 +46,8 @@ def test_numpys_float64_sin_and_cos_are_libms():
 
 def test_wrap_of_a_float_is_the_arrays():
     x = np.concatenate([RNG.uniform(-50.0, 50.0, 5000), [-np.pi, np.pi, 0.0, -0.0, 3 * np.pi, -TWO_PI]])
-    same(_wrap(x), np.array([_wrap(v) for v in x.tolist()]))
-    assert isinstance(_wrap(1.0), float)
+    same(wrap_angle(x), np.array([wrap_angle(v) for v in x.tolist()]))
+    assert isinstance(wrap_angle(1.0), float)
 
 
 def _pad_reference(theta, push, half_window, ramp, t, cycle, ratio):
@@ -180,8 +190,75 @@ def test_fill_hole_is_the_broadcast_row_and_the_depths():
 
 def test_the_compiled_kernels_run_compiled():
     BhaSimulator(with_overrides(Scenario(), duration_s=0.1)).simulate()
+    from rssbench.filter.kernels import jitcache
+
     for kernel in (pad_profile, block_ok, drive_columns, retract_pads, fill_hole):
         assert kernel._jit is not None and kernel._jit.signatures, kernel.py_func.__name__
+        # compiled as the filter kernels are (rssbench.filter.kernels.core.jit): their options and cache
+        options = kernel._jit.targetoptions
+        assert options["nogil"] and options["error_model"] == "numpy" and not options.get("fastmath")
+        assert (type(kernel._jit._cache).__name__ != "NullCache") == jitcache.CACHING  # cached on disk
+
+
+@pytest.mark.parametrize("mounting", ["strapdown", "stabilised"])
+def test_the_runtime_model_runs_the_full_models_physics(mounting):
+    """:func:`runtime_model` drops sensors only: 300 steps of the scenario's controls give the full
+    model's states bit for bit, and every sensor it keeps reads the full model's numbers."""
+    s = with_overrides(load_scenario("rotating-150rpm-steering"), duration_s=0.3)
+    s = replace(s, sensor=replace(s.sensor, mounting=mounting))
+    sim = BhaSimulator(s)
+    full = mujoco.MjModel.from_xml_string(sim.xml)
+    trim = runtime_model(sim.xml, mounting)
+    assert trim.nsensordata == sim.model.nsensordata
+    names = {full.sensor(i).name for i in range(full.nsensor)}
+    kept = [trim.sensor(i).name for i in range(trim.nsensor)]
+    other = "stabilised" if mounting == "strapdown" else "strapdown"
+    assert set(kept) == {n for n in names if n not in UNREAD_SENSORS and not n.endswith(other)}
+    assert trim.nsensordata < full.nsensordata
+    # the simulator's run-time changes to its model (the drive's actuators), on the full model too
+    for field in ("actuator_gainprm", "actuator_biasprm", "dof_frictionloss", "dof_armature"):
+        getattr(full, field)[:] = getattr(sim.model, field)
+        getattr(trim, field)[:] = getattr(sim.model, field)
+    runs = []
+    for m in (full, trim):
+        d = mujoco.MjData(m)
+        mujoco.mj_resetData(m, d)
+        d.qvel[sim._v["spin"]] = 15.7
+        d.qpos[sim._q["lat_x"]] = 0.004
+        rows, sensors = [], []
+        for k in range(300):
+            d.ctrl[:] = 0.0
+            d.ctrl[sim._act["rib0"] : sim._act["rib2"] + 1] = (k // 50) % 2  # pads out and in
+            d.ctrl[sim._act["spin_drive"]] = 15.7
+            mujoco.mj_step(m, d)
+            rows.append(np.concatenate([d.qpos, d.qvel, d.qacc]))
+            sensors.append({m.sensor(i).name: d.sensor(i).data.copy() for i in range(m.nsensor)})
+        runs.append((np.array(rows), sensors))
+    same(runs[0][0], runs[1][0])
+    assert np.any(np.concatenate([x["touch_rib0"] for x in runs[1][1]]) > 0.0)  # the pads touched
+    for a, b in zip(runs[0][1], runs[1][1], strict=True):
+        for name in kept:
+            same(a[name], b[name])
+
+
+def test_the_spin_command_is_the_drive_columns_formula():
+    """The prescribed start speed comes from ``drive_columns``' spin column: the formula the
+    simulator had in ``_omega_cmd``, ``2 pi / 60 (rpm + swing sin(2 pi t / period))``."""
+    s = Scenario()
+    s = replace(s, drive=replace(s.drive, rpm=137.0, rpm_swing=12.0, rpm_swing_period_s=7.0))
+    sim = BhaSimulator(s)
+    for t in (0.0, 1.3, 5.25):
+        want = 2 * np.pi / 60.0 * (137.0 + 12.0 * np.sin(2 * np.pi * np.asarray(t) / 7.0))
+        assert sim._spin_command(t) == float(want)
+    assert float(sim.data.qvel[sim._v["spin"]]) == sim._spin_command(0.0) == 2 * np.pi / 60.0 * 137.0
+
+
+def test_rib_forces_block_is_one_array_written_in_place():
+    sim = BhaSimulator(with_overrides(load_scenario("rotating-150rpm-steering"), duration_s=0.5))
+    block = sim.rib_forces_block
+    for _ in sim.chunks():
+        pass
+    assert sim.rib_forces_block is block and block.shape == (3,) and np.any(block > 0.0)
 
 
 # -- the borehole: scalar arithmetic and bisect, against the array code they replace -------------
