@@ -36,6 +36,7 @@ VARIANTS = {
     "gyro-bias prior 0.01 rad/s (was 0.003)": RssUKFParams(p0_gyro_bias_rps=0.01),
     "+ 1 s coarse alignment": RssUKFParams(align_s=1.0),
     "magnetometer as heading only": RssUKFParams(mag_heading_only=True),
+    "- the field's error along the tilt direction as a state": RssUKFParams(mag_bias_state=False),
 }
 SCENARIOS = ("rotating-150rpm-steering", "stick-slip", "paper", "sliding")
 

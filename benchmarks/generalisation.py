@@ -114,6 +114,7 @@ ABLATION: dict[str, dict[str, object]] = {
     "- lever arm (the tool's radius, given or estimated)": {"use_centripetal": False},
     "- lever arm estimated where no radius is given": {"estimate_lever_arm": False},
     "- magnetometer hard iron estimated": {"estimate_mag_bias": False},
+    "- the field's error along the tilt direction as a state": {"mag_bias_state": False},
     "+ magnetometer as a heading only": {"mag_heading_only": True},
 }
 #: the stream groups of the ablation table: a row label's prefix

@@ -12,10 +12,13 @@ and azimuth, with what a real tool and a real site bring:
   --dip``) is the generator's, off by N(0, 150 nT) in its vertical and horizontal parts (the
   declination is the true one: a declination error is an azimuth offset no filter can see).
 
-Each draw is filtered by the compiled rss-ukf as a user runs it (the site's flags, no tool): its
-default, and the same with ``estimate_mag_bias`` off, in the same process. The table: each draw's
-inclination / azimuth RMS after 60 s, then the RMS over the draws and the share of draws each
-variant wins, with the ratio to the anchor (the filter without the estimate).
+Each draw is filtered by the compiled rss-ukf as a user runs it (the site's flags, no tool), in
+the same process: its default (the hard-iron estimate, ``estimate_mag_bias``, and the field's
+error along the tilt direction as a UKF state, ``mag_bias_state``), each of the two off, both
+off (the anchor), and the magnetometer for the heading only (``mag_heading_only``, the MWD
+practice, which no magnetic error can tilt). The table: each draw's inclination / azimuth RMS
+after 60 s, then the RMS over the draws and the share of draws each variant wins, with the
+ratio to the anchor.
 """
 
 from __future__ import annotations
@@ -41,7 +44,13 @@ HARD_IRON_SIGMA_NT = (70.0, 70.0, 220.0)
 #: the reference field's error, vertical and horizontal, 1-sigma, nT (a global model's)
 FIELD_SIGMA_NT = 150.0
 SETTLE_S = 60.0
-VARIANTS = {"with the estimate": {}, "without (anchor)": {"estimate_mag_bias": False}}
+VARIANTS = {
+    "default": {},
+    "without the field-error state": {"mag_bias_state": False},
+    "without the hard-iron estimate": {"estimate_mag_bias": False},
+    "heading-only magnetometer": {"mag_heading_only": True},
+    "neither (anchor)": {"estimate_mag_bias": False, "mag_bias_state": False},
+}
 
 
 def draw(rng: np.random.Generator, k: int, duration_s: float) -> tuple[fg.ForeignScenario, dict[str, float]]:
@@ -87,8 +96,9 @@ def run(draws: int, seed: int, duration_s: float = 120.0, settle_s: float = SETT
     return out
 
 
-def table(results: np.ndarray) -> str:
-    """The per-variant summary: RMS over the draws, its ratio to the anchor, the draws won."""
+def table(results: np.ndarray, names: list[str] | None = None) -> str:
+    """The per-variant summary: RMS over the draws, its ratio to the anchor (the last variant),
+    the draws won; ``names`` one per variant (default: :data:`VARIANTS`')."""
     rms = np.sqrt(np.mean(results**2, axis=0))
     anchor = rms[-1]
     lines = [
@@ -96,7 +106,7 @@ def table(results: np.ndarray) -> str:
         "| draws won: inc / azi |",
         "|---|---:|---:|---:|---:|---:|",
     ]
-    for j, name in enumerate(VARIANTS):
+    for j, name in enumerate(names or list(VARIANTS)):
         others = np.delete(results, j, axis=1)
         won = [int(np.sum(results[:, j, a] < others[:, :, a].min(axis=1))) for a in (0, 1)]
         lines.append(

@@ -36,6 +36,11 @@ Beyond the paper's filter (which rotates its state at the earth rate only):
   with the reference field's two errors; prior the tool's magnetometer ``bias_nT``): a spinning
   tool's lateral hard iron to a few nT, its axial part as well as the site's field allows; a
   sensor that does not turn (a hand, a sliding or roll-stabilised tool) is left alone;
+- what the magnetometer still holds of a bias where it would tilt the attitude (the site
+  field's error and the undetermined hard iron, along the direction across the field and
+  magnetic east) as a tenth state, a navigation-frame field (``_hx``): the accelerometer
+  separates it from the tilt over time, so that an axial magnetisation no longer tilts the
+  inclination, and the reported sigma carries it;
 - or (``use_velocity_state`` off) the accelerometer as a measurement of gravity with white
   vibration ``accel_std_mps2``, with optionally a first-order Gauss-Markov disturbance
   acceleration state in the tool frame (rib pushes, wall contact) or a body-fixed bias state;
@@ -138,6 +143,13 @@ ACCEL_BIAS_TILT_SIGMA = float(np.deg2rad(1.0))
 #: a window of the hard-iron estimate counts where the tool turned at least this far about its
 #: axis in it, one way (rad; ``RssUKF._update_mag_bias``)
 MAG_BIAS_TURN_RAD = 2.0 * np.pi
+#: the reference field's error along ``w`` is free (a state the magnetometer's reading depends
+#: on: ``RssUKF._hx``) only where the last whole window of ``accel_bias_window_s`` turned the tool
+#: at least this fast about its axis, one way (rad/s; half a turn a second, 30 r/min): then a
+#: body-fixed accelerometer offset (a bias, a vibration's rectified part) averages out of the
+#: accelerometer's tilt and that tilt can tell the field's error; on a sensor that does not turn
+#: the two are one unknown, and the magnetometer keeps the tilt
+FIELD_STATE_SPIN_RPS = np.pi
 
 #: seconds after initialisation before the magnetometer's dip is checked against the attitude
 DIP_CHECK_AFTER_S = 10.0
@@ -241,6 +253,15 @@ class RssUKFParams:
     #: the magnetometer corrects the heading only (the horizontal direction of the measured field
     #: against the reference's), so that its errors and the reference dip cannot tilt the attitude
     mag_heading_only: bool = False
+    #: the magnetometer's remaining bias along the one direction where it tilts the attitude, a
+    #: tenth state of the UKF (see ``_hx``): the reference field's error and the hard iron the
+    #: estimate has not determined (a drill string's axial magnetisation), as a field fixed in the
+    #: navigation frame along ``w = B_hat x e`` (e: magnetic east); prior 1-sigma the hard iron's
+    #: and the field's in quadrature, random walk ``mag_bias_walk_nT`` per sqrt(s) (the tool's
+    #: axis turns slowly through the hole's curve). Off (or heading-only, or no magnetometer):
+    #: the state is carried and nothing observes it
+    mag_bias_state: bool = True
+    mag_bias_walk_nT: float = 0.5
     #: coarse alignment without a gyro: the attitude starts from the means over this many seconds
     #: of terms that are invariant to a rotation about the tool axis and linear in the
     #: accelerometer (see ``_align``); 0: the first sample alone. Off by default: the bit's
@@ -301,9 +322,11 @@ class RssUKF(AttitudeFilter):
             key: min(float(meta[key]) * (1.0 - 1e-9) if meta.get(key) else np.inf, limit)
             for key, limit in PHYSICAL_LIMITS.items()
         }
-        self.points = MerweScaledSigmaPoints(9, p.alpha, p.beta, p.kappa)
+        self._bstate = p.mag_bias_state and p.use_mag and not p.mag_heading_only
+        self._dim = 10
+        self.points = MerweScaledSigmaPoints(self._dim, p.alpha, p.beta, p.kappa)
         self._survey_points = MerweScaledSigmaPoints(3, 1.0, 2.0, 0.0)  # the output sigmas (7 points)
-        self.ukf = UnscentedKalmanFilter(9, 6, self._fx, self._hx, self.points, redraw=True)
+        self.ukf = UnscentedKalmanFilter(self._dim, 6, self._fx, self._hx, self.points, redraw=True)
         self._w_ie_n = earth_rate_ned(config.latitude_rad, config.earth_rate_rps)
         #: the third state block: the vibration (if on), else the velocity (if on), else the
         #: accelerometer bias (if on)
@@ -377,9 +400,13 @@ class RssUKF(AttitudeFilter):
     def _reset(self) -> None:
         p = self.params
         self.q = np.array([1.0, 0.0, 0.0, 0.0])
-        self.ukf.x = np.zeros(9)
+        self.ukf.x = np.zeros(self._dim)
+        p0_field_error = self._p0_mag_bias**2 + p.p0_field_nT**2  # along w (_hx)
         self.ukf.P = np.diag(
-            [p.p0_attitude_rad**2] * 3 + [p.p0_gyro_bias_rps**2] * 3 + [self._p0_third**2] * 3
+            [p.p0_attitude_rad**2] * 3
+            + [p.p0_gyro_bias_rps**2] * 3
+            + [self._p0_third**2] * 3
+            + [p0_field_error]
         )
         self._b_n: np.ndarray | None = (
             None if self._field_meta is None else np.asarray(self._field_meta, float)
@@ -390,6 +417,9 @@ class RssUKF(AttitudeFilter):
         self._wdot = np.zeros(3)
         self._mtf_prev: float | None = None  # the last magnetometer sample's toolface, and its time
         self._mtf_t = 0.0
+        self._spin_sum = 0.0  # this window's turn about the tool axis (_spin), and its start
+        self._spin_t0: float | None = None
+        self._spinning = False  # the last whole window turned the tool (FIELD_STATE_SPIN_RPS)
         self._gyro_now = False  # this sample's rate is the gyro's
         self._align_with_gyro: bool | None = None  # decided at the first aligned sample
         self._initialised = False
@@ -605,6 +635,21 @@ class RssUKF(AttitudeFilter):
         return out
 
     def _hx(self, sig: np.ndarray) -> np.ndarray:
+        """Each point's predicted accelerometer (the velocity, or gravity) and magnetometer.
+
+        The magnetometer reads ``C_bn (B_ref + f w)``: ``f`` (state 9, nT) is the reference
+        field's remaining error along ``w = B_hat x e``, in the field's vertical plane across it
+        (``e`` magnetic east). Across the field the reading tells two rotations, a heading error
+        (along ``e`` in the tool frame) and a turn about magnetic east, a tilt, along ``w``. A
+        field error along ``e`` is an azimuth offset nothing else tells; along ``w`` it is a tilt
+        that the accelerometer contradicts. What puts one there is fixed in the navigation frame
+        while the tool turns about its axis: the site's field model missing the local field
+        (about 150 nT), and the hard iron the estimate has not determined (``_update_mag_bias``:
+        the axial part, a drill string's magnetisation, ISCWSA's 220 nT). As a state, it is
+        separated from the tilt by the accelerometer over time, instead of tilting the
+        inclination by its angle (0.1 deg for an axial 300 nT, ``benchmarks/hard_iron.py``), and
+        the tilt's reported sigma carries it (the covariance's attitude block is the marginal).
+        """
         q_now = quat_multiply(self.q, rotvec_to_quat(sig[:, 0:3]))
         # Each sensor reports the attitude its chain's delay ago.
         q_i = quat_multiply(q_now, rotvec_to_quat(-self._w * self.delay_s)[None, :])
@@ -625,7 +670,28 @@ class RssUKF(AttitudeFilter):
             m_n = rotate_to_body(quat_conjugate(q_m), self._mag_meas)
             heading = np.arctan2(m_n[:, 1], m_n[:, 0]) - np.arctan2(self._b_n[1], self._b_n[0])
             return np.concatenate([g_b, wrap_pi(heading)[:, None]], axis=1)
+        if self._bstate:
+            b = self._b_n
+            b_h = max(float(np.hypot(b[0], b[1])), 1e-9)
+            w_n = np.cross(b / float(np.linalg.norm(b)), np.array([-b[1], b[0], 0.0]) / b_h)
+            # the field's error free once the tool has turned, else held at its estimate (the
+            # centre point's): not observed, as it cannot be told from an accelerometer offset
+            ref = b[None, :] + sig[:, 9:10] * w_n[None, :] if self._spinning else b + sig[0, 9] * w_n
+            return np.concatenate([g_b, rotate_to_body(q_m, ref)], axis=1)
         return np.concatenate([g_b, rotate_to_body(q_m, self._b_n)], axis=1)
+
+    def _spin(self, t_s: float, dt: float) -> None:
+        """Whether the tool turns about its axis: the turn ``w_z dt`` summed over windows of
+        ``accel_bias_window_s``; at each window's end, ``_spinning`` is whether it averaged at
+        least ``FIELD_STATE_SPIN_RPS``, one way (see there)."""
+        if self._spin_t0 is None:
+            self._spin_t0 = t_s - dt
+        self._spin_sum += self._w[2] * dt
+        window = t_s - self._spin_t0
+        if window + 1e-9 >= self.params.accel_bias_window_s:
+            self._spinning |= abs(self._spin_sum) >= FIELD_STATE_SPIN_RPS * window
+            self._spin_sum = 0.0
+            self._spin_t0 = t_s
 
     def _lever_arm_acceleration(self) -> np.ndarray:
         """Sensor at r (on the tool x axis at the given radius, or the estimate): the reading is
@@ -651,7 +717,8 @@ class RssUKF(AttitudeFilter):
         # the gyro noise is a density: per step its variance grows with dt (at the reference rate
         # it is the per-sample value), as the measurement noise's information per second is fixed
         q_gyro = p.gyro_noise_rps**2 * dt * (dt * self._rate_factor)
-        return np.diag([q_gyro] * 3 + [p.gyro_bias_walk_rps**2 * dt] * 3 + [q_vib + 1e-12] * 3)
+        q_field = p.mag_bias_walk_nT**2 * dt
+        return np.diag([q_gyro] * 3 + [p.gyro_bias_walk_rps**2 * dt] * 3 + [q_vib + 1e-12] * 3 + [q_field])
 
     # -- stepping -------------------------------------------------------------------------------
     def _usable(self, v: np.ndarray, limit_key: str) -> bool:
@@ -746,6 +813,7 @@ class RssUKF(AttitudeFilter):
             dt = frame.t_s - self._t_prev
             self._wdot = (w_meas - self._w) / dt if dt > 0 else np.zeros(3)
             self._w = w_meas
+            self._spin(frame.t_s, dt)
             if self._velocity:  # this sample's reading drives the velocity (lever arm removed)
                 lever = self._lever_arm_acceleration() if self.radius_m or self._lever_est else 0.0
                 self._accel_in = frame.accel_mps2 - self._p_k + lever - self._b_used if accel_ok else None

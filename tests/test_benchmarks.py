@@ -276,7 +276,7 @@ def test_hard_iron_bench_draws_iscwsa_errors_and_counts_its_wins(capsys):
     np.testing.assert_allclose(np.rad2deg(st.truth.inc_rad), s.inc_deg, atol=1e-9)
 
     results = np.array([[[0.1, 0.2], [0.2, 0.2]], [[0.3, 0.1], [0.1, 0.4]]])  # (draws, variants, 2)
-    lines = hi.table(results).splitlines()
+    lines = hi.table(results, ["with", "without (anchor)"]).splitlines()
     rms_with = np.sqrt((0.1**2 + 0.3**2) / 2)
     rms_anchor = np.sqrt((0.2**2 + 0.1**2) / 2)
     assert f"| {rms_with:.3f} | {rms_with / rms_anchor:.2f}x |" in lines[2]
@@ -285,4 +285,22 @@ def test_hard_iron_bench_draws_iscwsa_errors_and_counts_its_wins(capsys):
 
     assert hi.main(["--quick"]) == 0
     out = capsys.readouterr().out
-    assert "| 0 | " in out and "| 1 | " in out and "| without (anchor) |" in out
+    assert "| 0 | " in out and "| 1 | " in out and "| neither (anchor) |" in out
+
+
+def test_rss_single_bench_prints_its_rate_and_the_same_runs_anchor(capsys):
+    """The single-stream kernel bench: a row for filterpy's anchor and one for rss-ukf, whose
+    ratio is its printed rate over the anchor's (to the printed rounding)."""
+    import bench_rss_single as b
+
+    st = b.stream(3.0)
+    assert len(st.t_s) == 300 and st.meta["total_field_nT"] > 0.0
+    assert b.main(["--seconds", "3", "--repeats", "1"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    rows = {line.split("|")[1].strip(): line.split("|") for line in out if "/s" in line}
+    anchor = _number(rows["filterpy UKF, paper's model (anchor)"][3])
+    rate = _number(rows["rss-ukf, compiled, one stream"][3])
+    ratio = _number(rows["rss-ukf, compiled, one stream"][4])
+    assert rate > anchor > 0.0
+    # the printed ratio is the exact one to 0.05; the printed rates are each rounded to 0.5 /s
+    assert abs(ratio - rate / anchor) <= 0.05 + ratio * (0.5 / anchor + 0.5 / rate) + 1e-9

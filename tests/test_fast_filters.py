@@ -23,7 +23,7 @@ from rssbench.filter.interface.base import AttitudeStream, FilterConfig
 from rssbench.filter.kernels.batch import run_batch, run_streams
 from rssbench.filter.kernels.paper import FastPaperUKF, FastWhiteUKF
 from rssbench.filter.kernels.rows import O_INC, O_SIZE, rows_to_stream
-from rssbench.filter.kernels.rss import S_LAR, S_MBU, FastRssUKF
+from rssbench.filter.kernels.rss import S_LAR, S_MBU, S_SPINNING, FastRssUKF
 from rssbench.filter.paper_ukf import PaperUKF, PaperUKFParams, WhiteUKF
 from rssbench.filter.registry import make_filter
 from rssbench.filter.rss_ukf import RssUKF, RssUKFParams
@@ -250,8 +250,10 @@ def test_the_hard_iron_estimate_is_transcribed_exactly():
     spoilt with bad input (gyro dropouts among it, each turned by the magnetometer's toolface):
     with alpha = 1 the kernel reproduces the oracle's five states to 1e-9 nT, their covariance to
     1e-9 nT^2 and every output (and the filtered accelerometer) to 1e-11, and the oracle finds the
-    lateral hard iron to 20 nT on both. The sensors' full scales are in the stick-slip stream's
-    meta (spoil's readings at them are then flagged, not used as a 100 g sample)."""
+    lateral hard iron to 20 nT on both; the field's error along the tilt direction (the UKF's
+    tenth state, freed once the tool turned) to 1e-7 nT. The sensors' full scales are in the
+    stick-slip stream's meta (spoil's readings at them are then flagged, not used as a 100 g
+    sample)."""
     import foreign_gen as fg
 
     def hard_iron(stick_slip: bool) -> SensorStream:
@@ -285,6 +287,11 @@ def test_the_hard_iron_estimate_is_transcribed_exactly():
         np.testing.assert_allclose(x, ref_f._m_est, rtol=0, atol=1e-9)
         np.testing.assert_allclose(P, ref_f._P_m, rtol=0, atol=1e-9)
         np.testing.assert_allclose(fast_f.state[S_MBU : S_MBU + 3], ref_f._m_used, rtol=0, atol=1e-9)
+        # the field's error along w (the tenth state), freed by the spin latch in both
+        _, x_ukf, P_ukf = fast_f.nominal
+        assert ref_f._spinning and fast_f.state[S_SPINNING] == 1.0 and abs(ref_f.ukf.x[9]) > 1.0
+        np.testing.assert_allclose(x_ukf[9], ref_f.ukf.x[9], rtol=0, atol=1e-7)
+        np.testing.assert_allclose(P_ukf[9], ref_f.ukf.P[9], rtol=1e-9, atol=1e-12)
         np.testing.assert_array_equal(fast.quality, ref.quality)
         for name in (*FIELDS, "accel_filt_mps2"):
             np.testing.assert_allclose(
@@ -444,9 +451,9 @@ def test_compiled_start_from_equals_the_oracle(mujoco_stream):
     cfg = FilterConfig.from_stream(s)
     rng = np.random.default_rng(2)
     q = np.array([-0.3, 0.5, 0.6, 0.2])  # not unit, negative scalar part: normalised and flipped
-    x = rng.normal(0.0, 1e-3, 9)
-    a = rng.normal(0.0, 1e-3, (9, 9))
-    P = a @ a.T + 1e-6 * np.eye(9) + 1e-9 * rng.normal(size=(9, 9))  # slightly asymmetric
+    x = rng.normal(0.0, 1e-3, 10)
+    a = rng.normal(0.0, 1e-3, (10, 10))
+    P = a @ a.T + 1e-6 * np.eye(10) + 1e-9 * rng.normal(size=(10, 10))  # slightly asymmetric
     fast, ref = FastRssUKF(cfg), RssUKF(cfg)
     fast.start_from(q, x, P)
     ref.start_from(q, x, P)

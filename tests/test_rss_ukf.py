@@ -539,8 +539,8 @@ def _rest_error_after(stream, truth_q, params: RssUKFParams, tilt_deg: float, af
     f = FastRssUKF(cfg, params)
     tilt = Rotation.from_rotvec([np.deg2rad(tilt_deg), 0.0, 0.0])
     q_off = Rotation.from_quat(truth_q[0], scalar_first=True) * tilt
-    P = np.diag([np.deg2rad(3.0) ** 2] * 3 + [0.003**2] * 3 + [params.velocity_std_mps**2] * 3)
-    f.start_from(q_off.as_quat(scalar_first=True), np.zeros(9), P)
+    P = np.diag([np.deg2rad(3.0) ** 2] * 3 + [0.003**2] * 3 + [params.velocity_std_mps**2] * 3 + [290.0**2])
+    f.start_from(q_off.as_quat(scalar_first=True), np.zeros(10), P)
     i_end = int(np.searchsorted(stream.t_s, stream.t_s[0] + after_s))
     for i in range(i_end + 1):
         est = f.step(stream.frame(i))
@@ -678,3 +678,59 @@ def test_a_gyro_dropout_on_a_spinning_tool_turns_it_by_what_the_magnetometer_saw
     assert abs(e_bad["inc"].rms_deg - e_clean["inc"].rms_deg) < 0.01
     assert abs(e_bad["tf"].rms_deg - e_clean["tf"].rms_deg) < 0.05
     assert not np.any(bad.quality[1500:] & Quality.MAG_DISTURBED)
+
+
+def test_an_axial_magnetisation_no_longer_tilts_the_inclination():
+    """The drill string's axial magnetisation (300 nT along the tool, either sign) on the
+    independent generator's spinning tool, the site's field given: it is a field error fixed in
+    the navigation frame, which the magnetometer's full-vector update took as a tilt. As a state
+    (``mag_bias_state``: the field's error along ``w``), the accelerometer separates it from the
+    tilt, so the inclination error is the clean stream's (the same seed: the same vibration and
+    noise): their difference after 60 s of 120, RMS, is at most 0.4 of the filter's without the
+    state, which moves with the magnetisation's sign; and the state does not cost the clean
+    stream (it does in the first half minute: the magnetometer no longer corrects the tilt faster
+    than the field's error allows)."""
+    err = {}
+    for hard in ((0.0, 0.0, 300.0), (0.0, 0.0, -300.0), None):
+        changes = {"duration_s": 120.0} | ({"mag_bias_nT": hard} if hard else {})
+        s, stream = _foreign(**changes)
+        site = {"g_mps2": s.g_mps2, "total_field_nT": s.field_nT, "dip_deg": s.dip_deg}
+        stream = replace(stream, meta={**stream.meta, **site})
+        cfg = FilterConfig.from_stream(stream)
+        late = stream.t_s >= stream.t_s[0] + 60.0
+        for on in (True, False):
+            est = RssUKF(cfg, RssUKFParams(mag_bias_state=on)).run(stream)
+            err[hard, on] = np.rad2deg(est.inc_rad - stream.truth.inc_rad)[late]
+    moved = {
+        (hard, on): float(np.sqrt(np.mean((err[hard, on] - err[None, on]) ** 2)))
+        for hard in ((0.0, 0.0, 300.0), (0.0, 0.0, -300.0))
+        for on in (True, False)
+    }
+    for hard in ((0.0, 0.0, 300.0), (0.0, 0.0, -300.0)):
+        assert moved[hard, True] < 0.4 * moved[hard, False], moved
+    rms = {on: float(np.sqrt(np.mean(err[None, on] ** 2))) for on in (True, False)}
+    assert rms[True] < rms[False] + 0.01, rms
+
+
+def test_the_fields_state_is_held_until_the_tool_turns():
+    """A sensor that does not turn (the generator's roll-stabilised one, with a hard iron): the
+    field's error along ``w`` stays held, unobserved, so the output is the filter's without the
+    state to rounding (1e-9: the unscented transform's cancellations leave a 1e-16 cross
+    covariance), as an accelerometer offset there is a tilt to the accelerometer too and only the
+    magnetometer tells them apart. The spinning tool frees it after its first whole window at
+    half a turn a second, and the output then differs."""
+    hard = (150.0, -100.0, 300.0)
+    for stabilised in (True, False):
+        s, stream = _foreign(duration_s=20.0, mag_bias_nT=hard, roll_stabilised=stabilised)
+        site = {"g_mps2": s.g_mps2, "total_field_nT": s.field_nT, "dip_deg": s.dip_deg}
+        stream = replace(stream, meta={**stream.meta, **site})
+        cfg = FilterConfig.from_stream(stream)
+        on, off = RssUKF(cfg), RssUKF(cfg, RssUKFParams(mag_bias_state=False))
+        out_on, out_off = on.run(stream), off.run(stream)
+        assert on._spinning is not stabilised
+        if stabilised:
+            np.testing.assert_allclose(out_on.q_nb, out_off.q_nb, rtol=0, atol=1e-8)
+            assert abs(on.ukf.x[9]) < 1e-6
+        else:
+            assert np.max(np.abs(out_on.q_nb - out_off.q_nb)) > 1e-5
+            assert abs(on.ukf.x[9]) > 1.0  # the field's error, estimated

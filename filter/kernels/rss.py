@@ -1,4 +1,4 @@
-"""Compiled ``rss-ukf``: the 9-state error-state quaternion UKF in one numba kernel.
+"""Compiled ``rss-ukf``: the 10-state error-state quaternion UKF in one numba kernel.
 
 A transcription of :class:`rssbench.filter.rss_ukf.RssUKF` (which stays as the plain-Python
 oracle), branch for branch: saturation, NaN and time-gap handling, repeated or backward time,
@@ -10,7 +10,8 @@ bias from the vertical specific force where gravity is given, the sensor's lever
 rotation where no radius is given, both windowed Kalman filters beside the UKF whose
 uncertainty the reported attitude covariance carries), the magnetometer's hard iron against the
 reference field in windows the tool turned through (a 5-state windowed Kalman filter, the part
-it determined taken off the readings), the vibration
+it determined taken off the readings), the reference field's error along ``w`` (the tenth
+state, a navigation-frame field: :meth:`RssUKF._hx`), the vibration
 state, the innovation gate, the paper's noise model when the stream carries it, and the
 azimuth sigma of pi (azimuth unknown) on every sample flagged ``NO_MAGNETOMETER``. The
 filter's memory is one float64 vector ``state`` (the nominal attitude ``q``, the error state
@@ -19,13 +20,13 @@ sums, the noise model's recursion and the scratch of one step), its configuratio
 (``par``); :func:`rss_run` loops over samples in compiled code and ``step``
 calls it on one sample, so offline and live share one code path.
 
-Per sample, with ``n = 9`` and ``2 n + 1`` sigma points of ``x, P``: each point's attitude
+Per sample, with ``n = 10`` and ``2 n + 1`` sigma points of ``x, P``: each point's attitude
 ``q ⊗ exp(dtheta_i)`` is propagated through ``exp((w - b_i - T(q_i) w_ie) dt)``, the new nominal
 attitude is the centre point's, and the points are re-expressed as ``log(q_nom^-1 ⊗ q_i)``; the
 unscented mean and covariance plus ``Q(dt)`` are the prediction, redrawn (with the velocity
 state each point's velocity also integrates ``g_n - T(q_i ⊗ exp(-w tau_a))^T G``). The update
 predicts the velocity (measured as zero) or ``T(q_i ⊗ exp(-w tau_a)) g + P(k) - a_lever``, and
-``T(q_i ⊗ exp(-w tau_m)) B_n``, forms ``S``,
+``T(q_i ⊗ exp(-w tau_m)) (B_n + f_i w)``, forms ``S``,
 ``Pxz``, ``K = Pxz S^-1``, and folds ``dtheta`` into ``q``.
 
 The offline smoother ``rss-rts`` runs its two passes on this kernel: :func:`rss_start_from` is
@@ -91,6 +92,7 @@ from rssbench.filter.rss_ukf import (
     ACCEL_BIAS_TILT_SIGMA,
     ALIGN_WAIT_S,
     DIP_CHECK_AFTER_S,
+    FIELD_STATE_SPIN_RPS,
     GATE_CHI2,
     MAG_BIAS_TURN_RAD,
     MIN_FIELD_NT,
@@ -110,7 +112,7 @@ assert (MISSING, NEAR_VERTICAL, AZI_ILL, NO_MAG, SATURATED, GATED, SETTLING, MAG
     )
 )  # fmt: skip
 
-N, NPTS = 9, 19
+N, NPTS = 10, 21
 
 # -- configuration vector -------------------------------------------------------------------------
 _C, C_SIZE = _layout(
@@ -126,6 +128,7 @@ _C, C_SIZE = _layout(
         ("rest_rate", 1), ("rest_acc", 1), ("rest_min", 1), ("rest_alpha", 1), ("white_tau", 1),
         ("ba_on", 1), ("ba_win", 1), ("ba_p0", 1), ("ba_r0", 1), ("ba_det", 1),
         ("la_on", 1), ("la_p0", 1), ("dt", 1), ("mb_on", 1), ("mb_p0", 5), ("mb_r0", 1), ("mb_white", 1),
+        ("bstate", 1), ("p0_bw", 1), ("bw_walk", 1),
         ("np", NP_SIZE),
     ]
 )  # fmt: skip
@@ -150,6 +153,7 @@ C_WTAU = _C["white_tau"]
 C_BAON, C_BAWIN, C_BAP0, C_BAR0, C_BADET = (_C[k] for k in ("ba_on", "ba_win", "ba_p0", "ba_r0", "ba_det"))
 C_LAON, C_LAP0 = _C["la_on"], _C["la_p0"]
 C_DT, C_MBON, C_MBP0, C_MBR0, C_MBWHITE = (_C[k] for k in ("dt", "mb_on", "mb_p0", "mb_r0", "mb_white"))
+C_BSTATE, C_P0BW, C_BWWALK = _C["bstate"], _C["p0_bw"], _C["bw_walk"]
 
 # -- state vector ---------------------------------------------------------------------------------
 _S, S_SIZE = _layout(
@@ -169,6 +173,7 @@ _S, S_SIZE = _layout(
         ("la_rr", 3), ("la_w", 1), ("cal_on", 1),
         ("mb_x", 5), ("mb_used", 3), ("mb_P", 25), ("mb_ref", 3), ("mb_ref_set", 1), ("mb_sum", 19),
         ("mb_n", 1), ("mb_t0", 1), ("mb_t0_set", 1), ("mb_rr", 3), ("mb_w", 1),
+        ("spin_sum", 1), ("spin_t0", 1), ("spin_t0_set", 1), ("spinning", 1),
         # scratch of one step
         ("sig", NPTS * N), ("L", N * N), ("sh", NPTS * 6), ("zp", 6), ("S", 36), ("pxz", N * 6),
         ("K", N * 6), ("KS", N * 6), ("Ls", 36), ("r", NPTS * N), ("qn", NPTS * 4), ("y", 6), ("z", 6),
@@ -207,6 +212,9 @@ S_MBX, S_MBU, S_MBP, S_MBREF, S_MBREFSET, S_MBSUM, S_MBN, S_MBT0, S_MBT0SET, S_M
               "mb_rr", "mb_w")
 )  # fmt: skip
 S_PR, S_J, S_WUH, S_WUG = _S["Pr"], _S["J"], _S["wu_h"], _S["wu_g"]
+S_SPIN, S_SPINT0, S_SPINT0SET, S_SPINNING = (
+    _S[k] for k in ("spin_sum", "spin_t0", "spin_t0_set", "spinning")
+)
 S_SIG, S_L, S_SH, S_ZP, S_SS, S_PXZ, S_K, S_KS, S_LS, S_R, S_QN, S_Y, S_Z, S_RD, S_SIG3, S_L3, S_ANG, S_U = (
     _S[k]
     for k in ("sig", "L", "sh", "zp", "S", "pxz", "K", "KS", "Ls", "r", "qn", "y", "z", "rd", "sig3", "L3",
@@ -251,6 +259,7 @@ def rss_reset(par: np.ndarray, st: np.ndarray) -> None:
         st[S_LAP + 4 * i] = par[C_LAP0] ** 2
         st[S_LARR + i] = par[C_BAR0]
     st[S_BAR] = par[C_BAR0]
+    st[S_P + (N + 1) * 9] = par[C_P0BW]  # the field's error along w (RssUKF._hx)
     for i in range(5):
         st[S_MBP + 6 * i] = par[C_MBP0 + i] ** 2
     for i in range(3):
@@ -609,6 +618,21 @@ def _rate(par, st, t, has_mag, b0, b1, b2, has_gyro, w0, w1, w2):
 
 
 @jit
+def _spin(par, st, t, dt):
+    """:meth:`RssUKF._spin`: the turn about the tool axis over windows of ``accel_bias_window_s``;
+    once a whole window averaged ``FIELD_STATE_SPIN_RPS``, the field's error is free."""
+    if st[S_SPINT0SET] == 0.0:
+        st[S_SPINT0], st[S_SPINT0SET] = t - dt, 1.0
+    st[S_SPIN] += st[S_W + 2] * dt
+    window = t - st[S_SPINT0]
+    if window + 1e-9 >= par[C_BAWIN]:
+        if abs(st[S_SPIN]) >= FIELD_STATE_SPIN_RPS * window:
+            st[S_SPINNING] = 1.0
+        st[S_SPIN] = 0.0
+        st[S_SPINT0] = t
+
+
+@jit
 def _predict(par, st, v, dt):
     x, P, sf, sig, L, r, qn = v.x, v.P, v.sf, v.sig, v.L, v.r9, v.qn
     sigma_points(x, P, par[C_C], L, sig)
@@ -638,6 +662,7 @@ def _predict(par, st, v, dt):
         sf[i, 0], sf[i, 1], sf[i, 2] = quat_to_rotvec(a, b, c, d)
         for j in range(3, 6):
             sf[i, j] = sig[i, j]
+        sf[i, 9] = sig[i, 9]  # the field's error along w: a random walk
         if use_vel:
             n0 = n1 = n2 = 0.0
             if ain:  # v' = g_n - C_nb G at the attitude the (delayed) accelerometer saw
@@ -664,6 +689,7 @@ def _predict(par, st, v, dt):
         P[i, i] += par[C_GN] ** 2 * dt * (dt * par[C_RATEF])
         P[i + 3, i + 3] += par[C_BW] ** 2 * dt
         P[i + 6, i + 6] += qv + 1e-12
+    P[9, 9] += par[C_BWWALK] * dt
     sigma_points(x, P, par[C_C], L, sf)
 
 
@@ -686,6 +712,15 @@ def _hx(par, st, v, m):
     bn0, bn1, bn2 = st[S_BN], st[S_BN + 1], st[S_BN + 2]
     z3, z4, z5 = st[S_Z + 3], st[S_Z + 4], st[S_Z + 5]  # the measured field
     ref_heading = math.atan2(bn1, bn0)
+    # the reference field's error along w = B_hat x (magnetic east), a state (RssUKF._hx)
+    wn0 = wn1 = wn2 = 0.0
+    spinning = st[S_SPINNING] != 0.0
+    if m == 6 and par[C_BSTATE] != 0.0:
+        nb = math.sqrt(bn0 * bn0 + bn1 * bn1 + bn2 * bn2)
+        b_h = max(math.hypot(bn0, bn1), 1e-9)
+        h0, h1, h2 = bn0 / nb, bn1 / nb, bn2 / nb
+        e0, e1 = -bn1 / b_h, bn0 / b_h
+        wn0, wn1, wn2 = -h2 * e1, h2 * e0, h0 * e1 - h1 * e0
     for i in range(NPTS):
         d0, d1, d2, d3 = rotvec_to_quat(sf[i, 0], sf[i, 1], sf[i, 2])
         a, b, c, d = qmul(q0, q1, q2, q3, d0, d1, d2, d3)
@@ -701,7 +736,10 @@ def _hx(par, st, v, m):
         sh[i, 0], sh[i, 1], sh[i, 2] = g0, g1, g2
         if m == 6:
             e0, e1, e2, e3 = qmul(a, b, c, d, j0, j1, j2, j3)
-            sh[i, 3], sh[i, 4], sh[i, 5] = to_body(e0, e1, e2, e3, bn0, bn1, bn2)
+            f = sf[i, 9] if spinning else sf[0, 9]  # held where the tool has not turned
+            sh[i, 3], sh[i, 4], sh[i, 5] = to_body(
+                e0, e1, e2, e3, bn0 + f * wn0, bn1 + f * wn1, bn2 + f * wn2
+            )  # fmt: skip
         elif m == 4:
             # the measured field turned to NED by the point: its heading against the reference's
             e0, e1, e2, e3 = qmul(a, b, c, d, j0, j1, j2, j3)
@@ -1137,6 +1175,7 @@ def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w
         else:
             st[S_WDOT] = st[S_WDOT + 1] = st[S_WDOT + 2] = 0.0
         st[S_W], st[S_W + 1], st[S_W + 2] = m0, m1, m2
+        _spin(par, st, t, dt)
         if par[C_VEL] != 0.0:  # this sample's reading drives the velocity (lever arm removed)
             st[S_AINOK] = 1.0 if accel_ok else 0.0
             if accel_ok:
@@ -1275,6 +1314,8 @@ def rss_config(filt: RssUKF) -> np.ndarray:
     par[C_DT], par[C_MBON] = c.dt_s, float(filt._mag_bias_est)
     par[C_MBP0 : C_MBP0 + 5] = filt._p0_mb
     par[C_MBR0], par[C_MBWHITE] = p.mag_window_nT**2, filt._mag_white
+    par[C_BSTATE], par[C_P0BW] = float(filt._bstate), filt._p0_mag_bias**2 + p.p0_field_nT**2
+    par[C_BWWALK] = p.mag_bias_walk_nT**2
     return par
 
 
@@ -1292,7 +1333,7 @@ COMPILED_OPTIONS = frozenset(
         "rest_tau_s", "rest_velocity_std_mps", "accel_white_tau_s", "velocity_estimates_gravity",
         "estimate_accel_bias", "accel_bias_window_s", "accel_bias_determined_only", "estimate_lever_arm",
         "p0_lever_arm_m", "estimate_mag_bias", "p0_mag_bias_nT", "p0_field_nT", "mag_window_nT",
-        "mag_white_nT",
+        "mag_white_nT", "mag_bias_state", "mag_bias_walk_nT",
     }
 )  # fmt: skip
 
