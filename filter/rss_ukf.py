@@ -144,11 +144,13 @@ ACCEL_BIAS_TILT_SIGMA = float(np.deg2rad(1.0))
 #: axis in it, one way (rad; ``RssUKF._update_mag_bias``)
 MAG_BIAS_TURN_RAD = 2.0 * np.pi
 #: the reference field's error along ``w`` is free (a state the magnetometer's reading depends
-#: on: ``RssUKF._hx``) only where the last whole window of ``accel_bias_window_s`` turned the tool
-#: at least this fast about its axis, one way (rad/s; half a turn a second, 30 r/min): then a
-#: body-fixed accelerometer offset (a bias, a vibration's rectified part) averages out of the
-#: accelerometer's tilt and that tilt can tell the field's error; on a sensor that does not turn
-#: the two are one unknown, and the magnetometer keeps the tilt
+#: on: ``RssUKF._hx``) once a whole window of ``accel_bias_window_s`` has turned the tool at least
+#: this fast about its axis, one way (rad/s; half a turn a second, 30 r/min), and from then on (a
+#: latch: switched window by window, stick-slip's stick phases took the tilt from the estimate
+#: of its slip phases, 0.03 -> 0.29 deg). A turning tool averages a body-fixed accelerometer
+#: offset (a bias, a vibration's rectified part) out of the accelerometer's tilt, which can then
+#: tell the field's error; on a sensor that has not turned the two are one unknown, and the
+#: magnetometer keeps the tilt (the state held at its estimate)
 FIELD_STATE_SPIN_RPS = np.pi
 
 #: seconds after initialisation before the magnetometer's dip is checked against the attitude
@@ -419,7 +421,7 @@ class RssUKF(AttitudeFilter):
         self._mtf_t = 0.0
         self._spin_sum = 0.0  # this window's turn about the tool axis (_spin), and its start
         self._spin_t0: float | None = None
-        self._spinning = False  # the last whole window turned the tool (FIELD_STATE_SPIN_RPS)
+        self._spinning = False  # a whole window has turned the tool (FIELD_STATE_SPIN_RPS), latched
         self._gyro_now = False  # this sample's rate is the gyro's
         self._align_with_gyro: bool | None = None  # decided at the first aligned sample
         self._initialised = False
@@ -649,6 +651,8 @@ class RssUKF(AttitudeFilter):
         separated from the tilt by the accelerometer over time, instead of tilting the
         inclination by its angle (0.1 deg for an axial 300 nT, ``benchmarks/hard_iron.py``), and
         the tilt's reported sigma carries it (the covariance's attitude block is the marginal).
+        Until the tool has turned (``_spin``) every point reads the field at the estimate: the
+        state is held, unobserved, as an accelerometer offset would pass for it.
         """
         q_now = quat_multiply(self.q, rotvec_to_quat(sig[:, 0:3]))
         # Each sensor reports the attitude its chain's delay ago.
@@ -681,9 +685,9 @@ class RssUKF(AttitudeFilter):
         return np.concatenate([g_b, rotate_to_body(q_m, self._b_n)], axis=1)
 
     def _spin(self, t_s: float, dt: float) -> None:
-        """Whether the tool turns about its axis: the turn ``w_z dt`` summed over windows of
-        ``accel_bias_window_s``; at each window's end, ``_spinning`` is whether it averaged at
-        least ``FIELD_STATE_SPIN_RPS``, one way (see there)."""
+        """Whether the tool has turned about its axis: the turn ``w_z dt`` summed over windows of
+        ``accel_bias_window_s``; the first window that averaged at least ``FIELD_STATE_SPIN_RPS``,
+        one way, sets ``_spinning`` for good (see there)."""
         if self._spin_t0 is None:
             self._spin_t0 = t_s - dt
         self._spin_sum += self._w[2] * dt
