@@ -6,12 +6,22 @@ Columns: ``t_s`` and ``ax_mps2, ay_mps2, az_mps2`` (required); ``mx_nT, my_nT, m
 NaN in sensor columns are dropouts (the filters predict through them and flag them); infinite
 values, non-numeric text, missing required columns and non-increasing time are errors naming
 the file, the column, the row and the value.
+
+In a CSV file every ``true_*`` column is truth and is read as numbers (float64, whatever its first
+block looks like). Text in one (a truth angle or an extra such as ``true_md_m``) is an error,
+worded as for a sensor column: ``FILE: column true_inc_deg, row 3: 'high' is not a number`` (the
+file, the column, the row, the value, and that a number was expected); the column is not dropped
+without a word. Any other column outside the interchange format is a truth extra (beside the
+truth angles) where Arrow reads it as floats, and is otherwise left out. A read of the sensor
+columns only (``iter_stream(..., columns=SENSOR_COLUMNS)``, what ``rssbench filter`` reads) neither
+parses nor checks the truth.
 """
 
 from __future__ import annotations
 
 import contextlib
 import csv
+import itertools
 import math
 import os
 import queue
@@ -69,7 +79,8 @@ def count_rows(path: str | Path) -> int:
     _check_stream_file(path)
     if _format(path) == "parquet":
         try:
-            return int(pq.ParquetFile(path).metadata.num_rows)
+            with pq.ParquetFile(path) as pf:
+                return int(pf.metadata.num_rows)
         except (pa.ArrowException, OSError) as exc:
             raise InputError(f"{path}: cannot parse: {_first_line(exc)}") from None
     lines, last = 0, b"\n"
@@ -96,15 +107,25 @@ def _arrow_message(exc: BaseException) -> str:
     return _ARROW_ROW.sub("", _first_line(exc), count=1)
 
 
+def _is_number(cell: str) -> bool:
+    """Whether Python reads ``cell`` as a float."""
+    try:
+        float(cell)
+    except ValueError:
+        return False
+    return True
+
+
 def _raise_bad_cell(path: Path, exc: Exception) -> None:
     """Arrow's "In CSV column #K: ... invalid value 'X'" as the one-line error the one-shot
     reader gives (``column NAME, row N: 'X' is not a number``): the column from its index, the
-    row by scanning the file for the first cell of that column that is not a number (the error
-    path only). Returns (does nothing) for any other error."""
+    row by scanning the file for the first cell of that column that is not a number, or is the
+    value Arrow names (Python reads some that Arrow does not: ``1_000``) (the error path only).
+    Returns (does nothing) for any other error."""
     m = _BAD_CELL.search(_arrow_message(exc))
     if m is None or path.suffix.lower() not in (".csv", ".txt"):
         return
-    col = int(m.group(1))
+    col, value = int(m.group(1)), m.group(2)
     nulls = set(pacsv.ConvertOptions().null_values)  # what Arrow reads as missing, not as bad
     with open(path, newline="", encoding="utf-8", errors="replace") as f:
         reader = csv.reader(f)
@@ -112,12 +133,40 @@ def _raise_bad_cell(path: Path, exc: Exception) -> None:
         for row, cells in enumerate(reader, start=1):
             if col >= len(cells) or cells[col] in nulls:
                 continue
-            try:
-                float(cells[col])
-            except ValueError:
+            if cells[col] == value or not _is_number(cells[col]):
                 name = names[col] if col < len(names) else f"#{col}"
                 bad = cells[col][:40]
                 raise InputError(f"{path}: column {name}, row {row}: {bad!r} is not a number") from None
+
+
+#: how far into a CSV file :func:`_csv_names` looks for the end of the header, and the most line
+#: ends it tries there (a quoted name with a line break, empty lines before the header)
+HEADER_BYTES = 1 << 20
+HEADER_TRIES = 16
+
+
+def _csv_names(path: Path) -> list[str]:
+    """The column names of a CSV file as Arrow's reader of the file gives them, parsed from the
+    header's own bytes: the file up to its first line end, or up to a later one where Arrow finds
+    no complete row before it (empty lines first, a line break in a quoted name). Where none of
+    the first :data:`HEADER_TRIES` line ends in the first :data:`HEADER_BYTES` closes the header,
+    the names of Arrow's reader of the file itself (which parses its first block for them).
+
+    Raises what Arrow raises for a header it cannot read (the errors of :func:`_read_table`).
+    """
+    serial = pacsv.ReadOptions(use_threads=False)
+    with pa.OSFile(os.fspath(path)) as source:  # Arrow's open: its errors, as the reader's were
+        head = source.read(HEADER_BYTES)
+    ends = (m.end() for m in re.finditer(rb"\r\n?|\n", head))
+    for end in itertools.islice(ends, HEADER_TRIES):
+        try:
+            with pacsv.open_csv(pa.BufferReader(head[:end]), read_options=serial) as reader:
+                return reader.schema.names
+        except pa.ArrowInvalid as exc:
+            if "Empty CSV file or block" not in str(exc):  # no complete row yet: the next line end
+                raise
+    with pa.OSFile(os.fspath(path)) as source, pacsv.open_csv(source, read_options=serial) as reader:
+        return reader.schema.names
 
 
 def _number_columns(names: Collection[str]) -> dict[str, pa.DataType]:
@@ -125,7 +174,9 @@ def _number_columns(names: Collection[str]) -> dict[str, pa.DataType]:
     columns and every truth column (``true_*``). Arrow guesses a column's type from the file's
     first block, so a truth column whose first block holds only whole numbers (a hole azimuth of
     exactly 84, a weight on bit of 1000 N) became int64: a later fraction was then a parse error,
-    and a whole-number truth column was dropped from the stream."""
+    and a whole-number truth column was dropped from the stream. A ``true_*`` column of text is
+    therefore refused (the one-line error of :func:`_raise_bad_cell`), as a text truth angle
+    always was: a truth column is numbers, and one that is not is a mistake worth hearing of."""
     return {n: pa.float64() for n in names if n in INTERCHANGE or n.startswith("true_")}
 
 
@@ -133,11 +184,12 @@ def _read_table(path: Path) -> pa.Table:
     _check_stream_file(path)
     try:
         if _format(path) == "csv":
-            header = pacsv.open_csv(path, read_options=pacsv.ReadOptions(use_threads=False)).schema.names
-            options = pacsv.ConvertOptions(column_types=_number_columns(header))
-            table = pacsv.read_csv(path, convert_options=options)
+            options = pacsv.ConvertOptions(column_types=_number_columns(_csv_names(path)))
+            # a file of ours: read_csv of a path closes it on Arrow's I/O thread, after it returns
+            with pa.OSFile(os.fspath(path)) as source:
+                table = pacsv.read_csv(source, convert_options=options)
         else:
-            table = pq.read_table(path)
+            table = pq.read_table(path)  # of the path: its errors name the file
     except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
         _raise_bad_cell(path, exc)  # a text cell in a number column: its column and row
         raise InputError(f"{path}: cannot parse: {_first_line(exc)}") from None
@@ -373,57 +425,64 @@ def iter_stream(
     kind = _format(path)
     first = None  # the rows of the first chunk, where the chunks are regrouped
     counted = math.inf  # the rows of a full read's first block (its errors came out of open_csv)
-    try:
-        if kind == "parquet":
-            pf = pq.ParquetFile(path)
-            schema = pf.schema_arrow
-            batches = pf.iter_batches(batch_size=rows, columns=_selected(schema.names, columns))
-        else:
-            serial = pacsv.ReadOptions(use_threads=False)  # the header (and one block), nothing ahead
-            names = pacsv.open_csv(path, read_options=serial).schema.names
-            include = _selected(names, columns)
-            types = _number_columns(names if include is None else include)
-            # The blocks of a full read: the first block's batch is the first chunk (and every
-            # inferred column's type comes from it). Where every column read has its type and
-            # that batch's rows can be counted, smaller blocks give the same first chunk.
-            block = max(1 << 16, rows * 16 * len(names))
-            if include is not None and all(n in types for n in include):
-                if (n_first := _first_block_rows(path, block)) is not None:
-                    counted, first, block = n_first, int(min(rows, n_first)), min(block, READ_BLOCK)
-            reader = pacsv.open_csv(
-                path,
-                # serial: one block parsed per chunk asked for (ReadAhead overlaps it with the
-                # filter), not the whole file read ahead into memory on the first chunk
-                read_options=pacsv.ReadOptions(block_size=block, use_threads=False),
-                convert_options=pacsv.ConvertOptions(column_types=types, include_columns=include),
-            )
-            schema, batches = reader.schema, reader
-    except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
-        _raise_bad_cell(path, exc)
-        raise InputError(f"{path}: cannot parse: {_arrow_message(exc)}") from None
-    dup = sorted({n for n in schema.names if schema.names.count(n) > 1})
-    if dup:
-        raise InputError(f"{path}: column {dup[0]} appears {schema.names.count(dup[0])} times, expected once")
-    meta = _file_meta(path, schema)
-    row0, t_last = 0, None
-    tables = _sliced(batches, rows) if first is None else _regrouped(batches, first, rows)
-    while True:
+    # the file's reader, closed when the chunks end: read to the end, on an error, or when the
+    # caller closes the generator (ReadAhead does) or drops it
+    with contextlib.ExitStack() as opened:
         try:
-            table = next(tables)
-        except StopIteration:
-            break
+            if kind == "parquet":
+                pf = opened.enter_context(pq.ParquetFile(path))
+                schema = pf.schema_arrow
+                batches = pf.iter_batches(batch_size=rows, columns=_selected(schema.names, columns))
+            else:
+                names = _csv_names(path)
+                include = _selected(names, columns)
+                types = _number_columns(names if include is None else include)
+                # The blocks of a full read: the first block's batch is the first chunk (and every
+                # inferred column's type comes from it). Where every column read has its type and
+                # that batch's rows can be counted, smaller blocks give the same first chunk.
+                block = max(1 << 16, rows * 16 * len(names))
+                if include is not None and all(n in types for n in include):
+                    if (n_first := _first_block_rows(path, block)) is not None:
+                        counted, first, block = n_first, int(min(rows, n_first)), min(block, READ_BLOCK)
+                # the reader of a path closes its file only when it is freed: a file of ours
+                source = opened.enter_context(pa.OSFile(os.fspath(path)))
+                reader = opened.enter_context(
+                    pacsv.open_csv(
+                        source,
+                        # serial: one block parsed per chunk asked for (ReadAhead overlaps it with
+                        # the filter), not the whole file read ahead into memory on the first chunk
+                        read_options=pacsv.ReadOptions(block_size=block, use_threads=False),
+                        convert_options=pacsv.ConvertOptions(column_types=types, include_columns=include),
+                    )
+                )
+                schema, batches = reader.schema, reader
         except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
             _raise_bad_cell(path, exc)
-            row = row0 + 1  # the chunk's first row; regrouped, the row itself (line N: row N - 1)
-            if first is not None and (m := _ARROW_ROW.search(str(exc))):
-                row = int(m.group(1)) - 1
-                if row <= counted:  # in a full read's first block: the error of its open_csv
-                    raise InputError(f"{path}: cannot parse: {_arrow_message(exc)}") from None
-            raise InputError(f"{path}: cannot parse near row {row}: {_arrow_message(exc)}") from None
-        stream = _stream_from_table(path, table, meta, row0, t_last)
-        row0 += len(stream)
-        t_last = float(stream.t_s[-1])
-        yield stream
+            raise InputError(f"{path}: cannot parse: {_arrow_message(exc)}") from None
+        dup = sorted({n for n in schema.names if schema.names.count(n) > 1})
+        if dup:
+            count = schema.names.count(dup[0])
+            raise InputError(f"{path}: column {dup[0]} appears {count} times, expected once")
+        meta = _file_meta(path, schema)
+        row0, t_last = 0, None
+        tables = _sliced(batches, rows) if first is None else _regrouped(batches, first, rows)
+        while True:
+            try:
+                table = next(tables)
+            except StopIteration:
+                break
+            except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
+                _raise_bad_cell(path, exc)
+                row = row0 + 1  # the chunk's first row; regrouped, the row itself (line N: row N - 1)
+                if first is not None and (m := _ARROW_ROW.search(str(exc))):
+                    row = int(m.group(1)) - 1
+                    if row <= counted:  # in a full read's first block: the error of its open_csv
+                        raise InputError(f"{path}: cannot parse: {_arrow_message(exc)}") from None
+                raise InputError(f"{path}: cannot parse near row {row}: {_arrow_message(exc)}") from None
+            stream = _stream_from_table(path, table, meta, row0, t_last)
+            row0 += len(stream)
+            t_last = float(stream.t_s[-1])
+            yield stream
     if row0 == 0:
         raise InputError(f"{path}: no samples after the header row")
 

@@ -128,8 +128,8 @@ def test_sensor_columns_read_in_small_blocks_give_the_full_reads_data(tmp_path, 
 
 @pytest.mark.parametrize("bad_row", [300, 70_001, 90_000])
 def test_a_parse_error_is_worded_as_before(tmp_path, monkeypatch, bad_row):
-    """A row with a cell missing: in the first MiB (the block the header is read from), in a full
-    read's first block (1.28 MB here) or past it. The one-line error of before, worded as before
+    """A row with a cell missing: in the first MiB (the block the header was once read from), in
+    a full read's first block (1.28 MB here) or past it. The one-line error of before, worded as before
     (no "Row #N: " of Arrow's serial reader): "cannot parse" where a full read's open_csv raised
     it, past that "near row N" with N now the bad row itself (it was the first row of the block
     it lay in)."""
@@ -251,6 +251,18 @@ def test_rows_table_is_attitude_table_of_rows_to_stream(sigma):
     meta = {"filter": "x", "north": "magnetic", **({} if sigma else {"sigma": "none"})}
     rows = _rows(300)
     assert _same_table(rows_table(rows, meta), attitude_table(rows_to_stream(rows, meta)))
+
+
+def test_rows_table_quality_is_the_streams_for_every_flag_word():
+    """rows_table converts the quality once (float to int64): every word of flags the guard
+    writes (a uint16, 0 to 65535) comes out as rows_to_stream's uint16 then attitude_table's
+    int64 give it."""
+    rows = _rows(1 << 16)
+    rows[:, O_QUAL] = np.arange(1 << 16)
+    meta = {"filter": "x", "north": "magnetic"}
+    table = rows_table(rows, meta)
+    assert _same_table(table, attitude_table(rows_to_stream(rows, meta)))
+    assert table["quality"].type == pa.int64()
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])

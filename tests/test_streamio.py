@@ -478,3 +478,42 @@ def test_whole_number_truth_columns_read_as_numbers_past_the_first_block(tmp_pat
     chunks = list(iter_stream(path, rows=1000))
     got = np.concatenate([c.truth.extra["true_hole_azi_deg"] for c in chunks])
     np.testing.assert_array_equal(got, azi)
+
+
+@pytest.mark.parametrize("column", ["true_inc_deg", "true_md_m"])
+def test_a_text_truth_column_is_refused_in_one_line(tmp_path, column):
+    """A ``true_*`` column of text (here a truth angle, or an extra) is refused, not dropped:
+    one line naming the file, the column, the row, the value and that a number was expected,
+    the same from the one-shot reader and from the chunked one reading every column. A read of
+    the sensor columns only (``rssbench filter``) does not parse the truth and reads the file."""
+    from rssbench.sim.streamio import SENSOR_COLUMNS, iter_stream
+
+    names = [*HEADER.split(","), "true_inc_deg", "true_azi_deg", "true_tf_deg", "true_md_m"]
+    rows = [[f"{i * 0.01:.2f}", "0", "0", "9.8", "10", "84", "30", f"{100 + i}"] for i in range(50)]
+    for i, row in enumerate(rows):
+        row[names.index(column)] = "high" if i % 2 else "low"
+    path = _write(tmp_path, "text_truth.csv", "\n".join(",".join(r) for r in [names, *rows]) + "\n")
+    want = f"{path}: column {column}, row 1: 'low' is not a number"
+    with pytest.raises(InputError) as one_shot:
+        read_stream(path)
+    with pytest.raises(InputError) as chunked:
+        list(iter_stream(path, rows=16))
+    assert str(one_shot.value) == str(chunked.value) == want
+    assert "\n" not in want
+    sensors = list(iter_stream(path, rows=16, columns=SENSOR_COLUMNS))
+    assert sum(len(c) for c in sensors) == 50 and all(c.truth is None for c in sensors)
+
+
+def test_a_cell_python_reads_but_arrow_does_not_is_named_by_column_and_row(tmp_path):
+    """``1_000`` is a float to Python, not to Arrow: the error still names the column and the
+    row (it was Arrow's "In CSV column #4" with neither)."""
+    from rssbench.sim.streamio import iter_stream
+
+    text = f"{HEADER},true_inc_deg,true_azi_deg,true_tf_deg\n0,0,0,9.8,10,84,30\n0.01,0,0,9.8,1_000,84,30\n"
+    path = _write(tmp_path, "underscore.csv", text)
+    want = f"{path}: column true_inc_deg, row 2: '1_000' is not a number"
+    with pytest.raises(InputError) as one_shot:
+        read_stream(path)
+    with pytest.raises(InputError) as chunked:
+        list(iter_stream(path))
+    assert str(one_shot.value) == str(chunked.value) == want

@@ -19,7 +19,7 @@ import contextlib
 import os
 import queue
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -53,30 +53,60 @@ PARQUET_OPTIONS: dict = {"use_dictionary": False}
 NO_SIGMA_COLUMNS = tuple(c for c in COLUMNS if c not in SIGMA_COLUMNS)
 
 
+def _reports_sigma(meta: Mapping[str, object]) -> bool:
+    """Whether a stream meta's filter reports sigmas (False: ``meta['sigma'] == 'none'``)."""
+    return meta.get("sigma") != "none"
+
+
 def has_sigma(att: AttitudeStream) -> bool:
     """Whether the stream's filter reports sigmas (False: ``meta['sigma'] == 'none'``)."""
-    return att.meta.get("sigma") != "none"
+    return _reports_sigma(att.meta)
+
+
+def _output_table(columns: Mapping[str, Callable[[], np.ndarray]], meta: Mapping[str, object]) -> pa.Table:
+    """The table an output file holds, for :func:`attitude_table` and :func:`rows_table`.
+
+    Parameters
+    ----------
+    columns : mapping of str to callable
+        For each name of :data:`COLUMNS`, what makes its values (called only for the columns the
+        file has: nothing is computed for the sigmas of a filter without them).
+    meta : mapping
+        The stream meta: ``sigma`` (``'none'``: the columns are :data:`NO_SIGMA_COLUMNS`),
+        ``filter`` and ``north`` (the schema metadata).
+
+    Returns
+    -------
+    pyarrow.Table
+        The columns in file order, with the schema metadata ``filter`` and ``north``.
+    """
+    names = COLUMNS if _reports_sigma(meta) else NO_SIGMA_COLUMNS
+    schema_meta = {"filter": str(meta.get("filter", "")), "north": str(meta.get("north", ""))}
+    # arrow_array: pa.array without pyarrow's pandas import (issue 18)
+    table = pa.table({name: arrow_array(columns[name]()) for name in names})
+    return table.replace_schema_metadata(schema_meta)
 
 
 def attitude_table(att: AttitudeStream) -> pa.Table:
+    """The output table of an attitude stream (see the module for its columns)."""
     deg = np.rad2deg
-    cols = [
-        att.t_s,
-        deg(att.inc_rad),
-        deg(att.azi_rad),
-        deg(att.tf_rad),
-        deg(att.inc_sigma_rad),
-        deg(att.azi_sigma_rad),
-        deg(att.tf_sigma_rad),
-        att.quality.astype(np.int64),
-        *att.accel_filt_mps2.T,
-    ]
-    meta = {"filter": str(att.meta.get("filter", "")), "north": str(att.meta.get("north", ""))}
-    table = dict(zip(COLUMNS, cols, strict=True))
-    if not has_sigma(att):
-        table = {name: table[name] for name in NO_SIGMA_COLUMNS}
-    # arrow_array: pa.array without pyarrow's pandas import (issue 18)
-    return pa.table({name: arrow_array(v) for name, v in table.items()}).replace_schema_metadata(meta)
+    acc = att.accel_filt_mps2
+    return _output_table(
+        {
+            "t_s": lambda: att.t_s,
+            "inc_deg": lambda: deg(att.inc_rad),
+            "azi_deg": lambda: deg(att.azi_rad),
+            "tf_deg": lambda: deg(att.tf_rad),
+            "inc_sigma_deg": lambda: deg(att.inc_sigma_rad),
+            "azi_sigma_deg": lambda: deg(att.azi_sigma_rad),
+            "tf_sigma_deg": lambda: deg(att.tf_sigma_rad),
+            "quality": lambda: att.quality.astype(np.int64),
+            "fax_mps2": lambda: acc[:, 0],
+            "fay_mps2": lambda: acc[:, 1],
+            "faz_mps2": lambda: acc[:, 2],
+        },
+        att.meta,
+    )
 
 
 def rows_table(rows: np.ndarray, meta: dict) -> pa.Table:
@@ -86,26 +116,27 @@ def rows_table(rows: np.ndarray, meta: dict) -> pa.Table:
     from rssbench.filter.kernels import rows as r
 
     deg = np.rad2deg
-    cols = {
-        "t_s": lambda: rows[:, r.O_T].copy(),
-        "inc_deg": lambda: deg(rows[:, r.O_INC]),
-        "azi_deg": lambda: deg(rows[:, r.O_AZI]),
-        "tf_deg": lambda: deg(rows[:, r.O_TF]),
-        "inc_sigma_deg": lambda: deg(rows[:, r.O_SINC]),
-        "azi_sigma_deg": lambda: deg(rows[:, r.O_SAZI]),
-        "tf_sigma_deg": lambda: deg(rows[:, r.O_STF]),
-        "quality": lambda: rows[:, r.O_QUAL].astype(np.uint16).astype(np.int64),
-        "fax_mps2": lambda: rows[:, r.O_ACC].copy(),
-        "fay_mps2": lambda: rows[:, r.O_ACC + 1].copy(),
-        "faz_mps2": lambda: rows[:, r.O_ACC + 2].copy(),
-    }
-    names = COLUMNS if meta.get("sigma") != "none" else NO_SIGMA_COLUMNS
-    schema_meta = {"filter": str(meta.get("filter", "")), "north": str(meta.get("north", ""))}
     # every column its own copy (rows_to_stream's .copy()): arrow_array wraps a contiguous array
     # without copying, and a one-row column of the caller's buffer is contiguous, so a table
-    # queued for the background writer would read the next chunk the buffer is reused for
-    table = pa.table({name: arrow_array(cols[name]()) for name in names})
-    return table.replace_schema_metadata(schema_meta)
+    # queued for the background writer would read the next chunk the buffer is reused for.
+    # quality: one conversion, float to int64 (the rows hold the guard's uint16 flags, whole
+    # numbers 0 to 65535, which rows_to_stream's uint16 then attitude_table's int64 give alike)
+    return _output_table(
+        {
+            "t_s": lambda: rows[:, r.O_T].copy(),
+            "inc_deg": lambda: deg(rows[:, r.O_INC]),
+            "azi_deg": lambda: deg(rows[:, r.O_AZI]),
+            "tf_deg": lambda: deg(rows[:, r.O_TF]),
+            "inc_sigma_deg": lambda: deg(rows[:, r.O_SINC]),
+            "azi_sigma_deg": lambda: deg(rows[:, r.O_SAZI]),
+            "tf_sigma_deg": lambda: deg(rows[:, r.O_STF]),
+            "quality": lambda: rows[:, r.O_QUAL].astype(np.int64),
+            "fax_mps2": lambda: rows[:, r.O_ACC].copy(),
+            "fay_mps2": lambda: rows[:, r.O_ACC + 1].copy(),
+            "faz_mps2": lambda: rows[:, r.O_ACC + 2].copy(),
+        },
+        meta,
+    )
 
 
 def is_same_file(a: str | Path, b: str | Path) -> bool:
