@@ -402,20 +402,13 @@ def test_the_chunked_reader_names_the_column_and_row_of_a_text_cell(tmp_path, ba
     """A text cell in the first block or in a later one: the chunked reader (what the compiled
     filters read through) names the column and the row as the one-shot reader does, instead of
     Arrow's "In CSV column #1"; a missing cell (NA) before it is not taken for the bad one."""
-    from rssbench.errors import InputError
-    from rssbench.sim.streamio import iter_stream
 
     lines = ["t_s,ax_mps2,ay_mps2,az_mps2"] + [f"{i * 0.01:.2f},0,0,9.8" for i in range(20_000)]
     lines[2] = "0.01,NA,0,9.8"
     lines[bad_row] = lines[bad_row].replace(",0,0,", ",0,x1,", 1)
     path = tmp_path / "bad.csv"
     path.write_text("\n".join(lines) + "\n")
-    want = f"{path}: column ay_mps2, row {bad_row}: 'x1' is not a number"
-    with pytest.raises(InputError) as one_shot:
-        read_stream(path)
-    with pytest.raises(InputError) as chunked:
-        list(iter_stream(path, rows=100))
-    assert str(chunked.value) == str(one_shot.value) == want
+    _both_readers_refuse(path, 100, f"{path}: column ay_mps2, row {bad_row}: 'x1' is not a number")
 
 
 @pytest.mark.parametrize(
@@ -493,15 +486,22 @@ def test_a_text_truth_column_is_refused_in_one_line(tmp_path, column):
     for i, row in enumerate(rows):
         row[names.index(column)] = "high" if i % 2 else "low"
     path = _write(tmp_path, "text_truth.csv", "\n".join(",".join(r) for r in [names, *rows]) + "\n")
-    want = f"{path}: column {column}, row 1: 'low' is not a number"
+    _both_readers_refuse(path, 16, f"{path}: column {column}, row 1: 'low' is not a number")
+    sensors = list(iter_stream(path, rows=16, columns=SENSOR_COLUMNS))
+    assert sum(len(c) for c in sensors) == 50 and all(c.truth is None for c in sensors)
+
+
+def _both_readers_refuse(path: Path, rows: int, want: str) -> None:
+    """The one-shot reader and the chunked one (``rows`` a chunk) refuse ``path`` with the same
+    one-line error, ``want``."""
+    from rssbench.sim.streamio import iter_stream
+
     with pytest.raises(InputError) as one_shot:
         read_stream(path)
     with pytest.raises(InputError) as chunked:
-        list(iter_stream(path, rows=16))
+        list(iter_stream(path, rows=rows))
     assert str(one_shot.value) == str(chunked.value) == want
     assert "\n" not in want
-    sensors = list(iter_stream(path, rows=16, columns=SENSOR_COLUMNS))
-    assert sum(len(c) for c in sensors) == 50 and all(c.truth is None for c in sensors)
 
 
 def test_a_cell_python_reads_but_arrow_does_not_is_named_by_column_and_row(tmp_path):
