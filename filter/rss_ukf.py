@@ -40,7 +40,9 @@ Beyond the paper's filter (which rotates its state at the earth rate only):
   field's error and the undetermined hard iron, along the direction across the field and
   magnetic east) as a tenth state, a navigation-frame field (``_hx``): the accelerometer
   separates it from the tilt over time, so that an axial magnetisation no longer tilts the
-  inclination, and the reported sigma carries it;
+  inclination, and the reported sigma carries it; held at its estimate until the tool has
+  turned half a turn a second for a whole window (``_spin``: before, an accelerometer offset
+  would pass for it);
 - or (``use_velocity_state`` off) the accelerometer as a measurement of gravity with white
   vibration ``accel_std_mps2``, with optionally a first-order Gauss-Markov disturbance
   acceleration state in the tool frame (rib pushes, wall contact) or a body-fixed bias state;
@@ -260,8 +262,11 @@ class RssUKFParams:
     #: estimate has not determined (a drill string's axial magnetisation), as a field fixed in the
     #: navigation frame along ``w = B_hat x e`` (e: magnetic east); prior 1-sigma the hard iron's
     #: and the field's in quadrature, random walk ``mag_bias_walk_nT`` per sqrt(s) (the tool's
-    #: axis turns slowly through the hole's curve). Off (or heading-only, or no magnetometer):
-    #: the state is carried and nothing observes it
+    #: axis turns slowly through the hole's curve). The prior is the same for a learnt field: the
+    #: learning takes the tilt part of what it saw into the learnt dip, so what is left along ``w``
+    #: is no larger than a site's. Off (or heading-only, or no magnetometer): the state is carried
+    #: and nothing observes it (the UKF stays 10-dimensional: its sigma points' spread differs a
+    #: little from the 9-state filter's before the state was added)
     mag_bias_state: bool = True
     mag_bias_walk_nT: float = 0.5
     #: coarse alignment without a gyro: the attitude starts from the means over this many seconds
@@ -295,6 +300,13 @@ class RssUKFParams:
         known = {f.name for f in fields(cls)}
         own = {k: v for k, v in options.items() if k in known}
         return replace(cls(), **own)
+
+
+def check_warm_start(x: np.ndarray, P: np.ndarray, n: int) -> None:
+    """A warm start's error state and covariance have the filter's ``n`` states (a 9-state one
+    from before the field's state would otherwise be read past its end by the kernel)."""
+    if np.shape(x) != (n,) or np.shape(P) != (n, n):
+        raise ValueError(f"start_from: x {np.shape(x)} and P {np.shape(P)}, expected ({n},) and ({n}, {n})")
 
 
 class RssUKF(AttitudeFilter):
@@ -386,9 +398,10 @@ class RssUKF(AttitudeFilter):
         return self._b_a.copy(), self._P_ba.copy()
 
     def start_from(self, q_nb: np.ndarray, x: np.ndarray, P: np.ndarray) -> None:
-        """Warm start: the next ``step`` continues from attitude ``q_nb``, error state ``x`` and
-        covariance ``P`` instead of initialising from its first sample (rss-rts starts its
-        backward pass this way, so that it has no start-up transient of its own)."""
+        """Warm start: the next ``step`` continues from attitude ``q_nb``, error state ``x`` (10)
+        and covariance ``P`` (10 x 10) instead of initialising from its first sample (rss-rts
+        starts its backward pass this way, so that it has no start-up transient of its own)."""
+        check_warm_start(x, P, self._dim)
         self.reset()
         self.q = quat_normalize(np.asarray(q_nb, dtype=float))
         self.ukf.x = np.array(x, dtype=float)
@@ -649,10 +662,13 @@ class RssUKF(AttitudeFilter):
         (about 150 nT), and the hard iron the estimate has not determined (``_update_mag_bias``:
         the axial part, a drill string's magnetisation, ISCWSA's 220 nT). As a state, it is
         separated from the tilt by the accelerometer over time, instead of tilting the
-        inclination by its angle (0.1 deg for an axial 300 nT, ``benchmarks/hard_iron.py``), and
+        inclination by its angle (about 0.07 deg for an axial 300 nT, either sign; see
+        ``benchmarks/hard_iron.py`` for ISCWSA-sized draws), and
         the tilt's reported sigma carries it (the covariance's attitude block is the marginal).
-        Until the tool has turned (``_spin``) every point reads the field at the estimate: the
-        state is held, unobserved, as an accelerometer offset would pass for it.
+        Until the tool has turned (``_spin``; a reset or a warm start begins again) every point
+        reads the field at the estimate: the state is held, not observed directly (it moves only
+        through a correlation it already has with the attitude, as after a warm start), as an
+        accelerometer offset would pass for it.
         """
         q_now = quat_multiply(self.q, rotvec_to_quat(sig[:, 0:3]))
         # Each sensor reports the attitude its chain's delay ago.
@@ -687,7 +703,7 @@ class RssUKF(AttitudeFilter):
     def _spin(self, t_s: float, dt: float) -> None:
         """Whether the tool has turned about its axis: the turn ``w_z dt`` summed over windows of
         ``accel_bias_window_s``; the first window that averaged at least ``FIELD_STATE_SPIN_RPS``,
-        one way, sets ``_spinning`` for good (see there)."""
+        one way, sets ``_spinning`` until the next reset or warm start (see there)."""
         if self._spin_t0 is None:
             self._spin_t0 = t_s - dt
         self._spin_sum += self._w[2] * dt

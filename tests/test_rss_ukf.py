@@ -715,8 +715,8 @@ def test_an_axial_magnetisation_no_longer_tilts_the_inclination():
 def test_the_fields_state_is_held_until_the_tool_turns():
     """A sensor that does not turn (the generator's roll-stabilised one, with a hard iron): the
     field's error along ``w`` stays held, unobserved, so the output is the filter's without the
-    state to rounding (1e-9: the unscented transform's cancellations leave a 1e-16 cross
-    covariance), as an accelerometer offset there is a tilt to the accelerometer too and only the
+    state to rounding (1e-8; 7e-10 measured: the unscented transform's cancellations leave a
+    1e-16 cross covariance), as an accelerometer offset there is a tilt to the accelerometer too and only the
     magnetometer tells them apart. The spinning tool frees it after its first whole window at
     half a turn a second, and the output then differs."""
     hard = (150.0, -100.0, 300.0)

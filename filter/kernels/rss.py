@@ -11,7 +11,8 @@ rotation where no radius is given, both windowed Kalman filters beside the UKF w
 uncertainty the reported attitude covariance carries), the magnetometer's hard iron against the
 reference field in windows the tool turned through (a 5-state windowed Kalman filter, the part
 it determined taken off the readings), the reference field's error along ``w`` (the tenth
-state, a navigation-frame field: :meth:`RssUKF._hx`), the vibration
+state, a navigation-frame field: :meth:`RssUKF._hx`; held at the centre point's value until the
+spin latch, :func:`_spin`, has seen the tool turn), the vibration
 state, the innovation gate, the paper's noise model when the stream carries it, and the
 azimuth sigma of pi (azimuth unknown) on every sample flagged ``NO_MAGNETOMETER``. The
 filter's memory is one float64 vector ``state`` (the nominal attitude ``q``, the error state
@@ -26,7 +27,7 @@ attitude is the centre point's, and the points are re-expressed as ``log(q_nom^-
 unscented mean and covariance plus ``Q(dt)`` are the prediction, redrawn (with the velocity
 state each point's velocity also integrates ``g_n - T(q_i ⊗ exp(-w tau_a))^T G``). The update
 predicts the velocity (measured as zero) or ``T(q_i ⊗ exp(-w tau_a)) g + P(k) - a_lever``, and
-``T(q_i ⊗ exp(-w tau_m)) (B_n + f_i w)``, forms ``S``,
+``T(q_i ⊗ exp(-w tau_m)) (B_n + f_i w)`` (``f_0`` for every point before the latch), forms ``S``,
 ``Pxz``, ``K = Pxz S^-1``, and folds ``dtheta`` into ``q``.
 
 The offline smoother ``rss-rts`` runs its two passes on this kernel: :func:`rss_start_from` is
@@ -99,6 +100,7 @@ from rssbench.filter.rss_ukf import (
     RESTART_GAP_S,
     WHITE_CLIP,
     RssUKF,
+    check_warm_start,
 )
 from rssbench.sim.stream import GAP_FACTOR, Quality, SensorFrame, SensorStream
 
@@ -1373,6 +1375,7 @@ class FastRssUKF(RssUKF):
         if not self.compiled:
             super().start_from(q_nb, x, P)
             return
+        check_warm_start(x, P, N)
         q = np.asarray(q_nb, dtype=float)
         rss_start_from(self.par, self.state, q, np.asarray(x, dtype=float), np.asarray(P, dtype=float))
 
