@@ -155,6 +155,10 @@ MAG_BIAS_TURN_RAD = 2.0 * np.pi
 #: magnetometer keeps the tilt (the state held at its estimate)
 FIELD_STATE_SPIN_RPS = np.pi
 
+#: the UKF's error state: attitude (3), gyro bias (3), the third block (velocity, vibration or
+#: accelerometer bias: 3) and the reference field's error along ``w`` (1: ``RssUKF._hx``)
+STATE_DIM = 10
+
 #: seconds after initialisation before the magnetometer's dip is checked against the attitude
 DIP_CHECK_AFTER_S = 10.0
 #: the alignment waits this long after the first sample for one that has every channel the
@@ -337,10 +341,9 @@ class RssUKF(AttitudeFilter):
             for key, limit in PHYSICAL_LIMITS.items()
         }
         self._bstate = p.mag_bias_state and p.use_mag and not p.mag_heading_only
-        self._dim = 10
-        self.points = MerweScaledSigmaPoints(self._dim, p.alpha, p.beta, p.kappa)
+        self.points = MerweScaledSigmaPoints(STATE_DIM, p.alpha, p.beta, p.kappa)
         self._survey_points = MerweScaledSigmaPoints(3, 1.0, 2.0, 0.0)  # the output sigmas (7 points)
-        self.ukf = UnscentedKalmanFilter(self._dim, 6, self._fx, self._hx, self.points, redraw=True)
+        self.ukf = UnscentedKalmanFilter(STATE_DIM, 6, self._fx, self._hx, self.points, redraw=True)
         self._w_ie_n = earth_rate_ned(config.latitude_rad, config.earth_rate_rps)
         #: the third state block: the vibration (if on), else the velocity (if on), else the
         #: accelerometer bias (if on)
@@ -401,7 +404,7 @@ class RssUKF(AttitudeFilter):
         """Warm start: the next ``step`` continues from attitude ``q_nb``, error state ``x`` (10)
         and covariance ``P`` (10 x 10) instead of initialising from its first sample (rss-rts
         starts its backward pass this way, so that it has no start-up transient of its own)."""
-        check_warm_start(x, P, self._dim)
+        check_warm_start(x, P, STATE_DIM)
         self.reset()
         self.q = quat_normalize(np.asarray(q_nb, dtype=float))
         self.ukf.x = np.array(x, dtype=float)
@@ -415,7 +418,7 @@ class RssUKF(AttitudeFilter):
     def _reset(self) -> None:
         p = self.params
         self.q = np.array([1.0, 0.0, 0.0, 0.0])
-        self.ukf.x = np.zeros(self._dim)
+        self.ukf.x = np.zeros(STATE_DIM)
         p0_field_error = self._p0_mag_bias**2 + p.p0_field_nT**2  # along w (_hx)
         self.ukf.P = np.diag(
             [p.p0_attitude_rad**2] * 3

@@ -98,6 +98,7 @@ from rssbench.filter.rss_ukf import (
     MAG_BIAS_TURN_RAD,
     MIN_FIELD_NT,
     RESTART_GAP_S,
+    STATE_DIM,
     WHITE_CLIP,
     RssUKF,
     check_warm_start,
@@ -114,7 +115,7 @@ assert (MISSING, NEAR_VERTICAL, AZI_ILL, NO_MAG, SATURATED, GATED, SETTLING, MAG
     )
 )  # fmt: skip
 
-N, NPTS = 10, 21
+N, NPTS = STATE_DIM, 2 * STATE_DIM + 1
 
 # -- configuration vector -------------------------------------------------------------------------
 _C, C_SIZE = _layout(
