@@ -1,6 +1,6 @@
 """Generalisation: every filter on data the project did not make (issue 13's "before" table).
 
-    python benchmarks/generalisation.py [--quick] [--seconds 120] [--settle 60] [--broad DIR]
+    python benchmarks/generalisation.py [--quick] [--seconds 120] [--settle 60] [--broad DIR] [--seeds 5]
 
 Two Markdown tables on stdout; the command above regenerates both (about 70 s on 2 shared cores,
 20 s of it the MuJoCo rows; ``--quick``: 5 s).
@@ -39,6 +39,13 @@ in it; foreign: what the generator knows, as stream meta: gravity, latitude, fie
 sensor radius, no delay), the same with the site and tool only (the main table's number: MuJoCo
 ``--site`` and ``--tool``; foreign, the site's flags and no tool, so its radius stays unknown), and
 their difference (issue 13's goal: within 0.02 deg).
+
+**Over seeds.** One draw of a stream is one witness: the generator's white lateral vibration
+(0.1 g flat to DC) leaves a different mean acceleration in each 120 s run, worth 0.03-0.16 deg of
+inclination on the baseline. The seeds table runs rss-ukf and the peers on every foreign stream
+drawn with ``--seeds`` seeds (its vibration, noise, gyro bias and shocks), through the same CSV
+path: the mean, the worst seed, the ratio of the means, and on how many seeds rss-ukf meets the
+stream's goal (:func:`foreign_goal`).
 
 A filter that refuses a stream (a peer without a gyro) shows ``refused``. ``--quick`` is a tiny run
 for the test of this code (two short foreign streams, two short MuJoCo scenarios, one BROAD trial
@@ -106,6 +113,7 @@ ABLATION: dict[str, dict[str, object]] = {
     "- velocity state (the accelerometer measures gravity, 3 m/s^2 white)": {"use_velocity_state": False},
     "- rest detection": {"rest_rate_dps": 0.0},
     "- white noise measured (its 0.05 m/s^2 prior only)": {"accel_white_tau_s": 0.0},
+    "- gyro white noise measured (the fixed 0.003 rad/s of before)": {"gyro_white_tau_s": 0.0},
     "- accelerometer bias (gravity estimated instead)": {"estimate_accel_bias": False},
     "- only the bias the data determined taken off (the whole estimate)": {
         "accel_bias_determined_only": False
@@ -117,6 +125,13 @@ ABLATION: dict[str, dict[str, object]] = {
     "- the field's error along the tilt direction as a state": {"mag_bias_state": False},
     "+ magnetometer as a heading only": {"mag_heading_only": True},
 }
+#: issue 13's goals on the foreign streams after the settle time: inclination and azimuth RMS
+#: (deg), and the streams it allows more (2 g of vibration and stick-slip in inclination,
+#: inclination 1 deg in azimuth)
+FOREIGN_GOAL_DEG = (0.1, 0.5)
+FOREIGN_GOAL_EXCEPTIONS = {"vib-2g": (0.2, 0.5), "stick-slip-0-200rpm": (0.2, 0.5), "inc-1deg": (0.1, 3.0)}
+#: the filters of the seeds table: rss-ukf and the peers it must not be worse than
+SEED_FILTERS = (IMPROVED, *PEERS)
 #: the stream groups of the ablation table: a row label's prefix
 GROUPS = ("foreign", "MuJoCo", "BROAD")
 #: the meta keys a tool description states that a built-in profile must match (axes apart)
@@ -357,6 +372,67 @@ def foreign_rows(
     return rows
 
 
+def foreign_goal(label: str) -> tuple[float, float]:
+    """Issue 13's (inclination, azimuth) goal for a foreign stream of the factor matrix."""
+    return FOREIGN_GOAL_EXCEPTIONS.get(label, FOREIGN_GOAL_DEG)
+
+
+def seed_runs(
+    scenarios: dict[str, foreign_gen.ForeignScenario], settle_s: float, folder: Path, seeds: range,
+    names=SEED_FILTERS,
+) -> dict[str, dict[str, np.ndarray]]:  # fmt: skip
+    """Each foreign stream drawn with each seed (the generator's vibration, noise, gyro bias and
+    shocks: its ``seed``), through the same CSV path and site flags as the main table: per
+    stream and filter, the cells, ``(len(seeds), 2)`` (NaN where the filter refuses the stream or
+    the azimuth is unknown)."""
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for label, s in scenarios.items():
+        cells: dict[str, list[tuple[float, float]]] = {n: [] for n in names}
+        for seed in seeds:
+            drawn = replace(s, seed=seed)
+            path = foreign_gen.write_csv(foreign_gen.generate(drawn), folder / f"{label}-seed{seed}.csv")
+            stream, cfg = foreign_config(read_stream(path), foreign_gen.site(drawn))
+            for name in names:
+                try:
+                    est = make(name, cfg).run(stream)
+                except InputError:
+                    cells[name].append((np.nan, np.nan))
+                    continue
+                cells[name].append(score_foreign(est, stream, cfg, settle_s))
+        out[label] = {n: np.array(c, dtype=float) for n, c in cells.items()}
+    return out
+
+
+def seed_table(runs: dict[str, dict[str, np.ndarray]]) -> str:
+    """The Markdown table over seeds: per stream, each filter's mean inclination (its worst seed
+    in brackets) / mean azimuth, rss-ukf's mean inclination over the better peer's, and on how
+    many seeds rss-ukf meets the stream's inclination and azimuth goals (:func:`foreign_goal`)."""
+    names = next(iter(runs.values())).keys() if runs else SEED_FILTERS
+    lines = [
+        "| stream | " + " | ".join(f"{n}: inc (worst) / azi" for n in names)
+        + f" | {IMPROVED} inc / best peer's | {IMPROVED} seeds within the goal: inc, azi |",
+        "|---|" + "---:|" * (len(names) + 2),
+    ]  # fmt: skip
+
+    def cell(c: np.ndarray) -> str:
+        if not np.any(np.isfinite(c[:, 0])):
+            return "refused"
+        azi = f"{np.mean(c[:, 1]):.3f}" if np.all(np.isfinite(c[:, 1])) else "n/a"
+        return f"{np.mean(c[:, 0]):.3f} ({np.max(c[:, 0]):.3f}) / {azi}"
+
+    for label, per in runs.items():
+        own = per[IMPROVED]
+        peers = [np.mean(c[:, 0]) for n, c in per.items() if n in PEERS and np.all(np.isfinite(c[:, 0]))]
+        ratio = f"{np.mean(own[:, 0]) / min(peers):.2f}x" if peers else "n/a"
+        inc_goal, azi_goal = foreign_goal(label)
+        n = own.shape[0]
+        inc_ok = int(np.sum(own[:, 0] <= inc_goal))
+        azi_ok = f"{int(np.sum(own[:, 1] <= azi_goal))}/{n}" if np.all(np.isfinite(own[:, 1])) else "n/a"
+        cells = " | ".join(cell(c) for c in per.values())
+        lines.append(f"| {label} | {cells} | {ratio} | {inc_ok}/{n}, {azi_ok} |")
+    return "\n".join(lines)
+
+
 def site_flag(s: Scenario) -> str:
     """The scenario's site as ``--site LAT,LON,DATE,TVD_M`` takes it."""
     site = s.site
@@ -510,6 +586,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--broad", type=Path, default=BROAD_DIR, help=f"BROAD trials folder (default {BROAD_DIR})"
     )
+    ap.add_argument(
+        "--seeds", type=int, help="seeds per foreign stream in the seeds table (default 5; quick 2; 0: none)"
+    )
     args = ap.parse_args(argv)
     seconds = args.seconds or (70.0 if args.quick else 120.0)
     scenarios = foreign_gen.factor_matrix()
@@ -530,9 +609,11 @@ def main(argv: list[str] | None = None) -> int:
     print("better peer's (vqf, imufusion), the share of the same samples whose rss-ukf inclination")
     print(f"error is within its reported 2 sigma (goal {lo:g} % to {hi:g} %), and rss-ukf's errors in")
     print("units of its sigma, RMS (1: honest).\n")
+    n_seeds = args.seeds if args.seeds is not None else (2 if args.quick else 5)
     with tempfile.TemporaryDirectory() as tmp:
         rows = foreign_rows(scenarios, args.settle, Path(tmp))
         rows.update(mujoco_rows(sims, args.settle, Path(tmp)))
+        runs = seed_runs(scenarios, args.settle, Path(tmp), range(n_seeds)) if n_seeds > 0 else {}
     rows.update(broad_rows(trials, QUICK_BROAD_SECONDS if args.quick else None))
     print(table(rows))
     print(
@@ -546,6 +627,14 @@ def main(argv: list[str] | None = None) -> int:
         " group's streams whose inclination it makes more than 5 % worse:\n"
     )
     print(ablation_table(rows))
+    if runs:
+        print(
+            f"\nThe foreign streams over {n_seeds} seeds (0 to {n_seeds - 1}; seed 0 is the main table's):"
+            " each filter's mean inclination RMS (its worst seed) / mean azimuth RMS, deg after"
+            f" {args.settle:g} s, and on how many seeds {IMPROVED} meets issue 13's goal for the stream"
+            " (inclination <= 0.1, 0.2 at 2 g and in stick-slip; azimuth <= 0.5, 3 at inclination 1 deg):\n"
+        )
+        print(seed_table(runs))
     return 0
 
 

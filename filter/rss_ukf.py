@@ -188,7 +188,15 @@ ALIGN_WAIT_S = 1.0
 class RssUKFParams:
     """Tuning (1-sigma values). Defaults sized for a 100 Hz MWD-grade sensor set while drilling."""
 
-    gyro_noise_rps: float = 0.003  #: white gyro noise per sample
+    #: white gyro noise per sample at the reference rate: the prior, where it is not measured
+    #: (``gyro_white_tau_s`` 0: the ablation's fixed value)
+    gyro_noise_rps: float = 0.003
+    #: the gyro's white noise per sample, measured from the readings' second differences per axis
+    #: (``_gyro_white``, a running mean over ``gyro_white_tau_s``; 0: not measured,
+    #: ``gyro_noise_rps`` instead), never below ``gyro_white_rps`` at the reference rate (a 16-bit
+    #: reading of +-2000 deg/s quantises to 0.0003 rad/s RMS)
+    gyro_white_tau_s: float = 2.0
+    gyro_white_rps: float = 0.0003
     gyro_bias_walk_rps: float = 2e-5  #: bias random walk per sqrt(s)
     vib_std_mps2: float = 1.5  #: steady-state std of the disturbance acceleration state
     vib_tau_s: float = 0.5  #: its correlation time
@@ -492,6 +500,9 @@ class RssUKF(AttitudeFilter):
         self._a_hist: list[np.ndarray] = []  # the last two readings that drove the velocity
         self._white_ms = 0.0  # their second differences' mean square per axis, over 6
         self._white_n = 0
+        self._g_hist: list[np.ndarray] = []  # the last two gyro readings the rate came from
+        self._gwhite_ms = np.zeros(3)  # their second differences' mean square per axis, over 6
+        self._gwhite_n = 0
         self._rest_since: float | None = None  # when the rest conditions last began to hold
         self._b_a = np.zeros(3)  # the accelerometer's bias estimate (_update_accel_bias)
         self._r_est = np.zeros(3)  # the lever arm's estimate (_update_lever_arm), tool frame, m
@@ -771,7 +782,13 @@ class RssUKF(AttitudeFilter):
                 q_vib = p.accel_std_mps2**2 * self._rate_factor * dt * dt
         # the gyro noise is a density: per step its variance grows with dt (at the reference rate
         # it is the per-sample value), as the measurement noise's information per second is fixed
-        q_gyro = p.gyro_noise_rps**2 * dt * (dt * self._rate_factor)
+        # (the quietest axis' white noise as measured, at least the floor, where the gyro gave
+        # this sample's rate; else the prior: a rate from the magnetic toolface knows nothing of
+        # the lateral rates, a held one is older)
+        if p.gyro_white_tau_s > 0.0 and self._gyro_now:
+            q_gyro = max(p.gyro_white_rps**2 * self._rate_factor, float(np.min(self._gwhite_ms))) * dt * dt
+        else:
+            q_gyro = p.gyro_noise_rps**2 * dt * (dt * self._rate_factor)
         q_field = p.mag_bias_walk_nT**2 * dt
         return np.diag([q_gyro] * 3 + [p.gyro_bias_walk_rps**2 * dt] * 3 + [q_vib + 1e-12] * 3 + [q_field])
 
@@ -869,6 +886,8 @@ class RssUKF(AttitudeFilter):
             self._wdot = (w_meas - self._w) / dt if dt > 0 else np.zeros(3)
             self._w = w_meas
             self._spin(frame.t_s, dt)
+            if self._gyro_now and p.gyro_white_tau_s > 0.0:
+                self._gyro_white(np.asarray(frame.gyro_rps, dtype=float))
             if self._velocity:  # this sample's reading drives the velocity (lever arm removed)
                 lever = self._lever_arm_acceleration() if self.radius_m or self._lever_est else 0.0
                 self._accel_in = frame.accel_mps2 - self._p_k + lever - self._b_used if accel_ok else None
@@ -1192,6 +1211,29 @@ class RssUKF(AttitudeFilter):
             self._white_ms += k * (e - self._white_ms)
             h.pop(0)
         h.append(accel.copy())
+
+    def _gyro_white(self, gyro: np.ndarray) -> None:
+        """The gyro's white noise per sample, measured per axis as the accelerometer's
+        (``_white_noise``): the running mean square of the readings' second differences over 6,
+        over ``gyro_white_tau_s``, each term at most ``WHITE_CLIP`` times its axis' mean.
+
+        What the second difference keeps is what the propagation cannot follow: the sensor's
+        noise, and of the true rate only what changes within a few samples (a slip's kick, a
+        tap, a hand's jerk), which a rate held over each interval integrates wrongly as well. A
+        steady spin, stick-slip's slow swing and a hand's turn all but cancel in it. It replaces
+        a fixed prior (MWD grade, 0.003 rad/s at 100 Hz) that was three times the noise of the
+        streams' gyros and made the tilt lean on the accelerometer more than it had to."""
+        h = self._g_hist
+        if len(h) == 2:
+            d = gyro - 2.0 * h[1] + h[0]
+            self._gwhite_n += 1
+            k = max(1.0 / self._gwhite_n, self.config.dt_s / self.params.gyro_white_tau_s)
+            e = d * d / 6.0
+            if self._gwhite_n > 1:
+                e = np.minimum(e, WHITE_CLIP * self._gwhite_ms)
+            self._gwhite_ms += k * (e - self._gwhite_ms)
+            h.pop(0)
+        h.append(gyro.copy())
 
     def _at_rest(self, frame: SensorFrame) -> bool:
         """Rest: for ``rest_min_s``, the rate less the estimated bias under ``rest_rate_dps`` and

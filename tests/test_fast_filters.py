@@ -313,6 +313,8 @@ RSS_VARIANTS = {
     "accel-measured-gravity": RssUKFParams(use_velocity_state=False),
     "velocity-state-gate": RssUKFParams(use_gate=True, velocity_std_mps=0.3),
     "no-gyro-alignment-no-rate-scaling": RssUKFParams(gyro_align_s=0.0, scale_noise_with_rate=False),
+    "gyro-noise-prior": RssUKFParams(gyro_white_tau_s=0.0),
+    "gyro-noise-floor": RssUKFParams(gyro_white_rps=0.002, gyro_white_tau_s=0.5),
 }
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from foreign_gen import baseline, field_ned_nT, generate, noise_free, site, write_csv
+from foreign_gen import baseline, factor_matrix, field_ned_nT, generate, noise_free, site, write_csv
 from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
@@ -124,6 +124,41 @@ def test_peer_ratio_and_table_cells():
         .splitlines()[2]
         .endswith("| refused | 0.500 / 0.100 | 1.000 / 0.200 | n/a | n/a | n/a |")
     )
+
+
+def test_seed_table_holds_means_worst_seeds_ratios_and_goals():
+    """The seeds table from known cells: means, the worst seed, the ratio to the better peer's
+    mean, and the seeds within the stream's goal (the issue's exceptions: 0.2 deg at 2 g, 3 deg of
+    azimuth at inclination 1 deg); an unknown azimuth or a refused filter is ``n/a``/``refused``."""
+    nan = float("nan")
+    runs = {
+        "baseline": {
+            "rss-ukf": np.array([[0.05, 0.2], [0.15, 0.6]]),
+            "vqf": np.array([[0.2, 0.5], [0.2, 0.5]]),
+            "imufusion": np.array([[nan, nan], [nan, nan]]),
+        },
+        "vib-2g": {
+            "rss-ukf": np.array([[0.15, 0.4], [0.25, 0.4]]),
+            "vqf": np.array([[0.1, 0.5], [0.3, 0.5]]),
+            "imufusion": np.array([[1.0, 1.0], [1.0, 1.0]]),
+        },
+        "no-mag": {
+            "rss-ukf": np.array([[0.1, nan], [0.1, nan]]),
+            "vqf": np.array([[0.2, nan], [0.2, nan]]),
+            "imufusion": np.array([[0.4, nan], [0.4, nan]]),
+        },
+    }
+    lines = [ln.split(" | ")[1:] for ln in bench.seed_table(runs).splitlines()]
+    assert lines[2] == ["0.100 (0.150) / 0.400", "0.200 (0.200) / 0.500", "refused", "0.50x", "1/2, 1/2 |"]
+    assert lines[3] == [
+        "0.200 (0.250) / 0.400", "0.200 (0.300) / 0.500", "1.000 (1.000) / 1.000", "1.00x", "1/2, 2/2 |"
+    ]  # fmt: skip
+    assert lines[4] == [
+        "0.100 (0.100) / n/a", "0.200 (0.200) / n/a", "0.400 (0.400) / n/a", "0.50x", "2/2, n/a |"
+    ]  # fmt: skip
+    assert bench.foreign_goal("inc-1deg") == (0.1, 3.0) and bench.foreign_goal("baseline") == (0.1, 0.5)
+    assert bench.foreign_goal("stick-slip-0-200rpm") == (0.2, 0.5)
+    assert set(bench.FOREIGN_GOAL_EXCEPTIONS) <= set(factor_matrix())
 
 
 def test_coverage_is_the_share_of_known_errors_within_two_known_sigmas(foreign):
@@ -335,7 +370,7 @@ def share(cell: str) -> float:
 def test_quick_run_prints_the_tables_its_functions_compute(capsys, tmp_path):
     assert bench.main(["--quick"]) == 0
     out = capsys.readouterr().out
-    main_rows, meta_rows, ablation_rows = tables(out)
+    main_rows, meta_rows, ablation_rows, seed_rows = tables(out)
     broad = sorted(bench.BROAD_DIR.glob("*.mat"))[:1]
     measured = {"foreign: baseline", "foreign: no-gyro", *(f"MuJoCo: {n}" for n in bench.QUICK_SCENARIOS)}
     assert set(main_rows) == {*measured, *(f"BROAD: {p.stem}" for p in broad)}
@@ -392,6 +427,19 @@ def test_quick_run_prints_the_tables_its_functions_compute(capsys, tmp_path):
     full_cfg = FilterConfig.from_stream(sim)
     e = attitude_errors(make_filter("rss-ukf", full_cfg).run(sim), sim.truth, sim.t_s, 60.0)
     assert float(meta_rows["MuJoCo: sliding"]["full metadata"]) == pytest.approx(e["inc"].rms_deg, abs=6e-4)
+    # the seeds table: both quick streams; seed 0 is the main table's stream, so rss-ukf's worst
+    # seed is at least its main-table inclination, and its mean is that of seed 0 and seed 1,
+    # the second recomputed here through the same CSV path
+    assert set(seed_rows) == {"baseline", "no-gyro"}
+    own = seed_rows["baseline"]["rss-ukf: inc (worst) / azi"]
+    mean_inc, worst = (float(v) for v in re.findall(r"[0-9.]+", own)[:2])
+    seed0 = numbers(main_rows["foreign: baseline"]["rss-ukf"])[0]
+    s1 = replace(s, seed=1)
+    stream1, cfg1 = bench.foreign_config(read_stream(write_csv(generate(s1), tmp_path / "b1.csv")), site(s1))
+    seed1 = bench.score_foreign(make_filter("rss-ukf", cfg1).run(stream1), stream1, cfg1, 60.0)[0]
+    assert mean_inc == pytest.approx((seed0 + seed1) / 2, abs=1.5e-3)
+    assert worst == pytest.approx(max(seed0, seed1), abs=1e-3)
+    assert seed_rows["no-gyro"]["vqf: inc (worst) / azi"] == "refused"
     if broad:  # one cell recomputed apart from the table's plumbing: vqf on the cut BROAD trial
         stream = bench.cut(read_broad(broad[0]), bench.QUICK_BROAD_SECONDS)
         assert np.any(stream.truth.extra["movement"] > 0)  # the cut keeps scored samples

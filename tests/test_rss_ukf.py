@@ -888,3 +888,66 @@ def test_a_shared_anti_alias_delay_on_the_independent_generator():
     assert told["tf"].rms_deg < 0.5 * current["tf"].rms_deg, (told["tf"], current["tf"])
     assert told["inc"].rms_deg == pytest.approx(untold["inc"].rms_deg, abs=0.005)
     assert told["tf"].rms_deg < 0.4 * untold["tf"].rms_deg
+
+
+def test_the_gyros_white_noise_is_measured_per_axis_from_second_differences():
+    """``_gyro_white``: white noise of a known sigma per axis (1, 2 and 3 mrad/s) is measured as
+    sigma^2 on each axis (a closed form: a second difference of white noise has variance 6
+    sigma^2) under a stick-slip-like spin, 12 +- 8 rad/s at 0.2 Hz on z: the spin's second
+    difference, ``(2 pi 0.2 dt)^2 8`` rad/s at most, is 4e-4 of z's noise variance. A 1 rad/s
+    kick every second (a slip's jerk, a tap) is clipped to 9 times the mean for each of its
+    three second differences: at most ``0.995 / (1 - 0.27) = 1.37`` times the noise's. Over
+    200 s (a plain mean of 20,000 terms: the squares of neighbouring second differences
+    correlate, 1 + 2 (16 + 1) / 36 = 1.94 times the variance of independent ones, a relative
+    sigma of 1.4 %) each axis is within 6 %."""
+    rng = np.random.default_rng(5)
+    cfg = FilterConfig(dt_s=0.01)
+    n = 20000
+    t = np.arange(n) * 0.01
+    sigma = np.array([0.001, 0.002, 0.003])
+    spin = np.zeros((n, 3))
+    spin[:, 2] = 12.0 + 8.0 * np.sin(2 * np.pi * 0.2 * t)
+    kicks = np.zeros((n, 3))
+    kicks[50::100, 0] = 1.0  # (not the first sample: the first term is not clipped)
+    for extra, hi in ((0.0, 1.0), (kicks, 1.37)):
+        f = RssUKF(cfg, RssUKFParams(gyro_white_tau_s=n * cfg.dt_s))
+        for w in spin + rng.normal(0.0, sigma, (n, 3)) + extra:
+            f._gyro_white(w)
+        ratio = f._gwhite_ms / sigma**2
+        assert np.all(ratio >= 0.94) and np.all(ratio <= 1.06 * hi), ratio
+    assert ratio[0] > 1.1  # the kicks' axis counted them, clipped
+
+
+def test_the_measured_gyro_noise_is_the_generators_and_drives_the_propagation():
+    """On the independent generator's spinning tool (its gyro: 0.05 deg/s of white noise per
+    sample, a closed-form sigma of 8.7e-4 rad/s) the filter measures the generator's noise, and
+    the attitude's process noise per step is the quietest axis' measure: ``sigma^2 dt^2``
+    (``_noise``). Without a gyro the prior stands (a rate from the magnetic toolface knows
+    nothing of the lateral rates). On a gyro three times noisier than the old fixed prior (0.5
+    deg/s per sample against 0.003 rad/s), the prior trusts it too much: measured, the
+    inclination is better on average over four draws of the stream (seeds 0-3: 0.11 against
+    0.13 deg; one draw alone can go either way, the generator's vibration leaving each run its
+    own mean acceleration)."""
+    s, stream = _foreign(duration_s=60.0)
+    site = {"g_mps2": s.g_mps2, "total_field_nT": s.field_nT, "dip_deg": s.dip_deg}
+    stream = replace(stream, meta={**stream.meta, **site})
+    cfg = FilterConfig.from_stream(stream)
+    f = RssUKF(cfg)
+    f.run(stream)
+    sigma = np.deg2rad(s.gyro_noise_dps)
+    assert np.sqrt(f._gwhite_ms) == pytest.approx(np.full(3, sigma), rel=0.1)
+    q = f._noise(cfg.dt_s)
+    assert q[0, 0] == pytest.approx(np.min(f._gwhite_ms) * cfg.dt_s**2, rel=1e-12)
+    assert q[0, 0] == q[1, 1] == q[2, 2]
+    f._gyro_now = False
+    assert f._noise(cfg.dt_s)[0, 0] == pytest.approx(f.params.gyro_noise_rps**2 * cfg.dt_s**2, rel=1e-12)
+    inc = {2.0: [], 0.0: []}
+    for seed in range(4):
+        s, stream = _foreign(duration_s=60.0, seed=seed, gyro_noise_dps=0.5)
+        stream = replace(stream, meta={**stream.meta, **site})
+        cfg = FilterConfig.from_stream(stream)
+        for tau in inc:
+            out = FastRssUKF(cfg, RssUKFParams(gyro_white_tau_s=tau)).run(stream)
+            e = attitude_errors(out, stream.truth, stream.t_s, 30.0, cfg.declination_rad)
+            inc[tau].append(e["inc"].rms_deg)
+    assert np.mean(inc[2.0]) < 0.9 * np.mean(inc[0.0]), inc

@@ -133,7 +133,7 @@ _C, C_SIZE = _layout(
         ("rest_rate", 1), ("rest_acc", 1), ("rest_min", 1), ("rest_alpha", 1), ("white_tau", 1),
         ("ba_on", 1), ("ba_win", 1), ("ba_p0", 1), ("ba_r0", 1), ("ba_det", 1),
         ("la_on", 1), ("la_p0", 1), ("dt", 1), ("mb_on", 1), ("mb_p0", 5), ("mb_r0", 1), ("mb_white", 1),
-        ("bstate", 1), ("p0_bw", 1), ("bw_walk", 1), ("lead", 1),
+        ("bstate", 1), ("p0_bw", 1), ("bw_walk", 1), ("lead", 1), ("g_white", 1), ("gwhite_tau", 1),
         ("np", NP_SIZE),
     ]
 )  # fmt: skip
@@ -141,6 +141,7 @@ C_G, C_GAPDT, C_RADIUS, C_DELAY, C_MDELAY, C_LIMA, C_LIMM, C_LIMW = (
     _C[k] for k in ("g", "gap_dt", "radius", "delay", "mag_delay", "lim_a", "lim_m", "lim_w")
 )
 C_LEAD = _C["lead"]
+C_GWHITE, C_GWTAU = _C["g_white"], _C["gwhite_tau"]
 C_WIE, C_WM, C_WC, C_C = (_C[k] for k in ("wie", "wm", "wc", "c"))
 C_USE_GYRO, C_USE_MAG, C_USE_VIB, C_USE_GATE, C_ALIGN, C_FTOL, C_DTOL = (
     _C[k] for k in ("use_gyro", "use_mag", "use_vib", "use_gate", "align_s", "field_tol", "dip_tol")
@@ -173,6 +174,7 @@ _S, S_SIZE = _layout(
         ("gyro_now", 1), ("al_mode", 1), ("gacc", 3), ("gcnt", 1), ("ain", 3), ("ain_ok", 1),
         ("alp", 3), ("alp_set", 1), ("rest_t", 1), ("rest_set", 1),
         ("ahist", 6), ("ahist_n", 1), ("white_ms", 1), ("white_n", 1),
+        ("ghist", 6), ("ghist_n", 1), ("gwhite_ms", 3), ("gwhite_n", 1),
         ("ba", 3), ("ba_used", 3), ("Pba", 9), ("ba_sum", 4), ("ba_n", 1), ("ba_t0", 1), ("ba_t0_set", 1),
         ("ba_r", 1), ("ba_w", 1), ("ba_dcm", 9), ("ba_mdcm", 9), ("ba_mdcm_set", 1),
         ("la_r", 3), ("la_used", 3), ("la_P", 9), ("la_sum", 12), ("la_n", 1), ("la_t0", 1), ("la_t0_set", 1),
@@ -205,6 +207,7 @@ S_AIN, S_AINOK, S_ALP, S_ALPSET, S_RESTT, S_RESTSET = (
     _S[k] for k in ("ain", "ain_ok", "alp", "alp_set", "rest_t", "rest_set")
 )
 S_AHIST, S_AHISTN, S_WMS, S_WN = (_S[k] for k in ("ahist", "ahist_n", "white_ms", "white_n"))
+S_GHIST, S_GHISTN, S_GWMS, S_GWN = (_S[k] for k in ("ghist", "ghist_n", "gwhite_ms", "gwhite_n"))
 S_BA, S_BAU, S_PBA, S_BASUM, S_BAN, S_BAT0, S_BAT0SET, S_BAR, S_BAW = (
     _S[k] for k in ("ba", "ba_used", "Pba", "ba_sum", "ba_n", "ba_t0", "ba_t0_set", "ba_r", "ba_w")
 )
@@ -372,6 +375,29 @@ def _white_noise(par, st, a0, a1, a2):
         j = int(st[S_AHISTN]) * 3
         h[j], h[j + 1], h[j + 2] = a0, a1, a2
         st[S_AHISTN] += 1.0
+
+
+@jit
+def _gyro_white(par, st, w0, w1, w2):
+    """:meth:`RssUKF._gyro_white`: the running mean square of the gyro readings' second
+    differences over 6, per axis, each term at most ``WHITE_CLIP`` times its axis' mean."""
+    h = st[S_GHIST : S_GHIST + 6]  # the reading before last, then the last
+    if st[S_GHISTN] == 2.0:
+        st[S_GWN] += 1.0
+        k = max(1.0 / st[S_GWN], par[C_GWTAU])
+        w = (w0, w1, w2)
+        for i in range(3):
+            d = w[i] - 2.0 * h[3 + i] + h[i]
+            e = d * d / 6.0
+            if st[S_GWN] > 1.0:  # robust, as in the oracle
+                e = min(e, WHITE_CLIP * st[S_GWMS + i])
+            st[S_GWMS + i] += k * (e - st[S_GWMS + i])
+        h[0], h[1], h[2] = h[3], h[4], h[5]
+        h[3], h[4], h[5] = w0, w1, w2
+    else:
+        j = int(st[S_GHISTN]) * 3
+        h[j], h[j + 1], h[j + 2] = w0, w1, w2
+        st[S_GHISTN] += 1.0
 
 
 @jit
@@ -768,8 +794,12 @@ def _predict(par, st, v, dt):
             qv = max(par[C_AWHITE] ** 2 * par[C_RATEF], st[S_WMS]) * dt * dt
         else:
             qv = par[C_AVAR] * par[C_RATEF] * dt * dt
+    qg = par[C_GN] ** 2 * dt * (dt * par[C_RATEF])
+    if par[C_GWTAU] > 0.0 and st[S_GYRONOW] != 0.0:  # measured (_gyro_white), as in the oracle
+        gms = min(st[S_GWMS], min(st[S_GWMS + 1], st[S_GWMS + 2]))
+        qg = max(par[C_GWHITE] ** 2 * par[C_RATEF], gms) * dt * dt
     for i in range(3):
-        P[i, i] += par[C_GN] ** 2 * dt * (dt * par[C_RATEF])
+        P[i, i] += qg
         P[i + 3, i + 3] += par[C_BW] ** 2 * dt
         P[i + 6, i + 6] += qv + 1e-12
     P[9, 9] += par[C_BWWALK] * dt
@@ -1282,6 +1312,8 @@ def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w
             st[S_WDOT] = st[S_WDOT + 1] = st[S_WDOT + 2] = 0.0
         st[S_W], st[S_W + 1], st[S_W + 2] = m0, m1, m2
         _spin(par, st, t, dt)
+        if st[S_GYRONOW] != 0.0 and par[C_GWTAU] > 0.0:
+            _gyro_white(par, st, w0, w1, w2)
         if par[C_VEL] != 0.0:  # this sample's reading drives the velocity (lever arm removed)
             st[S_AINOK] = 1.0 if accel_ok else 0.0
             if accel_ok:
@@ -1445,6 +1477,8 @@ def rss_config(filt: RssUKF) -> np.ndarray:
     par[C_MBR0], par[C_MBWHITE] = p.mag_window_nT**2, filt._mag_white
     par[C_BSTATE], par[C_P0BW] = float(filt._bstate), filt._p0_mag_bias**2 + p.p0_field_nT**2
     par[C_BWWALK] = p.mag_bias_walk_nT**2
+    par[C_GWHITE] = p.gyro_white_rps
+    par[C_GWTAU] = c.dt_s / p.gyro_white_tau_s if p.gyro_white_tau_s > 0.0 else 0.0
     return par
 
 
@@ -1462,7 +1496,7 @@ COMPILED_OPTIONS = frozenset(
         "rest_tau_s", "rest_velocity_std_mps", "accel_white_tau_s", "velocity_estimates_gravity",
         "estimate_accel_bias", "accel_bias_window_s", "accel_bias_determined_only", "estimate_lever_arm",
         "p0_lever_arm_m", "estimate_mag_bias", "p0_mag_bias_nT", "p0_field_nT", "mag_window_nT",
-        "mag_white_nT", "mag_bias_state", "mag_bias_walk_nT",
+        "mag_white_nT", "mag_bias_state", "mag_bias_walk_nT", "gyro_white_tau_s", "gyro_white_rps",
     }
 )  # fmt: skip
 
