@@ -75,6 +75,9 @@ Beyond the paper's filter (which rotates its state at the earth rate only):
 - the tuning is per sample at ``reference_rate_hz`` (100 Hz) and scaled to the stream's rate
   (``R`` with the rate, the gyro noise as a density), so that the filter has the same time
   constants at 33 Hz and at 400 Hz;
+- the gyro's white noise measured from its readings' second differences (``_gyro_white``, per
+  axis, the quietest axis' used) where the gyro gives the rate, never below the prior
+  ``gyro_noise_rps`` (which also stands for what no second difference sees);
 - without a magnetometer (no magnetometer columns, ``use_mag`` off, or no reference field yet)
   the azimuth cannot be known: every such sample is flagged ``NO_MAGNETOMETER``, its azimuth is
   the free-running heading (finite: 0 at the start, then the gyro's integral) and its azimuth
@@ -188,15 +191,13 @@ ALIGN_WAIT_S = 1.0
 class RssUKFParams:
     """Tuning (1-sigma values). Defaults sized for a 100 Hz MWD-grade sensor set while drilling."""
 
-    #: white gyro noise per sample at the reference rate: the prior, where it is not measured
-    #: (``gyro_white_tau_s`` 0: the ablation's fixed value)
+    #: the gyro's noise per sample at the reference rate: an MWD-grade gyro's white noise and
+    #: what no second difference sees (its scale factor and misalignment on a rate that changes,
+    #: its bias's wander): the least, where the gyro's white noise is measured (``_gyro_white``)
     gyro_noise_rps: float = 0.003
     #: the gyro's white noise per sample, measured from the readings' second differences per axis
-    #: (``_gyro_white``, a running mean over ``gyro_white_tau_s``; 0: not measured,
-    #: ``gyro_noise_rps`` instead), never below ``gyro_white_rps`` at the reference rate (a 16-bit
-    #: reading of +-2000 deg/s quantises to 0.0003 rad/s RMS)
+    #: (``_gyro_white``), a running mean over this many seconds; 0: not measured, the prior alone
     gyro_white_tau_s: float = 2.0
-    gyro_white_rps: float = 0.0003
     gyro_bias_walk_rps: float = 2e-5  #: bias random walk per sqrt(s)
     vib_std_mps2: float = 1.5  #: steady-state std of the disturbance acceleration state
     vib_tau_s: float = 0.5  #: its correlation time
@@ -782,13 +783,11 @@ class RssUKF(AttitudeFilter):
                 q_vib = p.accel_std_mps2**2 * self._rate_factor * dt * dt
         # the gyro noise is a density: per step its variance grows with dt (at the reference rate
         # it is the per-sample value), as the measurement noise's information per second is fixed
-        # (the quietest axis' white noise as measured, at least the floor, where the gyro gave
-        # this sample's rate; else the prior: a rate from the magnetic toolface knows nothing of
-        # the lateral rates, a held one is older)
+        # (at least that: the quietest axis' white noise as measured, where the gyro gave this
+        # sample's rate; a rate from the magnetic toolface or a held one keeps the prior)
+        q_gyro = p.gyro_noise_rps**2 * dt * (dt * self._rate_factor)
         if p.gyro_white_tau_s > 0.0 and self._gyro_now:
-            q_gyro = max(p.gyro_white_rps**2 * self._rate_factor, float(np.min(self._gwhite_ms))) * dt * dt
-        else:
-            q_gyro = p.gyro_noise_rps**2 * dt * (dt * self._rate_factor)
+            q_gyro = max(q_gyro, float(np.min(self._gwhite_ms)) * dt * dt)
         q_field = p.mag_bias_walk_nT**2 * dt
         return np.diag([q_gyro] * 3 + [p.gyro_bias_walk_rps**2 * dt] * 3 + [q_vib + 1e-12] * 3 + [q_field])
 
@@ -1220,9 +1219,13 @@ class RssUKF(AttitudeFilter):
         What the second difference keeps is what the propagation cannot follow: the sensor's
         noise, and of the true rate only what changes within a few samples (a slip's kick, a
         tap, a hand's jerk), which a rate held over each interval integrates wrongly as well. A
-        steady spin, stick-slip's slow swing and a hand's turn all but cancel in it. It replaces
-        a fixed prior (MWD grade, 0.003 rad/s at 100 Hz) that was three times the noise of the
-        streams' gyros and made the tilt lean on the accelerometer more than it had to."""
+        steady spin, stick-slip's slow swing and a hand's turn all but cancel in it. It raises the
+        prior (``gyro_noise_rps``, MWD grade) where a gyro is noisier (a hand-held phone-grade
+        IMU: 0.012 rad/s at 100 Hz while BROAD's trial 07 turns fast); it never lowers it: the
+        prior also stands for the scale-factor and misalignment errors on a changing rate, which
+        a second difference cannot see (measured, docs/results.md: lowered to the white noise,
+        the MuJoCo tool's 0.1 % and 0.1 deg put its sliding and horizontal scenarios behind
+        vqf)."""
         h = self._g_hist
         if len(h) == 2:
             d = gyro - 2.0 * h[1] + h[0]

@@ -314,7 +314,7 @@ RSS_VARIANTS = {
     "velocity-state-gate": RssUKFParams(use_gate=True, velocity_std_mps=0.3),
     "no-gyro-alignment-no-rate-scaling": RssUKFParams(gyro_align_s=0.0, scale_noise_with_rate=False),
     "gyro-noise-prior": RssUKFParams(gyro_white_tau_s=0.0),
-    "gyro-noise-floor": RssUKFParams(gyro_white_rps=0.002, gyro_white_tau_s=0.5),
+    "gyro-noise-measured-over-a-low-prior": RssUKFParams(gyro_noise_rps=0.0005, gyro_white_tau_s=0.5),
 }
 
 

@@ -918,36 +918,39 @@ def test_the_gyros_white_noise_is_measured_per_axis_from_second_differences():
     assert ratio[0] > 1.1  # the kicks' axis counted them, clipped
 
 
-def test_the_measured_gyro_noise_is_the_generators_and_drives_the_propagation():
-    """On the independent generator's spinning tool (its gyro: 0.05 deg/s of white noise per
-    sample, a closed-form sigma of 8.7e-4 rad/s) the filter measures the generator's noise, and
-    the attitude's process noise per step is the quietest axis' measure: ``sigma^2 dt^2``
-    (``_noise``). Without a gyro the prior stands (a rate from the magnetic toolface knows
-    nothing of the lateral rates). On a gyro three times noisier than the old fixed prior (0.5
-    deg/s per sample against 0.003 rad/s), the prior trusts it too much: measured, the
+def test_the_measured_gyro_noise_is_the_generators_and_raises_the_prior():
+    """On the independent generator's spinning tool the filter measures the generator's gyro
+    noise (a closed-form sigma per sample: 0.05 deg/s on the baseline, 0.5 deg/s on a noisy
+    gyro), and the attitude's process noise per step is the larger of the prior (MWD grade, 0.003
+    rad/s at 100 Hz: ``gyro_noise_rps^2 dt^2``) and the quietest axis' measure (``sigma^2
+    dt^2``): the baseline's quiet gyro keeps the prior, the noisy one raises it. Without a gyro
+    sample the prior stands (a rate from the magnetic toolface knows nothing of the lateral
+    rates). On the noisy gyro, three times the prior, the prior trusts it too much: measured, the
     inclination is better on average over four draws of the stream (seeds 0-3: 0.11 against
     0.13 deg; one draw alone can go either way, the generator's vibration leaving each run its
     own mean acceleration)."""
-    s, stream = _foreign(duration_s=60.0)
-    site = {"g_mps2": s.g_mps2, "total_field_nT": s.field_nT, "dip_deg": s.dip_deg}
-    stream = replace(stream, meta={**stream.meta, **site})
-    cfg = FilterConfig.from_stream(stream)
-    f = RssUKF(cfg)
-    f.run(stream)
-    sigma = np.deg2rad(s.gyro_noise_dps)
-    assert np.sqrt(f._gwhite_ms) == pytest.approx(np.full(3, sigma), rel=0.1)
-    q = f._noise(cfg.dt_s)
-    assert q[0, 0] == pytest.approx(np.min(f._gwhite_ms) * cfg.dt_s**2, rel=1e-12)
-    assert q[0, 0] == q[1, 1] == q[2, 2]
-    f._gyro_now = False
-    assert f._noise(cfg.dt_s)[0, 0] == pytest.approx(f.params.gyro_noise_rps**2 * cfg.dt_s**2, rel=1e-12)
+    prior = RssUKFParams().gyro_noise_rps
     inc = {2.0: [], 0.0: []}
     for seed in range(4):
-        s, stream = _foreign(duration_s=60.0, seed=seed, gyro_noise_dps=0.5)
-        stream = replace(stream, meta={**stream.meta, **site})
-        cfg = FilterConfig.from_stream(stream)
-        for tau in inc:
-            out = FastRssUKF(cfg, RssUKFParams(gyro_white_tau_s=tau)).run(stream)
-            e = attitude_errors(out, stream.truth, stream.t_s, 30.0, cfg.declination_rad)
-            inc[tau].append(e["inc"].rms_deg)
+        for noise_dps in (0.05, 0.5):
+            s, stream = _foreign(duration_s=60.0, seed=seed, gyro_noise_dps=noise_dps)
+            site = {"g_mps2": s.g_mps2, "total_field_nT": s.field_nT, "dip_deg": s.dip_deg}
+            stream = replace(stream, meta={**stream.meta, **site})
+            cfg = FilterConfig.from_stream(stream)
+            if seed == 0:  # the oracle's measure and its process noise
+                f = RssUKF(cfg)
+                f.run(stream)
+                sigma = np.deg2rad(noise_dps)
+                assert np.sqrt(f._gwhite_ms) == pytest.approx(np.full(3, sigma), rel=0.1)
+                q = f._noise(cfg.dt_s)
+                want = max(prior**2, float(np.min(f._gwhite_ms))) * cfg.dt_s**2
+                assert q[0, 0] == q[1, 1] == q[2, 2] == pytest.approx(want, rel=1e-12)
+                assert (want > prior**2 * cfg.dt_s**2) == (noise_dps == 0.5)
+                f._gyro_now = False
+                assert f._noise(cfg.dt_s)[0, 0] == pytest.approx(prior**2 * cfg.dt_s**2, rel=1e-12)
+            if noise_dps == 0.5:
+                for tau in inc:
+                    out = FastRssUKF(cfg, RssUKFParams(gyro_white_tau_s=tau)).run(stream)
+                    e = attitude_errors(out, stream.truth, stream.t_s, 30.0, cfg.declination_rad)
+                    inc[tau].append(e["inc"].rms_deg)
     assert np.mean(inc[2.0]) < 0.9 * np.mean(inc[0.0]), inc

@@ -133,7 +133,7 @@ _C, C_SIZE = _layout(
         ("rest_rate", 1), ("rest_acc", 1), ("rest_min", 1), ("rest_alpha", 1), ("white_tau", 1),
         ("ba_on", 1), ("ba_win", 1), ("ba_p0", 1), ("ba_r0", 1), ("ba_det", 1),
         ("la_on", 1), ("la_p0", 1), ("dt", 1), ("mb_on", 1), ("mb_p0", 5), ("mb_r0", 1), ("mb_white", 1),
-        ("bstate", 1), ("p0_bw", 1), ("bw_walk", 1), ("lead", 1), ("g_white", 1), ("gwhite_tau", 1),
+        ("bstate", 1), ("p0_bw", 1), ("bw_walk", 1), ("lead", 1), ("gwhite_tau", 1),
         ("np", NP_SIZE),
     ]
 )  # fmt: skip
@@ -141,7 +141,7 @@ C_G, C_GAPDT, C_RADIUS, C_DELAY, C_MDELAY, C_LIMA, C_LIMM, C_LIMW = (
     _C[k] for k in ("g", "gap_dt", "radius", "delay", "mag_delay", "lim_a", "lim_m", "lim_w")
 )
 C_LEAD = _C["lead"]
-C_GWHITE, C_GWTAU = _C["g_white"], _C["gwhite_tau"]
+C_GWTAU = _C["gwhite_tau"]
 C_WIE, C_WM, C_WC, C_C = (_C[k] for k in ("wie", "wm", "wc", "c"))
 C_USE_GYRO, C_USE_MAG, C_USE_VIB, C_USE_GATE, C_ALIGN, C_FTOL, C_DTOL = (
     _C[k] for k in ("use_gyro", "use_mag", "use_vib", "use_gate", "align_s", "field_tol", "dip_tol")
@@ -795,9 +795,9 @@ def _predict(par, st, v, dt):
         else:
             qv = par[C_AVAR] * par[C_RATEF] * dt * dt
     qg = par[C_GN] ** 2 * dt * (dt * par[C_RATEF])
-    if par[C_GWTAU] > 0.0 and st[S_GYRONOW] != 0.0:  # measured (_gyro_white), as in the oracle
+    if par[C_GWTAU] > 0.0 and st[S_GYRONOW] != 0.0:  # at least the measured (_gyro_white)
         gms = min(st[S_GWMS], min(st[S_GWMS + 1], st[S_GWMS + 2]))
-        qg = max(par[C_GWHITE] ** 2 * par[C_RATEF], gms) * dt * dt
+        qg = max(qg, gms * dt * dt)
     for i in range(3):
         P[i, i] += qg
         P[i + 3, i + 3] += par[C_BW] ** 2 * dt
@@ -1477,7 +1477,6 @@ def rss_config(filt: RssUKF) -> np.ndarray:
     par[C_MBR0], par[C_MBWHITE] = p.mag_window_nT**2, filt._mag_white
     par[C_BSTATE], par[C_P0BW] = float(filt._bstate), filt._p0_mag_bias**2 + p.p0_field_nT**2
     par[C_BWWALK] = p.mag_bias_walk_nT**2
-    par[C_GWHITE] = p.gyro_white_rps
     par[C_GWTAU] = c.dt_s / p.gyro_white_tau_s if p.gyro_white_tau_s > 0.0 else 0.0
     return par
 
@@ -1496,7 +1495,7 @@ COMPILED_OPTIONS = frozenset(
         "rest_tau_s", "rest_velocity_std_mps", "accel_white_tau_s", "velocity_estimates_gravity",
         "estimate_accel_bias", "accel_bias_window_s", "accel_bias_determined_only", "estimate_lever_arm",
         "p0_lever_arm_m", "estimate_mag_bias", "p0_mag_bias_nT", "p0_field_nT", "mag_window_nT",
-        "mag_white_nT", "mag_bias_state", "mag_bias_walk_nT", "gyro_white_tau_s", "gyro_white_rps",
+        "mag_white_nT", "mag_bias_state", "mag_bias_walk_nT", "gyro_white_tau_s",
     }
 )  # fmt: skip
 
