@@ -2,8 +2,9 @@
 
     python benchmarks/generalisation.py [--quick] [--seconds 120] [--settle 60] [--broad DIR] [--seeds 5]
 
-Two Markdown tables on stdout; the command above regenerates both (about 70 s on 2 shared cores,
-20 s of it the MuJoCo rows; ``--quick``: 5 s).
+Four Markdown tables on stdout (the main one, with and without metadata, the ablation, over
+seeds); the command above regenerates them all (about 9 min on 2 cores, 4 of them the seeds
+table; ``--quick``: 15 s).
 
 **The main table.** Rows are streams, columns filters (``raw``, ``rss-ukf``, ``paper-ukf``,
 ``white-ukf`` from the registry; the peers ``vqf`` and ``imufusion`` from their classes), then
@@ -41,7 +42,7 @@ sensor radius, no delay), the same with the site and tool only (the main table's
 their difference (issue 13's goal: within 0.02 deg).
 
 **Over seeds.** One draw of a stream is one witness: the generator's white lateral vibration
-(0.1 g flat to DC) leaves a different mean acceleration in each 120 s run, worth 0.03-0.16 deg of
+(0.1 g flat to DC) leaves a different mean acceleration in each 120 s run, worth 0.04-0.15 deg of
 inclination on the baseline. The seeds table runs rss-ukf and the peers on every foreign stream
 drawn with ``--seeds`` seeds (its vibration, noise, gyro bias and shocks), through the same CSV
 path: the mean, the worst seed, the ratio of the means, and on how many seeds rss-ukf meets the
