@@ -3,8 +3,8 @@
     python benchmarks/generalisation.py [--quick] [--seconds 120] [--settle 60] [--broad DIR] [--seeds 5]
 
 Four Markdown tables on stdout (the main one, with and without metadata, the ablation, over
-seeds); the command above regenerates them all (about 9 min on 2 cores, 4 of them the seeds
-table; ``--quick``: 15 s).
+seeds); the command above regenerates them all (about 3 min on 2 cores, the seeds table
+included; ``--quick``: 15 s).
 
 **The main table.** Rows are streams, columns filters (``raw``, ``rss-ukf``, ``paper-ukf``,
 ``white-ukf`` from the registry; the peers ``vqf`` and ``imufusion`` from their classes), then
@@ -416,15 +416,22 @@ def seed_table(runs: dict[str, dict[str, np.ndarray]]) -> str:
     ]  # fmt: skip
 
     def cell(c: np.ndarray) -> str:
-        if not np.any(np.isfinite(c[:, 0])):
+        ran = np.isfinite(c[:, 0])
+        if not np.any(ran):
             return "refused"
-        azi = f"{np.mean(c[:, 1]):.3f}" if np.all(np.isfinite(c[:, 1])) else "n/a"
-        return f"{np.mean(c[:, 0]):.3f} ({np.max(c[:, 0]):.3f}) / {azi}"
+        azi = f"{np.mean(c[ran, 1]):.3f}" if np.all(np.isfinite(c[ran, 1])) else "n/a"
+        refused = "" if np.all(ran) else f", refused on {int(np.sum(~ran))}"
+        return f"{np.mean(c[ran, 0]):.3f} ({np.max(c[ran, 0]):.3f}) / {azi}{refused}"
 
     for label, per in runs.items():
         own = per[IMPROVED]
-        peers = [np.mean(c[:, 0]) for n, c in per.items() if n in PEERS and np.all(np.isfinite(c[:, 0]))]
-        ratio = f"{np.mean(own[:, 0]) / min(peers):.2f}x" if peers else "n/a"
+        # the ratio over the seeds both ran on
+        peers = [
+            np.mean(own[both, 0]) / np.mean(c[both, 0])
+            for n, c in per.items()
+            if n in PEERS and np.any(both := np.isfinite(c[:, 0]) & np.isfinite(own[:, 0]))
+        ]
+        ratio = f"{max(peers):.2f}x" if peers else "n/a"
         inc_goal, azi_goal = foreign_goal(label)
         n = own.shape[0]
         inc_ok = int(np.sum(own[:, 0] <= inc_goal))
@@ -633,7 +640,9 @@ def main(argv: list[str] | None = None) -> int:
             f"\nThe foreign streams over {n_seeds} seeds (0 to {n_seeds - 1}; seed 0 is the main table's):"
             " each filter's mean inclination RMS (its worst seed) / mean azimuth RMS, deg after"
             f" {args.settle:g} s, and on how many seeds {IMPROVED} meets issue 13's goal for the stream"
-            " (inclination <= 0.1, 0.2 at 2 g and in stick-slip; azimuth <= 0.5, 3 at inclination 1 deg):\n"
+            f" (inclination / azimuth <= {FOREIGN_GOAL_DEG[0]:g} / {FOREIGN_GOAL_DEG[1]:g}; "
+            + ", ".join(f"{k} {i:g} / {a:g}" for k, (i, a) in FOREIGN_GOAL_EXCEPTIONS.items())
+            + "):\n"
         )
         print(seed_table(runs))
     return 0

@@ -885,8 +885,11 @@ class RssUKF(AttitudeFilter):
             self._wdot = (w_meas - self._w) / dt if dt > 0 else np.zeros(3)
             self._w = w_meas
             self._spin(frame.t_s, dt)
-            if self._gyro_now and p.gyro_white_tau_s > 0.0:
-                self._gyro_white(np.asarray(frame.gyro_rps, dtype=float))
+            if p.gyro_white_tau_s > 0.0:
+                if not self._gyro_now or dt > GAP_FACTOR * self.config.dt_s:
+                    self._g_hist.clear()  # a second difference needs three adjacent readings
+                if self._gyro_now:
+                    self._gyro_white(np.asarray(frame.gyro_rps, dtype=float))
             if self._velocity:  # this sample's reading drives the velocity (lever arm removed)
                 lever = self._lever_arm_acceleration() if self.radius_m or self._lever_est else 0.0
                 self._accel_in = frame.accel_mps2 - self._p_k + lever - self._b_used if accel_ok else None
@@ -1205,8 +1208,8 @@ class RssUKF(AttitudeFilter):
             self._white_n += 1
             k = max(1.0 / self._white_n, self.config.dt_s / self.params.accel_white_tau_s)
             e = float(d @ d) / 18.0
-            if self._white_n > 1:  # robust: a tap or a shock adds at most 9 times the mean
-                e = min(e, WHITE_CLIP * self._white_ms)
+            if self._white_n > 1 and self._white_ms > 0.0:  # robust: a tap or a shock adds at most
+                e = min(e, WHITE_CLIP * self._white_ms)  # 9 times the mean (a mean of 0 clips nothing)
             self._white_ms += k * (e - self._white_ms)
             h.pop(0)
         h.append(accel.copy())
@@ -1221,19 +1224,19 @@ class RssUKF(AttitudeFilter):
         tap, a hand's jerk), which a rate held over each interval integrates wrongly as well. A
         steady spin, stick-slip's slow swing and a hand's turn all but cancel in it. It raises the
         prior (``gyro_noise_rps``, MWD grade) where a gyro is noisier (a hand-held phone-grade
-        IMU: 0.012 rad/s at 100 Hz while BROAD's trial 07 turns fast); it never lowers it: the
+        IMU: up to 0.013 rad/s at 100 Hz while BROAD's trial 07 turns fast); it never lowers it: the
         prior also stands for the scale-factor and misalignment errors on a changing rate, which
         a second difference cannot see (measured, docs/results.md: lowered to the white noise,
-        the MuJoCo tool's 0.1 % and 0.1 deg put its sliding and horizontal scenarios behind
-        vqf)."""
+        the MuJoCo tool's 0.1 % and 0.1 deg put its horizontal scenario behind vqf and its
+        sliding one further behind)."""
         h = self._g_hist
         if len(h) == 2:
             d = gyro - 2.0 * h[1] + h[0]
             self._gwhite_n += 1
             k = max(1.0 / self._gwhite_n, self.config.dt_s / self.params.gyro_white_tau_s)
             e = d * d / 6.0
-            if self._gwhite_n > 1:
-                e = np.minimum(e, WHITE_CLIP * self._gwhite_ms)
+            if self._gwhite_n > 1:  # (an axis whose mean is still 0 clips nothing)
+                e = np.where(self._gwhite_ms > 0.0, np.minimum(e, WHITE_CLIP * self._gwhite_ms), e)
             self._gwhite_ms += k * (e - self._gwhite_ms)
             h.pop(0)
         h.append(gyro.copy())

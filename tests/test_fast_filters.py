@@ -448,7 +448,12 @@ def test_rss_rts_runs_compiled_and_matches_its_python_passes(monkeypatch, mujoco
     assert np.all(np.isfinite(compiled.inc_rad[5:]))
 
 
-def test_compiled_start_from_equals_the_oracle(mujoco_stream):
+@pytest.mark.parametrize(
+    "params", [None, RssUKFParams(gyro_noise_rps=0.0005)], ids=["default", "gyro-noise-measured"]
+)
+def test_compiled_start_from_equals_the_oracle(mujoco_stream, params):
+    """A warm start; with a low gyro prior the measured gyro noise rules (the measure starts
+    again with the warm start's first samples)."""
     s = cut(mujoco_stream, 120)
     cfg = FilterConfig.from_stream(s)
     rng = np.random.default_rng(2)
@@ -456,7 +461,7 @@ def test_compiled_start_from_equals_the_oracle(mujoco_stream):
     x = rng.normal(0.0, 1e-3, 10)
     a = rng.normal(0.0, 1e-3, (10, 10))
     P = a @ a.T + 1e-6 * np.eye(10) + 1e-9 * rng.normal(size=(10, 10))  # slightly asymmetric
-    fast, ref = FastRssUKF(cfg), RssUKF(cfg)
+    fast, ref = FastRssUKF(cfg, params), RssUKF(cfg, params)
     fast.start_from(q, x, P)
     ref.start_from(q, x, P)
     qf, xf, Pf = fast.nominal

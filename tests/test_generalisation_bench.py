@@ -147,6 +147,11 @@ def test_seed_table_holds_means_worst_seeds_ratios_and_goals():
             "vqf": np.array([[0.2, nan], [0.2, nan]]),
             "imufusion": np.array([[0.4, nan], [0.4, nan]]),
         },
+        "steady-60rpm": {  # vqf refused one seed: the ratio over the seed both ran on
+            "rss-ukf": np.array([[0.1, 0.2], [0.3, 0.4]]),
+            "vqf": np.array([[0.2, 0.5], [nan, nan]]),
+            "imufusion": np.array([[nan, nan], [nan, nan]]),
+        },
     }
     lines = [ln.split(" | ")[1:] for ln in bench.seed_table(runs).splitlines()]
     assert lines[2] == ["0.100 (0.150) / 0.400", "0.200 (0.200) / 0.500", "refused", "0.50x", "1/2, 1/2 |"]
@@ -155,6 +160,9 @@ def test_seed_table_holds_means_worst_seeds_ratios_and_goals():
     ]  # fmt: skip
     assert lines[4] == [
         "0.100 (0.100) / n/a", "0.200 (0.200) / n/a", "0.400 (0.400) / n/a", "0.50x", "2/2, n/a |"
+    ]  # fmt: skip
+    assert lines[5] == [
+        "0.200 (0.300) / 0.300", "0.200 (0.200) / 0.500, refused on 1", "refused", "0.50x", "1/2, 2/2 |"
     ]  # fmt: skip
     assert bench.foreign_goal("inc-1deg") == (0.1, 3.0) and bench.foreign_goal("baseline") == (0.1, 0.5)
     assert bench.foreign_goal("stick-slip-0-200rpm") == (0.2, 0.5)

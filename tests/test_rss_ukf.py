@@ -894,9 +894,9 @@ def test_the_gyros_white_noise_is_measured_per_axis_from_second_differences():
     """``_gyro_white``: white noise of a known sigma per axis (1, 2 and 3 mrad/s) is measured as
     sigma^2 on each axis (a closed form: a second difference of white noise has variance 6
     sigma^2) under a stick-slip-like spin, 12 +- 8 rad/s at 0.2 Hz on z: the spin's second
-    difference, ``(2 pi 0.2 dt)^2 8`` rad/s at most, is 4e-4 of z's noise variance. A 1 rad/s
+    difference, ``(2 pi 0.2 dt)^2 8`` rad/s at most, adds 1.5 % to z's noise variance. A 1 rad/s
     kick every second (a slip's jerk, a tap) is clipped to 9 times the mean for each of its
-    three second differences: at most ``0.995 / (1 - 0.27) = 1.37`` times the noise's. Over
+    three second differences: at most ``0.97 / (1 - 0.27) = 1.33`` times the noise's. Over
     200 s (a plain mean of 20,000 terms: the squares of neighbouring second differences
     correlate, 1 + 2 (16 + 1) / 36 = 1.94 times the variance of independent ones, a relative
     sigma of 1.4 %) each axis is within 6 %."""
@@ -916,6 +916,11 @@ def test_the_gyros_white_noise_is_measured_per_axis_from_second_differences():
         ratio = f._gwhite_ms / sigma**2
         assert np.all(ratio >= 0.94) and np.all(ratio <= 1.06 * hi), ratio
     assert ratio[0] > 1.1  # the kicks' axis counted them, clipped
+    # an axis whose first terms are 0 (a quantised gyro at rest) is not locked at 0 by the clip
+    f = RssUKF(cfg)
+    for w in [np.zeros(3)] * 3 + list(rng.normal(0.0, sigma, (2000, 3))):
+        f._gyro_white(w)
+    assert np.all(f._gwhite_ms / sigma**2 > 0.5), f._gwhite_ms / sigma**2
 
 
 def test_the_measured_gyro_noise_is_the_generators_and_raises_the_prior():
@@ -925,14 +930,25 @@ def test_the_measured_gyro_noise_is_the_generators_and_raises_the_prior():
     rad/s at 100 Hz: ``gyro_noise_rps^2 dt^2``) and the quietest axis' measure (``sigma^2
     dt^2``): the baseline's quiet gyro keeps the prior, the noisy one raises it. Without a gyro
     sample the prior stands (a rate from the magnetic toolface knows nothing of the lateral
-    rates). On the noisy gyro, three times the prior, the prior trusts it too much: measured, the
-    inclination is better on average over four draws of the stream (seeds 0-3: 0.11 against
-    0.13 deg; one draw alone can go either way, the generator's vibration leaving each run its
-    own mean acceleration)."""
+    rates). At 400 Hz the measure is per sample and the prior a density (four times the variance
+    per sample). On the noisy gyro, three times the prior, the prior trusts it too much:
+    measured, the inclination is better on average over eight draws of the stream (seeds 0-7:
+    0.125 against 0.167 deg; one draw alone can go either way, the generator's vibration leaving
+    each run its own mean acceleration)."""
     prior = RssUKFParams().gyro_noise_rps
+    s, stream = _foreign(duration_s=10.0, rate_hz=400.0, gyro_noise_dps=0.5)
+    f = RssUKF(FilterConfig.from_stream(stream))
+    f.run(stream)
+    dt = f.config.dt_s
+    assert np.sqrt(f._gwhite_ms) == pytest.approx(np.full(3, np.deg2rad(0.5)), rel=0.1)
+    assert f._noise(dt)[0, 0] == pytest.approx(float(np.min(f._gwhite_ms)) * dt**2, rel=1e-12)
+    f._gyro_now = False  # the prior at 400 Hz: a density, 4 times the 100 Hz variance per sample
+    assert f._noise(dt)[0, 0] == pytest.approx(prior**2 * 4.0 * dt**2, rel=1e-9)
     inc = {2.0: [], 0.0: []}
-    for seed in range(4):
+    for seed in range(8):
         for noise_dps in (0.05, 0.5):
+            if seed > 0 and noise_dps == 0.05:
+                continue
             s, stream = _foreign(duration_s=60.0, seed=seed, gyro_noise_dps=noise_dps)
             site = {"g_mps2": s.g_mps2, "total_field_nT": s.field_nT, "dip_deg": s.dip_deg}
             stream = replace(stream, meta={**stream.meta, **site})
@@ -943,11 +959,12 @@ def test_the_measured_gyro_noise_is_the_generators_and_raises_the_prior():
                 sigma = np.deg2rad(noise_dps)
                 assert np.sqrt(f._gwhite_ms) == pytest.approx(np.full(3, sigma), rel=0.1)
                 q = f._noise(cfg.dt_s)
-                want = max(prior**2, float(np.min(f._gwhite_ms))) * cfg.dt_s**2
+                want = max(prior**2 * f._rate_factor, float(np.min(f._gwhite_ms))) * cfg.dt_s**2
                 assert q[0, 0] == q[1, 1] == q[2, 2] == pytest.approx(want, rel=1e-12)
-                assert (want > prior**2 * cfg.dt_s**2) == (noise_dps == 0.5)
+                assert (want > prior**2 * f._rate_factor * cfg.dt_s**2) == (noise_dps == 0.5)
                 f._gyro_now = False
-                assert f._noise(cfg.dt_s)[0, 0] == pytest.approx(prior**2 * cfg.dt_s**2, rel=1e-12)
+                want = prior**2 * f._rate_factor * cfg.dt_s**2
+                assert f._noise(cfg.dt_s)[0, 0] == pytest.approx(want, rel=1e-12)
             if noise_dps == 0.5:
                 for tau in inc:
                     out = FastRssUKF(cfg, RssUKFParams(gyro_white_tau_s=tau)).run(stream)

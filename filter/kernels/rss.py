@@ -355,49 +355,54 @@ def _delayed(st, delay):
 
 
 @jit
+def _second_difference(st, at, n_at, x0, x1, x2):
+    """The second difference ``x - 2 x_(k-1) + x_(k-2)`` of a reading against the last two kept
+    at ``st[at : at + 6]`` (the one before last, then the last; their count at ``st[n_at]``),
+    which then keep this one: ``(True, d0, d1, d2)``, or ``(False, 0, 0, 0)`` until two were kept."""
+    h = st[at : at + 6]
+    if st[n_at] == 2.0:
+        d0 = x0 - 2.0 * h[3] + h[0]
+        d1 = x1 - 2.0 * h[4] + h[1]
+        d2 = x2 - 2.0 * h[5] + h[2]
+        h[0], h[1], h[2] = h[3], h[4], h[5]
+        h[3], h[4], h[5] = x0, x1, x2
+        return True, d0, d1, d2
+    j = int(st[n_at]) * 3
+    h[j], h[j + 1], h[j + 2] = x0, x1, x2
+    st[n_at] += 1.0
+    return False, 0.0, 0.0, 0.0
+
+
+@jit
 def _white_noise(par, st, a0, a1, a2):
     """:meth:`RssUKF._white_noise`: the running mean square of the readings' second
     differences over 18 (6 per axis, 3 axes)."""
-    h = st[S_AHIST : S_AHIST + 6]  # the reading before last, then the last
-    if st[S_AHISTN] == 2.0:
-        d0 = a0 - 2.0 * h[3] + h[0]
-        d1 = a1 - 2.0 * h[4] + h[1]
-        d2 = a2 - 2.0 * h[5] + h[2]
-        st[S_WN] += 1.0
-        k = max(1.0 / st[S_WN], par[C_WTAU])
-        e = (d0 * d0 + d1 * d1 + d2 * d2) / 18.0
-        if st[S_WN] > 1.0:  # robust, as in the oracle
-            e = min(e, WHITE_CLIP * st[S_WMS])
-        st[S_WMS] += k * (e - st[S_WMS])
-        h[0], h[1], h[2] = h[3], h[4], h[5]
-        h[3], h[4], h[5] = a0, a1, a2
-    else:
-        j = int(st[S_AHISTN]) * 3
-        h[j], h[j + 1], h[j + 2] = a0, a1, a2
-        st[S_AHISTN] += 1.0
+    full, d0, d1, d2 = _second_difference(st, S_AHIST, S_AHISTN, a0, a1, a2)
+    if not full:
+        return
+    st[S_WN] += 1.0
+    k = max(1.0 / st[S_WN], par[C_WTAU])
+    e = (d0 * d0 + d1 * d1 + d2 * d2) / 18.0
+    if st[S_WN] > 1.0 and st[S_WMS] > 0.0:  # robust, as in the oracle
+        e = min(e, WHITE_CLIP * st[S_WMS])
+    st[S_WMS] += k * (e - st[S_WMS])
 
 
 @jit
 def _gyro_white(par, st, w0, w1, w2):
     """:meth:`RssUKF._gyro_white`: the running mean square of the gyro readings' second
     differences over 6, per axis, each term at most ``WHITE_CLIP`` times its axis' mean."""
-    h = st[S_GHIST : S_GHIST + 6]  # the reading before last, then the last
-    if st[S_GHISTN] == 2.0:
-        st[S_GWN] += 1.0
-        k = max(1.0 / st[S_GWN], par[C_GWTAU])
-        w = (w0, w1, w2)
-        for i in range(3):
-            d = w[i] - 2.0 * h[3 + i] + h[i]
-            e = d * d / 6.0
-            if st[S_GWN] > 1.0:  # robust, as in the oracle
-                e = min(e, WHITE_CLIP * st[S_GWMS + i])
-            st[S_GWMS + i] += k * (e - st[S_GWMS + i])
-        h[0], h[1], h[2] = h[3], h[4], h[5]
-        h[3], h[4], h[5] = w0, w1, w2
-    else:
-        j = int(st[S_GHISTN]) * 3
-        h[j], h[j + 1], h[j + 2] = w0, w1, w2
-        st[S_GHISTN] += 1.0
+    full, d0, d1, d2 = _second_difference(st, S_GHIST, S_GHISTN, w0, w1, w2)
+    if not full:
+        return
+    st[S_GWN] += 1.0
+    k = max(1.0 / st[S_GWN], par[C_GWTAU])
+    d = (d0, d1, d2)
+    for i in range(3):
+        e = d[i] * d[i] / 6.0
+        if st[S_GWN] > 1.0 and st[S_GWMS + i] > 0.0:  # robust, as in the oracle
+            e = min(e, WHITE_CLIP * st[S_GWMS + i])
+        st[S_GWMS + i] += k * (e - st[S_GWMS + i])
 
 
 @jit
@@ -1312,8 +1317,11 @@ def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w
             st[S_WDOT] = st[S_WDOT + 1] = st[S_WDOT + 2] = 0.0
         st[S_W], st[S_W + 1], st[S_W + 2] = m0, m1, m2
         _spin(par, st, t, dt)
-        if st[S_GYRONOW] != 0.0 and par[C_GWTAU] > 0.0:
-            _gyro_white(par, st, w0, w1, w2)
+        if par[C_GWTAU] > 0.0:
+            if st[S_GYRONOW] == 0.0 or dt > par[C_GAPDT]:
+                st[S_GHISTN] = 0.0  # a second difference needs three adjacent readings, as the oracle
+            if st[S_GYRONOW] != 0.0:
+                _gyro_white(par, st, w0, w1, w2)
         if par[C_VEL] != 0.0:  # this sample's reading drives the velocity (lever arm removed)
             st[S_AINOK] = 1.0 if accel_ok else 0.0
             if accel_ok:
