@@ -1223,7 +1223,7 @@ class RssUKF(AttitudeFilter):
         noise, and of the true rate only what changes within a few samples (a slip's kick, a
         tap, a hand's jerk), which a rate held over each interval integrates wrongly as well. A
         steady spin, stick-slip's slow swing and a hand's turn all but cancel in it. It raises the
-        prior (``gyro_noise_rps``, MWD grade) where a gyro is noisier (a hand-held phone-grade
+        prior (``gyro_noise_rps``, MWD grade) where a gyro is noisier (the hand-held MEMS
         IMU: up to 0.013 rad/s at 100 Hz while BROAD's trial 07 turns fast); it never lowers it: the
         prior also stands for the scale-factor and misalignment errors on a changing rate, which
         a second difference cannot see (measured, docs/results.md: lowered to the white noise,
