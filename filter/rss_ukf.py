@@ -1202,17 +1202,25 @@ class RssUKF(AttitudeFilter):
         as its terms exceed 9 times their mean with a probability of 6e-6). A second difference
         all but cancels what the body really does: of a vibration at a tenth of the sample rate
         it keeps 15 % of the variance, of white noise 600 %, and a 6 Hz one at 100 Hz 2 %."""
-        h = self._a_hist
-        if len(h) == 2:
-            d = accel - 2.0 * h[1] + h[0]
-            self._white_n += 1
-            k = max(1.0 / self._white_n, self.config.dt_s / self.params.accel_white_tau_s)
-            e = float(d @ d) / 18.0
-            if self._white_n > 1 and self._white_ms > 0.0:  # robust: a tap or a shock adds at most
-                e = min(e, WHITE_CLIP * self._white_ms)  # 9 times the mean (a mean of 0 clips nothing)
-            self._white_ms += k * (e - self._white_ms)
-            h.pop(0)
-        h.append(accel.copy())
+        d = self._second_difference(self._a_hist, accel)
+        if d is None:
+            return
+        self._white_n += 1
+        k = max(1.0 / self._white_n, self.config.dt_s / self.params.accel_white_tau_s)
+        e = float(d @ d) / 18.0
+        if self._white_n > 1 and self._white_ms > 0.0:  # robust: a tap or a shock adds at most
+            e = min(e, WHITE_CLIP * self._white_ms)  # 9 times the mean (a mean of 0 clips nothing)
+        self._white_ms += k * (e - self._white_ms)
+
+    @staticmethod
+    def _second_difference(hist: list[np.ndarray], x: np.ndarray) -> np.ndarray | None:
+        """``x - 2 x_(k-1) + x_(k-2)`` against the last two readings kept in ``hist``, which then
+        keeps ``x`` instead of the older one; None until two were kept."""
+        d = x - 2.0 * hist[1] + hist[0] if len(hist) == 2 else None
+        if d is not None:
+            hist.pop(0)
+        hist.append(x.copy())
+        return d
 
     def _gyro_white(self, gyro: np.ndarray) -> None:
         """The gyro's white noise per sample, measured per axis as the accelerometer's
@@ -1229,17 +1237,15 @@ class RssUKF(AttitudeFilter):
         a second difference cannot see (measured, docs/results.md: lowered to the white noise,
         the MuJoCo tool's 0.1 % and 0.1 deg put its horizontal scenario behind vqf and its
         sliding one further behind)."""
-        h = self._g_hist
-        if len(h) == 2:
-            d = gyro - 2.0 * h[1] + h[0]
-            self._gwhite_n += 1
-            k = max(1.0 / self._gwhite_n, self.config.dt_s / self.params.gyro_white_tau_s)
-            e = d * d / 6.0
-            if self._gwhite_n > 1:  # (an axis whose mean is still 0 clips nothing)
-                e = np.where(self._gwhite_ms > 0.0, np.minimum(e, WHITE_CLIP * self._gwhite_ms), e)
-            self._gwhite_ms += k * (e - self._gwhite_ms)
-            h.pop(0)
-        h.append(gyro.copy())
+        d = self._second_difference(self._g_hist, gyro)
+        if d is None:
+            return
+        self._gwhite_n += 1
+        k = max(1.0 / self._gwhite_n, self.config.dt_s / self.params.gyro_white_tau_s)
+        e = d * d / 6.0
+        if self._gwhite_n > 1:  # (an axis whose mean is still 0 clips nothing)
+            e = np.where(self._gwhite_ms > 0.0, np.minimum(e, WHITE_CLIP * self._gwhite_ms), e)
+        self._gwhite_ms += k * (e - self._gwhite_ms)
 
     def _at_rest(self, frame: SensorFrame) -> bool:
         """Rest: for ``rest_min_s``, the rate less the estimated bias under ``rest_rate_dps`` and
