@@ -17,7 +17,8 @@ _ESTIMATED = (
 #: what it estimates whatever was given (its default: the velocity state, rss_ukf.RssUKFParams)
 _ALWAYS = (
     "gyro bias, velocity (bounded: the accelerometer's mean goes to zero), the accelerometer's and the "
-    "gyro's white noise, the magnetometer's hard iron (while the tool turns)"
+    "gyro's white noise, the magnetometer's hard iron (while the tool turns) or, without a "
+    "magnetometer, the horizontal earth rate across the azimuth (the heading being unknown)"
 )
 #: with gravity given (a site, --gravity, the file) the accelerometer's bias, else gravity itself
 _GRAVITY = {

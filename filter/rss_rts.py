@@ -75,7 +75,9 @@ class RssRTS(AttitudeFilter):
             # changes sign), its covariance inflated so that the end is not counted twice.
             q, x, P = start.nominal
             x[3:6] *= -1.0
-            f.start_from(q, x, BACKWARD_START_INFLATION * P)
+            if start.earth_free:
+                x[9] *= -1.0  # so does the horizontal earth rate the tenth state then is
+            f.start_from(q, x, BACKWARD_START_INFLATION * P, start.earth_free)
         rows, q, p = f.run_recording(stream)
         return q, p, rows[:, O_QUAL].astype(np.uint16), f
 

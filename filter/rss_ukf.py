@@ -81,7 +81,11 @@ Beyond the paper's filter (which rotates its state at the earth rate only):
 - without a magnetometer (no magnetometer columns, ``use_mag`` off, or no reference field yet)
   the azimuth cannot be known: every such sample is flagged ``NO_MAGNETOMETER``, its azimuth is
   the free-running heading (finite: 0 at the start, then the gyro's integral) and its azimuth
-  sigma is pi (180 deg); inclination and toolface are unaffected.
+  sigma is pi (180 deg); inclination and toolface are unaffected;
+- without a heading (initialised without a magnetometer) the horizontal earth rate is not known
+  either: only its vertical part, the same at every heading, is taken off the gyro, and the tenth
+  state (the field's error, which needs a magnetometer) is the horizontal part's component across
+  the tool's azimuth, the one that tilts the inclination (``earth_rate_state``, ``_earth_turn``).
 
 State ``x = [dtheta (3), gyro bias (3), third block (3)]``: the third block is the velocity
 (default), or the vibration state (``use_vibration_state``, which takes precedence), or with
@@ -298,6 +302,17 @@ class RssUKFParams:
     #: little from the 9-state filter's before the state was added)
     mag_bias_state: bool = True
     mag_bias_walk_nT: float = 0.5
+    #: without a heading (the filter initialised without a magnetometer) the earth rate's
+    #: horizontal part ``W cos(lat)`` points in a direction the filter does not know: taken off at
+    #: the free-running heading it is wrong by up to twice itself, fixed in the navigation frame,
+    #: and tilts the inclination. Instead only the vertical part (``W sin(lat)``, the same at every
+    #: heading) is taken off, and the tenth state is the horizontal part's component across the
+    #: tool's azimuth (the only one that changes the inclination; the one along it turns the
+    #: unknown azimuth): prior ``W cos(lat) / sqrt(2)`` (a known length at a uniformly unknown
+    #: direction), turned with the tool's azimuth (``_earth_turn``). Until a magnetometer is used;
+    #: then the state is the field's error again (its prior). False: the earth rate at the
+    #: free-running heading, the state carried and unobserved
+    earth_rate_state: bool = True
     #: coarse alignment without a gyro: the attitude starts from the means over this many seconds
     #: of terms that are invariant to a rotation about the tool axis and linear in the
     #: accelerometer (see ``_align``); 0: the first sample alone. Off by default: the bit's
@@ -376,6 +391,10 @@ class RssUKF(AttitudeFilter):
         self._survey_points = MerweScaledSigmaPoints(3, 1.0, 2.0, 0.0)  # the output sigmas (7 points)
         self.ukf = UnscentedKalmanFilter(STATE_DIM, 6, self._fx, self._hx, self.points, redraw=True)
         self._w_ie_n = earth_rate_ned(config.latitude_rad, config.earth_rate_rps)
+        #: without a heading: the earth rate's vertical part alone, and the prior 1-sigma of its
+        #: horizontal part's component across the tool's azimuth (``earth_rate_state``)
+        self._w_ie_v = np.array([0.0, 0.0, self._w_ie_n[2]])
+        self._p0_earth = float(np.hypot(self._w_ie_n[0], self._w_ie_n[1])) / np.sqrt(2.0)
         #: the third state block: the vibration (if on), else the velocity (if on), else the
         #: accelerometer bias (if on)
         self._velocity = p.use_velocity_state and not p.use_vibration_state
@@ -426,21 +445,30 @@ class RssUKF(AttitudeFilter):
         return self._initialised
 
     @property
+    def earth_free(self) -> bool:
+        """Whether the tenth state is the horizontal earth rate across the azimuth (the filter
+        has no heading: ``earth_rate_state``), not the field's error."""
+        return self._earth_free
+
+    @property
     def accel_bias(self) -> tuple[np.ndarray, np.ndarray]:
         """``(bias, covariance)``: the accelerometer bias estimate (m/s^2, tool frame) and its 3x3
         covariance now (zero and the prior where it is not estimated: ``_update_accel_bias``)."""
         return self._b_a.copy(), self._P_ba.copy()
 
-    def start_from(self, q_nb: np.ndarray, x: np.ndarray, P: np.ndarray) -> None:
+    def start_from(self, q_nb: np.ndarray, x: np.ndarray, P: np.ndarray, earth_free: bool = False) -> None:
         """Warm start: the next ``step`` continues from attitude ``q_nb``, error state ``x`` (10)
         and covariance ``P`` (10 x 10) instead of initialising from its first sample (rss-rts
-        starts its backward pass this way, so that it has no start-up transient of its own)."""
+        starts its backward pass this way, so that it has no start-up transient of its own);
+        ``earth_free``: the tenth state is the horizontal earth rate across the azimuth (the
+        filter it continues had no heading: :attr:`earth_free`), else the field's error."""
         check_warm_start(x, P, STATE_DIM)
         self.reset()
         self.q = quat_normalize(np.asarray(q_nb, dtype=float))
         self.ukf.x = np.array(x, dtype=float)
         self.ukf.x[0:3] = 0.0
         self.ukf.P = 0.5 * (P + P.T)
+        self._earth_free = bool(earth_free)
         self._initialised = True
         self._t_init = -np.inf  # a converged attitude: the dip check applies at once
         self.points.sigma_points(self.ukf.x, self.ukf.P, out=self.ukf.sigmas_f)
@@ -473,6 +501,13 @@ class RssUKF(AttitudeFilter):
         #: the field's error is a consider state (not updated, its uncertainty counted): the tool
         #: turned once, then not for FIELD_STATE_HOLD_S (it slides)
         self._consider = False
+        #: the tenth state is the horizontal earth rate across the azimuth (no heading: see
+        #: ``earth_rate_state``), the tool's azimuth at the last step and the step's turn of it
+        self._earth_free = False
+        self._earth_azi: float | None = None
+        self._earth_h = np.zeros(3)  # across the azimuth, horizontal, unit (NED)
+        self._earth_cos = 1.0
+        self._earth_q = 0.0
         self._gyro_now = False  # this sample's rate is the gyro's
         self._align_with_gyro: bool | None = None  # decided at the first aligned sample
         self._initialised = False
@@ -561,7 +596,7 @@ class RssUKF(AttitudeFilter):
         mean = self._align_sum / self._align_n
         inc = float(np.arccos(np.clip(mean[0] / g, -1.0, 1.0)))
         if mag is None:
-            self._initialise(accel, None, (0.0, inc, float(np.arctan2(gy, -gx))))
+            self._initialise(accel, None, (0.0, inc, float(np.arctan2(gy, -gx))), heading=False)
             return
         azi = float(np.arctan2(mean[1], mean[2])) + (self.config.declination_rad or 0.0)
         tf = float(magnetic_toolface(mag)) + float(np.arctan2(mean[3], mean[4]))
@@ -601,7 +636,7 @@ class RssUKF(AttitudeFilter):
         gx, gy, gz = gravity
         inc = float(np.arccos(np.clip(gz / g, -1.0, 1.0)))
         if self._gyro_nm == 0:
-            self._initialise(accel, None, (0.0, inc, float(np.arctan2(gy, -gx))))
+            self._initialise(accel, None, (0.0, inc, float(np.arctan2(gy, -gx))), heading=False)
             return
         field = rotate_to_body(self._q_int, self._gyro_sum[3:6] / self._gyro_nm)
         bx, by, bz = field
@@ -630,12 +665,32 @@ class RssUKF(AttitudeFilter):
         self._b_n = total * np.array([np.cos(dip) * np.cos(dec), np.cos(dip) * np.sin(dec), np.sin(dip)])
 
     def _initialise(
-        self, accel: np.ndarray, mag: np.ndarray | None, angles: tuple[float, float, float]
+        self,
+        accel: np.ndarray,
+        mag: np.ndarray | None,
+        angles: tuple[float, float, float],
+        heading: bool = True,
     ) -> None:
+        """The attitude from the alignment's ``(azimuth, inclination, toolface)``; without a
+        ``heading`` (no magnetometer) the tenth state becomes the horizontal earth rate across the
+        azimuth (``earth_rate_state``)."""
         self.q = survey_to_quat(*angles)
         if self._b_n is None and mag is not None:
             self._learn_field(accel, mag)
+        if not heading and self.params.earth_rate_state and self._p0_earth > 0.0:
+            self._state_as(earth=True)
         self._initialised = True
+
+    def _state_as(self, earth: bool) -> None:
+        """The tenth state as the horizontal earth rate across the azimuth (``earth``: no
+        heading) or as the field's error along ``w`` (a magnetometer is used): zero, its prior,
+        uncorrelated."""
+        p, ukf = self.params, self.ukf
+        self._earth_free, self._earth_azi = earth, None
+        ukf.x[9] = 0.0
+        ukf.P[9, :] = 0.0
+        ukf.P[:, 9] = 0.0
+        ukf.P[9, 9] = self._p0_earth**2 if earth else self._p0_mag_bias**2 + p.p0_field_nT**2
 
     # -- model ----------------------------------------------------------------------------------
     def _rate(self, frame: SensorFrame) -> np.ndarray:
@@ -672,11 +727,18 @@ class RssUKF(AttitudeFilter):
         attitude errors relative to the new nominal attitude (the centre point)."""
         p = self.params
         q_i = quat_multiply(self.q, rotvec_to_quat(sig[:, 0:3]))
-        earth_b = rotate_to_body(q_i, self._w_ie_n)
+        if self._earth_free:
+            # no heading: the vertical earth rate, and each point's horizontal one across the
+            # azimuth (state 9), which turns with the azimuth (_earth_turn)
+            earth_b = rotate_to_body(q_i, self._w_ie_v[None, :] + sig[:, 9:10] * self._earth_h[None, :])
+        else:
+            earth_b = rotate_to_body(q_i, self._w_ie_n)
         w_i = self._w[None, :] - sig[:, 3:6] - earth_b
         q_new = quat_multiply(q_i, rotvec_to_quat(w_i * dt))
         q_nom = quat_normalize(q_new[0])
         out = sig.copy()
+        if self._earth_free:
+            out[:, 9] *= self._earth_cos
         out[:, 0:3] = quat_to_rotvec(quat_multiply(quat_conjugate(q_nom)[None, :], q_new))
         if p.use_vibration_state:
             out[:, 6:9] *= np.exp(-dt / p.vib_tau_s)
@@ -789,7 +851,27 @@ class RssUKF(AttitudeFilter):
         if p.gyro_white_tau_s > 0.0 and self._gyro_now:
             q_gyro = max(q_gyro, float(np.min(self._gwhite_ms)) * dt * dt)
         q_field = p.mag_bias_walk_nT**2 * dt
+        if self._earth_free:
+            self._earth_turn()
+            q_field = self._earth_q
         return np.diag([q_gyro] * 3 + [p.gyro_bias_walk_rps**2 * dt] * 3 + [q_vib + 1e-12] * 3 + [q_field])
+
+    def _earth_turn(self) -> None:
+        """The step's turn ``d`` of the tool's azimuth (the nominal attitude's, against the last
+        step's): the horizontal earth rate ``e`` (fixed in the navigation frame) has the component
+        ``b = e . h`` across the azimuth (``h``: horizontal, unit, across the tool's vertical
+        plane); after a turn ``d`` it is ``b cos d - (e . u) sin d`` with ``u`` along the azimuth,
+        a component nothing observes (prior ``W cos(lat) / sqrt(2)``): the state is multiplied by
+        ``cos d`` (``_fx``) and the variance ``p0^2 sin^2 d`` added. At the vertical the azimuth is
+        not defined: ``h`` is zero there and the state does nothing."""
+        t = rotate_to_nav(self.q, np.array([0.0, 0.0, 1.0]))  # the tool axis
+        s_inc = float(np.hypot(t[0], t[1]))
+        azi = float(np.arctan2(t[1], t[0]))
+        d = float(wrap_pi(azi - self._earth_azi)) if self._earth_azi is not None else 0.0
+        self._earth_azi = azi
+        self._earth_h = np.array([-t[1], t[0], 0.0]) / s_inc if s_inc > 0.0 else np.zeros(3)
+        self._earth_cos = float(np.cos(d))
+        self._earth_q = self._p0_earth**2 * float(np.sin(d)) ** 2
 
     # -- stepping -------------------------------------------------------------------------------
     def _usable(self, v: np.ndarray, limit_key: str) -> bool:
@@ -946,6 +1028,10 @@ class RssUKF(AttitudeFilter):
             use_mag = False
             quality |= Quality.MAG_DISTURBED
         self._mag_now = use_mag  # hx predicts the magnetometer only when it is there
+        if use_mag and self._earth_free:
+            # a magnetometer gives the heading: the earth rate is known, the state the field's
+            self._state_as(earth=False)
+            self.points.sigma_points(ukf.x, ukf.P, out=ukf.sigmas_f)
         if use_mag and p.mag_heading_only:
             self._mag_meas = mag
             z = np.concatenate([frame.accel_mps2, [0.0]])
@@ -971,7 +1057,8 @@ class RssUKF(AttitudeFilter):
             if d2 > limit:
                 r = r * (d2 / limit)
                 quality |= Quality.GATED
-        ukf.update(z, R=np.diag(r), consider=CONSIDER_FIELD if self._consider else None)
+        consider = self._consider and not self._earth_free
+        ukf.update(z, R=np.diag(r), consider=CONSIDER_FIELD if consider else None)
         # Fold the attitude error into the nominal attitude and reset it.
         self.q = quat_normalize(quat_multiply(self.q, rotvec_to_quat(ukf.x[0:3])))
         ukf.x[0:3] = 0.0

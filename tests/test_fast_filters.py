@@ -22,7 +22,7 @@ from simkit import ideal_sensors
 from rssbench.filter.interface.base import AttitudeStream, FilterConfig
 from rssbench.filter.kernels.batch import run_batch, run_streams
 from rssbench.filter.kernels.paper import FastPaperUKF, FastWhiteUKF
-from rssbench.filter.kernels.rows import O_INC, O_Q, O_SIZE, rows_to_stream
+from rssbench.filter.kernels.rows import O_INC, O_Q, O_QUAL, O_SIZE, rows_to_stream
 from rssbench.filter.kernels.rss import S_LAR, S_MBU, S_SPINNING, FastRssUKF
 from rssbench.filter.paper_ukf import PaperUKF, PaperUKFParams, WhiteUKF
 from rssbench.filter.registry import make_filter
@@ -446,6 +446,64 @@ def test_rss_rts_runs_compiled_and_matches_its_python_passes(monkeypatch, mujoco
     python = RssRTS(cfg).run(s)
     assert_matches_oracle(compiled, python)
     assert np.all(np.isfinite(compiled.inc_rad[5:]))
+
+
+def test_the_earth_rate_state_and_its_end_at_a_late_magnetometer_are_transcribed(mujoco_stream):
+    """Aligned without a magnetometer (its frames missing for the first 3 s: past ALIGN_WAIT_S and
+    the gyro alignment's second), the
+    tenth state is the horizontal earth rate across the azimuth (``earth_rate_state``); the first
+    magnetometer sample used makes it the field's error again. Compiled equals the oracle
+    throughout, and both switch at the same sample."""
+    s = cut(mujoco_stream, 500)
+    mag = s.mag_nT.copy()
+    mag[:300] = np.nan
+    s = replace(s, mag_nT=mag)
+    cfg = FilterConfig.from_stream(s)
+    first = cut(s, 250)
+    fast, ref = FastRssUKF(cfg), RssUKF(cfg)
+    rows = np.empty((len(s), O_SIZE))
+    fast.run_into(first, rows[:250])
+    ests = [ref.step(f) for f in first.frames()]
+    assert fast.earth_free and ref.earth_free
+    np.testing.assert_allclose(fast.nominal[1][9], ref.ukf.x[9], rtol=0, atol=1e-12)
+    rest = SensorStream(
+        t_s=s.t_s[250:], accel_mps2=s.accel_mps2[250:], mag_nT=s.mag_nT[250:], gyro_rps=s.gyro_rps[250:],
+        rpm=s.rpm[250:], meta=s.meta,
+    )  # fmt: skip
+    fast.run_into(rest, rows[250:])
+    ests += [ref.step(f) for f in rest.frames()]
+    assert not fast.earth_free and not ref.earth_free
+    np.testing.assert_allclose(rows[:, O_INC], [e.inc_rad for e in ests], rtol=0, atol=TOL_ANGLE)
+    np.testing.assert_array_equal(rows[:, O_QUAL].astype(int), [e.quality for e in ests])
+    np.testing.assert_allclose(fast.nominal[2], ref.ukf.P, rtol=1e-6, atol=1e-12)  # (nT^2 entries too)
+
+
+@pytest.mark.parametrize("channels", [{}, {"mag_nT": None}], ids=["magnetometer", "no-magnetometer"])
+def test_rss_rts_without_a_magnetometer_carries_the_earth_rate_state_backward(mujoco_stream, channels):
+    """The backward pass of rss-rts starts in the forward pass's mode: without a magnetometer
+    the tenth state is the horizontal earth rate (its sign flipped with time), compiled and
+    Python passes agreeing."""
+    from rssbench.filter.rss_rts import RssRTS
+
+    s = cut(mujoco_stream, 300, **channels)
+    cfg = FilterConfig.from_stream(s)
+    forward = FastRssUKF(cfg)
+    forward.run(s)
+    assert forward.earth_free == ("mag_nT" in channels)
+    out = RssRTS(cfg).run(s)
+    assert np.all(np.isfinite(out.inc_rad[5:]))
+    if "mag_nT" in channels:
+        q, x, P = forward.nominal
+        fast, ref = FastRssUKF(cfg), RssUKF(cfg)
+        fast.start_from(q, x, P, earth_free=True)
+        ref.start_from(q, x, P, earth_free=True)
+        assert fast.earth_free and ref.earth_free
+        back = cut(s, 100)
+        rows = np.empty((len(back), O_SIZE))
+        fast.run_into(back, rows)  # (run would reset)
+        want = [e.inc_rad for e in map(ref.step, back.frames())]
+        np.testing.assert_allclose(rows[:, O_INC], want, rtol=0, atol=TOL_ANGLE)
+        assert fast.earth_free and ref.earth_free
 
 
 @pytest.mark.parametrize(

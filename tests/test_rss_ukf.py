@@ -9,10 +9,16 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 from simkit import ideal_sensors, known_field
 
-from rssbench.filter.geometry.attitude import quat_to_survey
+from rssbench.filter.geometry.attitude import (
+    quat_multiply,
+    quat_to_survey,
+    rotate_to_body,
+    rotate_to_nav,
+    rotvec_to_quat,
+)
 from rssbench.filter.interface.base import FilterConfig
 from rssbench.filter.kernels.rss import FastRssUKF
-from rssbench.filter.metrics.truth import attitude_errors
+from rssbench.filter.metrics.truth import attitude_errors, sigma_coverage
 from rssbench.filter.registry import make_filter
 from rssbench.filter.rss_ukf import RssUKF, RssUKFParams
 from rssbench.sim.mujoco_sim import BhaSimulator
@@ -971,3 +977,102 @@ def test_the_measured_gyro_noise_is_the_generators_and_raises_the_prior():
                     e = attitude_errors(out, stream.truth, stream.t_s, 30.0, cfg.declination_rad)
                     inc[tau].append(e["inc"].rms_deg)
     assert np.mean(inc[2.0]) < 0.9 * np.mean(inc[0.0]), inc
+
+
+def _no_mag(**changes):
+    """A tests/foreign_gen.py stream without its magnetometer, the site's gravity and latitude
+    given, and the horizontal earth rate's true component across the tool's azimuth (rad/s):
+    ``e . h`` with ``e = W cos(lat)`` north and ``h = (-sin A, cos A, 0)``, ``-W cos(lat) sin A``."""
+    import foreign_gen as fg
+
+    s, stream = _foreign(**changes)
+    stream = replace(stream, mag_nT=None, meta={**stream.meta, "g_mps2": s.g_mps2})
+    across = -fg.EARTH_RATE_RPS * np.cos(np.deg2rad(s.latitude_deg)) * np.sin(np.deg2rad(s.azi_deg))
+    return s, stream, across
+
+
+def test_without_a_magnetometer_the_horizontal_earth_rate_across_the_azimuth_is_a_state():
+    """Without a heading the horizontal earth rate's direction is unknown: only the vertical part
+    is taken off the gyro, and state 9 is the horizontal part's component across the tool's
+    azimuth, prior ``W cos(lat) / sqrt(2)``. On the independent generator's gyro-only spinning
+    tool (no vibration, so that the tilt is seen well) the oracle's estimate moves from 0 to the
+    physical value ``-W cos(lat) sin(A)`` (whatever the filter's free-running heading) and its
+    sigma shrinks; a magnetometer, once used, makes the state the field's error again (its
+    prior, the earth rate at the heading)."""
+    s, stream, across = _no_mag(duration_s=150.0, rate_hz=20.0, vib_3x_g=0.0, vib_white_g=0.0)
+    cfg = FilterConfig.from_stream(stream)
+    f = RssUKF(cfg)
+    f.run(stream)
+    p0 = f._p0_earth
+    assert p0 == pytest.approx(cfg.earth_rate_rps * np.cos(cfg.latitude_rad) / np.sqrt(2.0), rel=1e-12)
+    assert f.earth_free and abs(across) > p0  # azimuth 120 deg: 0.87 W cos(lat)
+    b, sigma = f.ukf.x[9], np.sqrt(f.ukf.P[9, 9])
+    assert np.sign(b) == np.sign(across) and abs(b - across) < 0.5 * abs(across), (b, across)
+    assert abs(b - across) < 1.5 * sigma and sigma < 0.75 * p0
+    # the propagation takes off the vertical earth rate and the state's part across the azimuth
+    t = rotate_to_nav(f.q, np.array([0.0, 0.0, 1.0]))
+    f._earth_turn()
+    f._earth_turn()  # no turn of the azimuth since the last step: nothing added, nothing rotated
+    h = np.array([-t[1], t[0], 0.0]) / np.hypot(t[0], t[1])
+    np.testing.assert_allclose(f._earth_h, h, atol=1e-15)
+    assert f._earth_q == 0.0 and f._earth_cos == 1.0
+    # a magnetometer sample (the field at the estimate): the state is the field's error again,
+    # its prior, uncorrelated
+    dip, dec = np.deg2rad(s.dip_deg), np.deg2rad(s.declination_deg)
+    f._b_n = s.field_nT * np.array([np.cos(dip) * np.cos(dec), np.cos(dip) * np.sin(dec), np.sin(dip)])
+    last = stream.frame(len(stream) - 1)
+    f._update(replace(last, mag_nT=rotate_to_body(f.q, f._b_n)), mag_ok=True)
+    assert not f.earth_free
+    prior = f._p0_mag_bias**2 + f.params.p0_field_nT**2  # nT^2 (the earth rate's was 1e-9 rad^2/s^2)
+    assert 0.9 * prior < f.ukf.P[9, 9] <= prior  # the prior, less what this one update told
+
+
+def test_the_earth_rate_state_follows_the_azimuth_and_only_without_a_magnetometer():
+    """The compiled filter (equal to the oracle: tests/test_fast_filters.py) over 600 s: the state
+    converges within 1.5 sigma of ``-W cos(lat) sin(A)`` at azimuths 120 and 300 deg (opposite
+    signs), and a turn of the azimuth rotates it: ``b cos d`` with ``p0^2 sin^2 d`` added. With a
+    magnetometer the option changes nothing, bit for bit. Over seeds 0-3 of the generator's
+    no-magnetometer stream (its vibration) the inclination is better than with the earth rate
+    taken off at the free-running heading (measured: 0.105 against 0.125 deg) and its errors stay
+    within 2 sigma."""
+    from rssbench.filter.kernels.rss import S_P, S_X, N
+
+    for azi in (120.0, 300.0):
+        _, stream, across = _no_mag(duration_s=600.0, azi_deg=azi)
+        f = FastRssUKF(FilterConfig.from_stream(stream))
+        f.run(stream)
+        b, sigma = f.state[S_X + 9], np.sqrt(f.state[S_P + N * N - 1])
+        assert f.earth_free and abs(b - across) < 1.5 * sigma and sigma < 0.4 * f._p0_earth, (azi, b, across)
+    # the turn: the oracle's state multiplied by cos d, the variance p0^2 sin^2 d added
+    o = RssUKF(FilterConfig.from_stream(stream))
+    head = slice(0, 300)
+    o.run(
+        SensorStream(
+            t_s=stream.t_s[head], accel_mps2=stream.accel_mps2[head], gyro_rps=stream.gyro_rps[head],
+            meta=stream.meta,
+        )
+    )  # fmt: skip
+    assert o.earth_free
+    o._earth_turn()
+    o.q = quat_multiply(rotvec_to_quat(np.array([0.0, 0.0, 0.3])), o.q)  # the tool turned 0.3 rad in azimuth
+    o._earth_turn()
+    assert o._earth_cos == pytest.approx(np.cos(0.3), rel=1e-9)
+    assert o._earth_q == pytest.approx(o._p0_earth**2 * np.sin(0.3) ** 2, rel=1e-9)
+    # with a magnetometer: bit for bit the same
+    _, mag_stream = _foreign(duration_s=20.0)
+    cfg = FilterConfig.from_stream(mag_stream)
+    on, off = (FastRssUKF(cfg, RssUKFParams(earth_rate_state=v)).run(mag_stream) for v in (True, False))
+    np.testing.assert_array_equal(on.q_nb, off.q_nb)
+    np.testing.assert_array_equal(on.inc_sigma_rad, off.inc_sigma_rad)
+    inc, coverage = {True: [], False: []}, []
+    for seed in range(4):
+        _, stream, _ = _no_mag(seed=seed)
+        cfg = FilterConfig.from_stream(stream)
+        for v in inc:
+            out = FastRssUKF(cfg, RssUKFParams(earth_rate_state=v)).run(stream)
+            e = attitude_errors(out, stream.truth, stream.t_s, 60.0, cfg.declination_rad)
+            inc[v].append(e["inc"].rms_deg)
+            if v:
+                coverage.append(sigma_coverage(out, stream.truth, stream.t_s, 60.0))
+    assert np.mean(inc[True]) < 0.9 * np.mean(inc[False]), inc
+    assert min(coverage) > 0.9, coverage

@@ -134,6 +134,7 @@ _C, C_SIZE = _layout(
         ("ba_on", 1), ("ba_win", 1), ("ba_p0", 1), ("ba_r0", 1), ("ba_det", 1),
         ("la_on", 1), ("la_p0", 1), ("dt", 1), ("mb_on", 1), ("mb_p0", 5), ("mb_r0", 1), ("mb_white", 1),
         ("bstate", 1), ("p0_bw", 1), ("bw_walk", 1), ("lead", 1), ("gwhite_tau", 1),
+        ("earth_on", 1), ("p0_earth", 1),
         ("np", NP_SIZE),
     ]
 )  # fmt: skip
@@ -161,6 +162,7 @@ C_BAON, C_BAWIN, C_BAP0, C_BAR0, C_BADET = (_C[k] for k in ("ba_on", "ba_win", "
 C_LAON, C_LAP0 = _C["la_on"], _C["la_p0"]
 C_DT, C_MBON, C_MBP0, C_MBR0, C_MBWHITE = (_C[k] for k in ("dt", "mb_on", "mb_p0", "mb_r0", "mb_white"))
 C_BSTATE, C_P0BW, C_BWWALK = _C["bstate"], _C["p0_bw"], _C["bw_walk"]
+C_EARTH, C_P0E = _C["earth_on"], _C["p0_earth"]
 
 # -- state vector ---------------------------------------------------------------------------------
 _S, S_SIZE = _layout(
@@ -182,7 +184,8 @@ _S, S_SIZE = _layout(
         ("mb_x", 5), ("mb_used", 3), ("mb_P", 25), ("mb_ref", 3), ("mb_ref_set", 1), ("mb_sum", 19),
         ("mb_n", 1), ("mb_t0", 1), ("mb_t0_set", 1), ("mb_rr", 3), ("mb_w", 1),
         ("spin_sum", 1), ("spin_t0", 1), ("spin_t0_set", 1), ("spinning", 1), ("spin_last", 1),
-        ("consider", 1),
+        ("consider", 1), ("e_free", 1), ("e_azi", 1), ("e_azi_set", 1), ("e_h", 2), ("e_cos", 1),
+        ("e_q", 1),
         # scratch of one step
         ("sig", NPTS * N), ("L", N * N), ("sh", NPTS * 6), ("zp", 6), ("S", 36), ("pxz", N * 6),
         ("K", N * 6), ("KS", N * 6), ("Ls", 36), ("r", NPTS * N), ("qn", NPTS * 4), ("y", 6), ("z", 6),
@@ -224,6 +227,9 @@ S_MBX, S_MBU, S_MBP, S_MBREF, S_MBREFSET, S_MBSUM, S_MBN, S_MBT0, S_MBT0SET, S_M
 S_PR, S_J, S_WUH, S_WUG = _S["Pr"], _S["J"], _S["wu_h"], _S["wu_g"]
 S_SPIN, S_SPINT0, S_SPINT0SET, S_SPINNING, S_SPINLAST, S_CONSIDER = (
     _S[k] for k in ("spin_sum", "spin_t0", "spin_t0_set", "spinning", "spin_last", "consider")
+)
+S_EFREE, S_EAZI, S_EAZISET, S_EH, S_ECOS, S_EQ = (
+    _S[k] for k in ("e_free", "e_azi", "e_azi_set", "e_h", "e_cos", "e_q")
 )
 S_SIG, S_L, S_SH, S_ZP, S_SS, S_PXZ, S_K, S_KS, S_LS, S_R, S_QN, S_Y, S_Z, S_RD, S_SIG3, S_L3, S_ANG, S_U = (
     _S[k]
@@ -562,12 +568,45 @@ def _learn_field(par, st, g0, g1, g2, b0, b1, b2):
 
 
 @jit
-def _initialise(par, st, g0, g1, g2, mag_ok, b0, b1, b2, azi, inc, tf):
+def _initialise(par, st, g0, g1, g2, mag_ok, b0, b1, b2, azi, inc, tf, heading):
+    """:meth:`RssUKF._initialise`."""
     q0, q1, q2, q3 = survey_to_quat(azi, inc, tf)
     st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3] = q0, q1, q2, q3
     if st[S_BNSET] == 0.0 and mag_ok:
         _learn_field(par, st, g0, g1, g2, b0, b1, b2)
+    if not heading and par[C_EARTH] != 0.0:
+        _state_as(par, st, True)
     st[S_INIT] = 1.0
+
+
+@jit
+def _state_as(par, st, earth):
+    """:meth:`RssUKF._state_as`: the tenth state as the horizontal earth rate across the azimuth
+    (``earth``) or the field's error, zero, its prior, uncorrelated."""
+    st[S_EFREE] = 1.0 if earth else 0.0
+    st[S_EAZISET] = 0.0
+    st[S_X + N - 1] = 0.0
+    for i in range(N):
+        st[S_P + N * (N - 1) + i] = 0.0
+        st[S_P + N * i + N - 1] = 0.0
+    st[S_P + N * N - 1] = par[C_P0E] if earth else par[C_P0BW]
+
+
+@jit
+def _earth_turn(par, st):
+    """:meth:`RssUKF._earth_turn`: the step's turn of the tool's azimuth, the unit horizontal
+    direction across it (``S_EH``), the state's factor ``cos d`` and its variance ``p0^2 sin^2 d``."""
+    t0, t1, _ = to_nav(st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3], 0.0, 0.0, 1.0)  # the tool axis
+    s_inc = math.hypot(t0, t1)
+    azi = math.atan2(t1, t0)
+    d = wrap_pi(azi - st[S_EAZI]) if st[S_EAZISET] != 0.0 else 0.0
+    st[S_EAZI], st[S_EAZISET] = azi, 1.0
+    if s_inc > 0.0:
+        st[S_EH], st[S_EH + 1] = -t1 / s_inc, t0 / s_inc
+    else:
+        st[S_EH] = st[S_EH + 1] = 0.0
+    st[S_ECOS] = math.cos(d)
+    st[S_EQ] = par[C_P0E] * math.sin(d) ** 2
 
 
 @jit
@@ -596,11 +635,11 @@ def _align(par, st, t, gx, gy, gz, mag_ok, bx, by, bz):
     n = st[S_ALN]
     inc = math.acos(clip1((s[0] / n) / g))
     if not mag_ok:
-        _initialise(par, st, gx, gy, gz, False, 0.0, 0.0, 0.0, 0.0, inc, math.atan2(gy, -gx))
+        _initialise(par, st, gx, gy, gz, False, 0.0, 0.0, 0.0, 0.0, inc, math.atan2(gy, -gx), False)
         return
     azi = math.atan2(s[1] / n, s[2] / n) + par[C_DECL]
     tf = mod2pi(math.atan2(-by, bx)) + math.atan2(s[3] / n, s[4] / n)
-    _initialise(par, st, gx, gy, gz, True, bx, by, bz, azi, inc, tf)
+    _initialise(par, st, gx, gy, gz, True, bx, by, bz, azi, inc, tf, True)
 
 
 @jit
@@ -644,7 +683,7 @@ def _align_gyro(par, st, t, gx, gy, gz, mag_ok, bx, by, bz):
         st[S_GCNT] = n
     inc = math.acos(clip1(g2 / g))
     if st[S_GNM] == 0.0:
-        _initialise(par, st, gx, gy, gz, False, 0.0, 0.0, 0.0, 0.0, inc, math.atan2(g1, -g0))
+        _initialise(par, st, gx, gy, gz, False, 0.0, 0.0, 0.0, 0.0, inc, math.atan2(g1, -g0), False)
         return
     nm = st[S_GNM]
     f0, f1, f2 = to_body(k0, k1, k2, k3, st[S_GSUM + 3] / nm, st[S_GSUM + 4] / nm, st[S_GSUM + 5] / nm)
@@ -658,7 +697,7 @@ def _align_gyro(par, st, t, gx, gy, gz, mag_ok, bx, by, bz):
         st[S_FSUM + 1] = gf / st[S_G] * k
         st[S_FN] = k
         _learn_field(par, st, g0, g1, g2, f0, f1, f2)
-    _initialise(par, st, g0, g1, g2, False, 0.0, 0.0, 0.0, azi, inc, math.atan2(g1, -g0))
+    _initialise(par, st, g0, g1, g2, False, 0.0, 0.0, 0.0, azi, inc, math.atan2(g1, -g0), True)
 
 
 @jit
@@ -731,31 +770,43 @@ def _spin(par, st, t, dt):
 @jit
 def _predict(par, st, v, dt):
     x, P, sf, sig, L, r, qn = v.x, v.P, v.sf, v.sig, v.L, v.r9, v.qn
+    earth = st[S_EFREE] != 0.0  # no heading: the vertical earth rate and state 9 across the azimuth
+    if earth:
+        _earth_turn(par, st)
     sigma_points(x, P, par[C_C], L, sig)
     # fx: every point through the quaternion kinematics
     q0, q1, q2, q3 = st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3]
     w0, w1, w2 = st[S_W], st[S_W + 1], st[S_W + 2]
     wie0, wie1, wie2 = par[C_WIE], par[C_WIE + 1], par[C_WIE + 2]
+    eh0, eh1 = st[S_EH], st[S_EH + 1]
     # the points of the Cholesky factor's columns 3..9 (lower triangular) share the centre's
     # attitude, those of columns 6..9 its bias too: their bit-equal inputs reuse its results
     # (taken as 0, 1, 1 + N, 2, 2 + N...: the point x - L_k after x + L_k, whose rotation
     # vector has the same length where x's attitude part is zero, after an update: the same
     # sine and cosine, :func:`_rotvec_cached`)
+    # (without a heading, points whose state 9 differs from the centre's have their own earth rate)
     a0 = b0 = c0 = d0_ = e00 = e01 = e02 = 0.0
     ss_p, c_p, k_p = -1.0, 0.0, 0.0
     for j in range(NPTS):
         i = (j + 1) // 2 + (N if j > 0 and j % 2 == 0 else 0)
         if i > 0 and _same3(sig, i, 0):
-            if _same3(sig, i, 3):
+            same_rate = not earth or _same(sig[i, 9], sig[0, 9])
+            if same_rate and _same3(sig, i, 3):
                 for k in range(4):
                     qn[i, k] = qn[0, k]
                 continue
             a, b, c, d = a0, b0, c0, d0_
-            e0, e1, e2 = e00, e01, e02
+            if same_rate:
+                e0, e1, e2 = e00, e01, e02
+            else:
+                e0, e1, e2 = to_body(a, b, c, d, sig[i, 9] * eh0, sig[i, 9] * eh1, wie2)
         else:
             d0, d1, d2, d3, ss_p, c_p, k_p = _rotvec_cached(sig[i, 0], sig[i, 1], sig[i, 2], ss_p, c_p, k_p)
             a, b, c, d = qmul(q0, q1, q2, q3, d0, d1, d2, d3)
-            e0, e1, e2 = to_body(a, b, c, d, wie0, wie1, wie2)
+            if earth:
+                e0, e1, e2 = to_body(a, b, c, d, sig[i, 9] * eh0, sig[i, 9] * eh1, wie2)
+            else:
+                e0, e1, e2 = to_body(a, b, c, d, wie0, wie1, wie2)
             if i == 0:
                 a0, b0, c0, d0_, e00, e01, e02 = a, b, c, d, e0, e1, e2
         v0 = (w0 - sig[i, 3]) - e0
@@ -776,7 +827,9 @@ def _predict(par, st, v, dt):
         sf[i, 0], sf[i, 1], sf[i, 2] = quat_to_rotvec(a, b, c, d)
         for j in range(3, 6):
             sf[i, j] = sig[i, j]
-        sf[i, 9] = sig[i, 9]  # the field's error along w: a random walk
+        # the field's error along w: a random walk; without a heading the earth rate across the
+        # azimuth, turned with it (_earth_turn)
+        sf[i, 9] = sig[i, 9] * st[S_ECOS] if earth else sig[i, 9]
         if use_vel:
             n0 = n1 = n2 = 0.0
             if ain:  # v' = g_n - C_nb G at the attitude the (delayed) accelerometer saw
@@ -807,7 +860,7 @@ def _predict(par, st, v, dt):
         P[i, i] += qg
         P[i + 3, i + 3] += par[C_BW] ** 2 * dt
         P[i + 6, i + 6] += qv + 1e-12
-    P[9, 9] += par[C_BWWALK] * dt
+    P[9, 9] += st[S_EQ] if earth else par[C_BWWALK] * dt
     sigma_points(x, P, par[C_C], L, sf)
 
 
@@ -955,6 +1008,10 @@ def _update(par, st, v, t, a0, a1, a2, mag_ok, m0, m1, m2):
         use_mag = False
         quality |= MAG_DISTURBED
     st[S_MAGNOW] = 1.0 if use_mag else 0.0
+    if use_mag and st[S_EFREE] != 0.0:
+        # a magnetometer gives the heading: the earth rate is known, the state the field's
+        _state_as(par, st, False)
+        sigma_points(v.x, v.P, par[C_C], v.L, v.sf)
     heading = use_mag and par[C_HEADING] != 0.0
     m = (4 if heading else 6) if use_mag else 3
     z, rd = st[S_Z : S_Z + 6], st[S_RD : S_RD + 6]
@@ -992,7 +1049,8 @@ def _update(par, st, v, t, a0, a1, a2, mag_ok, m0, m1, m2):
     for i in range(m):
         y[i] = z[i] - zp[i]
     # the field's error a consider state once the tool has stopped turning (_spin)
-    kalman_update(x, P, S, pxz, y, m, v.Ls, v.K, v.KS, N - 1 if st[S_CONSIDER] != 0.0 else -1)
+    consider = st[S_CONSIDER] != 0.0 and st[S_EFREE] == 0.0
+    kalman_update(x, P, S, pxz, y, m, v.Ls, v.K, v.KS, N - 1 if consider else -1)
     # Fold the attitude error into the nominal attitude and reset it.
     d0, d1, d2, d3 = rotvec_to_quat(x[0], x[1], x[2])
     a, b, c, d = qmul(st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3], d0, d1, d2, d3)
@@ -1377,10 +1435,12 @@ def rss_run(par, st, t, accel, mag, has_mag, gyro, has_gyro, rpm, has_rpm, out):
 
 
 @jit
-def rss_start_from(par, st, q, x, P):
+def rss_start_from(par, st, q, x, P, earth_free):
     """:meth:`RssUKF.start_from`: a fresh state that continues from attitude ``q``, error state
-    ``x`` (its attitude part zeroed) and covariance ``sym(P)``, initialised, the dip check on."""
+    ``x`` (its attitude part zeroed) and covariance ``sym(P)``, initialised, the dip check on;
+    ``earth_free``: state 9 the horizontal earth rate across the azimuth."""
     rss_reset(par, st)
+    st[S_EFREE] = 1.0 if earth_free else 0.0
     st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3] = qnormalize(q[0], q[1], q[2], q[3])
     for i in range(N):
         st[S_X + i] = 0.0 if i < 3 else x[i]
@@ -1486,6 +1546,8 @@ def rss_config(filt: RssUKF) -> np.ndarray:
     par[C_BSTATE], par[C_P0BW] = float(filt._bstate), filt._p0_mag_bias**2 + p.p0_field_nT**2
     par[C_BWWALK] = p.mag_bias_walk_nT**2
     par[C_GWTAU] = c.dt_s / p.gyro_white_tau_s if p.gyro_white_tau_s > 0.0 else 0.0
+    par[C_EARTH] = float(p.earth_rate_state and filt._p0_earth > 0.0)
+    par[C_P0E] = filt._p0_earth**2
     return par
 
 
@@ -1503,7 +1565,7 @@ COMPILED_OPTIONS = frozenset(
         "rest_tau_s", "rest_velocity_std_mps", "accel_white_tau_s", "velocity_estimates_gravity",
         "estimate_accel_bias", "accel_bias_window_s", "accel_bias_determined_only", "estimate_lever_arm",
         "p0_lever_arm_m", "estimate_mag_bias", "p0_mag_bias_nT", "p0_field_nT", "mag_window_nT",
-        "mag_white_nT", "mag_bias_state", "mag_bias_walk_nT", "gyro_white_tau_s",
+        "mag_white_nT", "mag_bias_state", "mag_bias_walk_nT", "gyro_white_tau_s", "earth_rate_state",
     }
 )  # fmt: skip
 
@@ -1539,13 +1601,18 @@ class FastRssUKF(RssUKF):
     def initialised(self) -> bool:
         return bool(self.state[S_INIT]) if self.compiled else super().initialised
 
-    def start_from(self, q_nb, x, P) -> None:
+    def start_from(self, q_nb, x, P, earth_free: bool = False) -> None:
         if not self.compiled:
-            super().start_from(q_nb, x, P)
+            super().start_from(q_nb, x, P, earth_free)
             return
         check_warm_start(x, P, N)
         q = np.asarray(q_nb, dtype=float)
-        rss_start_from(self.par, self.state, q, np.asarray(x, dtype=float), np.asarray(P, dtype=float))
+        x, P = np.asarray(x, dtype=float), np.asarray(P, dtype=float)
+        rss_start_from(self.par, self.state, q, x, P, bool(earth_free))
+
+    @property
+    def earth_free(self) -> bool:
+        return bool(self.state[S_EFREE]) if self.compiled else super().earth_free
 
     @property
     def nominal(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
