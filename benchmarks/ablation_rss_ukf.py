@@ -29,7 +29,12 @@ VARIANTS = {
     "- sensor delay": RssUKFParams(use_delay=False),
     "- lever arm": RssUKFParams(use_centripetal=False),
     "+ gate": RssUKFParams(use_gate=True),
-    "- magnetometer disturbance check": RssUKFParams(field_tolerance=10.0, dip_tolerance_deg=180.0),
+    "- magnetometer disturbance check": RssUKFParams(
+        field_tolerance=10.0, dip_tolerance_deg=180.0, disturbance_sigmas=0.0
+    ),
+    "- disturbance tolerance from the field's error budget (fixed 5 % / 5 deg)": RssUKFParams(
+        disturbance_sigmas=0.0
+    ),
     "- magnetometer (inclination only)": RssUKFParams(use_mag=False),
     "- gyro (magnetometer rate)": RssUKFParams(use_gyro=False),
     "magnetometer sigma 1000 nT (was 3000)": RssUKFParams(mag_std_nT=1000.0),

@@ -125,6 +125,7 @@ ABLATION: dict[str, dict[str, object]] = {
     "- magnetometer hard iron estimated": {"estimate_mag_bias": False},
     "- the field's error along the tilt direction as a state": {"mag_bias_state": False},
     "- no heading: the horizontal earth rate across the azimuth as a state": {"earth_rate_state": False},
+    "- disturbance tolerance from the field's error budget (fixed 5 % / 5 deg)": {"disturbance_sigmas": 0.0},
     "+ magnetometer as a heading only": {"mag_heading_only": True},
 }
 #: issue 13's goals on the foreign streams after the settle time: inclination and azimuth RMS

@@ -281,11 +281,16 @@ class RssUKFParams:
     accel_bias_walk_mps2: float = 1e-4  #: its random walk per sqrt(s)
     use_centripetal: bool = True
     use_delay: bool = True
-    #: a magnetometer sample whose total field differs from the reference by more than this
-    #: fraction, or whose dip (against the filter's own gravity) by more than ``dip_tolerance_deg``,
-    #: is not used (flagged ``MAG_DISTURBED``): the update falls back to the accelerometer alone
+    #: a magnetometer sample whose total field differs from the reference's by more than
+    #: ``disturbance_sigmas`` sigma of what a homogeneous field shows this filter (the reference's
+    #: own error and the hard iron not yet determined, their priors, with the magnetometer's
+    #: white noise: ``_mag_disturbed``), at most by the fraction ``field_tolerance``, or whose dip
+    #: (against the filter's own gravity) by more than ``dip_tolerance_deg``, is not used (flagged
+    #: ``MAG_DISTURBED``): the update falls back to the accelerometer alone, the heading to the
+    #: gyro. ``disturbance_sigmas`` 0: the fixed fraction alone (5 %, the rule before 2026-12-17)
     field_tolerance: float = 0.05
     dip_tolerance_deg: float = 5.0
+    disturbance_sigmas: float = 3.0
     use_gate: bool = False  #: off by default: on these runs any gate did worse (docs/results.md)
     #: the magnetometer corrects the heading only (the horizontal direction of the measured field
     #: against the reference's), so that its errors and the reference dip cannot tilt the attitude
@@ -418,6 +423,9 @@ class RssUKF(AttitudeFilter):
             if self._field_meta is not None
             else float(np.hypot(p.p0_field_nT, 2.0 * self._p0_mag_bias))
         )
+        #: the variance (nT^2) of a homogeneous field's reading against the reference, per
+        #: direction: the reference's error, the hard iron (priors), the white noise (_mag_disturbed)
+        self._field_var = p0_field**2 + self._p0_mag_bias**2 + self._mag_white**2
         #: the prior 1-sigma of the hard-iron estimate's five states: h (3), the field's errors (2)
         self._p0_mb = np.array([self._p0_mag_bias] * 3 + [p0_field] * 2)
         self._estimate_gravity = not gravity_given or (
@@ -990,16 +998,29 @@ class RssUKF(AttitudeFilter):
         return self._last
 
     def _mag_disturbed(self, mag: np.ndarray, t_s: float) -> bool:
-        """Total field or dip too far from the reference (drill-string magnetisation, casing).
+        """Total field or dip too far from the reference (drill-string magnetisation, casing, a
+        building's steel).
 
-        The dip is measured against the filter's own "down", so it is only as good as the
-        attitude: during the first ``DIP_CHECK_AFTER_S`` seconds after initialisation only the
-        total field is checked (a bad start would otherwise lock the magnetometer out for good).
+        The total field is too far when it is off by more than ``disturbance_sigmas`` times
+        the spread a homogeneous field shows (at most ``field_tolerance``): sigma^2 is the
+        reference's error (a site's model, or a learnt field's larger prior), the hard iron not
+        yet determined (the tool's prior) and the white noise, ``_field_var``; 3 sigma is 875 nT
+        with a site's model (1.65 % of 53,000), 1,740 nT with a learnt field. The dip is too far
+        beyond the fixed ``dip_tolerance_deg``: it is measured against the filter's own "down",
+        which every attitude error but a turn about the vertical moves (a toolface lag on an
+        inclined tool too), and the filter's covariance does not carry a stick-slip's lag
+        (docs/results.md: a dip tolerance from it flagged half of the generator's stick-slip).
+        During the first ``DIP_CHECK_AFTER_S`` seconds after initialisation only the total field
+        is checked (a bad start would otherwise lock the magnetometer out for good).
         """
         p, b_ref = self.params, self._b_n
         total_ref = float(np.linalg.norm(b_ref))
         total = float(np.linalg.norm(mag))
-        if abs(total - total_ref) > p.field_tolerance * total_ref:
+        k = p.disturbance_sigmas
+        tol = p.field_tolerance * total_ref
+        if k > 0.0:
+            tol = min(tol, k * float(np.sqrt(self._field_var)))
+        if abs(total - total_ref) > tol:
             return True
         if t_s - self._t_init < DIP_CHECK_AFTER_S:
             return False

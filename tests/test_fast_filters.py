@@ -243,6 +243,43 @@ def test_the_accelerometer_bias_estimate_is_transcribed_exactly():
         np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), rtol=0, atol=1e-11, err_msg=name)
 
 
+@pytest.mark.parametrize("sigmas", [3.0, 1.0], ids=["default", "tight"])
+def test_the_disturbance_tolerance_is_transcribed_exactly(sigmas):
+    """The error-budget tolerance of the disturbance check's total field on 25 s of the
+    independent generator's hard-iron stream passing a steel mass that adds 1,200 nT along the
+    field from 12 to 20 s, and turns it by 6 deg about magnetic east from 20 to 22 s (the fixed
+    dip tolerance): the same flags, sample for sample, and the outputs to the round-off
+    tolerance; at 1 sigma the check also trips on the homogeneous field (its hard iron)."""
+    import foreign_gen as fg
+    from scipy.spatial.transform import Rotation
+
+    gen = replace(fg.baseline(), duration_s=25.0, mag_bias_nT=(150.0, -100.0, 300.0))
+    cols = fg.generate(gen)
+    angles = np.column_stack([cols["true_azi_deg"], cols["true_inc_deg"], cols["true_tf_deg"]])
+    q = Rotation.from_euler("ZYZ", angles, degrees=True)  # the truth, body to NED
+    dip, dec = np.deg2rad(gen.dip_deg), np.deg2rad(gen.declination_deg)
+    b_n = gen.field_nT * np.array([np.cos(dip) * np.cos(dec), np.cos(dip) * np.sin(dec), np.sin(dip)])
+    turned = Rotation.from_rotvec(np.deg2rad(6.0) * np.array([-np.sin(dec), np.cos(dec), 0.0])).apply(b_n)
+    mag = np.column_stack([cols[k] for k in fg.MAG])
+    window = (cols["t_s"] >= 12.0) & (cols["t_s"] < 22.0)
+    steel = (cols["t_s"] >= 12.0) & (cols["t_s"] < 20.0)
+    mag[steel] += q[steel].inv().apply(1200.0 * b_n / np.linalg.norm(b_n))
+    mag[window & ~steel] += q[window & ~steel].inv().apply(turned - b_n)
+    s = SensorStream(
+        t_s=cols["t_s"], accel_mps2=np.column_stack([cols[k] for k in fg.ACCEL]), mag_nT=mag,
+        gyro_rps=np.column_stack([cols[k] for k in fg.GYRO]),
+        meta={"g_mps2": gen.g_mps2, "total_field_nT": gen.field_nT, "dip_deg": gen.dip_deg,
+              "declination_deg": gen.declination_deg, "latitude_deg": gen.latitude_deg},
+    )  # fmt: skip
+    cfg = FilterConfig.from_stream(s)
+    params = RssUKFParams(disturbance_sigmas=sigmas)
+    fast, ref = FastRssUKF(cfg, params).run(s), RssUKF(cfg, params).run(s)
+    assert_matches_oracle(fast, ref)
+    disturbed = (fast.quality & Quality.MAG_DISTURBED) != 0
+    assert disturbed[window].mean() > 0.9
+    assert (disturbed[~window].mean() > 0.05) == (sigmas == 1.0)
+
+
 def test_the_hard_iron_estimate_is_transcribed_exactly():
     """The magnetometer's hard-iron estimate (the site's field given: window means of the residual
     across the heading and toolface directions, where the tool turned through a whole turn) on

@@ -15,6 +15,7 @@ from rssbench.filter.geometry.attitude import (
     rotate_to_body,
     rotate_to_nav,
     rotvec_to_quat,
+    wrap_pi,
 )
 from rssbench.filter.interface.base import FilterConfig
 from rssbench.filter.kernels.rss import FastRssUKF
@@ -1076,3 +1077,71 @@ def test_the_earth_rate_state_follows_the_azimuth_and_only_without_a_magnetomete
                 coverage.append(sigma_coverage(out, stream.truth, stream.t_s, 60.0))
     assert np.mean(inc[True]) < 0.9 * np.mean(inc[False]), inc
     assert min(coverage) > 0.9, coverage
+
+
+def test_the_disturbance_tolerance_is_the_homogeneous_fields_error_budget():
+    """A magnetometer sample is disturbed where its total field is off by more than 3 sigma of
+    what a homogeneous field shows the filter: the reference's error (a site's model: 150 nT),
+    the hard iron not yet determined (its prior, 250 nT) and the white noise (10 nT),
+    sqrt(150^2 + 250^2 + 10^2) = 291.7 nT; at most the fixed 5 % (``disturbance_sigmas = 0``: that
+    alone). A learnt field has the larger prior hypot(150, 2 x 250). The dip keeps its fixed 5 deg."""
+    s, stream = _foreign(duration_s=12.0)
+    dip, dec = np.deg2rad(s.dip_deg), np.deg2rad(s.declination_deg)
+    b_n = s.field_nT * np.array([np.cos(dip) * np.cos(dec), np.cos(dip) * np.sin(dec), np.sin(dip)])
+    site = {"g_mps2": s.g_mps2, "total_field_nT": s.field_nT, "dip_deg": s.dip_deg}
+    stream = replace(stream, meta={**stream.meta, **site})
+    f = RssUKF(FilterConfig.from_stream(stream))
+    f.run(stream)  # aligned, 12 s: the dip is checked too
+    sigma = np.sqrt(150.0**2 + 250.0**2 + 10.0**2)
+    assert np.sqrt(f._field_var) == pytest.approx(sigma, rel=1e-12)
+    along = rotate_to_body(f.q, b_n / np.linalg.norm(b_n))
+    field = rotate_to_body(f.q, b_n)
+    t = stream.t_s[-1]
+    for factor, disturbed in ((0.98, False), (1.02, True), (-0.98, False), (-1.02, True)):
+        assert f._mag_disturbed(field + factor * 3 * sigma * along, t) == disturbed, factor
+    # the dip: the field turned about magnetic east by 4.5 and 5.5 deg (its total the same)
+    east = np.cross(np.array([0.0, 0.0, 1.0]), b_n)
+    for deg, disturbed in ((4.5, False), (5.5, True)):
+        turned = Rotation.from_rotvec(np.deg2rad(deg) * east / np.linalg.norm(east)).apply(b_n)
+        assert f._mag_disturbed(rotate_to_body(f.q, turned), t) == disturbed, deg
+    # the fixed tolerance alone: 5 % lets 3 sigma through
+    g = RssUKF(FilterConfig.from_stream(stream), RssUKFParams(disturbance_sigmas=0.0))
+    g.run(stream)
+    assert not g._mag_disturbed(rotate_to_body(g.q, b_n) * (1.0 + 0.045), t)
+    assert g._mag_disturbed(rotate_to_body(g.q, b_n) * (1.0 + 0.055), t)
+    # a learnt field: the larger prior
+    no_field = {k: v for k, v in stream.meta.items() if k != "total_field_nT"}
+    learnt = RssUKF(FilterConfig.from_stream(replace(stream, meta=no_field)))
+    assert learnt._field_meta is None
+    assert np.sqrt(learnt._field_var) == pytest.approx(np.sqrt(150.0**2 + 500.0**2 + 250.0**2 + 10.0**2))
+
+
+def test_a_steel_mass_that_adds_two_percent_is_flagged_and_the_heading_held_on_the_gyro():
+    """The independent generator's spinning hard-iron tool passes a steel mass whose 2,000 nT
+    point half along the field, half to magnetic east, for 10 s: the total field grows by 1,400
+    nT (2.7 %: the fixed 5 % never sees it) and the field turns 2.5 deg in heading. Flagged
+    through it, the heading carried by the gyro meanwhile, and no false alarm on the homogeneous
+    field before and after (its 350 nT of hard iron included). Compiled equals the oracle
+    (tests/test_fast_filters.py)."""
+    s, stream = _foreign(duration_s=40.0, mag_bias_nT=(150.0, -100.0, 300.0))
+    dip, dec = np.deg2rad(s.dip_deg), np.deg2rad(s.declination_deg)
+    b_n = s.field_nT * np.array([np.cos(dip) * np.cos(dec), np.cos(dip) * np.sin(dec), np.sin(dip)])
+    window = (stream.t_s >= 20.0) & (stream.t_s < 30.0)
+    mag, stream_mag = stream.mag_nT.copy(), stream.mag_nT
+    east = np.array([-np.sin(dec), np.cos(dec), 0.0])
+    steel = 2000.0 * (b_n / np.linalg.norm(b_n) + east) / np.sqrt(2.0)
+    mag[window] += rotate_to_body(stream.truth.q_nb[window], steel)
+    site = {"g_mps2": s.g_mps2, "total_field_nT": s.field_nT, "dip_deg": s.dip_deg}
+    stream = replace(stream, mag_nT=mag, meta={**stream.meta, **site})
+    cfg = FilterConfig.from_stream(stream)
+    out = {k: RssUKF(cfg, RssUKFParams(disturbance_sigmas=k)).run(stream) for k in (3.0, 0.0)}
+    out["no steel"] = RssUKF(cfg).run(replace(stream, mag_nT=stream_mag))
+    flagged = {k: (o.quality & Quality.MAG_DISTURBED) != 0 for k, o in out.items()}
+    assert flagged[3.0][window].mean() > 0.95 and flagged[0.0][window].mean() == 0.0
+    assert flagged[3.0][~window].mean() < 0.01
+    azi = {  # the azimuth error through the anomaly, deg RMS (the output's north is true)
+        k: float(np.sqrt(np.mean(np.rad2deg(wrap_pi(o.azi_rad - stream.truth.azi_rad))[window] ** 2)))
+        for k, o in out.items()
+    }
+    # measured: 0.33 deg flagged, 0.37 through the fixed 5 %, 0.32 without the steel
+    assert azi[3.0] < 0.95 * azi[0.0] and azi[3.0] < 1.1 * azi["no steel"], azi

@@ -134,7 +134,7 @@ _C, C_SIZE = _layout(
         ("ba_on", 1), ("ba_win", 1), ("ba_p0", 1), ("ba_r0", 1), ("ba_det", 1),
         ("la_on", 1), ("la_p0", 1), ("dt", 1), ("mb_on", 1), ("mb_p0", 5), ("mb_r0", 1), ("mb_white", 1),
         ("bstate", 1), ("p0_bw", 1), ("bw_walk", 1), ("lead", 1), ("gwhite_tau", 1),
-        ("earth_on", 1), ("p0_earth", 1),
+        ("earth_on", 1), ("p0_earth", 1), ("dist_k", 1), ("field_var", 1),
         ("np", NP_SIZE),
     ]
 )  # fmt: skip
@@ -163,6 +163,7 @@ C_LAON, C_LAP0 = _C["la_on"], _C["la_p0"]
 C_DT, C_MBON, C_MBP0, C_MBR0, C_MBWHITE = (_C[k] for k in ("dt", "mb_on", "mb_p0", "mb_r0", "mb_white"))
 C_BSTATE, C_P0BW, C_BWWALK = _C["bstate"], _C["p0_bw"], _C["bw_walk"]
 C_EARTH, C_P0E = _C["earth_on"], _C["p0_earth"]
+C_DISTK, C_FVAR = _C["dist_k"], _C["field_var"]
 
 # -- state vector ---------------------------------------------------------------------------------
 _S, S_SIZE = _layout(
@@ -969,12 +970,17 @@ def _mahalanobis2(st, v, m):
 
 @jit
 def _mag_disturbed(par, st, t, b0, b1, b2):
-    """Total field or dip too far from the reference (the dip only ``DIP_CHECK_AFTER_S`` after
-    initialisation)."""
+    """:meth:`RssUKF._mag_disturbed`: total field or dip too far from the reference (the total
+    beyond ``disturbance_sigmas`` times a homogeneous field's spread, at most ``field_tolerance``;
+    the dip beyond ``dip_tolerance_deg``, only ``DIP_CHECK_AFTER_S`` after initialisation)."""
     bn0, bn1, bn2 = st[S_BN], st[S_BN + 1], st[S_BN + 2]
     total_ref = math.sqrt(bn0 * bn0 + bn1 * bn1 + bn2 * bn2)
     total = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
-    if abs(total - total_ref) > par[C_FTOL] * total_ref:
+    k = par[C_DISTK]
+    tol = par[C_FTOL] * total_ref
+    if k > 0.0:
+        tol = min(tol, k * math.sqrt(par[C_FVAR]))
+    if abs(total - total_ref) > tol:
         return True
     if t - st[S_TINIT] < par[C_DIP_AFTER]:
         return False
@@ -1548,6 +1554,7 @@ def rss_config(filt: RssUKF) -> np.ndarray:
     par[C_GWTAU] = c.dt_s / p.gyro_white_tau_s if p.gyro_white_tau_s > 0.0 else 0.0
     par[C_EARTH] = float(p.earth_rate_state and filt._p0_earth > 0.0)
     par[C_P0E] = filt._p0_earth**2
+    par[C_DISTK], par[C_FVAR] = p.disturbance_sigmas, filt._field_var
     return par
 
 
@@ -1566,6 +1573,7 @@ COMPILED_OPTIONS = frozenset(
         "estimate_accel_bias", "accel_bias_window_s", "accel_bias_determined_only", "estimate_lever_arm",
         "p0_lever_arm_m", "estimate_mag_bias", "p0_mag_bias_nT", "p0_field_nT", "mag_window_nT",
         "mag_white_nT", "mag_bias_state", "mag_bias_walk_nT", "gyro_white_tau_s", "earth_rate_state",
+        "disturbance_sigmas",
     }
 )  # fmt: skip
 
