@@ -71,13 +71,17 @@ class RssRTS(AttitudeFilter):
         the attitude, its 3x3 error covariance and the quality flags after each sample."""
         f = FastRssUKF(cfg)
         if start is not None:
-            # The backward pass starts where the forward one ended (time reversed: the gyro bias
-            # changes sign), its covariance inflated so that the end is not counted twice.
+            # The backward pass starts where the forward one ended, its covariance inflated so
+            # that the end is not counted twice.
             q, x, P = start.nominal
-            x[3:6] *= -1.0
+            # time reversed, the gyro bias changes sign, and so does the horizontal earth rate the
+            # tenth state is without a heading: x and P's rows and columns (D x, D P D)
+            d = np.ones(len(x))
+            d[3:6] = -1.0
             if start.earth_free:
-                x[9] *= -1.0  # so does the horizontal earth rate the tenth state then is
-            f.start_from(q, x, BACKWARD_START_INFLATION * P, start.earth_free)
+                d[9] = -1.0
+            x, P = d * x, d[:, None] * P * d[None, :]
+            f.start_from(q, x, BACKWARD_START_INFLATION * P, start.earth_free, start.earth_direction)
         rows, q, p = f.run_recording(stream)
         return q, p, rows[:, O_QUAL].astype(np.uint16), f
 
@@ -113,6 +117,7 @@ class RssRTS(AttitudeFilter):
         field, g = fwd.learnt
         if field is not None and "field_ned_nT" not in back_opts:
             back_opts["field_ned_nT"] = field.tolist()
+            back_opts["field_learnt"] = True  # its priors a learnt field's (RssUKF: p0_field)
         back_cfg = replace(cfg, earth_rate_rps=-cfg.earth_rate_rps, options=back_opts)
         if fwd.initialised and np.isfinite(g) and g > 0.0:
             back_cfg = replace(back_cfg, g_mps2=g)

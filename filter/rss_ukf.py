@@ -85,7 +85,8 @@ Beyond the paper's filter (which rotates its state at the earth rate only):
 - without a heading (initialised without a magnetometer) the horizontal earth rate is not known
   either: only its vertical part, the same at every heading, is taken off the gyro, and the tenth
   state (the field's error, which needs a magnetometer) is the horizontal part's component across
-  the tool's azimuth, the one that tilts the inclination (``earth_rate_state``, ``_earth_turn``).
+  the tool's azimuth at the alignment, the one that tilts the inclination (``earth_rate_state``,
+  ``_earth_direction``).
 
 State ``x = [dtheta (3), gyro bias (3), third block (3)]``: the third block is the velocity
 (default), or the vibration state (``use_vibration_state``, which takes precedence), or with
@@ -312,10 +313,12 @@ class RssUKFParams:
     #: the free-running heading it is wrong by up to twice itself, fixed in the navigation frame,
     #: and tilts the inclination. Instead only the vertical part (``W sin(lat)``, the same at every
     #: heading) is taken off, and the tenth state is the horizontal part's component across the
-    #: tool's azimuth (the only one that changes the inclination; the one along it turns the
-    #: unknown azimuth): prior ``W cos(lat) / sqrt(2)`` (a known length at a uniformly unknown
-    #: direction), turned with the tool's azimuth (``_earth_turn``). Until a magnetometer is used;
-    #: then the state is the field's error again (its prior). False: the earth rate at the
+    #: tool's azimuth at the alignment (a direction fixed in the navigation frame, as the rate is:
+    #: ``_earth_direction``; while the azimuth holds, the only component that changes the
+    #: inclination, the one along it turning an unknown azimuth and, by ``1 / sin(inc)``, the
+    #: toolface): prior ``W cos(lat) / sqrt(2)`` (a known length at a uniformly unknown direction).
+    #: With a gyro only (without one the rate is the magnetometer's); until a magnetometer is
+    #: used, then the state is the field's error again (its prior). False: the earth rate at the
     #: free-running heading, the state carried and unobserved
     earth_rate_state: bool = True
     #: coarse alignment without a gyro: the attitude starts from the means over this many seconds
@@ -418,11 +421,10 @@ class RssUKF(AttitudeFilter):
         self._p0_mag_bias = float(meta.get("mag_bias_nT", p.p0_mag_bias_nT))
         self._mag_bias_est = p.estimate_mag_bias and p.use_mag and self._p0_mag_bias > 0.0
         self._mag_white = float(meta.get("mag_noise_nT", p.mag_white_nT))
-        p0_field = (
-            p.p0_field_nT
-            if self._field_meta is not None
-            else float(np.hypot(p.p0_field_nT, 2.0 * self._p0_mag_bias))
-        )
+        # a learnt field (here, or handed on by rss-rts's forward pass: ``field_learnt``) holds the
+        # hard iron the learning saw
+        learnt = self._field_meta is None or bool(meta.get("field_learnt", False))
+        p0_field = float(np.hypot(p.p0_field_nT, 2.0 * self._p0_mag_bias)) if learnt else p.p0_field_nT
         #: the variance (nT^2) of a homogeneous field's reading against the reference, per
         #: direction: the reference's error, the hard iron (priors), the white noise (_mag_disturbed)
         self._field_var = p0_field**2 + self._p0_mag_bias**2 + self._mag_white**2
@@ -459,17 +461,28 @@ class RssUKF(AttitudeFilter):
         return self._earth_free
 
     @property
+    def earth_direction(self) -> np.ndarray | None:
+        """The direction (NED, horizontal, unit) of the earth rate's component the tenth state is
+        (``_earth_direction``), or None (none yet, or a heading)."""
+        return None if self._earth_h is None or not self._earth_free else self._earth_h.copy()
+
+    @property
     def accel_bias(self) -> tuple[np.ndarray, np.ndarray]:
         """``(bias, covariance)``: the accelerometer bias estimate (m/s^2, tool frame) and its 3x3
         covariance now (zero and the prior where it is not estimated: ``_update_accel_bias``)."""
         return self._b_a.copy(), self._P_ba.copy()
 
-    def start_from(self, q_nb: np.ndarray, x: np.ndarray, P: np.ndarray, earth_free: bool = False) -> None:
+    def start_from(
+        self, q_nb: np.ndarray, x: np.ndarray, P: np.ndarray, earth_free: bool = False,
+        earth_direction: np.ndarray | None = None,
+    ) -> None:  # fmt: skip
         """Warm start: the next ``step`` continues from attitude ``q_nb``, error state ``x`` (10)
         and covariance ``P`` (10 x 10) instead of initialising from its first sample (rss-rts
         starts its backward pass this way, so that it has no start-up transient of its own);
         ``earth_free``: the tenth state is the horizontal earth rate across the azimuth (the
-        filter it continues had no heading: :attr:`earth_free`), else the field's error."""
+        filter it continues had no heading: :attr:`earth_free`), along ``earth_direction``
+        (:attr:`earth_direction`; None: across the azimuth at the first step), else the field's
+        error."""
         check_warm_start(x, P, STATE_DIM)
         self.reset()
         self.q = quat_normalize(np.asarray(q_nb, dtype=float))
@@ -477,6 +490,7 @@ class RssUKF(AttitudeFilter):
         self.ukf.x[0:3] = 0.0
         self.ukf.P = 0.5 * (P + P.T)
         self._earth_free = bool(earth_free)
+        self._earth_h = None if earth_direction is None else np.array(earth_direction, dtype=float)
         self._initialised = True
         self._t_init = -np.inf  # a converged attitude: the dip check applies at once
         self.points.sigma_points(self.ukf.x, self.ukf.P, out=self.ukf.sigmas_f)
@@ -510,12 +524,9 @@ class RssUKF(AttitudeFilter):
         #: turned once, then not for FIELD_STATE_HOLD_S (it slides)
         self._consider = False
         #: the tenth state is the horizontal earth rate across the azimuth (no heading: see
-        #: ``earth_rate_state``), the tool's azimuth at the last step and the step's turn of it
+        #: ``earth_rate_state``), along ``_earth_h`` (NED, horizontal, unit; None: not yet set)
         self._earth_free = False
-        self._earth_azi: float | None = None
-        self._earth_h = np.zeros(3)  # across the azimuth, horizontal, unit (NED)
-        self._earth_cos = 1.0
-        self._earth_q = 0.0
+        self._earth_h: np.ndarray | None = None
         self._gyro_now = False  # this sample's rate is the gyro's
         self._align_with_gyro: bool | None = None  # decided at the first aligned sample
         self._initialised = False
@@ -685,7 +696,7 @@ class RssUKF(AttitudeFilter):
         self.q = survey_to_quat(*angles)
         if self._b_n is None and mag is not None:
             self._learn_field(accel, mag)
-        if not heading and self.params.earth_rate_state and self._p0_earth > 0.0:
+        if not heading and self.params.earth_rate_state and self._p0_earth > 0.0 and self._gyro_now:
             self._state_as(earth=True)
         self._initialised = True
 
@@ -694,7 +705,7 @@ class RssUKF(AttitudeFilter):
         heading) or as the field's error along ``w`` (a magnetometer is used): zero, its prior,
         uncorrelated."""
         p, ukf = self.params, self.ukf
-        self._earth_free, self._earth_azi = earth, None
+        self._earth_free, self._earth_h = earth, None
         ukf.x[9] = 0.0
         ukf.P[9, :] = 0.0
         ukf.P[:, 9] = 0.0
@@ -737,16 +748,15 @@ class RssUKF(AttitudeFilter):
         q_i = quat_multiply(self.q, rotvec_to_quat(sig[:, 0:3]))
         if self._earth_free:
             # no heading: the vertical earth rate, and each point's horizontal one across the
-            # azimuth (state 9), which turns with the azimuth (_earth_turn)
-            earth_b = rotate_to_body(q_i, self._w_ie_v[None, :] + sig[:, 9:10] * self._earth_h[None, :])
+            # azimuth at the alignment (state 9, along _earth_h)
+            h = self._earth_direction()
+            earth_b = rotate_to_body(q_i, self._w_ie_v[None, :] + sig[:, 9:10] * h[None, :])
         else:
             earth_b = rotate_to_body(q_i, self._w_ie_n)
         w_i = self._w[None, :] - sig[:, 3:6] - earth_b
         q_new = quat_multiply(q_i, rotvec_to_quat(w_i * dt))
         q_nom = quat_normalize(q_new[0])
         out = sig.copy()
-        if self._earth_free:
-            out[:, 9] *= self._earth_cos
         out[:, 0:3] = quat_to_rotvec(quat_multiply(quat_conjugate(q_nom)[None, :], q_new))
         if p.use_vibration_state:
             out[:, 6:9] *= np.exp(-dt / p.vib_tau_s)
@@ -858,28 +868,20 @@ class RssUKF(AttitudeFilter):
         q_gyro = p.gyro_noise_rps**2 * dt * (dt * self._rate_factor)
         if p.gyro_white_tau_s > 0.0 and self._gyro_now:
             q_gyro = max(q_gyro, float(np.min(self._gwhite_ms)) * dt * dt)
-        q_field = p.mag_bias_walk_nT**2 * dt
-        if self._earth_free:
-            self._earth_turn()
-            q_field = self._earth_q
+        q_field = 0.0 if self._earth_free else p.mag_bias_walk_nT**2 * dt  # the earth rate: a constant
         return np.diag([q_gyro] * 3 + [p.gyro_bias_walk_rps**2 * dt] * 3 + [q_vib + 1e-12] * 3 + [q_field])
 
-    def _earth_turn(self) -> None:
-        """The step's turn ``d`` of the tool's azimuth (the nominal attitude's, against the last
-        step's): the horizontal earth rate ``e`` (fixed in the navigation frame) has the component
-        ``b = e . h`` across the azimuth (``h``: horizontal, unit, across the tool's vertical
-        plane); after a turn ``d`` it is ``b cos d - (e . u) sin d`` with ``u`` along the azimuth,
-        a component nothing observes (prior ``W cos(lat) / sqrt(2)``): the state is multiplied by
-        ``cos d`` (``_fx``) and the variance ``p0^2 sin^2 d`` added. At the vertical the azimuth is
-        not defined: ``h`` is zero there and the state does nothing."""
-        t = rotate_to_nav(self.q, np.array([0.0, 0.0, 1.0]))  # the tool axis
-        s_inc = float(np.hypot(t[0], t[1]))
-        azi = float(np.arctan2(t[1], t[0]))
-        d = float(wrap_pi(azi - self._earth_azi)) if self._earth_azi is not None else 0.0
-        self._earth_azi = azi
-        self._earth_h = np.array([-t[1], t[0], 0.0]) / s_inc if s_inc > 0.0 else np.zeros(3)
-        self._earth_cos = float(np.cos(d))
-        self._earth_q = self._p0_earth**2 * float(np.sin(d)) ** 2
+    def _earth_direction(self) -> np.ndarray:
+        """The horizontal unit direction (NED) across the tool's azimuth at the first step
+        without a heading, ``h = (-sin A, cos A, 0)``, fixed from then on: the horizontal earth
+        rate ``e`` is fixed in the navigation frame, so is ``b = e . h`` (a random constant, no
+        process noise). While the azimuth holds, ``h`` is the direction whose rate tilts the
+        inclination; at the vertical (no azimuth) it is east, one of the two that do."""
+        if self._earth_h is None:
+            t = rotate_to_nav(self.q, np.array([0.0, 0.0, 1.0]))  # the tool axis
+            s_inc = float(np.hypot(t[0], t[1]))
+            self._earth_h = np.array([-t[1], t[0], 0.0]) / s_inc if s_inc > 0.0 else np.array([0.0, 1.0, 0.0])
+        return self._earth_h
 
     # -- stepping -------------------------------------------------------------------------------
     def _usable(self, v: np.ndarray, limit_key: str) -> bool:

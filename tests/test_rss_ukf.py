@@ -995,7 +995,8 @@ def _no_mag(**changes):
 def test_without_a_magnetometer_the_horizontal_earth_rate_across_the_azimuth_is_a_state():
     """Without a heading the horizontal earth rate's direction is unknown: only the vertical part
     is taken off the gyro, and state 9 is the horizontal part's component across the tool's
-    azimuth, prior ``W cos(lat) / sqrt(2)``. On the independent generator's gyro-only spinning
+    azimuth at the alignment, prior ``W cos(lat) / sqrt(2)``, a constant (no process noise). On
+    the independent generator's gyro-only spinning
     tool (no vibration, so that the tilt is seen well) the oracle's estimate moves from 0 to the
     physical value ``-W cos(lat) sin(A)`` (whatever the filter's free-running heading) and its
     sigma shrinks; a magnetometer, once used, makes the state the field's error again (its
@@ -1010,13 +1011,18 @@ def test_without_a_magnetometer_the_horizontal_earth_rate_across_the_azimuth_is_
     b, sigma = f.ukf.x[9], np.sqrt(f.ukf.P[9, 9])
     assert np.sign(b) == np.sign(across) and abs(b - across) < 0.5 * abs(across), (b, across)
     assert abs(b - across) < 1.5 * sigma and sigma < 0.75 * p0
-    # the propagation takes off the vertical earth rate and the state's part across the azimuth
+    # its direction: across the tool's azimuth at the alignment, where the free-running heading
+    # starts at 0 (so east), fixed; now (the heading has drifted 6 deg on the gyro) close to it
+    np.testing.assert_allclose(f.earth_direction, [0.0, 1.0, 0.0], atol=1e-12)
     t = rotate_to_nav(f.q, np.array([0.0, 0.0, 1.0]))
-    f._earth_turn()
-    f._earth_turn()  # no turn of the azimuth since the last step: nothing added, nothing rotated
     h = np.array([-t[1], t[0], 0.0]) / np.hypot(t[0], t[1])
-    np.testing.assert_allclose(f._earth_h, h, atol=1e-15)
-    assert f._earth_q == 0.0 and f._earth_cos == 1.0
+    assert 0.0 < np.linalg.norm(h - f.earth_direction) < 0.2
+    assert f._noise(f.config.dt_s)[9, 9] == 0.0
+    x9 = f.ukf.x[9]
+    f.q = quat_multiply(rotvec_to_quat(np.array([0.0, 0.0, 0.3])), f.q)  # the tool turns 0.3 rad
+    np.testing.assert_array_equal(f._earth_direction(), f.earth_direction)
+    f._fx(f.ukf.sigmas_f.copy(), f.config.dt_s)  # a step: the state's points are carried as they are
+    assert f.ukf.x[9] == x9
     # a magnetometer sample (the field at the estimate): the state is the field's error again,
     # its prior, uncorrelated
     dip, dec = np.deg2rad(s.dip_deg), np.deg2rad(s.declination_deg)
@@ -1028,14 +1034,14 @@ def test_without_a_magnetometer_the_horizontal_earth_rate_across_the_azimuth_is_
     assert 0.9 * prior < f.ukf.P[9, 9] <= prior  # the prior, less what this one update told
 
 
-def test_the_earth_rate_state_follows_the_azimuth_and_only_without_a_magnetometer():
+def test_the_earth_rate_state_converges_to_the_physical_value_and_only_without_a_magnetometer():
     """The compiled filter (equal to the oracle: tests/test_fast_filters.py) over 600 s: the state
     converges within 1.5 sigma of ``-W cos(lat) sin(A)`` at azimuths 120 and 300 deg (opposite
-    signs), and a turn of the azimuth rotates it: ``b cos d`` with ``p0^2 sin^2 d`` added. With a
-    magnetometer the option changes nothing, bit for bit. Over seeds 0-3 of the generator's
-    no-magnetometer stream (its vibration) the inclination is better than with the earth rate
-    taken off at the free-running heading (measured: 0.105 against 0.125 deg) and its errors stay
-    within 2 sigma."""
+    signs). A tool aligned without a gyro does not enter the mode (its rate is the
+    magnetometer's). With a magnetometer the option changes nothing, bit for bit. Over seeds 0-3
+    of the generator's no-magnetometer stream (its vibration) the inclination is better than with
+    the earth rate taken off at the free-running heading (measured: 0.105 against 0.125 deg), and
+    over 90 % of its errors within 2 sigma."""
     from rssbench.filter.kernels.rss import S_P, S_X, N
 
     for azi in (120.0, 300.0):
@@ -1044,21 +1050,11 @@ def test_the_earth_rate_state_follows_the_azimuth_and_only_without_a_magnetomete
         f.run(stream)
         b, sigma = f.state[S_X + 9], np.sqrt(f.state[S_P + N * N - 1])
         assert f.earth_free and abs(b - across) < 1.5 * sigma and sigma < 0.4 * f._p0_earth, (azi, b, across)
-    # the turn: the oracle's state multiplied by cos d, the variance p0^2 sin^2 d added
-    o = RssUKF(FilterConfig.from_stream(stream))
+    # without a gyro (and so without a magnetometer either, nothing gives a rate): not entered
+    o = RssUKF(FilterConfig.from_stream(stream), RssUKFParams(use_gyro=False))
     head = slice(0, 300)
-    o.run(
-        SensorStream(
-            t_s=stream.t_s[head], accel_mps2=stream.accel_mps2[head], gyro_rps=stream.gyro_rps[head],
-            meta=stream.meta,
-        )
-    )  # fmt: skip
-    assert o.earth_free
-    o._earth_turn()
-    o.q = quat_multiply(rotvec_to_quat(np.array([0.0, 0.0, 0.3])), o.q)  # the tool turned 0.3 rad in azimuth
-    o._earth_turn()
-    assert o._earth_cos == pytest.approx(np.cos(0.3), rel=1e-9)
-    assert o._earth_q == pytest.approx(o._p0_earth**2 * np.sin(0.3) ** 2, rel=1e-9)
+    o.run(SensorStream(t_s=stream.t_s[head], accel_mps2=stream.accel_mps2[head], meta=stream.meta))
+    assert o.initialised and not o.earth_free
     # with a magnetometer: bit for bit the same
     _, mag_stream = _foreign(duration_s=20.0)
     cfg = FilterConfig.from_stream(mag_stream)
@@ -1109,6 +1105,13 @@ def test_the_disturbance_tolerance_is_the_homogeneous_fields_error_budget():
     g.run(stream)
     assert not g._mag_disturbed(rotate_to_body(g.q, b_n) * (1.0 + 0.045), t)
     assert g._mag_disturbed(rotate_to_body(g.q, b_n) * (1.0 + 0.055), t)
+    # a tool whose hard iron may be 2,000 nT: 3 sigma (6,000 nT) beyond the 5 % cap, which rules
+    tool = replace(stream, meta={**stream.meta, "mag_bias_nT": 2000.0})
+    magnetised = RssUKF(FilterConfig.from_stream(tool))
+    magnetised.run(tool)
+    assert 3 * np.sqrt(magnetised._field_var) > 0.05 * s.field_nT
+    m_field = rotate_to_body(magnetised.q, b_n)
+    assert not magnetised._mag_disturbed(m_field * 1.045, t) and magnetised._mag_disturbed(m_field * 1.055, t)
     # a learnt field: the larger prior
     no_field = {k: v for k, v in stream.meta.items() if k != "total_field_nT"}
     learnt = RssUKF(FilterConfig.from_stream(replace(stream, meta=no_field)))

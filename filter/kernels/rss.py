@@ -185,8 +185,7 @@ _S, S_SIZE = _layout(
         ("mb_x", 5), ("mb_used", 3), ("mb_P", 25), ("mb_ref", 3), ("mb_ref_set", 1), ("mb_sum", 19),
         ("mb_n", 1), ("mb_t0", 1), ("mb_t0_set", 1), ("mb_rr", 3), ("mb_w", 1),
         ("spin_sum", 1), ("spin_t0", 1), ("spin_t0_set", 1), ("spinning", 1), ("spin_last", 1),
-        ("consider", 1), ("e_free", 1), ("e_azi", 1), ("e_azi_set", 1), ("e_h", 2), ("e_cos", 1),
-        ("e_q", 1),
+        ("consider", 1), ("e_free", 1), ("e_h", 2), ("e_h_set", 1),
         # scratch of one step
         ("sig", NPTS * N), ("L", N * N), ("sh", NPTS * 6), ("zp", 6), ("S", 36), ("pxz", N * 6),
         ("K", N * 6), ("KS", N * 6), ("Ls", 36), ("r", NPTS * N), ("qn", NPTS * 4), ("y", 6), ("z", 6),
@@ -229,9 +228,7 @@ S_PR, S_J, S_WUH, S_WUG = _S["Pr"], _S["J"], _S["wu_h"], _S["wu_g"]
 S_SPIN, S_SPINT0, S_SPINT0SET, S_SPINNING, S_SPINLAST, S_CONSIDER = (
     _S[k] for k in ("spin_sum", "spin_t0", "spin_t0_set", "spinning", "spin_last", "consider")
 )
-S_EFREE, S_EAZI, S_EAZISET, S_EH, S_ECOS, S_EQ = (
-    _S[k] for k in ("e_free", "e_azi", "e_azi_set", "e_h", "e_cos", "e_q")
-)
+S_EFREE, S_EH, S_EHSET = (_S[k] for k in ("e_free", "e_h", "e_h_set"))
 S_SIG, S_L, S_SH, S_ZP, S_SS, S_PXZ, S_K, S_KS, S_LS, S_R, S_QN, S_Y, S_Z, S_RD, S_SIG3, S_L3, S_ANG, S_U = (
     _S[k]
     for k in ("sig", "L", "sh", "zp", "S", "pxz", "K", "KS", "Ls", "r", "qn", "y", "z", "rd", "sig3", "L3",
@@ -575,7 +572,7 @@ def _initialise(par, st, g0, g1, g2, mag_ok, b0, b1, b2, azi, inc, tf, heading):
     st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3] = q0, q1, q2, q3
     if st[S_BNSET] == 0.0 and mag_ok:
         _learn_field(par, st, g0, g1, g2, b0, b1, b2)
-    if not heading and par[C_EARTH] != 0.0:
+    if not heading and par[C_EARTH] != 0.0 and st[S_GYRONOW] != 0.0:
         _state_as(par, st, True)
     st[S_INIT] = 1.0
 
@@ -585,7 +582,7 @@ def _state_as(par, st, earth):
     """:meth:`RssUKF._state_as`: the tenth state as the horizontal earth rate across the azimuth
     (``earth``) or the field's error, zero, its prior, uncorrelated."""
     st[S_EFREE] = 1.0 if earth else 0.0
-    st[S_EAZISET] = 0.0
+    st[S_EHSET] = 0.0
     st[S_X + N - 1] = 0.0
     for i in range(N):
         st[S_P + N * (N - 1) + i] = 0.0
@@ -594,20 +591,17 @@ def _state_as(par, st, earth):
 
 
 @jit
-def _earth_turn(par, st):
-    """:meth:`RssUKF._earth_turn`: the step's turn of the tool's azimuth, the unit horizontal
-    direction across it (``S_EH``), the state's factor ``cos d`` and its variance ``p0^2 sin^2 d``."""
-    t0, t1, _ = to_nav(st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3], 0.0, 0.0, 1.0)  # the tool axis
-    s_inc = math.hypot(t0, t1)
-    azi = math.atan2(t1, t0)
-    d = wrap_pi(azi - st[S_EAZI]) if st[S_EAZISET] != 0.0 else 0.0
-    st[S_EAZI], st[S_EAZISET] = azi, 1.0
-    if s_inc > 0.0:
-        st[S_EH], st[S_EH + 1] = -t1 / s_inc, t0 / s_inc
-    else:
-        st[S_EH] = st[S_EH + 1] = 0.0
-    st[S_ECOS] = math.cos(d)
-    st[S_EQ] = par[C_P0E] * math.sin(d) ** 2
+def _earth_direction(st):
+    """:meth:`RssUKF._earth_direction`: the horizontal unit direction across the tool's azimuth
+    at the first step without a heading (``S_EH``, its north and east), fixed from then on."""
+    if st[S_EHSET] == 0.0:
+        t0, t1, _ = to_nav(st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3], 0.0, 0.0, 1.0)  # the tool axis
+        s_inc = math.hypot(t0, t1)
+        if s_inc > 0.0:
+            st[S_EH], st[S_EH + 1] = -t1 / s_inc, t0 / s_inc
+        else:
+            st[S_EH], st[S_EH + 1] = 0.0, 1.0
+        st[S_EHSET] = 1.0
 
 
 @jit
@@ -773,7 +767,7 @@ def _predict(par, st, v, dt):
     x, P, sf, sig, L, r, qn = v.x, v.P, v.sf, v.sig, v.L, v.r9, v.qn
     earth = st[S_EFREE] != 0.0  # no heading: the vertical earth rate and state 9 across the azimuth
     if earth:
-        _earth_turn(par, st)
+        _earth_direction(st)
     sigma_points(x, P, par[C_C], L, sig)
     # fx: every point through the quaternion kinematics
     q0, q1, q2, q3 = st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3]
@@ -828,9 +822,7 @@ def _predict(par, st, v, dt):
         sf[i, 0], sf[i, 1], sf[i, 2] = quat_to_rotvec(a, b, c, d)
         for j in range(3, 6):
             sf[i, j] = sig[i, j]
-        # the field's error along w: a random walk; without a heading the earth rate across the
-        # azimuth, turned with it (_earth_turn)
-        sf[i, 9] = sig[i, 9] * st[S_ECOS] if earth else sig[i, 9]
+        sf[i, 9] = sig[i, 9]  # the field's error along w (a random walk), or the earth rate (a constant)
         if use_vel:
             n0 = n1 = n2 = 0.0
             if ain:  # v' = g_n - C_nb G at the attitude the (delayed) accelerometer saw
@@ -861,7 +853,7 @@ def _predict(par, st, v, dt):
         P[i, i] += qg
         P[i + 3, i + 3] += par[C_BW] ** 2 * dt
         P[i + 6, i + 6] += qv + 1e-12
-    P[9, 9] += st[S_EQ] if earth else par[C_BWWALK] * dt
+    P[9, 9] += 0.0 if earth else par[C_BWWALK] * dt
     sigma_points(x, P, par[C_C], L, sf)
 
 
@@ -1441,12 +1433,15 @@ def rss_run(par, st, t, accel, mag, has_mag, gyro, has_gyro, rpm, has_rpm, out):
 
 
 @jit
-def rss_start_from(par, st, q, x, P, earth_free):
+def rss_start_from(par, st, q, x, P, earth_free, h):
     """:meth:`RssUKF.start_from`: a fresh state that continues from attitude ``q``, error state
     ``x`` (its attitude part zeroed) and covariance ``sym(P)``, initialised, the dip check on;
-    ``earth_free``: state 9 the horizontal earth rate across the azimuth."""
+    ``earth_free``: state 9 the horizontal earth rate across the azimuth, along ``h`` (north,
+    east; NaN: across the azimuth at the first step)."""
     rss_reset(par, st)
     st[S_EFREE] = 1.0 if earth_free else 0.0
+    if earth_free and math.isfinite(h[0]):
+        st[S_EH], st[S_EH + 1], st[S_EHSET] = h[0], h[1], 1.0
     st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3] = qnormalize(q[0], q[1], q[2], q[3])
     for i in range(N):
         st[S_X + i] = 0.0 if i < 3 else x[i]
@@ -1609,18 +1604,28 @@ class FastRssUKF(RssUKF):
     def initialised(self) -> bool:
         return bool(self.state[S_INIT]) if self.compiled else super().initialised
 
-    def start_from(self, q_nb, x, P, earth_free: bool = False) -> None:
+    def start_from(self, q_nb, x, P, earth_free: bool = False, earth_direction=None) -> None:
         if not self.compiled:
-            super().start_from(q_nb, x, P, earth_free)
+            super().start_from(q_nb, x, P, earth_free, earth_direction)
             return
         check_warm_start(x, P, N)
         q = np.asarray(q_nb, dtype=float)
         x, P = np.asarray(x, dtype=float), np.asarray(P, dtype=float)
-        rss_start_from(self.par, self.state, q, x, P, bool(earth_free))
+        h = np.full(2, np.nan) if earth_direction is None else np.asarray(earth_direction, dtype=float)[:2]
+        rss_start_from(self.par, self.state, q, x, P, bool(earth_free), np.ascontiguousarray(h))
 
     @property
     def earth_free(self) -> bool:
         return bool(self.state[S_EFREE]) if self.compiled else super().earth_free
+
+    @property
+    def earth_direction(self):
+        if not self.compiled:
+            return super().earth_direction
+        st = self.state
+        if st[S_EFREE] == 0.0 or st[S_EHSET] == 0.0:
+            return None
+        return np.array([st[S_EH], st[S_EH + 1], 0.0])
 
     @property
     def nominal(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
