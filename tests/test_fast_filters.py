@@ -516,19 +516,38 @@ def test_the_earth_rate_state_and_its_end_at_a_late_magnetometer_are_transcribed
 
 
 @pytest.mark.parametrize("channels", [{}, {"mag_nT": None}], ids=["magnetometer", "no-magnetometer"])
-def test_rss_rts_without_a_magnetometer_carries_the_earth_rate_state_backward(mujoco_stream, channels):
+def test_rss_rts_without_a_magnetometer_carries_the_earth_rate_state_backward(
+    monkeypatch, mujoco_stream, channels
+):
     """The backward pass of rss-rts starts in the forward pass's mode: without a magnetometer
-    the tenth state is the horizontal earth rate (its sign flipped with time), compiled and
-    Python passes agreeing."""
-    from rssbench.filter.rss_rts import RssRTS
+    the tenth state is the horizontal earth rate along the forward pass's direction, its sign
+    flipped with time as the gyro bias's is (x and P's rows and columns: D x, D P D), compiled
+    and Python passes agreeing."""
+    from rssbench.filter.rss_rts import BACKWARD_START_INFLATION, RssRTS
 
     s = cut(mujoco_stream, 300, **channels)
     cfg = FilterConfig.from_stream(s)
     forward = FastRssUKF(cfg)
     forward.run(s)
     assert forward.earth_free == ("mag_nT" in channels)
+    starts = []
+    start_from = FastRssUKF.start_from
+    monkeypatch.setattr(
+        FastRssUKF, "start_from", lambda self, *a, **k: (starts.append(a), start_from(self, *a, **k))[1]
+    )
     out = RssRTS(cfg).run(s)
     assert np.all(np.isfinite(out.inc_rad[5:]))
+    (_, x_b, P_b, free_b, h_b), (_, x_f, P_f) = starts[0], forward.nominal
+    d = np.ones(10)
+    d[3:6] = -1.0
+    if free_b:
+        d[9] = -1.0
+    np.testing.assert_array_equal(x_b, d * x_f)
+    np.testing.assert_allclose(P_b, BACKWARD_START_INFLATION * d[:, None] * P_f * d[None, :], rtol=1e-15)
+    assert free_b == forward.earth_free and (h_b is None) == (forward.earth_direction is None)
+    if free_b:
+        np.testing.assert_array_equal(h_b, forward.earth_direction)
+        assert np.any(P_f[9, :9] != 0.0)  # a correlation the flip must turn
     if "mag_nT" in channels:
         q, x, P = forward.nominal
         fast, ref = FastRssUKF(cfg), RssUKF(cfg)
