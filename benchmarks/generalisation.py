@@ -2,8 +2,8 @@
 
     python benchmarks/generalisation.py [--quick] [--seconds 120] [--settle 60] [--broad DIR] [--seeds 5]
 
-Four Markdown tables on stdout (the main one, with and without metadata, the ablation, over
-seeds); the command above regenerates them all (about 3 min on 2 cores, the seeds table
+Five Markdown tables on stdout (the main one, with and without metadata, the ablation, BROAD's
+time alignment, over seeds); the command above regenerates them all (about 3 min on 2 cores, the seeds table
 included; ``--quick``: 15 s).
 
 **The main table.** Rows are streams, columns filters (``raw``, ``rss-ukf``, ``paper-ukf``,
@@ -47,6 +47,12 @@ inclination on the baseline. The seeds table runs rss-ukf and the peers on every
 drawn with ``--seeds`` seeds (its vibration, noise, gyro bias and shocks), through the same CSV
 path: the mean, the worst seed, the ratio of the means, and on how many seeds rss-ukf meets the
 stream's goal (:func:`foreign_goal`).
+
+**BROAD's time alignment** (a diagnostic: nothing is tuned on it). Each filter's BROAD scores
+with its estimate of sample ``k + shift`` set against the truth of sample ``k``
+(:data:`BROAD_SHIFTS`): a filter that lags the optical truth by a sample scores best at +1. Where
+every filter, the peers too, scores best at the same shift, the lag is the recording's (the
+truth's clock against the IMU's, or the IMU's own filters), which no filter can see in its data.
 
 A filter that refuses a stream (a peer without a gyro) shows ``refused``. ``--quick`` is a tiny run
 for the test of this code (two short foreign streams, two short MuJoCo scenarios, one BROAD trial
@@ -126,6 +132,7 @@ ABLATION: dict[str, dict[str, object]] = {
     "- the field's error along the tilt direction as a state": {"mag_bias_state": False},
     "- no heading: the horizontal earth rate across the azimuth as a state": {"earth_rate_state": False},
     "- disturbance tolerance from the field's error budget (fixed 5 % / 5 deg)": {"disturbance_sigmas": 0.0},
+    "- the interval's mean rate turns the attitude (its later reading alone)": {"rate_midpoint": False},
     "+ magnetometer as a heading only": {"mag_heading_only": True},
 }
 #: issue 13's goals on the foreign streams after the settle time: inclination and azimuth RMS
@@ -135,6 +142,9 @@ FOREIGN_GOAL_DEG = (0.1, 0.5)
 FOREIGN_GOAL_EXCEPTIONS = {"vib-2g": (0.2, 0.5), "stick-slip-0-200rpm": (0.2, 0.5), "inc-1deg": (0.1, 3.0)}
 #: the filters of the seeds table: rss-ukf and the peers it must not be worse than
 SEED_FILTERS = (IMPROVED, *PEERS)
+#: the time-alignment diagnostic on BROAD: each filter's estimate of sample ``k + shift`` scored
+#: against the truth of sample ``k`` (``broad_shift_table``; never used to tune anything)
+BROAD_SHIFTS = (-1, 0, 1, 2)
 #: the stream groups of the ablation table: a row label's prefix
 GROUPS = ("foreign", "MuJoCo", "BROAD")
 #: the meta keys a tool description states that a built-in profile must match (axes apart)
@@ -171,6 +181,8 @@ class Row:
     #: rss-ukf's normalised inclination error RMS (``normalised_error_rms``; None: not measured)
     honesty: float | None = None
     ablation: dict[str, Cell] = field(default_factory=dict)
+    #: BROAD: each filter's cell with its estimate taken :data:`BROAD_SHIFTS` samples later
+    shifted: dict[str, list[Cell]] = field(default_factory=dict)
 
 
 def make(name: str, cfg: FilterConfig) -> AttitudeFilter:
@@ -203,6 +215,17 @@ def score_broad(est: AttitudeStream, stream: SensorStream) -> Cell:
     return (s.inclination_rmse_deg, s.heading_rmse_deg)
 
 
+def score_broad_shifted(est: AttitudeStream, stream: SensorStream, shift: int) -> Cell:
+    """:func:`score_broad` with the estimate of sample ``k + shift`` set against the truth of
+    sample ``k`` (the samples without a partner not scored): a filter that lags the truth by
+    ``shift`` samples scores best at that shift."""
+    n = len(stream)
+    k = np.arange(max(0, -shift), min(n, n - shift))
+    movement = stream.truth.extra["movement"].reshape(-1)[k]
+    s = broad_scores(est.q_nb[k + shift], stream.truth.q_nb[k], movement)
+    return (s.inclination_rmse_deg, s.heading_rmse_deg)
+
+
 def cover_foreign(est: AttitudeStream, stream: SensorStream, settle_s: float) -> float:
     """The share of the samples after ``settle_s`` whose inclination error is within 2 sigma."""
     return sigma_coverage(est, stream.truth, stream.t_s, settle_s)
@@ -231,12 +254,15 @@ def row(
     names=FILTER_NAMES,
     full: tuple[SensorStream, FilterConfig] | None = None,
     honesty: Callable[[AttitudeStream], float] | None = None,
+    shifted: Callable[[AttitudeStream], list[Cell]] | None = None,
 ) -> Row:
     """Every filter on one stream: its cell (None where it refuses the stream), the coverage of
     those with a sigma, given ``full`` (the same samples with full metadata and its config)
-    rss-ukf's inclination RMS on it, and given ``honesty`` rss-ukf's errors in sigmas."""
+    rss-ukf's inclination RMS on it, given ``honesty`` rss-ukf's errors in sigmas, and given
+    ``shifted`` each filter's cells with its estimate shifted in time."""
     cells: dict[str, Cell] = {}
     coverage: dict[str, float] = {}
+    shifts: dict[str, list[Cell]] = {}
     honest = None
     for name in names:
         try:
@@ -245,6 +271,8 @@ def row(
             cells[name] = None
             continue
         cells[name] = score(est)
+        if shifted is not None:
+            shifts[name] = shifted(est)
         if check_filter_name(name).has_sigma:
             coverage[name] = cover(est)
         if name == IMPROVED and honesty is not None:
@@ -257,7 +285,7 @@ def row(
         for label, options in ABLATION.items():
             variant = replace(cfg, options={**cfg.options, **options})
             ablation[label] = score(make(IMPROVED, variant).run(stream))
-    return Row(cells, coverage, inc_full, honest, ablation)
+    return Row(cells, coverage, inc_full, honest, ablation, shifts)
 
 
 def peer_ratio(cells: dict[str, Cell]) -> float:
@@ -317,6 +345,26 @@ def ablation_table(rows: dict[str, Row]) -> str:
             mean_azi = f"{np.nanmean(azi):.3f}" if np.any(np.isfinite(azi)) else "n/a"
             cells.append(f"{np.mean(inc):.3f} / {mean_azi}, {worse}")
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def broad_shift_table(rows: dict[str, Row], names=FILTER_NAMES) -> str:
+    """The BROAD time-alignment diagnostic: per filter, its mean inclination / heading RMSE over
+    the trials with its estimate taken :data:`BROAD_SHIFTS` samples later, and the shift that
+    scores best. A delay every filter shows alike is the recording's (the truth's time against
+    the IMU's), not a filter's."""
+    broad = [r for label, r in rows.items() if label.startswith("BROAD:") and r.shifted]
+    if not broad:
+        return ""
+    head = " | ".join(f"shift {k:+d}" for k in BROAD_SHIFTS)
+    lines = [f"| filter | {head} | best shift |", "|---|" + "---:|" * (len(BROAD_SHIFTS) + 1)]
+    for name in names:
+        per = [r.shifted[name] for r in broad if name in r.shifted and None not in r.shifted[name]]
+        if len(per) != len(broad):
+            continue
+        mean = np.mean(np.array(per, dtype=float), axis=0)  # (shifts, 2)
+        best = BROAD_SHIFTS[int(np.argmin(mean[:, 0]))]
+        lines.append(f"| {name} | " + " | ".join(fmt_cell(tuple(m)) for m in mean) + f" | {best:+d} |")
     return "\n".join(lines)
 
 
@@ -574,6 +622,7 @@ def broad_rows(paths: list[Path], seconds: float | None = None, names=FILTER_NAM
             lambda est, st=stream: score_broad(est, st),
             lambda est, st=stream: cover_broad(est, st),
             names, honesty=lambda est, st=stream: honesty_broad(est, st),
+            shifted=lambda est, st=stream: [score_broad_shifted(est, st, k) for k in BROAD_SHIFTS],
         )  # fmt: skip
     return rows
 
@@ -637,6 +686,14 @@ def main(argv: list[str] | None = None) -> int:
         " group's streams whose inclination it makes more than 5 % worse:\n"
     )
     print(ablation_table(rows))
+    shift_text = broad_shift_table(rows)
+    if shift_text:
+        print(
+            "\nBROAD, the time alignment (a diagnostic, never a tuning): each filter's mean inclination /"
+            " heading RMSE over the trials with its estimate of sample k + shift scored against the"
+            " truth of sample k (one sample: 3.5 ms), and the shift that scores best:\n"
+        )
+        print(shift_text)
     if runs:
         print(
             f"\nThe foreign streams over {n_seeds} seeds (0 to {n_seeds - 1}; seed 0 is the main table's):"

@@ -13,10 +13,13 @@ where ``P_f``, ``P_b`` are the passes' 3x3 attitude-error covariances. Where the
 the paper's noise model, its deterministic part is computed once and taken off the
 accelerometer before both passes. For re-processing logged data: ``step`` is not available.
 Without a magnetometer it follows rss-ukf's rule: flagged ``NO_MAGNETOMETER``, the azimuth the
-free-running heading (finite), its sigma pi (180 deg). The backward pass starts from what the
-forward one learnt (the reference field where the stream has no field model, and gravity), as a
-warm start does not align; where neither pass has an attitude the output is rss-ukf's "know
-nothing" (angles 0, sigmas pi, flagged ``SETTLING``): never NaN.
+free-running heading (finite), its sigma pi (180 deg); where only one pass has a heading (a
+magnetometer that starts late: the backward pass carries its heading back), the fused heading
+is that pass's (the other's is turned to it, its variance ``HEADING_UNKNOWN_VAR``). The
+backward pass starts from what the forward one learnt (the reference field where the stream has
+no field model, and gravity), as a warm start does not align; where neither pass has an
+attitude the output is rss-ukf's "know nothing" (angles 0, sigmas pi, flagged ``SETTLING``):
+never NaN.
 """
 
 from __future__ import annotations
@@ -45,6 +48,9 @@ from rssbench.sim.stream import Quality, SensorFrame, SensorStream
 
 #: the forward pass's final covariance, times this, starts the backward pass
 BACKWARD_START_INFLATION = 4.0
+#: a pass's heading variance (rad^2) where it has no heading and the other pass has one: the
+#: fusion's gain on it is then 1 to 1e-10 (the other's heading, and its variance)
+HEADING_UNKNOWN_VAR = 1.0e4
 
 
 class RssRTS(AttitudeFilter):
@@ -81,7 +87,8 @@ class RssRTS(AttitudeFilter):
             if start.earth_free:
                 d[9] = -1.0
             x, P = d * x, d[:, None] * P * d[None, :]
-            f.start_from(q, x, BACKWARD_START_INFLATION * P, start.earth_free, start.earth_direction)
+            start_p = BACKWARD_START_INFLATION * P
+            f.start_from(q, x, start_p, start.earth_free, start.earth_direction, start.heading_known)
         rows, q, p = f.run_recording(stream)
         return q, p, rows[:, O_QUAL].astype(np.uint16), f
 
@@ -123,11 +130,28 @@ class RssRTS(AttitudeFilter):
             back_cfg = replace(back_cfg, g_mps2=g)
         q_b, p_b, qual_b, _ = self._pass(back_cfg, back_stream, start=fwd if fwd.initialised else None)
         q_b, p_b, qual_b = q_b[rev], p_b[rev], qual_b[rev]
-        return self._fuse(stream, q_f, p_f, q_b, p_b, qual_f | qual_b)
+        return self._fuse(stream, q_f, p_f, q_b, p_b, qual_f, qual_b)
 
-    def _fuse(self, stream, q_f, p_f, q_b, p_b, quality) -> AttitudeStream:
+    def _fuse(self, stream, q_f, p_f, q_b, p_b, qual_f, qual_b) -> AttitudeStream:
         c = self.config
         n = len(stream)
+        q_f, p_f, q_b, p_b = q_f.copy(), p_f.copy(), q_b.copy(), p_b.copy()
+        # One pass without a heading where the other has one (the magnetometer came late: the
+        # forward pass has none before it, the backward pass, started from the forward pass's
+        # end, carries it back there): that pass's heading is the other's and unknown to it.
+        no_mag = np.uint16(Quality.NO_MAGNETOMETER)
+        nm_f, nm_b = (qual_f & no_mag) != 0, (qual_b & no_mag) != 0
+        finite = np.all(np.isfinite(q_f), axis=1) & np.all(np.isfinite(q_b), axis=1)
+        for one, q_x, p_x, q_o in ((nm_f & ~nm_b, q_f, p_f, q_b), (nm_b & ~nm_f, q_b, p_b, q_f)):
+            idx = np.flatnonzero(one & finite)
+            if idx.size:
+                half = 0.5 * wrap_pi(quat_to_survey(q_o[idx])[0] - quat_to_survey(q_x[idx])[0])
+                turn = np.zeros((idx.size, 4))
+                turn[:, 0], turn[:, 3] = np.cos(half), np.sin(half)  # about the vertical
+                q_x[idx] = quat_normalize(quat_multiply(turn, q_x[idx]))
+                u = rotate_to_body(q_x[idx], np.array([0.0, 0.0, 1.0]))
+                p_x[idx] += HEADING_UNKNOWN_VAR * u[:, :, None] * u[:, None, :]
+        quality = (qual_f | qual_b) & ~np.where(nm_f & nm_b, 0, no_mag).astype(np.uint16)
         out = AttitudeStream.allocate(n, {"filter": self.name, "north": self.north})
         out.t_s[:] = stream.t_s
         ok = np.all(np.isfinite(q_f), axis=1) & np.all(np.isfinite(q_b), axis=1)

@@ -282,6 +282,12 @@ class RssUKFParams:
     accel_bias_walk_mps2: float = 1e-4  #: its random walk per sqrt(s)
     use_centripetal: bool = True
     use_delay: bool = True
+    #: the attitude turned over each interval by the mean of its two gyro readings (trapezoid),
+    #: not by the later one alone: a reading is the rate at its time stamp, as the accelerometer's
+    #: and the magnetometer's readings are the attitude at theirs (whatever filter the three
+    #: share), so the later rate alone turns the attitude ahead of them by ``w dt / 2`` (6 deg at
+    #: 200 r/min and 100 Hz; see ``_step_rate``). False: the later reading alone
+    rate_midpoint: bool = True
     #: a magnetometer sample whose total field differs from the reference's by more than
     #: ``disturbance_sigmas`` sigma of what a homogeneous field shows this filter (the reference's
     #: own error and the hard iron not yet determined, their priors, with the magnetometer's
@@ -461,6 +467,12 @@ class RssUKF(AttitudeFilter):
         return self._earth_free
 
     @property
+    def heading_known(self) -> bool:
+        """Whether a magnetometer has given the heading (at the alignment, or since:
+        ``_acquire_heading``); until it has, every estimate is flagged ``NO_MAGNETOMETER``."""
+        return self._heading
+
+    @property
     def earth_direction(self) -> np.ndarray | None:
         """The direction (NED, horizontal, unit) of the earth rate's component the tenth state is
         (``_earth_direction``), or None (none yet, or a heading)."""
@@ -474,7 +486,7 @@ class RssUKF(AttitudeFilter):
 
     def start_from(
         self, q_nb: np.ndarray, x: np.ndarray, P: np.ndarray, earth_free: bool = False,
-        earth_direction: np.ndarray | None = None,
+        earth_direction: np.ndarray | None = None, heading: bool = True,
     ) -> None:  # fmt: skip
         """Warm start: the next ``step`` continues from attitude ``q_nb``, error state ``x`` (10)
         and covariance ``P`` (10 x 10) instead of initialising from its first sample (rss-rts
@@ -482,7 +494,7 @@ class RssUKF(AttitudeFilter):
         ``earth_free``: the tenth state is the horizontal earth rate across the azimuth (the
         filter it continues had no heading: :attr:`earth_free`), along ``earth_direction``
         (:attr:`earth_direction`; None: across the azimuth at the first step), else the field's
-        error."""
+        error; ``heading``: whether that filter had one (:attr:`heading_known`)."""
         check_warm_start(x, P, STATE_DIM)
         self.reset()
         self.q = quat_normalize(np.asarray(q_nb, dtype=float))
@@ -491,6 +503,7 @@ class RssUKF(AttitudeFilter):
         self.ukf.P = 0.5 * (P + P.T)
         self._earth_free = bool(earth_free)
         self._earth_h = None if earth_direction is None else np.array(earth_direction, dtype=float)
+        self._heading = bool(heading)
         self._initialised = True
         self._t_init = -np.inf  # a converged attitude: the dip check applies at once
         self.points.sigma_points(self.ukf.x, self.ukf.P, out=self.ukf.sigmas_f)
@@ -513,6 +526,7 @@ class RssUKF(AttitudeFilter):
         self._t_prev: float | None = None
         self._w_prev = np.zeros(3)
         self._w = np.zeros(3)
+        self._w_step = np.zeros(3)  # the rate the last interval turned the attitude by (_step_rate)
         self._wdot = np.zeros(3)
         self._mtf_prev: float | None = None  # the last magnetometer sample's toolface, and its time
         self._mtf_t = 0.0
@@ -527,6 +541,11 @@ class RssUKF(AttitudeFilter):
         #: ``earth_rate_state``), along ``_earth_h`` (NED, horizontal, unit; None: not yet set)
         self._earth_free = False
         self._earth_h: np.ndarray | None = None
+        #: a magnetometer has given the heading (at the alignment, or later: _acquire_heading)
+        self._heading = False
+        self._hd_sum = np.zeros(2)  # the late heading's window: the field's horizontal part, NED
+        self._hd_t0: float | None = None
+        self._t_field0: float | None = None  # the learnt field's first sample, when after _t0
         self._gyro_now = False  # this sample's rate is the gyro's
         self._align_with_gyro: bool | None = None  # decided at the first aligned sample
         self._initialised = False
@@ -634,7 +653,7 @@ class RssUKF(AttitudeFilter):
             self._align_t0 = t_s
         else:
             dt = t_s - self._t_align_prev
-            self._q_int = quat_normalize(quat_multiply(self._q_int, rotvec_to_quat(self._w * dt)))
+            self._q_int = quat_normalize(quat_multiply(self._q_int, rotvec_to_quat(self._w_step * dt)))
         self._t_align_prev = t_s
         # each sensor reads the attitude its chain's delay ago (as _hx predicts it)
         q_a = quat_multiply(self._q_int, rotvec_to_quat(-self._w * self.delay_s))
@@ -698,6 +717,7 @@ class RssUKF(AttitudeFilter):
             self._learn_field(accel, mag)
         if not heading and self.params.earth_rate_state and self._p0_earth > 0.0 and self._gyro_now:
             self._state_as(earth=True)
+        self._heading = heading
         self._initialised = True
 
     def _state_as(self, earth: bool) -> None:
@@ -741,6 +761,26 @@ class RssUKF(AttitudeFilter):
             return self._w.copy()  # held
         return rotate_to_body(self.q, self._w_ie_n)
 
+    def _step_rate(self, w_meas: np.ndarray, gyro_prev: bool, t_s: float) -> None:
+        """The rate that turns the attitude over the interval that ends at this sample,
+        ``_w_step``: the mean of the interval's two gyro readings (``rate_midpoint``), where both
+        are the gyro's and the interval is no gap; else this sample's rate.
+
+        Each sensor's reading is taken at its time stamp (through whatever low-pass the sensors
+        share): the accelerometer's and the magnetometer's show the attitude there, the gyro's
+        the rate there. The turn over an interval is the rate's integral over it, to second
+        order ``dt (w_k-1 + w_k) / 2``; with ``dt w_k`` the attitude leads the other sensors by
+        ``dt (w_k - w_k-1) / 2`` a step, ``dt (w - w_0) / 2`` summed: on the independent
+        generator's stick-slip (0 to 200 r/min at 100 Hz) the toolface error was ``5.0 ms x w``
+        (fitted, ``dt / 2``), up to 4 deg, which the updates cannot take out, as the gyro carries
+        the toolface. A gyro whose reading is the interval's mean rate (a delta-angle output) is
+        read right by the later reading alone: ``rate_midpoint = False``."""
+        adjacent = self._t_prev is not None and t_s - self._t_prev <= GAP_FACTOR * self.config.dt_s
+        if self.params.rate_midpoint and gyro_prev and self._gyro_now and adjacent:
+            self._w_step = 0.5 * (self._w + w_meas)
+        else:
+            self._w_step = np.array(w_meas, dtype=float)
+
     def _fx(self, sig: np.ndarray, dt: float) -> np.ndarray:
         """Propagate every sigma point through the quaternion kinematics; re-express the
         attitude errors relative to the new nominal attitude (the centre point)."""
@@ -753,7 +793,7 @@ class RssUKF(AttitudeFilter):
             earth_b = rotate_to_body(q_i, self._w_ie_v[None, :] + sig[:, 9:10] * h[None, :])
         else:
             earth_b = rotate_to_body(q_i, self._w_ie_n)
-        w_i = self._w[None, :] - sig[:, 3:6] - earth_b
+        w_i = self._w_step[None, :] - sig[:, 3:6] - earth_b
         q_new = quat_multiply(q_i, rotvec_to_quat(w_i * dt))
         q_nom = quat_normalize(q_new[0])
         out = sig.copy()
@@ -941,6 +981,7 @@ class RssUKF(AttitudeFilter):
             self._t0 = frame.t_s
         if self._t_prev is not None and frame.t_s - self._t_prev > GAP_FACTOR * self.config.dt_s:
             quality |= Quality.GAP  # propagated across it; the covariance grows with the time
+        gyro_prev = self._gyro_now  # the last sample's rate was its gyro's
         w_meas = self._rate(frame)
         if self._noise_model is not None and frame.rpm is not None and np.isfinite(frame.rpm):
             self._p_k = self._noise_model.step(frame.t_s, frame.rpm)
@@ -955,6 +996,7 @@ class RssUKF(AttitudeFilter):
                 if self._align_n and self._t_prev is not None and frame.t_s > self._t_prev:
                     # the tangential term of a tool spinning up is part of the lever arm too
                     self._wdot = (w_meas - self._w) / (frame.t_s - self._t_prev)
+                self._step_rate(w_meas, gyro_prev, frame.t_s)
                 self._w = w_meas
                 gravity = (
                     frame.accel_mps2 - self._p_k + (self._lever_arm_acceleration() if self.radius_m else 0.0)
@@ -972,9 +1014,11 @@ class RssUKF(AttitudeFilter):
                     self.points.sigma_points(ukf.x, ukf.P, out=ukf.sigmas_f)
         elif self._t_prev is None:
             self._w = w_meas  # warm-started (start_from): the first sample only updates
+            self._w_step = w_meas
         else:
             dt = frame.t_s - self._t_prev
             self._wdot = (w_meas - self._w) / dt if dt > 0 else np.zeros(3)
+            self._step_rate(w_meas, gyro_prev, frame.t_s)
             self._w = w_meas
             self._spin(frame.t_s, dt)
             if p.gyro_white_tau_s > 0.0:
@@ -1033,12 +1077,54 @@ class RssUKF(AttitudeFilter):
         dip_ref = np.arcsin(np.clip(b_ref[2] / total_ref, -1.0, 1.0))
         return bool(abs(np.rad2deg(dip - dip_ref)) > p.dip_tolerance_deg)
 
+    def _acquire_heading(self, t_s: float, mag: np.ndarray) -> bool:
+        """The heading from the first magnetometer samples after an alignment without one (the
+        magnetometer was missing at the start): the field's horizontal part in the filter's
+        navigation frame, ``C_nb m`` at the attitude the delayed magnetometer saw, averaged over
+        ``gyro_align_s`` (the frame the gyro carries: the heading error stands still in it, and
+        a tilt error's part turns with the tool and averages out; without a gyro, one sample),
+        then the attitude turned about the vertical by ``d = dec - atan2(<m_E>, <m_N>)`` so that
+        it points to (magnetic north turned by the declination). Only the direction matters,
+        not the reference field's size or dip (a learnt field's first sample is enough).
+
+        The heading's error, the attitude error about the vertical (``u = C_bn e_z`` in the
+        body frame of the error state), has its correlations removed and the alignment's prior
+        ``p0_attitude_rad`` as its variance: ``P <- J P J^T + p0^2 u u^T`` with ``J = I - u u^T``
+        on the attitude rows. Feeding the UKF a heading that is off by any angle (the free-running
+        one is 0 at the start) instead tilted the inclination by a degree and took a minute to
+        recover. Returns whether the heading is now known (this sample then updates with it)."""
+        p, ukf = self.params, self.ukf
+        q_seen = quat_multiply(self.q, rotvec_to_quat(-self._w * self.mag_delay_s))
+        m_n = rotate_to_nav(q_seen, mag)
+        if self._hd_t0 is None:
+            self._hd_t0 = t_s
+        self._hd_sum += m_n[0:2]
+        window = p.gyro_align_s if self._gyro_now else 0.0
+        if t_s - self._hd_t0 + 1e-9 < window:
+            return False
+        d = (self.config.declination_rad or 0.0) - float(np.arctan2(self._hd_sum[1], self._hd_sum[0]))
+        turn = np.array([np.cos(0.5 * d), 0.0, 0.0, np.sin(0.5 * d)])  # about the vertical, NED
+        self.q = quat_normalize(quat_multiply(turn, self.q))
+        u = rotate_to_body(self.q, np.array([0.0, 0.0, 1.0]))
+        j = np.eye(STATE_DIM)
+        j[0:3, 0:3] -= np.outer(u, u)
+        P = j @ ukf.P @ j.T
+        P[0:3, 0:3] += p.p0_attitude_rad**2 * np.outer(u, u)
+        ukf.P = 0.5 * (P + P.T)
+        self._heading = True
+        self.points.sigma_points(ukf.x, ukf.P, out=ukf.sigmas_f)
+        return True
+
     def _update(self, frame: SensorFrame, mag_ok: bool) -> int:
         p, ukf = self.params, self.ukf
         # the reading less the hard iron the estimate has determined (_update_mag_bias)
         mag = np.asarray(frame.mag_nT, dtype=float) - self._m_used if mag_ok else None
-        if mag_ok and not self._field_learnt and self._b_n is not None:
-            if frame.t_s - self._t0 <= p.field_learn_s:
+        if mag_ok and not self._field_learnt:
+            if self._b_n is None:
+                # the magnetometer came after the alignment: the learning starts with it
+                self._t_field0 = frame.t_s
+            t_from = self._t0 if self._t_field0 is None else self._t_field0
+            if frame.t_s - t_from <= p.field_learn_s:
                 # gravity as the alignment sees it: the lever arm's turning term removed (it
                 # averages out only over whole turns, and is half of g at 150 r/min and 20 mm)
                 lever = self._lever_arm_acceleration() if self.radius_m else 0.0
@@ -1050,6 +1136,8 @@ class RssUKF(AttitudeFilter):
         if use_mag and self._mag_disturbed(mag, frame.t_s):
             use_mag = False
             quality |= Quality.MAG_DISTURBED
+        if use_mag and not self._heading:
+            use_mag = self._acquire_heading(frame.t_s, mag)
         self._mag_now = use_mag  # hx predicts the magnetometer only when it is there
         if use_mag and self._earth_free:
             # a magnetometer gives the heading: the earth rate is known, the state the field's
@@ -1452,8 +1540,9 @@ class RssUKF(AttitudeFilter):
             tf = float(gtf)
         if abs(np.sin(inc) * np.sin(azi - (c.declination_rad or 0.0))) >= c.east_west_threshold:
             flags |= Quality.AZIMUTH_ILL_CONDITIONED
-        if self._b_n is None:
-            flags |= Quality.NO_MAGNETOMETER  # no reference field: azimuth is not measured
+        if self._b_n is None or not self._heading:
+            # no reference field, or no magnetometer sample used yet: the azimuth is not measured
+            flags |= Quality.NO_MAGNETOMETER
         # Without a magnetometer the heading is the free-running one (0 at the start, then the
         # gyro's integral): finite, but the azimuth is unknown, so its sigma is pi.
         no_mag = (quality | flags) & Quality.NO_MAGNETOMETER

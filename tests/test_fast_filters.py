@@ -22,7 +22,7 @@ from simkit import ideal_sensors
 from rssbench.filter.interface.base import AttitudeStream, FilterConfig
 from rssbench.filter.kernels.batch import run_batch, run_streams
 from rssbench.filter.kernels.paper import FastPaperUKF, FastWhiteUKF
-from rssbench.filter.kernels.rows import O_INC, O_Q, O_QUAL, O_SIZE, rows_to_stream
+from rssbench.filter.kernels.rows import O_AZI, O_INC, O_Q, O_QUAL, O_SIZE, rows_to_stream
 from rssbench.filter.kernels.rss import S_LAR, S_MBU, S_SPINNING, FastRssUKF
 from rssbench.filter.paper_ukf import PaperUKF, PaperUKFParams, WhiteUKF
 from rssbench.filter.registry import make_filter
@@ -352,6 +352,7 @@ RSS_VARIANTS = {
     "no-gyro-alignment-no-rate-scaling": RssUKFParams(gyro_align_s=0.0, scale_noise_with_rate=False),
     "gyro-noise-prior": RssUKFParams(gyro_white_tau_s=0.0),
     "gyro-noise-measured-over-a-low-prior": RssUKFParams(gyro_noise_rps=0.0005, gyro_white_tau_s=0.5),
+    "later-rate-alone": RssUKFParams(rate_midpoint=False),
 }
 
 
@@ -485,23 +486,29 @@ def test_rss_rts_runs_compiled_and_matches_its_python_passes(monkeypatch, mujoco
     assert np.all(np.isfinite(compiled.inc_rad[5:]))
 
 
-def test_the_earth_rate_state_and_its_end_at_a_late_magnetometer_are_transcribed(mujoco_stream):
+@pytest.mark.parametrize("learnt", [False, True], ids=["site-field", "learnt-field"])
+def test_the_earth_rate_state_and_its_end_at_a_late_magnetometer_are_transcribed(mujoco_stream, learnt):
     """Aligned without a magnetometer (its frames missing for the first 3 s: past ALIGN_WAIT_S and
     the gyro alignment's second), the
-    tenth state is the horizontal earth rate across the azimuth (``earth_rate_state``); the first
-    magnetometer sample used makes it the field's error again. Compiled equals the oracle
-    throughout, and both switch at the same sample."""
+    tenth state is the horizontal earth rate across the azimuth (``earth_rate_state``) and the
+    heading unknown; the magnetometer's first ``gyro_align_s`` give the heading
+    (``_acquire_heading``), the field learnt from its first sample where none was given, and the
+    tenth state is the field's error again. Compiled equals the oracle throughout, and both
+    switch at the same sample."""
     s = cut(mujoco_stream, 500)
     mag = s.mag_nT.copy()
     mag[:300] = np.nan
-    s = replace(s, mag_nT=mag)
+    meta = {k: v for k, v in s.meta.items() if not (learnt and k == "total_field_nT")}
+    s = replace(s, mag_nT=mag, meta=meta)
     cfg = FilterConfig.from_stream(s)
+    assert ("field_ned_nT" in cfg.options) != learnt
     first = cut(s, 250)
     fast, ref = FastRssUKF(cfg), RssUKF(cfg)
     rows = np.empty((len(s), O_SIZE))
     fast.run_into(first, rows[:250])
     ests = [ref.step(f) for f in first.frames()]
     assert fast.earth_free and ref.earth_free
+    assert not fast.heading_known and not ref.heading_known
     np.testing.assert_allclose(fast.nominal[1][9], ref.ukf.x[9], rtol=0, atol=1e-12)
     rest = SensorStream(
         t_s=s.t_s[250:], accel_mps2=s.accel_mps2[250:], mag_nT=s.mag_nT[250:], gyro_rps=s.gyro_rps[250:],
@@ -510,8 +517,13 @@ def test_the_earth_rate_state_and_its_end_at_a_late_magnetometer_are_transcribed
     fast.run_into(rest, rows[250:])
     ests += [ref.step(f) for f in rest.frames()]
     assert not fast.earth_free and not ref.earth_free
+    assert fast.heading_known and ref.heading_known
     np.testing.assert_allclose(rows[:, O_INC], [e.inc_rad for e in ests], rtol=0, atol=TOL_ANGLE)
-    np.testing.assert_array_equal(rows[:, O_QUAL].astype(int), [e.quality for e in ests])
+    np.testing.assert_allclose(rows[:, O_AZI], [e.azi_rad for e in ests], rtol=0, atol=TOL_ANGLE)
+    quality = rows[:, O_QUAL].astype(int)
+    np.testing.assert_array_equal(quality, [e.quality for e in ests])
+    no_mag = np.flatnonzero(quality & Quality.NO_MAGNETOMETER)  # until the heading is known
+    assert 300 + RssUKFParams().gyro_align_s / cfg.dt_s - 2 <= no_mag[-1] < len(s) - 1
     np.testing.assert_allclose(fast.nominal[2], ref.ukf.P, rtol=1e-6, atol=1e-12)  # (nT^2 entries too)
 
 
@@ -537,7 +549,8 @@ def test_rss_rts_without_a_magnetometer_carries_the_earth_rate_state_backward(
     )
     out = RssRTS(cfg).run(s)
     assert np.all(np.isfinite(out.inc_rad[5:]))
-    (_, x_b, P_b, free_b, h_b), (_, x_f, P_f) = starts[0], forward.nominal
+    (_, x_b, P_b, free_b, h_b, heading_b), (_, x_f, P_f) = starts[0], forward.nominal
+    assert heading_b == forward.heading_known == ("mag_nT" not in channels)
     d = np.ones(10)
     d[3:6] = -1.0
     if free_b:

@@ -102,6 +102,41 @@ def test_score_broad_is_the_benchmarks_rmse_over_movement():
     assert inc == pytest.approx(0.0, abs=1e-6) and head == pytest.approx(3.0, abs=1e-9)
 
 
+def test_broad_shift_scores_a_filter_that_lags_the_truth_best_at_its_lag():
+    """An estimate that is the truth one sample late (a smooth turn, 2 deg a sample about a tilted
+    axis) scores zero at shift +1 and not at 0; the shift table averages the trials and names +1
+    the best; an estimate in time scores zero at 0."""
+    n = 300
+    t = np.arange(n) * 0.0035
+    axis = np.array([1.0, 1.0, 1.0]) / np.sqrt(3.0)
+    truth_r = Rotation.from_rotvec(np.deg2rad(2.0) * np.arange(n)[:, None] * axis[None, :])
+    q_true = truth_r.as_quat(scalar_first=True)
+    q_late = np.vstack([q_true[:1], q_true[:-1]])  # sample k holds the truth of k - 1
+    zero = np.zeros(n)
+    movement = np.ones(n)
+    stream = SensorStream(
+        t_s=t, accel_mps2=np.zeros((n, 3)),
+        truth=Truth(q_nb=q_true, inc_rad=zero, azi_rad=zero, tf_rad=zero, extra={"movement": movement}),
+    )  # fmt: skip
+    late = estimate(t, q_late, zero, zero, zero)
+    on_time = estimate(t, q_true, zero, zero, zero)
+    assert bench.score_broad_shifted(late, stream, 1) == pytest.approx((0.0, 0.0), abs=1e-6)
+    assert bench.score_broad_shifted(late, stream, 0)[0] > 0.5
+    assert bench.score_broad_shifted(on_time, stream, 0) == pytest.approx((0.0, 0.0), abs=1e-6)
+    assert bench.score_broad_shifted(on_time, stream, -1)[0] > 0.5
+    shifts = [bench.score_broad_shifted(late, stream, k) for k in bench.BROAD_SHIFTS]
+    rows = {
+        "BROAD: a": bench.Row({"vqf": (1.0, 1.0)}, {}, shifted={"vqf": shifts}),
+        "BROAD: b": bench.Row({"vqf": (1.0, 1.0)}, {}, shifted={"vqf": shifts}),
+        "foreign: c": bench.Row({"vqf": (1.0, 1.0)}, {}),
+    }
+    lines = bench.broad_shift_table(rows, ("vqf",)).splitlines()
+    assert lines[0] == "| filter | shift -1 | shift +0 | shift +1 | shift +2 | best shift |"
+    assert lines[2].startswith("| vqf | ")
+    assert lines[2].endswith(" | 0.000 / 0.000 | " + bench.fmt_cell(shifts[3]) + " | +1 |")
+    assert bench.broad_shift_table({"foreign: c": rows["foreign: c"]}, ("vqf",)) == ""
+
+
 def test_peer_ratio_and_table_cells():
     cells = {"raw": (9.0, 9.0), "rss-ukf": (2.0, 1.0), "vqf": (0.5, 0.1), "imufusion": (1.0, 0.2)}
     assert bench.peer_ratio(cells) == pytest.approx(4.0)
@@ -378,8 +413,17 @@ def share(cell: str) -> float:
 def test_quick_run_prints_the_tables_its_functions_compute(capsys, tmp_path):
     assert bench.main(["--quick"]) == 0
     out = capsys.readouterr().out
-    main_rows, meta_rows, ablation_rows, seed_rows = tables(out)
     broad = sorted(bench.BROAD_DIR.glob("*.mat"))[:1]
+    if broad:
+        main_rows, meta_rows, ablation_rows, shift_rows, seed_rows = tables(out)
+        # the time alignment: a row per filter; at shift 0 the main table's BROAD cell (one trial)
+        assert set(shift_rows) == set(bench.FILTER_NAMES)
+        for name, r in shift_rows.items():
+            want = numbers(main_rows[f"BROAD: {broad[0].stem}"][name])
+            assert numbers(r["shift +0"]) == pytest.approx(want, abs=1.5e-3)
+            assert r["best shift"] in {f"{k:+d}" for k in bench.BROAD_SHIFTS}
+    else:
+        main_rows, meta_rows, ablation_rows, seed_rows = tables(out)
     measured = {"foreign: baseline", "foreign: no-gyro", *(f"MuJoCo: {n}" for n in bench.QUICK_SCENARIOS)}
     assert set(main_rows) == {*measured, *(f"BROAD: {p.stem}" for p in broad)}
     coverage, honesty = bench.COVERAGE_COLUMN, bench.HONESTY_COLUMN

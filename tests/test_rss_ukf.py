@@ -370,6 +370,14 @@ def _foreign(**changes):
     import foreign_gen as fg
 
     s = replace(fg.baseline(), **changes)
+    return s, _stream_of(s)
+
+
+def _stream_of(s):
+    """Scenario ``s`` of tests/foreign_gen.py as a stream: the sensors, the truth, the site's
+    declination and latitude."""
+    import foreign_gen as fg
+
     cols = fg.generate(s)
     truth_q = Rotation.from_euler(
         "ZYZ",
@@ -383,7 +391,7 @@ def _foreign(**changes):
         truth=Truth(truth_q, *(np.deg2rad(cols[k]) for k in ("true_inc_deg", "true_azi_deg", "true_tf_deg"))),
         meta={"declination_deg": s.declination_deg, "latitude_deg": s.latitude_deg},
     )  # fmt: skip
-    return s, stream
+    return stream
 
 
 def test_gravity_is_estimated_when_nobody_gives_it():
@@ -1028,8 +1036,9 @@ def test_without_a_magnetometer_the_horizontal_earth_rate_across_the_azimuth_is_
     dip, dec = np.deg2rad(s.dip_deg), np.deg2rad(s.declination_deg)
     f._b_n = s.field_nT * np.array([np.cos(dip) * np.cos(dec), np.cos(dip) * np.sin(dec), np.sin(dip)])
     last = stream.frame(len(stream) - 1)
+    f._gyro_now = False  # (the late heading from one sample: _acquire_heading)
     f._update(replace(last, mag_nT=rotate_to_body(f.q, f._b_n)), mag_ok=True)
-    assert not f.earth_free
+    assert f.heading_known and not f.earth_free
     prior = f._p0_mag_bias**2 + f.params.p0_field_nT**2  # nT^2 (the earth rate's was 1e-9 rad^2/s^2)
     assert 0.9 * prior < f.ukf.P[9, 9] <= prior  # the prior, less what this one update told
 
@@ -1148,3 +1157,139 @@ def test_a_steel_mass_that_adds_two_percent_is_flagged_and_the_heading_held_on_t
     }
     # measured: 0.33 deg flagged, 0.37 through the fixed 5 %, 0.32 without the steel
     assert azi[3.0] < 0.95 * azi[0.0] and azi[3.0] < 1.1 * azi["no steel"], azi
+
+
+# -- a magnetometer that starts late (its columns there, its values missing at first) ------------
+
+
+def _late_magnetometer(late_s: float, learnt: bool, **changes):
+    """A tests/foreign_gen.py stream whose magnetometer reads NaN before ``late_s``; the site's
+    gravity given, and its field unless ``learnt`` (then the filter learns it from the data)."""
+    import foreign_gen as fg
+
+    s, stream = _foreign(**changes)
+    mag = stream.mag_nT.copy()
+    mag[stream.t_s < late_s] = np.nan
+    meta = {**stream.meta, "g_mps2": s.g_mps2}
+    if not learnt:
+        meta["field_ned_nT"] = fg.field_ned_nT(s).tolist()
+    return s, replace(stream, mag_nT=mag, meta=meta)
+
+
+@pytest.mark.parametrize("learnt", [False, True], ids=["site-field", "learnt-field"])
+def test_a_magnetometer_that_starts_late_gives_the_heading_and_until_then_it_is_unknown(learnt):
+    """Aligned without a magnetometer (NaN for the first 6 s), the heading is the free-running
+    one (0 at the start): every estimate says so (``NO_MAGNETOMETER``, azimuth sigma pi) until
+    the magnetometer has given the heading, ``gyro_align_s`` after its first sample. Then the
+    azimuth is the true one and the inclination is not thrown off. Before, with a site's field
+    the free-running heading was reported with a sigma of 11-14 deg while 120 deg off, and the
+    update on a 120 deg heading innovation tilted the inclination by 1 deg (-1.06 at 10.5 s of the
+    same stream with a 10 s gap); with a learnt field the magnetometer was never used at all."""
+    late = 6.0
+    _, stream = _late_magnetometer(late, learnt, duration_s=20.0)
+    cfg = FilterConfig.from_stream(stream)
+    f = RssUKF(cfg)
+    out = f.run(stream)
+    t = stream.truth
+    no_mag = (out.quality & Quality.NO_MAGNETOMETER) != 0
+    settled = (out.quality & Quality.SETTLING) == 0
+    first = int(np.flatnonzero(settled & ~no_mag)[0])  # the first estimate with a heading
+    t_first = float(stream.t_s[first])
+    assert late + f.params.gyro_align_s - 0.02 <= t_first <= late + f.params.gyro_align_s + 0.02
+    assert settled[:first].sum() > 300  # (aligned seconds before it)
+    assert np.all(no_mag[:first][settled[:first]]) and not np.any(no_mag[first:])
+    np.testing.assert_array_equal(out.azi_sigma_rad[:first][settled[:first]], np.pi)
+    assert f.heading_known and not f.earth_free
+    after = stream.t_s >= t_first + 2.0
+    azi_err = np.rad2deg(np.abs(wrap_pi(out.azi_rad - t.azi_rad)))
+    assert azi_err[after].max() < 1.5, azi_err[after].max()
+    assert np.all(azi_err[after] < 3.0 * np.rad2deg(out.azi_sigma_rad[after]) + 0.1)
+    inc_err = np.rad2deg(np.abs(out.inc_rad - t.inc_rad))
+    assert inc_err[first:].max() < 0.4, inc_err[first:].max()
+
+
+def test_the_late_heading_turns_the_attitude_about_the_vertical_and_resets_only_its_variance():
+    """``_acquire_heading`` against scipy's Rotation: a reading of the field at an attitude the
+    filter's turned by 40 deg about the vertical turns the filter's attitude by 40 deg about the
+    vertical (tilt unchanged); its covariance along the body-frame vertical ``u`` becomes the
+    alignment's prior with no correlation left, and is unchanged across it (``J P J^T + p0^2 u
+    u^T``)."""
+    import foreign_gen as fg
+
+    s, stream = _late_magnetometer(1e9, learnt=False, duration_s=4.0)
+    f = RssUKF(FilterConfig.from_stream(stream))
+    f.run(stream)
+    assert f.initialised and not f.heading_known
+    f._gyro_now = False  # one sample gives it
+    f._w[:] = 0.0  # (no turn between the reading and the attitude)
+    q_before, P_before = f.q.copy(), f.ukf.P.copy()
+    true = Rotation.from_euler("z", 40.0, degrees=True) * Rotation.from_quat(q_before, scalar_first=True)
+    reading = true.inv().apply(fg.field_ned_nT(s))
+    assert f._acquire_heading(4.0, reading)
+    before = Rotation.from_quat(q_before, scalar_first=True)
+    turned = Rotation.from_quat(f.q, scalar_first=True) * before.inv()
+    np.testing.assert_allclose(turned.as_rotvec(), [0.0, 0.0, np.deg2rad(40.0)], atol=1e-9)
+    u = rotate_to_body(f.q, np.array([0.0, 0.0, 1.0]))
+    P = f.ukf.P
+    p0 = f.params.p0_attitude_rad**2
+    np.testing.assert_allclose(P[0:3, 0:3] @ u, p0 * u, atol=1e-15)
+    np.testing.assert_allclose(u @ P[0:3, 3:], 0.0, atol=1e-15)
+    a = np.cross(u, [1.0, 0.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(u, a)
+    for v in (a, b):  # across the vertical: as before
+        assert v @ P[0:3, 0:3] @ v == pytest.approx(v @ P_before[0:3, 0:3] @ v, rel=1e-12)
+        np.testing.assert_allclose(v @ P[0:3, 3:], v @ P_before[0:3, 3:], rtol=1e-12, atol=1e-300)
+    np.testing.assert_array_equal(P[3:, 3:], P_before[3:, 3:])
+    assert f.heading_known
+
+
+def test_rss_rts_carries_a_late_magnetometers_heading_back_to_the_start():
+    """The backward pass starts from the forward pass's end, heading known, and carries it back
+    over the seconds the forward pass had none: the smoothed azimuth there is the true one and
+    not flagged ``NO_MAGNETOMETER`` (before, a 120 deg heading difference was fused as if small)."""
+    from rssbench.filter.rss_rts import RssRTS
+
+    _, stream = _late_magnetometer(6.0, learnt=False, duration_s=20.0)
+    out = RssRTS(FilterConfig.from_stream(stream)).run(stream)
+    early = (stream.t_s > 3.0) & (stream.t_s < 6.0)
+    assert not np.any(out.quality[early] & Quality.NO_MAGNETOMETER)
+    azi_err = np.rad2deg(np.abs(wrap_pi(out.azi_rad - stream.truth.azi_rad)))
+    assert azi_err[early].max() < 1.0, azi_err[early].max()
+    assert np.all(np.rad2deg(out.azi_sigma_rad[early]) < 1.0)
+    inc_err = np.rad2deg(np.abs(out.inc_rad - stream.truth.inc_rad))
+    assert inc_err[early].max() < 0.3, inc_err[early].max()
+
+
+# -- the rate that turns the attitude over an interval -------------------------------------------
+
+
+@pytest.mark.parametrize("midpoint", [True, False], ids=["midpoint", "later-reading"])
+def test_the_attitude_turns_by_the_mean_of_the_intervals_two_rates(midpoint):
+    """The independent generator's stick-slip (0 to 200 r/min at 100 Hz), its kinematics exact
+    and every sensor at its time stamp, noise-free: turned by the mean of each interval's two
+    gyro readings (the trapezoid rule, ``rate_midpoint``) the toolface follows to 0.25 deg; by the
+    later reading alone it leads the other sensors by ``dt / 2`` of the rate, ``w dt / 2`` (a
+    straight line through the toolface error against the rate has slope ``dt / 2`` to 10 %), 3
+    deg and more at 200 r/min, which the updates cannot take out (the gyro carries the
+    toolface)."""
+    import foreign_gen as fg
+
+    s = fg.noise_free(replace(fg.factor_matrix()["stick-slip-0-200rpm"], duration_s=20.0))
+    stream = _stream_of(s)
+    site = {"g_mps2": s.g_mps2, "field_ned_nT": fg.field_ned_nT(s).tolist()}
+    stream = replace(stream, meta={**stream.meta, **site})
+    cfg = FilterConfig.from_stream(stream)
+    out = RssUKF(cfg, RssUKFParams(rate_midpoint=midpoint)).run(stream)
+    late = stream.t_s > 8.0
+    err = np.rad2deg(wrap_pi(out.tf_rad - stream.truth.tf_rad))[late]
+    w = stream.gyro_rps[late, 2]
+    assert np.abs(w).max() > 20.0  # 200 r/min reached
+    slope = np.polyfit(w, err, 1)[0]  # deg per rad/s
+    half_step = np.rad2deg(0.5 * cfg.dt_s)
+    if midpoint:
+        assert np.abs(err).max() < 0.25, np.abs(err).max()
+        assert abs(slope) < 0.05 * half_step, (slope, half_step)
+    else:
+        assert np.abs(err).max() > 3.0, np.abs(err).max()
+        assert slope == pytest.approx(half_step, rel=0.1), (slope, half_step)

@@ -134,7 +134,7 @@ _C, C_SIZE = _layout(
         ("ba_on", 1), ("ba_win", 1), ("ba_p0", 1), ("ba_r0", 1), ("ba_det", 1),
         ("la_on", 1), ("la_p0", 1), ("dt", 1), ("mb_on", 1), ("mb_p0", 5), ("mb_r0", 1), ("mb_white", 1),
         ("bstate", 1), ("p0_bw", 1), ("bw_walk", 1), ("lead", 1), ("gwhite_tau", 1),
-        ("earth_on", 1), ("p0_earth", 1), ("dist_k", 1), ("field_var", 1),
+        ("earth_on", 1), ("p0_earth", 1), ("dist_k", 1), ("field_var", 1), ("midpoint", 1),
         ("np", NP_SIZE),
     ]
 )  # fmt: skip
@@ -163,7 +163,7 @@ C_LAON, C_LAP0 = _C["la_on"], _C["la_p0"]
 C_DT, C_MBON, C_MBP0, C_MBR0, C_MBWHITE = (_C[k] for k in ("dt", "mb_on", "mb_p0", "mb_r0", "mb_white"))
 C_BSTATE, C_P0BW, C_BWWALK = _C["bstate"], _C["p0_bw"], _C["bw_walk"]
 C_EARTH, C_P0E = _C["earth_on"], _C["p0_earth"]
-C_DISTK, C_FVAR = _C["dist_k"], _C["field_var"]
+C_DISTK, C_FVAR, C_MIDPOINT = _C["dist_k"], _C["field_var"], _C["midpoint"]
 
 # -- state vector ---------------------------------------------------------------------------------
 _S, S_SIZE = _layout(
@@ -186,6 +186,8 @@ _S, S_SIZE = _layout(
         ("mb_n", 1), ("mb_t0", 1), ("mb_t0_set", 1), ("mb_rr", 3), ("mb_w", 1),
         ("spin_sum", 1), ("spin_t0", 1), ("spin_t0_set", 1), ("spinning", 1), ("spin_last", 1),
         ("consider", 1), ("e_free", 1), ("e_h", 2), ("e_h_set", 1),
+        ("heading", 1), ("hd_sum", 2), ("hd_t0", 1), ("hd_t0_set", 1), ("t_f0", 1), ("t_f0_set", 1),
+        ("w_step", 3),
         # scratch of one step
         ("sig", NPTS * N), ("L", N * N), ("sh", NPTS * 6), ("zp", 6), ("S", 36), ("pxz", N * 6),
         ("K", N * 6), ("KS", N * 6), ("Ls", 36), ("r", NPTS * N), ("qn", NPTS * 4), ("y", 6), ("z", 6),
@@ -229,6 +231,10 @@ S_SPIN, S_SPINT0, S_SPINT0SET, S_SPINNING, S_SPINLAST, S_CONSIDER = (
     _S[k] for k in ("spin_sum", "spin_t0", "spin_t0_set", "spinning", "spin_last", "consider")
 )
 S_EFREE, S_EH, S_EHSET = (_S[k] for k in ("e_free", "e_h", "e_h_set"))
+S_HEADING, S_HDSUM, S_HDT0, S_HDT0SET, S_TF0, S_TF0SET = (
+    _S[k] for k in ("heading", "hd_sum", "hd_t0", "hd_t0_set", "t_f0", "t_f0_set")
+)
+S_WSTEP = _S["w_step"]
 S_SIG, S_L, S_SH, S_ZP, S_SS, S_PXZ, S_K, S_KS, S_LS, S_R, S_QN, S_Y, S_Z, S_RD, S_SIG3, S_L3, S_ANG, S_U = (
     _S[k]
     for k in ("sig", "L", "sh", "zp", "S", "pxz", "K", "KS", "Ls", "r", "qn", "y", "z", "rd", "sig3", "L3",
@@ -534,8 +540,8 @@ def _estimate(par, st, v, t, quality, out):
         tf = gtf
     if abs(math.sin(inc) * math.sin(azi - par[C_DECL])) >= par[C_EWTHR]:
         flags |= AZI_ILL
-    if st[S_BNSET] == 0.0:
-        flags |= NO_MAG
+    if st[S_BNSET] == 0.0 or st[S_HEADING] == 0.0:
+        flags |= NO_MAG  # no reference field, or no magnetometer sample used yet
     g0, g1, g2 = to_body(o0, o1, o2, o3, 0.0, 0.0, st[S_G])
     out[O_T] = t
     out[O_Q], out[O_Q + 1], out[O_Q + 2], out[O_Q + 3] = o0, o1, o2, o3
@@ -574,6 +580,7 @@ def _initialise(par, st, g0, g1, g2, mag_ok, b0, b1, b2, azi, inc, tf, heading):
         _learn_field(par, st, g0, g1, g2, b0, b1, b2)
     if not heading and par[C_EARTH] != 0.0 and st[S_GYRONOW] != 0.0:
         _state_as(par, st, True)
+    st[S_HEADING] = 1.0 if heading else 0.0
     st[S_INIT] = 1.0
 
 
@@ -646,7 +653,7 @@ def _align_gyro(par, st, t, gx, gy, gz, mag_ok, bx, by, bz):
         st[S_ALT0], st[S_ALT0SET] = t, 1.0
     else:
         dt = t - st[S_ALTPREV]
-        d0, d1, d2, d3 = rotvec_to_quat(st[S_W] * dt, st[S_W + 1] * dt, st[S_W + 2] * dt)
+        d0, d1, d2, d3 = rotvec_to_quat(st[S_WSTEP] * dt, st[S_WSTEP + 1] * dt, st[S_WSTEP + 2] * dt)
         a, b, c, d = qmul(st[S_QINT], st[S_QINT + 1], st[S_QINT + 2], st[S_QINT + 3], d0, d1, d2, d3)
         st[S_QINT], st[S_QINT + 1], st[S_QINT + 2], st[S_QINT + 3] = qnormalize(a, b, c, d)
     st[S_ALTPREV] = t
@@ -771,7 +778,7 @@ def _predict(par, st, v, dt):
     sigma_points(x, P, par[C_C], L, sig)
     # fx: every point through the quaternion kinematics
     q0, q1, q2, q3 = st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3]
-    w0, w1, w2 = st[S_W], st[S_W + 1], st[S_W + 2]
+    w0, w1, w2 = st[S_WSTEP], st[S_WSTEP + 1], st[S_WSTEP + 2]  # the interval's rate (_step_rate)
     wie0, wie1, wie2 = par[C_WIE], par[C_WIE + 1], par[C_WIE + 2]
     eh0, eh1 = st[S_EH], st[S_EH + 1]
     # the points of the Cholesky factor's columns 3..9 (lower triangular) share the centre's
@@ -985,14 +992,63 @@ def _mag_disturbed(par, st, t, b0, b1, b2):
 
 
 @jit
+def _acquire_heading(par, st, v, t, b0, b1, b2):
+    """:meth:`RssUKF._acquire_heading`: the field's horizontal part in the navigation frame
+    averaged over ``gyro_align_s`` (one sample without a gyro), the attitude turned about the
+    vertical to it, the heading's error given the prior: ``P <- J P J^T + p0^2 u u^T``, ``J = I -
+    u u^T`` on the attitude rows. True once the heading is known."""
+    d0, d1, d2, d3 = _delayed(st, par[C_MDELAY])
+    a, b, c, d = qmul(st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3], d0, d1, d2, d3)
+    n0, n1, _ = to_nav(a, b, c, d, b0, b1, b2)
+    if st[S_HDT0SET] == 0.0:
+        st[S_HDT0], st[S_HDT0SET] = t, 1.0
+    st[S_HDSUM] += n0
+    st[S_HDSUM + 1] += n1
+    window = par[C_GALIGN] if st[S_GYRONOW] != 0.0 else 0.0
+    if t - st[S_HDT0] + 1e-9 < window:
+        return False
+    half = 0.5 * (par[C_DECL] - math.atan2(st[S_HDSUM + 1], st[S_HDSUM]))
+    q0, q1, q2, q3 = st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3]
+    a, b, c, d = qmul(math.cos(half), 0.0, 0.0, math.sin(half), q0, q1, q2, q3)  # about the vertical
+    st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3] = qnormalize(a, b, c, d)
+    u0, u1, u2 = to_body(st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3], 0.0, 0.0, 1.0)
+    P = v.P
+    for j in range(N):  # J P: the attitude rows less their part along u
+        s_ = u0 * P[0, j] + u1 * P[1, j] + u2 * P[2, j]
+        P[0, j] -= u0 * s_
+        P[1, j] -= u1 * s_
+        P[2, j] -= u2 * s_
+    for i in range(N):  # (J P) J^T: the same on the attitude columns
+        s_ = P[i, 0] * u0 + P[i, 1] * u1 + P[i, 2] * u2
+        P[i, 0] -= s_ * u0
+        P[i, 1] -= s_ * u1
+        P[i, 2] -= s_ * u2
+    p0 = par[C_P0A] ** 2
+    uu = (u0, u1, u2)
+    for i in range(3):
+        for j in range(3):
+            P[i, j] += p0 * uu[i] * uu[j]
+    for i in range(N):
+        for j in range(i + 1, N):
+            m_ = 0.5 * (P[i, j] + P[j, i])
+            P[i, j] = P[j, i] = m_
+    st[S_HEADING] = 1.0
+    sigma_points(v.x, v.P, par[C_C], v.L, v.sf)
+    return True
+
+
+@jit
 def _update(par, st, v, t, a0, a1, a2, mag_ok, m0, m1, m2):
     """The measurement update; ``m0, m1, m2`` the raw magnetometer reading, of which everything
     but the hard-iron estimate uses ``b = m - h_used`` (:func:`_update_mag_bias`)."""
     b0, b1, b2 = m0, m1, m2
     if mag_ok:  # the reading less the hard iron the estimate has determined, as in the oracle
         b0, b1, b2 = m0 - st[S_MBU], m1 - st[S_MBU + 1], m2 - st[S_MBU + 2]
-    if mag_ok and st[S_LEARNT] == 0.0 and st[S_BNSET] != 0.0:
-        if t - st[S_T0] <= par[C_LEARN_S]:
+    if mag_ok and st[S_LEARNT] == 0.0:
+        if st[S_BNSET] == 0.0:  # the magnetometer came after the alignment: learnt from it on
+            st[S_TF0], st[S_TF0SET] = t, 1.0
+        t_from = st[S_TF0] if st[S_TF0SET] != 0.0 else st[S_T0]
+        if t - t_from <= par[C_LEARN_S]:
             g0, g1, g2 = a0 - st[S_PK], a1 - st[S_PK + 1], a2 - st[S_PK + 2]
             if par[C_RADIUS] != 0.0:  # the lever arm's turning term removed, as in the oracle
                 l0, l1, l2 = _lever_arm(par, st)
@@ -1005,6 +1061,8 @@ def _update(par, st, v, t, a0, a1, a2, mag_ok, m0, m1, m2):
     if use_mag and _mag_disturbed(par, st, t, b0, b1, b2):
         use_mag = False
         quality |= MAG_DISTURBED
+    if use_mag and st[S_HEADING] == 0.0:
+        use_mag = _acquire_heading(par, st, v, t, b0, b1, b2)
     st[S_MAGNOW] = 1.0 if use_mag else 0.0
     if use_mag and st[S_EFREE] != 0.0:
         # a magnetometer gives the heading: the earth rate is known, the state the field's
@@ -1297,6 +1355,19 @@ def _update_accel_bias(par, st, t, g0, g1, g2):
 
 # -- one sample -----------------------------------------------------------------------------------
 @jit
+def _step_rate(par, st, t, m0, m1, m2, gyro_prev):
+    """:meth:`RssUKF._step_rate`: the interval's rate, ``S_WSTEP``: the mean of its two gyro
+    readings (``rate_midpoint``; both the gyro's, no gap), else this sample's rate ``m``."""
+    adjacent = st[S_TPSET] != 0.0 and t - st[S_TPREV] <= par[C_GAPDT]
+    if par[C_MIDPOINT] != 0.0 and gyro_prev and st[S_GYRONOW] != 0.0 and adjacent:
+        st[S_WSTEP] = 0.5 * (st[S_W] + m0)
+        st[S_WSTEP + 1] = 0.5 * (st[S_W + 1] + m1)
+        st[S_WSTEP + 2] = 0.5 * (st[S_W + 2] + m2)
+    else:
+        st[S_WSTEP], st[S_WSTEP + 1], st[S_WSTEP + 2] = m0, m1, m2
+
+
+@jit
 def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w2, rpm, out):
     """One sample of :meth:`RssUKF.step` (``rpm`` NaN: none); writes one output row. ``v``:
     :func:`views` of ``st``."""
@@ -1330,6 +1401,7 @@ def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w
         st[S_T0], st[S_T0SET] = t, 1.0
     if st[S_TPSET] != 0.0 and t - st[S_TPREV] > par[C_GAPDT]:
         quality |= GAP
+    gyro_prev = st[S_GYRONOW] != 0.0  # the last sample's rate was its gyro's
     m0, m1, m2 = _rate(par, st, t, has_mag, b0, b1, b2, has_gyro, w0, w1, w2)
     if par[C_NOISE_ON] != 0.0 and math.isfinite(rpm):
         noise_step(par[C_NP : C_NP + NP_SIZE], st[S_NOISE : S_NOISE + NS_SIZE], t, rpm, st[S_PK : S_PK + 3])
@@ -1346,6 +1418,7 @@ def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w
                 st[S_WDOT] = (m0 - st[S_W]) / dt
                 st[S_WDOT + 1] = (m1 - st[S_W + 1]) / dt
                 st[S_WDOT + 2] = (m2 - st[S_W + 2]) / dt
+            _step_rate(par, st, t, m0, m1, m2, gyro_prev)
             st[S_W], st[S_W + 1], st[S_W + 2] = m0, m1, m2
             g0, g1, g2 = a0 - st[S_PK], a1 - st[S_PK + 1], a2 - st[S_PK + 2]
             if par[C_RADIUS] != 0.0:
@@ -1363,6 +1436,7 @@ def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w
                 sigma_points(v.x, v.P, par[C_C], v.L, v.sf)
     elif st[S_TPSET] == 0.0:
         st[S_W], st[S_W + 1], st[S_W + 2] = m0, m1, m2
+        st[S_WSTEP], st[S_WSTEP + 1], st[S_WSTEP + 2] = m0, m1, m2
     else:
         dt = t - st[S_TPREV]
         if dt > 0:
@@ -1371,6 +1445,7 @@ def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w
             st[S_WDOT + 2] = (m2 - st[S_W + 2]) / dt
         else:
             st[S_WDOT] = st[S_WDOT + 1] = st[S_WDOT + 2] = 0.0
+        _step_rate(par, st, t, m0, m1, m2, gyro_prev)
         st[S_W], st[S_W + 1], st[S_W + 2] = m0, m1, m2
         _spin(par, st, t, dt)
         if par[C_GWTAU] > 0.0:
@@ -1433,12 +1508,13 @@ def rss_run(par, st, t, accel, mag, has_mag, gyro, has_gyro, rpm, has_rpm, out):
 
 
 @jit
-def rss_start_from(par, st, q, x, P, earth_free, h):
+def rss_start_from(par, st, q, x, P, earth_free, h, heading):
     """:meth:`RssUKF.start_from`: a fresh state that continues from attitude ``q``, error state
     ``x`` (its attitude part zeroed) and covariance ``sym(P)``, initialised, the dip check on;
     ``earth_free``: state 9 the horizontal earth rate across the azimuth, along ``h`` (north,
-    east; NaN: across the azimuth at the first step)."""
+    east; NaN: across the azimuth at the first step); ``heading``: a magnetometer gave one."""
     rss_reset(par, st)
+    st[S_HEADING] = 1.0 if heading else 0.0
     st[S_EFREE] = 1.0 if earth_free else 0.0
     if earth_free and math.isfinite(h[0]):
         st[S_EH], st[S_EH + 1], st[S_EHSET] = h[0], h[1], 1.0
@@ -1502,6 +1578,7 @@ def rss_config(filt: RssUKF) -> np.ndarray:
     par[C_G], par[C_GAPDT] = c.g_mps2, GAP_FACTOR * c.dt_s
     par[C_RADIUS], par[C_DELAY], par[C_MDELAY] = filt.radius_m, filt.delay_s, filt.mag_delay_s
     par[C_LEAD] = filt.lead_s
+    par[C_MIDPOINT] = 1.0 if p.rate_midpoint else 0.0
     lim = filt._limits
     par[C_LIMA], par[C_LIMM] = lim["accel_range_mps2"], lim["mag_range_nT"]
     par[C_LIMW] = lim["gyro_range_rps"]
@@ -1559,7 +1636,7 @@ COMPILED_OPTIONS = frozenset(
     {
         "gyro_noise_rps", "gyro_bias_walk_rps", "vib_std_mps2", "vib_tau_s", "accel_std_mps2", "mag_std_nT",
         "p0_attitude_rad", "p0_gyro_bias_rps", "use_gyro", "use_mag", "use_vibration_state",
-        "use_centripetal", "use_delay", "field_tolerance", "dip_tolerance_deg", "use_gate",
+        "use_centripetal", "use_delay", "rate_midpoint", "field_tolerance", "dip_tolerance_deg", "use_gate",
         "mag_heading_only", "align_s", "field_learn_s", "alpha", "beta", "kappa", "gyro_align_s",
         "reference_rate_hz", "scale_noise_with_rate", "gravity_tau_s", "use_accel_bias",
         "p0_accel_bias_mps2", "accel_bias_walk_mps2", "use_velocity_state", "velocity_std_mps",
@@ -1604,19 +1681,26 @@ class FastRssUKF(RssUKF):
     def initialised(self) -> bool:
         return bool(self.state[S_INIT]) if self.compiled else super().initialised
 
-    def start_from(self, q_nb, x, P, earth_free: bool = False, earth_direction=None) -> None:
+    def start_from(
+        self, q_nb, x, P, earth_free: bool = False, earth_direction=None, heading: bool = True
+    ) -> None:
         if not self.compiled:
-            super().start_from(q_nb, x, P, earth_free, earth_direction)
+            super().start_from(q_nb, x, P, earth_free, earth_direction, heading)
             return
         check_warm_start(x, P, N)
         q = np.asarray(q_nb, dtype=float)
         x, P = np.asarray(x, dtype=float), np.asarray(P, dtype=float)
         h = np.full(2, np.nan) if earth_direction is None else np.asarray(earth_direction, dtype=float)[:2]
-        rss_start_from(self.par, self.state, q, x, P, bool(earth_free), np.ascontiguousarray(h))
+        h = np.ascontiguousarray(h)
+        rss_start_from(self.par, self.state, q, x, P, bool(earth_free), h, bool(heading))
 
     @property
     def earth_free(self) -> bool:
         return bool(self.state[S_EFREE]) if self.compiled else super().earth_free
+
+    @property
+    def heading_known(self) -> bool:
+        return bool(self.state[S_HEADING]) if self.compiled else super().heading_known
 
     @property
     def earth_direction(self):
