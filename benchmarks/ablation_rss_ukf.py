@@ -42,6 +42,8 @@ VARIANTS = {
     "+ 1 s coarse alignment": RssUKFParams(align_s=1.0),
     "magnetometer as heading only": RssUKFParams(mag_heading_only=True),
     "- the field's error along the tilt direction as a state": RssUKFParams(mag_bias_state=False),
+    "- the interval's mean rate (its later reading alone)": RssUKFParams(rate_midpoint=False),
+    "- the dip's tolerance from the budget (fixed 5 deg)": RssUKFParams(dip_from_budget=False),
 }
 SCENARIOS = ("rotating-150rpm-steering", "stick-slip", "paper", "sliding")
 

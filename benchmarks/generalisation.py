@@ -133,6 +133,9 @@ ABLATION: dict[str, dict[str, object]] = {
     "- no heading: the horizontal earth rate across the azimuth as a state": {"earth_rate_state": False},
     "- disturbance tolerance from the field's error budget (fixed 5 % / 5 deg)": {"disturbance_sigmas": 0.0},
     "- the interval's mean rate turns the attitude (its later reading alone)": {"rate_midpoint": False},
+    "- the dip's tolerance from the budget and the attitude's sigma (a fixed 5 deg)": {
+        "dip_from_budget": False
+    },
     "+ magnetometer as a heading only": {"mag_heading_only": True},
 }
 #: issue 13's goals on the foreign streams after the settle time: inclination and azimuth RMS

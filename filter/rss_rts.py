@@ -80,10 +80,14 @@ class RssRTS(AttitudeFilter):
             # The backward pass starts where the forward one ended, its covariance inflated so
             # that the end is not counted twice.
             q, x, P = start.nominal
-            # time reversed, the gyro bias changes sign, and so does the horizontal earth rate the
-            # tenth state is without a heading: x and P's rows and columns (D x, D P D)
+            # time reversed, the gyro bias changes sign, and so do the velocity (the third block,
+            # by default: d(-v)/d(-t) = dv/dt, the same accelerometer drives it) and the
+            # horizontal earth rate the tenth state is without a heading: x and P's rows and
+            # columns (D x, D P D)
             d = np.ones(len(x))
             d[3:6] = -1.0
+            if start._velocity:
+                d[6:9] = -1.0
             if start.earth_free:
                 d[9] = -1.0
             x, P = d * x, d[:, None] * P * d[None, :]

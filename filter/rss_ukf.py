@@ -298,6 +298,11 @@ class RssUKFParams:
     field_tolerance: float = 0.05
     dip_tolerance_deg: float = 5.0
     disturbance_sigmas: float = 3.0
+    #: the dip's tolerance, too, ``disturbance_sigmas`` sigma of what a homogeneous field shows
+    #: (at most ``dip_tolerance_deg``): the same budget as an angle, and the filter's own
+    #: attitude covariance through the dip's gradient (its "down" is what the dip is measured
+    #: against; ``_mag_disturbed``). False: the fixed ``dip_tolerance_deg``
+    dip_from_budget: bool = True
     use_gate: bool = False  #: off by default: on these runs any gate did worse (docs/results.md)
     #: the magnetometer corrects the heading only (the horizontal direction of the measured field
     #: against the reference's), so that its errors and the reference dip cannot tilt the attitude
@@ -1052,12 +1057,16 @@ class RssUKF(AttitudeFilter):
         reference's error (a site's model, or a learnt field's larger prior), the hard iron not
         yet determined (the tool's prior) and the white noise, ``_field_var``; 3 sigma is 875 nT
         with a site's model (1.65 % of 53,000), 1,740 nT with a learnt field. The dip is too far
-        beyond the fixed ``dip_tolerance_deg``: it is measured against the filter's own "down",
-        which every attitude error but a turn about the vertical moves (a toolface lag on an
-        inclined tool too), and the filter's covariance does not carry a stick-slip's lag
-        (docs/results.md: a dip tolerance from it flagged half of the generator's stick-slip).
-        During the first ``DIP_CHECK_AFTER_S`` seconds after initialisation only the total field
-        is checked (a bad start would otherwise lock the magnetometer out for good).
+        beyond ``disturbance_sigmas`` times its own spread (``dip_from_budget``; at most
+        ``dip_tolerance_deg``): it is measured against the filter's own "down", which every
+        attitude error but a turn about the vertical moves, so its variance is the budget's as an
+        angle, ``_field_var / |B|^2``, and the attitude covariance (``_attitude_cov``) through the
+        dip's gradient, ``(down x m) / (|m| cos dip)`` (about 1 deg on a converged tool with a
+        site's model). Before the attitude was turned by the interval's mean rate
+        (``rate_midpoint``), a stick-slip's toolface lag, which no covariance carried, made such
+        a tolerance flag half of the generator's stick-slip (docs/results.md). During the first
+        ``DIP_CHECK_AFTER_S`` seconds after initialisation only the total field is checked (a
+        bad start would otherwise lock the magnetometer out for good).
         """
         p, b_ref = self.params, self._b_n
         total_ref = float(np.linalg.norm(b_ref))
@@ -1073,8 +1082,16 @@ class RssUKF(AttitudeFilter):
         # The filter's own "down", at the attitude the (delayed) magnetometer saw.
         q_seen = quat_multiply(self.q, rotvec_to_quat(-self._w * self.mag_delay_s))
         down_b = rotate_to_body(q_seen, np.array([0.0, 0.0, 1.0]))
-        dip = np.arcsin(np.clip(float(down_b @ mag) / total, -1.0, 1.0))
+        s_dip = float(np.clip(float(down_b @ mag) / total, -1.0, 1.0))
+        dip = np.arcsin(s_dip)
         dip_ref = np.arcsin(np.clip(b_ref[2] / total_ref, -1.0, 1.0))
+        if k > 0.0 and p.dip_from_budget:
+            # the budget as an angle, and the attitude error e (body frame) through the dip's
+            # gradient: d(down . m) = -e . (down x m), d(dip) = that / (|m| cos dip)
+            grad = np.cross(down_b, mag) / (total * max(np.sqrt(1.0 - s_dip * s_dip), 1e-6))
+            var = self._field_var / (total_ref * total_ref) + float(grad @ self._attitude_cov() @ grad)
+            tol_rad = min(np.deg2rad(p.dip_tolerance_deg), k * float(np.sqrt(var)))
+            return bool(abs(dip - dip_ref) > tol_rad)
         return bool(abs(np.rad2deg(dip - dip_ref)) > p.dip_tolerance_deg)
 
     def _acquire_heading(self, t_s: float, mag: np.ndarray) -> bool:

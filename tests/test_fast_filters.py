@@ -243,13 +243,14 @@ def test_the_accelerometer_bias_estimate_is_transcribed_exactly():
         np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), rtol=0, atol=1e-11, err_msg=name)
 
 
-@pytest.mark.parametrize("sigmas", [3.0, 1.0], ids=["default", "tight"])
-def test_the_disturbance_tolerance_is_transcribed_exactly(sigmas):
-    """The error-budget tolerance of the disturbance check's total field on 25 s of the
-    independent generator's hard-iron stream passing a steel mass that adds 1,200 nT along the
-    field from 12 to 20 s, and turns it by 6 deg about magnetic east from 20 to 22 s (the fixed
-    dip tolerance): the same flags, sample for sample, and the outputs to the round-off
-    tolerance; at 1 sigma the check also trips on the homogeneous field (its hard iron)."""
+@pytest.mark.parametrize(("sigmas", "budget"), [(3.0, True), (1.0, True), (3.0, False)])
+def test_the_disturbance_tolerance_is_transcribed_exactly(sigmas, budget):
+    """The error-budget tolerances of the disturbance check (the total field's; the dip's, from
+    the budget and the attitude covariance, or fixed) on 25 s of the independent generator's
+    hard-iron stream passing a steel mass that adds 1,200 nT along the field from 12 to 20 s, and
+    turns it by 2 deg about magnetic east from 20 to 22 s (under the fixed 5 deg of dip): the
+    same flags, sample for sample, and the outputs to the round-off tolerance; the turn flagged
+    only with the dip's budget; at 1 sigma the check also trips on the homogeneous field."""
     import foreign_gen as fg
     from scipy.spatial.transform import Rotation
 
@@ -259,7 +260,7 @@ def test_the_disturbance_tolerance_is_transcribed_exactly(sigmas):
     q = Rotation.from_euler("ZYZ", angles, degrees=True)  # the truth, body to NED
     dip, dec = np.deg2rad(gen.dip_deg), np.deg2rad(gen.declination_deg)
     b_n = gen.field_nT * np.array([np.cos(dip) * np.cos(dec), np.cos(dip) * np.sin(dec), np.sin(dip)])
-    turned = Rotation.from_rotvec(np.deg2rad(6.0) * np.array([-np.sin(dec), np.cos(dec), 0.0])).apply(b_n)
+    turned = Rotation.from_rotvec(np.deg2rad(2.0) * np.array([-np.sin(dec), np.cos(dec), 0.0])).apply(b_n)
     mag = np.column_stack([cols[k] for k in fg.MAG])
     window = (cols["t_s"] >= 12.0) & (cols["t_s"] < 22.0)
     steel = (cols["t_s"] >= 12.0) & (cols["t_s"] < 20.0)
@@ -272,11 +273,12 @@ def test_the_disturbance_tolerance_is_transcribed_exactly(sigmas):
               "declination_deg": gen.declination_deg, "latitude_deg": gen.latitude_deg},
     )  # fmt: skip
     cfg = FilterConfig.from_stream(s)
-    params = RssUKFParams(disturbance_sigmas=sigmas)
+    params = RssUKFParams(disturbance_sigmas=sigmas, dip_from_budget=budget)
     fast, ref = FastRssUKF(cfg, params).run(s), RssUKF(cfg, params).run(s)
     assert_matches_oracle(fast, ref)
     disturbed = (fast.quality & Quality.MAG_DISTURBED) != 0
-    assert disturbed[window].mean() > 0.9
+    assert disturbed[steel].mean() > 0.9
+    assert (disturbed[window & ~steel].mean() > 0.9) == budget
     assert (disturbed[~window].mean() > 0.05) == (sigmas == 1.0)
 
 
@@ -533,8 +535,8 @@ def test_rss_rts_without_a_magnetometer_carries_the_earth_rate_state_backward(
 ):
     """The backward pass of rss-rts starts in the forward pass's mode: without a magnetometer
     the tenth state is the horizontal earth rate along the forward pass's direction, its sign
-    flipped with time as the gyro bias's is (x and P's rows and columns: D x, D P D), compiled
-    and Python passes agreeing."""
+    flipped with time as the gyro bias's and the velocity's are (x and P's rows and columns: D x,
+    D P D), compiled and Python passes agreeing."""
     from rssbench.filter.rss_rts import BACKWARD_START_INFLATION, RssRTS
 
     s = cut(mujoco_stream, 300, **channels)
@@ -553,8 +555,11 @@ def test_rss_rts_without_a_magnetometer_carries_the_earth_rate_state_backward(
     assert heading_b == forward.heading_known == ("mag_nT" not in channels)
     d = np.ones(10)
     d[3:6] = -1.0
+    assert forward._velocity  # the third block is the velocity: -v in reversed time
+    d[6:9] = -1.0
     if free_b:
         d[9] = -1.0
+    assert np.any(x_f[6:9] != 0.0)
     np.testing.assert_array_equal(x_b, d * x_f)
     np.testing.assert_allclose(P_b, BACKWARD_START_INFLATION * d[:, None] * P_f * d[None, :], rtol=1e-15)
     assert free_b == forward.earth_free and (h_b is None) == (forward.earth_direction is None)

@@ -1089,7 +1089,9 @@ def test_the_disturbance_tolerance_is_the_homogeneous_fields_error_budget():
     what a homogeneous field shows the filter: the reference's error (a site's model: 150 nT),
     the hard iron not yet determined (its prior, 250 nT) and the white noise (10 nT),
     sqrt(150^2 + 250^2 + 10^2) = 291.7 nT; at most the fixed 5 % (``disturbance_sigmas = 0``: that
-    alone). A learnt field has the larger prior hypot(150, 2 x 250). The dip keeps its fixed 5 deg."""
+    alone). A learnt field has the larger prior hypot(150, 2 x 250). The dip's tolerance: the same
+    budget as an angle and the filter's attitude covariance through the dip's gradient
+    (``dip_from_budget``; without it the fixed 5 deg)."""
     s, stream = _foreign(duration_s=12.0)
     dip, dec = np.deg2rad(s.dip_deg), np.deg2rad(s.declination_deg)
     b_n = s.field_nT * np.array([np.cos(dip) * np.cos(dec), np.cos(dip) * np.sin(dec), np.sin(dip)])
@@ -1104,11 +1106,23 @@ def test_the_disturbance_tolerance_is_the_homogeneous_fields_error_budget():
     t = stream.t_s[-1]
     for factor, disturbed in ((0.98, False), (1.02, True), (-0.98, False), (-1.02, True)):
         assert f._mag_disturbed(field + factor * 3 * sigma * along, t) == disturbed, factor
-    # the dip: the field turned about magnetic east by 4.5 and 5.5 deg (its total the same)
+    # the dip: the field turned about magnetic east (its total the same) turns it by as much;
+    # the tolerance is 3 sigma of the budget as an angle and the attitude's share (the dip's
+    # gradient has unit length, so that share lies between 0 and P's largest eigenvalue)
     east = np.cross(np.array([0.0, 0.0, 1.0]), b_n)
-    for deg, disturbed in ((4.5, False), (5.5, True)):
-        turned = Rotation.from_rotvec(np.deg2rad(deg) * east / np.linalg.norm(east)).apply(b_n)
-        assert f._mag_disturbed(rotate_to_body(f.q, turned), t) == disturbed, deg
+
+    def turned(deg: float) -> np.ndarray:
+        return Rotation.from_rotvec(np.deg2rad(deg) * east / np.linalg.norm(east)).apply(b_n)
+
+    budget = np.rad2deg(sigma / s.field_nT)  # 0.315 deg
+    most = np.rad2deg(np.sqrt((sigma / s.field_nT) ** 2 + np.linalg.eigvalsh(f._attitude_cov()).max()))
+    assert budget < most < 0.5
+    for deg, disturbed in ((0.98 * 3 * budget, False), (1.02 * 3 * most, True), (-1.02 * 3 * most, True)):
+        assert f._mag_disturbed(rotate_to_body(f.q, turned(deg)), t) == disturbed, deg
+    fixed = RssUKF(FilterConfig.from_stream(stream), RssUKFParams(dip_from_budget=False))
+    fixed.run(stream)
+    for deg, disturbed in ((4.5, False), (5.5, True)):  # the fixed 5 deg alone
+        assert fixed._mag_disturbed(rotate_to_body(fixed.q, turned(deg)), t) == disturbed, deg
     # the fixed tolerance alone: 5 % lets 3 sigma through
     g = RssUKF(FilterConfig.from_stream(stream), RssUKFParams(disturbance_sigmas=0.0))
     g.run(stream)
@@ -1157,6 +1171,40 @@ def test_a_steel_mass_that_adds_two_percent_is_flagged_and_the_heading_held_on_t
     }
     # measured: 0.33 deg flagged, 0.37 through the fixed 5 %, 0.32 without the steel
     assert azi[3.0] < 0.95 * azi[0.0] and azi[3.0] < 1.1 * azi["no steel"], azi
+
+
+def test_a_field_turned_in_dip_by_two_degrees_is_flagged_by_the_budget_and_the_heading_held():
+    """The same tool passes a magnet that turns the field by 2 deg about magnetic east for 10 s,
+    its total unchanged: the total check cannot see it, the fixed 5 deg dip does not, and the
+    turn tilts what the magnetometer says. The dip's tolerance from the budget (3 sigma of the
+    site model's, hard iron's and noise's share as an angle, and the filter's attitude
+    covariance through the dip's gradient: about 1 deg on a converged tool) flags it; meanwhile
+    the heading is carried by the gyro, and the homogeneous field raises no false alarm."""
+    from scipy.spatial.transform import Rotation as R
+
+    s, stream = _foreign(duration_s=40.0, mag_bias_nT=(150.0, -100.0, 300.0))
+    dip, dec = np.deg2rad(s.dip_deg), np.deg2rad(s.declination_deg)
+    b_n = s.field_nT * np.array([np.cos(dip) * np.cos(dec), np.cos(dip) * np.sin(dec), np.sin(dip)])
+    east = np.array([-np.sin(dec), np.cos(dec), 0.0])
+    turned = R.from_rotvec(np.deg2rad(2.0) * east).apply(b_n)
+    window = (stream.t_s >= 20.0) & (stream.t_s < 30.0)
+    mag = stream.mag_nT.copy()
+    mag[window] += rotate_to_body(stream.truth.q_nb[window], turned - b_n)
+    site = {"g_mps2": s.g_mps2, "total_field_nT": s.field_nT, "dip_deg": s.dip_deg}
+    stream = replace(stream, mag_nT=mag, meta={**stream.meta, **site})
+    cfg = FilterConfig.from_stream(stream)
+    out = {b: RssUKF(cfg, RssUKFParams(dip_from_budget=b)).run(stream) for b in (True, False)}
+    flagged = {b: (o.quality & Quality.MAG_DISTURBED) != 0 for b, o in out.items()}
+    assert flagged[True][window].mean() > 0.9 and flagged[False][window].mean() == 0.0
+    assert flagged[True][~window].mean() < 0.01
+    err = {  # the attitude error through the anomaly, deg RMS (inclination, azimuth)
+        b: tuple(
+            float(np.sqrt(np.mean(np.rad2deg(wrap_pi(x - y))[window] ** 2)))
+            for x, y in ((o.inc_rad, stream.truth.inc_rad), (o.azi_rad, stream.truth.azi_rad))
+        )
+        for b, o in out.items()
+    }
+    assert err[True][1] < 0.7 * err[False][1], err
 
 
 # -- a magnetometer that starts late (its columns there, its values missing at first) ------------

@@ -134,7 +134,7 @@ _C, C_SIZE = _layout(
         ("ba_on", 1), ("ba_win", 1), ("ba_p0", 1), ("ba_r0", 1), ("ba_det", 1),
         ("la_on", 1), ("la_p0", 1), ("dt", 1), ("mb_on", 1), ("mb_p0", 5), ("mb_r0", 1), ("mb_white", 1),
         ("bstate", 1), ("p0_bw", 1), ("bw_walk", 1), ("lead", 1), ("gwhite_tau", 1),
-        ("earth_on", 1), ("p0_earth", 1), ("dist_k", 1), ("field_var", 1), ("midpoint", 1),
+        ("earth_on", 1), ("p0_earth", 1), ("dist_k", 1), ("field_var", 1), ("midpoint", 1), ("dip_budget", 1),
         ("np", NP_SIZE),
     ]
 )  # fmt: skip
@@ -164,6 +164,7 @@ C_DT, C_MBON, C_MBP0, C_MBR0, C_MBWHITE = (_C[k] for k in ("dt", "mb_on", "mb_p0
 C_BSTATE, C_P0BW, C_BWWALK = _C["bstate"], _C["p0_bw"], _C["bw_walk"]
 C_EARTH, C_P0E = _C["earth_on"], _C["p0_earth"]
 C_DISTK, C_FVAR, C_MIDPOINT = _C["dist_k"], _C["field_var"], _C["midpoint"]
+C_DIPB = _C["dip_budget"]
 
 # -- state vector ---------------------------------------------------------------------------------
 _S, S_SIZE = _layout(
@@ -968,10 +969,12 @@ def _mahalanobis2(st, v, m):
 
 
 @jit
-def _mag_disturbed(par, st, t, b0, b1, b2):
+def _mag_disturbed(par, st, v, t, b0, b1, b2):
     """:meth:`RssUKF._mag_disturbed`: total field or dip too far from the reference (the total
     beyond ``disturbance_sigmas`` times a homogeneous field's spread, at most ``field_tolerance``;
-    the dip beyond ``dip_tolerance_deg``, only ``DIP_CHECK_AFTER_S`` after initialisation)."""
+    the dip beyond its own spread, the budget's as an angle and the attitude covariance through
+    its gradient (``dip_from_budget``), at most ``dip_tolerance_deg``; the dip only
+    ``DIP_CHECK_AFTER_S`` after initialisation)."""
     bn0, bn1, bn2 = st[S_BN], st[S_BN + 1], st[S_BN + 2]
     total_ref = math.sqrt(bn0 * bn0 + bn1 * bn1 + bn2 * bn2)
     total = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
@@ -986,8 +989,21 @@ def _mag_disturbed(par, st, t, b0, b1, b2):
     d0, d1, d2, d3 = _delayed(st, par[C_MDELAY])
     a, b, c, d = qmul(st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3], d0, d1, d2, d3)
     u0, u1, u2 = to_body(a, b, c, d, 0.0, 0.0, 1.0)
-    dip = math.asin(clip1((u0 * b0 + u1 * b1 + u2 * b2) / total))
+    s_dip = clip1((u0 * b0 + u1 * b1 + u2 * b2) / total)
+    dip = math.asin(s_dip)
     dip_ref = math.asin(clip1(bn2 / total_ref))
+    if k > 0.0 and par[C_DIPB] != 0.0:
+        # the budget as an angle, and the attitude covariance through the dip's gradient
+        c_ = total * max(math.sqrt(1.0 - s_dip * s_dip), 1e-6)
+        g0, g1, g2 = _cross(u0, u1, u2, b0, b1, b2)
+        gg = (g0 / c_, g1 / c_, g2 / c_)
+        _attitude_cov(st, v)
+        pr = v.Pr
+        var = par[C_FVAR] / (total_ref * total_ref)
+        for i in range(3):
+            for j in range(3):
+                var += gg[i] * pr[i, j] * gg[j]
+        return abs(dip - dip_ref) > min(par[C_DTOL] / RAD2DEG, k * math.sqrt(var))
     return abs((dip - dip_ref) * RAD2DEG) > par[C_DTOL]
 
 
@@ -1058,7 +1074,7 @@ def _update(par, st, v, t, a0, a1, a2, mag_ok, m0, m1, m2):
             st[S_LEARNT] = 1.0
     quality = 0
     use_mag = mag_ok and st[S_BNSET] != 0.0
-    if use_mag and _mag_disturbed(par, st, t, b0, b1, b2):
+    if use_mag and _mag_disturbed(par, st, v, t, b0, b1, b2):
         use_mag = False
         quality |= MAG_DISTURBED
     if use_mag and st[S_HEADING] == 0.0:
@@ -1579,6 +1595,7 @@ def rss_config(filt: RssUKF) -> np.ndarray:
     par[C_RADIUS], par[C_DELAY], par[C_MDELAY] = filt.radius_m, filt.delay_s, filt.mag_delay_s
     par[C_LEAD] = filt.lead_s
     par[C_MIDPOINT] = 1.0 if p.rate_midpoint else 0.0
+    par[C_DIPB] = 1.0 if p.dip_from_budget else 0.0
     lim = filt._limits
     par[C_LIMA], par[C_LIMM] = lim["accel_range_mps2"], lim["mag_range_nT"]
     par[C_LIMW] = lim["gyro_range_rps"]
@@ -1636,7 +1653,8 @@ COMPILED_OPTIONS = frozenset(
     {
         "gyro_noise_rps", "gyro_bias_walk_rps", "vib_std_mps2", "vib_tau_s", "accel_std_mps2", "mag_std_nT",
         "p0_attitude_rad", "p0_gyro_bias_rps", "use_gyro", "use_mag", "use_vibration_state",
-        "use_centripetal", "use_delay", "rate_midpoint", "field_tolerance", "dip_tolerance_deg", "use_gate",
+        "use_centripetal", "use_delay", "rate_midpoint", "dip_from_budget", "field_tolerance",
+        "dip_tolerance_deg", "use_gate",
         "mag_heading_only", "align_s", "field_learn_s", "alpha", "beta", "kappa", "gyro_align_s",
         "reference_rate_hz", "scale_noise_with_rate", "gravity_tau_s", "use_accel_bias",
         "p0_accel_bias_mps2", "accel_bias_walk_mps2", "use_velocity_state", "velocity_std_mps",
