@@ -15,7 +15,7 @@ accelerometer before both passes. For re-processing logged data: ``step`` is not
 Without a magnetometer it follows rss-ukf's rule: flagged ``NO_MAGNETOMETER``, the azimuth the
 free-running heading (finite), its sigma pi (180 deg); where only one pass has a heading (a
 magnetometer that starts late: the backward pass carries its heading back), the fused heading
-is that pass's (the other's is turned to it, its variance ``HEADING_UNKNOWN_VAR``). The
+is that pass's (the other's is turned to it, ``HEADING_UNKNOWN_VAR`` added to its variance). The
 backward pass starts from what the forward one learnt (the reference field where the stream has
 no field model, and gravity), as a warm start does not align; where neither pass has an
 attitude the output is rss-ukf's "know nothing" (angles 0, sigmas pi, flagged ``SETTLING``):
@@ -48,8 +48,8 @@ from rssbench.sim.stream import Quality, SensorFrame, SensorStream
 
 #: the forward pass's final covariance, times this, starts the backward pass
 BACKWARD_START_INFLATION = 4.0
-#: a pass's heading variance (rad^2) where it has no heading and the other pass has one: the
-#: fusion's gain on it is then 1 to 1e-10 (the other's heading, and its variance)
+#: added to a pass's heading variance (rad^2) where it has no heading and the other pass has one:
+#: the fusion's gain on it is then 1 to 1e-10 (the other's heading, and its variance)
 HEADING_UNKNOWN_VAR = 1.0e4
 
 
@@ -144,12 +144,17 @@ class RssRTS(AttitudeFilter):
         # forward pass has none before it, the backward pass, started from the forward pass's
         # end, carries it back there): that pass's heading is the other's and unknown to it.
         no_mag = np.uint16(Quality.NO_MAGNETOMETER)
-        nm_f, nm_b = (qual_f & no_mag) != 0, (qual_b & no_mag) != 0
-        finite = np.all(np.isfinite(q_f), axis=1) & np.all(np.isfinite(q_b), axis=1)
+        fin_f, fin_b = np.all(np.isfinite(q_f), axis=1), np.all(np.isfinite(q_b), axis=1)
+        # a pass with no attitude there (not aligned yet) has no heading either
+        nm_f, nm_b = ((qual_f & no_mag) != 0) | ~fin_f, ((qual_b & no_mag) != 0) | ~fin_b
+        finite = fin_f & fin_b
         for one, q_x, p_x, q_o in ((nm_f & ~nm_b, q_f, p_f, q_b), (nm_b & ~nm_f, q_b, p_b, q_f)):
             idx = np.flatnonzero(one & finite)
             if idx.size:
-                half = 0.5 * wrap_pi(quat_to_survey(q_o[idx])[0] - quat_to_survey(q_x[idx])[0])
+                # the turn about the vertical from q_x to q_o: the twist about NED z of q_o q_x^-1
+                # (not the azimuths' difference, which is ill-defined near the vertical)
+                r = quat_multiply(q_o[idx], quat_conjugate(q_x[idx]))
+                half = np.arctan2(r[:, 3], r[:, 0])
                 turn = np.zeros((idx.size, 4))
                 turn[:, 0], turn[:, 3] = np.cos(half), np.sin(half)  # about the vertical
                 q_x[idx] = quat_normalize(quat_multiply(turn, q_x[idx]))

@@ -185,6 +185,11 @@ CONSIDER_FIELD = [STATE_DIM - 1]
 
 #: seconds after initialisation before the magnetometer's dip is checked against the attitude
 DIP_CHECK_AFTER_S = 10.0
+#: a magnetometer flagged disturbed by the error-budget tolerances on every sample for this long is
+#: taken for a reference that is wrong (a site's dip or total off by more than its budget), not a
+#: passing disturbance: from then on the fixed ``field_tolerance`` and ``dip_tolerance_deg``
+#: judge it (latched; before, the budget would have shut the magnetometer out for good)
+BUDGET_PERSIST_S = 30.0
 #: the alignment waits this long after the first sample for one that has every channel the
 #: stream carries (a tool's first sample often lacks its magnetometer or gyro frame: aligned on,
 #: the filter learnt no reference field and had no azimuth for the whole run), then aligns on
@@ -548,6 +553,8 @@ class RssUKF(AttitudeFilter):
         self._earth_h: np.ndarray | None = None
         #: a magnetometer has given the heading (at the alignment, or later: _acquire_heading)
         self._heading = False
+        self._dist_since: float | None = None  # the start of this run of disturbed samples
+        self._budget_off = False  # the budget tolerances given up for the fixed ones (latched)
         self._hd_sum = np.zeros(2)  # the late heading's window: the field's horizontal part, NED
         self._hd_t0: float | None = None
         self._t_field0: float | None = None  # the learnt field's first sample, when after _t0
@@ -1071,7 +1078,7 @@ class RssUKF(AttitudeFilter):
         p, b_ref = self.params, self._b_n
         total_ref = float(np.linalg.norm(b_ref))
         total = float(np.linalg.norm(mag))
-        k = p.disturbance_sigmas
+        k = 0.0 if self._budget_off else p.disturbance_sigmas
         tol = p.field_tolerance * total_ref
         if k > 0.0:
             tol = min(tol, k * float(np.sqrt(self._field_var)))
@@ -1150,9 +1157,16 @@ class RssUKF(AttitudeFilter):
                 self._field_learnt = True
         use_mag = mag_ok and self._b_n is not None
         quality = 0
-        if use_mag and self._mag_disturbed(mag, frame.t_s):
-            use_mag = False
-            quality |= Quality.MAG_DISTURBED
+        if use_mag:
+            if self._mag_disturbed(mag, frame.t_s):
+                use_mag = False
+                quality |= Quality.MAG_DISTURBED
+                if self._dist_since is None:
+                    self._dist_since = frame.t_s
+                elif frame.t_s - self._dist_since > BUDGET_PERSIST_S:
+                    self._budget_off = True  # the reference is off, not the field: BUDGET_PERSIST_S
+            else:
+                self._dist_since = None
         if use_mag and not self._heading:
             use_mag = self._acquire_heading(frame.t_s, mag)
         self._mag_now = use_mag  # hx predicts the magnetometer only when it is there

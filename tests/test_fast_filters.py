@@ -282,6 +282,31 @@ def test_the_disturbance_tolerance_is_transcribed_exactly(sigmas, budget):
     assert (disturbed[~window].mean() > 0.05) == (sigmas == 1.0)
 
 
+def test_the_budgets_latch_on_a_wrong_site_field_is_transcribed_exactly():
+    """A site dip 2 deg off (more than its budget): flagged until ``BUDGET_PERSIST_S`` of it,
+    then the fixed tolerances (the latch): the same flags, sample for sample, and the outputs to
+    the round-off tolerance."""
+    import foreign_gen as fg
+
+    from rssbench.filter.rss_ukf import BUDGET_PERSIST_S
+
+    gen = replace(fg.baseline(), duration_s=50.0)
+    cols = fg.generate(gen)
+    s = SensorStream(
+        t_s=cols["t_s"], accel_mps2=np.column_stack([cols[k] for k in fg.ACCEL]),
+        mag_nT=np.column_stack([cols[k] for k in fg.MAG]),
+        gyro_rps=np.column_stack([cols[k] for k in fg.GYRO]),
+        meta={"g_mps2": gen.g_mps2, "total_field_nT": gen.field_nT, "dip_deg": gen.dip_deg + 2.0,
+              "declination_deg": gen.declination_deg, "latitude_deg": gen.latitude_deg},
+    )  # fmt: skip
+    cfg = FilterConfig.from_stream(s)
+    fast, ref = FastRssUKF(cfg).run(s), RssUKF(cfg).run(s)
+    assert_matches_oracle(fast, ref)
+    flagged = np.flatnonzero(fast.quality & Quality.MAG_DISTURBED)
+    assert flagged.size and s.t_s[flagged[-1]] - s.t_s[flagged[0]] == pytest.approx(BUDGET_PERSIST_S, abs=1.0)
+    assert s.t_s[flagged[-1]] < 45.0
+
+
 def test_the_hard_iron_estimate_is_transcribed_exactly():
     """The magnetometer's hard-iron estimate (the site's field given: window means of the residual
     across the heading and toolface directions, where the tool turned through a whole turn) on

@@ -1207,6 +1207,36 @@ def test_a_field_turned_in_dip_by_two_degrees_is_flagged_by_the_budget_and_the_h
     assert err[True][1] < 0.7 * err[False][1], err
 
 
+@pytest.mark.parametrize("wrong", ["dip", "total"])
+def test_a_site_field_off_by_more_than_its_budget_is_judged_by_the_fixed_tolerances_in_time(wrong):
+    """The site's field as the user states it is off: its dip by 2 deg, or its total by 3 %, more
+    than the error budget allows (about 1 deg, 875 nT). Every sample is then flagged, but a field
+    that far off for ``BUDGET_PERSIST_S`` is the reference's error, not a passing disturbance:
+    from then on the fixed 5 % / 5 deg judge it, the magnetometer is used again and the azimuth
+    is known (without the latch it stayed shut out for good). A field off by less than its
+    budget is never flagged."""
+    from rssbench.filter.rss_ukf import BUDGET_PERSIST_S
+
+    s, stream = _foreign(duration_s=70.0)
+    dip = s.dip_deg + (2.0 if wrong == "dip" else 0.0)
+    total = s.field_nT * (1.03 if wrong == "total" else 1.0)
+    meta = {**stream.meta, "g_mps2": s.g_mps2, "total_field_nT": total, "dip_deg": dip}
+    stream = replace(stream, meta=meta)
+    f = FastRssUKF(FilterConfig.from_stream(stream))
+    out = f.run(stream)
+    flagged = (out.quality & Quality.MAG_DISTURBED) != 0
+    t = stream.t_s
+    first = t[np.flatnonzero(flagged)[0]]
+    last = t[np.flatnonzero(flagged)[-1]]
+    assert first < 20.0 and BUDGET_PERSIST_S - 1.0 < last - first < BUDGET_PERSIST_S + 1.0, (first, last)
+    late = t > last + 5.0
+    azi_err = np.rad2deg(np.abs(wrap_pi(out.azi_rad - stream.truth.azi_rad)))[late]
+    assert azi_err.max() < 3.0, azi_err.max()
+    assert not np.any(out.quality[late] & Quality.NO_MAGNETOMETER)
+    small = replace(stream, meta={**meta, "total_field_nT": s.field_nT * 1.01, "dip_deg": s.dip_deg + 0.2})
+    assert not np.any(FastRssUKF(FilterConfig.from_stream(small)).run(small).quality & Quality.MAG_DISTURBED)
+
+
 # -- a magnetometer that starts late (its columns there, its values missing at first) ------------
 
 
@@ -1219,9 +1249,14 @@ def _late_magnetometer(late_s: float, learnt: bool, **changes):
     mag = stream.mag_nT.copy()
     mag[stream.t_s < late_s] = np.nan
     meta = {**stream.meta, "g_mps2": s.g_mps2}
-    if not learnt:
-        meta["field_ned_nT"] = fg.field_ned_nT(s).tolist()
-    return s, replace(stream, mag_nT=mag, meta=meta)
+    if not learnt:  # the site's field as a user states it (FilterConfig builds field_ned_nT)
+        meta.update(total_field_nT=s.field_nT, dip_deg=s.dip_deg)
+    out = replace(stream, mag_nT=mag, meta=meta)
+    options = FilterConfig.from_stream(out).options
+    assert ("field_ned_nT" in options) != learnt
+    field = fg.field_ned_nT(s)
+    np.testing.assert_allclose(options.get("field_ned_nT", field), field, rtol=1e-12)
+    return s, out
 
 
 @pytest.mark.parametrize("learnt", [False, True], ids=["site-field", "learnt-field"])
@@ -1307,6 +1342,13 @@ def test_rss_rts_carries_a_late_magnetometers_heading_back_to_the_start():
     assert np.all(np.rad2deg(out.azi_sigma_rad[early]) < 1.0)
     inc_err = np.rad2deg(np.abs(out.inc_rad - stream.truth.inc_rad))
     assert inc_err[early].max() < 0.3, inc_err[early].max()
+    # never a magnetometer (its columns NaN throughout), a learnt field: neither pass has a
+    # heading, and where the forward pass has no attitude yet the backward pass's free-running
+    # heading is no heading either: flagged, sigma pi, on every sample
+    _, never = _late_magnetometer(1e9, learnt=True, duration_s=8.0)
+    out = RssRTS(FilterConfig.from_stream(never)).run(never)
+    assert np.all(out.quality & Quality.NO_MAGNETOMETER)
+    np.testing.assert_array_equal(out.azi_sigma_rad, np.pi)
 
 
 # -- the rate that turns the attitude over an interval -------------------------------------------

@@ -93,6 +93,7 @@ from rssbench.filter.rss_ukf import (
     ACCEL_BIAS_PRIOR_WINDOWS,
     ACCEL_BIAS_TILT_SIGMA,
     ALIGN_WAIT_S,
+    BUDGET_PERSIST_S,
     DIP_CHECK_AFTER_S,
     FIELD_STATE_HOLD_S,
     FIELD_STATE_SPIN_RPS,
@@ -188,7 +189,7 @@ _S, S_SIZE = _layout(
         ("spin_sum", 1), ("spin_t0", 1), ("spin_t0_set", 1), ("spinning", 1), ("spin_last", 1),
         ("consider", 1), ("e_free", 1), ("e_h", 2), ("e_h_set", 1),
         ("heading", 1), ("hd_sum", 2), ("hd_t0", 1), ("hd_t0_set", 1), ("t_f0", 1), ("t_f0_set", 1),
-        ("w_step", 3),
+        ("w_step", 3), ("dist_since", 1), ("dist_set", 1), ("budget_off", 1),
         # scratch of one step
         ("sig", NPTS * N), ("L", N * N), ("sh", NPTS * 6), ("zp", 6), ("S", 36), ("pxz", N * 6),
         ("K", N * 6), ("KS", N * 6), ("Ls", 36), ("r", NPTS * N), ("qn", NPTS * 4), ("y", 6), ("z", 6),
@@ -236,6 +237,7 @@ S_HEADING, S_HDSUM, S_HDT0, S_HDT0SET, S_TF0, S_TF0SET = (
     _S[k] for k in ("heading", "hd_sum", "hd_t0", "hd_t0_set", "t_f0", "t_f0_set")
 )
 S_WSTEP = _S["w_step"]
+S_DSINCE, S_DSET, S_BOFF = _S["dist_since"], _S["dist_set"], _S["budget_off"]
 S_SIG, S_L, S_SH, S_ZP, S_SS, S_PXZ, S_K, S_KS, S_LS, S_R, S_QN, S_Y, S_Z, S_RD, S_SIG3, S_L3, S_ANG, S_U = (
     _S[k]
     for k in ("sig", "L", "sh", "zp", "S", "pxz", "K", "KS", "Ls", "r", "qn", "y", "z", "rd", "sig3", "L3",
@@ -978,7 +980,7 @@ def _mag_disturbed(par, st, v, t, b0, b1, b2):
     bn0, bn1, bn2 = st[S_BN], st[S_BN + 1], st[S_BN + 2]
     total_ref = math.sqrt(bn0 * bn0 + bn1 * bn1 + bn2 * bn2)
     total = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
-    k = par[C_DISTK]
+    k = 0.0 if st[S_BOFF] != 0.0 else par[C_DISTK]
     tol = par[C_FTOL] * total_ref
     if k > 0.0:
         tol = min(tol, k * math.sqrt(par[C_FVAR]))
@@ -1074,9 +1076,16 @@ def _update(par, st, v, t, a0, a1, a2, mag_ok, m0, m1, m2):
             st[S_LEARNT] = 1.0
     quality = 0
     use_mag = mag_ok and st[S_BNSET] != 0.0
-    if use_mag and _mag_disturbed(par, st, v, t, b0, b1, b2):
-        use_mag = False
-        quality |= MAG_DISTURBED
+    if use_mag:
+        if _mag_disturbed(par, st, v, t, b0, b1, b2):
+            use_mag = False
+            quality |= MAG_DISTURBED
+            if st[S_DSET] == 0.0:
+                st[S_DSINCE], st[S_DSET] = t, 1.0
+            elif t - st[S_DSINCE] > BUDGET_PERSIST_S:
+                st[S_BOFF] = 1.0  # the reference is off, not the field (the oracle's latch)
+        else:
+            st[S_DSET] = 0.0
     if use_mag and st[S_HEADING] == 0.0:
         use_mag = _acquire_heading(par, st, v, t, b0, b1, b2)
     st[S_MAGNOW] = 1.0 if use_mag else 0.0
