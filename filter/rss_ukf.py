@@ -1116,7 +1116,10 @@ class RssUKF(AttitudeFilter):
         ``p0_attitude_rad`` as its variance: ``P <- J P J^T + p0^2 u u^T`` with ``J = I - u u^T``
         on the attitude rows. Feeding the UKF a heading that is off by any angle (the free-running
         one is 0 at the start) instead tilted the inclination by a degree and took a minute to
-        recover. Returns whether the heading is now known (this sample then updates with it)."""
+        recover. The velocity state (navigation frame) and the accelerometer bias estimate's
+        window mean of ``C_nb`` are not turned with it (a review tried the velocity: slightly
+        worse; both are short-lived). Returns whether the heading is now known (this sample then
+        updates with it)."""
         p, ukf = self.params, self.ukf
         q_seen = quat_multiply(self.q, rotvec_to_quat(-self._w * self.mag_delay_s))
         m_n = rotate_to_nav(q_seen, mag)
