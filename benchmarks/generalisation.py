@@ -3,7 +3,7 @@
     python benchmarks/generalisation.py [--quick] [--seconds 120] [--settle 60] [--broad DIR] [--seeds 5]
 
 Five Markdown tables on stdout (the main one, with and without metadata, the ablation, BROAD's
-time alignment, over seeds); the command above regenerates them all (about 3 min on 2 cores, the seeds table
+time alignment, over seeds); the command above regenerates them all (about 10 min on 2 cores, the seeds table
 included; ``--quick``: 15 s).
 
 **The main table.** Rows are streams, columns filters (``raw``, ``rss-ukf``, ``paper-ukf``,
@@ -45,8 +45,10 @@ their difference (issue 13's goal: within 0.02 deg).
 (0.1 g flat to DC) leaves a different mean acceleration in each 120 s run, worth 0.04-0.15 deg of
 inclination on the baseline. The seeds table runs rss-ukf and the peers on every foreign stream
 drawn with ``--seeds`` seeds (its vibration, noise, gyro bias and shocks), through the same CSV
-path: the mean, the worst seed, the ratio of the means, and on how many seeds rss-ukf meets the
-stream's goal (:func:`foreign_goal`).
+path: the mean, the worst seed, the ratio of the means, on how many seeds rss-ukf meets the
+stream's goal (:func:`foreign_goal`), and rss-ukf's 2-sigma coverage and errors in sigmas over
+all the seeds' samples together: where one run's slowly moving error makes its own coverage all
+or nothing, the seeds say whether the sigma matches the errors' spread.
 
 **BROAD's time alignment** (a diagnostic: nothing is tuned on it). Each filter's BROAD scores
 with its estimate of sample ``k + shift`` set against the truth of sample ``k``
@@ -437,11 +439,13 @@ def seed_runs(
 ) -> dict[str, dict[str, np.ndarray]]:  # fmt: skip
     """Each foreign stream drawn with each seed (the generator's vibration, noise, gyro bias and
     shocks: its ``seed``), through the same CSV path and site flags as the main table: per
-    stream and filter, the cells, ``(len(seeds), 2)`` (NaN where the filter refuses the stream or
-    the azimuth is unknown)."""
+    stream and filter, ``(len(seeds), 4)``: the cell's inclination and azimuth RMS, then the
+    2-sigma inclination coverage and the errors in sigmas, RMS (:func:`cover_foreign`,
+    :func:`honesty_foreign`; NaN for a filter without an error model). NaN where the filter
+    refuses the stream or the azimuth is unknown."""
     out: dict[str, dict[str, np.ndarray]] = {}
     for label, s in scenarios.items():
-        cells: dict[str, list[tuple[float, float]]] = {n: [] for n in names}
+        cells: dict[str, list[tuple[float, ...]]] = {n: [] for n in names}
         for seed in seeds:
             drawn = replace(s, seed=seed)
             path = foreign_gen.write_csv(foreign_gen.generate(drawn), folder / f"{label}-seed{seed}.csv")
@@ -450,22 +454,32 @@ def seed_runs(
                 try:
                     est = make(name, cfg).run(stream)
                 except InputError:
-                    cells[name].append((np.nan, np.nan))
+                    cells[name].append((np.nan,) * 4)
                     continue
-                cells[name].append(score_foreign(est, stream, cfg, settle_s))
+                honest = (np.nan, np.nan)
+                if check_filter_name(name).has_sigma:
+                    honest = (cover_foreign(est, stream, settle_s), honesty_foreign(est, stream, settle_s))
+                cells[name].append((*score_foreign(est, stream, cfg, settle_s), *honest))
         out[label] = {n: np.array(c, dtype=float) for n, c in cells.items()}
     return out
 
 
 def seed_table(runs: dict[str, dict[str, np.ndarray]]) -> str:
     """The Markdown table over seeds: per stream, each filter's mean inclination (its worst seed
-    in brackets) / mean azimuth, rss-ukf's mean inclination over the better peer's, and on how
-    many seeds rss-ukf meets the stream's inclination and azimuth goals (:func:`foreign_goal`)."""
+    in brackets) / mean azimuth, rss-ukf's mean inclination over the better peer's, on how many
+    seeds rss-ukf meets the stream's inclination and azimuth goals (:func:`foreign_goal`), and
+    rss-ukf's honesty over the seeds together: the share of all the seeds' counted samples
+    within 2 sigma (the mean of the seeds' coverages: every seed counts as many samples) and the
+    errors in sigmas, RMS over all of them. One run's error moves slowly (a bias the data cannot
+    separate, the walk of the vibration's mean), so its own coverage is nearly all or nothing;
+    over the seeds it says whether the sigma matches the spread of the errors. ``n/a`` where the
+    cells hold no honesty columns."""
     names = next(iter(runs.values())).keys() if runs else SEED_FILTERS
     lines = [
         "| stream | " + " | ".join(f"{n}: inc (worst) / azi" for n in names)
-        + f" | {IMPROVED} inc / best peer's | {IMPROVED} seeds within the goal: inc, azi |",
-        "|---|" + "---:|" * (len(names) + 2),
+        + f" | {IMPROVED} inc / best peer's | {IMPROVED} seeds within the goal: inc, azi"
+        + f" | {COVERAGE_COLUMN} over the seeds | {HONESTY_COLUMN} over the seeds |",
+        "|---|" + "---:|" * (len(names) + 4),
     ]  # fmt: skip
 
     def cell(c: np.ndarray) -> str:
@@ -490,7 +504,11 @@ def seed_table(runs: dict[str, dict[str, np.ndarray]]) -> str:
         inc_ok = int(np.sum(own[:, 0] <= inc_goal))
         azi_ok = f"{int(np.sum(own[:, 1] <= azi_goal))}/{n}" if np.all(np.isfinite(own[:, 1])) else "n/a"
         cells = " | ".join(cell(c) for c in per.values())
-        lines.append(f"| {label} | {cells} | {ratio} | {inc_ok}/{n}, {azi_ok} |")
+        cover, honest = "n/a", "n/a"
+        if own.shape[1] >= 4 and np.any(ok := np.isfinite(own[:, 2]) & np.isfinite(own[:, 3])):
+            cover = fmt_share(float(np.mean(own[ok, 2])))
+            honest = f"{np.sqrt(np.mean(own[ok, 3] ** 2)):.2f}"
+        lines.append(f"| {label} | {cells} | {ratio} | {inc_ok}/{n}, {azi_ok} | {cover} | {honest} |")
     return "\n".join(lines)
 
 
@@ -701,10 +719,11 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"\nThe foreign streams over {n_seeds} seeds (0 to {n_seeds - 1}; seed 0 is the main table's):"
             " each filter's mean inclination RMS (its worst seed) / mean azimuth RMS, deg after"
-            f" {args.settle:g} s, and on how many seeds {IMPROVED} meets issue 13's goal for the stream"
+            f" {args.settle:g} s, on how many seeds {IMPROVED} meets issue 13's goal for the stream"
             f" (inclination / azimuth <= {FOREIGN_GOAL_DEG[0]:g} / {FOREIGN_GOAL_DEG[1]:g}; "
             + ", ".join(f"{k} {i:g} / {a:g}" for k, (i, a) in FOREIGN_GOAL_EXCEPTIONS.items())
-            + "):\n"
+            + f"), and {IMPROVED}'s 2-sigma coverage and errors in sigmas (RMS) over all the seeds'"
+            " samples together:\n"
         )
         print(seed_table(runs))
     return 0

@@ -71,6 +71,22 @@ def cut(s: SensorStream, n: int, **channels) -> SensorStream:
     )
 
 
+def foreign_stream(gen, cols: dict | None = None, mag: np.ndarray | None = None, **meta) -> SensorStream:
+    """The independent generator's stream ``gen`` (its columns ``cols``, generated where not given;
+    ``mag`` in place of its magnetometer's) as a SensorStream with the site's meta (gravity, the
+    field's total and dip, declination, latitude), ``meta`` added or overriding."""
+    import foreign_gen as fg
+
+    cols = fg.generate(gen) if cols is None else cols
+    site = {"g_mps2": gen.g_mps2, "total_field_nT": gen.field_nT, "dip_deg": gen.dip_deg,
+            "declination_deg": gen.declination_deg, "latitude_deg": gen.latitude_deg}  # fmt: skip
+    return SensorStream(
+        t_s=cols["t_s"], accel_mps2=np.column_stack([cols[k] for k in fg.ACCEL]),
+        mag_nT=np.column_stack([cols[k] for k in fg.MAG]) if mag is None else mag,
+        gyro_rps=np.column_stack([cols[k] for k in fg.GYRO]), meta={**site, **meta},
+    )  # fmt: skip
+
+
 def spoil(s: SensorStream, seed: int = 0) -> SensorStream:
     """Bad input of every kind: NaN (the first sample too), a saturated axis of each sensor, a
     0.3 s gap in time, a magnetised collar (total field +30%), a NaN rpm."""
@@ -220,15 +236,7 @@ def test_the_accelerometer_bias_estimate_is_transcribed_exactly():
     import foreign_gen as fg
 
     gen = replace(fg.baseline(), accel_bias_g=0.01, duration_s=18.0, radius_m=0.03, stick_slip=True)
-    cols = fg.generate(gen)
-    stream = SensorStream(
-        t_s=cols["t_s"], accel_mps2=np.column_stack([cols[k] for k in fg.ACCEL]),
-        mag_nT=np.column_stack([cols[k] for k in fg.MAG]),
-        gyro_rps=np.column_stack([cols[k] for k in fg.GYRO]),
-        meta={"g_mps2": gen.g_mps2, "total_field_nT": gen.field_nT, "dip_deg": gen.dip_deg,
-              "declination_deg": gen.declination_deg, "latitude_deg": gen.latitude_deg},
-    )  # fmt: skip
-    s = spoil(stream, seed=5)
+    s = spoil(foreign_stream(gen), seed=5)
     cfg = FilterConfig.from_stream(s)
     params = RssUKFParams(alpha=1.0, accel_bias_window_s=0.5)
     fast_f, ref_f = FastRssUKF(cfg, params), RssUKF(cfg, params)
@@ -266,12 +274,7 @@ def test_the_disturbance_tolerance_is_transcribed_exactly(sigmas, budget):
     steel = (cols["t_s"] >= 12.0) & (cols["t_s"] < 20.0)
     mag[steel] += q[steel].inv().apply(1200.0 * b_n / np.linalg.norm(b_n))
     mag[window & ~steel] += q[window & ~steel].inv().apply(turned - b_n)
-    s = SensorStream(
-        t_s=cols["t_s"], accel_mps2=np.column_stack([cols[k] for k in fg.ACCEL]), mag_nT=mag,
-        gyro_rps=np.column_stack([cols[k] for k in fg.GYRO]),
-        meta={"g_mps2": gen.g_mps2, "total_field_nT": gen.field_nT, "dip_deg": gen.dip_deg,
-              "declination_deg": gen.declination_deg, "latitude_deg": gen.latitude_deg},
-    )  # fmt: skip
+    s = foreign_stream(gen, cols, mag)
     cfg = FilterConfig.from_stream(s)
     params = RssUKFParams(disturbance_sigmas=sigmas, dip_from_budget=budget)
     fast, ref = FastRssUKF(cfg, params).run(s), RssUKF(cfg, params).run(s)
@@ -291,14 +294,7 @@ def test_the_budgets_latch_on_a_wrong_site_field_is_transcribed_exactly():
     from rssbench.filter.rss_ukf import BUDGET_PERSIST_S
 
     gen = replace(fg.baseline(), duration_s=50.0)
-    cols = fg.generate(gen)
-    s = SensorStream(
-        t_s=cols["t_s"], accel_mps2=np.column_stack([cols[k] for k in fg.ACCEL]),
-        mag_nT=np.column_stack([cols[k] for k in fg.MAG]),
-        gyro_rps=np.column_stack([cols[k] for k in fg.GYRO]),
-        meta={"g_mps2": gen.g_mps2, "total_field_nT": gen.field_nT, "dip_deg": gen.dip_deg + 2.0,
-              "declination_deg": gen.declination_deg, "latitude_deg": gen.latitude_deg},
-    )  # fmt: skip
+    s = foreign_stream(gen, dip_deg=gen.dip_deg + 2.0)
     cfg = FilterConfig.from_stream(s)
     fast, ref = FastRssUKF(cfg).run(s), RssUKF(cfg).run(s)
     assert_matches_oracle(fast, ref)
@@ -324,18 +320,10 @@ def test_the_hard_iron_estimate_is_transcribed_exactly():
         gen = replace(
             fg.baseline(), mag_bias_nT=(150.0, -100.0, 300.0), duration_s=25.0, stick_slip=stick_slip
         )
-        cols = fg.generate(gen)
-        gyro = np.column_stack([cols[k] for k in fg.GYRO])
-        meta = {"g_mps2": gen.g_mps2, "total_field_nT": gen.field_nT, "dip_deg": gen.dip_deg,
-                "declination_deg": gen.declination_deg, "latitude_deg": gen.latitude_deg,
-                "mag_bias_nT": 230.0, "mag_noise_nT": 20.0}  # fmt: skip
+        meta: dict[str, float] = {"mag_bias_nT": 230.0, "mag_noise_nT": 20.0}
         if stick_slip:
             meta.update(accel_range_mps2=196.0, mag_range_nT=1e5, gyro_range_rps=50.0)
-        stream = SensorStream(
-            t_s=cols["t_s"], accel_mps2=np.column_stack([cols[k] for k in fg.ACCEL]),
-            mag_nT=np.column_stack([cols[k] for k in fg.MAG]), gyro_rps=gyro, meta=meta,
-        )  # fmt: skip
-        return spoil(stream, seed=5)
+        return spoil(foreign_stream(gen, **meta), seed=5)
 
     params = RssUKFParams(alpha=1.0, accel_bias_window_s=0.5)
     for stick_slip in (True, False):

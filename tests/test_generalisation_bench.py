@@ -22,7 +22,7 @@ import generalisation as bench
 from rssbench.errors import InputError
 from rssbench.filter.geometry.attitude import wrap_pi
 from rssbench.filter.interface.base import AttitudeStream, FilterConfig
-from rssbench.filter.metrics.truth import attitude_errors
+from rssbench.filter.metrics.truth import attitude_errors, normalised_error_rms, sigma_coverage
 from rssbench.filter.peers.vqf_peer import VqfPeer
 from rssbench.filter.registry import make_filter
 from rssbench.sim.broad import read_broad
@@ -164,11 +164,14 @@ def test_peer_ratio_and_table_cells():
 def test_seed_table_holds_means_worst_seeds_ratios_and_goals():
     """The seeds table from known cells: means, the worst seed, the ratio to the better peer's
     mean, and the seeds within the stream's goal (the issue's exceptions: 0.2 deg at 2 g, 3 deg of
-    azimuth at inclination 1 deg); an unknown azimuth or a refused filter is ``n/a``/``refused``."""
+    azimuth at inclination 1 deg), rss-ukf's coverage and errors in sigmas pooled over the seeds;
+    an unknown azimuth, a refused filter or cells without honesty columns are ``n/a``/``refused``."""
     nan = float("nan")
     runs = {
         "baseline": {
-            "rss-ukf": np.array([[0.05, 0.2], [0.15, 0.6]]),
+            # with its honesty columns: coverage 100 % and 80 % pool to 90 %, errors of 0.5 and
+            # 1.5 sigma RMS to sqrt((0.25 + 2.25) / 2) = 1.118
+            "rss-ukf": np.array([[0.05, 0.2, 1.0, 0.5], [0.15, 0.6, 0.8, 1.5]]),
             "vqf": np.array([[0.2, 0.5], [0.2, 0.5]]),
             "imufusion": np.array([[nan, nan], [nan, nan]]),
         },
@@ -189,15 +192,20 @@ def test_seed_table_holds_means_worst_seeds_ratios_and_goals():
         },
     }
     lines = [ln.split(" | ")[1:] for ln in bench.seed_table(runs).splitlines()]
-    assert lines[2] == ["0.100 (0.150) / 0.400", "0.200 (0.200) / 0.500", "refused", "0.50x", "1/2, 1/2 |"]
+    assert lines[2] == [
+        "0.100 (0.150) / 0.400", "0.200 (0.200) / 0.500", "refused", "0.50x", "1/2, 1/2", "90.0%", "1.12 |"
+    ]  # fmt: skip
     assert lines[3] == [
-        "0.200 (0.250) / 0.400", "0.200 (0.300) / 0.500", "1.000 (1.000) / 1.000", "1.00x", "1/2, 2/2 |"
+        "0.200 (0.250) / 0.400", "0.200 (0.300) / 0.500", "1.000 (1.000) / 1.000", "1.00x", "1/2, 2/2", "n/a",
+        "n/a |"
     ]  # fmt: skip
     assert lines[4] == [
-        "0.100 (0.100) / n/a", "0.200 (0.200) / n/a", "0.400 (0.400) / n/a", "0.50x", "2/2, n/a |"
+        "0.100 (0.100) / n/a", "0.200 (0.200) / n/a", "0.400 (0.400) / n/a", "0.50x", "2/2, n/a", "n/a",
+        "n/a |"
     ]  # fmt: skip
     assert lines[5] == [
-        "0.200 (0.300) / 0.300", "0.200 (0.200) / 0.500, refused on 1", "refused", "0.50x", "1/2, 2/2 |"
+        "0.200 (0.300) / 0.300", "0.200 (0.200) / 0.500, refused on 1", "refused", "0.50x", "1/2, 2/2",
+        "n/a", "n/a |"
     ]  # fmt: skip
     assert bench.foreign_goal("inc-1deg") == (0.1, 3.0) and bench.foreign_goal("baseline") == (0.1, 0.5)
     assert bench.foreign_goal("stick-slip-0-200rpm") == (0.2, 0.5)
@@ -488,9 +496,21 @@ def test_quick_run_prints_the_tables_its_functions_compute(capsys, tmp_path):
     seed0 = numbers(main_rows["foreign: baseline"]["rss-ukf"])[0]
     s1 = replace(s, seed=1)
     stream1, cfg1 = bench.foreign_config(read_stream(write_csv(generate(s1), tmp_path / "b1.csv")), site(s1))
-    seed1 = bench.score_foreign(make_filter("rss-ukf", cfg1).run(stream1), stream1, cfg1, 60.0)[0]
+    est1 = make_filter("rss-ukf", cfg1).run(stream1)
+    seed1 = bench.score_foreign(est1, stream1, cfg1, 60.0)[0]
     assert mean_inc == pytest.approx((seed0 + seed1) / 2, abs=1.5e-3)
     assert worst == pytest.approx(max(seed0, seed1), abs=1e-3)
+    # the honesty over the seeds: seed 0's coverage and errors in sigmas are the main table's
+    main = main_rows["foreign: baseline"]
+    cover1 = sigma_coverage(est1, stream1.truth, stream1.t_s, 60.0)
+    honest1 = normalised_error_rms(est1, stream1.truth, stream1.t_s, 60.0)
+    pooled = seed_rows["baseline"]
+    assert share(pooled[f"{coverage} over the seeds"]) == pytest.approx(
+        (share(main[coverage]) + cover1) / 2, abs=1.5e-3
+    )
+    assert float(pooled[f"{honesty} over the seeds"]) == pytest.approx(
+        np.sqrt((float(main[honesty]) ** 2 + honest1**2) / 2), abs=1.5e-2
+    )
     assert seed_rows["no-gyro"]["vqf: inc (worst) / azi"] == "refused"
     if broad:  # one cell recomputed apart from the table's plumbing: vqf on the cut BROAD trial
         stream = bench.cut(read_broad(broad[0]), bench.QUICK_BROAD_SECONDS)
