@@ -3,8 +3,8 @@
     python benchmarks/generalisation.py [--quick] [--seconds 120] [--settle 60] [--broad DIR] [--seeds 5]
 
 Five Markdown tables on stdout (the main one, with and without metadata, the ablation, BROAD's
-time alignment, over seeds); the command above regenerates them all (about 10 min on 2 cores, the seeds table
-included; ``--quick``: 15 s).
+time alignment, over seeds); the command above regenerates them all (about 10 min on 2 cores
+shared with other work, 2026-12-17, the seeds table included; ``--quick``: 15 s).
 
 **The main table.** Rows are streams, columns filters (``raw``, ``rss-ukf``, ``paper-ukf``,
 ``white-ukf`` from the registry; the peers ``vqf`` and ``imufusion`` from their classes), then
@@ -469,7 +469,8 @@ def seed_table(runs: dict[str, dict[str, np.ndarray]]) -> str:
     in brackets) / mean azimuth, rss-ukf's mean inclination over the better peer's, on how many
     seeds rss-ukf meets the stream's inclination and azimuth goals (:func:`foreign_goal`), and
     rss-ukf's honesty over the seeds together: the share of all the seeds' counted samples
-    within 2 sigma (the mean of the seeds' coverages: every seed counts as many samples) and the
+    within 2 sigma (the mean of the seeds' coverages: exact where every seed counts as many
+    samples, as here, the same duration and every estimate finite after the settle time) and the
     errors in sigmas, RMS over all of them. One run's error moves slowly (a bias the data cannot
     separate, the walk of the vibration's mean), so its own coverage is nearly all or nothing;
     over the seeds it says whether the sigma matches the spread of the errors. ``n/a`` where the

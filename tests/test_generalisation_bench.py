@@ -185,6 +185,11 @@ def test_seed_table_holds_means_worst_seeds_ratios_and_goals():
             "vqf": np.array([[0.2, nan], [0.2, nan]]),
             "imufusion": np.array([[0.4, nan], [0.4, nan]]),
         },
+        "inc-45deg": {  # rss-ukf's third seed has no honesty (NaN): pooled over the other two
+            "rss-ukf": np.array([[0.1, 0.2, 0.9, 1.0], [0.1, 0.2, 1.0, 2.0], [0.1, 0.2, nan, nan]]),
+            "vqf": np.array([[0.2, 0.5], [0.2, 0.5], [0.2, 0.5]]),
+            "imufusion": np.array([[nan, nan], [nan, nan], [nan, nan]]),
+        },
         "steady-60rpm": {  # vqf refused one seed: the ratio over the seed both ran on
             "rss-ukf": np.array([[0.1, 0.2], [0.3, 0.4]]),
             "vqf": np.array([[0.2, 0.5], [nan, nan]]),
@@ -203,7 +208,9 @@ def test_seed_table_holds_means_worst_seeds_ratios_and_goals():
         "0.100 (0.100) / n/a", "0.200 (0.200) / n/a", "0.400 (0.400) / n/a", "0.50x", "2/2, n/a", "n/a",
         "n/a |"
     ]  # fmt: skip
-    assert lines[5] == [
+    # coverage (0.9 + 1.0) / 2, errors sqrt((1 + 4) / 2) = 1.581: the NaN seed left out
+    assert lines[5][-2:] == ["95.0%", "1.58 |"] and lines[5][4] == "3/3, 3/3"
+    assert lines[6] == [
         "0.200 (0.300) / 0.300", "0.200 (0.200) / 0.500, refused on 1", "refused", "0.50x", "1/2, 2/2",
         "n/a", "n/a |"
     ]  # fmt: skip
