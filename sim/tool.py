@@ -12,7 +12,9 @@ A tool description is a TOML file (``--tool FILE.toml``, or a built-in profile b
     angle_deg = 0.0                # its angular position about the axis, from tool x toward tool y
     delay_s = 0.0                  # the chain's group delay (the reading is this late)
     range_mps2 = 160.0             # full scale (a reading at it is saturated); 0 or absent: unknown
-    noise_mps2 = 0.01              # white noise, 1-sigma per sample
+    noise_mps2 = 0.01              # white noise, 1-sigma per sample (kept in the stream's meta;
+                                   # rss-ukf measures its accelerometer's and gyro's white noise
+                                   # from the readings and reads neither this nor noise_rps)
     bias_mps2 = 0.004              # bias, 1-sigma per axis: rss-ukf's prior for its bias estimate
     [magnetometer]
     axes = ["x", "y", "z"]
@@ -29,7 +31,8 @@ Every key is optional; what is not given is not assumed (a filter estimates it, 
 ``axes = ["-y", "x", "z"]`` says the sensor's x reads the tool's -y, its y the tool's x: the
 columns of a stream in sensor axes are turned into tool axes by :meth:`ToolDescription.to_tool_axes`
 (with the accelerometer's sign convention), and :meth:`ToolDescription.meta` gives the stream meta
-keys a filter reads (``radial_offset_m``, ``sensor_angle_deg``, ``sensor_delay_s``, ...).
+keys a filter reads (``radial_offset_m``, ``sensor_angle_deg``, ``sensor_delay_s``, ...; of the
+noise levels rss-ukf reads the magnetometer's ``noise_nT`` only).
 The tool frame is the project's: z along the tool axis toward the bit, x to the high side at
 toolface 0 (ARCHITECTURE.md).
 """
