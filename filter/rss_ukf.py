@@ -119,7 +119,7 @@ from rssbench.filter.geometry.attitude import (
 )
 from rssbench.filter.geometry.survey import magnetic_toolface
 from rssbench.filter.interface.base import AttitudeEstimate, AttitudeFilter, FilterConfig
-from rssbench.filter.interface.guard import MIN_FIELD_NT, RESTART_GAP_S
+from rssbench.filter.interface.guard import MIN_ACCEL_MPS2, MIN_FIELD_NT, RESTART_GAP_S
 from rssbench.filter.interface.guard import PHYSICAL_LIMITS as _LIMITS
 from rssbench.filter.unscented.sigma_points import MerweScaledSigmaPoints
 from rssbench.filter.unscented.transform import unscented_transform
@@ -945,7 +945,9 @@ class RssUKF(AttitudeFilter):
         p, quality = self.params, 0
         accel_finite = bool(np.all(np.isfinite(frame.accel_mps2)))
         accel_ok = accel_finite and self._usable(frame.accel_mps2, "accel_range_mps2")
-        if not accel_finite:
+        dead = accel_finite and float(np.linalg.norm(frame.accel_mps2)) < MIN_ACCEL_MPS2
+        if not accel_finite or dead:
+            accel_ok = False  # missing, or a dead sensor's (or a logger's) zeros: not a reading
             quality |= Quality.MISSING
         elif not accel_ok:
             quality |= Quality.SATURATED
@@ -1438,7 +1440,7 @@ class RssUKF(AttitudeFilter):
         if d is None:
             return
         self._white_n += 1
-        k = max(1.0 / self._white_n, self.config.dt_s / self.params.accel_white_tau_s)
+        k = max(1.0 / self._white_n, min(self.config.dt_s / self.params.accel_white_tau_s, 1.0))
         e = float(d @ d) / 18.0
         if self._white_n > 1 and self._white_ms > 0.0:  # robust: a tap or a shock adds at most
             e = min(e, WHITE_CLIP * self._white_ms)  # 9 times the mean (a mean of 0 clips nothing)
@@ -1473,7 +1475,7 @@ class RssUKF(AttitudeFilter):
         if d is None:
             return
         self._gwhite_n += 1
-        k = max(1.0 / self._gwhite_n, self.config.dt_s / self.params.gyro_white_tau_s)
+        k = max(1.0 / self._gwhite_n, min(self.config.dt_s / self.params.gyro_white_tau_s, 1.0))
         e = d * d / 6.0
         if self._gwhite_n > 1:  # (an axis whose mean is still 0 clips nothing)
             e = np.where(self._gwhite_ms > 0.0, np.minimum(e, WHITE_CLIP * self._gwhite_ms), e)
@@ -1505,7 +1507,7 @@ class RssUKF(AttitudeFilter):
         running mean for ``gravity_tau_s`` seconds of samples, then exponential with that time
         constant. A constant attitude error turns the mean but keeps its length; vibration, the
         lever arm and lateral biases, which turn with the tool, average out."""
-        n_max = self.params.gravity_tau_s / self.config.dt_s
+        n_max = max(self.params.gravity_tau_s / self.config.dt_s, 1.0)
         if self._g_n_count < n_max:
             self._g_n_count += 1
         else:

@@ -912,3 +912,58 @@ def test_unmanaged_lanes_keep_every_field_in_place():
         a, v = getattr(lanes, name), getattr(views, name)
         assert v.shape == a.shape and v.ctypes.data == a.ctypes.data, name
     del views
+
+
+def test_a_dead_accelerometer_at_power_up_is_flagged_not_a_crash():
+    """A logger that writes zeros for the accelerometer's first 1.5 s and then real readings
+    (gravity given by the site, the independent generator's 20 s): the zeros were the gyro
+    alignment's gravity, of length 0, and the kernel stopped on a NaN covariance. Now each reading
+    under ``MIN_ACCEL_MPS2`` is flagged missing and not used; the alignment waits for real ones,
+    the kernel equals the oracle, and the attitude is the generator's after 15 s. A stream whose
+    accelerometer is all zeros gives the placeholder on every sample, flagged missing."""
+    import foreign_gen as fg
+
+    from rssbench.filter.interface.guard import MIN_ACCEL_MPS2
+
+    gen = replace(fg.baseline(), duration_s=20.0)
+    s = foreign_stream(gen)
+    accel = s.accel_mps2.copy()
+    accel[:150] = 0.0
+    accel[150:153] = [[MIN_ACCEL_MPS2 * 0.5, 0.0, 0.0], [0.0, -0.01, 0.02], [0.0, 0.0, 0.049]]
+    s = replace(s, accel_mps2=accel)
+    cfg = FilterConfig.from_stream(s)
+    fast, ref = FastRssUKF(cfg).run(s), RssUKF(cfg).run(s)
+    assert_matches_oracle(fast, ref)
+    assert np.all(fast.quality[:153] & Quality.MISSING)
+    assert not np.any(fast.quality[153:] & Quality.MISSING)
+    late = s.t_s >= 15.0
+    truth = np.deg2rad(fg.generate(gen)["true_inc_deg"])
+    err = np.rad2deg(np.abs(fast.inc_rad[late] - truth[late]))
+    assert np.all(np.isfinite(fast.inc_sigma_rad)) and err.max() < 0.5
+    dead = replace(s, accel_mps2=np.zeros_like(accel))
+    out = FastRssUKF(cfg).run(dead)
+    assert np.all(out.quality & Quality.MISSING) and np.all(out.quality & Quality.SETTLING)
+    assert np.all(out.inc_sigma_rad == np.pi)
+
+
+def test_a_sample_interval_longer_than_the_running_means_is_filtered():
+    """A slow survey log, one sample every 5 s: longer than the 2 s over which the white-noise
+    measures run, so their weight ``dt / tau`` was over 1 and they diverged (1e28 within 200
+    samples) until the update's innovation covariance was singular and the kernel stopped. Each
+    weight is now at most 1 (the mean is then the last term), which leaves every stream with
+    ``dt < tau`` bit for bit as it was. A still sensor at inclination 35 deg from the
+    independent generator, 0.2 Hz for 1,500 s: the kernel equals the oracle, and after the first
+    minute the inclination's RMS error is under 0.2 deg, every error within 3 of its sigmas."""
+    import foreign_gen as fg
+
+    gen = replace(fg.baseline(), rate_hz=0.2, duration_s=1500.0, rpm=0.0, vib_3x_g=0.0, vib_white_g=0.001)
+    cols = fg.generate(gen)
+    s = foreign_stream(gen, cols)
+    cfg = FilterConfig.from_stream(s)
+    assert cfg.dt_s == pytest.approx(5.0)
+    fast, ref = FastRssUKF(cfg).run(s), RssUKF(cfg).run(s)
+    assert_matches_oracle(fast, ref)
+    late = s.t_s >= 60.0
+    err = np.rad2deg(fast.inc_rad[late]) - cols["true_inc_deg"][late]
+    assert np.sqrt(np.mean(err**2)) < 0.2
+    assert np.all(np.abs(err) < 3.0 * np.rad2deg(fast.inc_sigma_rad[late]))

@@ -50,6 +50,10 @@ PHYSICAL_LIMITS = {"accel": 2000.0 * 9.80665, "mag": 1.0e7, "gyro": 1.0e3}
 #: a magnetometer reading weaker than this is a dead sensor (the earth's field is 22,000 nT or
 #: more everywhere): the magnetometer is not used on that sample
 MIN_FIELD_NT = 1000.0
+#: an accelerometer reading weaker than this is a dead or unpowered sensor, or a logger's
+#: placeholder (gravity is 9.78-9.83 m/s^2 everywhere, and a body that stays in its hole reads it
+#: on average): ``rss-ukf`` does not use that sample (flagged missing)
+MIN_ACCEL_MPS2 = 0.05
 #: a gap longer than this restarts a filter: no propagation bridges it (and a time of 1e300
 #: would overflow any covariance)
 RESTART_GAP_S = 60.0

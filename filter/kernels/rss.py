@@ -99,6 +99,7 @@ from rssbench.filter.rss_ukf import (
     FIELD_STATE_SPIN_RPS,
     GATE_CHI2,
     MAG_BIAS_TURN_RAD,
+    MIN_ACCEL_MPS2,
     MIN_FIELD_NT,
     RESTART_GAP_S,
     STATE_DIM,
@@ -1406,7 +1407,9 @@ def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w
     # input flags
     accel_finite = math.isfinite(a0) and math.isfinite(a1) and math.isfinite(a2)
     accel_ok = accel_finite and _usable(a0, a1, a2, par[C_LIMA])
-    if not accel_finite:
+    dead = accel_finite and math.sqrt(a0 * a0 + a1 * a1 + a2 * a2) < MIN_ACCEL_MPS2
+    if not accel_finite or dead:
+        accel_ok = False  # missing, or a dead sensor's zeros, as in the oracle
         quality |= MISSING
     elif not accel_ok:
         quality |= SATURATED
@@ -1632,14 +1635,14 @@ def rss_config(filt: RssUKF) -> np.ndarray:
     par[C_LEARN_S], par[C_DIP_AFTER] = p.field_learn_s, DIP_CHECK_AFTER_S
     par[C_HEADING], par[C_CHI4] = float(p.mag_heading_only), GATE_CHI2[4]
     par[C_GALIGN], par[C_RATEF] = p.gyro_align_s, filt._rate_factor
-    par[C_ESTG], par[C_GNMAX] = float(filt._estimate_gravity), p.gravity_tau_s / c.dt_s
+    par[C_ESTG], par[C_GNMAX] = float(filt._estimate_gravity), max(p.gravity_tau_s / c.dt_s, 1.0)
     par[C_ABIAS], par[C_P0X], par[C_ABWALK] = float(filt._accel_bias), filt._p0_third, p.accel_bias_walk_mps2
     par[C_VEL], par[C_AWHITE] = float(filt._velocity), p.accel_white_mps2
     par[C_RVEL] = p.velocity_std_mps**2 * 2.0 * p.velocity_tau_s / c.dt_s
     par[C_RREST] = p.rest_velocity_std_mps**2 * 2.0 * p.velocity_tau_s / c.dt_s
     par[C_RRATE], par[C_RACC] = np.deg2rad(p.rest_rate_dps), p.rest_accel_mps2
     par[C_RMIN], par[C_RALPHA] = p.rest_min_s, min(c.dt_s / p.rest_tau_s, 1.0)
-    par[C_WTAU] = c.dt_s / p.accel_white_tau_s if p.accel_white_tau_s > 0.0 else 0.0
+    par[C_WTAU] = min(c.dt_s / p.accel_white_tau_s, 1.0) if p.accel_white_tau_s > 0.0 else 0.0
     par[C_BAON], par[C_BAWIN], par[C_BAP0] = float(filt._bias_est), p.accel_bias_window_s, filt._p0_bias
     par[C_BAR0] = (p.velocity_std_mps / p.accel_bias_window_s) ** 2
     par[C_BADET] = float(p.accel_bias_determined_only)
@@ -1649,7 +1652,7 @@ def rss_config(filt: RssUKF) -> np.ndarray:
     par[C_MBR0], par[C_MBWHITE] = p.mag_window_nT**2, filt._mag_white
     par[C_BSTATE], par[C_P0BW] = float(filt._bstate), filt._p0_mag_bias**2 + p.p0_field_nT**2
     par[C_BWWALK] = p.mag_bias_walk_nT**2
-    par[C_GWTAU] = c.dt_s / p.gyro_white_tau_s if p.gyro_white_tau_s > 0.0 else 0.0
+    par[C_GWTAU] = min(c.dt_s / p.gyro_white_tau_s, 1.0) if p.gyro_white_tau_s > 0.0 else 0.0
     par[C_EARTH] = float(p.earth_rate_state and filt._p0_earth > 0.0)
     par[C_P0E] = filt._p0_earth**2
     par[C_DISTK], par[C_FVAR] = p.disturbance_sigmas, filt._field_var
