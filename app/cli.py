@@ -125,7 +125,35 @@ def _cmd_filter(args: argparse.Namespace) -> int:
     no_mag = int(np.count_nonzero(att.quality & Quality.NO_MAGNETOMETER))
     note = _azimuth_note(att.meta["north"], no_mag, len(att))
     print(f"{args.filter}: {len(att)} samples -> {path} ({note})")
+    _warn_unusable(args.filter, _flag_counts(att.quality), len(att))
     return 0
+
+
+_UNUSABLE_FLAGS = {"missing or dead (1)": 1, "saturated (16)": 16, "a gap (256)": 256}
+
+
+def _flag_counts(quality) -> dict[int, int]:
+    """How many rows carry each flag that can keep a filter from ever starting, and the settling one."""
+    import numpy as np
+
+    from rssbench.sim.stream import Quality
+
+    return {f: int(np.count_nonzero(quality & f)) for f in (*_UNUSABLE_FLAGS.values(), int(Quality.SETTLING))}
+
+
+def _warn_unusable(name: str, counts: dict[int, int], rows: int) -> None:
+    """One line on stderr when no row of the output is an estimate (every one the settling
+    placeholder: inclination, azimuth and toolface 0 with sigma 180 deg), with the flags that say why."""
+    from rssbench.sim.stream import Quality
+
+    if rows == 0 or counts.get(int(Quality.SETTLING), 0) < rows:
+        return
+    why = ", ".join(f"{label} on {counts[f]:,}" for label, f in _UNUSABLE_FLAGS.items() if counts.get(f))
+    print(
+        f"rssbench: warning: {name}: no sample gave an estimate: all {rows:,} rows are the settling "
+        f"placeholder (sigma 180 deg){'; flagged ' + why if why else ''}",
+        file=sys.stderr,
+    )
 
 
 def _check_rows(path: str, entry) -> None:
@@ -188,6 +216,7 @@ def _filter_chunked(args: argparse.Namespace, described) -> int:
             meta["north"] = "none"  # no magnetometer: the azimuth refers to no north
         report, last = _progress(), time.perf_counter()
         no_mag = 0
+        counts: dict[int, int] = {}
         out = AttitudeWriter(args.out, background=True)
         with out:  # written to a partial file, moved onto the output only when complete
             buffer = np.empty((len(first), O_SIZE))  # one output buffer, reused chunk after chunk
@@ -199,11 +228,14 @@ def _filter_chunked(args: argparse.Namespace, described) -> int:
                 out.write_rows(rows, meta)  # copied out: the buffer is free again (quality checked)
                 quality = rows[:, O_QUAL].astype(np.uint16)
                 no_mag += int(np.count_nonzero(quality & Quality.NO_MAGNETOMETER))
+                for f, c in _flag_counts(quality).items():
+                    counts[f] = counts.get(f, 0) + c
                 if time.perf_counter() - last > 2.0:  # long files: a line every few seconds
                     report(f"{args.filter}: {out.rows:,} samples filtered")
                     last = time.perf_counter()
     note = _azimuth_note(meta["north"], no_mag, out.rows)
     print(f"{args.filter}: {out.rows} samples -> {out.path} ({note})")
+    _warn_unusable(args.filter, counts, out.rows)
     return 0
 
 
@@ -232,12 +264,17 @@ def _compile_note(*names: str) -> None:
 
 
 def _warn_alias(stream, dt_s: float) -> None:
-    """A warning on stderr when the bit's mesh vibration aliases at the stream's sample rate."""
-    from rssbench.filter.interface.checks import mesh_alias_warning
+    """Warnings on stderr: the bit's mesh vibration aliasing at the stream's sample rate, and
+    readings that contradict the data contract's units and conventions or the given site
+    (``sensor_warnings``; of a chunked file, its first chunk)."""
+    from rssbench.filter.interface.checks import mesh_alias_warning, sensor_warnings
 
+    source = stream.meta.get("source", "stream")
     warning = mesh_alias_warning(stream.rpm, 1.0 / dt_s)
-    if warning:
-        print(f"rssbench: warning: {stream.meta.get('source', 'stream')}: {warning}", file=sys.stderr)
+    for w in ([warning] if warning else []) + sensor_warnings(
+        stream.t_s, stream.accel_mps2, stream.mag_nT, stream.gyro_rps, stream.meta
+    ):
+        print(f"rssbench: warning: {source}: {w}", file=sys.stderr)
 
 
 def _scenario(args: argparse.Namespace):

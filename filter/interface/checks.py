@@ -36,3 +36,151 @@ def mesh_alias_warning(
         f"{nyquist:.1f} Hz Nyquist frequency of {sample_rate_hz:.4g} Hz samples; unless the tool's "
         f"anti-alias filter removed it, it aliases to {alias:.2f} Hz"
     )
+
+
+#: a gyro whose rate explains the magnetometer's turn within this factor passes
+GYRO_TURN_TOLERANCE = 1.4
+#: the least turn (rad, summed over the samples) before the gyro is compared with the magnetometer,
+#: and the least share of the magnetometer's steps the gyro's rate times one factor explains (R^2:
+#: a still sensor's steps are its noise, which no factor explains, and it is not judged)
+GYRO_CHECK_MIN_TURN_RAD = 1.0
+GYRO_CHECK_MIN_R2 = 0.5
+#: an accelerometer whose median magnitude is under the given gravity by more than this factor
+#: reads in another unit or scale (vibration and a lever arm only lengthen the reading: by
+#: Jensen, the mean of ``|g + v|`` is at least ``|g|`` for a zero-mean ``v``) ...
+GRAVITY_TOLERANCE = 1.25
+#: ... or over it by this factor: no vibration lasts at 20 g RMS (in mg or cm/s^2: 100 times)
+ACCEL_TOO_LARGE = 20.0
+#: the earth's field is 22,000-67,000 nT everywhere; a median beyond this is not one
+MAX_EARTH_FIELD_NT = 200_000.0
+
+_UNIT_HINTS = (
+    # (ratio of the measured to the expected, hint)
+    (1.0 / 9.80665, "in g? expected m/s^2"),
+    (np.pi / 180.0, "rates in deg/s? expected rad/s"),
+    (1.0e-3, "t_s in milliseconds? expected seconds"),
+    (-1.0, "the gyro's sign or axes opposite to the magnetometer's?"),
+)
+
+
+def _hint(ratio: float) -> str:
+    """The unit mix-up a ratio of measured to expected points to (within 30 %), or ''."""
+    for r, hint in _UNIT_HINTS:
+        if r * ratio > 0 and 0.7 < ratio / r < 1.3:
+            return f" ({hint})"
+    return ""
+
+
+def _rows(x: NDArray[np.float64] | None) -> NDArray[np.float64]:
+    if x is None:
+        return np.zeros((0, 3))
+    x = np.asarray(x, dtype=float)
+    return x[np.all(np.isfinite(x), axis=1)]
+
+
+def sensor_warnings(
+    t_s: NDArray[np.float64],
+    accel_mps2: NDArray[np.float64],
+    mag_nT: NDArray[np.float64] | None,
+    gyro_rps: NDArray[np.float64] | None,
+    meta: dict,
+) -> list[str]:
+    """One-line warnings when the readings contradict the units or conventions of the data
+    contract or the site the user gave (a wrong unit, sign or axis is the commonest mistake with
+    a tool's own log, and a filter cannot tell it from motion): the filters still run.
+
+    - the accelerometer's median magnitude against the given gravity (``meta["g_mps2"]``), under
+      it by a factor ``GRAVITY_TOLERANCE`` or over it by ``ACCEL_TOO_LARGE``;
+    - the magnetometer's median magnitude under the ``MIN_FIELD_NT`` of a dead sensor or over
+      ``MAX_EARTH_FIELD_NT``;
+    - the dip the accelerometer and the magnetometer give together, ``asin <G . B / |G| |B|>``
+      (gravity convention: ``G . B = g F sin(dip)``), of the opposite sign to the site's
+      (``meta["dip_deg"]``, both beyond 10 deg): the accelerometer reads the specific force;
+    - the gyro against the magnetometer's turn in the tool frame: a field direction ``b`` fixed
+      in the navigation frame turns as ``db/dt = -w x b``, so the least-squares factor ``k`` in
+      ``b_(i+1) - b_i = -k (w_i x b_i) (t_(i+1) - t_i)`` is 1 for a gyro in rad/s on a clock in
+      seconds (a hard iron or a disturbance moves it by a few per cent), ``pi / 180`` for one in
+      deg/s, ``1e-3`` for ``t_s`` in milliseconds and -1 for a reversed gyro; judged once the
+      magnetometer has turned ``GYRO_CHECK_MIN_TURN_RAD`` (sample steps under 0.3 rad only) and
+      where one factor explains at least ``GYRO_CHECK_MIN_R2`` of its steps.
+    """
+    from rssbench.filter.interface.guard import MIN_ACCEL_MPS2, MIN_FIELD_NT
+
+    out: list[str] = []
+    a = _rows(accel_mps2)
+    a_len = np.linalg.norm(a, axis=1)
+    a_len = a_len[a_len >= MIN_ACCEL_MPS2]
+    g = meta.get("g_mps2")
+    if g and a_len.size:
+        med = float(np.median(a_len))
+        ratio = med / float(g)
+        if ratio < 1.0 / GRAVITY_TOLERANCE or ratio > ACCEL_TOO_LARGE:
+            hint = _hint(ratio) or (" (in mg or cm/s^2? expected m/s^2)" if ratio > ACCEL_TOO_LARGE else "")
+            out.append(
+                f"accelerometer: median |a| {med:.4g} m/s^2 against the site's gravity {float(g):.4f} "
+                f"m/s^2{hint or ' (a wrong unit or scale? expected m/s^2)'}"
+            )
+    m = _rows(mag_nT)
+    if m.size:
+        med = float(np.median(np.linalg.norm(m, axis=1)))
+        if med < MIN_FIELD_NT or med > MAX_EARTH_FIELD_NT:
+            hint = (
+                " (in uT? expected nT)"
+                if 10.0 < med < 100.0
+                else " (in gauss? expected nT)"
+                if 0.1 < med < 1.0
+                else ""
+            )
+            limit = (
+                f"under the {MIN_FIELD_NT:.0f} nT"
+                if med < MIN_FIELD_NT
+                else f"over the {MAX_EARTH_FIELD_NT:,.0f} nT"
+            )
+            verdict = "every sample taken for a dead sensor" if med < MIN_FIELD_NT else "not the earth field"
+            out.append(f"magnetometer: median |B| {med:.4g} nT, {limit} of any earth field: {verdict}{hint}")
+    both = np.all(np.isfinite(accel_mps2), axis=1)
+    if mag_nT is not None:
+        both &= np.all(np.isfinite(mag_nT), axis=1)
+    dip = meta.get("dip_deg")
+    if mag_nT is not None and dip is not None and abs(float(dip)) >= 10.0 and np.count_nonzero(both) >= 10:
+        ga, gm = np.asarray(accel_mps2)[both], np.asarray(mag_nT)[both]
+        c = np.einsum("ij,ij->i", ga, gm) / np.maximum(
+            np.linalg.norm(ga, axis=1) * np.linalg.norm(gm, axis=1), 1e-300
+        )
+        seen = float(np.rad2deg(np.arcsin(np.clip(np.median(c), -1.0, 1.0))))
+        if abs(seen) >= 10.0 and np.sign(seen) != np.sign(float(dip)):
+            out.append(
+                f"accelerometer: with the magnetometer it gives a dip of {seen:+.1f} deg against the "
+                f"site's {float(dip):+.1f} deg: it reads the specific force (+g up at rest)? the "
+                "contract is the gravity convention (a tool file's accelerometer.convention says which)"
+            )
+    if mag_nT is not None and gyro_rps is not None and len(t_s) > 2:
+        k = _gyro_turn_factor(
+            np.asarray(t_s, dtype=float), np.asarray(mag_nT, dtype=float), np.asarray(gyro_rps, dtype=float)
+        )
+        if k is not None and not 1.0 / GYRO_TURN_TOLERANCE < k < GYRO_TURN_TOLERANCE:
+            out.append(
+                f"gyro: the magnetometer turns {k:.3g} times as fast as the gyro's rate says"
+                f"{_hint(k) or ' (a wrong unit, axis or time base?)'}"
+            )
+    return out
+
+
+def _gyro_turn_factor(
+    t: NDArray[np.float64], mag: NDArray[np.float64], gyro: NDArray[np.float64]
+) -> float | None:
+    """The least-squares ``k`` of :func:`sensor_warnings`, or None where the magnetometer has not
+    turned enough (or the rows are not usable)."""
+    n = np.linalg.norm(mag, axis=1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        b = mag / n
+    db = b[1:] - b[:-1]
+    p = -np.cross(gyro[:-1], b[:-1]) * np.diff(t)[:, None]
+    ok = np.all(np.isfinite(db), axis=1) & np.all(np.isfinite(p), axis=1) & (np.linalg.norm(db, axis=1) < 0.3)
+    db, p = db[ok], p[ok]
+    if float(np.sum(np.linalg.norm(db, axis=1))) < GYRO_CHECK_MIN_TURN_RAD:
+        return None
+    pp, dd, dp = float(np.sum(p * p)), float(np.sum(db * db)), float(np.sum(db * p))
+    if not (pp > 0.0 and dd > 0.0) or dp * dp < GYRO_CHECK_MIN_R2 * pp * dd:
+        return None  # the turn is not the gyro's times a factor (a still sensor's noise): not judged
+    return dp / pp
