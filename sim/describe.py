@@ -26,7 +26,7 @@ from rssbench.errors import InputError
 from rssbench.sim.site import SiteDescription
 from rssbench.sim.stream import SensorStream
 from rssbench.sim.tomlfile import read_toml
-from rssbench.sim.tool import ToolDescription
+from rssbench.sim.tool import ToolDescription, builtin_tools
 
 #: the meta keys a site gives, and those a tool gives: a description replaces these in a stream's meta
 SITE_KEYS = ("latitude_deg", "g_mps2", "total_field_nT", "dip_deg", "declination_deg", "field_source")
@@ -58,9 +58,16 @@ def read_sidecar(path: Path) -> tuple[SiteDescription, ToolDescription | None]:
             raise InputError(
                 f"{path}: tool.profile given with {extra}: give a profile or an inline tool, not both"
             )
-        profile = str(tool_table["profile"])
-        local = path.parent / profile
-        return site, ToolDescription.load(local if local.suffix == ".toml" else profile)
+        profile = tool_table["profile"]
+        where = f"{path}: tool.profile = {profile!r}"
+        if not isinstance(profile, str) or not profile:
+            raise InputError(f"{where}, expected a built-in tool {builtin_tools()} or a .toml path")
+        local = path.parent / profile  # a tool file: beside the sidecar (an absolute path: itself)
+        if local.suffix == ".toml":
+            if not local.is_file():
+                raise InputError(f"{where}: no such tool file {local}, expected a tool TOML")
+            return site, ToolDescription.load(local)
+        return site, ToolDescription.load(profile, where=where)
     return site, ToolDescription.from_table(tool_table, f"{path} [tool]")
 
 

@@ -143,6 +143,60 @@ def _raise_bad_cell(path: Path, exc: Exception) -> None:
                 raise InputError(f"{path}: column {name}, row {row}: {bad!r} is not a number") from None
 
 
+_BAD_WIDTH = re.compile(r"Expected (\d+) columns, got (\d+): ?(.*)")
+
+
+def _serial_width_error(path: Path) -> str | None:
+    """The message of Arrow's serial CSV reader for the file's first row of the wrong width
+    (``Row #N: Expected K columns, got M: TEXT``), found by parsing the file again in constant
+    memory without converting its cells (so no other error comes first); None if it finds none.
+    The error path only: the threaded reader's message carries no row number."""
+    try:
+        names = _csv_names(path)
+        first = names[0]
+        convert = pacsv.ConvertOptions(
+            include_columns=[first], column_types={first: pa.string()}, check_utf8=False
+        )
+        serial = pacsv.ReadOptions(use_threads=False)
+        with (
+            pa.OSFile(os.fspath(path)) as source,
+            pacsv.open_csv(source, read_options=serial, convert_options=convert) as reader,
+        ):
+            for _ in reader:
+                pass
+    except pa.ArrowInvalid as exc:
+        message = _first_line(exc)
+        if _BAD_WIDTH.search(message) and _ARROW_ROW.search(message):
+            return message
+    except (pa.ArrowException, OSError, IndexError):
+        pass
+    return None
+
+
+def _raise_bad_width(path: Path, exc: Exception) -> None:
+    """Arrow's "Expected K columns, got M: TEXT" (a row cut short, or with extra fields) as a
+    one-line error naming the row (counted as the other row errors count it: the first sample
+    is row 1), its number of fields and the header's: ``FILE: row N: M fields, expected K (the
+    header's columns): 'TEXT'``. The row is Arrow's own count (its serial reader's ``Row #``:
+    the header is record 1, empty lines are not counted, a quoted line break stays in its row),
+    taken from the message, else by parsing the file again (the error path only). Returns (does
+    nothing) for any other error."""
+    message = _first_line(exc)
+    if _BAD_WIDTH.search(message) is None or path.suffix.lower() not in (".csv", ".txt"):
+        return
+    if _ARROW_ROW.search(message) is None:
+        message = _serial_width_error(path) or message
+    row, width = _ARROW_ROW.search(message), _BAD_WIDTH.search(message)
+    if row is None or width is None:
+        return
+    expected, got, text = width.group(1), width.group(2), width.group(3).removesuffix(" ...")
+    shown = repr(text[:40]) + ("..." if len(text) > 40 or width.group(3).endswith(" ...") else "")
+    number = int(row.group(1)) - 1  # Arrow's record 1 is the header
+    raise InputError(
+        f"{path}: row {number}: {got} fields, expected {expected} (the header's columns): {shown}"
+    ) from None
+
+
 #: how far into a CSV file :func:`_csv_names` looks for the end of the header, and the most line
 #: ends it tries there (a quoted name with a line break, empty lines before the header)
 HEADER_BYTES = 1 << 20
@@ -217,6 +271,7 @@ def _read_table(path: Path) -> pa.Table:
             table = pq.read_table(path)  # of the path: its errors name the file
     except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
         _raise_bad_cell(path, exc)  # a text cell in a number column: its column and row
+        _raise_bad_width(path, exc)  # a row of the wrong width: its row
         raise InputError(f"{path}: cannot parse: {_first_line(exc)}") from None
     names = table.column_names
     dup = sorted({n for n in names if names.count(n) > 1})
@@ -499,6 +554,7 @@ def iter_stream(
                 schema, batches = reader.schema, reader
         except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
             _raise_bad_cell(path, exc)
+            _raise_bad_width(path, exc)
             raise InputError(f"{path}: cannot parse: {_arrow_message(exc)}") from None
         dup = sorted({n for n in schema.names if schema.names.count(n) > 1})
         if dup:
@@ -514,6 +570,7 @@ def iter_stream(
                 break
             except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
                 _raise_bad_cell(path, exc)
+                _raise_bad_width(path, exc)
                 row = row0 + 1  # the chunk's first row; regrouped, the row itself (line N: row N - 1)
                 if first is not None and (m := _ARROW_ROW.search(str(exc))):
                     row = int(m.group(1)) - 1

@@ -140,15 +140,17 @@ class ToolDescription:
         return cls(name=str(name), description=str(table.get("description", "")), source=source, **mounts)
 
     @classmethod
-    def load(cls, spec: str | Path) -> ToolDescription:
-        """A tool file by path, or a built-in profile by name (``models/tools/NAME.toml``)."""
+    def load(cls, spec: str | Path, where: str | None = None) -> ToolDescription:
+        """A tool file by path, or a built-in profile by name (``models/tools/NAME.toml``).
+
+        ``where``: what an unknown name is blamed on (default ``--tool 'NAME'``; a sidecar's
+        ``FILE: tool.profile = 'NAME'``)."""
         path = Path(spec)
         if not path.suffix and not path.exists():
             builtin = _tools_dir() / f"{spec}.toml"
             if not builtin.is_file():
-                raise InputError(
-                    f"--tool {spec!r}: no such file or built-in tool; built-in: {builtin_tools()}"
-                )
+                where = where if where is not None else f"--tool {str(spec)!r}"
+                raise InputError(f"{where}: no such file or built-in tool; built-in: {builtin_tools()}")
             return cls.from_table(parse_toml(builtin.read_bytes(), f"built-in tool {spec}"), str(spec))
         return cls.from_table(read_toml(path, "tool description file"), str(path))
 

@@ -129,10 +129,8 @@ def test_sensor_columns_read_in_small_blocks_give_the_full_reads_data(tmp_path, 
 @pytest.mark.parametrize("bad_row", [300, 70_001, 90_000])
 def test_a_parse_error_is_worded_as_before(tmp_path, monkeypatch, bad_row):
     """A row with a cell missing: in the first MiB (the block the header was once read from), in
-    a full read's first block (1.28 MB here) or past it. The one-line error of before, worded as before
-    (no "Row #N: " of Arrow's serial reader): "cannot parse" where a full read's open_csv raised
-    it, past that "near row N" with N now the bad row itself (it was the first row of the block
-    it lay in)."""
+    a full read's first block (1.28 MB here) or past it. One line that names the row itself, its
+    width and the header's, the same wherever the row lies and from either reader."""
     lines = ["t_s,ax_mps2,ay_mps2,az_mps2"] + [f"{i * 0.01!r},0,0,9.8" for i in range(100_000)]
     lines[bad_row] = ",".join(lines[bad_row].split(",")[:3])
     path = tmp_path / "bad.csv"
@@ -144,10 +142,8 @@ def test_a_parse_error_is_worded_as_before(tmp_path, monkeypatch, bad_row):
     assert header_block and 70_001 < first_block < 90_000
     with pytest.raises(InputError) as err:
         list(streamio.iter_stream(path, rows=rows, columns=streamio.SENSOR_COLUMNS))
-    where = "" if bad_row <= first_block else f" near row {bad_row}"
-    assert str(err.value) == (
-        f"{path}: cannot parse{where}: CSV parse error: Expected 4 columns, got 3: {lines[bad_row]}"
-    )
+    want = f"{path}: row {bad_row}: 3 fields, expected 4 (the header's columns): {lines[bad_row]!r}"
+    assert str(err.value) == want
     if bad_row <= first_block:  # the very error of a full read
         with pytest.raises(InputError) as full:
             list(streamio.iter_stream(path, rows=rows))

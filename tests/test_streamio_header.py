@@ -119,7 +119,7 @@ def test_a_bad_sample_in_the_first_mib_is_worded_alike_by_both_readers(tmp_path)
     lines[300] = "2.99,0,0"
     path = tmp_path / "bad.csv"
     path.write_text("\n".join(lines) + "\n")
-    want = f"{path}: cannot parse: CSV parse error: Expected 4 columns, got 3: 2.99,0,0"
+    want = f"{path}: row 300: 3 fields, expected 4 (the header's columns): '2.99,0,0'"
     for read in (streamio.read_stream, lambda p: list(streamio.iter_stream(p))):
         with pytest.raises(InputError) as err:
             read(path)

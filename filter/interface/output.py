@@ -20,6 +20,7 @@ the value (:func:`~rssbench.filter.kernels.rows.quality_words`), and no file is 
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import queue
 import threading
@@ -186,7 +187,20 @@ def check_output_path(path: str | Path, inputs: Sequence[str | Path] = ()) -> Pa
         raise InputError(f"{path}: is a folder, expected an output file name")
     if not path.parent.is_dir():
         raise InputError(f"{path}: folder {path.parent} does not exist")
+    if not os.access(path.parent, os.W_OK | os.X_OK):  # root too is refused on a read-only mount
+        raise InputError(
+            f"{path}: cannot write: {_folder_reason(path.parent)}, expected a writable file in {path.parent}"
+        )
     return path
+
+
+def _folder_reason(folder: Path) -> str:
+    """Why a folder ``os.access`` calls unwritable is: its file system is mounted read-only, or
+    the folder's permissions."""
+    with contextlib.suppress(OSError, AttributeError):
+        if os.statvfs(folder).f_flag & os.ST_RDONLY:
+            return os.strerror(errno.EROFS)
+    return os.strerror(errno.EACCES)
 
 
 def check_output_folder(path: str | Path) -> Path:
@@ -210,6 +224,25 @@ def check_output_folder(path: str | Path) -> Path:
     return path
 
 
+def _remove_partial(tmp: Path) -> None:
+    """Remove a partial file, never raising: cleaning up after an error must not hide it (a
+    read-only folder refuses even the removal of a file that was never made: ``EROFS``)."""
+    with contextlib.suppress(OSError):
+        tmp.unlink(missing_ok=True)
+
+
+def _cannot_write(path: Path, exc: BaseException) -> InputError:
+    """The one-line error of an output that could not be written: the file and the reason (the
+    system's words for an OS error, e.g. ``Read-only file system``, not Arrow's wrapping)."""
+    errno_ = getattr(exc, "errno", None)
+    reason = os.strerror(errno_) if isinstance(exc, OSError) and errno_ else _first_line(exc)
+    return InputError(f"{path}: cannot write: {reason}, expected a writable file in {path.parent}")
+
+
+def _first_line(exc: BaseException) -> str:
+    return (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+
+
 def write_attitude(att: AttitudeStream, path: str | Path) -> Path:
     """The whole attitude stream to ``path`` (CSV or Parquet), atomically (see the module)."""
     path = check_output_path(path)
@@ -222,10 +255,10 @@ def write_attitude(att: AttitudeStream, path: str | Path) -> Path:
             pq.write_table(table, tmp, **PARQUET_OPTIONS)
         os.replace(tmp, path)
     except (pa.ArrowException, OSError) as exc:
-        tmp.unlink(missing_ok=True)
-        raise InputError(f"{path}: cannot write: {exc}") from None
+        _remove_partial(tmp)
+        raise _cannot_write(path, exc) from None
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        _remove_partial(tmp)
         raise
     return path
 
@@ -280,7 +313,7 @@ class AttitudeWriter:
                     self._writer = pq.ParquetWriter(self._tmp, table.schema, **PARQUET_OPTIONS)
             self._writer.write_table(table)
         except (pa.ArrowException, OSError) as exc:
-            raise InputError(f"{self.path}: cannot write: {exc}") from None
+            raise _cannot_write(self.path, exc) from None
 
     def _work(self) -> None:
         """The background thread: write what comes, until ``None`` (after an error: drop it)."""
@@ -320,10 +353,11 @@ class AttitudeWriter:
             os.replace(self._tmp, self.path)
         except (pa.ArrowException, OSError) as exc:
             self.abort()
-            raise InputError(f"{self.path}: cannot write: {exc}") from None
+            raise _cannot_write(self.path, exc) from None
 
     def abort(self) -> None:
-        """Drop what was written: the partial file is removed, ``path`` is left as it was."""
+        """Drop what was written: the partial file is removed, ``path`` is left as it was. Never
+        raises an OS error (it runs while another error is on its way out)."""
         if self._thread is not None:
             assert self._queue is not None
             self._error = self._error or InputError(f"{self.path}: aborted")  # the rest: dropped
@@ -337,7 +371,7 @@ class AttitudeWriter:
             except (pa.ArrowException, OSError):
                 pass
             self._writer = None
-        self._tmp.unlink(missing_ok=True)
+        _remove_partial(self._tmp)
 
     def __enter__(self) -> AttitudeWriter:
         return self
