@@ -21,7 +21,7 @@ import warnings
 from pathlib import Path
 
 from rssbench import __version__
-from rssbench.describe_cli import add_description_args, describe_line, description_from_args
+from rssbench.describe_cli import add_description_args, describe_line, description_from_args, stream_channels
 from rssbench.errors import InputError
 from rssbench.filter.registry import DEFAULT_FILTER
 from rssbench.hil_cli import add_hil_parser
@@ -113,7 +113,7 @@ def _cmd_filter(args: argparse.Namespace) -> int:
     _check_rows(args.stream, entry)
     raw = read_stream(args.stream)
     stream = described.apply(raw)
-    describe_line("filter", described, raw.meta, args.filter)
+    describe_line("filter", described, raw.meta, args.filter, stream_channels(raw))
     cfg = FilterConfig.from_stream(stream)
     _warn_alias(stream, cfg.dt_s)
     filt = make_filter(args.filter, cfg)
@@ -205,7 +205,7 @@ def _filter_chunked(args: argparse.Namespace, described) -> int:
     first = described.apply(raw_first)  # tool axes and the resolved site, chunk by chunk
     with streamio.ReadAhead(raw_chunks) as ahead:  # the second chunk read while numba loads
         chunks = (described.apply(c) for c in ahead)
-        describe_line("filter", described, raw_first.meta, args.filter)
+        describe_line("filter", described, raw_first.meta, args.filter, stream_channels(raw_first))
         cfg = FilterConfig.from_stream(first)
         _warn_alias(first, cfg.dt_s)
         filt = make_filter(args.filter, cfg)

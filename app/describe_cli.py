@@ -9,17 +9,25 @@ import sys
 from pathlib import Path
 from typing import Any
 
-#: what rss-ukf learns by itself, by what the user did not give (the line the commands print)
+#: what rss-ukf learns by itself, by what the user did not give (the line the commands print),
+#: and the channels each needs
 _ESTIMATED = (
-    ("total_field_nT", "the reference field's total and dip (|B| and <G . B>)"),
-    ("radial_offset_m", "the sensor's lever arm (from the rotation: w x (w x r) + w' x r)"),
+    ("total_field_nT", "the reference field's total and dip (|B| and <G . B>)", ("mag",)),
+    ("radial_offset_m", "the sensor's lever arm (from the rotation: w x (w x r) + w' x r)", ("gyro",)),
 )
-#: what it estimates whatever was given (its default: the velocity state, rss_ukf.RssUKFParams)
-_ALWAYS = (
+#: what it estimates whatever was given (its default: the velocity state, rss_ukf.RssUKFParams),
+#: by the channels the file has
+_ALWAYS_GYRO = (
     "gyro bias, velocity (bounded: the accelerometer's mean goes to zero), the accelerometer's and the "
-    "gyro's white noise, the magnetometer's hard iron (while the tool turns) or, without a "
-    "magnetometer, the horizontal earth rate across the azimuth (the heading being unknown)"
+    "gyro's white noise"
 )
+_NO_GYRO = (
+    "velocity (bounded: the accelerometer's mean goes to zero), the accelerometer's white noise, "
+    "the rate from the magnetic toolface (no gyro)"
+)
+_MAG = "the magnetometer's hard iron (while the tool turns)"
+_NO_MAG = "the horizontal earth rate across the azimuth (no magnetometer: the heading is unknown)"
+_ALWAYS = f"{_ALWAYS_GYRO}, {_MAG} or, without a magnetometer, the horizontal earth rate across the azimuth"
 #: with gravity given (a site, --gravity, the file) the accelerometer's bias, else gravity itself
 _GRAVITY = {
     True: "the accelerometer's bias (its vertical specific force against the given gravity)",
@@ -87,12 +95,29 @@ def description_from_args(args: argparse.Namespace, stream_path: str | Path | No
     return describe(stream_path, site, args.tool)
 
 
-def describe_line(command: str, description, stream_meta: dict[str, Any], filter_name: str | None) -> None:
-    """One line on stderr: the site and tool used, and what the filter estimates itself."""
+def describe_line(
+    command: str,
+    description,
+    stream_meta: dict[str, Any],
+    filter_name: str | None,
+    channels: tuple[str, ...] | None = None,
+) -> None:
+    """One line on stderr: the site and tool used, and what the filter estimates itself (of the
+    ``channels`` the file has, ``"mag"`` and ``"gyro"``; None: not known yet, all that may be)."""
     line = f"rssbench {command}: {description.summary(stream_meta)}"
     meta = {**stream_meta, **description.meta()}
     if filter_name in ("rss-ukf", "rss-rts"):
-        learnt = [what for key, what in _ESTIMATED if key not in meta]
+        if channels is None:
+            always, has = _ALWAYS, ("mag", "gyro")
+        else:
+            has = channels
+            always = f"{_ALWAYS_GYRO if 'gyro' in has else _NO_GYRO}, {_MAG if 'mag' in has else _NO_MAG}"
+        learnt = [what for key, what, needs in _ESTIMATED if key not in meta and all(c in has for c in needs)]
         learnt.insert(0, _GRAVITY["g_mps2" in meta])
-        line += f"; rss-ukf estimates: {_ALWAYS}" + "".join(f", {w}" for w in learnt)
+        line += f"; rss-ukf estimates: {always}" + "".join(f", {w}" for w in learnt)
     print(line, file=sys.stderr, flush=True)
+
+
+def stream_channels(stream) -> tuple[str, ...]:
+    """The optional channels a stream has: ``"mag"``, ``"gyro"``."""
+    return tuple(c for c, a in (("mag", stream.mag_nT), ("gyro", stream.gyro_rps)) if a is not None)

@@ -286,3 +286,23 @@ def test_the_commands_line_says_what_rss_ukf_estimates(capsys) -> None:
     assert "reference field's total and dip" in lines["bare"]
     assert "reference field's total and dip" not in lines["site"]
     assert "estimates" not in lines["raw"]
+
+
+def test_the_commands_line_names_only_what_the_files_channels_allow(capsys) -> None:
+    """The same line for a file without a gyro: no gyro bias, gyro noise or lever arm (its
+    estimate needs the measured rate), the rate from the magnetic toolface instead; without a
+    magnetometer: no hard iron and no field, the earth rate's state instead; with both, both
+    channels' estimates and not the no-magnetometer alternative."""
+    from rssbench.describe_cli import describe_line
+
+    bare = describe(None, site_from_flags())
+    lines = {}
+    for label, channels in (("no gyro", ("mag",)), ("no mag", ("gyro",)), ("both", ("mag", "gyro"))):
+        describe_line("filter", bare, {}, "rss-ukf", channels)
+        lines[label] = capsys.readouterr().err.strip()
+    assert "gyro bias" not in lines["no gyro"] and "lever arm" not in lines["no gyro"]
+    assert "magnetic toolface (no gyro)" in lines["no gyro"] and "hard iron" in lines["no gyro"]
+    assert "hard iron" not in lines["no mag"] and "reference field" not in lines["no mag"]
+    assert all(w in lines["no mag"] for w in ("earth rate", "gyro bias", "lever arm"))
+    assert "earth rate" not in lines["both"]
+    assert all(w in lines["both"] for w in ("hard iron", "reference field", "gyro bias", "lever arm"))
