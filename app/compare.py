@@ -151,6 +151,12 @@ def compare(plan: ComparePlan, settle_s: float | None = None, on_run: RunHook | 
             "| inc step lag s | us/sample |"
         )
         md.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+        if cfg.declination_rad is None and stream.mag_nT is not None:
+            print(
+                f"rssbench: note: {label}: no declination given (--site or --declination): the filters' "
+                "magnetic azimuth is scored against the truth's true azimuth, the two norths taken as one",
+                file=sys.stderr,
+            )
         runs, refused = runnable(names, stream)
         if refused:
             print(f"rssbench: note: {label}: no gyro: {', '.join(refused)} not run", file=sys.stderr)

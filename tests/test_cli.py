@@ -358,6 +358,7 @@ def test_compare_scenarios_and_a_recorded_stream(tmp_path: Path) -> None:
         "cmp",
     )
     assert result.returncode == 0, result.stderr
+    assert "no declination given" not in result.stderr  # a scenario's stream carries its site
     md = (tmp_path / "cmp" / "compare.md").read_text()
     assert "| input | raw | lowpass |" in md and "| sliding |" in md and "| recorded |" in md
     rows = list(csv.DictReader((tmp_path / "cmp" / "compare.csv").open()))
@@ -422,6 +423,9 @@ def test_compare_on_a_csv_written_by_hand_measures_errors_and_the_step_lag(tmp_p
     np.savetxt(path, np.column_stack(list(cols.values())), delimiter=",", header=",".join(cols), comments="")
     result = rssbench(tmp_path, "compare", str(path), "-f", "raw", "-f", "rss-ukf", "-o", "cmp")
     assert_ok(result)
+    # no site: the magnetic azimuth is scored against the true one, and compare says so
+    note = [x for x in result.stderr.splitlines() if "no declination given" in x]
+    assert len(note) == 1 and note[0].startswith("rssbench: note: bench:")
     rows = {(r["filter"], r["angle"]): r for r in csv.DictReader((tmp_path / "cmp" / "compare.csv").open())}
     assert float(rows[("rss-ukf", "inc")]["rms_deg"]) < float(rows[("raw", "inc")]["rms_deg"]) / 3
     assert float(rows[("rss-ukf", "tf")]["rms_deg"]) < float(rows[("raw", "tf")]["rms_deg"]) / 3
