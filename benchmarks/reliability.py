@@ -478,6 +478,11 @@ VALUE_CASES = (
     ValueCase(
         "accelerometer all zero, no --gravity", _set(accel=((slice(None), slice(None)), 0.0)), gravity=False
     ),
+    # a logger's zeros before the sensor is up (with gravity given: they had reached the alignment)
+    ValueCase("accelerometer zero for 1.5 s", _set(accel=((slice(0, 150), slice(None)), 0.0)), BOTH),
+    ValueCase("accelerometer all zero", _set(accel=((slice(None), slice(None)), 0.0))),
+    # a slow survey log: one sample every 5 s (longer than the filters' running means)
+    ValueCase("one sample every 5 s", _time(lambda t: t.__imul__(500.0)), BOTH),
 )
 QUICK_CASES = ("nominal", "NaN cells", "1-hour gap")
 QUICK_FILTERS = ("rss-ukf", "raw")
