@@ -50,24 +50,24 @@ def add_description_args(
         help="where the tool is: degrees north and east, ISO date (default 2026-12-01), true vertical "
         "depth in m (default 0): gives the IGRF field and declination and WGS-84 normal gravity",
     )
-    g.add_argument("--field-total", type=float, metavar="NT", help="total field, nT (default: --site's IGRF)")
-    g.add_argument("--dip", type=float, metavar="DEG", help="dip, degrees down (default: --site's IGRF)")
+    g.add_argument("--field-total", type=str, metavar="NT", help="total field, nT (default: --site's IGRF)")
+    g.add_argument("--dip", type=str, metavar="DEG", help="dip, degrees down (default: --site's IGRF)")
     g.add_argument(
         "--declination",
-        type=float,
+        type=str,
         metavar="DEG",
         help="declination, degrees east: true azimuth "
         "(default: --site's IGRF, the file's, else none: magnetic azimuth)",
     )
     g.add_argument(
         "--gravity",
-        type=float,
+        type=str,
         metavar="M_S2",
         help="local gravity, m/s^2 (default: --site's normal gravity, the file's, else estimated online)",
     )
     g.add_argument(
         "--latitude",
-        type=float,
+        type=str,
         metavar="DEG",
         help="latitude for the earth rate and normal gravity (default: --site's, the file's, else 36)",
     )

@@ -6,6 +6,9 @@ without ``--interface`` python-can's configuration file applies. Progress and st
 to stderr; results to stdout. The flags are declared here as ``add_bus_arguments`` declares them
 (a test pins them to it), so that building the command line imports neither python-can nor numpy
 (issue 18); python-can is imported when a command opens a bus or parses ``--timing``/``--bus-kwargs``.
+
+``hil run`` exits 1, with one warning line, when the run ended without a single sensor sample
+(nothing, or no frame of the mapping's sensors, came on the bus; ``-o`` then holds no row).
 """
 
 from __future__ import annotations
@@ -197,7 +200,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     codec = _codec(args)
     filt, cfg = _filter(args, codec)  # the filter (a compiled one loads numba) after the checks
     config = _bus_config(args)
-    bus = open_bus(config)  # fail on a bad interface before anything else
+    bus = open_bus(config, "hil run")  # fail on a bad interface before anything else
     log = TrafficLog(log_path, channel=_log_channel(config))
     estimates = []
     observers = [lambda f, e, s: estimates.append(e)] if args.out is not None else []
@@ -212,6 +215,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         f"{config.get('channel', '')}; logging to {log_path}"
     )
     signal.signal(signal.SIGTERM, lambda *_: runner.stop())  # `kill PID` ends the run cleanly
+    started = time.monotonic()
     try:
         status = runner.run(args.duration, status_every_s=args.status_every)
     finally:
@@ -231,6 +235,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
         for i, e in enumerate(estimates):
             att.store(i, e)
         print(f"attitude -> {write_attitude(att, args.out)}")
+    if not status.samples:  # a run with no result: said, and not a success
+        bus_name = f"{config.get('interface', '(config)')} {config.get('channel', '')}".strip()
+        ids = ", ".join(f"0x{i:X}" for i in sorted(codec.sensor_ids))
+        took = f"in {time.monotonic() - started:.1f} s on {bus_name}"
+        got = (
+            f"{status.rx_frames} frames received {took}, no sensor sample among them"
+            if status.rx_frames
+            else f"no sensor frame received {took}"
+        )
+        print(
+            f"rssbench: warning: hil run: {got}, expected the mapping's sensor frames (IDs {ids}); "
+            "exit status 1",
+            file=sys.stderr,
+            flush=True,
+        )
+        return 1
     return 0
 
 
@@ -246,7 +266,7 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
     codec = _codec(args)
     if args.playback is not None:
         check_log_path(args.playback, reading=True)
-        bus = open_bus(_bus_config(args))
+        bus = open_bus(_bus_config(args), "hil emulate")
         try:
             _report(f"playing {args.playback} at {args.speed:g}x")
             n = play_log(args.playback, bus, codec, speed=args.speed, all_frames=args.all_frames)
@@ -259,7 +279,7 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
     scenario = with_overrides(load_scenario(args.scenario), seed=args.seed)
     log_path = check_log_path(args.log or _default_log("emulate"), reading=False)
     config = _bus_config(args)
-    bus = open_bus(config)
+    bus = open_bus(config, "hil emulate")
     log = TrafficLog(log_path, channel=_log_channel(config))
     view = None
     try:
@@ -318,7 +338,7 @@ def _cmd_steer(args: argparse.Namespace) -> int:
         lookahead_m=args.lookahead, integral_m=args.integral, rate_deg_per_30m=args.rate or 0.0,
     )  # fmt: skip
     rate = args.sample_rate or codec.sample_rate_hz()
-    bus = open_bus(_bus_config(args))
+    bus = open_bus(_bus_config(args), "hil steer")
     ctl = SteerController(bus, codec, controller, rate, args.rop, args.start_md, period_s=0.05 / args.speed)
     signal.signal(signal.SIGTERM, lambda *_: ctl.stop())
     _report(
@@ -363,9 +383,16 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         _report(f"warning: {res.skipped.warning(args.log_file)}")
     if not len(res.attitude):
         ids = ", ".join(f"0x{i:X}" for i in sorted(codec.sensor_ids))
+        why = "another tool's log needs its --mapping"
+        if res.tx_sensor_frames and not res.rx_sensor_frames:  # the tool's frames, as sent: a sender's log
+            why = (
+                f"its {res.tx_sensor_frames} sensor frames are all sent ones, Tx: a sender's log such as "
+                "`hil emulate --log` writes; replay the receiving `hil run --log`'s, or play this one to a "
+                "runner with `hil emulate --playback`"
+            )
         raise InputError(
             f"{args.log_file}: {res.status.rx_frames} received frames, no sensor sample among them, "
-            f"expected the mapping's sensor frames (IDs {ids}; another tool's log needs its --mapping)"
+            f"expected the mapping's sensor frames (IDs {ids}; {why})"
         )
     if args.check and not res.logged_attitude:
         raise InputError(

@@ -19,11 +19,12 @@ import struct
 import sys
 import threading
 import zlib
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import can
+from can.io.blf import BLFParseError
 
 from rssbench.errors import InputError
 
@@ -129,12 +130,15 @@ class SkippedLines:
 
 class _NumberedLines:
     """A text file's lines for python-can's candump reader, counted; the reader's ``stop`` (which
-    closes its file) leaves the file open, for a new reader after a malformed line."""
+    closes its file) leaves the file open, for a new reader after a malformed line. A last line
+    without its line end (a file cut there: python-can and candump end every line) is held back
+    in ``held``, not handed to the reader (its frame may be cut inside its data)."""
 
     def __init__(self, file) -> None:
         self.file = file
         self.number = 0
         self.text = ""
+        self.held: str | None = None
 
     def __iter__(self) -> _NumberedLines:
         return self
@@ -142,47 +146,120 @@ class _NumberedLines:
     def __next__(self) -> str:
         self.text = next(self.file)
         self.number += 1
+        if not self.text.endswith("\n"):
+            self.held = self.text
+            raise StopIteration
         return self.text
 
     def close(self) -> None:
         pass
 
 
-def _read_candump(p: Path, skipped: SkippedLines) -> Iterator[can.Message]:
-    """python-can's candump reader line after line; a line it cannot parse is skipped and counted."""
+def _read_candump(p: Path, skipped: SkippedLines) -> Generator[can.Message, None, tuple[str, int] | None]:
+    """python-can's candump reader line after line; a line it cannot parse is skipped and counted.
+    A last line without its line end after frames is a cut: it is not read, and the reading
+    returns its text and the number of frames before it (None: not cut)."""
+    frames = 0
     with p.open(encoding="utf-8", errors="replace") as f:
         lines = _NumberedLines(f)
         while True:
             try:
-                yield from can.CanutilsLogReader(lines)
-                return
+                for msg in can.CanutilsLogReader(lines):
+                    frames += 1
+                    yield msg
+                break
             except (ValueError, IndexError):  # this line only: the next reader goes on after it
                 skipped.add(lines.number, lines.text)
+    if lines.held is None:
+        return None
+    if frames:
+        return lines.held, frames
+    try:  # a log of one line without its end: read as any line
+        yield from can.CanutilsLogReader(_NumberedLines(iter([lines.held + "\n"])))
+    except (ValueError, IndexError):
+        skipped.add(lines.number, lines.held)
+    return None
+
+
+#: what a log of each suffix is expected to be (the error that refuses one says it)
+_EXPECTED = {
+    ".blf": "a BLF (binary logging format) file as python-can's BLFWriter or Vector tools write it",
+    ".asc": "an ASC text log as python-can's ASCWriter or Vector tools write it",
+    ".log": "a candump -L text log as python-can's CanutilsLogWriter or candump write it",
+}
+
+
+def _unreadable(p: Path, exc: BaseException) -> InputError:
+    """``FILE: not a readable CAN log: WHY, expected WHAT`` (an empty file says so)."""
+    try:
+        empty = p.stat().st_size == 0
+    except OSError:
+        empty = False
+    why = "empty file (0 bytes)" if empty else (str(exc).splitlines() or [type(exc).__name__])[0]
+    return InputError(f"{p}: not a readable CAN log: {why}, expected {_EXPECTED[p.suffix.lower()]}")
+
+
+def _warn_cut(p: Path, frames: int, why: str) -> None:
+    print(
+        f"rssbench: warning: {p}: the log ended mid-frame after {frames} frames ({why}); "
+        "the frames before the cut are used",
+        file=sys.stderr,
+        flush=True,
+    )
 
 
 def read_log(path: str | Path, skipped: SkippedLines | None = None) -> Iterator[can.Message]:
     """The frames of a log in file order, bus timestamps as recorded.
 
     A malformed line of a candump ``.log`` is skipped and counted in ``skipped``; without
-    ``skipped``, one warning line on stderr at the end says how many and which was the first."""
+    ``skipped``, one warning line on stderr at the end says how many and which was the first.
+    A log cut short (a BLF shorter than its header says, a candump log whose last line is cut
+    before its line end) gives its frames up to the cut and one warning line on stderr."""
     p = check_log_path(path, reading=True)
     if p.suffix.lower() == ".log":
         own = skipped if skipped is not None else SkippedLines()
         try:
-            yield from _read_candump(p, own)
+            cut = yield from _read_candump(p, own)
         except OSError as exc:
-            raise InputError(f"{p}: not a readable CAN log: {exc}") from None
+            raise _unreadable(p, exc) from None
         if skipped is None and own.count:
             print(f"rssbench: warning: {own.warning(p)}", file=sys.stderr, flush=True)
+        if cut is not None:
+            text = cut[0] if len(cut[0]) <= QUOTE_CHARS else cut[0][: QUOTE_CHARS - 3] + "..."
+            _warn_cut(p, cut[1], f"its last line has no line end: {text!r}")
         return
     kwargs = {"relative_timestamp": False} if p.suffix.lower() == ".asc" else {}
     try:
         reader = can.LogReader(str(p), **kwargs)
     except Exception as exc:
-        raise InputError(f"{p}: not a readable CAN log: {exc}") from None
+        raise _unreadable(p, exc) from None
+    frames = 0
     try:
-        yield from reader
-    except (ValueError, OSError, EOFError, struct.error, zlib.error) as exc:  # a damaged BLF: zlib's
-        raise InputError(f"{p}: not a readable CAN log: {exc}") from None
+        for msg in reader:
+            frames += 1
+            yield msg
+    except (ValueError, OSError, EOFError, struct.error, zlib.error, BLFParseError) as exc:  # a damaged BLF
+        if _blf_cut(p, reader) is None:
+            raise _unreadable(p, exc) from None
     finally:
         reader.stop()
+    if (cut := _blf_cut(p, reader)) is not None:
+        if not frames:
+            raise InputError(
+                f"{p}: not a readable CAN log: cut before its first frame ({cut}), "
+                f"expected {_EXPECTED['.blf']}"
+            )
+        _warn_cut(p, frames, cut)
+
+
+def _blf_cut(p: Path, reader) -> str | None:
+    """How much of a BLF is there, where it is shorter than its header says (None: it is not; a
+    log whose writer never closed it says less than it holds)."""
+    said = getattr(reader, "file_size", None)  # a BLF's header: the file's size when it was closed
+    if p.suffix.lower() != ".blf" or not isinstance(said, int):
+        return None
+    size = p.stat().st_size
+    if size >= said:
+        return None
+    count = getattr(reader, "object_count", None)
+    return f"{size} of its header's {said} bytes" + (f"; the header counts {count} objects" if count else "")

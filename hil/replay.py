@@ -42,6 +42,8 @@ class ReplayResult:
     matched: int = 0  #: of those, identical to the replay's (live-only flags masked)
     mismatches: list[str] = field(default_factory=list)
     skipped: SkippedLines = field(default_factory=SkippedLines)  #: malformed candump lines skipped
+    rx_sensor_frames: int = 0  #: frames of the sensors' IDs the log has as received (replayed)
+    tx_sensor_frames: int = 0  #: and as sent (``is_rx`` False: a sender's log; not replayed)
 
 
 def _mask_live(codec: Codec, msg: can.Message) -> bytes:
@@ -85,14 +87,16 @@ def replay(
     sensor_ids = codec.sensor_ids
     att_ids = {codec.roles[r].frame_id for r in ("attitude", "attitude_sigma") if r in codec.roles}
     skipped = SkippedLines()
-    n_frames = 0
+    n_frames = rx_sensor = tx_sensor = 0
     for msg in read_log(path, skipped=skipped):
         n_frames += 1
         if not msg.is_rx:
             if msg.arbitration_id in att_ids:
                 logged.append(msg)
+            tx_sensor += msg.arbitration_id in sensor_ids
             continue
         status.rx_frames += 1
+        rx_sensor += msg.arbitration_id in sensor_ids
         try:
             decoded = codec.decode_all(msg)
         except FrameError as e:
@@ -111,7 +115,9 @@ def replay(
     att = AttitudeStream.allocate(len(estimates), filt.output_meta(log=str(path)))
     for i, e in enumerate(estimates):
         att.store(i, e)
-    result = ReplayResult(att, frames, sent, status, skipped=skipped)
+    result = ReplayResult(
+        att, frames, sent, status, skipped=skipped, rx_sensor_frames=rx_sensor, tx_sensor_frames=tx_sensor
+    )
     _compare(codec, result, logged)
     return result
 

@@ -74,16 +74,22 @@ def apply_tool(codec: Any, tool: Any) -> None:
     axes. ``tool.axes = ["-y", "x", "z"]`` is a tool whose sensor x reads the tool's -y."""
     from rssbench.sim.tool import axes_matrix
 
-    mounts = {"accel": tool.accelerometer, "mag": tool.magnetometer, "gyro": tool.gyro}
+    mounts = {  # each role's sensor, and its table in the tool file (what an error names)
+        "accel": (tool.accelerometer, "accelerometer"),
+        "mag": (tool.magnetometer, "magnetometer"),
+        "gyro": (tool.gyro, "gyro"),
+    }
     codec.tool_axes = {
-        role: axes_matrix(m.axes, f"{tool.source}: {role}.")
-        for role, m in mounts.items()
+        role: axes_matrix(m.axes, f"{tool.source}: {table}.")
+        for role, (m, table) in mounts.items()
         if role in codec.roles and tuple(m.axes) != ("x", "y", "z")
     }
 
 
-def open_bus(config: dict[str, Any]) -> can.BusABC:
-    """``can.Bus(**config)``; a failure to open is an :class:`InputError` naming the interface."""
+def open_bus(config: dict[str, Any], command: str = "hil") -> can.BusABC:
+    """``can.Bus(**config)``; a failure to open is an :class:`InputError` naming the interface
+    (no interface at all, neither given nor in python-can's configuration: naming ``command``
+    and the flag)."""
     iface = config.get("interface")
     if iface is not None and iface not in can.VALID_INTERFACES:
         raise InputError(
@@ -93,6 +99,11 @@ def open_bus(config: dict[str, Any]) -> can.BusABC:
     try:
         return can.Bus(**config)
     except Exception as exc:
+        if iface is None and isinstance(exc, can.CanInterfaceNotImplementedError) and '"None"' in str(exc):
+            raise InputError(  # python-can's 'Unknown interface type "None"': none configured either
+                f"{command}: no CAN interface given: expected -i/--interface (e.g. socketcan, virtual), "
+                "or an interface in python-can's configuration (CAN_INTERFACE, ~/.canrc)"
+            ) from None
         text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         shown = {k: v for k, v in config.items() if k in ("interface", "channel", "bitrate")}
         raise InputError(

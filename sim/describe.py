@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from rssbench.errors import InputError
-from rssbench.sim.site import SiteDescription
+from rssbench.sim.site import GRAVITY_RANGE_MPS2, SiteDescription
 from rssbench.sim.stream import SensorStream
 from rssbench.sim.tomlfile import read_toml
 from rssbench.sim.tool import ToolDescription, builtin_tools
@@ -132,29 +132,36 @@ def _meta_site(meta: dict[str, Any]) -> str:
 
 def site_from_flags(
     site: str | None = None,
-    field_total_nT: float | None = None,
-    dip_deg: float | None = None,
-    declination_deg: float | None = None,
-    gravity_mps2: float | None = None,
-    latitude_deg: float | None = None,
+    field_total_nT: float | str | None = None,
+    dip_deg: float | str | None = None,
+    declination_deg: float | str | None = None,
+    gravity_mps2: float | str | None = None,
+    latitude_deg: float | str | None = None,
 ) -> SiteDescription:
-    """The site the command-line flags give (``--site`` first, the explicit values over it)."""
+    """The site the command-line flags give (``--site`` first, the explicit values over it).
+
+    A value may be the flag's text as typed (the command line passes it so): one that is not a
+    number is the same one-line error as one out of range, naming the flag and the unit."""
     base = SiteDescription.parse(site) if site else SiteDescription()
     explicit = {
-        "total_field_nT": ("--field-total", field_total_nT, 1000.0, 100000.0),
-        "dip_deg": ("--dip", dip_deg, -90.0, 90.0),
-        "declination_deg": ("--declination", declination_deg, -180.0, 180.0),
-        "g_mps2": ("--gravity", gravity_mps2, 9.0, 10.5),
-        "latitude_deg": ("--latitude", latitude_deg, -90.0, 90.0),
+        "total_field_nT": ("--field-total", field_total_nT, 1000.0, 100000.0, "nT"),
+        "dip_deg": ("--dip", dip_deg, -90.0, 90.0, "deg"),
+        "declination_deg": ("--declination", declination_deg, -180.0, 180.0, "deg"),
+        "g_mps2": ("--gravity", gravity_mps2, *GRAVITY_RANGE_MPS2, "m/s^2"),
+        "latitude_deg": ("--latitude", latitude_deg, -90.0, 90.0, "deg"),
     }
     given: dict[str, float] = {}
     origin: dict[str, str] = {}
-    for key, (flag, value, lo, hi) in explicit.items():
-        if value is None:
+    for key, (flag, text, lo, hi, unit) in explicit.items():
+        if text is None:
             continue
+        try:
+            value = float(text)
+        except (TypeError, ValueError):
+            raise InputError(f"{flag}: {text!r}, expected a number ({lo:g} to {hi:g} {unit})") from None
         if not (value == value and lo <= value <= hi):  # NaN fails the first test
-            raise InputError(f"{flag}: {value!r}, expected {lo:g} to {hi:g}")
-        given[key], origin[key] = float(value), flag
+            raise InputError(f"{flag}: {value!r}, expected {lo:g} to {hi:g} {unit}")
+        given[key], origin[key] = value, flag
     return base.merged(SiteDescription(**given, origin=origin))
 
 

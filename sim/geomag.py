@@ -61,6 +61,22 @@ def model_date_range() -> tuple[datetime.date, datetime.date]:
     return g.index[0].date(), g.index[-1].date()
 
 
+def check_model_date(date: datetime.date, where: str) -> None:
+    """Refuse a date outside :func:`model_date_range`: ``WHERE is outside the IGRF model's range
+    FIRST to LAST``, ``where`` naming the flag or the file's key and the value (``--site: date
+    1800-01-01``, ``FILE: site.date = '1800-01-01'``)."""
+    first, last = model_date_range()
+    when = _as_naive_datetime(date)
+    if not (
+        datetime.datetime.combine(first, datetime.time())
+        <= when
+        <= datetime.datetime.combine(last, datetime.time())
+    ):
+        raise InputError(
+            f"{where} is outside the IGRF model's range {first.isoformat()} to {last.isoformat()}"
+        )
+
+
 def _check_range(name: str, value: float, lo: float, hi: float, unit: str) -> float:
     try:
         x = float(value)
@@ -125,17 +141,8 @@ def igrf_field(
     alt = _check_range("altitude_m", altitude_m, *ALTITUDE_RANGE_M, "m")
     if not isinstance(date, datetime.date):
         raise InputError(f"date: {date!r} is not a datetime.date")
-    first, last = model_date_range()
+    check_model_date(date, f"date: {date.isoformat()}")
     when = _as_naive_datetime(date)
-    if not (
-        datetime.datetime.combine(first, datetime.time())
-        <= when
-        <= datetime.datetime.combine(last, datetime.time())
-    ):
-        raise InputError(
-            f"date: {date.isoformat()} is outside the IGRF model's range "
-            f"{first.isoformat()} to {last.isoformat()}"
-        )
 
     lat = float(np.clip(lat, -90.0 + _POLE_OFFSET_DEG, 90.0 - _POLE_OFFSET_DEG))
     east, north, up = (float(np.asarray(c).ravel()[0]) for c in ppigrf.igrf(lon, lat, alt / 1000.0, when))

@@ -35,6 +35,10 @@ _TWO_PI_G = 2.0 * math.pi * 6.674e-11
 ROCK_DENSITY = 2670.0
 #: the date used when a site names none (the IGRF is evaluated at it; say so)
 DEFAULT_DATE = datetime.date(2026, 12, 1)
+#: the range of a local gravity a user gives (``[site] g_mps2``, ``--gravity``), m/s^2: normal
+#: gravity is 9.780 (equator) to 9.832 (poles) at the surface; 12 km down (the deepest well) adds
+#: about 0.01, and anomalies are well under 0.1 %: 9.7 to 9.9 holds any real site, with room
+GRAVITY_RANGE_MPS2 = (9.7, 9.9)
 
 
 def normal_gravity(latitude_deg: float, tvd_m: float = 0.0, rock_density: float = ROCK_DENSITY) -> float:
@@ -70,6 +74,20 @@ def _date(text: str, source: str) -> datetime.date:
         raise InputError(f"{source} date: {text!r}, expected an ISO date such as 2026-12-01") from None
 
 
+def _table_date(value: Any, source: str) -> datetime.date:
+    """``site.date`` of a TOML table: an ISO date (a string or a TOML date) the IGRF covers."""
+    from rssbench.sim.geomag import check_model_date
+
+    shown = repr(value) if isinstance(value, str) else str(value)  # a TOML date: as written
+    where = f"{source}: site.date = {shown}"
+    try:
+        date = datetime.date.fromisoformat(str(value).strip())
+    except ValueError:
+        raise InputError(f"{where}, expected an ISO date such as 2026-12-01") from None
+    check_model_date(date, where)
+    return date
+
+
 @dataclass(frozen=True)
 class SiteDescription:
     """The site as given: any of latitude, longitude, date and depth, and any explicit earth values.
@@ -98,6 +116,10 @@ class SiteDescription:
         lat = _number(parts[0], "latitude", -90.0, 90.0, "deg", source)
         lon = _number(parts[1], "longitude", -180.0, 360.0, "deg", source)
         date = _date(parts[2], source) if len(parts) > 2 else None
+        if date is not None:  # the IGRF's, at this latitude and longitude: checked now
+            from rssbench.sim.geomag import check_model_date
+
+            check_model_date(date, f"{source}: date {date.isoformat()}")
         tvd = _number(parts[3], "TVD", 0.0, 12000.0, "m", source) if len(parts) > 3 else None
         given = {"latitude_deg": lat, "longitude_deg": lon, "date": date, "tvd_m": tvd}
         return cls(**given, origin={k: source for k, v in given.items() if v is not None})
@@ -112,12 +134,12 @@ class SiteDescription:
             "total_field_nT": (1000.0, 100000.0, "nT"),
             "dip_deg": (-90.0, 90.0, "deg"),
             "declination_deg": (-180.0, 180.0, "deg"),
-            "g_mps2": (9.7, 9.9, "m/s^2"),
+            "g_mps2": (*GRAVITY_RANGE_MPS2, "m/s^2"),
         }
         given: dict[str, Any] = {}
         for key, value in table.items():
             if key == "date":
-                given["date"] = _date(value, f"{source}: site.")
+                given["date"] = _table_date(value, source)
             elif key in limits:
                 if not isinstance(value, (int, float)) or isinstance(value, bool):  # even "36"
                     lo, hi, unit = limits[key]

@@ -311,9 +311,32 @@ def _numeric(path: Path, table: pa.Table, name: str, row0: int = 0) -> pa.Chunke
     return col
 
 
+def _header_hint(names: list[str], missing: str) -> str:
+    """Why a column the header seems to hold is missing, for the error (``""``: no clue): names
+    with blanks around them (``t_s, ax_mps2``: a ``", "`` separator), or a header that is one
+    field holding ``;`` or a tab (a file separated by those, not by commas)."""
+    spaced = [n for n in names if n != n.strip()]
+    if spaced:
+        shown = next((n for n in spaced if n.strip() == missing), spaced[0])
+        return f" (the header's names have spaces around them: {shown!r})"
+    if len(names) == 1:
+        for sep, what in ((";", "';'"), ("\t", "tab")):
+            if sep in names[0]:
+                return f" (the header is one field: a {what}-separated file? expected ',')"
+    return ""
+
+
 def _triple(
-    path: Path, table: pa.Table, names: tuple[str, ...], required: bool, row0: int = 0
+    path: Path,
+    table: pa.Table,
+    names: tuple[str, ...],
+    required: bool,
+    row0: int = 0,
+    header: list[str] | None = None,
 ) -> np.ndarray | None:
+    """Three columns as rows of floats, None where the file has none of them (and they are not
+    ``required``). ``header``: the file's column names where ``table`` holds only some of them
+    (for the hint of :func:`_header_hint`)."""
     present = [n for n in names if n in table.column_names]
     if not present and not required:
         return None
@@ -322,8 +345,16 @@ def _triple(
         raise InputError(
             f"{path}: missing column {missing[0]}, expected {', '.join(names)}"
             + (" (required)" if required else " (all or none)")
+            + _header_hint(table.column_names if header is None else header, missing[0])
         )
     return np.column_stack([_column(path, table, n, row0) for n in names])
+
+
+#: what a stream file without a sample is, by its format (a Parquet file has no header row)
+_NO_SAMPLES = {
+    "csv": "no samples after the header row",
+    "parquet": "no samples (0 rows), expected at least one row",
+}
 
 
 def read_stream(path: str | Path) -> SensorStream:
@@ -331,16 +362,25 @@ def read_stream(path: str | Path) -> SensorStream:
     path = Path(path)
     table = _read_table(path)
     if table.num_rows == 0:
-        raise InputError(f"{path}: no samples after the header row")
+        raise InputError(f"{path}: {_NO_SAMPLES[_format(path)]}")
     return _stream_from_table(path, table, _file_meta(path, table.schema))
 
 
 def _stream_from_table(
-    path: Path, table: pa.Table, meta: dict, row0: int = 0, t_before: float | None = None
+    path: Path,
+    table: pa.Table,
+    meta: dict,
+    row0: int = 0,
+    t_before: float | None = None,
+    header: list[str] | None = None,
 ) -> SensorStream:
-    """The stream of rows ``row0 ...`` of ``path`` (``t_before``: the time of the row before)."""
+    """The stream of rows ``row0 ...`` of ``path`` (``t_before``: the time of the row before;
+    ``header``: the file's column names, where ``table`` holds only those read)."""
     if "t_s" not in table.column_names:
-        raise InputError(f"{path}: missing column t_s, expected t_s, {', '.join(ACCEL)} (required)")
+        raise InputError(
+            f"{path}: missing column t_s, expected t_s, {', '.join(ACCEL)} (required)"
+            + _header_hint(table.column_names if header is None else header, "t_s")
+        )
     t = _column(path, table, "t_s", row0)
     nan_t = np.flatnonzero(np.isnan(t))
     if nan_t.size:
@@ -353,7 +393,7 @@ def _stream_from_table(
             f"{path}: column t_s, row {row0 + k + 1}: {float(t[k])!r} after {before!r}, "
             "expected strictly increasing time"
         )
-    accel = _triple(path, table, ACCEL, required=True, row0=row0)
+    accel = _triple(path, table, ACCEL, required=True, row0=row0, header=header)
     mag = _triple(path, table, MAG, required=False, row0=row0)
     gyro = _triple(path, table, GYRO, required=False, row0=row0)
     rpm = _column(path, table, "rpm", row0) if "rpm" in table.column_names else None
@@ -561,6 +601,7 @@ def iter_stream(
             count = schema.names.count(dup[0])
             raise InputError(f"{path}: column {dup[0]} appears {count} times, expected once")
         meta = _file_meta(path, schema)
+        schema_names = schema.names if kind == "parquet" else names  # all of them, read or not
         row0, t_last = 0, None
         tables = _sliced(batches, rows) if first is None else _regrouped(batches, first, rows)
         while True:
@@ -577,12 +618,12 @@ def iter_stream(
                     if row <= counted:  # in a full read's first block: the error of its open_csv
                         raise InputError(f"{path}: cannot parse: {_arrow_message(exc)}") from None
                 raise InputError(f"{path}: cannot parse near row {row}: {_arrow_message(exc)}") from None
-            stream = _stream_from_table(path, table, meta, row0, t_last)
+            stream = _stream_from_table(path, table, meta, row0, t_last, header=schema_names)
             row0 += len(stream)
             t_last = float(stream.t_s[-1])
             yield stream
     if row0 == 0:
-        raise InputError(f"{path}: no samples after the header row")
+        raise InputError(f"{path}: {_NO_SAMPLES[kind]}")
 
 
 class ReadAhead(Generic[T]):

@@ -85,20 +85,25 @@ def axes_matrix(axes: tuple[str, str, str], source: str) -> np.ndarray:
     Each entry names the tool axis that sensor axis reads, with an optional sign; together they
     must name each tool axis once (a proper or improper rotation is refused: a left-handed
     sensor triad is a wiring error the description cannot mean).
+
+    ``source`` is what an error names: a key path ending in ``.`` (``FILE: accelerometer.``) is
+    completed with ``axes`` (``FILE: accelerometer.axes[0] = 'q'``), anything else is followed by
+    ``: axes``.
     """
+    key = f"{source}axes" if source.endswith(".") else f"{source}: axes"
     m = np.zeros((3, 3))
     for i, name in enumerate(axes):
         text = str(name).strip().lower()
         sign = -1.0 if text.startswith("-") else 1.0
         axis = text.lstrip("+-")
         if axis not in _AXIS_NAMES:
-            raise InputError(f"{source}: axes[{i}] = {name!r}, expected one of x, y, z with an optional sign")
+            raise InputError(f"{key}[{i}] = {name!r}, expected one of x, y, z with an optional sign")
         m[i, _AXIS_NAMES[axis]] = sign
     if not np.allclose(np.abs(m).sum(axis=0), 1.0):
-        raise InputError(f"{source}: axes = {list(axes)!r}, expected each of x, y, z exactly once")
+        raise InputError(f"{key} = {list(axes)!r}, expected each of x, y, z exactly once")
     if np.linalg.det(m) < 0:
         raise InputError(
-            f"{source}: axes = {list(axes)!r} describe a left-handed triad; expected a rotation of x, y, z"
+            f"{key} = {list(axes)!r} describe a left-handed triad; expected a rotation of x, y, z"
         )
     return m
 

@@ -613,7 +613,7 @@ def test_resuming_with_another_description_is_refused_and_the_folder_left_alone(
         ("site = 36.1\n", [], ["{path}: site = 36.1", "or a table [site]"]),
         ('tool = "turned.toml"\n', [], ["{path}: tool", "accelerometer.angle_deg = 30", "expected 0"]),
         ('tool = "nope"\n', [], ["{path}: tool = 'nope'", "mems-imu"]),
-        ('metadata = "user"\n', ["--gravity", "9.6"], ["{path}: the base scenario as", "site.g_mps2 = 9.6"]),
+        ('metadata = "user"\n', ["--gravity", "9.6"], ["--gravity: 9.6", "expected 9.7 to 9.9 m/s^2"]),
         ("", ["--tool", "nope"], ["--tool 'nope'", "built-in"]),
         ("", ["--site", "36,500"], ["--site longitude: '500'", "-180 to 360 deg"]),
     ],
