@@ -40,6 +40,7 @@ from rssbench.filter.geometry.attitude import (
     wrap_pi,
 )
 from rssbench.filter.interface.base import AttitudeEstimate, AttitudeFilter, AttitudeStream, FilterConfig
+from rssbench.filter.interface.guard import MIN_ACCEL_MPS2
 from rssbench.filter.kernels.rows import O_QUAL
 from rssbench.filter.kernels.rss import FastRssUKF
 from rssbench.filter.unscented.sigma_points import MerweScaledSigmaPoints
@@ -101,9 +102,13 @@ class RssRTS(AttitudeFilter):
         accel = stream.accel_mps2
         if cfg.options.get("use_noise_model") is True and stream.rpm is not None:
             model = ColoredNoise(NoiseParams(), cfg.dt_s)
-            accel = accel - np.array(
+            p_k = np.array(
                 [model.step(float(t), float(r)).copy() for t, r in zip(stream.t_s, stream.rpm, strict=True)]
             )
+            # a dead reading stays one (rss-ukf judges the reading, before the model is taken off)
+            with np.errstate(invalid="ignore"):
+                dead = np.sqrt(np.sum(accel * accel, axis=1)) < MIN_ACCEL_MPS2
+            accel = np.where(dead[:, None], accel, accel - p_k)
         opts = {**cfg.options, "use_noise_model": False}
         fwd_cfg = replace(cfg, options=opts)
         fwd_stream = replace(stream, accel_mps2=accel)

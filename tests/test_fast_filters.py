@@ -967,3 +967,25 @@ def test_a_sample_interval_longer_than_the_running_means_is_filtered():
     err = np.rad2deg(fast.inc_rad[late]) - cols["true_inc_deg"][late]
     assert np.sqrt(np.mean(err**2)) < 0.2
     assert np.all(np.abs(err) < 3.0 * np.rad2deg(fast.inc_sigma_rad[late]))
+
+
+def test_rss_rts_flags_the_dead_accelerometer_as_rss_ukf_does_under_the_noise_model():
+    """With the paper's noise model on (its deterministic part taken off the readings before the
+    smoother's two passes), a dead accelerometer's zeros stay zeros: rss-rts flags the same rows
+    missing as rss-ukf, which judges the reading itself (before: 0 - p_k, 4-9 m/s^2 at 60 r/min,
+    passed for a reading and was aligned on)."""
+    import foreign_gen as fg
+
+    from rssbench.filter.rss_rts import RssRTS
+
+    gen = replace(fg.baseline(), duration_s=20.0, rpm=60.0)
+    s = foreign_stream(gen, paper_noise_model=True)
+    accel = s.accel_mps2.copy()
+    accel[:150] = 0.0
+    s = replace(s, accel_mps2=accel, rpm=np.full(len(s), 60.0))
+    cfg = FilterConfig.from_stream(s)
+    assert cfg.options["use_noise_model"] is True
+    ukf, rts = FastRssUKF(cfg).run(s), RssRTS(cfg).run(s)
+    dead = np.arange(len(s)) < 150
+    np.testing.assert_array_equal(ukf.quality & Quality.MISSING != 0, dead)
+    np.testing.assert_array_equal(rts.quality & Quality.MISSING != 0, dead)
