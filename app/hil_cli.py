@@ -186,6 +186,19 @@ def _default_log(kind: str) -> Path:
     return Path("out/hil") / f"{kind}-{time.strftime('%Y%m%d-%H%M%S')}.blf"
 
 
+def _stop_on_sigterm(stop) -> None:
+    """``kill PID`` calls ``stop`` (a ``threading.Event.set``) from a thread of its own. A signal
+    handler runs in the main thread between two of its bytecodes, which may be inside that very
+    Event's ``wait`` holding its condition's lock (not reentrant): ``set`` there waited on itself
+    for ever (a runner caught so, all threads idle, in CI's udp_multicast test)."""
+    import threading
+
+    def handler(*_) -> None:
+        threading.Thread(target=stop, name="sigterm", daemon=True).start()
+
+    signal.signal(signal.SIGTERM, handler)
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from rssbench.hil.logs import TrafficLog, check_log_path
     from rssbench.hil.runner import Runner
@@ -214,7 +227,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         f"{filt.name} at {1.0 / cfg.dt_s:g} Hz on {config.get('interface', '(config)')} "
         f"{config.get('channel', '')}; logging to {log_path}"
     )
-    signal.signal(signal.SIGTERM, lambda *_: runner.stop())  # `kill PID` ends the run cleanly
+    _stop_on_sigterm(runner.stop)  # `kill PID` ends the run cleanly
     started = time.monotonic()
     try:
         status = runner.run(args.duration, status_every_s=args.status_every)
@@ -287,7 +300,7 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
         view = _live_view(args, model=emu.sim.model, root="tool")
         if view is not None:
             emu.on_chunk = lambda chunk: view.push_chunk(chunk, emu.status)
-        signal.signal(signal.SIGTERM, lambda *_: emu.stop())
+        _stop_on_sigterm(emu.stop)
         duration = args.duration if args.duration is not None else scenario.duration_s
         _report(
             f"emulating {scenario.name} for {duration:g} s at {args.speed:g}x real time, "
@@ -340,7 +353,7 @@ def _cmd_steer(args: argparse.Namespace) -> int:
     rate = args.sample_rate or codec.sample_rate_hz()
     bus = open_bus(_bus_config(args), "hil steer")
     ctl = SteerController(bus, codec, controller, rate, args.rop, args.start_md, period_s=0.05 / args.speed)
-    signal.signal(signal.SIGTERM, lambda *_: ctl.stop())
+    _stop_on_sigterm(ctl.stop)
     _report(
         f"steering ({args.mode}) on {args.interface or '(config)'} {args.channel or ''} at {rate:g} samples/s"
     )
