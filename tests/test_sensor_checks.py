@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from rssbench import cli
-from rssbench.filter.interface.checks import sensor_warnings
+from rssbench.filter.interface.checks import _gyro_turn_factor, sensor_warnings
 
 GEN = replace(fg.baseline(), duration_s=20.0)
 
@@ -71,17 +71,57 @@ def test_each_mixup_gives_its_one_warning(cols, mixup, expected):
 
 
 def test_the_gyro_factor_is_the_magnetometer_turn_over_the_gyro_rate(cols):
-    """A gyro reading 1.6 times the rate (no unit it could be): the factor printed is 1 / 1.6
-    to 0.5 % (the chord of a 0.13 rad step against its tangent: (w dt)^2 / 6 = 0.3 %), with no
-    unit guessed; a hard iron of 2 % of the field leaves the factor within the tolerance."""
+    """A gyro reading 2.5 times the rate (no unit it could be): the factor printed is 1 / 2.5 to
+    0.5 % (the chord of a 0.13 rad step against its arc: (w dt)^2 / 24 = 0.07 %), with no unit
+    guessed. A hard iron fixed in the tool frame does not turn with the field and is solved for
+    with the factor: 30 % of the field (a magnet beside the sensor) leaves it at 1 to 1 %. A gyro
+    in r/min gets its hint, and an accelerometer scaled by a gyro unit's factor gets no gyro hint."""
     import re
 
     t, a, m, w = arrays(cols)
-    (warning,) = sensor_warnings(t, a, m, 1.6 * w, SITE)
+    (warning,) = sensor_warnings(t, a, m, 2.5 * w, SITE)
     k = float(re.search(r"turns ([0-9.]+) times", warning).group(1))
-    assert k == pytest.approx(1 / 1.6, rel=5e-3) and "a wrong unit, axis or time base?" in warning
-    iron = 0.02 * GEN.field_nT * np.array([1.0, 0.0, 0.0])
-    assert sensor_warnings(t, a, m + iron, w, SITE) == []
+    assert k == pytest.approx(1 / 2.5, rel=5e-3) and "a wrong unit, axis or time base?" in warning
+    iron = 0.3 * GEN.field_nT * np.array([0.6, -0.8, 0.0])
+    assert _gyro_turn_factor(t, m + iron, w) == pytest.approx(1.0, rel=1e-2)
+    assert sensor_warnings(t, a, m + iron, w, {}) == []
+    (rpm,) = sensor_warnings(t, a, m, w * 60.0 / (2.0 * np.pi), SITE)
+    assert "rates in r/min?" in rpm
+    (acc,) = sensor_warnings(t, a * np.pi / 180.0, m, w, {"g_mps2": GEN.g_mps2})
+    assert acc.startswith("accelerometer:") and "deg/s" not in acc
+
+
+@pytest.mark.parametrize(("rate_hz", "rpm"), [(10.0, 140.0), (20.0, 270.0), (10.0, 60.0)])
+def test_steps_too_long_for_the_small_angle_relation_are_not_judged(rate_hz, rpm):
+    """At 10 Hz and 140 r/min a sample turns the tool 1.5 rad: the magnetometer's chord is
+    ``sin(a) / a`` of the arc, and a field near the tool axis keeps the chord short. Such steps
+    (over GYRO_MAX_STEP_RAD about the gyro's axis) are left out: no false alarm on a correct slow
+    log, inclination 25 deg, azimuth 354 deg."""
+    s = replace(fg.baseline(), rate_hz=rate_hz, rpm=rpm, inc_deg=25.0, azi_deg=354.0, duration_s=60.0)
+    t, a, m, w = arrays(fg.generate(s))
+    assert sensor_warnings(t, a, m, w, {"g_mps2": s.g_mps2, "dip_deg": s.dip_deg}) == []
+
+
+def test_a_hand_held_recording_is_judged_over_windows():
+    """BROAD's slow rotations (a hand-held MEMS IMU, real data): single steps are mostly the
+    magnetometer's noise, windows of them are the turn, so the gyro is judged: in rad/s within
+    the tolerance and silent; in deg/s, reversed, or on a clock in ms, each its warning."""
+    from pathlib import Path
+
+    from rssbench.sim.broad import read_broad
+
+    broad = Path(__file__).resolve().parents[2] / "shared" / "data" / "broad"  # beside the checkout
+    path = broad / "02_undisturbed_slow_rotation_B.mat"
+    if not path.exists():
+        pytest.skip("BROAD data not present")
+    st = read_broad(path)
+    t, a, m, w = st.t_s, st.accel_mps2, st.mag_nT, st.gyro_rps
+    assert sensor_warnings(t, a, m, w, {"g_mps2": 9.81}) == []
+    assert 0.9 < _gyro_turn_factor(t, m, w) < 1.1
+    mixups = (((t, np.rad2deg(w)), "deg/s"), ((t, -w), "opposite"), ((t * 1e3, w), "milliseconds"))
+    for (tt, ww), hint in mixups:
+        (warning,) = sensor_warnings(tt, a, m, ww, {})
+        assert hint in warning
 
 
 def test_too_little_turn_is_not_judged(cols):
@@ -123,6 +163,14 @@ def test_filter_says_when_no_row_is_an_estimate(tmp_path, capsys, cols):
     good = fg.write_csv(cols, tmp_path / "good.csv")
     assert cli.main(["filter", str(good), "-o", str(tmp_path / "g.csv"), "--gravity", "9.8"]) == 0
     assert "no sample gave an estimate" not in capsys.readouterr().err
+    # imufusion flags its first 3 s settling, but they are estimates (not the placeholder): a
+    # 2.5 s file is all settling rows and no warning
+    short = fg.write_csv({k: v[:250] for k, v in cols.items()}, tmp_path / "short.csv")
+    argv = ["filter", str(short), "-f", "imufusion", "-o", str(tmp_path / "i.csv"), "--gravity", "9.8"]
+    assert cli.main(argv) == 0
+    assert "no sample gave an estimate" not in capsys.readouterr().err
+    rows = np.genfromtxt(tmp_path / "i.csv", delimiter=",", names=True)
+    assert np.all(rows["quality"].astype(int) & 64) and np.all(np.abs(rows["inc_deg"]) > 1.0)
 
 
 @pytest.mark.parametrize(

@@ -39,12 +39,18 @@ def mesh_alias_warning(
 
 
 #: a gyro whose rate explains the magnetometer's turn within this factor passes
-GYRO_TURN_TOLERANCE = 1.4
+GYRO_TURN_TOLERANCE = 2.0
 #: the least turn (rad, summed over the samples) before the gyro is compared with the magnetometer,
 #: and the least share of the magnetometer's steps the gyro's rate times one factor explains (R^2:
 #: a still sensor's steps are its noise, which no factor explains, and it is not judged)
 GYRO_CHECK_MIN_TURN_RAD = 1.0
 GYRO_CHECK_MIN_R2 = 0.5
+#: the steps are compared summed over windows of these many samples (the best fit's), each
+#: window under this turn (rad: the small-angle relation), where the field's lever about the
+#: gyro's axis is at least this (a field along the axis does not show the turn)
+GYRO_WINDOWS = (1, 2, 5, 10, 20, 50)
+GYRO_MAX_STEP_RAD = 0.3
+GYRO_MIN_LEVER = 0.2
 #: an accelerometer whose median magnitude is under the given gravity by more than this factor
 #: reads in another unit or scale (vibration and a lever arm only lengthen the reading: by
 #: Jensen, the mean of ``|g + v|`` is at least ``|g|`` for a zero-mean ``v``) ...
@@ -54,18 +60,19 @@ ACCEL_TOO_LARGE = 20.0
 #: the earth's field is 22,000-67,000 nT everywhere; a median beyond this is not one
 MAX_EARTH_FIELD_NT = 200_000.0
 
-_UNIT_HINTS = (
-    # (ratio of the measured to the expected, hint)
-    (1.0 / 9.80665, "in g? expected m/s^2"),
+#: (the ratio of measured to expected, the mix-up it points to), per sensor
+_ACCEL_HINTS = ((1.0 / 9.80665, "in g? expected m/s^2"),)
+_GYRO_HINTS = (
     (np.pi / 180.0, "rates in deg/s? expected rad/s"),
+    (2.0 * np.pi / 60.0, "rates in r/min? expected rad/s"),
     (1.0e-3, "t_s in milliseconds? expected seconds"),
     (-1.0, "the gyro's sign or axes opposite to the magnetometer's?"),
 )
 
 
-def _hint(ratio: float) -> str:
-    """The unit mix-up a ratio of measured to expected points to (within 30 %), or ''."""
-    for r, hint in _UNIT_HINTS:
+def _hint(ratio: float, table: tuple[tuple[float, str], ...]) -> str:
+    """The unit mix-up of ``table`` a ratio of measured to expected points to (within 30 %), or ''."""
+    for r, hint in table:
         if r * ratio > 0 and 0.7 < ratio / r < 1.3:
             return f" ({hint})"
     return ""
@@ -101,8 +108,9 @@ def sensor_warnings(
       ``b_(i+1) - b_i = -k (w_i x b_i) (t_(i+1) - t_i)`` is 1 for a gyro in rad/s on a clock in
       seconds (a hard iron or a disturbance moves it by a few per cent), ``pi / 180`` for one in
       deg/s, ``1e-3`` for ``t_s`` in milliseconds and -1 for a reversed gyro; judged once the
-      magnetometer has turned ``GYRO_CHECK_MIN_TURN_RAD`` (sample steps under 0.3 rad only) and
-      where one factor explains at least ``GYRO_CHECK_MIN_R2`` of its steps.
+      magnetometer has turned ``GYRO_CHECK_MIN_TURN_RAD`` (in windows of samples, each under
+      ``GYRO_MAX_STEP_RAD``: :func:`_gyro_turn_factor`) and where one factor explains at least
+      ``GYRO_CHECK_MIN_R2`` of its steps.
     """
     from rssbench.filter.interface.guard import MIN_ACCEL_MPS2, MIN_FIELD_NT
 
@@ -115,7 +123,9 @@ def sensor_warnings(
         med = float(np.median(a_len))
         ratio = med / float(g)
         if ratio < 1.0 / GRAVITY_TOLERANCE or ratio > ACCEL_TOO_LARGE:
-            hint = _hint(ratio) or (" (in mg or cm/s^2? expected m/s^2)" if ratio > ACCEL_TOO_LARGE else "")
+            hint = _hint(ratio, _ACCEL_HINTS) or (
+                " (in mg or cm/s^2? expected m/s^2)" if ratio > ACCEL_TOO_LARGE else ""
+            )
             out.append(
                 f"accelerometer: median |a| {med:.4g} m/s^2 against the site's gravity {float(g):.4f} "
                 f"m/s^2{hint or ' (a wrong unit or scale? expected m/s^2)'}"
@@ -161,26 +171,73 @@ def sensor_warnings(
         if k is not None and not 1.0 / GYRO_TURN_TOLERANCE < k < GYRO_TURN_TOLERANCE:
             out.append(
                 f"gyro: the magnetometer turns {k:.3g} times as fast as the gyro's rate says"
-                f"{_hint(k) or ' (a wrong unit, axis or time base?)'}"
+                f"{_hint(k, _GYRO_HINTS) or ' (a wrong unit, axis or time base?)'}"
             )
+    return out
+
+
+def _skew_sum(v: NDArray[np.float64], w: int) -> NDArray[np.float64]:
+    """The sum over each window of ``w`` rows of ``v``'s cross-product matrices ``[v]x``: (n/w, 3, 3)."""
+    s = v.reshape(-1, w, 3).sum(axis=1)
+    out = np.zeros((s.shape[0], 3, 3))
+    out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = -s[:, 2], s[:, 1], -s[:, 0]
+    out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = s[:, 2], -s[:, 1], s[:, 0]
     return out
 
 
 def _gyro_turn_factor(
     t: NDArray[np.float64], mag: NDArray[np.float64], gyro: NDArray[np.float64]
 ) -> float | None:
-    """The least-squares ``k`` of :func:`sensor_warnings`, or None where the magnetometer has not
-    turned enough (or the rows are not usable)."""
-    n = np.linalg.norm(mag, axis=1, keepdims=True)
+    """The least-squares ``k`` of :func:`sensor_warnings`, or None where it cannot be judged.
+
+    A hard iron ``h`` (a magnet on the sensor, the drill string's magnetisation) is fixed in the
+    tool frame and does not turn: the reading ``m = C_bn B + h`` moves as ``dm/dt = -w x (m - h)``.
+    So ``m_(i+1) - m_i = k p_i + (w_i dt_i) x c`` with ``p_i = -(w_i x m_i) dt_i`` is solved for
+    ``k`` and ``c = k h`` together (a 2 cm magnet on a hand-held board otherwise reads as a gyro
+    0.7 times too fast). The steps are summed over windows of ``W`` consecutive samples, for each
+    ``W`` of ``GYRO_WINDOWS``, and the ``W`` whose fit explains most of the magnetometer's steps
+    (R^2) is taken: a hand-held sensor's single steps are mostly its magnetometer's noise, a
+    window's are its turn, while a spinning tool turns too far in a long window. A window counts
+    where every step in it is usable and it turned less than ``GYRO_MAX_STEP_RAD`` about the
+    gyro's axis (its chord over the field's lever ``|w^ x b|``, ``b`` the reading's direction:
+    the magnetometer's own measure, whatever the gyro's unit), so that the relation is the
+    small-angle one (a longer step's chord reads ``sin(a) / a`` of the turn)."""
     with np.errstate(invalid="ignore", divide="ignore"):
-        b = mag / n
-    db = b[1:] - b[:-1]
-    p = -np.cross(gyro[:-1], b[:-1]) * np.diff(t)[:, None]
-    ok = np.all(np.isfinite(db), axis=1) & np.all(np.isfinite(p), axis=1) & (np.linalg.norm(db, axis=1) < 0.3)
-    db, p = db[ok], p[ok]
-    if float(np.sum(np.linalg.norm(db, axis=1))) < GYRO_CHECK_MIN_TURN_RAD:
-        return None
-    pp, dd, dp = float(np.sum(p * p)), float(np.sum(db * db)), float(np.sum(db * p))
-    if not (pp > 0.0 and dd > 0.0) or dp * dp < GYRO_CHECK_MIN_R2 * pp * dd:
+        b = mag / np.linalg.norm(mag, axis=1, keepdims=True)
+        axis = gyro / np.linalg.norm(gyro, axis=1, keepdims=True)
+        dt = np.diff(t)[:, None]
+        dm = mag[1:] - mag[:-1]
+        wdt = gyro[:-1] * dt
+        p = -np.cross(wdt, mag[:-1])
+        lever = np.linalg.norm(np.cross(axis[:-1], b[:-1]), axis=1)
+        chord = np.linalg.norm(b[1:] - b[:-1], axis=1)
+    ok = np.all(np.isfinite(dm), axis=1) & np.all(np.isfinite(p), axis=1) & (lever > GYRO_MIN_LEVER)
+    ok &= np.isfinite(chord)
+    dm, p, wdt = (
+        np.where(ok[:, None], dm, 0.0),
+        np.where(ok[:, None], p, 0.0),
+        np.where(ok[:, None], wdt, 0.0),
+    )
+    best: tuple[float, float] | None = None  # (R^2, k)
+    for w in GYRO_WINDOWS:
+        m = (dm.shape[0] // w) * w
+        if m == 0:
+            break
+        good = ok[:m].reshape(-1, w).all(axis=1)
+        turn = chord[:m].reshape(-1, w).sum(axis=1) / lever[:m].reshape(-1, w).mean(axis=1)
+        keep = good & (turn < GYRO_MAX_STEP_RAD)
+        if float(np.sum(turn[keep])) < GYRO_CHECK_MIN_TURN_RAD:
+            continue
+        y = dm[:m].reshape(-1, w, 3).sum(axis=1)[keep].reshape(-1)
+        a = np.concatenate(
+            [p[:m].reshape(-1, w, 3).sum(axis=1)[keep][:, :, None], _skew_sum(wdt[:m], w)[keep]], axis=2
+        )
+        coef, *_ = np.linalg.lstsq(a.reshape(-1, 4), y, rcond=None)
+        yy = float(y @ y)
+        if yy > 0.0:
+            r2 = 1.0 - float(np.sum((y - a.reshape(-1, 4) @ coef) ** 2)) / yy
+            if best is None or r2 > best[0]:
+                best = (r2, float(coef[0]))
+    if best is None or best[0] < GYRO_CHECK_MIN_R2:
         return None  # the turn is not the gyro's times a factor (a still sensor's noise): not judged
-    return dp / pp
+    return best[1]
