@@ -125,33 +125,38 @@ def _cmd_filter(args: argparse.Namespace) -> int:
     no_mag = int(np.count_nonzero(att.quality & Quality.NO_MAGNETOMETER))
     note = _azimuth_note(att.meta["north"], no_mag, len(att))
     print(f"{args.filter}: {len(att)} samples -> {path} ({note})")
-    _warn_unusable(args.filter, _flag_counts(att.quality), len(att))
+    _warn_unusable(args.filter, _flag_counts(att.quality, att.q_nb), len(att))
     return 0
 
 
 _UNUSABLE_FLAGS = {"missing or dead (1)": 1, "saturated (16)": 16, "a gap (256)": 256}
+_PLACEHOLDER = -1  #: the count of rows that are the placeholder, beside the flags' counts
 
 
-def _flag_counts(quality) -> dict[int, int]:
-    """How many rows carry each flag that can keep a filter from ever starting, and the settling one."""
+def _flag_counts(quality, q_nb) -> dict[int, int]:
+    """How many rows carry each flag that can keep a filter from ever starting, and how many are
+    the placeholder itself: flagged settling with the identity attitude (``q_nb`` 1, 0, 0, 0:
+    inclination, azimuth and toolface 0) that the guard and rss-ukf give before any estimate (a
+    peer's own settling rows are estimates, and are not counted)."""
     import numpy as np
 
     from rssbench.sim.stream import Quality
 
-    return {f: int(np.count_nonzero(quality & f)) for f in (*_UNUSABLE_FLAGS.values(), int(Quality.SETTLING))}
+    counts = {f: int(np.count_nonzero(quality & f)) for f in _UNUSABLE_FLAGS.values()}
+    identity = np.all(np.asarray(q_nb) == np.array([1.0, 0.0, 0.0, 0.0]), axis=1)
+    counts[_PLACEHOLDER] = int(np.count_nonzero(identity & (quality & Quality.SETTLING != 0)))
+    return counts
 
 
 def _warn_unusable(name: str, counts: dict[int, int], rows: int) -> None:
     """One line on stderr when no row of the output is an estimate (every one the settling
-    placeholder: inclination, azimuth and toolface 0 with sigma 180 deg), with the flags that say why."""
-    from rssbench.sim.stream import Quality
-
-    if rows == 0 or counts.get(int(Quality.SETTLING), 0) < rows:
+    placeholder), with the flags that say why."""
+    if rows == 0 or counts.get(_PLACEHOLDER, 0) < rows:
         return
     why = ", ".join(f"{label} on {counts[f]:,}" for label, f in _UNUSABLE_FLAGS.items() if counts.get(f))
     print(
         f"rssbench: warning: {name}: no sample gave an estimate: all {rows:,} rows are the settling "
-        f"placeholder (sigma 180 deg){'; flagged ' + why if why else ''}",
+        f"placeholder (inclination, azimuth and toolface 0, flagged 64){'; flagged ' + why if why else ''}",
         file=sys.stderr,
     )
 
@@ -195,7 +200,7 @@ def _filter_chunked(args: argparse.Namespace, described) -> int:
 
     from rssbench.filter.interface.base import FilterConfig
     from rssbench.filter.interface.output import AttitudeWriter
-    from rssbench.filter.kernels.rows import O_QUAL, O_SIZE
+    from rssbench.filter.kernels.rows import O_Q, O_QUAL, O_SIZE
     from rssbench.filter.registry import make_filter
     from rssbench.sim import streamio
     from rssbench.sim.stream import Quality
@@ -228,7 +233,7 @@ def _filter_chunked(args: argparse.Namespace, described) -> int:
                 out.write_rows(rows, meta)  # copied out: the buffer is free again (quality checked)
                 quality = rows[:, O_QUAL].astype(np.uint16)
                 no_mag += int(np.count_nonzero(quality & Quality.NO_MAGNETOMETER))
-                for f, c in _flag_counts(quality).items():
+                for f, c in _flag_counts(quality, rows[:, O_Q : O_Q + 4]).items():
                     counts[f] = counts.get(f, 0) + c
                 if time.perf_counter() - last > 2.0:  # long files: a line every few seconds
                     report(f"{args.filter}: {out.rows:,} samples filtered")

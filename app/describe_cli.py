@@ -21,10 +21,8 @@ _ALWAYS_GYRO = (
     "gyro bias, velocity (bounded: the accelerometer's mean goes to zero), the accelerometer's and the "
     "gyro's white noise"
 )
-_NO_GYRO = (
-    "velocity (bounded: the accelerometer's mean goes to zero), the accelerometer's white noise, "
-    "the rate from the magnetic toolface (no gyro)"
-)
+_NO_GYRO = "velocity (bounded: the accelerometer's mean goes to zero), the accelerometer's white noise"
+_TOOLFACE_RATE = "the rate from the magnetic toolface (no gyro)"
 _MAG = "the magnetometer's hard iron (while the tool turns)"
 _NO_MAG = "the horizontal earth rate across the azimuth (no magnetometer: the heading is unknown)"
 _ALWAYS = f"{_ALWAYS_GYRO}, {_MAG} or, without a magnetometer, the horizontal earth rate across the azimuth"
@@ -111,7 +109,13 @@ def describe_line(
             always, has = _ALWAYS, ("mag", "gyro")
         else:
             has = channels
-            always = f"{_ALWAYS_GYRO if 'gyro' in has else _NO_GYRO}, {_MAG if 'mag' in has else _NO_MAG}"
+            parts = [_ALWAYS_GYRO if "gyro" in has else _NO_GYRO]
+            if "mag" in has:
+                parts += [] if "gyro" in has else [_TOOLFACE_RATE]
+                parts.append(_MAG)
+            elif "gyro" in has:  # the earth rate's state needs the gyro's rate
+                parts.append(_NO_MAG)
+            always = ", ".join(parts)
         learnt = [what for key, what, needs in _ESTIMATED if key not in meta and all(c in has for c in needs)]
         learnt.insert(0, _GRAVITY["g_mps2" in meta])
         line += f"; rss-ukf estimates: {always}" + "".join(f", {w}" for w in learnt)

@@ -239,11 +239,11 @@ def read_log(path: str | Path, skipped: SkippedLines | None = None) -> Iterator[
             frames += 1
             yield msg
     except (ValueError, OSError, EOFError, struct.error, zlib.error, BLFParseError) as exc:  # a damaged BLF
-        if _blf_cut(p, reader) is None:
+        if _blf_cut(p, reader, frames) is None:
             raise _unreadable(p, exc) from None
     finally:
         reader.stop()
-    if (cut := _blf_cut(p, reader)) is not None:
+    if (cut := _blf_cut(p, reader, frames)) is not None:
         if not frames:
             raise InputError(
                 f"{p}: not a readable CAN log: cut before its first frame ({cut}), "
@@ -252,9 +252,10 @@ def read_log(path: str | Path, skipped: SkippedLines | None = None) -> Iterator[
         _warn_cut(p, frames, cut)
 
 
-def _blf_cut(p: Path, reader) -> str | None:
-    """How much of a BLF is there, where it is shorter than its header says (None: it is not; a
-    log whose writer never closed it says less than it holds)."""
+def _blf_cut(p: Path, reader, frames: int) -> str | None:
+    """How much of a BLF is there, where it is shorter than its header says and fewer than the
+    objects it counts were read (``frames``) (None: it is not; a log whose writer never closed
+    it says less than it holds)."""
     said = getattr(reader, "file_size", None)  # a BLF's header: the file's size when it was closed
     if p.suffix.lower() != ".blf" or not isinstance(said, int):
         return None
@@ -262,4 +263,6 @@ def _blf_cut(p: Path, reader) -> str | None:
     if size >= said:
         return None
     count = getattr(reader, "object_count", None)
+    if isinstance(count, int) and count > 0 and frames >= count:
+        return None  # every object the header counts was read: only the padding after them is gone
     return f"{size} of its header's {said} bytes" + (f"; the header counts {count} objects" if count else "")

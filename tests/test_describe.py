@@ -297,7 +297,8 @@ def test_the_commands_line_names_only_what_the_files_channels_allow(capsys) -> N
 
     bare = describe(None, site_from_flags())
     lines = {}
-    for label, channels in (("no gyro", ("mag",)), ("no mag", ("gyro",)), ("both", ("mag", "gyro"))):
+    cases = (("no gyro", ("mag",)), ("no mag", ("gyro",)), ("both", ("mag", "gyro")), ("none", ()))
+    for label, channels in cases:
         describe_line("filter", bare, {}, "rss-ukf", channels)
         lines[label] = capsys.readouterr().err.strip()
     assert "gyro bias" not in lines["no gyro"] and "lever arm" not in lines["no gyro"]
@@ -305,4 +306,7 @@ def test_the_commands_line_names_only_what_the_files_channels_allow(capsys) -> N
     assert "hard iron" not in lines["no mag"] and "reference field" not in lines["no mag"]
     assert all(w in lines["no mag"] for w in ("earth rate", "gyro bias", "lever arm"))
     assert "earth rate" not in lines["both"]
+    # the accelerometer alone: no toolface rate (no magnetometer) and no earth rate (no gyro)
+    assert all(w not in lines["none"] for w in ("toolface", "earth rate", "hard iron", "gyro", "lever arm"))
+    assert "velocity" in lines["none"]
     assert all(w in lines["both"] for w in ("hard iron", "reference field", "gyro bias", "lever arm"))

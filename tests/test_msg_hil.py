@@ -123,6 +123,26 @@ def test_a_cut_blf_replays_up_to_the_cut_and_warns_once(tmp_path, capsys) -> Non
     assert rc == 0 and _warnings(err) == [], err
 
 
+def test_a_blf_that_lost_only_its_padding_is_whole(tmp_path, capsys) -> None:
+    """A BLF shorter than its header says by a few bytes after its last object (the padding):
+    every object the header counts is read, so it is no cut and no warning."""
+    whole = _write(tmp_path / "whole.blf", _frames())
+    with can.LogReader(str(whole)) as reader:
+        n, count = sum(1 for _ in reader), reader.object_count
+    data = whole.read_bytes()
+    trimmed = tmp_path / "trimmed.blf"
+    for cut in range(1, 16):  # as many bytes as python-can still reads every object from
+        trimmed.write_bytes(data[:-cut])
+        with can.LogReader(str(trimmed)) as reader:
+            if sum(1 for _ in reader) < n:
+                break
+            kept = cut
+    assert n >= count > 0 and kept >= 1
+    trimmed.write_bytes(data[:-kept])
+    rc, _, err = _replay(capsys, trimmed)
+    assert rc == 0 and _warnings(err) == [], err
+
+
 def test_a_blf_cut_before_its_first_frame_is_one_error_line(tmp_path, capsys) -> None:
     whole = _write(tmp_path / "whole.blf", _frames())
     cut = tmp_path / "stub.blf"
