@@ -20,7 +20,7 @@ from pathlib import Path
 
 import can
 import pytest
-from hilkit import sample_frames
+from test_hil_logs_replay import _tool_frames, _write
 
 from rssbench.cli import main
 from rssbench.hil.dbc import Codec
@@ -32,20 +32,11 @@ N = 200  #: samples in a test log (4 frames each)
 
 
 def _frames(n: int = N, rx: bool = True) -> list[can.Message]:
-    out = []
-    for k in range(n):
-        for i, m in enumerate(sample_frames(CODEC, k, DT)):
-            m.timestamp = 1.7e9 + k * DT + i * 1e-4
-            m.is_rx = rx
-            out.append(m)
+    """``n`` samples of the tool's four frames (test_hil_logs_replay's), received or sent."""
+    out = _tool_frames(n)
+    for m in out:
+        m.is_rx = rx
     return out
-
-
-def _write(path: Path, msgs: list[can.Message]) -> Path:
-    with can.Logger(str(path)) as log:
-        for m in msgs:
-            log.on_message_received(m)
-    return path
 
 
 def _replay(capsys, path: Path) -> tuple[int, str, list[str]]:
