@@ -38,7 +38,8 @@ def mesh_alias_warning(
     )
 
 
-#: a gyro whose rate explains the magnetometer's turn within this factor passes
+#: a gyro whose rate explains the magnetometer's turn within this factor passes (a unit mix-up
+#: is a factor of 9.5 at least: r/min)
 GYRO_TURN_TOLERANCE = 2.0
 #: the least turn (rad, summed over the samples) before the gyro is compared with the magnetometer,
 #: and the least share of the magnetometer's steps the gyro's rate times one factor explains (R^2:
@@ -103,14 +104,15 @@ def sensor_warnings(
     - the dip the accelerometer and the magnetometer give together, ``asin <G . B / |G| |B|>``
       (gravity convention: ``G . B = g F sin(dip)``), of the opposite sign to the site's
       (``meta["dip_deg"]``, both beyond 10 deg): the accelerometer reads the specific force;
-    - the gyro against the magnetometer's turn in the tool frame: a field direction ``b`` fixed
-      in the navigation frame turns as ``db/dt = -w x b``, so the least-squares factor ``k`` in
-      ``b_(i+1) - b_i = -k (w_i x b_i) (t_(i+1) - t_i)`` is 1 for a gyro in rad/s on a clock in
-      seconds (a hard iron or a disturbance moves it by a few per cent), ``pi / 180`` for one in
-      deg/s, ``1e-3`` for ``t_s`` in milliseconds and -1 for a reversed gyro; judged once the
-      magnetometer has turned ``GYRO_CHECK_MIN_TURN_RAD`` (in windows of samples, each under
-      ``GYRO_MAX_STEP_RAD``: :func:`_gyro_turn_factor`) and where one factor explains at least
-      ``GYRO_CHECK_MIN_R2`` of its steps.
+    - the gyro against the magnetometer's turn in the tool frame: a field fixed in the navigation
+      frame turns as ``dm/dt = -w x (m - h)`` (``h`` a hard iron, solved for), so the
+      least-squares factor ``k`` of :func:`_gyro_turn_factor` is 1 for a gyro in rad/s on a clock
+      in seconds (a disturbance moves it by some per cent), ``pi / 180`` for one in deg/s,
+      ``2 pi / 60`` in r/min, ``1e-3`` for ``t_s`` in milliseconds and -1 for a reversed gyro;
+      outside a factor ``GYRO_TURN_TOLERANCE`` it is said. It is judged once the magnetometer has
+      turned ``GYRO_CHECK_MIN_TURN_RAD`` (in windows of samples, each under
+      ``GYRO_MAX_STEP_RAD``) and where one factor explains at least ``GYRO_CHECK_MIN_R2`` of its
+      steps.
     """
     from rssbench.filter.interface.guard import MIN_ACCEL_MPS2, MIN_FIELD_NT
 
