@@ -945,7 +945,7 @@ class RssUKF(AttitudeFilter):
         p, quality = self.params, 0
         accel_finite = bool(np.all(np.isfinite(frame.accel_mps2)))
         accel_ok = accel_finite and self._usable(frame.accel_mps2, "accel_range_mps2")
-        dead = accel_finite and float(np.linalg.norm(frame.accel_mps2)) < MIN_ACCEL_MPS2
+        dead = accel_ok and float(np.linalg.norm(frame.accel_mps2)) < MIN_ACCEL_MPS2  # in range: no overflow
         if not accel_finite or dead:
             accel_ok = False  # missing, or a dead sensor's (or a logger's) zeros: not a reading
             quality |= Quality.MISSING

@@ -1407,7 +1407,7 @@ def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w
     # input flags
     accel_finite = math.isfinite(a0) and math.isfinite(a1) and math.isfinite(a2)
     accel_ok = accel_finite and _usable(a0, a1, a2, par[C_LIMA])
-    dead = accel_finite and math.sqrt(a0 * a0 + a1 * a1 + a2 * a2) < MIN_ACCEL_MPS2
+    dead = accel_ok and math.sqrt(a0 * a0 + a1 * a1 + a2 * a2) < MIN_ACCEL_MPS2
     if not accel_finite or dead:
         accel_ok = False  # missing, or a dead sensor's zeros, as in the oracle
         quality |= MISSING
