@@ -9,11 +9,13 @@ A candump log names the bus's channel on every line: :class:`TrafficLog` writes 
 made with for a frame without one (every frame this side sends, and those of an interface that
 leaves it unset), not python-can's default ``vcan0``. A malformed candump line is skipped and counted
 (:class:`SkippedLines`), the lines after it are read on; a damaged BLF or ASC is an error naming
-the file.
+the file. A log cut short (a logger that lost power: a BLF shorter than its header says, a candump
+or ASC log whose last line has no line end) gives its frames up to the cut and one warning.
 """
 
 from __future__ import annotations
 
+import locale
 import re
 import struct
 import sys
@@ -22,6 +24,7 @@ import zlib
 from collections.abc import Generator, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import can
 from can.io.blf import BLFParseError
@@ -129,10 +132,11 @@ class SkippedLines:
 
 
 class _NumberedLines:
-    """A text file's lines for python-can's candump reader, counted; the reader's ``stop`` (which
-    closes its file) leaves the file open, for a new reader after a malformed line. A last line
-    without its line end (a file cut there: python-can and candump end every line) is held back
-    in ``held``, not handed to the reader (its frame may be cut inside its data)."""
+    """A text file's lines for python-can's candump and ASC readers, counted; the reader's ``stop``
+    (which closes its file) leaves the file open, for a new reader after a malformed line. A last
+    line without its line end (a file cut there: python-can, candump and Vector tools end every
+    line) is held back in ``held``, not handed to the reader (its frame may be cut inside its
+    data)."""
 
     def __init__(self, file) -> None:
         self.file = file
@@ -155,10 +159,23 @@ class _NumberedLines:
         pass
 
 
-def _read_candump(p: Path, skipped: SkippedLines) -> Generator[can.Message, None, tuple[str, int] | None]:
+class _CutLine(NamedTuple):
+    """The last line of a text log, without its line end: where the file was cut."""
+
+    number: int  #: its number (1-based)
+    text: str
+    frames: int  #: the frames read before it
+
+    def why(self) -> str:
+        """``its last line has no line end: line N: 'text'`` (the text cut to :data:`QUOTE_CHARS`)"""
+        text = self.text if len(self.text) <= QUOTE_CHARS else self.text[: QUOTE_CHARS - 3] + "..."
+        return f"its last line has no line end: line {self.number}: {text!r}"
+
+
+def _read_candump(p: Path, skipped: SkippedLines) -> Generator[can.Message, None, _CutLine | None]:
     """python-can's candump reader line after line; a line it cannot parse is skipped and counted.
     A last line without its line end after frames is a cut: it is not read, and the reading
-    returns its text and the number of frames before it (None: not cut)."""
+    returns it (None: not cut)."""
     frames = 0
     with p.open(encoding="utf-8", errors="replace") as f:
         lines = _NumberedLines(f)
@@ -173,7 +190,7 @@ def _read_candump(p: Path, skipped: SkippedLines) -> Generator[can.Message, None
     if lines.held is None:
         return None
     if frames:
-        return lines.held, frames
+        return _CutLine(lines.number, lines.held, frames)
     try:  # a log of one line without its end: read as any line
         yield from can.CanutilsLogReader(_NumberedLines(iter([lines.held + "\n"])))
     except (ValueError, IndexError):
@@ -187,6 +204,34 @@ _EXPECTED = {
     ".asc": "an ASC text log as python-can's ASCWriter or Vector tools write it",
     ".log": "a candump -L text log as python-can's CanutilsLogWriter or candump write it",
 }
+
+
+#: the line an ASC log ends with (python-can's ASCWriter and Vector tools write it), lower case
+_ASC_FOOTER = "end triggerblock"
+
+
+def _read_asc(p: Path) -> Generator[can.Message, None, _CutLine | None]:
+    """python-can's ASC reader (absolute timestamps) over the file's lines. A last line without
+    its line end is a cut: it is not read (a frame cut inside its data would be read with the
+    bytes before the cut), and the reading returns it (None: not cut, or cut in the
+    ``End TriggerBlock`` line after the last frame: no frame lost). A file with no frame before
+    such a line is a cut only where its header begins (``date ...``); any other is read whole,
+    as python-can reads it (a garbage file stays the error or the empty log it was)."""
+    frames = 0
+    with p.open(encoding=locale.getpreferredencoding(False)) as f:  # python-can's encoding
+        lines = _NumberedLines(f)
+        reader = can.ASCReader(lines, relative_timestamp=False)
+        for msg in reader:
+            frames += 1
+            yield msg
+    held = lines.held
+    if held is None or _ASC_FOOTER.startswith(held.strip().lower()):  # "" too: nothing cut
+        return None
+    if frames or reader.date is not None or held.lstrip().lower().startswith("date"):
+        return _CutLine(lines.number, held, frames)
+    with can.ASCReader(str(p), relative_timestamp=False) as whole:
+        yield from whole
+    return None
 
 
 def _unreadable(p: Path, exc: BaseException) -> InputError:
@@ -213,8 +258,9 @@ def read_log(path: str | Path, skipped: SkippedLines | None = None) -> Iterator[
 
     A malformed line of a candump ``.log`` is skipped and counted in ``skipped``; without
     ``skipped``, one warning line on stderr at the end says how many and which was the first.
-    A log cut short (a BLF shorter than its header says, a candump log whose last line is cut
-    before its line end) gives its frames up to the cut and one warning line on stderr."""
+    A log cut short (a BLF shorter than its header says, a candump or ASC log whose last line is
+    cut before its line end) gives its frames up to the cut and one warning line on stderr; one
+    cut before its first frame is an error."""
     p = check_log_path(path, reading=True)
     if p.suffix.lower() == ".log":
         own = skipped if skipped is not None else SkippedLines()
@@ -225,12 +271,23 @@ def read_log(path: str | Path, skipped: SkippedLines | None = None) -> Iterator[
         if skipped is None and own.count:
             print(f"rssbench: warning: {own.warning(p)}", file=sys.stderr, flush=True)
         if cut is not None:
-            text = cut[0] if len(cut[0]) <= QUOTE_CHARS else cut[0][: QUOTE_CHARS - 3] + "..."
-            _warn_cut(p, cut[1], f"its last line has no line end: {text!r}")
+            _warn_cut(p, cut.frames, cut.why())
         return
-    kwargs = {"relative_timestamp": False} if p.suffix.lower() == ".asc" else {}
+    if p.suffix.lower() == ".asc":
+        try:
+            cut = yield from _read_asc(p)
+        except (ValueError, IndexError, OverflowError, OSError) as exc:  # a damaged ASC, undecodable too
+            raise _unreadable(p, exc) from None
+        if cut is not None and not cut.frames:
+            raise InputError(
+                f"{p}: not a readable CAN log: cut before its first frame ({cut.why()}), "
+                f"expected {_EXPECTED['.asc']}"
+            )
+        if cut is not None:
+            _warn_cut(p, cut.frames, cut.why())
+        return
     try:
-        reader = can.LogReader(str(p), **kwargs)
+        reader = can.LogReader(str(p))
     except Exception as exc:
         raise _unreadable(p, exc) from None
     frames = 0

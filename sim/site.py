@@ -35,9 +35,10 @@ _TWO_PI_G = 2.0 * math.pi * 6.674e-11
 ROCK_DENSITY = 2670.0
 #: the date used when a site names none (the IGRF is evaluated at it; say so)
 DEFAULT_DATE = datetime.date(2026, 12, 1)
-#: the range of a local gravity a user gives (``[site] g_mps2``, ``--gravity``), m/s^2: normal
-#: gravity is 9.780 (equator) to 9.832 (poles) at the surface; 12 km down (the deepest well) adds
-#: about 0.01, and anomalies are well under 0.1 %: 9.7 to 9.9 holds any real site, with room
+#: the range of a local gravity a user gives (``[site] g_mps2``, ``--gravity``, a Parquet stream's
+#: metadata ``g_mps2``), m/s^2: normal gravity is 9.780 (equator) to 9.832 (poles) at the surface;
+#: 12 km down (the deepest well) adds about 0.01, and anomalies are well under 0.1 %: 9.7 to 9.9
+#: holds any real site, with room
 GRAVITY_RANGE_MPS2 = (9.7, 9.9)
 
 

@@ -43,6 +43,7 @@ import pyarrow.parquet as pq
 from rssbench.errors import InputError
 from rssbench.sim.arrowcols import column_float64
 from rssbench.sim.atomic import partial_path
+from rssbench.sim.site import GRAVITY_RANGE_MPS2
 from rssbench.sim.stream import SensorStream, Truth, first_non_increasing
 
 ACCEL = ("ax_mps2", "ay_mps2", "az_mps2")
@@ -423,10 +424,11 @@ def _stream_from_table(
 
 
 #: the numbers of a stream's metadata that the filters read, and the range a real one lies in
+#: (gravity: the one range of ``--gravity`` and a sidecar's ``[site] g_mps2``)
 META_LIMITS: dict[str, tuple[float, float]] = {
     "dt_s": (1e-6, 3600.0),
     "sample_rate_hz": (1e-3, 1e6),
-    "g_mps2": (9.0, 10.5),
+    "g_mps2": GRAVITY_RANGE_MPS2,
     "latitude_deg": (-90.0, 90.0),
     "longitude_deg": (-180.0, 360.0),
     "declination_deg": (-180.0, 180.0),

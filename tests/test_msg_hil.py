@@ -2,9 +2,10 @@
 
 - an empty or garbage ``.blf`` says which file and what a log should be (not struct's ``unpack
   requires a buffer of 72 bytes``);
-- a BLF shorter than its header says, or a candump log whose last line has no line end, replays
-  the frames before the cut with one ``rssbench: warning:`` line saying so (a candump log cut at a
-  line end cannot be told from a whole one: no warning there);
+- a BLF shorter than its header says, or a candump or ASC log whose last line has no line end,
+  replays the frames before the cut with one ``rssbench: warning:`` line saying so (a text log cut
+  at a line end cannot be told from a whole one: no warning there); an ASC cut in its header or
+  before its first frame, or damaged, is one error line;
 - ``hil run`` with no interface given nor configured names ``-i/--interface``;
 - ``hil run`` that got no sensor sample warns in one line and exits 1;
 - ``hil replay`` of a sender's log (its sensor frames all Tx) says it is one.
@@ -161,6 +162,98 @@ def test_a_candump_log_cut_mid_line_replays_up_to_the_cut_and_warns_once(tmp_pat
     at_line.write_text("".join(text.splitlines(keepends=True)[:-1]))
     rc, _, err = _replay(capsys, at_line)
     assert rc == 0 and _warnings(err) == [], err
+
+
+ASC_EXPECTED = "expected an ASC text log as python-can's ASCWriter or Vector tools write it"
+
+
+def _asc_lines(tmp_path: Path) -> tuple[list[str], int]:
+    """The lines of an ASC of ``_frames()`` (python-can's ASCWriter), and the index of the line of
+    its first frame (the header before it, ``End TriggerBlock`` after the last)."""
+    lines = _write(tmp_path / "whole.asc", _frames()).read_text().splitlines(keepends=True)
+    first = len(lines) - 1 - 4 * N
+    assert lines[first - 1].strip().endswith("Start of measurement")
+    assert lines[-1].strip() == "End TriggerBlock"
+    return lines, first
+
+
+@pytest.mark.parametrize("k", [437, 4 * N - 1])  # frames before the cut: a middle one's line, the last's
+@pytest.mark.parametrize("keep", [5, 22, -9])  # the cut: into the time, after the ID, into the data
+def test_an_asc_cut_mid_line_replays_up_to_the_cut_and_warns_once(tmp_path, capsys, k, keep) -> None:
+    """An ASC cut inside a frame's line (a logger that lost power): before, the cut frame was read
+    with the bytes before the cut (``bad_dlc 1``) or dropped, without a word."""
+    from rssbench.hil.logs import read_log
+
+    lines, first = _asc_lines(tmp_path)
+    cut = tmp_path / "cut.asc"
+    cut.write_text("".join(lines[: first + k]) + lines[first + k][:keep])
+    written = _frames()
+    got = list(read_log(cut))
+    assert len(got) == k
+    assert [(m.arbitration_id, bytes(m.data)) for m in got] == [
+        (m.arbitration_id, bytes(m.data)) for m in written[:k]
+    ]
+    (warning,) = _warnings(capsys.readouterr().err.splitlines())
+    said = f"rssbench: warning: {cut}: the log ended mid-frame after {k} frames (its last line has no "
+    said += f"line end: line {first + k + 1}: {lines[first + k][:keep]!r}); "
+    said += "the frames before the cut are used"
+    assert warning == said
+    rc, out, err = _replay(capsys, cut)
+    assert rc == 0, err
+    assert "samples through raw" in out
+    assert _warnings(err) == [said]
+    status = next(line for line in err if "replayed" in line)
+    assert f"rx_frames {k}," in status and "bad_dlc 0," in status, status
+    assert "rssbench: error" not in "\n".join(err) and "Traceback" not in "\n".join(err)
+
+
+def test_an_asc_cut_at_a_line_end_or_in_its_last_line_is_whole(tmp_path, capsys) -> None:
+    """Cut at a line end, or in ``End TriggerBlock`` after the last frame: no frame lost, no warning."""
+    lines, first = _asc_lines(tmp_path)
+    cut = tmp_path / "cut.asc"
+    for text, frames in [
+        ("".join(lines[: first + 300]), 300),
+        ("".join(lines[:-1]), 4 * N),
+        ("".join(lines)[:-6], 4 * N),
+        ("".join(lines).rstrip("\n"), 4 * N),
+    ]:
+        cut.write_text(text)
+        rc, _, err = _replay(capsys, cut)
+        assert rc == 0 and _warnings(err) == [], err
+        status = next(line for line in err if "replayed" in line)
+        assert f"rx_frames {frames}," in status, err
+
+
+@pytest.mark.parametrize("where", ["date", "header", "first frame"])
+def test_an_asc_cut_before_its_first_frame_is_one_error_line(tmp_path, capsys, where) -> None:
+    lines, first = _asc_lines(tmp_path)
+    text = {
+        "date": lines[0][:10],
+        "header": lines[0] + lines[1][:5],
+        "first frame": "".join(lines[:first]) + lines[first][:-9],
+    }[where]
+    cut = tmp_path / "cut.asc"
+    cut.write_text(text)
+    rc, out, err = _replay(capsys, cut)
+    assert rc == 2 and out == ""
+    line = _one_error(err)
+    said = f"{cut}: not a readable CAN log: cut before its first frame (its last line has no line end: line "
+    assert line.startswith(said) and line.endswith(f"), {ASC_EXPECTED}"), line
+
+
+@pytest.mark.parametrize("damage", ["bad byte", "binary"])
+def test_a_damaged_asc_is_one_error_line_naming_the_file(tmp_path, capsys, damage) -> None:
+    lines, first = _asc_lines(tmp_path)
+    path = tmp_path / "damaged.asc"
+    if damage == "bad byte":  # a frame's data byte that is no hex number
+        lines[first + 10] = lines[first + 10][:-3] + "ZZ\n"
+        path.write_text("".join(lines))
+    else:
+        path.write_bytes(bytes((i * 151 + 7) % 256 for i in range(3000)))
+    rc, _, err = _replay(capsys, path)
+    assert rc == 2
+    line = _one_error(err)
+    assert line.startswith(f"{path}: not a readable CAN log: ") and line.endswith(ASC_EXPECTED), line
 
 
 # -- (c), (d) hil run ------------------------------------------------------------------------------

@@ -415,7 +415,9 @@ def test_the_chunked_reader_names_the_column_and_row_of_a_text_cell(tmp_path, ba
     ("payload", "words"),
     [
         (b"[1, 2]", ["schema metadata 'rssbench' is a JSON list", "expected an object"]),
-        (b'{"g_mps2": "9.8"}', ["metadata g_mps2: '9.8'", "expected a number 9 to 10.5"]),
+        (b'{"g_mps2": "9.8"}', ["metadata g_mps2: '9.8'", "expected a number 9.7 to 9.9"]),
+        # the range of --gravity and a sidecar's [site] g_mps2 (it was 9 to 10.5 here)
+        (b'{"g_mps2": 9.5}', ["metadata g_mps2: 9.5, expected a number 9.7 to 9.9"]),
         (b'{"declination_deg": NaN}', ["metadata declination_deg: nan", "-180 to 180"]),
         (b'{"latitude_deg": NaN}', ["metadata latitude_deg: nan"]),
         (b'{"g_mps2": 1e300}', ["metadata g_mps2: 1e+300"]),
