@@ -129,7 +129,9 @@ def _cmd_filter(args: argparse.Namespace) -> int:
     return 0
 
 
-_UNUSABLE_FLAGS = {"missing or dead (1)": 1, "saturated (16)": 16, "a gap (256)": 256}
+#: the flags that can keep a filter from ever starting, by ``Quality`` name (named, not imported:
+#: the command line imports numpy only in the commands)
+_UNUSABLE_FLAGS = {"missing or dead": "MISSING", "saturated": "SATURATED", "a gap": "GAP"}
 _PLACEHOLDER = -1  #: the count of rows that are the placeholder, beside the flags' counts
 
 
@@ -142,7 +144,7 @@ def _flag_counts(quality, q_nb) -> dict[int, int]:
 
     from rssbench.sim.stream import Quality
 
-    counts = {f: int(np.count_nonzero(quality & f)) for f in _UNUSABLE_FLAGS.values()}
+    counts = {int(Quality[f]): int(np.count_nonzero(quality & Quality[f])) for f in _UNUSABLE_FLAGS.values()}
     identity = np.all(np.asarray(q_nb) == np.array([1.0, 0.0, 0.0, 0.0]), axis=1)
     counts[_PLACEHOLDER] = int(np.count_nonzero(identity & (quality & Quality.SETTLING != 0)))
     return counts
@@ -153,10 +155,14 @@ def _warn_unusable(name: str, counts: dict[int, int], rows: int) -> None:
     placeholder), with the flags that say why."""
     if rows == 0 or counts.get(_PLACEHOLDER, 0) < rows:
         return
-    why = ", ".join(f"{label} on {counts[f]:,}" for label, f in _UNUSABLE_FLAGS.items() if counts.get(f))
+    from rssbench.sim.stream import Quality
+
+    flags = {f"{label} ({int(Quality[f])})": int(Quality[f]) for label, f in _UNUSABLE_FLAGS.items()}
+    why = ", ".join(f"{label} on {counts[f]:,}" for label, f in flags.items() if counts.get(f))
+    flagged = f"; flagged {why}" if why else ""
     print(
         f"rssbench: warning: {name}: no sample gave an estimate: all {rows:,} rows are the settling "
-        f"placeholder (inclination, azimuth and toolface 0, flagged 64){'; flagged ' + why if why else ''}",
+        f"placeholder (inclination, azimuth and toolface 0, flagged {int(Quality.SETTLING)}){flagged}",
         file=sys.stderr,
     )
 
@@ -271,14 +277,11 @@ def _compile_note(*names: str) -> None:
 def _warn_alias(stream, dt_s: float) -> None:
     """Warnings on stderr: the bit's mesh vibration aliasing at the stream's sample rate, and
     readings that contradict the data contract's units and conventions or the given site
-    (``sensor_warnings``; of a chunked file, its first chunk)."""
-    from rssbench.filter.interface.checks import mesh_alias_warning, sensor_warnings
+    (``stream_warnings``; of a chunked file, its first chunk)."""
+    from rssbench.filter.interface.checks import stream_warnings
 
     source = stream.meta.get("source", "stream")
-    warning = mesh_alias_warning(stream.rpm, 1.0 / dt_s)
-    for w in ([warning] if warning else []) + sensor_warnings(
-        stream.t_s, stream.accel_mps2, stream.mag_nT, stream.gyro_rps, stream.meta
-    ):
+    for w in stream_warnings(stream, 1.0 / dt_s):
         print(f"rssbench: warning: {source}: {w}", file=sys.stderr)
 
 

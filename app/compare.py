@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 
 from rssbench.errors import InputError
 from rssbench.filter.interface.base import AttitudeStream, FilterConfig
-from rssbench.filter.interface.checks import mesh_alias_warning, sensor_warnings
+from rssbench.filter.interface.checks import stream_warnings
 from rssbench.filter.interface.output import check_output_folder
 from rssbench.filter.metrics.truth import attitude_errors, step_lag_s
 from rssbench.filter.registry import FILTERS, check_filter_name, make_filter, runnable
@@ -139,10 +139,7 @@ def compare(plan: ComparePlan, settle_s: float | None = None, on_run: RunHook | 
         span = float(stream.t_s[-1] - stream.t_s[0])
         settle = min(60.0, span / 3.0) if settle_s is None else settle_s
         cfg = FilterConfig.from_stream(stream)
-        warning = mesh_alias_warning(stream.rpm, 1.0 / cfg.dt_s)
-        for w in ([warning] if warning else []) + sensor_warnings(
-            stream.t_s, stream.accel_mps2, stream.mag_nT, stream.gyro_rps, stream.meta
-        ):
+        for w in stream_warnings(stream, 1.0 / cfg.dt_s):
             print(f"rssbench: warning: {label}: {w}", file=sys.stderr)
         results: dict[str, AttitudeStream] = {}
         md.append(f"## {label}\n\n{len(stream)} samples, errors in degrees after {settle:.3g} s.\n")

@@ -20,7 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-from rssbench.describe_cli import add_description_args, description_from_args
+from rssbench.describe_cli import add_description_args, describe_line, description_from_args
 from rssbench.errors import InputError
 from rssbench.filter.registry import DEFAULT_FILTER  # the same default as ``rssbench filter``
 
@@ -172,14 +172,20 @@ def _finite(flag: str, value: float | None, positive: bool = False) -> None:
 
 def _filter(args: argparse.Namespace, codec):
     from rssbench.filter.registry import check_filter_name, make_filter
-    from rssbench.hil.setup import filter_config
+    from rssbench.hil.setup import filter_config, live_template
 
     check_filter_name(args.filter)  # before the scenario is built or a kernel imported
     _finite("--sample-rate", args.sample_rate, positive=True)
     described = description_from_args(args, None)  # --site, the field and gravity flags, --tool
     rate = args.sample_rate or codec.sample_rate_hz()
-    cfg = filter_config(rate, args.scenario, described=described)
-    return make_filter(args.filter, cfg), cfg
+    template = live_template(rate, args.scenario, described)
+    cfg = filter_config(rate, args.scenario, described=described, template=template)
+    channels = tuple(c for c in ("mag", "gyro") if c in codec.roles)  # what the mapping's frames carry
+
+    def say() -> None:  # once every input is checked: an error stays one line
+        describe_line(f"hil {args.hil_command}", described, template.meta, args.filter, channels)
+
+    return make_filter(args.filter, cfg), cfg, template.meta, say
 
 
 def _default_log(kind: str) -> Path:
@@ -202,6 +208,7 @@ def _stop_on_sigterm(stop) -> None:
 def _cmd_run(args: argparse.Namespace) -> int:
     from rssbench.hil.logs import TrafficLog, check_log_path
     from rssbench.hil.runner import Runner
+    from rssbench.hil.sensorcheck import LiveSensorCheck
     from rssbench.hil.setup import open_bus
 
     _finite("--duration", args.duration, positive=True)
@@ -211,12 +218,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
         check_output_path(args.out)
     codec = _codec(args)
-    filt, cfg = _filter(args, codec)  # the filter (a compiled one loads numba) after the checks
+    filt, cfg, meta, say = _filter(args, codec)  # the filter (a compiled one loads numba) after the checks
     config = _bus_config(args)
     bus = open_bus(config, "hil run")  # fail on a bad interface before anything else
+    say()  # the site and tool used, what rss-ukf estimates: the line `rssbench filter` prints
     log = TrafficLog(log_path, channel=_log_channel(config))
     estimates = []
-    observers = [lambda f, e, s: estimates.append(e)] if args.out is not None else []
+    check = LiveSensorCheck(meta, cfg.dt_s, _report)  # the units and signs of the first samples
+    observers = [check] + ([lambda f, e, s: estimates.append(e)] if args.out is not None else [])
     view = _live_view(args, declination_rad=cfg.declination_rad)
     if view is not None:
         observers.append(view)  # never blocks: decimated, logged on its own thread
@@ -231,6 +240,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     started = time.monotonic()
     try:
         status = runner.run(args.duration, status_every_s=args.status_every)
+        check.finish()  # a run shorter than the check's window: checked on what came
     finally:
         log.close()
         if view is not None:
@@ -383,12 +393,13 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     from rssbench.filter.interface.output import check_output_path, write_attitude
     from rssbench.hil.logs import check_log_path
     from rssbench.hil.replay import replay
+    from rssbench.hil.sensorcheck import replay_check
 
     check_log_path(args.log_file, reading=True)
     if args.out is not None:
         check_output_path(args.out, inputs=[args.log_file])
     codec = _codec(args)
-    filt, cfg = _filter(args, codec)
+    filt, cfg, meta, say = _filter(args, codec)
     t0 = time.perf_counter()
     res = replay(args.log_file, codec, filt, cfg.dt_s)
     wall = time.perf_counter() - t0
@@ -412,6 +423,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
             f"{args.log_file}: no attitude frames to check against (none sent, Tx, in the log), "
             "expected the log of a `hil run` for --check"
         )
+    say()
+    replay_check(res.frames, meta, cfg.dt_s, _report)  # what the live run's sensor check said
     _report(f"replayed in {wall:.2f} s: {res.status.summary()}")
     print(
         f"{len(res.attitude)} samples through {filt.name} "

@@ -37,6 +37,18 @@ def scenario_meta(name: str) -> dict[str, Any]:
     return BhaSimulator(load_scenario(name)).meta()
 
 
+def live_template(sample_rate_hz: float, scenario: str | None = None, described: Any = None) -> SensorStream:
+    """An empty stream whose meta is what a live run knows before its first frame: the scenario's
+    facts, then ``described`` over them (:func:`filter_config`; its ``meta`` is what the live
+    sensor check, :mod:`rssbench.hil.sensorcheck`, compares the readings with)."""
+    if not (np.isfinite(sample_rate_hz) and sample_rate_hz > 0):
+        raise InputError(f"--sample-rate: {sample_rate_hz!r}, expected > 0 Hz")
+    meta: dict[str, Any] = scenario_meta(scenario) if scenario is not None else {}
+    meta["dt_s"] = 1.0 / sample_rate_hz
+    empty = SensorStream(t_s=np.empty(0), accel_mps2=np.empty((0, 3)), meta=meta)
+    return described.apply(empty) if described is not None else empty
+
+
 def filter_config(
     sample_rate_hz: float,
     scenario: str | None = None,
@@ -44,20 +56,16 @@ def filter_config(
     latitude_deg: float | None = None,
     gravity_mps2: float | None = None,
     described: Any = None,
+    template: SensorStream | None = None,
 ) -> FilterConfig:
     """The filter configuration of a live run or a replay (see the module docstring).
 
     ``described``: a :class:`rssbench.sim.describe.Description` (``--site``, ``--tool`` and the
     explicit field and gravity flags), applied over the scenario's facts, as ``rssbench filter``
     applies it over a stream file's metadata. The tool's sensor axes turn the frames' values
-    into tool axes in the assembler (:func:`apply_tool`)."""
-    if not (np.isfinite(sample_rate_hz) and sample_rate_hz > 0):
-        raise InputError(f"--sample-rate: {sample_rate_hz!r}, expected > 0 Hz")
-    meta: dict[str, Any] = scenario_meta(scenario) if scenario is not None else {}
-    meta["dt_s"] = 1.0 / sample_rate_hz
-    empty = SensorStream(t_s=np.empty(0), accel_mps2=np.empty((0, 3)), meta=meta)
-    if described is not None:
-        empty = described.apply(empty)
+    into tool axes in the assembler (:func:`apply_tool`). ``template``: :func:`live_template`'s
+    stream of the same arguments, where the caller has built it already."""
+    empty = live_template(sample_rate_hz, scenario, described) if template is None else template
     overrides: dict[str, Any] = {"dt_s": 1.0 / sample_rate_hz, "g_mps2": gravity_mps2}
     if declination_deg is not None:
         overrides["declination_rad"] = float(np.deg2rad(declination_deg))

@@ -27,7 +27,9 @@ class Quality(enum.IntFlag):
     """Bit flags of an attitude estimate (the ``quality`` output column). 0 means all good."""
 
     OK = 0
-    MISSING = 1  #: the sample had a non-finite value: prediction only, no update
+    #: the sample had a non-finite value, or (rss-ukf, rss-rts) an accelerometer reading under
+    #: ``MIN_ACCEL_MPS2`` (a dead sensor's zeros): prediction only, no update
+    MISSING = 1
     NEAR_VERTICAL = 2  #: gravity toolface undefined; the toolface reported is magnetic
     AZIMUTH_ILL_CONDITIONED = 4  #: near vertical or near horizontal east-west
     NO_MAGNETOMETER = 8  #: no magnetometer: azimuth unknown (a finite placeholder, sigma pi)

@@ -304,3 +304,23 @@ def test_rss_single_bench_prints_its_rate_and_the_same_runs_anchor(capsys):
     assert rate > anchor > 0.0
     # the printed ratio is the exact one to 0.05; the printed rates are each rounded to 0.5 /s
     assert abs(ratio - rate / anchor) <= 0.05 + ratio * (0.5 / anchor + 0.5 / rate) + 1e-9
+
+
+def test_bench_live_check_scores_the_window_it_checks_and_restores_the_cap(capsys):
+    """Its tool is a right one (the check warns of nothing: what is timed is the check as it runs
+    on a good tool), each row scores the samples around the window, and the shipped cap is back."""
+    import bench_live_check
+
+    from rssbench.filter.interface.checks import reading_warnings
+    from rssbench.hil import sensorcheck
+
+    frames = bench_live_check.tool_frames(500, np.random.default_rng(0))
+    keys = ("t_s", "accel_mps2", "mag_nT", "gyro_rps", "rpm")
+    cols = [np.array([getattr(f, k) for f in frames]) for k in keys]
+    assert reading_warnings(*cols, {"g_mps2": 9.78}, 1000.0) == []
+    before, after = bench_live_check.one_run(frames, 0.3, 100)
+    assert before.size == 200 and after.size == bench_live_check.AFTER
+    shipped = sensorcheck.LIVE_CHECK_MAX_SAMPLES
+    assert bench_live_check.main(["--window", "0.3", "--runs", "1"]) == 0
+    rows = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("| ") and "run" not in ln]
+    assert len(rows) == 2 and sensorcheck.LIVE_CHECK_MAX_SAMPLES == shipped, rows

@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from rssbench.sim.stream import SensorStream
 
 #: the tri-cone bit's mesh excitation is at this multiple of the rotary frequency
 MESH_LOBES = 3.0
@@ -176,6 +181,29 @@ def sensor_warnings(
                 f"{_hint(k, _GYRO_HINTS) or ' (a wrong unit, axis or time base?)'}"
             )
     return out
+
+
+def reading_warnings(
+    t_s: NDArray[np.float64],
+    accel_mps2: NDArray[np.float64],
+    mag_nT: NDArray[np.float64] | None,
+    gyro_rps: NDArray[np.float64] | None,
+    rpm: NDArray[np.float64] | None,
+    meta: dict,
+    sample_rate_hz: float,
+) -> list[str]:
+    """Every warning of this module on a run of samples: the bit's mesh vibration aliasing
+    (:func:`mesh_alias_warning`), then :func:`sensor_warnings`. What ``filter`` and ``compare``
+    print for a file, ``hil run`` for a live tool's first samples and ``hil replay`` for a log."""
+    warning = mesh_alias_warning(rpm, sample_rate_hz)
+    return ([warning] if warning else []) + sensor_warnings(t_s, accel_mps2, mag_nT, gyro_rps, meta)
+
+
+def stream_warnings(stream: SensorStream, sample_rate_hz: float) -> list[str]:
+    """:func:`reading_warnings` of a :class:`~rssbench.sim.stream.SensorStream` and its meta."""
+    return reading_warnings(
+        stream.t_s, stream.accel_mps2, stream.mag_nT, stream.gyro_rps, stream.rpm, stream.meta, sample_rate_hz
+    )
 
 
 def _skew_sum(v: NDArray[np.float64], w: int) -> NDArray[np.float64]:
