@@ -562,6 +562,7 @@ class RssUKF(AttitudeFilter):
         self._align_with_gyro: bool | None = None  # decided at the first aligned sample
         self._initialised = False
         self._rate_known = False  # a rate was measured (gyro, or two magnetometer samples)
+        self._gyro_t: float | None = None  # the time of the last usable gyro reading
         self._mag_now = False
         self._last: AttitudeEstimate | None = None
         self._align_t0: float | None = None
@@ -746,12 +747,21 @@ class RssUKF(AttitudeFilter):
     # -- model ----------------------------------------------------------------------------------
     def _rate(self, frame: SensorFrame) -> np.ndarray:
         """Measured body rate relative to inertial space: the gyro; on a sample without a usable
-        gyro, the rate of the magnetic toolface about the tool axis since the last magnetometer
-        sample (its toolface is kept on every sample, so that a gyro's dropout on a spinning tool
+        gyro, within ``GAP_FACTOR`` intervals of the gyro's last reading (a gyro read at a lower
+        rate than the accelerometer, NaN between; a dropped frame; not a saturated reading, whose
+        rate is beyond the last one), that reading held; after longer, the rate of the magnetic
+        toolface about the tool axis since the last magnetometer sample (its toolface is kept on
+        every sample, so that a gyro lost on a spinning tool
         turns it by what the magnetometer saw turn: against an older toolface, a dropout took
         the turn of seconds over one interval, or none at all, and the attitude was lost), and
         where that is not known either (no magnetometer, or its last sample older than
-        ``GAP_FACTOR`` intervals) the last rate, held."""
+        ``GAP_FACTOR`` intervals) the last rate, held.
+
+        The held reading, not the magnetic toolface, over a short dropout: the magnetometer's
+        noise then turned the attitude by its own step and was used again in the same sample's
+        update (its information counted twice). A gyro on every second sample at 120 r/min,
+        foreign baseline over three seeds: inclination / azimuth 0.077 / 0.274 -> 0.057 / 0.219
+        deg (every sample's gyro: 0.055 / 0.198); stick-slip 0.070 / 0.176 -> 0.061 / 0.119."""
         gyro, mag = frame.gyro_rps, frame.mag_nT
         self._gyro_now = bool(
             self.params.use_gyro and gyro is not None and self._usable(gyro, "gyro_range_rps")
@@ -761,8 +771,12 @@ class RssUKF(AttitudeFilter):
         if mtf is not None:
             self._mtf_prev, self._mtf_t = mtf, frame.t_s
         if self._gyro_now:
-            self._rate_known = True
+            self._rate_known, self._gyro_t = True, frame.t_s
             return np.asarray(gyro, dtype=float)
+        lost = gyro is None or not np.all(np.isfinite(gyro))  # (a saturated one: the magnetometer's)
+        since = frame.t_s - self._gyro_t if self._gyro_t is not None else -1.0
+        if lost and 0.0 < since <= GAP_FACTOR * self.config.dt_s:
+            return self._w.copy()  # a short dropout: the gyro's last reading, held
         recent = mtf_prev is not None and 0.0 < frame.t_s - mtf_t <= GAP_FACTOR * self.config.dt_s
         if mtf is not None and recent:
             w = np.zeros(3)

@@ -27,8 +27,10 @@ class Quality(enum.IntFlag):
     """Bit flags of an attitude estimate (the ``quality`` output column). 0 means all good."""
 
     OK = 0
-    #: the sample had a non-finite value, or (rss-ukf, rss-rts) an accelerometer reading under
-    #: ``MIN_ACCEL_MPS2`` (a dead sensor's zeros): prediction only, no update
+    #: a reading of the sample had a non-finite value, or (rss-ukf, rss-rts) the accelerometer's
+    #: was under ``MIN_ACCEL_MPS2`` (a dead sensor's zeros): that sensor not used in this sample
+    #: (a magnetometer or gyro read at a lower rate, NaN between: the others still update; no
+    #: accelerometer: prediction only)
     MISSING = 1
     NEAR_VERTICAL = 2  #: gravity toolface undefined; the toolface reported is magnetic
     AZIMUTH_ILL_CONDITIONED = 4  #: near vertical or near horizontal east-west

@@ -132,6 +132,50 @@ def test_constant_rate_rotation_follows_the_closed_form_attitude(peer):
     assert np.max(np.abs(wrap_deg(np.rad2deg(out.tf_rad[after] - tf[after])))) < 0.2
 
 
+@pytest.mark.parametrize("peer", PEERS, ids=lambda c: c.name)
+def test_a_gyro_on_every_second_sample_still_follows_the_closed_form(peer):
+    """The constant-rate rotation with the gyro NaN on every second sample (a gyro read at half
+    the rate): each gap takes the last reading, held (``GyroHold``: rss-ukf's rule), so the
+    estimate still tracks the closed form within 0.1 deg, flagged ``MISSING`` on the gaps. Before,
+    a gap turned the attitude by nothing: half the rotation lost."""
+    w = np.array([0.3, -0.2, 2.0])
+    dt, n = 0.005, 6000
+    t = np.arange(n) * dt
+    q0 = Rotation.from_euler("ZYZ", np.deg2rad([50.0, 35.0, 10.0]))
+    rot = q0 * Rotation.from_rotvec(t[:, None] * w[None, :])
+    gyro = np.tile(w, (n, 1))
+    gyro[1::2] = np.nan
+    s = SensorStream(t_s=t, accel_mps2=rot.inv().apply([0.0, 0.0, G]), mag_nT=rot.inv().apply(field_ned(0.0)),
+                     gyro_rps=gyro)  # fmt: skip
+    out = peer(config(s)).run(s)
+    after = t >= 5.0
+    want = q0 * Rotation.from_rotvec((t[:, None] + LEAD_SAMPLES[peer.name] * dt) * w[None, :])
+    assert np.max(angle_deg(out.q_nb[after], want.as_quat(scalar_first=True)[after])) < 0.1
+    assert np.all(out.quality[1::2] & Quality.MISSING) and not np.any(out.quality[2::2] & Quality.MISSING)
+
+
+def test_gyro_hold_fills_a_short_gap_only_and_carries_over_chunks():
+    """Within ``GAP_FACTOR`` (3) intervals of the last finite reading, that reading; beyond, NaN;
+    before any reading, NaN; the last reading carries from one call to the next. (The sample at
+    exactly 3 intervals is left out: 0.05 - 0.02 is 0.030000000000000002 in floating point.)"""
+    from rssbench.filter.peers.common import GyroHold
+
+    hold = GyroHold(0.01)
+    t = np.arange(10) * 0.01
+    g = np.full((10, 3), np.nan)
+    g[2] = [1.0, 2.0, 3.0]
+    out = hold.fill(t[:8], g[:8])
+    assert np.all(np.isnan(out[:2])) and np.all(out[2:5] == [1.0, 2.0, 3.0]) and np.all(np.isnan(out[6:]))
+    assert np.all(np.isnan(g[3]))  # the input is left alone
+    hold.reset()
+    hold.fill(t[:3], g[:3])  # the reading at 0.02 s ends the first chunk
+    nxt = hold.fill(t[3:8], g[3:8])
+    assert np.all(nxt[:2] == [1.0, 2.0, 3.0]) and np.all(np.isnan(nxt[3:]))
+    one = GyroHold(0.01)
+    one.fill(0.0, np.array([0.5, 0.0, 0.0]))
+    assert np.all(one.fill(0.01, np.full(3, np.nan)) == [0.5, 0.0, 0.0])  # a single reading, as step gives
+
+
 def noisy_stream(mag: bool = True, nan: bool = True) -> SensorStream:
     cols = generate(replace(baseline(), duration_s=12.0, mag=mag, seed=3))
     n = cols["t_s"].size

@@ -736,9 +736,10 @@ def test_a_hard_iron_is_found_where_the_tool_turns_and_left_alone_where_it_does_
 
 def test_a_gyro_dropout_on_a_spinning_tool_turns_it_by_what_the_magnetometer_saw():
     """Five single-sample gyro dropouts (NaN) on the independent generator's tool at 120 r/min
-    (7.2 deg a sample), and two samples with neither gyro nor magnetometer: the rate of each comes
-    from the magnetic toolface's turn since the last sample (or is held), so the run stays within
-    0.01 deg of the clean one and the magnetometer is never flagged disturbed. Before, the rate
+    (7.2 deg a sample), and two samples with neither gyro nor magnetometer: the rate of each is
+    the gyro's last reading held (a short dropout; after a longer one, the magnetic toolface's
+    turn since the last sample), so the run stays within 0.01 deg of the clean one and the
+    magnetometer is never flagged disturbed. Before, the rate
     of a dropout was the toolface's turn since the previous dropout (seconds earlier) over one
     interval, or none at the first: the attitude was lost and the dip check locked the
     magnetometer out for the rest of the run."""
@@ -758,6 +759,31 @@ def test_a_gyro_dropout_on_a_spinning_tool_turns_it_by_what_the_magnetometer_saw
     assert abs(e_bad["inc"].rms_deg - e_clean["inc"].rms_deg) < 0.01
     assert abs(e_bad["tf"].rms_deg - e_clean["tf"].rms_deg) < 0.05
     assert not np.any(bad.quality[1500:] & Quality.MAG_DISTURBED)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_gyro_on_every_second_sample_costs_the_toolface_nothing(seed):
+    """A gyro read at half the accelerometer's rate (NaN between) on the independent generator's
+    tool at 120 r/min: each gap is the gyro's last reading held, and the toolface RMS after 20 s
+    stays within 0.02 deg of the run with every reading (measured 0.0017). Before, each gap took
+    the magnetic toolface's turn since the previous sample, whose noise turned the attitude and
+    was then used again in the same update: 0.52 and 0.72 deg against 0.056 and 0.080."""
+    s, stream = _foreign(duration_s=60.0, seed=seed)
+    site = {"g_mps2": s.g_mps2, "total_field_nT": s.field_nT, "dip_deg": s.dip_deg}
+    stream = replace(stream, meta={**stream.meta, **site})
+    gyro = stream.gyro_rps.copy()
+    gyro[1::2] = np.nan
+    spoilt = replace(stream, gyro_rps=gyro)
+    cfg = FilterConfig.from_stream(stream)
+    clean, half = RssUKF(cfg).run(stream), RssUKF(cfg).run(spoilt)
+    e_clean = attitude_errors(clean, stream.truth, stream.t_s, 20.0)
+    e_half = attitude_errors(half, stream.truth, stream.t_s, 20.0)
+    assert abs(e_half["tf"].rms_deg - e_clean["tf"].rms_deg) < 0.02
+    assert abs(e_half["inc"].rms_deg - e_clean["inc"].rms_deg) < 0.02
+    assert np.all(half.quality[1::2] & Quality.MISSING)
+    assert not np.any(half.quality[2000::2] & Quality.MISSING)
+    fast = FastRssUKF(cfg).run(spoilt)  # the kernel takes the same rate
+    np.testing.assert_allclose(fast.q_nb, half.q_nb, atol=1e-7)
 
 
 def test_an_axial_magnetisation_no_longer_tilts_the_inclination():

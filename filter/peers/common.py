@@ -34,7 +34,7 @@ from rssbench.filter.geometry.attitude import (
     quat_to_survey,
 )
 from rssbench.filter.interface.base import AttitudeEstimate, AttitudeStream, FilterConfig
-from rssbench.sim.stream import Quality
+from rssbench.sim.stream import GAP_FACTOR, Quality
 
 Array = NDArray[np.float64]
 
@@ -60,6 +60,44 @@ def require_gyro(name: str, has_gyro: bool) -> None:
             f"filter {name}: the stream has no gyro (columns {GYRO_COLUMNS}), expected one: "
             f"{name} integrates the angular rate and cannot run without it"
         )
+
+
+class GyroHold:
+    """rss-ukf's rule for a missing gyro reading (``RssUKF._rate``), so that the peers are
+    compared on the same footing: a sample without a finite gyro reading within ``GAP_FACTOR``
+    sample intervals of the last finite one takes that reading, held (a gyro read at a lower
+    rate than the accelerometer, NaN between; a dropped frame). Without it a peer turned the
+    attitude by nothing over each such sample: 30 deg off at 120 r/min with the gyro on every
+    second sample (``benchmarks/sensor_timing.py``). The sample stays flagged ``MISSING``. The
+    last reading carries over from one :meth:`fill` to the next (a stream read in chunks)."""
+
+    def __init__(self, dt_s: float) -> None:
+        self.gap_s = GAP_FACTOR * float(dt_s)
+        self.reset()
+
+    def reset(self) -> None:
+        self._last: NDArray[np.float64] | None = None
+        self._last_t = 0.0
+
+    def fill(self, t_s: Array, gyro: Array) -> NDArray[np.float64]:
+        """``gyro`` (``(n, 3)``, or one reading ``(3,)``) with its short gaps filled; rows left
+        NaN where none applies."""
+        t = np.atleast_1d(np.asarray(t_s, dtype=np.float64))
+        g = np.array(np.atleast_2d(gyro), dtype=np.float64)
+        ok = np.all(np.isfinite(g), axis=1)
+        n = g.shape[0]
+        src = np.maximum.accumulate(np.where(ok, np.arange(n), -1)) if n else np.zeros(0, dtype=int)
+        here = src >= 0
+        held_t = np.where(here, t[np.maximum(src, 0)], self._last_t if self._last is not None else np.nan)
+        since = t - held_t
+        fill = ~ok & (since > 0.0) & (since <= self.gap_s)
+        if fill.any():
+            prev = np.full(3, np.nan) if self._last is None else self._last
+            g[fill] = np.where(here[fill, None], g[np.maximum(src[fill], 0)], prev)
+        if ok.any():
+            k = int(np.flatnonzero(ok)[-1])
+            self._last, self._last_t = g[k].copy(), float(t[k])
+        return g if np.ndim(gyro) == 2 else g[0]
 
 
 def finite_rows(v: Array | None) -> NDArray[np.bool_] | bool:

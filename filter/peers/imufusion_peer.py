@@ -19,8 +19,10 @@ is integrated over its length (and flagged ``GAP`` by the filters' guard).
 - No magnetometer: Fusion's ``update_no_magnetometer`` (inclination and toolface), every sample
   flagged ``NO_MAGNETOMETER``, the azimuth the placeholder 0.
 - A non-finite sample: that sensor enters as zeros, which Fusion skips for the accelerometer and
-  magnetometer; a missing gyro sample is a zero rate (the attitude held but for the feedback);
-  flagged ``MISSING``. Time that does not advance is not used; the last estimate is held.
+  magnetometer; a missing gyro sample within ``GAP_FACTOR`` intervals of the last reading takes
+  that reading, held, as rss-ukf does (:class:`~rssbench.filter.peers.common.GyroHold`), after
+  longer it is a zero rate (the attitude held but for the feedback); flagged ``MISSING``. Time
+  that does not advance is not used; the last estimate is held.
 - Flags from Fusion's own state: ``SETTLING`` during its 3 s start-up gain ramp, ``GATED`` where it
   rejects the accelerometer, ``MAG_DISTURBED`` where it rejects the magnetometer.
 - Sigmas: no error model (NaN, ``has_sigma`` False), see :mod:`rssbench.filter.peers.common`.
@@ -43,6 +45,7 @@ import numpy as np
 from rssbench.filter.interface.base import AttitudeEstimate, AttitudeFilter, AttitudeStream, FilterConfig
 from rssbench.filter.peers.common import (
     NT_PER_UT,
+    GyroHold,
     estimate_of,
     finite_rows,
     held_estimate,
@@ -92,6 +95,7 @@ class ImufusionPeer(AttitudeFilter):
         self._ahrs.set_settings(settings)
         self._bias = imufusion.Bias()
         self._bias.set_settings(imufusion.BiasSettings(sample_rate=self._rate))
+        self._hold = GyroHold(self.config.dt_s)
         self._t_prev: float | None = None
         self._seen_accel = False
         self._last: AttitudeEstimate | None = None
@@ -106,13 +110,15 @@ class ImufusionPeer(AttitudeFilter):
         self._t_prev = t_s
         a.set_sample_period(dt)
         zero = np.zeros(3)
+        if not finite_rows(gyro):
+            quality |= Quality.MISSING
+        gyro = self._hold.fill(t_s, gyro)  # a short gap: the last reading held
         if finite_rows(gyro):
             w = np.asarray(gyro, dtype=np.float64) * RAD_TO_DEG
             if self.use_bias:
                 w = np.asarray(self._bias.update(w), dtype=np.float64)
         else:
             w = zero
-            quality |= Quality.MISSING
         acc_ok = bool(finite_rows(accel))
         if acc_ok:
             f = -np.asarray(accel, dtype=np.float64) / self.config.g_mps2

@@ -15,8 +15,10 @@ where one is known.
 - No magnetometer: VQF's 6D quaternion (inclination and toolface), every sample flagged
   ``NO_MAGNETOMETER``, the azimuth the placeholder 0.
 - A non-finite sample: that sensor's update is skipped (VQF's own "ignore" for the accelerometer
-  and the magnetometer; a missing gyro sample rotates nothing), the estimate carries on from the
-  others and the sample is flagged ``MISSING``. A time step over ``GAP_FACTOR`` intervals is
+  and the magnetometer; a missing gyro sample within ``GAP_FACTOR`` intervals of the last reading
+  takes that reading, held, as rss-ukf does (:class:`~rssbench.filter.peers.common.GyroHold`),
+  after longer it rotates nothing), the estimate carries on from the others and the sample is
+  flagged ``MISSING``. A time step over ``GAP_FACTOR`` intervals is
   flagged ``GAP`` by the guard every filter has (VQF assumes a fixed sample time, the config's
   ``dt_s``); time that does not advance (a live source's repeat) is not used at all and the last
   estimate is held.
@@ -37,6 +39,7 @@ from vqf import VQF
 from rssbench.filter.interface.base import AttitudeEstimate, AttitudeFilter, AttitudeStream, FilterConfig
 from rssbench.filter.peers.common import (
     NT_PER_UT,
+    GyroHold,
     estimate_of,
     finite_rows,
     held_estimate,
@@ -64,6 +67,7 @@ class VqfPeer(AttitudeFilter):
 
     def _reset(self) -> None:
         self._vqf = VQF(float(self.config.dt_s), **self.vqf_params)
+        self._hold = GyroHold(self.config.dt_s)
         self._t_prev: float | None = None
         self._seen_accel = False
         self._last: AttitudeEstimate | None = None
@@ -76,12 +80,12 @@ class VqfPeer(AttitudeFilter):
         quality = 0
         self._t_prev = frame.t_s
         v = self._vqf
-        gyr = np.asarray(frame.gyro_rps, dtype=np.float64)
+        gyr = self._hold.fill(frame.t_s, frame.gyro_rps)  # a short gap: the last reading held
         acc = np.asarray(frame.accel_mps2, dtype=np.float64)
+        if not finite_rows(frame.gyro_rps):
+            quality |= Quality.MISSING
         if finite_rows(gyr):
             v.updateGyr(np.ascontiguousarray(gyr))
-        else:
-            quality |= Quality.MISSING
         if finite_rows(acc):
             v.updateAcc(np.ascontiguousarray(-acc))
             self._seen_accel = True
@@ -114,12 +118,12 @@ class VqfPeer(AttitudeFilter):
         """The stream through ``updateBatch``; exactly repeated :meth:`step` (see the module doc)."""
         require_gyro(self.name, stream.gyro_rps is not None)
         n = len(stream)
-        gyr = np.ascontiguousarray(stream.gyro_rps, dtype=np.float64)
+        gyr = np.ascontiguousarray(self._hold.fill(stream.t_s, stream.gyro_rps))  # short gaps held
         acc = np.ascontiguousarray(-stream.accel_mps2, dtype=np.float64)
         g_ok, a_ok = finite_rows(gyr), finite_rows(acc)
         acc[~a_ok] = 0.0  # VQF skips an all-zero accelerometer sample: what step does for NaN
         has_mag = stream.mag_nT is not None
-        quality = np.where(g_ok & a_ok, 0, Quality.MISSING).astype(np.uint16)
+        quality = np.where(finite_rows(stream.gyro_rps) & a_ok, 0, Quality.MISSING).astype(np.uint16)
         mag = None
         if has_mag:
             mag = np.ascontiguousarray(stream.mag_nT / NT_PER_UT, dtype=np.float64)
