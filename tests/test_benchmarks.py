@@ -324,3 +324,31 @@ def test_bench_live_check_scores_the_window_it_checks_and_restores_the_cap(capsy
     assert bench_live_check.main(["--window", "0.3", "--runs", "1"]) == 0
     rows = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("| ") and "run" not in ln]
     assert len(rows) == 2 and sensorcheck.LIVE_CHECK_MAX_SAMPLES == shipped, rows
+
+
+def test_sensor_timing_spoils_what_it_says_and_its_table_anchors_each_row_on_plain():
+    import sensor_timing as stb
+
+    n = 1000
+    cols = {"t_s": np.arange(n) * 0.01}
+    for k in (*stb.foreign_gen.GYRO, *stb.foreign_gen.MAG):
+        cols[k] = np.ones(n)
+    rng = np.random.default_rng(0)
+    spoilt = {name: {k: v.copy() for k, v in cols.items()} for name in stb.SPOILS}
+    for name, spoil in stb.SPOILS.items():
+        if spoil is not None:
+            spoil(spoilt[name], rng)
+    wx, mx = stb.foreign_gen.GYRO[0], stb.foreign_gen.MAG[0]
+    half = spoilt["gyro at 1/2"][wx]
+    assert np.isnan(half).sum() == n // 2 and np.isfinite(half[::2]).all()
+    assert 60 < np.isnan(spoilt["gyro 10 % lost"][wx]).sum() < 140
+    assert np.isnan(spoilt["mag at 1/10"][mx]).sum() == n - n // 10
+    jit = spoilt["t_s jitter 20 %"]["t_s"] - cols["t_s"]
+    assert np.all(np.abs(jit) <= 0.002 + 1e-12) and np.std(jit) > 0.0005
+    ms = spoilt["t_s in 1 ms"]["t_s"]
+    assert np.allclose(ms * 1e3, np.round(ms * 1e3)) and np.all(ms >= cols["t_s"] - 0.0005)
+    cell = {f: np.array([[0.1, 0.2]]) for f in stb.FILTERS}
+    twice = {f: np.array([[0.2, 0.4]]) for f in stb.FILTERS}
+    text = stb.table({("baseline", "plain"): cell, ("baseline", "gyro at 1/2"): twice})
+    last = text.splitlines()[-1]
+    assert last.endswith("| 1.00x | 2.00 |"), last
