@@ -221,17 +221,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
     filt, cfg, meta, say = _filter(args, codec)  # the filter (a compiled one loads numba) after the checks
     config = _bus_config(args)
     bus = open_bus(config, "hil run")  # fail on a bad interface before anything else
-    say()  # the site and tool used, what rss-ukf estimates: the line `rssbench filter` prints
     log = TrafficLog(log_path, channel=_log_channel(config))
     estimates = []
     check = LiveSensorCheck(meta, cfg.dt_s, _report)  # the units and signs of the first samples
     observers = [check] + ([lambda f, e, s: estimates.append(e)] if args.out is not None else [])
-    view = _live_view(args, declination_rad=cfg.declination_rad)
+    try:
+        view = _live_view(args, declination_rad=cfg.declination_rad)
+    except BaseException:  # a bad viewer flag: one error line, the bus closed (not leaked)
+        log.close()
+        bus.shutdown()
+        raise
     if view is not None:
         observers.append(view)  # never blocks: decimated, logged on its own thread
     runner = Runner(
         lambda: open_bus(config), codec, filt, cfg.dt_s, log=log, observers=observers, report=_report, bus=bus
     )
+    say()  # every input checked: the site and tool used, what rss-ukf estimates (as `filter` says)
     _report(
         f"{filt.name} at {1.0 / cfg.dt_s:g} Hz on {config.get('interface', '(config)')} "
         f"{config.get('channel', '')}; logging to {log_path}"

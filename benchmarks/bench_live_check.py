@@ -42,8 +42,7 @@ def tool_frames(n: int, rng: np.random.Generator) -> list[SensorFrame]:
 
 def one_run(frames: list[SensorFrame], window_s: float, cap: int) -> tuple[np.ndarray, np.ndarray]:
     """The loop's lateness (ms) before the window filled and in the ``AFTER`` samples after."""
-    sensorcheck.LIVE_CHECK_MAX_SAMPLES = cap
-    check = sensorcheck.LiveSensorCheck({"g_mps2": 9.78}, DT, lambda _m: None, window_s=window_s)
+    check = sensorcheck.LiveSensorCheck({"g_mps2": 9.78}, DT, lambda _m: None, window_s, max_samples=cap)
     late = np.zeros(len(frames))
     due = time.perf_counter()
     for k, f in enumerate(frames):
@@ -77,7 +76,6 @@ def main(argv: list[str] | None = None) -> int:
                 f"| {label} | {r + 1} | {b99:.3f} / {before.max():.3f} ms | {a99:.3f} / {after.max():.3f} ms "
                 f"| {a99 / b99:.2f} |"
             )
-    sensorcheck.LIVE_CHECK_MAX_SAMPLES = shipped
     return 0
 
 

@@ -562,7 +562,8 @@ class RssUKF(AttitudeFilter):
         self._align_with_gyro: bool | None = None  # decided at the first aligned sample
         self._initialised = False
         self._rate_known = False  # a rate was measured (gyro, or two magnetometer samples)
-        self._gyro_t: float | None = None  # the time of the last usable gyro reading
+        self._gyro_t: float | None = None  # the time of the last usable gyro reading ...
+        self._gyro_w = np.zeros(3)  # ... and the reading
         self._mag_now = False
         self._last: AttitudeEstimate | None = None
         self._align_t0: float | None = None
@@ -772,11 +773,12 @@ class RssUKF(AttitudeFilter):
             self._mtf_prev, self._mtf_t = mtf, frame.t_s
         if self._gyro_now:
             self._rate_known, self._gyro_t = True, frame.t_s
-            return np.asarray(gyro, dtype=float)
+            self._gyro_w = np.array(gyro, dtype=float)
+            return self._gyro_w.copy()
         lost = gyro is None or not np.all(np.isfinite(gyro))  # (a saturated one: the magnetometer's)
         since = frame.t_s - self._gyro_t if self._gyro_t is not None else -1.0
         if lost and 0.0 < since <= GAP_FACTOR * self.config.dt_s:
-            return self._w.copy()  # a short dropout: the gyro's last reading, held
+            return self._gyro_w.copy()  # a short dropout: the gyro's last reading, held
         recent = mtf_prev is not None and 0.0 < frame.t_s - mtf_t <= GAP_FACTOR * self.config.dt_s
         if mtf is not None and recent:
             w = np.zeros(3)

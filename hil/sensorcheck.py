@@ -13,6 +13,7 @@ goes on (the samples are filtered all the same: a warning is not a flag).
 
 from __future__ import annotations
 
+import math
 import threading
 from collections.abc import Callable
 from typing import Any
@@ -36,16 +37,21 @@ class LiveSensorCheck:
     Parameters
     ----------
     meta : the stream meta the filter was configured from (the site's ``g_mps2`` and ``dip_deg``
-        where given: :func:`rssbench.hil.setup.live_meta`).
+        where given: :func:`rssbench.hil.setup.live_template`'s).
     dt_s : the sample period.
     report : where each warning goes, once (``Runner.report``'s form: one line).
     window_s : how much of the start is checked.
+    max_samples : at most this many samples of it are kept (``LIVE_CHECK_MAX_SAMPLES``).
 
-    The buffers are allocated here; a sample is four row copies into them. Of a window longer
-    than ``LIVE_CHECK_MAX_SAMPLES`` samples every k-th is kept (at 1 kHz, every fifth: the checks
-    judge a 200 Hz stream as well; the aliasing check is of the tool's own rate, ``1 / dt_s``).
-    When the window is full the check starts on a daemon thread. :meth:`finish` checks a run that
-    ended before the window filled, and waits for a check under way.
+    The buffers are allocated here; a sample is a few row copies into them. Of a window longer
+    than ``max_samples`` samples about every k-th is kept (at 1 kHz, every fifth: the checks judge
+    a 200 Hz stream as well; the aliasing check is of the tool's own rate, ``1 / dt_s``): the
+    first sample after k that has every channel seen so far, so that a magnetometer or gyro read
+    at a lower rate (NaN between), at whatever phase, is kept with the accelerometer (after 2k
+    samples without one, the sample is kept as it is); the rotary speed is the latest the tool
+    sent (a status frame at 10 Hz). When the window has passed the check starts on a daemon
+    thread. :meth:`finish` checks a run that ended before the window passed, and waits for a
+    check under way.
     """
 
     def __init__(
@@ -54,21 +60,26 @@ class LiveSensorCheck:
         dt_s: float,
         report: Callable[[str], None],
         window_s: float = LIVE_CHECK_S,
+        max_samples: int = LIVE_CHECK_MAX_SAMPLES,
     ) -> None:
         self.meta = dict(meta)
         self.dt_s = float(dt_s)
         self.report = report
         self.window_s = float(window_s)
-        span = max(3, round(self.window_s / self.dt_s))  # samples in the window
-        self._stride = -(-span // LIVE_CHECK_MAX_SAMPLES)  # every k-th kept
-        n = -(-span // self._stride)
+        #: the samples in the window: the check runs once this many were seen
+        self.span = max(3, round(self.window_s / self.dt_s))
+        self._stride = -(-self.span // max(1, int(max_samples)))  # about every k-th kept
+        n = self.span // self._stride + 2  # kept at least k apart, and the first
         self._seen_n = 0  # samples seen
+        self._since = 0  # samples since the last kept
         self._t = np.full(n, np.nan)
         self._accel = np.full((n, 3), np.nan)
         self._mag = np.full((n, 3), np.nan)
         self._gyro = np.full((n, 3), np.nan)
         self._rpm = np.full(n, np.nan)
-        self._seen = {"mag": False, "gyro": False, "rpm": False}
+        self._rpm_last = float("nan")
+        self._seen = {"mag": False, "gyro": False, "rpm": False}  # the channel in the frames
+        self._finite = {"mag": False, "gyro": False}  # a reading of it seen
         self._n = 0
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
@@ -77,27 +88,35 @@ class LiveSensorCheck:
         self.warnings: list[str] = []
         _warm_up()
 
-
     def __call__(self, frame: SensorFrame, estimate: Any = None, status: Any = None) -> None:
-        i = self._n
-        if i >= self._t.shape[0]:
+        if self._seen_n >= self.span:
             return
         self._seen_n += 1
-        if (self._seen_n - 1) % self._stride:
-            return
-        self._t[i] = frame.t_s
-        self._accel[i] = frame.accel_mps2
-        if frame.mag_nT is not None:
-            self._mag[i] = frame.mag_nT
-            self._seen["mag"] = True
-        if frame.gyro_rps is not None:
-            self._gyro[i] = frame.gyro_rps
-            self._seen["gyro"] = True
+        self._since += 1
+        mag_ok = frame.mag_nT is not None and _finite3(frame.mag_nT)
+        gyro_ok = frame.gyro_rps is not None and _finite3(frame.gyro_rps)
+        self._seen["mag"] |= frame.mag_nT is not None
+        self._seen["gyro"] |= frame.gyro_rps is not None
+        self._finite["mag"] |= mag_ok
+        self._finite["gyro"] |= gyro_ok
         if frame.rpm is not None:
-            self._rpm[i] = frame.rpm
             self._seen["rpm"] = True
-        self._n = i + 1
-        if self._n == self._t.shape[0]:
+            if math.isfinite(frame.rpm):
+                self._rpm_last = float(frame.rpm)
+        i, k = self._n, self._stride
+        complete = (mag_ok or not self._finite["mag"]) and (gyro_ok or not self._finite["gyro"])
+        if k == 1 or i == 0 or (self._since >= k and complete) or self._since >= 2 * k:
+            if i < self._t.shape[0]:
+                self._t[i] = frame.t_s
+                self._accel[i] = frame.accel_mps2
+                if frame.mag_nT is not None:
+                    self._mag[i] = frame.mag_nT
+                if frame.gyro_rps is not None:
+                    self._gyro[i] = frame.gyro_rps
+                self._rpm[i] = self._rpm_last if k > 1 or frame.rpm is None else frame.rpm
+                self._n = i + 1
+            self._since = 0
+        if self._seen_n == self.span:
             self._thread = threading.Thread(target=self._check, name="sensor-check", daemon=True)
             self._thread.start()
 
@@ -136,10 +155,14 @@ class LiveSensorCheck:
             self.report(f"warning: the tool's first {self._seen_n:,} samples ({span:.3g} s): {w}")
 
 
+def _finite3(v: Any) -> bool:
+    return math.isfinite(v[0]) and math.isfinite(v[1]) and math.isfinite(v[2])
+
+
 def _warm_up() -> None:
-    """The checks once on a made-up turning tool, before the bus opens: their first call loads
-    what numpy loads lazily (about 50 ms here, then 2 ms), which would otherwise hold the
-    interpreter lock in the run."""
+    """The checks once on a made-up turning tool, when the check is built (before the runner
+    receives a frame): their first call loads what numpy loads lazily (about 50 ms here, then
+    2 ms), which would otherwise hold the interpreter lock in the run."""
     t = np.arange(200) * 0.01
     c, s = np.cos(6.0 * t), np.sin(6.0 * t)
     zero = np.zeros_like(t)
@@ -155,6 +178,6 @@ def replay_check(
     """The live run's check on a replayed log's samples (``ReplayResult.frames``): the same first
     ``LIVE_CHECK_S``, so a replay says what the live run said. Returns the warnings."""
     check = LiveSensorCheck(meta, dt_s, report)
-    for f in frames[: check._t.shape[0] * check._stride]:
+    for f in frames[: check.span]:
         check(f)
     return check.finish()

@@ -306,7 +306,7 @@ def test_rss_single_bench_prints_its_rate_and_the_same_runs_anchor(capsys):
     assert abs(ratio - rate / anchor) <= 0.05 + ratio * (0.5 / anchor + 0.5 / rate) + 1e-9
 
 
-def test_bench_live_check_scores_the_window_it_checks_and_restores_the_cap(capsys):
+def test_bench_live_check_scores_the_window_it_checks_and_leaves_the_cap_alone(capsys):
     """Its tool is a right one (the check warns of nothing: what is timed is the check as it runs
     on a good tool), each row scores the samples around the window, and the shipped cap is back."""
     import bench_live_check
@@ -318,12 +318,13 @@ def test_bench_live_check_scores_the_window_it_checks_and_restores_the_cap(capsy
     keys = ("t_s", "accel_mps2", "mag_nT", "gyro_rps", "rpm")
     cols = [np.array([getattr(f, k) for f in frames]) for k in keys]
     assert reading_warnings(*cols, {"g_mps2": 9.78}, 1000.0) == []
+    shipped = sensorcheck.LIVE_CHECK_MAX_SAMPLES
     before, after = bench_live_check.one_run(frames, 0.3, 100)
     assert before.size == 200 and after.size == bench_live_check.AFTER
-    shipped = sensorcheck.LIVE_CHECK_MAX_SAMPLES
     assert bench_live_check.main(["--window", "0.3", "--runs", "1"]) == 0
     rows = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("| ") and "run" not in ln]
     assert len(rows) == 2 and sensorcheck.LIVE_CHECK_MAX_SAMPLES == shipped, rows
+    assert sensorcheck.LiveSensorCheck({}, 0.001, print)._stride == 5  # the shipped cap, untouched
 
 
 def test_sensor_timing_spoils_what_it_says_and_its_table_anchors_each_row_on_plain():

@@ -34,7 +34,9 @@ def _check(n: int, window_s: float = 10.0, meta: dict | None = None, **scale) ->
     for k in range(n):
         check(_frame(k, **scale))
     check.finish()
-    assert len(said) == len(check.warnings)  # each warning reported once
+    check.finish()  # a second finish reports nothing again
+    head = f"warning: the tool's first {n:,} samples ({(n - 1) * DT:.3g} s): "
+    assert said == [head + w for w in check.warnings]
     return check
 
 
@@ -137,8 +139,40 @@ def test_a_fast_tool_is_checked_on_every_kth_sample_and_still_judged() -> None:
     said: list[str] = []
     dt = 0.001
     check = LiveSensorCheck({}, dt, said.append)
-    assert check._stride == 5 and check._t.shape[0] == 2000
+    assert check._stride == 5
     for k in range(10_500):
         check(_frame(k, gyro_scale=-1.0, dt=dt))
-    assert check.finish() and len(said) == 1, said
-    assert "first 9,996 samples (10 s)" in said[0] and "sign or axes opposite" in said[0], said
+    assert check.finish() and len(said) == 1 and check._n == 2000, said
+    assert "first 10,000 samples (10 s)" in said[0] and "sign or axes opposite" in said[0], said
+
+
+@pytest.mark.parametrize("phase", [0, 2, 4])
+def test_a_magnetometer_and_gyro_at_a_fifth_of_the_rate_are_kept_at_any_phase(phase) -> None:
+    """At 1 kHz (every fifth sample kept) a magnetometer in uT and a reversed gyro, both read on
+    every fifth sample only (NaN between) at ``phase``: the kept samples are those that carry
+    them, so both mix-ups are said whatever the phase (a fixed stride kept phase 0 only)."""
+    dt = 0.001
+    said: list[str] = []
+    check = LiveSensorCheck({}, dt, said.append)
+    nan3 = np.full(3, np.nan)
+    for k in range(10_000):
+        f = _frame(k, gyro_scale=-1.0, dt=dt)
+        on = k % 5 == phase
+        check(SensorFrame(f.t_s, f.accel_mps2, f.mag_nT * 1e-3 if on else nan3, f.gyro_rps if on else nan3))
+    found = check.finish()
+    assert len(found) == 2, found
+    assert any("in uT?" in w for w in found) and any("sign or axes opposite" in w for w in found), found
+
+
+def test_a_status_frame_at_a_tenth_of_the_rate_still_gives_the_aliasing_warning() -> None:
+    """The rotary speed from a status frame on every tenth sample (NaN between), at a phase no
+    stride keeps: the latest speed goes with each kept sample, and the bit's mesh vibration
+    (1,200 r/min x 3 = 60 Hz) above the 50 Hz Nyquist frequency of 100 Hz samples is said."""
+    said: list[str] = []
+    check = LiveSensorCheck({}, DT, said.append, max_samples=200)  # 1,000 samples: every fifth
+    assert check._stride == 5
+    for k in range(1000):
+        f = _frame(k)
+        check(SensorFrame(f.t_s, f.accel_mps2, f.mag_nT, f.gyro_rps, 1200.0 if k % 10 == 3 else float("nan")))
+    found = check.finish()
+    assert len(found) == 1 and "aliases to" in found[0] and "rpm 1200" in found[0], found

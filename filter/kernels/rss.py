@@ -191,7 +191,7 @@ _S, S_SIZE = _layout(
         ("consider", 1), ("e_free", 1), ("e_h", 2), ("e_h_set", 1),
         ("heading", 1), ("hd_sum", 2), ("hd_t0", 1), ("hd_t0_set", 1), ("t_f0", 1), ("t_f0_set", 1),
         ("w_step", 3), ("dist_since", 1), ("dist_set", 1), ("budget_off", 1),
-        ("gyro_t", 1), ("gyro_t_set", 1),
+        ("gyro_t", 1), ("gyro_t_set", 1), ("gyro_w", 3),
         # scratch of one step
         ("sig", NPTS * N), ("L", N * N), ("sh", NPTS * 6), ("zp", 6), ("S", 36), ("pxz", N * 6),
         ("K", N * 6), ("KS", N * 6), ("Ls", 36), ("r", NPTS * N), ("qn", NPTS * 4), ("y", 6), ("z", 6),
@@ -203,7 +203,7 @@ S_Q, S_X, S_P, S_SF, S_TPREV, S_TPSET, S_W, S_WDOT, S_MTF, S_MTFSET, S_INIT, S_M
     _S[k] for k in ("q", "x", "P", "sf", "t_prev", "tp_set", "w", "wdot", "mtf", "mtf_set", "init", "mag_now")
 )  # fmt: skip
 S_MTFT = _S["mtf_t"]
-S_GYROT, S_GYROTSET = _S["gyro_t"], _S["gyro_t_set"]
+S_GYROT, S_GYROTSET, S_GYROW = _S["gyro_t"], _S["gyro_t_set"], _S["gyro_w"]
 S_BN, S_BNSET, S_LAST, S_LASTSET, S_ALT0, S_ALT0SET, S_ALSUM, S_ALN, S_PK, S_NOISE = (
     _S[k] for k in ("bn", "bn_set", "last", "last_set", "al_t0", "al_t0_set", "al_sum", "al_n", "pk", "noise")
 )  # fmt: skip
@@ -745,12 +745,13 @@ def _rate(par, st, t, has_mag, b0, b1, b2, has_gyro, w0, w1, w2):
         st[S_RATEK] = 1.0
         st[S_GYRONOW] = 1.0
         st[S_GYROT], st[S_GYROTSET] = t, 1.0
+        st[S_GYROW], st[S_GYROW + 1], st[S_GYROW + 2] = w0, w1, w2
         return w0, w1, w2
     st[S_GYRONOW] = 0.0
     dtg = t - st[S_GYROT]
     lost = not (has_gyro and math.isfinite(w0) and math.isfinite(w1) and math.isfinite(w2))
     if lost and st[S_GYROTSET] != 0.0 and 0.0 < dtg <= par[C_GAPDT]:
-        return st[S_W], st[S_W + 1], st[S_W + 2]  # a short dropout: the gyro's last reading, held
+        return st[S_GYROW], st[S_GYROW + 1], st[S_GYROW + 2]  # a short dropout: the last reading, held
     q0, q1, q2, q3 = st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3]
     e0, e1, e2 = to_body(q0, q1, q2, q3, par[C_WIE], par[C_WIE + 1], par[C_WIE + 2])
     dtm = t - prev_t
