@@ -734,6 +734,16 @@ def test_a_hard_iron_is_found_where_the_tool_turns_and_left_alone_where_it_does_
     np.testing.assert_array_equal(out_on.q_nb, out_off.q_nb)
 
 
+def _clean_and_spoilt(stream, **columns):
+    """rss-ukf on ``stream`` and on it with ``columns`` replaced: the errors of each after 20 s,
+    the spoilt run and the spoilt stream."""
+    spoilt = replace(stream, **columns)
+    cfg = FilterConfig.from_stream(stream)
+    clean, bad = RssUKF(cfg).run(stream), RssUKF(cfg).run(spoilt)
+    errors = (attitude_errors(out, stream.truth, stream.t_s, 20.0) for out in (clean, bad))
+    return (*errors, bad, spoilt)
+
+
 def test_a_gyro_dropout_on_a_spinning_tool_turns_it_by_what_the_magnetometer_saw():
     """Five single-sample gyro dropouts (NaN) on the independent generator's tool at 120 r/min
     (7.2 deg a sample), and two samples with neither gyro nor magnetometer: the rate of each is
@@ -751,11 +761,7 @@ def test_a_gyro_dropout_on_a_spinning_tool_turns_it_by_what_the_magnetometer_saw
     gyro[drops] = np.nan
     gyro[[2500, 3001]] = np.nan
     mag[[2500, 3001]] = np.nan
-    spoilt = replace(stream, gyro_rps=gyro, mag_nT=mag)
-    cfg = FilterConfig.from_stream(stream)
-    clean, bad = RssUKF(cfg).run(stream), RssUKF(cfg).run(spoilt)
-    e_clean = attitude_errors(clean, stream.truth, stream.t_s, 20.0)
-    e_bad = attitude_errors(bad, stream.truth, stream.t_s, 20.0)
+    e_clean, e_bad, bad, _ = _clean_and_spoilt(stream, gyro_rps=gyro, mag_nT=mag)
     assert abs(e_bad["inc"].rms_deg - e_clean["inc"].rms_deg) < 0.01
     assert abs(e_bad["tf"].rms_deg - e_clean["tf"].rms_deg) < 0.05
     assert not np.any(bad.quality[1500:] & Quality.MAG_DISTURBED)
@@ -773,16 +779,12 @@ def test_a_gyro_on_every_second_sample_costs_the_toolface_nothing(seed):
     stream = replace(stream, meta={**stream.meta, **site})
     gyro = stream.gyro_rps.copy()
     gyro[1::2] = np.nan
-    spoilt = replace(stream, gyro_rps=gyro)
-    cfg = FilterConfig.from_stream(stream)
-    clean, half = RssUKF(cfg).run(stream), RssUKF(cfg).run(spoilt)
-    e_clean = attitude_errors(clean, stream.truth, stream.t_s, 20.0)
-    e_half = attitude_errors(half, stream.truth, stream.t_s, 20.0)
+    e_clean, e_half, half, spoilt = _clean_and_spoilt(stream, gyro_rps=gyro)
     assert abs(e_half["tf"].rms_deg - e_clean["tf"].rms_deg) < 0.02
     assert abs(e_half["inc"].rms_deg - e_clean["inc"].rms_deg) < 0.02
     assert np.all(half.quality[1::2] & Quality.MISSING)
     assert not np.any(half.quality[2000::2] & Quality.MISSING)
-    fast = FastRssUKF(cfg).run(spoilt)  # the kernel takes the same rate
+    fast = FastRssUKF(FilterConfig.from_stream(stream)).run(spoilt)  # the kernel takes the same rate
     np.testing.assert_allclose(fast.q_nb, half.q_nb, atol=1e-7)
 
 
