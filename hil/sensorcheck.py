@@ -25,9 +25,9 @@ from rssbench.sim.stream import SensorFrame
 
 #: seconds of the first samples the live check looks at (120 r/min turns the tool 20 times) ...
 LIVE_CHECK_S = 10.0
-#: ... every k-th of them, so that at most this many are checked: the check holds the interpreter
-#: lock for a time that grows with them (10,000 samples, 1 kHz: the bus thread 6-17 ms late while
-#: it ran, under load; docs/performance.md)
+#: ... about every k-th of them, so that at most this many are checked: the check holds the
+#: interpreter lock for a time that grows with them (all 10,000 at 1 kHz: the bus thread up to
+#: 8 ms late while it ran on a quiet machine, 6-17 ms under load; docs/performance.md)
 LIVE_CHECK_MAX_SAMPLES = 2000
 
 
