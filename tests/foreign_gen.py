@@ -26,7 +26,13 @@ Kinematics (NED navigation frame; tool z along the axis downhole, x to the high 
   its maximum (no mesh vibration while the bit sticks), amplitude ``vib_3x_g`` per axis (RMS
   ``vib_3x_g / sqrt 2``); plus white ``vib_white_g`` RMS per axis;
 - shocks: half-sine lateral pulses of ``shock_g`` peak and ``shock_ms`` length, in random
-  directions, at Poisson times (``shock_rate_hz``); all signals are point-sampled (no anti-alias
+  directions, at Poisson times (``shock_rate_hz``). Without a return (``shock_return_hz`` 0) each
+  pulse is fixed in the tool frame and leaves its impulse, ``2 shock_g g shock_ms / pi``, as a
+  lateral velocity for good: a stress, as no BHA in its hole moves so. With a return, the pulse is
+  the wall's push on a collar held by a lateral spring and damper (the BHA's bending between its
+  stabilisers, the mud), in the hole's cross-section (which the tool turns in):
+  ``x'' = u - 2 zeta w_n x' - w_n^2 x``, ``x`` starting at rest, and the sensor reads ``x''``; the
+  velocity and the displacement go back to zero. All signals are point-sampled (no anti-alias
   filter: a short pulse can fall between samples at 33 Hz);
 - accelerometer errors: ``G_meas = (1 + S) (1 + M) G + b + noise``: scale factors ``S``
   (``accel_scale``, a fraction, random signs), misalignment ``M`` (off-diagonal, ``accel_misalign_deg``,
@@ -91,6 +97,11 @@ class ForeignScenario:
     shock_g: float = 0.0
     shock_rate_hz: float = 1.0
     shock_ms: float = 20.0
+    #: the lateral mode that returns the collar after a shock, Hz (0: no return, the stress); 5 Hz
+    #: is the first bending mode of a 6.75 in collar about 8 m between its stabilisers
+    #: (``f = pi / (2 L^2) sqrt(EI / m)``, EI 8.7 MN m^2, 180 kg/m with the mud it carries)
+    shock_return_hz: float = 0.0
+    shock_damping_ratio: float = 0.2  #: of that mode (the mud's drag)
     accel_bias_g: float = 0.0
     accel_scale: float = 0.0
     accel_misalign_deg: float = 0.0
@@ -150,6 +161,9 @@ def factor_matrix() -> dict[str, ForeignScenario]:
         "vib-0.1g": replace(b, vib_3x_g=0.1),
         "vib-2g": replace(b, vib_3x_g=2.0),
         "shocks-5g": replace(b, shock_g=5.0),
+        # the same shocks on a collar that its BHA's bending returns (the physical case: the
+        # one above, whose pulses each leave 0.62 m/s for good, stays as a stress)
+        "shocks-5g-return": replace(b, shock_g=5.0, shock_return_hz=5.0),
         "inc-1deg": replace(b, inc_deg=1.0),
         "inc-45deg": replace(b, inc_deg=45.0),
         "inc-89deg": replace(b, inc_deg=89.0),
@@ -268,12 +282,57 @@ def vibration(s: ForeignScenario, t: np.ndarray, rng: np.random.Generator) -> np
         starts = np.sort(rng.uniform(t[0], t[-1], count))
         angles = rng.uniform(0.0, 2.0 * np.pi, count)
         width = s.shock_ms * 1e-3
+        if s.shock_return_hz > 0.0:
+            tf = theta + np.deg2rad(s.tf0_deg) if not s.roll_stabilised else np.full(n, np.deg2rad(s.tf0_deg))
+            a += returned_shocks(s, t, starts, angles, tf)
+            return a
         for t0, ang in zip(starts, angles, strict=True):
             sel = (t >= t0) & (t <= t0 + width)
             pulse = s.shock_g * g * np.sin(np.pi * (t[sel] - t0) / width)
             a[sel, 0] += pulse * np.cos(ang)
             a[sel, 1] += pulse * np.sin(ang)
     return a
+
+
+def _half_sines(s: ForeignScenario, t: np.ndarray, starts: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """The shocks' push, m/s^2 in the hole's cross-section (N, 2): half-sines at ``starts``."""
+    u = np.zeros((t.shape[0], 2))
+    width = s.shock_ms * 1e-3
+    for t0, ang in zip(starts, angles, strict=True):
+        sel = (t >= t0) & (t <= t0 + width)
+        pulse = s.shock_g * s.g_mps2 * np.sin(np.pi * (t[sel] - t0) / width)
+        u[sel] += np.outer(pulse, [np.cos(ang), np.sin(ang)])
+    return u
+
+
+def returned_shocks(
+    s: ForeignScenario, t: np.ndarray, starts: np.ndarray, angles: np.ndarray, tf: np.ndarray
+) -> np.ndarray:
+    """The collar's lateral acceleration after shocks its BHA returns, m/s^2 in tool axes (N, 3).
+
+    Each axis of the hole's cross-section is ``x'' = u - 2 zeta w_n x' - w_n^2 x`` from rest, with
+    ``u`` the half-sine pushes. The state is integrated exactly for an input linear between the
+    points (first-order hold) of a grid 40 times finer than a pulse and interpolated to the
+    samples (``x`` and ``x'`` are smooth); the
+    acceleration is then ``u`` at the sample itself minus the spring's and the damper's terms, so
+    a pulse is point-sampled as before. The tool's x, y are the cross-section's turned by the
+    toolface ``tf`` (``C_nb = Rz(A) Ry(I) Rz(T)``).
+    """
+    wn = 2.0 * np.pi * s.shock_return_hz
+    zeta = s.shock_damping_ratio
+    step = min(s.shock_ms * 1e-3 / 40.0, 0.2 / s.rate_hz)
+    fine = np.arange(t[0], t[-1] + step, step)
+    den = [1.0, 2.0 * zeta * wn, wn * wn]
+    # x / u and x' / u, discretised for an input linear between the grid's points (exact for it)
+    filters = [signal.cont2discrete((num, den), step, method="foh")[:2] for num in ([1.0], [1.0, 0.0])]
+    u_fine, u = _half_sines(s, fine, starts, angles), _half_sines(s, t, starts, angles)
+    h = np.zeros((t.shape[0], 2))
+    for j in range(2):
+        pos, vel = (np.interp(t, fine, signal.lfilter(b.ravel(), a, u_fine[:, j])) for b, a in filters)
+        h[:, j] = u[:, j] - 2.0 * zeta * wn * vel - wn * wn * pos
+    c, sn = np.cos(tf), np.sin(tf)
+    # b = Rz(T)^T h: the cross-section's vector in tool axes
+    return np.column_stack([c * h[:, 0] + sn * h[:, 1], -sn * h[:, 0] + c * h[:, 1], np.zeros_like(tf)])
 
 
 def lever_arm(s: ForeignScenario, w: np.ndarray, wdot: np.ndarray) -> np.ndarray:

@@ -6,6 +6,7 @@ the one of issue 13."""
 from __future__ import annotations
 
 import ast
+import itertools
 from dataclasses import asdict, replace
 from pathlib import Path
 
@@ -21,6 +22,7 @@ from foreign_gen import (
     factor_matrix,
     generate,
     noise_free,
+    returned_shocks,
     site,
     spin,
     write_csv,
@@ -204,6 +206,52 @@ def test_sensor_errors_and_disturbances_have_their_stated_size():
     assert 4.5 < peak <= 5.0 + 1e-9
 
 
+def test_a_returned_shock_gives_back_its_velocity_and_rings_at_its_mode():
+    """One 5 g, 20 ms push at 0.5 s, 0.3 rad in the hole's cross-section, on a tool turning at
+    120 r/min, sampled at 4 kHz: taken back to the cross-section and integrated, the velocity
+    and the displacement return to rest; the collar stays inside an 8.5 in hole's 22.2 mm of
+    clearance; its ringing is the damped mode (``w_d = w_n sqrt(1 - zeta^2)``, the logarithmic
+    decrement ``2 pi zeta / sqrt(1 - zeta^2)``). Without the return the pulse keeps its impulse."""
+    s = replace(noise_free(baseline()), shock_g=5.0, shock_return_hz=5.0, shock_damping_ratio=0.2)
+    fs = 4000.0
+    t = np.arange(round(3.0 * fs)) / fs
+    tf = 4.0 * np.pi * t
+    a = returned_shocks(s, t, np.array([0.5]), np.array([0.3]), tf)
+    assert np.all(a[:, 2] == 0.0)
+    c, sn = np.cos(tf), np.sin(tf)
+    h = np.column_stack([c * a[:, 0] - sn * a[:, 1], sn * a[:, 0] + c * a[:, 1]])  # Rz(T) b
+    v = np.cumsum((h[1:] + h[:-1]) / 2.0, axis=0) / fs
+    x = np.cumsum((v[1:] + v[:-1]) / 2.0, axis=0) / fs
+    impulse = 2.0 * 5.0 * s.g_mps2 * 0.02 / np.pi
+    k = np.argmax(np.linalg.norm(v, axis=1))
+    assert abs(np.arctan2(v[k, 1], v[k, 0]) - 0.3) < 1e-6  # along the push
+    assert 0.5 * impulse < np.linalg.norm(v[k]) < impulse
+    peak = np.max(np.linalg.norm(x, axis=1))
+    assert 0.005 < peak < 0.0222
+    # (what is left is the trapezoids' error: without the return it would be 0.6 m/s and 1.5 m)
+    assert np.linalg.norm(v[-1]) < 1e-3 * impulse and np.linalg.norm(x[-1]) < 0.05 * peak
+    # After the push, the ringing along it: zero crossings pi / w_d apart, peaks decaying by the
+    # logarithmic decrement.
+    along = (h @ np.array([np.cos(0.3), np.sin(0.3)]))[t > 0.53]
+    crossings = np.flatnonzero(np.diff(np.sign(along)) != 0)[:6] / fs
+    wd = 2.0 * np.pi * 5.0 * np.sqrt(1.0 - 0.2**2)
+    np.testing.assert_allclose(np.diff(crossings), np.pi / wd, rtol=0.01)
+    idx = np.round(crossings * fs).astype(int)
+    peaks = [np.max(np.abs(along[i:j])) for i, j in itertools.pairwise(idx)]
+    decrement = 2.0 * np.pi * 0.2 / np.sqrt(1.0 - 0.2**2)
+    np.testing.assert_allclose(np.log(peaks[0] / peaks[2]), decrement, rtol=0.02)
+    # The stress without the return: a half-sine's impulse, kept (seed 0 draws one shock: the
+    # generator's first draw is the count, as here).
+    s0 = replace(s, shock_return_hz=0.0, rate_hz=fs, duration_s=3.0, shock_rate_hz=0.5, seed=0)
+    assert np.random.default_rng(0).poisson(0.5 * 3.0) == 1
+    clean = columns(generate(replace(s0, shock_g=0.0)), ACCEL)
+    pushed = clean - columns(generate(s0), ACCEL)  # G = C^T g - a: the push is -dG
+    tf0 = np.deg2rad(generate(s0)["true_tf_deg"])  # to take the push to the cross-section
+    c0, s0_ = np.cos(tf0), np.sin(tf0)
+    h0 = np.column_stack([c0 * pushed[:, 0] - s0_ * pushed[:, 1], s0_ * pushed[:, 0] + c0 * pushed[:, 1]])
+    assert 0.98 * impulse < np.linalg.norm(np.sum(h0, axis=0) / fs) < 1.01 * impulse
+
+
 def test_optional_channels_and_the_site():
     assert not any(k in generate(replace(baseline(), duration_s=1.0, gyro=False)) for k in GYRO)
     assert not any(k in generate(replace(baseline(), duration_s=1.0, mag=False)) for k in MAG)
@@ -263,6 +311,7 @@ def test_factor_matrix_is_issue_13s():
         "vib-0.1g": {"vib_3x_g": 0.1},
         "vib-2g": {"vib_3x_g": 2.0},
         "shocks-5g": {"shock_g": 5.0},
+        "shocks-5g-return": {"shock_g": 5.0, "shock_return_hz": 5.0},
         "inc-1deg": {"inc_deg": 1.0},
         "mag-hard-iron": {"mag_bias_nT": (150.0, -100.0, 300.0)},
         "inc-45deg": {"inc_deg": 45.0},

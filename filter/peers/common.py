@@ -69,10 +69,11 @@ class GyroHold:
     compared on the same footing: a sample without a finite gyro reading within ``GAP_FACTOR``
     sample intervals of the last finite one takes that reading, held (a gyro read at a lower
     rate than the accelerometer, NaN between; a dropped frame). Without it a peer turned the
-    attitude by nothing over each such sample: 30 deg off at 120 r/min with the gyro on every
-    second sample (``benchmarks/sensor_timing.py``). The sample stays flagged ``MISSING``. The
-    last reading carries over from one :meth:`fill` to the next (a stream read in chunks). One
-    live reading costs about 3 us here (a peer's step: 100-180 us)."""
+    attitude by nothing over each such sample: with the gyro on every second sample of the
+    foreign baseline (120 r/min), the inclination was 34.6 deg off (VQF) and 32.7 deg (Fusion),
+    measured before the hold (``benchmarks/sensor_timing.py``'s streams). The sample stays
+    flagged ``MISSING``. The last reading carries over from one :meth:`fill` to the next (a
+    stream read in chunks). One live reading costs about 3 us here (a peer's step: 100-180 us)."""
 
     def __init__(self, dt_s: float) -> None:
         self.gap_s = GAP_FACTOR * float(dt_s)
