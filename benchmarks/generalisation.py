@@ -695,6 +695,8 @@ def main(argv: list[str] | None = None) -> int:
         rows = foreign_rows(scenarios, args.settle, Path(tmp))
         rows.update(mujoco_rows(sims, args.settle, Path(tmp)))
         runs = seed_runs(scenarios, args.settle, Path(tmp), range(n_seeds)) if n_seeds > 0 else {}
+        returned = {k: foreign_gen.returned(s) for k, s in scenarios.items()}
+        runs_returned = seed_runs(returned, args.settle, Path(tmp), range(n_seeds)) if n_seeds > 0 else {}
     rows.update(broad_rows(trials, QUICK_BROAD_SECONDS if args.quick else None))
     print(table(rows))
     print(
@@ -727,6 +729,14 @@ def main(argv: list[str] | None = None) -> int:
             " samples together:\n"
         )
         print(seed_table(runs))
+    if runs_returned:
+        print(
+            f"\nThe same streams and seeds on a collar its BHA returns (`foreign_gen.returned`: the white"
+            f" lateral vibration and the shocks through a {foreign_gen.LATERAL_MODE_HZ:g} Hz lateral mode, so"
+            " that the collar's motion stays bounded, as in a hole; the table above keeps both flat"
+            " to DC and unreturned, a stress):\n"
+        )
+        print(seed_table(runs_returned))
     return 0
 
 

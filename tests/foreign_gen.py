@@ -24,7 +24,12 @@ Kinematics (NED navigation frame; tool z along the axis downhole, x to the high 
 - lateral vibration (tool x and y): a component at 3x the rotary angle (the bit's mesh), whose
   amplitude and phase wander (narrow band, ``vib_bandwidth_hz``), scaled by the rotary speed over
   its maximum (no mesh vibration while the bit sticks), amplitude ``vib_3x_g`` per axis (RMS
-  ``vib_3x_g / sqrt 2``); plus white ``vib_white_g`` RMS per axis;
+  ``vib_3x_g / sqrt 2``); plus white ``vib_white_g`` RMS per axis. That white part is flat down
+  to DC unless returned (``vib_white_return_hz`` 0): its velocity then walks (0.1 m/s per
+  sqrt(s) at 0.1 g and 100 Hz) and each run keeps its own mean acceleration, a stress no BHA in
+  its hole meets. Returned, it is the acceleration of the collar's lateral mode (below) driven by
+  a white push in the hole's cross-section, ``s^2 / (s^2 + 2 zeta w_n s + w_n^2)`` (discretised
+  by the bilinear transform), scaled back to ``vib_white_g`` RMS: the displacement stays bounded;
 - shocks: half-sine lateral pulses of ``shock_g`` peak and ``shock_ms`` length, in random
   directions, at Poisson times (``shock_rate_hz``). Without a return (``shock_return_hz`` 0) each
   pulse is fixed in the tool frame and leaves its impulse, ``2 shock_g g shock_ms / pi``, as a
@@ -101,7 +106,9 @@ class ForeignScenario:
     #: is the first bending mode of a 6.75 in collar about 8 m between its stabilisers
     #: (``f = pi / (2 L^2) sqrt(EI / m)``, EI 8.7 MN m^2, 180 kg/m with the mud it carries)
     shock_return_hz: float = 0.0
-    shock_damping_ratio: float = 0.2  #: of that mode (the mud's drag)
+    #: the same mode under the white lateral vibration, Hz (0: flat down to DC, the stress)
+    vib_white_return_hz: float = 0.0
+    lateral_damping_ratio: float = 0.2  #: of that mode (the mud's drag)
     accel_bias_g: float = 0.0
     accel_scale: float = 0.0
     accel_misalign_deg: float = 0.0
@@ -161,9 +168,6 @@ def factor_matrix() -> dict[str, ForeignScenario]:
         "vib-0.1g": replace(b, vib_3x_g=0.1),
         "vib-2g": replace(b, vib_3x_g=2.0),
         "shocks-5g": replace(b, shock_g=5.0),
-        # the same shocks on a collar that its BHA's bending returns (the physical case: the
-        # one above, whose pulses each leave 0.62 m/s for good, stays as a stress)
-        "shocks-5g-return": replace(b, shock_g=5.0, shock_return_hz=5.0),
         "inc-1deg": replace(b, inc_deg=1.0),
         "inc-45deg": replace(b, inc_deg=45.0),
         "inc-89deg": replace(b, inc_deg=89.0),
@@ -179,6 +183,22 @@ def factor_matrix() -> dict[str, ForeignScenario]:
         # body-fixed acceleration tilt the sliding tool
         "rotate-then-slide": replace(b, slide_after_s=30.0, slide_offset_g=0.02),
     }
+
+
+#: the lateral mode of :func:`returned` (Hz): see ``ForeignScenario.shock_return_hz``
+LATERAL_MODE_HZ = 5.0
+
+
+def returned(s: ForeignScenario, mode_hz: float = LATERAL_MODE_HZ) -> ForeignScenario:
+    """The same run on a collar that its BHA returns: the white lateral vibration and the shocks
+    through the lateral mode (``mode_hz``), so that the collar's motion stays bounded, as in a
+    hole. The factor matrix's own streams keep both flat to DC and unreturned: a stress."""
+    return replace(s, vib_white_return_hz=mode_hz, shock_return_hz=mode_hz)
+
+
+def returned_matrix() -> dict[str, ForeignScenario]:
+    """:func:`factor_matrix` with every stream :func:`returned`."""
+    return {label: returned(s) for label, s in factor_matrix().items()}
 
 
 def site(s: ForeignScenario) -> dict[str, float]:
@@ -274,7 +294,13 @@ def vibration(s: ForeignScenario, t: np.ndarray, rng: np.random.Generator) -> np
             d = _lowpass_unit(rng, n, s.rate_hz, s.vib_bandwidth_hz, np.sqrt(0.5))
             a[:, j] += s.vib_3x_g * g * level * (c * np.cos(3.0 * theta) + d * np.sin(3.0 * theta))
     if s.vib_white_g > 0.0:
-        a[:, :2] += s.vib_white_g * g * rng.standard_normal((n, 2))
+        white = s.vib_white_g * g * rng.standard_normal((n, 2))
+        if s.vib_white_return_hz > 0.0 and n > 1:
+            white = _through_mode(s, white)
+            tf = _toolface(s, theta)
+            c, sn = np.cos(tf), np.sin(tf)
+            white = np.column_stack([c * white[:, 0] + sn * white[:, 1], -sn * white[:, 0] + c * white[:, 1]])
+        a[:, :2] += white
     if s.slide_offset_g > 0.0 and s.slide_after_s > 0.0:
         a[:, 0] += np.where(t >= s.slide_after_s + s.slide_ramp_s, s.slide_offset_g * g, 0.0)
     if s.shock_g > 0.0 and n:
@@ -283,8 +309,7 @@ def vibration(s: ForeignScenario, t: np.ndarray, rng: np.random.Generator) -> np
         angles = rng.uniform(0.0, 2.0 * np.pi, count)
         width = s.shock_ms * 1e-3
         if s.shock_return_hz > 0.0:
-            tf = theta + np.deg2rad(s.tf0_deg) if not s.roll_stabilised else np.full(n, np.deg2rad(s.tf0_deg))
-            a += returned_shocks(s, t, starts, angles, tf)
+            a += returned_shocks(s, t, starts, angles, _toolface(s, theta))
             return a
         for t0, ang in zip(starts, angles, strict=True):
             sel = (t >= t0) & (t <= t0 + width)
@@ -292,6 +317,19 @@ def vibration(s: ForeignScenario, t: np.ndarray, rng: np.random.Generator) -> np
             a[sel, 0] += pulse * np.cos(ang)
             a[sel, 1] += pulse * np.sin(ang)
     return a
+
+
+def _toolface(s: ForeignScenario, theta: np.ndarray) -> np.ndarray:
+    """The sensor's toolface (rad) from the collar's angle: it turns with it unless roll-stabilised."""
+    return np.full_like(theta, np.deg2rad(s.tf0_deg)) if s.roll_stabilised else np.deg2rad(s.tf0_deg) + theta
+
+
+def _through_mode(s: ForeignScenario, push: np.ndarray) -> np.ndarray:
+    """White pushes (N, 2) as the acceleration of the lateral mode they drive, the same RMS."""
+    wn, zeta = 2.0 * np.pi * s.vib_white_return_hz, s.lateral_damping_ratio
+    b, a = signal.bilinear([1.0, 0.0, 0.0], [1.0, 2.0 * zeta * wn, wn * wn], fs=s.rate_hz)
+    out = signal.lfilter(b, a, push, axis=0)
+    return out * (np.std(push, axis=0) / np.std(out, axis=0))
 
 
 def _half_sines(s: ForeignScenario, t: np.ndarray, starts: np.ndarray, angles: np.ndarray) -> np.ndarray:
@@ -319,7 +357,7 @@ def returned_shocks(
     toolface ``tf`` (``C_nb = Rz(A) Ry(I) Rz(T)``).
     """
     wn = 2.0 * np.pi * s.shock_return_hz
-    zeta = s.shock_damping_ratio
+    zeta = s.lateral_damping_ratio
     step = min(s.shock_ms * 1e-3 / 40.0, 0.2 / s.rate_hz)
     fine = np.arange(t[0], t[-1] + step, step)
     den = [1.0, 2.0 * zeta * wn, wn * wn]

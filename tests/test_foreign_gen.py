@@ -22,6 +22,7 @@ from foreign_gen import (
     factor_matrix,
     generate,
     noise_free,
+    returned_matrix,
     returned_shocks,
     site,
     spin,
@@ -46,6 +47,12 @@ def survey_deg(g: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
 
 def wrap_deg(x: np.ndarray) -> np.ndarray:
     return np.mod(x + 180.0, 360.0) - 180.0
+
+
+def to_cross_section(b: np.ndarray, tf: np.ndarray) -> np.ndarray:
+    """Tool-frame x, y turned by the toolface into the hole's cross-section: ``Rz(T) b`` (N, 2)."""
+    c, s = np.cos(tf), np.sin(tf)
+    return np.column_stack([c * b[:, 0] - s * b[:, 1], s * b[:, 0] + c * b[:, 1]])
 
 
 def columns(cols: dict[str, np.ndarray], names: tuple[str, ...]) -> np.ndarray:
@@ -212,14 +219,13 @@ def test_a_returned_shock_gives_back_its_velocity_and_rings_at_its_mode():
     and the displacement return to rest; the collar stays inside an 8.5 in hole's 22.2 mm of
     clearance; its ringing is the damped mode (``w_d = w_n sqrt(1 - zeta^2)``, the logarithmic
     decrement ``2 pi zeta / sqrt(1 - zeta^2)``). Without the return the pulse keeps its impulse."""
-    s = replace(noise_free(baseline()), shock_g=5.0, shock_return_hz=5.0, shock_damping_ratio=0.2)
+    s = replace(noise_free(baseline()), shock_g=5.0, shock_return_hz=5.0, lateral_damping_ratio=0.2)
     fs = 4000.0
     t = np.arange(round(3.0 * fs)) / fs
     tf = 4.0 * np.pi * t
     a = returned_shocks(s, t, np.array([0.5]), np.array([0.3]), tf)
     assert np.all(a[:, 2] == 0.0)
-    c, sn = np.cos(tf), np.sin(tf)
-    h = np.column_stack([c * a[:, 0] - sn * a[:, 1], sn * a[:, 0] + c * a[:, 1]])  # Rz(T) b
+    h = to_cross_section(a, tf)
     v = np.cumsum((h[1:] + h[:-1]) / 2.0, axis=0) / fs
     x = np.cumsum((v[1:] + v[:-1]) / 2.0, axis=0) / fs
     impulse = 2.0 * 5.0 * s.g_mps2 * 0.02 / np.pi
@@ -246,10 +252,28 @@ def test_a_returned_shock_gives_back_its_velocity_and_rings_at_its_mode():
     assert np.random.default_rng(0).poisson(0.5 * 3.0) == 1
     clean = columns(generate(replace(s0, shock_g=0.0)), ACCEL)
     pushed = clean - columns(generate(s0), ACCEL)  # G = C^T g - a: the push is -dG
-    tf0 = np.deg2rad(generate(s0)["true_tf_deg"])  # to take the push to the cross-section
-    c0, s0_ = np.cos(tf0), np.sin(tf0)
-    h0 = np.column_stack([c0 * pushed[:, 0] - s0_ * pushed[:, 1], s0_ * pushed[:, 0] + c0 * pushed[:, 1]])
+    h0 = to_cross_section(pushed, np.deg2rad(generate(s0)["true_tf_deg"]))
     assert 0.98 * impulse < np.linalg.norm(np.sum(h0, axis=0) / fs) < 1.01 * impulse
+
+
+def test_returned_white_vibration_keeps_its_level_and_the_collar_in_its_hole():
+    """The white lateral vibration through the lateral mode: still 0.1 g RMS per axis, but its
+    power below 1 Hz gone and the collar's velocity bounded, where the flat one walks."""
+    b = replace(noise_free(baseline()), vib_white_g=0.1)
+    out = {}
+    for hz in (0.0, 5.0):
+        s = replace(b, vib_white_return_hz=hz)
+        cols = generate(s)
+        a = columns(generate(replace(s, vib_white_g=0.0)), ACCEL) - columns(cols, ACCEL)  # -dG
+        h = to_cross_section(a, np.deg2rad(cols["true_tf_deg"]))
+        f = np.fft.rfftfreq(h.shape[0], 1.0 / s.rate_hz)
+        low = np.mean(np.abs(np.fft.rfft(h, axis=0)[f < 1.0]) ** 2)
+        v = np.cumsum(h, axis=0) / s.rate_hz
+        out[hz] = (np.sqrt(np.mean(a[:, :2] ** 2, axis=0)) / s.g_mps2, low, np.max(np.abs(v)))
+        assert np.all(a[:, 2] == 0.0)
+    np.testing.assert_allclose(out[5.0][0], 0.1, rtol=0.03)
+    assert out[5.0][1] < 1e-3 * out[0.0][1]
+    assert out[5.0][2] < 0.1 < 0.5 < out[0.0][2]
 
 
 def test_optional_channels_and_the_site():
@@ -311,7 +335,6 @@ def test_factor_matrix_is_issue_13s():
         "vib-0.1g": {"vib_3x_g": 0.1},
         "vib-2g": {"vib_3x_g": 2.0},
         "shocks-5g": {"shock_g": 5.0},
-        "shocks-5g-return": {"shock_g": 5.0, "shock_return_hz": 5.0},
         "inc-1deg": {"inc_deg": 1.0},
         "mag-hard-iron": {"mag_bias_nT": (150.0, -100.0, 300.0)},
         "inc-45deg": {"inc_deg": 45.0},
@@ -326,6 +349,12 @@ def test_factor_matrix_is_issue_13s():
         diff = {k: v for k, v in asdict(m[name]).items() if base[k] != v}
         assert diff == changed, name
     assert isinstance(b, ForeignScenario)
+    # the returned matrix: the same streams, the lateral mode under the white vibration and shocks
+    r = returned_matrix()
+    assert set(r) == set(m)
+    for name, s in r.items():
+        diff = {k: v for k, v in asdict(s).items() if asdict(m[name])[k] != v}
+        assert diff == {"vib_white_return_hz": 5.0, "shock_return_hz": 5.0}, name
 
 
 def test_generator_is_independent_of_the_project():

@@ -12,7 +12,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from foreign_gen import baseline, factor_matrix, field_ned_nT, generate, noise_free, site, write_csv
+from foreign_gen import (
+    baseline,
+    factor_matrix,
+    field_ned_nT,
+    generate,
+    noise_free,
+    returned,
+    site,
+    write_csv,
+)
 from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
@@ -430,7 +439,7 @@ def test_quick_run_prints_the_tables_its_functions_compute(capsys, tmp_path):
     out = capsys.readouterr().out
     broad = sorted(bench.BROAD_DIR.glob("*.mat"))[:1]
     if broad:
-        main_rows, meta_rows, ablation_rows, shift_rows, seed_rows = tables(out)
+        main_rows, meta_rows, ablation_rows, shift_rows, seed_rows, returned_rows = tables(out)
         # the time alignment: a row per filter; at shift 0 the main table's BROAD cell (one trial)
         assert set(shift_rows) == set(bench.FILTER_NAMES)
         for name, r in shift_rows.items():
@@ -438,7 +447,7 @@ def test_quick_run_prints_the_tables_its_functions_compute(capsys, tmp_path):
             assert numbers(r["shift +0"]) == pytest.approx(want, abs=1.5e-3)
             assert r["best shift"] in {f"{k:+d}" for k in bench.BROAD_SHIFTS}
     else:
-        main_rows, meta_rows, ablation_rows, seed_rows = tables(out)
+        main_rows, meta_rows, ablation_rows, seed_rows, returned_rows = tables(out)
     measured = {"foreign: baseline", "foreign: no-gyro", *(f"MuJoCo: {n}" for n in bench.QUICK_SCENARIOS)}
     assert set(main_rows) == {*measured, *(f"BROAD: {p.stem}" for p in broad)}
     coverage, honesty = bench.COVERAGE_COLUMN, bench.HONESTY_COLUMN
@@ -518,6 +527,20 @@ def test_quick_run_prints_the_tables_its_functions_compute(capsys, tmp_path):
     assert float(pooled[f"{honesty} over the seeds"]) == pytest.approx(
         np.sqrt((float(main[honesty]) ** 2 + honest1**2) / 2), abs=1.5e-2
     )
+    # the returned table: the same streams and seeds, each returned (foreign_gen.returned),
+    # recomputed here through the same CSV path
+    assert set(returned_rows) == {"baseline", "no-gyro"}
+    cell = returned_rows["baseline"]["rss-ukf: inc (worst) / azi"]
+    got = [float(v) for v in re.findall(r"[0-9.]+", cell)[:2]]
+    incs = []
+    for seed in (0, 1):
+        r = returned(replace(s, seed=seed))
+        path = write_csv(generate(r), tmp_path / f"r{seed}.csv")
+        stream_r, cfg_r = bench.foreign_config(read_stream(path), site(r))
+        est_r = make_filter("rss-ukf", cfg_r).run(stream_r)
+        incs.append(bench.score_foreign(est_r, stream_r, cfg_r, 60.0)[0])
+    assert got == pytest.approx([np.mean(incs), max(incs)], abs=1.5e-3)
+    assert got[0] != pytest.approx(mean_inc, abs=1.5e-3)  # the return changes the streams
     assert seed_rows["no-gyro"]["vqf: inc (worst) / azi"] == "refused"
     if broad:  # one cell recomputed apart from the table's plumbing: vqf on the cut BROAD trial
         stream = bench.cut(read_broad(broad[0]), bench.QUICK_BROAD_SECONDS)
