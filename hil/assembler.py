@@ -23,6 +23,12 @@ samples, not seconds: after a silence of the whole tool every channel is waited 
 The sample time is ``t_s = (k - k_0) dt``: the counter's, not the bus's, so bus jitter never
 reaches the filter. A sample without an accelerometer frame is dropped (counted as a gap).
 
+A frame with a value at its signal's raw limit (``Decoded.saturated``) is counted and flags its
+sample ``SATURATED``; its values reach the filter as decoded, at full scale, as a recorded
+stream's do, and the filter's own range check decides (``*_range_*`` in its configuration: the
+DBC's, :meth:`~rssbench.hil.dbc.Codec.full_scale`, where the tool gives none or a wider one).
+So live and offline agree: a saturated gyro is not held as a missing one is.
+
 Frames of a sample already sent on are *late*, a counter at or below a channel's last one is a
 *repeat*: both are dropped and flagged ``REPEAT``; a channel's counter jumping by more than one is
 a ``COUNTER_GAP`` (the skipped frames are counted).
@@ -161,7 +167,7 @@ class Assembler:
 
     def _add(self, role: str, part: str, d: Decoded) -> None:
         """A part of ``role`` into the open sample: the role is in once all its parts are. A
-        saturated part spoils its role's vector for this sample: not used (NaN), flagged."""
+        saturated part flags the sample; its values go on as decoded (at the signal's limit)."""
         self._seen.setdefault(role, set()).add(part)
         fields = self._fields.setdefault(role, {})
         fields.update(d.values)
@@ -179,11 +185,10 @@ class Assembler:
 
     # -- internals -------------------------------------------------------------------------------
     def _tuple(self, role: str, v: dict[str, float]) -> tuple[float, ...]:
-        """A role's values as the filter takes them: NaN where saturated, in tool axes."""
+        """A role's values as the filter takes them, in tool axes (a saturated one as decoded, at
+        full scale: the filter's range check, from the stream meta's ``*_range_*``, decides)."""
         if role == "status":
             return (v.get("rpm", float("nan")),)
-        if "_saturated" in v:
-            return _NAN3
         xyz = (v.get("x", float("nan")), v.get("y", float("nan")), v.get("z", float("nan")))
         m = self.axes.get(role)
         return xyz if m is None else tuple((np.asarray(xyz) @ m).tolist())

@@ -84,6 +84,8 @@ for _role in DEFAULT_ROLES.values():
 
 #: SI unit each role's values are in inside rssbench (a mapping's ``unit_scale`` converts to it)
 ROLE_UNITS = {"accel": "m/s^2", "mag": "nT", "gyro": "rad/s", "status": "r/min (rpm)"}
+#: the stream meta key of each sensor role's full scale (what the filters' range checks read)
+RANGE_KEYS = {"accel": "accel_range_mps2", "mag": "mag_range_nT", "gyro": "gyro_range_rps"}
 
 #: the checksum algorithms a mapping can name (``checksum``, or per role ``checksum_algorithm``):
 #: CRC-8/SAE-J1850 (poly 0x1D, init and xorout 0xFF), CRC-8/AUTOSAR (poly 0x2F, init and xorout
@@ -566,6 +568,26 @@ class Codec:
         does not."""
         spec = self.roles.get("attitude")
         return spec is not None and "quality" in spec.signals and spec.signals["quality"].raw_max >= 0x1FF
+
+    def full_scale(self) -> dict[str, float]:
+        """Each sensor role's full scale in SI, keyed as the stream meta has it (:data:`RANGE_KEYS`).
+
+        Per axis signal (``x``, ``y``, ``z``) that can saturate (:attr:`SignalSpec.bipolar`), the
+        smaller magnitude of the values at its two raw limits, computed as :meth:`decode` computes
+        them; per role the smallest over its axis signals. A reading that :meth:`decode` calls
+        saturated is so at or beyond it, in tool axes too (a signed permutation keeps
+        magnitudes). A role without such a signal has none."""
+        out: dict[str, float] = {}
+        for role, key in RANGE_KEYS.items():
+            limits = [
+                min(abs((r * s.scale + s.offset) * p.unit_scale) for r in (s.raw_min, s.raw_max))
+                for p in self.parts.get(role, ())
+                for f, s in p.signals.items()
+                if f in ("x", "y", "z") and s.bipolar
+            ]
+            if limits:
+                out[key] = min(limits)
+        return out
 
     def counter_modulo(self) -> int:
         """Samples in one counter cycle (the sensor roles agree on it; 256 without counters)."""

@@ -15,10 +15,16 @@ Filter configuration (:func:`filter_config`)
 - Otherwise :class:`FilterConfig`'s defaults (g = 9.78, latitude 36 deg, magnetic azimuth, no
   field model: ``rss-ukf`` takes the first magnetometer sample as its reference field).
 - ``--gravity``, ``--latitude``, ``--declination`` override either.
+- Each sensor's full scale (``accel_range_mps2``, ``mag_range_nT``, ``gyro_range_rps``, what the
+  filters' range checks read) is the DBC's (:meth:`~rssbench.hil.dbc.Codec.full_scale`: the raw
+  limits of its axis signals, where the codec calls a frame saturated) where the scenario and the
+  tool file give none; where they do, the smaller. The assembler passes a saturated reading on as
+  decoded, at full scale, so the filter flags it ``SATURATED`` and does not use it, as offline.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import can
@@ -57,6 +63,7 @@ def filter_config(
     gravity_mps2: float | None = None,
     described: Any = None,
     template: SensorStream | None = None,
+    ranges: dict[str, float] | None = None,
 ) -> FilterConfig:
     """The filter configuration of a live run or a replay (see the module docstring).
 
@@ -64,7 +71,8 @@ def filter_config(
     explicit field and gravity flags), applied over the scenario's facts, as ``rssbench filter``
     applies it over a stream file's metadata. The tool's sensor axes turn the frames' values
     into tool axes in the assembler (:func:`apply_tool`). ``template``: :func:`live_template`'s
-    stream of the same arguments, where the caller has built it already."""
+    stream of the same arguments, where the caller has built it already. ``ranges``: the DBC's
+    full scales (:meth:`~rssbench.hil.dbc.Codec.full_scale`), applied by :func:`with_ranges`."""
     empty = live_template(sample_rate_hz, scenario, described) if template is None else template
     overrides: dict[str, Any] = {"dt_s": 1.0 / sample_rate_hz, "g_mps2": gravity_mps2}
     if declination_deg is not None:
@@ -73,7 +81,17 @@ def filter_config(
         if not abs(latitude_deg) <= 90:
             raise InputError(f"--latitude: {latitude_deg!r}, expected -90 to 90 degrees")
         overrides["latitude_rad"] = float(np.deg2rad(latitude_deg))
-    return FilterConfig.from_stream(empty, **overrides)
+    return with_ranges(FilterConfig.from_stream(empty, **overrides), ranges or {})
+
+
+def with_ranges(cfg: FilterConfig, ranges: dict[str, float]) -> FilterConfig:
+    """``cfg`` with each sensor's full scale (meta key -> SI value) at most ``ranges``': the
+    smaller where ``cfg`` has one (0 or none: unknown), else the one of ``ranges``."""
+    options = dict(cfg.options)
+    for key, limit in ranges.items():
+        given = options.get(key)
+        options[key] = min(float(given), float(limit)) if given else float(limit)
+    return replace(cfg, options=options) if options != cfg.options else cfg
 
 
 def apply_tool(codec: Any, tool: Any) -> None:

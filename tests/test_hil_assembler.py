@@ -155,10 +155,12 @@ def test_saturated_frame_flags_the_sample() -> None:
     for r in ROLES[1:]:
         h.send(r, 1)
     h.sample(2)
-    # flagged, and not fed to the filter (issue 15, defect 4: five saturated samples moved the
-    # attitude by degrees): the whole vector is unusable, the filter predicts through it
-    assert h.out[1][1] & Quality.SATURATED and np.all(np.isnan(h.out[1][0].accel_mps2))
-    assert h.status.saturated == 1
+    # flagged, and passed on as decoded, at the signal's limit: the filter's range check (the
+    # codec's full scale in hil's filter config) then flags it and does not use it, as offline
+    assert h.out[1][1] & Quality.SATURATED
+    np.testing.assert_array_equal(h.out[1][0].accel_mps2, [163.835, 0.0, 9.8])
+    assert h.out[1][0].accel_mps2[0] == CODEC.full_scale()["accel_range_mps2"]  # at it, exactly
+    assert h.status.saturated == 1 and not h.out[0][1] & Quality.SATURATED
     assert np.all(np.isfinite(h.out[0][0].accel_mps2)) and np.all(np.isfinite(h.out[2][0].accel_mps2))
 
 

@@ -26,7 +26,7 @@ from rssbench.filter.interface.base import FilterConfig
 from rssbench.filter.registry import make_filter
 from rssbench.hil.dbc import Codec, load_mapping
 from rssbench.hil.runner import Runner
-from rssbench.hil.setup import apply_tool
+from rssbench.hil.setup import apply_tool, with_ranges
 from rssbench.sim.stream import Quality
 from rssbench.sim.tool import ToolDescription
 
@@ -119,10 +119,11 @@ def _run(
     """Send ``n`` samples of the still tool on a virtual bus to a runner (rss-ukf): the runner,
     the attitude frames it sent back, and its estimates. ``skip``: samples not sent (a gap);
     ``saturate``: samples whose accelerometer x and magnetometer z the sender clips at the top of
-    their DBC signals' ranges; ``log``: the runner's traffic log."""
+    their DBC signals' ranges; ``log``: the runner's traffic log. The filter knows the DBC's full
+    scales, as ``hil run``'s does (``with_ranges``): a saturated reading reaches it at full scale."""
     accel, mag = _truth_body()
     gyro = np.zeros(3)
-    cfg = FilterConfig(dt_s=DT, g_mps2=G)
+    cfg = with_ranges(FilterConfig(dt_s=DT, g_mps2=G), codec.full_scale())
     estimates = []
     from rssbench.hil.logs import TrafficLog
 
@@ -253,7 +254,8 @@ def test_e2e_protected_tool_end_to_end_and_a_corrupted_frame_is_dropped(tmp_path
         a = np.rad2deg([getattr(e, name) for e in est[after]])
         b = np.rad2deg([getattr(e, name) for e in clean[after]])
         assert np.abs(a - b).max() < 0.05, name
-    rep = replay(tmp_path / "run.blf", codec, make_filter("rss-ukf", FilterConfig(dt_s=DT, g_mps2=G)), DT)
+    cfg = with_ranges(FilterConfig(dt_s=DT, g_mps2=G), codec.full_scale())
+    rep = replay(tmp_path / "run.blf", codec, make_filter("rss-ukf", cfg), DT)
     assert rep.logged_attitude > 0 and rep.matched == rep.logged_attitude, rep.mismatches
     db = sender.db
     _assert_truth(_attitude(db, back, "E2E_ATT"))
