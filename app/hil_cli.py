@@ -420,10 +420,18 @@ def _cmd_replay(args: argparse.Namespace) -> int:
                 "`hil emulate --log` writes; replay the receiving `hil run --log`'s, or play this one to a "
                 "runner with `hil emulate --playback`"
             )
-        raise InputError(
-            f"{args.log_file}: {res.status.rx_frames} received frames, no sensor sample among them, "
-            f"expected the mapping's sensor frames (IDs {ids}; {why})"
-        )
+        rx = res.status.rx_frames
+        got = f"{rx} received frames, no sensor sample among them"
+        if res.cut.found:  # the cut and the missing sensor frames in one line
+            none = (
+                f"none of the {rx} received frames before the cut is a sensor's"
+                if not res.rx_sensor_frames
+                else f"the {rx} received frames before the cut hold no sensor sample"
+            )
+            got = f"cut at {res.cut.at} ({res.cut.why}), and {none}"
+        raise InputError(f"{args.log_file}: {got}, expected the mapping's sensor frames (IDs {ids}; {why})")
+    if res.cut.found:
+        print(f"rssbench: warning: {res.cut.warning(args.log_file)}", file=sys.stderr, flush=True)
     if args.check and not res.logged_attitude:
         raise InputError(
             f"{args.log_file}: no attitude frames to check against (none sent, Tx, in the log), "

@@ -10,7 +10,9 @@ made with for a frame without one (every frame this side sends, and those of an 
 leaves it unset), not python-can's default ``vcan0``. A malformed candump line is skipped and counted
 (:class:`SkippedLines`), the lines after it are read on; a damaged BLF or ASC is an error naming
 the file. A log cut short (a logger that lost power: a BLF shorter than its header says, a candump
-or ASC log whose last line has no line end) gives its frames up to the cut and one warning.
+or ASC log whose last line has no line end) gives its frames up to the cut and one warning (a
+caller that says more, ``hil replay`` of a log cut before any sensor frame, takes the cut in
+:class:`LogCut` and says it in its own one line).
 """
 
 from __future__ import annotations
@@ -172,6 +174,24 @@ class _CutLine(NamedTuple):
         return f"its last line has no line end: line {self.number}: {text!r}"
 
 
+@dataclass
+class LogCut:
+    """Where :func:`read_log` found a log cut short, for a caller that says it itself (the
+    frames before the cut were read; ``found`` False: the log was whole)."""
+
+    found: bool = False
+    at: str = ""  #: where: ``line N`` (a text log), ``byte N`` (a BLF: its size)
+    why: str = ""  #: how it shows (the warning's parenthesis)
+    frames: int = 0  #: frames read before the cut
+
+    def warning(self, path: str | Path) -> str:
+        """The one warning line for ``path`` (without ``rssbench: warning:``)."""
+        return (
+            f"{path}: the log ended mid-frame after {self.frames} frames ({self.why}); "
+            "the frames before the cut are used"
+        )
+
+
 def _read_candump(p: Path, skipped: SkippedLines) -> Generator[can.Message, None, _CutLine | None]:
     """python-can's candump reader line after line; a line it cannot parse is skipped and counted.
     A last line without its line end after frames is a cut: it is not read, and the reading
@@ -244,47 +264,49 @@ def _unreadable(p: Path, exc: BaseException) -> InputError:
     return InputError(f"{p}: not a readable CAN log: {why}, expected {_EXPECTED[p.suffix.lower()]}")
 
 
-def _warn_cut(p: Path, frames: int, why: str) -> None:
-    print(
-        f"rssbench: warning: {p}: the log ended mid-frame after {frames} frames ({why}); "
-        "the frames before the cut are used",
-        file=sys.stderr,
-        flush=True,
-    )
+def _note_cut(p: Path, cut: LogCut | None, at: str, why: str, frames: int) -> None:
+    """The cut into ``cut``; without one, the warning line on stderr."""
+    if cut is None:
+        print(f"rssbench: warning: {LogCut(True, at, why, frames).warning(p)}", file=sys.stderr, flush=True)
+    else:
+        cut.found, cut.at, cut.why, cut.frames = True, at, why, frames
 
 
-def read_log(path: str | Path, skipped: SkippedLines | None = None) -> Iterator[can.Message]:
+def read_log(
+    path: str | Path, skipped: SkippedLines | None = None, cut: LogCut | None = None
+) -> Iterator[can.Message]:
     """The frames of a log in file order, bus timestamps as recorded.
 
     A malformed line of a candump ``.log`` is skipped and counted in ``skipped``; without
     ``skipped``, one warning line on stderr at the end says how many and which was the first.
     A log cut short (a BLF shorter than its header says, a candump or ASC log whose last line is
-    cut before its line end) gives its frames up to the cut and one warning line on stderr; one
-    cut before its first frame is an error."""
+    cut before its line end) gives its frames up to the cut and, where it was cut is noted in
+    ``cut``, or without ``cut`` one warning line on stderr says so; one cut before its first
+    frame is an error."""
     p = check_log_path(path, reading=True)
     if p.suffix.lower() == ".log":
         own = skipped if skipped is not None else SkippedLines()
         try:
-            cut = yield from _read_candump(p, own)
+            line = yield from _read_candump(p, own)
         except OSError as exc:
             raise _unreadable(p, exc) from None
         if skipped is None and own.count:
             print(f"rssbench: warning: {own.warning(p)}", file=sys.stderr, flush=True)
-        if cut is not None:
-            _warn_cut(p, cut.frames, cut.why())
+        if line is not None:
+            _note_cut(p, cut, f"line {line.number}", line.why(), line.frames)
         return
     if p.suffix.lower() == ".asc":
         try:
-            cut = yield from _read_asc(p)
+            line = yield from _read_asc(p)
         except (ValueError, IndexError, OverflowError, OSError) as exc:  # a damaged ASC, undecodable too
             raise _unreadable(p, exc) from None
-        if cut is not None and not cut.frames:
+        if line is not None and not line.frames:
             raise InputError(
-                f"{p}: not a readable CAN log: cut before its first frame ({cut.why()}), "
+                f"{p}: not a readable CAN log: cut before its first frame ({line.why()}), "
                 f"expected {_EXPECTED['.asc']}"
             )
-        if cut is not None:
-            _warn_cut(p, cut.frames, cut.why())
+        if line is not None:
+            _note_cut(p, cut, f"line {line.number}", line.why(), line.frames)
         return
     try:
         reader = can.LogReader(str(p))
@@ -300,13 +322,13 @@ def read_log(path: str | Path, skipped: SkippedLines | None = None) -> Iterator[
             raise _unreadable(p, exc) from None
     finally:
         reader.stop()
-    if (cut := _blf_cut(p, reader, frames)) is not None:
+    if (short := _blf_cut(p, reader, frames)) is not None:
         if not frames:
             raise InputError(
-                f"{p}: not a readable CAN log: cut before its first frame ({cut}), "
+                f"{p}: not a readable CAN log: cut before its first frame ({short}), "
                 f"expected {_EXPECTED['.blf']}"
             )
-        _warn_cut(p, frames, cut)
+        _note_cut(p, cut, f"byte {p.stat().st_size}", short, frames)
 
 
 def _blf_cut(p: Path, reader, frames: int) -> str | None:

@@ -9,7 +9,8 @@ and the held frames sent while the accelerometer was stale.
 
 A log without a single frame is refused (:class:`~rssbench.errors.InputError` naming it); the
 malformed lines of a candump log are skipped, counted in ``status.bad_log_lines`` and described in
-:attr:`ReplayResult.skipped`.
+:attr:`ReplayResult.skipped`; where a log cut short was cut is in :attr:`ReplayResult.cut` (the
+caller says it: ``hil replay`` warns, or refuses a log cut before any sensor sample in one line).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from rssbench.errors import InputError
 from rssbench.filter.interface.base import AttitudeEstimate, AttitudeFilter, AttitudeStream
 from rssbench.hil.assembler import Assembler
 from rssbench.hil.dbc import Codec, FrameError
-from rssbench.hil.logs import SkippedLines, read_log
+from rssbench.hil.logs import LogCut, SkippedLines, read_log
 from rssbench.hil.status import KIND_FLAGS, LIVE_ONLY, HilStatus, LinkFlag, wire_quality
 from rssbench.sim.stream import SensorFrame
 
@@ -44,6 +45,7 @@ class ReplayResult:
     skipped: SkippedLines = field(default_factory=SkippedLines)  #: malformed candump lines skipped
     rx_sensor_frames: int = 0  #: frames of the sensors' IDs the log has as received (replayed)
     tx_sensor_frames: int = 0  #: and as sent (``is_rx`` False: a sender's log; not replayed)
+    cut: LogCut = field(default_factory=LogCut)  #: where the log was cut short (``found``), if it was
 
 
 def _mask_live(codec: Codec, msg: can.Message) -> bytes:
@@ -86,9 +88,9 @@ def replay(
     logged: list[can.Message] = []
     sensor_ids = codec.sensor_ids
     att_ids = {codec.roles[r].frame_id for r in ("attitude", "attitude_sigma") if r in codec.roles}
-    skipped = SkippedLines()
+    skipped, cut = SkippedLines(), LogCut()
     n_frames = rx_sensor = tx_sensor = 0
-    for msg in read_log(path, skipped=skipped):
+    for msg in read_log(path, skipped=skipped, cut=cut):
         n_frames += 1
         if not msg.is_rx:
             if msg.arbitration_id in att_ids:
@@ -116,8 +118,9 @@ def replay(
     for i, e in enumerate(estimates):
         att.store(i, e)
     result = ReplayResult(
-        att, frames, sent, status, skipped=skipped, rx_sensor_frames=rx_sensor, tx_sensor_frames=tx_sensor
-    )
+        att, frames, sent, status, skipped=skipped, rx_sensor_frames=rx_sensor, tx_sensor_frames=tx_sensor,
+        cut=cut,
+    )  # fmt: skip
     _compare(codec, result, logged)
     return result
 

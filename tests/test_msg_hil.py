@@ -256,6 +256,43 @@ def test_a_damaged_asc_is_one_error_line_naming_the_file(tmp_path, capsys, damag
     assert line.startswith(f"{path}: not a readable CAN log: ") and line.endswith(ASC_EXPECTED), line
 
 
+@pytest.mark.parametrize("suffix", [".log", ".asc", ".blf"])
+def test_a_log_cut_after_frames_none_a_sensors_is_one_error_line(tmp_path, capsys, suffix: str) -> None:
+    """A log cut short after frames of another tool only: before, the cut's warning and then the
+    error "no sensor sample" (two lines); now one error line that says both, and exit status 2."""
+    other = [
+        can.Message(timestamp=1.7e9 + 0.01 * k, arbitration_id=0x7E0, is_extended_id=False,
+                    data=bytes([k % 256] * 8), is_rx=True)
+        for k in range(4 * N)
+    ]  # fmt: skip
+    whole = _write(tmp_path / f"whole{suffix}", other)
+    cut = tmp_path / f"cut{suffix}"
+    if suffix == ".blf":
+        data = whole.read_bytes()
+        size = len(data) * 2 // 3
+        cut.write_bytes(data[:size])
+        with can.LogReader(str(cut)) as reader:
+            n = sum(1 for _ in reader)  # what python-can reads of it
+        at = f"cut at byte {size} ({size} of its header's {len(data)} bytes"
+    else:
+        lines = whole.read_text().splitlines(keepends=True)
+        last = len(lines) - (2 if suffix == ".asc" else 1)  # the last frame's line (ASC: its footer after)
+        cut.write_text("".join(lines[:last]) + lines[last][:-9])  # into its data
+        n = 4 * N - 1
+        at = f"cut at line {last + 1} (its last line has no line end: line {last + 1}: {lines[last][:-9]!r})"
+    assert 0 < n < 4 * N
+    rc, out, err = _replay(capsys, cut)
+    assert rc == 2 and out == ""
+    line = _one_error(err)  # (no warning line before it, no traceback)
+    assert line.startswith(f"{cut}: {at}"), line
+    assert f"none of the {n} received frames before the cut is a sensor's" in line, line
+    assert "expected the mapping's sensor frames (IDs 0x100, 0x101, 0x102, 0x103;" in line, line
+    # a whole log of the same frames: the error as it was, no cut in it
+    rc, _, err = _replay(capsys, whole)
+    assert rc == 2
+    assert _one_error(err).startswith(f"{whole}: {4 * N} received frames, no sensor sample among them")
+
+
 # -- (c), (d) hil run ------------------------------------------------------------------------------
 
 
