@@ -179,8 +179,7 @@ def _filter(args: argparse.Namespace, codec):
     described = description_from_args(args, None)  # --site, the field and gravity flags, --tool
     rate = args.sample_rate or codec.sample_rate_hz()
     template = live_template(rate, args.scenario, described)
-    ranges = codec.full_scale()  # the DBC's full scales: a saturated reading is flagged by the filter
-    cfg = filter_config(rate, args.scenario, described=described, template=template, ranges=ranges)
+    cfg = filter_config(template, ranges=codec.full_scale())  # a saturated reading: the filter flags it
     channels = tuple(c for c in ("mag", "gyro") if c in codec.roles)  # what the mapping's frames carry
 
     def say() -> None:  # once every input is checked: an error stays one line

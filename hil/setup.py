@@ -44,9 +44,12 @@ def scenario_meta(name: str) -> dict[str, Any]:
 
 
 def live_template(sample_rate_hz: float, scenario: str | None = None, described: Any = None) -> SensorStream:
-    """An empty stream whose meta is what a live run knows before its first frame: the scenario's
-    facts, then ``described`` over them (:func:`filter_config`; its ``meta`` is what the live
-    sensor check, :mod:`rssbench.hil.sensorcheck`, compares the readings with)."""
+    """An empty stream whose meta is what a live run knows before its first frame: the sample
+    period, the scenario's facts, then ``described`` over them (a
+    :class:`rssbench.sim.describe.Description`: ``--site``, ``--tool`` and the explicit field and
+    gravity flags, applied as ``rssbench filter`` applies it over a stream file's metadata). What
+    :func:`filter_config` configures the filter from; its ``meta`` is what the live sensor check,
+    :mod:`rssbench.hil.sensorcheck`, compares the readings with."""
     if not (np.isfinite(sample_rate_hz) and sample_rate_hz > 0):
         raise InputError(f"--sample-rate: {sample_rate_hz!r}, expected > 0 Hz")
     meta: dict[str, Any] = scenario_meta(scenario) if scenario is not None else {}
@@ -56,32 +59,29 @@ def live_template(sample_rate_hz: float, scenario: str | None = None, described:
 
 
 def filter_config(
-    sample_rate_hz: float,
-    scenario: str | None = None,
+    template: SensorStream,
     declination_deg: float | None = None,
     latitude_deg: float | None = None,
     gravity_mps2: float | None = None,
-    described: Any = None,
-    template: SensorStream | None = None,
     ranges: dict[str, float] | None = None,
 ) -> FilterConfig:
     """The filter configuration of a live run or a replay (see the module docstring).
 
-    ``described``: a :class:`rssbench.sim.describe.Description` (``--site``, ``--tool`` and the
-    explicit field and gravity flags), applied over the scenario's facts, as ``rssbench filter``
-    applies it over a stream file's metadata. The tool's sensor axes turn the frames' values
-    into tool axes in the assembler (:func:`apply_tool`). ``template``: :func:`live_template`'s
-    stream of the same arguments, where the caller has built it already. ``ranges``: the DBC's
-    full scales (:meth:`~rssbench.hil.dbc.Codec.full_scale`), applied by :func:`with_ranges`."""
-    empty = live_template(sample_rate_hz, scenario, described) if template is None else template
-    overrides: dict[str, Any] = {"dt_s": 1.0 / sample_rate_hz, "g_mps2": gravity_mps2}
+    ``template``: :func:`live_template`'s stream (the sample rate, the scenario's facts and the
+    description over them; its meta is also what the live sensor check compares with), from
+    which the configuration comes as ``rssbench filter``'s comes from a stream file's metadata.
+    The tool's sensor axes turn the frames' values into tool axes in the assembler
+    (:func:`apply_tool`). ``declination_deg``, ``latitude_deg``, ``gravity_mps2`` override it;
+    ``ranges``: the DBC's full scales (:meth:`~rssbench.hil.dbc.Codec.full_scale`), applied by
+    :func:`with_ranges`."""
+    overrides: dict[str, Any] = {"g_mps2": gravity_mps2}
     if declination_deg is not None:
         overrides["declination_rad"] = float(np.deg2rad(declination_deg))
     if latitude_deg is not None:
         if not abs(latitude_deg) <= 90:
             raise InputError(f"--latitude: {latitude_deg!r}, expected -90 to 90 degrees")
         overrides["latitude_rad"] = float(np.deg2rad(latitude_deg))
-    return with_ranges(FilterConfig.from_stream(empty, **overrides), ranges or {})
+    return with_ranges(FilterConfig.from_stream(template, **overrides), ranges or {})
 
 
 def with_ranges(cfg: FilterConfig, ranges: dict[str, float]) -> FilterConfig:

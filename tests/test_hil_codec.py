@@ -243,13 +243,13 @@ def test_filter_config_from_scenario_equals_the_offline_one() -> None:
     """``--scenario`` gives the live filter exactly the configuration an offline run of the
     simulated stream gets; without it dt comes from the DBC's cycle time."""
     from rssbench.filter.interface.base import FilterConfig
-    from rssbench.hil.setup import filter_config
+    from rssbench.hil.setup import filter_config, live_template
     from rssbench.sim.mujoco_sim import BhaSimulator
     from rssbench.sim.scenario import load_scenario, with_overrides
 
     s = with_overrides(load_scenario("paper"), duration_s=1.0)
     offline = FilterConfig.from_stream(BhaSimulator(s).simulate())
-    live = filter_config(s.sensor.sample_rate_hz, "paper")
+    live = filter_config(live_template(s.sensor.sample_rate_hz, "paper"))
     assert live.dt_s == pytest.approx(offline.dt_s, rel=1e-9)
     assert (live.g_mps2, live.latitude_rad, live.declination_rad) == (
         offline.g_mps2,
@@ -257,8 +257,9 @@ def test_filter_config_from_scenario_equals_the_offline_one() -> None:
         offline.declination_rad,
     )
     assert live.options == offline.options
-    assert filter_config(Codec().sample_rate_hz()).dt_s == 0.01  # GenMsgCycleTime 10 ms
-    assert filter_config(250.0, declination_deg=-6.0).declination_rad == pytest.approx(math.radians(-6.0))
+    assert filter_config(live_template(Codec().sample_rate_hz())).dt_s == 0.01  # GenMsgCycleTime 10 ms
+    west = filter_config(live_template(250.0), declination_deg=-6.0)
+    assert west.declination_rad == pytest.approx(math.radians(-6.0))
 
 
 def test_the_filters_gap_goes_on_the_wire_as_counter_gap_not_accel_stale():

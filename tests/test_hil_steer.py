@@ -13,7 +13,7 @@ from hilkit import WAIT_S, RunnerThread, wait_for
 
 from rssbench.hil.dbc import Codec
 from rssbench.hil.emulator import Emulator
-from rssbench.hil.setup import filter_config
+from rssbench.hil.setup import filter_config, live_template
 from rssbench.hil.steer import SteerController
 from rssbench.sim.control import AttitudeController
 from rssbench.sim.mujoco_sim import concatenate
@@ -30,7 +30,7 @@ CYCLE_S = 2.0
 def loop(tmp_path_factory):
     channel = "hil-steer-loop"
     s = with_overrides(load_scenario(SCENARIO), duration_s=DURATION_S)
-    cfg = filter_config(100.0, SCENARIO)
+    cfg = filter_config(live_template(100.0, SCENARIO))
     rt = RunnerThread(channel, None, "rss-ukf", cfg.dt_s, config=cfg)
     ctl_bus = can.Bus(interface="virtual", channel=channel)
     controller = AttitudeController("build", 8.0, CYCLE_S, target_inc_deg=35.0, target_azi_deg=84.0)

@@ -17,7 +17,7 @@ from rssbench.hil.dbc import Codec
 from rssbench.hil.emulator import Emulator
 from rssbench.hil.logs import read_log
 from rssbench.hil.replay import replay
-from rssbench.hil.setup import filter_config
+from rssbench.hil.setup import filter_config, live_template
 from rssbench.hil.status import LIVE_ONLY, LinkFlag
 from rssbench.sim.bha_model import RIB_POSITIONS_DEG
 from rssbench.sim.mujoco_sim import concatenate
@@ -80,7 +80,7 @@ def live(tmp_path_factory: pytest.TempPathFactory):
     """One closed-loop run: emulator -> runner (rss-ukf) -> attitude -> controller -> emulator."""
     tmp = tmp_path_factory.mktemp("hil_virtual")
     channel = "hil-virtual-loop"
-    cfg = filter_config(100.0, SCENARIO)
+    cfg = filter_config(live_template(100.0, SCENARIO))
     rt = RunnerThread(channel, tmp / "live.blf", "rss-ukf", cfg.dt_s, config=cfg)
     ctl = Controller(channel)
     ctl.start()
