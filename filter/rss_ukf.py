@@ -143,6 +143,20 @@ PHYSICAL_LIMITS = {f"{k}_range_{_UNITS[k]}": v for k, v in _LIMITS.items()}
 #: times the estimate (``RssUKF._white_noise``)
 WHITE_CLIP = 9.0
 
+#: the velocity's walk (``RssUKF._walk``): the velocity input's integral is sampled every
+#: ``WALK_STEP_S`` seconds (whole samples), and its increments over ``WALK_SHORT`` and
+#: ``WALK_LONG`` of those steps (2 s and 8 s: the bit's mesh vibration, narrow-band about 3x the
+#: rotary speed, keeps a fifth of its velocity's correlation after 1 s) compared; the measure is
+#: used once it has this many increments (``WALK_MIN_N``: 8 s more, from 16 s on)
+WALK_STEP_S = 0.5
+WALK_SHORT = 4
+WALK_LONG = 16
+WALK_MIN_N = 16
+#: the walk replaces the white measure only where it is below it by more than this factor: the
+#: running mean of a few dozen squared increments scatters by tens of percent, and where the two
+#: measure the same (a white vibration flat to DC) the lesser of two noisy numbers would be low
+WALK_MARGIN = 2.0
+
 #: the accelerometer-bias estimate's measurement noise (the scatter of its window means) starts
 #: from its prior as if this many windows had shown it, and is then matched from the innovations
 #: over about ACCEL_BIAS_MATCH_WINDOWS windows (``RssUKF._update_accel_bias``)
@@ -218,6 +232,12 @@ class RssUKFParams:
     #: (``_white_noise``, over ``accel_white_tau_s``; 0: not measured, the prior alone)
     accel_white_mps2: float = 0.05
     accel_white_tau_s: float = 2.0
+    #: what integrating the readings adds to the velocity's variance is what of them walks: the
+    #: white noise measure counts a body's real vibration too, whose velocity stays bounded (a
+    #: BHA in its hole). The walk is measured (``_walk``) over this many seconds (0: not; the
+    #: white measure alone) and the velocity's process noise is the lesser of the two, never below
+    #: the prior ``accel_white_mps2``
+    accel_walk_tau_s: float = 60.0
     #: with the velocity state, gravity is estimated even where the site gives it (see
     #: ``__init__``); off by default where the accelerometer's bias is estimated instead
     velocity_estimates_gravity: bool = True
@@ -588,6 +608,11 @@ class RssUKF(AttitudeFilter):
         self._a_hist: list[np.ndarray] = []  # the last two readings that drove the velocity
         self._white_ms = 0.0  # their second differences' mean square per axis, over 6
         self._white_n = 0
+        self._walk_u = np.zeros(3)  # the velocity input's integral (_walk), m/s
+        self._walk_ring: list[np.ndarray] = []  # it, every WALK_STEP_S
+        self._walk_k = 0  # samples since the ring's last entry
+        self._walk_ms = 0.0  # the walk's rate per axis, (m/s)^2 / s
+        self._walk_n = 0
         self._g_hist: list[np.ndarray] = []  # the last two gyro readings the rate came from
         self._gwhite_ms = np.zeros(3)  # their second differences' mean square per axis, over 6
         self._gwhite_n = 0
@@ -926,7 +951,11 @@ class RssUKF(AttitudeFilter):
             # the measured one per sample), or, where this sample's reading could not be used,
             # an unknown acceleration of accel_std
             if self._accel_in is not None:
-                q_vib = max(p.accel_white_mps2**2 * self._rate_factor, self._white_ms) * dt * dt
+                white = max(p.accel_white_mps2**2 * self._rate_factor, self._white_ms) * dt * dt
+                if p.accel_walk_tau_s > 0.0 and self._walk_n >= WALK_MIN_N:
+                    floor = p.accel_white_mps2**2 * self._rate_factor * dt * dt
+                    white = max(floor, min(white, WALK_MARGIN * self._walk_ms * dt))
+                q_vib = white
             else:
                 q_vib = p.accel_std_mps2**2 * self._rate_factor * dt * dt
         # the gyro noise is a density: per step its variance grows with dt (at the reference rate
@@ -1063,6 +1092,8 @@ class RssUKF(AttitudeFilter):
                     self._white_noise(np.asarray(frame.accel_mps2, dtype=float))
             ukf.Q = self._noise(dt)
             ukf.predict(dt)
+            if self._velocity and self._accel_in is not None and p.accel_walk_tau_s > 0.0:
+                self._walk(dt)
         if self._initialised and accel_ok:
             quality |= self._update(frame, mag_ok)
         self._t_prev = frame.t_s
@@ -1461,6 +1492,37 @@ class RssUKF(AttitudeFilter):
         if self._white_n > 1 and self._white_ms > 0.0:  # robust: a tap or a shock adds at most
             e = min(e, WHITE_CLIP * self._white_ms)  # 9 times the mean (a mean of 0 clips nothing)
         self._white_ms += k * (e - self._white_ms)
+
+    def _walk(self, dt: float) -> None:
+        """The velocity's walk, measured: the velocity input at the nominal attitude, ``g_n - C_nb
+        G`` (the reading the velocity integrates), integrated to ``U``; every ``WALK_STEP_S`` its
+        increments over the last ``WALK_SHORT`` and ``WALK_LONG`` steps, ``d_s`` and ``d_l``. A
+        bounded velocity of spread ``s`` (a vibration, the collar's return after a shock) adds
+        ``2 s^2`` to both mean squares, once its correlation time is shorter than the short span; a
+        walk of rate ``q`` adds ``q T`` to each: ``(|d_l|^2 - |d_s|^2) / (3 (T_l - T_s))`` is
+        ``q`` per axis, the bounded part gone. Its running mean over ``accel_walk_tau_s`` (each
+        term signed: a bounded body's are zero on average) is ``_walk_ms``. A tilt error's leak
+        ``g d`` counts as a walk (it is one, to the velocity), so a filter that is off trusts its
+        velocity less."""
+        u = self._g_n - rotate_to_nav(self.q, self._accel_in)
+        self._walk_u += u * dt
+        self._walk_k += 1
+        n_sub = max(1, round(WALK_STEP_S / self.config.dt_s))
+        if self._walk_k < n_sub:
+            return
+        self._walk_k = 0
+        ring = self._walk_ring
+        ring.append(self._walk_u.copy())
+        if len(ring) > WALK_LONG + 1:
+            ring.pop(0)
+        if len(ring) < WALK_LONG + 1:
+            return
+        d_l, d_s = ring[-1] - ring[0], ring[-1] - ring[-1 - WALK_SHORT]
+        span = (WALK_LONG - WALK_SHORT) * n_sub * self.config.dt_s
+        e = float(d_l @ d_l - d_s @ d_s) / (3.0 * span)
+        self._walk_n += 1
+        k = max(1.0 / self._walk_n, min(n_sub * self.config.dt_s / self.params.accel_walk_tau_s, 1.0))
+        self._walk_ms += k * (e - self._walk_ms)
 
     @staticmethod
     def _second_difference(hist: list[np.ndarray], x: np.ndarray) -> np.ndarray | None:

@@ -23,7 +23,7 @@ from rssbench.filter.interface.base import AttitudeStream, FilterConfig
 from rssbench.filter.kernels.batch import run_batch, run_streams
 from rssbench.filter.kernels.paper import FastPaperUKF, FastWhiteUKF
 from rssbench.filter.kernels.rows import O_AZI, O_INC, O_Q, O_QUAL, O_SIZE, rows_to_stream
-from rssbench.filter.kernels.rss import S_LAR, S_MBU, S_SPINNING, FastRssUKF
+from rssbench.filter.kernels.rss import S_LAR, S_MBU, S_SPINNING, S_WKMS, S_WKN, FastRssUKF
 from rssbench.filter.paper_ukf import PaperUKF, PaperUKFParams, WhiteUKF
 from rssbench.filter.registry import make_filter
 from rssbench.filter.rss_ukf import RssUKF, RssUKFParams
@@ -251,6 +251,27 @@ def test_the_accelerometer_bias_estimate_is_transcribed_exactly():
         np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), rtol=0, atol=1e-11, err_msg=name)
 
 
+@pytest.mark.parametrize("returned", [False, True])
+def test_the_velocity_walk_is_transcribed_exactly(returned):
+    """The velocity's walk measure (``RssUKF._walk``) on 24 s of the independent generator's
+    stream, its white vibration flat to DC or returned by the collar's lateral mode, spoilt with
+    bad input (a gap, NaN readings): the kernel's running mean equals the oracle's to 1e-12 of
+    it, its count exactly, every output to the round-off tolerances; the measure is in use (its
+    count past ``WALK_MIN_N``) from about 16 s."""
+    import foreign_gen as fg
+
+    from rssbench.filter.rss_ukf import WALK_MIN_N
+
+    gen = replace(fg.baseline(), duration_s=24.0, vib_white_g=0.3)
+    s = spoil(foreign_stream(fg.returned(gen) if returned else gen), seed=7)
+    cfg = FilterConfig.from_stream(s)
+    params = RssUKFParams(alpha=1.0)  # (alpha 1e-3 amplifies round-off to 1e-9 of the attitude)
+    fast_f, ref_f = FastRssUKF(cfg, params), RssUKF(cfg, params)
+    assert_matches_oracle(fast_f.run(s), ref_f.run(s))
+    assert ref_f._walk_n >= WALK_MIN_N and fast_f.state[S_WKN] == ref_f._walk_n
+    assert fast_f.state[S_WKMS] == pytest.approx(ref_f._walk_ms, rel=1e-12, abs=1e-15)
+
+
 @pytest.mark.parametrize(("sigmas", "budget"), [(3.0, True), (1.0, True), (3.0, False)])
 def test_the_disturbance_tolerance_is_transcribed_exactly(sigmas, budget):
     """The error-budget tolerances of the disturbance check (the total field's; the dip's, from
@@ -368,6 +389,7 @@ RSS_VARIANTS = {
     "gyro-noise-prior": RssUKFParams(gyro_white_tau_s=0.0),
     "gyro-noise-measured-over-a-low-prior": RssUKFParams(gyro_noise_rps=0.0005, gyro_white_tau_s=0.5),
     "later-rate-alone": RssUKFParams(rate_midpoint=False),
+    "no-walk-measure": RssUKFParams(accel_walk_tau_s=0.0),
 }
 
 

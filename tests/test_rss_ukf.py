@@ -394,6 +394,38 @@ def _stream_of(s):
     return stream
 
 
+def test_the_velocity_walk_tells_a_walking_acceleration_from_a_bounded_vibration():
+    """The independent generator's white lateral vibration (0.1 g per axis, no other noise), 40 s:
+    flat down to DC its velocity walks at ``2 s^2 dt / 3`` per navigation axis (two tool axes of
+    variance ``s^2`` per sample, shared by three), and the walk measure finds that rate (the
+    velocity's process noise stays the white measure's); through the collar's lateral mode
+    (``foreign_gen.returned``) the velocity stays bounded, the walk is under a hundredth of it
+    and sets the process noise, where the white measure, which cannot tell the two apart, reads
+    the same as before."""
+    import foreign_gen as fg
+
+    from rssbench.filter.rss_ukf import WALK_MARGIN, WALK_MIN_N
+
+    flat = replace(fg.noise_free(fg.baseline()), vib_white_g=0.1, duration_s=40.0)
+    want = 2.0 * (0.1 * flat.g_mps2) ** 2 * 0.01 / 3.0
+    got = {}
+    for name, s in (("flat", flat), ("returned", fg.returned(flat))):
+        stream = _stream_of(s)
+        site = {"g_mps2": s.g_mps2, "total_field_nT": s.field_nT, "dip_deg": s.dip_deg}
+        cfg = FilterConfig.from_stream(replace(stream, meta={**stream.meta, **site}))
+        f = RssUKF(cfg)
+        f.run(stream)
+        assert f._walk_n >= WALK_MIN_N
+        got[name] = (f._walk_ms, f._white_ms * cfg.dt_s, f._noise(cfg.dt_s)[6, 6] / cfg.dt_s)
+    walk, white, used = got["flat"]
+    assert walk == pytest.approx(want, rel=0.25) and white == pytest.approx(want, rel=0.25)
+    # the process noise per step over dt: the white measure's (the walk is not below half of it)
+    assert used == pytest.approx(white, rel=1e-6)
+    walk_r, white_r, used_r = got["returned"]
+    assert walk_r < 0.01 * want and white_r > 0.5 * want
+    assert used_r == pytest.approx(max(WALK_MARGIN * walk_r, 0.05**2 * 0.01), abs=1e-9)  # the walk's
+
+
 def test_gravity_is_estimated_when_nobody_gives_it():
     """No gravity in the meta or the flags: the median |accel| (the old first guess) is pushed
     up by the vibration; the filter's own estimate, the length of the accelerometer's mean in

@@ -103,6 +103,11 @@ from rssbench.filter.rss_ukf import (
     MIN_FIELD_NT,
     RESTART_GAP_S,
     STATE_DIM,
+    WALK_LONG,
+    WALK_MARGIN,
+    WALK_MIN_N,
+    WALK_SHORT,
+    WALK_STEP_S,
     WHITE_CLIP,
     RssUKF,
     check_warm_start,
@@ -137,6 +142,7 @@ _C, C_SIZE = _layout(
         ("la_on", 1), ("la_p0", 1), ("dt", 1), ("mb_on", 1), ("mb_p0", 5), ("mb_r0", 1), ("mb_white", 1),
         ("bstate", 1), ("p0_bw", 1), ("bw_walk", 1), ("lead", 1), ("gwhite_tau", 1),
         ("earth_on", 1), ("p0_earth", 1), ("dist_k", 1), ("field_var", 1), ("midpoint", 1), ("dip_budget", 1),
+        ("wk_on", 1), ("wk_sub", 1), ("wk_k", 1), ("wk_span", 1),
         ("np", NP_SIZE),
     ]
 )  # fmt: skip
@@ -167,6 +173,7 @@ C_BSTATE, C_P0BW, C_BWWALK = _C["bstate"], _C["p0_bw"], _C["bw_walk"]
 C_EARTH, C_P0E = _C["earth_on"], _C["p0_earth"]
 C_DISTK, C_FVAR, C_MIDPOINT = _C["dist_k"], _C["field_var"], _C["midpoint"]
 C_DIPB = _C["dip_budget"]
+C_WKON, C_WKSUB, C_WKK, C_WKSPAN = (_C[k] for k in ("wk_on", "wk_sub", "wk_k", "wk_span"))
 
 # -- state vector ---------------------------------------------------------------------------------
 _S, S_SIZE = _layout(
@@ -192,6 +199,7 @@ _S, S_SIZE = _layout(
         ("heading", 1), ("hd_sum", 2), ("hd_t0", 1), ("hd_t0_set", 1), ("t_f0", 1), ("t_f0_set", 1),
         ("w_step", 3), ("dist_since", 1), ("dist_set", 1), ("budget_off", 1),
         ("gyro_t", 1), ("gyro_t_set", 1), ("gyro_w", 3),
+        ("wk_u", 3), ("wk_ring", 3 * (WALK_LONG + 1)), ("wk_len", 1), ("wk_k", 1), ("wk_ms", 1), ("wk_n", 1),
         # scratch of one step
         ("sig", NPTS * N), ("L", N * N), ("sh", NPTS * 6), ("zp", 6), ("S", 36), ("pxz", N * 6),
         ("K", N * 6), ("KS", N * 6), ("Ls", 36), ("r", NPTS * N), ("qn", NPTS * 4), ("y", 6), ("z", 6),
@@ -204,6 +212,9 @@ S_Q, S_X, S_P, S_SF, S_TPREV, S_TPSET, S_W, S_WDOT, S_MTF, S_MTFSET, S_INIT, S_M
 )  # fmt: skip
 S_MTFT = _S["mtf_t"]
 S_GYROT, S_GYROTSET, S_GYROW = _S["gyro_t"], _S["gyro_t_set"], _S["gyro_w"]
+S_WKU, S_WKRING, S_WKLEN, S_WKK, S_WKMS, S_WKN = (
+    _S[k] for k in ("wk_u", "wk_ring", "wk_len", "wk_k", "wk_ms", "wk_n")
+)
 S_BN, S_BNSET, S_LAST, S_LASTSET, S_ALT0, S_ALT0SET, S_ALSUM, S_ALN, S_PK, S_NOISE = (
     _S[k] for k in ("bn", "bn_set", "last", "last_set", "al_t0", "al_t0_set", "al_sum", "al_n", "pk", "noise")
 )  # fmt: skip
@@ -402,6 +413,45 @@ def _white_noise(par, st, a0, a1, a2):
     if st[S_WN] > 1.0 and st[S_WMS] > 0.0:  # robust, as in the oracle
         e = min(e, WHITE_CLIP * st[S_WMS])
     st[S_WMS] += k * (e - st[S_WMS])
+
+
+@jit
+def _walk(par, st, dt):
+    """:meth:`RssUKF._walk`: the velocity input at the nominal attitude integrated; every
+    ``WALK_STEP_S`` its increments over the short and the long span, their mean squares' difference
+    over the span between, a running mean. The ring keeps the last ``WALK_LONG + 1`` integrals,
+    the oldest first (shifted as the oracle's list)."""
+    q0, q1, q2, q3 = st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3]
+    u0, u1, u2 = to_nav(q0, q1, q2, q3, st[S_AIN], st[S_AIN + 1], st[S_AIN + 2])
+    st[S_WKU] += (0.0 - u0) * dt
+    st[S_WKU + 1] += (0.0 - u1) * dt
+    st[S_WKU + 2] += (st[S_G] - u2) * dt
+    st[S_WKK] += 1.0
+    if st[S_WKK] < par[C_WKSUB]:
+        return
+    st[S_WKK] = 0.0
+    n = int(st[S_WKLEN])
+    if n == WALK_LONG + 1:
+        for j in range(3 * WALK_LONG):
+            st[S_WKRING + j] = st[S_WKRING + j + 3]
+        n -= 1
+    for i in range(3):
+        st[S_WKRING + 3 * n + i] = st[S_WKU + i]
+    n += 1
+    st[S_WKLEN] = float(n)
+    if n < WALK_LONG + 1:
+        return
+    last, first, short = S_WKRING + 3 * WALK_LONG, S_WKRING, S_WKRING + 3 * (WALK_LONG - WALK_SHORT)
+    ll = ss = 0.0
+    for i in range(3):
+        dl = st[last + i] - st[first + i]
+        ds = st[last + i] - st[short + i]
+        ll += dl * dl
+        ss += ds * ds
+    e = (ll - ss) / (3.0 * par[C_WKSPAN])
+    st[S_WKN] += 1.0
+    k = max(1.0 / st[S_WKN], par[C_WKK])
+    st[S_WKMS] += k * (e - st[S_WKMS])
 
 
 @jit
@@ -863,6 +913,9 @@ def _predict(par, st, v, dt):
     if use_vel:  # the accelerometer's white noise integrated (at least the prior), or unknown
         if ain:
             qv = max(par[C_AWHITE] ** 2 * par[C_RATEF], st[S_WMS]) * dt * dt
+            if par[C_WKON] != 0.0 and st[S_WKN] >= WALK_MIN_N:  # at most the walk (_walk)
+                floor = par[C_AWHITE] ** 2 * par[C_RATEF] * dt * dt
+                qv = max(floor, min(qv, WALK_MARGIN * st[S_WKMS] * dt))
         else:
             qv = par[C_AVAR] * par[C_RATEF] * dt * dt
     qg = par[C_GN] ** 2 * dt * (dt * par[C_RATEF])
@@ -1503,6 +1556,8 @@ def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w
                 if par[C_WTAU] > 0.0:
                     _white_noise(par, st, a0, a1, a2)
         _predict(par, st, v, dt)
+        if par[C_VEL] != 0.0 and par[C_WKON] != 0.0 and st[S_AINOK] != 0.0:
+            _walk(par, st, dt)
     if st[S_INIT] != 0.0 and accel_ok:
         quality |= _update(par, st, v, t, a0, a1, a2, mag_ok, b0, b1, b2)
     st[S_TPREV], st[S_TPSET] = t, 1.0
@@ -1665,6 +1720,10 @@ def rss_config(filt: RssUKF) -> np.ndarray:
     par[C_EARTH] = float(p.earth_rate_state and filt._p0_earth > 0.0)
     par[C_P0E] = filt._p0_earth**2
     par[C_DISTK], par[C_FVAR] = p.disturbance_sigmas, filt._field_var
+    n_sub = max(1, round(WALK_STEP_S / c.dt_s))
+    par[C_WKON], par[C_WKSUB] = float(p.accel_walk_tau_s > 0.0), float(n_sub)
+    par[C_WKK] = min(n_sub * c.dt_s / p.accel_walk_tau_s, 1.0) if p.accel_walk_tau_s > 0.0 else 0.0
+    par[C_WKSPAN] = (WALK_LONG - WALK_SHORT) * n_sub * c.dt_s
     return par
 
 
@@ -1684,7 +1743,7 @@ COMPILED_OPTIONS = frozenset(
         "estimate_accel_bias", "accel_bias_window_s", "accel_bias_determined_only", "estimate_lever_arm",
         "p0_lever_arm_m", "estimate_mag_bias", "p0_mag_bias_nT", "p0_field_nT", "mag_window_nT",
         "mag_white_nT", "mag_bias_state", "mag_bias_walk_nT", "gyro_white_tau_s", "earth_rate_state",
-        "disturbance_sigmas",
+        "disturbance_sigmas", "accel_walk_tau_s",
     }
 )  # fmt: skip
 
