@@ -147,15 +147,17 @@ WHITE_CLIP = 9.0
 #: ``WALK_STEP_S`` seconds (whole samples), and its increments over ``WALK_SHORT`` and
 #: ``WALK_LONG`` of those steps (2 s and 8 s: the bit's mesh vibration, narrow-band about 3x the
 #: rotary speed, keeps a fifth of its velocity's correlation after 1 s) compared; the measure is
-#: used once it has this many increments (``WALK_MIN_N``: 8 s more, from 16 s on)
+#: used once it has this many increments (``WALK_MIN_N``: 20 s more, from 28 s on; from 16 s on,
+#: the generator's 33 Hz stream lost 0.057 -> 0.063 deg over five seeds)
 WALK_STEP_S = 0.5
 WALK_SHORT = 4
 WALK_LONG = 16
-WALK_MIN_N = 16
-#: the walk replaces the white measure only where it is below it by more than this factor: the
-#: running mean of a few dozen squared increments scatters by tens of percent, and where the two
-#: measure the same (a white vibration flat to DC) the lesser of two noisy numbers would be low
-WALK_MARGIN = 2.0
+WALK_MIN_N = 40
+#: the walk counts at its mean plus this many standard errors (``RssUKF._walk_upper``): a strong
+#: bounded vibration (2 g of the bit's mesh: 0.5 m/s of velocity) makes each increment's squared
+#: length scatter by far more than a walk adds to it, and the lesser of the white measure and a
+#: mean that scatters low would trust the velocity too much
+WALK_SIGMAS = 2.0
 
 #: the accelerometer-bias estimate's measurement noise (the scatter of its window means) starts
 #: from its prior as if this many windows had shown it, and is then matched from the innovations
@@ -612,6 +614,7 @@ class RssUKF(AttitudeFilter):
         self._walk_ring: list[np.ndarray] = []  # it, every WALK_STEP_S
         self._walk_k = 0  # samples since the ring's last entry
         self._walk_ms = 0.0  # the walk's rate per axis, (m/s)^2 / s
+        self._walk_var = 0.0  # the scatter of its terms, ((m/s)^2 / s)^2
         self._walk_n = 0
         self._g_hist: list[np.ndarray] = []  # the last two gyro readings the rate came from
         self._gwhite_ms = np.zeros(3)  # their second differences' mean square per axis, over 6
@@ -954,7 +957,7 @@ class RssUKF(AttitudeFilter):
                 white = max(p.accel_white_mps2**2 * self._rate_factor, self._white_ms) * dt * dt
                 if p.accel_walk_tau_s > 0.0 and self._walk_n >= WALK_MIN_N:
                     floor = p.accel_white_mps2**2 * self._rate_factor * dt * dt
-                    white = max(floor, min(white, WALK_MARGIN * self._walk_ms * dt))
+                    white = max(floor, min(white, self._walk_upper() * dt))
                 q_vib = white
             else:
                 q_vib = p.accel_std_mps2**2 * self._rate_factor * dt * dt
@@ -1522,7 +1525,18 @@ class RssUKF(AttitudeFilter):
         e = float(d_l @ d_l - d_s @ d_s) / (3.0 * span)
         self._walk_n += 1
         k = max(1.0 / self._walk_n, min(n_sub * self.config.dt_s / self.params.accel_walk_tau_s, 1.0))
-        self._walk_ms += k * (e - self._walk_ms)
+        dev = e - self._walk_ms
+        self._walk_ms += k * dev
+        self._walk_var += k * (dev * dev * (1.0 - k) - self._walk_var)
+
+    def _walk_upper(self) -> float:
+        """The walk's rate at its running mean plus ``WALK_SIGMAS`` standard errors: the terms'
+        scatter over the independent long spans the mean holds, ``min(n step, 2 tau) / T_l``
+        (the running mean's memory; at least one)."""
+        step = max(1, round(WALK_STEP_S / self.config.dt_s)) * self.config.dt_s
+        memory = min(self._walk_n * step, 2.0 * self.params.accel_walk_tau_s)
+        spans = max(1.0, memory / (WALK_LONG * step))
+        return self._walk_ms + WALK_SIGMAS * float(np.sqrt(self._walk_var / spans))
 
     @staticmethod
     def _second_difference(hist: list[np.ndarray], x: np.ndarray) -> np.ndarray | None:

@@ -23,7 +23,7 @@ from rssbench.filter.interface.base import AttitudeStream, FilterConfig
 from rssbench.filter.kernels.batch import run_batch, run_streams
 from rssbench.filter.kernels.paper import FastPaperUKF, FastWhiteUKF
 from rssbench.filter.kernels.rows import O_AZI, O_INC, O_Q, O_QUAL, O_SIZE, rows_to_stream
-from rssbench.filter.kernels.rss import S_LAR, S_MBU, S_SPINNING, S_WKMS, S_WKN, FastRssUKF
+from rssbench.filter.kernels.rss import S_LAR, S_MBU, S_SPINNING, S_WKMS, S_WKN, S_WKVAR, FastRssUKF
 from rssbench.filter.paper_ukf import PaperUKF, PaperUKFParams, WhiteUKF
 from rssbench.filter.registry import make_filter
 from rssbench.filter.rss_ukf import RssUKF, RssUKFParams
@@ -253,16 +253,16 @@ def test_the_accelerometer_bias_estimate_is_transcribed_exactly():
 
 @pytest.mark.parametrize("returned", [False, True])
 def test_the_velocity_walk_is_transcribed_exactly(returned):
-    """The velocity's walk measure (``RssUKF._walk``) on 24 s of the independent generator's
+    """The velocity's walk measure (``RssUKF._walk``) on 36 s of the independent generator's
     stream, its white vibration flat to DC or returned by the collar's lateral mode, spoilt with
     bad input (a gap, NaN readings): the kernel's running mean equals the oracle's to 1e-12 of
     it, its count exactly, every output to the round-off tolerances; the measure is in use (its
-    count past ``WALK_MIN_N``) from about 16 s."""
+    count past ``WALK_MIN_N``) from about 28 s."""
     import foreign_gen as fg
 
     from rssbench.filter.rss_ukf import WALK_MIN_N
 
-    gen = replace(fg.baseline(), duration_s=24.0, vib_white_g=0.3)
+    gen = replace(fg.baseline(), duration_s=36.0, vib_white_g=0.3)
     s = spoil(foreign_stream(fg.returned(gen) if returned else gen), seed=7)
     cfg = FilterConfig.from_stream(s)
     params = RssUKFParams(alpha=1.0)  # (alpha 1e-3 amplifies round-off to 1e-9 of the attitude)
@@ -270,6 +270,7 @@ def test_the_velocity_walk_is_transcribed_exactly(returned):
     assert_matches_oracle(fast_f.run(s), ref_f.run(s))
     assert ref_f._walk_n >= WALK_MIN_N and fast_f.state[S_WKN] == ref_f._walk_n
     assert fast_f.state[S_WKMS] == pytest.approx(ref_f._walk_ms, rel=1e-12, abs=1e-15)
+    assert fast_f.state[S_WKVAR] == pytest.approx(ref_f._walk_var, rel=1e-10, abs=1e-18)
 
 
 @pytest.mark.parametrize(("sigmas", "budget"), [(3.0, True), (1.0, True), (3.0, False)])

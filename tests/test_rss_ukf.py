@@ -404,7 +404,7 @@ def test_the_velocity_walk_tells_a_walking_acceleration_from_a_bounded_vibration
     the same as before."""
     import foreign_gen as fg
 
-    from rssbench.filter.rss_ukf import WALK_MARGIN, WALK_MIN_N
+    from rssbench.filter.rss_ukf import WALK_MIN_N
 
     flat = replace(fg.noise_free(fg.baseline()), vib_white_g=0.1, duration_s=40.0)
     want = 2.0 * (0.1 * flat.g_mps2) ** 2 * 0.01 / 3.0
@@ -416,14 +416,16 @@ def test_the_velocity_walk_tells_a_walking_acceleration_from_a_bounded_vibration
         f = RssUKF(cfg)
         f.run(stream)
         assert f._walk_n >= WALK_MIN_N
-        got[name] = (f._walk_ms, f._white_ms * cfg.dt_s, f._noise(cfg.dt_s)[6, 6] / cfg.dt_s)
-    walk, white, used = got["flat"]
+        got[name] = (f._walk_ms, f._white_ms * cfg.dt_s, f._noise(cfg.dt_s)[6, 6] / cfg.dt_s, f._walk_upper())
+    walk, white, used, _ = got["flat"]
     assert walk == pytest.approx(want, rel=0.25) and white == pytest.approx(want, rel=0.25)
-    # the process noise per step over dt: the white measure's (the walk is not below half of it)
+    # the process noise per step over dt: the white measure's (the walk, at its upper bound, is
+    # not below it)
     assert used == pytest.approx(white, rel=1e-6)
-    walk_r, white_r, used_r = got["returned"]
+    walk_r, white_r, used_r, upper_r = got["returned"]
     assert walk_r < 0.01 * want and white_r > 0.5 * want
-    assert used_r == pytest.approx(max(WALK_MARGIN * walk_r, 0.05**2 * 0.01), abs=1e-9)  # the walk's
+    assert walk_r < upper_r < 0.05 * want  # its standard error is small: the walk's upper bound sets it
+    assert used_r == pytest.approx(max(upper_r, 0.05**2 * 0.01), abs=1e-9)
 
 
 def test_gravity_is_estimated_when_nobody_gives_it():

@@ -104,9 +104,9 @@ from rssbench.filter.rss_ukf import (
     RESTART_GAP_S,
     STATE_DIM,
     WALK_LONG,
-    WALK_MARGIN,
     WALK_MIN_N,
     WALK_SHORT,
+    WALK_SIGMAS,
     WALK_STEP_S,
     WHITE_CLIP,
     RssUKF,
@@ -142,7 +142,7 @@ _C, C_SIZE = _layout(
         ("la_on", 1), ("la_p0", 1), ("dt", 1), ("mb_on", 1), ("mb_p0", 5), ("mb_r0", 1), ("mb_white", 1),
         ("bstate", 1), ("p0_bw", 1), ("bw_walk", 1), ("lead", 1), ("gwhite_tau", 1),
         ("earth_on", 1), ("p0_earth", 1), ("dist_k", 1), ("field_var", 1), ("midpoint", 1), ("dip_budget", 1),
-        ("wk_on", 1), ("wk_sub", 1), ("wk_k", 1), ("wk_span", 1),
+        ("wk_on", 1), ("wk_sub", 1), ("wk_k", 1), ("wk_span", 1), ("wk_step", 1), ("wk_mem", 1),
         ("np", NP_SIZE),
     ]
 )  # fmt: skip
@@ -173,7 +173,9 @@ C_BSTATE, C_P0BW, C_BWWALK = _C["bstate"], _C["p0_bw"], _C["bw_walk"]
 C_EARTH, C_P0E = _C["earth_on"], _C["p0_earth"]
 C_DISTK, C_FVAR, C_MIDPOINT = _C["dist_k"], _C["field_var"], _C["midpoint"]
 C_DIPB = _C["dip_budget"]
-C_WKON, C_WKSUB, C_WKK, C_WKSPAN = (_C[k] for k in ("wk_on", "wk_sub", "wk_k", "wk_span"))
+C_WKON, C_WKSUB, C_WKK, C_WKSPAN, C_WKSTEP, C_WKMEM = (
+    _C[k] for k in ("wk_on", "wk_sub", "wk_k", "wk_span", "wk_step", "wk_mem")
+)
 
 # -- state vector ---------------------------------------------------------------------------------
 _S, S_SIZE = _layout(
@@ -200,6 +202,7 @@ _S, S_SIZE = _layout(
         ("w_step", 3), ("dist_since", 1), ("dist_set", 1), ("budget_off", 1),
         ("gyro_t", 1), ("gyro_t_set", 1), ("gyro_w", 3),
         ("wk_u", 3), ("wk_ring", 3 * (WALK_LONG + 1)), ("wk_len", 1), ("wk_k", 1), ("wk_ms", 1), ("wk_n", 1),
+        ("wk_var", 1),
         # scratch of one step
         ("sig", NPTS * N), ("L", N * N), ("sh", NPTS * 6), ("zp", 6), ("S", 36), ("pxz", N * 6),
         ("K", N * 6), ("KS", N * 6), ("Ls", 36), ("r", NPTS * N), ("qn", NPTS * 4), ("y", 6), ("z", 6),
@@ -212,8 +215,8 @@ S_Q, S_X, S_P, S_SF, S_TPREV, S_TPSET, S_W, S_WDOT, S_MTF, S_MTFSET, S_INIT, S_M
 )  # fmt: skip
 S_MTFT = _S["mtf_t"]
 S_GYROT, S_GYROTSET, S_GYROW = _S["gyro_t"], _S["gyro_t_set"], _S["gyro_w"]
-S_WKU, S_WKRING, S_WKLEN, S_WKK, S_WKMS, S_WKN = (
-    _S[k] for k in ("wk_u", "wk_ring", "wk_len", "wk_k", "wk_ms", "wk_n")
+S_WKU, S_WKRING, S_WKLEN, S_WKK, S_WKMS, S_WKN, S_WKVAR = (
+    _S[k] for k in ("wk_u", "wk_ring", "wk_len", "wk_k", "wk_ms", "wk_n", "wk_var")
 )
 S_BN, S_BNSET, S_LAST, S_LASTSET, S_ALT0, S_ALT0SET, S_ALSUM, S_ALN, S_PK, S_NOISE = (
     _S[k] for k in ("bn", "bn_set", "last", "last_set", "al_t0", "al_t0_set", "al_sum", "al_n", "pk", "noise")
@@ -451,7 +454,17 @@ def _walk(par, st, dt):
     e = (ll - ss) / (3.0 * par[C_WKSPAN])
     st[S_WKN] += 1.0
     k = max(1.0 / st[S_WKN], par[C_WKK])
-    st[S_WKMS] += k * (e - st[S_WKMS])
+    dev = e - st[S_WKMS]
+    st[S_WKMS] += k * dev
+    st[S_WKVAR] += k * (dev * dev * (1.0 - k) - st[S_WKVAR])
+
+
+@jit
+def _walk_upper(par, st):
+    """:meth:`RssUKF._walk_upper`: the walk's mean plus ``WALK_SIGMAS`` standard errors."""
+    memory = min(st[S_WKN] * par[C_WKSTEP], par[C_WKMEM])
+    spans = max(1.0, memory / (WALK_LONG * par[C_WKSTEP]))
+    return st[S_WKMS] + WALK_SIGMAS * math.sqrt(st[S_WKVAR] / spans)
 
 
 @jit
@@ -915,7 +928,7 @@ def _predict(par, st, v, dt):
             qv = max(par[C_AWHITE] ** 2 * par[C_RATEF], st[S_WMS]) * dt * dt
             if par[C_WKON] != 0.0 and st[S_WKN] >= WALK_MIN_N:  # at most the walk (_walk)
                 floor = par[C_AWHITE] ** 2 * par[C_RATEF] * dt * dt
-                qv = max(floor, min(qv, WALK_MARGIN * st[S_WKMS] * dt))
+                qv = max(floor, min(qv, _walk_upper(par, st) * dt))
         else:
             qv = par[C_AVAR] * par[C_RATEF] * dt * dt
     qg = par[C_GN] ** 2 * dt * (dt * par[C_RATEF])
@@ -1724,6 +1737,7 @@ def rss_config(filt: RssUKF) -> np.ndarray:
     par[C_WKON], par[C_WKSUB] = float(p.accel_walk_tau_s > 0.0), float(n_sub)
     par[C_WKK] = min(n_sub * c.dt_s / p.accel_walk_tau_s, 1.0) if p.accel_walk_tau_s > 0.0 else 0.0
     par[C_WKSPAN] = (WALK_LONG - WALK_SHORT) * n_sub * c.dt_s
+    par[C_WKSTEP], par[C_WKMEM] = n_sub * c.dt_s, 2.0 * p.accel_walk_tau_s
     return par
 
 
