@@ -122,6 +122,7 @@ ABLATION: dict[str, dict[str, object]] = {
     "- velocity state (the accelerometer measures gravity, 3 m/s^2 white)": {"use_velocity_state": False},
     "- rest detection": {"rest_rate_dps": 0.0},
     "- white noise measured (its 0.05 m/s^2 prior only)": {"accel_white_tau_s": 0.0},
+    "- the velocity's walk measured (the white measure alone)": {"accel_walk_tau_s": 0.0},
     "- gyro white noise measured (the fixed 0.003 rad/s of before)": {"gyro_white_tau_s": 0.0},
     "- accelerometer bias (gravity estimated instead)": {"estimate_accel_bias": False},
     "- only the bias the data determined taken off (the whole estimate)": {
