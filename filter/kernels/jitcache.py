@@ -10,14 +10,21 @@ a namespace package), and which fail on a read-only installation. So before numb
 2. ``<user cache dir>/rssbench/numba`` (``platformdirs.user_cache_dir``: ``$XDG_CACHE_HOME`` or
    ``~/.cache`` on Linux).
 
-numba mirrors each source file's absolute path below that folder, so an editable checkout and a
-regular install keep separate entries. When the folder cannot be created or written (a read-only
+and within it a folder named by a digest of the sources the kernels are built from (every
+``.py`` file of ``filter/`` and ``sim/``, :func:`source_digest`). numba keys a cached kernel on its
+own file's size and time stamp only: a constant it imports from another module (``rss_ukf``'s
+``WALK_MIN_N``, ``sim.stream``'s ``GAP_FACTOR``) can change while the kernel's file does not, and
+numba would load the old machine code (measured: a changed imported constant, and the kernel's
+file touched, still ran the old value). Another set of sources is another folder. numba
+mirrors each source file's absolute path below it, so an editable checkout and a regular install
+keep separate entries. When the folder cannot be created or written (a read-only
 image, no writable home) the kernels are compiled in memory in every process, and one line on
 stderr says so: nothing fails, only the first call of each kernel is slower.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import sys
 import tempfile
@@ -42,12 +49,29 @@ def _writable(folder: Path) -> str | None:
     return None
 
 
+#: the package's folder (``filter/kernels/jitcache.py`` is two below it)
+PACKAGE_DIR = Path(__file__).resolve().parents[2]
+
+
+def source_digest(root: Path = PACKAGE_DIR, folders: tuple[str, ...] = ("filter", "sim")) -> str:
+    """A digest (12 hex digits) of every ``.py`` file below ``root``'s ``folders``: each one's path
+    relative to ``root`` and its bytes, in sorted order. About 2 ms for the package's 60 files."""
+    h = hashlib.sha1()
+    for path in sorted(p for d in folders for p in (root / d).rglob("*.py")):
+        h.update(path.relative_to(root).as_posix().encode())
+        h.update(b"\0")
+        h.update(path.read_bytes())
+    return h.hexdigest()[:12]
+
+
 def configure() -> bool:
     """Point numba's cache at the user's cache folder (or ``NUMBA_CACHE_DIR``); False, with one
     line on stderr, when no folder is writable. Idempotent; called on import."""
     global CACHE_DIR, CACHING
     given = os.environ.get("NUMBA_CACHE_DIR")
-    folder = Path(given) if given else Path(platformdirs.user_cache_dir("rssbench")) / "numba"
+    base = Path(given) if given else Path(platformdirs.user_cache_dir("rssbench")) / "numba"
+    digest = source_digest()
+    folder = base if base.name == digest else base / digest  # (a child process inherits the folder)
     problem = _writable(folder)
     if problem is not None:
         CACHE_DIR, CACHING = None, False
