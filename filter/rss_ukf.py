@@ -158,6 +158,9 @@ WALK_MIN_N = 40
 #: length scatter by far more than a walk adds to it, and the lesser of the white measure and a
 #: mean that scatters low would trust the velocity too much
 WALK_SIGMAS = 2.0
+#: a term of the walk's mean is at most this many times the larger of the mean and the white
+#: measure's rate (a spike, a shock whose return the spans cut: as ``WHITE_CLIP``)
+WALK_CLIP = 9.0
 
 #: the accelerometer-bias estimate's measurement noise (the scatter of its window means) starts
 #: from its prior as if this many windows had shown it, and is then matched from the innovations
@@ -1506,11 +1509,19 @@ class RssUKF(AttitudeFilter):
         ``q`` per axis, the bounded part gone. Its running mean over ``accel_walk_tau_s`` (each
         term signed: a bounded body's are zero on average) is ``_walk_ms``. A tilt error's leak
         ``g d`` counts as a walk (it is one, to the velocity), so a filter that is off trusts its
-        velocity less."""
-        u = self._g_n - rotate_to_nav(self.q, self._accel_in)
+        velocity less. The reading is turned at the attitude the delayed accelerometer saw, as
+        the velocity's is. A gap in time (beyond ``GAP_FACTOR`` intervals) empties the ring: the
+        increments start again after it; each term at most ``WALK_CLIP`` times the larger of the
+        mean and the white measure's rate."""
+        n_sub = max(1, round(WALK_STEP_S / self.config.dt_s))
+        if dt > GAP_FACTOR * self.config.dt_s:
+            self._walk_ring.clear()
+            self._walk_k = 0
+            return
+        q_a = quat_multiply(self.q, rotvec_to_quat(-self._w * self.delay_s))
+        u = self._g_n - rotate_to_nav(q_a, self._accel_in)
         self._walk_u += u * dt
         self._walk_k += 1
-        n_sub = max(1, round(WALK_STEP_S / self.config.dt_s))
         if self._walk_k < n_sub:
             return
         self._walk_k = 0
@@ -1523,6 +1534,9 @@ class RssUKF(AttitudeFilter):
         d_l, d_s = ring[-1] - ring[0], ring[-1] - ring[-1 - WALK_SHORT]
         span = (WALK_LONG - WALK_SHORT) * n_sub * self.config.dt_s
         e = float(d_l @ d_l - d_s @ d_s) / (3.0 * span)
+        scale = max(self._walk_ms, self._white_ms * self.config.dt_s)
+        if self._walk_n > 0 and scale > 0.0:
+            e = min(e, WALK_CLIP * scale)
         self._walk_n += 1
         k = max(1.0 / self._walk_n, min(n_sub * self.config.dt_s / self.params.accel_walk_tau_s, 1.0))
         dev = e - self._walk_ms

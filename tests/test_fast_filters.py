@@ -251,26 +251,37 @@ def test_the_accelerometer_bias_estimate_is_transcribed_exactly():
         np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), rtol=0, atol=1e-11, err_msg=name)
 
 
-@pytest.mark.parametrize("returned", [False, True])
-def test_the_velocity_walk_is_transcribed_exactly(returned):
-    """The velocity's walk measure (``RssUKF._walk``) on 36 s of the independent generator's
-    stream, its white vibration flat to DC or returned by the collar's lateral mode, spoilt with
-    bad input (a gap, NaN readings): the kernel's running mean equals the oracle's to 1e-12 of
-    it, its count exactly, every output to the round-off tolerances; the measure is in use (its
-    count past ``WALK_MIN_N``) from about 28 s."""
+@pytest.mark.parametrize("case", ["returned-clean", "flat-spoilt"])
+def test_the_velocity_walk_is_transcribed_exactly(case):
+    """The velocity's walk measure (``RssUKF._walk``, ``_walk_upper``) on 36 s (spoilt: 44 s) of the
+    independent generator's stream: returned by the collar's lateral mode and clean, with a 5 s memory (so
+    that the running mean's step and its memory reach their caps) and the measure in use (it
+    sets the velocity's process noise at the end); or flat to DC and spoilt with bad input (a gap
+    that empties the ring, NaN readings, saturated ones). With alpha = 1 the kernel's running mean
+    and scatter equal the oracle's to 1e-12 of them, its count exactly, every output to the
+    round-off tolerances."""
     import foreign_gen as fg
 
     from rssbench.filter.rss_ukf import WALK_MIN_N
 
-    gen = replace(fg.baseline(), duration_s=36.0, vib_white_g=0.3)
-    s = spoil(foreign_stream(fg.returned(gen) if returned else gen), seed=7)
+    gen = replace(fg.baseline(), duration_s=36.0 if case == "returned-clean" else 44.0, vib_white_g=0.3)
+    if case == "returned-clean":
+        s = foreign_stream(fg.returned(gen))
+        params = RssUKFParams(alpha=1.0, accel_walk_tau_s=5.0)
+    else:
+        s = spoil(foreign_stream(gen), seed=7)
+        params = RssUKFParams(alpha=1.0)  # (alpha 1e-3 amplifies round-off to 1e-9 of the attitude)
     cfg = FilterConfig.from_stream(s)
-    params = RssUKFParams(alpha=1.0)  # (alpha 1e-3 amplifies round-off to 1e-9 of the attitude)
     fast_f, ref_f = FastRssUKF(cfg, params), RssUKF(cfg, params)
     assert_matches_oracle(fast_f.run(s), ref_f.run(s))
     assert ref_f._walk_n >= WALK_MIN_N and fast_f.state[S_WKN] == ref_f._walk_n
     assert fast_f.state[S_WKMS] == pytest.approx(ref_f._walk_ms, rel=1e-12, abs=1e-15)
     assert fast_f.state[S_WKVAR] == pytest.approx(ref_f._walk_var, rel=1e-10, abs=1e-18)
+    if case == "returned-clean":
+        dt = cfg.dt_s
+        assert ref_f._walk_n * 0.5 > 2.0 * 5.0  # past the memory's cap (and the step's)
+        assert ref_f._walk_upper() * dt < ref_f._white_ms * dt * dt  # the walk sets the noise
+        assert ref_f._noise(dt)[6, 6] < 0.5 * ref_f._white_ms * dt * dt
 
 
 @pytest.mark.parametrize(("sigmas", "budget"), [(3.0, True), (1.0, True), (3.0, False)])

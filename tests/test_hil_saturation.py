@@ -147,3 +147,28 @@ def test_a_missing_gyro_frame_is_still_held(replayed) -> None:
     not_held = _offline(replace(stream, gyro_rps=spoilt))
     assert not np.array_equal(not_held.tf_rad[K_MISS:], with_frame.tf_rad[K_MISS:])
     assert not_held.quality[K_MISS] & Quality.SATURATED and not with_frame.quality[K_MISS] & Quality.SATURATED
+
+
+def test_the_peers_and_the_papers_filter_do_not_use_a_saturated_reading_either(tmp_path) -> None:
+    """The filters that do not screen their input themselves (the peers, the paper's UKF, the
+    baselines) are guarded: a reading at or beyond the configuration's full scale is made NaN and
+    flagged ``SATURATED`` by the guard, on the live path (``hil replay -f vqf``, frame by frame)
+    as offline (the same decoded stream, its meta's ranges): equal. Without the ranges the
+    saturated reading would be used, and the estimate differs."""
+    log = _log(tmp_path / "sat.blf")
+    out = tmp_path / "vqf.parquet"
+    assert main(["hil", "replay", str(log), "-f", "vqf", "--gravity", str(G), "-o", str(out)]) == 0
+    live = pq.read_table(out).to_pydict()
+    stream = _offline_stream(log)
+    empty = SensorStream(t_s=np.empty(0), accel_mps2=np.empty((0, 3)), meta=stream.meta)
+    offline = make_filter("vqf", FilterConfig.from_stream(empty)).run(stream)
+    np.testing.assert_allclose(live["inc_deg"], np.rad2deg(offline.inc_rad), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(live["tf_deg"], np.rad2deg(offline.tf_rad), rtol=0, atol=1e-9)
+    sat = np.flatnonzero(offline.quality & Quality.SATURATED).tolist()
+    assert sat == list(K_SAT)
+    assert all(np.array(live["quality"])[list(K_SAT)] & Quality.SATURATED)
+    unguarded_meta = {k: v for k, v in stream.meta.items() if k not in RANGES}
+    empty = replace(empty, meta=unguarded_meta)
+    used = make_filter("vqf", FilterConfig.from_stream(empty)).run(replace(stream, meta=unguarded_meta))
+    assert not np.allclose(used.tf_rad[K_SAT[0] : K_MISS], offline.tf_rad[K_SAT[0] : K_MISS], atol=1e-6)
+    assert not np.any(used.quality & Quality.SATURATED)

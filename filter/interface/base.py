@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from rssbench.errors import InputError
 from rssbench.filter.geometry.survey import DEFAULT_EAST_WEST_THRESHOLD, DEFAULT_VERTICAL_THRESHOLD_RAD
-from rssbench.filter.interface.guard import Guard
+from rssbench.filter.interface.guard import Guard, full_scales
 from rssbench.sim.stream import SensorFrame, SensorStream
 
 Array = NDArray[np.float64]
@@ -219,7 +219,9 @@ class AttitudeFilter(ABC):
 
     def __init__(self, config: FilterConfig) -> None:
         self.config = config
-        self.guard = Guard(config.dt_s, self.channels, self.screens_itself, self.has_sigma)
+        self.guard = Guard(
+            config.dt_s, self.channels, self.screens_itself, self.has_sigma, full_scales(config.options)
+        )
 
     @property
     def north(self) -> str:

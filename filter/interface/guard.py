@@ -59,6 +59,19 @@ MIN_ACCEL_MPS2 = 0.05
 RESTART_GAP_S = 60.0
 
 _CHANNEL = {"accel": "accel_mps2", "mag": "mag_nT", "gyro": "gyro_rps"}
+#: the configuration's (stream meta's) full-scale keys: a reading at or beyond one is saturated
+RANGE_KEYS = {"accel": "accel_range_mps2", "mag": "mag_range_nT", "gyro": "gyro_range_rps"}
+
+
+def full_scales(options: dict) -> dict[str, float]:
+    """Each sensor's full scale the configuration states (``*_range_*``, SI), where it is given
+    and positive: a reading at it (to 1e-9) or beyond is saturated, as ``rss-ukf`` judges it."""
+    out = {}
+    for key, name in RANGE_KEYS.items():
+        value = options.get(name)
+        if value:
+            out[key] = float(value) * (1.0 - 1e-9)
+    return out
 _PLACEHOLDER_Q = np.array([1.0, 0.0, 0.0, 0.0])  # the quaternion of inclination, azimuth, toolface 0
 
 
@@ -73,9 +86,16 @@ class Guard:
     screens_itself : the filter applies the physical limits, the dead-magnetometer check and the
         restart itself (``rss-ukf``): the guard leaves those to it.
     has_sigma : the filter reports sigmas (the placeholder's are then pi).
+    ranges : the sensors' full scales (:func:`full_scales` of the configuration): a reading at or
+        beyond one is saturated too (a HIL tool's DBC limit, a stream meta's range), for the
+        filters that do not screen themselves.
     """
 
-    def __init__(self, dt_s: float, channels: tuple[str, ...], screens_itself: bool, has_sigma: bool) -> None:
+    def __init__(
+        self, dt_s: float, channels: tuple[str, ...], screens_itself: bool, has_sigma: bool,
+        ranges: dict[str, float] | None = None,
+    ) -> None:  # fmt: skip
+        self.ranges = dict(ranges or {})
         self.gap_s = GAP_FACTOR * dt_s
         self.channels = channels
         self.screens_itself = screens_itself
@@ -105,6 +125,9 @@ class Guard:
                 if x is None:
                     continue
                 over = np.any(np.abs(x) > PHYSICAL_LIMITS[key], axis=1)
+                if key in self.ranges:
+                    with np.errstate(invalid="ignore"):
+                        over |= np.any(np.abs(x) >= self.ranges[key], axis=1)
                 flags[over] |= np.uint16(Quality.SATURATED)
                 unusable = over
                 if key == "mag":
@@ -137,8 +160,8 @@ class Guard:
             a, b, c = x.tolist()
             unusable = False
             if not self.screens_itself:
-                lim = PHYSICAL_LIMITS[key]
-                if abs(a) > lim or abs(b) > lim or abs(c) > lim:
+                lim, full = PHYSICAL_LIMITS[key], self.ranges.get(key, math.inf)
+                if abs(a) > lim or abs(b) > lim or abs(c) > lim or max(abs(a), abs(b), abs(c)) >= full:
                     flags |= Quality.SATURATED
                     unusable = True
                 elif key == "mag" and math.sqrt(a * a + b * b + c * c) < MIN_FIELD_NT:

@@ -27,7 +27,7 @@ import numpy as np
 
 from rssbench.errors import InputError
 from rssbench.filter.interface.base import AttitudeStream
-from rssbench.filter.interface.guard import Guard
+from rssbench.filter.interface.guard import Guard, full_scales
 from rssbench.filter.kernels import paper as fast_paper
 from rssbench.filter.kernels import paper_batch as fast_paper_batch
 from rssbench.filter.kernels import rss as fast_rss
@@ -92,7 +92,8 @@ def run_batch(
     guards, alone, owned = [], [], set()
     chans = {"accel_mps2": accel, "mag_nT": mag if has_mag else None, "gyro_rps": gyro if has_gyro else None}
     for i in range(k):
-        g = Guard(filt.config.dt_s, filt.channels, filt.screens_itself, filt.has_sigma)
+        scales = full_scales(filt.config.options)
+        g = Guard(filt.config.dt_s, filt.channels, filt.screens_itself, filt.has_sigma, scales)
         one = SensorStream(t_s=t[i], **{name: None if a is None else a[i] for name, a in chans.items()})
         screened, flags[i], restarts = g.screen(one)
         guards.append(g)

@@ -103,6 +103,7 @@ from rssbench.filter.rss_ukf import (
     MIN_FIELD_NT,
     RESTART_GAP_S,
     STATE_DIM,
+    WALK_CLIP,
     WALK_LONG,
     WALK_MIN_N,
     WALK_SHORT,
@@ -423,8 +424,13 @@ def _walk(par, st, dt):
     """:meth:`RssUKF._walk`: the velocity input at the nominal attitude integrated; every
     ``WALK_STEP_S`` its increments over the short and the long span, their mean squares' difference
     over the span between, a running mean. The ring keeps the last ``WALK_LONG + 1`` integrals,
-    the oldest first (shifted as the oracle's list)."""
-    q0, q1, q2, q3 = st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3]
+    the oldest first (shifted as the oracle's list); a gap empties it."""
+    if dt > par[C_GAPDT]:
+        st[S_WKLEN] = 0.0
+        st[S_WKK] = 0.0
+        return
+    i0, i1, i2, i3 = _delayed(st, par[C_DELAY])
+    q0, q1, q2, q3 = qmul(st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3], i0, i1, i2, i3)
     u0, u1, u2 = to_nav(q0, q1, q2, q3, st[S_AIN], st[S_AIN + 1], st[S_AIN + 2])
     st[S_WKU] += (0.0 - u0) * dt
     st[S_WKU + 1] += (0.0 - u1) * dt
@@ -452,6 +458,9 @@ def _walk(par, st, dt):
         ll += dl * dl
         ss += ds * ds
     e = (ll - ss) / (3.0 * par[C_WKSPAN])
+    scale = max(st[S_WKMS], st[S_WMS] * par[C_DT])
+    if st[S_WKN] > 0.0 and scale > 0.0:
+        e = min(e, WALK_CLIP * scale)
     st[S_WKN] += 1.0
     k = max(1.0 / st[S_WKN], par[C_WKK])
     dev = e - st[S_WKMS]
