@@ -2,8 +2,9 @@
 
     python benchmarks/generalisation.py [--quick] [--seconds 120] [--settle 60] [--broad DIR] [--seeds 5]
 
-Five Markdown tables on stdout (the main one, with and without metadata, the ablation, BROAD's
-time alignment, over seeds); the command above regenerates them all (about 10 min on 2 cores
+Six Markdown tables on stdout (the main one, with and without metadata, the ablation, BROAD's
+time alignment, over seeds, and over the same seeds on a collar its BHA returns); the command
+above regenerates them all (about 13 min on 2 cores
 shared with other work, 2026-12-17, the seeds table included; ``--quick``: 15 s).
 
 **The main table.** Rows are streams, columns filters (``raw``, ``rss-ukf``, ``paper-ukf``,

@@ -147,8 +147,9 @@ WHITE_CLIP = 9.0
 #: ``WALK_STEP_S`` seconds (whole samples), and its increments over ``WALK_SHORT`` and
 #: ``WALK_LONG`` of those steps (2 s and 8 s: the bit's mesh vibration, narrow-band about 3x the
 #: rotary speed, keeps a fifth of its velocity's correlation after 1 s) compared; the measure is
-#: used once it has this many increments (``WALK_MIN_N``: 20 s more, from 28 s on; from 16 s on,
-#: the generator's 33 Hz stream lost 0.057 -> 0.063 deg over five seeds)
+#: used once it has this many increments (``WALK_MIN_N``: 20 s more, about 28 s after the
+#: alignment; from 16 increments on, the generator's 33 Hz stream lost 0.057 -> 0.063 deg over
+#: five seeds)
 WALK_STEP_S = 0.5
 WALK_SHORT = 4
 WALK_LONG = 16
@@ -240,8 +241,9 @@ class RssUKFParams:
     #: what integrating the readings adds to the velocity's variance is what of them walks: the
     #: white noise measure counts a body's real vibration too, whose velocity stays bounded (a
     #: BHA in its hole). The walk is measured (``_walk``) over this many seconds (0: not; the
-    #: white measure alone) and the velocity's process noise is the lesser of the two, never below
-    #: the prior ``accel_white_mps2``
+    #: white measure alone) and the velocity's process noise is the lesser of the white measure
+    #: and the walk at its mean plus ``WALK_SIGMAS`` standard errors (``_walk_upper``), never
+    #: below the prior ``accel_white_mps2``
     accel_walk_tau_s: float = 60.0
     #: with the velocity state, gravity is estimated even where the site gives it (see
     #: ``__init__``); off by default where the accelerometer's bias is estimated instead

@@ -325,7 +325,9 @@ def _toolface(s: ForeignScenario, theta: np.ndarray) -> np.ndarray:
 
 
 def _through_mode(s: ForeignScenario, push: np.ndarray) -> np.ndarray:
-    """White pushes (N, 2) as the acceleration of the lateral mode they drive, the same RMS."""
+    """White pushes (N, 2) as the acceleration of the lateral mode they drive, the same RMS. The
+    bilinear transform is not pre-warped: at 33 Hz the 5 Hz mode lands near 4.7 Hz, at 100 Hz
+    within 1 %."""
     wn, zeta = 2.0 * np.pi * s.vib_white_return_hz, s.lateral_damping_ratio
     b, a = signal.bilinear([1.0, 0.0, 0.0], [1.0, 2.0 * zeta * wn, wn * wn], fs=s.rate_hz)
     out = signal.lfilter(b, a, push, axis=0)
