@@ -18,7 +18,8 @@ Beyond the paper's filter (which rotates its state at the earth rate only):
   a mean acceleration that goes to zero, so a tilt error shows as a growing velocity whatever
   vibration, taps, rib pushes or motion do in between. What integrating adds to the velocity's
   variance is the accelerometer's white noise, measured from the readings' second differences
-  (``_white_noise``);
+  (``_white_noise``), or less where the velocity input's own increments over 2 s and 8 s show
+  that less of it walks (``_walk``: a bounded vibration is real motion, not a walk);
 - with the velocity state and a gravity the user gave (a site's normal gravity, ``--gravity``):
   the accelerometer's bias, from the vertical specific force, which a tilt error leaves alone
   (``_update_accel_bias``: a 3-state Kalman filter beside the UKF, one update per second, its
@@ -1502,8 +1503,8 @@ class RssUKF(AttitudeFilter):
         self._white_ms += k * (e - self._white_ms)
 
     def _walk(self, dt: float) -> None:
-        """The velocity's walk, measured: the velocity input at the nominal attitude, ``g_n - C_nb
-        G`` (the reading the velocity integrates), integrated to ``U``; every ``WALK_STEP_S`` its
+        """The velocity's walk, measured: the velocity input ``g_n - C_nb G`` (the reading the
+        velocity integrates, turned as it is), integrated to ``U``; every ``WALK_STEP_S`` its
         increments over the last ``WALK_SHORT`` and ``WALK_LONG`` steps, ``d_s`` and ``d_l``. A
         bounded velocity of spread ``s`` (a vibration, the collar's return after a shock) adds
         ``2 s^2`` to both mean squares, once its correlation time is shorter than the short span; a

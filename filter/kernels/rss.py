@@ -421,7 +421,8 @@ def _white_noise(par, st, a0, a1, a2):
 
 @jit
 def _walk(par, st, dt):
-    """:meth:`RssUKF._walk`: the velocity input at the nominal attitude integrated; every
+    """:meth:`RssUKF._walk`: the velocity input, turned as the velocity's is (at the attitude the
+    delayed accelerometer saw), integrated; every
     ``WALK_STEP_S`` its increments over the short and the long span, their mean squares' difference
     over the span between, a running mean. The ring keeps the last ``WALK_LONG + 1`` integrals,
     the oldest first (shifted as the oracle's list); a gap empties it."""
