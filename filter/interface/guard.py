@@ -161,7 +161,8 @@ class Guard:
             unusable = False
             if not self.screens_itself:
                 lim, full = PHYSICAL_LIMITS[key], self.ranges.get(key, math.inf)
-                if abs(a) > lim or abs(b) > lim or abs(c) > lim or max(abs(a), abs(b), abs(c)) >= full:
+                over = abs(a) > lim or abs(b) > lim or abs(c) > lim
+                if over or abs(a) >= full or abs(b) >= full or abs(c) >= full:  # (NaN: neither)
                     flags |= Quality.SATURATED
                     unusable = True
                 elif key == "mag" and math.sqrt(a * a + b * b + c * c) < MIN_FIELD_NT:
