@@ -68,6 +68,7 @@ class Tool(threading.Thread):
         self.k = 0  # the next sample's counter
         self.sent: list[tuple[int, bytes]] = []
         self.samples_sent = 0  # samples whose four frames all went out
+        self.send_times: list[float] = []  # monotonic time of each sample's sending
         self.received: list[can.Message] = []
         self.send_errors: list[int | None] = []  # errno of each failed send
         self.recv_errors: list[BaseException] = []
@@ -104,6 +105,7 @@ class Tool(threading.Thread):
             time.sleep(self.period_s)
 
     def _send_sample(self) -> None:
+        self.send_times.append(time.monotonic())
         ok = 0
         for f in sample_frames(CODEC, self.k, DT):
             try:
@@ -138,7 +140,20 @@ def test_socketcan_runner_zero_loss_and_replay_equal(tmp_path) -> None:
     rt.stop()
     st = rt.runner.status
     assert tool.send_errors == [] and tool.recv_errors == []
-    assert st.rx_frames == len(tool.sent) == 800 and st.samples == 200 and st.counter_gaps == 0
+    assert st.rx_frames == len(tool.sent) == 800 and st.samples == 200
+    # The counter is 8-bit, unwrapped by the frames' time (hil/assembler.py): after a silence
+    # longer than half its cycle (128 samples of DT) a counter one on is a whole cycle on, as a
+    # real tool, which never pauses, would be. This tool pauses whenever the runner falls behind
+    # (QEMU under load: seconds); each such pause may count whole cycles of gaps, all channels
+    # alike, and nothing else may.
+    pauses = np.diff(tool.send_times)
+    long = pauses[pauses > 0.9 * 128 * DT]
+    if long.size == 0:
+        assert st.counter_gaps == 0
+    else:
+        print(f"the tool paused {np.round(long, 2).tolist()} s; counter gaps {st.counter_gaps}")
+        assert st.counter_gaps % (4 * 256) == 0
+        assert st.counter_gaps <= 4 * 256 * int(np.sum(np.ceil(long / (256 * DT)) + 1))
     assert st.internal_errors == 0 and st.bus_errors == 0
     assert len(tool.attitude()) >= 200
     logged = [(m.arbitration_id, bytes(m.data)) for m in read_log(tmp_path / "vcan.blf") if m.is_rx]
