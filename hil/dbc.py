@@ -25,6 +25,9 @@ import cantools
 import numpy as np
 
 from rssbench.errors import InputError
+
+# the stream meta key of each sensor role's full scale: the filters' range checks' own table
+from rssbench.filter.interface.guard import RANGE_KEYS
 from rssbench.sim.tomlfile import read_toml
 
 #: the built-in DBC shipped with rssbench
@@ -84,8 +87,6 @@ for _role in DEFAULT_ROLES.values():
 
 #: SI unit each role's values are in inside rssbench (a mapping's ``unit_scale`` converts to it)
 ROLE_UNITS = {"accel": "m/s^2", "mag": "nT", "gyro": "rad/s", "status": "r/min (rpm)"}
-#: the stream meta key of each sensor role's full scale (what the filters' range checks read)
-RANGE_KEYS = {"accel": "accel_range_mps2", "mag": "mag_range_nT", "gyro": "gyro_range_rps"}
 
 #: the checksum algorithms a mapping can name (``checksum``, or per role ``checksum_algorithm``):
 #: CRC-8/SAE-J1850 (poly 0x1D, init and xorout 0xFF), CRC-8/AUTOSAR (poly 0x2F, init and xorout
@@ -570,7 +571,8 @@ class Codec:
         return spec is not None and "quality" in spec.signals and spec.signals["quality"].raw_max >= 0x1FF
 
     def full_scale(self) -> dict[str, float]:
-        """Each sensor role's full scale in SI, keyed as the stream meta has it (:data:`RANGE_KEYS`).
+        """Each sensor role's full scale in SI, keyed as the stream meta has it
+        (:data:`~rssbench.filter.interface.guard.RANGE_KEYS`).
 
         Per axis signal (``x``, ``y``, ``z``) that can saturate (:attr:`SignalSpec.bipolar`), the
         smaller magnitude of the values at its two raw limits, computed as :meth:`decode` computes
