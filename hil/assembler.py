@@ -3,11 +3,38 @@
 Pairing rule (sensor frames carry a sample counter)
 ---------------------------------------------------
 The accelerometer, magnetometer, gyro and status frames of one sample carry the same 8-bit
-``Counter`` (sample index mod 256); they may arrive in any order and as separate frames. The
-counter is unwrapped to a sample index ``k`` against the last accepted frame: the ``k`` congruent
-to the counter that is nearest to ``k_ref + (t - t_ref) / dt`` (``t`` the frame's bus timestamp
-rounded to 1 us), so a gap of any length is placed right as long as the clock is within half a
-sample. The sample ``k`` is sent on to the filter
+``Counter`` (sample index mod 256; in some foreign DBCs 4 bits, or 15 values: the counter cycle
+``m``, ``counter_modulo``); they may arrive in any order and as separate frames. The counter is
+unwrapped to a sample index ``k`` by the frame's bus timestamp ``t`` (rounded to 1 us). A paced
+sender's frame of sample ``k`` arrives at ``off + k dt + delay`` with ``delay >= 0``: late, never
+early (beyond jitter). So the *arrival line* ``off`` is the minimum of ``t_i - k_i dt`` over the
+accepted frames of the last ``m/2`` samples (a sliding minimum; the newest frame always counts),
+and ``k`` is the largest index congruent to the counter at or below ``(t - off) / dt + 1/2``, or
+the index congruent to the counter nearest the newest sample's where that is larger (a sender
+faster than the bus clock, as a test's or a replay at speed: all its frames are early). So
+
+- a sender that stalls and then catches up in a burst, nothing lost, gives no gap for a stall of
+  anything under a whole cycle (``m - 1/2`` samples): its frames are late, and lateness is never
+  read as a later cycle (the rule before, the index nearest to the last frame's plus the time
+  since, read a stall beyond half a cycle as a cycle lost);
+- a loss of any length is placed right when the frames after it are on time (at the line),
+  however late the frames before it were; a tool silent for seconds, then resuming on time, too,
+  while the clocks drift apart by less than half a sample over the silence (200 ppm: 2,500
+  samples, 2.5 s at 1 kHz, 25 s at 100 Hz);
+- a sender that falls behind and stays behind gives no gap (it is late by less than a cycle;
+  ``m/2`` samples on, the line is its new one);
+- clock drift between tool and host is followed: over the window the line moves by ``m/2``
+  samples times the drift, 0.026 sample at 200 ppm for an 8-bit counter, far below the half
+  sample. The window is no longer so that a sender whose rate is off by far more than a clock's
+  (a test's, paced by sleeps or throttled to a slow runner: down to 40 % of the rate) still
+  falls less than a cycle behind its line.
+
+What a counter and the frames' times cannot tell apart: a stall longer than a whole cycle with
+nothing lost reads as whole cycles of gaps (as a loss of that many cycles with the frames late
+by the rest would); a sender faster than the bus clock whose counter jumps by half a cycle or
+more (a loss of ``m/2 - 1`` samples or more) reads as a repeat, or the loss less a cycle.
+
+The sample ``k`` is sent on to the filter
 
 - as soon as every *expected* channel of it has arrived (lowest latency), or
 - when a frame of a later sample arrives first (the missing channels are NaN: the filter
@@ -29,12 +56,14 @@ stream's do, and the filter's own range check decides (``*_range_*`` in its conf
 DBC's, :meth:`~rssbench.hil.dbc.Codec.full_scale`, where the tool gives none or a wider one).
 So live and offline agree: a saturated gyro is not held as a missing one is.
 
-Frames of a sample already sent on are *late*, a counter at or below a channel's last one is a
-*repeat*: both are dropped and flagged ``REPEAT``; a channel's counter jumping by more than one is
-a ``COUNTER_GAP`` (the skipped frames are counted).
+Frames of a sample already sent on, or older than the one being filled, are *late*, a counter at
+or below a channel's last one is a *repeat*: both are dropped and flagged ``REPEAT``; a channel's
+counter jumping by more than one is a ``COUNTER_GAP`` (the skipped frames are counted).
 
 Without counters (a DBC whose frames have none): a sample is closed by its accelerometer frame,
-with the latest frame of each other channel received since the previous sample.
+with the latest frame of each other channel received since the previous sample. Its index is the
+previous one's plus the time since, in samples (at least one): with nothing to count by, a stall
+reads as samples lost.
 
 Everything here depends only on the frames and their timestamps, never on the wall clock: a
 replay of the log assembles exactly the samples the live run assembled.
@@ -42,6 +71,8 @@ replay of the log assembles exactly the samples the live run assembled.
 
 from __future__ import annotations
 
+import math
+from collections import deque
 from collections.abc import Callable
 
 import numpy as np
@@ -54,6 +85,11 @@ from rssbench.sim.stream import Quality, SensorFrame
 Emit = Callable[[SensorFrame, int, int], None]
 
 _NAN3 = (float("nan"),) * 3
+
+#: how far past the earliest arrival line, in samples, a frame's time may put its sample: half a
+#: sample, as the old nearest-sample rule had; an on-time frame is at the line (its lateness only
+#: positive jitter), so the margin is the clock drift's over a silence, of either sign
+UNWRAP_TOLERANCE = 0.5
 
 
 class Assembler:
@@ -92,7 +128,12 @@ class Assembler:
         self.status = status if status is not None else HilStatus()
         self.mod = counter_modulo
         self.pending_flags = 0  #: flags raised since the last emitted sample
-        self._ref: tuple[int, float] | None = None
+        #: samples over which the arrival line is the earliest (half a counter cycle: see the
+        #: module docstring)
+        self.window = max(1, counter_modulo // 2)
+        self._line: deque[tuple[int, float]] = deque()  #: (k, t - t0 - k dt), offsets increasing
+        self._t0 = 0.0  #: the first counted frame's time
+        self._ref: tuple[int, float] | None = None  #: the last accelerometer frame (no counters)
         self._k0: int | None = None
         self._open: int | None = None  #: sample index of the slot being filled
         self._emitted = -(1 << 62)  #: highest sample index sent on
@@ -143,11 +184,12 @@ class Assembler:
             self.status.per_channel_gaps[role] = self.status.per_channel_gaps.get(role, 0) + gap
             self.pending_flags |= LinkFlag.COUNTER_GAP
         self._last_k[key] = k
-        if k <= self._emitted:
+        if k <= self._emitted or (self._open is not None and k < self._open):
+            # of a sample sent on, or older than the one being filled (the slot holds one sample)
             self.status.late += 1
             self.pending_flags |= LinkFlag.REPEAT
             return
-        self._ref = (k, t)
+        self._track(k, t)
         if self._open is not None and k > self._open:
             self._flush(t)
         if self._open is None:
@@ -194,12 +236,34 @@ class Assembler:
         return xyz if m is None else tuple((np.asarray(xyz) @ m).tolist())
 
     def _unwrap(self, counter: int, t: float) -> int:
-        if self._ref is None:
+        """The sample index of a frame with ``counter`` at bus time ``t`` (the module docstring's
+        pairing rule): the largest index congruent to the counter that the frame's time allows,
+        measured from the earliest arrival line of the recent samples, and at least the index
+        nearest the newest sample's (a sender faster than the bus clock: a test's, a replay)."""
+        line = self._line
+        if not line:
             return int(counter)
-        k_ref, t_ref = self._ref
-        k_exp = k_ref + round((t - t_ref) / self.dt_s)
         m = self.mod
-        return k_exp + ((int(counter) - k_exp + m // 2) % m) - m // 2
+        k_hi = line[-1][0]
+        near = k_hi + ((int(counter) - k_hi + m // 2) % m) - m // 2
+        bound = max(math.floor((t - self._t0 - line[0][1]) / self.dt_s + UNWRAP_TOLERANCE), near)
+        return bound - ((bound - int(counter)) % m)
+
+    def _track(self, k: int, t: float) -> None:
+        """An accepted frame of sample ``k`` at ``t`` onto the arrival line: the sliding minimum
+        of ``t - k dt`` over the last :attr:`window` samples (a deque of increasing offsets, its
+        front the minimum; the newest entry always stays). ``k`` never decreases here."""
+        line = self._line
+        if not line:
+            self._t0 = t  # offsets relative to the first frame: no precision lost to epoch times
+        off = (t - self._t0) - k * self.dt_s
+        if line and line[-1][0] == k and line[-1][1] <= off:
+            return  # a later part of the newest sample: never the minimum while that one is in
+        while line and line[-1][1] >= off:
+            line.pop()
+        line.append((k, off))
+        while line[0][0] < k - self.window:
+            line.popleft()
 
     def _flush(self, t: float | None) -> None:
         k = self._open

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rssbench.hil.assembler import Assembler
-from rssbench.hil.dbc import Codec
+from rssbench.hil.dbc import Codec, Decoded
 from rssbench.hil.status import HilStatus, LinkFlag
 from rssbench.sim.stream import Quality
 
@@ -183,3 +183,185 @@ def test_without_counters_the_accelerometer_closes_a_sample(tmp_path) -> None:
     assert [k for *_, k in out] == [0, 1, 2, 4]
     assert out[3][1] & LinkFlag.COUNTER_GAP
     assert out[1][0].mag_nT[0] == pytest.approx(4.0)
+
+
+# -- unwrapping a short counter by the frames' times ------------------------------------------------
+# A 4-bit counter at 1 kHz (a cycle of 16 ms), frames built as Decoded parts with the bus times
+# given: ``t = T0 + k dt + delay``.
+
+T0 = 1000.0
+VALUES = {"accel": {"x": 0.0, "y": 0.0, "z": 9.8}, "mag": {"x": 20000.0, "y": 0.0, "z": 40000.0}}
+
+
+class Paced:
+    """An Assembler of accelerometer and magnetometer at ``dt`` with an ``m``-sample counter."""
+
+    def __init__(self, dt: float = 1e-3, m: int = 16, roles=("accel", "mag")) -> None:
+        self.dt, self.m, self.roles = dt, m, roles
+        self.status = HilStatus()
+        self.out: list[tuple[float, int, int]] = []
+        self.asm = Assembler(roles, dt, lambda f, fl, k: self.out.append((f.t_s, fl, k)), self.status,
+                             counter_modulo=m)  # fmt: skip
+
+    def frame(self, role: str, k: int, t: float) -> None:
+        self.asm.push(Decoded(role, VALUES[role], k % self.m, False, t))
+
+    def sample(self, k: int, t: float) -> None:
+        for r in self.roles:
+            self.frame(r, k, t)
+
+    def run(self, times: dict[int, float]) -> None:
+        """Every part of each sample ``k`` at ``times[k]``, in the order of the times."""
+        for k, t in sorted(times.items(), key=lambda kt: (kt[1], kt[0])):
+            self.sample(k, t)
+        self.asm.finish()
+
+    def ks(self) -> list[int]:
+        return [k for *_, k in self.out]
+
+    def assert_times_exact(self) -> None:
+        """t_s is the counter's: k dt (sample 0 is the first), exactly."""
+        assert [t for t, *_ in self.out] == [k * self.dt for k in self.ks()]
+
+
+def old_rule(counter: int, t: float, ref: tuple[int, float], dt: float, m: int) -> int:
+    """The unwrap this replaced: the index congruent to the counter nearest to the last accepted
+    frame's index plus the time since it, in samples."""
+    k_exp = ref[0] + round((t - ref[1]) / dt)
+    return k_exp + ((counter - k_exp + m // 2) % m) - m // 2
+
+
+@pytest.mark.parametrize("stall", [9, 12, 15])
+def test_a_stall_under_a_whole_cycle_then_a_burst_is_no_gap(stall: int) -> None:
+    """The sender stalls ``stall`` ms (samples) at sample 100, then sends the held samples in a
+    burst, 10 us apart, and is on time again: no gap, every sample's time k dt. The old rule read
+    the first frame after any stall beyond half the cycle (8 ms) a whole cycle on (16 samples)."""
+    p = Paced()
+    dt = p.dt
+    times = {k: T0 + k * dt for k in range(300)}
+    for i, k in enumerate(range(100, 100 + stall + 1)):
+        times[k] = T0 + (100 + stall) * dt + i * 1e-5
+    p.run(times)
+    assert p.ks() == list(range(300)) and all(fl == 0 for _, fl, _ in p.out)
+    assert p.status.counter_gaps == p.status.repeats == p.status.late == 0
+    p.assert_times_exact()
+    assert old_rule(100 % 16, times[100], (99, times[99]), dt, 16) == 100 + 16  # a false gap of 16
+
+
+@pytest.mark.parametrize("lost", [20, 40])
+def test_a_true_loss_with_frames_on_time_is_counted_exactly(lost: int) -> None:
+    """``lost`` samples (more than one and more than two 4-bit cycles) not sent, the frames on
+    time around them, the last one before them 0.7 samples late (jitter: the line is the
+    earliest frames', not the last one's): the gap counted once per channel, the times right."""
+    p = Paced()
+    dt = p.dt
+    times = {k: T0 + k * dt for k in range(200) if not 50 <= k < 50 + lost}
+    times[49] += 0.7 * dt
+    p.run(times)
+    assert p.ks() == sorted(times)
+    assert p.status.counter_gaps == 2 * lost and p.status.repeats == p.status.late == 0
+    flagged = [k for _, fl, k in p.out if fl]
+    assert flagged == [50 + lost] and p.out[50][1] == LinkFlag.COUNTER_GAP
+    p.assert_times_exact()
+
+
+@pytest.mark.parametrize("ppm", [200.0, -200.0])
+def test_clock_drift_and_jitter_over_60_s_are_followed(ppm: float) -> None:
+    """The tool's clock 200 ppm slow or fast against the bus's (12 ms, 12 samples, over the 60 s),
+    each part delayed at random by up to 0.4 samples (fixed seed), 20 samples lost at 55 s, a
+    stall of 6 ms at 58 s caught up in a burst: the loss counted exactly, no other gap, no repeat,
+    every time k dt. (Against a line that did not slide the slow clock's frames would be 11.6
+    samples late at 58 s, and the stall's then read as a cycle on.)"""
+    p = Paced()
+    dt, n = p.dt, 60_000
+    rng = np.random.default_rng(7)
+    k = np.array([k for k in range(n) if not 55_000 <= k < 55_020])
+    t = T0 + k[:, None] * dt * (1.0 + ppm * 1e-6) + rng.uniform(0.0, 0.4 * dt, size=(len(k), 2))
+    stall = (k >= 58_000) & (k <= 58_006)
+    t[stall] = t[k == 58_006].max() + 1e-5 * np.arange(2 * stall.sum()).reshape(-1, 2)
+    for i in np.lexsort((np.tile([0, 1], len(k)), t.ravel())):  # bus order: by time
+        j, r = divmod(int(i), 2)
+        p.frame(p.roles[r], int(k[j]), float(t[j, r]))
+    p.asm.finish()
+    assert p.ks() == k.tolist()
+    assert p.status.counter_gaps == 2 * 20 and p.status.repeats == p.status.late == 0
+    assert [k for _, fl, k in p.out if fl] == [55_020]
+    p.assert_times_exact()
+
+
+def test_a_sender_that_falls_behind_and_stays_behind_is_no_gap() -> None:
+    """From sample 100 on every frame 10 ms (10 samples) late, for good: no gap (the old rule:
+    one cycle of 16), the line follows (a true loss later is placed right on the new line)."""
+    p = Paced()
+    dt = p.dt
+    times = {k: T0 + k * dt + (0.010 if k >= 100 else 0.0) for k in range(400) if not 300 <= k < 330}
+    p.run(times)
+    assert p.ks() == sorted(times)
+    assert p.status.counter_gaps == 2 * 30 and [k for _, fl, k in p.out if fl] == [330]
+    p.assert_times_exact()
+    assert old_rule(100 % 16, times[100], (99, times[99]), dt, 16) == 116
+
+
+def test_a_tool_silent_3_s_then_on_time_is_one_gap() -> None:
+    """Silent 3 s (3,000 samples, 187.5 cycles), then on time again: the silence's samples counted
+    as a gap once per channel, on the first sample after it, the times right."""
+    p = Paced()
+    dt = p.dt
+    times = {k: T0 + k * dt for k in [*range(100), *range(3100, 3200)]}
+    p.run(times)
+    assert p.ks() == sorted(times)
+    assert p.status.counter_gaps == 2 * 3000 and [k for _, fl, k in p.out if fl] == [3100]
+    p.assert_times_exact()
+
+
+def test_a_sender_faster_than_the_bus_clock_is_unwrapped_by_its_counter() -> None:
+    """Every frame 10 us after the one before (a test's sender, a replay at speed: all early): the
+    counter alone places them, a loss under half a cycle counted, a repeat dropped."""
+    p = Paced()
+    kept = [k for k in range(100) if not 40 <= k < 46]  # 6 lost: the counter on by 7, under half
+    t = T0
+    for k in kept:
+        p.sample(k, t)
+        if k == 60:
+            p.frame("accel", 60, t + 5e-6)  # a repeat
+        t += 1e-5
+    p.asm.finish()
+    assert p.ks() == kept
+    assert p.status.counter_gaps == 2 * 6 and p.status.repeats == 1 and p.status.late == 0
+    assert [k for _, fl, k in p.out if fl] == [46, 61]
+    p.assert_times_exact()
+
+
+def test_parts_of_one_sample_at_different_times_and_a_late_part() -> None:
+    """The magnetometer part of each sample 0.6 samples after the accelerometer's; sample 20's
+    arrives after the next sample's accelerometer part (late: dropped, flagged)."""
+    p = Paced()
+    dt = p.dt
+    for k in range(50):
+        p.frame("accel", k, T0 + k * dt)
+        if k == 21:
+            p.frame("mag", 20, T0 + (k + 0.3) * dt)
+        if k != 20:
+            p.frame("mag", k, T0 + (k + 0.6) * dt)
+    p.asm.finish()
+    assert p.ks() == list(range(50))
+    assert p.status.late == 1 and p.status.counter_gaps == p.status.repeats == 0
+    flags = {k: fl for _, fl, k in p.out if fl}
+    assert flags == {20: LinkFlag.CHANNEL_MISSING, 21: LinkFlag.REPEAT}
+    p.assert_times_exact()
+
+
+def test_a_frame_older_than_the_sample_being_filled_is_late() -> None:
+    """Sample 2's accelerometer frame after a frame of sample 3, whose own accelerometer frame is
+    lost: late (before: it filled sample 3, which went on with sample 2's reading)."""
+    h = Harness()
+    h.sample(0)
+    h.sample(1)
+    h.send("mag", 3)
+    h.send("accel", 2)
+    h.send("gyro", 3)
+    h.send("status", 3)
+    h.sample(4)
+    h.asm.finish()
+    assert [k for *_, k in h.out] == [0, 1, 4]
+    assert h.status.late == 1 and h.out[2][1] & LinkFlag.REPEAT
