@@ -13,7 +13,16 @@ import time
 import can
 import numpy as np
 import pytest
-from hilkit import BUS_ERRORS, WAIT_S, RunnerThread, drain, sample_frames, wait_for
+from hilkit import (
+    BUS_ERRORS,
+    WAIT_S,
+    RunnerThread,
+    assert_counter_gaps,
+    drain,
+    late_samples,
+    sample_frames,
+    wait_for,
+)
 
 from rssbench.filter.interface.base import FilterConfig
 from rssbench.filter.raw import RawSurvey
@@ -68,7 +77,7 @@ class Tool(threading.Thread):
         self.k = 0  # the next sample's counter
         self.sent: list[tuple[int, bytes]] = []
         self.samples_sent = 0  # samples whose four frames all went out
-        self.send_times: list[float] = []  # monotonic time of each sample's sending
+        self.send_spans: list[tuple[float, float]] = []  # time.time() around each sample's sends
         self.received: list[can.Message] = []
         self.send_errors: list[int | None] = []  # errno of each failed send
         self.recv_errors: list[BaseException] = []
@@ -105,8 +114,8 @@ class Tool(threading.Thread):
             time.sleep(self.period_s)
 
     def _send_sample(self) -> None:
-        self.send_times.append(time.monotonic())
         ok = 0
+        t_first = time.time()  # the clock SocketCAN stamps received frames with
         for f in sample_frames(CODEC, self.k, DT):
             try:
                 self.bus.send(f, timeout=0.1)
@@ -115,6 +124,7 @@ class Tool(threading.Thread):
                 continue
             self.sent.append((f.arbitration_id, bytes(f.data)))
             ok += 1
+        self.send_spans.append((t_first, time.time()))
         self.samples_sent += ok == 4
         self.k += 1
 
@@ -141,19 +151,12 @@ def test_socketcan_runner_zero_loss_and_replay_equal(tmp_path) -> None:
     st = rt.runner.status
     assert tool.send_errors == [] and tool.recv_errors == []
     assert st.rx_frames == len(tool.sent) == 800 and st.samples == 200
-    # The counter is 8-bit, unwrapped by the frames' time (hil/assembler.py): after a silence
-    # longer than half its cycle (128 samples of DT) a counter one on is a whole cycle on, as a
-    # real tool, which never pauses, would be. This tool pauses whenever the runner falls behind
-    # (QEMU under load: seconds); each such pause may count whole cycles of gaps, all channels
-    # alike, and nothing else may.
-    pauses = np.diff(tool.send_times)
-    long = pauses[pauses > 0.9 * 128 * DT]
-    if long.size == 0:
-        assert st.counter_gaps == 0
-    else:
-        print(f"the tool paused {np.round(long, 2).tolist()} s; counter gaps {st.counter_gaps}")
-        assert st.counter_gaps % (4 * 256) == 0
-        assert st.counter_gaps <= 4 * 256 * int(np.sum(np.ceil(long / (256 * DT)) + 1))
+    # No gap: this tool pauses whenever the runner falls behind (QEMU under load: seconds), and
+    # the runner reads its late frames right up to a whole cycle of the 8-bit counter behind
+    # (hil/assembler.py; 2.56 s of DT). Beyond that a pause cannot be told from a cycle lost:
+    # whole cycles of gaps, all channels alike, and nothing else.
+    late = late_samples(range(len(tool.send_spans)), tool.send_spans, DT, 256)
+    assert_counter_gaps(st.counter_gaps, 0, 4, 256, late)
     assert st.internal_errors == 0 and st.bus_errors == 0
     assert len(tool.attitude()) >= 200
     logged = [(m.arbitration_id, bytes(m.data)) for m in read_log(tmp_path / "vcan.blf") if m.is_rx]

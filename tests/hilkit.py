@@ -182,3 +182,38 @@ def stream_from_log(path: Path, dt: float) -> SensorStream:
         gyro_rps=np.array([s["gyro"] for s in samples]),
         rpm=np.array([s["rpm"] for s in samples]),
     )
+
+
+def late_samples(ks, spans, dt: float, counter_modulo: int) -> np.ndarray:
+    """How late, in samples, each sent sample's last frame went out against the assembler's
+    arrival line (hil/assembler.py: the earliest ``t - k dt`` of the samples from the half cycle
+    before the newest one received), from the sender's own clock around its sends: ``ks`` the
+    samples sent, in order, ``spans`` (``time.time()`` before the first frame, after the last).
+    An upper bound of what the assembler sees (the bus stamps each frame between the two)."""
+    ks = np.asarray(ks)
+    first = np.array([a for a, _ in spans]) - ks * dt
+    last = np.array([b for _, b in spans]) - ks * dt
+    window = max(1, counter_modulo // 2)
+    late = np.zeros(len(ks))
+    for i in range(len(ks)):
+        newest = ks[i - 1] if i else ks[0]
+        j = np.searchsorted(ks, newest - window)
+        late[i] = (last[i] - first[j : i + 1].min()) / dt
+    return late
+
+
+def assert_counter_gaps(gaps: int, expected: int, channels: int, counter_modulo: int, late) -> None:
+    """``gaps`` counted: ``expected`` (the samples not sent, per channel), and nothing else unless
+    the sender fell a whole counter cycle behind (``late``: :func:`late_samples`, with one sample
+    of margin), which a counter and the frames' times cannot tell from a cycle lost: then whole
+    cycles more, on every channel alike, at most as many as those lateness allows."""
+    m = counter_modulo
+    late = np.asarray(late)
+    long = late[late >= m - 1]
+    if long.size == 0:
+        assert gaps == expected, (gaps, expected, float(late.max()))
+        return
+    print(f"the sender fell {np.round(long, 1).tolist()} samples behind; counter gaps {gaps}")
+    extra = gaps - expected
+    assert extra >= 0 and extra % (channels * m) == 0, (gaps, expected)
+    assert extra <= channels * m * int(np.sum(np.ceil((long + 1) / m))), (gaps, expected)

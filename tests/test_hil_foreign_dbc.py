@@ -12,13 +12,14 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from pathlib import Path
 
 import can
 import cantools
 import numpy as np
 import pytest
-from hilkit import WAIT_S, drain_queued, wait_for
+from hilkit import WAIT_S, assert_counter_gaps, drain_queued, late_samples, wait_for
 from scipy.spatial.transform import Rotation
 
 from rssbench.errors import InputError
@@ -114,13 +115,16 @@ class Sender:
 
 def _run(
     codec: Codec, sender: Sender, channel: str, n: int = N, reorder: bool = False, skip=(), saturate=(),
-    log: Path | None = None,
+    log: Path | None = None, late: list[float] | None = None,
 ):  # fmt: skip
     """Send ``n`` samples of the still tool on a virtual bus to a runner (rss-ukf): the runner,
     the attitude frames it sent back, and its estimates. ``skip``: samples not sent (a gap);
     ``saturate``: samples whose accelerometer x and magnetometer z the sender clips at the top of
-    their DBC signals' ranges; ``log``: the runner's traffic log. The filter knows the DBC's full
-    scales, as ``hil run``'s does (``with_ranges``): a saturated reading reaches it at full scale."""
+    their DBC signals' ranges; ``log``: the runner's traffic log; ``late``: filled with how late
+    each sample went out against the runner's arrival line (:func:`hilkit.late_samples`: the
+    sender sends as fast as it can, so only where a loaded machine paused it). The filter knows
+    the DBC's full scales, as ``hil run``'s does (``with_ranges``): a saturated reading reaches it
+    at full scale."""
     accel, mag = _truth_body()
     gyro = np.zeros(3)
     cfg = with_ranges(FilterConfig(dt_s=DT, g_mps2=G), codec.full_scale())
@@ -136,6 +140,7 @@ def _run(
     thread = threading.Thread(target=runner.run, daemon=True)
     thread.start()
     tool = can.Bus(interface="virtual", channel=channel)
+    ks, spans = [], []
     try:
         for k in range(n):
             if k in skip:
@@ -144,8 +149,11 @@ def _run(
             if k in saturate:  # beyond the signals' ranges: the sender clips them at the top
                 a, m = accel + np.array([1e3, 0, 0]), mag + np.array([0, 0, 1e6])
             frames = sender.frames(k, a, m, gyro)
+            t_first = time.time()  # the virtual bus stamps each frame with time.time() in send
             for f in reversed(frames) if reorder else frames:
                 tool.send(f)
+            ks.append(k)
+            spans.append((t_first, time.time()))
         assert wait_for(lambda: runner.status.rx_frames >= sum(
             len(sender.frames(k, accel, mag, gyro)) for k in range(n) if k not in skip))  # fmt: skip
         assert wait_for(lambda: runner.status.samples >= n - len(skip) - 1)
@@ -156,6 +164,8 @@ def _run(
             traffic.close()
     back = drain_queued(tool)
     tool.shutdown()
+    if late is not None:
+        late[:] = late_samples(ks, spans, DT, codec.counter_modulo()).tolist()
     return runner, back, estimates
 
 
@@ -189,12 +199,14 @@ def test_motorola_tool_with_4_bit_counters_and_turned_axes_end_to_end():
     codec = _codec("motorola-4bit")
     assert codec.counter_modulo() == 16 and set(codec.tool_axes) == {"accel", "mag", "gyro"}
     sender = Sender(EXAMPLES / "motorola-4bit.dbc", "motorola-4bit")
-    runner, back, est = _run(codec, sender, "foreign-motorola")
+    late: list[float] = []
+    runner, back, est = _run(codec, sender, "foreign-motorola", late=late)
     st = runner.status
-    # every sample arrives; a 4-bit counter is unwrapped by the frames' time, so a sender thread
-    # that a loaded machine pauses beyond half its cycle (80 ms) can read as whole cycles of gaps,
-    # every channel alike (a CI run counted one, 16 on each of the 3), and nothing else may
-    assert st.samples == N and st.counter_gaps % (3 * 16) == 0 and st.repeats == 0 and st.internal_errors == 0
+    assert st.samples == N and st.repeats == 0 and st.internal_errors == 0
+    # no gap: a sender thread that a loaded machine pauses (a CI run: beyond half the 4-bit
+    # counter's cycle, 80 ms) is read right up to a whole cycle (160 ms); beyond it, it cannot be
+    # told from a cycle lost, and whole cycles, on every channel alike, are all it may count
+    assert_counter_gaps(st.counter_gaps, 0, 3, 16, late)
     att = _attitude(sender.db, back, "HOST_ATT")
     _assert_truth(att)
     # the 8-bit Flags: the filter's bits 0-7 of each estimate (held heartbeats after the last
@@ -241,22 +253,29 @@ def test_e2e_protected_tool_end_to_end_and_a_corrupted_frame_is_dropped(tmp_path
     assert codec.counter_modulo() == 15
     sender = Sender(EXAMPLES / "e2e.dbc", "e2e")
     saturated = (300, 301, 302, 303, 304)
+    late: list[float] = []
     runner, back, est = _run(
-        codec, sender, "foreign-e2e", skip=(150, 151), saturate=saturated, log=tmp_path / "run.blf"
+        codec, sender, "foreign-e2e", skip=(150, 151), saturate=saturated, log=tmp_path / "run.blf", late=late
     )
     st = runner.status
-    assert st.checksum == 0 and st.samples == N - 2 and st.counter_gaps == 2 * 3
+    assert st.checksum == 0 and st.samples == N - 2
+    assert_counter_gaps(st.counter_gaps, 2 * 3, 3, 15, late)
     assert st.saturated == 2 * len(saturated)  # the accelerometer's and the magnetometer's frames
     flagged = [i for i, e in enumerate(est) if e.quality & Quality.SATURATED]
     assert len(flagged) == len(saturated)
     # not used: after them the attitude is the one of the same run without them, but for the
     # five updates it did not have while it was still settling (before: 1.2 / 2.4 / 0.5 deg off)
-    _, _, clean = _run(codec, sender, "foreign-e2e-clean", skip=(150, 151))
+    late_clean: list[float] = []
+    clean_runner, _, clean = _run(codec, sender, "foreign-e2e-clean", skip=(150, 151), late=late_clean)
+    assert_counter_gaps(clean_runner.status.counter_gaps, 2 * 3, 3, 15, late_clean)
+    # the same samples at the same times (0.036 deg in tf) unless a loaded machine paused one
+    # sender beyond a whole counter cycle: that run's times then jump a cycle on (0.052)
+    same = st.counter_gaps == clean_runner.status.counter_gaps == 2 * 3
     after = slice(flagged[-1] + 1, flagged[-1] + 100)
     for name in ("inc_rad", "azi_rad", "tf_rad"):
         a = np.rad2deg([getattr(e, name) for e in est[after]])
         b = np.rad2deg([getattr(e, name) for e in clean[after]])
-        assert np.abs(a - b).max() < 0.1, name  # (a loaded CI machine: 0.057 in tf; before: degrees)
+        assert np.abs(a - b).max() < (0.05 if same else 0.1), name  # (before: degrees)
     cfg = with_ranges(FilterConfig(dt_s=DT, g_mps2=G), codec.full_scale())
     rep = replay(tmp_path / "run.blf", codec, make_filter("rss-ukf", cfg), DT)
     assert rep.logged_attitude > 0 and rep.matched == rep.logged_attitude, rep.mismatches
@@ -433,7 +452,6 @@ def test_a_tool_that_restarts_midway_replays_bit_for_bit(tmp_path):
     reproduces every attitude frame bit for bit. This DBC's 8-bit Flags cannot say "attitude
     held" (bit 8): the runner counts the silence but sends no held frames, which a controller
     could not tell from fresh ones."""
-    import time
 
     from rssbench.hil.logs import TrafficLog
     from rssbench.hil.replay import replay
