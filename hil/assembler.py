@@ -9,25 +9,30 @@ unwrapped to a sample index ``k`` by the frame's bus timestamp ``t`` (rounded to
 sender's frame of sample ``k`` arrives at ``off + k dt + delay`` with ``delay >= 0``: late, never
 early (beyond jitter). So the *arrival line* ``off`` is the minimum of ``t_i - k_i dt`` over the
 accepted frames of the last ``m/2`` samples (a sliding minimum; the newest frame always counts),
-and ``k`` is the largest index congruent to the counter at or below ``(t - off) / dt + 1/2``, or
-the index congruent to the counter nearest the newest sample's where that is larger (a sender
-faster than the bus clock, as a test's or a replay at speed: all its frames are early). So
+and ``k`` is the largest index congruent to the counter at or below ``(t - off) / dt + 1/2``, but
+no more than ``m/4`` samples past the newest sample's own line (its earliest frame's
+``t - k dt``); or the index congruent to the counter nearest the newest sample's where that is
+larger (a sender faster than the bus clock, as a test's or a replay at speed: all its frames
+are early). So
 
 - a sender that stalls and then catches up in a burst, nothing lost, gives no gap for a stall of
   anything under a whole cycle (``m - 1/2`` samples): its frames are late, and lateness is never
   read as a later cycle (the rule before, the index nearest to the last frame's plus the time
   since, read a stall beyond half a cycle as a cycle lost);
-- a loss of any length is placed right when the frames after it are on time (at the line),
-  however late the frames before it were; a tool silent for seconds, then resuming on time, too,
-  while the clocks drift apart by less than half a sample over the silence (200 ppm: 2,500
-  samples, 2.5 s at 1 kHz, 25 s at 100 Hz);
+- a loss of any length is placed right when the frames after it are on time (at the line), and
+  the newest sample before it was less than ``m/4`` samples late (jitter: its own line is not the
+  reference); a tool silent for seconds, then resuming on time, too, while the clocks drift
+  apart by less than half a sample over the silence (200 ppm: 2,500 samples, 2.5 s at 1 kHz,
+  25 s at 100 Hz);
 - a sender that falls behind and stays behind gives no gap (it is late by less than a cycle;
   ``m/2`` samples on, the line is its new one);
 - clock drift between tool and host is followed: over the window the line moves by ``m/2``
   samples times the drift, 0.026 sample at 200 ppm for an 8-bit counter, far below the half
-  sample. The window is no longer so that a sender whose rate is off by far more than a clock's
-  (a test's, paced by sleeps or throttled to a slow runner: down to 40 % of the rate) still
-  falls less than a cycle behind its line.
+  sample;
+- a sender slower than the bus clock (a test's, throttled to a runner that QEMU slows: a tenth
+  of the rate) falls behind the line by more than a cycle within the window; the ``m/4`` past
+  its newest sample's line then bound it, and a pause of its up to ``3/4`` of a cycle gives no
+  gap.
 
 What a counter and the frames' times cannot tell apart: a stall longer than a whole cycle with
 nothing lost reads as whole cycles of gaps (as a loss of that many cycles with the frames late
@@ -128,9 +133,11 @@ class Assembler:
         self.status = status if status is not None else HilStatus()
         self.mod = counter_modulo
         self.pending_flags = 0  #: flags raised since the last emitted sample
-        #: samples over which the arrival line is the earliest (half a counter cycle: see the
-        #: module docstring)
+        #: samples over which the arrival line is the earliest (half a counter cycle), and how
+        #: far a frame's time may put it past the newest sample's own line (a quarter): see the
+        #: module docstring
         self.window = max(1, counter_modulo // 2)
+        self.reach = max(1, counter_modulo // 4)
         self._line: deque[tuple[int, float]] = deque()  #: (k, t - t0 - k dt), offsets increasing
         self._t0 = 0.0  #: the first counted frame's time
         self._ref: tuple[int, float] | None = None  #: the last accelerometer frame (no counters)
@@ -238,15 +245,18 @@ class Assembler:
     def _unwrap(self, counter: int, t: float) -> int:
         """The sample index of a frame with ``counter`` at bus time ``t`` (the module docstring's
         pairing rule): the largest index congruent to the counter that the frame's time allows,
-        measured from the earliest arrival line of the recent samples, and at least the index
-        nearest the newest sample's (a sender faster than the bus clock: a test's, a replay)."""
+        measured from the earliest arrival line of the recent samples and at most :attr:`reach`
+        past the newest sample's own, and at least the index nearest the newest sample's (a
+        sender faster than the bus clock: a test's, a replay)."""
         line = self._line
         if not line:
             return int(counter)
         m = self.mod
         k_hi = line[-1][0]
         near = k_hi + ((int(counter) - k_hi + m // 2) % m) - m // 2
-        bound = max(math.floor((t - self._t0 - line[0][1]) / self.dt_s + UNWRAP_TOLERANCE), near)
+        x = (t - self._t0) / self.dt_s
+        ahead = min(x - line[0][1] / self.dt_s, x - line[-1][1] / self.dt_s + self.reach)
+        bound = max(math.floor(ahead + UNWRAP_TOLERANCE), near)
         return bound - ((bound - int(counter)) % m)
 
     def _track(self, k: int, t: float) -> None:

@@ -185,20 +185,21 @@ def stream_from_log(path: Path, dt: float) -> SensorStream:
 
 
 def late_samples(ks, spans, dt: float, counter_modulo: int) -> np.ndarray:
-    """How late, in samples, each sent sample's last frame went out against the assembler's
-    arrival line (hil/assembler.py: the earliest ``t - k dt`` of the samples from the half cycle
-    before the newest one received), from the sender's own clock around its sends: ``ks`` the
+    """How far on, in samples, each sent sample's last frame went out against what the
+    assembler's unwrap measures it from (hil/assembler.py: the earliest ``t - k dt`` of the
+    samples from the half cycle before the newest one received, or that newest one's plus a
+    quarter cycle, whichever is less), from the sender's own clock around its sends: ``ks`` the
     samples sent, in order, ``spans`` (``time.time()`` before the first frame, after the last).
     An upper bound of what the assembler sees (the bus stamps each frame between the two)."""
     ks = np.asarray(ks)
     first = np.array([a for a, _ in spans]) - ks * dt
     last = np.array([b for _, b in spans]) - ks * dt
-    window = max(1, counter_modulo // 2)
+    window, reach = max(1, counter_modulo // 2), max(1, counter_modulo // 4)
     late = np.zeros(len(ks))
     for i in range(len(ks)):
-        newest = ks[i - 1] if i else ks[0]
-        j = np.searchsorted(ks, newest - window)
-        late[i] = (last[i] - first[j : i + 1].min()) / dt
+        prev = i - 1 if i else 0
+        j = np.searchsorted(ks, ks[prev] - window)
+        late[i] = min(last[i] - first[j : i + 1].min(), last[i] - first[prev] + reach * dt) / dt
     return late
 
 

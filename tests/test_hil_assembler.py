@@ -365,3 +365,16 @@ def test_a_frame_older_than_the_sample_being_filled_is_late() -> None:
     h.asm.finish()
     assert [k for *_, k in h.out] == [0, 1, 4]
     assert h.status.late == 1 and h.out[2][1] & LinkFlag.REPEAT
+
+
+def test_a_sender_at_a_tenth_of_the_rate_that_pauses_is_no_gap() -> None:
+    """An 8-bit counter at 100 Hz, the sender throttled to a tenth of that (a test's tool waiting
+    for a runner QEMU slows: 10 samples late more every sample, far more than a cycle within the
+    window), paused 1.8 s (180 samples: beyond half the cycle, under three quarters) at sample
+    100: no gap (the old rule: a cycle on after the pause)."""
+    p = Paced(dt=0.01, m=256)
+    times = {k: T0 + k * 0.1 + (1.8 if k >= 100 else 0.0) for k in range(300)}
+    p.run(times)
+    assert p.ks() == list(range(300)) and p.status.counter_gaps == p.status.repeats == 0
+    p.assert_times_exact()
+    assert old_rule(100, times[100], (99, times[99]), 0.01, 256) == 100 + 256
