@@ -617,7 +617,8 @@ class RssUKF(AttitudeFilter):
         self._white_ms = 0.0  # their second differences' mean square per axis, over 6
         self._white_n = 0
         self._walk_u = np.zeros(3)  # the velocity input's integral (_walk), m/s
-        self._walk_ring: list[np.ndarray] = []  # it, every WALK_STEP_S
+        self._walk_us = np.zeros(3)  # its sum over the samples of the step so far
+        self._walk_ring: list[np.ndarray] = []  # its mean over each WALK_STEP_S
         self._walk_k = 0  # samples since the ring's last entry
         self._walk_ms = 0.0  # the walk's rate per axis, (m/s)^2 / s
         self._walk_var = 0.0  # the scatter of its terms, ((m/s)^2 / s)^2
@@ -1504,32 +1505,46 @@ class RssUKF(AttitudeFilter):
 
     def _walk(self, dt: float) -> None:
         """The velocity's walk, measured: the velocity input ``g_n - C_nb G`` (the reading the
-        velocity integrates, turned as it is), integrated to ``U``; every ``WALK_STEP_S`` its
-        increments over the last ``WALK_SHORT`` and ``WALK_LONG`` steps, ``d_s`` and ``d_l``. A
-        bounded velocity of spread ``s`` (a vibration, the collar's return after a shock) adds
-        ``2 s^2`` to both mean squares, once its correlation time is shorter than the short span; a
-        walk of rate ``q`` adds ``q T`` to each: ``(|d_l|^2 - |d_s|^2) / (3 (T_l - T_s))`` is
-        ``q`` per axis, the bounded part gone. Its running mean over ``accel_walk_tau_s`` (each
-        term signed: a bounded body's are zero on average) is ``_walk_ms``. A tilt error's leak
+        velocity integrates, turned as it is), integrated to ``U``; ``U``'s mean over each
+        ``WALK_STEP_S``, and the increments of these means over the last ``WALK_SHORT`` and
+        ``WALK_LONG`` steps, ``d_s`` and ``d_l``. A bounded velocity of spread ``s`` (a vibration,
+        the collar's return after a shock) adds ``2 s^2`` to both mean squares, once its
+        correlation time is shorter than the short span, and of a vibration whose period is short
+        against the step the mean keeps next to nothing (of the mesh's 0.5 m/s at 2 g and three
+        times 120 r/min, point samples read 5 times the white measure's rate); a walk of rate
+        ``q`` adds ``q (T - w / 3)`` to each (``w`` the step the means are over):
+        ``(|d_l|^2 - |d_s|^2) / (3 (T_l - T_s))`` is ``q`` per axis, the bounded part gone. Its
+        running mean over ``accel_walk_tau_s`` (each term signed: a bounded body's are zero on
+        average) is ``_walk_ms``. A tilt error's leak
         ``g d`` counts as a walk (it is one, to the velocity), so a filter that is off trusts its
         velocity less. The reading is turned at the attitude the delayed accelerometer saw, as
         the velocity's is. A gap in time (beyond ``GAP_FACTOR`` intervals) empties the ring: the
-        increments start again after it; each term at most ``WALK_CLIP`` times the larger of the
-        mean and the white measure's rate."""
+        increments start again after it; so does a tilt the filter does not know well enough, one
+        whose leak at its 1-sigma (:meth:`_tilt_leak`) would add more to a term than the white
+        measure's rate (an alignment's first seconds, 0.1-1 deg without a magnetometer: counted,
+        they held the walk at a third of the white rate for a minute on a collar whose velocity
+        returns); each term at most ``WALK_CLIP`` times the larger of the mean and the white
+        measure's rate."""
         n_sub = max(1, round(WALK_STEP_S / self.config.dt_s))
         if dt > GAP_FACTOR * self.config.dt_s:
             self._walk_ring.clear()
             self._walk_k = 0
+            self._walk_us[:] = 0.0
             return
         q_a = quat_multiply(self.q, rotvec_to_quat(-self._w * self.delay_s))
         u = self._g_n - rotate_to_nav(q_a, self._accel_in)
         self._walk_u += u * dt
+        self._walk_us += self._walk_u
         self._walk_k += 1
         if self._walk_k < n_sub:
             return
         self._walk_k = 0
         ring = self._walk_ring
-        ring.append(self._walk_u.copy())
+        step = n_sub * self.config.dt_s
+        if self._tilt_leak(step) > self._white_ms * self.config.dt_s:
+            ring.clear()  # the tilt is not known well enough for its leak not to pass for a walk
+        ring.append(self._walk_us / n_sub)
+        self._walk_us[:] = 0.0
         if len(ring) > WALK_LONG + 1:
             ring.pop(0)
         if len(ring) < WALK_LONG + 1:
@@ -1545,6 +1560,16 @@ class RssUKF(AttitudeFilter):
         dev = e - self._walk_ms
         self._walk_ms += k * dev
         self._walk_var += k * (dev * dev * (1.0 - k) - self._walk_var)
+
+    def _tilt_leak(self, step: float) -> float:
+        """What a tilt error as large as the filter's tilt uncertainty adds to a term of
+        :meth:`_walk`: its leak ``g d`` over the long and the short span, ``g^2 |d|^2 (T_l^2 -
+        T_s^2) / (3 (T_l - T_s)) = g^2 |d|^2 (T_l + T_s) / 3``, with ``|d|^2`` the attitude
+        error's variance across gravity (both horizontal axes)."""
+        P = self.ukf.P[0:3, 0:3]
+        g_b = rotate_to_body(self.q, np.array([0.0, 0.0, 1.0]))
+        tilt_var = float(np.trace(P) - g_b @ P @ g_b)
+        return float(self._g_n[2]) ** 2 * tilt_var * step * (WALK_LONG + WALK_SHORT) / 3.0
 
     def _walk_upper(self) -> float:
         """The walk's rate at its running mean plus ``WALK_SIGMAS`` standard errors: the terms'

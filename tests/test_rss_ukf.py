@@ -428,6 +428,81 @@ def test_the_velocity_walk_tells_a_walking_acceleration_from_a_bounded_vibration
     assert used_r == pytest.approx(max(upper_r, 0.05**2 * 0.01), abs=1e-9)
 
 
+def test_the_walk_measure_averages_out_a_mesh_vibration():
+    """A 2 g lateral vibration at three times the rotary speed (the independent generator, noise
+    otherwise off, 60 s): its velocity is a bounded sinusoid of 0.5 m/s. The walk measure takes
+    the velocity's mean over each step, which holds a few of its cycles, so its increments hardly
+    see it and the walk's upper bound stays under the white measure's rate, which sets the
+    process noise otherwise. (Point samples of the velocity, as before: 5.4 and 0.9 times the
+    white rate.)"""
+    import foreign_gen as fg
+
+    from rssbench.filter.rss_ukf import WALK_MIN_N
+
+    for rpm in (120.0, 180.0):
+        s = replace(fg.noise_free(fg.baseline()), vib_3x_g=2.0, rpm=rpm, duration_s=60.0)
+        stream = _stream_of(s)
+        site = {"g_mps2": s.g_mps2, "total_field_nT": s.field_nT, "dip_deg": s.dip_deg}
+        cfg = FilterConfig.from_stream(replace(stream, meta={**stream.meta, **site}))
+        f = RssUKF(cfg)
+        f.run(stream)
+        white = f._white_ms * cfg.dt_s
+        assert f._walk_n >= WALK_MIN_N, rpm
+        assert f._walk_upper() < 0.6 * white, rpm
+        assert f._noise(cfg.dt_s)[6, 6] / cfg.dt_s < 0.6 * white, rpm  # the walk sets the noise
+
+
+def test_the_tilt_leak_is_the_tilt_variance_across_gravity():
+    """``_tilt_leak``: ``g^2 (tr P - g_b' P g_b) step (WALK_LONG + WALK_SHORT) / 3``, with the
+    attitude error's covariance ``P`` (body frame) and down in the tool frame ``g_b`` from scipy's
+    rotation of the nominal attitude."""
+    import foreign_gen as fg
+
+    from rssbench.filter.rss_ukf import WALK_LONG, WALK_SHORT
+
+    stream = _stream_of(replace(fg.noise_free(fg.baseline()), duration_s=1.0))
+    f = RssUKF(FilterConfig.from_stream(stream))
+    rng = np.random.default_rng(4)
+    rot = Rotation.from_rotvec(rng.normal(size=3))
+    f.q = rot.as_quat(scalar_first=True)
+    a = rng.normal(size=(3, 3)) * 1e-3
+    f.ukf.P[0:3, 0:3] = a @ a.T
+    down_b = rot.inv().apply([0.0, 0.0, 1.0])
+    P = a @ a.T
+    across = np.trace(P) - down_b @ P @ down_b
+    g = f._g_n[2]
+    want = g * g * across * 0.5 * (WALK_LONG + WALK_SHORT) / 3.0
+    assert f._tilt_leak(0.5) == pytest.approx(want, rel=1e-12)
+    # only the tilt counts: an error about the vertical (an azimuth) leaks nothing
+    f.ukf.P[0:3, 0:3] = 1e-4 * np.outer(down_b, down_b)
+    assert abs(f._tilt_leak(0.5)) < 1e-15
+
+
+def test_the_walk_measure_waits_for_a_known_tilt():
+    """Without a magnetometer the alignment's tilt error takes seconds to settle (0.1-1 deg over
+    the first 10 s), and its leak ``g d`` is a walk to the velocity: counted, it held the walk
+    measure at about a third of the white measure's rate for a minute on a collar whose velocity
+    returns (the independent generator's returned stream). Taken only once the filter's tilt
+    variance says its leak is below the white rate, the walk reads under a tenth of that rate,
+    and under half of what the ungated measure reads."""
+    import foreign_gen as fg
+
+    s = replace(fg.returned(fg.factor_matrix()["baseline"]), duration_s=60.0)
+    stream = replace(_stream_of(s), mag_nT=None)  # the no-magnetometer stream's draw
+    cfg = FilterConfig.from_stream(replace(stream, meta={**stream.meta, "g_mps2": s.g_mps2}))
+    got = {}
+    for gated in (True, False):
+        f = RssUKF(cfg)
+        if not gated:
+            f._tilt_leak = lambda step: 0.0
+        f.run(stream)
+        got[gated] = (f._walk_ms, f._white_ms * cfg.dt_s, f._walk_n)
+    (walk, white, n), (walk_ungated, _, n_ungated) = got[True], got[False]
+    assert n > 0 and n < n_ungated  # the gate held the first terms back
+    assert walk < 0.1 * white
+    assert walk < 0.5 * walk_ungated
+
+
 def test_gravity_is_estimated_when_nobody_gives_it():
     """No gravity in the meta or the flags: the median |accel| (the old first guess) is pushed
     up by the vibration; the filter's own estimate, the length of the accelerometer's mean in

@@ -202,8 +202,8 @@ _S, S_SIZE = _layout(
         ("heading", 1), ("hd_sum", 2), ("hd_t0", 1), ("hd_t0_set", 1), ("t_f0", 1), ("t_f0_set", 1),
         ("w_step", 3), ("dist_since", 1), ("dist_set", 1), ("budget_off", 1),
         ("gyro_t", 1), ("gyro_t_set", 1), ("gyro_w", 3),
-        ("wk_u", 3), ("wk_ring", 3 * (WALK_LONG + 1)), ("wk_len", 1), ("wk_k", 1), ("wk_ms", 1), ("wk_n", 1),
-        ("wk_var", 1),
+        ("wk_u", 3), ("wk_us", 3), ("wk_ring", 3 * (WALK_LONG + 1)), ("wk_len", 1), ("wk_k", 1),
+        ("wk_ms", 1), ("wk_n", 1), ("wk_var", 1),
         # scratch of one step
         ("sig", NPTS * N), ("L", N * N), ("sh", NPTS * 6), ("zp", 6), ("S", 36), ("pxz", N * 6),
         ("K", N * 6), ("KS", N * 6), ("Ls", 36), ("r", NPTS * N), ("qn", NPTS * 4), ("y", 6), ("z", 6),
@@ -216,8 +216,8 @@ S_Q, S_X, S_P, S_SF, S_TPREV, S_TPSET, S_W, S_WDOT, S_MTF, S_MTFSET, S_INIT, S_M
 )  # fmt: skip
 S_MTFT = _S["mtf_t"]
 S_GYROT, S_GYROTSET, S_GYROW = _S["gyro_t"], _S["gyro_t_set"], _S["gyro_w"]
-S_WKU, S_WKRING, S_WKLEN, S_WKK, S_WKMS, S_WKN, S_WKVAR = (
-    _S[k] for k in ("wk_u", "wk_ring", "wk_len", "wk_k", "wk_ms", "wk_n", "wk_var")
+S_WKU, S_WKUS, S_WKRING, S_WKLEN, S_WKK, S_WKMS, S_WKN, S_WKVAR = (
+    _S[k] for k in ("wk_u", "wk_us", "wk_ring", "wk_len", "wk_k", "wk_ms", "wk_n", "wk_var")
 )
 S_BN, S_BNSET, S_LAST, S_LASTSET, S_ALT0, S_ALT0SET, S_ALSUM, S_ALN, S_PK, S_NOISE = (
     _S[k] for k in ("bn", "bn_set", "last", "last_set", "al_t0", "al_t0_set", "al_sum", "al_n", "pk", "noise")
@@ -424,11 +424,14 @@ def _walk(par, st, dt):
     """:meth:`RssUKF._walk`: the velocity input, turned as the velocity's is (at the attitude the
     delayed accelerometer saw), integrated; every
     ``WALK_STEP_S`` its increments over the short and the long span, their mean squares' difference
-    over the span between, a running mean. The ring keeps the last ``WALK_LONG + 1`` integrals,
-    the oldest first (shifted as the oracle's list); a gap empties it."""
+    over the span between, a running mean. The ring keeps the integral's means over the last
+    ``WALK_LONG + 1`` steps, the oldest first (shifted as the oracle's list); a gap empties it,
+    and so does a tilt too uncertain for its leak not to pass for a walk (``_tilt_leak``)."""
     if dt > par[C_GAPDT]:
         st[S_WKLEN] = 0.0
         st[S_WKK] = 0.0
+        for i in range(3):
+            st[S_WKUS + i] = 0.0
         return
     i0, i1, i2, i3 = _delayed(st, par[C_DELAY])
     q0, q1, q2, q3 = qmul(st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3], i0, i1, i2, i3)
@@ -436,17 +439,22 @@ def _walk(par, st, dt):
     st[S_WKU] += (0.0 - u0) * dt
     st[S_WKU + 1] += (0.0 - u1) * dt
     st[S_WKU + 2] += (st[S_G] - u2) * dt
+    for i in range(3):
+        st[S_WKUS + i] += st[S_WKU + i]
     st[S_WKK] += 1.0
     if st[S_WKK] < par[C_WKSUB]:
         return
     st[S_WKK] = 0.0
     n = int(st[S_WKLEN])
+    if _tilt_leak(par, st) > st[S_WMS] * par[C_DT]:
+        n = 0  # the tilt too uncertain: the ring emptied, as in the oracle
     if n == WALK_LONG + 1:
         for j in range(3 * WALK_LONG):
             st[S_WKRING + j] = st[S_WKRING + j + 3]
         n -= 1
     for i in range(3):
-        st[S_WKRING + 3 * n + i] = st[S_WKU + i]
+        st[S_WKRING + 3 * n + i] = st[S_WKUS + i] / par[C_WKSUB]
+        st[S_WKUS + i] = 0.0
     n += 1
     st[S_WKLEN] = float(n)
     if n < WALK_LONG + 1:
@@ -467,6 +475,20 @@ def _walk(par, st, dt):
     dev = e - st[S_WKMS]
     st[S_WKMS] += k * dev
     st[S_WKVAR] += k * (dev * dev * (1.0 - k) - st[S_WKVAR])
+
+
+@jit
+def _tilt_leak(par, st):
+    """:meth:`RssUKF._tilt_leak`: a term's leak from a tilt error of the filter's tilt variance
+    (the attitude error's variance across gravity)."""
+    g0, g1, g2 = to_body(st[S_Q], st[S_Q + 1], st[S_Q + 2], st[S_Q + 3], 0.0, 0.0, 1.0)
+    gv = (g0, g1, g2)
+    tilt = 0.0
+    for i in range(3):
+        tilt += st[S_P + (N + 1) * i]
+        for j in range(3):
+            tilt -= gv[i] * st[S_P + N * i + j] * gv[j]
+    return st[S_G] * st[S_G] * tilt * par[C_WKSTEP] * (WALK_LONG + WALK_SHORT) / 3.0
 
 
 @jit
