@@ -559,7 +559,8 @@ def matching_profile(s: Scenario) -> str | None:
     for name in builtin_tools():
         tool = ToolDescription.load(name)
         have = {"sensor_angle_deg": 0.0, **tool.meta()}
-        if tool.identity_axes and all(k in have and np.isclose(have[k], want[k]) for k in TOOL_MATCH_KEYS):
+        same = (k in have and bool(np.all(np.isclose(have[k], want[k]))) for k in TOOL_MATCH_KEYS)
+        if tool.identity_axes and all(same):
             return name
     return None
 

@@ -59,7 +59,8 @@ Beyond the paper's filter (which rotates its state at the earth rate only):
   flagged ``GATED``.
 
 - bad input never stops it and never makes it emit NaN: non-finite samples (``MISSING``), readings
-  at a sensor's full scale (``SATURATED``, ranges from the stream meta), gaps in time (``GAP``),
+  at a sensor's full scale on any axis (``SATURATED``, ranges from the stream meta: one number, or
+  three for the x, y and z axes), gaps in time (``GAP``),
   repeated or backward time (not used), a magnetometer whose total field or dip is off the
   reference (``MAG_DISTURBED``: accelerometer-only update); before the first usable sample it
   reports a finite know-nothing estimate (sigma pi, ``SETTLING``);
@@ -120,7 +121,13 @@ from rssbench.filter.geometry.attitude import (
 )
 from rssbench.filter.geometry.survey import magnetic_toolface
 from rssbench.filter.interface.base import AttitudeEstimate, AttitudeFilter, FilterConfig
-from rssbench.filter.interface.guard import MIN_ACCEL_MPS2, MIN_FIELD_NT, RESTART_GAP_S
+from rssbench.filter.interface.guard import (
+    MIN_ACCEL_MPS2,
+    MIN_FIELD_NT,
+    RANGE_KEYS,
+    RESTART_GAP_S,
+    full_scales,
+)
 from rssbench.filter.interface.guard import PHYSICAL_LIMITS as _LIMITS
 from rssbench.filter.unscented.sigma_points import MerweScaledSigmaPoints
 from rssbench.filter.unscented.transform import unscented_transform
@@ -135,7 +142,8 @@ GATE_MARGIN = 4.0
 GATE_CHI2 = {3: 16.27 * GATE_MARGIN, 4: 18.47 * GATE_MARGIN, 6: 22.46 * GATE_MARGIN}
 
 #: the guard's physical limits (filter/interface/guard.py) by the stream option each one caps:
-#: rss-ukf applies them in its kernel, where the stream states no smaller full scale; it checks
+#: rss-ukf applies them in its kernel, per axis, where the stream states no smaller full scale (the
+#: guard's :func:`~rssbench.filter.interface.guard.full_scales`); it checks
 #: the dead magnetometer (``MIN_FIELD_NT``) and restarts after ``RESTART_GAP_S`` there too
 _UNITS = {"accel": "mps2", "mag": "nT", "gyro": "rps"}
 PHYSICAL_LIMITS = {f"{k}_range_{_UNITS[k]}": v for k, v in _LIMITS.items()}
@@ -433,10 +441,13 @@ class RssUKF(AttitudeFilter):
         self.delay_s = a_delay - self.lead_s
         self.mag_delay_s = m_delay - self.lead_s
         self._field_meta = meta.get("field_ned_nT")
-        # A reading at (or beyond) a sensor's full scale is clipped: not used, flagged SATURATED.
+        # A reading at (or beyond) a sensor's full scale on any axis is clipped: not used, flagged
+        # SATURATED. Per axis (x, y, z, tool axes) the guard's full scale (its one rule,
+        # full_scales), capped at the physical limit.
+        scales = full_scales(meta)
+        #: meta key -> ``(3,)``: a reading is usable where ``|v_i| < limit_i`` on every axis
         self._limits = {
-            key: min(float(meta[key]) * (1.0 - 1e-9) if meta.get(key) else np.inf, limit)
-            for key, limit in PHYSICAL_LIMITS.items()
+            key: np.minimum(scales.get(sensor, np.inf), _LIMITS[sensor]) for sensor, key in RANGE_KEYS.items()
         }
         self._bstate = p.mag_bias_state and p.use_mag and not p.mag_heading_only
         self.points = MerweScaledSigmaPoints(STATE_DIM, p.alpha, p.beta, p.kappa)
@@ -992,8 +1003,8 @@ class RssUKF(AttitudeFilter):
 
     # -- stepping -------------------------------------------------------------------------------
     def _usable(self, v: np.ndarray, limit_key: str) -> bool:
-        """Finite and inside the sensor's full scale."""
-        return bool(np.all(np.isfinite(v)) and np.max(np.abs(v)) < self._limits[limit_key])
+        """Finite and inside the sensor's full scale on every axis (``|v_i| < limit_i``)."""
+        return bool(np.all(np.isfinite(v)) and np.all(np.abs(v) < self._limits[limit_key]))
 
     def _input_flags(self, frame: SensorFrame) -> tuple[bool, bool, int]:
         """Whether the accelerometer and the magnetometer can be used, and the flags that say why not."""

@@ -8,6 +8,7 @@ Accelerometer values use the gravity convention: at rest the reading is ``C_nb^T
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -21,6 +22,32 @@ Array = NDArray[np.float64]
 
 #: a time step longer than this many nominal sample intervals is a gap (flagged ``Quality.GAP``)
 GAP_FACTOR = 3.0
+
+
+#: the stream meta keys of the sensors' full scales (a reading at or beyond one is saturated):
+#: each one number (every axis) or three, the x, y and z axes' (tool axes)
+RANGE_KEYS = {"accel": "accel_range_mps2", "mag": "mag_range_nT", "gyro": "gyro_range_rps"}
+
+
+def range_expected(value: Any, hi: float, unit: str = "", axes: str = "x, y, z") -> str | None:
+    """None where ``value`` is a full scale a reader accepts, else what was expected (for the
+    reader's one-line :class:`~rssbench.errors.InputError`, which names the key and the value).
+
+    A full scale is one number, 0 to ``hi`` (0: unknown), for every axis, or a list of three
+    numbers, each above 0 and at most ``hi``, for the x, y and z axes (``axes``: how the
+    message names them)."""
+    unit = f" {unit}" if unit else ""
+
+    def number(v: Any) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+    if isinstance(value, (list, tuple)):
+        if len(value) == 3 and all(number(v) and 0 < v <= hi for v in value):
+            return None
+        return f"expected 3 numbers ({axes}), each above 0 and at most {hi:g}{unit}, or one number"
+    if number(value) and 0 <= value <= hi:
+        return None
+    return f"expected a number 0 to {hi:g}{unit}"
 
 
 class Quality(enum.IntFlag):

@@ -44,7 +44,7 @@ from rssbench.errors import InputError
 from rssbench.sim.arrowcols import column_float64
 from rssbench.sim.atomic import partial_path
 from rssbench.sim.site import GRAVITY_RANGE_MPS2
-from rssbench.sim.stream import SensorStream, Truth, first_non_increasing
+from rssbench.sim.stream import RANGE_KEYS, SensorStream, Truth, first_non_increasing, range_expected
 
 ACCEL = ("ax_mps2", "ay_mps2", "az_mps2")
 MAG = ("mx_nT", "my_nT", "mz_nT")
@@ -424,7 +424,8 @@ def _stream_from_table(
 
 
 #: the numbers of a stream's metadata that the filters read, and the range a real one lies in
-#: (gravity: the one range of ``--gravity`` and a sidecar's ``[site] g_mps2``)
+#: (gravity: the one range of ``--gravity`` and a sidecar's ``[site] g_mps2``); a full scale
+#: (``*_range_*``) may also be three numbers, the x, y and z axes' (tool axes), each above 0
 META_LIMITS: dict[str, tuple[float, float]] = {
     "dt_s": (1e-6, 3600.0),
     "sample_rate_hz": (1e-3, 1e6),
@@ -447,6 +448,10 @@ META_LIMITS: dict[str, tuple[float, float]] = {
 }
 
 
+#: the metadata keys that are a sensor's full scale
+RANGE_META_KEYS = frozenset(RANGE_KEYS.values())
+
+
 def _file_meta(path: Path, schema: pa.Schema) -> dict:
     """The stream meta of a file: its source, and the ``rssbench`` schema metadata of Parquet."""
     meta = {"source": str(path)}
@@ -463,6 +468,11 @@ def _file_meta(path: Path, schema: pa.Schema) -> dict:
         for key, (lo, hi) in META_LIMITS.items():
             value = extra.get(key)
             if value is None:
+                continue
+            if key in RANGE_META_KEYS:  # a full scale: one number (every axis) or x, y, z
+                expected = range_expected(value, hi)
+                if expected is not None:
+                    raise InputError(f"{path}: metadata {key}: {value!r}, {expected}")
                 continue
             number = isinstance(value, (int, float)) and not isinstance(value, bool)
             if not (number and lo <= value <= hi):  # NaN and infinities fail the range test
@@ -737,8 +747,7 @@ class StreamWriter:
             if self.kind == "parquet":
                 import json
 
-                scalar = {k: v for k, v in self.meta.items() if isinstance(v, (int, float, str, bool))}
-                table = table.replace_schema_metadata({"rssbench": json.dumps(scalar)})
+                table = table.replace_schema_metadata({"rssbench": json.dumps(_json_meta(self.meta))})
                 self._writer = pq.ParquetWriter(self._tmp, table.schema)
             else:
                 self._writer = pacsv.CSVWriter(self._tmp, table.schema)
@@ -771,6 +780,18 @@ class StreamWriter:
             self.abort()
 
 
+def _json_meta(meta: dict) -> dict:
+    """The meta a Parquet file keeps: its scalars, and a full scale given per axis (three
+    numbers, :data:`RANGE_META_KEYS`) as a list."""
+    out = {}
+    for k, v in meta.items():
+        if isinstance(v, (int, float, str, bool)):
+            out[k] = v
+        elif k in RANGE_META_KEYS and isinstance(v, (list, tuple, np.ndarray)) and len(v) == 3:
+            out[k] = [float(x) for x in v]
+    return out
+
+
 def write_stream(stream: SensorStream, path: str | Path) -> Path:
     """Write ``stream`` as CSV or Parquet (by suffix), atomically (a partial file, then
     ``os.replace``). Parquet also keeps the stream's meta."""
@@ -783,9 +804,8 @@ def write_stream(stream: SensorStream, path: str | Path) -> Path:
         else:
             import json
 
-            scalar = (int, float, str, bool)
-            scalar_meta = {k: v for k, v in stream.meta.items() if isinstance(v, scalar) and k != "source"}
-            table = table.replace_schema_metadata({"rssbench": json.dumps(scalar_meta)})
+            meta = _json_meta({k: v for k, v in stream.meta.items() if k != "source"})
+            table = table.replace_schema_metadata({"rssbench": json.dumps(meta)})
             pq.write_table(table, tmp)
         os.replace(tmp, path)
     finally:

@@ -11,7 +11,9 @@ A tool description is a TOML file (``--tool FILE.toml``, or a built-in profile b
     radius_m = 0.0                 # the sensor's distance from the tool (spin) axis
     angle_deg = 0.0                # its angular position about the axis, from tool x toward tool y
     delay_s = 0.0                  # the chain's group delay (the reading is this late)
-    range_mps2 = 160.0             # full scale (a reading at it is saturated); 0 or absent: unknown
+    range_mps2 = 160.0             # full scale (a reading at it is saturated); 0 or absent: unknown;
+                                   # or one per sensor axis, [x, y, z] (each > 0; the stream meta
+                                   # gets them in tool axes)
     noise_mps2 = 0.01              # white noise, 1-sigma per sample (kept in the stream's meta;
                                    # rss-ukf measures its accelerometer's and gyro's white noise
                                    # from the readings and reads neither this nor noise_rps)
@@ -48,7 +50,7 @@ from typing import Any
 import numpy as np
 
 from rssbench.errors import InputError
-from rssbench.sim.stream import SensorStream
+from rssbench.sim.stream import SensorStream, range_expected
 from rssbench.sim.tomlfile import parse_toml, read_toml
 
 _AXIS_NAMES = {"x": 0, "y": 1, "z": 2}
@@ -110,10 +112,11 @@ def axes_matrix(axes: tuple[str, str, str], source: str) -> np.ndarray:
 
 @dataclass(frozen=True)
 class SensorMount:
-    """One sensor's axes and numbers (None: not given)."""
+    """One sensor's axes and numbers (None: not given; a full scale per sensor axis: a tuple of
+    three, x, y, z)."""
 
     axes: tuple[str, str, str] = _IDENTITY
-    numbers: dict[str, float] = field(default_factory=dict)
+    numbers: dict[str, Any] = field(default_factory=dict)
     convention: str = "gravity"
 
 
@@ -214,7 +217,12 @@ class ToolDescription:
         return replace(stream, **changes)
 
     def meta(self) -> dict[str, Any]:
-        """The stream meta keys this description gives (only what it states)."""
+        """The stream meta keys this description gives (only what it states).
+
+        A full scale given per sensor axis (``range_mps2 = [x, y, z]``) is given in tool axes, as
+        the stream's columns are (:meth:`to_tool_axes`): tool axis ``j`` has the full scale of
+        the sensor axis that reads it, :math:`r^{tool}_j = \\sum_i |M_{ij}| r^{sensor}_i`
+        (magnitudes: a signed permutation keeps them)."""
         a, m, g = self.accelerometer.numbers, self.magnetometer.numbers, self.gyro.numbers
         out: dict[str, Any] = {"tool": self.name}
         pairs = (
@@ -223,9 +231,9 @@ class ToolDescription:
             ("sensor_delay_s", a.get("delay_s")),
             ("mag_delay_s", m.get("delay_s")),
             ("gyro_delay_s", g.get("delay_s")),
-            ("accel_range_mps2", a.get("range_mps2")),
-            ("mag_range_nT", m.get("range_nT")),
-            ("gyro_range_rps", g.get("range_rps")),
+            ("accel_range_mps2", self._tool_range(self.accelerometer, "range_mps2", "accelerometer")),
+            ("mag_range_nT", self._tool_range(self.magnetometer, "range_nT", "magnetometer")),
+            ("gyro_range_rps", self._tool_range(self.gyro, "range_rps", "gyro")),
             ("accel_noise_mps2", a.get("noise_mps2")),
             ("accel_bias_mps2", a.get("bias_mps2")),
             ("mag_noise_nT", m.get("noise_nT")),
@@ -234,6 +242,15 @@ class ToolDescription:
         )
         out.update({k: v for k, v in pairs if v is not None})
         return out
+
+    def _tool_range(self, mount: SensorMount, key: str, table: str) -> float | list[float] | None:
+        """A sensor's full scale as the stream meta gives it: one number as stated, three (per
+        sensor axis) turned into tool axes."""
+        value = mount.numbers.get(key)
+        if not isinstance(value, tuple):
+            return value
+        m = np.abs(axes_matrix(mount.axes, f"{self.source}: {table}."))
+        return [float(v) for v in m.T @ np.asarray(value)]
 
     def summary(self) -> str:
         """One line: the tool's name and what it states."""
@@ -259,7 +276,7 @@ def _signed_columns(rows: np.ndarray, m: np.ndarray) -> np.ndarray:
 
 
 def _mount(table: dict[str, Any], sensor: str, limits: dict, source: str) -> SensorMount:
-    numbers: dict[str, float] = {}
+    numbers: dict[str, Any] = {}  # a number each, a full scale per sensor axis a tuple of three
     axes = _IDENTITY
     convention = "gravity"
     for key, value in table.items():
@@ -273,6 +290,11 @@ def _mount(table: dict[str, Any], sensor: str, limits: dict, source: str) -> Sen
             if value not in _CONVENTIONS:
                 raise InputError(f"{where} = {value!r}, expected one of {list(_CONVENTIONS)}")
             convention = value
+        elif key.startswith("range_") and isinstance(value, list):  # per sensor axis: x, y, z
+            expected = range_expected(value, limits[key][1], limits[key][2], axes="the sensor's x, y, z")
+            if expected is not None:
+                raise InputError(f"{where} = {value!r}, {expected}")
+            numbers[key] = tuple(float(v) for v in value)
         elif key in limits:
             lo, hi, unit = limits[key]
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):

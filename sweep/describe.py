@@ -254,10 +254,24 @@ def tool_mismatches(tool: ToolDescription | None, facts: dict[str, Any]) -> list
         return []
     out = []
     for key, value in tool.meta().items():
-        if key in _SENSOR_FACTS and key in facts and not math.isclose(value, facts[key], rel_tol=1e-9):
+        if key not in _SENSOR_FACTS or key not in facts:
+            continue
+        sim = facts[key]
+        pairs = zip(_axes(value), _axes(sim), strict=True)  # a full scale may be per axis
+        same = all(math.isclose(a, b, rel_tol=1e-9) for a, b in pairs)
+        if not same:
             where = _SENSOR_FACTS[key] or "derived from its chain"
-            out.append(f"{key} {value:g} (simulated {facts[key]:g}, {where})")
+            out.append(f"{key} {_text(value)} (simulated {_text(sim)}, {where})")
     return out
+
+
+def _axes(value: Any) -> list[float]:
+    """A value as three axes' (a full scale may be per axis; one number: every axis's)."""
+    return [float(v) for v in value] if isinstance(value, list) else [float(value)] * 3
+
+
+def _text(value: Any) -> str:
+    return "[" + ", ".join(f"{v:g}" for v in value) + "]" if isinstance(value, list) else f"{value:g}"
 
 
 def sensor_facts(sim_meta: dict[str, Any], scenario: dict[str, Any]) -> dict[str, Any]:

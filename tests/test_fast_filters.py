@@ -439,6 +439,40 @@ def test_rss_ukf_matches_its_oracle_on_stream_variants(mujoco_stream, paper_stre
     assert_matches_oracle(FastRssUKF(cfg).run(base), RssUKF(cfg).run(base))
 
 
+def test_rss_ukf_per_axis_full_scales_match_the_oracle(mujoco_stream):
+    """Full scales per axis (x, y, z): a reading above another axis' full scale but inside its
+    own is used, one at its own axis' full scale is saturated, in the kernel (three parameter
+    slots per sensor) as in the oracle, and the estimates equal the oracle's; the same readings
+    judged against one number (the smallest axis') are saturated. (The spinning, off-axis
+    sensor reads up to 44 m/s^2 on x and y, 9 on z; 48,000 and 21,000 nT; 0.02 and 12.6 rad/s.)"""
+    s = cut(mujoco_stream, 400)
+    accel, mag, gyro = s.accel_mps2.copy(), s.mag_nT.copy(), s.gyro_rps.copy()
+    a_rng, m_rng, g_rng = [60.0, 60.0, 20.0], [6e4, 6e4, 3e4], [20.0, 20.0, 15.0]
+    used = {"accel": 100, "mag": 150, "gyro": 200}  # x above z's full scale, inside its own
+    accel[used["accel"], 0] = 50.0
+    mag[used["mag"], 0] = -5.5e4
+    gyro[used["gyro"], 0] = 18.0
+    sat = {"accel": 120, "mag": 170, "gyro": 220}  # z at its own full scale
+    accel[sat["accel"], 2] = a_rng[2]
+    mag[sat["mag"], 2] = -m_rng[2]
+    gyro[sat["gyro"], 2] = g_rng[2]
+    meta = {**s.meta, "accel_range_mps2": a_rng, "mag_range_nT": m_rng, "gyro_range_rps": g_rng}
+    s = replace(s, accel_mps2=accel, mag_nT=mag, gyro_rps=gyro, meta=meta)
+    cfg = FilterConfig.from_stream(s)
+    fast, ref = FastRssUKF(cfg).run(s), RssUKF(cfg).run(s)
+    assert_matches_oracle(fast, ref)
+    q = fast.quality
+    for k in used.values():
+        assert not q[k] & Quality.SATURATED, k
+    for k in sat.values():
+        assert q[k] & Quality.SATURATED, k
+    assert np.count_nonzero(q & Quality.SATURATED) == len(sat)
+    one = {"accel_range_mps2": min(a_rng), "mag_range_nT": min(m_rng), "gyro_range_rps": min(g_rng)}
+    scalar = replace(s, meta={**s.meta, **one})
+    q1 = FastRssUKF(FilterConfig.from_stream(scalar)).run(scalar).quality
+    assert all(q1[k] & Quality.SATURATED for k in (*used.values(), *sat.values()))
+
+
 def test_rss_ukf_live_frames_repeated_time_and_missing_channels(mujoco_stream):
     """step() on frames a live source could send: a repeated time stamp, time running backwards,
     a frame without its magnetometer or gyro; compiled step == oracle step, and run == step."""

@@ -32,12 +32,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from rssbench.sim.stream import GAP_FACTOR, Quality, SensorFrame, SensorStream
+from rssbench.errors import InputError
+from rssbench.sim.stream import GAP_FACTOR, RANGE_KEYS, Quality, SensorFrame, SensorStream
 
 if TYPE_CHECKING:
     from rssbench.filter.interface.base import AttitudeEstimate
@@ -59,19 +60,58 @@ MIN_ACCEL_MPS2 = 0.05
 RESTART_GAP_S = 60.0
 
 _CHANNEL = {"accel": "accel_mps2", "mag": "mag_nT", "gyro": "gyro_rps"}
-#: the configuration's (stream meta's) full-scale keys: a reading at or beyond one is saturated
-RANGE_KEYS = {"accel": "accel_range_mps2", "mag": "mag_range_nT", "gyro": "gyro_range_rps"}
+# RANGE_KEYS (imported: rssbench.sim.stream's): the configuration's (stream meta's) full-scale
+# keys; a reading at or beyond one is saturated; each is one number (every axis) or three (x, y, z
+# in tool axes: axis_full_scale)
+
+#: the one margin of every range check: a reading at ``(1 - RANGE_MARGIN)`` of its full scale or
+#: beyond is saturated (a full scale given as the decoded raw limit is met to round-off)
+RANGE_MARGIN = 1e-9
 
 
-def full_scales(options: dict) -> dict[str, float]:
-    """Each sensor's full scale the configuration states (``*_range_*``, SI), where it is given
-    and positive: a reading at it (to 1e-9) or beyond is saturated, as ``rss-ukf`` judges it."""
+def axis_full_scale(value: Any, key: str = "full scale") -> Array | None:
+    """The per-axis full scale a range key's ``value`` states, ``(3,)`` in its axes, or None
+    where it states none (None, 0).
+
+    One number is every axis' full scale; three are the x, y and z axes' (an axis at 0 or
+    non-finite: unknown there, ``inf``). Anything else is an
+    :class:`~rssbench.errors.InputError` naming ``key`` (the readers check their input first,
+    :func:`rssbench.sim.stream.range_expected`)."""
+    if value is None:
+        return None
+    try:
+        v = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        v = np.empty(0)
+    if v.ndim == 0:
+        return None if not v else np.full(3, float(v))  # (NaN: truthy, as before)
+    if v.shape != (3,):
+        raise InputError(f"filter option {key}: {value!r}, expected a number or 3 numbers (x, y, z)")
+    if not np.any(v):
+        return None
+    return np.where(np.isfinite(v) & (v != 0.0), v, np.inf)
+
+
+def full_scales(options: dict) -> dict[str, Array]:
+    r"""Each sensor's full scale the configuration states (``*_range_*``, SI), per axis (x, y, z,
+    tool axes; one number given: every axis), where it is given and positive: a reading at it
+    (to :data:`RANGE_MARGIN`) or beyond on any axis is saturated, as ``rss-ukf`` judges it.
+
+    Returns
+    -------
+    dict
+        Sensor (``"accel"``, ``"mag"``, ``"gyro"``) -> ``(3,)`` limits
+        :math:`L_i = r_i (1 - 10^{-9})`, :math:`r_i` the axis' full scale (``inf``: unknown); a
+        reading :math:`v` is saturated where :math:`|v_i| \ge L_i` for some axis :math:`i`."""
     out = {}
     for key, name in RANGE_KEYS.items():
-        value = options.get(name)
-        if value:
-            out[key] = float(value) * (1.0 - 1e-9)
+        value = axis_full_scale(options.get(name), name)
+        if value is not None:
+            out[key] = value * (1.0 - RANGE_MARGIN)
     return out
+
+
+_NO_RANGE = (math.inf, math.inf, math.inf)
 _PLACEHOLDER_Q = np.array([1.0, 0.0, 0.0, 0.0])  # the quaternion of inclination, azimuth, toolface 0
 
 
@@ -86,16 +126,20 @@ class Guard:
     screens_itself : the filter applies the physical limits, the dead-magnetometer check and the
         restart itself (``rss-ukf``): the guard leaves those to it.
     has_sigma : the filter reports sigmas (the placeholder's are then pi).
-    ranges : the sensors' full scales (:func:`full_scales` of the configuration): a reading at or
-        beyond one is saturated too (a HIL tool's DBC limit, a stream meta's range), for the
-        filters that do not screen themselves.
+    ranges : the sensors' full scales (:func:`full_scales` of the configuration), per axis (a
+        number: every axis): a reading at or beyond its axis' one is saturated too (a HIL tool's
+        DBC limit, a stream meta's range), for the filters that do not screen themselves.
     """
 
     def __init__(
         self, dt_s: float, channels: tuple[str, ...], screens_itself: bool, has_sigma: bool,
-        ranges: dict[str, float] | None = None,
+        ranges: dict[str, Array | float] | None = None,
     ) -> None:  # fmt: skip
-        self.ranges = dict(ranges or {})
+        #: sensor -> ``(3,)`` per-axis limits (a number given: every axis)
+        self.ranges = {
+            k: np.broadcast_to(np.asarray(v, dtype=np.float64), (3,)) for k, v in (ranges or {}).items()
+        }
+        self._full = {k: tuple(v.tolist()) for k, v in self.ranges.items()}  # the live path's floats
         self.gap_s = GAP_FACTOR * dt_s
         self.channels = channels
         self.screens_itself = screens_itself
@@ -160,9 +204,10 @@ class Guard:
             a, b, c = x.tolist()
             unusable = False
             if not self.screens_itself:
-                lim, full = PHYSICAL_LIMITS[key], self.ranges.get(key, math.inf)
+                lim = PHYSICAL_LIMITS[key]
+                fa, fb, fc = self._full.get(key, _NO_RANGE)
                 over = abs(a) > lim or abs(b) > lim or abs(c) > lim
-                if over or abs(a) >= full or abs(b) >= full or abs(c) >= full:  # (NaN: neither)
+                if over or abs(a) >= fa or abs(b) >= fb or abs(c) >= fc:  # (NaN: neither)
                     flags |= Quality.SATURATED
                     unusable = True
                 elif key == "mag" and math.sqrt(a * a + b * b + c * c) < MIN_FIELD_NT:

@@ -130,8 +130,8 @@ N, NPTS = STATE_DIM, 2 * STATE_DIM + 1
 # -- configuration vector -------------------------------------------------------------------------
 _C, C_SIZE = _layout(
     [
-        ("g", 1), ("gap_dt", 1), ("radius", 1), ("delay", 1), ("mag_delay", 1), ("lim_a", 1), ("lim_m", 1),
-        ("lim_w", 1), ("wie", 3), ("wm", NPTS), ("wc", NPTS), ("c", 1), ("use_gyro", 1), ("use_mag", 1),
+        ("g", 1), ("gap_dt", 1), ("radius", 1), ("delay", 1), ("mag_delay", 1), ("lim_a", 3), ("lim_m", 3),
+        ("lim_w", 3), ("wie", 3), ("wm", NPTS), ("wc", NPTS), ("c", 1), ("use_gyro", 1), ("use_mag", 1),
         ("use_vib", 1), ("use_gate", 1), ("align_s", 1), ("field_tol", 1), ("dip_tol", 1),
         ("gyro_noise", 1), ("bias_walk", 1), ("vib_std", 1), ("vib_tau", 1), ("accel_var", 1),
         ("mag_var", 1), ("p0_att", 1), ("p0_bias", 1), ("field_on", 1), ("field", 3), ("noise_on", 1),
@@ -314,11 +314,12 @@ def rss_reset(par: np.ndarray, st: np.ndarray) -> None:
 
 # -- small helpers --------------------------------------------------------------------------------
 @jit
-def _usable(v0, v1, v2, limit):
-    """Finite and inside the sensor's full scale."""
+def _usable(v0, v1, v2, par, k):
+    """Finite and inside the sensor's full scale on every axis: ``par[k : k + 3]``, the x, y and z
+    axes' limits (:meth:`RssUKF._usable`)."""
     if not (math.isfinite(v0) and math.isfinite(v1) and math.isfinite(v2)):
         return False
-    return max(abs(v0), abs(v1), abs(v2)) < limit
+    return abs(v0) < par[k] and abs(v1) < par[k + 1] and abs(v2) < par[k + 2]
 
 
 @jit
@@ -829,7 +830,7 @@ def _rate(par, st, t, has_mag, b0, b1, b2, has_gyro, w0, w1, w2):
     ``GAP_FACTOR`` intervals of the last, that reading held; after longer, the magnetic toolface's
     turn since the last magnetometer sample (kept on every sample) about the tool axis, or the
     last rate held; plus the earth rate."""
-    gyro_now = par[C_USE_GYRO] != 0.0 and has_gyro and _usable(w0, w1, w2, par[C_LIMW])
+    gyro_now = par[C_USE_GYRO] != 0.0 and has_gyro and _usable(w0, w1, w2, par, C_LIMW)
     mag_finite = has_mag and math.isfinite(b0) and math.isfinite(b1) and math.isfinite(b2)
     had, prev, prev_t = st[S_MTFSET] != 0.0, st[S_MTF], st[S_MTFT]
     mtf = 0.0
@@ -1513,7 +1514,7 @@ def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w
         quality |= GAP
     # input flags
     accel_finite = math.isfinite(a0) and math.isfinite(a1) and math.isfinite(a2)
-    accel_ok = accel_finite and _usable(a0, a1, a2, par[C_LIMA])
+    accel_ok = accel_finite and _usable(a0, a1, a2, par, C_LIMA)
     dead = accel_ok and math.sqrt(a0 * a0 + a1 * a1 + a2 * a2) < MIN_ACCEL_MPS2
     if not accel_finite or dead:
         accel_ok = False  # missing, or a dead sensor's zeros, as in the oracle
@@ -1523,14 +1524,14 @@ def rss_step(par, st, v, t, a0, a1, a2, has_mag, b0, b1, b2, has_gyro, w0, w1, w
     mag_ok = False
     if has_mag and par[C_USE_MAG] != 0.0:
         mag_finite = math.isfinite(b0) and math.isfinite(b1) and math.isfinite(b2)
-        mag_ok = mag_finite and _usable(b0, b1, b2, par[C_LIMM])
+        mag_ok = mag_finite and _usable(b0, b1, b2, par, C_LIMM)
         if not mag_ok:
             quality |= SATURATED if mag_finite else MISSING
         elif math.sqrt(b0 * b0 + b1 * b1 + b2 * b2) < MIN_FIELD_NT:
             mag_ok = False  # a dead or shielded magnetometer, as in the oracle
             quality |= MAG_DISTURBED
     if par[C_USE_GYRO] != 0.0 and has_gyro and math.isfinite(w0) and math.isfinite(w1) and math.isfinite(w2):
-        if not _usable(w0, w1, w2, par[C_LIMW]):
+        if not _usable(w0, w1, w2, par, C_LIMW):
             quality |= SATURATED
     if st[S_T0SET] == 0.0:
         st[S_T0], st[S_T0SET] = t, 1.0
@@ -1718,8 +1719,9 @@ def rss_config(filt: RssUKF) -> np.ndarray:
     par[C_MIDPOINT] = 1.0 if p.rate_midpoint else 0.0
     par[C_DIPB] = 1.0 if p.dip_from_budget else 0.0
     lim = filt._limits
-    par[C_LIMA], par[C_LIMM] = lim["accel_range_mps2"], lim["mag_range_nT"]
-    par[C_LIMW] = lim["gyro_range_rps"]
+    par[C_LIMA : C_LIMA + 3] = lim["accel_range_mps2"]  # per axis, x, y, z (tool axes)
+    par[C_LIMM : C_LIMM + 3] = lim["mag_range_nT"]
+    par[C_LIMW : C_LIMW + 3] = lim["gyro_range_rps"]
     par[C_WIE : C_WIE + 3] = filt._w_ie_n
     par[C_WM : C_WM + NPTS] = filt.points.Wm
     par[C_WC : C_WC + NPTS] = filt.points.Wc

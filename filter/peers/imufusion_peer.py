@@ -4,8 +4,9 @@ complementary filter), through the PyPI package ``imufusion`` (its C core, singl
 Settings: Fusion's NED convention (set as an attribute: the 1.3.3 constructor drops it), so its
 quaternion rotates tool vectors into NED directly; gain 0.5, acceleration and magnetic rejection
 10 deg, rejection timeout 5 s (the settings of Fusion's own "advanced" example); gyroscope range
-from the stream's ``gyro_range_rps`` where known (else off); its gyroscope ``Bias`` (offset)
-estimator in front, as in that example. Option keys (``FilterConfig.options``):
+from the stream's ``gyro_range_rps`` where known (per axis: the smallest axis'; else off); its
+gyroscope ``Bias`` (offset) estimator in front, as in that example. Option keys
+(``FilterConfig.options``):
 ``imufusion_gain``, ``imufusion_acceleration_rejection_deg``, ``imufusion_magnetic_rejection_deg``,
 ``imufusion_rejection_timeout_s``, ``imufusion_bias``.
 
@@ -43,6 +44,7 @@ import imufusion
 import numpy as np
 
 from rssbench.filter.interface.base import AttitudeEstimate, AttitudeFilter, AttitudeStream, FilterConfig
+from rssbench.filter.interface.guard import axis_full_scale
 from rssbench.filter.peers.common import (
     NT_PER_UT,
     GyroHold,
@@ -71,7 +73,10 @@ class ImufusionPeer(AttitudeFilter):
         super().__init__(config)
         o = config.options
         rate = 1.0 / float(config.dt_s)
-        gyro_range = o.get("gyro_range_rps")
+        # Fusion's one gyroscope range: the smallest axis' (per-axis full scales: the guard makes a
+        # reading at its own axis' full scale NaN before Fusion sees it)
+        axes = axis_full_scale(o.get("gyro_range_rps"), "gyro_range_rps")
+        gyro_range = float(np.min(axes)) if axes is not None and np.isfinite(np.min(axes)) else 0.0
         self._settings = dict(
             sample_rate=rate,
             gain=float(o.get("imufusion_gain", 0.5)),
