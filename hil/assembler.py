@@ -57,8 +57,9 @@ reaches the filter. A sample without an accelerometer frame is dropped (counted 
 
 A frame with a value at its signal's raw limit (``Decoded.saturated``) is counted and flags its
 sample ``SATURATED``; its values reach the filter as decoded, at full scale, as a recorded
-stream's do, and the filter's own range check decides (``*_range_*`` in its configuration: the
-DBC's, :meth:`~rssbench.hil.dbc.Codec.full_scale`, where the tool gives none or a wider one).
+stream's do, and the filter's own range check decides (``*_range_*`` in its configuration, per
+axis: the DBC's, :meth:`~rssbench.hil.dbc.Codec.full_scale`, where the tool gives none or a wider
+one).
 So live and offline agree: a saturated gyro is not held as a missing one is.
 
 Frames of a sample already sent on, or older than the one being filled, are *late*, a counter at

@@ -26,7 +26,7 @@ import numpy as np
 
 from rssbench.errors import InputError
 
-# the stream meta key of each sensor role's full scale: the filters' range checks' own table
+# the stream meta key of each sensor role's full scale (per axis): the filters' range checks' own table
 from rssbench.filter.interface.guard import RANGE_KEYS
 from rssbench.sim.tomlfile import read_toml
 
@@ -570,25 +570,48 @@ class Codec:
         spec = self.roles.get("attitude")
         return spec is not None and "quality" in spec.signals and spec.signals["quality"].raw_max >= 0x1FF
 
-    def full_scale(self) -> dict[str, float]:
-        """Each sensor role's full scale in SI, keyed as the stream meta has it
-        (:data:`~rssbench.filter.interface.guard.RANGE_KEYS`).
+    def full_scale(self) -> dict[str, list[float]]:
+        r"""Each sensor role's full scale in SI per axis, in tool axes, keyed as the stream meta
+        has it (:data:`~rssbench.filter.interface.guard.RANGE_KEYS`).
 
-        Per axis signal (``x``, ``y``, ``z``) that can saturate (:attr:`SignalSpec.bipolar`), the
-        smaller magnitude of the values at its two raw limits, computed as :meth:`decode` computes
-        them; per role the smallest over its axis signals. A reading that :meth:`decode` calls
-        saturated is so at or beyond it, in tool axes too (a signed permutation keeps
-        magnitudes). A role without such a signal has none."""
-        out: dict[str, float] = {}
+        Per axis signal (``x``, ``y``, ``z``, sensor axes) that can saturate
+        (:attr:`SignalSpec.bipolar`), the smaller magnitude of the values at its two raw limits,
+        computed as :meth:`decode` computes them,
+
+        .. math:: r_i = \min(|(\mathrm{raw}_{min} s + o) u|, |(\mathrm{raw}_{max} s + o) u|)
+
+        (``s``, ``o`` the signal's factor and offset, ``u`` the role's ``unit_scale``); where a
+        role is spread over several messages, per axis the smallest over the parts that carry
+        it. The tool's axes (:attr:`tool_axes`, the signed permutation ``M`` with
+        ``sensor = M tool``) then give tool axis ``j`` the full scale of the sensor axis ``i``
+        that reads it (:math:`M_{ij} \ne 0`: magnitudes, no signs). A reading that :meth:`decode`
+        calls saturated is so at or beyond its axis' full scale; a reading one step inside the
+        wider raw limit (raw -32767 of a signed 16-bit signal, whose -32768 end is the wider)
+        has the narrower end's magnitude and reads as at full scale too: one magnitude per axis
+        cannot tell the two ends apart, and the narrower one must hold (its raw limit is
+        saturated).
+
+        Returns
+        -------
+        dict
+            Meta key -> ``[x, y, z]`` in tool axes (``inf``: an axis without a signal that can
+            saturate). A role with no such signal has none."""
+        out: dict[str, list[float]] = {}
         for role, key in RANGE_KEYS.items():
-            limits = [
-                min(abs((r * s.scale + s.offset) * p.unit_scale) for r in (s.raw_min, s.raw_max))
-                for p in self.parts.get(role, ())
-                for f, s in p.signals.items()
-                if f in ("x", "y", "z") and s.bipolar
-            ]
-            if limits:
-                out[key] = min(limits)
+            sensor = [math.inf] * 3
+            for p in self.parts.get(role, ()):
+                for i, f in enumerate(("x", "y", "z")):
+                    s = p.signals.get(f)
+                    if s is not None and s.bipolar:
+                        ends = (abs((r * s.scale + s.offset) * p.unit_scale) for r in (s.raw_min, s.raw_max))
+                        sensor[i] = min(sensor[i], *ends)
+            if all(math.isinf(v) for v in sensor):
+                continue
+            m = self.tool_axes.get(role)
+            if m is None:
+                out[key] = sensor
+            else:  # tool j <- the sensor axis i that reads it (tool = M^T sensor)
+                out[key] = [sensor[int(np.argmax(np.abs(m[:, j])))] for j in range(3)]
         return out
 
     def counter_modulo(self) -> int:

@@ -15,10 +15,11 @@ Filter configuration (:func:`filter_config`)
 - Otherwise :class:`FilterConfig`'s defaults (g = 9.78, latitude 36 deg, magnetic azimuth, no
   field model: ``rss-ukf`` takes the first magnetometer sample as its reference field).
 - ``--gravity``, ``--latitude``, ``--declination`` override either.
-- Each sensor's full scale (``accel_range_mps2``, ``mag_range_nT``, ``gyro_range_rps``, what the
-  filters' range checks read) is the DBC's (:meth:`~rssbench.hil.dbc.Codec.full_scale`: the raw
-  limits of its axis signals, where the codec calls a frame saturated) where the scenario and the
-  tool file give none; where they do, the smaller. The assembler passes a saturated reading on as
+- Each sensor's full scale per axis (``accel_range_mps2``, ``mag_range_nT``, ``gyro_range_rps``,
+  what the filters' range checks read; x, y, z in tool axes) is the DBC's
+  (:meth:`~rssbench.hil.dbc.Codec.full_scale`: the raw limits of each axis signal, where the
+  codec calls a frame saturated, turned into tool axes) where the scenario and the tool file give
+  none; where they do, per axis the smaller. The assembler passes a saturated reading on as
   decoded, at full scale, so the filter flags it ``SATURATED`` and does not use it, as offline.
 """
 
@@ -32,6 +33,7 @@ import numpy as np
 
 from rssbench.errors import InputError
 from rssbench.filter.interface.base import FilterConfig
+from rssbench.filter.interface.guard import axis_full_scale
 from rssbench.sim.stream import SensorStream
 
 
@@ -84,13 +86,19 @@ def filter_config(
     return with_ranges(FilterConfig.from_stream(template, **overrides), ranges or {})
 
 
-def with_ranges(cfg: FilterConfig, ranges: dict[str, float]) -> FilterConfig:
-    """``cfg`` with each sensor's full scale (meta key -> SI value) at most ``ranges``': the
-    smaller where ``cfg`` has one (0 or none: unknown), else the one of ``ranges``."""
+def with_ranges(cfg: FilterConfig, ranges: dict[str, Any]) -> FilterConfig:
+    """``cfg`` with each sensor's full scale (meta key -> SI value: one number, or the x, y, z
+    axes' in tool axes) at most ``ranges``', per axis: the smaller where ``cfg`` has one (0 or
+    none: unknown), else the one of ``ranges``. Three equal axes are written as one number (as
+    a stream's meta states it)."""
     options = dict(cfg.options)
     for key, limit in ranges.items():
-        given = options.get(key)
-        options[key] = min(float(given), float(limit)) if given else float(limit)
+        lim = axis_full_scale(limit, key)
+        if lim is None:
+            continue
+        given = axis_full_scale(options.get(key), key)
+        both = lim if given is None else np.minimum(given, lim)
+        options[key] = float(both[0]) if both[0] == both[1] == both[2] else [float(v) for v in both]
     return replace(cfg, options=options) if options != cfg.options else cfg
 
 

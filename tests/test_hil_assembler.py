@@ -159,7 +159,7 @@ def test_saturated_frame_flags_the_sample() -> None:
     # codec's full scale in hil's filter config) then flags it and does not use it, as offline
     assert h.out[1][1] & Quality.SATURATED
     np.testing.assert_array_equal(h.out[1][0].accel_mps2, [163.835, 0.0, 9.8])
-    assert h.out[1][0].accel_mps2[0] == CODEC.full_scale()["accel_range_mps2"]  # at it, exactly
+    assert h.out[1][0].accel_mps2[0] == CODEC.full_scale()["accel_range_mps2"][0]  # x's, exactly
     assert h.status.saturated == 1 and not h.out[0][1] & Quality.SATURATED
     assert np.all(np.isfinite(h.out[0][0].accel_mps2)) and np.all(np.isfinite(h.out[2][0].accel_mps2))
 

@@ -35,7 +35,8 @@ N = 300  #: samples in the log
 T0 = 1.7e9  #: bus time of the first frame
 K_SAT = (200, 201)  #: samples whose gyro z is beyond the DBC's range (sent at its limit)
 K_MISS = 250  #: the sample whose gyro frame is not sent
-#: the built-in DBC's full scales: int16 limits times the factors, the smaller of each pair
+#: the built-in DBC's full scales: int16 limits times the factors, the smaller of each pair (the
+#: same on every axis: one number in the stream meta)
 RANGES = {"accel_range_mps2": 163.835, "mag_range_nT": 131068.0, "gyro_range_rps": 65.534}
 #: the sensor frames' IDs in the built-in DBC and their axis signals
 IDS = {
@@ -99,7 +100,7 @@ def replayed(tmp_path_factory: pytest.TempPathFactory):
 
 
 def test_the_codec_full_scale_is_where_it_calls_a_frame_saturated() -> None:
-    assert CODEC.full_scale() == RANGES
+    assert CODEC.full_scale() == {k: [v] * 3 for k, v in RANGES.items()}  # per axis, x, y, z
     at = CODEC.decode(CODEC.encode("gyro", {"x": 0.0, "y": -1e3, "z": 1e3}))
     assert at.saturated and at.values["z"] == RANGES["gyro_range_rps"] and at.values["y"] == -65.536
     below = CODEC.decode(CODEC.encode("gyro", {"x": 0.0, "y": 0.0, "z": 65.532}))
