@@ -9,21 +9,26 @@ unwrapped to a sample index ``k`` by the frame's bus timestamp ``t`` (rounded to
 sender's frame of sample ``k`` arrives at ``off + k dt + delay`` with ``delay >= 0``: late, never
 early (beyond jitter). So the *arrival line* ``off`` is the minimum of ``t_i - k_i dt`` over the
 accepted frames of the last ``m/2`` samples (a sliding minimum; the newest frame always counts),
-and ``k`` is the largest index congruent to the counter at or below ``(t - off) / dt + 1/2``, but
+and ``k`` is the largest index congruent to the counter at or below ``(t - off) / dt + e``, the
+early margin ``e`` half a sample, plus 1 ms (a latency floor that drops: the line's frames
+queued behind a busy bus or a USB adapter's poll, the next ones not), plus 1,000 ppm of the time
+since the newest sample (the clocks' drift over a silence), at most ``m/4`` samples; but
 no more than ``m/4`` samples past the newest sample's own line (its earliest frame's
 ``t - k dt``); or the index congruent to the counter nearest the newest sample's where that is
 larger (a sender faster than the bus clock, as a test's or a replay at speed: all its frames
 are early). So
 
 - a sender that stalls and then catches up in a burst, nothing lost, gives no gap for a stall of
-  anything under a whole cycle (``m - 1/2`` samples): its frames are late, and lateness is never
+  anything under a whole cycle less the early margin (``m - e`` samples: 14.5 of a 4-bit
+  counter's 16 at 1 kHz, 254.5 of an 8-bit's 256): its frames are late, and lateness is never
   read as a later cycle (the rule before, the index nearest to the last frame's plus the time
   since, read a stall beyond half a cycle as a cycle lost);
 - a loss of any length is placed right when the frames after it are on time (at the line), and
   the newest sample before it was less than ``m/4`` samples late (jitter: its own line is not the
-  reference); a tool silent for seconds, then resuming on time, too, while the clocks drift
-  apart by less than half a sample over the silence (200 ppm: 2,500 samples, 2.5 s at 1 kHz,
-  25 s at 100 Hz);
+  reference); a tool silent for seconds, then resuming on time, too, while its clock runs
+  fast by less than 1,000 ppm over the silence (its frames then early by less than the margin
+  grows; slow, they are late, which the rule allows anyway), or whose latency floor drops by
+  less than 1 ms;
 - a sender that falls behind and stays behind gives no gap (it is late by less than a cycle;
   ``m/2`` samples on, the line is its new one);
 - clock drift between tool and host is followed: over the window the line moves by ``m/2``
@@ -96,6 +101,13 @@ _NAN3 = (float("nan"),) * 3
 #: sample, as the old nearest-sample rule had; an on-time frame is at the line (its lateness only
 #: positive jitter), so the margin is the clock drift's over a silence, of either sign
 UNWRAP_TOLERANCE = 0.5
+#: how much earlier than the arrival line a frame may come besides: a latency floor that drops
+#: (the line's frames queued behind a busy bus or a USB adapter's 1 ms poll, the next ones not),
+#: and the clocks' drift over the time since the newest sample (1,000 ppm: ten times a cheap
+#: crystal's); the whole early margin at most a quarter cycle, so that a stall of up to three
+#: quarters of a cycle still reads as no gap
+EARLY_LATENCY_S = 1e-3
+EARLY_DRIFT = 1e-3
 
 
 class Assembler:
@@ -256,8 +268,12 @@ class Assembler:
         k_hi = line[-1][0]
         near = k_hi + ((int(counter) - k_hi + m // 2) % m) - m // 2
         x = (t - self._t0) / self.dt_s
+        since = x - line[-1][1] / self.dt_s - k_hi  # samples since the newest sample's frame
+        early = min(
+            UNWRAP_TOLERANCE + EARLY_LATENCY_S / self.dt_s + EARLY_DRIFT * max(since, 0.0), m / 4.0
+        )
         ahead = min(x - line[0][1] / self.dt_s, x - line[-1][1] / self.dt_s + self.reach)
-        bound = max(math.floor(ahead + UNWRAP_TOLERANCE), near)
+        bound = max(math.floor(ahead + early), near)
         return bound - ((bound - int(counter)) % m)
 
     def _track(self, k: int, t: float) -> None:

@@ -224,6 +224,38 @@ class Paced:
         assert [t for t, *_ in self.out] == [k * self.dt for k in self.ks()]
 
 
+@pytest.mark.parametrize("ppm", [-200.0, -1000.0])
+def test_a_tool_clock_fast_over_a_silence_is_placed_right(ppm: float) -> None:
+    """An 8-bit counter at 1 kHz whose tool clock runs fast (``ppm`` negative: its samples come
+    early against the host's clock), silent for 3 s, then on its own clock again: its first frame
+    after the silence comes 0.6 (3) samples before the arrival line the frames before it drew. It
+    is the 3,000th sample on, one gap of 2,999 (the review's case: the rule without the drift
+    margin read it a cycle, 256 samples, too low, and every later time 256 ms short)."""
+    p = Paced(m=256)
+    dt = p.dt
+    scale = 1.0 + ppm * 1e-6
+    ks = list(range(200)) + list(range(3200, 3400))
+    p.run({k: T0 + k * dt * scale for k in ks})
+    assert p.ks() == ks
+    assert p.status.counter_gaps == 2 * (3200 - 200)  # the silence's samples, once per channel
+    p.assert_times_exact()
+
+
+def test_a_latency_floor_that_drops_after_a_loss_is_placed_right() -> None:
+    """A 4-bit counter at 1 kHz: the frames before a loss of 10 samples queued 0.6 ms behind a
+    busy bus (a steady extra latency), the frames after it on time, so 0.6 samples before the
+    line the earlier ones drew: the loss is counted once and the times stay exact (the review's
+    case: the rule without the latency margin dropped six samples as repeats and counted no gap)."""
+    p = Paced()
+    dt = p.dt
+    times = {k: T0 + k * dt + 0.6e-3 for k in range(100)}
+    times.update({k: T0 + k * dt for k in range(110, 300)})
+    p.run(times)
+    assert p.ks() == list(range(100)) + list(range(110, 300))
+    assert p.status.counter_gaps == 2 * 10 and p.status.repeats == 0  # once per channel
+    p.assert_times_exact()
+
+
 def old_rule(counter: int, t: float, ref: tuple[int, float], dt: float, m: int) -> int:
     """The unwrap this replaced: the index congruent to the counter nearest to the last accepted
     frame's index plus the time since it, in samples."""
@@ -231,11 +263,13 @@ def old_rule(counter: int, t: float, ref: tuple[int, float], dt: float, m: int) 
     return k_exp + ((counter - k_exp + m // 2) % m) - m // 2
 
 
-@pytest.mark.parametrize("stall", [9, 12, 15])
+@pytest.mark.parametrize("stall", [9, 12, 14])
 def test_a_stall_under_a_whole_cycle_then_a_burst_is_no_gap(stall: int) -> None:
     """The sender stalls ``stall`` ms (samples) at sample 100, then sends the held samples in a
     burst, 10 us apart, and is on time again: no gap, every sample's time k dt. The old rule read
-    the first frame after any stall beyond half the cycle (8 ms) a whole cycle on (16 samples)."""
+    the first frame after any stall beyond half the cycle (8 ms) a whole cycle on (16 samples).
+    Up to the cycle less the early margin (``UNWRAP_TOLERANCE`` and ``EARLY_LATENCY_S``: 1.5
+    samples at 1 kHz), so 14 ms; a 15 ms stall reads as a cycle (next test)."""
     p = Paced()
     dt = p.dt
     times = {k: T0 + k * dt for k in range(300)}
@@ -269,16 +303,16 @@ def test_a_true_loss_with_frames_on_time_is_counted_exactly(lost: int) -> None:
 def test_clock_drift_and_jitter_over_60_s_are_followed(ppm: float) -> None:
     """The tool's clock 200 ppm slow or fast against the bus's (12 ms, 12 samples, over the 60 s),
     each part delayed at random by up to 0.4 samples (fixed seed), 20 samples lost at 55 s, a
-    stall of 6 ms at 58 s caught up in a burst: the loss counted exactly, no other gap, no repeat,
-    every time k dt. (Against a line that did not slide the slow clock's frames would be 11.6
-    samples late at 58 s, and the stall's then read as a cycle on.)"""
+    stall of 12 ms at 58 s caught up in a burst: the loss counted exactly, no other gap, no
+    repeat, every time k dt. (Against a line that did not slide the slow clock's frames would be
+    11.6 samples late at 58 s, and the stall's, 24 samples then, read as a cycle on.)"""
     p = Paced()
     dt, n = p.dt, 60_000
     rng = np.random.default_rng(7)
     k = np.array([k for k in range(n) if not 55_000 <= k < 55_020])
     t = T0 + k[:, None] * dt * (1.0 + ppm * 1e-6) + rng.uniform(0.0, 0.4 * dt, size=(len(k), 2))
-    stall = (k >= 58_000) & (k <= 58_006)
-    t[stall] = t[k == 58_006].max() + 1e-5 * np.arange(2 * stall.sum()).reshape(-1, 2)
+    stall = (k >= 58_000) & (k <= 58_012)
+    t[stall] = t[k == 58_012].max() + 1e-5 * np.arange(2 * stall.sum()).reshape(-1, 2)
     for i in np.lexsort((np.tile([0, 1], len(k)), t.ravel())):  # bus order: by time
         j, r = divmod(int(i), 2)
         p.frame(p.roles[r], int(k[j]), float(t[j, r]))
