@@ -251,22 +251,29 @@ def test_the_accelerometer_bias_estimate_is_transcribed_exactly():
         np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), rtol=0, atol=1e-11, err_msg=name)
 
 
-@pytest.mark.parametrize("case", ["returned-clean", "flat-spoilt"])
+@pytest.mark.parametrize("case", ["returned-clean", "returned-short-gap", "flat-spoilt"])
 def test_the_velocity_walk_is_transcribed_exactly(case):
     """The velocity's walk measure (``RssUKF._walk``, ``_walk_upper``) on 36 s (spoilt: 44 s) of the
     independent generator's stream: returned by the collar's lateral mode and clean, with a 5 s memory (so
     that the running mean's step and its memory reach their caps) and the measure in use (it
-    sets the velocity's process noise at the end); or flat to DC and spoilt with bad input (a gap
-    that empties the ring, NaN readings, saturated ones). With alpha = 1 the kernel's running mean
-    and scatter equal the oracle's to 1e-12 of them, its count exactly, every output to the
+    sets the velocity's process noise at the end); the same with one short gap (two samples
+    lost at 30.23 s, in the middle of a step, after the tilt's gate has opened: the ring and the
+    step's partial sum emptied, the gate not involved); or flat to DC and spoilt with bad input (a
+    gap that empties the ring, NaN readings, saturated ones). With alpha = 1 the kernel's running
+    mean and scatter equal the oracle's to 1e-12 of them, its count exactly, every output to the
     round-off tolerances."""
     import foreign_gen as fg
 
     from rssbench.filter.rss_ukf import WALK_MIN_N
 
     gen = replace(fg.baseline(), duration_s=36.0 if case == "returned-clean" else 44.0, vib_white_g=0.3)
-    if case == "returned-clean":
+    if case.startswith("returned"):
         s = foreign_stream(fg.returned(gen))
+        if case == "returned-short-gap":
+            keep = ~np.isin(np.arange(len(s)), [3023, 3024])
+            pick = lambda a: None if a is None else a[keep]  # noqa: E731
+            s = replace(s, t_s=s.t_s[keep], accel_mps2=s.accel_mps2[keep], mag_nT=pick(s.mag_nT),
+                        gyro_rps=pick(s.gyro_rps), rpm=pick(s.rpm))  # fmt: skip
         params = RssUKFParams(alpha=1.0, accel_walk_tau_s=5.0)
     else:
         s = spoil(foreign_stream(gen), seed=7)
