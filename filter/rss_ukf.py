@@ -141,12 +141,10 @@ from rssbench.sim.stream import GAP_FACTOR, Quality, SensorFrame
 GATE_MARGIN = 4.0
 GATE_CHI2 = {3: 16.27 * GATE_MARGIN, 4: 18.47 * GATE_MARGIN, 6: 22.46 * GATE_MARGIN}
 
-#: the guard's physical limits (filter/interface/guard.py) by the stream option each one caps:
-#: rss-ukf applies them in its kernel, per axis, where the stream states no smaller full scale (the
-#: guard's :func:`~rssbench.filter.interface.guard.full_scales`); it checks
-#: the dead magnetometer (``MIN_FIELD_NT``) and restarts after ``RESTART_GAP_S`` there too
-_UNITS = {"accel": "mps2", "mag": "nT", "gyro": "rps"}
-PHYSICAL_LIMITS = {f"{k}_range_{_UNITS[k]}": v for k, v in _LIMITS.items()}
+# The guard's physical limits (filter/interface/guard.py, ``_LIMITS`` here) cap, per axis, the
+# full scales the stream states (the guard's :func:`~rssbench.filter.interface.guard.full_scales`):
+# rss-ukf applies them itself (``_limits``), checks the dead magnetometer (``MIN_FIELD_NT``) and
+# restarts after ``RESTART_GAP_S`` too
 
 #: a second difference's term in the accelerometer's white-noise estimate is at most this many
 #: times the estimate (``RssUKF._white_noise``)
