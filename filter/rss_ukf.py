@@ -171,8 +171,10 @@ WALK_SIGMAS = 2.0
 WALK_CLIP = 9.0
 
 #: the accelerometer-bias estimate's measurement noise (the scatter of its window means) starts
-#: from its prior as if this many windows had shown it, and is then matched from the innovations
-#: over about ACCEL_BIAS_MATCH_WINDOWS windows (``RssUKF._update_accel_bias``)
+#: from its prior (the larger of the tool's and what the first window's own velocity leaves in
+#: its mean: ``RssUKF._window_velocity_noise``) as if this many windows had shown it, and is then
+#: matched from the innovations over about ACCEL_BIAS_MATCH_WINDOWS windows
+#: (``RssUKF._update_accel_bias``)
 ACCEL_BIAS_PRIOR_WINDOWS = 10
 ACCEL_BIAS_MATCH_WINDOWS = 30
 #: the bias estimate starts once the reported inclination sigma is below this (rad): a tilt error
@@ -653,6 +655,9 @@ class RssUKF(AttitudeFilter):
         self._ba_mean_dcm: np.ndarray | None = None  # the last whole window's mean C_nb
         self._ba_n = 0
         self._ba_t0: float | None = None
+        #: this window's vertical velocity (the specific force less g, integrated) and its sums
+        #: for a line fit: U, sum U, sum U^2, sum k U (``_window_velocity_noise``)
+        self._ba_vel = np.zeros(4)
         self._ba_r = (self.params.velocity_std_mps / self.params.accel_bias_window_s) ** 2
         self._ba_windows = 0
         self._m_est = np.zeros(5)  # hard iron (3) and the reference field's errors (2): _update_mag_bias
@@ -1424,16 +1429,25 @@ class RssUKF(AttitudeFilter):
         sensor through several attitudes makes all three observable. The measurement noise is
         the window means' own scatter, matched from the innovations (a robust running mean of
         ``e^2 - u P u``, each term at most ``WHITE_CLIP`` times the mean, so that a tap is not
-        taken as noise for long), and an innovation beyond 3 sigma is de-weighted (Huber). What
+        taken as noise for long), from a prior that is the larger of the tool's and what the
+        first window's own velocity leaves in its mean (:meth:`_window_velocity_noise`: a 2 g
+        mesh vibration's 0.3 m/s^2 against the prior's 0.1), and an innovation beyond 3 sigma is
+        de-weighted (Huber). What
         is taken off the readings is the part of the estimate the data determined (see the end)."""
         p = self.params
         q_a = quat_multiply(self.q, rotvec_to_quat(-self._w * self.delay_s))
         if self._ba_t0 is None:
             self._ba_t0 = t_s
-        self._ba_sum[0] += rotate_to_nav(q_a, gravity_reading)[2]
+        z = rotate_to_nav(q_a, gravity_reading)[2]
+        self._ba_sum[0] += z
         self._ba_sum[1:4] += rotate_to_body(q_a, np.array([0.0, 0.0, 1.0]))
         self._ba_dcm += quat_to_dcm(q_a)
         self._ba_n += 1
+        vel = self._ba_vel
+        vel[0] += (z - self._g_n[2]) * self.config.dt_s
+        vel[1] += vel[0]
+        vel[2] += vel[0] * vel[0]
+        vel[3] += self._ba_n * vel[0]
         if t_s - self._ba_t0 + 1e-9 < p.accel_bias_window_s:
             return
         y = self._ba_sum[0] / self._ba_n - self._g_n[2]
@@ -1446,6 +1460,9 @@ class RssUKF(AttitudeFilter):
         n = self._ba_n
         self._ba_n = 0
         self._ba_windows += 1
+        if self._ba_windows == 1:  # the noise's prior: the tool's, or the first window's own velocity's
+            self._ba_r = max(self._ba_r, self._window_velocity_noise(n))
+        self._ba_vel[:] = 0.0
         noise = np.array([self._ba_r])
         self._b_a, self._P_ba = self._windowed_update(
             self._b_a, self._P_ba, u, y, noise, 0, self._ba_windows, self._white_ms / n
@@ -1458,6 +1475,35 @@ class RssUKF(AttitudeFilter):
         # vertical is a tilt: taken off whole, 0.01 g there tilted BROAD's trials by half a degree.
         p0 = self._p0_bias if p.accel_bias_determined_only else 0.0
         self._b_used = self._determined(self._b_a, self._P_ba, p0)
+
+    def _window_velocity_noise(self, n: int) -> float:
+        """What the window's own vertical velocity leaves in its mean specific force.
+
+        The window's mean is ``y = (U(T) - U(0)) / T``, ``U`` the vertical specific force less
+        ``g`` integrated over the window of ``T = n dt``: a body whose velocity ``v`` stays bounded
+        leaves ``(v(T) - v(0)) / T`` in it, of variance ``2 s^2 / T^2`` where its velocity's spread
+        is ``s`` and its two ends are uncorrelated (a vibration of a few cycles per window). ``s^2``
+        is measured in the window itself as the residual variance of ``U`` about its least-squares
+        line (the line takes the bias and any constant acceleration; the sums ``_ba_vel`` over
+        ``k = 1..n``). A white reading leaves about a third of its own ``sigma^2 / n`` here, which
+        the white measure's floor covers; a 2 g mesh vibration (a 0.5 m/s velocity) leaves
+        0.3 m/s^2, three times the prior's scatter: weighed with the prior's, as if ten windows
+        had shown it, two early windows took the axial bias to 0.16 m/s^2 (the truth: none).
+        Only the first window's sets the prior (with the tool's, the larger): as a floor on
+        every window it slowed the bias where the mesh is mild (a velocity's window means
+        telescope, ``(v_k+1 - v_k) / T``, so that their average over N windows scatters as
+        ``1 / N^2``, not the ``1 / N`` of independent ones, which the matching sees and this
+        does not). 0 for ``n < 3``."""
+        if n < 3:
+            return 0.0
+        su, suu, sku = self._ba_vel[1:4]
+        sk = n * (n + 1) / 2.0
+        sxx = n * (n + 1) * (2 * n + 1) / 6.0 - sk * sk / n
+        sxy = sku - sk * su / n
+        syy = suu - su * su / n
+        res = max(syy - sxy * sxy / sxx, 0.0) / (n - 2)
+        t = n * self.config.dt_s
+        return 2.0 * res / (t * t)
 
     @staticmethod
     def _windowed_update(

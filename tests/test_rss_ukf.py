@@ -630,6 +630,78 @@ def test_the_accelerometer_bias_is_found_from_the_sites_gravity():
     np.testing.assert_array_equal(ref.quality, out.quality)
 
 
+def _first_window_noise(cfg, accel_z: np.ndarray) -> tuple[float, float]:
+    """Feed the accelerometer-bias estimate one window of level readings whose vertical specific
+    force is ``g + accel_z`` and return its noise's prior before and as the window's update used it."""
+    f = RssUKF(cfg)
+    f.q = np.array([1.0, 0.0, 0.0, 0.0])  # level: the reading's z is the vertical
+    f._w = np.zeros(3)
+    used = []
+    update = f._windowed_update
+
+    def spy(x, P, h, y, noise, i, windows, floor):
+        used.append(float(noise[i]))
+        return update(x, P, h, y, noise, i, windows, floor)
+
+    f._windowed_update = spy
+    prior, g = f._ba_r, float(f._g_n[2])
+    for k, a in enumerate(accel_z):
+        f._update_accel_bias(k * cfg.dt_s, np.array([0.0, 0.0, g + a]))
+    assert len(used) == 1  # the window closed on its last sample
+    return prior, used[0]
+
+
+def test_the_bias_noise_prior_is_the_first_windows_own_velocity_where_larger():
+    """A window's mean vertical specific force less g is ``(v(T) - v(0)) / T`` for a body whose
+    velocity ``v`` stays bounded. A vertical vibration of 0.5 m/s at 5-7 Hz (a 2 g mesh; each
+    window its own frequency and phase, so that its two ends are uncorrelated) leaves
+    ``A^2 / T^2`` (0.25 (m/s^2)^2) in each mean, by the closed form of the sine's ends; the noise
+    the first window's update starts from, measured from that window's own velocity about its
+    line, is that within 25 % over 60 draws, where the tool's prior says 0.01. A constant
+    acceleration (a bias) is the line's slope: the prior stays the tool's."""
+    _, stream = _foreign(duration_s=5.0)
+    cfg = FilterConfig.from_stream(replace(stream, meta={**stream.meta, "g_mps2": 9.7975}))
+    n = round(RssUKFParams().accel_bias_window_s / cfg.dt_s) + 1  # a window: t0 to t0 + 1 s
+    rng = np.random.default_rng(3)
+    t = np.arange(n) * cfg.dt_s
+    amp, rows, used = 0.5, [], []
+    for _ in range(60):
+        w, phase = 2.0 * np.pi * rng.uniform(5.0, 7.0), rng.uniform(0.0, 2.0 * np.pi)
+        rows.append(amp * w * np.cos(w * t + phase))  # dv/dt of v = A sin(w t + phase)
+        prior, first = _first_window_noise(cfg, rows[-1])
+        used.append(first)
+    assert prior == pytest.approx(0.01)  # the tool's: (velocity_std / window)^2
+    true_ms = float(np.mean(np.square(np.mean(rows, axis=1))))  # the window means' actual scatter
+    assert true_ms == pytest.approx(amp**2, rel=0.3)
+    assert np.mean(used) == pytest.approx(true_ms, rel=0.25)
+    assert _first_window_noise(cfg, np.full(n, 0.1)) == (prior, prior)
+
+
+def test_a_2g_mesh_no_longer_passes_for_an_axial_bias():
+    """The returned witness's 2 g stream, seed 1 (the generator's narrow-band mesh vibration,
+    whose frequency wanders: 1 s means of the vertical specific force scatter by 0.35 m/s^2 at
+    the true attitude). Its first windows, weighed with the prior's 0.1 m/s^2, took the axial
+    bias to +0.16 m/s^2 (the truth: none) and the inclination 0.110 deg off after 60 s. With
+    the first window's own velocity as the noise's prior the estimate stays within 0.05 m/s^2
+    and the inclination within 0.05 deg (measured: 2e-4 m/s^2 and 0.019 deg)."""
+    import foreign_gen as fg
+
+    from rssbench.sim.describe import describe, site_from_flags
+
+    s = replace(fg.returned_matrix()["vib-2g"], seed=1)
+    site = fg.site(s)  # what a user gives: the field, the declination, the latitude
+    given = site_from_flags(
+        field_total_nT=site["field_nT"], dip_deg=site["dip_deg"],
+        declination_deg=site["declination_deg"], latitude_deg=site["latitude_deg"],
+    )  # fmt: skip
+    stream = describe(None, given).apply(replace(_stream_of(s), meta={}))
+    cfg = FilterConfig.from_stream(stream)
+    f = FastRssUKF(cfg)
+    out = f.run(stream)
+    assert np.all(np.abs(f.accel_bias[0]) < 0.05)
+    assert attitude_errors(out, stream.truth, stream.t_s, 60.0)["inc"].rms_deg < 0.05
+
+
 def test_the_reported_tilt_sigma_carries_the_bias_estimates_own_uncertainty():
     """The bias estimate lives beside the UKF, so its uncertainty is added to the reported
     attitude covariance: a bias error ``db`` leaves the tilt that cancels the horizontal part of

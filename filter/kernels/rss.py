@@ -192,7 +192,7 @@ _S, S_SIZE = _layout(
         ("ahist", 6), ("ahist_n", 1), ("white_ms", 1), ("white_n", 1),
         ("ghist", 6), ("ghist_n", 1), ("gwhite_ms", 3), ("gwhite_n", 1),
         ("ba", 3), ("ba_used", 3), ("Pba", 9), ("ba_sum", 4), ("ba_n", 1), ("ba_t0", 1), ("ba_t0_set", 1),
-        ("ba_r", 1), ("ba_w", 1), ("ba_dcm", 9), ("ba_mdcm", 9), ("ba_mdcm_set", 1),
+        ("ba_r", 1), ("ba_w", 1), ("ba_dcm", 9), ("ba_mdcm", 9), ("ba_mdcm_set", 1), ("ba_vel", 4),
         ("la_r", 3), ("la_used", 3), ("la_P", 9), ("la_sum", 12), ("la_n", 1), ("la_t0", 1), ("la_t0_set", 1),
         ("la_rr", 3), ("la_w", 1), ("cal_on", 1),
         ("mb_x", 5), ("mb_used", 3), ("mb_P", 25), ("mb_ref", 3), ("mb_ref_set", 1), ("mb_sum", 19),
@@ -236,7 +236,7 @@ S_GHIST, S_GHISTN, S_GWMS, S_GWN = (_S[k] for k in ("ghist", "ghist_n", "gwhite_
 S_BA, S_BAU, S_PBA, S_BASUM, S_BAN, S_BAT0, S_BAT0SET, S_BAR, S_BAW = (
     _S[k] for k in ("ba", "ba_used", "Pba", "ba_sum", "ba_n", "ba_t0", "ba_t0_set", "ba_r", "ba_w")
 )
-S_BADCM, S_BAMDCM, S_BAMSET = (_S[k] for k in ("ba_dcm", "ba_mdcm", "ba_mdcm_set"))
+S_BADCM, S_BAMDCM, S_BAMSET, S_BAVEL = (_S[k] for k in ("ba_dcm", "ba_mdcm", "ba_mdcm_set", "ba_vel"))
 S_CALON = _S["cal_on"]
 S_LAR, S_LAU, S_LAP, S_LASUM, S_LAN, S_LAT0, S_LAT0SET, S_LARR, S_LAW = (
     _S[k] for k in ("la_r", "la_used", "la_P", "la_sum", "la_n", "la_t0", "la_t0_set", "la_rr", "la_w")
@@ -1442,6 +1442,22 @@ def _update_lever_arm(par, st, t, g0, g1, g2):
 
 
 @jit
+def _window_velocity_noise(par, st, n):
+    """:meth:`RssUKF._window_velocity_noise`: ``2 s^2 / T^2``, ``s^2`` the residual variance of
+    the window's vertical velocity about its least-squares line."""
+    if n < 3.0:
+        return 0.0
+    su, suu, sku = st[S_BAVEL + 1], st[S_BAVEL + 2], st[S_BAVEL + 3]
+    sk = n * (n + 1.0) / 2.0
+    sxx = n * (n + 1.0) * (2.0 * n + 1.0) / 6.0 - sk * sk / n
+    sxy = sku - sk * su / n
+    syy = suu - su * su / n
+    res = max(syy - sxy * sxy / sxx, 0.0) / (n - 2.0)
+    t = n * par[C_DT]
+    return 2.0 * res / (t * t)
+
+
+@jit
 def _update_accel_bias(par, st, t, g0, g1, g2):
     """:meth:`RssUKF._update_accel_bias`: the vertical specific force's window mean less the
     known gravity, one scalar Kalman update of the three biases per window."""
@@ -1462,6 +1478,10 @@ def _update_accel_bias(par, st, t, g0, g1, g2):
         st[S_BADCM + 3 + j] += c1
         st[S_BADCM + 6 + j] += c2
     st[S_BAN] += 1.0
+    st[S_BAVEL] += (vz - st[S_G]) * par[C_DT]  # the window's vertical velocity and its line's sums
+    st[S_BAVEL + 1] += st[S_BAVEL]
+    st[S_BAVEL + 2] += st[S_BAVEL] * st[S_BAVEL]
+    st[S_BAVEL + 3] += st[S_BAN] * st[S_BAVEL]
     if t - st[S_BAT0] + 1e-9 < par[C_BAWIN]:
         return
     n = st[S_BAN]
@@ -1481,6 +1501,10 @@ def _update_accel_bias(par, st, t, g0, g1, g2):
     st[S_BAT0SET] = 0.0
     st[S_BAN] = 0.0
     st[S_BAW] += 1.0
+    if st[S_BAW] == 1.0:  # the noise's prior: the tool's, or the first window's own velocity's
+        st[S_BAR] = max(st[S_BAR], _window_velocity_noise(par, st, n))
+    for i in range(4):
+        st[S_BAVEL + i] = 0.0
     b = st[S_BA : S_BA + 3]
     _windowed_update(b, P, u, y, st, S_BAR, st[S_BAW], st[S_WMS] / n)
     # taken off the readings: (I - P / p0^2) b, the part the data determined (as the oracle)
