@@ -1430,9 +1430,10 @@ class RssUKF(AttitudeFilter):
         the window means' own scatter, matched from the innovations (a robust running mean of
         ``e^2 - u P u``, each term at most ``WHITE_CLIP`` times the mean, so that a tap is not
         taken as noise for long), from a prior that is the larger of the tool's and what the
-        first window's own velocity leaves in its mean (:meth:`_window_velocity_noise`: a 2 g
-        mesh vibration's 0.3 m/s^2 against the prior's 0.1), and an innovation beyond 3 sigma is
-        de-weighted (Huber). What
+        first window's own velocity leaves in its mean (:meth:`_window_velocity_noise`: 0.32
+        m/s^2 where the generator's lateral 2 g mesh vibration reaches the vertical of a tool at
+        35 deg, against the prior's 0.1), and an innovation beyond 3 sigma is de-weighted
+        (Huber). What
         is taken off the readings is the part of the estimate the data determined (see the end)."""
         p = self.params
         q_a = quat_multiply(self.q, rotvec_to_quat(-self._w * self.delay_s))
@@ -1485,9 +1486,11 @@ class RssUKF(AttitudeFilter):
         is ``s`` and its two ends are uncorrelated (a vibration of a few cycles per window). ``s^2``
         is measured in the window itself as the residual variance of ``U`` about its least-squares
         line (the line takes the bias and any constant acceleration; the sums ``_ba_vel`` over
-        ``k = 1..n``). A white reading leaves about a third of its own ``sigma^2 / n`` here, which
-        the white measure's floor covers; a 2 g mesh vibration (a 0.5 m/s velocity) leaves
-        0.3 m/s^2, three times the prior's scatter: weighed with the prior's, as if ten windows
+        ``k = 1..n``). A white reading leaves about 2/15 of its own ``sigma^2 / n`` here (a
+        random walk about its line), which the white measure's floor covers; a vertical velocity
+        of amplitude ``A`` at a few cycles per window leaves ``A / T``, and the generator's
+        lateral 2 g mesh vibration (0.5 m/s), seen along the vertical of a tool at 35 deg, 0.32
+        m/s^2, three times the prior's scatter: weighed with the prior's, as if ten windows
         had shown it, two early windows took the axial bias to 0.16 m/s^2 (the truth: none).
         Only the first window's sets the prior (with the tool's, the larger): as a floor on
         every window it slowed the bias where the mesh is mild (a velocity's window means

@@ -658,7 +658,9 @@ def test_the_bias_noise_prior_is_the_first_windows_own_velocity_where_larger():
     ``A^2 / T^2`` (0.25 (m/s^2)^2) in each mean, by the closed form of the sine's ends; the noise
     the first window's update starts from, measured from that window's own velocity about its
     line, is that within 25 % over 60 draws, where the tool's prior says 0.01. A constant
-    acceleration (a bias) is the line's slope: the prior stays the tool's."""
+    acceleration (a bias of 1 m/s^2) is the line's slope: the prior stays the tool's (about the
+    mean alone it would read 1/6 (m/s^2)^2). The compiled twin's measure equals the oracle's
+    on the same sums."""
     _, stream = _foreign(duration_s=5.0)
     cfg = FilterConfig.from_stream(replace(stream, meta={**stream.meta, "g_mps2": 9.7975}))
     n = round(RssUKFParams().accel_bias_window_s / cfg.dt_s) + 1  # a window: t0 to t0 + 1 s
@@ -674,16 +676,28 @@ def test_the_bias_noise_prior_is_the_first_windows_own_velocity_where_larger():
     true_ms = float(np.mean(np.square(np.mean(rows, axis=1))))  # the window means' actual scatter
     assert true_ms == pytest.approx(amp**2, rel=0.3)
     assert np.mean(used) == pytest.approx(true_ms, rel=0.25)
-    assert _first_window_noise(cfg, np.full(n, 0.1)) == (prior, prior)
+    assert _first_window_noise(cfg, np.full(n, 1.0)) == (prior, prior)
+    from rssbench.filter.kernels.rss import S_BAVEL
+    from rssbench.filter.kernels.rss import _window_velocity_noise as compiled
+
+    oracle, fast = RssUKF(cfg), FastRssUKF(cfg)
+    u = np.cumsum(rows[0] * cfg.dt_s) + 0.3 * np.arange(n) * cfg.dt_s
+    sums = np.array([u[-1], u.sum(), (u * u).sum(), (np.arange(1, n + 1) * u).sum()])
+    oracle._ba_vel[:] = sums
+    fast.state[S_BAVEL : S_BAVEL + 4] = sums
+    expected = oracle._window_velocity_noise(n)
+    assert expected > 0.1 and compiled(fast.par, fast.state, float(n)) == pytest.approx(expected, rel=1e-12)
 
 
 def test_a_2g_mesh_no_longer_passes_for_an_axial_bias():
     """The returned witness's 2 g stream, seed 1 (the generator's narrow-band mesh vibration,
     whose frequency wanders: 1 s means of the vertical specific force scatter by 0.35 m/s^2 at
     the true attitude). Its first windows, weighed with the prior's 0.1 m/s^2, took the axial
-    bias to +0.16 m/s^2 (the truth: none) and the inclination 0.110 deg off after 60 s. With
-    the first window's own velocity as the noise's prior the estimate stays within 0.05 m/s^2
-    and the inclination within 0.05 deg (measured: 2e-4 m/s^2 and 0.019 deg)."""
+    bias to +0.16 m/s^2 within 15 s (the truth: none) and the inclination 0.110 deg off after
+    60 s. With the first window's own velocity as the noise's prior the estimate stays under
+    0.1 m/s^2 in those 15 s (the oracle, window by window: at most 0.05), ends under 0.05 (2e-4)
+    and the inclination is within 0.05 deg (0.019). The compiled twin ends the 15 s where the
+    oracle does."""
     import foreign_gen as fg
 
     from rssbench.sim.describe import describe, site_from_flags
@@ -700,6 +714,22 @@ def test_a_2g_mesh_no_longer_passes_for_an_axial_bias():
     out = f.run(stream)
     assert np.all(np.abs(f.accel_bias[0]) < 0.05)
     assert attitude_errors(out, stream.truth, stream.t_s, 60.0)["inc"].rms_deg < 0.05
+    k = round(15.0 * s.rate_hz)
+    early = replace(stream, t_s=stream.t_s[:k], accel_mps2=stream.accel_mps2[:k], mag_nT=stream.mag_nT[:k],
+                    gyro_rps=stream.gyro_rps[:k], rpm=None, truth=None)  # fmt: skip
+    oracle, seen = RssUKF(cfg), []
+    update = oracle._update_accel_bias
+
+    def spy(t_s, reading):
+        update(t_s, reading)
+        seen.append(np.abs(oracle._b_a).max())
+
+    oracle._update_accel_bias = spy
+    oracle.run(early)
+    assert len(seen) > 500 and max(seen) < 0.1  # the estimate after each sample of the windows
+    fast = FastRssUKF(cfg)
+    fast.run(early)
+    np.testing.assert_allclose(fast.accel_bias[0], oracle.accel_bias[0], rtol=0, atol=1e-8)
 
 
 def test_the_reported_tilt_sigma_carries_the_bias_estimates_own_uncertainty():
