@@ -1433,8 +1433,8 @@ class RssUKF(AttitudeFilter):
         first window's own velocity leaves in its mean (:meth:`_window_velocity_noise`: 0.32
         m/s^2 where the generator's lateral 2 g mesh vibration reaches the vertical of a tool at
         35 deg, against the prior's 0.1), and an innovation beyond 3 sigma is de-weighted
-        (Huber). What
-        is taken off the readings is the part of the estimate the data determined (see the end)."""
+        (Huber). What is taken off the readings is the part of the estimate the data determined
+        (see the end)."""
         p = self.params
         q_a = quat_multiply(self.q, rotvec_to_quat(-self._w * self.delay_s))
         if self._ba_t0 is None:
@@ -1492,11 +1492,11 @@ class RssUKF(AttitudeFilter):
         lateral 2 g mesh vibration (0.5 m/s), seen along the vertical of a tool at 35 deg, 0.32
         m/s^2, three times the prior's scatter: weighed with the prior's, as if ten windows
         had shown it, two early windows took the axial bias to 0.16 m/s^2 (the truth: none).
-        Only the first window's sets the prior (with the tool's, the larger): as a floor on
-        every window it slowed the bias where the mesh is mild (a velocity's window means
-        telescope, ``(v_k+1 - v_k) / T``, so that their average over N windows scatters as
-        ``1 / N^2``, not the ``1 / N`` of independent ones, which the matching sees and this
-        does not). 0 for ``n < 3``."""
+        Only the first window's sets the prior (with the tool's, the larger), and the matching
+        from the innovations goes on from it: the two ends are not always uncorrelated (the
+        mesh at three times 120 r/min is 6 Hz, six cycles a window, and the returned baseline's
+        means scatter by 0.0055 (m/s^2)^2 over a minute against this measure's 0.012), and as a
+        floor on every window it slowed the bias there. 0 for ``n < 3``."""
         if n < 3:
             return 0.0
         su, suu, sku = self._ba_vel[1:4]
