@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import pytest
@@ -55,3 +56,41 @@ def test_the_cache_folder_is_the_digests_and_a_child_process_keeps_it(tmp_path):
         out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
         assert out.returncode == 0, out.stderr
         assert Path(out.stdout.strip()) == want
+
+
+def test_stale_cache_folders_of_other_sources_are_pruned_and_nothing_else(tmp_path):
+    """In the default base folder a start-up removes the digest-named folders no start-up has
+    used for ``STALE_S``, keeps its own (however old its time stamp was: it marks it used), a
+    recently used one of other sources, and anything not named like a digest; in a folder the
+    user named (``NUMBA_CACHE_DIR``) it removes nothing. A child process with an empty cache
+    home, so that the real ``configure`` runs on it."""
+    digest = jitcache.source_digest()
+    base = tmp_path / "home" / "rssbench" / "numba"
+    old = time.time() - jitcache.STALE_S - 3600.0
+    made = {}
+    for name in (digest, "0123456789ab", "ba9876543210", "not-a-digest", "abcdef012345"):
+        d = base / name
+        d.mkdir(parents=True)
+        (d / "index.nbi").write_bytes(b"x")
+        made[name] = d
+    for name in (digest, "0123456789ab", "not-a-digest"):
+        os.utime(made[name], (old, old))
+    (base / "abcdef012346").write_text("a file, not a folder")
+    os.utime(base / "abcdef012346", (old, old))
+    code = "from rssbench.filter.kernels import jitcache; print(jitcache.CACHE_DIR)"
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["XDG_CACHE_HOME"] = str(tmp_path / "home")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert Path(out.stdout.strip()) == made[digest]
+    left = sorted(p.name for p in base.iterdir())
+    assert left == sorted([digest, "ba9876543210", "not-a-digest", "abcdef012345", "abcdef012346"])
+    assert time.time() - made[digest].stat().st_mtime < 600.0  # marked used
+    # a folder the user named: nothing in it is removed
+    mine = tmp_path / "mine"
+    (mine / "0123456789ab").mkdir(parents=True)
+    os.utime(mine / "0123456789ab", (old, old))
+    env = {**env, "NUMBA_CACHE_DIR": str(mine)}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert sorted(p.name for p in mine.iterdir()) == sorted(["0123456789ab", digest])

@@ -17,7 +17,12 @@ own file's size and time stamp only: a constant it imports from another module (
 numba would load the old machine code (measured: a changed imported constant, and the kernel's
 file touched, still ran the old value). Another set of sources is another folder. numba
 mirrors each source file's absolute path below it, so an editable checkout and a regular install
-keep separate entries. When the folder cannot be created or written (a read-only
+keep separate entries. Each start-up marks its folder used (its time stamp) and, in the default
+base folder only (never in one the user named), removes the folders of other sources that no
+start-up has used for :data:`STALE_S` (every edit of a source and every upgrade leaves one, 5-70
+MB each: a checkout under development had gathered 21 of them, 343 MB); a folder another
+installation still uses is marked by its every start and stays. When the folder cannot be
+created or written (a read-only
 image, no writable home) the kernels are compiled in memory in every process, and one line on
 stderr says so: nothing fails, only the first call of each kernel is slower.
 """
@@ -28,6 +33,7 @@ import hashlib
 import os
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import platformdirs
@@ -49,6 +55,11 @@ def _writable(folder: Path) -> str | None:
     return None
 
 
+#: a cache folder of other sources is removed once no start-up has used it for this long (s)
+STALE_S = 14 * 86400.0
+#: the characters of a digest's name (:func:`source_digest`'s 12 hex digits): nothing else is removed
+_HEX = frozenset("0123456789abcdef")
+
 #: the package's folder (``filter/kernels/jitcache.py`` is two below it)
 PACKAGE_DIR = Path(__file__).resolve().parents[2]
 
@@ -62,6 +73,31 @@ def source_digest(root: Path = PACKAGE_DIR, folders: tuple[str, ...] = ("filter"
         h.update(b"\0")
         h.update(path.read_bytes())
     return h.hexdigest()[:12]
+
+
+def prune(base: Path, keep: Path, now: float | None = None) -> list[Path]:
+    """Remove the folders in ``base`` named like a source digest, other than ``keep``, whose time
+    stamp is older than :data:`STALE_S` (no start-up used them since); anything else there is
+    left alone, and a folder that cannot be read or removed is skipped. Returns what was removed."""
+    now = time.time() if now is None else now
+    removed = []
+    try:
+        entries = list(base.iterdir())
+    except OSError:
+        return removed
+    for d in entries:
+        if d.name == keep.name or len(d.name) != 12 or not set(d.name) <= _HEX:
+            continue
+        try:
+            if not d.is_dir() or now - d.stat().st_mtime <= STALE_S:
+                continue
+            import shutil  # only where there is a folder to remove: start-up stays lean
+
+            shutil.rmtree(d)
+        except OSError:
+            continue
+        removed.append(d)
+    return removed
 
 
 def configure() -> bool:
@@ -82,6 +118,12 @@ def configure() -> bool:
         )
         return False
     CACHE_DIR, CACHING = folder, True
+    try:
+        os.utime(folder)  # used now: another installation's start-up does not prune it
+    except OSError:
+        pass
+    if not given:  # the default base is this package's; a folder the user named is theirs
+        prune(base, folder)
     os.environ["NUMBA_CACHE_DIR"] = str(folder)  # numba reads it on import, and child processes inherit it
     numba_config = sys.modules.get("numba.core.config")
     if numba_config is not None:  # numba already imported by someone else: set its live value too
