@@ -22,9 +22,9 @@ base folder only (never in one the user named), removes the folders of other sou
 start-up has used for :data:`STALE_S` (every edit of a source and every upgrade leaves one, 5-70
 MB each: a checkout under development had gathered 21 of them, 343 MB); a folder another
 installation still uses is marked by its every start and stays. When the folder cannot be
-created or written (a read-only
-image, no writable home) the kernels are compiled in memory in every process, and one line on
-stderr says so: nothing fails, only the first call of each kernel is slower.
+created or written (a read-only image, no writable home) the kernels are compiled in memory in
+every process, and one line on stderr says so: nothing fails, only the first call of each
+kernel is slower.
 """
 
 from __future__ import annotations
