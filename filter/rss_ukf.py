@@ -655,8 +655,9 @@ class RssUKF(AttitudeFilter):
         self._ba_mean_dcm: np.ndarray | None = None  # the last whole window's mean C_nb
         self._ba_n = 0
         self._ba_t0: float | None = None
-        #: this window's vertical velocity (the specific force less g, integrated) and its sums
-        #: for a line fit: U, sum U, sum U^2, sum k U (``_window_velocity_noise``)
+        #: the first window's vertical velocity (the specific force less g, integrated) and its
+        #: sums for a line fit: U, sum U, sum U^2, sum k U (``_window_velocity_noise``; only the
+        #: first window's is used)
         self._ba_vel = np.zeros(4)
         self._ba_r = (self.params.velocity_std_mps / self.params.accel_bias_window_s) ** 2
         self._ba_windows = 0
@@ -1444,11 +1445,12 @@ class RssUKF(AttitudeFilter):
         self._ba_sum[1:4] += rotate_to_body(q_a, np.array([0.0, 0.0, 1.0]))
         self._ba_dcm += quat_to_dcm(q_a)
         self._ba_n += 1
-        vel = self._ba_vel
-        vel[0] += (z - self._g_n[2]) * self.config.dt_s
-        vel[1] += vel[0]
-        vel[2] += vel[0] * vel[0]
-        vel[3] += self._ba_n * vel[0]
+        if self._ba_windows == 0:  # the first window: its velocity sets the noise's prior
+            vel = self._ba_vel
+            vel[0] += (z - self._g_n[2]) * self.config.dt_s
+            vel[1] += vel[0]
+            vel[2] += vel[0] * vel[0]
+            vel[3] += self._ba_n * vel[0]
         if t_s - self._ba_t0 + 1e-9 < p.accel_bias_window_s:
             return
         y = self._ba_sum[0] / self._ba_n - self._g_n[2]
@@ -1463,7 +1465,6 @@ class RssUKF(AttitudeFilter):
         self._ba_windows += 1
         if self._ba_windows == 1:  # the noise's prior: the tool's, or the first window's own velocity's
             self._ba_r = max(self._ba_r, self._window_velocity_noise(n))
-        self._ba_vel[:] = 0.0
         noise = np.array([self._ba_r])
         self._b_a, self._P_ba = self._windowed_update(
             self._b_a, self._P_ba, u, y, noise, 0, self._ba_windows, self._white_ms / n

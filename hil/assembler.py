@@ -98,8 +98,9 @@ Emit = Callable[[SensorFrame, int, int], None]
 _NAN3 = (float("nan"),) * 3
 
 #: how far past the earliest arrival line, in samples, a frame's time may put its sample: half a
-#: sample, as the old nearest-sample rule had; an on-time frame is at the line (its lateness only
-#: positive jitter), so the margin is the clock drift's over a silence, of either sign
+#: sample, as the old nearest-sample rule had (an on-time frame is at the line, its lateness only
+#: positive jitter); a latency floor that drops and the clocks' drift over a silence add to it
+#: (``EARLY_LATENCY_S``, ``EARLY_DRIFT``)
 UNWRAP_TOLERANCE = 0.5
 #: how much earlier than the arrival line a frame may come besides: a latency floor that drops
 #: (the line's frames queued behind a busy bus or a USB adapter's 1 ms poll, the next ones not),

@@ -1478,10 +1478,11 @@ def _update_accel_bias(par, st, t, g0, g1, g2):
         st[S_BADCM + 3 + j] += c1
         st[S_BADCM + 6 + j] += c2
     st[S_BAN] += 1.0
-    st[S_BAVEL] += (vz - st[S_G]) * par[C_DT]  # the window's vertical velocity and its line's sums
-    st[S_BAVEL + 1] += st[S_BAVEL]
-    st[S_BAVEL + 2] += st[S_BAVEL] * st[S_BAVEL]
-    st[S_BAVEL + 3] += st[S_BAN] * st[S_BAVEL]
+    if st[S_BAW] == 0.0:  # the first window's vertical velocity and its line's sums
+        st[S_BAVEL] += (vz - st[S_G]) * par[C_DT]
+        st[S_BAVEL + 1] += st[S_BAVEL]
+        st[S_BAVEL + 2] += st[S_BAVEL] * st[S_BAVEL]
+        st[S_BAVEL + 3] += st[S_BAN] * st[S_BAVEL]
     if t - st[S_BAT0] + 1e-9 < par[C_BAWIN]:
         return
     n = st[S_BAN]
@@ -1503,8 +1504,6 @@ def _update_accel_bias(par, st, t, g0, g1, g2):
     st[S_BAW] += 1.0
     if st[S_BAW] == 1.0:  # the noise's prior: the tool's, or the first window's own velocity's
         st[S_BAR] = max(st[S_BAR], _window_velocity_noise(par, st, n))
-    for i in range(4):
-        st[S_BAVEL + i] = 0.0
     b = st[S_BA : S_BA + 3]
     _windowed_update(b, P, u, y, st, S_BAR, st[S_BAW], st[S_WMS] / n)
     # taken off the readings: (I - P / p0^2) b, the part the data determined (as the oracle)
