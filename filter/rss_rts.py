@@ -4,7 +4,9 @@ The forward pass is ``rss-ukf`` on the stream. The backward pass is the same fil
 time-reversed stream: reversed time, negated gyro, negated earth rate and negated sensor delays
 (the reading at ``t`` shows the attitude at ``t - delay``, which is ``tau + delay`` in reversed
 time), so that it sees the same physics running backwards; it starts from the forward pass's
-final state (covariance inflated), so it has no start-up transient. At each sample the two estimates
+final state (covariance inflated) and self-calibration (the accelerometer bias, lever arm, hard
+iron and measured noises, ``rssbench.filter.calibration``, none of which changes sign with time),
+so it has no start-up transient and does not learn the sensors again. At each sample the two estimates
 are fused on the attitude manifold,
 
     d = log(q_f^-1 ⊗ q_b),  K = P_f (P_f + P_b)^-1,  q_s = q_f ⊗ exp(K d),  P_s = (I - K) P_f,
@@ -61,6 +63,10 @@ class RssRTS(AttitudeFilter):
     channels = ("accel", "mag", "gyro")
     screens_itself = True  # its two rss-ukf passes do
     summary = "offline forward-backward smoother of rss-ukf (logged data)"
+    #: the backward pass continues the forward pass's self-calibration (its accelerometer bias,
+    #: lever arm, hard iron and measured noises: ``Calibration``); off, it learns them again
+    #: from the priors (the ablation's "before", benchmarks/smoother.py)
+    carry_calibration: bool = True
 
     def _reset(self) -> None:
         pass
@@ -93,7 +99,10 @@ class RssRTS(AttitudeFilter):
                 d[9] = -1.0
             x, P = d * x, d[:, None] * P * d[None, :]
             start_p = BACKWARD_START_INFLATION * P
-            f.start_from(q, x, start_p, start.earth_free, start.earth_direction, start.heading_known)
+            # and with what it learnt of its sensors, none of which changes sign with time
+            # (rssbench.filter.calibration)
+            cal = start.calibration if self.carry_calibration else None
+            f.start_from(q, x, start_p, start.earth_free, start.earth_direction, start.heading_known, cal)
         rows, q, p = f.run_recording(stream)
         return q, p, rows[:, O_QUAL].astype(np.uint16), f
 

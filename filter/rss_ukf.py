@@ -105,6 +105,7 @@ from typing import Any
 
 import numpy as np
 
+from rssbench.filter.calibration import Calibration
 from rssbench.filter.geometry.attitude import (
     earth_rate_ned,
     quat_conjugate,
@@ -533,9 +534,48 @@ class RssUKF(AttitudeFilter):
         covariance now (zero and the prior where it is not estimated: ``_update_accel_bias``)."""
         return self._b_a.copy(), self._P_ba.copy()
 
+    @property
+    def calibration(self) -> Calibration:
+        """What this filter has learnt about its sensors (copies): the accelerometer bias, lever
+        arm and hard iron estimates and the measured noises (:class:`Calibration`), which
+        ``start_from`` can hand on."""
+        return Calibration(
+            started=self._cal_started,
+            accel_bias=self._b_a, accel_bias_used=self._b_used, accel_bias_cov=self._P_ba,
+            accel_bias_noise=float(self._ba_r), accel_bias_windows=self._ba_windows,
+            accel_bias_mean_dcm=self._ba_mean_dcm,
+            lever_arm=self._r_est, lever_arm_used=self._r_used, lever_arm_cov=self._P_r,
+            lever_arm_noise=self._la_r, lever_arm_windows=self._la_windows,
+            mag_bias=self._m_est, mag_bias_used=self._m_used, mag_bias_cov=self._P_m,
+            mag_bias_reference=self._b_ref, mag_bias_noise=self._mb_r, mag_bias_windows=self._mb_windows,
+            accel_white_ms=float(self._white_ms), accel_white_n=self._white_n,
+            gyro_white_ms=self._gwhite_ms, gyro_white_n=self._gwhite_n,
+            walk_ms=float(self._walk_ms), walk_var=float(self._walk_var), walk_n=self._walk_n,
+        )  # fmt: skip
+
+    def _set_calibration(self, c: Calibration) -> None:
+        """Continue from calibration ``c`` (:attr:`calibration`): its estimates, covariances,
+        matched noises and window counts, and the measured noises with their sample counts."""
+        self._cal_started = bool(c.started)
+        self._b_a, self._b_used = c.accel_bias.copy(), c.accel_bias_used.copy()
+        self._P_ba = c.accel_bias_cov.copy()
+        self._ba_r, self._ba_windows = float(c.accel_bias_noise), int(c.accel_bias_windows)
+        self._ba_mean_dcm = None if c.accel_bias_mean_dcm is None else c.accel_bias_mean_dcm.copy()
+        self._r_est, self._r_used = c.lever_arm.copy(), c.lever_arm_used.copy()
+        self._P_r = c.lever_arm_cov.copy()
+        self._la_r, self._la_windows = c.lever_arm_noise.copy(), int(c.lever_arm_windows)
+        self._m_est, self._m_used = c.mag_bias.copy(), c.mag_bias_used.copy()
+        self._P_m = c.mag_bias_cov.copy()
+        self._b_ref = None if c.mag_bias_reference is None else c.mag_bias_reference.copy()
+        self._mb_r, self._mb_windows = c.mag_bias_noise.copy(), int(c.mag_bias_windows)
+        self._white_ms, self._white_n = float(c.accel_white_ms), int(c.accel_white_n)
+        self._gwhite_ms, self._gwhite_n = c.gyro_white_ms.copy(), int(c.gyro_white_n)
+        self._walk_ms, self._walk_var, self._walk_n = float(c.walk_ms), float(c.walk_var), int(c.walk_n)
+
     def start_from(
         self, q_nb: np.ndarray, x: np.ndarray, P: np.ndarray, earth_free: bool = False,
         earth_direction: np.ndarray | None = None, heading: bool = True,
+        calibration: Calibration | None = None,
     ) -> None:  # fmt: skip
         """Warm start: the next ``step`` continues from attitude ``q_nb``, error state ``x`` (10)
         and covariance ``P`` (10 x 10) instead of initialising from its first sample (rss-rts
@@ -543,9 +583,13 @@ class RssUKF(AttitudeFilter):
         ``earth_free``: the tenth state is the horizontal earth rate across the azimuth (the
         filter it continues had no heading: :attr:`earth_free`), along ``earth_direction``
         (:attr:`earth_direction`; None: across the azimuth at the first step), else the field's
-        error; ``heading``: whether that filter had one (:attr:`heading_known`)."""
+        error; ``heading``: whether that filter had one (:attr:`heading_known`); ``calibration``:
+        what that filter had learnt of its sensors (:attr:`calibration`; None: the priors, learnt
+        again)."""
         check_warm_start(x, P, STATE_DIM)
         self.reset()
+        if calibration is not None:
+            self._set_calibration(calibration)
         self.q = quat_normalize(np.asarray(q_nb, dtype=float))
         self.ukf.x = np.array(x, dtype=float)
         self.ukf.x[0:3] = 0.0

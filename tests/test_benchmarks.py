@@ -4,6 +4,7 @@ run; its helpers tile and cut streams correctly."""
 
 import re
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -353,3 +354,46 @@ def test_sensor_timing_spoils_what_it_says_and_its_table_anchors_each_row_on_pla
     text = stb.table({("baseline", "plain"): cell, ("baseline", "gyro at 1/2"): twice})
     last = text.splitlines()[-1]
     assert last.endswith("| 1.00x | 2.00 |"), last
+
+
+def test_smoother_bench_scores_each_column_as_its_filter_does_and_its_table_holds_their_ratios():
+    """benchmarks/smoother.py: the "learnt again" column is rss-rts without the calibration handed
+    on, the others the registry's filters; on a short foreign stream each cell is the score of that
+    filter run on its own (the same CSV path and site flags); the table's ratio columns are the
+    means' ratios and its last row the means over the streams."""
+    from dataclasses import replace
+
+    import foreign_gen as fg
+    import generalisation as gen
+    import smoother as b
+
+    from rssbench.filter.interface.base import FilterConfig
+    from rssbench.filter.registry import make_filter
+    from rssbench.filter.rss_rts import RssRTS
+    from rssbench.sim.streamio import read_stream
+
+    cfg = FilterConfig(dt_s=0.01)
+    again = b.make(b.AGAIN, cfg)
+    assert isinstance(again, RssRTS) and not again.carry_calibration
+    assert b.make(b.CARRIED, cfg).carry_calibration
+    scen = {"bias": replace(fg.baseline(), accel_bias_g=0.01, duration_s=14.0)}
+    with tempfile.TemporaryDirectory() as tmp:
+        runs = b.foreign_runs(scen, 6.0, Path(tmp), range(2))
+        cells = runs["bias"]
+        assert all(cells[c].shape == (2, 3) for c in b.COLUMNS)
+        drawn = replace(scen["bias"], seed=1)
+        path = fg.write_csv(fg.generate(drawn), Path(tmp) / "again.csv")
+        stream, cfg = gen.foreign_config(read_stream(path), fg.site(drawn))
+    filters = {"rss-ukf": make_filter("rss-ukf", cfg), b.AGAIN: RssRTS(cfg), b.CARRIED: RssRTS(cfg)}
+    filters[b.AGAIN].carry_calibration = False
+    for column, filt in filters.items():
+        inc, azi = gen.score_foreign(filt.run(stream), stream, cfg, 6.0)
+        np.testing.assert_allclose(cells[column][1, :2], [inc, azi], rtol=1e-12, err_msg=column)
+    text = b.table({"a": cells, "b": {c: 2.0 * v for c, v in cells.items()}})
+    lines = text.splitlines()
+    row_a = lines[2].split("|")
+    want = np.mean(cells[b.CARRIED][:, 0]) / np.mean(cells[b.AGAIN][:, 0])
+    assert abs(float(row_a[5]) - want) <= 0.005
+    assert lines[-1].startswith("| **mean over the streams**")
+    mean_ukf = np.mean([np.mean(cells["rss-ukf"][:, 0]), 2.0 * np.mean(cells["rss-ukf"][:, 0])])
+    assert abs(float(lines[-1].split("|")[2]) - mean_ukf) <= 0.0005

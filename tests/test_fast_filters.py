@@ -22,7 +22,7 @@ from simkit import ideal_sensors
 from rssbench.filter.interface.base import AttitudeStream, FilterConfig
 from rssbench.filter.kernels.batch import run_batch, run_streams
 from rssbench.filter.kernels.paper import FastPaperUKF, FastWhiteUKF
-from rssbench.filter.kernels.rows import O_AZI, O_INC, O_Q, O_QUAL, O_SIZE, rows_to_stream
+from rssbench.filter.kernels.rows import O_AZI, O_INC, O_Q, O_QUAL, O_SINC, O_SIZE, rows_to_stream
 from rssbench.filter.kernels.rss import S_LAR, S_MBU, S_SPINNING, S_WKMS, S_WKN, S_WKVAR, FastRssUKF
 from rssbench.filter.paper_ukf import PaperUKF, PaperUKFParams, WhiteUKF
 from rssbench.filter.registry import make_filter
@@ -181,7 +181,9 @@ def test_the_oracle_itself_moves_1e_9_on_a_one_ulp_input_change(paper_stream):
     moves the oracle's own output by far more than 1e-12 (measured ~1e-9 rad)."""
     s = cut(paper_stream, 300)
     accel = s.accel_mps2.copy()
-    accel[5] = np.nextafter(accel[5], np.inf)
+    # one axis: one ulp up on all three can leave the sample's direction bit-equal (the ulps'
+    # relative sizes nearly alike), which the filter's normalised reading then cannot see
+    accel[5, 0] = np.nextafter(accel[5, 0], np.inf)
     cfg = FilterConfig.from_stream(s)
     a = PaperUKF(cfg).run(s)
     b = PaperUKF(cfg).run(cut(s, 300, accel_mps2=accel))
@@ -637,9 +639,18 @@ def test_rss_rts_without_a_magnetometer_carries_the_earth_rate_state_backward(
     monkeypatch.setattr(
         FastRssUKF, "start_from", lambda self, *a, **k: (starts.append(a), start_from(self, *a, **k))[1]
     )
+    again = RssRTS(cfg)
+    again.carry_calibration = False  # the ablation's "learnt again": no calibration handed on
+    again.run(s)
+    assert starts.pop()[6] is None
     out = RssRTS(cfg).run(s)
     assert np.all(np.isfinite(out.inc_rad[5:]))
-    (_, x_b, P_b, free_b, h_b, heading_b), (_, x_f, P_f) = starts[0], forward.nominal
+    (_, x_b, P_b, free_b, h_b, heading_b, cal_b), (_, x_f, P_f) = starts[0], forward.nominal
+    # and the forward pass's self-calibration, none of it sign-flipped (rssbench.filter.calibration)
+    cal_f = forward.calibration
+    assert cal_f.accel_white_n > 0 and cal_b is not None
+    for name in type(cal_f).__dataclass_fields__:
+        np.testing.assert_array_equal(getattr(cal_b, name), getattr(cal_f, name), err_msg=name)
     assert heading_b == forward.heading_known == ("mag_nT" not in channels)
     d = np.ones(10)
     d[3:6] = -1.0
@@ -666,6 +677,55 @@ def test_rss_rts_without_a_magnetometer_carries_the_earth_rate_state_backward(
         want = [e.inc_rad for e in map(ref.step, back.frames())]
         np.testing.assert_allclose(rows[:, O_INC], want, rtol=0, atol=TOL_ANGLE)
         assert fast.earth_free and ref.earth_free
+
+
+def test_the_compiled_calibration_and_its_warm_start_equal_the_oracle():
+    """``calibration`` read from the kernel's state slots equals the oracle's attributes after the
+    same 25 s (every field: the accelerometer bias, the lever arm (no radius given), the hard iron
+    (a turning tool), the white, gyro-white and walk measures), and a warm start with it continues
+    as the oracle's does (rss-rts's backward pass: its slot copy, ``write_calibration``)."""
+    import foreign_gen as fg
+
+    from rssbench.filter.calibration import Calibration
+
+    hard_iron = (150.0, -100.0, 300.0)
+    gen = fg.returned(
+        replace(fg.baseline(), radius_m=0.03, accel_bias_g=0.01, mag_bias_nT=hard_iron, duration_s=29.0)
+    )
+    s = foreign_stream(gen)
+    cfg = FilterConfig.from_stream(s)
+    fast, ref = FastRssUKF(cfg), RssUKF(cfg)
+    assert fast.compiled and fast._lever_est and fast._bias_est and fast._mag_bias_est
+    k = 2500
+    first = cut(s, k)
+    rest = SensorStream(
+        t_s=s.t_s[k:], accel_mps2=s.accel_mps2[k:], mag_nT=s.mag_nT[k:], gyro_rps=s.gyro_rps[k:], meta=s.meta
+    )
+    fast.run(first)
+    ref.run(first)
+    c_fast, c_ref = fast.calibration, ref.calibration
+    assert c_ref.accel_bias_windows >= 20 and c_ref.lever_arm_windows >= 20 and c_ref.mag_bias_windows >= 20
+    assert c_ref.walk_n > 0 and c_ref.gyro_white_n > 2000
+    for name in Calibration.__dataclass_fields__:
+        want = getattr(c_ref, name)
+        assert want is not None, name
+        np.testing.assert_allclose(getattr(c_fast, name), want, rtol=1e-6, atol=1e-12, err_msg=name)
+    q, x, P = ref.q.copy(), ref.ukf.x.copy(), ref.ukf.P.copy()
+    fast2, ref2 = FastRssUKF(cfg), RssUKF(cfg)
+    fast2.start_from(q, x, P, calibration=c_ref)
+    ref2.start_from(q, x, P, calibration=c_ref)
+    rows = np.empty((len(rest), O_SIZE))
+    fast2.run_into(rest, rows)  # (run would reset)
+    ests = [ref2.step(f) for f in rest.frames()]
+    np.testing.assert_allclose(rows[:, O_INC], [e.inc_rad for e in ests], rtol=0, atol=TOL_ANGLE)
+    np.testing.assert_allclose(rows[:, O_AZI], [e.azi_rad for e in ests], rtol=0, atol=TOL_ANGLE)
+    np.testing.assert_allclose(rows[:, O_SINC], [e.inc_sigma_rad for e in ests], rtol=0, atol=TOL_SIGMA)
+    after_fast, after_ref = fast2.calibration, ref2.calibration
+    assert after_ref.accel_bias_windows > c_ref.accel_bias_windows  # it went on from there
+    for name in Calibration.__dataclass_fields__:
+        np.testing.assert_allclose(
+            getattr(after_fast, name), getattr(after_ref, name), rtol=1e-6, atol=1e-10, err_msg=name
+        )
 
 
 @pytest.mark.parametrize(

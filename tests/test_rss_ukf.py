@@ -732,6 +732,64 @@ def test_a_2g_mesh_no_longer_passes_for_an_axial_bias():
     np.testing.assert_allclose(fast.accel_bias[0], oracle.accel_bias[0], rtol=0, atol=1e-8)
 
 
+def _samples(stream, part: slice):
+    """Some samples of a stream, with their truth."""
+    tr = stream.truth
+    return replace(
+        stream, t_s=stream.t_s[part], accel_mps2=stream.accel_mps2[part], mag_nT=stream.mag_nT[part],
+        gyro_rps=stream.gyro_rps[part],
+        truth=replace(tr, q_nb=tr.q_nb[part], inc_rad=tr.inc_rad[part], azi_rad=tr.azi_rad[part],
+                      tf_rad=tr.tf_rad[part]),
+    )  # fmt: skip
+
+
+def test_a_warm_start_with_the_calibration_does_not_learn_the_sensors_again():
+    """``start_from(..., calibration=f.calibration)`` continues what ``f`` learnt of its sensors
+    (rss-rts's backward pass, issue 13). The independent generator's returned collar with a 0.01 g
+    accelerometer bias per axis, the site given (so the bias is estimated): after 35 s the oracle
+    holds the axial bias (0.098 m/s^2) to 0.02 from 30 windows, and the velocity's walk and the
+    white noise measured. A filter warm-started from its state and covariance alone starts the
+    bias from zero with the prior's weight, and the first windows pull the estimate (and the
+    tilt) away: over the next 6-10 s its inclination error grows to 0.095 deg. Warm-started with
+    the calibration too, it holds the estimate (0.052 deg, the uninterrupted filter 0.032).
+    ``calibration`` reads back what was given, and ``Calibration`` copies its arrays."""
+    import foreign_gen as fg
+
+    from rssbench.filter.calibration import Calibration
+
+    s = fg.returned(replace(fg.baseline(), accel_bias_g=0.01, duration_s=45.0))
+    stream = _stream_of(s)
+    stream = replace(stream, meta={**stream.meta, "g_mps2": s.g_mps2, "total_field_nT": s.field_nT,
+                                   "dip_deg": s.dip_deg})  # fmt: skip
+    cfg = FilterConfig.from_stream(stream)
+    k = round(35.0 * s.rate_hz)
+    first = RssUKF(cfg)
+    first.run(_samples(stream, slice(None, k)))
+    c = first.calibration
+    assert c.started and c.accel_bias_windows >= 30 and c.walk_n > 0 and c.accel_white_n > 3000
+    assert abs(abs(c.accel_bias[2]) - 0.01 * s.g_mps2) < 0.02  # the axial bias, found
+    rest = _samples(stream, slice(k, None))
+    state = first.q.copy(), first.ukf.x.copy(), first.ukf.P.copy()
+    late = slice(round(6.0 * s.rate_hz), None)
+
+    def inc_rms(filt):
+        est = np.array([e.inc_rad for e in map(filt.step, rest.frames())])
+        return float(np.rad2deg(np.sqrt(np.mean((est - rest.truth.inc_rad)[late] ** 2))))
+
+    again, carried = RssUKF(cfg), RssUKF(cfg)
+    again.start_from(*state)
+    carried.start_from(*state, calibration=c)
+    back = carried.calibration
+    for name in Calibration.__dataclass_fields__:
+        np.testing.assert_array_equal(getattr(back, name), getattr(c, name), err_msg=name)
+    assert again.calibration.accel_bias_windows == 0 and not np.any(again.calibration.accel_bias)
+    c.accel_bias[:] = 0.0  # the filter's copy is its own
+    assert np.any(carried.calibration.accel_bias != 0.0)
+    e_again, e_carried, e_whole = inc_rms(again), inc_rms(carried), inc_rms(first)
+    assert e_carried < 0.65 * e_again, (e_carried, e_again)
+    assert e_carried < 2.0 * e_whole, (e_carried, e_whole)
+
+
 def test_the_reported_tilt_sigma_carries_the_bias_estimates_own_uncertainty():
     """The bias estimate lives beside the UKF, so its uncertainty is added to the reported
     attitude covariance: a bias error ``db`` leaves the tilt that cancels the horizontal part of

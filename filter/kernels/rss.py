@@ -42,6 +42,7 @@ from collections import namedtuple
 
 import numpy as np
 
+from rssbench.filter.calibration import Calibration
 from rssbench.filter.kernels.core import (
     NP_SIZE,
     NS_SIZE,
@@ -1819,6 +1820,51 @@ COMPILED_OPTIONS = frozenset(
 )  # fmt: skip
 
 
+#: :class:`Calibration`'s fields and the state slots that hold them: ``(field, slot, shape, kind)``,
+#: kind ``float``, ``int`` or ``bool``; an optional array's "set" flag slot in :data:`CAL_SET_SLOTS`
+CAL_SLOTS = (
+    ("started", S_CALON, (), bool),
+    ("accel_bias", S_BA, (3,), float), ("accel_bias_used", S_BAU, (3,), float),
+    ("accel_bias_cov", S_PBA, (3, 3), float), ("accel_bias_noise", S_BAR, (), float),
+    ("accel_bias_windows", S_BAW, (), int), ("accel_bias_mean_dcm", S_BAMDCM, (3, 3), float),
+    ("lever_arm", S_LAR, (3,), float), ("lever_arm_used", S_LAU, (3,), float),
+    ("lever_arm_cov", S_LAP, (3, 3), float), ("lever_arm_noise", S_LARR, (3,), float),
+    ("lever_arm_windows", S_LAW, (), int),
+    ("mag_bias", S_MBX, (5,), float), ("mag_bias_used", S_MBU, (3,), float),
+    ("mag_bias_cov", S_MBP, (5, 5), float), ("mag_bias_reference", S_MBREF, (3,), float),
+    ("mag_bias_noise", S_MBRR, (3,), float), ("mag_bias_windows", S_MBW, (), int),
+    ("accel_white_ms", S_WMS, (), float), ("accel_white_n", S_WN, (), int),
+    ("gyro_white_ms", S_GWMS, (3,), float), ("gyro_white_n", S_GWN, (), int),
+    ("walk_ms", S_WKMS, (), float), ("walk_var", S_WKVAR, (), float), ("walk_n", S_WKN, (), int),
+)  # fmt: skip
+CAL_SET_SLOTS = {"accel_bias_mean_dcm": S_BAMSET, "mag_bias_reference": S_MBREFSET}
+
+
+def read_calibration(st: np.ndarray) -> Calibration:
+    """The :class:`Calibration` a state vector holds (``RssUKF.calibration``)."""
+    values = {}
+    for name, slot, shape, kind in CAL_SLOTS:
+        size = int(np.prod(shape))
+        if name in CAL_SET_SLOTS and st[CAL_SET_SLOTS[name]] == 0.0:
+            values[name] = None
+        elif shape:
+            values[name] = st[slot : slot + size].reshape(shape).copy()
+        else:
+            values[name] = kind(st[slot])
+    return Calibration(**values)
+
+
+def write_calibration(st: np.ndarray, c: Calibration) -> None:
+    """Put calibration ``c`` into a state vector (``RssUKF._set_calibration``)."""
+    for name, slot, shape, _ in CAL_SLOTS:
+        value = getattr(c, name)
+        if name in CAL_SET_SLOTS:
+            st[CAL_SET_SLOTS[name]] = 0.0 if value is None else 1.0
+            if value is None:
+                continue
+        st[slot : slot + int(np.prod(shape))] = np.ravel(value)
+
+
 class FastRssUKF(RssUKF):
     """``rss-ukf`` compiled: :class:`RssUKF`'s results to round-off, every option included.
 
@@ -1851,10 +1897,11 @@ class FastRssUKF(RssUKF):
         return bool(self.state[S_INIT]) if self.compiled else super().initialised
 
     def start_from(
-        self, q_nb, x, P, earth_free: bool = False, earth_direction=None, heading: bool = True
-    ) -> None:
+        self, q_nb, x, P, earth_free: bool = False, earth_direction=None, heading: bool = True,
+        calibration: Calibration | None = None,
+    ) -> None:  # fmt: skip
         if not self.compiled:
-            super().start_from(q_nb, x, P, earth_free, earth_direction, heading)
+            super().start_from(q_nb, x, P, earth_free, earth_direction, heading, calibration)
             return
         check_warm_start(x, P, N)
         q = np.asarray(q_nb, dtype=float)
@@ -1862,6 +1909,12 @@ class FastRssUKF(RssUKF):
         h = np.full(2, np.nan) if earth_direction is None else np.asarray(earth_direction, dtype=float)[:2]
         h = np.ascontiguousarray(h)
         rss_start_from(self.par, self.state, q, x, P, bool(earth_free), h, bool(heading))
+        if calibration is not None:
+            write_calibration(self.state, calibration)
+
+    @property
+    def calibration(self) -> Calibration:
+        return read_calibration(self.state) if self.compiled else super().calibration
 
     @property
     def earth_free(self) -> bool:
