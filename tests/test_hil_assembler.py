@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -412,3 +414,31 @@ def test_a_sender_at_a_tenth_of_the_rate_that_pauses_is_no_gap() -> None:
     assert p.ks() == list(range(300)) and p.status.counter_gaps == p.status.repeats == 0
     p.assert_times_exact()
     assert old_rule(100, times[100], (99, times[99]), 0.01, 256) == 100 + 256
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_arrival_line_is_the_sliding_minimum_and_keeps_one_entry_per_sample(seed: int) -> None:
+    """``_track`` against a brute force: after each accepted frame (a sample's parts arrive one to
+    four times, each later by a jitter; samples skipped now and then), the line's front is the
+    minimum of ``t - k dt`` over the frames of the last ``window`` samples; its offsets increase,
+    it holds no sample twice (a later part of the newest sample, never the minimum while the
+    first is in, is not appended: the early return), and its newest entry is the newest sample."""
+    rng = np.random.default_rng(seed)
+    asm = Harness().asm
+    seen: list[tuple[int, float]] = []
+    k = 0
+    for _ in range(2000):
+        k += int(rng.choice([1, 1, 1, 2, 5]))
+        t0 = 1000.0 + k * DT + rng.uniform(0.0, 0.004)
+        for part in range(int(rng.integers(1, 5))):
+            t = t0 + part * rng.uniform(0.0, 0.002)
+            asm._track(k, t)
+            seen.append((k, t))
+            seen = [(kk, tt) for kk, tt in seen if kk >= k - asm.window]
+            line = list(asm._line)
+            offs = [(tt - asm._t0) - kk * DT for kk, tt in seen]
+            assert line[0][1] == pytest.approx(min(offs), abs=1e-12)
+            assert line[-1][0] == k
+            ks = [e[0] for e in line]
+            assert len(ks) == len(set(ks))
+            assert all(a[1] < b[1] for a, b in itertools.pairwise(line))
