@@ -22,8 +22,8 @@ one, and the carried one's 2-sigma inclination coverage (issue 13's goal: 90 % t
   only, scored with BROAD's own metric (inclination / heading RMSE over the movement samples).
 
 The groups' means close each table. The command above regenerates every table of
-docs/results.md's smoother section (about 12 min on this 2-core machine); ``--quick`` is the
-test's tiny run, its numbers not results.
+docs/results.md's smoother section (about 27 min on this 2-core machine while the tests ran,
+2026-12-18); ``--quick`` is the test's tiny run, its numbers not results.
 """
 
 from __future__ import annotations

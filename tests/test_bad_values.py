@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from test_rss_ukf import _foreign
 
+from rssbench.filter.geometry.attitude import wrap_pi
 from rssbench.filter.interface.base import FilterConfig
 from rssbench.filter.kernels.rss import FastRssUKF
 from rssbench.filter.metrics.truth import attitude_errors
@@ -29,9 +30,11 @@ def _assert_finite_and_equal(stream: SensorStream):
     fast = FastRssUKF(cfg).run(stream)
     oracle = RssUKF(cfg).run(stream)
     for name in ("inc_rad", "azi_rad", "tf_rad", "inc_sigma_rad", "azi_sigma_rad", "tf_sigma_rad"):
-        a = getattr(fast, name)
+        a, b = getattr(fast, name), getattr(oracle, name)
         assert np.all(np.isfinite(a)), name
-        np.testing.assert_allclose(a, getattr(oracle, name), atol=1e-7, err_msg=name)
+        if name in ("azi_rad", "tf_rad"):  # angles: the same within a turn (0 and 2 pi - 1e-15)
+            a, b = wrap_pi(a - b), np.zeros_like(b)
+        np.testing.assert_allclose(a, b, atol=1e-7, err_msg=name)
     np.testing.assert_array_equal(fast.quality, oracle.quality)
     return fast
 

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from simkit import ideal_sensors
 
+from rssbench.filter.geometry.attitude import wrap_pi
 from rssbench.filter.interface.base import AttitudeStream, FilterConfig
 from rssbench.filter.kernels.batch import run_batch, run_streams
 from rssbench.filter.kernels.paper import FastPaperUKF, FastWhiteUKF
@@ -53,6 +54,8 @@ def assert_matches_oracle(fast: AttitudeStream, ref: AttitudeStream) -> None:
             # the azimuth's and toolface's (and their sigmas') round-off grows as 1 / sin(inc) near vertical
             # (the paper's roll-stabilised run sits at 4 deg of inclination): compared where it is
             # conditioned
+            if name in ("azi_rad", "tf_rad"):  # angles: the same within a turn (0 and 2 pi - 1e-15)
+                a, b = np.where(np.isnan(a), a, wrap_pi(a - b)), np.where(np.isnan(b), b, 0.0)
             a, b = a * np.minimum(np.sin(ref.inc_rad), 1.0), b * np.minimum(np.sin(ref.inc_rad), 1.0)
         np.testing.assert_allclose(a, b, rtol=0, atol=tol, err_msg=name)
 
@@ -874,6 +877,37 @@ def test_mod2pi_and_wrap_pi_fast_paths_are_bit_equal_to_numpy():
     # bit equality, NaN included (the views as integers compare signed zeros and NaN exactly)
     np.testing.assert_array_equal(got_mod.view(np.int64) == want_mod.view(np.int64), True)
     np.testing.assert_array_equal(got_wrap.view(np.int64) == want_wrap.view(np.int64), True)
+
+
+def test_survey_angles_lie_in_one_turn_where_the_modulo_rounds_to_2pi():
+    """``np.mod(-1e-17, 2 pi)`` is ``2 pi`` itself (the sum rounds), an azimuth of 360 deg; the
+    survey angles' ``turn_angle`` makes that case 0 and is ``np.mod`` everywhere else (NaN stays
+    NaN), the compiled one bit-equal to numpy's. A quaternion a hair west of north reads 0, never
+    2 pi, in both twins' ``quat_to_survey`` (the compiled one had output 2 pi exactly where the
+    oracle read 0.0 on a still stream: tests/test_bad_values.py)."""
+    from rssbench.filter.geometry.attitude import quat_to_survey, survey_to_quat, turn_angle
+    from rssbench.filter.kernels.core import TWO_PI
+    from rssbench.filter.kernels.core import quat_to_survey as fast_survey
+    from rssbench.filter.kernels.core import turn_angle as fast_turn
+
+    rng = np.random.default_rng(1)
+    edges = [np.nan, -1e-17, -0.0]
+    xs = np.concatenate([rng.normal(0.0, 1e-15, 2000), rng.uniform(-20.0, 20.0, 2000), edges])
+    with np.errstate(invalid="ignore"):
+        want = np.mod(xs, TWO_PI)
+    got = turn_angle(xs)
+    assert np.all((got[~np.isnan(xs)] >= 0.0) & (got[~np.isnan(xs)] < TWO_PI))
+    rounds = want == TWO_PI
+    assert np.count_nonzero(rounds) > 100  # the case is common near 0, not an edge
+    np.testing.assert_array_equal(got[rounds], 0.0)
+    np.testing.assert_array_equal(got[~rounds], want[~rounds])  # NaN in the same place too
+    fast = np.array([fast_turn(x) for x in xs])
+    np.testing.assert_array_equal(fast.view(np.int64), got.view(np.int64))
+    q = survey_to_quat(-1e-17 * np.arange(1, 200), 0.6, 0.3 - 1e-17 * np.arange(1, 200))
+    for azi_tf in (quat_to_survey(q)[::2], np.array([fast_survey(*r)[::2] for r in q]).T):
+        assert np.all((azi_tf[0] >= 0.0) & (azi_tf[0] < TWO_PI)) and np.all(azi_tf[1] < TWO_PI)
+    a, _, _ = quat_to_survey(survey_to_quat(np.array([-1e-17]), 0.6, 0.3))
+    assert a[0] < TWO_PI
 
 
 def test_unmanaged_view_refuses_a_strided_array():

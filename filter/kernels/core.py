@@ -87,6 +87,14 @@ def mod2pi(x: float) -> float:
 
 
 @jit
+def turn_angle(x: float) -> float:
+    """:func:`rssbench.filter.geometry.attitude.turn_angle`: ``mod2pi``, whose ``x + 2 pi`` for a
+    negative ``x`` within an ulp of 0 rounds to ``2 pi``, that case 0 (``[0, 2 pi)``)."""
+    r = mod2pi(x)
+    return 0.0 if r >= TWO_PI else r  # (NaN stays NaN)
+
+
+@jit
 def wrap_pi(x: float) -> float:
     """``np.mod(x + pi, 2 pi) - pi``: :func:`rssbench.filter.geometry.attitude.wrap_pi`."""
     return mod2pi(x + PI) - PI
@@ -490,8 +498,8 @@ def quat_to_survey(q0, q1, q2, q3):
     s_i = math.hypot(c02, c12)
     inc = math.atan2(s_i, c22)
     if s_i < 1e-12:
-        return mod2pi(math.atan2(c10, c00)), inc, 0.0
-    return mod2pi(math.atan2(c12, c02)), inc, mod2pi(math.atan2(c21, -c20))
+        return turn_angle(math.atan2(c10, c00)), inc, 0.0
+    return turn_angle(math.atan2(c12, c02)), inc, turn_angle(math.atan2(c21, -c20))
 
 
 # -- the paper's colored-noise model, sample by sample ------------------------------------------
