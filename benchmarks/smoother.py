@@ -76,6 +76,15 @@ def scored(stream: SensorStream, cfg: FilterConfig, score, cover) -> dict[str, t
     return out
 
 
+def scored_with_truth(stream: SensorStream, cfg: FilterConfig, settle_s: float):
+    """:func:`scored` on a stream with a truth: RMS errors and coverage after ``settle_s``."""
+    return scored(
+        stream, cfg,
+        lambda est: gen.score_foreign(est, stream, cfg, settle_s),
+        lambda est: gen.cover_foreign(est, stream, settle_s),
+    )  # fmt: skip
+
+
 def collect(runs: Runs, label: str, cells: dict[str, tuple[float, float, float]]) -> None:
     per = runs.setdefault(label, {c: np.empty((0, 3)) for c in COLUMNS})
     for column, cell in cells.items():
@@ -90,12 +99,7 @@ def foreign_runs(scenarios, settle_s: float, folder: Path, seeds: range) -> Runs
             drawn = replace(s, seed=seed)
             path = foreign_gen.write_csv(foreign_gen.generate(drawn), folder / f"{label}-{seed}.csv")
             stream, cfg = gen.foreign_config(read_stream(path), foreign_gen.site(drawn))
-            cells = scored(
-                stream, cfg,
-                lambda est, st=stream, c=cfg: gen.score_foreign(est, st, c, settle_s),
-                lambda est, st=stream: gen.cover_foreign(est, st, settle_s),
-            )  # fmt: skip
-            collect(runs, label, cells)
+            collect(runs, label, scored_with_truth(stream, cfg, settle_s))
     return runs
 
 
@@ -106,12 +110,7 @@ def mujoco_runs(scenarios, settle_s: float, folder: Path) -> Runs:
         path = folder / f"mujoco-{label}.csv"
         gen.simulate_csv(s, path)
         stream, cfg = gen.mujoco_config(read_stream(path), s, path)
-        cells = scored(
-            stream, cfg,
-            lambda est, st=stream, c=cfg: gen.score_foreign(est, st, c, settle_s),
-            lambda est, st=stream: gen.cover_foreign(est, st, settle_s),
-        )  # fmt: skip
-        collect(runs, label, cells)
+        collect(runs, label, scored_with_truth(stream, cfg, settle_s))
     return runs
 
 
