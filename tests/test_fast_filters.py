@@ -651,7 +651,8 @@ def test_rss_rts_without_a_magnetometer_carries_the_earth_rate_state_backward(
     (_, x_b, P_b, free_b, h_b, heading_b, cal_b), (_, x_f, P_f) = starts[0], forward.nominal
     # and the forward pass's self-calibration, none of it sign-flipped (rssbench.filter.calibration)
     cal_f = forward.calibration
-    assert cal_f.accel_white_n > 0 and cal_b is not None
+    # (3 s: the estimates have not started; the noise measures have)
+    assert cal_f.accel_white_n > 0 and np.all(cal_f.gyro_white_ms > 0.0) and cal_b is not None
     for name in type(cal_f).__dataclass_fields__:
         np.testing.assert_array_equal(getattr(cal_b, name), getattr(cal_f, name), err_msg=name)
     assert heading_b == forward.heading_known == ("mag_nT" not in channels)
@@ -682,7 +683,7 @@ def test_rss_rts_without_a_magnetometer_carries_the_earth_rate_state_backward(
         assert fast.earth_free and ref.earth_free
 
 
-def test_the_compiled_calibration_and_its_warm_start_equal_the_oracle():
+def test_the_compiled_calibration_and_its_warm_start_equal_the_oracle(monkeypatch):
     """``calibration`` read from the kernel's state slots equals the oracle's attributes after the
     same 25 s (every field: the accelerometer bias, the lever arm (no radius given), the hard iron
     (a turning tool), the white, gyro-white and walk measures), and a warm start with it continues
@@ -729,6 +730,26 @@ def test_the_compiled_calibration_and_its_warm_start_equal_the_oracle():
         np.testing.assert_allclose(
             getattr(after_fast, name), getattr(after_ref, name), rtol=1e-6, atol=1e-10, err_msg=name
         )
+    # rss-rts: its backward pass holds the forward pass's calibration when it starts to run
+    from rssbench.filter.rss_rts import RssRTS
+
+    held = []
+    run_recording = FastRssUKF.run_recording
+
+    def spy(self, stream):
+        held.append(self.calibration)
+        return run_recording(self, stream)
+
+    monkeypatch.setattr(FastRssUKF, "run_recording", spy)
+    RssRTS(cfg).run(s)
+    monkeypatch.undo()
+    forward = FastRssUKF(cfg)
+    forward.run(s)
+    want = forward.calibration
+    assert held[0].accel_bias_windows == 0 and want.accel_bias_windows >= 25
+    assert np.abs(want.accel_bias[2]) > 0.05 and want.mag_bias_windows >= 25  # an axial 0.01 g, found
+    for name in Calibration.__dataclass_fields__:
+        np.testing.assert_array_equal(getattr(held[1], name), getattr(want, name), err_msg=name)
 
 
 @pytest.mark.parametrize(
@@ -903,11 +924,11 @@ def test_survey_angles_lie_in_one_turn_where_the_modulo_rounds_to_2pi():
     np.testing.assert_array_equal(got[~rounds], want[~rounds])  # NaN in the same place too
     fast = np.array([fast_turn(x) for x in xs])
     np.testing.assert_array_equal(fast.view(np.int64), got.view(np.int64))
-    q = survey_to_quat(-1e-17 * np.arange(1, 200), 0.6, 0.3 - 1e-17 * np.arange(1, 200))
+    q = survey_to_quat(-1e-17 * np.arange(1, 200), 0.6, -1e-17 * np.arange(1, 200))
     for azi_tf in (quat_to_survey(q)[::2], np.array([fast_survey(*r)[::2] for r in q]).T):
         assert np.all((azi_tf[0] >= 0.0) & (azi_tf[0] < TWO_PI)) and np.all(azi_tf[1] < TWO_PI)
-    a, _, _ = quat_to_survey(survey_to_quat(np.array([-1e-17]), 0.6, 0.3))
-    assert a[0] < TWO_PI
+    one = quat_to_survey(survey_to_quat(-1e-17, 0.6, -1e-17))  # one quaternion: scalars, as np.mod's
+    assert all(np.ndim(v) == 0 and 0.0 <= float(v) < TWO_PI for v in one)
 
 
 def test_unmanaged_view_refuses_a_strided_array():

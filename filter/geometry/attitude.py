@@ -184,7 +184,7 @@ def turn_angle(x: ArrayLike) -> Array:
     """``x`` in ``[0, 2 pi)``: ``np.mod(x, 2 pi)``, whose result for a negative ``x`` within an ulp
     of 0 rounds to ``2 pi`` itself (``np.mod(-1e-17, 2 pi) == 2 pi``), that case 0."""
     r = np.mod(_f(x), TWO_PI)
-    return np.where(r >= TWO_PI, 0.0, r)  # (NaN stays NaN)
+    return np.where(r >= TWO_PI, 0.0, r)[()]  # (NaN stays NaN; a scalar for a scalar, as np.mod)
 
 
 def rotate_to_nav(q: ArrayLike, v_b: ArrayLike) -> Array:
