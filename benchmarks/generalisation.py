@@ -466,6 +466,18 @@ def seed_runs(
     return out
 
 
+def seed_cell(c: np.ndarray) -> str:
+    """One filter's cell over seeds, ``c`` its ``(seeds, >= 2)`` inclination and azimuth: the mean
+    inclination (its worst seed) / the mean azimuth (``n/a`` where unknown), over the seeds it ran
+    on (``refused`` on none)."""
+    ran = np.isfinite(c[:, 0])
+    if not np.any(ran):
+        return "refused"
+    azi = f"{np.mean(c[ran, 1]):.3f}" if np.all(np.isfinite(c[ran, 1])) else "n/a"
+    refused = "" if np.all(ran) else f", refused on {int(np.sum(~ran))}"
+    return f"{np.mean(c[ran, 0]):.3f} ({np.max(c[ran, 0]):.3f}) / {azi}{refused}"
+
+
 def seed_table(runs: dict[str, dict[str, np.ndarray]]) -> str:
     """The Markdown table over seeds: per stream, each filter's mean inclination (its worst seed
     in brackets) / mean azimuth, rss-ukf's mean inclination over the better peer's, on how many
@@ -485,14 +497,6 @@ def seed_table(runs: dict[str, dict[str, np.ndarray]]) -> str:
         "|---|" + "---:|" * (len(names) + 4),
     ]  # fmt: skip
 
-    def cell(c: np.ndarray) -> str:
-        ran = np.isfinite(c[:, 0])
-        if not np.any(ran):
-            return "refused"
-        azi = f"{np.mean(c[ran, 1]):.3f}" if np.all(np.isfinite(c[ran, 1])) else "n/a"
-        refused = "" if np.all(ran) else f", refused on {int(np.sum(~ran))}"
-        return f"{np.mean(c[ran, 0]):.3f} ({np.max(c[ran, 0]):.3f}) / {azi}{refused}"
-
     for label, per in runs.items():
         own = per[IMPROVED]
         # the ratio over the seeds both ran on
@@ -506,7 +510,7 @@ def seed_table(runs: dict[str, dict[str, np.ndarray]]) -> str:
         n = own.shape[0]
         inc_ok = int(np.sum(own[:, 0] <= inc_goal))
         azi_ok = f"{int(np.sum(own[:, 1] <= azi_goal))}/{n}" if np.all(np.isfinite(own[:, 1])) else "n/a"
-        cells = " | ".join(cell(c) for c in per.values())
+        cells = " | ".join(seed_cell(c) for c in per.values())
         cover, honest = "n/a", "n/a"
         if own.shape[1] >= 4 and np.any(ok := np.isfinite(own[:, 2]) & np.isfinite(own[:, 3])):
             cover = fmt_share(float(np.mean(own[ok, 2])))

@@ -147,13 +147,9 @@ def table(runs: Runs) -> str:
         "|---|" + "---:|" * (len(COLUMNS) + 3),
     ]  # fmt: skip
 
-    def cell(c: np.ndarray) -> str:
-        azi = f"{np.mean(c[:, 1]):.3f}" if np.all(np.isfinite(c[:, 1])) else "n/a"
-        return f"{np.mean(c[:, 0]):.3f} ({np.max(c[:, 0]):.3f}) / {azi}"
-
     for label, per in runs.items():
         carried = per[CARRIED][:, 0]
-        cells = " | ".join(cell(per[c]) for c in COLUMNS)
+        cells = " | ".join(gen.seed_cell(per[c]) for c in COLUMNS)
         cover = np.mean(per[CARRIED][:, 2])
         lines.append(
             f"| {label} | {cells} | {ratio(carried, per[AGAIN][:, 0]):.2f} |"

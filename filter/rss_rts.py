@@ -39,6 +39,7 @@ from rssbench.filter.geometry.attitude import (
     quat_to_survey,
     rotate_to_body,
     rotvec_to_quat,
+    turn_angle,
     wrap_pi,
 )
 from rssbench.filter.interface.base import AttitudeEstimate, AttitudeFilter, AttitudeStream, FilterConfig
@@ -188,7 +189,7 @@ class RssRTS(AttitudeFilter):
         finite = np.all(np.isfinite(q_s), axis=1)
         azi, inc, gtf = quat_to_survey(np.where(finite[:, None], q_s, [1.0, 0.0, 0.0, 0.0]))
         near_vertical = inc < c.vertical_threshold_rad
-        tf = np.where(near_vertical, np.mod(azi + gtf, 2 * np.pi), gtf)
+        tf = np.where(near_vertical, turn_angle(azi + gtf), gtf)
         pts = MerweScaledSigmaPoints(3, 1.0, 2.0, 0.0)
         sig = np.full((n, 3), np.nan)
         for i in np.flatnonzero(finite):

@@ -118,6 +118,7 @@ from rssbench.filter.geometry.attitude import (
     rotate_to_nav,
     rotvec_to_quat,
     survey_to_quat,
+    turn_angle,
     wrap_pi,
 )
 from rssbench.filter.geometry.survey import magnetic_toolface
@@ -1808,7 +1809,7 @@ class RssUKF(AttitudeFilter):
         flags = 0
         if inc < c.vertical_threshold_rad:
             flags |= Quality.NEAR_VERTICAL | Quality.AZIMUTH_ILL_CONDITIONED
-            tf = float(np.mod(azi + gtf, 2 * np.pi))  # magnetic (here: referred) toolface, A + T
+            tf = float(turn_angle(azi + gtf))  # magnetic (here: referred) toolface, A + T
         else:
             tf = float(gtf)
         if abs(np.sin(inc) * np.sin(azi - (c.declination_rad or 0.0))) >= c.east_west_threshold:

@@ -65,6 +65,7 @@ from rssbench.filter.kernels.core import (
     survey_to_quat,
     to_body,
     to_nav,
+    turn_angle,
     unmanaged,
     ut_cov,
     ut_mean,
@@ -638,7 +639,7 @@ def _estimate(par, st, v, t, quality, out):
     flags = 0
     if inc < par[C_VTHR]:
         flags |= NEAR_VERTICAL | AZI_ILL
-        tf = mod2pi(azi + gtf)
+        tf = turn_angle(azi + gtf)
     else:
         tf = gtf
     if abs(math.sin(inc) * math.sin(azi - par[C_DECL])) >= par[C_EWTHR]:

@@ -29,11 +29,11 @@ from numpy.typing import NDArray
 
 from rssbench.errors import InputError
 from rssbench.filter.geometry.attitude import (
-    TWO_PI,
     gravity_body,
     quat_multiply,
     quat_normalize,
     quat_to_survey,
+    turn_angle,
 )
 from rssbench.filter.interface.base import AttitudeEstimate, AttitudeStream, FilterConfig
 from rssbench.sim.stream import GAP_FACTOR, Quality
@@ -153,7 +153,7 @@ def peer_columns(
     flags = np.asarray(quality, dtype=np.uint16).copy()
     near_vertical = inc < c.vertical_threshold_rad
     # Near vertical the gravity toolface is undefined: report the toolface from north, A + T.
-    tf = np.where(near_vertical, np.mod(azi + gtf, TWO_PI), gtf)
+    tf = np.where(near_vertical, turn_angle(azi + gtf), gtf)
     flags |= np.where(near_vertical, Quality.NEAR_VERTICAL | Quality.AZIMUTH_ILL_CONDITIONED, 0).astype(
         np.uint16
     )
