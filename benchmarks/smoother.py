@@ -11,7 +11,9 @@ end of the stream where the forward pass already knew them.
 
 Three columns: ``rss-ukf``, ``rss-rts`` with the calibration learnt again (the smoother before it
 was carried), and ``rss-rts`` as registered (carried); then the carried one over the learnt-again
-one, and the carried one's 2-sigma inclination coverage (issue 13's goal: 90 % to 99 %).
+one, and the 2-sigma inclination coverage of both rss-rts columns, learnt again / carried, the
+mean over the seeds (issue 13's goal: 90 % to 99 %): whether the carried calibration, whose
+covariances are not inflated as the forward pass's end state is, made the fused sigma less honest.
 
 - Foreign streams (tests/foreign_gen.py, the factor matrix) as plain CSV with the site's flags,
   over ``--seeds`` seeds, on both witnesses of ``benchmarks/generalisation.py``: the stress (white
@@ -143,17 +145,17 @@ def table(runs: Runs) -> str:
     lines = [
         "| stream | " + " | ".join(f"{c}: inc (worst) / azi" for c in COLUMNS)
         + f" | {CARRIED} inc / learnt again's | {CARRIED} inc / rss-ukf's"
-        + f" | {CARRIED} 2\N{GREEK SMALL LETTER SIGMA} coverage |",
+        + f" | 2\N{GREEK SMALL LETTER SIGMA} coverage: learnt again / {CARRIED} |",
         "|---|" + "---:|" * (len(COLUMNS) + 3),
     ]  # fmt: skip
 
     for label, per in runs.items():
         carried = per[CARRIED][:, 0]
         cells = " | ".join(gen.seed_cell(per[c]) for c in COLUMNS)
-        cover = np.mean(per[CARRIED][:, 2])
+        cover = " / ".join(gen.fmt_share(float(np.mean(per[c][:, 2]))) for c in (AGAIN, CARRIED))
         lines.append(
             f"| {label} | {cells} | {ratio(carried, per[AGAIN][:, 0]):.2f} |"
-            f" {ratio(carried, per['rss-ukf'][:, 0]):.2f} | {gen.fmt_share(float(cover))} |"
+            f" {ratio(carried, per['rss-ukf'][:, 0]):.2f} | {cover} |"
         )
     if runs:
         means = {c: np.array([np.mean(per[c][:, 0]) for per in runs.values()]) for c in COLUMNS}

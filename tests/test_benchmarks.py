@@ -389,11 +389,14 @@ def test_smoother_bench_scores_each_column_as_its_filter_does_and_its_table_hold
     for column, filt in filters.items():
         inc, azi = gen.score_foreign(filt.run(stream), stream, cfg, 6.0)
         np.testing.assert_allclose(cells[column][1, :2], [inc, azi], rtol=1e-12, err_msg=column)
+    cells = {c: v.copy() for c, v in cells.items()}
+    cells[b.AGAIN][:, 2] = [0.2, 0.3]  # a coverage of its own, unlike the carried column's
     text = b.table({"a": cells, "b": {c: 2.0 * v for c, v in cells.items()}})
     lines = text.splitlines()
     row_a = lines[2].split("|")
     want = np.mean(cells[b.CARRIED][:, 0]) / np.mean(cells[b.AGAIN][:, 0])
     assert abs(float(row_a[5]) - want) <= 0.005
+    assert row_a[7].strip() == f"25.0% / {gen.fmt_share(float(np.mean(cells[b.CARRIED][:, 2])))}"
     assert lines[-1].startswith("| **mean over the streams**")
     mean_ukf = np.mean([np.mean(cells["rss-ukf"][:, 0]), 2.0 * np.mean(cells["rss-ukf"][:, 0])])
     assert abs(float(lines[-1].split("|")[2]) - mean_ukf) <= 0.0005

@@ -931,6 +931,39 @@ def test_survey_angles_lie_in_one_turn_where_the_modulo_rounds_to_2pi():
     assert all(np.ndim(v) == 0 and 0.0 <= float(v) < TWO_PI for v in one)
 
 
+def test_the_survey_equations_and_the_paper_kernel_keep_their_angles_in_one_turn():
+    """The survey equations (raw, lowpass and paper-ukf's oracle read them) and paper-ukf's and
+    white-ukf's kernel survey of the filtered accelerometer: a gravity toolface, a magnetic
+    toolface and an azimuth each a hair below 0 read in ``[0, 2 pi)``, where ``np.mod`` of the
+    same ``atan2`` gives 2 pi itself on many of the draws; the kernel's centre point equals the
+    survey equations' angles bit for bit."""
+    from rssbench.filter.geometry.survey import survey
+    from rssbench.filter.kernels.core import TWO_PI
+    from rssbench.filter.kernels.paper import _azimuth_yx, _survey_point, paper_config
+
+    rng = np.random.default_rng(3)
+    y = rng.normal(0.0, 1e-15, 1000)
+    g = np.column_stack([-np.ones_like(y), y, np.full_like(y, 0.5)])  # gravity toolface atan2(y, 1)
+    b_tf = np.column_stack([np.ones_like(y), -y, np.full_like(y, 0.3)])  # magnetic toolface atan2(y, 1)
+    b_azi = np.column_stack([np.ones_like(y), np.zeros_like(y), np.full_like(y, 0.3)])  # azimuth ~ -y
+    with np.errstate(invalid="ignore"):
+        assert np.count_nonzero(np.mod(np.arctan2(y, 1.0), TWO_PI) == TWO_PI) > 100  # the case is drawn
+    for b, key in ((b_tf, "mtf_rad"), (b_azi, "azi_rad")):
+        for decl in (None, 0.0):
+            s = survey(g, b, declination_rad=decl)
+            for name in ("gtf_rad", key):
+                v = getattr(s, name)
+                assert np.all((v >= 0.0) & (v < TWO_PI)), (name, decl, v.max())
+    # the compiled survey of a centre point (paper-ukf's and white-ukf's output), 0 declination set
+    par = paper_config(PaperUKF(FilterConfig(declination_rad=0.0)))
+    ref = survey(g, b_azi, declination_rad=0.0)
+    for k in range(len(y)):
+        ya, xa = _azimuth_yx(*g[k], *b_azi[k])
+        inc, azi, gtf, tf, _ = _survey_point(*g[k], True, ya, xa, *b_azi[k], par)
+        assert 0.0 <= azi < TWO_PI and 0.0 <= gtf < TWO_PI and 0.0 <= tf < TWO_PI
+        assert (inc, azi, gtf) == (ref.inc_rad[k], ref.azi_rad[k], ref.gtf_rad[k])
+
+
 def test_unmanaged_view_refuses_a_strided_array():
     from rssbench.filter.kernels.core import unmanaged
 

@@ -45,7 +45,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rssbench.errors import InputError
-from rssbench.filter.geometry.attitude import TWO_PI, wrap_pi
+from rssbench.filter.geometry.attitude import turn_angle, wrap_pi
 
 Array = NDArray[np.float64]
 
@@ -281,7 +281,7 @@ def stations(
     t, md, inc, azi = t[ok], md[ok], inc[ok], azi[ok]
     if md.size == 1:
         one = np.ones_like(depths)
-        return Stations(t[0] * one, depths, inc[0] * one, np.mod(azi[0], TWO_PI) * one)
+        return Stations(t[0] * one, depths, inc[0] * one, turn_angle(azi[0]) * one)
     hi = np.clip(np.searchsorted(md, depths, side="left"), 1, md.size - 1)
     lo = hi - 1
     dmd = md[hi] - md[lo]
@@ -292,5 +292,5 @@ def stations(
         t_s=t[lo] + f * (t[hi] - t[lo]),
         md_m=depths,
         inc_rad=inc[lo] + f * (inc[hi] - inc[lo]),
-        azi_rad=np.mod(azi[lo] + f * wrap_pi(azi[hi] - azi[lo]), TWO_PI),
+        azi_rad=turn_angle(azi[lo] + f * wrap_pi(azi[hi] - azi[lo])),
     )

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from rssbench.filter.geometry.attitude import TWO_PI
+from rssbench.filter.geometry.attitude import turn_angle
 from rssbench.sim.stream import Quality
 
 Array = NDArray[np.float64]
@@ -65,13 +65,13 @@ def inclination(g: ArrayLike) -> Array:
 def gravity_toolface(g: ArrayLike) -> Array:
     """``atan2(Gy, -Gx)`` in ``[0, 2 pi)``."""
     g = np.asarray(g, dtype=np.float64)
-    return np.mod(np.arctan2(g[..., 1], -g[..., 0]), TWO_PI)
+    return turn_angle(np.arctan2(g[..., 1], -g[..., 0]))
 
 
 def magnetic_toolface(b: ArrayLike) -> Array:
     """``atan2(-By, Bx)`` in ``[0, 2 pi)``, from magnetic north."""
     b = np.asarray(b, dtype=np.float64)
-    return np.mod(np.arctan2(-b[..., 1], b[..., 0]), TWO_PI)
+    return turn_angle(np.arctan2(-b[..., 1], b[..., 0]))
 
 
 def magnetic_azimuth(g: ArrayLike, b: ArrayLike) -> Array:
@@ -82,7 +82,7 @@ def magnetic_azimuth(g: ArrayLike, b: ArrayLike) -> Array:
     bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
     g2 = gx * gx + gy * gy + gz * gz
     gdotb = gx * bx + gy * by + gz * bz
-    return np.mod(np.arctan2(np.sqrt(g2) * (gx * by - gy * bx), bz * g2 - gz * gdotb), TWO_PI)
+    return turn_angle(np.arctan2(np.sqrt(g2) * (gx * by - gy * bx), bz * g2 - gz * gdotb))
 
 
 def survey(
@@ -122,7 +122,7 @@ def survey(
         return Survey(inc, nan, gtf, nan, gtf, nan, nan, g_total, nan, quality, "none")
     b = np.asarray(b, dtype=np.float64)
     azi_mag = magnetic_azimuth(g, b)
-    mtf = np.mod(magnetic_toolface(b) + decl, TWO_PI)
+    mtf = turn_angle(magnetic_toolface(b) + decl)
     b_total = np.linalg.norm(b, axis=-1)
     gdotb = np.einsum("...i,...i->...", g, b)
     dip = np.arcsin(np.clip(gdotb / (g_total * b_total), -1.0, 1.0))
@@ -130,7 +130,7 @@ def survey(
     ew = np.abs(np.sin(inc) * np.sin(azi_mag))
     sens = np.rad2deg(100.0 * ew / b_h)
     quality |= np.where(ew >= east_west_threshold, Quality.AZIMUTH_ILL_CONDITIONED, 0).astype(np.uint16)
-    azi = np.mod(azi_mag + decl, TWO_PI)
+    azi = turn_angle(azi_mag + decl)
     tf = np.where(near_vertical, mtf, gtf)
     north = "magnetic" if declination_rad is None else "true"
     return Survey(inc, azi, gtf, mtf, tf, dip, b_total, g_total, sens, quality, north)

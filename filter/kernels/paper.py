@@ -35,13 +35,13 @@ from rssbench.filter.kernels.core import (
     jit,
     jit_inline,
     kalman_update,
-    mod2pi,
     noise_params,
     noise_step,
     qnormalize,
     sigma_points,
     survey_to_quat,
     to_body,
+    turn_angle,
     unmanaged,
     ut_cov,
     ut_mean,
@@ -141,7 +141,7 @@ def _survey_point(g0, g1, g2, has_mag, ya, xa, b0, b1, b2, par):
     azimuth's ``atan2`` (:func:`_azimuth_yx`); the magnetic toolface only where it is used (near
     vertical)."""
     inc = math.atan2(math.hypot(g0, g1), g2)
-    gtf = mod2pi(math.atan2(g1, -g0))
+    gtf = turn_angle(math.atan2(g1, -g0))
     q = 0
     near_vertical = inc < par[C_VTHR]
     if near_vertical:
@@ -149,10 +149,10 @@ def _survey_point(g0, g1, g2, has_mag, ya, xa, b0, b1, b2, par):
     if not has_mag:
         return inc, 0.0, gtf, gtf, q | NO_MAG  # azimuth unknown: the placeholder 0 (sigma pi)
     decl = par[C_DECL] if par[C_DECL_ON] != 0.0 else 0.0
-    azi_mag = mod2pi(math.atan2(ya, xa))
+    azi_mag = turn_angle(math.atan2(ya, xa))
     if abs(math.sin(inc) * math.sin(azi_mag)) >= par[C_EWTHR]:
         q |= AZI_ILL
-    azi = mod2pi(azi_mag + decl)
+    azi = turn_angle(azi_mag + decl)
     tf = _mtf(par, b0, b1, b2) if near_vertical else gtf
     return inc, azi, gtf, tf, q
 
@@ -181,7 +181,7 @@ def centre_point(par, s0, s1, s2, s3, has_mag, b0, b1, b2):
 def _mtf(par, b0, b1, b2):
     """The magnetic toolface of the field ``b`` (with the declination where one is set)."""
     decl = par[C_DECL] if par[C_DECL_ON] != 0.0 else 0.0
-    return mod2pi(mod2pi(math.atan2(-b1, b0)) + decl)
+    return turn_angle(turn_angle(math.atan2(-b1, b0)) + decl)
 
 
 @jit_inline
@@ -212,7 +212,7 @@ def tf_diff(par, has_mag, inc0, tf0, d_inc, d_gtf, g0, g1, b0, b1, b2):
     nv0, nv = inc0 < vthr, inc0 + d_inc < vthr
     if nv == nv0:
         return 0.0 if nv else d_gtf
-    tf = _mtf(par, b0, b1, b2) if nv else mod2pi(math.atan2(g1, -g0))
+    tf = _mtf(par, b0, b1, b2) if nv else turn_angle(math.atan2(g1, -g0))
     return wrap_pi(tf - tf0)
 
 
@@ -286,12 +286,12 @@ def _estimate(par, st, v, t, quality, out):
 def _initialise(par, st, v, a0, a1, a2, mag_ok, b0, b1, b2):
     """The tracking transformation: survey the raw sample (magnetic north), to a quaternion."""
     inc = math.atan2(math.hypot(a0, a1), a2)
-    gtf = mod2pi(math.atan2(a1, -a0))
+    gtf = turn_angle(math.atan2(a1, -a0))
     azi = 0.0
     if mag_ok:
         gg = a0 * a0 + a1 * a1 + a2 * a2
         gdotb = a0 * b0 + a1 * b1 + a2 * b2
-        azi = mod2pi(mod2pi(math.atan2(math.sqrt(gg) * (a0 * b1 - a1 * b0), b2 * gg - a2 * gdotb)) + 0.0)
+        azi = turn_angle(math.atan2(math.sqrt(gg) * (a0 * b1 - a1 * b0), b2 * gg - a2 * gdotb))
     if par[C_INIT] != 0.0:
         inc = par[C_INC0]
         azi = par[C_AZI0] - (par[C_DECL] if par[C_DECL_ON] != 0.0 else 0.0)
