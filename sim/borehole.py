@@ -49,6 +49,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
+from rssbench.sim.angles import turn_float
+
 Array = NDArray[np.float64]
 
 #: dogleg severity's length: degrees per this many metres
@@ -134,7 +136,7 @@ def survey_angles(t: Array, azi_before: float) -> tuple[float, float]:
     horizontal = float(np.hypot(x, y))
     inc = float(np.arctan2(horizontal, z))
     # Python's % on floats is numpy's mod (the same numbers, without a numpy scalar)
-    azi = float(np.arctan2(y, x)) % (2 * np.pi) if horizontal > VERTICAL_SIN else azi_before
+    azi = turn_float(float(np.arctan2(y, x))) if horizontal > VERTICAL_SIN else azi_before
     return inc, azi
 
 
@@ -214,7 +216,7 @@ class Borehole:
     def __init__(self, md_m: float, inc_rad: float, azi_rad: float) -> None:
         self.md: list[float] = [float(md_m)]
         self.t: list[Array] = [tangent(inc_rad, azi_rad)]
-        self.azi: list[float] = [float(np.mod(azi_rad, 2 * np.pi))]
+        self.azi: list[float] = [turn_float(float(azi_rad))]
         self.inc: list[float] = [float(inc_rad)]
 
     @property

@@ -28,6 +28,7 @@ from scipy import io as sio
 from scipy.spatial.transform import Rotation
 
 from rssbench.errors import InputError
+from rssbench.sim.angles import turn_angle
 from rssbench.sim.stream import SensorStream, Truth
 
 Array = NDArray[np.float64]
@@ -55,7 +56,7 @@ def truth_attitude(q_opt: Array) -> tuple[Array, Array, Array, Array]:
         warnings.simplefilter("ignore", UserWarning)  # gimbal lock at I = 0 or pi: T = 0, as said
         angles[ok] = r.as_euler("ZYZ")
     azi, inc, tf = angles.T
-    return q_nb, np.mod(azi, 2 * np.pi), inc, np.mod(tf, 2 * np.pi)
+    return q_nb, turn_angle(azi), inc, turn_angle(tf)
 
 
 def read_broad(path: str | Path) -> SensorStream:

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rssbench.sim.angles import turn_float
 from rssbench.sim.borehole import dls_to_curvature
 from rssbench.sim.ribs import Steer
 
@@ -120,6 +121,6 @@ class AttitudeController:
         if size <= self.k_limit:
             st.integral_rad_m = trial  # no wind-up: the integral grows only while not saturated
         ratio = min(size, self.k_limit) / self.k_max if self.k_max > 0 else 0.0
-        tf = float(np.rad2deg(np.mod(np.arctan2(k[1], k[0]), 2 * np.pi))) if size > 0 else 0.0
+        tf = float(np.rad2deg(turn_float(float(np.arctan2(k[1], k[0]))))) if size > 0 else 0.0
         st.command = Steer(tf, ratio)
         return st.command

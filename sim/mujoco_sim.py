@@ -37,6 +37,7 @@ from scipy import signal
 from scipy.spatial.transform import Rotation
 
 from rssbench.errors import InputError
+from rssbench.sim.angles import turn_angle
 from rssbench.sim.bha_model import RETRACT_FRACTION, RIB_POSITIONS_DEG, build_mjcf, dimensions, hole_quat
 from rssbench.sim.borehole import (
     Borehole,
@@ -979,7 +980,7 @@ class BhaSimulator:
             "saturated": (sat_a | sat_m | sat_g).astype(np.float64),
             "true_md_m": hole[:, 7],
             "true_side_force_N": np.hypot(hole[:, 10], hole[:, 11]),
-            "true_side_force_tf_deg": np.mod(np.rad2deg(np.arctan2(hole[:, 11], hole[:, 10])), 360.0),
+            "true_side_force_tf_deg": turn_angle(np.rad2deg(np.arctan2(hole[:, 11], hole[:, 10])), 360.0),
             "true_bit_dls_deg_per_30m": hole[:, 12],
             # the hole's own attitude at the sensor (what a survey should report); the truth
             # columns are the tool's, sagged from it by sensor.sag_deg x sin(inc)
@@ -993,7 +994,7 @@ class BhaSimulator:
             q_nb=q_nb,
             inc_rad=tool_inc,
             azi_rad=hole[:, 9].copy(),
-            tf_rad=np.mod(angle, 2 * np.pi),
+            tf_rad=turn_angle(angle),
             extra=extra,
         )
         return SensorStream(

@@ -21,6 +21,7 @@ from scipy import signal
 from scipy.spatial.transform import Rotation
 
 from rssbench.errors import InputError
+from rssbench.sim.angles import turn_angle
 from rssbench.sim.earth import Site
 from rssbench.sim.noise import ColoredNoise, NoiseParams
 from rssbench.sim.stream import SensorStream, Truth
@@ -109,8 +110,8 @@ def simulate(exp: PaperExperiment) -> SensorStream:
     truth = Truth(
         q_nb=q,
         inc_rad=inc,
-        azi_rad=np.mod(azi, 2 * np.pi),
-        tf_rad=np.mod(tf, 2 * np.pi),
+        azi_rad=turn_angle(azi),
+        tf_rad=turn_angle(tf),
         extra={"true_rpm": rpm, "accel_error_mps2": accel - g_b},
     )
     meta = {

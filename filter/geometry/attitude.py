@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-TWO_PI = 2.0 * np.pi
+from rssbench.sim.angles import TWO_PI, turn_angle  # (the survey angles' one turn: sim/angles.py)
 
 Array = NDArray[np.float64]
 
@@ -178,13 +178,6 @@ def quat_to_survey(q: ArrayLike) -> tuple[Array, Array, Array]:
     azi = np.where(degenerate, np.arctan2(c[..., 1, 0], c[..., 0, 0]), np.arctan2(c[..., 1, 2], c[..., 0, 2]))
     tf = np.where(degenerate, 0.0, np.arctan2(c[..., 2, 1], -c[..., 2, 0]))
     return turn_angle(azi), inc, turn_angle(tf)
-
-
-def turn_angle(x: ArrayLike) -> Array:
-    """``x`` in ``[0, 2 pi)``: ``np.mod(x, 2 pi)``, whose result for a negative ``x`` within an ulp
-    of 0 rounds to ``2 pi`` itself (``np.mod(-1e-17, 2 pi) == 2 pi``), that case 0."""
-    r = np.mod(_f(x), TWO_PI)
-    return np.where(r >= TWO_PI, 0.0, r)[()]  # (NaN stays NaN; a scalar for a scalar, as np.mod)
 
 
 def rotate_to_nav(q: ArrayLike, v_b: ArrayLike) -> Array:
