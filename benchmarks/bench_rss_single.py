@@ -1,4 +1,4 @@
-"""The compiled rss-ukf alone, one stream: samples/s against the same run's filterpy UKF.
+"""The compiled filters alone, one stream: samples/s against the same run's filterpy UKF.
 
     python benchmarks/bench_rss_single.py [--seconds 600] [--repeats 5]
 
@@ -6,8 +6,11 @@ The independent generator's hard-iron stream (``tests/foreign_gen.py``: strapdow
 0.5 g of vibration, a hard iron of [150, -100, 300] nT) with the site's field and gravity given,
 through ``FastRssUKF.run`` (numba's cache warmed by a first run), best of ``--repeats``; the
 anchor is filterpy's UKF on the paper's model over the first 2,000 samples, measured in the same
-process (``bench_speed.py``'s anchor). To time another tree's kernel, run this file with that
-tree first on the import path as ``rssbench`` (docs/performance.md shows how).
+process (``bench_speed.py``'s anchor). paper-ukf's and white-ukf's kernels run the same stream
+(it has no rpm column, so paper-ukf's noise model, on by default, has no rpm to run on: what is
+timed is their UKF and survey path, what a change to their per-sample code costs). To time
+another tree's kernels, run this file with that tree first on the import path as ``rssbench``
+(docs/performance.md shows how).
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import foreign_gen as fg
 from bench_speed import filterpy_rate, paper_stream
 
+import rssbench.filter.kernels.paper as paper
 import rssbench.filter.kernels.rss as rss
 from rssbench.filter.interface.base import FilterConfig
 from rssbench.sim.stream import SensorStream
@@ -43,14 +47,16 @@ def stream(seconds: float) -> SensorStream:
     )  # fmt: skip
 
 
-def rate(st: SensorStream, repeats: int) -> float:
-    """Samples per second of the compiled rss-ukf on ``st``, best of ``repeats``."""
+def rate(st: SensorStream, repeats: int, kernel=None) -> float:
+    """Samples per second of a compiled filter (``kernel``, its class; default rss-ukf's) on
+    ``st``, best of ``repeats``."""
+    kernel = rss.FastRssUKF if kernel is None else kernel
     cfg = FilterConfig.from_stream(st)
-    rss.FastRssUKF(cfg).run(st)  # compile or load from numba's cache
+    kernel(cfg).run(st)  # compile or load from numba's cache
     best = np.inf
     for _ in range(repeats):
         t0 = time.perf_counter()
-        rss.FastRssUKF(cfg).run(st)
+        kernel(cfg).run(st)
         best = min(best, time.perf_counter() - t0)
     return len(st.t_s) / best
 
@@ -63,11 +69,15 @@ def main(argv: list[str] | None = None) -> int:
     st = stream(args.seconds)
     anchor, _ = filterpy_rate(paper_stream(20.0), 2000, args.repeats)
     r = rate(st, args.repeats)
+    kernels = {"paper": paper.FastPaperUKF, "white": paper.FastWhiteUKF}
+    others = {name: rate(st, args.repeats, k) for name, k in kernels.items()}
     print(f"kernel: {rss.__file__}")
     print("| filter | samples | rate | ratio |")
     print("|---|---:|---:|---:|")
     print(f"| filterpy UKF, paper's model (anchor) | 2000 | {anchor:,.0f} /s | 1.0x |")
     print(f"| rss-ukf, compiled, one stream | {len(st.t_s)} | {r:,.0f} /s | {r / anchor:,.1f}x |")
+    for name, o in others.items():
+        print(f"| {name}-ukf, compiled, one stream | {len(st.t_s)} | {o:,.0f} /s | {o / anchor:,.1f}x |")
     return 0
 
 

@@ -160,11 +160,15 @@ def table(runs: Runs) -> str:
     if runs:
         means = {c: np.array([np.mean(per[c][:, 0]) for per in runs.values()]) for c in COLUMNS}
         worse = sum(np.mean(p[CARRIED][:, 0]) > 1.05 * np.mean(p[AGAIN][:, 0]) for p in runs.values())
+        covers = " / ".join(
+            gen.fmt_share(float(np.mean([np.mean(p[c][:, 2]) for p in runs.values()])))
+            for c in (AGAIN, CARRIED)
+        )
         lines.append(
-            "| **mean over the streams** | "
+            f"| **mean over the streams** ({CARRIED} > 5 % worse than learnt again on {worse}) | "
             + " | ".join(f"{np.mean(means[c]):.3f}" for c in COLUMNS)
             + f" | {np.mean(means[CARRIED]) / np.mean(means[AGAIN]):.2f} |"
-            f" {np.mean(means[CARRIED]) / np.mean(means['rss-ukf']):.2f} | {worse} streams > 5 % worse |"
+            f" {np.mean(means[CARRIED]) / np.mean(means['rss-ukf']):.2f} | {covers} |"
         )
     return "\n".join(lines)
 

@@ -135,7 +135,7 @@ def survey_angles(t: Array, azi_before: float) -> tuple[float, float]:
     x, y, z = _floats(t)
     horizontal = float(np.hypot(x, y))
     inc = float(np.arctan2(horizontal, z))
-    # Python's % on floats is numpy's mod (the same numbers, without a numpy scalar)
+    # (turn_float: Python's % on floats, which is numpy's mod bit for bit, without a numpy scalar)
     azi = turn_float(float(np.arctan2(y, x))) if horizontal > VERTICAL_SIN else azi_before
     return inc, azi
 

@@ -37,7 +37,7 @@ from scipy import signal
 from scipy.spatial.transform import Rotation
 
 from rssbench.errors import InputError
-from rssbench.sim.angles import turn_angle
+from rssbench.sim.angles import turn_angle, turn_float
 from rssbench.sim.bha_model import RETRACT_FRACTION, RIB_POSITIONS_DEG, build_mjcf, dimensions, hole_quat
 from rssbench.sim.borehole import (
     Borehole,
@@ -572,7 +572,7 @@ class BhaSimulator:
         self._cu_integral = 0.0
         dr = s.drilling
         self.borehole = Borehole(dr.start_md_m, np.deg2rad(s.hole.inc_deg), np.deg2rad(s.hole.azi_deg))
-        self._inc_azi = (np.deg2rad(s.hole.inc_deg), np.deg2rad(s.hole.azi_deg))
+        self._inc_azi = (np.deg2rad(s.hole.inc_deg), turn_float(float(np.deg2rad(s.hole.azi_deg))))
         self._side = RevolutionMean(max_s=5.0)
         self.ribs.trim_rad = 0.0  # the adaptive lead learns again
         self._side_force = np.zeros(2)  # the revolution-mean side force on the tool, hole frame, N

@@ -290,8 +290,9 @@ def test_hard_iron_bench_draws_iscwsa_errors_and_counts_its_wins(capsys):
 
 
 def test_rss_single_bench_prints_its_rate_and_the_same_runs_anchor(capsys):
-    """The single-stream kernel bench: a row for filterpy's anchor and one for rss-ukf, whose
-    ratio is its printed rate over the anchor's (to the printed rounding)."""
+    """The single-stream kernel bench: a row for filterpy's anchor and one each for rss-ukf,
+    paper-ukf and white-ukf, whose ratio is its printed rate over the anchor's (to the printed
+    rounding)."""
     import bench_rss_single as b
 
     st = b.stream(3.0)
@@ -305,6 +306,14 @@ def test_rss_single_bench_prints_its_rate_and_the_same_runs_anchor(capsys):
     assert rate > anchor > 0.0
     # the printed ratio is the exact one to 0.05; the printed rates are each rounded to 0.5 /s
     assert abs(ratio - rate / anchor) <= 0.05 + ratio * (0.5 / anchor + 0.5 / rate) + 1e-9
+    for name in ("paper-ukf", "white-ukf"):  # their kernels' rows, each with its own ratio
+        row = rows[f"{name}, compiled, one stream"]
+        other = _number(row[3])
+        assert (
+            other > anchor
+            and abs(_number(row[4]) - other / anchor)
+            <= 0.05 + _number(row[4]) * (0.5 / anchor + 0.5 / other) + 1e-9
+        )
 
 
 def test_bench_live_check_scores_the_window_it_checks_and_leaves_the_cap_alone(capsys):
@@ -398,5 +407,10 @@ def test_smoother_bench_scores_each_column_as_its_filter_does_and_its_table_hold
     assert abs(float(row_a[5]) - want) <= 0.005
     assert row_a[7].strip() == f"25.0% / {gen.fmt_share(float(np.mean(cells[b.CARRIED][:, 2])))}"
     assert lines[-1].startswith("| **mean over the streams**")
+    both = [
+        np.mean([np.mean(v[c][:, 2]) for v in (cells, {k: 2.0 * w for k, w in cells.items()})])
+        for c in (b.AGAIN, b.CARRIED)
+    ]
+    assert lines[-1].split("|")[-2].strip() == " / ".join(gen.fmt_share(float(x)) for x in both)
     mean_ukf = np.mean([np.mean(cells["rss-ukf"][:, 0]), 2.0 * np.mean(cells["rss-ukf"][:, 0])])
     assert abs(float(lines[-1].split("|")[2]) - mean_ukf) <= 0.0005

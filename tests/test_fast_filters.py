@@ -932,36 +932,56 @@ def test_survey_angles_lie_in_one_turn_where_the_modulo_rounds_to_2pi():
 
 
 def test_the_survey_equations_and_the_paper_kernel_keep_their_angles_in_one_turn():
-    """The survey equations (raw, lowpass and paper-ukf's oracle read them) and paper-ukf's and
-    white-ukf's kernel survey of the filtered accelerometer: a gravity toolface, a magnetic
-    toolface and an azimuth each a hair below 0 read in ``[0, 2 pi)``, where ``np.mod`` of the
-    same ``atan2`` gives 2 pi itself on many of the draws; the kernel's centre point equals the
-    survey equations' angles bit for bit."""
+    """The survey equations (raw, lowpass, paper-ukf's and rss-ukf's oracles read them) and
+    paper-ukf's and white-ukf's kernel survey of the filtered accelerometer: each angle whose
+    ``np.mod`` rounds to 2 pi itself reads in ``[0, 2 pi)``. Drawn for each way it arises: a
+    gravity toolface a hair below 0; a magnetic toolface and an azimuth a hair below 0 with no
+    declination, and a hair above 0 with a declination a hair larger (their sum a hair below 0:
+    the old double ``np.mod`` with 0 added made the first case 0 already, not this one); near
+    vertical, the toolface the magnetic one. The kernel's centre point (paper-ukf's output)
+    equals the survey equations' angles bit for bit on all of them."""
     from rssbench.filter.geometry.survey import survey
     from rssbench.filter.kernels.core import TWO_PI
     from rssbench.filter.kernels.paper import _azimuth_yx, _survey_point, paper_config
 
     rng = np.random.default_rng(3)
     y = rng.normal(0.0, 1e-15, 1000)
-    g = np.column_stack([-np.ones_like(y), y, np.full_like(y, 0.5)])  # gravity toolface atan2(y, 1)
-    b_tf = np.column_stack([np.ones_like(y), -y, np.full_like(y, 0.3)])  # magnetic toolface atan2(y, 1)
-    b_azi = np.column_stack([np.ones_like(y), np.zeros_like(y), np.full_like(y, 0.3)])  # azimuth ~ -y
+    one, zero = np.ones_like(y), np.zeros_like(y)
+    tilted = np.column_stack([-one, y, np.full_like(y, 0.5)])  # gravity toolface atan2(y, 1)
+    vertical = np.column_stack([np.full_like(y, 1e-4), zero, one])  # inclination 0.006 deg
+    b_tf = np.column_stack([one, -y, np.full_like(y, 0.3)])  # magnetic toolface atan2(y, 1)
+    b_azi = np.column_stack([one, zero, np.full_like(y, 0.3)])  # azimuth atan2(-c y, .), c > 0
     with np.errstate(invalid="ignore"):
         assert np.count_nonzero(np.mod(np.arctan2(y, 1.0), TWO_PI) == TWO_PI) > 100  # the case is drawn
-    for b, key in ((b_tf, "mtf_rad"), (b_azi, "azi_rad")):
-        for decl in (None, 0.0):
-            s = survey(g, b, declination_rad=decl)
-            for name in ("gtf_rad", key):
-                v = getattr(s, name)
-                assert np.all((v >= 0.0) & (v < TWO_PI)), (name, decl, v.max())
-    # the compiled survey of a centre point (paper-ukf's and white-ukf's output), 0 declination set
-    par = paper_config(PaperUKF(FilterConfig(declination_rad=0.0)))
-    ref = survey(g, b_azi, declination_rad=0.0)
-    for k in range(len(y)):
-        ya, xa = _azimuth_yx(*g[k], *b_azi[k])
-        inc, azi, gtf, tf, _ = _survey_point(*g[k], True, ya, xa, *b_azi[k], par)
-        assert 0.0 <= azi < TWO_PI and 0.0 <= gtf < TWO_PI and 0.0 <= tf < TWO_PI
-        assert (inc, azi, gtf) == (ref.inc_rad[k], ref.azi_rad[k], ref.gtf_rad[k])
+    m = 1e-16  # a magnetic toolface and azimuth a hair above 0, a declination a hair larger
+    b_m = np.array([[1.0, -m, 0.3]])  # magnetic toolface atan2(m, 1) = m
+    g_m = np.array([[-1.0, -m / 0.5, 0.5]])  # the azimuth of b_azi[0] with it: a hair above 0
+    cases = [(tilted, b_tf, d) for d in (None, 0.0)] + [(tilted, b_azi, d) for d in (None, 0.0)]
+    cases += [(vertical, b_tf, d) for d in (None, 0.0)]
+    mtf_m = float(survey(tilted[:1], b_m).mtf_rad[0])
+    azi_m = float(survey(g_m, b_azi[:1]).azi_rad[0])
+    assert 0.0 < mtf_m < 1e-15 and 0.0 < azi_m < 1e-15
+    for value in (mtf_m, azi_m):
+        decl = -float(np.nextafter(value, np.inf))
+        assert np.mod(value + decl, TWO_PI) == TWO_PI  # what the sum read before
+    cases += [
+        (tilted[:1], b_m, -float(np.nextafter(mtf_m, np.inf))),
+        (g_m, b_azi[:1], -float(np.nextafter(azi_m, np.inf))),
+    ]
+    cases += [(vertical[:1], b_m, -float(np.nextafter(mtf_m, np.inf)))]
+    for g, b, decl in cases:
+        s = survey(g, b, declination_rad=decl)
+        for name in ("gtf_rad", "mtf_rad", "azi_rad", "tf_rad"):
+            v = getattr(s, name)
+            assert np.all((v >= 0.0) & (v < TWO_PI)), (name, decl, v.max())
+        # the compiled survey of a centre point (paper-ukf's and white-ukf's output)
+        par = paper_config(PaperUKF(FilterConfig(declination_rad=decl)))
+        for k in range(len(g)):
+            ya, xa = _azimuth_yx(*g[k], *b[k])
+            got = _survey_point(*g[k], True, ya, xa, *b[k], par)[:4]
+            want = (s.inc_rad[k], s.azi_rad[k], s.gtf_rad[k], s.tf_rad[k])
+            assert np.array(got).view(np.int64).tolist() == np.array(want).view(np.int64).tolist()
+    assert survey(g_m, b_azi[:1], declination_rad=-float(np.nextafter(azi_m, np.inf))).azi_rad[0] == 0.0
 
 
 def test_unmanaged_view_refuses_a_strided_array():

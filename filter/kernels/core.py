@@ -89,7 +89,8 @@ def mod2pi(x: float) -> float:
 @jit
 def turn_angle(x: float) -> float:
     """:func:`rssbench.filter.geometry.attitude.turn_angle`: ``mod2pi``, whose ``x + 2 pi`` for a
-    negative ``x`` within an ulp of 0 rounds to ``2 pi``, that case 0 (``[0, 2 pi)``)."""
+    negative ``x`` no larger than half an ulp of ``2 pi`` (about 4.4e-16) rounds to ``2 pi``,
+    that case 0 (``[0, 2 pi)``)."""
     r = mod2pi(x)
     return 0.0 if r >= TWO_PI else r  # (NaN stays NaN)
 

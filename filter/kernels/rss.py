@@ -53,7 +53,6 @@ from rssbench.filter.kernels.core import (
     jit,
     jit_inline,
     kalman_update,
-    mod2pi,
     noise_params,
     noise_step,
     qmul,
@@ -744,7 +743,7 @@ def _align(par, st, t, gx, gy, gz, mag_ok, bx, by, bz):
         _initialise(par, st, gx, gy, gz, False, 0.0, 0.0, 0.0, 0.0, inc, math.atan2(gy, -gx), False)
         return
     azi = math.atan2(s[1] / n, s[2] / n) + par[C_DECL]
-    tf = mod2pi(math.atan2(-by, bx)) + math.atan2(s[3] / n, s[4] / n)
+    tf = turn_angle(math.atan2(-by, bx)) + math.atan2(s[3] / n, s[4] / n)
     _initialise(par, st, gx, gy, gz, True, bx, by, bz, azi, inc, tf, True)
 
 
@@ -837,7 +836,7 @@ def _rate(par, st, t, has_mag, b0, b1, b2, has_gyro, w0, w1, w2):
     had, prev, prev_t = st[S_MTFSET] != 0.0, st[S_MTF], st[S_MTFT]
     mtf = 0.0
     if mag_finite:
-        mtf = mod2pi(math.atan2(-b1, b0))
+        mtf = turn_angle(math.atan2(-b1, b0))
         st[S_MTF], st[S_MTFT], st[S_MTFSET] = mtf, t, 1.0
     if gyro_now:
         st[S_RATEK] = 1.0
