@@ -4,6 +4,7 @@ imports from another module could change under machine code compiled with the ol
 
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -84,7 +85,8 @@ def test_stale_cache_folders_of_other_sources_are_pruned_and_nothing_else(tmp_pa
     assert out.returncode == 0, out.stderr
     assert Path(out.stdout.strip()) == made[digest]
     left = sorted(p.name for p in base.iterdir())
-    assert left == sorted([digest, "ba9876543210", "not-a-digest", "abcdef012345", "abcdef012346"])
+    names = [digest, "ba9876543210", "not-a-digest", "abcdef012345", "abcdef012346", jitcache.LOCK_NAME]
+    assert left == sorted(names)  # (the lock file: the start-ups' and the prunes', jitcache.base_lock)
     assert time.time() - made[digest].stat().st_mtime < 600.0  # marked used
     # a folder the user named: nothing in it is removed
     mine = tmp_path / "mine"
@@ -94,3 +96,51 @@ def test_stale_cache_folders_of_other_sources_are_pruned_and_nothing_else(tmp_pa
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert sorted(p.name for p in mine.iterdir()) == sorted(["0123456789ab", digest])
+
+
+def test_a_prune_removes_nothing_while_a_start_up_marks_its_folder(tmp_path, monkeypatch):
+    """The lock between a start-up marking its folder used and a prune (``base_lock``): while
+    another process's start-up holds the base folder's lock shared (a child process, as another
+    installation's start-up), a prune removes nothing and returns at once; once it is released,
+    the stale folder goes. And a prune reads each time stamp under its lock: a folder a start-up
+    marked just before the prune got the lock stays."""
+    base = tmp_path / "numba"
+    stale = base / "0123456789ab"
+    stale.mkdir(parents=True)
+    old = time.time() - jitcache.STALE_S - 3600.0
+    os.utime(stale, (old, old))
+    keep = base / "ffffffffffff"
+    holder = textwrap.dedent(
+        """
+        import fcntl, os, sys
+        fd = os.open(sys.argv[1], os.O_RDWR | os.O_CREAT)
+        fcntl.flock(fd, fcntl.LOCK_SH)
+        print("held", flush=True)
+        sys.stdin.read()
+        """
+    )
+    child = subprocess.Popen(
+        [sys.executable, "-c", holder, str(base / jitcache.LOCK_NAME)],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert child.stdout.readline().strip() == "held"
+        t0 = time.perf_counter()
+        assert jitcache.prune(base, keep) == [] and stale.is_dir()
+        assert time.perf_counter() - t0 < 5.0  # it does not wait for the start-up
+    finally:
+        child.stdin.close()
+        child.wait(timeout=30)
+    real = jitcache.base_lock
+
+    @contextlib.contextmanager
+    def marked_first(folder, exclusive):
+        os.utime(stale)  # another start-up marks the folder before the prune gets the lock
+        with real(folder, exclusive) as held:
+            yield held
+
+    monkeypatch.setattr(jitcache, "base_lock", marked_first)
+    assert jitcache.prune(base, keep) == [] and stale.is_dir()
+    monkeypatch.setattr(jitcache, "base_lock", real)
+    os.utime(stale, (old, old))
+    assert jitcache.prune(base, keep) == [stale] and not stale.exists()

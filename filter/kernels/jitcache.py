@@ -21,7 +21,11 @@ keep separate entries. Each start-up marks its folder used (its time stamp) and,
 base folder only (never in one the user named), removes the folders of other sources that no
 start-up has used for :data:`STALE_S` (every edit of a source and every upgrade leaves one, 5-70
 MB each: a checkout under development had gathered 21 of them, 343 MB); a folder another
-installation still uses is marked by its every start and stays. When the folder cannot be
+installation still uses is marked by its every start and stays. A start-up marks its folder
+holding a shared lock on the base folder's ``.lock`` file, and a prune removes only holding it
+exclusively (or not at all, when another start-up holds it), each folder's time stamp read again
+under the lock: a folder another installation's start-up marks at the same moment is not
+removed under it (:func:`base_lock`). When the folder cannot be
 created or written (a read-only image, no writable home) the kernels are compiled in memory in
 every process, and one line on stderr says so: nothing fails, only the first call of each
 kernel is slower.
@@ -29,11 +33,13 @@ kernel is slower.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import platformdirs
@@ -75,16 +81,62 @@ def source_digest(root: Path = PACKAGE_DIR, folders: tuple[str, ...] = ("filter"
     return h.hexdigest()[:12]
 
 
+#: the lock file in the base folder: a start-up marks its folder holding it shared, a prune
+#: removes holding it exclusively
+LOCK_NAME = ".lock"
+
+
+@contextlib.contextmanager
+def base_lock(base: Path, exclusive: bool) -> Iterator[bool]:
+    """Hold ``base``'s lock file (``flock``): shared, waiting for a prune to finish (a start-up
+    marking its folder), or exclusive without waiting (a prune). Yields whether the lock is held:
+    False for an exclusive one another process holds. Where the file cannot be opened or the
+    platform has no ``flock`` it yields True without a lock (the race it closes is then open)."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX
+        yield True
+        return
+    try:
+        fd = os.open(base / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError:
+        yield True
+        return
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB if exclusive else fcntl.LOCK_SH)
+        except OSError:
+            yield False  # another start-up is marking its folder: prune another time
+            return
+        yield True
+    finally:
+        os.close(fd)  # (releases the lock)
+
+
 def prune(base: Path, keep: Path, now: float | None = None) -> list[Path]:
     """Remove the folders in ``base`` named like a source digest, other than ``keep``, whose time
     stamp is older than :data:`STALE_S` (no start-up used them since); anything else there is
-    left alone, and a folder that cannot be read or removed is skipped. Returns what was removed."""
+    left alone, and a folder that cannot be read or removed is skipped. Only with ``base``'s lock
+    held exclusively (:func:`base_lock`; nothing is removed while another start-up holds it), each
+    time stamp read under it. Returns what was removed."""
     now = time.time() if now is None else now
-    removed = []
+    removed: list[Path] = []
     try:
         entries = list(base.iterdir())
     except OSError:
         return removed
+    candidates = [d for d in entries if d.name != keep.name and len(d.name) == 12 and set(d.name) <= _HEX]
+    if not candidates:
+        return removed
+    with base_lock(base, exclusive=True) as held:
+        if held:
+            removed = _remove_stale(candidates, keep, now)
+    return removed
+
+
+def _remove_stale(entries: list[Path], keep: Path, now: float) -> list[Path]:
+    """:func:`prune`'s removal, the lock held."""
+    removed = []
     for d in entries:
         if d.name == keep.name or len(d.name) != 12 or not set(d.name) <= _HEX:
             continue
@@ -105,7 +157,8 @@ def configure() -> bool:
     line on stderr, when no folder is writable. Idempotent; called on import."""
     global CACHE_DIR, CACHING
     given = os.environ.get("NUMBA_CACHE_DIR")
-    base = Path(given) if given else Path(platformdirs.user_cache_dir("rssbench")) / "numba"
+    default = Path(platformdirs.user_cache_dir("rssbench")) / "numba"
+    base = Path(given) if given else default
     digest = source_digest()
     folder = base if base.name == digest else base / digest  # (a child process inherits the folder)
     problem = _writable(folder)
@@ -118,10 +171,15 @@ def configure() -> bool:
         )
         return False
     CACHE_DIR, CACHING = folder, True
-    try:
-        os.utime(folder)  # used now: another installation's start-up does not prune it
-    except OSError:
-        pass
+    # in the default base (where prunes run; a child process's folder is in it too), a prune
+    # running now finishes first; a folder the user named has no lock file put in it
+    pruned_here = folder.parent == default
+    with base_lock(folder.parent, exclusive=False) if pruned_here else contextlib.nullcontext():
+        try:
+            folder.mkdir(parents=True, exist_ok=True)  # (again: that prune may have removed it)
+            os.utime(folder)  # used now: another installation's start-up does not prune it
+        except OSError:
+            pass
     if not given:  # the default base is this package's; a folder the user named is theirs
         prune(base, folder)
     os.environ["NUMBA_CACHE_DIR"] = str(folder)  # numba reads it on import, and child processes inherit it
