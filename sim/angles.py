@@ -2,13 +2,12 @@
 
 ``np.mod(x, 2 pi)`` (and Python's ``x % (2 pi)``, bit-equal to it) of a negative ``x`` no larger
 than half an ulp of ``2 pi`` (about 4.4e-16) is ``2 pi`` itself: the exact result ``2 pi - |x|``
-rounds up (``np.mod(-1e-17, 2 pi) == 2 pi``). An
-azimuth that should read 0 then reads 360 deg, and two computations that differ by one ulp on
-either side of 0 (a compiled kernel and its oracle) read 0 and 360. :func:`turn_angle` makes
-that case 0 and is ``np.mod`` everywhere else. The filters' survey angles
-(``rssbench.filter.geometry.attitude``, which re-exports it, and the compiled twin in
-``rssbench.filter.kernels.core``), the simulator's truth columns, its borehole's azimuth and its
-steering command take it.
+rounds up (``np.mod(-1e-17, 2 pi) == 2 pi``). An azimuth that should read 0 then reads 360 deg,
+and two computations that differ by one ulp on either side of 0 (a compiled kernel and its
+oracle) read 0 and 360. :func:`turn_angle` makes that case 0 and is ``np.mod`` everywhere else.
+The filters' survey angles (``rssbench.filter.geometry.attitude``, which re-exports it, and the
+compiled twin in ``rssbench.filter.kernels.core``), the simulator's truth columns, its borehole's
+azimuth and its steering command take it.
 """
 
 from __future__ import annotations
