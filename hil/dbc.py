@@ -28,6 +28,7 @@ from rssbench.errors import InputError
 
 # the stream meta key of each sensor role's full scale (per axis): the filters' range checks' own table
 from rssbench.filter.interface.guard import RANGE_KEYS
+from rssbench.sim.angles import turn_float
 from rssbench.sim.tomlfile import read_toml
 
 #: the built-in DBC shipped with rssbench
@@ -763,8 +764,8 @@ class Codec:
         if not math.isfinite(deg):
             return math.nan
         if s.minimum is not None and s.minimum < 0.0:
-            return (deg + 180.0) % 360.0 - 180.0
-        return deg % 360.0
+            return turn_float(deg + 180.0, 360.0) - 180.0
+        return turn_float(deg, 360.0)  # (a hair below 0 reads 0, not 360: sim/angles.py)
 
     def encode_attitude(
         self, est: Any, quality: int, counter: int, timestamp: float = 0.0

@@ -6,6 +6,7 @@ import math
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import can
 import cantools
@@ -121,6 +122,26 @@ def test_attitude_frames_nan_is_not_available(codec: Codec) -> None:
     assert s["Counter"] == 2
     back = codec.decode_attitude(att)
     assert math.isnan(back["toolface"]) and back["azimuth"] == pytest.approx(350.0)
+
+
+def test_attitude_frames_keep_azimuth_and_toolface_in_one_turn(codec: Codec) -> None:
+    """An azimuth and a toolface a hair below 0 (``x % 360`` of them is 360 itself) go on the bus
+    as 0, not as 360 (a valid raw value of the 0-655.35 signal); a signed signal's range
+    ``[-180, 180)`` the same way at its lower end."""
+
+    class E:
+        inc_rad, azi_rad, tf_rad = math.radians(30.0), -1e-17, -1e-17
+        inc_sigma_rad = azi_sigma_rad = tf_sigma_rad = math.radians(0.2)
+
+    assert math.degrees(-1e-17) % 360.0 == 360.0  # what it sent before
+    att, _ = codec.encode_attitude(E, quality=0, counter=0)
+    a = DB.get_message_by_name("RSS_ATTITUDE").decode(bytes(att.data), decode_choices=False)
+    assert a["Azimuth"] == 0.0 and a["Toolface"] == 0.0
+    signed = SimpleNamespace(signals={"toolface": SimpleNamespace(minimum=-180.0)})
+    below = math.nextafter(-180.0, -math.inf)  # one ulp below the signed range's lower end
+    assert (below + 180.0) % 360.0 - 180.0 == 180.0  # before: outside [-180, 180)
+    assert Codec._angle(signed, "toolface", below) == -180.0
+    assert Codec._angle(signed, "toolface", 190.0) == pytest.approx(-170.0)
 
 
 def test_example_mapping_equals_builtin(codec: Codec) -> None:

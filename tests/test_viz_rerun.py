@@ -622,3 +622,15 @@ def test_an_interrupt_anywhere_in_close_still_stops_the_served_viewer(tmp_path, 
     while (rerun_cli.port_open(web_port) or rerun_cli.port_open(grpc_port)) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert not rerun_cli.port_open(web_port) and not rerun_cli.port_open(grpc_port)
+
+
+def test_the_angles_shown_lie_in_one_turn():
+    """The view's degrees: azimuth and toolface in ``[0, 360)`` (a hair below 0 shows 0, not the
+    360 ``np.mod`` gives), the inclination as it is."""
+    from rssbench.viz.rerun_log import degrees
+
+    x = np.array([-1e-17, np.pi, -np.pi / 2])
+    assert np.mod(np.rad2deg(-1e-17), 360.0) == 360.0  # what it showed before
+    for key in ("azi", "tf"):
+        np.testing.assert_array_equal(degrees(key, x), [0.0, 180.0, 270.0])
+    np.testing.assert_array_equal(degrees("inc", x), np.rad2deg(x))

@@ -29,7 +29,7 @@ import numpy as np
 import rerun as rr
 from numpy.typing import NDArray
 
-from rssbench.filter.geometry.attitude import rotate_to_nav
+from rssbench.filter.geometry.attitude import rotate_to_nav, turn_angle
 from rssbench.filter.interface.base import AttitudeStream
 from rssbench.sim.stream import SensorStream
 from rssbench.viz import rerun_bha
@@ -74,7 +74,7 @@ def time_column(t_s: Array) -> rr.TimeColumn:
 def degrees(key: str, values_rad: Array) -> Array:
     """Angles as shown: degrees, azimuth and toolface in [0, 360)."""
     deg = np.rad2deg(np.asarray(values_rad, dtype=np.float64))
-    return deg if key == "inc" else np.mod(deg, 360.0)
+    return deg if key == "inc" else turn_angle(deg, 360.0)
 
 
 def series(
