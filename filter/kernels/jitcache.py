@@ -130,16 +130,14 @@ def prune(base: Path, keep: Path, now: float | None = None) -> list[Path]:
         return removed
     with base_lock(base, exclusive=True) as held:
         if held:
-            removed = _remove_stale(candidates, keep, now)
+            removed = _remove_stale(candidates, now)
     return removed
 
 
-def _remove_stale(entries: list[Path], keep: Path, now: float) -> list[Path]:
-    """:func:`prune`'s removal, the lock held."""
+def _remove_stale(candidates: list[Path], now: float) -> list[Path]:
+    """:func:`prune`'s removal of its digest-named candidates, the lock held."""
     removed = []
-    for d in entries:
-        if d.name == keep.name or len(d.name) != 12 or not set(d.name) <= _HEX:
-            continue
+    for d in candidates:
         try:
             if not d.is_dir() or now - d.stat().st_mtime <= STALE_S:
                 continue
