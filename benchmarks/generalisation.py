@@ -141,6 +141,7 @@ ABLATION: dict[str, dict[str, object]] = {
         "dip_from_budget": False
     },
     "+ magnetometer as a heading only": {"mag_heading_only": True},
+    "+ the bias's windows summed as one bounded velocity": {"accel_bias_velocity_integral": True},
 }
 #: issue 13's goals on the foreign streams after the settle time: inclination and azimuth RMS
 #: (deg), and the streams it allows more (2 g of vibration and stick-slip in inclination,

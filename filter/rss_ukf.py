@@ -23,7 +23,8 @@ Beyond the paper's filter (which rotates its state at the earth rate only):
 - with the velocity state and a gravity the user gave (a site's normal gravity, ``--gravity``):
   the accelerometer's bias, from the vertical specific force, which a tilt error leaves alone
   (``_update_accel_bias``: a 3-state Kalman filter beside the UKF, one update per second, its
-  prior the tool's ``bias_mps2``); on a tool turning about its axis this is the axial bias, the
+  prior the tool's ``bias_mps2``; ``accel_bias_velocity_integral``, off by default, sums the
+  windows as one bounded velocity's instead); on a tool turning about its axis this is the axial bias, the
   one no rotation separates from the tilt. Only the part the data determined is taken off the
   readings. Without a given gravity, gravity is estimated instead (``_update_gravity``): the two
   are then one unknown;
@@ -268,6 +269,13 @@ class RssUKFParams:
     #: take off the readings only the part of the bias estimate the data determined, ``(I - P /
     #: p0^2) b`` (False: the whole estimate; see ``_update_accel_bias``)
     accel_bias_determined_only: bool = True
+    #: the windows' means as differences of one bounded vertical velocity, their sum measured
+    #: (``_integral_update``), instead of each window as an independent measurement
+    #: (``_windowed_update``). Off by default: it makes the axial bias's sigma honest on a collar
+    #: whose velocity returns (0.0094 -> 0.0014 m/s^2, the same error), but integrates what the
+    #: attitude gets wrong as well, and cost BROAD's tapping trial and the returned inclination
+    #: of 89 deg (docs/results.md, "The bias's windows as one velocity integral")
+    accel_bias_velocity_integral: bool = False
     #: with the velocity state and a gyro, where nobody gave the sensor's place (``radius_m``):
     #: its lever arm ``r`` (tool frame, m) from the body-frame residual of the reading, which the
     #: rotation makes ``-(w x (w x r) + wdot x r)`` (``_update_lever_arm``); prior 1-sigma per axis
@@ -561,6 +569,11 @@ class RssUKF(AttitudeFilter):
         self._b_a, self._b_used = c.accel_bias.copy(), c.accel_bias_used.copy()
         self._P_ba = c.accel_bias_cov.copy()
         self._ba_r, self._ba_windows = float(c.accel_bias_noise), int(c.accel_bias_windows)
+        # the velocity integral starts again: its first velocity unknown, of the matched spread
+        self._ba_z = self._ba_c = 0.0
+        self._P_bc = np.zeros(3)
+        self._P_cc = self._ba_r if self._ba_windows else 0.0
+        self._ba_tprev, self._ba_broken = None, False
         self._ba_mean_dcm = None if c.accel_bias_mean_dcm is None else c.accel_bias_mean_dcm.copy()
         self._r_est, self._r_used = c.lever_arm.copy(), c.lever_arm_used.copy()
         self._P_r = c.lever_arm_cov.copy()
@@ -706,6 +719,16 @@ class RssUKF(AttitudeFilter):
         self._ba_vel = np.zeros(4)
         self._ba_r = (self.params.velocity_std_mps / self.params.accel_bias_window_s) ** 2
         self._ba_windows = 0
+        #: the velocity integral (``_integral_update``): the windows' summed vertical specific
+        #: force less g times their length (``Z``, m/s), its state ``C`` (the bias's share and the
+        #: first velocity, ``Z = C + v``), C's covariance with the bias (3) and its variance; the
+        #: time of the last sample summed (a missing stretch breaks the integral)
+        self._ba_z = 0.0
+        self._ba_c = 0.0
+        self._P_bc = np.zeros(3)
+        self._P_cc = 0.0
+        self._ba_tprev: float | None = None
+        self._ba_broken = False
         self._m_est = np.zeros(5)  # hard iron (3) and the reference field's errors (2): _update_mag_bias
         self._P_m = np.diag(self._p0_mb**2)
         self._m_used = np.zeros(3)  # the part of the hard iron taken off the readings
@@ -1010,6 +1033,18 @@ class RssUKF(AttitudeFilter):
         r = self._r_used if self._lever_est else np.array([self.radius_m, 0.0, 0.0])
         return np.cross(w, np.cross(w, r)) + np.cross(wd, r)
 
+    def _velocity_walk(self, dt: float) -> float:
+        """What the accelerometer's reading adds to the velocity's variance per axis over a step
+        ``dt``: its white noise integrated (the prior ``accel_white_mps2`` a density, the measured
+        ``_white_ms`` per sample), no more than the walk the velocity input itself shows
+        (``_walk_upper``) once that is measured, never below the prior's."""
+        p = self.params
+        white = max(p.accel_white_mps2**2 * self._rate_factor, self._white_ms) * dt * dt
+        if p.accel_walk_tau_s > 0.0 and self._walk_n >= WALK_MIN_N:
+            floor = p.accel_white_mps2**2 * self._rate_factor * dt * dt
+            white = max(floor, min(white, self._walk_upper() * dt))
+        return white
+
     def _noise(self, dt: float) -> np.ndarray:
         p = self.params
         a = np.exp(-dt / p.vib_tau_s)
@@ -1021,11 +1056,7 @@ class RssUKF(AttitudeFilter):
             # the measured one per sample), or, where this sample's reading could not be used,
             # an unknown acceleration of accel_std
             if self._accel_in is not None:
-                white = max(p.accel_white_mps2**2 * self._rate_factor, self._white_ms) * dt * dt
-                if p.accel_walk_tau_s > 0.0 and self._walk_n >= WALK_MIN_N:
-                    floor = p.accel_white_mps2**2 * self._rate_factor * dt * dt
-                    white = max(floor, min(white, self._walk_upper() * dt))
-                q_vib = white
+                q_vib = self._velocity_walk(dt)
             else:
                 q_vib = p.accel_std_mps2**2 * self._rate_factor * dt * dt
         # the gyro noise is a density: per step its variance grows with dt (at the reference rate
@@ -1486,6 +1517,9 @@ class RssUKF(AttitudeFilter):
         if self._ba_t0 is None:
             self._ba_t0 = t_s
         z = rotate_to_nav(q_a, gravity_reading)[2]
+        if self._ba_tprev is not None and t_s - self._ba_tprev > 1.5 * self.config.dt_s:
+            self._ba_broken = True  # a sample missing: its share of the integral is lost
+        self._ba_tprev = t_s
         self._ba_sum[0] += z
         self._ba_sum[1:4] += rotate_to_body(q_a, np.array([0.0, 0.0, 1.0]))
         self._ba_dcm += quat_to_dcm(q_a)
@@ -1510,11 +1544,14 @@ class RssUKF(AttitudeFilter):
         self._ba_windows += 1
         if self._ba_windows == 1:  # the noise's prior: the tool's, or the first window's own velocity's
             self._ba_r = max(self._ba_r, self._window_velocity_noise(n))
-        noise = np.array([self._ba_r])
-        self._b_a, self._P_ba = self._windowed_update(
-            self._b_a, self._P_ba, u, y, noise, 0, self._ba_windows, self._white_ms / n
-        )
-        self._ba_r = float(noise[0])
+        if p.accel_bias_velocity_integral:
+            self._integral_update(u, y, n)
+        else:
+            noise = np.array([self._ba_r])
+            self._b_a, self._P_ba = self._windowed_update(
+                self._b_a, self._P_ba, u, y, noise, 0, self._ba_windows, self._white_ms / n
+            )
+            self._ba_r = float(noise[0])
         # Taken off the readings: the estimate less its part that only the prior holds. Where the
         # data have not determined a direction (across a tool that does not turn, along the
         # vertical of a sensor that stays level) a motion the model lacks (a hand's lever arm, a
@@ -1522,6 +1559,77 @@ class RssUKF(AttitudeFilter):
         # vertical is a tilt: taken off whole, 0.01 g there tilted BROAD's trials by half a degree.
         p0 = self._p0_bias if p.accel_bias_determined_only else 0.0
         self._b_used = self._determined(self._b_a, self._P_ba, p0)
+
+    def _integral_update(self, u: np.ndarray, y: float, n: int) -> None:
+        r"""One window of the accelerometer-bias estimate as a velocity integral.
+
+        A window's mean ``y`` (of ``n`` samples, ``T = n dt``) is ``u . b`` plus ``(v_k -
+        v_{k-1}) / T``, the change of the true vertical velocity over the window: consecutive
+        windows' errors cancel in their sum, which a bounded velocity keeps bounded. Measured one
+        by one (``_windowed_update``), ``N`` windows determine the bias to ``s / (T sqrt(N))``
+        (``s`` the velocity's spread); summed, to about ``s / (T N)``: on the independent
+        generator's returned collar the independent windows' sigma of the axial bias read ten
+        times its error. So the sum is measured,
+
+        .. math:: Z_k = \sum_{j \le k} y_j T_j = C_k + v_k, \qquad
+                  C_k = C_{k-1} + T_k u_k \cdot b_k, \quad C_0 = -v_0,
+
+        a linear Kalman filter of the bias (a random constant with a walk) and ``C`` (prior
+        ``s^2``, the first velocity), the noise ``v_k`` of variance ``s^2``: the same spread the
+        windowed form's noise ``2 s^2 / T^2`` stood for (its first window's prior).
+        ``s^2`` is matched from the innovations as there (from its prior as if
+        ``ACCEL_BIAS_PRIOR_WINDOWS`` windows had shown it, then over about
+        ``ACCEL_BIAS_MATCH_WINDOWS``, each term at most ``WHITE_CLIP`` times the mean). What does
+        walk in ``Z`` is the reading's white noise, ``n sigma^2 dt^2`` a window (``sigma^2`` the
+        white measure), or less where the velocity input's own walk shows less
+        (:meth:`_velocity_walk`, what the velocity state's process noise is): ``C``'s process
+        noise. A sample missing from the window (an interval
+        beyond 1.5 samples) loses its share of the integral: the velocity across it is unknown,
+        ``2 s^2`` more on ``C``. An innovation beyond 3 sigma is a velocity that jumped (a shock
+        that did not return): ``C`` takes its excess variance, so that it, not the bias, absorbs
+        the jump.
+
+        Parameters
+        ----------
+        u : ndarray, shape (3,)
+            The window's mean "down" in the tool frame.
+        y : float
+            The window's mean vertical specific force less ``g`` (m/s^2).
+        n : int
+            The samples in the window."""
+        t = n * self.config.dt_s
+        if self._ba_windows == 1:  # the windowed prior 2 s^2 / T^2 as a spread; C = -v_0
+            self._ba_r *= 0.5 * t * t
+            self._P_cc = self._ba_r
+        s2 = self._ba_r
+        # propagate: C += T u . b
+        pu = self._P_ba @ u
+        walk = n * self._velocity_walk(self.config.dt_s)
+        self._P_cc += t * t * float(u @ pu) + 2.0 * t * float(u @ self._P_bc) + walk
+        self._P_bc = self._P_bc + t * pu
+        self._ba_c += t * float(u @ self._b_a)
+        if self._ba_broken:
+            self._P_cc += 2.0 * s2
+            self._ba_broken = False
+        self._ba_z += y * t
+        # the update of Z = C + v
+        k = max(1.0 / (self._ba_windows + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
+        e = self._ba_z - self._ba_c
+        hph = self._P_cc
+        term = min(max(e * e - hph, 0.0), WHITE_CLIP * s2)
+        s2 += k * (term - s2)
+        self._ba_r = s2
+        s = hph + s2
+        if e * e > 9.0 * s:  # a velocity that jumped: C takes it
+            self._P_cc += e * e - s
+            hph, s = self._P_cc, e * e
+        g_b, g_c = self._P_bc / s, hph / s
+        self._b_a = self._b_a + g_b * e
+        self._ba_c += g_c * e
+        P_ba = self._P_ba - np.outer(g_b, g_b) * s
+        self._P_ba = 0.5 * (P_ba + P_ba.T)
+        self._P_bc = self._P_bc - g_b * (g_c * s)
+        self._P_cc -= g_c * g_c * s
 
     def _window_velocity_noise(self, n: int) -> float:
         """What the window's own vertical velocity leaves in its mean specific force.

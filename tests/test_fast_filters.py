@@ -231,19 +231,21 @@ def test_compiled_equals_oracle_to_1e_12_with_well_conditioned_sigma_points(
         np.testing.assert_allclose(a, b, rtol=0, atol=tol, err_msg=name)
 
 
-def test_the_accelerometer_bias_estimate_is_transcribed_exactly():
+@pytest.mark.parametrize("integral", [False, True], ids=["windowed", "velocity-integral"])
+def test_the_accelerometer_bias_estimate_is_transcribed_exactly(integral):
     """The bias and lever-arm estimates (issue 13: the site's gravity given, no radius: windows
     of the vertical specific force and of the body-frame residual once the tilt is known) on 18 s
     of a biased, off-axis, stick-slipping stream from the independent generator, spoilt with bad
-    input: with alpha = 1 the kernel reproduces the oracle's bias and
-    its covariance to 1e-12 and every output to 1e-11 (3.5 times the samples of the 1e-12 test
-    above, its round-off a little further along)."""
+    input (its gaps and NaN readings break the bias's velocity integral, where that is on): with
+    alpha = 1 the kernel reproduces the oracle's bias and its covariance to 1e-12 and every
+    output to 1e-11 (3.5 times the samples of the 1e-12 test above, its round-off a little
+    further along)."""
     import foreign_gen as fg
 
     gen = replace(fg.baseline(), accel_bias_g=0.01, duration_s=18.0, radius_m=0.03, stick_slip=True)
     s = spoil(foreign_stream(gen), seed=5)
     cfg = FilterConfig.from_stream(s)
-    params = RssUKFParams(alpha=1.0, accel_bias_window_s=0.5)
+    params = RssUKFParams(alpha=1.0, accel_bias_window_s=0.5, accel_bias_velocity_integral=integral)
     fast_f, ref_f = FastRssUKF(cfg, params), RssUKF(cfg, params)
     fast, ref = fast_f.run(s), ref_f.run(s)
     assert ref_f._bias_est and abs(ref_f.accel_bias[0][2]) > 0.02  # it ran, and moved
@@ -683,11 +685,13 @@ def test_rss_rts_without_a_magnetometer_carries_the_earth_rate_state_backward(
         assert fast.earth_free and ref.earth_free
 
 
-def test_the_compiled_calibration_and_its_warm_start_equal_the_oracle(monkeypatch):
+@pytest.mark.parametrize("integral", [False, True], ids=["windowed", "velocity-integral"])
+def test_the_compiled_calibration_and_its_warm_start_equal_the_oracle(monkeypatch, integral):
     """``calibration`` read from the kernel's state slots equals the oracle's attributes after the
     same 25 s (every field: the accelerometer bias, the lever arm (no radius given), the hard iron
     (a turning tool), the white, gyro-white and walk measures), and a warm start with it continues
-    as the oracle's does (rss-rts's backward pass: its slot copy, ``write_calibration``)."""
+    as the oracle's does (rss-rts's backward pass: its slot copy, ``write_calibration``; the
+    bias's velocity integral, where on, started again in both)."""
     import foreign_gen as fg
 
     from rssbench.filter.calibration import Calibration
@@ -698,6 +702,7 @@ def test_the_compiled_calibration_and_its_warm_start_equal_the_oracle(monkeypatc
     )
     s = foreign_stream(gen)
     cfg = FilterConfig.from_stream(s)
+    cfg = replace(cfg, options={**cfg.options, "accel_bias_velocity_integral": integral})
     fast, ref = FastRssUKF(cfg), RssUKF(cfg)
     assert fast.compiled and fast._lever_est and fast._bias_est and fast._mag_bias_est
     k = 2500

@@ -140,7 +140,7 @@ _C, C_SIZE = _layout(
         ("heading", 1), ("chi4", 1), ("galign", 1), ("rate_f", 1), ("est_g", 1), ("g_nmax", 1),
         ("abias", 1), ("p0x", 1), ("abwalk", 1), ("vel", 1), ("a_white", 1), ("r_vel", 1), ("r_rest", 1),
         ("rest_rate", 1), ("rest_acc", 1), ("rest_min", 1), ("rest_alpha", 1), ("white_tau", 1),
-        ("ba_on", 1), ("ba_win", 1), ("ba_p0", 1), ("ba_r0", 1), ("ba_det", 1),
+        ("ba_on", 1), ("ba_win", 1), ("ba_p0", 1), ("ba_r0", 1), ("ba_det", 1), ("ba_int", 1),
         ("la_on", 1), ("la_p0", 1), ("dt", 1), ("mb_on", 1), ("mb_p0", 5), ("mb_r0", 1), ("mb_white", 1),
         ("bstate", 1), ("p0_bw", 1), ("bw_walk", 1), ("lead", 1), ("gwhite_tau", 1),
         ("earth_on", 1), ("p0_earth", 1), ("dist_k", 1), ("field_var", 1), ("midpoint", 1), ("dip_budget", 1),
@@ -169,6 +169,7 @@ C_VEL, C_AWHITE, C_RVEL, C_RREST = (_C[k] for k in ("vel", "a_white", "r_vel", "
 C_RRATE, C_RACC, C_RMIN, C_RALPHA = (_C[k] for k in ("rest_rate", "rest_acc", "rest_min", "rest_alpha"))
 C_WTAU = _C["white_tau"]
 C_BAON, C_BAWIN, C_BAP0, C_BAR0, C_BADET = (_C[k] for k in ("ba_on", "ba_win", "ba_p0", "ba_r0", "ba_det"))
+C_BAINT = _C["ba_int"]
 C_LAON, C_LAP0 = _C["la_on"], _C["la_p0"]
 C_DT, C_MBON, C_MBP0, C_MBR0, C_MBWHITE = (_C[k] for k in ("dt", "mb_on", "mb_p0", "mb_r0", "mb_white"))
 C_BSTATE, C_P0BW, C_BWWALK = _C["bstate"], _C["p0_bw"], _C["bw_walk"]
@@ -194,6 +195,8 @@ _S, S_SIZE = _layout(
         ("ghist", 6), ("ghist_n", 1), ("gwhite_ms", 3), ("gwhite_n", 1),
         ("ba", 3), ("ba_used", 3), ("Pba", 9), ("ba_sum", 4), ("ba_n", 1), ("ba_t0", 1), ("ba_t0_set", 1),
         ("ba_r", 1), ("ba_w", 1), ("ba_dcm", 9), ("ba_mdcm", 9), ("ba_mdcm_set", 1), ("ba_vel", 4),
+        ("ba_z", 1), ("ba_c", 1), ("ba_pbc", 3), ("ba_pcc", 1), ("ba_tprev", 1), ("ba_tprev_set", 1),
+        ("ba_broken", 1),
         ("la_r", 3), ("la_used", 3), ("la_P", 9), ("la_sum", 12), ("la_n", 1), ("la_t0", 1), ("la_t0_set", 1),
         ("la_rr", 3), ("la_w", 1), ("cal_on", 1),
         ("mb_x", 5), ("mb_used", 3), ("mb_P", 25), ("mb_ref", 3), ("mb_ref_set", 1), ("mb_sum", 19),
@@ -238,6 +241,9 @@ S_BA, S_BAU, S_PBA, S_BASUM, S_BAN, S_BAT0, S_BAT0SET, S_BAR, S_BAW = (
     _S[k] for k in ("ba", "ba_used", "Pba", "ba_sum", "ba_n", "ba_t0", "ba_t0_set", "ba_r", "ba_w")
 )
 S_BADCM, S_BAMDCM, S_BAMSET, S_BAVEL = (_S[k] for k in ("ba_dcm", "ba_mdcm", "ba_mdcm_set", "ba_vel"))
+S_BAZ, S_BAC, S_BAPBC, S_BAPCC, S_BATPREV, S_BATPSET, S_BABROKEN = (
+    _S[k] for k in ("ba_z", "ba_c", "ba_pbc", "ba_pcc", "ba_tprev", "ba_tprev_set", "ba_broken")
+)
 S_CALON = _S["cal_on"]
 S_LAR, S_LAU, S_LAP, S_LASUM, S_LAN, S_LAT0, S_LAT0SET, S_LARR, S_LAW = (
     _S[k] for k in ("la_r", "la_used", "la_P", "la_sum", "la_n", "la_t0", "la_t0_set", "la_rr", "la_w")
@@ -499,6 +505,17 @@ def _walk_upper(par, st):
     memory = min(st[S_WKN] * par[C_WKSTEP], par[C_WKMEM])
     spans = max(1.0, memory / (WALK_LONG * par[C_WKSTEP]))
     return st[S_WKMS] + WALK_SIGMAS * math.sqrt(st[S_WKVAR] / spans)
+
+
+@jit
+def _velocity_walk(par, st, dt):
+    """:meth:`RssUKF._velocity_walk`: what the reading adds to the velocity's variance per axis
+    over ``dt`` (the white noise integrated, at most the measured walk, at least the prior)."""
+    qv = max(par[C_AWHITE] ** 2 * par[C_RATEF], st[S_WMS]) * dt * dt
+    if par[C_WKON] != 0.0 and st[S_WKN] >= WALK_MIN_N:  # at most the walk (_walk)
+        floor = par[C_AWHITE] ** 2 * par[C_RATEF] * dt * dt
+        qv = max(floor, min(qv, _walk_upper(par, st) * dt))
+    return qv
 
 
 @jit
@@ -959,10 +976,7 @@ def _predict(par, st, v, dt):
         qv = par[C_ABWALK] ** 2 * dt
     if use_vel:  # the accelerometer's white noise integrated (at least the prior), or unknown
         if ain:
-            qv = max(par[C_AWHITE] ** 2 * par[C_RATEF], st[S_WMS]) * dt * dt
-            if par[C_WKON] != 0.0 and st[S_WKN] >= WALK_MIN_N:  # at most the walk (_walk)
-                floor = par[C_AWHITE] ** 2 * par[C_RATEF] * dt * dt
-                qv = max(floor, min(qv, _walk_upper(par, st) * dt))
+            qv = _velocity_walk(par, st, dt)
         else:
             qv = par[C_AVAR] * par[C_RATEF] * dt * dt
     qg = par[C_GN] ** 2 * dt * (dt * par[C_RATEF])
@@ -1459,6 +1473,59 @@ def _window_velocity_noise(par, st, n):
 
 
 @jit
+def _integral_update(par, st, b, P, u, y, n):
+    """:meth:`RssUKF._integral_update`: one window of the bias estimate as a velocity integral,
+    ``Z = C + v`` (``b``, ``P``: the bias and its 3x3 covariance, row-major; ``u`` the window's
+    mean "down", ``y`` its mean vertical specific force less g, ``n`` its samples)."""
+    t = n * par[C_DT]
+    if st[S_BAW] == 1.0:  # the windowed prior 2 s^2 / T^2 as a spread; C = -v_0
+        st[S_BAR] *= 0.5 * t * t
+        st[S_BAPCC] = st[S_BAR]
+    s2 = st[S_BAR]
+    pbc = st[S_BAPBC : S_BAPBC + 3]
+    pu0 = P[0] * u[0] + P[1] * u[1] + P[2] * u[2]
+    pu1 = P[3] * u[0] + P[4] * u[1] + P[5] * u[2]
+    pu2 = P[6] * u[0] + P[7] * u[1] + P[8] * u[2]
+    upu = u[0] * pu0 + u[1] * pu1 + u[2] * pu2
+    upbc = u[0] * pbc[0] + u[1] * pbc[1] + u[2] * pbc[2]
+    st[S_BAPCC] += t * t * upu + 2.0 * t * upbc + n * _velocity_walk(par, st, par[C_DT])
+    pbc[0] += t * pu0
+    pbc[1] += t * pu1
+    pbc[2] += t * pu2
+    st[S_BAC] += t * (u[0] * b[0] + u[1] * b[1] + u[2] * b[2])
+    if st[S_BABROKEN] != 0.0:
+        st[S_BAPCC] += 2.0 * s2
+        st[S_BABROKEN] = 0.0
+    st[S_BAZ] += y * t
+    k = max(1.0 / (st[S_BAW] + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
+    e = st[S_BAZ] - st[S_BAC]
+    hph = st[S_BAPCC]
+    term = min(max(e * e - hph, 0.0), WHITE_CLIP * s2)
+    s2 += k * (term - s2)
+    st[S_BAR] = s2
+    s = hph + s2
+    if e * e > 9.0 * s:  # a velocity that jumped: C takes it
+        st[S_BAPCC] += e * e - s
+        hph, s = st[S_BAPCC], e * e
+    g0, g1, g2, gc = pbc[0] / s, pbc[1] / s, pbc[2] / s, hph / s
+    b[0] += g0 * e
+    b[1] += g1 * e
+    b[2] += g2 * e
+    st[S_BAC] += gc * e
+    gb = (g0, g1, g2)
+    for i in range(3):
+        for j in range(3):
+            P[3 * i + j] -= gb[i] * gb[j] * s
+    for i in range(3):
+        for j in range(i + 1, 3):
+            m = 0.5 * (P[3 * i + j] + P[3 * j + i])
+            P[3 * i + j] = P[3 * j + i] = m
+    for i in range(3):
+        pbc[i] -= gb[i] * (gc * s)
+    st[S_BAPCC] -= gc * gc * s
+
+
+@jit
 def _update_accel_bias(par, st, t, g0, g1, g2):
     """:meth:`RssUKF._update_accel_bias`: the vertical specific force's window mean less the
     known gravity, one scalar Kalman update of the three biases per window."""
@@ -1468,6 +1535,9 @@ def _update_accel_bias(par, st, t, g0, g1, g2):
         st[S_BAT0], st[S_BAT0SET] = t, 1.0
     _, _, vz = to_nav(q0, q1, q2, q3, g0, g1, g2)
     u0, u1, u2 = to_body(q0, q1, q2, q3, 0.0, 0.0, 1.0)
+    if st[S_BATPSET] != 0.0 and t - st[S_BATPREV] > 1.5 * par[C_DT]:
+        st[S_BABROKEN] = 1.0  # a sample missing: its share of the integral is lost
+    st[S_BATPREV], st[S_BATPSET] = t, 1.0
     st[S_BASUM] += vz
     st[S_BASUM + 1] += u0
     st[S_BASUM + 2] += u1
@@ -1506,7 +1576,10 @@ def _update_accel_bias(par, st, t, g0, g1, g2):
     if st[S_BAW] == 1.0:  # the noise's prior: the tool's, or the first window's own velocity's
         st[S_BAR] = max(st[S_BAR], _window_velocity_noise(par, st, n))
     b = st[S_BA : S_BA + 3]
-    _windowed_update(b, P, u, y, st, S_BAR, st[S_BAW], st[S_WMS] / n)
+    if par[C_BAINT] != 0.0:
+        _integral_update(par, st, b, P, u, y, n)
+    else:
+        _windowed_update(b, P, u, y, st, S_BAR, st[S_BAW], st[S_WMS] / n)
     # taken off the readings: (I - P / p0^2) b, the part the data determined (as the oracle)
     _determined(b, P, par[C_BAP0] if par[C_BADET] != 0.0 else 0.0, st[S_BAU : S_BAU + 3])
 
@@ -1781,6 +1854,7 @@ def rss_config(filt: RssUKF) -> np.ndarray:
     par[C_BAON], par[C_BAWIN], par[C_BAP0] = float(filt._bias_est), p.accel_bias_window_s, filt._p0_bias
     par[C_BAR0] = (p.velocity_std_mps / p.accel_bias_window_s) ** 2
     par[C_BADET] = float(p.accel_bias_determined_only)
+    par[C_BAINT] = float(p.accel_bias_velocity_integral)
     par[C_LAON], par[C_LAP0] = float(filt._lever_est), p.p0_lever_arm_m
     par[C_DT], par[C_MBON] = c.dt_s, float(filt._mag_bias_est)
     par[C_MBP0 : C_MBP0 + 5] = filt._p0_mb
@@ -1813,6 +1887,7 @@ COMPILED_OPTIONS = frozenset(
         "velocity_tau_s", "accel_white_mps2", "rest_rate_dps", "rest_accel_mps2", "rest_min_s",
         "rest_tau_s", "rest_velocity_std_mps", "accel_white_tau_s", "velocity_estimates_gravity",
         "estimate_accel_bias", "accel_bias_window_s", "accel_bias_determined_only", "estimate_lever_arm",
+        "accel_bias_velocity_integral",
         "p0_lever_arm_m", "estimate_mag_bias", "p0_mag_bias_nT", "p0_field_nT", "mag_window_nT",
         "mag_white_nT", "mag_bias_state", "mag_bias_walk_nT", "gyro_white_tau_s", "earth_rate_state",
         "disturbance_sigmas", "accel_walk_tau_s",
@@ -1863,6 +1938,11 @@ def write_calibration(st: np.ndarray, c: Calibration) -> None:
             if value is None:
                 continue
         st[slot : slot + int(np.prod(shape))] = np.ravel(value)
+    # the velocity integral starts again, as the oracle's: its first velocity unknown
+    st[S_BAZ] = st[S_BAC] = 0.0
+    st[S_BAPBC : S_BAPBC + 3] = 0.0
+    st[S_BAPCC] = st[S_BAR] if st[S_BAW] != 0.0 else 0.0
+    st[S_BATPSET] = st[S_BABROKEN] = 0.0
 
 
 class FastRssUKF(RssUKF):
