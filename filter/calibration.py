@@ -37,7 +37,9 @@ class Calibration:
     accel_bias: np.ndarray  # (3,)
     accel_bias_used: np.ndarray  # (3,)
     accel_bias_cov: np.ndarray  # (3, 3)
-    accel_bias_noise: float  # (m/s^2)^2 per window; (m/s)^2, a velocity's, with the velocity integral
+    #: the window means' matched noise, (m/s^2)^2; with ``accel_bias_velocity_integral`` the
+    #: velocity's spread, (m/s)^2 (a calibration is for a filter of the same options: rss-rts)
+    accel_bias_noise: float
     accel_bias_windows: int
     #: the last whole window's mean C_nb (how a bias error reaches the tilt: the reported sigma);
     #: None before the first window

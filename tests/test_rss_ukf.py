@@ -633,7 +633,7 @@ def test_the_accelerometer_bias_is_found_from_the_sites_gravity():
 def _first_window_noise(cfg, accel_z: np.ndarray) -> tuple[float, float]:
     """Feed the accelerometer-bias estimate one window of level readings whose vertical specific
     force is ``g + accel_z`` and return its noise's prior before and as the window's update used it."""
-    f = RssUKF(cfg, RssUKFParams(accel_bias_velocity_integral=False))  # the windowed form's prior
+    f = RssUKF(cfg)
     f.q = np.array([1.0, 0.0, 0.0, 0.0])  # level: the reading's z is the vertical
     f._w = np.zeros(3)
     used = []
@@ -654,20 +654,21 @@ def _first_window_noise(cfg, accel_z: np.ndarray) -> tuple[float, float]:
 def _bias_windows(integral: bool, accel_z: np.ndarray, compiled: bool = False, skip=()):
     """Feed the accelerometer-bias estimate level readings whose vertical specific force is ``g +
     accel_z`` (sample ``k`` at ``k dt``; the samples in ``skip`` missing) and return its axial
-    bias and that bias's 1-sigma after each window (the oracle, or its compiled twin)."""
+    bias, that bias's 1-sigma after each window and the integral's variance ``P_CC`` after each
+    (the oracle, or its compiled twin)."""
     _, stream = _foreign(duration_s=5.0)
     cfg = FilterConfig.from_stream(replace(stream, meta={**stream.meta, "g_mps2": 9.7975}))
     params = RssUKFParams(accel_bias_velocity_integral=integral)
     f = FastRssUKF(cfg, params) if compiled else RssUKF(cfg, params)
     if compiled:
-        from rssbench.filter.kernels.rss import S_BAW, S_G, _update_accel_bias
+        from rssbench.filter.kernels.rss import S_BAPCC, S_BAW, S_G, _update_accel_bias
 
         g, st = float(f.state[S_G]), f.state  # level, at rest: the reset's attitude and rate
     else:
         f.q = np.array([1.0, 0.0, 0.0, 0.0])  # level: the reading's z is the vertical
         f._w = np.zeros(3)
         g = float(f._g_n[2])
-    sigmas, windows = [], 0
+    sigmas, pcc, windows = [], [], 0
     for k, a in enumerate(accel_z):
         if k in skip:
             continue
@@ -680,7 +681,8 @@ def _bias_windows(integral: bool, accel_z: np.ndarray, compiled: bool = False, s
         if now > windows:
             windows = now
             sigmas.append(float(np.sqrt(f.accel_bias[1][2, 2])))
-    return float(f.accel_bias[0][2]), np.array(sigmas)
+            pcc.append(float(st[S_BAPCC]) if compiled else f._P_cc)
+    return float(f.accel_bias[0][2]), np.array(sigmas), np.array(pcc)
 
 
 def _bounded_velocity(rng, n: int, dt: float, amp: float = 0.3) -> np.ndarray:
@@ -706,38 +708,48 @@ def test_the_bias_windows_are_summed_as_one_bounded_velocity():
       (``s / (T N)`` against ``s / (T sqrt(N))``), and its errors in its own sigmas are honest
       (RMS 0.5-1.5 over the draws; the injected bias is the truth), as its errors are under a third of
       the windowed form's on the RMS;
-    - a stretch of 0.2 s lost (the integral's share of it gone) leaves it honest (within 3 sigma on
-      eight draws: the velocity across the stretch is counted unknown);
+    - a stretch of 0.2 s lost (the integral's share of it gone): the velocity across it is counted
+      unknown (the integral's variance after that window twice or more what it is without the
+      loss; kernel and oracle equal there too), and the bias stays within 3 sigma on eight
+      draws;
     - a velocity that jumps by 2 m/s for good (a shock that does not return; beyond 3 sigma of
       the innovation) moves the bias by less than 0.01 m/s^2: the integral's offset takes the
       jump (one of 0.5 m/s, within the vibration's spread, moved it by 0.012: no window can tell
       it from a bias; a BHA's velocity returns);
     - the compiled twin gives the oracle's bias and sigmas to 1e-12."""
     dt, n, bias = 0.01, 6001, 0.05
+    lost_samples = range(3050, 3070)
     rng = np.random.default_rng(11)
     err_w, err_i, norm_i, lost = [], [], [], []
     for draw in range(24):
         acc = bias + _bounded_velocity(rng, n, dt)
-        b_w, s_w = _bias_windows(False, acc)
-        b_i, s_i = _bias_windows(True, acc)
+        b_w, s_w, _ = _bias_windows(False, acc)
+        b_i, s_i, c_i = _bias_windows(True, acc)
         if draw == 0:
             assert s_i[0] == pytest.approx(s_w[0], rel=1e-4)  # the first window: the same prior
-            b_c, s_c = _bias_windows(True, acc, compiled=True)
+            b_c, s_c, _ = _bias_windows(True, acc, compiled=True)
             assert b_c == pytest.approx(b_i, abs=1e-12) and np.allclose(s_c, s_i, rtol=0, atol=1e-12)
+            b_g, s_g, c_g = _bias_windows(True, acc, skip=lost_samples)
+            b_cg, _, c_cg = _bias_windows(True, acc, compiled=True, skip=lost_samples)
+            assert b_cg == pytest.approx(b_g, abs=1e-12) and np.allclose(c_cg, c_g, rtol=1e-12, atol=0)
+            # the window with the lost stretch: its velocity counted unknown (2 s^2 more before
+            # the update), so its integral's variance is larger after it than without the loss
+            k = int(np.argmax(np.abs(c_g[: len(c_i)] - c_i) > 0))
+            assert 28 <= k <= 31 and c_g[k] > 2.0 * c_i[k], (k, c_g[k], c_i[k])
         assert len(s_i) >= 59 and s_i[-1] < 0.2 * s_w[-1], (s_i[-1], s_w[-1])
         err_w.append(b_w - bias)
         err_i.append(b_i - bias)
         norm_i.append((b_i - bias) / s_i[-1])
         if draw < 8:
-            b_g, s_g = _bias_windows(True, acc, skip=range(3050, 3070))
+            b_g, s_g, _ = _bias_windows(True, acc, skip=lost_samples)
             lost.append(abs(b_g - bias) / s_g[-1])
     assert 0.5 < float(np.sqrt(np.mean(np.square(norm_i)))) < 1.5
     assert np.sqrt(np.mean(np.square(err_i))) < np.sqrt(np.mean(np.square(err_w))) / 3.0
     assert max(lost) < 3.0
     acc = bias + _bounded_velocity(np.random.default_rng(5), n, dt)
-    steady, _ = _bias_windows(True, acc)
+    steady, _, _ = _bias_windows(True, acc)
     acc[3000:3010] += 2.0 / (10 * dt)  # 2 m/s gained over 0.1 s, and kept
-    jumped, _ = _bias_windows(True, acc)
+    jumped, _, _ = _bias_windows(True, acc)
     assert abs(jumped - steady) < 0.01, (steady, jumped)
 
 
