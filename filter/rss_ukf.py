@@ -570,7 +570,7 @@ class RssUKF(AttitudeFilter):
         self._P_ba = c.accel_bias_cov.copy()
         self._ba_r, self._ba_windows = float(c.accel_bias_noise), int(c.accel_bias_windows)
         # the velocity integral starts again: its first velocity unknown, of the matched spread
-        self._ba_z = self._ba_c = 0.0
+        self._ba_d = 0.0
         self._P_bc = np.zeros(3)
         self._P_cc = self._ba_r if self._ba_windows else 0.0
         self._ba_tprev, self._ba_broken = None, False
@@ -719,12 +719,12 @@ class RssUKF(AttitudeFilter):
         self._ba_vel = np.zeros(4)
         self._ba_r = (self.params.velocity_std_mps / self.params.accel_bias_window_s) ** 2
         self._ba_windows = 0
-        #: the velocity integral (``_integral_update``): the windows' summed vertical specific
-        #: force less g times their length (``Z``, m/s), its state ``C`` (the bias's share and the
-        #: first velocity, ``Z = C + v``), C's covariance with the bias (3) and its variance; the
-        #: time of the last sample summed (a missing stretch breaks the integral)
-        self._ba_z = 0.0
-        self._ba_c = 0.0
+        #: the velocity integral (``_integral_update``): ``Z - C``, the windows' summed vertical
+        #: specific force less g times their length less its state ``C`` (the bias's share and the
+        #: first velocity, ``Z = C + v``; only their difference is used), C's covariance with the
+        #: bias (3) and its variance; the time of the last sample summed (a missing stretch breaks
+        #: the integral)
+        self._ba_d = 0.0
         self._P_bc = np.zeros(3)
         self._P_cc = 0.0
         self._ba_tprev: float | None = None
@@ -1607,14 +1607,14 @@ class RssUKF(AttitudeFilter):
         walk = n * self._velocity_walk(self.config.dt_s)
         self._P_cc += t * t * float(u @ pu) + 2.0 * t * float(u @ self._P_bc) + walk
         self._P_bc = self._P_bc + t * pu
-        self._ba_c += t * float(u @ self._b_a)
+        self._ba_d -= t * float(u @ self._b_a)
         if self._ba_broken:
             self._P_cc += 2.0 * s2
             self._ba_broken = False
-        self._ba_z += y * t
+        self._ba_d += y * t
         # the update of Z = C + v
         k = max(1.0 / (self._ba_windows + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
-        e = self._ba_z - self._ba_c
+        e = self._ba_d
         hph = self._P_cc
         term = min(max(e * e - hph, 0.0), WHITE_CLIP * s2)
         s2 += k * (term - s2)
@@ -1625,7 +1625,7 @@ class RssUKF(AttitudeFilter):
             hph, s = self._P_cc, e * e
         g_b, g_c = self._P_bc / s, hph / s
         self._b_a = self._b_a + g_b * e
-        self._ba_c += g_c * e
+        self._ba_d -= g_c * e
         P_ba = self._P_ba - np.outer(g_b, g_b) * s
         self._P_ba = 0.5 * (P_ba + P_ba.T)
         self._P_bc = self._P_bc - g_b * (g_c * s)

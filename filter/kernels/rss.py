@@ -195,7 +195,7 @@ _S, S_SIZE = _layout(
         ("ghist", 6), ("ghist_n", 1), ("gwhite_ms", 3), ("gwhite_n", 1),
         ("ba", 3), ("ba_used", 3), ("Pba", 9), ("ba_sum", 4), ("ba_n", 1), ("ba_t0", 1), ("ba_t0_set", 1),
         ("ba_r", 1), ("ba_w", 1), ("ba_dcm", 9), ("ba_mdcm", 9), ("ba_mdcm_set", 1), ("ba_vel", 4),
-        ("ba_z", 1), ("ba_c", 1), ("ba_pbc", 3), ("ba_pcc", 1), ("ba_tprev", 1), ("ba_tprev_set", 1),
+        ("ba_d", 1), ("ba_pbc", 3), ("ba_pcc", 1), ("ba_tprev", 1), ("ba_tprev_set", 1),
         ("ba_broken", 1),
         ("la_r", 3), ("la_used", 3), ("la_P", 9), ("la_sum", 12), ("la_n", 1), ("la_t0", 1), ("la_t0_set", 1),
         ("la_rr", 3), ("la_w", 1), ("cal_on", 1),
@@ -241,8 +241,8 @@ S_BA, S_BAU, S_PBA, S_BASUM, S_BAN, S_BAT0, S_BAT0SET, S_BAR, S_BAW = (
     _S[k] for k in ("ba", "ba_used", "Pba", "ba_sum", "ba_n", "ba_t0", "ba_t0_set", "ba_r", "ba_w")
 )
 S_BADCM, S_BAMDCM, S_BAMSET, S_BAVEL = (_S[k] for k in ("ba_dcm", "ba_mdcm", "ba_mdcm_set", "ba_vel"))
-S_BAZ, S_BAC, S_BAPBC, S_BAPCC, S_BATPREV, S_BATPSET, S_BABROKEN = (
-    _S[k] for k in ("ba_z", "ba_c", "ba_pbc", "ba_pcc", "ba_tprev", "ba_tprev_set", "ba_broken")
+S_BAD, S_BAPBC, S_BAPCC, S_BATPREV, S_BATPSET, S_BABROKEN = (
+    _S[k] for k in ("ba_d", "ba_pbc", "ba_pcc", "ba_tprev", "ba_tprev_set", "ba_broken")
 )
 S_CALON = _S["cal_on"]
 S_LAR, S_LAU, S_LAP, S_LASUM, S_LAN, S_LAT0, S_LAT0SET, S_LARR, S_LAW = (
@@ -1492,13 +1492,13 @@ def _integral_update(par, st, b, P, u, y, n):
     pbc[0] += t * pu0
     pbc[1] += t * pu1
     pbc[2] += t * pu2
-    st[S_BAC] += t * (u[0] * b[0] + u[1] * b[1] + u[2] * b[2])
+    st[S_BAD] -= t * (u[0] * b[0] + u[1] * b[1] + u[2] * b[2])
     if st[S_BABROKEN] != 0.0:
         st[S_BAPCC] += 2.0 * s2
         st[S_BABROKEN] = 0.0
-    st[S_BAZ] += y * t
+    st[S_BAD] += y * t
     k = max(1.0 / (st[S_BAW] + ACCEL_BIAS_PRIOR_WINDOWS), 1.0 / ACCEL_BIAS_MATCH_WINDOWS)
-    e = st[S_BAZ] - st[S_BAC]
+    e = st[S_BAD]
     hph = st[S_BAPCC]
     term = min(max(e * e - hph, 0.0), WHITE_CLIP * s2)
     s2 += k * (term - s2)
@@ -1511,7 +1511,7 @@ def _integral_update(par, st, b, P, u, y, n):
     b[0] += g0 * e
     b[1] += g1 * e
     b[2] += g2 * e
-    st[S_BAC] += gc * e
+    st[S_BAD] -= gc * e
     gb = (g0, g1, g2)
     for i in range(3):
         for j in range(3):
@@ -1939,7 +1939,7 @@ def write_calibration(st: np.ndarray, c: Calibration) -> None:
                 continue
         st[slot : slot + int(np.prod(shape))] = np.ravel(value)
     # the velocity integral starts again, as the oracle's: its first velocity unknown
-    st[S_BAZ] = st[S_BAC] = 0.0
+    st[S_BAD] = 0.0
     st[S_BAPBC : S_BAPBC + 3] = 0.0
     st[S_BAPCC] = st[S_BAR] if st[S_BAW] != 0.0 else 0.0
     st[S_BATPSET] = st[S_BABROKEN] = 0.0
