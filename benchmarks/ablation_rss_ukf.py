@@ -39,7 +39,7 @@ VARIANTS = {
     "- gyro (magnetometer rate)": RssUKFParams(use_gyro=False),
     "magnetometer sigma 1000 nT (was 3000)": RssUKFParams(mag_std_nT=1000.0),
     "gyro-bias prior 0.01 rad/s (was 0.003)": RssUKFParams(p0_gyro_bias_rps=0.01),
-    "+ 1 s coarse alignment": RssUKFParams(align_s=1.0),
+    "- gyro, aligned on the first sample (not its 1 s mean)": RssUKFParams(use_gyro=False, align_s=0.0),
     "magnetometer as heading only": RssUKFParams(mag_heading_only=True),
     "- the field's error along the tilt direction as a state": RssUKFParams(mag_bias_state=False),
     "- the interval's mean rate (its later reading alone)": RssUKFParams(rate_midpoint=False),

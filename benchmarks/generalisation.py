@@ -129,7 +129,7 @@ ABLATION: dict[str, dict[str, object]] = {
     "- only the bias the data determined taken off (the whole estimate)": {
         "accel_bias_determined_only": False
     },
-    "- alignment in the gyro's frame (the first sample)": {"gyro_align_s": 0.0},
+    "- alignment in the gyro's frame (the first sample)": {"gyro_align_s": 0.0, "align_s": 0.0},
     "- lever arm (the tool's radius, given or estimated)": {"use_centripetal": False},
     "- lever arm estimated where no radius is given": {"estimate_lever_arm": False},
     "- magnetometer hard iron estimated": {"estimate_mag_bias": False},

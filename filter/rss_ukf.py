@@ -385,10 +385,14 @@ class RssUKFParams:
     earth_rate_state: bool = True
     #: coarse alignment without a gyro: the attitude starts from the means over this many seconds
     #: of terms that are invariant to a rotation about the tool axis and linear in the
-    #: accelerometer (see ``_align``); 0: the first sample alone. Off by default: the bit's
-    #: start-up transient in the first seconds of a run made 1-2 s averages worse than one sample
-    #: (measured on the MuJoCo scenarios)
-    align_s: float = 0.0
+    #: accelerometer (see ``_align``), as long as the gyro's window (``gyro_align_s``); 0: the
+    #: first sample alone. One sample is at the mercy of one shock: on a stream of the
+    #: independent generator without a gyro (1 g at 3x rotary, 3 g shocks, inclination 95 deg)
+    #: the first sample started the attitude 30 deg off, from which it had not come back after
+    #: 120 s (9.7 deg RMS after 60 s; 0.30 with the 1 s mean). The first sample was the default
+    #: until 2026-12-18, when the MuJoCo runs that had chosen it were runs with a gyro, which
+    #: this window no longer serves (it now applies only without one)
+    align_s: float = 1.0
     #: coarse alignment with a gyro: the accelerometer and magnetometer averaged over this many
     #: seconds in the frame the gyro carries along (quasi-inertial, any motion: see
     #: ``_align_gyro``); 0: the first sample alone (then ``align_s`` applies)

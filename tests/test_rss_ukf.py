@@ -534,13 +534,42 @@ def test_gyro_alignment_averages_the_vibration_under_any_motion():
     for align_s, limit in ((0.0, None), (1.0, 3.5)):
         # the first estimate after the alignment and its first update: a gravity measurement's
         # (the velocity state's first update does not move the tilt)
-        out = RssUKF(cfg, RssUKFParams(gyro_align_s=align_s, use_velocity_state=False)).run(stream)
+        # (without the gyro's window the other alignment's would apply: the first sample alone)
+        params = RssUKFParams(gyro_align_s=align_s, align_s=0.0, use_velocity_state=False)
+        out = RssUKF(cfg, params).run(stream)
         first = int(np.flatnonzero(~out.quality & Quality.SETTLING)[0])
         err = np.rad2deg(abs(out.inc_rad[first] - stream.truth.inc_rad[first]))
         if limit is None:
             single = err
         else:
             assert stream.t_s[first] >= 1.0 and err < limit and err < single / 3, (err, single)
+
+
+def test_alignment_without_a_gyro_is_not_one_samples():
+    """No gyro, a tool at 60 deg inclination spinning at 120 r/min on a collar its BHA returns
+    (0.5 g at 3x rotary, 0.1 g white) and an axial shock of 0.3 g on the first sample: started
+    from that sample alone, the first estimate is 9 deg off; from the default alignment, the mean
+    of the rotation-invariant terms over 1 s, about 3 deg (what 1 s of the 6 Hz vibration and the
+    0.03 g the shock leaves in the window's mean, as in the gyro's alignment above). The kernel
+    gives the same estimates."""
+    import foreign_gen as fg
+
+    s = fg.returned(replace(fg.baseline(), duration_s=3.0, inc_deg=60.0))
+    stream = _stream_of(s)
+    accel = stream.accel_mps2.copy()
+    accel[0, 2] += 0.3 * s.g_mps2
+    stream = replace(stream, accel_mps2=accel, gyro_rps=None)
+    cfg = FilterConfig.from_stream(stream, g_mps2=s.g_mps2)
+    errs = {}
+    for align_s in (0.0, RssUKFParams().align_s):
+        out = RssUKF(cfg, RssUKFParams(align_s=align_s)).run(stream)
+        first = int(np.flatnonzero(~out.quality & Quality.SETTLING)[0])
+        errs[align_s] = float(np.rad2deg(abs(out.inc_rad[first] - stream.truth.inc_rad[first])))
+        fast = FastRssUKF(cfg, RssUKFParams(align_s=align_s)).run(stream)
+        np.testing.assert_allclose(fast.inc_rad[first:], out.inc_rad[first:], atol=1e-8)
+        assert stream.t_s[first] >= align_s  # the estimate waits for its window
+    assert RssUKFParams().align_s == 1.0
+    assert errs[0.0] > 6.0 and errs[1.0] < 3.5, errs
 
 
 def test_noise_is_scaled_to_the_sample_rate():

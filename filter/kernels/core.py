@@ -38,6 +38,16 @@ jit = njit(cache=CACHING, fastmath=False, nogil=True, error_model="numpy")
 jit_inline = njit(cache=CACHING, fastmath=False, nogil=True, error_model="numpy", inline="always")
 
 
+def slot_layout(names_sizes: list[tuple[str, int]]) -> tuple[dict[str, int], int]:
+    """A kernel's flat state vector laid out from ``(name, size)`` pairs in order: each name's
+    first index, and the total size."""
+    out, k = {}, 0
+    for name, size in names_sizes:
+        out[name] = k
+        k += size
+    return out, k
+
+
 # -- arrays without a reference count -----------------------------------------------------------
 @intrinsic
 def _f64_pointer(typingctx, address):

@@ -39,6 +39,7 @@ from rssbench.filter.kernels.core import (
     noise_step,
     qnormalize,
     sigma_points,
+    slot_layout,
     survey_to_quat,
     to_body,
     turn_angle,
@@ -78,15 +79,7 @@ C_NP = 35
 C_SIZE = C_NP + NP_SIZE
 
 
-def _layout(names_sizes: list[tuple[str, int]]) -> tuple[dict[str, int], int]:
-    out, k = {}, 0
-    for name, size in names_sizes:
-        out[name] = k
-        k += size
-    return out, k
-
-
-_S, S_SIZE = _layout(
+_S, S_SIZE = slot_layout(
     [
         ("x", 4), ("P", 16), ("sf", 36), ("t_prev", 1), ("init", 1), ("has_mag", 1), ("mag", 3),
         ("pk", 3), ("noise", NS_SIZE),

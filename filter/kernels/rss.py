@@ -61,6 +61,7 @@ from rssbench.filter.kernels.core import (
     quat_to_survey,
     rotvec_to_quat,
     sigma_points,
+    slot_layout,
     survey_to_quat,
     to_body,
     to_nav,
@@ -70,7 +71,6 @@ from rssbench.filter.kernels.core import (
     ut_mean,
     wrap_pi,
 )
-from rssbench.filter.kernels.paper import _layout
 from rssbench.filter.kernels.rows import (
     O_ACC,
     O_AZI,
@@ -129,7 +129,7 @@ assert (MISSING, NEAR_VERTICAL, AZI_ILL, NO_MAG, SATURATED, GATED, SETTLING, MAG
 N, NPTS = STATE_DIM, 2 * STATE_DIM + 1
 
 # -- configuration vector -------------------------------------------------------------------------
-_C, C_SIZE = _layout(
+_C, C_SIZE = slot_layout(
     [
         ("g", 1), ("gap_dt", 1), ("radius", 1), ("delay", 1), ("mag_delay", 1), ("lim_a", 3), ("lim_m", 3),
         ("lim_w", 3), ("wie", 3), ("wm", NPTS), ("wc", NPTS), ("c", 1), ("use_gyro", 1), ("use_mag", 1),
@@ -181,7 +181,7 @@ C_WKON, C_WKSUB, C_WKK, C_WKSPAN, C_WKSTEP, C_WKMEM = (
 )
 
 # -- state vector ---------------------------------------------------------------------------------
-_S, S_SIZE = _layout(
+_S, S_SIZE = slot_layout(
     [
         ("q", 4), ("x", N), ("P", N * N), ("sf", NPTS * N), ("t_prev", 1), ("tp_set", 1), ("w", 3),
         ("wdot", 3), ("mtf", 1), ("mtf_set", 1), ("mtf_t", 1), ("init", 1), ("mag_now", 1), ("bn", 3),
