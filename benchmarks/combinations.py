@@ -108,11 +108,14 @@ def inc_goal(d: Draw) -> float:
 def verdict(cells: dict[str, gen.Cell], goal: float) -> str:
     """``worse than a peer`` where rss-ukf's inclination is above :data:`WORSE_RATIO` times the
     better peer's and by more than :data:`WORSE_BY_DEG`; else ``beyond the goal`` where it is
-    above ``goal``; else ``ok``."""
+    above ``goal``; else ``ok`` (``refused`` / ``no estimate``: rss-ukf refused the stream or
+    scored NaN)."""
     own = cells["rss-ukf"]
     peers = [c[0] for n, c in cells.items() if n in gen.PEERS and c is not None and np.isfinite(c[0])]
     if own is None:
         return "refused"
+    if not np.isfinite(own[0]):
+        return "no estimate"
     best = min(peers, default=np.inf)
     if own[0] > WORSE_RATIO * best and own[0] > best + WORSE_BY_DEG:
         return "worse than a peer"
@@ -167,23 +170,26 @@ def table(results: list[Result], names=NAMES) -> str:
 
 
 def summary(results: list[Result]) -> str:
-    """The counts of the verdicts, the coverage band and the worst draws, in words."""
+    """The counts of the verdicts, the coverage band and the worst draws, in words (a draw that
+    rss-ukf refused or scored NaN on counts as its worst)."""
     n = len(results)
     inc = np.array([r.cells["rss-ukf"][0] if r.cells["rss-ukf"] else np.nan for r in results])
+    inc = np.where(np.isfinite(inc), inc, np.inf)
     met = sum(v <= inc_goal(r.draw) for v, r in zip(inc, results, strict=True))
     worse = [i for i, r in enumerate(results) if r.verdict == "worse than a peer"]
     lo, hi = gen.COVERAGE_GOAL
     band = sum(lo <= r.coverage <= hi for r in results)
     over = sum(r.coverage < lo for r in results)
-    worst = np.argsort(-np.nan_to_num(inc, nan=np.inf))[: min(5, n)]
+    above = sum(r.coverage > hi for r in results)  # NaN (not measured) in none of the three
+    worst = np.argsort(-inc, kind="stable")[: min(5, n)]
     return "\n".join(
         [
             f"- rss-ukf within the inclination goal on {met} of {n} draws; "
-            f"median {np.nanmedian(inc):.3f} deg, worst {np.nanmax(inc):.3f} (draw {int(np.nanargmax(inc))})",
+            f"median {np.median(inc):.3f} deg, worst {inc[worst[0]]:.3f} (draw {int(worst[0])})",
             f"- worse than the better peer (> {WORSE_RATIO:g}x and > {WORSE_BY_DEG:g} deg) on {len(worse)}: "
             + (", ".join(f"#{i}" for i in worse) or "none"),
             f"- 2-sigma coverage in the band ({100 * lo:g}-{100 * hi:g} %) on {band}, below it "
-            f"(overconfident) on {over}, above it on {n - band - over}",
+            f"(overconfident) on {over}, above it on {above}",
             "- the worst draws: " + ", ".join(f"#{int(i)} {inc[i]:.3f} deg" for i in worst),
         ]
     )

@@ -74,7 +74,8 @@ Beyond the paper's filter (which rotates its state at the earth rate only):
 - coarse alignment under any motion: with a gyro, the first ``gyro_align_s`` seconds of
   accelerometer and magnetometer are averaged in the frame the gyro carries along
   (``_align_gyro``), so that vibration averages out whether the tool spins, sticks and slips or
-  is turned by hand;
+  is turned by hand; without one, terms invariant to a spin about the tool axis are averaged
+  over the first ``align_s`` seconds (``_align``);
 - the tuning is per sample at ``reference_rate_hz`` (100 Hz) and scaled to the stream's rate
   (``R`` with the rate, the gyro noise as a density), so that the filter has the same time
   constants at 33 Hz and at 400 Hz;
@@ -390,8 +391,8 @@ class RssUKFParams:
     #: independent generator without a gyro (1 g at 3x rotary, 3 g shocks, inclination 95 deg)
     #: the first sample started the attitude 30 deg off, from which it had not come back after
     #: 120 s (9.7 deg RMS after 60 s; 0.30 with the 1 s mean). The first sample was the default
-    #: until 2026-12-18, when the MuJoCo runs that had chosen it were runs with a gyro, which
-    #: this window no longer serves (it now applies only without one)
+    #: until 2026-12-18, chosen on MuJoCo runs with a gyro; with a gyro this window now applies
+    #: only where ``gyro_align_s`` is 0
     align_s: float = 1.0
     #: coarse alignment with a gyro: the accelerometer and magnetometer averaged over this many
     #: seconds in the frame the gyro carries along (quasi-inertial, any motion: see
