@@ -386,8 +386,8 @@ class RssUKFParams:
     earth_rate_state: bool = True
     #: coarse alignment without a gyro: the attitude starts from the means over this many seconds
     #: of terms that are invariant to a rotation about the tool axis and linear in the
-    #: accelerometer (see ``_align``), as long as the gyro's window (``gyro_align_s``); 0: the
-    #: first sample alone. One sample is at the mercy of one shock: on a stream of the
+    #: accelerometer (see ``_align``), by default as long as the gyro's window; 0: the first
+    #: sample alone. One sample is at the mercy of one shock: on a stream of the
     #: independent generator without a gyro (1 g at 3x rotary, 3 g shocks, inclination 95 deg)
     #: the first sample started the attitude 30 deg off, from which it had not come back after
     #: 120 s (9.7 deg RMS after 60 s; 0.30 with the 1 s mean). The first sample was the default

@@ -548,7 +548,9 @@ def test_gyro_alignment_averages_the_vibration_under_any_motion():
 def test_alignment_without_a_gyro_is_not_one_samples():
     """No gyro, a tool at 60 deg inclination spinning at 120 r/min on a collar its BHA returns
     (0.5 g at 3x rotary, 0.1 g white) and an axial shock of 0.3 g on the first sample: started
-    from that sample alone, the first estimate is 9 deg off; from the default alignment, the mean
+    from that sample alone (the vibration and the shock on it), the first estimate is 9 deg off
+    (17 deg without the shock: one sample is at the mercy of whatever it caught); from the
+    default alignment, the mean
     of the rotation-invariant terms over 1 s, about 3 deg (the shock, one sample of 100, leaves
     0.003 g in the mean, 0.2 deg; the rest is what the window and the first update leave of
     the vibration, as in the gyro's alignment above). The kernel gives the same estimates."""
